@@ -1,0 +1,161 @@
+"""The `Arm` and `Gripper` interfaces, and motions as value objects.
+
+Motions are values in SI (franky's shape); one verb moves them. Every backend
+checks a motion against the `MotionLimits` before it moves (robots/safety.py), so a
+refused move raises and leaves the arm where it was.
+
+The arm's pose is the pose of the fingertip pad frame: origin at the centre of
+the finger's outer surface, z axis the pad's outward normal (pointing at what
+the finger touches). The magnetometer chip sits inside the finger, nominally at
+``-depth`` along that z axis (sensors/geometry.py).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+from .pose import Pose
+
+
+@dataclass(frozen=True)
+class LinearMotion:
+    """A straight-line move of the fingertip to ``target``.
+
+    Attributes:
+        target: goal pose of the fingertip pad, base frame.
+        speed: top Cartesian speed, m/s (the backend may go slower, never faster).
+    """
+
+    target: Pose
+    speed: float = 0.01
+
+
+@dataclass
+class PoseTrace:
+    """Measured fingertip poses over time, for pairing with sensor samples.
+
+    Attributes:
+        t: (N,) s, on the clock shared with the magnetometer, increasing.
+        position: (N, 3) m.
+        rotation: (N, 3, 3).
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+    rotation: np.ndarray
+
+    def position_at(self, times) -> np.ndarray:
+        """Linearly interpolated positions (M, 3) at ``times`` (M,), s; clamped at the ends."""
+        times = np.asarray(times, float)
+        if len(self.t) == 1:
+            return np.repeat(self.position, len(times), axis=0)
+        return np.stack([np.interp(times, self.t, self.position[:, k]) for k in range(3)], axis=1)
+
+    def rotation_at(self, times) -> np.ndarray:
+        """Nearest measured orientation (M, 3, 3) at ``times``."""
+        idx = np.clip(np.searchsorted(self.t, times), 0, len(self.t) - 1)
+        return self.rotation[idx]
+
+
+class Arm(abc.ABC):
+    """A robot arm that moves a fingertip in Cartesian space."""
+
+    def connect(self) -> None:  # noqa: B027
+        """Connect to the robot."""
+
+    def disconnect(self) -> None:  # noqa: B027
+        """Release the robot."""
+
+    def __enter__(self):
+        self.connect()
+        return self
+
+    def __exit__(self, *exc):
+        self.disconnect()
+        return False
+
+    @abc.abstractmethod
+    def now(self) -> float:
+        """Time on the clock shared with the magnetometer, s."""
+
+    @abc.abstractmethod
+    def pose(self) -> Pose:
+        """The measured fingertip pose now."""
+
+    @abc.abstractmethod
+    def move(self, motion: LinearMotion, asynchronous: bool = False) -> None:
+        """Execute ``motion``; with ``asynchronous`` return at once (see :meth:`wait`)."""
+
+    @abc.abstractmethod
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait for the current motion to end; True if it has ended."""
+
+    @abc.abstractmethod
+    def stop(self) -> None:
+        """Stop the current motion as soon as the arm safely can."""
+
+    @property
+    @abc.abstractmethod
+    def is_moving(self) -> bool:
+        """True while a motion is executing."""
+
+    @abc.abstractmethod
+    def pose_trace(self, t0: float, t1: float) -> PoseTrace:
+        """Measured poses between ``t0`` and ``t1`` (s), including one at or before ``t0``."""
+
+    def move_to(self, position, speed: float | None = None, rotation=None) -> None:
+        """Move the fingertip to ``position`` (3,) m, keeping or setting its orientation."""
+        cur = self.pose()
+        target = Pose(np.asarray(position, float), cur.rotation if rotation is None else rotation)
+        self.move(LinearMotion(target, self.default_speed if speed is None else speed))
+
+    default_speed: float = 0.01  #: m/s
+
+
+class Gripper(abc.ABC):
+    """A parallel gripper. Widths in m, speeds in m/s, forces in N."""
+
+    max_width: float = 0.08
+
+    def connect(self) -> None:  # noqa: B027
+        pass
+
+    def disconnect(self) -> None:  # noqa: B027
+        pass
+
+    def __enter__(self):
+        self.connect()
+        return self
+
+    def __exit__(self, *exc):
+        self.disconnect()
+        return False
+
+    @abc.abstractmethod
+    def width(self) -> float:
+        """Current opening between the fingers, m."""
+
+    @abc.abstractmethod
+    def move(self, width: float, speed: float = 0.02) -> bool:
+        """Move the fingers to ``width`` m; False if blocked before reaching it."""
+
+    @abc.abstractmethod
+    def grasp(self, width: float, speed: float = 0.02, force: float = 20.0,
+              epsilon_inner: float = 0.005, epsilon_outer: float = 0.005) -> bool:
+        """Close on an object of about ``width`` m with ``force`` N; True if held."""
+
+    def open(self, speed: float = 0.05) -> bool:
+        return self.move(self.max_width, speed)
+
+    def move_async(self, width: float, speed: float = 0.02) -> None:
+        """Start moving the fingers to ``width``; default: blocking move."""
+        self.move(width, speed)
+
+    def stop(self) -> None:  # noqa: B027
+        """Stop the fingers where they are."""
+
+    def is_grasped(self) -> bool:
+        return False

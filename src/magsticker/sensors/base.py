@@ -1,0 +1,124 @@
+"""The `Magnetometer` interface and the `Sample` it delivers.
+
+Every backend (simulated, serial, replay, emulator) implements this, so the
+estimators never know which world they are in. Fields are tesla in the chip's
+own frame; timestamps are seconds on the clock shared with the arm.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import StaleDataError
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One reading of the fingertip chip.
+
+    Attributes:
+        t: host timestamp, s, on the clock shared with the arm (when the sample
+            arrived, not when the chip measured it).
+        field: (3,) flux density in the chip frame, T.
+        temperature: chip temperature, degC.
+        saturated: True if any axis hit the end of its range (the value is then
+            not the field; estimators must not use it).
+        seq: sequence number from the device, -1 if unknown.
+        device_time: device timestamp, s, NaN if unknown.
+        reference: (3,) field of the optional reference chip, T, or None.
+    """
+
+    t: float
+    field: np.ndarray
+    temperature: float = 25.0
+    saturated: bool = False
+    seq: int = -1
+    device_time: float = float("nan")
+    reference: np.ndarray | None = None
+
+
+@dataclass
+class SensorStats:
+    """Counts of everything that happened on the way from the chip to the caller."""
+
+    received: int = 0
+    dropped: int = 0  #: sequence gaps: frames the device sent that never arrived
+    corrupt: int = 0  #: frames that failed their checksum or did not parse
+    out_of_order: int = 0
+    saturated: int = 0
+    overflowed: int = 0  #: samples discarded because the caller did not read them in time
+    garbage_bytes: int = 0
+    reconnects: int = 0
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+class Magnetometer(abc.ABC):
+    """A 3-axis magnetometer streaming samples.
+
+    Use as a context manager: ``with SerialMagnetometer(url) as mag: ...``.
+    """
+
+    rate_hz: float = 100.0
+    stats: SensorStats
+
+    def connect(self) -> None:  # noqa: B027 - optional for backends without a connection
+        """Open the device."""
+
+    def disconnect(self) -> None:  # noqa: B027
+        """Close the device."""
+
+    def __enter__(self):
+        self.connect()
+        return self
+
+    def __exit__(self, *exc):
+        self.disconnect()
+        return False
+
+    @abc.abstractmethod
+    def read(self, timeout: float = 1.0) -> Sample:
+        """The next sample not yet returned; waits up to ``timeout`` s (SensorError after)."""
+
+    @abc.abstractmethod
+    def read_available(self) -> list[Sample]:
+        """Every sample that arrived since the last read, oldest first, without waiting."""
+
+    @abc.abstractmethod
+    def latest(self) -> Sample | None:
+        """The newest sample that has arrived, or None."""
+
+    def clear(self) -> None:
+        """Discard buffered samples (they count as read, not as lost)."""
+        self.read_available()
+
+    def read_latest(self, max_age: float, now: float | None = None) -> Sample:
+        """The newest sample; raises :class:`StaleDataError` if older than ``max_age`` s."""
+        s = self.latest()
+        t_now = self.now() if now is None else now
+        if s is None:
+            raise StaleDataError("no sample has arrived yet")
+        age = t_now - s.t
+        if age > max_age:
+            raise StaleDataError(f"newest sample is {age * 1e3:.1f} ms old (max {max_age * 1e3:.1f} ms)")
+        return s
+
+    def now(self) -> float:
+        """Time on this magnetometer's clock, s."""
+        import time
+
+        return time.monotonic()
+
+
+def stack_fields(samples: list[Sample]) -> np.ndarray:
+    """(N, 3) array of the samples' fields, T."""
+    if not samples:
+        return np.zeros((0, 3))
+    return np.stack([s.field for s in samples])
+
+
+__all__ = ["Sample", "SensorStats", "Magnetometer", "stack_fields"]

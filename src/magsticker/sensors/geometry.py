@@ -1,0 +1,50 @@
+"""Where the chip sits in the fingertip, as the estimators believe it.
+
+The chip's frame: origin at the Hall plate, z axis pointing *into* the finger
+(away from the object the pad faces), x along the pad's x axis. With that
+choice a sticker whose magnetization points out of its face toward the pad
+reads a positive Bz, as in the paper.
+
+The truth (sensors/mlx90393 imperfections: mounting offset, tilt) lives in the
+simulation; a fingertip calibration (calibrate/) measures it and gives a
+`FingertipGeometry` with those corrections, which every estimator applies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..robots.pose import Pose
+
+#: chip axes in pad coordinates: x_chip = x_pad, y_chip = -y_pad, z_chip = -z_pad
+CHIP_IN_PAD_ROTATION = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class FingertipGeometry:
+    """The chip's pose in the fingertip pad frame.
+
+    Attributes:
+        depth: chip centre below the pad surface, m (the paper: 2 mm).
+        offset: (3,) correction of the chip position in pad coordinates, m.
+        rotation: (3, 3) correction of the chip orientation (applied in the chip frame).
+    """
+
+    depth: float = 0.002
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+    def chip_in_pad(self) -> Pose:
+        p = np.array([0.0, 0.0, -self.depth]) + np.asarray(self.offset, float)
+        return Pose(p, CHIP_IN_PAD_ROTATION @ np.asarray(self.rotation, float))
+
+    def chip_positions(self, pad_positions, pad_rotation) -> np.ndarray:
+        """Chip positions (N, 3) m in the base frame for pad positions (N, 3) and one rotation."""
+        c = self.chip_in_pad()
+        return np.asarray(pad_positions, float) + pad_rotation @ c.position
+
+    def chip_rotation(self, pad_rotation) -> np.ndarray:
+        """Chip orientation (3, 3) in the base frame for a pad orientation."""
+        return np.asarray(pad_rotation, float) @ self.chip_in_pad().rotation
