@@ -1,0 +1,237 @@
+"""`SerialMagnetometer`: the fingertip chip through the microcontroller's serial stream.
+
+Any pyserial URL opens it: ``/dev/ttyACM0``, ``loop://``, ``hwgrep://239A:801E``,
+``socket://host:port``, ``spy:///dev/ttyACM0``. A reader thread only moves bytes through
+the decoder (binary frames, or the authors' text lines) into a ring buffer and keeps the
+newest sample behind a lock, stamped on arrival with the monotonic clock shared with the
+arm. If the port vanishes (cable pulled) the thread reopens it until it reappears. An
+exception in the thread is stored and raised to the caller on every call after it.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from dataclasses import replace
+from typing import Callable
+
+import serial
+
+from ..errors import SensorError
+from .base import Magnetometer, Sample, SensorStats
+from .mlx90393 import MLX90393Settings
+from .protocol import FrameDecoder, TextLineDecoder, frame_to_sample, text_record_to_sample
+
+FORMATS = ("auto", "binary", "text")
+
+
+class SerialMagnetometer(Magnetometer):
+    """A magnetometer streaming over a serial port.
+
+    Args:
+        url: a pyserial port name or URL.
+        baudrate: bits/s (USB CDC ignores it; the authors' text firmware uses 115200 for
+            one chip, 250000 for two).
+        format: "binary" (docs/protocol.md frames), "text" (the authors' ASCII lines) or
+            "auto" (whichever decodes first).
+        buffer: ring buffer size, samples; older unread samples are discarded and counted
+            as ``overflowed``.
+        clock: the monotonic clock shared with the arm, s.
+        reconnect: reopen the port after it vanishes; if False, the loss is an error.
+        reconnect_interval: wait between attempts to reopen, s.
+        text_settings: chip settings behind a text stream (for its saturation flag).
+        rate_hz: nominal sample rate, Hz.
+    """
+
+    def __init__(self, url: str, baudrate: int = 115200, format: str = "auto", buffer: int = 4096,
+                 clock: Callable[[], float] = time.monotonic, reconnect: bool = True,
+                 reconnect_interval: float = 0.2, text_settings: MLX90393Settings | None = None,
+                 rate_hz: float = 100.0):
+        if format not in FORMATS:
+            raise SensorError(f"SerialMagnetometer format must be one of {FORMATS}; "
+                              f"instead received {format!r}")
+        if buffer < 1:
+            raise SensorError(f"SerialMagnetometer buffer must be >= 1 sample; instead received {buffer}")
+        self.url, self.baudrate, self.format = url, baudrate, format
+        self.rate_hz = rate_hz
+        self._clock = clock
+        self._reconnect, self._reconnect_interval = reconnect, reconnect_interval
+        self._binary = FrameDecoder()
+        self._text = TextLineDecoder(settings=text_settings)
+        self._ring: collections.deque[Sample] = collections.deque(maxlen=buffer)
+        self._cond = threading.Condition()
+        self._latest: Sample | None = None
+        self._stats = SensorStats()
+        self._error: BaseException | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._port: serial.SerialBase | None = None
+        self._text_seq = 0
+        self.connected_since = float("nan")  #: s, when the port was last (re)opened
+
+    # ------------------------------------------------------------ lifecycle
+    def connect(self) -> None:
+        """Open the port (SensorError naming the URL if it cannot) and start the reader."""
+        if self._thread is not None:
+            return
+        try:
+            self._port = self._open()
+        except (serial.SerialException, OSError, ValueError) as e:
+            raise SensorError(f"cannot open magnetometer port {self.url!r}: {e}") from e
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f"mag-reader {self.url}", daemon=True)
+        self._thread.start()
+
+    def disconnect(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._close_port()
+
+    @property
+    def transport(self) -> serial.SerialBase | None:
+        """The open pyserial port (``loop://`` tests write into it)."""
+        return self._port
+
+    def _open(self) -> serial.SerialBase:
+        port = serial.serial_for_url(self.url, baudrate=self.baudrate, timeout=0.05)
+        self.connected_since = self._clock()
+        return port
+
+    def _close_port(self) -> None:
+        port, self._port = self._port, None
+        if port is not None:
+            try:
+                port.close()
+            except (serial.SerialException, OSError):
+                pass
+
+    # ------------------------------------------------------------ reader thread
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                if self._port is None and not self._try_reopen():
+                    continue
+                try:
+                    data = self._port.read(self._port.in_waiting or 1)
+                except (serial.SerialException, OSError, TypeError) as e:
+                    # TypeError: pyserial's posix read after a close from another thread
+                    self._lost(e)
+                    continue
+                if data:
+                    self._ingest(data, self._clock())
+        except BaseException as e:  # noqa: BLE001 - stored and raised to the caller
+            with self._cond:
+                self._error = e
+                self._cond.notify_all()
+
+    def _lost(self, e: BaseException) -> None:
+        self._close_port()
+        self._ingest_frames(self._binary.flush(), self._clock())
+        if not self._reconnect:
+            raise SensorError(f"magnetometer port {self.url!r} failed: {e}") from e
+
+    def _try_reopen(self) -> bool:
+        if self._stop.wait(self._reconnect_interval):
+            return False
+        try:
+            self._port = self._open()
+        except (serial.SerialException, OSError):
+            return False
+        self._binary.reset_sequence()
+        with self._cond:
+            self._stats.reconnects += 1
+        return True
+
+    def _ingest(self, data: bytes, t: float) -> None:
+        fmt = self.format
+        if fmt in ("auto", "binary"):
+            frames = self._binary.feed(data)
+            if frames and fmt == "auto":
+                self.format = "binary"
+            self._ingest_frames(frames, t)
+        if fmt in ("auto", "text"):
+            recs = self._text.feed(data)
+            if recs and fmt == "auto":
+                self.format = "text"
+            self._ingest_samples([self._text_sample(r, t) for r in recs])
+
+    def _text_sample(self, rec, t: float) -> Sample:
+        self._text_seq += 1
+        return text_record_to_sample(rec, t, self._text.is_saturated(rec), self._text_seq - 1)
+
+    def _ingest_frames(self, frames, t: float) -> None:
+        if frames:
+            self._ingest_samples([frame_to_sample(f, t) for f in frames])
+        with self._cond:
+            self._sync_stats()
+
+    def _ingest_samples(self, samples: list[Sample]) -> None:
+        with self._cond:
+            st = self._stats
+            for s in samples:
+                if len(self._ring) == self._ring.maxlen:
+                    st.overflowed += 1
+                self._ring.append(s)
+                st.received += 1
+                st.saturated += s.saturated
+            if samples:
+                self._latest = samples[-1]
+                self._cond.notify_all()
+            self._sync_stats()
+
+    def _sync_stats(self) -> None:
+        b, st = self._binary.stats, self._stats
+        st.dropped, st.corrupt, st.out_of_order = b.dropped, b.corrupt, b.out_of_order
+        st.garbage_bytes = (b.garbage_bytes if self.format == "binary"
+                            else self._text.stats.garbage_bytes if self.format == "text"
+                            else min(b.garbage_bytes, self._text.stats.garbage_bytes))
+        if self.format == "text":
+            st.corrupt = self._text.stats.garbage_lines
+
+    # ------------------------------------------------------------ Magnetometer
+    def _check(self) -> None:
+        if self._error is not None:
+            raise SensorError(f"magnetometer reader for {self.url!r} failed: {self._error}") from self._error
+        if self._thread is None:
+            raise SensorError(f"magnetometer {self.url!r} is not connected: call connect() "
+                              "or use it in a with block")
+
+    def read(self, timeout: float = 1.0) -> Sample:
+        with self._cond:
+            self._cond.wait_for(lambda: self._ring or self._error is not None, timeout)
+            self._check()
+            if self._ring:
+                return self._ring.popleft()
+            st = self._stats
+        state = "the port is gone, reopening" if self._port is None else "the port is open"
+        raise SensorError(
+            f"no sample from {self.url!r} within {timeout:g} s ({state}; received {st.received}, "
+            f"corrupt {st.corrupt}, garbage {st.garbage_bytes} bytes: check the cable, the "
+            "baud rate and that the firmware speaks docs/protocol.md)")
+
+    def read_available(self) -> list[Sample]:
+        with self._cond:
+            self._check()
+            out = list(self._ring)
+            self._ring.clear()
+        return out
+
+    def latest(self) -> Sample | None:
+        with self._cond:
+            self._check()
+            return self._latest
+
+    @property
+    def stats(self) -> SensorStats:
+        """A consistent snapshot of the counts."""
+        with self._cond:
+            return replace(self._stats)
+
+    def now(self) -> float:
+        return self._clock()
+
+
+__all__ = ["SerialMagnetometer"]

@@ -1,0 +1,198 @@
+"""A virtual sensor device on a real pseudo-terminal, speaking the firmware's byte stream.
+
+`VirtualSensorDevice` opens a pty in raw mode and writes to it exactly what the firmware
+writes to USB serial: binary frames (docs/protocol.md) at the configured rate, nothing
+else. Any serial client (``SerialMagnetometer``, ``miniterm``, a C program) opens
+``device.port`` as if it were ``/dev/ttyACM0``. The field comes from a ``sample_source``
+callable, quantized through the chip model, so the host sees what the chip would report.
+``magsticker sim sensor SCENE`` runs one and prints ``port: PATH`` first.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import pty
+import sys
+import termios
+import threading
+import time
+import tty
+from collections.abc import Mapping
+from typing import Callable
+
+import numpy as np
+
+from ..errors import SensorError
+from .mlx90393 import MLX90393Settings
+from .protocol import encode_frame, sample_readings
+
+SampleSource = Callable[[float], object]
+
+
+def constant_source(field, temperature: float = 25.0, reference=None) -> SampleSource:
+    """A source that always returns ``field`` (3,) T, ``temperature`` degC, ``reference`` (3,) T."""
+    field = np.asarray(field, float)
+    ref = None if reference is None else np.asarray(reference, float)
+    return lambda t: (field, temperature, ref)
+
+
+def _unpack(value):
+    """(field, temperature, reference, ref_temperature, status) from what a source returned.
+
+    A source returns ``(field, temperature)``, ``(field, temperature, reference)``,
+    ``(field, temperature, reference, ref_temperature)`` or a mapping with the keys
+    ``field``, ``temperature``, and optionally ``reference``, ``reference_temperature``,
+    ``status`` (fields T, temperatures degC).
+    """
+    if isinstance(value, Mapping):
+        return (value["field"], value.get("temperature", 25.0), value.get("reference"),
+                value.get("reference_temperature"), int(value.get("status", 0)))
+    v = tuple(value) + (None,) * (4 - len(value))
+    return v[0], v[1], v[2], v[3], 0
+
+
+class VirtualSensorDevice:
+    """The firmware on a pseudo-terminal.
+
+    Args:
+        sample_source: ``f(t)`` with ``t`` the device time, s, returning the field (see
+            :func:`_unpack` for the accepted shapes).
+        rate_hz: frames per second, Hz.
+        settings: chip settings (LSB, range; carried in every frame).
+        link: optional path of a symlink to the pty (like socat's ``link=``), so the port
+            keeps one name across :meth:`unplug` / :meth:`plug`.
+        clock: monotonic clock, s.
+        tx_buffer: bytes the device may queue when nobody reads; beyond it frames are
+            dropped (their seq numbers still advance, so the host counts them).
+    """
+
+    def __init__(self, sample_source: SampleSource, rate_hz: float = 100.0,
+                 settings: MLX90393Settings | None = None, link: str | None = None,
+                 clock: Callable[[], float] = time.monotonic, tx_buffer: int = 1 << 16,
+                 keep_write_log: int = 0):
+        if not rate_hz > 0:
+            raise SensorError(f"virtual sensor rate_hz must be > 0 Hz; instead received {rate_hz!r}")
+        self.source, self.rate_hz = sample_source, float(rate_hz)
+        self.settings = settings or MLX90393Settings()
+        self.link, self._clock, self._tx_buffer = link, clock, tx_buffer
+        self._master = self._slave = -1
+        self._pending = bytearray()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.seq = 0
+        self.frames_written = 0
+        self.frames_dropped = 0  #: frames not written because the tx buffer was full
+        self.error: BaseException | None = None
+        #: (seq, monotonic time the frame was made) for the newest ``keep_write_log`` frames
+        self.write_log: collections.deque = collections.deque(maxlen=keep_write_log or None)
+        self._log = keep_write_log > 0
+
+    # ------------------------------------------------------------ lifecycle
+    @property
+    def port(self) -> str:
+        """The tty path to open (the symlink if one was asked for)."""
+        if self._slave < 0:
+            raise SensorError("the virtual sensor is not running: call start()")
+        return self.link or os.ttyname(self._slave)
+
+    def start(self) -> "VirtualSensorDevice":
+        """Open the pty and start writing frames."""
+        self.plug(restart=False)
+        return self
+
+    def plug(self, restart: bool = True) -> None:
+        """Open a new pty (the port appears); ``restart`` resets seq and device time."""
+        if self._thread is not None:
+            return
+        self._master, self._slave = pty.openpty()
+        tty.setraw(self._slave)
+        termios.tcflush(self._slave, termios.TCIOFLUSH)
+        os.set_blocking(self._master, False)
+        if self.link:
+            tmp = f"{self.link}.{os.getpid()}.tmp"
+            os.symlink(os.ttyname(self._slave), tmp)
+            os.replace(tmp, self.link)
+        if restart:
+            self.seq = 0
+        self._pending.clear()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="virtual-sensor", daemon=True)
+        self._thread.start()
+
+    def unplug(self) -> None:
+        """Stop and close the pty: the port vanishes, as when the cable is pulled."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                os.close(fd)
+        self._master = self._slave = -1
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)
+
+    stop = unplug
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.unplug()
+        return False
+
+    # ------------------------------------------------------------ writer
+    def _run(self) -> None:
+        period = 1.0 / self.rate_hz
+        t0 = self._clock()
+        k = 0
+        try:
+            while not self._stop.is_set():
+                due = t0 + k * period
+                wait = due - self._clock()
+                if wait > 0 and self._stop.wait(wait):
+                    break
+                self._emit(k * period)
+                k += 1
+        except BaseException as e:  # noqa: BLE001 - kept for the owner to inspect
+            self.error = e
+
+    def _emit(self, t: float) -> None:
+        field, temp, ref, ref_temp, status = _unpack(self.source(t))
+        readings = sample_readings(field, temp, self.settings, reference=ref,
+                                   ref_temperature=ref_temp, status=status)
+        frame = encode_frame(self.seq, int(round(t * 1e6)), self.settings, readings)
+        if self._log:
+            self.write_log.append((self.seq, self._clock()))
+        self.seq += 1
+        if len(self._pending) + len(frame) > self._tx_buffer:
+            self.frames_dropped += 1
+        else:
+            self._pending += frame
+            self.frames_written += 1
+        self._flush()
+
+    def _flush(self) -> None:
+        try:
+            n = os.write(self._master, self._pending)
+        except BlockingIOError:
+            return
+        del self._pending[:n]
+
+
+def serve(device: VirtualSensorDevice, duration: float | None = None, out=None) -> None:
+    """Run ``device``, print ``port: PATH`` first, until ``duration`` s pass or Ctrl-C."""
+    out = out or sys.stdout
+    with device:
+        print(f"port: {device.port}", file=out, flush=True)
+        stop = threading.Event()
+        try:
+            stop.wait(duration)
+        except KeyboardInterrupt:
+            pass
+        if device.error is not None:
+            raise SensorError(f"virtual sensor failed: {device.error}") from device.error
+
+
+__all__ = ["VirtualSensorDevice", "constant_source", "serve"]

@@ -1,0 +1,168 @@
+"""SerialMagnetometer end to end: loop://, a real pty with the virtual device, unplugging."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from magsticker.errors import SensorError, StaleDataError
+from magsticker.sensors.mlx90393 import MLX90393Settings
+from magsticker.sensors.protocol import Reading, encode_frame, sample_readings
+from magsticker.sensors.serial_mag import SerialMagnetometer
+from magsticker.sensors.virtual import VirtualSensorDevice, constant_source
+
+PAPER = MLX90393Settings()
+FIELD = np.array([30e-6, -12e-6, 45e-6])
+REF = np.array([25e-6, -10e-6, 40e-6])
+
+
+def wait_until(pred, timeout=5.0):
+    ev = threading.Event()
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            return False
+        ev.wait(0.005)
+    return True
+
+
+def frame(seq, field=FIELD, ref=None, t_us=None):
+    readings = sample_readings(field, 25.0, PAPER, reference=ref)
+    return encode_frame(seq, seq * 10_000 if t_us is None else t_us, PAPER, readings)
+
+
+def test_loop_binary_frames_with_garbage_and_gap():
+    with SerialMagnetometer("loop://", format="binary") as mag:
+        mag.transport.write(b"boot banner\r\n" + frame(0) + frame(1) + frame(3, ref=REF))
+        got = [mag.read(timeout=2.0) for _ in range(3)]
+        assert [s.seq for s in got] == [0, 1, 3]
+        np.testing.assert_allclose(got[0].field, FIELD, atol=PAPER.lsb.max())
+        np.testing.assert_allclose(got[2].reference, REF, atol=PAPER.lsb.max())
+        assert got[1].device_time == pytest.approx(0.01)
+        st = mag.stats
+        assert (st.received, st.dropped, st.garbage_bytes) == (3, 1, 13)
+        assert mag.read_available() == []
+
+
+def test_loop_text_lines_autodetected():
+    with SerialMagnetometer("loop://", format="auto") as mag:
+        mag.transport.write(b"12.5 -3.0 40.25 26.0\n1 2 3 27.0\nsome error\n4 5 6 28.0\n")
+        got = [mag.read(timeout=2.0) for _ in range(3)]
+        assert mag.format == "text"
+        np.testing.assert_allclose(got[0].field, [12.5e-6, -3e-6, 40.25e-6])
+        assert [s.temperature for s in got] == [26.0, 27.0, 28.0]
+        assert [s.seq for s in got] == [0, 1, 2]
+        assert mag.stats.corrupt == 1
+
+
+def test_samples_are_stamped_on_arrival_with_the_given_clock():
+    now = [100.0]
+    with SerialMagnetometer("loop://", clock=lambda: now[0]) as mag:
+        mag.transport.write(frame(0))
+        s = mag.read(timeout=2.0)
+        assert s.t == 100.0
+        assert mag.read_latest(max_age=0.1).seq == 0
+        now[0] = 100.5
+        with pytest.raises(StaleDataError, match="500.0 ms old"):
+            mag.read_latest(max_age=0.1)
+
+
+def test_read_times_out_with_a_helpful_error():
+    with SerialMagnetometer("loop://") as mag:
+        with pytest.raises(StaleDataError, match="no sample"):
+            mag.read_latest(max_age=1.0)
+        mag.transport.write(b"\xa5\x5a" + b"\x00" * 40)
+        with pytest.raises(SensorError, match="no sample from 'loop://' within 0.2 s"):
+            mag.read(timeout=0.2)
+
+
+def test_bad_port_and_bad_arguments():
+    with pytest.raises(SensorError, match="cannot open magnetometer port '/dev/nonexistent-tty'"):
+        SerialMagnetometer("/dev/nonexistent-tty").connect()
+    with pytest.raises(SensorError, match="format must be one of"):
+        SerialMagnetometer("loop://", format="csv")
+    with pytest.raises(SensorError, match="not connected"):
+        SerialMagnetometer("loop://").read_available()
+
+
+def test_ring_overflow_is_counted():
+    with SerialMagnetometer("loop://", buffer=5) as mag:
+        mag.transport.write(b"".join(frame(k) for k in range(12)))
+        assert wait_until(lambda: mag.stats.received == 12)
+        got = mag.read_available()
+        assert [s.seq for s in got] == list(range(7, 12))
+        assert mag.stats.overflowed == 7 and mag.stats.dropped == 0
+        assert mag.latest().seq == 11
+
+
+def test_pty_end_to_end_with_reference():
+    src = constant_source(FIELD, 31.0, reference=REF)
+    with VirtualSensorDevice(src, rate_hz=200) as dev, SerialMagnetometer(dev.port) as mag:
+        samples = []
+        while len(samples) < 40:
+            samples.append(mag.read(timeout=2.0))
+        assert mag.format == "binary"
+        seqs = [s.seq for s in samples]
+        assert seqs == list(range(seqs[0], seqs[0] + 40))
+        np.testing.assert_allclose(samples[-1].field, FIELD, atol=PAPER.lsb.max())
+        np.testing.assert_allclose(samples[-1].reference, REF, atol=PAPER.lsb.max())
+        assert samples[-1].temperature == pytest.approx(31.0, abs=0.03)
+        dt = np.diff([s.device_time for s in samples])
+        np.testing.assert_allclose(dt, 1 / 200, atol=2e-6)
+        assert mag.read_latest(max_age=0.1).seq >= seqs[-1]
+        st = mag.stats
+        assert st.dropped == 0 and st.corrupt == 0 and st.garbage_bytes == 0
+
+
+def test_unplug_and_replug_reconnects(tmp_path):
+    link = str(tmp_path / "ttyMAG")
+    dev = VirtualSensorDevice(constant_source(FIELD), rate_hz=200, link=link).start()
+    try:
+        with SerialMagnetometer(link, reconnect_interval=0.02) as mag:
+            first = mag.read(timeout=2.0)
+            dev.unplug()
+            assert wait_until(lambda: mag.transport is None)
+            mag.read_available()
+            with pytest.raises(StaleDataError):
+                mag.read_latest(max_age=0.05, now=mag.now() + 0.1)
+            dev.plug(restart=True)
+            assert wait_until(lambda: mag.stats.reconnects == 1)
+            mag.read_available()
+            after = mag.read(timeout=2.0)
+            assert after.t > first.t
+            assert mag.stats.dropped == 0  # a restart after reconnect is not a gap
+    finally:
+        dev.unplug()
+
+
+def test_thread_exception_is_raised_to_the_caller():
+    dev = VirtualSensorDevice(constant_source(FIELD), rate_hz=200).start()
+    try:
+        with SerialMagnetometer(dev.port, reconnect=False) as mag:
+            mag.read(timeout=2.0)
+            dev.unplug()
+            assert wait_until(lambda: mag._error is not None)
+            for call in (mag.read_available, mag.latest, lambda: mag.read(0.1)):
+                with pytest.raises(SensorError, match="reader for .* failed: .*port .* failed"):
+                    call()
+    finally:
+        dev.unplug()
+
+
+def test_saturated_frames_are_flagged_and_counted():
+    with SerialMagnetometer("loop://") as mag:
+        mag.transport.write(frame(0, field=np.array([0, 0, 0.05])) + frame(1))
+        a, b = mag.read(2.0), mag.read(2.0)
+        assert a.saturated and not b.saturated
+        assert mag.stats.saturated == 1
+
+
+def test_valid_crc_with_forbidden_settings_is_refused():
+    bad = encode_frame(0, 0, bytes([7, 0, 0x10, 0x00]), [Reading(0, 0, 0, 0, 0)])
+    with SerialMagnetometer("loop://", format="binary") as mag:
+        mag.transport.write(bad + frame(1))
+        assert mag.read(2.0).seq == 1
+        assert mag.stats.corrupt == 1
