@@ -1,0 +1,184 @@
+"""Record samples (and fingertip poses) to MCAP, self-described so Foxglove opens it.
+
+Layout of a recording (every message JSON with a JSON Schema, log time = the sample's
+host time in ns on the monotonic clock shared with the arm):
+
+- ``/magsticker/sample``, schema ``magsticker.Sample``: ``timestamp`` {sec, nsec},
+  ``t`` s, ``field_T`` [3] T (chip frame), ``temperature_C``, ``saturated``, ``seq``,
+  ``device_time_s`` (null if unknown), ``reference_T`` [3] or null.
+- ``/magsticker/pose``, schema ``foxglove.PoseInFrame`` (Foxglove's own): the fingertip
+  pad pose in the robot base frame, m and quaternion (x, y, z, w).
+- metadata ``magsticker``: library version, units, source; ``magsticker.stats`` at the
+  end: the magnetometer's :class:`SensorStats`.
+
+Needs the ``mcap`` package (``pip install 'magsticker[record]'``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from pathlib import Path
+
+from .. import __version__
+from ..errors import MissingExtraError
+from .base import Magnetometer, Sample, SensorStats
+
+SAMPLE_TOPIC = "/magsticker/sample"
+POSE_TOPIC = "/magsticker/pose"
+SAMPLE_SCHEMA = "magsticker.Sample"
+POSE_SCHEMA = "foxglove.PoseInFrame"
+
+_TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
+_VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
+SAMPLE_JSON_SCHEMA = {
+    "title": SAMPLE_SCHEMA, "type": "object",
+    "description": "One reading of the fingertip magnetometer (SI units).",
+    "properties": {
+        "timestamp": _TIME,
+        "t": {"type": "number", "description": "host arrival time, s, monotonic clock"},
+        "field_T": {**_VEC3, "description": "fingertip field in the chip frame, T"},
+        "temperature_C": {"type": "number"},
+        "saturated": {"type": "boolean"},
+        "seq": {"type": "integer"},
+        "device_time_s": {"type": ["number", "null"]},
+        "reference_T": {"oneOf": [_VEC3, {"type": "null"}], "description": "reference chip, T"},
+    },
+}
+_XYZ = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+POSE_JSON_SCHEMA = {
+    "title": POSE_SCHEMA, "type": "object",
+    "properties": {
+        "timestamp": _TIME, "frame_id": {"type": "string"},
+        "pose": {"type": "object", "properties": {
+            "position": _XYZ,
+            "orientation": {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}},
+        }},
+    },
+}
+
+
+def _mcap_writer():
+    try:
+        from mcap.writer import Writer
+    except ImportError as e:
+        raise MissingExtraError("mcap", "record") from e
+    return Writer
+
+
+def _ns(t: float) -> int:
+    return max(0, int(round(t * 1e9)))
+
+
+def _stamp(t: float) -> dict:
+    ns = _ns(t)
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def sample_to_json(s: Sample) -> dict:
+    """The JSON message of a sample (NaN device time becomes null)."""
+    return {
+        "timestamp": _stamp(s.t), "t": s.t,
+        "field_T": [float(v) for v in s.field], "temperature_C": float(s.temperature),
+        "saturated": bool(s.saturated), "seq": int(s.seq),
+        "device_time_s": None if math.isnan(s.device_time) else float(s.device_time),
+        "reference_T": None if s.reference is None else [float(v) for v in s.reference],
+    }
+
+
+class Recorder:
+    """Writes an MCAP recording; use as a context manager.
+
+    Args:
+        path: output file.
+        metadata: extra strings for the ``magsticker`` metadata record (port, scene...).
+    """
+
+    def __init__(self, path, metadata: dict | None = None):
+        writer_cls = _mcap_writer()
+        self.path = Path(path)
+        self._file = open(self.path, "wb")
+        self._w = writer_cls(self._file)
+        self._w.start(profile="", library=f"magsticker {__version__}")
+        meta = {"version": __version__, "units": "SI: s, T, m; temperature degC",
+                "sample_topic": SAMPLE_TOPIC, "pose_topic": POSE_TOPIC}
+        meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
+        self._w.add_metadata("magsticker", meta)
+        self._sample_ch = self._channel(SAMPLE_TOPIC, SAMPLE_SCHEMA, SAMPLE_JSON_SCHEMA)
+        self._pose_ch = self._channel(POSE_TOPIC, POSE_SCHEMA, POSE_JSON_SCHEMA)
+        self.samples = self.poses = 0
+        self._closed = False
+
+    def _channel(self, topic, name, schema) -> int:
+        sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
+        return self._w.register_channel(topic, "json", sid)
+
+    def write_sample(self, s: Sample) -> None:
+        data = json.dumps(sample_to_json(s)).encode()
+        self._w.add_message(self._sample_ch, _ns(s.t), data, _ns(s.t), sequence=self.samples)
+        self.samples += 1
+
+    def write_pose(self, t: float, pose, frame_id: str = "base") -> None:
+        """The fingertip pad pose (a :class:`~magsticker.robots.pose.Pose`) at ``t`` s."""
+        p, q = pose.position, pose.quaternion
+        msg = {"timestamp": _stamp(t), "frame_id": frame_id, "pose": {
+            "position": dict(zip("xyz", map(float, p))),
+            "orientation": dict(zip("xyzw", map(float, q)))}}
+        self._w.add_message(self._pose_ch, _ns(t), json.dumps(msg).encode(), _ns(t), sequence=self.poses)
+        self.poses += 1
+
+    def close(self, stats: SensorStats | None = None) -> None:
+        if self._closed:
+            return
+        if stats is not None:
+            self._w.add_metadata("magsticker.stats", {k: str(v) for k, v in stats.as_dict().items()})
+        self._w.finish()
+        self._file.close()
+        self._closed = True
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
+           stop: threading.Event | None = None, metadata: dict | None = None,
+           on_samples=None) -> SensorStats:
+    """Record ``mag`` (connected) into ``path`` for ``duration`` s, or until ``stop`` is set.
+
+    Args:
+        mag: a connected magnetometer.
+        path: output MCAP file.
+        duration: seconds to record; None records until ``stop`` is set (or Ctrl-C).
+        arm: optional :class:`~magsticker.robots.base.Arm`; its pose is recorded with
+            every batch of samples.
+        stop: event that ends the recording early.
+        metadata: extra strings for the file's metadata.
+        on_samples: called with each batch of samples (for a live view).
+
+    Returns the magnetometer's stats at the end (also written into the file).
+    """
+    stop = stop or threading.Event()
+    end = None if duration is None else mag.now() + duration
+    with Recorder(path, metadata) as rec:
+        try:
+            while not stop.is_set() and (end is None or mag.now() < end):
+                batch = [mag.read(timeout=1.0)] + mag.read_available()
+                for s in batch:
+                    rec.write_sample(s)
+                if arm is not None:
+                    rec.write_pose(arm.now(), arm.pose())
+                if on_samples is not None:
+                    on_samples(batch)
+        except KeyboardInterrupt:
+            pass
+        stats = mag.stats
+        rec.close(stats)
+    return stats
+
+
+__all__ = ["Recorder", "record", "sample_to_json", "SAMPLE_TOPIC", "POSE_TOPIC"]

@@ -1,0 +1,122 @@
+"""Recording to MCAP and playing it back through the Magnetometer interface."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from magsticker.errors import SensorError, StaleDataError
+from magsticker.robots.pose import Pose
+from magsticker.sensors.base import Sample, SensorStats
+from magsticker.sensors.recording import POSE_TOPIC, SAMPLE_TOPIC, Recorder, record
+from magsticker.sensors.replay import ReplayMagnetometer
+from magsticker.sensors.serial_mag import SerialMagnetometer
+from magsticker.sensors.virtual import VirtualSensorDevice, constant_source
+
+
+def make_samples(n, t0=10.0, dt=0.01):
+    rng = np.random.default_rng(0)
+    out = []
+    for k in range(n):
+        ref = rng.normal(0, 40e-6, 3) if k % 2 else None
+        out.append(Sample(t=t0 + k * dt, field=rng.normal(0, 1e-4, 3), temperature=25 + k * 0.1,
+                          saturated=(k == 3), seq=k, device_time=k * dt if k else float("nan"),
+                          reference=ref))
+    return out
+
+
+def write(path, samples, poses=()):
+    with Recorder(path, metadata={"port": "test"}) as rec:
+        for s in samples:
+            rec.write_sample(s)
+        for t, p in poses:
+            rec.write_pose(t, p)
+        rec.close(SensorStats(received=len(samples), dropped=2))
+
+
+def test_file_is_self_describing_mcap(tmp_path):
+    path = tmp_path / "r.mcap"
+    write(path, make_samples(5), [(10.0, Pose.from_xyz([0.5, 0, 0.1]))])
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        schemas = {s.name: s for s in summary.schemas.values()}
+        assert {c.topic for c in summary.channels.values()} == {SAMPLE_TOPIC, POSE_TOPIC}
+        assert all(c.message_encoding == "json" for c in summary.channels.values())
+        assert schemas["magsticker.Sample"].encoding == "jsonschema"
+        assert "field_T" in json.loads(schemas["magsticker.Sample"].data)["properties"]
+        assert "foxglove.PoseInFrame" in schemas
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert meta["magsticker"]["port"] == "test" and meta["magsticker.stats"]["dropped"] == "2"
+
+
+def test_full_speed_replay_returns_the_recorded_samples(tmp_path):
+    path = tmp_path / "r.mcap"
+    samples = make_samples(20)
+    poses = [(10.0 + k * 0.05, Pose.from_xyz([0.5, 0.01 * k, 0.1])) for k in range(4)]
+    write(path, samples, poses)
+    with ReplayMagnetometer(path, speed="full") as mag:
+        first = mag.read()
+        rest = mag.read_available()
+        got = [first] + rest
+        assert len(got) == 20 and mag.stats.received == 20 and mag.stats.saturated == 1
+        for a, b in zip(samples, got):
+            assert (a.t, a.seq, a.temperature, a.saturated) == (b.t, b.seq, b.temperature, b.saturated)
+            np.testing.assert_array_equal(a.field, b.field)
+            assert (a.reference is None) == (b.reference is None)
+        assert np.isnan(got[0].device_time) and got[5].device_time == samples[5].device_time
+        assert mag.now() == samples[-1].t
+        with pytest.raises(SensorError, match="ended after 20 samples"):
+            mag.read()
+        np.testing.assert_allclose(mag.poses.position_at([10.075])[0], [0.5, 0.015, 0.1])
+        assert mag.recorded_stats["dropped"] == "2"
+
+
+def test_recorded_speed_follows_the_clock(tmp_path):
+    path = tmp_path / "r.mcap"
+    write(path, make_samples(10, dt=0.5))
+    now = [100.0]
+    mag = ReplayMagnetometer(path, speed=2.0, clock=lambda: now[0])
+    mag.connect()
+    assert mag.latest().t == 100.0  # the first sample is due at once
+    now[0] = 101.0  # 1 s here = 2 s recorded = 5 samples of 0.5 s
+    got = mag.read_available()
+    assert [s.seq for s in got] == [0, 1, 2, 3, 4]
+    assert [s.t for s in got] == [100.0, 100.25, 100.5, 100.75, 101.0]
+    assert mag.read_latest(max_age=0.01).seq == 4
+    now[0] = 101.2
+    with pytest.raises(StaleDataError):
+        mag.read_latest(max_age=0.1)
+    with pytest.raises(SensorError, match="no sample within 0 s"):
+        mag.read(timeout=0.0)
+
+
+def test_bad_files_and_arguments(tmp_path):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    with pytest.raises(SensorError, match="junk.mcap: not a readable"):
+        ReplayMagnetometer(junk)
+    with pytest.raises(SensorError, match="replay speed must be"):
+        ReplayMagnetometer(junk, speed="fast")
+    empty = tmp_path / "empty.mcap"
+    write(empty, [])
+    with pytest.raises(SensorError, match="holds no samples"):
+        ReplayMagnetometer(empty)
+
+
+def test_record_from_a_virtual_device_and_replay(tmp_path):
+    field = np.array([10e-6, 20e-6, -30e-6])
+    path = tmp_path / "live.mcap"
+    with VirtualSensorDevice(constant_source(field), rate_hz=200) as dev, \
+            SerialMagnetometer(dev.port) as mag:
+        stats = record(mag, path, duration=0.3, metadata={"port": dev.port})
+    assert stats.received >= 30 and stats.dropped == 0
+    replay = ReplayMagnetometer(path, speed="full")
+    got = replay.read_available()
+    assert len(got) == stats.received
+    seqs = [s.seq for s in got]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    np.testing.assert_allclose(got[-1].field, field, atol=0.25e-6)
