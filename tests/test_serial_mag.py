@@ -166,3 +166,35 @@ def test_valid_crc_with_forbidden_settings_is_refused():
         mag.transport.write(bad + frame(1))
         assert mag.read(2.0).seq == 1
         assert mag.stats.corrupt == 1
+
+
+def test_stream_view_shows_axes_rate_and_counts():
+    import io
+
+    from rich.console import Console
+
+    from magsticker.sensors.stream_view import StreamState, run_stream, sparkline
+
+    assert sparkline([0, 1, 2, 3, 4, 5, 6, 7]) == "▁▂▃▄▅▆▇█"
+    assert sparkline([5, 5, 5]) == "▅▅▅"
+    buf = io.StringIO()
+    console = Console(file=buf, width=120, force_terminal=False)
+    src = constant_source(FIELD, reference=REF)
+    with VirtualSensorDevice(src, rate_hz=100) as dev, SerialMagnetometer(dev.port) as mag:
+        stats = run_stream(mag, duration=0.5, console=console)
+    out = buf.getvalue()
+    assert stats.received >= 20
+    q_tip = np.round(FIELD / PAPER.lsb) * PAPER.lsb * 1e6  # what the chip reports, uT
+    q_ref = np.round(REF / PAPER.lsb) * PAPER.lsb * 1e6
+    for v in (*q_tip, *q_ref):
+        assert f"{v:.2f}" in out
+    assert "dropped 0" in out and "Hz" in out
+    state = StreamState()
+    state.add([Sample_(k * 0.01) for k in range(11)])
+    assert state.rate_hz == pytest.approx(100.0)
+
+
+def Sample_(t):
+    from magsticker.sensors.base import Sample
+
+    return Sample(t=t, field=FIELD)
