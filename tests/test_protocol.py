@@ -271,3 +271,20 @@ def check_decoder(ops, chunk):
 @given(mutations())
 def test_fuzz_decoder_never_delivers_corrupt_frames(m):
     check_decoder(*m)
+
+
+def test_batch_conversion_equals_one_by_one():
+    s2 = MLX90393Settings(gain_sel=2, resolution=3, digital_filter=5, rate_hz=10)
+    frames = []
+    for k in range(30):
+        st_ = s2 if k % 3 == 0 else PAPER
+        f = np.array([1e-4 * k, -2e-4, 0.05 if k == 7 else 1e-5])
+        ref = None if k % 2 else np.array([2e-5, 3e-5, -4e-5 * k])
+        frames.append(decode_frame(encode_frame(k, k, st_, sample_readings(f, 20 + k, st_, reference=ref))))
+    batch = protocol.frames_to_samples(frames, 3.0)
+    for f, b in zip(frames, batch):
+        a = frame_to_sample(f, 3.0)
+        assert (a.t, a.seq, a.temperature, a.saturated, a.device_time) == (b.t, b.seq, b.temperature, b.saturated, b.device_time)
+        np.testing.assert_array_equal(a.field, b.field)
+        assert (a.reference is None and b.reference is None) or np.array_equal(a.reference, b.reference)
+    assert batch[7].saturated and sum(b.saturated for b in batch) == 1

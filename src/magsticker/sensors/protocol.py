@@ -176,7 +176,10 @@ def _parse(buf, pos: int, n: int) -> Frame | None:
     if crc16(buf[pos + 2:end]) != _CRC.unpack_from(buf, end)[0]:
         return None
     v = _BODY[n].unpack_from(buf, pos + 2)
-    readings = tuple(Reading(*v[5 + 5 * k:10 + 5 * k]) for k in range(n))
+    if n == 1:
+        readings = (Reading(v[5], v[6], v[7], v[8], v[9]),)
+    else:
+        readings = (Reading(v[5], v[6], v[7], v[8], v[9]), Reading(v[10], v[11], v[12], v[13], v[14]))
     return Frame(v[2], v[3], v[4], readings)
 
 
@@ -349,6 +352,31 @@ def frame_to_sample(frame: Frame, host_time: float) -> Sample:
     )
 
 
+def frames_to_samples(frames: list[Frame], host_time: float) -> list[Sample]:
+    """:func:`frame_to_sample` for many frames at once (vectorized per settings and layout),
+    all stamped ``host_time`` s (they arrived together)."""
+    out: list[Sample | None] = [None] * len(frames)
+    groups: dict = {}
+    for i, f in enumerate(frames):
+        groups.setdefault((f.settings_raw, len(f.readings)), []).append(i)
+    for (raw, n), idx in groups.items():
+        s = decode_settings(raw)
+        sel = [frames[i] for i in idx]
+        arr = np.array([[tuple(q) for q in f.readings] for f in sel], dtype=np.int64)  # (N, n, 5)
+        counts = mlx90393.raw_word_to_counts(arr[..., 2:5], s)
+        lo, hi = s.count_range
+        sat = np.any((counts <= lo) | (counts >= hi), axis=(1, 2))
+        sat |= np.any(arr[..., 0] & STATUS_ERROR, axis=1)
+        field = mlx90393.counts_to_tesla(counts, s)
+        temp = mlx90393.counts_to_temperature(arr[:, 0, 1])
+        for j, i in enumerate(idx):
+            f = sel[j]
+            out[i] = Sample(t=host_time, field=field[j, 0], temperature=float(temp[j]),
+                            saturated=bool(sat[j]), seq=f.seq, device_time=f.device_time_us * 1e-6,
+                            reference=field[j, 1] if n > 1 else None)
+    return out
+
+
 def sample_readings(field, temperature, settings: MLX90393Settings, reference=None,
                     ref_temperature=None, status: int = 0) -> list[Reading]:
     """Quantize fields (T) and temperatures (degC) into the readings a frame carries.
@@ -480,6 +508,6 @@ def text_record_to_sample(rec: TextRecord, host_time: float, saturated: bool = F
 __all__ = [
     "SYNC", "VERSION", "STATUS_ERROR", "Reading", "Frame", "FrameError", "FrameDecoder",
     "DecoderStats", "encode_frame", "decode_frame", "encode_settings", "decode_settings",
-    "frame_length", "crc16", "frame_to_sample", "sample_readings", "TextLineDecoder",
+    "frame_length", "crc16", "frame_to_sample", "frames_to_samples", "sample_readings", "TextLineDecoder",
     "TextRecord", "TextStats", "text_record_to_sample",
 ]

@@ -21,7 +21,7 @@ import serial
 from ..errors import SensorError
 from .base import Magnetometer, Sample, SensorStats
 from .mlx90393 import MLX90393Settings
-from .protocol import FrameDecoder, TextLineDecoder, frame_to_sample, text_record_to_sample
+from .protocol import FrameDecoder, TextLineDecoder, frames_to_samples, text_record_to_sample
 
 FORMATS = ("auto", "binary", "text")
 
@@ -164,7 +164,7 @@ class SerialMagnetometer(Magnetometer):
 
     def _ingest_frames(self, frames, t: float) -> None:
         if frames:
-            self._ingest_samples([frame_to_sample(f, t) for f in frames])
+            self._ingest_samples(frames_to_samples(frames, t))
         with self._cond:
             self._sync_stats()
 

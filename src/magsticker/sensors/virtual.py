@@ -10,7 +10,6 @@ callable, quantized through the chip model, so the host sees what the chip would
 
 from __future__ import annotations
 
-import collections
 import os
 import pty
 import sys
@@ -65,12 +64,14 @@ class VirtualSensorDevice:
         clock: monotonic clock, s.
         tx_buffer: bytes the device may queue when nobody reads; beyond it frames are
             dropped (their seq numbers still advance, so the host counts them).
+
+    The rate is not checked against the chip's conversion time, so transport stress
+    tests can run faster than a real chip (1 kHz); the frames carry ``settings``.
     """
 
     def __init__(self, sample_source: SampleSource, rate_hz: float = 100.0,
                  settings: MLX90393Settings | None = None, link: str | None = None,
-                 clock: Callable[[], float] = time.monotonic, tx_buffer: int = 1 << 16,
-                 keep_write_log: int = 0):
+                 clock: Callable[[], float] = time.monotonic, tx_buffer: int = 1 << 16):
         if not rate_hz > 0:
             raise SensorError(f"virtual sensor rate_hz must be > 0 Hz; instead received {rate_hz!r}")
         self.source, self.rate_hz = sample_source, float(rate_hz)
@@ -84,9 +85,8 @@ class VirtualSensorDevice:
         self.frames_written = 0
         self.frames_dropped = 0  #: frames not written because the tx buffer was full
         self.error: BaseException | None = None
-        #: (seq, monotonic time the frame was made) for the newest ``keep_write_log`` frames
-        self.write_log: collections.deque = collections.deque(maxlen=keep_write_log or None)
-        self._log = keep_write_log > 0
+        #: monotonic time, s, of device time 0: frame k is made at ``t0 + device_time``
+        self.t0 = float("nan")
 
     # ------------------------------------------------------------ lifecycle
     @property
@@ -120,12 +120,18 @@ class VirtualSensorDevice:
         self._thread = threading.Thread(target=self._run, name="virtual-sensor", daemon=True)
         self._thread.start()
 
-    def unplug(self) -> None:
-        """Stop and close the pty: the port vanishes, as when the cable is pulled."""
+    def stop_writing(self) -> None:
+        """Stop making frames but keep the port open (what was written can still be read)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
+        if self._master >= 0:
+            self._flush()
+
+    def unplug(self) -> None:
+        """Stop and close the pty: the port vanishes, as when the cable is pulled."""
+        self.stop_writing()
         for fd in (self._master, self._slave):
             if fd >= 0:
                 os.close(fd)
@@ -145,7 +151,7 @@ class VirtualSensorDevice:
     # ------------------------------------------------------------ writer
     def _run(self) -> None:
         period = 1.0 / self.rate_hz
-        t0 = self._clock()
+        t0 = self.t0 = self._clock()
         k = 0
         try:
             while not self._stop.is_set():
@@ -163,8 +169,6 @@ class VirtualSensorDevice:
         readings = sample_readings(field, temp, self.settings, reference=ref,
                                    ref_temperature=ref_temp, status=status)
         frame = encode_frame(self.seq, int(round(t * 1e6)), self.settings, readings)
-        if self._log:
-            self.write_log.append((self.seq, self._clock()))
         self.seq += 1
         if len(self._pending) + len(frame) > self._tx_buffer:
             self.frames_dropped += 1
