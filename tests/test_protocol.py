@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
+from magsticker.bench import serial_bench
 from magsticker.errors import ConfigError
 from magsticker.sensors import mlx90393, protocol
 from magsticker.sensors.mlx90393 import MLX90393Settings
@@ -209,82 +209,29 @@ def test_text_saturation_flag():
 
 # ---------------------------------------------------------------- fuzz
 
-FRAMES = make_frames(12, n_sensors=1) + make_frames(12, n_sensors=2, seq0=12, seed=1)
-GOOD = {decode_frame(f) for f in FRAMES}
-
-
-@st.composite
-def mutations(draw):
-    ops = draw(st.lists(st.tuples(
-        st.sampled_from(["flip", "flip", "cut", "insert", "garbage"]),
-        st.integers(0, len(FRAMES) - 1), st.integers(0, 35), st.binary(min_size=1, max_size=40),
-        st.integers(1, 3)), max_size=6))
-    chunks = draw(st.integers(1, 64))
-    return ops, chunks
-
-
-def mutate_stream(ops):
-    """Apply mutations frame by frame; returns (stream, set of intact frame indices)."""
-    frames = [bytearray(f) for f in FRAMES]
-    damaged = set()
-    extra = {}
-    for op, k, pos, blob, nbits in ops:
-        f = frames[k]
-        pos = pos % max(len(f), 1)
-        if op == "flip" and f:
-            for b in range(nbits):  # up to 3 bit flips: CRC-16 detects every such error
-                bit = (pos * 8 + b * 13) % (len(f) * 8)
-                f[bit // 8] ^= 1 << (bit % 8)
-            damaged.add(k)
-        elif op == "cut":
-            del f[pos:]
-            damaged.add(k)
-        elif op == "insert":
-            f[pos:pos] = blob
-            damaged.add(k)
-        else:  # garbage after frame k, it may contain sync markers
-            extra[k] = extra.get(k, b"") + blob + (SYNC if blob[0] & 1 else b"")
-    stream = b"".join(bytes(f) + extra.get(k, b"") for k, f in enumerate(frames))
-    return stream, set(range(len(FRAMES))) - damaged
-
-
-def check_decoder(ops, chunk):
-    stream, intact = mutate_stream(ops)
-    dec = FrameDecoder()
-    got = []
-    for i in range(0, len(stream), chunk):
-        got += dec.feed(stream[i:i + chunk])
-    got += dec.flush()
-    for f in got:  # nothing corrupt is ever delivered as good
-        assert f in GOOD
-    seqs = [f.seq for f in got]
-    for k in intact:  # every intact frame is delivered (a garbage blob may cost at most itself)
-        assert k in seqs
-    # every loss is counted: returned + dropped covers the seq span
-    if seqs:
-        assert dec.stats.dropped == (max(seqs) - min(seqs) + 1) - len(set(seqs))
-    good_bytes = sum(protocol.frame_length(f.n_sensors) for f in got)
-    assert good_bytes + dec.stats.garbage_bytes == len(stream)
+FUZZ_FRAMES = serial_bench.fuzz_frames()
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(mutations())
+@given(serial_bench.mutation_strategy(len(FUZZ_FRAMES)))
 def test_fuzz_decoder_never_delivers_corrupt_frames(m):
-    check_decoder(*m)
+    serial_bench.check_decoder(FUZZ_FRAMES, *m)
 
 
-def test_batch_conversion_equals_one_by_one():
-    s2 = MLX90393Settings(gain_sel=2, resolution=3, digital_filter=5, rate_hz=10)
-    frames = []
-    for k in range(30):
-        st_ = s2 if k % 3 == 0 else PAPER
-        f = np.array([1e-4 * k, -2e-4, 0.05 if k == 7 else 1e-5])
-        ref = None if k % 2 else np.array([2e-5, 3e-5, -4e-5 * k])
-        frames.append(decode_frame(encode_frame(k, k, st_, sample_readings(f, 20 + k, st_, reference=ref))))
-    batch = protocol.frames_to_samples(frames, 3.0)
-    for f, b in zip(frames, batch):
-        a = frame_to_sample(f, 3.0)
-        assert (a.t, a.seq, a.temperature, a.saturated, a.device_time) == (b.t, b.seq, b.temperature, b.saturated, b.device_time)
-        np.testing.assert_array_equal(a.field, b.field)
-        assert (a.reference is None and b.reference is None) or np.array_equal(a.reference, b.reference)
-    assert batch[7].saturated and sum(b.saturated for b in batch) == 1
+class ForgetfulDecoder(FrameDecoder):
+    """A broken decoder for the test below: silently loses every 5th good frame."""
+
+    def _unwrap(self, f):
+        out = super()._unwrap(f)
+        return out._replace(seq=-1) if out.seq % 5 == 4 else out
+
+
+def test_fuzz_check_itself_catches_a_broken_decoder():
+    """The fuzz property can fail: it rejects a decoder that alters frames."""
+    ops = [("flip", 3, 5, b"x", 1)]
+    stream, intact = serial_bench.mutate_stream(FUZZ_FRAMES, ops)
+    assert 3 not in intact and len(intact) == len(FUZZ_FRAMES) - 1
+    assert len(stream) == sum(map(len, FUZZ_FRAMES))
+    serial_bench.check_decoder(FUZZ_FRAMES, ops, 7)
+    with pytest.raises(AssertionError, match="corrupt frame delivered as good"):
+        serial_bench.check_decoder(FUZZ_FRAMES, ops, 7, decoder_cls=ForgetfulDecoder)

@@ -20,7 +20,10 @@ import numpy as np
 
 from ..errors import SensorError
 from ..sensors.mlx90393 import MLX90393Settings
-from ..sensors.protocol import SYNC, FrameDecoder, Reading, decode_frame, encode_frame, frame_length, frame_to_sample
+from ..sensors.protocol import (
+    SYNC, FrameDecoder, Reading, decode_frame, encode_frame, frame_length, frame_to_sample,
+    frames_to_samples,
+)
 
 PAPER = MLX90393Settings()
 
@@ -71,12 +74,12 @@ def mutate_stream(frames: list[bytes], ops) -> tuple[bytes, set[int]]:
     return stream, set(range(len(fr))) - damaged
 
 
-def check_decoder(frames: list[bytes], ops, chunk: int) -> None:
+def check_decoder(frames: list[bytes], ops, chunk: int, decoder_cls=FrameDecoder) -> None:
     """Decode the mutated stream in ``chunk``-byte pieces; AssertionError if the decoder
     delivers anything corrupt, misses an intact frame, or leaves a loss or a byte uncounted."""
     good = {decode_frame(f) for f in frames}
     stream, intact = mutate_stream(frames, ops)
-    dec = FrameDecoder()
+    dec = decoder_cls()
     got = []
     for i in range(0, len(stream), chunk):
         got += dec.feed(stream[i:i + chunk])
@@ -135,79 +138,124 @@ def run_decode(n: int, chunk: int = 4096) -> dict:
     t = time.perf_counter()
     for f in frames[:m]:
         frame_to_sample(f, 0.0)
-    dt_s = time.perf_counter() - t
+    dt_one = time.perf_counter() - t
+    t = time.perf_counter()
+    per_chunk = chunk // frame_length(2)
+    for i in range(0, n, per_chunk):
+        frames_to_samples(frames[i:i + per_chunk], 0.0)
+    dt_batch = time.perf_counter() - t
     assert len(frames) == n
-    return {"decode_frames": n, "decode_frames_per_s": n / dt, "to_sample_per_s": m / dt_s}
+    return {"decode_frames": n, "decode_frames_per_s": n / dt,
+            "to_sample_one_by_one_per_s": m / dt_one, "to_sample_batched_per_s": n / dt_batch,
+            "decode_and_convert_per_s": n / (dt + dt_batch)}
 
 
 # ---------------------------------------------------------------- pty loss and latency
 
-def _device_and_reader(rate_hz: float, keep_log: int):
-    from ..sensors.serial_mag import SerialMagnetometer
+def device_main(rate_hz: float, seconds: float) -> int:
+    """The virtual device as its own process (a microcontroller is another machine, so it
+    must not share the reader's GIL). Prints ``port:`` and ``t0:``, writes frames for
+    ``seconds``, keeps the port open until stdin closes, then prints its counts."""
     from ..sensors.virtual import VirtualSensorDevice
 
     rng = np.random.default_rng(0)
     earth = np.array([20e-6, -5e-6, 45e-6])
     src = lambda t: (earth + rng.normal(0, 1e-6, 3), 25.0, earth)  # noqa: E731
-    # 1 kHz is beyond any allowed chip setting: the pty runs are a stress test of the
-    # transport and the decoder; the frames carry the paper's settings.
-    dev = VirtualSensorDevice(src, rate_hz=rate_hz, settings=PAPER, keep_write_log=keep_log)
-    dev.start()
-    mag = SerialMagnetometer(dev.port, buffer=1 << 20)
-    mag.connect()
-    return dev, mag
+    # 1 kHz is beyond any allowed chip setting: the runs stress the transport and the
+    # decoder; the frames carry the paper's settings.
+    dev = VirtualSensorDevice(src, rate_hz=rate_hz, settings=PAPER).start()
+    print(f"port: {dev.port}", flush=True)
+    threading.Event().wait(0.05)
+    print(f"t0: {dev.t0!r}", flush=True)
+    threading.Event().wait(seconds)
+    dev.stop_writing()
+    print(f"done: {dev.seq} {dev.frames_written} {dev.frames_dropped}", flush=True)
+    sys.stdin.read()
+    dev.unplug()
+    return 0
+
+
+class _DeviceProcess:
+    def __init__(self, rate_hz: float, seconds: float):
+        import subprocess
+
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "magsticker.bench.serial_bench", "--device", str(rate_hz), str(seconds)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.port = self._field("port: ")
+
+    def _field(self, prefix: str) -> str:
+        line = self.proc.stdout.readline()
+        if not line.startswith(prefix):
+            raise RuntimeError(f"virtual device process said {line!r}, expected {prefix!r}")
+        return line[len(prefix):].strip()
+
+    def t0(self) -> float:
+        return float(self._field("t0: "))
+
+    def done(self) -> tuple[int, int, int]:
+        return tuple(int(v) for v in self._field("done: ").split())
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.stdin.close()
+            self.proc.wait(timeout=5)
 
 
 def run_pty(seconds: float, rate_hz: float) -> dict:
-    dev, mag = _device_and_reader(rate_hz, 0)
+    from ..sensors.serial_mag import SerialMagnetometer
+
+    dev = _DeviceProcess(rate_hz, seconds)
     try:
-        done = threading.Event()
-        done.wait(seconds)
-        dev.unplug()
-        deadline = time.monotonic() + 3.0
-        sent = dev.frames_written
-        while mag.stats.received < sent and time.monotonic() < deadline:
-            done.wait(0.01)
-        st = mag.stats
+        with SerialMagnetometer(dev.port, buffer=1 << 22) as mag:
+            dev.t0()
+            produced, written, tx_dropped = dev.done()
+            ev, deadline = threading.Event(), time.monotonic() + 5.0
+            while mag.stats.received < written and time.monotonic() < deadline:
+                ev.wait(0.01)
+            st = mag.stats
+            seqs = [s.seq for s in mag.read_available()]
     finally:
-        mag.disconnect()
-        dev.unplug()
-    produced = dev.seq
+        dev.close()
+    missing = produced - len(set(seqs))
     return {"pty_seconds": seconds, "pty_rate_hz": rate_hz, "pty_produced": produced,
-            "pty_written": dev.frames_written, "pty_device_tx_dropped": dev.frames_dropped,
-            "pty_received": st.received, "pty_lost": produced - st.received,
-            "pty_seq_gaps": st.dropped, "pty_corrupt": st.corrupt,
-            "pty_achieved_hz": produced / seconds}
+            "pty_device_tx_dropped": tx_dropped, "pty_received": st.received,
+            "pty_lost": missing, "pty_seq_gaps": st.dropped, "pty_corrupt": st.corrupt,
+            "pty_garbage_bytes": st.garbage_bytes, "pty_overflowed": st.overflowed}
 
 
 def run_latency(seconds: float, rate_hz: float, poll_s: float = 2e-4) -> dict:
-    dev, mag = _device_and_reader(rate_hz, keep_log=int(seconds * rate_hz * 2) + 100)
+    """Latency from a frame's scheduled creation on the device (t0 + device time, on the
+    shared CLOCK_MONOTONIC) to its arrival stamp, and to a polling ``read_latest`` seeing it."""
+    from ..sensors.serial_mag import SerialMagnetometer
+
+    dev = _DeviceProcess(rate_hz, seconds)
     stamp_lat, seen_lat = [], []
     try:
-        ev = threading.Event()
-        end = time.monotonic() + seconds
-        last_seq = None
-        while time.monotonic() < end:
-            try:
-                s = mag.read_latest(max_age=1.0)
-            except SensorError:  # nothing yet
+        with SerialMagnetometer(dev.port) as mag:
+            t0 = dev.t0()
+            ev, end = threading.Event(), time.monotonic() + seconds
+            last_seq = None
+            while time.monotonic() < end:
+                try:
+                    s = mag.read_latest(max_age=1.0)
+                except SensorError:  # nothing yet
+                    ev.wait(poll_s)
+                    continue
+                if s.seq != last_seq:
+                    seen = time.monotonic()
+                    last_seq = s.seq
+                    created = t0 + s.device_time
+                    stamp_lat.append(s.t - created)
+                    seen_lat.append(seen - created)
                 ev.wait(poll_s)
-                continue
-            if s.seq != last_seq:
-                seen = time.monotonic()
-                last_seq = s.seq
-                # the device starts at seq 0, so the reader's unwrapped seq is the log index
-                seq, created = dev.write_log[s.seq]
-                assert seq == s.seq
-                stamp_lat.append(s.t - created)
-                seen_lat.append(seen - created)
-            ev.wait(poll_s)
+            dev.done()
     finally:
-        mag.disconnect()
-        dev.unplug()
+        dev.close()
     a, b = np.array(stamp_lat) * 1e3, np.array(seen_lat) * 1e3
     return {"latency_rate_hz": rate_hz, "latency_samples": len(a),
-            "latency_stamp_ms_p50": float(np.percentile(a, 50)), "latency_stamp_ms_p99": float(np.percentile(a, 99)),
+            "latency_arrival_ms_p50": float(np.percentile(a, 50)),
+            "latency_arrival_ms_p99": float(np.percentile(a, 99)),
             "latency_read_latest_ms_p50": float(np.percentile(b, 50)),
             "latency_read_latest_ms_p99": float(np.percentile(b, 99)),
             "latency_read_latest_ms_max": float(b.max()), "latency_poll_ms": poll_s * 1e3}
@@ -236,7 +284,11 @@ def main(argv=None) -> int:
     p.add_argument("--latency-seconds", type=float, default=10.0)
     p.add_argument("--latency-rate", type=float, default=100.0)
     p.add_argument("--fuzz-cases", type=int, default=100_000)
+    p.add_argument("--device", nargs=2, type=float, metavar=("RATE_HZ", "SECONDS"),
+                   help=argparse.SUPPRESS)  # internal: run the virtual device process
     a = p.parse_args(argv)
+    if a.device:
+        return device_main(*a.device)
     parts = a.only or ["decode", "pty", "latency", "fuzz"]
     res = environment()
     print("| key | value |\n|---|---|")
