@@ -1,0 +1,431 @@
+"""Scene files (TOML): stickers, sensor, ambient field, arm and trial starts.
+
+Human units at the edge (mm, uT, N, degrees, s, Hz, kPa), converted here, once, to SI.
+Unknown keys, wrong types and impossible values are refused with the file, the key
+and what is allowed (:class:`magsticker.errors.SceneError`). See DESIGN.md.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError, SceneError
+from ..robots.pose import face_u_axis
+from ..sensors.mlx90393 import MLX90393Settings
+from ..units import DEG, KPA, MM, UT
+
+SHAPES = ("disc", "ring", "rect")
+
+
+@dataclass(frozen=True)
+class StickerImperfection:
+    """Simulation truth only: how this sticker departs from a uniform magnet.
+
+    Attributes:
+        settling: magnetization gradient through the thickness, fraction (0 uniform; 0.3
+            means the denser face is magnetized 1.3x the mean, the other 0.7x).
+        remanence_spread: sd of a random scale on remanence, fraction.
+        clumps: number of random particle clumps.
+        clump_strength: mean moment of one clump as a fraction of the sticker's moment.
+        tilt: sd of the sticker's tilt on its object (adhesive, curved surface), rad.
+        center_offset: sd of the sticker's placement error in its face plane, m (the
+            face centre a user measures is not exactly the magnet's).
+    """
+
+    settling: float = 0.3
+    remanence_spread: float = 0.1
+    clumps: int = 5
+    clump_strength: float = 0.005
+    tilt: float = 1.0 * DEG
+    center_offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class StickerSpec:
+    """A sticker as its user knows it, plus (separately) its simulated imperfection.
+
+    Lengths in m, remanence in T, angles in rad, modulus in Pa. ``center`` is the centre
+    of the approached face, ``normal`` its outward unit normal (magnetization direction).
+    """
+
+    name: str = "sticker"
+    shape: str = "disc"
+    radius: float = 10 * MM
+    inner_radius: float = 8 * MM
+    outer_radius: float = 13 * MM
+    length: float = 25 * MM
+    width: float = 8 * MM
+    thickness: float = 2 * MM
+    remanence: float = 4000 * UT
+    center: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.0, 0.0]))
+    normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    yaw: float = 0.0
+    magnetization: str = "axial"  # rings: "axial" or "radial" (wrapped around a tube)
+    axis: np.ndarray | None = None  # radial rings: the tube's axis
+    youngs_modulus: float = 100 * KPA
+    imperfection: StickerImperfection = field(default_factory=StickerImperfection)
+
+    @property
+    def frame(self) -> np.ndarray:
+        """(3, 3) columns u, v, n of the sticker frame in the base frame (DESIGN.md)."""
+        n = self.normal / np.linalg.norm(self.normal)
+        if self.shape == "ring" and self.magnetization == "radial":
+            u = np.asarray(self.axis, float) / np.linalg.norm(self.axis)
+        else:
+            u = face_u_axis(n)
+            if self.shape == "rect" and self.yaw:
+                v0 = np.cross(n, u)
+                u = np.cos(self.yaw) * u + np.sin(self.yaw) * v0
+        v = np.cross(n, u)
+        return np.column_stack([u, v, n])
+
+    @property
+    def extent(self) -> float:
+        """Largest lateral half-size of the face, m."""
+        if self.shape == "disc":
+            return self.radius
+        if self.shape == "ring":
+            return self.outer_radius
+        return 0.5 * float(np.hypot(self.length, self.width))
+
+    def ideal(self) -> "StickerSpec":
+        """The same sticker with no imperfection (what an estimator may assume)."""
+        return replace(self, imperfection=StickerImperfection(0.0, 0.0, 0, 0.0, 0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class SensorImperfection:
+    """Simulation truth only: the chip as built. Lengths m, angles rad, times s."""
+
+    mount_offset: float = 0.2 * MM
+    tilt: float = 1.0 * DEG
+    gain_error: float = 0.01
+    cross_axis: float = 0.005
+    latency: float = 0.015
+    latency_jitter: float = 0.003
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    chip: str = "mlx90393"
+    settings: MLX90393Settings = field(default_factory=MLX90393Settings)
+    depth: float = 2 * MM
+    imperfection: SensorImperfection = field(default_factory=SensorImperfection)
+
+
+@dataclass(frozen=True)
+class AmbientSpec:
+    """Ambient field: uniform (3,) T, gradient magnitude T/m, drift T/s."""
+
+    field: np.ndarray = field(default_factory=lambda: np.array([20.0, -5.0, 45.0]) * UT)
+    gradient: float = 50.0 * UT
+    drift: float = 0.5 * UT / 60.0
+
+
+@dataclass(frozen=True)
+class ArmSpec:
+    """Arm errors and default speed: m, m, m/s."""
+
+    repeatability: float = 0.1 * MM
+    accuracy: float = 0.3 * MM
+    speed: float = 10 * MM
+
+
+@dataclass(frozen=True)
+class StartSpec:
+    """Where localization trials begin, relative to the target sticker's face (u, v, n), m."""
+
+    mode: str = "random"
+    offset: np.ndarray = field(default_factory=lambda: np.array([5.0, 5.0, 10.0]) * MM)
+    box: float = 20 * MM
+    standoff: float = 10 * MM
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str = "scene"
+    seed: int = 1
+    stickers: tuple = ()
+    sensor: SensorSpec = field(default_factory=SensorSpec)
+    ambient: AmbientSpec = field(default_factory=AmbientSpec)
+    arm: ArmSpec = field(default_factory=ArmSpec)
+    start: StartSpec = field(default_factory=StartSpec)
+    source: str = "<memory>"
+
+    def sticker(self, name: str | None = None) -> StickerSpec:
+        if not self.stickers:
+            raise SceneError(self.source, "sticker", "the scene has no sticker")
+        if name is None:
+            return self.stickers[0]
+        for s in self.stickers:
+            if s.name == name:
+                return s
+        raise SceneError(self.source, "sticker", f"no sticker named {name!r}; have "
+                         f"{[s.name for s in self.stickers]}")
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+class _Reader:
+    """Takes keys out of one TOML table, checking type and range, and refuses leftovers."""
+
+    def __init__(self, file: str, path: str, table: dict):
+        if not isinstance(table, dict):
+            raise SceneError(file, path, f"must be a table; instead received {type(table).__name__}")
+        self.file, self.path, self.table = file, path, dict(table)
+
+    def _key(self, key):
+        return f"{self.path}.{key}" if self.path else key
+
+    def err(self, key, msg):
+        return SceneError(self.file, self._key(key), msg)
+
+    def number(self, key, default, *, unit="", minimum=None, maximum=None, strict_min=False,
+               integer=False):
+        v = self.table.pop(key, default)
+        kind = "an integer" if integer else "a number"
+        ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
+        if isinstance(v, bool) or not ok_type:
+            raise self.err(key, f"must be {kind}{' in ' + unit if unit else ''}; instead received {v!r}")
+        v = int(v) if integer else float(v)
+        if not np.isfinite(v):
+            raise self.err(key, f"must be finite; instead received {v!r}")
+        if minimum is not None and (v <= minimum if strict_min else v < minimum):
+            rel = ">" if strict_min else ">="
+            raise self.err(key, f"must be {rel} {minimum:g}{' ' + unit if unit else ''}; instead received {v:g}")
+        if maximum is not None and v > maximum:
+            raise self.err(key, f"must be <= {maximum:g}{' ' + unit if unit else ''}; instead received {v:g}")
+        return v
+
+    def vector(self, key, default, *, unit="", nonzero=False):
+        v = self.table.pop(key, default)
+        if v is None:
+            return None
+        if (not isinstance(v, (list, tuple)) or len(v) != 3
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+            raise self.err(key, f"must be a list of 3 numbers{' in ' + unit if unit else ''}; instead received {v!r}")
+        a = np.array(v, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise self.err(key, f"must be finite; instead received {v!r}")
+        if nonzero and np.linalg.norm(a) < 1e-12:
+            raise self.err(key, "must be a non-zero vector")
+        return a
+
+    def string(self, key, default, choices=None):
+        v = self.table.pop(key, default)
+        if not isinstance(v, str):
+            raise self.err(key, f"must be a string; instead received {v!r}")
+        if choices and v not in choices:
+            raise self.err(key, f"must be one of {', '.join(map(repr, choices))}; instead received {v!r}")
+        return v
+
+    def sub(self, key) -> "_Reader":
+        return _Reader(self.file, self._key(key), self.table.pop(key, {}))
+
+    def done(self):
+        if self.table:
+            keys = ", ".join(sorted(self.table))
+            raise SceneError(self.file, self.path or "scene", f"unknown key(s): {keys}")
+
+
+def _sticker(r: _Reader, index: int) -> StickerSpec:
+    d = StickerSpec()
+    name = r.string("name", f"sticker{index}")
+    shape = r.string("shape", "disc", SHAPES)
+    pos = dict(minimum=0.0, strict_min=True, unit="mm")
+    kw = {}
+    if shape == "disc":
+        kw["radius"] = r.number("radius_mm", 10.0, **pos) * MM
+    elif shape == "ring":
+        ri = r.number("inner_radius_mm", 8.0, **pos)
+        ro = r.number("outer_radius_mm", 13.0, **pos)
+        if ri >= ro:
+            raise r.err("inner_radius_mm", f"must be smaller than outer_radius_mm ({ro:g}); instead received {ri:g}")
+        kw.update(inner_radius=ri * MM, outer_radius=ro * MM)
+        kw["magnetization"] = r.string("magnetization", "axial", ("axial", "radial"))
+    else:
+        kw["length"] = r.number("length_mm", 25.0, **pos) * MM
+        kw["width"] = r.number("width_mm", 8.0, **pos) * MM
+    thickness = r.number("thickness_mm", 2.0, **pos) * MM
+    rem = r.number("remanence_uT", 4000.0, minimum=0.0, strict_min=True, unit="uT") * UT
+    center = r.vector("center_mm", [500.0, 0.0, 0.0], unit="mm") * MM
+    normal = r.vector("normal", [0.0, 0.0, 1.0], nonzero=True)
+    normal = normal / np.linalg.norm(normal)
+    yaw = r.number("yaw_deg", 0.0, unit="deg") * DEG
+    axis = None
+    if kw.get("magnetization") == "radial":
+        axis = r.vector("axis", [0.0, 0.0, 1.0], nonzero=True)
+        axis = axis / np.linalg.norm(axis)
+        if abs(axis @ normal) > 1e-6:
+            raise r.err("axis", "must be perpendicular to normal for a radially magnetized ring")
+    E = r.number("youngs_modulus_kPa", 100.0, minimum=0.0, strict_min=True, unit="kPa") * KPA
+    ri = r.sub("imperfection")
+    di = d.imperfection
+    imp = StickerImperfection(
+        settling=ri.number("settling", di.settling, minimum=0.0, maximum=0.95),
+        remanence_spread=ri.number("remanence_spread", di.remanence_spread, minimum=0.0, maximum=0.5),
+        clumps=ri.number("clumps", di.clumps, minimum=0, maximum=1000, integer=True),
+        clump_strength=ri.number("clump_strength", di.clump_strength, minimum=0.0, maximum=0.5),
+        tilt=ri.number("tilt_deg", di.tilt / DEG, minimum=0.0, maximum=30.0, unit="deg") * DEG,
+        center_offset=ri.number("center_offset_mm", di.center_offset / MM, minimum=0.0,
+                                maximum=20.0, unit="mm") * MM,
+    )
+    ri.done()
+    r.done()
+    return StickerSpec(name=name, shape=shape, thickness=thickness, remanence=rem, center=center,
+                       normal=normal, yaw=yaw, axis=axis, youngs_modulus=E, imperfection=imp, **kw)
+
+
+def _sensor(r: _Reader) -> SensorSpec:
+    chip = r.string("chip", "mlx90393", ("mlx90393",))
+    args = dict(
+        gain_sel=r.number("gain_sel", 7, minimum=0, maximum=7, integer=True),
+        resolution=r.number("resolution", 0, minimum=0, maximum=3, integer=True),
+        oversampling=r.number("oversampling", 0, minimum=0, maximum=3, integer=True),
+        digital_filter=r.number("digital_filter", 4, minimum=0, maximum=7, integer=True),
+        hallconf=r.number("hallconf", 0xC, integer=True),
+        rate_hz=r.number("rate_hz", 100.0, minimum=0.0, strict_min=True, unit="Hz"),
+    )
+    try:
+        settings = MLX90393Settings(**args)
+    except ConfigError as e:
+        raise SceneError(r.file, r.path, str(e)) from None
+    depth = r.number("depth_mm", 2.0, minimum=0.0, unit="mm") * MM
+    ri = r.sub("imperfection")
+    d = SensorImperfection()
+    imp = SensorImperfection(
+        mount_offset=ri.number("mount_offset_mm", d.mount_offset / MM, minimum=0.0, maximum=5.0, unit="mm") * MM,
+        tilt=ri.number("tilt_deg", d.tilt / DEG, minimum=0.0, maximum=20.0, unit="deg") * DEG,
+        gain_error=ri.number("gain_error", d.gain_error, minimum=0.0, maximum=0.5),
+        cross_axis=ri.number("cross_axis", d.cross_axis, minimum=0.0, maximum=0.5),
+        latency=ri.number("latency_ms", d.latency * 1e3, minimum=0.0, maximum=1000.0, unit="ms") * 1e-3,
+        latency_jitter=ri.number("latency_jitter_ms", d.latency_jitter * 1e3, minimum=0.0, maximum=1000.0,
+                                 unit="ms") * 1e-3,
+    )
+    ri.done()
+    r.done()
+    return SensorSpec(chip=chip, settings=settings, depth=depth, imperfection=imp)
+
+
+def _ambient(r: _Reader) -> AmbientSpec:
+    a = AmbientSpec(
+        field=r.vector("field_uT", [20.0, -5.0, 45.0], unit="uT") * UT,
+        gradient=r.number("gradient_uT_per_m", 50.0, minimum=0.0, unit="uT/m") * UT,
+        drift=r.number("drift_uT_per_min", 0.5, minimum=0.0, unit="uT/min") * UT / 60.0,
+    )
+    r.done()
+    return a
+
+
+def _arm(r: _Reader) -> ArmSpec:
+    a = ArmSpec(
+        repeatability=r.number("repeatability_mm", 0.1, minimum=0.0, maximum=10.0, unit="mm") * MM,
+        accuracy=r.number("accuracy_mm", 0.3, minimum=0.0, maximum=50.0, unit="mm") * MM,
+        speed=r.number("speed_mm_s", 10.0, minimum=0.0, strict_min=True, maximum=250.0, unit="mm/s") * MM,
+    )
+    r.done()
+    return a
+
+
+def _start(r: _Reader) -> StartSpec:
+    s = StartSpec(
+        mode=r.string("mode", "random", ("constant", "random")),
+        offset=r.vector("offset_mm", [5.0, 5.0, 10.0], unit="mm") * MM,
+        box=r.number("box_mm", 20.0, minimum=0.0, unit="mm") * MM,
+        standoff=r.number("standoff_mm", 10.0, minimum=0.0, strict_min=True, unit="mm") * MM,
+    )
+    r.done()
+    return s
+
+
+def parse_scene(data: dict, source: str = "<memory>") -> Scene:
+    """Build a :class:`Scene` from parsed TOML; raises :class:`SceneError`."""
+    r = _Reader(source, "", data)
+    name = r.string("name", Path(source).stem if source != "<memory>" else "scene")
+    seed = r.number("seed", 1, minimum=0, integer=True)
+    raw = r.table.pop("sticker", [])
+    if isinstance(raw, dict):
+        raw = [raw]
+    if not isinstance(raw, list):
+        raise SceneError(source, "sticker", "must be an array of tables ([[sticker]])")
+    stickers = tuple(_sticker(_Reader(source, f"sticker[{i}]", t), i) for i, t in enumerate(raw))
+    names = [s.name for s in stickers]
+    if len(set(names)) != len(names):
+        raise SceneError(source, "sticker", f"sticker names must be unique; instead received {names}")
+    sensor = _sensor(r.sub("sensor"))
+    ambient = _ambient(r.sub("ambient"))
+    arm = _arm(r.sub("arm"))
+    start = _start(r.sub("start"))
+    r.done()
+    return Scene(name=name, seed=seed, stickers=stickers, sensor=sensor, ambient=ambient,
+                 arm=arm, start=start, source=str(source))
+
+
+def load_scene(path) -> Scene:
+    """Load a scene file, or a scene shipped with magsticker by name (``paper-disc``)."""
+    p = resolve_scene_path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise SceneError(str(p), "file", f"cannot be read: {e.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(str(p), "syntax", f"is not valid TOML: {e}") from None
+    return parse_scene(data, str(p))
+
+
+def shipped_scenes() -> dict[str, Path]:
+    d = Path(__file__).resolve().parent.parent / "scenes"
+    return {p.stem: p for p in sorted(d.glob("*.toml"))}
+
+
+def resolve_scene_path(path) -> Path:
+    p = Path(path)
+    if p.exists() or p.suffix == ".toml" or "/" in str(path):
+        return p
+    shipped = shipped_scenes()
+    if str(path) in shipped:
+        return shipped[str(path)]
+    raise SceneError(str(path), "file", f"does not exist and is not a shipped scene "
+                     f"({', '.join(shipped) or 'none'})")
+
+
+def describe(scene: Scene) -> str:
+    """A human summary of a parsed scene, in human units."""
+    s = scene.sensor
+    lines = [f"scene {scene.name!r} (seed {scene.seed}) from {scene.source}"]
+    for st in scene.stickers:
+        if st.shape == "disc":
+            size = f"R {st.radius / MM:g} mm"
+        elif st.shape == "ring":
+            size = f"ID {2 * st.inner_radius / MM:g} / OD {2 * st.outer_radius / MM:g} mm ({st.magnetization})"
+        else:
+            size = f"{st.length / MM:g} x {st.width / MM:g} mm"
+        c = np.round(st.center / MM, 3).tolist()
+        n = np.round(st.normal, 4).tolist()
+        im = st.imperfection
+        lines.append(f"  sticker {st.name!r}: {st.shape} {size}, T {st.thickness / MM:g} mm, "
+                     f"Br {st.remanence / UT:g} uT, face centre {c} mm, normal {n}; truth: settling "
+                     f"{im.settling:g}, spread {im.remanence_spread:g}, {im.clumps} clumps")
+    lines.append(f"  sensor: {s.chip} {s.settings.describe()}, depth {s.depth / MM:g} mm, LSB "
+                 f"{np.round(s.settings.lsb / UT, 3).tolist()} uT, range +-{np.round(s.settings.field_range / UT, 0).tolist()} uT, "
+                 f"noise {np.round(s.settings.noise_sd / UT, 2).tolist()} uT RMS")
+    si = s.imperfection
+    lines.append(f"  sensor truth: mount {si.mount_offset / MM:g} mm sd, tilt {si.tilt / DEG:g} deg sd, gain "
+                 f"{si.gain_error:g}, cross-axis {si.cross_axis:g}, latency {si.latency * 1e3:g} +- "
+                 f"{si.latency_jitter * 1e3:g} ms")
+    a = scene.ambient
+    lines.append(f"  ambient: {np.round(a.field / UT, 2).tolist()} uT, gradient {a.gradient / UT:g} uT/m, "
+                 f"drift {a.drift / UT * 60:g} uT/min")
+    lines.append(f"  arm: repeatability {scene.arm.repeatability / MM:g} mm, accuracy "
+                 f"{scene.arm.accuracy / MM:g} mm, speed {scene.arm.speed / MM:g} mm/s")
+    st = scene.start
+    lines.append(f"  start: {st.mode}, offset {np.round(st.offset / MM, 2).tolist()} mm, box "
+                 f"+-{st.box / MM:g} mm, standoff {st.standoff / MM:g} mm")
+    return "\n".join(lines)
