@@ -1,0 +1,77 @@
+"""What every localization method shares: its inputs, its result, its contract.
+
+A method runs against an `Arm` and a `Magnetometer` only, knowing the sticker as its
+user knows it (shape, size, nominal remanence: a `StickerSpec` with no imperfection)
+and where to start (vision's guess, 1 to 2 cm off). It may move the arm; it must never
+send the arm to an estimate it does not trust. It returns a `Localization`.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..robots.base import Arm
+from ..sensors.base import Magnetometer
+from ..sensors.geometry import FingertipGeometry
+from ..world.scene import StickerSpec
+
+STATUSES = ("ok", "not_found", "failed")
+
+
+@dataclass
+class Localization:
+    """The result of one localization.
+
+    Attributes:
+        status: 'ok', 'not_found' (no sticker signal) or 'failed' (not trustworthy).
+        reason: why, in words, when not ok.
+        center: (3,) estimated face centre in the arm's frame, m (NaN when not ok).
+        normal: (3,) estimated outward face normal, or None if not estimated.
+        axes: the sticker-frame axes this method localizes ('u', 'v', 'n').
+        covariance: (3, 3) covariance of ``center``, m^2, or None.
+        residual_rms: RMS of the fit residual, T, or None.
+        extras: method-specific figures (remanence, ambient field, fits...).
+    """
+
+    status: str
+    center: np.ndarray
+    axes: tuple = ("u", "v")
+    reason: str = ""
+    normal: np.ndarray | None = None
+    covariance: np.ndarray | None = None
+    residual_rms: float | None = None
+    compute_s: list = field(default_factory=list)
+    extras: dict = field(default_factory=dict)
+
+    @classmethod
+    def refuse(cls, status: str, reason: str, axes=("u", "v"), **kw) -> "Localization":
+        return cls(status=status, center=np.full(3, np.nan), axes=axes, reason=reason, **kw)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+class Localizer(abc.ABC):
+    """A localization method. Subclasses set ``name`` and ``axes``."""
+
+    name: str = "?"
+    axes: tuple = ("u", "v")
+
+    def __init__(self, geometry: FingertipGeometry | None = None, latency: float = 0.0,
+                 speed: float | None = None):
+        self.geometry = geometry or FingertipGeometry()
+        self.latency = latency  #: believed sensor latency, s (0: uncalibrated, as the paper)
+        self.speed = speed  #: scan speed, m/s (None: the arm's default)
+
+    @abc.abstractmethod
+    def localize(self, arm: Arm, mag: Magnetometer, sticker: StickerSpec) -> Localization:
+        """Localize ``sticker`` starting from the arm's current pose (near it, facing it)."""
+
+
+def sticker_axes(sticker: StickerSpec) -> np.ndarray:
+    """(3, 3) columns u, v, n of the nominal sticker frame."""
+    return sticker.frame

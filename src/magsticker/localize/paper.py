@@ -1,0 +1,215 @@
+"""The paper's localization methods (Section V.C), as its authors ran them.
+
+- ``scan-1d`` / ``scan-2d``: pass over the magnet, go to the pose of the largest Bz;
+  per axis, a 30 mm pass then a 10 mm pass around the new position.
+- ``gauss-1d`` / ``gauss-2d``: fit Eq. 4 (a Gaussian plus an offset) to Bz along the
+  pass with scipy's curve_fit from the paper's start values (Bz 400 uT, mu at the
+  largest reading, sigma = R, Be 80 uT), go to mu; each axis twice, 30 mm then 10 mm,
+  each pass a 3 s move (the authors' scripts).
+- ``gauss-3d``: after gauss-2d, scan a short way along the approach axis, fit Eq. 2
+  (Br bounded to 3500..4500 uT, plus an offset), move half the distance to the
+  surface, repeat until the step is under 1 mm.
+
+Where the paper is silent we choose what its setup implies, and say so:
+- passes are centred on the current position; moves between passes run at the scan
+  speed of the 30 mm pass (10 mm/s, the authors' 30 mm in 3 s);
+- axis order u, v, u, v (both axes coarse, then both fine);
+- no latency correction (the authors stamped samples on arrival);
+- a fit whose mu lies more than 10 mm beyond its pass, or that does not converge, is
+  refused rather than followed (we never send the arm to an untrusted estimate);
+- gauss-3d's first approach pass is at most half the distance that Eq. 2 implies from
+  the largest Bz seen (so it never touches), 5 mm at most, in 1 s.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy.optimize import curve_fit
+
+from ..physics.equations import bz_on_axis, gaussian
+from ..units import MM, UT
+from ..world.scene import StickerSpec
+from .base import Localization, Localizer
+from .common import Stopwatch, line_scan, signal_span
+
+#: the authors' passes: 30 mm, then 10 mm, each a 3 s move
+PASSES = ((30 * MM, 3.0), (10 * MM, 3.0))
+#: least peak-to-peak Bz change along a pass that counts as seeing a sticker, T
+MIN_SIGNAL = 15 * UT
+#: Eq. 2 bounds on Br for a T = 2 mm sticker (paper), T
+BR_BOUNDS = (3500 * UT, 4500 * UT)
+
+
+class _PaperMethod(Localizer):
+    def __init__(self, *a, passes=PASSES, **kw):
+        super().__init__(*a, **kw)
+        self.passes = passes
+
+    def _axes_vectors(self, sticker: StickerSpec):
+        F = sticker.frame
+        return [F[:, 0], F[:, 1]][: len(self.axes)]
+
+    def _finish(self, arm, sticker, sw, extras=None) -> Localization:
+        pos = arm.pose().position
+        # The pad sits over the sticker: its lateral position is the estimate. Along n the
+        # 2D methods know nothing; report the pad's own n coordinate.
+        return Localization("ok", pos.copy(), axes=self.axes, compute_s=sw.times, extras=extras or {})
+
+    def localize(self, arm, mag, sticker):
+        sw = Stopwatch()
+        dirs = self._axes_vectors(sticker)
+        for length, duration in self.passes:
+            for axis_name, d in zip(self.axes, dirs):
+                here = arm.pose().position
+                scan = line_scan(arm, mag, here, d, length, length / duration, self.latency,
+                                 reposition_speed=self.passes[0][0] / self.passes[0][1])
+                if signal_span(scan) < MIN_SIGNAL:
+                    return Localization.refuse(
+                        "not_found", f"no sticker signal along {axis_name} (Bz changed by "
+                        f"{np.ptp(scan.bz) / UT:.1f} uT, need {MIN_SIGNAL / UT:.0f})", axes=self.axes)
+                s = (scan.pad_position - here) @ d
+                with sw:
+                    target_s, why = self.peak(s, scan.bz, sticker, length)
+                if target_s is None:
+                    return Localization.refuse("failed", f"{axis_name} pass: {why}", axes=self.axes)
+                arm.move_to(here + d * target_s, speed=self.passes[0][0] / self.passes[0][1])
+        return self._finish(arm, sticker, sw)
+
+    def peak(self, s, bz, sticker, length):
+        raise NotImplementedError
+
+
+class Scan1D(_PaperMethod):
+    """Go to the pose of the largest Bz (paper: 1D scan)."""
+
+    name, axes = "scan-1d", ("u",)
+
+    def peak(self, s, bz, sticker, length):
+        return float(s[np.argmax(bz)]), ""
+
+
+class Scan2D(Scan1D):
+    name, axes = "scan-2d", ("u", "v")
+
+
+def fit_gaussian(s, bz, sticker: StickerSpec):
+    """Eq. 4 fit with the paper's start values. Returns (mu m, params) or raises RuntimeError.
+
+    Fits in mm and uT (as the authors did), so the optimizer's scales are sensible.
+    """
+    x = s / MM
+    y = bz / UT
+    radius = sticker.extent / MM
+    p0 = [400.0, x[np.argmax(y)], radius, 80.0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p, _ = curve_fit(lambda x, a, mu, sig, be: gaussian(x, a, mu, sig, be), x, y, p0=p0, maxfev=2000)
+    if not np.all(np.isfinite(p)) or p[2] == 0:
+        raise RuntimeError("Gaussian fit did not converge")
+    return p[1] * MM, p
+
+
+class Gauss1D(_PaperMethod):
+    """Fit Eq. 4 and go to mu (paper: Gauss)."""
+
+    name, axes = "gauss-1d", ("u",)
+
+    def peak(self, s, bz, sticker, length):
+        try:
+            mu, p = fit_gaussian(s, bz, sticker)
+        except RuntimeError as e:
+            return None, str(e)
+        if abs(mu) > length / 2 + 10 * MM:
+            return None, f"fitted centre {mu / MM:.1f} mm is far outside the {length / MM:.0f} mm pass"
+        return mu, ""
+
+
+class Gauss2D(Gauss1D):
+    name, axes = "gauss-2d", ("u", "v")
+
+
+class Gauss3D(Gauss2D):
+    """Gauss-2D, then approach the surface with Eq. 2 fits (paper: 3D Gauss)."""
+
+    name, axes = "gauss-3d", ("u", "v", "n")
+    approach_duration = 1.0  #: s per approach pass (the paper: "a short way")
+    max_approach_pass = 5 * MM
+    stop_step = 1 * MM
+    max_rounds = 8
+
+    def localize(self, arm, mag, sticker):
+        loc = super().localize(arm, mag, sticker)
+        if not loc.ok:
+            return loc
+        sw = Stopwatch()
+        sw.times = list(loc.compute_s)
+        n = sticker.frame[:, 2]
+        R, T = (sticker.radius if sticker.shape == "disc" else sticker.extent), sticker.thickness
+        # a first guess of the distance from the Bz reading here and the nominal Br (Eq. 2)
+        mag.clear()
+        bz_now = np.median([mag.read().field[2] for _ in range(10)])
+        chip_dist = _invert_eq2(bz_now - 80 * UT, sticker.remanence, R, T)
+        pad_dist = max(chip_dist - self.geometry.depth, 0.0)
+        rounds = 0
+        while True:
+            rounds += 1
+            p0 = arm.pose().position
+            length = min(self.max_approach_pass, 0.5 * pad_dist)
+            if length < 0.2 * MM:
+                break
+            scan = line_scan(arm, mag, p0 - n * length / 2, -n, length, length / self.approach_duration, self.latency)
+            travelled = (p0 - scan.pad_position) @ n  # toward the sticker, m
+            with sw:
+                try:
+                    d_start = _fit_eq2(travelled, scan.bz, R, T, self.geometry.depth)
+                except RuntimeError as e:
+                    return Localization.refuse("failed", f"approach fit: {e}", axes=self.axes)
+            pad_dist = d_start - length  # pad to surface, after this pass
+            if pad_dist < 0:
+                return Localization.refuse("failed", "approach fit puts the surface behind the finger", axes=self.axes)
+            step = 0.5 * pad_dist
+            if step < self.stop_step or rounds >= self.max_rounds:
+                break
+            arm.move_to(arm.pose().position - n * step, speed=length / self.approach_duration)
+            pad_dist -= step
+        pos = arm.pose().position
+        center = pos - n * pad_dist
+        return Localization("ok", center, axes=self.axes, compute_s=sw.times,
+                            extras={"approach_rounds": rounds})
+
+
+def _invert_eq2(bz, remanence, R, T) -> float:
+    """Chip distance (m) above the face at which Eq. 2 gives ``bz`` (T), by bisection."""
+    lo, hi = 0.0, 0.2
+    if bz <= bz_on_axis(hi, remanence, R, T):
+        return hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if bz_on_axis(mid, remanence, R, T) > bz:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def _fit_eq2(travelled, bz, R, T, depth) -> float:
+    """Fit Eq. 2 to Bz along an approach pass; returns the pad's distance to the surface at
+    the pass start, m. Unknowns: that distance, Br (bounded, paper) and an offset (T)."""
+    def model(x, d0, br, off):
+        z_mm = d0 + depth / MM - x  # chip to face, mm
+        return bz_on_axis(z_mm * MM, br * UT, R, T) / UT + off
+
+    x = travelled / MM
+    y = bz / UT
+    p0 = [max(5.0, x.max() + 1.0), 4000.0, 80.0]
+    lo = [x.max(), BR_BOUNDS[0] / UT, -500.0]  # the pass did not go through the surface
+    hi = [100.0, BR_BOUNDS[1] / UT, 500.0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            p, _ = curve_fit(model, x, y, p0=p0, bounds=(lo, hi), maxfev=4000)
+        except (RuntimeError, ValueError) as e:
+            raise RuntimeError(f"Eq. 2 fit did not converge ({e})") from None
+    return p[0] * MM

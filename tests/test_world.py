@@ -1,0 +1,98 @@
+"""The fast simulated world: determinism, the truth's realism, scans pairing samples with poses."""
+
+import numpy as np
+import pytest
+
+from magsticker.robots.pose import Pose, facing_rotation
+from magsticker.scan import record_scan
+from magsticker.units import MM, UT
+from magsticker.world.fast import FastWorld
+from magsticker.world.scene import load_scene, parse_scene
+from magsticker.world.truth import ideal_sticker
+
+
+def _scan(world, y=0.0, h=8 * MM):
+    c = world.scene.sticker().center
+    world.arm.move_to(c + np.array([-15 * MM, y, h]))
+    return record_scan(world.arm, world.magnetometer, c + np.array([15 * MM, y, h]))
+
+
+def test_same_seed_same_readings_and_other_seed_differs():
+    sc = load_scene("paper-disc")
+    a, b, c = (_scan(FastWorld(sc, trial_seed=s)) for s in (4, 4, 5))
+    np.testing.assert_array_equal(a.field, b.field)
+    np.testing.assert_array_equal(a.t, b.t)
+    assert not np.array_equal(a.field, c.field)
+
+
+def test_scan_samples_are_quantized_timed_and_paired():
+    sc = load_scene("paper-disc")
+    w = FastWorld(sc, trial_seed=1)
+    s = _scan(w)
+    lsb = sc.sensor.settings.lsb
+    np.testing.assert_allclose(s.field / lsb, np.round(s.field / lsb), atol=1e-9)
+    dt = np.diff(s.t)
+    assert np.all(dt >= 0)
+    assert np.median(dt) == pytest.approx(0.01, abs=0.002)  # 100 Hz
+    assert len(s) == pytest.approx(s.duration * 100, abs=8)
+    # pad positions follow the straight line of the scan
+    c = sc.sticker().center
+    np.testing.assert_allclose(s.pad_position[:, 1:], np.tile([c[1], c[2] + 8 * MM], (len(s), 1)), atol=1e-9)
+    # the field peaks over the sticker; Bz is positive with the north face toward the pad
+    i = np.argmax(s.bz)
+    assert abs(s.pad_position[i, 0] - c[0]) < 2 * MM
+    assert s.bz[i] > 150 * UT
+
+
+def test_truth_differs_from_ideal_by_a_realistic_mismatch():
+    sc = load_scene("paper-disc")
+    w = FastWorld(sc)
+    spec = sc.sticker()
+    truth = w.stickers[spec.name]
+    ideal = ideal_sticker(spec)
+    pts = spec.center + np.array([[x, y, 8 * MM] for x in np.linspace(-15, 15, 7) * MM for y in (0, 5 * MM)])
+    bt, bi = truth.field(pts), ideal.field(pts)
+    rel = np.linalg.norm(bt - bi, axis=1) / np.linalg.norm(bi, axis=1)
+    assert 0.005 < np.median(rel) < 0.3  # imperfect, but still the same sticker
+    # far away an imperfect sticker is still a dipole of (almost) its nominal moment
+    far = spec.center + np.array([0, 0, 0.3])
+    assert truth.field(far)[2] == pytest.approx(ideal.field(far)[2], rel=0.35)
+
+
+def test_no_imperfection_scene_matches_ideal_model():
+    sc = parse_scene({"sticker": [{"center_mm": [500, 0, 0], "imperfection": {
+        "settling": 0, "remanence_spread": 0, "clumps": 0, "tilt_deg": 0}}]})
+    w = FastWorld(sc)
+    spec = sc.sticker()
+    pts = spec.center + np.array([[1 * MM, 2 * MM, 6 * MM], [-4 * MM, 0, 12 * MM]])
+    np.testing.assert_allclose(w.stickers[spec.name].field(pts), ideal_sticker(spec).field(pts), rtol=1e-12)
+
+
+def test_asynchronous_move_stops_short_and_time_advances_with_reads():
+    sc = load_scene("paper-disc")
+    w = FastWorld(sc, trial_seed=2)
+    arm, mag = w.arm, w.magnetometer
+    start = arm.pose().position.copy()
+    from magsticker.robots.base import LinearMotion
+    arm.move(LinearMotion(Pose(start + [0, 0, -30 * MM], arm.pose().rotation), 0.01), asynchronous=True)
+    n = 0
+    while arm.is_moving:
+        mag.read()
+        n += 1
+        if n == 150:
+            arm.stop()
+    arm.wait()
+    moved = start[2] - arm.pose().position[2]
+    assert 5 * MM < moved < 25 * MM
+    assert w.clock.now() > 1.4
+
+
+def test_arm_errors_cancel_in_the_arm_frame():
+    sc = load_scene("paper-disc")
+    w = FastWorld(sc)
+    c_arm, n_arm = w.sticker_truth_in_arm_frame()
+    true_c = w.stickers["key"].face_center
+    # the true face centre maps through the arm's systematic error into its own frame
+    np.testing.assert_allclose(w.arm_error.to_true(c_arm), true_c, atol=1e-12)
+    assert np.linalg.norm(c_arm - true_c) < 3 * sc.arm.accuracy * np.sqrt(3) + 1e-3
+    assert n_arm @ sc.sticker().normal > np.cos(np.radians(5))
