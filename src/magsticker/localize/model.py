@@ -1,0 +1,240 @@
+"""``model``: our estimator. Fits the sticker's exact field (all three axes) to every
+sample of every scan at once.
+
+Unknowns: the face centre (3), the tilt of the face (2), the remanence (1), the
+ambient field in the chip frame (3) and, once two scans cross, the sensor latency (1).
+Robust (soft-L1) least squares, weighted by the noise measured from the data itself.
+Returns the estimate with its covariance and residual RMS, or refuses:
+``not_found`` when no sticker signal rises above the noise even after a search,
+``failed`` when the fit does not explain the data or leaves the position poorly
+determined. The arm is never sent to an estimate: the scans are planned from the
+previous scan's fit only where it is trusted, and always at a safe standoff.
+
+Scan design (chosen for information, not by habit): one 30 mm pass through the start,
+then one pass across it, over the estimated centre and closer (a cross: each pass
+pins down the other's along-track axis, and the two directions separate the sensor
+latency from the position). Both at 20 mm/s: about a third of gauss-3d's motion.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..scan import Scan
+from ..units import MM, UT
+from ..world.scene import StickerSpec
+from .base import Localization, Localizer
+from .common import Stopwatch, line_scan
+from .field_model import StickerFieldModel, tilted_frame
+
+#: lateral offsets (along v) of the search passes, in units of the pass spacing
+SEARCH_ORDER = (1, -1, 2, -2)
+
+
+def noise_sd(field: np.ndarray) -> np.ndarray:
+    """(3,) per-axis white-noise sd estimated from second differences (robust MAD), T."""
+    if len(field) < 5:
+        return np.full(3, 1 * UT)
+    d2 = field[2:] - 2 * field[1:-1] + field[:-2]
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
+    return np.maximum(1.4826 * mad / np.sqrt(6.0), 0.05 * UT)
+
+
+def bin_scan(scan: Scan, k: int) -> dict:
+    """Average consecutive groups of ``k`` samples (keeps the information, cuts the cost)."""
+    n = len(scan) // k * k
+    def b(a):
+        return a[:n].reshape(-1, k, *a.shape[1:]).mean(axis=1)
+    pos = b(scan.pad_position)
+    t = b(scan.t)
+    vel = np.gradient(pos, t, axis=0) if len(t) > 1 else np.zeros_like(pos)
+    return {"t": t, "pos": pos, "vel": vel, "field": b(scan.field), "rot": scan.pad_rotation}
+
+
+def detect(scan: Scan, sigma: np.ndarray, window: int = 9, factor: float = 6.0) -> float:
+    """Signal-to-noise of the largest smoothed field change along a scan (dimensionless)."""
+    if len(scan) < window:
+        return 0.0
+    ker = np.ones(window) / window
+    sm = np.stack([np.convolve(scan.field[:, i], ker, mode="valid") for i in range(3)], axis=1)
+    span = np.ptp(sm, axis=0)
+    return float(np.max(span / (sigma / np.sqrt(window))) / factor)
+
+
+class ModelLocalizer(Localizer):
+    """The physics-model estimator (``--method model``)."""
+
+    name, axes = "model", ("u", "v", "n")
+
+    def __init__(self, *a, scan_speed: float = 0.02, pass_length: float = 30 * MM,
+                 close_standoff: float = 5 * MM, search_spacing: float = 25 * MM,
+                 search_length: float = 80 * MM, max_residual: float = 4.0, max_sd: float = 1 * MM,
+                 bin_size: int = 2, **kw):
+        super().__init__(*a, **kw)
+        self.scan_speed = scan_speed
+        self.pass_length = pass_length
+        self.close_standoff = close_standoff
+        self.search_spacing = search_spacing
+        self.search_length = search_length
+        self.max_residual = max_residual  #: largest accepted residual RMS, in noise sds
+        self.max_sd = max_sd  #: largest accepted position sd per axis, m
+        self.bin_size = bin_size
+
+    # ------------------------------------------------------------------ procedure
+    def localize(self, arm, mag, sticker: StickerSpec) -> Localization:
+        sw = Stopwatch()
+        F = sticker.frame
+        u, v, n = F.T
+        model = StickerFieldModel(sticker)
+        start = arm.pose().position.copy()
+        speed = self.scan_speed
+        scans = [line_scan(arm, mag, start, u, self.pass_length, speed, self.latency)]
+        sigma = noise_sd(scans[0].field)
+        if detect(scans[0], sigma) < 1.0:
+            found = False
+            for k in SEARCH_ORDER:
+                c = start + v * k * self.search_spacing
+                s = line_scan(arm, mag, c, u, self.search_length, speed * 2, self.latency)
+                if detect(s, sigma) >= 1.0:
+                    scans = [s]
+                    found = True
+                    break
+            if not found:
+                return Localization.refuse("not_found", "no sticker signal above the noise at the start or "
+                                           f"in a search of +-{max(SEARCH_ORDER) * self.search_spacing / MM:.0f} mm",
+                                           axes=self.axes, compute_s=sw.times)
+        with sw:
+            fit = self.fit(scans, sticker, model, F, sigma, fit_latency=False)
+        if fit is None:
+            return Localization.refuse("failed", "first pass: the fit did not converge", axes=self.axes,
+                                       compute_s=sw.times)
+        # the crossing pass: over the estimated centre, closer, along v
+        c_est, sd = fit["center"], fit["sd"]
+        pad_height = (arm.pose().position - c_est) @ n
+        margin = 3 * max(sd[2], 0.3 * MM) + 1 * MM
+        h = max(self.close_standoff, min(pad_height, margin + 2 * MM)) if np.all(np.isfinite(sd)) else pad_height
+        h = max(h, margin)
+        center_b = c_est + n * h
+        if np.any(~np.isfinite(center_b)) or np.linalg.norm(center_b - start) > 0.08:
+            return Localization.refuse("failed", "first-pass estimate is not trusted for planning the second "
+                                       "pass", axes=self.axes, compute_s=sw.times)
+        scans.append(line_scan(arm, mag, center_b, v, self.pass_length, speed, self.latency))
+        sigma = noise_sd(np.concatenate([s.field for s in scans]))
+        with sw:
+            fit = self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit)
+        if fit is None:
+            return Localization.refuse("failed", "joint fit did not converge", axes=self.axes, compute_s=sw.times)
+        return self._judge(fit, sw)
+
+    def _judge(self, fit, sw) -> Localization:
+        if fit["norm_rms"] > self.max_residual:
+            return Localization.refuse(
+                "failed", f"the model does not explain the data (residual {fit['rms'] / UT:.1f} uT RMS, "
+                f"{fit['norm_rms']:.1f} noise sds; wrong shape or a disturbed field?)", axes=self.axes,
+                compute_s=sw.times, residual_rms=fit["rms"])
+        if not np.all(fit["sd"] < self.max_sd):
+            return Localization.refuse("failed", f"position poorly determined (sd {np.round(fit['sd'] / MM, 2).tolist()} mm)",
+                                       axes=self.axes, compute_s=sw.times)
+        return Localization("ok", fit["center"], axes=self.axes, normal=fit["frame"][:, 2],
+                            covariance=fit["cov"], residual_rms=fit["rms"], compute_s=sw.times,
+                            extras={"remanence_uT": fit["remanence"] / UT, "latency_ms": fit["latency"] * 1e3,
+                                    "ambient_uT": (fit["ambient"] / UT).tolist()})
+
+    # ------------------------------------------------------------------ the fit
+    def fit(self, scans, sticker, model, F, sigma, fit_latency, init=None):
+        data = [bin_scan(s.valid(), self.bin_size) for s in scans]
+        t = np.concatenate([d["t"] for d in data])
+        pad = np.concatenate([d["pos"] for d in data])
+        vel = np.concatenate([d["vel"] for d in data])
+        meas = np.concatenate([d["field"] for d in data])
+        rots = [d["rot"] for d in data]
+        sizes = [len(d["t"]) for d in data]
+        geo = self.geometry
+        chip_rot = [geo.chip_rotation(r) for r in rots]
+        chip_off = [r @ geo.chip_in_pad().position for r in rots]
+        w = 1.0 / (sigma / np.sqrt(self.bin_size))
+        origin = pad.mean(axis=0)
+
+        def unpack(x):
+            c = origin + x[0:3] * MM
+            frame = tilted_frame(F, x[3], x[4])
+            br = sticker.remanence * np.exp(x[5])
+            amb = x[6:9] * UT
+            tau = x[9] * 1e-3 if fit_latency else 0.0
+            return c, frame, br, amb, tau
+
+        def predict(x):
+            c, frame, br, amb, tau = unpack(x)
+            out = []
+            i0 = 0
+            for k, n_k in enumerate(sizes):
+                sl = slice(i0, i0 + n_k)
+                pts = pad[sl] - vel[sl] * tau + chip_off[k]
+                b = model.field(pts, c, frame, br)
+                out.append(b @ chip_rot[k] + amb)
+                i0 += n_k
+            return np.concatenate(out)
+
+        def resid(x):
+            return ((predict(x) - meas) * w).ravel()
+
+        if init is None:
+            x0 = self._initial(pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin)
+        else:  # continue from a previous fit (its centre is absolute; the origin moved)
+            x0 = np.r_[(init["center"] - origin) / MM, init["x"][3:9]]
+        if fit_latency:
+            x0 = np.r_[x0[:9], self.latency * 1e3]
+        lo = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000]
+        hi = np.r_[80, 80, 80, 0.35, 0.35, np.log(3.0), 2000, 2000, 2000]
+        if fit_latency:
+            lo, hi = np.r_[lo, -20.0], np.r_[hi, 80.0]
+        x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
+        try:
+            r = least_squares(resid, x0, bounds=(lo, hi), loss="soft_l1", f_scale=2.0, x_scale="jac",
+                              max_nfev=200)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+        if not np.all(np.isfinite(r.x)):
+            return None
+        res = r.fun.reshape(-1, 3)
+        norm_rms = float(np.sqrt(np.mean(res**2)))
+        J = r.jac
+        try:
+            cov_x = np.linalg.pinv(J.T @ J) * max(norm_rms**2, 1.0)
+        except np.linalg.LinAlgError:
+            return None
+        c, frame, br, amb, tau = unpack(r.x)
+        cov = cov_x[:3, :3] * MM**2
+        rms = float(np.sqrt(np.mean(((res / w) ** 2))))
+        return {"x": r.x, "center": c, "frame": frame, "remanence": br, "ambient": amb, "latency": tau,
+                "cov": cov, "sd": np.sqrt(np.clip(np.diag(F.T @ cov @ F), 0, None)),
+                "norm_rms": norm_rms, "rms": rms, "origin": origin}
+
+    def _initial(self, pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin):
+        """Grid over the centre (variable projection: remanence and ambient solved linearly)."""
+        u, v, n = F.T
+        k0 = sizes[0]
+        pts = pad[:k0] + chip_off[0]
+        y = meas[:k0]
+        dev = np.linalg.norm(y - np.median(y, axis=0), axis=1)
+        s_peak = (pad[int(np.argmax(dev))] - origin) @ u
+        h_pad = 0.0  # the pad's own height is the grid's reference
+        best = (np.inf, None)
+        ww = np.tile(w, k0)
+        for du in s_peak + np.array([-4, -2, 0, 2, 4]) * MM:
+            for dv in np.arange(-20, 20.1, 2.5) * MM:
+                for dn in np.array([4, 6, 8, 10, 13, 16, 20, 25, 32, 40]) * MM:
+                    c = origin + u * du + v * dv - n * (dn - h_pad)
+                    f = model.field(pts, c, F, sticker.remanence) @ chip_rot[0]
+                    A = np.column_stack([f.ravel(), np.tile(np.eye(3), (k0, 1))]) * ww[:, None]
+                    coef, *_ = np.linalg.lstsq(A, y.ravel() * ww, rcond=None)
+                    if coef[0] <= 0:
+                        continue
+                    err = np.sum((A @ coef - y.ravel() * ww) ** 2)
+                    if err < best[0]:
+                        best = (err, (c, coef))
+        if best[1] is None:
+            return np.zeros(9)
+        c, coef = best[1]
+        return np.r_[(c - origin) / MM, 0.0, 0.0, np.log(np.clip(coef[0], 0.31, 2.9)), coef[1:] / UT]
