@@ -15,7 +15,7 @@ MT = 1e-3  #: one millitesla in tesla
 KPA = 1e3  #: one kilopascal in pascal
 DEG = np.pi / 180.0  #: one degree in radians
 MM_PER_MIN = 1e-3 / 60.0  #: one mm/min in m/s
-MU0 = 4e-7 * np.pi  #: vacuum permeability, T m / A (magpylib's convention)
+MU0 = 4e-7 * np.pi  #: vacuum permeability, T m / A (the classical value; CODATA differs by 5.5e-10)
 
 
 def mm(x):

@@ -46,6 +46,8 @@ class _PaperMethod(Localizer):
     def __init__(self, *a, passes=PASSES, **kw):
         super().__init__(*a, **kw)
         self.passes = passes
+        self.offsets: list[float] = []  # Be of the long passes' Gaussian fits, T
+        self._last_offset = None
 
     def _axes_vectors(self, sticker: StickerSpec):
         F = sticker.frame
@@ -59,6 +61,7 @@ class _PaperMethod(Localizer):
 
     def localize(self, arm, mag, sticker):
         sw = Stopwatch()
+        self.offsets, self._last_offset = [], None
         dirs = self._axes_vectors(sticker)
         for length, duration in self.passes:
             for axis_name, d in zip(self.axes, dirs):
@@ -74,6 +77,8 @@ class _PaperMethod(Localizer):
                     target_s, why = self.peak(s, scan.bz, sticker, length)
                 if target_s is None:
                     return Localization.refuse("failed", f"{axis_name} pass: {why}", axes=self.axes)
+                if length == self.passes[0][0] and self._last_offset is not None:
+                    self.offsets.append(self._last_offset)
                 arm.move_to(here + d * target_s, speed=self.passes[0][0] / self.passes[0][1])
         return self._finish(arm, sticker, sw)
 
@@ -123,6 +128,7 @@ class Gauss1D(_PaperMethod):
             return None, str(e)
         if abs(mu) > length / 2 + 10 * MM:
             return None, f"fitted centre {mu / MM:.1f} mm is far outside the {length / MM:.0f} mm pass"
+        self._last_offset = p[3] * UT
         return mu, ""
 
 
@@ -148,10 +154,14 @@ class Gauss3D(Gauss2D):
         n = sticker.frame[:, 2]
         R, T = (sticker.radius if sticker.shape == "disc" else sticker.extent), sticker.thickness
         # a first guess of the distance from the Bz reading here and the nominal Br (Eq. 2)
+        # The ambient offset: what the long passes' Gaussians saw far from the sticker (Be);
+        # the paper's start value, 80 uT, if they saw none.
+        be = float(np.median(self.offsets)) if self.offsets else 80 * UT
         mag.clear()
         bz_now = np.median([mag.read().field[2] for _ in range(10)])
-        chip_dist = _invert_eq2(bz_now - 80 * UT, sticker.remanence, R, T)
+        chip_dist = _invert_eq2(bz_now - be, sticker.remanence, R, T)
         pad_dist = max(chip_dist - self.geometry.depth, 0.0)
+        safe = pad_dist  # never step further than the nominal-Br reading implies
         rounds = 0
         while True:
             rounds += 1
@@ -163,15 +173,17 @@ class Gauss3D(Gauss2D):
             travelled = (p0 - scan.pad_position) @ n  # toward the sticker, m
             with sw:
                 try:
-                    d_start = _fit_eq2(travelled, scan.bz, R, T, self.geometry.depth)
+                    d_start = _fit_eq2(travelled, scan.bz, R, T, self.geometry.depth, be)
                 except RuntimeError as e:
                     return Localization.refuse("failed", f"approach fit: {e}", axes=self.axes)
             pad_dist = d_start - length  # pad to surface, after this pass
             if pad_dist < 0:
                 return Localization.refuse("failed", "approach fit puts the surface behind the finger", axes=self.axes)
-            step = 0.5 * pad_dist
+            safe -= length
+            step = min(0.5 * pad_dist, 0.5 * max(safe, 0.0))
             if step < self.stop_step or rounds >= self.max_rounds:
                 break
+            safe -= step
             arm.move_to(arm.pose().position - n * step, speed=length / self.approach_duration)
             pad_dist -= step
         pos = arm.pose().position
@@ -194,18 +206,21 @@ def _invert_eq2(bz, remanence, R, T) -> float:
     return 0.5 * (lo + hi)
 
 
-def _fit_eq2(travelled, bz, R, T, depth) -> float:
+def _fit_eq2(travelled, bz, R, T, depth, offset) -> float:
     """Fit Eq. 2 to Bz along an approach pass; returns the pad's distance to the surface at
-    the pass start, m. Unknowns: that distance, Br (bounded, paper) and an offset (T)."""
+    the pass start, m. Unknowns: that distance (up to 40 mm, the signal's range), Br
+    (bounded, paper) and an offset within 40 uT of the ambient ``offset`` (T) the lateral
+    passes saw: a short pass alone cannot tell an offset from a distance."""
     def model(x, d0, br, off):
         z_mm = d0 + depth / MM - x  # chip to face, mm
         return bz_on_axis(z_mm * MM, br * UT, R, T) / UT + off
 
     x = travelled / MM
     y = bz / UT
-    p0 = [max(5.0, x.max() + 1.0), 4000.0, 80.0]
-    lo = [x.max(), BR_BOUNDS[0] / UT, -500.0]  # the pass did not go through the surface
-    hi = [100.0, BR_BOUNDS[1] / UT, 500.0]
+    be = offset / UT
+    p0 = [max(5.0, x.max() + 1.0), 4000.0, be]
+    lo = [x.max(), BR_BOUNDS[0] / UT, be - 40.0]  # the pass did not go through the surface
+    hi = [40.0, BR_BOUNDS[1] / UT, be + 40.0]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
