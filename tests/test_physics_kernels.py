@@ -345,3 +345,20 @@ def test_bad_input_is_refused_with_one_message_shape(make, message):
         make()
     assert str(info.value).startswith(message), str(info.value)
     assert "; instead received " in str(info.value)
+
+
+# ------------------------------------------------------------------ special function
+def test_cel_reproduces_the_complete_elliptic_integrals():
+    from scipy.special import ellipe, ellipk, elliprf, elliprj
+
+    rng = np.random.default_rng(14)
+    for m in np.concatenate((rng.uniform(0, 1, 200), [0.0, 1 - 1e-12, 1e-12])):
+        kc = np.sqrt(1 - m)
+        assert kernels.cel(kc, 1.0, 1.0, 1.0) == pytest.approx(ellipk(m), rel=1e-14)
+        assert kernels.cel(kc, 1.0, 1.0, kc * kc) == pytest.approx(ellipe(m), rel=1e-14)
+        for n in (-3.0, 0.5, 2.0):  # Pi(n, m); n > 1 is the principal value (p < 0 branch)
+            pi_nm = elliprf(0, 1 - m, 1) + n / 3 * elliprj(0, 1 - m, 1, 1 - n)
+            assert kernels.cel(kc, 1 - n, 1.0, 1.0) == pytest.approx(pi_nm, rel=1e-12)
+        pair = kernels.cel_pair(kc, 1.0, 1.0, -1.0, 0.3, 1.0, 0.5)
+        assert pair == (kernels.cel(kc, 1.0, 1.0, -1.0), kernels.cel(kc, 0.3, 1.0, 0.5))
+    assert np.isnan(kernels.cel(0.0, 1.0, 1.0, 1.0))

@@ -37,9 +37,28 @@ _CEL_TOL = 1e-8  # AGM convergence is quadratic: this gives full double precisio
 _EDGE_RTOL = 1e-15  # relative distance to count as "on an edge" (magpylib's choice)
 _DIPOLE_K = MU0 / (4.0 * np.pi)  # T m / A
 
+# IEEE semantics (x/0 -> inf, no Python exception checks), compiled once, cached on disk
+_jit = njit(cache=True, error_model="numpy")
+
 
 # ----------------------------------------------------------------- special function
-@njit(cache=True)
+@_jit
+def _cel_prepare(kc, p, c, s):
+    """Bulirsch's first step: (p, c, s) made ready for the AGM loop."""
+    if p > 0.0:
+        p = np.sqrt(p)
+        return p, c, s / p
+    f = kc * kc
+    q = 1.0 - f
+    g = 1.0 - p
+    f = f - p
+    q = q * (s - c * p)
+    p = np.sqrt(f / g)
+    c = (c - s) / g
+    return p, c, -q / (g * g * p) + c * p
+
+
+@_jit
 def cel(kc, p, c, s):
     """Bulirsch's complete elliptic integral, dimensionless.
 
@@ -49,18 +68,7 @@ def cel(kc, p, c, s):
     """
     if kc == 0.0:
         return np.nan
-    if p > 0.0:
-        p = np.sqrt(p)
-        s = s / p
-    else:
-        f = kc * kc
-        q = 1.0 - f
-        g = 1.0 - p
-        f = f - p
-        q = q * (s - c * p)
-        p = np.sqrt(f / g)
-        c = (c - s) / g
-        s = -q / (g * g * p) + c * p
+    p, c, s = _cel_prepare(kc, p, c, s)
     em = 1.0
     qc = abs(kc)
     kk = qc
@@ -77,8 +85,39 @@ def cel(kc, p, c, s):
     return 0.5 * np.pi * (s + c * em) / (em * (em + p))
 
 
+@_jit
+def cel_pair(kc, p1, c1, s1, p2, c2, s2):
+    """cel(kc, p1, c1, s1) and cel(kc, p2, c2, s2) in one pass.
+
+    The AGM sequence of Bulirsch's algorithm depends on kc alone, so two
+    integrals with the same modulus share it (half the square roots).
+    """
+    if kc == 0.0:
+        return np.nan, np.nan
+    p1, c1, s1 = _cel_prepare(kc, p1, c1, s1)
+    p2, c2, s2 = _cel_prepare(kc, p2, c2, s2)
+    em = 1.0
+    qc = abs(kc)
+    kk = qc
+    while True:
+        g1 = kk / p1
+        c1, s1 = c1 + s1 / p1, 2.0 * (s1 + c1 * g1)
+        p1 = p1 + g1
+        g2 = kk / p2
+        c2, s2 = c2 + s2 / p2, 2.0 * (s2 + c2 * g2)
+        p2 = p2 + g2
+        g = em
+        em = em + qc
+        if abs(g - qc) <= g * _CEL_TOL:
+            break
+        qc = 2.0 * np.sqrt(kk)
+        kk = em * qc
+    h = 0.5 * np.pi
+    return h * (s1 + c1 * em) / (em * (em + p1)), h * (s2 + c2 * em) / (em * (em + p2))
+
+
 # ------------------------------------------------------------------ cylinder (disc)
-@njit(cache=True)
+@_jit
 def _cylinder_unit(r, z, z0):
     """(B_rho, B_z) of a cylinder of unit radius and unit polarization.
 
@@ -95,16 +134,14 @@ def _cylinder_unit(r, z, z0):
     k0 = np.sqrt((zmh * zmh + dmr * dmr) / (zmh * zmh + dpr * dpr))
     gamma = dmr / dpr
     g2 = gamma * gamma
-    b_rho = (cel(k1, 1.0, 1.0, -1.0) / sq1 - cel(k0, 1.0, 1.0, -1.0) / sq0) / np.pi
-    b_z = (
-        (zph * cel(k1, g2, 1.0, gamma) / sq1 - zmh * cel(k0, g2, 1.0, gamma) / sq0)
-        / dpr
-        / np.pi
-    )
+    r1, z1 = cel_pair(k1, 1.0, 1.0, -1.0, g2, 1.0, gamma)
+    r0, z0_ = cel_pair(k0, 1.0, 1.0, -1.0, g2, 1.0, gamma)
+    b_rho = (r1 / sq1 - r0 / sq0) / np.pi
+    b_z = (zph * z1 / sq1 - zmh * z0_ / sq0) / dpr / np.pi
     return b_rho, b_z
 
 
-@njit(cache=True)
+@_jit
 def _cylinder_point(x, y, z, radius, half_height, polarization):
     """B (T) at one local point (m) of an axially magnetized cylinder."""
     rho = np.sqrt(x * x + y * y)
@@ -122,7 +159,7 @@ def _cylinder_point(x, y, z, radius, half_height, polarization):
     return f * x, f * y, b_z * polarization
 
 
-@njit(cache=True)
+@_jit
 def _ring_point(x, y, z, inner_radius, outer_radius, half_height, polarization):
     bx, by, bz = _cylinder_point(x, y, z, outer_radius, half_height, polarization)
     if inner_radius > 0.0:
@@ -133,7 +170,7 @@ def _ring_point(x, y, z, inner_radius, outer_radius, half_height, polarization):
     return bx, by, bz
 
 
-@njit(cache=True)
+@_jit
 def cylinder_axial_B(points, radius, height, polarization):
     """B of an axially magnetized cylinder (disc), local frame.
 
@@ -158,7 +195,7 @@ def cylinder_axial_B(points, radius, height, polarization):
     return out
 
 
-@njit(cache=True)
+@_jit
 def ring_axial_B(points, inner_radius, outer_radius, height, polarization):
     """B of an axially magnetized ring (outer cylinder minus inner), local frame.
 
@@ -187,7 +224,7 @@ def ring_axial_B(points, inner_radius, outer_radius, height, polarization):
 
 
 # -------------------------------------------------------------------------- cuboid
-@njit(cache=True)
+@_jit
 def _cuboid_octant(x, y, z, a, b, c, px, py, pz):
     """B of a cuboid for an observer with x >= 0, y <= 0, z <= 0 (half sides a, b, c)."""
     xma, xpa = x - a, x + a
@@ -251,7 +288,7 @@ def _cuboid_octant(x, y, z, a, b, c, px, py, pz):
     return bx, by, bz
 
 
-@njit(cache=True)
+@_jit
 def _on_cuboid_edge(x, y, z, a, b, c):
     """True where the observer lies on an edge of the cuboid (half sides a, b, c)."""
     dx, dy, dz = abs(x) - a, abs(y) - b, abs(z) - c
@@ -260,7 +297,7 @@ def _on_cuboid_edge(x, y, z, a, b, c):
     return (sy and sz and ix) or (sx and sz and iy) or (sx and sy and iz)
 
 
-@njit(cache=True)
+@_jit
 def _cuboid_point(x, y, z, a, b, c, px, py, pz):
     """B (T) at one local point (m) of a cuboid with half sides a, b, c (m)."""
     if px == 0.0 and py == 0.0 and pz == 0.0:
@@ -275,7 +312,7 @@ def _cuboid_point(x, y, z, a, b, c, px, py, pz):
     return fx * bx, fy * by, fz * bz
 
 
-@njit(cache=True)
+@_jit
 def cuboid_B(points, a, b, c, polarization):
     """B of a homogeneously polarized cuboid, local frame.
 
@@ -302,7 +339,7 @@ def cuboid_B(points, a, b, c, polarization):
 
 
 # -------------------------------------------------------------------------- dipole
-@njit(cache=True)
+@_jit
 def _dipole_point(x, y, z, mx, my, mz):
     """B (T) at (x, y, z) (m, relative to the dipole) of a moment (A m^2)."""
     r2 = x * x + y * y + z * z
@@ -323,7 +360,7 @@ def _dipole_point(x, y, z, mx, my, mz):
     )
 
 
-@njit(cache=True)
+@_jit
 def dipole_B(points, moment):
     """B of a point dipole at the origin.
 
@@ -345,7 +382,7 @@ def dipole_B(points, moment):
 
 
 # ------------------------------------------------------------- fused base-frame kernels
-@njit(cache=True)
+@_jit
 def _to_local(p, center, rot):
     """Base point p (3,) to the local frame: rot^T (p - center)."""
     dx, dy, dz = p[0] - center[0], p[1] - center[1], p[2] - center[2]
@@ -356,7 +393,7 @@ def _to_local(p, center, rot):
     )
 
 
-@njit(cache=True)
+@_jit
 def _add_to_base(out, i, rot, bx, by, bz):
     """out[i] += rot @ (bx, by, bz)."""
     out[i, 0] += rot[0, 0] * bx + rot[0, 1] * by + rot[0, 2] * bz
@@ -364,7 +401,7 @@ def _add_to_base(out, i, rot, bx, by, bz):
     out[i, 2] += rot[2, 0] * bx + rot[2, 1] * by + rot[2, 2] * bz
 
 
-@njit(cache=True)
+@_jit
 def disc_B_pose(points, center, rotation, radius, height, polarization):
     """B of one disc placed in the base frame.
 
@@ -387,7 +424,7 @@ def disc_B_pose(points, center, rotation, radius, height, polarization):
     return out
 
 
-@njit(cache=True)
+@_jit
 def ring_B_pose(points, center, rotation, inner_radius, outer_radius, height, polarization):
     """B of one ring placed in the base frame.
 
@@ -411,7 +448,7 @@ def ring_B_pose(points, center, rotation, inner_radius, outer_radius, height, po
     return out
 
 
-@njit(cache=True)
+@_jit
 def cuboid_B_pose(points, center, rotation, a, b, c, polarization_local):
     """B of one cuboid placed in the base frame.
 
@@ -436,7 +473,7 @@ def cuboid_B_pose(points, center, rotation, a, b, c, polarization_local):
 
 
 # ---------------------------------------------------------- many elements, summed
-@njit(cache=True)
+@_jit
 def discs_B_pose(points, centers, rotations, radii, heights, polarizations):
     """Summed B of K discs placed in the base frame (layers, clumps of a sticker).
 
@@ -464,7 +501,7 @@ def discs_B_pose(points, centers, rotations, radii, heights, polarizations):
     return out
 
 
-@njit(cache=True)
+@_jit
 def cuboids_B_pose(points, centers, rotations, sides, polarizations_local):
     """Summed B of K cuboids placed in the base frame.
 
@@ -491,7 +528,7 @@ def cuboids_B_pose(points, centers, rotations, sides, polarizations_local):
     return out
 
 
-@njit(cache=True)
+@_jit
 def dipoles_B(points, positions, moments):
     """Summed B of K point dipoles, base frame.
 
