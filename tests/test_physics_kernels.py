@@ -362,3 +362,17 @@ def test_cel_reproduces_the_complete_elliptic_integrals():
         pair = kernels.cel_pair(kc, 1.0, 1.0, -1.0, 0.3, 1.0, 0.5)
         assert pair == (kernels.cel(kc, 1.0, 1.0, -1.0), kernels.cel(kc, 0.3, 1.0, 0.5))
     assert np.isnan(kernels.cel(0.0, 1.0, 1.0, 1.0))
+
+
+# ------------------------------------------------------------------------ benchmark
+def test_benchmark_contenders_compute_the_same_field():
+    from magsticker.bench import field as bench
+
+    report = bench.run(points=(1, 50), repeats=1, min_time=0.001)
+    assert set(report["results"]) >= {"magsticker Disc.field", "magsticker kernels.disc_B_pose",
+                                       "magpylib Cylinder.getB"}
+    for res in report["results"].values():
+        for n, r in res.items():
+            assert r["max_dev_T"] < 1e-15 and r["s_per_call"] > 0 and r["points_per_s"] == n / r["s_per_call"]
+    text = bench.format_report(report, "python -m magsticker.bench.field")
+    assert "| magsticker Disc.field | 50 |" in text
