@@ -141,6 +141,20 @@ def test_on_axis_field_has_no_radial_part_and_edges_are_finite():
     assert np.all(np.isfinite(kernels.cylinder_axial_B(rim, radius, height, 1.0)))
     on_edge = np.array([[radius, 0.0, height / 2], [0.0, -radius, -height / 2]])
     assert np.all(kernels.cylinder_axial_B(on_edge, radius, height, 1.0) == 0.0)  # as magpylib
+    # 1 to 100 nm from a rim: large (log singularity) but finite and exact
+    rng = np.random.default_rng(15)
+    d, t = _log_uniform(rng, 1e-9, 1e-7, 2000), rng.uniform(0, 2 * np.pi, 2000)
+    p = _cyl_to_xyz(rng, radius + d * np.cos(t), height / 2 + d * np.sin(t))
+    ref = magpy.magnet.Cylinder(dimension=(2 * radius, height), polarization=(0, 0, 1.0)).getB(p)
+    b = kernels.cylinder_axial_B(p, radius, height, 1.0)
+    assert np.all(np.linalg.norm(b, axis=1) > 1.0)  # the rim singularity, not a zero
+    assert_field_close(b, ref, rtol=1e-6)  # both lose digits to cancellation this close
+    sides = np.array([0.025, 0.008, 0.003])
+    q = np.column_stack((rng.uniform(-0.01, 0.01, 2000), sides[1] / 2 + d * np.cos(t), sides[2] / 2 + d * np.sin(t)))
+    ref = magpy.magnet.Cuboid(dimension=sides, polarization=(0, 0, 1.0)).getB(q)
+    b = kernels.cuboid_B(q, *sides, np.array([0.0, 0.0, 1.0]))
+    assert np.all(np.linalg.norm(b, axis=1) > 1.0)
+    assert_field_close(b, ref, rtol=1e-6)
 
 
 @pytest.mark.parametrize("shape", ["disc", "ring", "cuboid"])

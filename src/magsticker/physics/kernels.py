@@ -17,7 +17,11 @@ Closed forms:
 - point dipole.
 
 Points exactly on an edge (where the closed forms diverge) return (0, 0, 0), as
-magpylib does. The on-axis case (rho = 0) is exact.
+magpylib does. The on-axis case (rho = 0) is exact. Closer to a cuboid edge than
+about 1e-8 of its size (0.1 nm for a centimetre magnet) the logarithms lose all
+digits and a component may come out inf or NaN, as magpylib's do; far away
+(hundreds of sizes) the cuboid form keeps about 1e-6 of relative precision, the
+cylinder form about eps * (distance / size)^2.
 
 Frames: a "local" kernel wants points in the magnet's own frame (origin at the
 body centre, cylinder axis = z, magnetization +z for discs and rings). A
