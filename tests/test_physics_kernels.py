@@ -334,6 +334,23 @@ def test_moments_volumes_and_groups():
     assert np.allclose(dip.field([0, 0, 1.0]), ring.field([0, 0, 1.0]), rtol=1e-4)
 
 
+def test_group_of_every_kind_is_the_sum_of_its_members():
+    rng = np.random.default_rng(16)
+    rot = [random_rotation(rng) for _ in range(4)]
+    members = [
+        Disc(0.01, 0.002, 0.4, rng.normal(size=3) * 0.01, rot[0]),
+        Ring(0.008, 0.013, 0.0015, -0.3, rng.normal(size=3) * 0.01, rot[1]),
+        Ring(0.0, 0.005, 0.001, 0.2, rng.normal(size=3) * 0.01, rot[2]),
+        Rect(0.025, 0.008, 0.003, [0.1, 0.2, 0.4], rng.normal(size=3) * 0.01, rot[3]),
+        Dipole(rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.01),
+    ]
+    group = MagnetGroup([members[0], MagnetGroup(members[1:3]), MagnetGroup([MagnetGroup(members[3:])])])
+    p = rng.normal(size=(2000, 3)) * 0.03
+    assert_field_close(group.field(p), sum(m.field(p) for m in members), rtol=1e-12, atol=1e-16)
+    assert np.allclose(group.moment, sum(m.moment for m in members), rtol=1e-14)
+    assert MagnetGroup([]).field(p).shape == p.shape and not MagnetGroup([]).field(p).any()
+
+
 @pytest.mark.parametrize(
     "make, message",
     [

@@ -276,7 +276,12 @@ Magnet = Disc | Ring | Rect | Dipole
 
 
 class MagnetGroup:
-    """Several magnets whose fields add (a sticker made of layers and clumps)."""
+    """Several magnets whose fields add (a sticker made of layers and clumps).
+
+    The members are packed once into arrays per kind (discs, with each ring as an
+    outer disc plus an opposite inner one; cuboids; dipoles), so ``field`` makes
+    at most three compiled calls however many members there are.
+    """
 
     def __init__(self, magnets):
         items = list(magnets)
@@ -284,6 +289,7 @@ class MagnetGroup:
             if not isinstance(m, (Disc, Ring, Rect, Dipole, MagnetGroup)):
                 _fail(f"MagnetGroup item {i}", "a Disc, Ring, Rect, Dipole or MagnetGroup", m)
         self._magnets = tuple(items)
+        self._packed = _pack(_flatten(self._magnets))
 
     @property
     def magnets(self) -> tuple:
@@ -314,10 +320,46 @@ class MagnetGroup:
     def field(self, points) -> np.ndarray:
         """Summed B (T) at base-frame points (3,) or (N, 3), m."""
         p, single = _points("MagnetGroup.field points", points)
+        discs, cuboids, dipoles = self._packed
         total = np.zeros_like(p)
-        for m in self._magnets:
-            total += m.field(p)
+        if discs is not None:
+            total += kernels.discs_B_pose(p, *discs)
+        if cuboids is not None:
+            total += kernels.cuboids_B_pose(p, *cuboids)
+        if dipoles is not None:
+            total += kernels.dipoles_B(p, *dipoles)
         return _out(total, single)
+
+
+def _flatten(magnets):
+    for m in magnets:
+        if isinstance(m, MagnetGroup):
+            yield from _flatten(m.magnets)
+        else:
+            yield m
+
+
+def _pack(magnets):
+    """Kernel arguments (or None) for the discs, cuboids and dipoles among ``magnets``."""
+    discs, cuboids, dipoles = [], [], []
+    for m in magnets:
+        if isinstance(m, Disc):
+            discs.append((m.position, m.rotation, m.radius, m.thickness, m.polarization))
+        elif isinstance(m, Ring):
+            discs.append((m.position, m.rotation, m.outer_radius, m.thickness, m.polarization))
+            if m.inner_radius > 0.0:
+                discs.append((m.position, m.rotation, m.inner_radius, m.thickness, -m.polarization))
+        elif isinstance(m, Rect):
+            cuboids.append((m.position, m.rotation, (m.length, m.width, m.thickness), m.polarization))
+        else:
+            dipoles.append((m.position, m.moment))
+
+    def columns(rows):
+        if not rows:
+            return None
+        return tuple(np.ascontiguousarray(np.array(col, dtype=float)) for col in zip(*rows))
+
+    return columns(discs), columns(cuboids), columns(dipoles)
 
 
 def _set(obj, name: str, value) -> None:
