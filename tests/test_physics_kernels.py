@@ -141,6 +141,20 @@ def test_on_axis_field_has_no_radial_part_and_edges_are_finite():
     assert np.all(np.isfinite(kernels.cylinder_axial_B(rim, radius, height, 1.0)))
     on_edge = np.array([[radius, 0.0, height / 2], [0.0, -radius, -height / 2]])
     assert np.all(kernels.cylinder_axial_B(on_edge, radius, height, 1.0) == 0.0)  # as magpylib
+    # 1 to 100 nm from a rim: large (log singularity) but finite and exact
+    rng = np.random.default_rng(15)
+    d, t = _log_uniform(rng, 1e-9, 1e-7, 2000), rng.uniform(0, 2 * np.pi, 2000)
+    p = _cyl_to_xyz(rng, radius + d * np.cos(t), height / 2 + d * np.sin(t))
+    ref = magpy.magnet.Cylinder(dimension=(2 * radius, height), polarization=(0, 0, 1.0)).getB(p)
+    b = kernels.cylinder_axial_B(p, radius, height, 1.0)
+    assert np.all(np.linalg.norm(b, axis=1) > 1.0)  # the rim singularity, not a zero
+    assert_field_close(b, ref, rtol=1e-6)  # both lose digits to cancellation this close
+    sides = np.array([0.025, 0.008, 0.003])
+    q = np.column_stack((rng.uniform(-0.01, 0.01, 2000), sides[1] / 2 + d * np.cos(t), sides[2] / 2 + d * np.sin(t)))
+    ref = magpy.magnet.Cuboid(dimension=sides, polarization=(0, 0, 1.0)).getB(q)
+    b = kernels.cuboid_B(q, *sides, np.array([0.0, 0.0, 1.0]))
+    assert np.all(np.linalg.norm(b, axis=1) > 1.0)
+    assert_field_close(b, ref, rtol=1e-6)
 
 
 @pytest.mark.parametrize("shape", ["disc", "ring", "cuboid"])
@@ -320,6 +334,23 @@ def test_moments_volumes_and_groups():
     assert np.allclose(dip.field([0, 0, 1.0]), ring.field([0, 0, 1.0]), rtol=1e-4)
 
 
+def test_group_of_every_kind_is_the_sum_of_its_members():
+    rng = np.random.default_rng(16)
+    rot = [random_rotation(rng) for _ in range(4)]
+    members = [
+        Disc(0.01, 0.002, 0.4, rng.normal(size=3) * 0.01, rot[0]),
+        Ring(0.008, 0.013, 0.0015, -0.3, rng.normal(size=3) * 0.01, rot[1]),
+        Ring(0.0, 0.005, 0.001, 0.2, rng.normal(size=3) * 0.01, rot[2]),
+        Rect(0.025, 0.008, 0.003, [0.1, 0.2, 0.4], rng.normal(size=3) * 0.01, rot[3]),
+        Dipole(rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.01),
+    ]
+    group = MagnetGroup([members[0], MagnetGroup(members[1:3]), MagnetGroup([MagnetGroup(members[3:])])])
+    p = rng.normal(size=(2000, 3)) * 0.03
+    assert_field_close(group.field(p), sum(m.field(p) for m in members), rtol=1e-12, atol=1e-16)
+    assert np.allclose(group.moment, sum(m.moment for m in members), rtol=1e-14)
+    assert MagnetGroup([]).field(p).shape == p.shape and not MagnetGroup([]).field(p).any()
+
+
 @pytest.mark.parametrize(
     "make, message",
     [
@@ -345,3 +376,34 @@ def test_bad_input_is_refused_with_one_message_shape(make, message):
         make()
     assert str(info.value).startswith(message), str(info.value)
     assert "; instead received " in str(info.value)
+
+
+# ------------------------------------------------------------------ special function
+def test_cel_reproduces_the_complete_elliptic_integrals():
+    from scipy.special import ellipe, ellipk, elliprf, elliprj
+
+    rng = np.random.default_rng(14)
+    for m in np.concatenate((rng.uniform(0, 1, 200), [0.0, 1 - 1e-12, 1e-12])):
+        kc = np.sqrt(1 - m)
+        assert kernels.cel(kc, 1.0, 1.0, 1.0) == pytest.approx(ellipk(m), rel=1e-14)
+        assert kernels.cel(kc, 1.0, 1.0, kc * kc) == pytest.approx(ellipe(m), rel=1e-14)
+        for n in (-3.0, 0.5, 2.0):  # Pi(n, m); n > 1 is the principal value (p < 0 branch)
+            pi_nm = elliprf(0, 1 - m, 1) + n / 3 * elliprj(0, 1 - m, 1, 1 - n)
+            assert kernels.cel(kc, 1 - n, 1.0, 1.0) == pytest.approx(pi_nm, rel=1e-12)
+        pair = kernels.cel_pair(kc, 1.0, 1.0, -1.0, 0.3, 1.0, 0.5)
+        assert pair == (kernels.cel(kc, 1.0, 1.0, -1.0), kernels.cel(kc, 0.3, 1.0, 0.5))
+    assert np.isnan(kernels.cel(0.0, 1.0, 1.0, 1.0))
+
+
+# ------------------------------------------------------------------------ benchmark
+def test_benchmark_contenders_compute_the_same_field():
+    from magsticker.bench import field as bench
+
+    report = bench.run(points=(1, 50), repeats=1, min_time=0.001)
+    assert set(report["results"]) >= {"magsticker Disc.field", "magsticker kernels.disc_B_pose",
+                                       "magpylib Cylinder.getB"}
+    for res in report["results"].values():
+        for n, r in res.items():
+            assert r["max_dev_T"] < 1e-15 and r["s_per_call"] > 0 and r["points_per_s"] == n / r["s_per_call"]
+    text = bench.format_report(report, "python -m magsticker.bench.field")
+    assert "| magsticker Disc.field | 50 |" in text
