@@ -212,29 +212,38 @@ class ModelLocalizer(Localizer):
                 "norm_rms": norm_rms, "rms": rms, "origin": origin}
 
     def _initial(self, pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin):
-        """Grid over the centre (variable projection: remanence and ambient solved linearly)."""
+        """Grid over the centre, all candidates in one kernel call (variable projection: for
+        each candidate centre the remanence and the ambient field are solved linearly)."""
         u, v, n = F.T
         k0 = sizes[0]
         pts = pad[:k0] + chip_off[0]
         y = meas[:k0]
         dev = np.linalg.norm(y - np.median(y, axis=0), axis=1)
         s_peak = (pad[int(np.argmax(dev))] - origin) @ u
-        h_pad = 0.0  # the pad's own height is the grid's reference
-        best = (np.inf, None)
-        ww = np.tile(w, k0)
-        for du in s_peak + np.array([-4, -2, 0, 2, 4]) * MM:
-            for dv in np.arange(-20, 20.1, 2.5) * MM:
-                for dn in np.array([4, 6, 8, 10, 13, 16, 20, 25, 32, 40]) * MM:
-                    c = origin + u * du + v * dv - n * (dn - h_pad)
-                    f = model.field(pts, c, F, sticker.remanence) @ chip_rot[0]
-                    A = np.column_stack([f.ravel(), np.tile(np.eye(3), (k0, 1))]) * ww[:, None]
-                    coef, *_ = np.linalg.lstsq(A, y.ravel() * ww, rcond=None)
-                    if coef[0] <= 0:
-                        continue
-                    err = np.sum((A @ coef - y.ravel() * ww) ** 2)
-                    if err < best[0]:
-                        best = (err, (c, coef))
-        if best[1] is None:
+        du = s_peak + np.array([-3.0, 0.0, 3.0]) * MM
+        dv = np.arange(-20, 20.1, 2.5) * MM
+        dn = np.array([4, 6, 8, 10, 13, 16, 20, 25, 32, 40]) * MM
+        G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
+        centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
+        # the field is translation invariant: shift the observers instead of the sticker
+        rel = (pts[None, :, :] - centers[:, None, :]).reshape(-1, 3) + origin
+        f = model.field(rel, origin, F, sticker.remanence).reshape(len(G), k0, 3) @ chip_rot[0]
+        # per candidate: y ~ a * f + b (a: remanence scale, b: ambient), weighted per axis
+        fw = f * w
+        yw = y * w
+        sff = np.einsum("gij,gij->g", fw, fw)
+        sfw = np.einsum("gij,j->gj", fw, w)  # sum_i f_ij w_j
+        sfy = np.einsum("gij,ij->g", fw, yw)
+        sw2 = k0 * w**2
+        syw = (yw * w).sum(axis=0)
+        # normal equations of [a, b1, b2, b3]: eliminate b analytically
+        denom = sff - np.sum(sfw**2 / sw2, axis=1)
+        a = (sfy - np.sum(sfw * syw / sw2, axis=1)) / np.where(denom > 0, denom, np.inf)
+        b = (syw[None, :] - a[:, None] * sfw) / sw2
+        pred = a[:, None, None] * f + b[:, None, :]
+        err = np.sum(((pred - y[None]) * w) ** 2, axis=(1, 2))
+        err[a <= 0] = np.inf
+        g = int(np.argmin(err))
+        if not np.isfinite(err[g]):
             return np.zeros(9)
-        c, coef = best[1]
-        return np.r_[(c - origin) / MM, 0.0, 0.0, np.log(np.clip(coef[0], 0.31, 2.9)), coef[1:] / UT]
+        return np.r_[(centers[g] - origin) / MM, 0.0, 0.0, np.log(np.clip(a[g], 0.31, 2.9)), b[g] / UT]
