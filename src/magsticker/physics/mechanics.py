@@ -1,0 +1,384 @@
+"""Soft-sticker mechanics: force from compression, hysteresis, and the deformed sticker.
+
+The model (all SI; constants below, each with its reason)
+---------------------------------------------------------
+The sticker is cast Ecoflex 00-30 with 1:1 (by weight) NdFeB powder, degassed for only
+3 minutes. We treat it as a *porous* elastomer composite:
+
+* Backbone (long-time, equilibrium) nominal stress of one layer at compressive strain
+  ``eps = delta / T``::
+
+      sigma(eps) = E0 * k * eps_s * (exp(eps / eps_s) - 1)
+
+  small-strain modulus ``E0 * k``, tangent stiffness growing as ``exp(eps / eps_s)``
+  (pores closing, then the nearly incompressible solid locking), so force flattens
+  the signal above about 20 N. ``E0`` is the Gibson-Ashby modulus of a foam of solid
+  modulus 100 kPa (the paper's Ecoflex figure) and porosity 0.5: ``(1 - 0.5)**2 *
+  100 kPa = 25 kPa``. ``eps_s`` is then calibrated so a T = 2 mm, R = 10 mm disc under
+  a Franka pad gives 20 N at 1 mm (half its thickness), as on the paper's force stand.
+* Settling: particles sink while curing, so the particle volume fraction falls
+  linearly through the thickness, ``phi = phi0 * (1 + s * (1 - 2 zeta))`` (``zeta`` = 0
+  at the dense face, ``s`` = ``settling``). Each of ``n_layers`` slices has a modulus
+  scaled by the Guth-Gold factor ``1 + 2.5 phi + 14.1 phi**2`` (relative to the mean)
+  and a magnetization scaled by ``phi / phi0``. The slices act in series: one stress,
+  each slice its own strain, so the soft, particle-poor face compresses first.
+* Hysteresis: a rate-independent Dahl element multiplies the backbone,
+  ``F = F_e * (1 + h * z)``, ``dz = (sign(d delta) - z) * |d delta| / (c * T)``:
+  loading runs ``h`` above the backbone, unloading ``h`` below, and the branch
+  switches over a travel of about ``c * T``. Plus a small quasi-linear viscoelastic
+  overstress with a broad (log-spaced) relaxation spectrum, so speeds of 25 to
+  100 mm/min give nearly the same loop, as the paper saw.
+
+Geometry under compression (``deformed_disc``)
+----------------------------------------------
+The region under the pad (an equivalent-area circle) gets thinner layer by layer. A
+porous composite loses volume as its pores close; the particles stay where they are,
+so a thinner slice is denser in magnetization (moment conserved). A fraction
+``lateral_flow`` of the lost volume instead flows out and bulges at the rim, carrying
+its particles. The paper's observation (the fingertip signal *rises* with compression
+for T = 2 mm) requires ``lateral_flow`` near 0: with 10 % flow the rim bulge already
+makes the T = 2 mm signal fall (tests/test_mechanics.py shows both).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..errors import ConfigError
+
+SOLID_MODULUS = 100e3  #: Ecoflex 00-30 Young's modulus, Pa (paper)
+POROSITY = 0.5  #: void fraction of the cast composite (inferred; see module docstring)
+MODULUS = SOLID_MODULUS * (1.0 - POROSITY) ** 2  #: small-strain modulus E0, Pa (Gibson-Ashby)
+STIFFENING_STRAIN = 0.1861  #: eps_s, calibrated: 20 N at 1 mm for the T = 2, R = 10 mm disc
+PARTICLE_FRACTION = 0.123  #: NdFeB volume fraction at 1:1 by weight (7.6 vs 1.07 g/cm^3)
+HYSTERESIS = 0.12  #: h: loading / unloading run 12 % above / below the backbone
+HYSTERESIS_TRAVEL = 0.03  #: c: branch switch over 3 % of the thickness
+#: (tau s, weight): broad relaxation spectrum of the viscous overstress (fractions of F_e)
+RELAXATION = ((0.03, 0.015), (0.3, 0.015), (3.0, 0.015), (30.0, 0.015))
+PAD_SIZE = (0.018, 0.020)  #: Franka fingertip pad, m
+PAD_AREA = PAD_SIZE[0] * PAD_SIZE[1]  #: m^2
+PAD_RADIUS = float(np.sqrt(PAD_AREA / np.pi))  #: radius of the equal-area circle, m
+
+
+def _guth_gold(phi):
+    return 1.0 + 2.5 * phi + 14.1 * phi**2
+
+
+@dataclass(frozen=True)
+class Layers:
+    """Slices of a settled sticker, listed from the *bottom* face (against the object) up.
+
+    Attributes:
+        fraction: (n,) thickness fraction of each slice (sums to 1).
+        stiffness: (n,) modulus of each slice relative to the mean composite.
+        magnetization: (n,) magnetization of each slice relative to the mean.
+    """
+
+    fraction: np.ndarray
+    stiffness: np.ndarray
+    magnetization: np.ndarray
+
+
+def settled_layers(settling: float = 0.0, n_layers: int = 4, dense_face: str = "bottom") -> Layers:
+    """The slices of a sticker whose particles settled toward ``dense_face``.
+
+    Args:
+        settling: s in [0, 1): particle fraction runs from phi0*(1+s) to phi0*(1-s), unitless.
+        n_layers: number of slices (1 if ``settling`` is 0 is enough).
+        dense_face: "bottom" (the face stuck to the object) or "top" (the face the pad touches).
+    """
+    if not 0.0 <= settling < 1.0:
+        raise ConfigError(f"settling must be in [0, 1); got {settling}")
+    if int(n_layers) < 1:
+        raise ConfigError(f"n_layers must be >= 1; got {n_layers}")
+    if dense_face not in ("bottom", "top"):
+        raise ConfigError(f"dense_face must be 'bottom' or 'top'; got {dense_face!r}")
+    n = int(n_layers)
+    zeta = (np.arange(n) + 0.5) / n  # from the dense face
+    if dense_face == "top":
+        zeta = zeta[::-1]
+    phi = PARTICLE_FRACTION * (1.0 + settling * (1.0 - 2.0 * zeta))
+    return Layers(np.full(n, 1.0 / n), _guth_gold(phi) / _guth_gold(PARTICLE_FRACTION),
+                  phi / PARTICLE_FRACTION)
+
+
+@dataclass
+class StickerMechanics:
+    """Force on a pad compressing a soft sticker, with history (hysteresis, relaxation).
+
+    Args:
+        thickness: sticker thickness T, m.
+        contact_area: loaded area (pad and sticker face overlap), m^2.
+        modulus: small-strain modulus E0 of the composite, Pa.
+        stiffening_strain: eps_s of the exponential backbone, unitless.
+        hysteresis: h, unitless fraction of the backbone force.
+        hysteresis_travel: c, branch-switch travel as a fraction of T.
+        relaxation: ((tau s, weight), ...) viscous overstress spectrum.
+        settling, n_layers, dense_face: see :func:`settled_layers`.
+    """
+
+    thickness: float
+    contact_area: float
+    modulus: float = MODULUS
+    stiffening_strain: float = STIFFENING_STRAIN
+    hysteresis: float = HYSTERESIS
+    hysteresis_travel: float = HYSTERESIS_TRAVEL
+    relaxation: tuple = RELAXATION
+    settling: float = 0.0
+    n_layers: int = 4
+    dense_face: str = "bottom"
+    layers: Layers = field(init=False, repr=False)
+
+    def __post_init__(self):
+        for name in ("thickness", "contact_area", "modulus", "stiffening_strain", "hysteresis_travel"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"StickerMechanics.{name} must be > 0; got {getattr(self, name)}")
+        if not 0.0 <= self.hysteresis < 1.0:
+            raise ConfigError(f"StickerMechanics.hysteresis must be in [0, 1); got {self.hysteresis}")
+        n = self.n_layers if self.settling > 0 else 1
+        self.layers = settled_layers(self.settling, n, self.dense_face)
+        self._tau = np.array([t for t, _ in self.relaxation], float)
+        self._g = np.array([g for _, g in self.relaxation], float)
+        self.reset()
+
+    @classmethod
+    def disc(cls, radius: float, thickness: float, pad_size=PAD_SIZE, **kw) -> "StickerMechanics":
+        """A disc of ``radius`` m and ``thickness`` m under a pad of ``pad_size`` (m, m)."""
+        area = min(np.pi * radius**2, pad_size[0] * pad_size[1])
+        return cls(thickness=thickness, contact_area=area, **kw)
+
+    # -- equilibrium -------------------------------------------------------------------
+    def _check(self, delta):
+        d = np.asarray(delta, float)
+        if np.any(d >= self.thickness):
+            raise ConfigError(f"compression {np.max(d) * 1e3:.3f} mm reaches the sticker thickness "
+                              f"{self.thickness * 1e3:.3f} mm; allowed: below it (half is the damage limit)")
+        return d
+
+    def _stress(self, delta: float) -> float:
+        """Backbone nominal stress, Pa, at compression ``delta`` m >= 0 (series slices)."""
+        if delta <= 0:
+            return 0.0
+        es, lay = self.stiffening_strain, self.layers
+        c = self.modulus * lay.stiffness * es  # Pa per slice
+        if len(c) == 1:
+            return float(c[0] * np.expm1(delta / self.thickness / es))
+        h = lay.fraction * self.thickness
+
+        def gap(sig):
+            return float(np.sum(h * es * np.log1p(sig / c))) - delta
+
+        x = np.expm1(delta / (self.thickness * es))
+        return brentq(gap, c.min() * x, c.max() * x, xtol=1e-9, rtol=1e-12)
+
+    def layer_strains(self, delta: float) -> np.ndarray:
+        """Compressive strain of each slice (bottom first), unitless, at ``delta`` m."""
+        d = float(self._check(delta))
+        sig = self._stress(max(d, 0.0))
+        c = self.modulus * self.layers.stiffness * self.stiffening_strain
+        return self.stiffening_strain * np.log1p(sig / c)
+
+    def force_static(self, delta):
+        """Equilibrium (long-time, middle-of-the-loop) force, N, at compression ``delta`` m."""
+        d = self._check(delta)
+        f = np.vectorize(lambda x: self._stress(x) * self.contact_area)(d)
+        return f if np.ndim(d) else float(f)
+
+    # -- history -----------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the history: undeformed, relaxed, no contact."""
+        self.delta = 0.0
+        self._z = 0.0
+        self._fe = 0.0
+        self._q = np.zeros(len(self._tau))
+        self.force = 0.0
+
+    def step(self, delta: float, dt: float) -> float:
+        """Advance to compression ``delta`` m after ``dt`` s (linear in between); force, N.
+
+        A negative ``delta`` means the pad is off the sticker (force 0, history relaxes).
+        """
+        if dt < 0:
+            raise ConfigError(f"dt must be >= 0 s; got {dt}")
+        d = float(self._check(delta))
+        dd = max(d, 0.0) - max(self.delta, 0.0)
+        if dd != 0.0:
+            travel = self.hysteresis_travel * self.thickness
+            target = np.sign(dd)
+            self._z = target + (self._z - target) * np.exp(-abs(dd) / travel)
+        fe = self._stress(max(d, 0.0)) * self.contact_area
+        dfe = fe - self._fe
+        if dt > 0:
+            decay = np.exp(-dt / self._tau)
+            self._q = self._q * decay + dfe * self._tau / dt * (1.0 - decay)
+        else:
+            self._q = self._q + dfe
+        self.delta, self._fe = d, fe
+        force = fe * (1.0 + self.hysteresis * self._z) + float(self._g @ self._q)
+        self.force = max(force, 0.0) if d > 0 else 0.0
+        return self.force
+
+
+# -- geometry of the deformed sticker -------------------------------------------------
+@dataclass(frozen=True)
+class Piece:
+    """One uniformly magnetized body of a (deformed) sticker, for the field kernels.
+
+    Attributes:
+        shape: "disc" (dimensions: radius, thickness), "ring" (inner_radius,
+            outer_radius, thickness) or "rect" (length, width, thickness), all m; the
+            thickness runs along the body's own z axis.
+        dimensions: as above, m.
+        position: (3,) body centre in the sticker frame, m.
+        rotation: (3, 3) body axes in the sticker frame (columns = body x, y, z).
+        polarization: (3,) J = mu0 * M in the *body* frame, T.
+    """
+
+    shape: str
+    dimensions: tuple
+    position: np.ndarray
+    rotation: np.ndarray
+    polarization: np.ndarray
+
+    def kwargs(self) -> dict:
+        """Keyword arguments for ``physics.magnets.Disc/Ring/Rect``."""
+        names = {"disc": ("radius", "thickness"),
+                 "ring": ("inner_radius", "outer_radius", "thickness"),
+                 "rect": ("length", "width", "thickness")}[self.shape]
+        kw = dict(zip(names, self.dimensions))
+        kw.update(polarization=self.polarization, position=self.position, rotation=self.rotation)
+        return kw
+
+
+@dataclass(frozen=True)
+class DeformedSticker:
+    """A sticker as pieces, in its own frame: origin at the centre of the undeformed
+    approached face, z its outward normal (toward the pad).
+
+    Attributes:
+        pieces: the bodies whose fields add up to the sticker's.
+        top_face: z of the pressed face after deformation, m (the pad's surface).
+        compression: how far the pad moved in from first contact, m.
+    """
+
+    pieces: list
+    top_face: float
+    compression: float
+
+
+def _axial_piece(shape, dims, z_centre, polarization):
+    return Piece(shape, tuple(float(d) for d in dims), np.array([0.0, 0.0, z_centre]),
+                 np.eye(3), np.array([0.0, 0.0, float(polarization)]))
+
+
+def deformed_disc(radius: float, thickness: float, remanence: float, compression: float,
+                  mechanics: StickerMechanics | None = None, pad_radius: float = PAD_RADIUS,
+                  lateral_flow: float = 0.0) -> DeformedSticker:
+    """A disc sticker pressed by a flat pad, as stacked disc and ring pieces.
+
+    Args:
+        radius: disc radius, m.
+        thickness: undeformed thickness T, m.
+        remanence: mean polarization Br of the composite, T (through the thickness, +z).
+        compression: pad travel into the sticker, m (0 <= compression < T).
+        mechanics: gives the slices and their strains (settling); a uniform sticker if None.
+        pad_radius: radius of the pad's equal-area circle, m; the pad presses r < min(R, it).
+        lateral_flow: fraction of the lost volume that flows out to a rim bulge (with its
+            particles) rather than closing pores, unitless in [0, 1].
+    """
+    if radius <= 0 or thickness <= 0:
+        raise ConfigError(f"disc radius and thickness must be > 0 m; got {radius}, {thickness}")
+    if not 0.0 <= lateral_flow <= 1.0:
+        raise ConfigError(f"lateral_flow must be in [0, 1]; got {lateral_flow}")
+    mech = mechanics or StickerMechanics(thickness, np.pi * radius**2)
+    if abs(mech.thickness - thickness) > 1e-12:
+        raise ConfigError(f"mechanics is for T = {mech.thickness} m, the disc has T = {thickness} m")
+    if compression < 0:
+        raise ConfigError(f"compression must be >= 0 m; got {compression}")
+    strains = mech.layer_strains(compression) if compression > 0 else np.zeros(len(mech.layers.fraction))
+    a = min(radius, pad_radius)
+    h0 = mech.layers.fraction * thickness
+    h1 = h0 * (1.0 - strains)
+    pieces = []
+    z_under, z_out = -thickness, -thickness
+    for k in range(len(h0)):
+        j = remanence * mech.layers.magnetization[k]
+        lost = h0[k] - h1[k]
+        j_under = j * (h0[k] - lateral_flow * lost) / h1[k]  # particles conserved
+        pieces.append(_axial_piece("disc", (a, h1[k]), z_under + h1[k] / 2, j_under))
+        rim_h = h1[k] if a >= radius else h0[k]
+        if a < radius:
+            pieces.append(_axial_piece("ring", (a, radius, h0[k]), z_out + h0[k] / 2, j))
+        if lateral_flow > 0 and lost > 0:
+            r_out = np.sqrt(radius**2 + a**2 * lateral_flow * lost / rim_h)
+            zc = (z_under if a >= radius else z_out) + rim_h / 2
+            pieces.append(_axial_piece("ring", (radius, r_out, rim_h), zc, j))
+        z_under += h1[k]
+        z_out += h0[k]
+    return DeformedSticker(pieces, z_under, float(compression))
+
+
+def squeezed_ring(inner_radius: float, outer_radius: float, height: float, remanence: float,
+                  gap: float, wall: float = 0.6e-3, tiles_per_half_turn: int = 24) -> DeformedSticker:
+    """A flat sticker wrapped around a squeezable tube (the pipette bulb), squeezed by two pads.
+
+    The flat sticker was magnetized through its thickness, so once wrapped its
+    magnetization is radial, outward everywhere. The pads (faces at z = +-gap/2 about the
+    tube axis) flatten the tube into a stadium: two flat runs under the pads joined by
+    half-circles of outer radius gap/2. The sticker bends but does not stretch (its
+    mid-surface perimeter is kept) and its thickness is kept (the bulb is far softer).
+    The far run's magnetization points away from the chip and cancels more of the near
+    run's field as the gap closes, so the chip's signal falls with squeeze.
+
+    Frame: origin at the undeformed approached point of the outer surface, z its outward
+    normal (toward the chip's pad), tube axis along y through (0, 0, -outer_radius).
+
+    Args:
+        inner_radius, outer_radius: of the wrapped sticker, m (the tube's outer radius is
+            ``inner_radius``).
+        height: along the tube axis, m.
+        remanence: polarization of the sticker, T (outward).
+        gap: distance between the two pads, m; from ``2 * (wall + thickness)`` (tube fully
+            collapsed) to ``2 * outer_radius`` (just touching).
+        wall: tube wall thickness, m (two walls remain when collapsed).
+        tiles_per_half_turn: rect pieces per half-circle.
+    """
+    t = outer_radius - inner_radius
+    if t <= 0 or height <= 0 or inner_radius <= 0:
+        raise ConfigError(f"ring needs 0 < inner_radius < outer_radius and height > 0 (m); got "
+                          f"{inner_radius}, {outer_radius}, {height}")
+    g_min = 2.0 * (wall + t)
+    if not g_min - 1e-12 <= gap <= 2.0 * outer_radius + 1e-12:
+        raise ConfigError(f"gap {gap * 1e3:.3f} mm outside [{g_min * 1e3:.3f}, "
+                          f"{2e3 * outer_radius:.3f}] mm (tube collapsed .. just touching)")
+    r_mid0 = 0.5 * (inner_radius + outer_radius)
+    r_mid = min(gap / 2.0, outer_radius) - t / 2.0
+    flat = np.pi * (r_mid0 - r_mid)  # perimeter kept: 2*flat + 2*pi*r_mid = 2*pi*r_mid0
+    axis = np.array([0.0, 0.0, -outer_radius])
+    pieces = []
+    n_c = int(tiles_per_half_turn)
+    n_f = int(np.ceil(flat / (np.pi * r_mid / n_c))) if flat > 1e-9 else 0
+    pol = np.array([0.0, 0.0, float(remanence)])
+    for side in (+1.0, -1.0):  # near (+z) and far (-z) runs
+        for i in range(n_f):
+            x = (-flat / 2 + (i + 0.5) * flat / n_f) * side
+            pieces.append(_tile(axis, x, side * r_mid, np.array([side, 0, 0]), np.array([0, 0, side]),
+                                flat / n_f, height, t, pol))
+        xc = side * flat / 2  # half-circle centre, +x side for +1
+        for i in range(n_c):
+            # side +1: from +z down through +x to -z; side -1: from -z through -x to +z
+            phi = side * (np.pi / 2) - np.pi * (i + 0.5) / n_c
+            nrm = np.array([np.cos(phi), 0.0, np.sin(phi)])
+            pieces.append(_tile(axis, xc + r_mid * nrm[0], r_mid * nrm[2], np.array([-nrm[2], 0, nrm[0]]), nrm,
+                                np.pi * r_mid / n_c, height, t, pol))
+    return DeformedSticker(pieces, float(gap / 2.0 - outer_radius), float(outer_radius - gap / 2.0))
+
+
+def _tile(axis, x, z, tangent, normal, length, height, t, pol) -> Piece:
+    rot = np.column_stack([tangent, [0.0, 1.0, 0.0], normal]).astype(float)
+    if np.linalg.det(rot) < 0:
+        rot[:, 0] = -rot[:, 0]
+    return Piece("rect", (float(length), float(height), float(t)), axis + np.array([x, 0.0, z]), rot, pol)
