@@ -1,0 +1,115 @@
+"""Soft-sticker mechanics and the deformed sticker's field (magpylib as reference)."""
+
+import magpylib as mp
+import numpy as np
+import pytest
+
+from _field import chip_bz
+from magsticker.errors import ConfigError
+from magsticker.physics.mechanics import (StickerMechanics, deformed_disc, settled_layers,
+                                          squeezed_ring)
+from magsticker.units import MM, MM_PER_MIN, UT
+
+R, BR = 10 * MM, 4000 * UT
+
+
+def cycle(mech, speed, depth=1 * MM, rate=100.0):
+    """Load to ``depth`` and unload at ``speed`` m/s, sampled at ``rate`` Hz: (delta, F, loading)."""
+    n = int(round(depth / speed * rate))
+    d = np.r_[np.linspace(0, depth, n + 1), np.linspace(depth, 0, n + 1)[1:]]
+    mech.reset()
+    f = np.array([mech.step(x, 1 / rate) for x in d])
+    return d, f, np.arange(len(d)) <= n
+
+
+def test_backbone_gives_20N_at_half_thickness_and_stiffens_beyond():
+    m = StickerMechanics.disc(R, 2 * MM)
+    assert m.force_static(1 * MM) == pytest.approx(20.0, abs=0.5)
+    d = np.linspace(0, 1.4 * MM, 141)
+    f = m.force_static(d)
+    k = np.diff(f) / np.diff(d)
+    assert np.all(k > 0) and np.all(np.diff(k) > 0)  # monotone, stiffening
+    assert k[119] > 4 * k[29]  # tangent at 1.2 mm vs 0.3 mm
+    assert m.force_static(1.4 * MM) > 2.5 * m.force_static(1 * MM)
+
+
+def test_loading_above_unloading_and_alike_across_the_papers_speeds():
+    m = StickerMechanics.disc(R, 2 * MM)
+    peaks, mids = [], []
+    for v in (25, 50, 75, 100):
+        d, f, load = cycle(m, v * MM_PER_MIN)
+        on_load = np.interp(0.7 * MM, d[load], f[load])
+        on_unload = np.interp(0.7 * MM, d[~load][::-1], f[~load][::-1])
+        assert on_load > 1.15 * on_unload  # clear hysteresis
+        area = np.trapezoid(f[load], d[load]) - np.trapezoid(f[~load][::-1], d[~load][::-1])
+        assert area > 0
+        peaks.append(f.max())
+        mids.append(on_load)
+    assert max(peaks) / min(peaks) < 1.05  # nearly rate-independent over a 4x speed range
+    assert peaks[-1] > peaks[0]  # but a little viscous: faster is stiffer
+
+
+def test_history_reset_and_no_force_off_contact():
+    m = StickerMechanics.disc(R, 2 * MM)
+    cycle(m, 50 * MM_PER_MIN)
+    m.reset()
+    assert m.step(0.5 * MM, 1.0) == pytest.approx(
+        StickerMechanics.disc(R, 2 * MM).step(0.5 * MM, 1.0))
+    assert m.step(-1 * MM, 0.01) == 0.0
+    with pytest.raises(ConfigError, match="thickness"):
+        m.step(2 * MM, 0.01)
+
+
+def test_settled_face_is_denser_and_stiffer_and_compresses_less():
+    lay = settled_layers(0.3, 4, "bottom")
+    assert np.all(np.diff(lay.stiffness) < 0) and np.all(np.diff(lay.magnetization) < 0)
+    assert np.isclose(lay.magnetization.mean(), 1.0)
+    strains = StickerMechanics.disc(R, 2 * MM, settling=0.3).layer_strains(0.5 * MM)
+    assert np.all(np.diff(strains) > 0)  # top (particle-poor) slices compress most
+
+
+def test_undeformed_pieces_are_the_disc():
+    st = deformed_disc(R, 2 * MM, BR, 0.0)
+    ref = mp.magnet.Cylinder(dimension=(2 * R, 2 * MM), polarization=(0, 0, BR), position=(0, 0, -1 * MM))
+    assert chip_bz(st) == pytest.approx(ref.getB((0, 0, 2 * MM))[2], rel=1e-9)
+    assert st.top_face == pytest.approx(0.0)
+
+
+def test_compression_signal_rises_with_thickness_as_in_the_paper():
+    rise = {}
+    for t in (1 * MM, 2 * MM, 4 * MM):
+        m = StickerMechanics.disc(R, t, settling=0.3)
+        s0 = chip_bz(deformed_disc(R, t, BR, 0.0, m))
+        rise[t] = chip_bz(deformed_disc(R, t, BR, t / 2, m)) - s0
+    assert abs(rise[1 * MM]) < 5 * UT  # "almost no change"
+    assert rise[2 * MM] > 10 * UT
+    assert rise[4 * MM] > 3 * rise[2 * MM]
+
+
+def test_rim_bulge_with_its_particles_would_make_the_signal_fall():
+    m = StickerMechanics.disc(R, 2 * MM)
+    s0 = chip_bz(deformed_disc(R, 2 * MM, BR, 0.0, m))
+    s1 = chip_bz(deformed_disc(R, 2 * MM, BR, 1 * MM, m, lateral_flow=0.1))
+    assert s1 < s0  # so the paper's rising signal means pores close, particles stay
+
+
+def test_signal_per_newton_is_largest_below_20N():
+    m = StickerMechanics.disc(R, 2 * MM, settling=0.3)
+    d = np.linspace(0, 1.3 * MM, 27)
+    s = np.array([chip_bz(deformed_disc(R, 2 * MM, BR, x, m)) for x in d])
+    f = m.force_static(d)
+    assert np.all(np.diff(s) > 0)
+    low = np.interp(20, f, s) - s[0]
+    high = np.interp(40, f, s) - np.interp(20, f, s)
+    assert low > 2 * high  # same 20 N span, much less signal above 20 N
+
+
+def test_pipette_ring_signal_falls_as_the_bulb_is_squeezed():
+    ri, ro, h = 6.5 * MM, 8.5 * MM, 14 * MM
+    gaps = np.linspace(12 * MM, 2 * (0.6 * MM + 2 * MM), 12)
+    s = np.array([chip_bz(squeezed_ring(ri, ro, h, BR, g)) for g in gaps])
+    first = chip_bz(squeezed_ring(ri, ro, h, BR, 2 * ro))
+    assert np.all(np.diff(s) < 0)
+    assert s[-1] - first < -50 * UT
+    with pytest.raises(ConfigError, match="gap"):
+        squeezed_ring(ri, ro, h, BR, 3 * MM)
