@@ -113,3 +113,16 @@ def test_pipette_ring_signal_falls_as_the_bulb_is_squeezed():
     assert s[-1] - first < -50 * UT
     with pytest.raises(ConfigError, match="gap"):
         squeezed_ring(ri, ro, h, BR, 3 * MM)
+
+
+def test_pieces_feed_the_projects_own_kernels():
+    from magsticker.physics.magnets import Disc, Rect, Ring
+
+    kinds = {"disc": Disc, "ring": Ring, "rect": Rect}
+    pts = np.array([[0, 0, 2 * MM], [3 * MM, -2 * MM, 4 * MM]])
+    for st in (deformed_disc(R, 2 * MM, BR, 0.8 * MM, StickerMechanics.disc(R, 2 * MM, settling=0.3),
+                             lateral_flow=0.2),
+               squeezed_ring(6.5 * MM, 8.5 * MM, 14 * MM, BR, 9 * MM)):
+        ours = sum(kinds[p.shape](**p.kwargs()).field(pts) for p in st.pieces)
+        from _field import sticker_field
+        assert np.allclose(ours, sticker_field(st, pts), rtol=1e-6, atol=1e-10)

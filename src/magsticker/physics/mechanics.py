@@ -244,12 +244,13 @@ class Piece:
     polarization: np.ndarray
 
     def kwargs(self) -> dict:
-        """Keyword arguments for ``physics.magnets.Disc/Ring/Rect``."""
+        """Keyword arguments for ``physics.magnets.Disc/Ring/Rect`` (polarization as the
+        number along local +z they take; every piece here is magnetized that way)."""
         names = {"disc": ("radius", "thickness"),
                  "ring": ("inner_radius", "outer_radius", "thickness"),
                  "rect": ("length", "width", "thickness")}[self.shape]
         kw = dict(zip(names, self.dimensions))
-        kw.update(polarization=self.polarization, position=self.position, rotation=self.rotation)
+        kw.update(polarization=float(self.polarization[2]), position=self.position, rotation=self.rotation)
         return kw
 
 
