@@ -249,3 +249,37 @@ def test_firmware_uses_nothing_circuitpython_lacks():
         text = path.read_text()
         for word in banned:
             assert not re.search(rf"^\s*(import|from) {word}\b", text, re.M), (path.name, word)
+
+
+def test_host_decoder_reads_the_firmware_stream(tmp_path):
+    """The host's FrameDecoder (sensors/protocol.py) takes the firmware's bytes, split at
+    random places, with no garbage, loss or corruption, and converts them to the truth."""
+    from magsticker.sensors.protocol import FrameDecoder, TextLineDecoder, frame_to_sample
+
+    clock, buses, (tip, ref) = world(reference="same")
+    run = run_firmware(tmp_path, sim_time(clock), clock, buses,
+                       config={"max_frames": 50, "reference_address": 13})
+    decoder, frames = FrameDecoder(), []
+    cuts = np.sort(np.random.default_rng(0).integers(0, len(run.data), 40))
+    for chunk in np.split(np.frombuffer(run.data, np.uint8), cuts):
+        frames += decoder.feed(chunk.tobytes())
+    frames += decoder.flush()
+    st = decoder.stats
+    assert (len(frames), st.garbage_bytes, st.dropped, st.corrupt) == (50, 0, 0, 0)
+    s = tip.settings()
+    tol = 0.5 * s.lsb + 5 * s.noise_sd
+    for frame, mt, mr in zip(frames, tip.history, ref.history):
+        sample = frame_to_sample(frame, host_time=0.0)
+        assert not sample.saturated
+        assert np.all(np.abs(sample.field - mt.field) <= tol)
+        assert np.all(np.abs(sample.reference - mr.field) <= tol)
+        assert sample.temperature == pytest.approx(27.0, abs=0.03)
+
+    clock, buses, (tip, ref) = world(reference="same")
+    run = run_firmware(tmp_path, sim_time(clock), clock, buses,
+                       config={"max_frames": 20, "reference_address": 13, "format": "text"})
+    text = TextLineDecoder(n_sensors=2)
+    records = text.feed(run.data)
+    assert len(records) == 20 and text.stats.garbage_lines == 0
+    for rec, mt in zip(records, tip.history):
+        assert np.all(np.abs(rec.field - mt.field) <= tol + 1e-9)
