@@ -14,7 +14,19 @@ transaction to the emulator at its address, so the unmodified Adafruit driver an
 CircuitPython firmware run against it.
 
 Where the public datasheet quotes leave a detail open, the choice made here is written
-at the constant or method that makes it (search for "Choice:").
+at the constant or method that makes it (search for "Choice:"). In short:
+
+- Replies without data words carry D1:D0 = 0b11; data replies carry D = words - 1.
+- RS is set in the reply to RT (and after power-on) and cleared by the next command
+  other than NOP; this is what the Adafruit C++ driver checks (RT -> status >> 2 == 1).
+- SM mode lasts from SM until RM has read the result. RM before the conversion is done,
+  or with nothing new to read, sets ERROR and returns the previous result words.
+- A mode command (SB, SW, SM) while another mode runs, a forbidden DIG_FILT/OSR pair,
+  a HALLCONF other than 0xC, a write to 0x20..0x3F, a wrong length or an unknown
+  command each set ERROR and change nothing; :attr:`MLX90393Emulator.last_error` says why.
+- Saturation clips the counts at the end of their range (``quantize``) without ERROR.
+- The field is sampled at the middle of the conversion; TCMP_EN offsets RES 0/1 words by
+  0x8000 (what the Adafruit driver expects); offset registers 4..6 are stored, not applied.
 """
 
 from __future__ import annotations
@@ -312,6 +324,7 @@ class MLX90393Emulator:
         n = _n_words(sel)
         if n == 0:
             return bytes([self._status("RM with zyxt = 0 reads nothing")])
+        # Choice: not ready / nothing new -> ERROR, and the words of the previous result.
         if self._fresh:
             error = ""
         elif self._mode == "single":
