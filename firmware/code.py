@@ -12,7 +12,7 @@ from magsticker_fw.config import ConfigError
 
 try:
     main.run("config.json")
-except (ConfigError, ChipError) as e:
+except (ConfigError, ChipError, RuntimeError) as e:  # RuntimeError: busio finds no pull-ups
     # Nothing is streamed; repeat the reason on the console so a late terminal sees it.
     while True:
         print("magsticker-fw error:", e)

@@ -283,3 +283,10 @@ def test_host_decoder_reads_the_firmware_stream(tmp_path):
     assert len(records) == 20 and text.stats.garbage_lines == 0
     for rec, mt in zip(records, tip.history):
         assert np.all(np.abs(rec.field - mt.field) <= tol + 1e-9)
+
+
+def test_nothing_wired_to_the_i2c_pins_is_reported(tmp_path):
+    clock = SimClock()
+    run = run_firmware(tmp_path, sim_time(clock, budget=3.0), clock, buses={}, config=None)
+    assert run.stopped and run.data == b""
+    assert "magsticker-fw error: No pull up found on SDA or SCL" in run.printed
