@@ -1,0 +1,450 @@
+"""Franka Research 3 (and franky-sim) through franky-control.
+
+`FrankyArm` moves the fingertip pad in straight lines with franky's
+``CartesianMotion`` and streams the measured pose into a ring buffer stamped with
+``time.monotonic()``, the clock the serial magnetometer stamps its samples with, so
+`scan.record_scan` can pair them. `FrankyGripper` drives the Franka hand.
+
+Speeds only go down the layers. franky scales the robot's own limits (FR3: 1.7 m/s
+per translational axis) by a global ``relative_dynamics`` factor (default 0.05, so at
+most 85 mm/s per axis, 0.65 m/s^2); each motion multiplies that by its own factor
+<= 1, computed so the pad's speed along the line does not exceed the (already capped)
+``LinearMotion.speed``. franky limits each axis separately and keeps them in phase,
+so a move along a diagonal is scaled by its largest component.
+
+franky's own reactions fire on force and time only. To stop on a magnetometer
+condition, :meth:`FrankyArm.move_until` starts an asynchronous move and replaces it
+with a ``CartesianStopMotion`` (a jerk-limited stop) when the condition turns true.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from typing import Callable
+
+import numpy as np
+
+from ..errors import MagstickerError, MissingExtraError, RobotError
+from .base import Arm, Gripper, LinearMotion, PoseTrace
+from .pose import Pose
+from .safety import MotionLimits
+
+#: flange to Franka hand TCP along the flange z axis, m (libfranka's default NE frame)
+FRANKA_HAND_TCP_OFFSET = 0.1034
+
+
+def fingertip_tool(tip: float = 0.0, side: float = 0.0) -> Pose:
+    """Pose of the fingertip pad in franky's end-effector frame (the Franka hand TCP).
+
+    The hand TCP lies between the fingertips, 103.4 mm from the flange along its z
+    axis, z pointing out of the hand. The default pad (``tip = side = 0``) is the TCP
+    itself, its z axis the approach direction: the end face of closed fingers, as the
+    paper approaches stickers from above. Measure your printed fingertip and set
+    ``tip`` (further along z, m) and ``side`` (along the TCP's y axis, toward one
+    finger, m; half the opening plus half the finger for an open hand).
+    """
+    return Pose(np.array([0.0, float(side), float(tip)]), np.eye(3))
+
+
+def import_franky():
+    """franky, or :class:`MissingExtraError` naming the extra that installs it."""
+    try:
+        import franky
+    except ImportError as e:
+        raise MissingExtraError("franky-control", "franky") from e
+    return franky
+
+
+@contextlib.contextmanager
+def robot_errors(what: str, host: str):
+    """Turn any non-magsticker exception inside the block into a :class:`RobotError`."""
+    try:
+        yield
+    except MagstickerError:
+        raise
+    except Exception as e:
+        raise RobotError(f"{what} on {host}: {type(e).__name__}: {e}") from e
+
+
+def axis_velocity_factor(delta, speed: float, axis_limit: float, global_factor: float) -> float:
+    """Relative velocity factor of one straight-line move, in (0, 1].
+
+    Args:
+        delta: (3,) translation of the move, m.
+        speed: top speed wanted along the line, m/s.
+        axis_limit: the robot's velocity limit per translational axis, m/s.
+        global_factor: the robot's global relative dynamics factor already applied.
+
+    franky limits every axis to ``axis_limit * global_factor * factor`` and keeps the
+    axes in phase, so the fastest axis carries ``max|delta_i| / |delta|`` of the speed.
+    A pure rotation keeps the global factor (returns 1).
+    """
+    delta = np.asarray(delta, float)
+    length = float(np.linalg.norm(delta))
+    if length < 1e-9:
+        return 1.0
+    axis_speed = speed * float(np.max(np.abs(delta))) / length
+    return float(min(1.0, max(axis_speed / (axis_limit * global_factor), 1e-6)))
+
+
+class PoseRing:
+    """Fixed-size ring of measured poses with timestamps, safe across threads."""
+
+    def __init__(self, capacity: int):
+        self._t = np.zeros(capacity)
+        self._p = np.zeros((capacity, 3))
+        self._r = np.zeros((capacity, 3, 3))
+        self._n = 0  # samples written in total
+        self._cond = threading.Condition()
+
+    def __len__(self) -> int:
+        return min(self._n, len(self._t))
+
+    def append(self, t: float, pose: Pose) -> None:
+        with self._cond:
+            i = self._n % len(self._t)
+            self._t[i], self._p[i], self._r[i] = t, pose.position, pose.rotation
+            self._n += 1
+            self._cond.notify_all()
+
+    def latest(self) -> tuple[float, Pose] | None:
+        with self._cond:
+            if self._n == 0:
+                return None
+            i = (self._n - 1) % len(self._t)
+            return float(self._t[i]), Pose(self._p[i].copy(), self._r[i].copy())
+
+    def wait_newer(self, t: float, timeout: float) -> tuple[float, Pose] | None:
+        """The first sample stamped after ``t`` (s), waiting up to ``timeout`` s."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._n and self._t[(self._n - 1) % len(self._t)] > t,
+                                timeout)
+        last = self.latest()
+        return last if last is not None and last[0] > t else None
+
+    def trace(self, t0: float, t1: float) -> PoseTrace:
+        """Samples in ``[t0, t1]`` s plus the last one at or before ``t0``."""
+        with self._cond:
+            n, cap = self._n, len(self._t)
+            order = (np.arange(max(0, n - cap), n)) % cap
+            t, p, r = self._t[order].copy(), self._p[order].copy(), self._r[order].copy()
+        first = max(int(np.searchsorted(t, t0, side="right")) - 1, 0)
+        last = int(np.searchsorted(t, t1, side="right"))
+        sel = slice(first, max(last, first + 1))
+        return PoseTrace(t[sel], p[sel], r[sel])
+
+
+class PoseStreamer:
+    """Background thread that reads the pad pose and stamps it with ``time.monotonic()``.
+
+    ``read()`` returns ``(robot_time_s, pose)``; a sample is stored only when the
+    robot's own time has advanced, so a repeated state is not counted twice. An
+    exception in the thread ends it and is re-raised by :meth:`check`.
+    """
+
+    def __init__(self, read: Callable[[], tuple[float, Pose]], period: float, history: float,
+                 name: str):
+        self.ring = PoseRing(max(int(history / period), 16))
+        self.period = period
+        self._read = read
+        self._stop = threading.Event()
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _run(self) -> None:
+        last = None
+        try:
+            while not self._stop.is_set():
+                robot_t, pose = self._read()
+                stamp = time.monotonic()
+                if robot_t != last:
+                    self.ring.append(stamp, pose)
+                    last = robot_t
+                self._stop.wait(self.period)
+        except BaseException as e:  # noqa: BLE001 - re-raised to the caller by check()
+            self.error = e
+        with self.ring._cond:
+            self.ring._cond.notify_all()
+
+    def check(self, where: str) -> None:
+        if self.error is not None:
+            raise RobotError(f"pose stream of {where} failed: {type(self.error).__name__}: "
+                             f"{self.error}") from self.error
+        if not self._thread.is_alive() and not self._stop.is_set():
+            raise RobotError(f"pose stream of {where} is not running")
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(2.0)
+
+
+def affine_to_pose(affine) -> Pose:
+    m = np.asarray(affine.matrix, float)
+    return Pose(m[:3, 3], m[:3, :3])
+
+
+def pose_to_affine(franky, pose: Pose):
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = pose.rotation, pose.position
+    return franky.Affine(m)
+
+
+class FrankyArm(Arm):
+    """A Franka arm (FR3, or franky-sim) whose pose is the fingertip pad frame.
+
+    Args:
+        host: FCI address of the robot (franky-sim: ``start_franky_sim().host``).
+        limits: motion limits checked before every move.
+        relative_dynamics: global franky factor on the robot's velocity, acceleration
+            and jerk limits, in (0, 1]; every motion can only lower it further.
+        tool: pose of the fingertip pad in franky's end-effector frame (the hand TCP);
+            :func:`fingertip_tool` by default.
+        realtime: True to demand a realtime kernel (recommended on the real robot);
+            False ignores it (franky-sim, or a desktop for slow moves).
+        stream_period: period of the pose stream, s (1 kHz is the robot's rate).
+        history: length of pose history kept for :meth:`pose_trace`, s.
+    """
+
+    def __init__(self, host: str, limits: MotionLimits | None = None,
+                 relative_dynamics: float = 0.05, tool: Pose | None = None,
+                 realtime: bool = False, stream_period: float = 0.001, history: float = 120.0):
+        if not 0.0 < relative_dynamics <= 1.0:
+            raise RobotError(f"relative_dynamics must be in (0, 1]; got {relative_dynamics!r}")
+        self.host = str(host)
+        self.limits = MotionLimits() if limits is None else limits
+        self.relative_dynamics = float(relative_dynamics)
+        self.tool = fingertip_tool() if tool is None else tool
+        self.realtime = bool(realtime)
+        self.stream_period = float(stream_period)
+        self.history = float(history)
+        self.default_speed = min(0.01, self.limits.max_speed)
+        self._robot = None
+        self._franky = None
+        self._streamer: PoseStreamer | None = None
+
+    # -- connection -------------------------------------------------------------------
+    def connect(self) -> None:
+        if self._robot is not None:
+            return
+        franky = self._franky = import_franky()
+        cfg = franky.RealtimeConfig.Enforce if self.realtime else franky.RealtimeConfig.Ignore
+        with robot_errors("could not connect to the Franka arm (FCI)", self.host):
+            self._robot = franky.Robot(self.host, relative_dynamics_factor=self.relative_dynamics,
+                                       realtime_config=cfg)
+            self._axis_limit = float(self._robot.translation_velocity_limit.max)
+        self._tool_affine = pose_to_affine(franky, self.tool)
+        self._streamer = PoseStreamer(self._read_state, self.stream_period, self.history,
+                                      f"franky pose stream {self.host}")
+        self._streamer.start()
+        if self._streamer.ring.wait_newer(-math.inf, 2.0) is None:
+            self._streamer.check(self.host)
+            raise RobotError(f"no state from the Franka arm at {self.host} within 2 s")
+
+    def disconnect(self) -> None:
+        if self._robot is None:
+            return
+        try:
+            if self.is_moving:
+                self.stop()
+        except RobotError:
+            pass
+        finally:
+            self._streamer.stop()
+            self._robot = None
+
+    def _read_state(self) -> tuple[float, Pose]:
+        state = self._robot.state
+        ee = affine_to_pose(state.O_T_EE)
+        return state.time.to_sec(), ee @ self.tool
+
+    def _require(self):
+        if self._robot is None:
+            raise RobotError(f"FrankyArm({self.host!r}) is not connected; call connect() or use "
+                             "it as a context manager")
+        self._streamer.check(self.host)
+        return self._robot
+
+    # -- state ------------------------------------------------------------------------
+    def now(self) -> float:
+        return time.monotonic()
+
+    def pose(self) -> Pose:
+        """The first pad pose measured after this call (waits about one stream period)."""
+        self._require()
+        got = self._streamer.ring.wait_newer(time.monotonic(), 0.2)
+        if got is None:
+            self._streamer.check(self.host)
+            raise RobotError(f"no new pose from the Franka arm at {self.host} within 200 ms")
+        return got[1]
+
+    def pose_trace(self, t0: float, t1: float) -> PoseTrace:
+        self._require()
+        if len(self._streamer.ring) == 0:
+            raise RobotError(f"no poses recorded yet from {self.host}")
+        return self._streamer.ring.trace(t0, t1)
+
+    @property
+    def is_moving(self) -> bool:
+        robot = self._require()
+        with robot_errors("motion failed", self.host):
+            # franky's poll_motion returns True once no motion is running (and raises
+            # the motion's exception, if any)
+            return not robot.poll_motion()
+
+    # -- motion -----------------------------------------------------------------------
+    def franky_motion(self, current: Pose, motion: LinearMotion):
+        """The franky ``CartesianMotion`` that executes an already checked ``motion``."""
+        franky = self._franky
+        factor = axis_velocity_factor(motion.target.position - current.position, motion.speed,
+                                      self._axis_limit, self.relative_dynamics)
+        return franky.CartesianMotion(pose_to_affine(franky, motion.target),
+                                      franky.ReferenceType.Absolute,
+                                      franky.RelativeDynamicsFactor(factor, 1.0, 1.0),
+                                      ee_frame=self._tool_affine)
+
+    def move(self, motion: LinearMotion, asynchronous: bool = False) -> None:
+        robot = self._require()
+        current = self.pose()
+        motion = self.limits.check(current, motion)
+        fm = self.franky_motion(current, motion)
+        with robot_errors("move failed", self.host):
+            robot.move(fm, asynchronous=True)
+        if not asynchronous:
+            self.wait()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        robot = self._require()
+        with robot_errors("motion failed", self.host):
+            return bool(robot.join_motion(timeout))
+
+    def stop(self) -> None:
+        """Replace the running motion by a jerk-limited stop and wait for it (at most 5 s)."""
+        robot = self._require()
+        with robot_errors("stop failed", self.host):
+            if robot.poll_motion():
+                return
+            robot.move(self._franky.CartesianStopMotion(), asynchronous=True)
+            if not robot.join_motion(5.0):
+                raise RobotError(f"the Franka arm at {self.host} did not stop within 5 s")
+
+    def move_until(self, motion: LinearMotion, condition: Callable[[], bool],
+                   poll: float = 0.002, timeout: float | None = None) -> bool:
+        """Move asynchronously; stop as soon as ``condition()`` is true.
+
+        Args:
+            motion: the move, checked against the limits like any other.
+            condition: polled every ``poll`` s while the arm moves (e.g. a field threshold).
+            poll: polling period, s.
+            timeout: stop and raise :class:`RobotError` after this many seconds.
+
+        Returns:
+            True if the condition stopped the motion early, False if it ran to its end.
+        """
+        self.move(motion, asynchronous=True)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        try:
+            while self.is_moving:
+                if condition():
+                    self.stop()
+                    return True
+                if deadline is not None and time.monotonic() > deadline:
+                    self.stop()
+                    raise RobotError(f"move_until on {self.host} did not finish in {timeout} s")
+                time.sleep(poll)
+        except BaseException:
+            with contextlib.suppress(Exception):
+                self.stop()
+            raise
+        self.wait()
+        return False
+
+    def recover(self) -> bool:
+        """Run the robot's automatic error recovery (after a reflex); True on success."""
+        robot = self._require()
+        with robot_errors("error recovery failed", self.host):
+            return bool(robot.recover_from_errors())
+
+
+class FrankyGripper(Gripper):
+    """The Franka hand through franky. Widths in m, speeds in m/s, forces in N.
+
+    Args:
+        host: FCI address of the robot the hand is mounted on.
+        limits: the grasp force is checked against ``limits.max_gripper_force``.
+    """
+
+    def __init__(self, host: str, limits: MotionLimits | None = None):
+        self.host = str(host)
+        self.limits = MotionLimits() if limits is None else limits
+        self._gripper = None
+        self._future = None
+
+    def connect(self) -> None:
+        if self._gripper is not None:
+            return
+        franky = import_franky()
+        with robot_errors("could not connect to the Franka hand", self.host):
+            self._gripper = franky.Gripper(self.host)
+            self.max_width = float(self._gripper.max_width)
+
+    def disconnect(self) -> None:
+        self._gripper = None
+
+    def _require(self):
+        if self._gripper is None:
+            raise RobotError(f"FrankyGripper({self.host!r}) is not connected; call connect()")
+        return self._gripper
+
+    @staticmethod
+    def _check_speed(speed: float) -> float:
+        s = float(speed)
+        if not (math.isfinite(s) and 0 < s <= 0.1):
+            raise RobotError(f"gripper speed {speed!r} m/s must be in (0, 0.1] m/s")
+        return s
+
+    def width(self) -> float:
+        g = self._require()
+        with robot_errors("reading the hand width failed", self.host):
+            return float(g.width)
+
+    def move(self, width: float, speed: float = 0.02) -> bool:
+        g = self._require()
+        width = self.limits.check_width(width, self.max_width)
+        speed = self._check_speed(speed)
+        with robot_errors("hand move failed", self.host):
+            return bool(g.move(width, speed))
+
+    def move_async(self, width: float, speed: float = 0.02) -> None:
+        g = self._require()
+        width = self.limits.check_width(width, self.max_width)
+        speed = self._check_speed(speed)
+        with robot_errors("hand move failed", self.host):
+            self._future = g.move_async(width, speed)
+
+    def grasp(self, width: float, speed: float = 0.02, force: float = 20.0,
+              epsilon_inner: float = 0.005, epsilon_outer: float = 0.005) -> bool:
+        g = self._require()
+        width = self.limits.check_width(width, self.max_width)
+        force = self.limits.check_grasp(force)
+        speed = self._check_speed(speed)
+        if epsilon_inner < 0 or epsilon_outer < 0:
+            raise RobotError(f"grasp epsilons must be >= 0 m; got {epsilon_inner}, {epsilon_outer}")
+        with robot_errors("grasp failed", self.host):
+            return bool(g.grasp(width, speed, force, epsilon_inner, epsilon_outer))
+
+    def stop(self) -> None:
+        g = self._require()
+        with robot_errors("hand stop failed", self.host):
+            g.stop()
+
+    def is_grasped(self) -> bool:
+        g = self._require()
+        with robot_errors("reading the hand state failed", self.host):
+            return bool(g.is_grasped)
