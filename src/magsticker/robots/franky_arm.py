@@ -220,7 +220,7 @@ class FrankyArm(Arm):
         self.host = str(host)
         self.limits = MotionLimits() if limits is None else limits
         self.relative_dynamics = float(relative_dynamics)
-        self.tool = fingertip_tool() if tool is None else tool
+        self._tool = fingertip_tool() if tool is None else tool
         self.realtime = bool(realtime)
         self.stream_period = float(stream_period)
         self.history = float(history)
@@ -239,7 +239,6 @@ class FrankyArm(Arm):
             self._robot = franky.Robot(self.host, relative_dynamics_factor=self.relative_dynamics,
                                        realtime_config=cfg)
             self._axis_limit = float(self._robot.translation_velocity_limit.max)
-        self._tool_affine = pose_to_affine(franky, self.tool)
         self._streamer = PoseStreamer(self._read_state, self.stream_period, self.history,
                                       f"franky pose stream {self.host}")
         self._streamer.start()
@@ -259,10 +258,22 @@ class FrankyArm(Arm):
             self._streamer.stop()
             self._robot = None
 
+    @property
+    def tool(self) -> Pose:
+        """Pose of the fingertip pad in franky's end-effector frame (m)."""
+        return self._tool
+
+    @tool.setter
+    def tool(self, tool: Pose) -> None:
+        """Change the pad frame (after a fingertip calibration); not while moving."""
+        if self._robot is not None and self.is_moving:
+            raise RobotError("cannot change the tool frame while the arm moves")
+        self._tool = tool
+
     def _read_state(self) -> tuple[float, Pose]:
         state = self._robot.state
         ee = affine_to_pose(state.O_T_EE)
-        return state.time.to_sec(), ee @ self.tool
+        return state.time.to_sec(), ee @ self._tool
 
     def _require(self):
         if self._robot is None:
@@ -307,7 +318,7 @@ class FrankyArm(Arm):
         return franky.CartesianMotion(pose_to_affine(franky, motion.target),
                                       franky.ReferenceType.Absolute,
                                       franky.RelativeDynamicsFactor(factor, 1.0, 1.0),
-                                      ee_frame=self._tool_affine)
+                                      ee_frame=pose_to_affine(franky, self._tool))
 
     def move(self, motion: LinearMotion, asynchronous: bool = False) -> None:
         robot = self._require()
