@@ -198,3 +198,42 @@ def Sample_(t):
     from magsticker.sensors.base import Sample
 
     return Sample(t=t, field=FIELD)
+
+
+def test_serve_prints_the_port_first_and_nothing_but_frames_go_on_it():
+    import io
+
+    from magsticker.sensors.virtual import serve
+
+    class Out(io.StringIO):
+        def __init__(self):
+            super().__init__()
+            self.ready = threading.Event()
+
+        def write(self, s):
+            n = super().write(s)
+            if "\n" in s:
+                self.ready.set()
+            return n
+
+    out = Out()
+    dev = VirtualSensorDevice(constant_source(FIELD), rate_hz=200)
+    th = threading.Thread(target=serve, args=(dev, 1.0, out), daemon=True)
+    th.start()
+    assert out.ready.wait(5.0)
+    first = out.getvalue().splitlines()[0]
+    assert first.startswith("port: /dev/")
+    with SerialMagnetometer(first[len("port: "):], format="auto") as mag:
+        samples = [mag.read(2.0) for _ in range(10)]
+        assert mag.format == "binary" and mag.stats.garbage_bytes == 0
+    th.join(5.0)
+    assert not th.is_alive() and len({s.seq for s in samples}) == 10
+
+
+def test_unread_device_drops_whole_frames_and_counts_them():
+    dev = VirtualSensorDevice(constant_source(FIELD), rate_hz=1000, tx_buffer=27 * 10).start()
+    try:
+        assert wait_until(lambda: dev.frames_dropped > 0, timeout=10.0)
+        assert dev.seq == dev.frames_written + dev.frames_dropped
+    finally:
+        dev.unplug()
