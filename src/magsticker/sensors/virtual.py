@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import pty
+import select
 import sys
 import termios
 import threading
@@ -82,7 +83,7 @@ class VirtualSensorDevice:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.seq = 0
-        self.frames_written = 0
+        self.frames_written = 0  #: frames queued for the port (sent, or in the tx buffer)
         self.frames_dropped = 0  #: frames not written because the tx buffer was full
         self.error: BaseException | None = None
         #: monotonic time, s, of device time 0: frame k is made at ``t0 + device_time``
@@ -120,13 +121,16 @@ class VirtualSensorDevice:
         self._thread = threading.Thread(target=self._run, name="virtual-sensor", daemon=True)
         self._thread.start()
 
-    def stop_writing(self) -> None:
-        """Stop making frames but keep the port open (what was written can still be read)."""
+    def stop_writing(self, drain_timeout: float = 1.0) -> None:
+        """Stop making frames but keep the port open; wait up to ``drain_timeout`` s for
+        the queued bytes to go out, so everything counted as written can be read."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
-        if self._master >= 0:
+        end = self._clock() + drain_timeout
+        while self._master >= 0 and self._pending and self._clock() < end:
+            select.select([], [self._master], [], max(end - self._clock(), 0.0))
             self._flush()
 
     def unplug(self) -> None:
