@@ -217,10 +217,13 @@ def run_pty(seconds: float, rate_hz: float) -> dict:
             seqs = [s.seq for s in mag.read_available()]
     finally:
         dev.close()
-    missing = produced - len(set(seqs))
+    # frames made before the reader opened the port are not lost by the link: pyserial
+    # flushes the input buffer on open, as any host does; count from the first one seen
+    first = min(seqs) if seqs else produced
+    missing = produced - first - len(set(seqs))
     return {"pty_seconds": seconds, "pty_rate_hz": rate_hz, "pty_produced": produced,
-            "pty_device_tx_dropped": tx_dropped, "pty_received": st.received,
-            "pty_lost": missing, "pty_seq_gaps": st.dropped, "pty_corrupt": st.corrupt,
+            "pty_before_open": first, "pty_device_tx_dropped": tx_dropped,
+            "pty_received": st.received, "pty_lost": missing, "pty_seq_gaps": st.dropped, "pty_corrupt": st.corrupt,
             "pty_garbage_bytes": st.garbage_bytes, "pty_overflowed": st.overflowed}
 
 
