@@ -120,3 +120,14 @@ def test_record_from_a_virtual_device_and_replay(tmp_path):
     seqs = [s.seq for s in got]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     np.testing.assert_allclose(got[-1].field, field, atol=0.25e-6)
+
+
+def test_unknown_temperature_and_device_time_roundtrip_as_null(tmp_path):
+    path = tmp_path / "t.mcap"
+    write(path, [Sample(t=1.0, field=np.ones(3) * 1e-5, temperature=float("nan"))])
+    with open(path, "rb") as f:
+        (_, _, msg), = make_reader(f).iter_messages(topics=[SAMPLE_TOPIC])
+    m = json.loads(msg.data)  # strict JSON: no NaN tokens
+    assert m["temperature_C"] is None and m["device_time_s"] is None
+    (s,) = ReplayMagnetometer(path, speed="full").read_available()
+    assert np.isnan(s.temperature) and np.isnan(s.device_time)

@@ -499,9 +499,9 @@ class TextLineDecoder:
 
 def text_record_to_sample(rec: TextRecord, host_time: float, saturated: bool = False,
                           seq: int = -1) -> Sample:
-    """A :class:`Sample` from a text line (no device time: the format has none)."""
-    temp = rec.temperature if np.isfinite(rec.temperature) else 25.0
-    return Sample(t=host_time, field=rec.field, temperature=temp, saturated=saturated,
+    """A :class:`Sample` from a text line (no device time: the format has none; a line
+    without temperature gives NaN degC)."""
+    return Sample(t=host_time, field=rec.field, temperature=rec.temperature, saturated=saturated,
                   seq=seq, reference=rec.reference)
 
 

@@ -4,7 +4,7 @@ Layout of a recording (every message JSON with a JSON Schema, log time = the sam
 host time in ns on the monotonic clock shared with the arm):
 
 - ``/magsticker/sample``, schema ``magsticker.Sample``: ``timestamp`` {sec, nsec},
-  ``t`` s, ``field_T`` [3] T (chip frame), ``temperature_C``, ``saturated``, ``seq``,
+  ``t`` s, ``field_T`` [3] T (chip frame), ``temperature_C`` (null if unknown), ``saturated``, ``seq``,
   ``device_time_s`` (null if unknown), ``reference_T`` [3] or null.
 - ``/magsticker/pose``, schema ``foxglove.PoseInFrame`` (Foxglove's own): the fingertip
   pad pose in the robot base frame, m and quaternion (x, y, z, w).
@@ -39,7 +39,7 @@ SAMPLE_JSON_SCHEMA = {
         "timestamp": _TIME,
         "t": {"type": "number", "description": "host arrival time, s, monotonic clock"},
         "field_T": {**_VEC3, "description": "fingertip field in the chip frame, T"},
-        "temperature_C": {"type": "number"},
+        "temperature_C": {"type": ["number", "null"]},
         "saturated": {"type": "boolean"},
         "seq": {"type": "integer"},
         "device_time_s": {"type": ["number", "null"]},
@@ -80,7 +80,7 @@ def sample_to_json(s: Sample) -> dict:
     """The JSON message of a sample (NaN device time becomes null)."""
     return {
         "timestamp": _stamp(s.t), "t": s.t,
-        "field_T": [float(v) for v in s.field], "temperature_C": float(s.temperature),
+        "field_T": [float(v) for v in s.field], "temperature_C": None if math.isnan(s.temperature) else float(s.temperature),
         "saturated": bool(s.saturated), "seq": int(s.seq),
         "device_time_s": None if math.isnan(s.device_time) else float(s.device_time),
         "reference_T": None if s.reference is None else [float(v) for v in s.reference],

@@ -36,7 +36,7 @@ def _sample_from_json(m: dict) -> Sample:
     ref = m.get("reference_T")
     dev = m.get("device_time_s")
     return Sample(t=float(m["t"]), field=np.asarray(m["field_T"], float),
-                  temperature=float(m.get("temperature_C", 25.0)),
+                  temperature=float("nan") if m.get("temperature_C") is None else float(m["temperature_C"]),
                   saturated=bool(m.get("saturated", False)), seq=int(m.get("seq", -1)),
                   device_time=float("nan") if dev is None else float(dev),
                   reference=None if ref is None else np.asarray(ref, float))
