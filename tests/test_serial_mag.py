@@ -237,3 +237,30 @@ def test_unread_device_drops_whole_frames_and_counts_them():
         assert dev.seq == dev.frames_written + dev.frames_dropped
     finally:
         dev.unplug()
+
+
+def test_socket_url_reads_frames_from_tcp():
+    import socket
+
+    srv = socket.create_server(("127.0.0.1", 0))
+    port = srv.getsockname()[1]
+    accepted, go = threading.Event(), threading.Event()
+
+    def serve_once():
+        conn, _ = srv.accept()
+        accepted.set()
+        go.wait(5.0)  # pyserial discards what arrived before open() returned
+        conn.sendall(b"".join(frame(k) for k in range(5)))
+        conn.recv(1)  # hold the connection until the client closes it
+        conn.close()
+
+    th = threading.Thread(target=serve_once, daemon=True)
+    th.start()
+    try:
+        with SerialMagnetometer(f"socket://127.0.0.1:{port}") as mag:
+            assert accepted.wait(5.0)
+            go.set()
+            assert [mag.read(2.0).seq for _ in range(5)] == [0, 1, 2, 3, 4]
+    finally:
+        srv.close()
+    th.join(5.0)
