@@ -8,10 +8,10 @@ from hypothesis import HealthCheck, given, settings
 
 from magsticker.bench import serial_bench
 from magsticker.errors import ConfigError
-from magsticker.sensors import mlx90393, protocol
+from magsticker.sensors import protocol
 from magsticker.sensors.mlx90393 import MLX90393Settings
 from magsticker.sensors.protocol import (
-    SYNC, STATUS_ERROR, FrameDecoder, FrameError, Reading, TextLineDecoder, decode_frame,
+    STATUS_ERROR, FrameDecoder, FrameError, Reading, TextLineDecoder, decode_frame,
     decode_settings, encode_frame, encode_settings, frame_to_sample, sample_readings,
 )
 
