@@ -18,6 +18,7 @@ from ..clock import SimClock
 from ..robots.base import Arm
 from ..robots.kinematic import KinematicArm
 from ..robots.pose import Pose, facing_rotation
+from ..robots.safety import MotionLimits
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION
 from ..sensors.simulated import SimulatedMagnetometer
 from .ambient import AmbientTruth, make_ambient_truth
@@ -86,7 +87,9 @@ class FastWorld:
             n = s0.normal if s0 is not None else np.array([0, 0, 1.0])
             c = s0.center if s0 is not None else origin
             start = Pose(c + n * 0.05, facing_rotation(n))
-        self.arm = KinematicArm(self.clock, start, default_speed=scene.arm.speed, on_move=self._on_move)
+        self.limits = scene_limits(scene)
+        self.arm = KinematicArm(self.clock, start, limits=self.limits, default_speed=scene.arm.speed,
+                                on_move=self._on_move)
         si = scene.sensor.imperfection
         self.magnetometer = SimulatedMagnetometer(
             self.clock, scene.sensor.settings, self._measure, self.rng,
@@ -166,6 +169,17 @@ class FastWorld:
 
     def chip_truth(self) -> SensorTruth:
         return self.sensor_truth
+
+
+def scene_limits(scene: Scene) -> MotionLimits:
+    """Motion limits for a scene: the default workspace, a table plane under the lowest
+    sticker lying face up (the pad may touch a face, never pass it), and moves of up to
+    12 cm (search passes)."""
+    table = 0.0
+    flat = [s for s in scene.stickers if s.normal[2] > 0.9]
+    if flat:
+        table = min(s.center[2] - s.thickness for s in flat)
+    return MotionLimits(table_height=table, max_step=0.12)
 
 
 def scene_world(scene: Scene, trial_seed: int | None = None, start: Pose | None = None) -> tuple[FastWorld, Arm, SimulatedMagnetometer]:
