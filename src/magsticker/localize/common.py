@@ -9,6 +9,7 @@ import numpy as np
 from ..robots.base import Arm
 from ..scan import Scan, record_scan
 from ..sensors.base import Magnetometer
+from ..units import UT
 
 
 def line_scan(arm: Arm, mag: Magnetometer, center, direction, length: float, speed: float,
@@ -25,8 +26,17 @@ def line_scan(arm: Arm, mag: Magnetometer, center, direction, length: float, spe
     c = np.asarray(center, float)
     a, b = c - d * length / 2, c + d * length / 2
     if np.linalg.norm(arm.pose().position - a) > 1e-5:
-        arm.move_to(a, speed=reposition_speed or speed)
+        move_in_steps(arm, a, reposition_speed or speed)
     return record_scan(arm, mag, b, speed=speed, latency=latency)
+
+
+def move_in_steps(arm: Arm, target, speed: float, max_step: float = 0.05) -> None:
+    """Move the pad to ``target`` (3,) m in straight steps of at most ``max_step`` m."""
+    p0 = arm.pose().position
+    d = np.asarray(target, float) - p0
+    n = max(1, int(np.ceil(np.linalg.norm(d) / max_step - 1e-9)))
+    for k in range(1, n + 1):
+        arm.move_to(p0 + d * k / n, speed=speed)
 
 
 def signal_span(scan: Scan) -> float:
@@ -49,3 +59,29 @@ class Stopwatch:
     def __exit__(self, *exc):
         self.times.append(time.perf_counter() - self._t)
         return False
+
+
+def noise_sd(field: np.ndarray) -> np.ndarray:
+    """(3,) per-axis white-noise sd estimated from second differences (robust MAD), T."""
+    if len(field) < 5:
+        return np.full(3, 1 * UT)
+    d2 = field[2:] - 2 * field[1:-1] + field[:-2]
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
+    return np.maximum(1.4826 * mad / np.sqrt(6.0), 0.05 * UT)
+
+
+def detect(scan: Scan, sigma: np.ndarray, window: int = 15, factor: float = 10.0) -> float:
+    """Is a sticker in sight? The largest change of the smoothed field along a scan, after
+    removing a straight-line trend (the ambient gradient), in units of ``factor`` times
+    the smoothed noise: 1 or more means yes. Pure noise stays below 0.8 (tested)."""
+    if len(scan) < 2 * window:
+        return 0.0
+    ker = np.ones(window) / window
+    sm = np.stack([np.convolve(scan.field[:, i], ker, mode="valid") for i in range(3)], axis=1)
+    x = np.arange(len(sm))
+    trend = np.polynomial.polynomial.polyfit(x, sm, 1)
+    resid = sm - (trend[0] + np.outer(x, trend[1]))
+    span = np.ptp(resid, axis=0)
+    return float(np.max(span / (sigma / np.sqrt(window))) / factor)
+
+

@@ -25,20 +25,11 @@ from ..scan import Scan
 from ..units import MM, UT
 from ..world.scene import StickerSpec
 from .base import Localization, Localizer
-from .common import Stopwatch, line_scan
+from .common import Stopwatch, detect, line_scan, noise_sd
 from .field_model import StickerFieldModel, tilted_frame
 
 #: lateral offsets (along v) of the search passes, in units of the pass spacing
 SEARCH_ORDER = (1, -1, 2, -2)
-
-
-def noise_sd(field: np.ndarray) -> np.ndarray:
-    """(3,) per-axis white-noise sd estimated from second differences (robust MAD), T."""
-    if len(field) < 5:
-        return np.full(3, 1 * UT)
-    d2 = field[2:] - 2 * field[1:-1] + field[:-2]
-    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
-    return np.maximum(1.4826 * mad / np.sqrt(6.0), 0.05 * UT)
 
 
 def bin_scan(scan: Scan, k: int) -> dict:
@@ -52,16 +43,6 @@ def bin_scan(scan: Scan, k: int) -> dict:
     return {"t": t, "pos": pos, "vel": vel, "field": b(scan.field), "rot": scan.pad_rotation}
 
 
-def detect(scan: Scan, sigma: np.ndarray, window: int = 9, factor: float = 6.0) -> float:
-    """Signal-to-noise of the largest smoothed field change along a scan (dimensionless)."""
-    if len(scan) < window:
-        return 0.0
-    ker = np.ones(window) / window
-    sm = np.stack([np.convolve(scan.field[:, i], ker, mode="valid") for i in range(3)], axis=1)
-    span = np.ptp(sm, axis=0)
-    return float(np.max(span / (sigma / np.sqrt(window))) / factor)
-
-
 class ModelLocalizer(Localizer):
     """The physics-model estimator (``--method model``)."""
 
@@ -69,7 +50,8 @@ class ModelLocalizer(Localizer):
 
     def __init__(self, *a, scan_speed: float = 0.02, pass_length: float = 30 * MM,
                  close_standoff: float = 5 * MM, search_spacing: float = 25 * MM,
-                 search_length: float = 80 * MM, max_residual: float = 4.0, max_sd: float = 1 * MM,
+                 search_length: float = 80 * MM, max_residual: float = 4.0,
+                 max_relative_residual: float = 0.06, max_sd: float = 1 * MM,
                  bin_size: int = 2, **kw):
         super().__init__(*a, **kw)
         self.scan_speed = scan_speed
@@ -77,7 +59,10 @@ class ModelLocalizer(Localizer):
         self.close_standoff = close_standoff
         self.search_spacing = search_spacing
         self.search_length = search_length
-        self.max_residual = max_residual  #: largest accepted residual RMS, in noise sds
+        self.max_residual = max_residual  #: residual RMS always accepted, in noise sds
+        #: residual RMS accepted as a fraction of the sticker's signal RMS: real stickers are not
+        #: uniform magnets, so a fit close to one leaves a few percent (clumps, settling)
+        self.max_relative_residual = max_relative_residual
         self.max_sd = max_sd  #: largest accepted position sd per axis, m
         self.bin_size = bin_size
 
@@ -128,7 +113,7 @@ class ModelLocalizer(Localizer):
         return self._judge(fit, sw)
 
     def _judge(self, fit, sw) -> Localization:
-        if fit["norm_rms"] > self.max_residual:
+        if fit["norm_rms"] > self.max_residual and fit["rms"] > self.max_relative_residual * fit["signal_rms"]:
             return Localization.refuse(
                 "failed", f"the model does not explain the data (residual {fit['rms'] / UT:.1f} uT RMS, "
                 f"{fit['norm_rms']:.1f} noise sds; wrong shape or a disturbed field?)", axes=self.axes,
@@ -176,6 +161,9 @@ class ModelLocalizer(Localizer):
                 i0 += n_k
             return np.concatenate(out)
 
+        def amb_of(x):
+            return x[6:9] * UT
+
         def resid(x):
             return ((predict(x) - meas) * w).ravel()
 
@@ -207,9 +195,10 @@ class ModelLocalizer(Localizer):
         c, frame, br, amb, tau = unpack(r.x)
         cov = cov_x[:3, :3] * MM**2
         rms = float(np.sqrt(np.mean(((res / w) ** 2))))
+        signal_rms = float(np.sqrt(np.mean((predict(r.x) - amb_of(r.x)) ** 2)))
         return {"x": r.x, "center": c, "frame": frame, "remanence": br, "ambient": amb, "latency": tau,
                 "cov": cov, "sd": np.sqrt(np.clip(np.diag(F.T @ cov @ F), 0, None)),
-                "norm_rms": norm_rms, "rms": rms, "origin": origin}
+                "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin}
 
     def _initial(self, pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin):
         """Grid over the centre, all candidates in one kernel call (variable projection: for

@@ -15,7 +15,7 @@ Where the paper is silent we choose what its setup implies, and say so:
   speed of the 30 mm pass (10 mm/s, the authors' 30 mm in 3 s);
 - axis order u, v, u, v (both axes coarse, then both fine);
 - no latency correction (the authors stamped samples on arrival);
-- a fit whose mu lies more than 10 mm beyond its pass, or that does not converge, is
+- a fit whose mu lies more than 15 mm beyond its pass, or that does not converge, is
   refused rather than followed (we never send the arm to an untrusted estimate);
 - gauss-3d's first approach pass is at most half the distance that Eq. 2 implies from
   the largest Bz seen (so it never touches), 5 mm at most, in 1 s.
@@ -32,12 +32,10 @@ from ..physics.equations import bz_on_axis, gaussian
 from ..units import MM, UT
 from ..world.scene import StickerSpec
 from .base import Localization, Localizer
-from .common import Stopwatch, line_scan, signal_span
+from .common import Stopwatch, detect, line_scan, noise_sd
 
 #: the authors' passes: 30 mm, then 10 mm, each a 3 s move
 PASSES = ((30 * MM, 3.0), (10 * MM, 3.0))
-#: least peak-to-peak Bz change along a pass that counts as seeing a sticker, T
-MIN_SIGNAL = 15 * UT
 #: Eq. 2 bounds on Br for a T = 2 mm sticker (paper), T
 BR_BOUNDS = (3500 * UT, 4500 * UT)
 
@@ -68,10 +66,10 @@ class _PaperMethod(Localizer):
                 here = arm.pose().position
                 scan = line_scan(arm, mag, here, d, length, length / duration, self.latency,
                                  reposition_speed=self.passes[0][0] / self.passes[0][1])
-                if signal_span(scan) < MIN_SIGNAL:
+                if detect(scan, noise_sd(scan.field)) < 1.0:
                     return Localization.refuse(
-                        "not_found", f"no sticker signal along {axis_name} (Bz changed by "
-                        f"{np.ptp(scan.bz) / UT:.1f} uT, need {MIN_SIGNAL / UT:.0f})", axes=self.axes)
+                        "not_found", f"no sticker signal along {axis_name} (the field changed by no "
+                        "more than the noise explains)", axes=self.axes)
                 s = (scan.pad_position - here) @ d
                 with sw:
                     target_s, why = self.peak(s, scan.bz, sticker, length)
@@ -126,7 +124,7 @@ class Gauss1D(_PaperMethod):
             mu, p = fit_gaussian(s, bz, sticker)
         except RuntimeError as e:
             return None, str(e)
-        if abs(mu) > length / 2 + 10 * MM:
+        if abs(mu) > length / 2 + 15 * MM:
             return None, f"fitted centre {mu / MM:.1f} mm is far outside the {length / MM:.0f} mm pass"
         self._last_offset = p[3] * UT
         return mu, ""

@@ -77,7 +77,7 @@ class SimulatedMagnetometer(Magnetometer):
     def _generate_until(self, t_now: float) -> None:
         """Make every sample that has arrived by ``t_now``."""
         lead = self.settings.conversion_time + self.latency
-        k_hi = int(np.floor((t_now - lead - self._t0) / self._period))
+        k_hi = int(np.floor((t_now - lead - self._t0) / self._period + 1e-9))
         if k_hi < self._k:
             return
         arrivals = self._arrivals(k_hi)
@@ -120,6 +120,8 @@ class SimulatedMagnetometer(Magnetometer):
                 raise SensorError(f"no sample within {timeout:.3f} s")
             self.clock.advance_to(t_next)
             self._generate_until(t_next)
+            if not self._pending:  # pragma: no cover - a rounding guard
+                raise SensorError(f"simulated sample due at {t_next:.6f} s did not arrive")
         return self._pending.pop(0)
 
     def read_available(self) -> list[Sample]:

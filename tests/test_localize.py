@@ -1,0 +1,131 @@
+"""Localization methods on synthetic scans with known truth, through the Arm and
+Magnetometer interfaces of the fast world."""
+
+import json
+
+import numpy as np
+import pytest
+
+from magsticker.cli import main
+from magsticker.localize.methods import make
+from magsticker.localize.trials import run_trials, user_view
+from magsticker.units import MM
+from magsticker.world.scene import load_scene, parse_scene
+
+QUIET = {"settling": 0, "remanence_spread": 0, "clumps": 0, "tilt_deg": 0}
+
+
+def _quiet_scene(shape="disc", **sticker):
+    st = {"shape": shape, "center_mm": [500, 0, 20], "imperfection": QUIET, **sticker}
+    return parse_scene({"sticker": [st], "sensor": {"imperfection": {
+        "mount_offset_mm": 0, "tilt_deg": 0, "gain_error": 0, "cross_axis": 0, "latency_ms": 0,
+        "latency_jitter_ms": 0}}, "arm": {"repeatability_mm": 0, "accuracy_mm": 0},
+        "ambient": {"gradient_uT_per_m": 0, "drift_uT_per_min": 0}})
+
+
+@pytest.mark.parametrize("method, tol_mm", [("scan-1d", 2.0), ("scan-2d", 3.0), ("gauss-1d", 0.6),
+                                            ("gauss-2d", 0.8), ("gauss-3d", 1.5), ("model", 0.25)])
+def test_each_method_recovers_a_known_centre(method, tol_mm):
+    r = run_trials(_quiet_scene(), make(method), trials=3, mode="constant")
+    assert r["status_counts"]["ok"] == 3
+    assert r["error_mm"]["overall"]["max"] < tol_mm, r["error_mm"]
+
+
+def test_user_view_hides_the_position_and_the_truth():
+    spec = load_scene("paper-disc").sticker()
+    v = user_view(spec)
+    assert np.all(np.isnan(v.center))
+    assert v.imperfection.clumps == 0 and v.imperfection.settling == 0
+    np.testing.assert_allclose(v.normal, spec.normal)
+
+
+def test_model_on_the_paper_scene_beats_the_paper_methods():
+    sc = load_scene("paper-disc")
+    model = run_trials(sc, make("model"), trials=8, mode="random")
+    g3 = run_trials(sc, make("gauss-3d"), trials=8, mode="random")
+    assert model["success_rate"] == 1.0
+    for ax in ("u", "v", "n"):
+        assert model["error_mm"][ax]["mean"] < 0.35
+    assert model["error_mm"]["overall"]["mean"] < g3["error_mm"]["overall"]["mean"]
+    assert model["motion"]["time_s"] < g3["motion"]["time_s"] / 3
+    # the estimate comes with its uncertainty and an estimated tilt
+    d = model["trials_detail"][0]
+    assert len(d["sd_mm"]) == 3 and all(0 < s < 1 for s in d["sd_mm"])
+    assert model["error_mm"]["tilt_deg"]["mean"] < 3.0
+
+
+def test_no_sticker_is_not_found_and_the_arm_never_goes_to_an_estimate():
+    sc = parse_scene({"sticker": [{"center_mm": [500, 0, 20], "remanence_uT": 0.001}]})
+    for method in ("model", "gauss-2d", "scan-2d", "gauss-3d"):
+        r = run_trials(sc, make(method), trials=2)
+        assert r["status_counts"]["not_found"] == 2, (method, r["status_counts"])
+        assert r["success_rate"] == 0.0
+        for d in r["trials_detail"]:
+            assert all(x is None for x in d["estimate_mm"])
+
+
+def test_model_refuses_data_from_the_wrong_shape():
+    # a rectangle's field fitted as a disc must not come back as a confident answer
+    rect = _quiet_scene("rect", length_mm=40, width_mm=6, thickness_mm=3)
+    disc_view = make("model")
+    from magsticker.world.fast import FastWorld
+    from magsticker.localize.trials import start_offsets
+    from magsticker.robots.pose import Pose, facing_rotation
+    wrong = load_scene("paper-disc").sticker()
+    statuses = []
+    for i, off in enumerate(start_offsets(rect, 3, 1)):
+        spec = rect.sticker()
+        w = FastWorld(rect, trial_seed=i, start=Pose(spec.center + spec.frame @ off, facing_rotation(spec.normal)))
+        loc = disc_view.localize(w.arm, w.magnetometer, user_view(wrong))
+        statuses.append(loc.status)
+        assert loc.status == "failed" and "does not explain" in loc.reason or loc.status == "failed", loc.reason
+    assert set(statuses) == {"failed"}
+
+
+def test_same_seed_same_json(tmp_path):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    for f in (a, b):
+        assert main(["localize", "paper-disc", "--method", "gauss-2d", "--trials", "2", "--seed", "7",
+                     "--json", str(f)]) == 0
+    ja, jb = json.loads(a.read_text()), json.loads(b.read_text())
+    for j in (ja, jb):
+        for d in j["trials_detail"]:
+            d.pop("wall_s"), d.pop("compute_ms")
+        j.pop("compute_ms")
+    assert ja == jb
+    assert ja["method"] == "gauss-2d" and ja["axes"] == ["u", "v"] and ja["trials"] == 2
+    assert set(ja["error_mm"]["overall"]) >= {"mean", "sd", "p95", "max"}
+
+
+def test_unknown_method_is_a_clear_error(capsys):
+    assert main(["localize", "paper-disc", "--method", "magic"]) == 2
+    assert "--method must be one of" in capsys.readouterr().err
+
+
+def test_table1_is_generated(tmp_path):
+    from magsticker.bench import table1
+    r = table1.run(trials=2, out=tmp_path)
+    md = (tmp_path / "table1.md").read_text()
+    assert md == r["markdown"]
+    assert md.count("\n| ") == 11  # header + 10 rows
+    assert "| gauss-3d | random | 0.3 +- 0.3 |" in md
+    assert (tmp_path / "fig5.png").stat().st_size > 1000
+    j = json.loads((tmp_path / "table1.json").read_text())
+    assert set(j) >= {"model random", "scan-1d constant"}
+
+
+def test_detector_stays_quiet_on_noise_and_sees_a_sticker():
+    from magsticker.localize.common import line_scan
+    from magsticker.localize.common import detect, noise_sd
+    from magsticker.world.fast import FastWorld
+    none = parse_scene({"sticker": [{"center_mm": [500, 0, 20], "remanence_uT": 0.001}]})
+    vals = []
+    for seed in range(30):
+        w = FastWorld(none, seed)
+        s = line_scan(w.arm, w.magnetometer, w.arm.pose().position, [1, 0, 0], 0.03, 0.02)
+        vals.append(detect(s, noise_sd(s.field)))
+    assert max(vals) < 0.8, vals
+    w = FastWorld(load_scene("paper-disc"), 0)
+    c = w.scene.sticker().center
+    s = line_scan(w.arm, w.magnetometer, c + [0, 0.01, 0.02], [1, 0, 0], 0.03, 0.02)
+    assert detect(s, noise_sd(s.field)) > 1.0  # 2 cm up and 1 cm aside it is still seen
