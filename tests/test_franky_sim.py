@@ -16,8 +16,6 @@ from magsticker.errors import RobotError, UnsafeMotionError  # noqa: E402
 from magsticker.robots.base import LinearMotion  # noqa: E402
 from magsticker.robots.franky_arm import (FrankyArm, FrankyGripper,  # noqa: E402
                                           affine_to_pose, fingertip_tool)
-from magsticker.robots.pose import Pose  # noqa: E402
-from magsticker.robots.safety import MotionLimits  # noqa: E402
 from magsticker.world.franky_server import start_franky_sim  # noqa: E402
 
 MM = 1e-3
