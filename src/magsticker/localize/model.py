@@ -94,11 +94,16 @@ class ModelLocalizer(Localizer):
         if fit is None:
             return Localization.refuse("failed", "first pass: the fit did not converge", axes=self.axes,
                                        compute_s=sw.times)
-        # the crossing pass: over the estimated centre, closer, along v. Planned from the first
-        # fit only if that fit is trusted; otherwise across the first pass at its own height.
-        center_b = self._plan_cross(fit, arm.pose().position, start, n)
-        if center_b is None:
-            center_b = start
+        # the crossing pass: over the estimated centre, closer, along v
+        c_est, sd = fit["center"], fit["sd"]
+        pad_height = (arm.pose().position - c_est) @ n
+        margin = 3 * max(sd[2], 0.3 * MM) + 1 * MM
+        h = max(self.close_standoff, min(pad_height, margin + 2 * MM)) if np.all(np.isfinite(sd)) else pad_height
+        h = max(h, margin)
+        center_b = c_est + n * h
+        if np.any(~np.isfinite(center_b)) or np.linalg.norm(center_b - start) > 0.08:
+            return Localization.refuse("failed", "first-pass estimate is not trusted for planning the second "
+                                       "pass", axes=self.axes, compute_s=sw.times)
         scans.append(line_scan(arm, mag, center_b, v, self.pass_length, speed, self.latency))
         sigma = noise_sd(np.concatenate([s.field for s in scans]))
         with sw:
@@ -106,19 +111,6 @@ class ModelLocalizer(Localizer):
         if fit is None:
             return Localization.refuse("failed", "joint fit did not converge", axes=self.axes, compute_s=sw.times)
         return self._judge(fit, sw)
-
-    def _plan_cross(self, fit, here, start, n):
-        """Centre of the crossing pass, or None if the first fit cannot be trusted for it."""
-        c_est, sd = fit["center"], fit["sd"]
-        if not (np.all(np.isfinite(sd)) and np.all(np.isfinite(c_est))) or np.max(sd) > 3 * MM:
-            return None
-        pad_height = (here - c_est) @ n
-        margin = 3 * max(sd[2], 0.3 * MM) + 1 * MM
-        h = max(self.close_standoff, margin, min(pad_height, margin + 2 * MM))
-        center_b = c_est + n * h
-        if np.linalg.norm(center_b - start) > 0.06 or pad_height < 0:
-            return None
-        return center_b
 
     def _judge(self, fit, sw) -> Localization:
         if fit["norm_rms"] > self.max_residual and fit["rms"] > self.max_relative_residual * fit["signal_rms"]:
