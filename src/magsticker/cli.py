@@ -89,9 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     loc.add_argument("--json", metavar="FILE")
     loc.set_defaults(func=cmd_localize)
 
-    from . import cli_more
+    from .commands import register_all
 
-    cli_more.add_commands(sub)
+    register_all(sub)
     return p
 
 

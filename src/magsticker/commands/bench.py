@@ -1,15 +1,9 @@
-"""Commands that build on the optional layers (bench, characterize, sensors, sim, demo).
-
-Kept apart from cli.py so the core command line stays small; each command imports its
-layer lazily, so a missing optional dependency names its extra instead of breaking
-``magsticker --help``.
-"""
+"""``magsticker bench ...``: reproductions of the paper's tables and figures."""
 
 from __future__ import annotations
 
 
-def add_commands(sub) -> None:
-    """Register the commands whose layers exist."""
+def register(sub) -> None:
     bench = sub.add_parser("bench", help="reproductions of the paper's tables and figures")
     bsub = bench.add_subparsers(dest="bench_command", required=True)
     t1 = bsub.add_parser("table1", help="the paper's Table I beside ours, and Figure 5")
@@ -22,8 +16,8 @@ def add_commands(sub) -> None:
 
 
 def cmd_bench_table1(args) -> int:
-    from .bench import table1
-    from .cli import _progress
+    from ..bench import table1
+    from ..cli import _progress
 
     prog, cb = _progress("Table I")
     with prog:
