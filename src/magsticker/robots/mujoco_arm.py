@@ -34,6 +34,7 @@ MAX_ANGULAR_ACCEL = 2.0  #: rad/s^2
 SETTLE_TIME = 0.05  #: s the arm holds the target after the profile before a motion ends
 IK_TOL = 1e-7  #: m (and rad) residual accepted from the inverse kinematics
 HOME = np.asarray(HOME_Q)
+JOINT_MARGIN = 0.05  #: rad kept from every joint limit
 NULL_GAIN = 0.1  #: 1/s, how fast the redundant joint drifts toward HOME_Q during motions
 
 
@@ -113,8 +114,8 @@ class MujocoArm(Arm):
         self._scratch = mujoco.MjData(m)
         self._kp = m.actuator_gainprm[: len(ARM_JOINTS), 0].copy()
         self._kv = -m.actuator_biasprm[: len(ARM_JOINTS), 2].copy()
-        self._lo = m.jnt_range[[m.dof_jntid[d] for d in world.arm_dof], 0]
-        self._hi = m.jnt_range[[m.dof_jntid[d] for d in world.arm_dof], 1]
+        self._lo = m.jnt_range[[m.dof_jntid[d] for d in world.arm_dof], 0] + JOINT_MARGIN
+        self._hi = m.jnt_range[[m.dof_jntid[d] for d in world.arm_dof], 1] - JOINT_MARGIN
         self._jacp, self._jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         self._plan: _Plan | None = None
         self._hold = world.data.qpos[world.arm_qpos].copy()
@@ -191,7 +192,19 @@ class MujocoArm(Arm):
         Raises:
             RobotError: no joint configuration reaches ``pose``.
         """
-        q = self._solve_ik(pose, self.joint_positions(), iterations=300, rest_gain=0.05)
+        q, err = None, RobotError(f"no joint configuration puts the pad at {pose!r}")
+        for seed in (self.joint_positions(), HOME, *PLACE_SEEDS):
+            try:
+                q = self._solve_ik(pose, np.asarray(seed, float), iterations=300, rest_gain=0.05)
+            except RobotError as e:
+                err, q = e, None
+                continue
+            hit = self._collision(q)
+            if hit is None:
+                break
+            err, q = RobotError(f"placing the pad at {pose!r} would put the arm into {hit}"), None
+        if q is None:
+            raise err
         w = self.world
         w.data.qpos[w.arm_qpos] = q
         w.data.qvel[w.arm_dof] = 0.0
@@ -249,6 +262,21 @@ class MujocoArm(Arm):
         mujoco.mj_comPos(w.model, s)
         mujoco.mj_jacSite(w.model, s, self._jacp, self._jacr, w.pad_site)
         return np.vstack([self._jacp[:, w.arm_dof], self._jacr[:, w.arm_dof]])
+
+    def _collision(self, q: np.ndarray, tolerance: float = 5e-4) -> str | None:
+        """Name of a body the arm at ``q`` would penetrate by more than ``tolerance`` m, or None."""
+        s, w, m = self._scratch, self.world, self.world.model
+        s.qpos[:] = w.data.qpos
+        s.qpos[w.arm_qpos] = q
+        mujoco.mj_fwdPosition(m, s)
+        robot = m.body_rootid[m.jnt_bodyid[m.dof_jntid[w.arm_dof[0]]]]
+        for c in s.contact[: s.ncon]:
+            b1, b2 = m.geom_bodyid[c.geom[0]], m.geom_bodyid[c.geom[1]]
+            r1, r2 = m.body_rootid[b1] == robot, m.body_rootid[b2] == robot
+            if r1 != r2 and c.dist < -tolerance:
+                other = b2 if r1 else b1
+                return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(other))
+        return None
 
     def _fk_jac(self, q: np.ndarray):
         """Pad position (3,), rotation (3, 3) and (6, 7) Jacobian at ``q`` (one kinematics pass)."""
@@ -312,6 +340,12 @@ class MujocoArm(Arm):
         qd = np.gradient(q, PLAN_DT, axis=0) if n > 2 else np.zeros_like(q)
         qd[-1] = 0.0
         return _Plan(self.world.time, q, qd, target)
+
+
+#: extra starting configurations (rad) tried by `MujocoArm.place`: hand horizontal,
+#: pointing forward / left / right
+PLACE_SEEDS = ((0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785), (0.0, 0.3, 0.0, -2.0, 1.57, 1.57, 0.0),
+               (0.8, 0.3, 0.0, -2.0, -1.57, 1.57, 0.0), (-0.8, 0.3, 0.0, -2.0, 1.57, 1.57, 0.0))
 
 
 def _default_limits():

@@ -23,11 +23,13 @@ import mujoco
 import numpy as np
 
 from ..errors import ConfigError
-from ..robots.pose import Pose, face_u_axis
+from ..robots.pose import Pose
 from .mjcf.builder import StickerSpec
 from .mjcf.fingertip import PAD_GEOM
 from .mjcf.scene import (ALL_OBJECTS, ARM_JOINTS, FINGER_JOINTS, HOME_Q, SceneSpec,
                          build_inprocess_scene)
+
+POSE_CACHE_TOL = 1e-10  #: m (and rotation-matrix units): smaller moves reuse the last sticker poses
 
 SensorCallback = Callable[[float, Pose, dict, dict], None]
 
@@ -63,6 +65,8 @@ class MujocoWorld:
         self._sticker_body = {s.name: self._id(mujoco.mjtObj.mjOBJ_BODY, s.body) for s in self._stickers}
         self._body_sticker = {b: n for n, b in self._sticker_body.items()}
         self._force6 = np.zeros(6)
+        self._round = np.array([s.shape != "rect" for s in self._stickers], bool)
+        self._pose_cache = None
 
     # -- construction helpers -------------------------------------------------------
     def _id(self, kind, name: str) -> int:
@@ -116,13 +120,20 @@ class MujocoWorld:
             for c in self._controllers:
                 c(d.time)
             mujoco.mj_step(m, d)
-            mujoco.mj_kinematics(m, d)  # poses at the new time, for the trace and the sensor
-            for p in self._post_step:
-                p(d.time)
-            if self._sensor_callbacks:
-                chip, stickers, comp = self.chip_pose(), self.sticker_poses(), self.compressions()
-                for cb in self._sensor_callbacks:
-                    cb(d.time, chip, stickers, comp)
+            self.after_step()
+
+    def after_step(self) -> None:
+        """Update the kinematics to the new time and run the post-step hooks and sensor
+        callbacks. :meth:`step` calls it; when franky-sim steps the model instead, register
+        it there: ``sim.register_post_step_callback(lambda sim: world.after_step())``."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)  # poses at the new time, for the trace and the sensor
+        for p in self._post_step:
+            p(d.time)
+        if self._sensor_callbacks:
+            chip, stickers, comp = self.chip_pose(), self.sticker_poses(), self.compressions()
+            for cb in self._sensor_callbacks:
+                cb(d.time, chip, stickers, comp)
 
     def run_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Step until ``done()`` or until ``timeout`` s of simulated time pass; True if done."""
@@ -157,17 +168,24 @@ class MujocoWorld:
 
     def sticker_poses(self) -> dict[str, Pose]:
         """Each sticker's uncompressed face: centre, z the outward normal; x the length
-        axis for a rect, else the face's u axis of DESIGN.md (base x projected on the face)."""
-        out = {}
+        axis for a rect, else the face's u axis of DESIGN.md (base x projected on the face,
+        base y where x is parallel to the normal). Cached while no sticker site has moved by
+        more than ``POSE_CACHE_TOL``."""
         d = self.data
-        for s, sid in zip(self._stickers, self._sticker_site):
-            r = d.site_xmat[sid].reshape(3, 3)
-            if s.shape != "rect":
-                n = r[:, 2]
-                u = face_u_axis(n)
-                r = np.column_stack([u, np.cross(n, u), n])
-            out[s.name] = Pose(d.site_xpos[sid].copy(), r.copy())
-        return out
+        raw = np.concatenate([d.site_xpos[self._sticker_site], d.site_xmat[self._sticker_site]], axis=1)
+        if self._pose_cache is not None and np.abs(raw - self._pose_cache[0]).max() < POSE_CACHE_TOL:
+            return dict(self._pose_cache[1])
+        pos, rot = raw[:, :3], raw[:, 3:].reshape(-1, 3, 3).copy()
+        n = rot[:, :, 2]
+        for ref in (np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])):  # x wins where it can
+            u = ref - n * (n @ ref)[:, None]
+            ok = (np.linalg.norm(u, axis=1) > 1e-6) & self._round
+            u[ok] /= np.linalg.norm(u[ok], axis=1)[:, None]
+            rot[ok, :, 0] = u[ok]
+            rot[ok, :, 1] = np.cross(n[ok], u[ok])
+        out = {s.name: Pose(pos[k], rot[k]) for k, s in enumerate(self._stickers)}
+        self._pose_cache = (raw, out)
+        return dict(out)
 
     def object_pose(self, name: str) -> Pose:
         """Pose of the body ``name`` (an object, a drawer, ...), base frame."""

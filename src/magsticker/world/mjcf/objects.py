@@ -1,6 +1,8 @@
 """The paper's objects as MJCF bodies, each with its sticker(s).
 
-Positions are in the robot base frame, m; the table top is the plane z = 0 and
+Objects stand far enough apart that the open hand (about 200 mm across its
+fingers' axis) reaches each without touching the next. Positions are in the robot
+base frame, m; the table top is the plane z = 0 and
 its left edge the line y = ``TABLE_EDGE_Y``. Every builder takes the worldbody and a
 random generator and a dict it fills with initial joint positions (joint name to m or
 rad), and returns the `StickerSpec` of its stickers.
@@ -30,7 +32,7 @@ KEY_BLADE = (0.008, 0.050, 0.002)  #: width, length, thickness of the blade, m
 KEYWAY_CLEARANCE = 0.0005  #: m per side between the key blade and the keyway
 LOCK_CENTRE = np.array([0.70, 0.12, 0.20])  #: keyhole centre on the door's front face, m
 DOOR_THICKNESS = 0.02  #: m
-TOOLBOX_CENTRE = (0.64, -0.26)  #: x, y of the toolbox's bottom centre, m
+TOOLBOX_CENTRE = (0.68, -0.26)  #: x, y of the toolbox's bottom centre, m
 DRAWER_OPEN_RANGE = (0.03, 0.06)  #: m, how far each drawer starts open (uniform)
 DRAWER_MASS_RANGE = (0.1, 1.0)  #: kg, each drawer's load (uniform)
 DRAWER_FRICTION = 0.3  #: runner friction coefficient (frictionloss = mu * m * g + 0.3 N)
@@ -103,29 +105,29 @@ def _slotted_plate(body, name, half_x, half_yz, slot, rgba, mass=None) -> None:
 
 
 def add_glass_bottle(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
-    """A rigid glass bottle (0.3 kg), a disc sticker on its -y side at mid height."""
+    """A rigid glass bottle (0.3 kg), a disc sticker on its -y side 25 mm below its shoulder."""
     r, h = 0.030, 0.12
-    body = sub(wb, "body", name="glass_bottle", pos=(0.40, -0.05, 0.0))
+    body = sub(wb, "body", name="glass_bottle", pos=(0.42, -0.02, 0.0))
     sub(body, "freejoint", name="glass_bottle_free")
     glass = dict(rgba="0.7 0.9 0.9 0.5", friction="0.6 0.005 0.0001", condim="4")
     sub(body, "geom", name="glass_bottle_body", type="cylinder", size=(r, h / 2), pos=(0, 0, h / 2),
         mass="0.26", **glass)
-    sub(body, "geom", name="glass_bottle_neck", type="cylinder", size=(0.012, 0.02), pos=(0, 0, h + 0.02),
+    sub(body, "geom", name="glass_bottle_neck", type="cylinder", size=(0.012, 0.005), pos=(0, 0, h + 0.005),
         mass="0.04", **glass)
-    face = (0, -r - 0.002, h / 2)
+    face = (0, -r - 0.002, h - 0.025)  # high enough that the palm clears the neck
     return [add_sticker(body, "glass_bottle", "glass_bottle", "disc", face, (0, -1, 0), (1, 0, 0), 0.002,
                         radius=0.010)]
 
 
 def add_squeeze_bottle(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
     """A soft squeeze bottle: walls on springs of 2.5 N/mm each, softer than its sticker."""
-    return _soft_bottle(wb, "squeeze_bottle", (0.40, -0.18), radius=0.032, height=0.15, mass=0.12,
+    return _soft_bottle(wb, "squeeze_bottle", (0.30, -0.12), radius=0.032, height=0.15, mass=0.12,
                         wall_stiffness=2500.0, friction=0.8, rgba="0.9 0.9 0.95 1")
 
 
 def add_ketchup(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
     """A ketchup bottle: heavier, a little stiffer and more slippery than the squeeze bottle."""
-    return _soft_bottle(wb, "ketchup", (0.30, -0.30), radius=0.030, height=0.17, mass=0.45,
+    return _soft_bottle(wb, "ketchup", (0.55, 0.05), radius=0.030, height=0.17, mass=0.45,
                         wall_stiffness=4000.0, friction=0.35, rgba="0.8 0.1 0.1 1")
 
 
@@ -147,7 +149,8 @@ def _soft_bottle(wb, name, xy, radius, height, mass, wall_stiffness, friction, r
         sub(wall, "geom", name=f"{name}_wall_{side}_g", type="box", size=(0.7 * radius, 0.0015, height / 2 - 0.006),
             mass=mass * 0.03, rgba=rgba, friction=fr, condim="4")
         if sign < 0:
-            specs.append(add_sticker(wall, f"{name}_wall_{side}", name, "disc", (0, -0.0015 - 0.002, 0),
+            face = (0, -0.0015 - 0.002, height / 2 - 0.025)  # near the top, so the palm clears it
+            specs.append(add_sticker(wall, f"{name}_wall_{side}", name, "disc", face,
                                      (0, -1, 0), (1, 0, 0), 0.002, radius=0.010))
     return specs
 
@@ -208,7 +211,7 @@ def add_pipette(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
     finger grasps it from the -y side); its site is the top face centre on the axis,
     z up the pipette, x toward -y.
     """
-    x, y, r, length = 0.30, 0.15, 0.0065, 0.17
+    x, y, r, length = 0.30, 0.12, 0.0065, 0.17
     rack = sub(wb, "body", name="pipette_rack", pos=(x, y, 0.0))
     for i, (sx, sy, px, py) in enumerate([(0.004, 0.012, 0.012, 0), (0.004, 0.012, -0.012, 0),
                                           (0.008, 0.004, 0, 0.012), (0.008, 0.004, 0, -0.012)]):
@@ -221,7 +224,7 @@ def add_pipette(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
     sub(body, "geom", name="pipette_bulb", type="sphere", size=(0.009,), pos=(0, 0, length + 0.006),
         mass="0.003", rgba="0.9 0.9 1 0.6")
     h, r_out, wall = 0.014, 0.0085, 0.002
-    face = (0, 0, 0.11)
+    face = (0, 0, 0.155)  # high on the tube, so the palm clears the bulb
     return [add_sticker(body, "pipette", "pipette", "ring", face, (0, 0, 1), (0, -1, 0), h,
                         inner_radius=0.0065, outer_radius=r_out, contact_area=0.006 * h, wall=wall,
                         compress_axis=(-1, 0, 0))]

@@ -28,8 +28,8 @@ ALL_OBJECTS = ("key", "lock", "glass_bottle", "squeeze_bottle", "toolbox", "ketc
 TIMESTEP = 0.001  #: s, as franky-sim
 ARM_JOINTS = tuple(f"fr3_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("finger_joint1", "finger_joint2")
-FINGER_KP = 2000.0  #: N/m, finger position servo
-FINGER_KV = 60.0  #: N s/m
+FINGER_KP = 20000.0  #: N/m, finger position servo (stiff, like the hand when it stalls)
+FINGER_KV = 150.0  #: N s/m
 #: a comfortable start: hand pointing down above the table (rad)
 HOME_Q = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785)
 
@@ -80,6 +80,7 @@ def extend_scene(root: ET.Element, objects=ALL_OBJECTS, seed: int = 0, prefix: s
         if g.get("name") == "ground":  # franky-sim's floor at z = 0 would fill the space under the table
             g.set("pos", f"0 0 {FLOOR_Z}")
     add_fingertip(root, prefix)
+    _stiff_contacts(root)
     spec = SceneSpec(objs, seed=seed)
     add_table(wb, rng, spec.initial)
     if root.find("worldbody/geom[@name='ground']") is not None:
@@ -89,6 +90,21 @@ def extend_scene(root: ET.Element, objects=ALL_OBJECTS, seed: int = 0, prefix: s
             spec.stickers[s.name] = s
     _exclude_parent_contacts(root, wb)
     return spec
+
+
+def _stiff_contacts(root: ET.Element) -> None:
+    """Stiff contacts everywhere (2 ms time constant, 0.5 mm impedance width), so what
+    gives under a squeeze is the sticker's and the objects' own springs, not the
+    contact solver's softness (MuJoCo's default, 20 ms, lets a pad sink in by mm)."""
+    opt = root.find("option")
+    if opt is None:
+        opt = sub(root, "option")
+    opt.set("o_solref", "0.002 1")
+    opt.set("o_solimp", "0.95 0.99 0.0005 0.5 2")
+    flag = opt.find("flag")
+    if flag is None:
+        flag = sub(opt, "flag")
+    flag.set("override", "enable")
 
 
 def _exclude_parent_contacts(root: ET.Element, wb: ET.Element) -> None:
@@ -124,8 +140,8 @@ def build_inprocess_scene(objects=ALL_OBJECTS, seed: int = 0) -> tuple[str, Scen
     for j in root.find("worldbody").iter("joint"):
         if j.get("name") in ARM_JOINTS:
             j.set("frictionloss", "0")  # ... and its joint friction
-    sub(opt, "flag", sleep="enable")  # resting objects sleep until touched: 4x faster
     spec = extend_scene(root, objects, seed)
+    opt.find("flag").set("sleep", "enable")  # resting objects sleep until touched: 4x faster
     _no_self_collision(root.find("worldbody/body"))
     _replace_actuators(root)
     for key in root.findall("keyframe"):
