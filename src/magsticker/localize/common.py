@@ -1,0 +1,87 @@
+"""Scan moves and signal checks shared by the localization methods."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..robots.base import Arm
+from ..scan import Scan, record_scan
+from ..sensors.base import Magnetometer
+from ..units import UT
+
+
+def line_scan(arm: Arm, mag: Magnetometer, center, direction, length: float, speed: float,
+              latency: float = 0.0, reposition_speed: float | None = None) -> Scan:
+    """Move to ``center - direction * length / 2``, then scan to ``center + direction * length / 2``.
+
+    Args:
+        center: (3,) pad position at the middle of the scan, m.
+        direction: (3,) unit vector of the scan.
+        length: m. speed: scan speed, m/s. latency: believed sensor latency, s.
+        reposition_speed: speed of the move to the scan's start, m/s (default: ``speed``).
+    """
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    c = np.asarray(center, float)
+    a, b = c - d * length / 2, c + d * length / 2
+    if np.linalg.norm(arm.pose().position - a) > 1e-5:
+        move_in_steps(arm, a, reposition_speed or speed)
+    return record_scan(arm, mag, b, speed=speed, latency=latency)
+
+
+def move_in_steps(arm: Arm, target, speed: float, max_step: float = 0.05) -> None:
+    """Move the pad to ``target`` (3,) m in straight steps of at most ``max_step`` m."""
+    p0 = arm.pose().position
+    d = np.asarray(target, float) - p0
+    n = max(1, int(np.ceil(np.linalg.norm(d) / max_step - 1e-9)))
+    for k in range(1, n + 1):
+        arm.move_to(p0 + d * k / n, speed=speed)
+
+
+def signal_span(scan: Scan) -> float:
+    """Largest peak-to-peak change of any field axis along a scan, T."""
+    if len(scan) < 2:
+        return 0.0
+    return float(np.max(np.ptp(scan.field, axis=0)))
+
+
+class Stopwatch:
+    """Collects compute times (s) of a method's fits."""
+
+    def __init__(self):
+        self.times: list[float] = []
+
+    def __enter__(self):
+        self._t = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        self.times.append(time.perf_counter() - self._t)
+        return False
+
+
+def noise_sd(field: np.ndarray) -> np.ndarray:
+    """(3,) per-axis white-noise sd estimated from second differences (robust MAD), T."""
+    if len(field) < 5:
+        return np.full(3, 1 * UT)
+    d2 = field[2:] - 2 * field[1:-1] + field[:-2]
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
+    return np.maximum(1.4826 * mad / np.sqrt(6.0), 0.05 * UT)
+
+
+def detect(scan: Scan, sigma: np.ndarray, window: int = 15, factor: float = 10.0) -> float:
+    """Is a sticker in sight? The largest change of the smoothed field along a scan, after
+    removing a straight-line trend (the ambient gradient), in units of ``factor`` times
+    the smoothed noise: 1 or more means yes. Pure noise stays below 0.8 (tested)."""
+    if len(scan) < 2 * window:
+        return 0.0
+    ker = np.ones(window) / window
+    sm = np.stack([np.convolve(scan.field[:, i], ker, mode="valid") for i in range(3)], axis=1)
+    x = np.arange(len(sm))
+    trend = np.polynomial.polynomial.polyfit(x, sm, 1)
+    resid = sm - (trend[0] + np.outer(x, trend[1]))
+    span = np.ptp(resid, axis=0)
+    return float(np.max(span / (sigma / np.sqrt(window))) / factor)
+
+
