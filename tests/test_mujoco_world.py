@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("franky_sim")
 
-from magsticker.errors import ConfigError, RobotError  # noqa: E402
+from magsticker.errors import ConfigError, RobotError, UnsafeMotionError  # noqa: E402
 from magsticker.robots.base import LinearMotion  # noqa: E402
 from magsticker.robots.mujoco_arm import MujocoArm, MujocoGripper  # noqa: E402
 from magsticker.robots.pose import Pose  # noqa: E402
@@ -135,13 +135,20 @@ def test_asynchronous_move_advances_time_only_when_waited_on():
     assert 1 * MM < risen < 4 * MM  # stopped early, not at the 10 mm target
 
 
-def test_unreachable_line_is_refused_before_moving():
+def test_unsafe_or_unreachable_lines_are_refused_before_moving():
+    from magsticker.robots.safety import MotionLimits
+
     w, arm, _ = make(objects=("key",))
     arm.place(Pose([0.45, 0.0, 0.15], PAD_DOWN))
     before = arm.joint_positions()
-    with pytest.raises(RobotError):
-        arm.move(LinearMotion(Pose([1.5, 0.0, 0.15], PAD_DOWN), 0.05))
+    far = LinearMotion(Pose([1.5, 0.0, 0.15], PAD_DOWN), 0.05)
+    with pytest.raises(UnsafeMotionError):  # the default limits: outside the workspace
+        arm.move(far)
+    arm.limits = MotionLimits(workspace_min=[-2, -2, -2], workspace_max=[2, 2, 2], max_step=2.0)
+    with pytest.raises(RobotError):  # allowed by these limits, but out of the arm's reach
+        arm.move(far)
     assert np.allclose(arm.joint_positions(), before)
+    assert not arm.is_moving
 
 
 def test_squeezing_the_key_disc_compresses_it_more_the_deeper_it_is_commanded():
@@ -151,8 +158,9 @@ def test_squeezing_the_key_disc_compresses_it_more_the_deeper_it_is_commanded():
     # hand centred on the key's thickness (bow 3 mm + sticker 2 mm): pad 15 mm above the middle
     arm.place(Pose([face[0], face[1], 0.0025 + 0.015], PAD_DOWN))
     w.step(50)
-    seen = []
+    seen, every10 = [], []
     w.add_sensor_callback(lambda t, chip, stickers, comp: seen.append((t, comp["key"])))
+    w.add_sensor_callback(lambda t, *_: every10.append(t), every=10)
     results = []
     for width in (0.006, 0.0045, 0.004, 0.0035):
         gripper.move(width, 0.01)
@@ -164,6 +172,7 @@ def test_squeezing_the_key_disc_compresses_it_more_the_deeper_it_is_commanded():
     k = w.sticker_spec("key").stiffness
     assert force[-1] == pytest.approx(k * delta[-1], rel=0.05)  # the pad's force is the sticker's spring
     assert len(seen) > 100 and np.allclose(np.diff([s[0] for s in seen]), w.timestep)
+    assert np.allclose(np.diff(every10), 10 * w.timestep) and abs(len(every10) - len(seen) / 10) <= 1
 
 
 def test_gripper_grasps_the_glass_bottle_and_lifts_it():

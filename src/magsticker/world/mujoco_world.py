@@ -47,7 +47,8 @@ class MujocoWorld:
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, spec: SceneSpec, prefix: str = ""):
         self.model, self.data, self.spec, self.prefix = model, data, spec, prefix
         self._controllers: list[Callable[[float], None]] = []
-        self._sensor_callbacks: list[SensorCallback] = []
+        self._sensor_callbacks: list[tuple[SensorCallback, int]] = []
+        self._steps = 0
         self._post_step: list[Callable[[float], None]] = []
         self.pad_site = self._id(mujoco.mjtObj.mjOBJ_SITE, "magsticker_pad")
         self.chip_site = self._id(mujoco.mjtObj.mjOBJ_SITE, "magsticker_chip")
@@ -105,13 +106,16 @@ class MujocoWorld:
         """Call ``fn(t)`` after every physics step, once the kinematics are current."""
         self._post_step.append(fn)
 
-    def add_sensor_callback(self, fn: SensorCallback) -> None:
-        """Call ``fn(t, chip_pose, sticker_poses, compressions)`` after every physics step.
+    def add_sensor_callback(self, fn: SensorCallback, every: int = 1) -> None:
+        """Call ``fn(t, chip_pose, sticker_poses, compressions)`` after every ``every``-th
+        physics step (1: every step; 10: 100 Hz, the MLX90393's rate, and twice as fast).
 
         ``t`` s; ``chip_pose`` a `Pose`; ``sticker_poses`` name -> `Pose`; ``compressions``
         name -> (delta m, normal force N) as :meth:`compressions`.
         """
-        self._sensor_callbacks.append(fn)
+        if int(every) < 1:
+            raise ConfigError(f"add_sensor_callback: every must be a positive number of steps; got {every!r}")
+        self._sensor_callbacks.append((fn, int(every)))
 
     def step(self, n: int = 1) -> None:
         """Advance the physics ``n`` steps."""
@@ -130,10 +134,12 @@ class MujocoWorld:
         mujoco.mj_kinematics(m, d)  # poses at the new time, for the trace and the sensor
         for p in self._post_step:
             p(d.time)
-        if self._sensor_callbacks:
+        self._steps += 1
+        due = [fn for fn, every in self._sensor_callbacks if self._steps % every == 0]
+        if due:
             chip, stickers, comp = self.chip_pose(), self.sticker_poses(), self.compressions()
-            for cb in self._sensor_callbacks:
-                cb(d.time, chip, stickers, comp)
+            for fn in due:
+                fn(d.time, chip, stickers, comp)
 
     def run_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Step until ``done()`` or until ``timeout`` s of simulated time pass; True if done."""
