@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..errors import UnsafeMotionError
 from ..scan import Scan
 from ..units import MM, UT
 from ..world.scene import StickerSpec
@@ -94,26 +95,58 @@ class ModelLocalizer(Localizer):
         if fit is None:
             return Localization.refuse("failed", "first pass: the fit did not converge", axes=self.axes,
                                        compute_s=sw.times)
-        # the crossing pass: over the estimated centre, closer, along v
-        c_est, sd = fit["center"], fit["sd"]
-        pad_height = (arm.pose().position - c_est) @ n
-        margin = 3 * max(sd[2], 0.3 * MM) + 1 * MM
-        h = max(self.close_standoff, min(pad_height, margin + 2 * MM)) if np.all(np.isfinite(sd)) else pad_height
-        h = max(h, margin)
-        center_b = c_est + n * h
-        if np.any(~np.isfinite(center_b)) or np.linalg.norm(center_b - start) > 0.08:
-            return Localization.refuse("failed", "first-pass estimate is not trusted for planning the second "
-                                       "pass", axes=self.axes, compute_s=sw.times)
-        scans.append(line_scan(arm, mag, center_b, v, self.pass_length, speed, self.latency))
+        # The crossing pass, along v: over the estimated centre and closer if the first fit is
+        # trusted; otherwise through the start at the start's own height (vision's standoff),
+        # which is always safe.
+        center_b = self._plan_cross(fit, arm.pose().position, start, n)
+        planned = center_b is not None
+        if not planned:
+            center_b = start
+        try:
+            scans.append(line_scan(arm, mag, center_b, v, self.pass_length, speed, self.latency))
+        except UnsafeMotionError:
+            if not planned:
+                raise
+            # the motion limits refused the planned pass (say, under the table plane): the
+            # first fit was wrong, so cross at the start's height instead
+            planned = False
+            scans.append(line_scan(arm, mag, start, v, self.pass_length, speed, self.latency))
         sigma = noise_sd(np.concatenate([s.field for s in scans]))
         with sw:
-            fit = self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit)
-        if fit is None:
+            fits = [self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit if planned else None)]
+            if not planned or not self._acceptable(fits[0]):
+                # a second start: a fresh grid over both passes
+                fits.append(self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=None))
+        fits = [f for f in fits if f is not None]
+        if not fits:
             return Localization.refuse("failed", "joint fit did not converge", axes=self.axes, compute_s=sw.times)
+        fit = min(fits, key=lambda f: f["cost"])
         return self._judge(fit, sw)
 
+    def _acceptable(self, fit) -> bool:
+        """Does the fit explain the data (within noise, or within a few percent of the signal)?"""
+        return fit is not None and (fit["norm_rms"] <= self.max_residual
+                                    or fit["rms"] <= self.max_relative_residual * fit["signal_rms"])
+
+    def _plan_cross(self, fit, here, start, n):
+        """Centre of the crossing pass planned from the first fit, or None if that fit is not
+        trusted for planning a move closer to the sticker."""
+        if not self._acceptable(fit):
+            return None
+        c_est, sd = fit["center"], fit["sd"]
+        if not (np.all(np.isfinite(sd)) and np.all(np.isfinite(c_est))) or np.max(sd) > 3 * MM:
+            return None
+        pad_height = (here - c_est) @ n
+        margin = 3 * max(sd[2], 0.3 * MM) + 1 * MM
+        h = max(self.close_standoff, margin)
+        h = min(h, pad_height) if pad_height > h else pad_height  # never go up; never closer than h
+        center_b = c_est + n * h
+        if pad_height <= 0 or np.linalg.norm(center_b - start) > 0.06:
+            return None
+        return center_b
+
     def _judge(self, fit, sw) -> Localization:
-        if fit["norm_rms"] > self.max_residual and fit["rms"] > self.max_relative_residual * fit["signal_rms"]:
+        if not self._acceptable(fit):
             return Localization.refuse(
                 "failed", f"the model does not explain the data (residual {fit['rms'] / UT:.1f} uT RMS, "
                 f"{fit['norm_rms']:.1f} noise sds; wrong shape or a disturbed field?)", axes=self.axes,
@@ -198,25 +231,37 @@ class ModelLocalizer(Localizer):
         signal_rms = float(np.sqrt(np.mean((predict(r.x) - amb_of(r.x)) ** 2)))
         return {"x": r.x, "center": c, "frame": frame, "remanence": br, "ambient": amb, "latency": tau,
                 "cov": cov, "sd": np.sqrt(np.clip(np.diag(F.T @ cov @ F), 0, None)),
-                "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin}
+                "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin,
+                "cost": float(r.cost)}
 
     def _initial(self, pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin):
-        """Grid over the centre, all candidates in one kernel call (variable projection: for
-        each candidate centre the remanence and the ambient field are solved linearly)."""
+        """Grid over the centre (variable projection: for each candidate centre the remanence
+        and the ambient field are solved linearly), all candidates in one kernel call per pass.
+
+        One pass: along-track near its peak, across-track +-20 mm. Several passes: a square
+        of +-12 mm around the strongest sample. Depths 4 to 40 mm below the pads."""
         u, v, n = F.T
-        k0 = sizes[0]
-        pts = pad[:k0] + chip_off[0]
-        y = meas[:k0]
-        dev = np.linalg.norm(y - np.median(y, axis=0), axis=1)
-        s_peak = (pad[int(np.argmax(dev))] - origin) @ u
-        du = s_peak + np.array([-3.0, 0.0, 3.0]) * MM
-        dv = np.arange(-20, 20.1, 2.5) * MM
-        dn = np.array([4, 6, 8, 10, 13, 16, 20, 25, 32, 40]) * MM
+        dev = np.linalg.norm(meas - np.median(meas, axis=0), axis=1)
+        p_peak = pad[int(np.argmax(dev))]
+        if len(sizes) == 1:
+            du = ((p_peak - origin) @ u) + np.array([-3.0, 0.0, 3.0]) * MM
+            dv = ((p_peak - origin) @ v) + np.arange(-20, 20.1, 2.5) * MM
+        else:
+            du = ((p_peak - origin) @ u) + np.arange(-12, 12.1, 4.0) * MM
+            dv = ((p_peak - origin) @ v) + np.arange(-12, 12.1, 4.0) * MM
+        dn = np.array([4, 6, 8, 10, 13, 16, 20, 25, 32, 40]) * MM + ((origin - p_peak) @ n)
         G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
         centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
-        # the field is translation invariant: shift the observers instead of the sticker
-        rel = (pts[None, :, :] - centers[:, None, :]).reshape(-1, 3) + origin
-        f = model.field(rel, origin, F, sticker.remanence).reshape(len(G), k0, 3) @ chip_rot[0]
+        f_all, i0 = [], 0
+        for k, n_k in enumerate(sizes):
+            pts = pad[i0:i0 + n_k] + chip_off[k]
+            # the field is translation invariant: shift the observers instead of the sticker
+            rel = (pts[None, :, :] - centers[:, None, :]).reshape(-1, 3) + origin
+            f_all.append(model.field(rel, origin, F, sticker.remanence).reshape(len(G), n_k, 3) @ chip_rot[k])
+            i0 += n_k
+        f = np.concatenate(f_all, axis=1)
+        y = meas
+        k0 = len(y)
         # per candidate: y ~ a * f + b (a: remanence scale, b: ambient), weighted per axis
         fw = f * w
         yw = y * w
