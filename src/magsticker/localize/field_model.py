@@ -12,7 +12,7 @@ import numpy as np
 from ..physics import kernels
 from ..world.scene import StickerSpec
 
-N_RADIAL_TILES = 36
+N_RADIAL_TILES = 18  #: coarser than the truth's 36: 2x faster, and a model mismatch of its own
 
 
 class StickerFieldModel:

@@ -44,6 +44,11 @@ def bin_scan(scan: Scan, k: int) -> dict:
     return {"t": t, "pos": pos, "vel": vel, "field": b(scan.field), "rot": scan.pad_rotation}
 
 
+def _tube(sticker: StickerSpec) -> bool:
+    """A sticker wrapped around a tube (a radially magnetized ring)."""
+    return sticker.shape == "ring" and sticker.magnetization == "radial"
+
+
 class ModelLocalizer(Localizer):
     """The physics-model estimator (``--method model``)."""
 
@@ -154,7 +159,8 @@ class ModelLocalizer(Localizer):
         if not np.all(fit["sd"] < self.max_sd):
             return Localization.refuse("failed", f"position poorly determined (sd {np.round(fit['sd'] / MM, 2).tolist()} mm)",
                                        axes=self.axes, compute_s=sw.times)
-        return Localization("ok", fit["center"], axes=self.axes, normal=fit["frame"][:, 2],
+        axes = ("u", "n") if fit.get("tube") else self.axes
+        return Localization("ok", fit["center"], axes=axes, normal=None if fit.get("tube") else fit["frame"][:, 2],
                             covariance=fit["cov"], residual_rms=fit["rms"], compute_s=sw.times,
                             extras={"remanence_uT": fit["remanence"] / UT, "latency_ms": fit["latency"] * 1e3,
                                     "ambient_uT": (fit["ambient"] / UT).tolist()})
@@ -175,7 +181,7 @@ class ModelLocalizer(Localizer):
         origin = pad.mean(axis=0)
 
         def unpack(x):
-            c = origin + x[0:3] * MM
+            c = origin + F @ (x[0:3] * MM)  # position in the sticker frame (u, v, n), mm
             frame = tilted_frame(F, x[3], x[4])
             br = sticker.remanence * np.exp(x[5])
             amb = x[6:9] * UT
@@ -203,7 +209,7 @@ class ModelLocalizer(Localizer):
         if init is None:
             x0 = self._initial(pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin)
         else:  # continue from a previous fit (its centre is absolute; the origin moved)
-            x0 = np.r_[(init["center"] - origin) / MM, init["x"][3:9]]
+            x0 = np.r_[F.T @ (init["center"] - origin) / MM, init["x"][3:9]]
         if fit_latency:
             x0 = np.r_[x0[:9], self.latency * 1e3]
         lo = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000]
@@ -211,28 +217,44 @@ class ModelLocalizer(Localizer):
         if fit_latency:
             lo, hi = np.r_[lo, -20.0], np.r_[hi, 80.0]
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
+        free = np.ones(len(x0), bool)
+        if _tube(sticker):
+            # A ring around a tube looks the same from anywhere around it: the position around
+            # the tube (v) and the rotation about its axis (tilt a) are one degenerate
+            # direction. Keep the face centre where the pad looks (v = 0) and fit the rest.
+            free[[1, 3]] = False
+            x0[[1, 3]] = 0.0
+        xfix = x0.copy()
+
+        def full(xf):
+            x = xfix.copy()
+            x[free] = xf
+            return x
+
         try:
-            r = least_squares(resid, x0, bounds=(lo, hi), loss="soft_l1", f_scale=2.0, x_scale="jac",
-                              max_nfev=200)
+            r = least_squares(lambda xf: resid(full(xf)), x0[free], bounds=(lo[free], hi[free]),
+                              loss="soft_l1", f_scale=2.0, x_scale="jac", max_nfev=200)
         except (ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(r.x)):
             return None
+        xr = full(r.x)
         res = r.fun.reshape(-1, 3)
         norm_rms = float(np.sqrt(np.mean(res**2)))
-        J = r.jac
+        J = np.zeros((len(r.fun), len(x0)))
+        J[:, free] = r.jac
         try:
             cov_x = np.linalg.pinv(J.T @ J) * max(norm_rms**2, 1.0)
         except np.linalg.LinAlgError:
             return None
-        c, frame, br, amb, tau = unpack(r.x)
-        cov = cov_x[:3, :3] * MM**2
+        c, frame, br, amb, tau = unpack(xr)
+        cov = F @ cov_x[:3, :3] @ F.T * MM**2
         rms = float(np.sqrt(np.mean(((res / w) ** 2))))
-        signal_rms = float(np.sqrt(np.mean((predict(r.x) - amb_of(r.x)) ** 2)))
-        return {"x": r.x, "center": c, "frame": frame, "remanence": br, "ambient": amb, "latency": tau,
+        signal_rms = float(np.sqrt(np.mean((predict(xr) - amb_of(xr)) ** 2)))
+        return {"x": xr, "center": c, "frame": frame, "remanence": br, "ambient": amb, "latency": tau,
                 "cov": cov, "sd": np.sqrt(np.clip(np.diag(F.T @ cov @ F), 0, None)),
                 "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin,
-                "cost": float(r.cost)}
+                "cost": float(r.cost), "tube": _tube(sticker)}
 
     def _initial(self, pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin):
         """Grid over the centre (variable projection: for each candidate centre the remanence
@@ -243,7 +265,10 @@ class ModelLocalizer(Localizer):
         u, v, n = F.T
         dev = np.linalg.norm(meas - np.median(meas, axis=0), axis=1)
         p_peak = pad[int(np.argmax(dev))]
-        if len(sizes) == 1:
+        if _tube(sticker):
+            du = ((p_peak - origin) @ u) + np.arange(-9, 9.1, 3.0) * MM
+            dv = np.zeros(1)
+        elif len(sizes) == 1:
             du = ((p_peak - origin) @ u) + np.array([-3.0, 0.0, 3.0]) * MM
             dv = ((p_peak - origin) @ v) + np.arange(-20, 20.1, 2.5) * MM
         else:
@@ -280,4 +305,4 @@ class ModelLocalizer(Localizer):
         g = int(np.argmin(err))
         if not np.isfinite(err[g]):
             return np.zeros(9)
-        return np.r_[(centers[g] - origin) / MM, 0.0, 0.0, np.log(np.clip(a[g], 0.31, 2.9)), b[g] / UT]
+        return np.r_[F.T @ (centers[g] - origin) / MM, 0.0, 0.0, np.log(np.clip(a[g], 0.31, 2.9)), b[g] / UT]

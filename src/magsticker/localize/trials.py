@@ -61,7 +61,7 @@ def run_trial(scene: Scene, method: Localizer, offset: np.ndarray, trial_seed: i
         "start_distance_mm": float(np.linalg.norm(offset) * 1e3),
         "truth_mm": np.round(truth_c * 1e3, 4).tolist(),
         "estimate_mm": [None if not np.isfinite(x) else round(float(x), 4) for x in loc.center * 1e3],
-        "status": loc.status, "reason": loc.reason,
+        "status": loc.status, "reason": loc.reason, "axes": list(loc.axes),
         "motion": {"path_mm": arm.total_path * 1e3, "time_s": arm.motion_time(), "moves": arm.moves},
         "compute_ms": [c * 1e3 for c in loc.compute_s],
         "wall_s": wall,
@@ -85,7 +85,7 @@ def run_trial(scene: Scene, method: Localizer, offset: np.ndarray, trial_seed: i
 
 def summarize(scene: Scene, method: Localizer, details: list[dict], seed: int, mode: str) -> dict:
     ok = [d for d in details if d["status"] == "ok"]
-    axes = list(method.axes)
+    axes = ok[0]["axes"] if ok else list(method.axes)
 
     def stat(key):
         v = np.array([d["error_mm"][key] for d in ok if key in d["error_mm"]])
