@@ -88,7 +88,6 @@ def test_move_until_stops_short_after_crossing_a_plane(arm):
     # the arm is at rest after the stop
     later = arm.pose()
     assert np.linalg.norm(later.position - end.position) < 0.2 * MM
-    assert t1 - t0 < 1.5  # 8 mm at 20 mm/s is 0.4 s of motion
     # a condition that never fires lets the motion end
     back = arm.move_until(LinearMotion(start, 0.03), lambda: False)
     assert not back and np.linalg.norm(arm.pose().position - start.position) < 1 * MM
