@@ -46,6 +46,24 @@ class StickerFieldModel:
         return kernels.cuboids_B_pose(pts, np.ascontiguousarray(centers), np.ascontiguousarray(rots),
                                       sides, pols)
 
+    def local_unit(self, points_local: np.ndarray) -> np.ndarray:
+        """B (N, 3) in the sticker frame for remanence 1 T, at points (N, 3) m given in the
+        sticker frame relative to the face centre (u, v, n axes)."""
+        s = self.spec
+        pts = np.ascontiguousarray(points_local, dtype=float)
+        if not (s.shape == "ring" and s.magnetization == "radial"):
+            pts = pts + np.array([0.0, 0.0, s.thickness / 2])  # to the body centre
+        if s.shape == "disc":
+            return kernels.cylinder_axial_B(pts, s.radius, s.thickness, 1.0)
+        if s.shape == "rect":
+            return kernels.cuboid_B(pts, s.length, s.width, s.thickness, np.array([0.0, 0.0, 1.0]))
+        if s.magnetization == "axial":
+            return kernels.ring_axial_B(pts, s.inner_radius, s.outer_radius, s.thickness, 1.0)
+        local_c, local_r, sides = self._tiles
+        pols = np.zeros((len(sides), 3))
+        pols[:, 2] = 1.0
+        return kernels.cuboids_B_pose(pts, np.ascontiguousarray(local_c), np.ascontiguousarray(local_r), sides, pols)
+
     @staticmethod
     def _radial_tiles(s: StickerSpec):
         """Tiles of a ring around a tube, in sticker-frame coordinates (u = tube axis)."""

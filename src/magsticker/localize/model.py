@@ -44,6 +44,11 @@ def bin_scan(scan: Scan, k: int) -> dict:
     return {"t": t, "pos": pos, "vel": vel, "field": b(scan.field), "rot": scan.pad_rotation}
 
 
+#: typical scales of the parameters (mm, mm, mm, rad, rad, log, uT x3, ms): the steps
+#: the optimizer takes are measured in them
+X_SCALE = np.array([0.3, 0.3, 0.3, 0.01, 0.01, 0.01, 1.0, 1.0, 1.0, 2.0])
+
+
 def _tube(sticker: StickerSpec) -> bool:
     """A sticker wrapped around a tube (a radially magnetized ring)."""
     return sticker.shape == "ring" and sticker.magnetization == "radial"
@@ -188,23 +193,58 @@ class ModelLocalizer(Localizer):
             tau = x[9] * 1e-3 if fit_latency else 0.0
             return c, frame, br, amb, tau
 
+        # per-sample chip offset and rotation (each pass has one orientation)
+        off_i = np.concatenate([np.repeat(chip_off[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
+        rot_i = np.concatenate([np.repeat(chip_rot[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
+        n_pts = len(pad)
+        #: finite-difference steps of the parameters that move the sticker or the samples
+        steps = {0: 1e-3, 1: 1e-3, 2: 1e-3, 3: 1e-5, 4: 1e-5, 9: 1e-2}
+
+        def sensed(xs):
+            """Unit-remanence field in the chip frames (K, N, 3) for parameter sets xs (K, P):
+            every set in one kernel call (shift and rotate the observers, not the sticker)."""
+            local = []
+            frames = []
+            for x in xs:
+                c, frame, _, _, tau = unpack(x)
+                pts = pad - vel * tau + off_i
+                local.append((pts - c) @ frame)
+                frames.append(frame)
+            bl = model.local_unit(np.concatenate(local)).reshape(len(xs), n_pts, 3)
+            out = np.empty_like(bl)
+            for k, frame in enumerate(frames):
+                out[k] = np.einsum("nj,nji->ni", bl[k] @ frame.T, rot_i)
+            return out
+
         def predict(x):
-            c, frame, br, amb, tau = unpack(x)
-            out = []
-            i0 = 0
-            for k, n_k in enumerate(sizes):
-                sl = slice(i0, i0 + n_k)
-                pts = pad[sl] - vel[sl] * tau + chip_off[k]
-                b = model.field(pts, c, frame, br)
-                out.append(b @ chip_rot[k] + amb)
-                i0 += n_k
-            return np.concatenate(out)
+            _, _, br, amb, _ = unpack(x)
+            return br * sensed([x])[0] + amb
 
         def amb_of(x):
             return x[6:9] * UT
 
         def resid(x):
             return ((predict(x) - meas) * w).ravel()
+
+        def jac(x):
+            """d resid / d x: sticker and latency parameters by forward differences (one kernel
+            call for all of them), remanence and ambient analytically."""
+            _, _, br, _, _ = unpack(x)
+            idx = [i for i in steps if i < len(x) and free[i]]
+            xs = [x]
+            for i in idx:
+                xp = x.copy()
+                xp[i] += steps[i]
+                xs.append(xp)
+            f = sensed(xs)
+            J = np.zeros((n_pts, 3, len(x)))
+            for j, i in enumerate(idx):
+                J[:, :, i] = br * (f[j + 1] - f[0]) / steps[i]
+            J[:, :, 5] = br * f[0]
+            for a in range(3):
+                J[:, a, 6 + a] = UT
+            J *= w[None, :, None]
+            return J.reshape(n_pts * 3, len(x))[:, free]
 
         if init is None:
             x0 = self._initial(pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin)
@@ -232,8 +272,10 @@ class ModelLocalizer(Localizer):
             return x
 
         try:
-            r = least_squares(lambda xf: resid(full(xf)), x0[free], bounds=(lo[free], hi[free]),
-                              loss="soft_l1", f_scale=2.0, x_scale="jac", max_nfev=200)
+            r = least_squares(lambda xf: resid(full(xf)), x0[free], jac=lambda xf: jac(full(xf)),
+                              bounds=(lo[free], hi[free]), loss="soft_l1", f_scale=2.0,
+                              x_scale=X_SCALE[: len(x0)][free], ftol=1e-6, xtol=1e-6, gtol=1e-8,
+                              max_nfev=100)
         except (ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(r.x)):
@@ -270,11 +312,11 @@ class ModelLocalizer(Localizer):
             dv = np.zeros(1)
         elif len(sizes) == 1:
             du = ((p_peak - origin) @ u) + np.array([-3.0, 0.0, 3.0]) * MM
-            dv = ((p_peak - origin) @ v) + np.arange(-20, 20.1, 2.5) * MM
+            dv = ((p_peak - origin) @ v) + np.arange(-20, 20.1, 5.0) * MM
         else:
             du = ((p_peak - origin) @ u) + np.arange(-12, 12.1, 4.0) * MM
             dv = ((p_peak - origin) @ v) + np.arange(-12, 12.1, 4.0) * MM
-        dn = np.array([4, 6, 8, 10, 13, 16, 20, 25, 32, 40]) * MM + ((origin - p_peak) @ n)
+        dn = np.array([5, 8, 11, 15, 20, 27, 36]) * MM + ((origin - p_peak) @ n)
         G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
         centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
         f_all, i0 = [], 0
