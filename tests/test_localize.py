@@ -127,3 +127,13 @@ def test_detector_stays_quiet_on_noise_and_sees_a_sticker():
     c = w.scene.sticker().center
     s = line_scan(w.arm, w.magnetometer, c + [0, 0.01, 0.02], [1, 0, 0], 0.03, 0.02)
     assert detect(s, noise_sd(s.field)) > 1.0  # 2 cm up and 1 cm aside it is still seen
+
+
+def test_model_is_efficient_on_an_ideal_scene():
+    """With only sensor noise left, the error is of the size of the Cramer-Rao bound."""
+    from magsticker.bench.crb import run
+    r = run(trials=8, seed=3)
+    assert r["trials_ok"] == 8
+    for k in range(3):
+        assert 0.3 < r["ratio"][k] < 2.0, r
+        assert r["crb_median_mm"][k] < 0.1  # tens of micrometres: noise is not what limits us

@@ -86,6 +86,7 @@ class ModelLocalizer(Localizer):
         start = arm.pose().position.copy()
         speed = self.scan_speed
         scans = [line_scan(arm, mag, start, u, self.pass_length, speed, self.latency)]
+        self.last_scans = scans  # kept for diagnostics (bench/crb.py), not used again
         sigma = noise_sd(scans[0].field)
         if detect(scans[0], sigma) < 1.0:
             found = False
@@ -171,7 +172,7 @@ class ModelLocalizer(Localizer):
                                     "ambient_uT": (fit["ambient"] / UT).tolist()})
 
     # ------------------------------------------------------------------ the fit
-    def fit(self, scans, sticker, model, F, sigma, fit_latency, init=None):
+    def fit(self, scans, sticker, model, F, sigma, fit_latency, init=None, crb_truth=None):
         data = [bin_scan(s.valid(), self.bin_size) for s in scans]
         t = np.concatenate([d["t"] for d in data])
         pad = np.concatenate([d["pos"] for d in data])
@@ -265,6 +266,8 @@ class ModelLocalizer(Localizer):
             free[[1, 3]] = False
             x0[[1, 3]] = 0.0
         xfix = x0.copy()
+        if crb_truth is not None:
+            return self._crb(crb_truth, origin, F, sticker, jac, free, len(x0))
 
         def full(xf):
             x = xfix.copy()
@@ -297,6 +300,22 @@ class ModelLocalizer(Localizer):
                 "cov": cov, "sd": np.sqrt(np.clip(np.diag(F.T @ cov @ F), 0, None)),
                 "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin,
                 "cost": float(r.cost), "tube": _tube(sticker)}
+
+    @staticmethod
+    def _crb(truth, origin, F, sticker, jac, free, n_par):
+        """Cramer-Rao bound at the true parameters: the sd (3,) m of the face centre in the
+        sticker frame that no unbiased estimator using these samples can beat."""
+        x = np.zeros(n_par)
+        x[0:3] = F.T @ (truth["center"] - origin) / MM
+        x[5] = np.log(truth["remanence"] / sticker.remanence)
+        x[6:9] = truth["ambient"] / UT
+        if n_par > 9:
+            x[9] = truth.get("latency", 0.0) * 1e3
+        J = jac(x)
+        cov = np.linalg.pinv(J.T @ J)
+        full = np.full((n_par, n_par), np.nan)
+        full[np.ix_(free, free)] = cov
+        return np.sqrt(np.diag(full)[:3]) * MM
 
     def _initial(self, pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin):
         """Grid over the centre (variable projection: for each candidate centre the remanence
