@@ -1,0 +1,89 @@
+"""Fingertip calibration recovers the chip's mounting offset and tilt from a simulated run;
+bad data and bad files are refused with their reason."""
+
+import json
+
+import numpy as np
+import pytest
+
+from magsticker.calibrate.fingertip import FingertipCalibration, calibrate_fingertip, true_fingertip
+from magsticker.errors import CalibrationError
+from magsticker.localize.trials import user_view
+from magsticker.units import DEG, MM
+from magsticker.world.fast import FastWorld
+from magsticker.world.scene import load_scene, parse_scene
+
+
+@pytest.fixture(scope="module")
+def calibrated():
+    """A fingertip built badly (0.4 mm, 2 deg sd), calibrated once."""
+    sc = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}], "seed": 4,
+                      "sensor": {"imperfection": {"mount_offset_mm": 0.4, "tilt_deg": 2.0}}})
+    w = FastWorld(sc, trial_seed=0)
+    w.arm.move_to(sc.sticker().center + np.array([0.003, -0.004, 0.01]))
+    cal = calibrate_fingertip(w.arm, w.magnetometer, user_view(sc.sticker()))
+    return sc, w, cal
+
+
+def test_recovers_lateral_offset_and_tilt(calibrated):
+    sc, w, cal = calibrated
+    off, tilt = true_fingertip(w)
+    assert np.linalg.norm(off[:2]) > 0.2 * MM  # the fingertip really is off
+    np.testing.assert_allclose(cal.offset[:2], off[:2], atol=0.08 * MM)
+    np.testing.assert_allclose(cal.tilt, tilt, atol=0.4 * DEG)
+    assert abs(cal.offset[2] - off[2]) < 0.25 * MM  # along the approach axis: weakly determined
+    assert cal.motion_time < 60.0
+    assert np.all(cal.offset_sd < 0.05 * MM) and np.all(cal.tilt_sd < 0.3 * DEG)
+
+
+def test_calibrated_geometry_makes_localization_better(calibrated):
+    from magsticker.localize.model import ModelLocalizer
+    from magsticker.localize.trials import run_trials
+    sc, w, cal = calibrated
+    nominal = run_trials(sc, ModelLocalizer(), trials=6, mode="random")
+    fixed = run_trials(sc, ModelLocalizer(geometry=cal.geometry()), trials=6, mode="random")
+    assert fixed["error_mm"]["overall"]["mean"] < nominal["error_mm"]["overall"]["mean"]
+    for ax in ("u", "v"):
+        assert fixed["error_mm"][ax]["mean"] < 0.15
+
+
+def test_file_round_trip_and_never_overwritten_by_a_worse_one(calibrated, tmp_path):
+    _, _, cal = calibrated
+    p = tmp_path / "fingertip.json"
+    cal.save(p)
+    back = FingertipCalibration.load(p)
+    np.testing.assert_allclose(back.offset, cal.offset, atol=1e-12)
+    np.testing.assert_allclose(back.rotation, cal.rotation, atol=1e-9)
+    worse = FingertipCalibration(cal.depth, cal.offset, cal.rotation, cal.offset_sd * 3, cal.tilt_sd * 3,
+                                 cal.residual_rms)
+    with pytest.raises(CalibrationError, match="existing fingertip calibration is better"):
+        worse.save(p)
+    worse.save(p, force=True)
+    assert FingertipCalibration.load(p).offset_sd[0] == pytest.approx(cal.offset_sd[0] * 3)
+
+
+@pytest.mark.parametrize("mutate, words", [
+    (lambda d: d.update(version=99), "version 99 is not supported"),
+    (lambda d: d.update(kind="force"), "is a 'force' calibration"),
+    (lambda d: d["payload"].pop("offset_mm"), "incomplete or malformed"),
+    (lambda d: d["payload"].update(offset_mm=[9, 0, 0]), "is not a fingertip"),
+])
+def test_bad_files_are_refused(calibrated, tmp_path, mutate, words):
+    _, _, cal = calibrated
+    p = tmp_path / "f.json"
+    cal.save(p)
+    d = json.loads(p.read_text())
+    mutate(d)
+    p.write_text(json.dumps(d))
+    with pytest.raises(CalibrationError, match=words):
+        FingertipCalibration.load(p)
+    p.write_text("{not json")
+    with pytest.raises(CalibrationError, match="not valid JSON"):
+        FingertipCalibration.load(p)
+
+
+def test_no_sticker_is_refused_and_nothing_written(tmp_path):
+    sc = parse_scene({"sticker": [{"center_mm": [500, 0, 20], "remanence_uT": 0.001}]})
+    w = FastWorld(sc)
+    with pytest.raises(CalibrationError, match="localized first: not_found"):
+        calibrate_fingertip(w.arm, w.magnetometer, user_view(sc.sticker()))
