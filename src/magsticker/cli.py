@@ -61,7 +61,12 @@ def cmd_localize(args) -> int:
     from .world.scene import load_scene
 
     scene = load_scene(args.scene)
-    method = methods.make(args.method)
+    kw = {}
+    if args.fingertip:
+        from .calibrate.fingertip import FingertipCalibration
+
+        kw["geometry"] = FingertipCalibration.load(args.fingertip).geometry()
+    method = methods.make(args.method, **kw)
     prog, cb = _progress(f"{args.method} on {scene.name}")
     with prog:
         result = run_trials(scene, method, trials=args.trials, seed=args.seed, mode=args.start, progress=cb)
@@ -87,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     loc.add_argument("--seed", type=int, default=None, help="trial seed (default: the scene's seed)")
     loc.add_argument("--start", choices=("constant", "random"), default=None)
     loc.add_argument("--json", metavar="FILE")
+    loc.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply (magsticker calibrate fingertip)")
     loc.set_defaults(func=cmd_localize)
 
     from .commands import register_all
