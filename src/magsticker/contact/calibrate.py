@@ -98,7 +98,7 @@ def cycle_rows(run, contact_force: float = CONTACT_FORCE, window: float = APPROA
     window = max(window, 10 * run.speed * dt)
     approach = (run.direction > 0) & (np.arange(len(run.t)) < i0)
     s0 = contact_value(run.gap[approach], run.bz[approach], g0, window)
-    sel = (np.arange(len(run.t)) >= i0) & ~run.saturated
+    sel = (np.arange(len(run.t)) >= i0) & ~run.saturated & (run.gap <= g0)  # in contact (crosshead)
     rows = np.column_stack([g0 - run.gap[sel], run.bz[sel] - s0, run.force[sel], run.direction[sel]])
     return CycleRows(rows, run.force_true[sel], g0, s0)
 
