@@ -174,12 +174,18 @@ class VirtualSensorDevice:
                                    ref_temperature=ref_temp, status=status)
         frame = encode_frame(self.seq, int(round(t * 1e6)), self.settings, readings)
         self.seq += 1
+        self.queue_frame(frame)
+
+    def queue_frame(self, frame: bytes) -> bool:
+        """Queue one encoded frame for the port (a subclass's writer loop calls this);
+        False if the tx buffer is full and the frame was dropped (and counted)."""
         if len(self._pending) + len(frame) > self._tx_buffer:
             self.frames_dropped += 1
-        else:
-            self._pending += frame
-            self.frames_written += 1
+            return False
+        self._pending += frame
+        self.frames_written += 1
         self._flush()
+        return True
 
     def _flush(self) -> None:
         try:
