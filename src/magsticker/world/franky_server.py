@@ -107,10 +107,19 @@ class FrankySim:
         return False
 
 
+def _measured_pose_fix(robot) -> None:
+    """franky-sim 1.0.4's ``kinematics`` returns a reference into pinocchio's data, so the
+    FK of the desired joints (``O_T_EE_d``) overwrites the measured ``O_T_EE`` it sends:
+    clients saw the commanded pose, about 1 mm ahead of the arm at 10 mm/s. Return copies."""
+    fk = robot.kinematics
+    robot.kinematics = lambda q: fk(q).copy()
+
+
 def start_franky_sim(extend_worldbody: Callable[[ET.Element], None] | None = None,
                      pre_step: Callable[[object], None] | None = None,
                      realtime: bool | float = True,
-                     initial_q=None, initial_hand_width: float | None = None) -> FrankySim:
+                     initial_q=None, initial_hand_width: float | None = None,
+                     measured_pose: bool = False) -> FrankySim:
     """Start a franky-sim FR3 (with hand) in a background thread.
 
     Args:
@@ -122,6 +131,9 @@ def start_franky_sim(extend_worldbody: Callable[[ET.Element], None] | None = Non
             the client's 1 kHz replies), False for as fast as possible.
         initial_q: (7,) initial joint angles, rad; franky-sim's default if None.
         initial_hand_width: initial finger opening, m; franky-sim's default (0.04) if None.
+        measured_pose: report the measured end-effector pose in ``O_T_EE`` (as a real arm
+            does); franky-sim 1.0.4 sends the desired one (see :func:`_measured_pose_fix`),
+            which leads franky-sim's joint controller by about 1 mm at 10 mm/s.
 
     Returns:
         A running :class:`FrankySim`; call ``.stop()`` (or use it as a context manager).
@@ -135,6 +147,8 @@ def start_franky_sim(extend_worldbody: Callable[[ET.Element], None] | None = Non
     if initial_hand_width is not None:
         kw["initial_hand_width"] = float(initial_hand_width)
     robot = sim.add_robot(**kw)
+    if measured_pose:
+        _measured_pose_fix(robot)
     if extend_worldbody is not None:
         extend_worldbody(sim.worldbody)
     if pre_step is not None:

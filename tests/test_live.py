@@ -1,0 +1,175 @@
+"""The live world on a pseudo-terminal: the real firmware over the MLX90393 emulator (and the
+chip-model fallback) streaming the scene's truth, read by SerialMagnetometer; the
+``sim sensor``, ``stream`` and ``record`` commands against it."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from magsticker import cli
+from magsticker.errors import ConfigError
+from magsticker.robots.pose import Pose
+from magsticker.sensors.replay import ReplayMagnetometer
+from magsticker.sensors.serial_mag import SerialMagnetometer
+from magsticker.units import MM, UT
+from magsticker.world.fast import FastWorld
+from magsticker.world.live import (FixedPose, LiveWorld, ScriptedPath, make_device, start_pose)
+from magsticker.world.scene import load_scene
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load_scene("paper-disc")
+
+
+@pytest.fixture(params=["firmware", "model"])
+def device(request, scene):
+    world = LiveWorld(scene, FixedPose(start_pose(scene)))
+    dev = make_device(world, request.param)
+    dev.start()
+    yield dev
+    dev.unplug()
+    assert dev.error is None
+
+
+def read_n(mag, n):
+    return [mag.read(timeout=2.0) for _ in range(n)]
+
+
+def test_fixed_pose_field_matches_truth_within_noise(device, scene):
+    world = device.world if hasattr(device, "world") else None
+    with SerialMagnetometer(device.port) as mag:
+        samples = read_n(mag, 150)
+        stats = mag.stats
+    assert stats.dropped == 0 and stats.corrupt == 0 and stats.garbage_bytes == 0
+    # the truth the sensor was given, from an independent FastWorld on the same scene: the
+    # same stickers, chip mounting and arm error (a scene and seed mean one sensor)
+    fw = FastWorld(scene)
+    pad = start_pose(scene)
+    pad_true = Pose(fw.arm_error.to_true(pad.position), fw.arm_error.rotation @ pad.rotation)
+    chip = pad_true @ fw.sensor_truth.chip_in_pad
+    b = chip.rotation.T @ fw.field_base(chip.position[None], np.array([0.0]))[0] + fw.ambient.hand_field
+    expected = fw.sensor_truth.gain_matrix @ b
+    f = np.array([s.field for s in samples])
+    sd = scene.sensor.settings.noise_sd
+    lsb = scene.sensor.settings.lsb
+    assert np.linalg.norm(expected) > 100 * UT  # a sticker is there, not just the ambient
+    # the mean of 150 samples: noise / sqrt(150), the drift of a few seconds, half an LSB
+    tol = 5 * sd / np.sqrt(len(f)) + lsb + 0.05 * UT
+    assert np.all(np.abs(f.mean(0) - expected) < tol), (f.mean(0) - expected) / UT
+    # the spread is the chip's noise (quantization adds LSB^2/12)
+    spread = f.std(0)
+    ref = np.sqrt(sd**2 + lsb**2 / 12)
+    assert np.all((spread > 0.7 * ref) & (spread < 1.3 * ref)), spread / UT
+    if world is None:  # model engine: its samples also carry the logged truth
+        return
+    # firmware engine: frame seq k is conversion k; the logged evaluation is the field it had
+    for s in samples[-5:]:
+        ev = world.evaluation(s.seq)
+        assert ev is not None and np.all(np.abs(s.field - ev.field) < 6 * sd + lsb)
+        assert 0 < s.t - ev.t < 0.05  # measured before it arrived, within 50 ms
+
+
+def test_firmware_streams_at_the_scene_rate_with_consecutive_seq(scene):
+    world = LiveWorld(scene, FixedPose(start_pose(scene)))
+    with make_device(world, "firmware") as dev, SerialMagnetometer(dev.port) as mag:
+        samples = read_n(mag, 101)
+    seqs = [s.seq for s in samples]
+    assert seqs == list(range(seqs[0], seqs[0] + 101))
+    dt = np.diff([s.device_time for s in samples])
+    # the firmware's own 100 Hz schedule (each start is when its sleep returned)
+    assert abs(np.mean(dt) - 0.01) < 1e-4 and np.all(np.abs(dt - 0.01) < 3e-3), dt
+    assert dev.error is None
+
+
+def test_scripted_path_moves_the_field(scene):
+    spec = scene.sticker()
+    rot = start_pose(scene).rotation
+    a = spec.center + np.array([-25 * MM, 0, 8 * MM])
+    b = spec.center + np.array([25 * MM, 0, 8 * MM])
+    path = ScriptedPath([a, b], rot, speed=0.5)  # 50 mm at 0.5 m/s: 0.1 s per pass
+    world = LiveWorld(scene, path)
+    with make_device(world, "firmware") as dev, SerialMagnetometer(dev.port) as mag:
+        bz = np.array([s.field[2] for s in read_n(mag, 60)])
+    assert bz.max() - bz.min() > 120 * UT  # over the sticker and 25 mm beside it
+
+
+def test_scripted_path_goes_back_and_forth():
+    p = ScriptedPath([[0, 0, 0], [0.01, 0, 0]], np.eye(3), speed=0.01, t0=0.0)
+    xs = [p.pad_pose(t).position[0] for t in (0.0, 0.5, 1.0, 1.5, 2.0)]
+    assert np.allclose(xs, [0, 0.005, 0.01, 0.005, 0.0])
+    with pytest.raises(ConfigError, match="speed must be > 0"):
+        ScriptedPath([[0, 0, 0]], np.eye(3), speed=0.0)
+
+
+def test_unknown_engine_is_refused(scene):
+    world = LiveWorld(scene, FixedPose(start_pose(scene)))
+    with pytest.raises(ConfigError, match="engine must be one of"):
+        make_device(world, "magic")
+
+
+@pytest.fixture
+def firmware_port(scene):
+    world = LiveWorld(scene, FixedPose(start_pose(scene)))
+    with make_device(world, "firmware") as dev:
+        yield dev.port
+    assert dev.error is None
+
+
+def test_record_command_writes_mcap_that_replays(firmware_port, tmp_path, capsys):
+    out = tmp_path / "rec.mcap"
+    assert cli.main(["record", "--port", firmware_port, "--out", str(out), "--duration", "1.0"]) == 0
+    assert "samples, dropped 0, corrupt 0" in capsys.readouterr().out
+    with ReplayMagnetometer(out, speed="full") as rep:
+        n = len(rep)
+        samples = [rep.read() for _ in range(n)]
+    assert 80 <= n <= 110  # 1 s at 100 Hz
+    seqs = [s.seq for s in samples]
+    assert seqs == list(range(seqs[0], seqs[0] + n))
+    assert all(np.linalg.norm(s.field) > 100 * UT for s in samples)
+
+
+def test_stream_command_shows_the_port(firmware_port, capsys):
+    assert cli.main(["stream", "--port", firmware_port, "--duration", "0.6"]) == 0
+    out = capsys.readouterr().out
+    assert "fingertip uT" in out
+    received = int(out.split("received ")[-1].split(",")[0])
+    assert received >= 30
+
+
+def test_sim_sensor_command_prints_port_first_and_stops_on_ctrl_c(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(SRC))
+    proc = subprocess.Popen([sys.executable, "-m", "magsticker.cli", "sim", "sensor", "paper-disc",
+                             "--offset-mm", "0", "0", "8"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env, text=True)
+    try:
+        got = {}
+        reader = threading.Thread(target=lambda: got.setdefault("line", proc.stdout.readline()))
+        reader.start()
+        reader.join(60)
+        line = got.get("line", "")
+        assert line.startswith("port: "), (line, proc.poll())
+        with SerialMagnetometer(line.split(" ", 1)[1].strip()) as mag:
+            bz = np.median([s.field[2] for s in read_n(mag, 20)])
+        assert bz > 150 * UT  # 8 mm above the disc's centre (about 190 uT)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_bad_cli_input_exits_non_zero_with_the_reason(capsys):
+    assert cli.main(["sim", "sensor", "paper-disc", "--path-mm", "1,2;3"]) == 2
+    assert "--path-mm must be two or more 'x,y,z' points" in capsys.readouterr().err
