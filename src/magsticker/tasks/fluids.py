@@ -1,0 +1,278 @@
+"""Simple flow models for the ketchup and pipette tasks, driven by the physics world.
+
+These are the *world's* side of the two tasks (simulation truth): they read how far
+the grasp has deformed an object in the MuJoCo world and say how much fluid left it.
+Task logic never reads them; only the scoring does.
+
+Ketchup squeeze bottle (:class:`KetchupBottle`)
+-----------------------------------------------
+The MuJoCo bottle is a core with two walls on springs of stiffness ``k`` (N/m) along
+the squeeze axis. We take the spring force as the load the contents carry, spread
+over the wall's area: the contents' gauge pressure is ``p = k * (x1 + x2) / 2 / A``
+(x the walls' deflections, m; A the wall area, m^2). Ketchup is a Bingham plastic:
+nothing flows until the pressure beats the bottle's slit valve plus the yield stress
+in the nozzle, ``p_open = p_valve + 2 * tau_y * L / r`` (a plug in a tube of radius r,
+length L); above it the flow is the Bingham-Buckingham pipe flow linearised in the
+excess pressure, ``Q = pi r^4 / (8 mu_p L) * (p - p_open)`` (m^3/s), mass flow
+``rho * Q``. Numbers: tau_y = 25 Pa and mu_p = 0.5 Pa s (measured ketchup yield
+stresses are 15 to 35 Pa, plastic viscosities about 0.1 to 1 Pa s), a nozzle of r =
+2.5 mm and L = 10 mm, a 1.5 kPa valve (the opening pressures of silicone slit valves
+are a few kPa). So a minimum-contact hold (a few N) dispenses nothing, and a 20 N
+grasp held 1 s dispenses about 4 g (the paper's figure); the closing and opening
+ramps add a little. The bottle's MuJoCo mass falls by what it dispenses.
+
+10 mL pipette (:class:`PipetteBulb`)
+------------------------------------
+The ring sticker's sleeve sits on the pipette's soft bulb. Its compression joint
+(delta, m) stands for the bulb's squeeze; we take the volume the bulb displaces as
+linear in it, ``V = V_full * delta / delta_max`` (a soft wall pushed in by the pad
+displaces about the pad's projected area times the indentation; ``V_full`` = 1.0 mL
+at the sleeve's full travel). Closing fully with the tip in the liquid expels air;
+opening back to minimum contact draws in what the bulb re-expands by. Dispensing:
+squeezing further from where it was filled pushes liquid out of the tip, where it
+hangs as a pendant drop; a drop detaches when it reaches Tate's volume
+``V_d = 2 pi r_tip gamma f / (rho g)`` (water, gamma = 0.072 N/m; tip outer radius
+1.8 mm; Harkins-Brown factor f = 0.6: about 0.05 mL). After a detachment a residual of
+``residual`` of V_d stays at the tip, and the last drop of a step is held back by
+surface tension when what hangs is short of V_d: it joins the next step's drops,
+which is the paper's observation that a held-back small drop makes the next one
+larger. Drops fall only while the bulb is being squeezed (liquid pushed out); a
+pendant short of V_d stays. Volumes in m^3 inside; mL only in reports.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ..errors import ConfigError
+
+G = 9.81  #: m/s^2
+ML = 1e-6  #: one millilitre in m^3
+GRAM = 1e-3  #: one gram in kg
+
+# -- ketchup ------------------------------------------------------------------------
+KETCHUP_DENSITY = 1100.0  #: kg/m^3
+KETCHUP_YIELD_STRESS = 25.0  #: Pa
+KETCHUP_PLASTIC_VISCOSITY = 0.5  #: Pa s
+NOZZLE_RADIUS = 2.5e-3  #: m
+NOZZLE_LENGTH = 10e-3  #: m
+VALVE_PRESSURE = 1500.0  #: Pa, slit valve opening pressure
+
+# -- pipette ------------------------------------------------------------------------
+WATER_DENSITY = 1000.0  #: kg/m^3
+WATER_SURFACE_TENSION = 0.072  #: N/m
+TIP_RADIUS = 1.8e-3  #: m, outer radius of the pipette tip
+HARKINS_BROWN = 0.6  #: fraction of the ideal Tate volume that falls
+BULB_FULL_VOLUME = 1.0 * ML  #: m^3 displaced at the sleeve's full travel
+DROP_RESIDUAL = 0.1  #: fraction of a drop volume left at the tip after it falls
+
+
+def _positive(name: str, value: float, unit: str) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"{name} must be a positive number ({unit}); got {value!r}")
+    return v
+
+
+@dataclass
+class KetchupBottle:
+    """A squeeze bottle of ketchup; see the module docstring for the model.
+
+    Args:
+        wall_stiffness: each wall's spring, N/m (the MJCF's ``ketchup`` walls: 4000).
+        wall_area: area the contents push on, m^2.
+        contents: ketchup in the bottle, kg.
+        density: kg/m^3. yield_stress: Pa. plastic_viscosity: Pa s.
+        nozzle_radius, nozzle_length: m. valve_pressure: Pa.
+    """
+
+    wall_stiffness: float = 4000.0
+    wall_area: float = 2 * 0.7 * 0.030 * (0.17 - 0.012)
+    contents: float = 0.300
+    density: float = KETCHUP_DENSITY
+    yield_stress: float = KETCHUP_YIELD_STRESS
+    plastic_viscosity: float = KETCHUP_PLASTIC_VISCOSITY
+    nozzle_radius: float = NOZZLE_RADIUS
+    nozzle_length: float = NOZZLE_LENGTH
+    valve_pressure: float = VALVE_PRESSURE
+    dispensed: float = field(default=0.0, init=False)  #: kg since the start
+
+    def __post_init__(self):
+        for name, unit in (("wall_stiffness", "N/m"), ("wall_area", "m^2"), ("density", "kg/m^3"),
+                           ("plastic_viscosity", "Pa s"), ("nozzle_radius", "m"), ("nozzle_length", "m")):
+            _positive(f"KetchupBottle.{name}", getattr(self, name), unit)
+        if self.contents < 0 or self.yield_stress < 0 or self.valve_pressure < 0:
+            raise ConfigError("KetchupBottle contents (kg), yield_stress (Pa) and valve_pressure (Pa) "
+                              f"must be >= 0; got {self.contents}, {self.yield_stress}, {self.valve_pressure}")
+
+    @property
+    def opening_pressure(self) -> float:
+        """Gauge pressure below which nothing flows, Pa."""
+        return self.valve_pressure + 2 * self.yield_stress * self.nozzle_length / self.nozzle_radius
+
+    @property
+    def conductance(self) -> float:
+        """Volume flow per pascal of excess pressure, m^3/(s Pa)."""
+        return math.pi * self.nozzle_radius**4 / (8 * self.plastic_viscosity * self.nozzle_length)
+
+    def pressure(self, wall_deflections) -> float:
+        """Contents' gauge pressure, Pa, from the walls' deflections (m, inward positive)."""
+        x = [max(float(v), 0.0) for v in wall_deflections]
+        return self.wall_stiffness * sum(x) / len(x) / self.wall_area
+
+    def mass_flow(self, pressure: float) -> float:
+        """Mass flow out of the nozzle, kg/s, at gauge ``pressure`` Pa."""
+        excess = pressure - self.opening_pressure
+        if excess <= 0 or self.contents <= 0:
+            return 0.0
+        return self.density * self.conductance * excess
+
+    def step(self, wall_deflections, dt: float) -> float:
+        """Advance ``dt`` s at the given wall deflections (m); mass dispensed, kg."""
+        dm = min(self.mass_flow(self.pressure(wall_deflections)) * dt, self.contents)
+        self.contents -= dm
+        self.dispensed += dm
+        return dm
+
+
+@dataclass
+class PipetteBulb:
+    """A 10 mL transfer pipette's bulb and tip; see the module docstring for the model.
+
+    Args:
+        max_compression: the sleeve's full travel, m (the MJCF sleeve's joint limit).
+        full_volume: volume displaced at full travel, m^3.
+        drop_volume: volume at which a pendant drop falls, m^3 (default: Tate's law).
+        residual: fraction of ``drop_volume`` left at the tip after a drop falls.
+    """
+
+    max_compression: float = 1.0e-3
+    full_volume: float = BULB_FULL_VOLUME
+    drop_volume: float = (2 * math.pi * TIP_RADIUS * WATER_SURFACE_TENSION * HARKINS_BROWN
+                          / (WATER_DENSITY * G))
+    residual: float = DROP_RESIDUAL
+    liquid: float = field(default=0.0, init=False)  #: m^3 inside (drawn up, not yet out)
+    pendant: float = field(default=0.0, init=False)  #: m^3 hanging at the tip
+    drops: list = field(default_factory=list, init=False)  #: (t s, volume m^3) of each drop
+    in_liquid: bool = field(default=False, init=False)  #: tip dipped in the beaker
+    _last: float | None = field(default=None, init=False)
+
+    def __post_init__(self):
+        _positive("PipetteBulb.max_compression", self.max_compression, "m")
+        _positive("PipetteBulb.full_volume", self.full_volume, "m^3")
+        _positive("PipetteBulb.drop_volume", self.drop_volume, "m^3")
+        if not 0 <= self.residual < 1:
+            raise ConfigError(f"PipetteBulb.residual must be in [0, 1); got {self.residual}")
+
+    def displaced(self, compression: float) -> float:
+        """Volume the bulb displaces at sleeve ``compression`` m, m^3."""
+        c = min(max(float(compression), 0.0), self.max_compression)
+        return self.full_volume * c / self.max_compression
+
+    def step(self, compression: float, t: float) -> None:
+        """Follow the sleeve to ``compression`` m at time ``t`` s."""
+        v = self.displaced(compression)
+        if self._last is None:
+            self._last = v
+            return
+        dv, self._last = v - self._last, v
+        if self.in_liquid:
+            if dv < 0:  # the bulb re-expands: liquid drawn in
+                self.liquid += -dv
+            else:  # squeezing in the liquid: liquid (then air) pushed back out
+                self.liquid = max(self.liquid - dv, 0.0)
+            self.pendant = 0.0
+            return
+        if dv <= 0:
+            return  # re-expanding in air draws air in; the pendant stays
+        out = min(dv, self.liquid)
+        self.liquid -= out
+        self.pendant += out
+        while self.pendant >= self.drop_volume:
+            self.drops.append((float(t), self.pendant - self.residual * self.drop_volume))
+            self.pendant = self.residual * self.drop_volume
+        # note: the drop takes what hung when it fell, so a pendant that grew in a step
+        # without falling adds its volume to the next drop
+
+    def dispensed_since(self, t0: float, t1: float = math.inf) -> float:
+        """Volume of the drops that fell in [t0, t1) s, m^3."""
+        return sum(v for t, v in self.drops if t0 <= t < t1)
+
+
+# -- hooks into the MuJoCo world (simulation truth) -------------------------------------
+KETCHUP_WALLS = ("ketchup_wall_minus_squeeze", "ketchup_wall_plus_squeeze")
+PIPETTE_JOINT = "sticker_pipette_compression"
+
+
+@dataclass(frozen=True)
+class Beaker:
+    """Where the pipette's tip is in the liquid: a vertical cylinder of liquid.
+
+    Attributes:
+        centre: (x, y) of the beaker's axis, m, base frame.
+        radius: m. level: z of the liquid surface, m. bottom: z of its bottom, m.
+    """
+
+    centre: tuple
+    radius: float = 0.04
+    level: float = 0.05
+    bottom: float = 0.0
+
+    def contains(self, point) -> bool:
+        dx, dy = point[0] - self.centre[0], point[1] - self.centre[1]
+        return dx * dx + dy * dy <= self.radius**2 and self.bottom <= point[2] <= self.level
+
+
+def attach_ketchup(world, bottle: KetchupBottle, body: str = "ketchup_core") -> KetchupBottle:
+    """Run ``bottle`` after every physics step of a ``MujocoWorld`` from its wall joints;
+    the bottle's core geom loses the dispensed mass. Returns ``bottle``."""
+    import mujoco
+
+    m = world.model
+    geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, body)
+    if geom < 0:
+        raise ConfigError(f"attach_ketchup: no geom {body!r} in the world; build it with 'ketchup'")
+    bid = int(m.geom_bodyid[geom])
+    mass0 = float(m.body_mass[bid])
+    start = bottle.dispensed
+    dt = world.timestep
+    adr = [_qpos_adr(world, j) for j in KETCHUP_WALLS]
+    qpos = world.data.qpos
+
+    def hook(t: float) -> None:
+        x = [qpos[a] for a in adr]
+        if bottle.step(x, dt) > 0:
+            m.body_mass[bid] = max(mass0 - (bottle.dispensed - start), 0.2 * mass0)
+
+    world.add_post_step(hook)
+    return bottle
+
+
+def attach_pipette(world, bulb: PipetteBulb, beaker: Beaker, body: str = "pipette") -> PipetteBulb:
+    """Run ``bulb`` after every physics step of a ``MujocoWorld``: its sleeve compression
+    drives the bulb; the tip (the pipette body's origin, its lower end) is in the liquid
+    while inside ``beaker``. Returns ``bulb``."""
+    import mujoco
+
+    adr = _qpos_adr(world, PIPETTE_JOINT)
+    bid = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, body)
+    if bid < 0:
+        raise ConfigError(f"attach_pipette: no body {body!r} in the world; build it with 'pipette'")
+    d = world.data
+
+    def hook(t: float) -> None:
+        bulb.in_liquid = beaker.contains(d.xpos[bid])
+        bulb.step(d.qpos[adr], t)
+
+    world.add_post_step(hook)
+    return bulb
+
+
+def _qpos_adr(world, joint: str) -> int:
+    import mujoco
+
+    j = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+    if j < 0:
+        raise ConfigError(f"no joint {joint!r} in the world; build it with the object that has it")
+    return int(world.model.jnt_qposadr[j])
