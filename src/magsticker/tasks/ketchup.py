@@ -1,0 +1,273 @@
+"""The ketchup task (paper Section VI.A, Figure 6): squeeze a bottle 1, 2 and 3 times
+over three cups, alternating minimum contact and a 20 N grasp.
+
+The robot grasps the soft bottle at minimum contact (closing in 2 mm steps until the
+fingertip signal stops rising with width: the bottle deforms instead of the sticker),
+lifts it, and over each cup squeezes with the gripper's own 20 N grasp for
+``hold_time`` and returns to the minimum-contact opening. Between squeezes, at
+minimum contact, it compares the signal with the baseline it had after the last
+(re)grasp: the heavy bottle slips slowly down the fingers (the paper's downward drift
+in Fig. 6), moving the sticker off the chip, so the signal falls. A fall of more than
+``slip_drop`` (a ``contact.rules.ChangeFrom`` rule, falls only: after a 20 N squeeze
+the sticker's own hysteresis and a slight pivot of the bottle raise the baseline a
+little, which is not a slip) triggers a regrasp:
+close ``tighten`` m beyond the current hold and take a new baseline - the paper's
+remedy, "close beyond the minimum contact detection to increase grasp strength".
+
+:func:`run_ketchup` is the task on any `Arm`, `Gripper` and `Magnetometer`; it never
+sees the simulation's truth. The grams dispensed are scored from the world's flow
+model by :func:`simulate_ketchup`, which builds the MuJoCo world, runs the task once
+and scores it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..contact.rules import Channel, ChangeFrom
+from ..errors import ConfigError, EstimateError, MagstickerError
+from ..robots.base import Arm, Gripper
+from ..sensors.base import Magnetometer
+from .grip import (MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for,
+                   read_n)
+
+
+@dataclass(frozen=True)
+class KetchupConfig:
+    """Settings of the ketchup task (SI units).
+
+    Attributes:
+        squeezes: squeezes per cup, in cup order (the paper: 1, 2, 3).
+        squeeze_force: the gripper's grasp force for a squeeze, N.
+        hold_time: how long each squeeze is held, s.
+        settle_time: time at minimum contact after a squeeze before the next, s.
+        step: closing step to find minimum contact, m. speed: finger speed, m/s.
+        min_width: no contact above this opening means no bottle, m.
+        bottle_width: the bottle's width across the grasp (vision's size), m; contact is
+            believed only within ``width_margin`` of it.
+        extra_close: how far past minimum contact the hold closes, m (the paper's advice
+            for a heavy bottle: minimum contact alone lets it slide out).
+        lift: how high the bottle is lifted, m. carry_speed: arm speed, m/s.
+        slip_drop: fall of the baseline (Bz at minimum contact) that means slip, T.
+        tighten: how much further a regrasp closes, m. max_regrasps: then fail.
+        lost_drop: fall from the first baseline that means the bottle is gone, T.
+    """
+
+    squeezes: tuple = (1, 2, 3)
+    squeeze_force: float = 20.0
+    hold_time: float = 0.8
+    settle_time: float = 0.5
+    step: float = 2e-3
+    speed: float = 0.01
+    min_width: float = 0.02
+    bottle_width: float = 0.062
+    width_margin: float = 0.002
+    extra_close: float = 2e-3
+    lift: float = 0.05
+    carry_speed: float = 0.03
+    slip_drop: float = 8e-6
+    tighten: float = 1e-3
+    max_regrasps: int = 4
+    lost_drop: float = 100e-6
+
+    def __post_init__(self):
+        if not self.squeezes or any(int(n) < 1 for n in self.squeezes):
+            raise ConfigError(f"KetchupConfig.squeezes must be positive counts; got {self.squeezes}")
+        for name in ("squeeze_force", "hold_time", "step", "speed", "slip_drop", "tighten", "lost_drop"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"KetchupConfig.{name} must be > 0 (SI units); got {getattr(self, name)}")
+
+
+@dataclass
+class Squeeze:
+    """One squeeze: cup index, times it started and ended (back at minimum contact), s,
+    the peak signal change during it, T, and the baseline before it, T."""
+
+    cup: int
+    t_start: float
+    t_end: float
+    peak_change: float
+    baseline: float
+
+
+@dataclass
+class KetchupResult:
+    """What the task did. status "ok" or "failed" (with reason)."""
+
+    status: str = "ok"
+    reason: str = ""
+    contact: MinimumContact | None = None
+    hold_width: float = float("nan")
+    squeezes: list = field(default_factory=list)
+    regrasps: list = field(default_factory=list)  #: (t s, baseline change T) that triggered each
+    trace: SignalTrace = field(default_factory=SignalTrace)
+
+
+def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups, bottle_xy,
+                config: KetchupConfig | None = None, channel: Channel | None = None) -> KetchupResult:
+    """Grasp the bottle at minimum contact, lift it, and squeeze over each cup.
+
+    The arm starts with the open hand around the bottle, the chip's pad facing the
+    sticker at its height.
+
+    Args:
+        arm, gripper, mag: the robot and fingertip.
+        cups: (n, 2) cup centres (x, y), m, base frame; one per entry of ``config.squeezes``.
+        bottle_xy: (2,) where the bottle's axis is believed to be (vision), m.
+        config: task settings. channel: the signal to watch (default Bz).
+    """
+    cfg = config or KetchupConfig()
+    ch = channel or Channel.bz()
+    cups = np.asarray(cups, float).reshape(-1, 2)
+    if len(cups) != len(cfg.squeezes):
+        raise ConfigError(f"run_ketchup: {len(cfg.squeezes)} squeeze counts but {len(cups)} cups")
+    res = KetchupResult()
+    tr = res.trace
+    try:
+        res.contact = close_to_minimum_contact(gripper, mag, tr, min_width=cfg.min_width, step=cfg.step,
+                                               speed=cfg.speed, channel=ch,
+                                               accept_below=cfg.bottle_width + cfg.width_margin)
+    except EstimateError as e:
+        res.status, res.reason = "failed", f"grasp: {e.reason}"
+        return res
+    res.hold_width = res.contact.width - cfg.extra_close
+    gripper.move(res.hold_width, cfg.speed)
+    first_baseline = mean_of(read_n(mag, gripper, tr, 20), ch)
+    bottle = np.asarray(bottle_xy, float).copy()
+    try:
+        move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
+        tr.mark(arm.now(), "lifted")
+        baseline = mean_of(read_n(mag, gripper, tr, 20), ch)
+        for cup_i, (cup, n) in enumerate(zip(cups, cfg.squeezes)):
+            move_in_segments(arm, arm.pose().position + np.r_[cup - bottle, 0.0], cfg.carry_speed)
+            bottle = cup.copy()
+            tr.mark(arm.now(), f"over cup {cup_i + 1}")
+            for _ in range(int(n)):
+                baseline = _check_slip(res, gripper, mag, cfg, ch, baseline, first_baseline)
+                res.squeezes.append(_squeeze(res, gripper, mag, cfg, ch, cup_i, baseline))
+        _check_slip(res, gripper, mag, cfg, ch, baseline, first_baseline)
+    except MagstickerError as e:
+        res.status, res.reason = "failed", str(e)
+    return res
+
+
+def _check_slip(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch, baseline: float,
+                first: float) -> float:
+    """Compare the signal at minimum contact with ``baseline``; regrasp on a slip. Returns
+    the baseline to use next, T."""
+    tr = res.trace
+    samples = read_n(mag, gripper, tr, 20)
+    now = mean_of(samples, ch)
+    if first - now > cfg.lost_drop:
+        raise MagstickerError(f"bottle lost: signal {now * 1e6:.0f} uT, {(first - now) * 1e6:.0f} uT under "
+                              "its first minimum-contact value")
+    slipped = ChangeFrom(cfg.slip_drop, baseline=baseline, direction=-1, channel=ch)
+    if not slipped.update(samples[-1].t, np.mean([s.field for s in samples], axis=0)):
+        return baseline
+    if len(res.regrasps) >= cfg.max_regrasps:
+        raise MagstickerError(f"the bottle keeps slipping after {len(res.regrasps)} regrasps")
+    res.regrasps.append((samples[-1].t, now - baseline))
+    tr.mark(samples[-1].t, f"slip ({(now - baseline) * 1e6:+.1f} uT): regrasp")
+    res.hold_width = gripper.width() - cfg.tighten
+    gripper.move(res.hold_width, cfg.speed)
+    return mean_of(read_n(mag, gripper, tr, 20), ch)
+
+
+def _squeeze(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch, cup: int, baseline: float) -> Squeeze:
+    tr = res.trace
+    t0 = mag.read().t
+    tr.mark(t0, f"squeeze (cup {cup + 1})")
+    target = res.hold_width - 0.012
+    gripper.grasp(target, cfg.speed * 2, cfg.squeeze_force, epsilon_inner=0.012, epsilon_outer=0.012)
+    held = read_for(mag, gripper, tr, cfg.hold_time)
+    gripper.move(res.hold_width, cfg.speed * 2)
+    after = read_for(mag, gripper, tr, cfg.settle_time)
+    peak = max(abs(ch(s.field) - baseline) for s in held)
+    return Squeeze(cup, t0, after[-1].t, peak, baseline)
+
+
+# -- one trial in the MuJoCo world, scored from the simulation's truth -------------------
+PAD_PLUS_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  #: hand down, pad facing +y
+CUP_RADIUS = 0.035  #: m
+VISION_SD = 0.002  #: m, error of the bottle position given to the task
+IMPRATIO = 10.0  #: MuJoCo friction-to-normal impedance ratio for these trials (see below)
+
+
+def grip_friction(world) -> None:
+    """Elliptic friction cones with ``impratio`` 10 in ``world`` (a ``MujocoWorld``).
+
+    With the scene's default pyramidal cones a held bottle creeps down the fingers at
+    about 3 mm/s whatever the grip force (the solver's soft friction, not Coulomb
+    friction). With elliptic cones and a higher impratio a firm grip creeps about
+    0.05 mm/s - the paper's slow slip - and a grip below the Coulomb limit slides.
+    """
+    import mujoco
+
+    world.model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    world.model.opt.impratio = IMPRATIO
+
+
+def simulate_ketchup(seed: int, make_magnetometer, config: KetchupConfig | None = None) -> dict:
+    """Build the world with the ketchup bottle, run :func:`run_ketchup` once, score it.
+
+    Args:
+        seed: the trial's seed (world, vision error, sensor noise).
+        make_magnetometer: ``f(world, sticker_name, seed) -> Magnetometer`` over the world.
+        config: task settings.
+    Returns:
+        a dict with ``status``, ``reason``, the per-trial figures in human units
+        (``dispensed_g`` per squeeze, per cup, ``regrasps``, ``dropped``) and ``result``
+        (the `KetchupResult`, for figures).
+    """
+    from ..robots.mujoco_arm import MujocoArm, MujocoGripper
+    from ..robots.pose import Pose
+    from ..world.mujoco_world import build_world
+    from .fluids import GRAM, KetchupBottle, attach_ketchup
+
+    cfg = config or KetchupConfig()
+    rng = np.random.default_rng([seed, 0xCA7])
+    world = build_world(objects=("ketchup",), seed=seed)
+    grip_friction(world)
+    arm, gripper = MujocoArm(world), MujocoGripper(world)
+    mag = make_magnetometer(world, "ketchup", seed)
+    bottle = attach_ketchup(world, KetchupBottle())
+    log_t, log_m = [], []
+    world.add_post_step(lambda t: (log_t.append(t), log_m.append(bottle.dispensed)))
+    axis = world.object_pose("ketchup").position
+    face = world.sticker_poses()["ketchup"].position
+    seen = axis[:2] + rng.normal(0.0, VISION_SD, 2)
+    gripper.move(gripper.max_width)
+    arm.place(Pose([seen[0], seen[1] - gripper.max_width / 2, face[2]], PAD_PLUS_Y))
+    cups = axis[:2] + np.array([[0.0, -0.12], [0.10, -0.12], [0.10, 0.0]])[: len(cfg.squeezes)]
+    result = run_ketchup(arm, gripper, mag, cups, seen, cfg)
+    t_log, m_log = np.array(log_t), np.array(log_m)
+
+    def grams(t0, t1):
+        return float(np.interp(t1, t_log, m_log) - np.interp(t0, t_log, m_log)) / GRAM
+
+    per = [grams(s.t_start, s.t_end) for s in result.squeezes]
+    pad_z = arm.pose().position[2]
+    dropped = bool(world.object_pose("ketchup").position[2] < 0.5 * cfg.lift)  # back on the table or below
+    spilled = grams(0.0, result.squeezes[0].t_start) if result.squeezes else bottle.dispensed / GRAM
+    cup_g = [sum(g for g, s in zip(per, result.squeezes) if s.cup == i) for i in range(len(cfg.squeezes))]
+    bottle_xy = world.object_pose("ketchup").position[:2]
+    status, reason = result.status, result.reason
+    if status == "ok" and dropped:
+        status, reason = "failed", "dropped the bottle"
+    mean = float(np.mean(per)) if per else float("nan")
+    return {
+        "status": status, "reason": reason,
+        "dispensed_g": per,
+        "cup_g": cup_g,
+        "grams_per_squeeze_mean_g": mean,
+        "grams_per_squeeze_range_pct": float((max(per) - min(per)) / mean * 100) if per else float("nan"),
+        "grams_per_squeeze_cv_pct": float(np.std(per, ddof=1) / mean * 100) if len(per) > 1 else float("nan"),
+        "spilled_before_first_squeeze_g": spilled,
+        "regrasps": len(result.regrasps),
+        "dropped": dropped,
+        "bottle_to_pad_z_mm": float((world.object_pose("ketchup").position[2] - pad_z) * 1e3),
+        "last_cup_offset_mm": float(np.linalg.norm(bottle_xy - cups[-1]) * 1e3),
+        "result": result,
+    }
