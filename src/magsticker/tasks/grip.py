@@ -172,3 +172,32 @@ def move_in_segments(arm: Arm, target_position, speed: float = 0.03) -> None:
     n = max(int(np.ceil(np.linalg.norm(delta) / SEGMENT)), 1)
     for k in range(1, n + 1):
         arm.move(LinearMotion(Pose(start + delta * k / n, arm.pose().rotation), speed))
+
+
+def plot_trace(trace: SignalTrace, path, title: str, spans=(), span_label: str = "") -> None:
+    """PNG of the three field axes (uT) and the gripper opening (mm) against time, with
+    the events as vertical lines and ``spans`` ((t0, t1) s) shaded, like the paper's
+    Figures 6 and 9."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t, f, w = trace.arrays()
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(10, 6), height_ratios=(3, 1))
+    for k, name in enumerate("xyz"):
+        a1.plot(t, f[:, k] * 1e6, lw=0.8, label=f"B{name}")
+    for i, (t0, t1) in enumerate(spans):
+        a1.axvspan(t0, t1, color="tab:red", alpha=0.15, label=span_label if i == 0 else None)
+    for te, label in trace.events:
+        if label.startswith(("minimum contact", "slip", "lifted", "filled")):
+            a1.axvline(te, color="k", lw=0.6, ls=":")
+    a1.set_ylabel("field (uT)")
+    a1.legend(loc="best", fontsize=8)
+    a1.set_title(title)
+    a2.plot(t, w * 1e3, color="k", lw=0.8)
+    a2.set_ylabel("opening (mm)")
+    a2.set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -64,7 +64,7 @@ class KetchupConfig:
     min_width: float = 0.02
     bottle_width: float = 0.062
     width_margin: float = 0.002
-    extra_close: float = 2e-3
+    extra_close: float = 3e-3
     lift: float = 0.05
     carry_speed: float = 0.03
     slip_drop: float = 8e-6

@@ -1,0 +1,227 @@
+"""The pipette task (paper Section VI.D, Figure 9): fill a 10 mL pipette and dispense
+five drops at each of three sizes by signal changes beyond minimum contact.
+
+The robot closes on the pipette's ring sticker in steps to minimum contact, lifts it,
+dips it in the beaker, fills it by closing fully (the gripper's 20 N grasp) and
+returning to minimum contact, raises it over the dish, and for each drop moves the
+fingers in small increments until the signal has changed by a further ``size`` (15,
+30 or 50 uT) from its value at minimum contact, holds, and goes on. The direction of
+the change is the one the full squeeze showed (for a ring around a tube the paper saw
+the signal fall). Before each size it refills, so each size starts from minimum
+contact with a full bulb (the paper's five large drops, 250 uT, are more than its
+200 uT full-squeeze range).
+
+:func:`run_pipette` is the task on any `Arm`, `Gripper` and `Magnetometer`; the drop
+volumes are scored from the world's bulb model by :func:`simulate_pipette`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..contact.rules import Channel
+from ..errors import ConfigError, EstimateError, MagstickerError
+from ..robots.base import Arm, Gripper
+from ..sensors.base import Magnetometer
+from .grip import (MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for,
+                   read_n)
+
+
+@dataclass(frozen=True)
+class PipetteConfig:
+    """Settings of the pipette task (SI units).
+
+    Attributes:
+        sizes: signal change per drop for each drop size, T (the paper: 15, 30, 50 uT).
+        drops: drops per size.
+        increment: finger travel per increment while squeezing toward a target, m.
+        hold_time: hold after each drop target is reached, s.
+        fill_force: grasp force of the full squeeze, N.
+        step, speed, min_width: minimum contact (see ``grip.close_to_minimum_contact``).
+        pipette_width: the sleeve's width across the grasp (vision's size), m.
+        lift: height the pipette is lifted out of its rack, m. dip: how far the tip
+            goes down into the beaker, m. carry_speed: m/s.
+    """
+
+    sizes: tuple = (15e-6, 30e-6, 50e-6)
+    drops: int = 5
+    increment: float = 0.05e-3
+    hold_time: float = 0.5
+    fill_force: float = 20.0
+    step: float = 2e-3
+    speed: float = 0.01
+    min_width: float = 0.005
+    pipette_width: float = 0.017
+    lift: float = 0.06
+    dip: float = 0.03
+    carry_speed: float = 0.03
+
+    def __post_init__(self):
+        if not self.sizes or any(not s > 0 for s in self.sizes) or int(self.drops) < 1:
+            raise ConfigError(f"PipetteConfig: sizes must be > 0 T and drops >= 1; got {self.sizes}, {self.drops}")
+        for name in ("increment", "hold_time", "fill_force", "step", "speed"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"PipetteConfig.{name} must be > 0 (SI units); got {getattr(self, name)}")
+
+
+@dataclass
+class Drop:
+    """One commanded drop: size index, target change from minimum contact (T, signed),
+    the change reached (T), the opening (m) and the time window [t_start, t_end) s."""
+
+    size: int
+    target: float
+    reached: float
+    width: float
+    t_start: float
+    t_end: float
+
+
+@dataclass
+class PipetteResult:
+    status: str = "ok"
+    reason: str = ""
+    contact: MinimumContact | None = None
+    squeeze_sign: float = -1.0
+    full_change: float = float("nan")  #: signal change at the full squeeze, T
+    drops: list = field(default_factory=list)
+    fills: list = field(default_factory=list)  #: (t_start, t_end) s of each fill
+    trace: SignalTrace = field(default_factory=SignalTrace)
+
+
+def run_pipette(arm: Arm, gripper: Gripper, mag: Magnetometer, beaker_xy, dish_xy,
+                config: PipetteConfig | None = None, channel: Channel | None = None) -> PipetteResult:
+    """Grasp, lift, fill and dispense; see the module docstring.
+
+    Args:
+        arm, gripper, mag: the robot and fingertip; the open hand starts around the sleeve.
+        beaker_xy, dish_xy: (2,) centres, m, base frame. pipette position is where the
+            hand starts.
+        config: task settings. channel: the signal (default Bz).
+    """
+    cfg = config or PipetteConfig()
+    ch = channel or Channel.bz()
+    res = PipetteResult()
+    tr = res.trace
+    try:
+        res.contact = close_to_minimum_contact(gripper, mag, tr, min_width=cfg.min_width, step=cfg.step,
+                                               speed=cfg.speed, channel=ch,
+                                               accept_below=cfg.pipette_width + 0.002)
+    except EstimateError as e:
+        res.status, res.reason = "failed", f"grasp: {e.reason}"
+        return res
+    contact_w = res.contact.width
+    here = np.asarray(arm.pose().position[:2], float)
+    offset = here - arm.pose().position[:2]
+    try:
+        move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
+        tr.mark(arm.now(), "lifted")
+        for k, size in enumerate(cfg.sizes):
+            _fill(res, arm, gripper, mag, cfg, ch, contact_w, np.asarray(beaker_xy, float) + offset)
+            p = arm.pose().position
+            move_in_segments(arm, np.r_[np.asarray(dish_xy, float) + offset, p[2]], cfg.carry_speed)
+            tr.mark(arm.now(), f"over the dish: drops of {size * 1e6:.0f} uT")
+            base = mean_of(read_n(mag, gripper, tr, 20), ch)
+            for j in range(int(cfg.drops)):
+                res.drops.append(_drop(res, gripper, mag, cfg, ch, k, base + res.squeeze_sign * (j + 1) * size,
+                                       base))
+            gripper.move(contact_w, cfg.speed)
+            read_n(mag, gripper, tr, 20)
+    except MagstickerError as e:
+        res.status, res.reason = "failed", str(e)
+    return res
+
+
+def _fill(res, arm, gripper, mag, cfg, ch, contact_w, beaker_xy) -> None:
+    tr = res.trace
+    p = arm.pose().position
+    move_in_segments(arm, np.r_[beaker_xy, p[2]], cfg.carry_speed)
+    move_in_segments(arm, np.r_[beaker_xy, p[2] - cfg.dip], cfg.carry_speed)
+    base = mean_of(read_n(mag, gripper, tr, 20), ch)
+    t0 = tr.t[-1]
+    gripper.grasp(contact_w - 0.004, cfg.speed, cfg.fill_force, epsilon_inner=0.004, epsilon_outer=0.004)
+    full = mean_of(read_for(mag, gripper, tr, 0.3), ch)
+    if not np.isfinite(res.full_change):
+        res.full_change = full - base
+        res.squeeze_sign = 1.0 if full > base else -1.0
+    gripper.move(contact_w, cfg.speed)
+    read_for(mag, gripper, tr, 0.5)
+    res.fills.append((t0, tr.t[-1]))
+    tr.mark(tr.t[-1], "filled")
+    move_in_segments(arm, np.r_[beaker_xy, p[2]], cfg.carry_speed)
+
+
+def _drop(res, gripper, mag, cfg, ch, size: int, target: float, base: float) -> Drop:
+    tr = res.trace
+    sign = res.squeeze_sign
+    t0 = tr.t[-1]
+    w = gripper.width()
+    x = mean_of(read_n(mag, gripper, tr, 3), ch)
+    while sign * (x - target) < 0:
+        w -= cfg.increment
+        if w < cfg.min_width:
+            raise MagstickerError(f"the signal change {abs(target - base) * 1e6:.0f} uT was not reached "
+                                  "before the fingers closed")
+        gripper.move(w, cfg.speed)
+        x = mean_of(read_n(mag, gripper, tr, 3), ch)
+        if sign * (x - base) < sign * (target - base) - abs(res.full_change) * 2 and False:
+            break
+    held = read_for(mag, gripper, tr, cfg.hold_time)
+    reached = mean_of(held[-10:], ch) - base
+    tr.mark(tr.t[-1], f"drop: {reached * 1e6:+.0f} uT")
+    return Drop(size, target - base, reached, gripper.width(), t0, tr.t[-1])
+
+
+# -- one trial in the MuJoCo world, scored from the simulation's truth -------------------
+PAD_PLUS_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  #: hand down, pad facing +y
+
+
+def simulate_pipette(seed: int, make_magnetometer, config: PipetteConfig | None = None) -> dict:
+    """Build the world with the pipette, run :func:`run_pipette` once, score it.
+
+    Args:
+        seed: the trial's seed.
+        make_magnetometer: ``f(world, sticker_name, seed) -> Magnetometer`` over the world.
+        config: task settings.
+    Returns:
+        per-trial figures in human units (``drop_volume_mL`` per size, their mean and
+        CV), ``status``, ``reason`` and ``result`` (the `PipetteResult`).
+    """
+    from ..robots.mujoco_arm import MujocoArm, MujocoGripper
+    from ..robots.pose import Pose
+    from ..world.mujoco_world import build_world
+    from .fluids import ML, Beaker, PipetteBulb, attach_pipette
+    from .ketchup import grip_friction
+
+    cfg = config or PipetteConfig()
+    world = build_world(objects=("pipette",), seed=seed)
+    grip_friction(world)
+    arm, gripper = MujocoArm(world), MujocoGripper(world)
+    mag = make_magnetometer(world, "pipette", seed)
+    spec = world.sticker_spec("pipette")
+    axis = world.object_pose("pipette").position
+    beaker_xy = axis[:2] + np.array([0.10, 0.0])
+    dish_xy = axis[:2] + np.array([0.10, -0.10])
+    bulb = attach_pipette(world, PipetteBulb(max_compression=spec.max_compression), Beaker(tuple(beaker_xy)))
+    site = world.sticker_poses()["pipette"].position
+    gripper.move(gripper.max_width)
+    arm.place(Pose([axis[0], axis[1] - gripper.max_width / 2, site[2] - spec.thickness / 2], PAD_PLUS_Y))
+    result = run_pipette(arm, gripper, mag, beaker_xy, dish_xy, cfg)
+    vols = [[bulb.dispensed_since(d.t_start, d.t_end) / ML for d in result.drops if d.size == k]
+            for k in range(len(cfg.sizes))]
+    means = [float(np.mean(v)) if v else float("nan") for v in vols]
+    cvs = [float(np.std(v, ddof=1) / np.mean(v) * 100) if len(v) > 1 and np.mean(v) > 0 else float("nan")
+           for v in vols]
+    distinct = all(means[i] < means[i + 1] for i in range(len(means) - 1)) and all(np.isfinite(means))
+    return {
+        "status": result.status, "reason": result.reason,
+        "drop_volume_mL": vols,
+        "drop_volume_mean_mL": means,
+        "drop_volume_cv_pct": cvs,
+        "sizes_distinct": bool(distinct),
+        "full_squeeze_change_uT": float(result.full_change * 1e6),
+        "drops_total": len(bulb.drops),
+        "result": result,
+    }

@@ -1,0 +1,71 @@
+"""The ketchup task: the flow model alone, and one run in the MuJoCo world."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from magsticker.errors import ConfigError
+from magsticker.tasks.fluids import GRAM, KetchupBottle
+
+GRAMS_PER_SQUEEZE = 4.0  #: g, the paper's figure
+GRAMS_TOL = 1.0  #: g, how near one squeeze must come to it
+SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze (issue 7)
+
+
+def test_nothing_flows_below_the_opening_pressure_and_flow_grows_above_it():
+    b = KetchupBottle()
+    light = 0.5e-3  # m: a minimum-contact hold deflects the walls about this much
+    assert b.pressure([light, light]) < b.opening_pressure
+    assert b.step([light, light], 1.0) == 0.0
+    rates = [b.mass_flow(b.pressure([x, x])) for x in (3e-3, 4e-3, 5e-3)]
+    assert rates[0] > 0 and np.all(np.diff(rates) > 0)
+    # a 20 N grasp (5 mm per 4 N/mm wall) held 1 s: about the paper's 4 g
+    assert b.step([5e-3, 5e-3], 1.0) / GRAM == pytest.approx(GRAMS_PER_SQUEEZE, abs=GRAMS_TOL)
+
+
+def test_an_empty_bottle_dispenses_nothing_and_bad_settings_are_refused():
+    b = KetchupBottle(contents=1e-3)
+    assert b.step([8e-3, 8e-3], 10.0) == pytest.approx(1e-3)
+    assert b.step([8e-3, 8e-3], 1.0) == 0.0
+    with pytest.raises(ConfigError, match="nozzle_radius"):
+        KetchupBottle(nozzle_radius=0.0)
+
+
+@pytest.fixture(scope="module")
+def trial():
+    pytest.importorskip("mujoco")
+    pytest.importorskip("franky_sim")
+    from _mujoco_mag import MujocoTestMagnetometer
+
+    from magsticker.tasks.ketchup import simulate_ketchup
+
+    return simulate_ketchup(3, lambda w, s, seed: MujocoTestMagnetometer(w, s, seed))
+
+
+def test_ketchup_run_dispenses_even_squeezes_into_three_cups_without_dropping(trial, tmp_path):
+    assert trial["status"] == "ok", trial["reason"]
+    grams = np.array(trial["dispensed_g"])
+    assert len(grams) == 6  # 1 + 2 + 3 squeezes
+    assert np.all(np.abs(grams - GRAMS_PER_SQUEEZE) < GRAMS_TOL)
+    assert (grams.max() - grams.min()) / grams.mean() <= SPREAD_TARGET
+    assert trial["spilled_before_first_squeeze_g"] < 0.1  # minimum contact holds without squeezing
+    assert not trial["dropped"]
+    assert np.allclose(trial["cup_g"], [grams[0], grams[1:3].sum(), grams[3:].sum()])
+    res = trial["result"]
+    assert res.contact.width < 0.062 + 0.002  # the other finger met the bottle
+    from magsticker.tasks.grip import plot_trace
+
+    out = tmp_path / "ketchup.png"
+    plot_trace(res.trace, out, "ketchup", [(s.t_start, s.t_end) for s in res.squeezes], "squeeze")
+    assert out.stat().st_size > 10_000
+
+
+def test_slip_rule_fires_on_a_falling_baseline_only():
+    from magsticker.contact.rules import ChangeFrom
+    from magsticker.units import ut
+
+    rule = ChangeFrom(ut(8), baseline=ut(400), direction=-1)
+    assert not rule.update(0.0, np.array([0, 0, ut(410)]))  # hysteresis after a squeeze: no slip
+    assert not rule.update(0.1, np.array([0, 0, ut(395)]))
+    assert rule.update(0.2, np.array([0, 0, ut(391)]))

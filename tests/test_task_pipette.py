@@ -1,0 +1,69 @@
+"""The pipette task: the bulb and drop model alone, and one run in the MuJoCo world."""
+
+from __future__ import annotations
+
+import pytest
+
+from magsticker.errors import ConfigError
+from magsticker.tasks.fluids import ML, PipetteBulb
+
+DROP_ML = 0.05  #: mL, the paper's smallest drop
+DROP_TOL = 0.005  #: mL
+
+
+def fill(b: PipetteBulb, full: float, hold: float, t: float = 0.0) -> float:
+    b.in_liquid = True
+    for c in (hold, full, hold):
+        b.step(c, t)
+        t += 0.1
+    b.in_liquid = False
+    return t
+
+
+def test_tate_drop_is_about_005_mL_and_filling_draws_what_the_bulb_reexpands():
+    b = PipetteBulb()
+    assert b.drop_volume / ML == pytest.approx(DROP_ML, abs=DROP_TOL)
+    fill(b, b.max_compression, 0.1 * b.max_compression)
+    assert b.liquid == pytest.approx(b.displaced(b.max_compression) - b.displaced(0.1 * b.max_compression))
+
+
+def push(b: PipetteBulb, c0: float, c1: float, t: float, n: int = 200) -> None:
+    """Squeeze from c0 to c1 (m) in n small steps, as the 1 ms physics steps do."""
+    for k in range(1, n + 1):
+        b.step(c0 + (c1 - c0) * k / n, t + k * 1e-3)
+
+
+def test_drops_fall_at_the_tate_volume_and_a_held_back_drop_makes_the_next_step_larger():
+    b = PipetteBulb()
+    t = fill(b, b.max_compression, 0.0)
+    per_m = b.full_volume / b.max_compression
+    # push 0.9 of a drop volume: it stays at the tip (surface tension holds it)
+    c = 0.9 * b.drop_volume / per_m
+    push(b, 0.0, c, t)
+    assert b.drops == [] and b.pendant == pytest.approx(0.9 * b.drop_volume)
+    # a second step of the same size dispenses the held-back drop as well
+    push(b, c, 2 * c, t + 1)
+    push(b, 2 * c, 3 * c, t + 2)
+    first, second = b.dispensed_since(t, t + 1), b.dispensed_since(t + 1, t + 2)
+    assert first == 0.0 and len(b.drops) >= 2
+    assert second == pytest.approx(b.drops[0][1])
+    assert b.drops[0][1] == pytest.approx((1 - b.residual) * b.drop_volume, rel=0.01)
+    with pytest.raises(ConfigError, match="residual"):
+        PipetteBulb(residual=1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="world/mjcf: the pipette sleeve is one rigid body pinched by both fingers, so its "
+                          "compression joint sees no net load (42 N gives 9 um); see docs/benchmarks/tasks2.md",
+                   strict=False)
+def test_pipette_run_gives_three_distinct_drop_sizes_with_small_spread():
+    pytest.importorskip("mujoco")
+    pytest.importorskip("franky_sim")
+    from _mujoco_mag import MujocoTestMagnetometer
+
+    from magsticker.tasks.pipette import simulate_pipette
+
+    r = simulate_pipette(1, lambda w, s, seed: MujocoTestMagnetometer(w, s, seed))
+    assert r["status"] == "ok", r["reason"]
+    assert r["sizes_distinct"]
+    assert all(cv <= 15.0 for cv in r["drop_volume_cv_pct"])
