@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..errors import UnsafeMotionError
 from ..scan import Scan
 from ..units import MM, UT
 from ..world.scene import StickerSpec
@@ -41,6 +42,16 @@ def bin_scan(scan: Scan, k: int) -> dict:
     t = b(scan.t)
     vel = np.gradient(pos, t, axis=0) if len(t) > 1 else np.zeros_like(pos)
     return {"t": t, "pos": pos, "vel": vel, "field": b(scan.field), "rot": scan.pad_rotation}
+
+
+#: typical scales of the parameters (mm, mm, mm, rad, rad, log, uT x3, ms): the steps
+#: the optimizer takes are measured in them
+X_SCALE = np.array([0.3, 0.3, 0.3, 0.01, 0.01, 0.01, 1.0, 1.0, 1.0, 2.0])
+
+
+def _tube(sticker: StickerSpec) -> bool:
+    """A sticker wrapped around a tube (a radially magnetized ring)."""
+    return sticker.shape == "ring" and sticker.magnetization == "radial"
 
 
 class ModelLocalizer(Localizer):
@@ -75,6 +86,7 @@ class ModelLocalizer(Localizer):
         start = arm.pose().position.copy()
         speed = self.scan_speed
         scans = [line_scan(arm, mag, start, u, self.pass_length, speed, self.latency)]
+        self.last_scans = scans  # kept for diagnostics (bench/crb.py), not used again
         sigma = noise_sd(scans[0].field)
         if detect(scans[0], sigma) < 1.0:
             found = False
@@ -94,26 +106,58 @@ class ModelLocalizer(Localizer):
         if fit is None:
             return Localization.refuse("failed", "first pass: the fit did not converge", axes=self.axes,
                                        compute_s=sw.times)
-        # the crossing pass: over the estimated centre, closer, along v
-        c_est, sd = fit["center"], fit["sd"]
-        pad_height = (arm.pose().position - c_est) @ n
-        margin = 3 * max(sd[2], 0.3 * MM) + 1 * MM
-        h = max(self.close_standoff, min(pad_height, margin + 2 * MM)) if np.all(np.isfinite(sd)) else pad_height
-        h = max(h, margin)
-        center_b = c_est + n * h
-        if np.any(~np.isfinite(center_b)) or np.linalg.norm(center_b - start) > 0.08:
-            return Localization.refuse("failed", "first-pass estimate is not trusted for planning the second "
-                                       "pass", axes=self.axes, compute_s=sw.times)
-        scans.append(line_scan(arm, mag, center_b, v, self.pass_length, speed, self.latency))
+        # The crossing pass, along v: over the estimated centre and closer if the first fit is
+        # trusted; otherwise through the start at the start's own height (vision's standoff),
+        # which is always safe.
+        center_b = self._plan_cross(fit, arm.pose().position, start, n)
+        planned = center_b is not None
+        if not planned:
+            center_b = start
+        try:
+            scans.append(line_scan(arm, mag, center_b, v, self.pass_length, speed, self.latency))
+        except UnsafeMotionError:
+            if not planned:
+                raise
+            # the motion limits refused the planned pass (say, under the table plane): the
+            # first fit was wrong, so cross at the start's height instead
+            planned = False
+            scans.append(line_scan(arm, mag, start, v, self.pass_length, speed, self.latency))
         sigma = noise_sd(np.concatenate([s.field for s in scans]))
         with sw:
-            fit = self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit)
-        if fit is None:
+            fits = [self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit if planned else None)]
+            if not planned or not self._acceptable(fits[0]):
+                # a second start: a fresh grid over both passes
+                fits.append(self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=None))
+        fits = [f for f in fits if f is not None]
+        if not fits:
             return Localization.refuse("failed", "joint fit did not converge", axes=self.axes, compute_s=sw.times)
+        fit = min(fits, key=lambda f: f["cost"])
         return self._judge(fit, sw)
 
+    def _acceptable(self, fit) -> bool:
+        """Does the fit explain the data (within noise, or within a few percent of the signal)?"""
+        return fit is not None and (fit["norm_rms"] <= self.max_residual
+                                    or fit["rms"] <= self.max_relative_residual * fit["signal_rms"])
+
+    def _plan_cross(self, fit, here, start, n):
+        """Centre of the crossing pass planned from the first fit, or None if that fit is not
+        trusted for planning a move closer to the sticker."""
+        if not self._acceptable(fit):
+            return None
+        c_est, sd = fit["center"], fit["sd"]
+        if not (np.all(np.isfinite(sd)) and np.all(np.isfinite(c_est))) or np.max(sd) > 3 * MM:
+            return None
+        pad_height = (here - c_est) @ n
+        margin = 3 * max(sd[2], 0.3 * MM) + 1 * MM
+        h = max(self.close_standoff, margin)
+        h = min(h, pad_height) if pad_height > h else pad_height  # never go up; never closer than h
+        center_b = c_est + n * h
+        if pad_height <= 0 or np.linalg.norm(center_b - start) > 0.06:
+            return None
+        return center_b
+
     def _judge(self, fit, sw) -> Localization:
-        if fit["norm_rms"] > self.max_residual and fit["rms"] > self.max_relative_residual * fit["signal_rms"]:
+        if not self._acceptable(fit):
             return Localization.refuse(
                 "failed", f"the model does not explain the data (residual {fit['rms'] / UT:.1f} uT RMS, "
                 f"{fit['norm_rms']:.1f} noise sds; wrong shape or a disturbed field?)", axes=self.axes,
@@ -121,13 +165,14 @@ class ModelLocalizer(Localizer):
         if not np.all(fit["sd"] < self.max_sd):
             return Localization.refuse("failed", f"position poorly determined (sd {np.round(fit['sd'] / MM, 2).tolist()} mm)",
                                        axes=self.axes, compute_s=sw.times)
-        return Localization("ok", fit["center"], axes=self.axes, normal=fit["frame"][:, 2],
+        axes = ("u", "n") if fit.get("tube") else self.axes
+        return Localization("ok", fit["center"], axes=axes, normal=None if fit.get("tube") else fit["frame"][:, 2],
                             covariance=fit["cov"], residual_rms=fit["rms"], compute_s=sw.times,
                             extras={"remanence_uT": fit["remanence"] / UT, "latency_ms": fit["latency"] * 1e3,
                                     "ambient_uT": (fit["ambient"] / UT).tolist()})
 
     # ------------------------------------------------------------------ the fit
-    def fit(self, scans, sticker, model, F, sigma, fit_latency, init=None):
+    def fit(self, scans, sticker, model, F, sigma, fit_latency, init=None, crb_truth=None):
         data = [bin_scan(s.valid(), self.bin_size) for s in scans]
         t = np.concatenate([d["t"] for d in data])
         pad = np.concatenate([d["pos"] for d in data])
@@ -142,24 +187,39 @@ class ModelLocalizer(Localizer):
         origin = pad.mean(axis=0)
 
         def unpack(x):
-            c = origin + x[0:3] * MM
+            c = origin + F @ (x[0:3] * MM)  # position in the sticker frame (u, v, n), mm
             frame = tilted_frame(F, x[3], x[4])
             br = sticker.remanence * np.exp(x[5])
             amb = x[6:9] * UT
             tau = x[9] * 1e-3 if fit_latency else 0.0
             return c, frame, br, amb, tau
 
+        # per-sample chip offset and rotation (each pass has one orientation)
+        off_i = np.concatenate([np.repeat(chip_off[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
+        rot_i = np.concatenate([np.repeat(chip_rot[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
+        n_pts = len(pad)
+        #: finite-difference steps of the parameters that move the sticker or the samples
+        steps = {0: 1e-3, 1: 1e-3, 2: 1e-3, 3: 1e-5, 4: 1e-5, 9: 1e-2}
+
+        def sensed(xs):
+            """Unit-remanence field in the chip frames (K, N, 3) for parameter sets xs (K, P):
+            every set in one kernel call (shift and rotate the observers, not the sticker)."""
+            local = []
+            frames = []
+            for x in xs:
+                c, frame, _, _, tau = unpack(x)
+                pts = pad - vel * tau + off_i
+                local.append((pts - c) @ frame)
+                frames.append(frame)
+            bl = model.local_unit(np.concatenate(local)).reshape(len(xs), n_pts, 3)
+            out = np.empty_like(bl)
+            for k, frame in enumerate(frames):
+                out[k] = np.einsum("nj,nji->ni", bl[k] @ frame.T, rot_i)
+            return out
+
         def predict(x):
-            c, frame, br, amb, tau = unpack(x)
-            out = []
-            i0 = 0
-            for k, n_k in enumerate(sizes):
-                sl = slice(i0, i0 + n_k)
-                pts = pad[sl] - vel[sl] * tau + chip_off[k]
-                b = model.field(pts, c, frame, br)
-                out.append(b @ chip_rot[k] + amb)
-                i0 += n_k
-            return np.concatenate(out)
+            _, _, br, amb, _ = unpack(x)
+            return br * sensed([x])[0] + amb
 
         def amb_of(x):
             return x[6:9] * UT
@@ -167,10 +227,30 @@ class ModelLocalizer(Localizer):
         def resid(x):
             return ((predict(x) - meas) * w).ravel()
 
+        def jac(x):
+            """d resid / d x: sticker and latency parameters by forward differences (one kernel
+            call for all of them), remanence and ambient analytically."""
+            _, _, br, _, _ = unpack(x)
+            idx = [i for i in steps if i < len(x) and free[i]]
+            xs = [x]
+            for i in idx:
+                xp = x.copy()
+                xp[i] += steps[i]
+                xs.append(xp)
+            f = sensed(xs)
+            J = np.zeros((n_pts, 3, len(x)))
+            for j, i in enumerate(idx):
+                J[:, :, i] = br * (f[j + 1] - f[0]) / steps[i]
+            J[:, :, 5] = br * f[0]
+            for a in range(3):
+                J[:, a, 6 + a] = UT
+            J *= w[None, :, None]
+            return J.reshape(n_pts * 3, len(x))[:, free]
+
         if init is None:
             x0 = self._initial(pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin)
         else:  # continue from a previous fit (its centre is absolute; the origin moved)
-            x0 = np.r_[(init["center"] - origin) / MM, init["x"][3:9]]
+            x0 = np.r_[F.T @ (init["center"] - origin) / MM, init["x"][3:9]]
         if fit_latency:
             x0 = np.r_[x0[:9], self.latency * 1e3]
         lo = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000]
@@ -178,45 +258,96 @@ class ModelLocalizer(Localizer):
         if fit_latency:
             lo, hi = np.r_[lo, -20.0], np.r_[hi, 80.0]
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
+        free = np.ones(len(x0), bool)
+        if _tube(sticker):
+            # A ring around a tube looks the same from anywhere around it: the position around
+            # the tube (v) and the rotation about its axis (tilt a) are one degenerate
+            # direction. Keep the face centre where the pad looks (v = 0) and fit the rest.
+            free[[1, 3]] = False
+            x0[[1, 3]] = 0.0
+        xfix = x0.copy()
+        if crb_truth is not None:
+            return self._crb(crb_truth, origin, F, sticker, jac, free, len(x0))
+
+        def full(xf):
+            x = xfix.copy()
+            x[free] = xf
+            return x
+
         try:
-            r = least_squares(resid, x0, bounds=(lo, hi), loss="soft_l1", f_scale=2.0, x_scale="jac",
-                              max_nfev=200)
+            r = least_squares(lambda xf: resid(full(xf)), x0[free], jac=lambda xf: jac(full(xf)),
+                              bounds=(lo[free], hi[free]), loss="soft_l1", f_scale=2.0,
+                              x_scale=X_SCALE[: len(x0)][free], ftol=1e-6, xtol=1e-6, gtol=1e-8,
+                              max_nfev=100)
         except (ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(r.x)):
             return None
+        xr = full(r.x)
         res = r.fun.reshape(-1, 3)
         norm_rms = float(np.sqrt(np.mean(res**2)))
-        J = r.jac
+        J = np.zeros((len(r.fun), len(x0)))
+        J[:, free] = r.jac
         try:
             cov_x = np.linalg.pinv(J.T @ J) * max(norm_rms**2, 1.0)
         except np.linalg.LinAlgError:
             return None
-        c, frame, br, amb, tau = unpack(r.x)
-        cov = cov_x[:3, :3] * MM**2
+        c, frame, br, amb, tau = unpack(xr)
+        cov = F @ cov_x[:3, :3] @ F.T * MM**2
         rms = float(np.sqrt(np.mean(((res / w) ** 2))))
-        signal_rms = float(np.sqrt(np.mean((predict(r.x) - amb_of(r.x)) ** 2)))
-        return {"x": r.x, "center": c, "frame": frame, "remanence": br, "ambient": amb, "latency": tau,
+        signal_rms = float(np.sqrt(np.mean((predict(xr) - amb_of(xr)) ** 2)))
+        return {"x": xr, "center": c, "frame": frame, "remanence": br, "ambient": amb, "latency": tau,
                 "cov": cov, "sd": np.sqrt(np.clip(np.diag(F.T @ cov @ F), 0, None)),
-                "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin}
+                "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin,
+                "cost": float(r.cost), "tube": _tube(sticker)}
+
+    @staticmethod
+    def _crb(truth, origin, F, sticker, jac, free, n_par):
+        """Cramer-Rao bound at the true parameters: the sd (3,) m of the face centre in the
+        sticker frame that no unbiased estimator using these samples can beat."""
+        x = np.zeros(n_par)
+        x[0:3] = F.T @ (truth["center"] - origin) / MM
+        x[5] = np.log(truth["remanence"] / sticker.remanence)
+        x[6:9] = truth["ambient"] / UT
+        if n_par > 9:
+            x[9] = truth.get("latency", 0.0) * 1e3
+        J = jac(x)
+        cov = np.linalg.pinv(J.T @ J)
+        full = np.full((n_par, n_par), np.nan)
+        full[np.ix_(free, free)] = cov
+        return np.sqrt(np.diag(full)[:3]) * MM
 
     def _initial(self, pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin):
-        """Grid over the centre, all candidates in one kernel call (variable projection: for
-        each candidate centre the remanence and the ambient field are solved linearly)."""
+        """Grid over the centre (variable projection: for each candidate centre the remanence
+        and the ambient field are solved linearly), all candidates in one kernel call per pass.
+
+        One pass: along-track near its peak, across-track +-20 mm. Several passes: a square
+        of +-12 mm around the strongest sample. Depths 4 to 40 mm below the pads."""
         u, v, n = F.T
-        k0 = sizes[0]
-        pts = pad[:k0] + chip_off[0]
-        y = meas[:k0]
-        dev = np.linalg.norm(y - np.median(y, axis=0), axis=1)
-        s_peak = (pad[int(np.argmax(dev))] - origin) @ u
-        du = s_peak + np.array([-3.0, 0.0, 3.0]) * MM
-        dv = np.arange(-20, 20.1, 2.5) * MM
-        dn = np.array([4, 6, 8, 10, 13, 16, 20, 25, 32, 40]) * MM
+        dev = np.linalg.norm(meas - np.median(meas, axis=0), axis=1)
+        p_peak = pad[int(np.argmax(dev))]
+        if _tube(sticker):
+            du = ((p_peak - origin) @ u) + np.arange(-9, 9.1, 3.0) * MM
+            dv = np.zeros(1)
+        elif len(sizes) == 1:
+            du = ((p_peak - origin) @ u) + np.array([-3.0, 0.0, 3.0]) * MM
+            dv = ((p_peak - origin) @ v) + np.arange(-20, 20.1, 5.0) * MM
+        else:
+            du = ((p_peak - origin) @ u) + np.arange(-12, 12.1, 4.0) * MM
+            dv = ((p_peak - origin) @ v) + np.arange(-12, 12.1, 4.0) * MM
+        dn = np.array([5, 8, 11, 15, 20, 27, 36]) * MM + ((origin - p_peak) @ n)
         G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
         centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
-        # the field is translation invariant: shift the observers instead of the sticker
-        rel = (pts[None, :, :] - centers[:, None, :]).reshape(-1, 3) + origin
-        f = model.field(rel, origin, F, sticker.remanence).reshape(len(G), k0, 3) @ chip_rot[0]
+        f_all, i0 = [], 0
+        for k, n_k in enumerate(sizes):
+            pts = pad[i0:i0 + n_k] + chip_off[k]
+            # the field is translation invariant: shift the observers instead of the sticker
+            rel = (pts[None, :, :] - centers[:, None, :]).reshape(-1, 3) + origin
+            f_all.append(model.field(rel, origin, F, sticker.remanence).reshape(len(G), n_k, 3) @ chip_rot[k])
+            i0 += n_k
+        f = np.concatenate(f_all, axis=1)
+        y = meas
+        k0 = len(y)
         # per candidate: y ~ a * f + b (a: remanence scale, b: ambient), weighted per axis
         fw = f * w
         yw = y * w
@@ -235,4 +366,4 @@ class ModelLocalizer(Localizer):
         g = int(np.argmin(err))
         if not np.isfinite(err[g]):
             return np.zeros(9)
-        return np.r_[(centers[g] - origin) / MM, 0.0, 0.0, np.log(np.clip(a[g], 0.31, 2.9)), b[g] / UT]
+        return np.r_[F.T @ (centers[g] - origin) / MM, 0.0, 0.0, np.log(np.clip(a[g], 0.31, 2.9)), b[g] / UT]
