@@ -63,7 +63,7 @@ class ModelLocalizer(Localizer):
                  close_standoff: float = 5 * MM, search_spacing: float = 25 * MM,
                  search_length: float = 80 * MM, max_residual: float = 4.0,
                  max_relative_residual: float = 0.06, max_sd: float = 1 * MM,
-                 bin_size: int = 2, **kw):
+                 bin_size: int = 2, max_extra_passes: int = 3, refine_sd: float = 0.25 * MM, **kw):
         super().__init__(*a, **kw)
         self.scan_speed = scan_speed
         self.pass_length = pass_length
@@ -76,6 +76,8 @@ class ModelLocalizer(Localizer):
         self.max_relative_residual = max_relative_residual
         self.max_sd = max_sd  #: largest accepted position sd per axis, m
         self.bin_size = bin_size
+        self.max_extra_passes = max_extra_passes  #: crossing passes at most after the first
+        self.refine_sd = refine_sd  #: stop adding passes once every position sd is below this, m
 
     # ------------------------------------------------------------------ procedure
     def localize(self, arm, mag, sticker: StickerSpec) -> Localization:
@@ -106,32 +108,38 @@ class ModelLocalizer(Localizer):
         if fit is None:
             return Localization.refuse("failed", "first pass: the fit did not converge", axes=self.axes,
                                        compute_s=sw.times)
-        # The crossing pass, along v: over the estimated centre and closer if the first fit is
-        # trusted; otherwise through the start at the start's own height (vision's standoff),
-        # which is always safe.
-        center_b = self._plan_cross(fit, arm.pose().position, start, n)
-        planned = center_b is not None
-        if not planned:
-            center_b = start
-        try:
-            scans.append(line_scan(arm, mag, center_b, v, self.pass_length, speed, self.latency))
-        except UnsafeMotionError:
+        # Crossing passes, alternating v and u: each over the current estimate and closer, with
+        # a margin of three sds along the approach axis (always safe), or through the start at
+        # the start's own height (vision's standoff) when the fit is not trusted. A pass is
+        # added only while the position is still poorly determined: usually one suffices.
+        for k in range(self.max_extra_passes):
+            direction = (v, u)[k % 2]
+            center_b = self._plan_cross(fit, arm.pose().position, start, n)
+            planned = center_b is not None
             if not planned:
-                raise
-            # the motion limits refused the planned pass (say, under the table plane): the
-            # first fit was wrong, so cross at the start's height instead
-            planned = False
-            scans.append(line_scan(arm, mag, start, v, self.pass_length, speed, self.latency))
-        sigma = noise_sd(np.concatenate([s.field for s in scans]))
-        with sw:
-            fits = [self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit if planned else None)]
-            if not planned or not self._acceptable(fits[0]):
-                # a second start: a fresh grid over both passes
-                fits.append(self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=None))
-        fits = [f for f in fits if f is not None]
-        if not fits:
-            return Localization.refuse("failed", "joint fit did not converge", axes=self.axes, compute_s=sw.times)
-        fit = min(fits, key=lambda f: f["cost"])
+                center_b = start
+            try:
+                scans.append(line_scan(arm, mag, center_b, direction, self.pass_length, speed, self.latency))
+            except UnsafeMotionError:
+                if not planned:
+                    raise
+                # the motion limits refused the planned pass (say, under the table plane): the
+                # fit was wrong, so cross at the start's height instead
+                planned = False
+                scans.append(line_scan(arm, mag, start, direction, self.pass_length, speed, self.latency))
+            sigma = noise_sd(np.concatenate([s.field for s in scans]))
+            with sw:
+                fits = [self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit if planned else None)]
+                if not planned or not self._acceptable(fits[0]):
+                    # a second start: a fresh grid over all passes
+                    fits.append(self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=None))
+            fits = [f for f in fits if f is not None]
+            if not fits:
+                return Localization.refuse("failed", "joint fit did not converge", axes=self.axes,
+                                           compute_s=sw.times)
+            fit = min(fits, key=lambda f: f["cost"])
+            if self._acceptable(fit) and np.all(fit["sd"] < self.refine_sd):
+                break
         return self._judge(fit, sw)
 
     def _acceptable(self, fit) -> bool:
@@ -140,19 +148,20 @@ class ModelLocalizer(Localizer):
                                     or fit["rms"] <= self.max_relative_residual * fit["signal_rms"])
 
     def _plan_cross(self, fit, here, start, n):
-        """Centre of the crossing pass planned from the first fit, or None if that fit is not
-        trusted for planning a move closer to the sticker."""
+        """Centre of the next crossing pass planned from a fit, or None if that fit is not
+        trusted for planning a move closer to the sticker. The pass goes no closer than
+        ``close_standoff`` nor than three sds (plus 1 mm) of the estimated face, and never up."""
         if not self._acceptable(fit):
             return None
         c_est, sd = fit["center"], fit["sd"]
-        if not (np.all(np.isfinite(sd)) and np.all(np.isfinite(c_est))) or np.max(sd) > 3 * MM:
+        if not (np.all(np.isfinite(sd)) and np.all(np.isfinite(c_est))) or np.max(sd) > 10 * MM:
             return None
         pad_height = (here - c_est) @ n
-        margin = 3 * max(sd[2], 0.3 * MM) + 1 * MM
-        h = max(self.close_standoff, margin)
-        h = min(h, pad_height) if pad_height > h else pad_height  # never go up; never closer than h
+        h = max(self.close_standoff, 3 * sd[2] + 1 * MM)
+        if pad_height <= h:
+            h = pad_height  # already as close as is safe: stay at this height
         center_b = c_est + n * h
-        if pad_height <= 0 or np.linalg.norm(center_b - start) > 0.06:
+        if pad_height <= 0 or np.linalg.norm(center_b - start) > 0.07:
             return None
         return center_b
 
