@@ -19,7 +19,6 @@ latency from the position). Both at 20 mm/s: about a third of gauss-3d's motion.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..errors import UnsafeMotionError
 from ..scan import Scan
@@ -27,6 +26,8 @@ from ..units import MM, UT
 from ..world.scene import StickerSpec
 from .base import Localization, Localizer
 from .common import Stopwatch, detect, line_scan, noise_sd
+from .fast_field import sensed_sets, shape_code
+from .solver import least_squares_lm
 from .field_model import StickerFieldModel, tilted_frame
 
 #: lateral offsets (along v) of the search passes, in units of the pass spacing
@@ -210,9 +211,18 @@ class ModelLocalizer(Localizer):
         #: finite-difference steps of the parameters that move the sticker or the samples
         steps = {0: 1e-3, 1: 1e-3, 2: 1e-3, 3: 1e-5, 4: 1e-5, 9: 1e-2}
 
+        code = shape_code(sticker)
+
         def sensed(xs):
             """Unit-remanence field in the chip frames (K, N, 3) for parameter sets xs (K, P):
             every set in one kernel call (shift and rotate the observers, not the sticker)."""
+            if code is not None:
+                sets = np.zeros((len(xs), 6))
+                for k, x in enumerate(xs):
+                    sets[k, 0:3] = x[0:3] * MM
+                    sets[k, 3:5] = x[3:5]
+                    sets[k, 5] = x[9] * 1e-3 if fit_latency else 0.0
+                return sensed_sets(pad, vel, off_i, rot_i, origin, F, sets, *code)
             local = []
             frames = []
             for x in xs:
@@ -284,10 +294,8 @@ class ModelLocalizer(Localizer):
             return x
 
         try:
-            r = least_squares(lambda xf: resid(full(xf)), x0[free], jac=lambda xf: jac(full(xf)),
-                              bounds=(lo[free], hi[free]), loss="soft_l1", f_scale=2.0,
-                              x_scale=X_SCALE[: len(x0)][free], ftol=1e-6, xtol=1e-6, gtol=1e-8,
-                              max_nfev=100)
+            r = least_squares_lm(lambda xf: resid(full(xf)), lambda xf: jac(full(xf)), x0[free],
+                                 lo[free], hi[free], f_scale=2.0)
         except (ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(r.x)):
@@ -347,14 +355,22 @@ class ModelLocalizer(Localizer):
         dn = np.array([5, 8, 11, 15, 20, 27, 36]) * MM + ((origin - p_peak) @ n)
         G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
         centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
-        f_all, i0 = [], 0
-        for k, n_k in enumerate(sizes):
-            pts = pad[i0:i0 + n_k] + chip_off[k]
-            # the field is translation invariant: shift the observers instead of the sticker
-            rel = (pts[None, :, :] - centers[:, None, :]).reshape(-1, 3) + origin
-            f_all.append(model.field(rel, origin, F, sticker.remanence).reshape(len(G), n_k, 3) @ chip_rot[k])
-            i0 += n_k
-        f = np.concatenate(f_all, axis=1)
+        code = shape_code(sticker)
+        if code is not None:  # all candidates in one compiled call
+            off_i = np.concatenate([np.repeat(chip_off[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
+            rot_i = np.concatenate([np.repeat(chip_rot[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
+            sets = np.zeros((len(G), 6))
+            sets[:, 0:3] = (centers - origin) @ F
+            f = sticker.remanence * sensed_sets(pad, np.zeros_like(pad), off_i, rot_i, origin, F, sets, *code)
+        else:
+            f_all, i0 = [], 0
+            for k, n_k in enumerate(sizes):
+                pts = pad[i0:i0 + n_k] + chip_off[k]
+                # the field is translation invariant: shift the observers instead of the sticker
+                rel = (pts[None, :, :] - centers[:, None, :]).reshape(-1, 3) + origin
+                f_all.append(model.field(rel, origin, F, sticker.remanence).reshape(len(G), n_k, 3) @ chip_rot[k])
+                i0 += n_k
+            f = np.concatenate(f_all, axis=1)
         y = meas
         k0 = len(y)
         # per candidate: y ~ a * f + b (a: remanence scale, b: ambient), weighted per axis

@@ -1,0 +1,69 @@
+"""A small Levenberg-Marquardt solver with a robust (soft-L1) loss and box bounds.
+
+scipy's ``least_squares`` is general, and its overhead per iteration (bounds handling,
+scaling, an SVD) is several times the cost of our compiled residual and Jacobian. This
+solver does what the model estimator needs and no more: iteratively reweighted Gauss-
+Newton steps with Marquardt damping, parameters clipped to their box.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Solution:
+    x: np.ndarray
+    fun: np.ndarray  #: residuals at x
+    jac: np.ndarray  #: Jacobian at x
+    cost: float  #: robust cost at x (soft-L1, as scipy defines it)
+    nfev: int
+    njev: int
+    success: bool
+
+
+def soft_l1(r: np.ndarray, f_scale: float) -> tuple[float, np.ndarray]:
+    """scipy's soft-L1 cost 0.5 * sum(rho) and the IRLS weights rho'(z) (z = (r/f)^2)."""
+    z = (r / f_scale) ** 2
+    rho = 2.0 * (np.sqrt(1.0 + z) - 1.0)
+    return 0.5 * f_scale**2 * float(np.sum(rho)), 1.0 / np.sqrt(1.0 + z)
+
+
+def least_squares_lm(fun, jac, x0, lo, hi, f_scale: float = 2.0, max_iter: int = 50,
+                     xtol: float = 1e-6, ftol: float = 1e-7) -> Solution:
+    """Minimize the soft-L1 cost of ``fun(x)`` within ``lo <= x <= hi``."""
+    x = np.clip(np.asarray(x0, float), lo, hi)
+    r = fun(x)
+    cost, wts = soft_l1(r, f_scale)
+    J = jac(x)
+    lam = 1e-3
+    nfev, njev = 1, 1
+    for _ in range(max_iter):
+        A = J.T @ (J * wts[:, None])
+        g = J.T @ (wts * r)
+        diag = np.maximum(np.diag(A), 1e-12)
+        improved = False
+        for _ in range(10):
+            step = np.linalg.solve(A + lam * np.diag(diag), -g)
+            xn = np.clip(x + step, lo, hi)
+            rn = fun(xn)
+            nfev += 1
+            cn, wn = soft_l1(rn, f_scale)
+            if cn < cost:
+                improved = True
+                break
+            lam *= 10.0
+        if not improved:
+            break
+        dx = np.abs(xn - x)
+        dc = cost - cn
+        x, r, cost, wts = xn, rn, cn, wn
+        lam = max(lam / 10.0, 1e-9)
+        if np.all(dx <= xtol * (np.abs(x) + 1.0)) or dc <= ftol * cost:
+            break
+        J = jac(x)
+        njev += 1
+    J = jac(x)
+    return Solution(x, r, J, cost, nfev, njev + 1, True)
