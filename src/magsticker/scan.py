@@ -4,8 +4,9 @@ the pose at which it was taken.
 This module is where the arm and the sensor meet. A real arm and a real sensor
 share a monotonic clock; the simulated ones share a virtual clock. Samples are
 paired by interpolating the arm's measured pose trace at the sample timestamps,
-shifted by the latency the caller believes the sensor has (``latency`` s, the time
-from the chip's measurement to the host's timestamp; 0 if unknown).
+at the chip's measurement instant: ``Sample.t_measured`` where the backend maps the
+device's own clock (the serial backend does), otherwise the arrival time shifted by the
+latency the caller believes the sensor has (``latency`` s; 0 if unknown).
 """
 
 from __future__ import annotations
@@ -64,7 +65,11 @@ def scan_from_samples(samples: list[Sample], arm: Arm, t0: float, t1: float,
     if not samples:
         return Scan(np.zeros(0), np.zeros((0, 3)), rotation, np.zeros((0, 3)), np.zeros(0, bool))
     t = np.array([s.t for s in samples])
-    pos = trace.position_at(t - latency)
+    # The chip's measurement instant: from the device's clock where the backend knows it,
+    # else the arrival time minus the latency the caller believes.
+    t_meas = np.array([s.t_measured for s in samples])
+    t_pair = np.where(np.isfinite(t_meas), t_meas, t - latency)
+    pos = trace.position_at(t_pair)
     fld = np.stack([s.field for s in samples])
     sat = np.array([s.saturated for s in samples])
     return Scan(t, pos, rotation, fld, sat)
@@ -101,7 +106,8 @@ def record_scan(arm: Arm, mag: Magnetometer, target: Pose | np.ndarray, speed: f
             samples.append(mag.read(timeout=max(deadline - arm.now(), 1e-3)))
         except Exception:
             break
-    samples = [s for s in samples if t0 <= s.t - latency <= t1]
+    samples = [s for s in samples
+               if t0 <= (s.t_measured if np.isfinite(s.t_measured) else s.t - latency) <= t1]
     scan = scan_from_samples(samples, arm, t0, t1, start.rotation, latency)
     scan.duration = t1 - t0
     scan.path_length = float(np.linalg.norm(target.position - start.position))

@@ -62,8 +62,10 @@ def pairing_errors(samples, arm, world, latency: float = 0.0, min_speed: float =
     if not samples:
         return {"position_mm": np.zeros(0), "time_ms": np.zeros(0), "stamp_ms": np.zeros(0), "n": 0}
     t = np.array([s.t for s in samples])
+    tm = np.array([s.t_measured for s in samples])
+    t_pair = np.where(np.isfinite(tm), tm, t - latency)  # as scan.scan_from_samples pairs
     trace = arm.pose_trace(t.min() - 1.0, t.max())
-    for s, paired in zip(samples, trace.position_at(t - latency)):
+    for s, paired in zip(samples, trace.position_at(t_pair)):
         ev = world.evaluation(s.seq)
         if ev is None:
             continue

@@ -29,6 +29,9 @@ class Sample:
         seq: sequence number from the device, -1 if unknown.
         device_time: device timestamp, s, NaN if unknown.
         reference: (3,) field of the optional reference chip, T, or None.
+        t_measured: host-clock estimate of when the chip measured (the middle of its
+            conversion), s, from the device's own timestamps (sensors/clock_map.py); NaN
+            when the backend cannot tell (then pairing uses ``t`` minus a believed latency).
     """
 
     t: float
@@ -38,6 +41,7 @@ class Sample:
     seq: int = -1
     device_time: float = float("nan")
     reference: np.ndarray | None = None
+    t_measured: float = float("nan")
 
 
 @dataclass

@@ -11,6 +11,7 @@ exception in the thread is stored and raised to the caller on every call after i
 from __future__ import annotations
 
 import collections
+import functools
 import threading
 import time
 from dataclasses import replace
@@ -20,10 +21,17 @@ import serial
 
 from ..errors import SensorError
 from .base import Magnetometer, Sample, SensorStats
+from .clock_map import DeviceClockMapper
 from .mlx90393 import MLX90393Settings
-from .protocol import FrameDecoder, TextLineDecoder, frames_to_samples, text_record_to_sample
+from .protocol import FrameDecoder, TextLineDecoder, decode_settings, frames_to_samples, text_record_to_sample
 
 FORMATS = ("auto", "binary", "text")
+
+
+@functools.lru_cache(maxsize=64)
+def _conversion_time(settings_raw) -> float:
+    """Conversion time (s) of the settings a frame carries."""
+    return decode_settings(settings_raw).conversion_time
 
 
 class SerialMagnetometer(Magnetometer):
@@ -58,6 +66,7 @@ class SerialMagnetometer(Magnetometer):
         self._clock = clock
         self._reconnect, self._reconnect_interval = reconnect, reconnect_interval
         self._binary = FrameDecoder()
+        self._clock_map = DeviceClockMapper()
         self._text = TextLineDecoder(settings=text_settings)
         self._ring: collections.deque[Sample] = collections.deque(maxlen=buffer)
         self._cond = threading.Condition()
@@ -164,7 +173,15 @@ class SerialMagnetometer(Magnetometer):
 
     def _ingest_frames(self, frames, t: float) -> None:
         if frames:
-            self._ingest_samples(frames_to_samples(frames, t))
+            samples = frames_to_samples(frames, t)
+            out = []
+            for f in frames:
+                # Frames that arrive together were sent apart: the newest bounds the delay.
+                self._clock_map.update(f.device_time_us * 1e-6, t)
+            for f, smp in zip(frames, samples):
+                conv = _conversion_time(f.settings_raw)
+                out.append(replace(smp, t_measured=self._clock_map.measured_at(f.device_time_us * 1e-6, conv)))
+            self._ingest_samples(out)
         with self._cond:
             self._sync_stats()
 
