@@ -141,6 +141,14 @@ class StepGradientDetector(_Detector):
                                 float(norm.cdf(abs(g2 - g1) / sd)))
         return None
 
+    def end_step(self) -> ContactEvent | None:
+        """Close the current step now (its samples are all in); the event if it decides."""
+        if self._cur is None:
+            return None
+        ev = self._close_step()
+        self._cur = None
+        return ev
+
     def _update(self, w, f, t, sat):
         x = _value(self.channel, t, f, sat)
         ev = None

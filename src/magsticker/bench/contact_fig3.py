@@ -1,0 +1,118 @@
+"""The paper's Figure 3: minimum-contact grasps against the hand's 20 N force grasp.
+
+For the key, the glass bottle and the squeeze bottle (world/grasp.py), each trial grasps
+once with the magnetic stop (contact/minimum_contact.py, detector chosen by name) and
+once with the 20 N baseline in a fresh world with the same truth and noise seed, lifts,
+and records the final widths, whether the object was held and whether it was crushed.
+Figures in the JSON are means over trials (DESIGN.md "Contact JSON").
+"""
+
+from __future__ import annotations
+
+import datetime
+import platform
+from pathlib import Path
+
+import numpy as np
+
+from ..contact.minimum_contact import minimum_contact_grasp
+from ..units import MM, UT
+from ..world.grasp import OBJECTS, GraspWorld
+
+#: the paper's differences, magnetic minus baseline width, mm (Section V.B)
+PAPER_DIFFERENCE_MM = {"key": 1.03, "glass_bottle": 1.31, "squeeze_bottle": 15.79}
+
+
+def grasp_pair(name: str, seed: int, trial: int, detector: str = "step", digital_filter: int = 4,
+               rate_hz: float = 100.0, **options) -> dict:
+    """One magnetic grasp and one baseline grasp of object ``name``; widths m, forces N."""
+    w = GraspWorld(name, seed=seed, trial_seed=trial, digital_filter=digital_filter, rate_hz=rate_hz)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, detector=detector,
+                              arm=w.arm, **options)
+    om = w.outcome()
+    b = GraspWorld(name, seed=seed, trial_seed=trial, digital_filter=digital_filter, rate_hz=rate_hz)
+    b.gripper.move(w.object.width + 0.012)
+    b.gripper.grasp(b.object.width, speed=0.02, force=20.0, epsilon_inner=0.05, epsilon_outer=0.05)
+    width_b = b.gripper.width()
+    b.magnetometer.clear()
+    bz_b = float(np.mean([b.magnetometer.read().field[2] for _ in range(10)]))
+    ob = b.lift()
+    return {"magnetic": r, "outcome_magnetic": om, "width_baseline": width_b, "bz_baseline": bz_b,
+            "outcome_baseline": ob, "contact_width": w.object.width}
+
+
+def run(trials: int = 3, seed: int = 1, detector: str = "step", out: str | None = None,
+        digital_filter: int = 4, rate_hz: float = 100.0, progress=None, **options) -> dict:
+    """Figure 3 for every object; returns the contact JSON (plus per-trial detail)."""
+    objects, pairs = {}, {}
+    total, done = trials * len(OBJECTS), 0
+    for name in OBJECTS:
+        rows = []
+        for k in range(trials):
+            rows.append(grasp_pair(name, seed, k, detector, digital_filter, rate_hz, **options))
+            done += 1
+            if progress:
+                progress(done, total)
+        pairs[name] = rows
+        wm = np.array([p["magnetic"].width for p in rows])
+        wb = np.array([p["width_baseline"] for p in rows])
+        objects[name] = {
+            "width_magnetic_mm": float(wm.mean() / MM), "width_baseline_mm": float(wb.mean() / MM),
+            "difference_mm": float((wm - wb).mean() / MM),
+            "held": all(p["outcome_magnetic"].held for p in rows),
+            "crushed": any(p["outcome_magnetic"].crushed for p in rows),
+            "paper_difference_mm": PAPER_DIFFERENCE_MM[name],
+            "within_target": bool(0.5 <= (wm - wb).mean() / MM / PAPER_DIFFERENCE_MM[name] <= 2.0),
+            "held_baseline": all(p["outcome_baseline"].held for p in rows),
+            "crushed_baseline": any(p["outcome_baseline"].crushed for p in rows),
+            "grip_force_magnetic_N": float(np.mean([p["outcome_magnetic"].grip_force for p in rows])),
+            "grip_force_baseline_N": float(np.mean([p["outcome_baseline"].grip_force for p in rows])),
+            "contact_width_mm": float(rows[0]["contact_width"] / MM),
+            "statuses": [p["magnetic"].status for p in rows],
+            "reasons": [p["magnetic"].reason for p in rows],
+        }
+    result = {"objects": objects, "trials": int(trials), "seed": int(seed), "detector": detector,
+              "sensor": {"digital_filter": digital_filter, "rate_hz": rate_hz},
+              "date": datetime.date.today().isoformat(), "machine": platform.machine()}
+    if out:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        result["figure"] = str(plot(pairs, Path(out) / "fig3.png"))
+    return result
+
+
+def plot(pairs: dict, path: Path) -> Path:
+    """Bz against gripper width per object (solid: the magnetic closing of trial 0; dotted
+    vertical line and dot: the baseline's final width and signal there)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(pairs), figsize=(4.2 * len(pairs), 3.6))
+    for ax, (name, rows) in zip(np.atleast_1d(axes), pairs.items()):
+        for k, p in enumerate(rows):
+            r = p["magnetic"]
+            ax.plot(r.widths / MM, r.signals / UT, "-", lw=1.2, color=f"C{k}", label=f"trial {k + 1}")
+            ax.axvline(p["width_baseline"] / MM, ls=":", color=f"C{k}")
+            ax.plot(p["width_baseline"] / MM, p["bz_baseline"] / UT, "o", color=f"C{k}")
+        ax.axvline(rows[0]["contact_width"] / MM, ls="--", color="grey", lw=0.8, label="first contact")
+        ax.set_title(name.replace("_", " "))
+        ax.set_xlabel("gripper width (mm)")
+        ax.set_ylabel("Bz (uT)")
+        ax.invert_xaxis()
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def markdown(result: dict) -> str:
+    lines = ["| object | magnetic mm | baseline mm | difference mm | paper mm | held | crushed | "
+             "force magnetic N | baseline held | baseline crushed |", "|---" * 10 + "|"]
+    for name, o in result["objects"].items():
+        lines.append(f"| {name} | {o['width_magnetic_mm']:.2f} | {o['width_baseline_mm']:.2f} | "
+                     f"{o['difference_mm']:+.2f} | {o['paper_difference_mm']:+.2f} | {o['held']} | "
+                     f"{o['crushed']} | {o['grip_force_magnetic_N']:.2f} | {o['held_baseline']} | "
+                     f"{o['crushed_baseline']} |")
+    return "\n".join(lines)

@@ -1,0 +1,239 @@
+"""The minimum-contact grasp (paper, Section V.B): close until the sticker says contact,
+stop, lift. Written only against the `Gripper`, `Magnetometer` and (for the lift) `Arm`
+interfaces, so it runs unchanged on the real hand.
+
+Detectors, chosen by name (contact/detect.py):
+
+* ``"step"``: the paper's rule, closing in 2 mm steps of width and stopping on a large
+  gradient change or a near-zero gradient;
+* ``"threshold"``: the authors' code, Bz 13 uT above its running minimum;
+* ``"slope"``: ours, a GLR test for a kink in Bz against width using the chip's noise
+  model; used while closing continuously.
+
+A missing sticker shows as no rise of the signal while the fingers approach where the
+object should be (``expected_width``): the procedure then falls back to the hand's own
+force grasp and says so. A saturated sample stops the fingers and raises
+:class:`~magsticker.errors.SaturationError`: a reading that is not the field is never a
+contact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError, SaturationError
+from ..robots.base import Arm, Gripper
+from ..sensors.base import Magnetometer
+from .detect import ContactEvent, SlopeChangeDetector, StepGradientDetector, ThresholdDetector
+from .rules import Channel
+
+DETECTORS = ("slope", "step", "threshold")
+
+
+def make_detector(name: str, noise_sd: float, **kw):
+    """A fresh detector by name (``slope``, ``step``, ``threshold``); ``noise_sd`` is the Bz
+    noise of one sample, T; keyword arguments go to its constructor."""
+    if name == "slope":
+        return SlopeChangeDetector(noise_sd, **kw)
+    if name == "step":
+        return StepGradientDetector(noise_sd, **kw)
+    if name == "threshold":
+        return ThresholdDetector(noise_sd=noise_sd, **kw)
+    raise ConfigError(f"unknown contact detector {name!r}; allowed: {', '.join(DETECTORS)}")
+
+
+@dataclass
+class MinimumContactResult:
+    """How a minimum-contact grasp went. Widths m, signals T, times s.
+
+    Attributes:
+        status: ``"contact"`` (the detector stopped the fingers) or ``"baseline"`` (the
+            hand's force grasp was used instead; ``reason`` says why).
+        detector: the detector's name.
+        width: opening when the fingers stopped (before lifting), m.
+        contact_width: opening when contact was declared, m (NaN if never).
+        event: the detector's event, or None.
+        reason: in words.
+        widths, signals, times: the trace of the closing (Bz of every sample).
+        lifted: True if the arm lifted afterwards.
+    """
+
+    status: str
+    detector: str
+    width: float
+    contact_width: float = float("nan")
+    event: ContactEvent | None = None
+    reason: str = ""
+    widths: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    signals: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lifted: bool = False
+
+    @property
+    def used_baseline(self) -> bool:
+        return self.status == "baseline"
+
+
+class _Trace:
+    def __init__(self):
+        self.w, self.s, self.t = [], [], []
+
+    def add(self, w, s, t):
+        self.w.append(w), self.s.append(s), self.t.append(t)
+
+    def rise(self, n: int = 10) -> float:
+        """Mean of the last n signals minus the mean of the first n, T."""
+        if len(self.s) < 2 * n:
+            return 0.0
+        return float(np.mean(self.s[-n:]) - np.mean(self.s[:n]))
+
+    def arrays(self):
+        return np.array(self.w), np.array(self.s), np.array(self.t)
+
+
+def _noise_sd(mag: Magnetometer, noise_sd: float | None) -> float:
+    if noise_sd is not None:
+        return float(noise_sd)
+    settings = getattr(mag, "settings", None)
+    if settings is None:
+        raise ConfigError("noise_sd (T) is needed: this magnetometer does not say its settings")
+    return float(settings.noise_sd[2])
+
+
+def _read(mag, gripper, trace, channel):
+    s = mag.read(timeout=1.0)
+    w = gripper.width()
+    if s.saturated or not np.all(np.isfinite(s.field)):
+        gripper.stop()
+        raise SaturationError(f"the fingertip sensor saturated at gripper width {w * 1e3:.2f} mm "
+                              f"(t = {s.t:.3f} s): a saturated reading is not the field, so no "
+                              "contact can be judged; the fingers were stopped")
+    trace.add(w, channel(s.field), s.t)
+    return s, w
+
+
+def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: float,
+                          detector: str = "slope", noise_sd: float | None = None,
+                          start_width: float | None = None, min_width: float | None = None,
+                          speed: float = 0.004, step: float = 0.002, samples_per_step: int = 20,
+                          hold_rise: float = 0.0, presence_rise: float = 30e-6,
+                          presence_margin: float = 0.004, baseline_force: float = 20.0,
+                          arm: Arm | None = None, lift_height: float = 0.05,
+                          detector_options: dict | None = None) -> MinimumContactResult:
+    """Close on an object until first contact, then (with ``arm``) lift it.
+
+    Args:
+        gripper, mag: the hand and the fingertip magnetometer.
+        expected_width: the object's width with its sticker as vision or a catalogue
+            gives it, m.
+        detector: ``slope`` (continuous closing), ``step`` (closing in steps) or ``threshold``
+            (continuous).
+        noise_sd: Bz noise of one sample, T (default: the magnetometer's settings).
+        start_width: opening to close from, m (default expected + 12 mm).
+        min_width: the fingers never close past this, m (default expected - 5 mm).
+        speed: closing speed, m/s of width.
+        step: width per step for ``step``, m; ``samples_per_step`` samples are read at each.
+        hold_rise: after contact, keep closing until Bz has risen this much more, T (0: stop
+            at contact). Heavier objects need some grip force to be lifted.
+        presence_rise: the signal must have risen this much, T, by the time the fingers are
+            ``presence_margin`` m of width from ``expected_width``, or the sticker is missing.
+        baseline_force: force of the fallback grasp, N.
+        arm: lift with it after the grasp (None: no lift).
+        lift_height: m.
+        detector_options: keyword arguments for the detector's constructor.
+    """
+    if not expected_width > 0:
+        raise ConfigError(f"expected_width must be > 0 m; instead received {expected_width}")
+    if detector not in DETECTORS:
+        raise ConfigError(f"unknown contact detector {detector!r}; allowed: {', '.join(DETECTORS)}")
+    start = expected_width + 0.012 if start_width is None else float(start_width)
+    stop_at = max(expected_width - 0.005, 0.0) if min_width is None else float(min_width)
+    if not stop_at < start <= gripper.max_width:
+        raise ConfigError(f"need min_width < start_width <= {gripper.max_width * 1e3:.0f} mm; got "
+                          f"{stop_at * 1e3:.2f} and {start * 1e3:.2f} mm")
+    det = make_detector(detector, _noise_sd(mag, noise_sd), **(detector_options or {}))
+    det.reset()
+    channel = Channel.bz()
+    gripper.move(start, speed=max(speed, 0.02))
+    mag.clear()
+    trace = _Trace()
+    presence_at = expected_width + presence_margin
+    if detector == "step":
+        outcome = _close_stepped(gripper, mag, det, trace, channel, start, stop_at, step,
+                                 samples_per_step, presence_at, presence_rise)
+    else:
+        outcome = _close_continuous(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
+                                    presence_rise)
+    event, reason = outcome
+    if event is not None and hold_rise > 0:
+        _hold(gripper, mag, trace, channel, stop_at, speed, hold_rise)
+    w, s, t = trace.arrays()
+    if event is None:
+        gripper.move(start, speed=max(speed, 0.02))  # re-open, then the hand's own grasp
+        gripper.grasp(expected_width, speed=0.02, force=baseline_force, epsilon_inner=0.05,
+                      epsilon_outer=0.05)
+        result = MinimumContactResult("baseline", detector, gripper.width(), reason=reason,
+                                      widths=w, signals=s, times=t)
+    else:
+        result = MinimumContactResult("contact", detector, gripper.width(), event.width, event,
+                                      f"contact: {event.rule}", w, s, t)
+    if arm is not None:
+        p = arm.pose().position
+        arm.move_to(p + np.array([0.0, 0.0, lift_height]))
+        result.lifted = True
+    return result
+
+
+def _close_continuous(gripper, mag, det, trace, channel, stop_at, speed, presence_at, presence_rise):
+    gripper.move_async(stop_at, speed)
+    checked = False
+    last_w, still = None, 0
+    while True:
+        s, w = _read(mag, gripper, trace, channel)
+        if not checked and w <= presence_at:
+            checked = True
+            if trace.rise() < presence_rise:
+                gripper.stop()
+                return None, (f"no sticker signal: Bz rose {trace.rise() * 1e6:.1f} uT (< "
+                              f"{presence_rise * 1e6:.0f} uT) on the approach; used the "
+                              "force grasp instead")
+        ev = det.update(w, s.field, s.t)
+        if ev is not None:
+            gripper.stop()
+            return ev, ""
+        still = still + 1 if last_w is not None and abs(w - last_w) < 1e-7 else 0
+        last_w = w
+        if w <= stop_at + 1e-6 or still > 20:
+            gripper.stop()
+            return None, (f"no contact detected down to {w * 1e3:.2f} mm; used the force grasp instead")
+
+
+def _close_stepped(gripper, mag, det, trace, channel, start, stop_at, step, per_step,
+                   presence_at, presence_rise):
+    for target in np.arange(start, stop_at - 1e-9, -step):
+        gripper.move(float(target))
+        mag.clear()
+        for _ in range(int(per_step)):
+            s, w = _read(mag, gripper, trace, channel)
+            ev = det.update(w, s.field, s.t)
+            if ev is not None:
+                return ev, ""
+        ev = det.end_step()
+        if ev is not None:
+            return ev, ""
+        if target <= presence_at and trace.rise() < presence_rise:
+            return None, (f"no sticker signal: Bz rose {trace.rise() * 1e6:.1f} uT (< "
+                          f"{presence_rise * 1e6:.0f} uT) on the approach; used the force grasp instead")
+    return None, f"no contact detected down to {stop_at * 1e3:.2f} mm; used the force grasp instead"
+
+
+def _hold(gripper, mag, trace, channel, stop_at, speed, hold_rise, n: int = 10):
+    ref = float(np.mean(trace.s[-n:]))
+    gripper.move_async(stop_at, speed)
+    while True:
+        _, w = _read(mag, gripper, trace, channel)
+        if np.mean(trace.s[-n:]) - ref >= hold_rise or w <= stop_at + 1e-6:
+            gripper.stop()
+            return

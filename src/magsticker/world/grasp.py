@@ -1,0 +1,365 @@
+"""Objects between the fingers of the fast world's gripper (the paper's Figure 3 setup).
+
+An object (:class:`GraspObject`) has a body of some width and stiffness and, on the
+side facing the fingertip with the magnetometer, a disc sticker. The gripper closes
+symmetrically about the object's centre. Past first contact the finger squeeze
+``s = contact_width - width`` goes into two springs in series (:class:`ObjectLoad`):
+the sticker's compression ``delta`` (physics.mechanics.StickerMechanics, with its
+hysteresis and relaxation) and the body's deformation ``d``; one force runs through
+both. The fingertip chip reads the truth sticker (settling gradient, clumps, remanence
+spread, tilt) deformed by ``delta`` (physics.mechanics.deformed_disc; the clumps ride
+with the material they sit in), plus the ambient field.
+
+:class:`GraspWorld` is a :class:`~magsticker.world.fast.FastWorld` whose arm pose is the
+grasp centre (the point midway between the fingers) with the sensing pad's orientation,
+and which has a :class:`~magsticker.robots.fast_gripper.SimGripper` on the same clock.
+Lifting with the arm checks friction (``mu`` x grip force x 2 fingers) against weight.
+Nothing here may be read by an estimator or detector; benchmarks read the outcome.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..physics.magnets import Dipole, Disc, MagnetGroup
+from ..physics.mechanics import PAD_RADIUS, StickerMechanics, deformed_disc
+from ..robots.fast_gripper import SimGripper
+from ..robots.pose import Pose, facing_rotation
+from ..units import MM
+from .fast import FastWorld
+from .scene import Scene, parse_scene
+from .truth import StickerTruth
+
+GRAVITY = 9.81  #: m/s^2
+FRICTION = 0.8  #: friction coefficient of the finger pads on the object and sticker
+SOLID_STIFFNESS = 1e7  #: N/m, what a fully compressed sticker or a rigid body pushes back with
+MAX_STRAIN = 0.9  #: the sticker's compression is tabulated up to this fraction of its thickness
+
+
+@dataclass(frozen=True)
+class GraspObject:
+    """An object to grasp. SI units.
+
+    Attributes:
+        name: as in the contact JSON (``key``, ``glass_bottle``, ``squeeze_bottle``).
+        body_width: width of the object between the fingers without its sticker, m.
+        stiffness: body stiffness against the two fingers, N/m; ``inf`` for a rigid body.
+        mass: kg.
+        crush_limit: body deformation beyond which it counts as crushed, m (None: never).
+        collapse: body deformation at which its walls meet and it turns rigid, m.
+        sticker: True if the disc sticker is on it (False: a missing sticker).
+        radius, thickness, remanence: the disc sticker, m, m, T.
+    """
+
+    name: str
+    body_width: float
+    stiffness: float
+    mass: float
+    crush_limit: float | None = None
+    collapse: float = np.inf
+    sticker: bool = True
+    radius: float = 10 * MM
+    thickness: float = 2 * MM
+    remanence: float = 4000e-6
+
+    @property
+    def width(self) -> float:
+        """Opening at first contact, m: body plus sticker."""
+        return self.body_width + (self.thickness if self.sticker else 0.0)
+
+    def body_force(self, d):
+        """Force, N, of the body deformed by ``d`` m (>= 0)."""
+        d = np.maximum(np.asarray(d, float), 0.0)
+        if not np.isfinite(self.stiffness):
+            return SOLID_STIFFNESS * d
+        soft = self.stiffness * np.minimum(d, self.collapse)
+        return soft + SOLID_STIFFNESS * np.maximum(d - self.collapse, 0.0)
+
+
+#: the paper's three objects (Fig. 3B). The squeeze bottle: a 50 mm PE bottle whose wall
+#: gives 1.2 N/mm (about a third of a T = 2 mm sticker's small-strain stiffness of
+#: ~3.6 N/mm), crushed (a permanent dent, contents pushed out) past 10 mm.
+KEY = GraspObject("key", 2 * MM, np.inf, 0.010)
+GLASS_BOTTLE = GraspObject("glass_bottle", 60 * MM, np.inf, 0.300)
+SQUEEZE_BOTTLE = GraspObject("squeeze_bottle", 50 * MM, 1200.0, 0.150, crush_limit=10 * MM,
+                             collapse=46 * MM)
+OBJECTS = {o.name: o for o in (KEY, GLASS_BOTTLE, SQUEEZE_BOTTLE)}
+
+
+def get_object(name: str) -> GraspObject:
+    if name not in OBJECTS:
+        raise ConfigError(f"unknown object {name!r}; allowed: {', '.join(OBJECTS)}")
+    return OBJECTS[name]
+
+
+class ObjectLoad:
+    """Sticker and body as series springs between the fingers (a ``FingerLoad``).
+
+    Args:
+        obj: the object.
+        mechanics: the sticker's mechanics (None if it has no sticker).
+    """
+
+    def __init__(self, obj: GraspObject, mechanics: StickerMechanics | None):
+        self.obj, self.mech = obj, mechanics
+        self.contact_width = obj.width
+        self.delta_max = MAX_STRAIN * obj.thickness
+        if mechanics is not None:
+            self._grid = np.linspace(0.0, self.delta_max, 361)
+            self._fe = np.asarray(mechanics.force_static(self._grid), float)
+        self.delta = 0.0  #: sticker compression now, m
+        self.deformation = 0.0  #: body deformation now, m
+        self.max_deformation = 0.0  #: largest body deformation so far, m
+        self.force = 0.0
+        self.t_hist: list[float] = []
+        self.q_hist: list[float] = []
+
+    def _sticker_force(self, delta, mult, visc):
+        fe = np.interp(delta, self._grid, self._fe)
+        over = np.maximum(delta - self.delta_max, 0.0)
+        return mult * fe + visc + SOLID_STIFFNESS * over
+
+    def _split(self, squeeze: float, mult: float, visc: float) -> float:
+        """Sticker compression delta m with sticker force = body force at ``squeeze`` m."""
+        if self.mech is None:
+            return 0.0
+        if not np.isfinite(self.obj.stiffness):
+            return squeeze
+        lo, hi = 0.0, squeeze
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            if self._sticker_force(mid, mult, visc) > self.obj.body_force(squeeze - mid):
+                hi = mid
+            else:
+                lo = mid
+        return 0.5 * (lo + hi)
+
+    def _multiplier(self, delta: float) -> tuple[float, float]:
+        """(hysteresis factor, viscous overstress N) after moving the sticker to ``delta``."""
+        m = self.mech
+        dd = delta - max(m.delta, 0.0)
+        z = m._z
+        if dd != 0.0:
+            target = np.sign(dd)
+            z = target + (z - target) * np.exp(-abs(dd) / (m.hysteresis_travel * m.thickness))
+        return 1.0 + m.hysteresis * z, float(m._g @ m._q)
+
+    def _force(self, squeeze: float) -> tuple[float, float, float]:
+        if squeeze <= 0:
+            return 0.0, 0.0, 0.0
+        if self.mech is None:
+            return 0.0, squeeze, float(self.obj.body_force(squeeze))
+        mult, visc = self._multiplier(min(squeeze, self.delta_max))
+        delta = self._split(squeeze, mult, visc)
+        return delta, squeeze - delta, float(self._sticker_force(delta, mult, visc))
+
+    def trial_force(self, width: float) -> float:
+        return self._force(self.contact_width - width)[2]
+
+    def settle(self, width: float, t: float, dt: float) -> float:
+        squeeze = self.contact_width - width
+        delta, d, f = self._force(squeeze)
+        if self.mech is not None:
+            self.mech.step(min(delta, self.delta_max * 0.999) if squeeze > 0 else -1.0, dt)
+        self.delta, self.deformation, self.force = delta, d, f
+        self.max_deformation = max(self.max_deformation, d)
+        self.t_hist.append(t)
+        self.q_hist.append(-delta if squeeze > 0 else -squeeze / 2.0)
+        return f
+
+    def q_at(self, times) -> np.ndarray:
+        """Pad position above the undeformed sticker face (N,) m at ``times``: the gap before
+        contact, minus the compression in contact."""
+        return np.interp(times, self.t_hist, self.q_hist)
+
+
+def deformed_truth(truth: StickerTruth, mechanics: StickerMechanics, delta: float,
+                   pad_radius: float = PAD_RADIUS) -> MagnetGroup:
+    """The truth sticker compressed by ``delta`` m, in the base frame.
+
+    Its layers are compressed as ``deformed_disc`` compresses them (the same settling
+    gradient and dense face as the truth's layers); each clump moves with the material
+    it sits in, keeping its moment.
+    """
+    spec, frame, c = truth.spec, truth.frame, truth.face_center
+    layers = [m for m in truth.magnets if isinstance(m, Disc)]
+    clumps = [m for m in truth.magnets if isinstance(m, Dipole)]
+    br = float(np.mean([m.polarization for m in layers]))
+    ds = deformed_disc(spec.radius, spec.thickness, br, delta, mechanics, pad_radius)
+    out = []
+    for p in ds.pieces:
+        kw = p.kwargs()
+        kw["position"] = c + frame @ kw["position"]
+        kw["rotation"] = frame @ kw["rotation"]
+        out.append(Disc(**kw) if p.shape == "disc" else _ring(**kw))
+    T = spec.thickness
+    strains = mechanics.layer_strains(delta) if delta > 0 else np.zeros(len(mechanics.layers.fraction))
+    h0 = np.r_[0.0, np.cumsum(mechanics.layers.fraction * T)]
+    h1 = np.r_[0.0, np.cumsum(mechanics.layers.fraction * T * (1.0 - strains))]
+    for d in clumps:
+        local = frame.T @ (d.position - c)
+        if np.hypot(local[0], local[1]) < min(spec.radius, pad_radius):
+            local[2] = np.interp(local[2] + T, h0, h1) - T
+        out.append(Dipole(d.moment, c + frame @ local))
+    return MagnetGroup(out)
+
+
+def _ring(**kw):
+    from ..physics.magnets import Ring
+
+    return Ring(**kw)
+
+
+def truth_mechanics(truth: StickerTruth) -> StickerMechanics:
+    """The truth sticker's mechanics: its settling gradient and which face is dense."""
+    spec = truth.spec
+    layers = [m for m in truth.magnets if isinstance(m, Disc)]
+    dense = "top" if layers[0].polarization > layers[-1].polarization else "bottom"
+    return StickerMechanics.disc(spec.radius, spec.thickness, settling=spec.imperfection.settling,
+                                 n_layers=len(layers), dense_face=dense)
+
+
+def grasp_scene(obj: GraspObject, seed: int = 1, digital_filter: int = 4, oversampling: int = 0,
+                rate_hz: float = 100.0, center_mm=(500.0, 0.0, 150.0)) -> Scene:
+    """A scene with the object's sticker facing the sensing finger along +y of the base.
+
+    The sticker's face sits ``obj.width / 2`` from the grasp centre. The arm is exact
+    (it holds still while the fingers close; its errors do not enter a grasp).
+    """
+    c = np.asarray(center_mm, float)
+    data = {"name": f"grasp-{obj.name}", "seed": int(seed),
+            "sensor": {"digital_filter": digital_filter, "oversampling": oversampling, "rate_hz": rate_hz},
+            "arm": {"repeatability_mm": 0.0, "accuracy_mm": 0.0},
+            "sticker": []}
+    if obj.sticker:
+        data["sticker"] = [{"name": obj.name, "shape": "disc", "radius_mm": obj.radius / MM,
+                            "thickness_mm": obj.thickness / MM, "remanence_uT": obj.remanence * 1e6,
+                            "center_mm": (c + [0.0, obj.width / 2 / MM, 0.0]).tolist(),
+                            "normal": [0.0, 1.0, 0.0]}]
+    return parse_scene(data, f"<grasp scene {obj.name}>")
+
+
+@dataclass
+class LiftOutcome:
+    """What happened when the arm lifted: held (friction >= weight) or slipped; crushed if the
+    body deformed past its crush limit at any time. Forces N, lengths m."""
+
+    lifted: bool
+    held: bool
+    crushed: bool
+    grip_force: float
+    friction: float
+    weight: float
+    max_deformation: float
+
+
+class GraspWorld(FastWorld):
+    """The fast world with a gripper and an object between its fingers.
+
+    Args:
+        obj: the object (or its name).
+        seed: truth seed (the sticker, fingertip chip, ambient field).
+        trial_seed: noise and latency seed.
+        open_width: initial opening, m.
+        digital_filter, oversampling, rate_hz: the chip's settings.
+    """
+
+    def __init__(self, obj: GraspObject | str, seed: int = 1, trial_seed: int | None = None,
+                 open_width: float = 0.08, digital_filter: int = 4, oversampling: int = 0,
+                 rate_hz: float = 100.0):
+        self.object = get_object(obj) if isinstance(obj, str) else obj
+        if open_width < self.object.width:
+            raise ConfigError(f"open_width {open_width / MM:.1f} mm is narrower than the "
+                              f"{self.object.name} ({self.object.width / MM:.1f} mm)")
+        scene = grasp_scene(self.object, seed, digital_filter, oversampling, rate_hz)
+        self.center = np.array([0.5, 0.0, 0.15])
+        self.normal = np.array([0.0, 1.0, 0.0])  # from the grasp centre toward the sensing finger
+        super().__init__(scene, trial_seed, Pose(self.center, facing_rotation(self.normal)))
+        st = next(iter(self.stickers.values()), None)
+        self.sticker_truth = st
+        self.mechanics = truth_mechanics(st) if st is not None else None
+        self.load = ObjectLoad(self.object, self.mechanics)
+        self.load.settle(open_width, self.clock.now(), 0.0)
+        self.gripper = SimGripper(self.clock, self.load, open_width, limits=self.limits)
+        self._q_grid, self._b_grid = self._field_table() if st is not None else (None, None)
+        self._lift: LiftOutcome | None = None
+        self._lift_t = np.inf
+
+    # -- truth -------------------------------------------------------------------------
+    def _chip_offset(self) -> np.ndarray:
+        rot = facing_rotation(self.normal)
+        return rot @ self.sensor_truth.chip_in_pad.position
+
+    def _field_table(self):
+        """Sticker field (base frame) at the chip against q: gap (> 0) or -compression."""
+        st = self.sticker_truth
+        face = st.spec.center
+        off = self._chip_offset()
+        gaps = np.r_[np.linspace(0.0, 2 * MM, 101)[1:], np.linspace(2 * MM, 60 * MM, 581)[1:]]
+        b_gap = st.field(face + np.outer(gaps, self.normal) + off)
+        deltas = np.linspace(0.0, self.load.delta_max, 91)
+        b_delta = np.array([deformed_truth(st, self.mechanics, d).field(face - d * self.normal + off)
+                            for d in deltas])
+        q = np.r_[-deltas[::-1], gaps]
+        return q, np.vstack([b_delta[::-1], b_gap])
+
+    def sticker_field_at(self, q) -> np.ndarray:
+        """Sticker field (N, 3) T in the base frame at the chip for pad positions q (N,) m."""
+        q = np.asarray(q, float)
+        if self._q_grid is None:
+            return np.zeros((len(q), 3))
+        return np.stack([np.interp(q, self._q_grid, self._b_grid[:, k]) for k in range(3)], axis=1)
+
+    def _measure(self, times: np.ndarray):
+        times = np.asarray(times, float)
+        w = self.gripper.width_at(times)
+        pos, rot = self.arm.poses_at(times)
+        c = self.sensor_truth.chip_in_pad
+        chip = pos + self.normal * (w / 2)[:, None] + rot @ c.position
+        q = self.load.q_at(times)
+        b = self.ambient.field_base(chip, times) + self.sticker_field_at(q)
+        slipped = times >= self._lift_t
+        if slipped.any() and self.sticker_truth is not None:  # the object stayed on the table
+            b[slipped] = self.ambient.field_base(chip[slipped], times[slipped]) + \
+                self.sticker_truth.field(chip[slipped])
+        rc = rot @ c.rotation
+        b_chip = np.einsum("nji,nj->ni", rc, b) + self.ambient.hand_field
+        return b_chip, np.full(len(times), self.temperature0)
+
+    # -- lifting -----------------------------------------------------------------------
+    def _on_move(self, t0: float, t1: float) -> None:
+        super()._on_move(t0, t1)
+        if self._lift is None:
+            self.gripper.advance(t0)
+            f = self.load.force
+            friction = 2.0 * FRICTION * f
+            weight = self.object.mass * GRAVITY
+            held = friction >= weight
+            self._lift = LiftOutcome(True, bool(held), self.crushed, f, friction, weight,
+                                     self.load.max_deformation)
+            if not held:
+                self._lift_t = t0
+
+    @property
+    def crushed(self) -> bool:
+        lim = self.object.crush_limit
+        return lim is not None and self.load.max_deformation > lim
+
+    def outcome(self) -> LiftOutcome:
+        """The lift's outcome (or, if the arm never moved, the state now, ``lifted`` False)."""
+        if self._lift is not None:
+            o = self._lift
+            return LiftOutcome(o.lifted, o.held, self.crushed, o.grip_force, o.friction, o.weight,
+                               self.load.max_deformation)
+        f = self.gripper.force()
+        return LiftOutcome(False, False, self.crushed, f, 2.0 * FRICTION * f,
+                           self.object.mass * GRAVITY, self.load.max_deformation)
+
+    def lift(self, height: float = 0.05, speed: float = 0.02) -> LiftOutcome:
+        """Lift the hand ``height`` m straight up and return the outcome."""
+        p = self.arm.pose().position
+        self.arm.move_to(p + np.array([0.0, 0.0, height]), speed=speed)
+        return self.outcome()
