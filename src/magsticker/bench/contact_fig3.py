@@ -9,8 +9,6 @@ Figures in the JSON are means over trials (DESIGN.md "Contact JSON").
 
 from __future__ import annotations
 
-import datetime
-import platform
 from pathlib import Path
 
 import numpy as np
@@ -72,8 +70,7 @@ def run(trials: int = 3, seed: int = 1, detector: str = "step", out: str | None 
             "reasons": [p["magnetic"].reason for p in rows],
         }
     result = {"objects": objects, "trials": int(trials), "seed": int(seed), "detector": detector,
-              "sensor": {"digital_filter": digital_filter, "rate_hz": rate_hz},
-              "date": datetime.date.today().isoformat(), "machine": platform.machine()}
+              "sensor": {"digital_filter": digital_filter, "rate_hz": rate_hz}}
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
         result["figure"] = str(plot(pairs, Path(out) / "fig3.png"))

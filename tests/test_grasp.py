@@ -1,0 +1,96 @@
+"""The fast world's gripper: series springs, the 20 N force grasp, lifting, the chip's field."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from magsticker.robots.fast_gripper import SimGripper
+from magsticker.clock import SimClock
+from magsticker.errors import ConfigError, UnsafeMotionError
+from magsticker.units import MM, UT
+from magsticker.world.grasp import GLASS_BOTTLE, KEY, SQUEEZE_BOTTLE, GraspWorld, ObjectLoad
+
+FORCE_TOL = 1.0  # N: the grasp ends within this of its force (relaxation while it stands)
+
+
+@pytest.fixture(scope="module")
+def key_world():
+    return GraspWorld("key", seed=1, trial_seed=0)
+
+
+def test_field_is_continuous_at_first_contact_and_rises_with_compression(key_world):
+    b = key_world.sticker_field_at(np.array([1e-6, 0.0, -1e-6, -0.5 * MM]))[:, 1]  # along the normal
+    assert abs(b[0] - b[2]) < 0.05 * UT  # deformed truth at 0 compression = undeformed truth
+    assert b[3] - b[1] > 3 * UT  # the T = 2 mm disc's signal rises with compression (paper)
+
+
+def test_force_grasp_of_a_rigid_key_compresses_the_sticker_about_a_millimetre():
+    w = GraspWorld("key", seed=1, trial_seed=0)
+    assert w.gripper.grasp(KEY.width, force=20.0)
+    assert abs(w.gripper.force() - 20.0) < FORCE_TOL
+    # StickerMechanics: 20 N at 1 mm for T = 2 mm; loading runs 12 % above the backbone
+    assert 0.85 * MM < KEY.width - w.gripper.width() < 1.0 * MM
+    assert w.load.deformation == 0.0
+
+
+def test_squeeze_bottle_deforms_long_before_its_sticker_and_the_20N_grasp_crushes_it():
+    w = GraspWorld("squeeze_bottle", seed=1, trial_seed=0)
+    w.gripper.grasp(SQUEEZE_BOTTLE.width, force=20.0, epsilon_inner=0.05)
+    d, delta, f = w.load.deformation, w.load.delta, w.gripper.force()
+    assert abs(f - 20.0) < FORCE_TOL
+    assert d == pytest.approx(f / SQUEEZE_BOTTLE.stiffness, rel=0.02)  # same force through both
+    assert abs(d + delta - (SQUEEZE_BOTTLE.width - w.gripper.width())) < 1e-6  # travel = sum
+    assert d > 10 * delta
+    o = w.lift()
+    assert o.held and o.crushed
+
+
+def test_force_floor_the_hand_cannot_grasp_gently():
+    w = GraspWorld("squeeze_bottle", seed=1, trial_seed=0)
+    w.gripper.grasp(SQUEEZE_BOTTLE.width, force=5.0, epsilon_inner=0.05)
+    assert w.gripper.force() > 19.0  # cannot feel below 20 N
+
+
+def test_lift_slips_when_friction_is_below_weight():
+    w = GraspWorld("glass_bottle", seed=1, trial_seed=0)
+    w.gripper.move(GLASS_BOTTLE.width + 2 * MM)
+    w.gripper.move(GLASS_BOTTLE.width - 0.1 * MM)  # about 0.5 N: 2 * 0.8 * F < 0.3 kg * g
+    o = w.lift()
+    assert o.lifted and not o.held and o.friction < o.weight
+
+
+def test_hysteresis_unloading_force_is_lower_at_the_same_width():
+    load = ObjectLoad(KEY, GraspWorld("key", seed=1).mechanics)
+    clock = SimClock()
+    g = SimGripper(clock, load, 6 * MM)
+    g.move(KEY.width - 0.8 * MM, speed=0.001)
+    f_load = g.force()
+    g.move(KEY.width - 1.0 * MM, speed=0.001)
+    g.move(KEY.width - 0.8 * MM, speed=0.001)
+    assert g.force() < 0.9 * f_load
+
+
+def test_bad_input_is_refused_and_changes_nothing(key_world):
+    w = GraspWorld("key", seed=1)
+    before = w.gripper.width()
+    with pytest.raises(ConfigError):
+        w.gripper.move(float("nan"))
+    with pytest.raises(UnsafeMotionError):
+        w.gripper.grasp(KEY.width, force=-1.0)
+    assert w.gripper.width() == before
+    with pytest.raises(ConfigError):
+        GraspWorld("teapot")
+    with pytest.raises(ConfigError):
+        GraspWorld(GLASS_BOTTLE, open_width=0.05)
+
+
+def test_continuous_closing_moves_the_fingers_as_the_magnetometer_is_read():
+    w = GraspWorld(replace(KEY, sticker=False), seed=1)
+    w.gripper.move_async(10 * MM, speed=0.01)
+    widths = []
+    for _ in range(20):
+        w.magnetometer.read()
+        widths.append(w.gripper.width())
+    assert np.all(np.diff(widths) < 0)
+    assert w.gripper.width() == pytest.approx(0.08 - 0.01 * w.clock.now(), abs=0.2 * MM)

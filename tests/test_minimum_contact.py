@@ -1,0 +1,99 @@
+"""The minimum-contact grasp on the fast world's gripper, and `magsticker contact`."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from magsticker.bench.detection import record
+from magsticker.cli import main
+from magsticker.contact.minimum_contact import make_detector, minimum_contact_grasp
+from magsticker.errors import ConfigError, SaturationError
+from magsticker.units import MM
+from magsticker.world.grasp import GLASS_BOTTLE, KEY, SQUEEZE_BOTTLE, GraspWorld
+
+ONE_STEP = 2.0 * MM + 0.05 * MM  # the paper's rule stops at most one 2 mm step past contact
+UNCRUSHED = SQUEEZE_BOTTLE.crush_limit
+
+
+def grasp(obj, detector="step", trial=0, **kw):
+    w = GraspWorld(obj, seed=1, trial_seed=trial)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, detector=detector, arm=w.arm, **kw)
+    return w, r
+
+
+@pytest.mark.parametrize("trial", [0, 1])
+def test_squeeze_bottle_is_lifted_uncrushed_with_the_paper_step_rule(trial):
+    w, r = grasp(SQUEEZE_BOTTLE, trial=trial)
+    assert r.status == "contact" and "gradient" in r.reason
+    assert -ONE_STEP <= r.width - SQUEEZE_BOTTLE.width <= 0.0
+    o = w.outcome()
+    assert o.lifted and o.held and not o.crushed
+    assert o.max_deformation < UNCRUSHED
+
+
+@pytest.mark.parametrize("obj", [KEY, GLASS_BOTTLE])
+def test_rigid_objects_stop_within_a_step_of_contact_with_the_paper_step_rule(obj):
+    w, r = grasp(obj)
+    assert r.status == "contact"
+    assert -ONE_STEP <= r.contact_width - obj.width <= 0.0
+    assert w.outcome().held
+
+
+def test_authors_threshold_rule_stops_before_touching():
+    w, r = grasp(GLASS_BOTTLE, detector="threshold")
+    assert r.status == "contact" and r.width - GLASS_BOTTLE.width > 5 * MM  # on the approach
+    assert not w.outcome().held  # nothing to hold it with
+
+
+def test_noise_alone_never_triggers_the_step_or_slope_detector():
+    obj = replace(GLASS_BOTTLE, sticker=False)  # nothing but ambient field and noise
+    for seed in range(12):
+        w = GraspWorld(obj, seed=1, trial_seed=seed)
+        noise = float(w.scene.sensor.settings.noise_sd[2])
+        for name, stepped in (("slope", False), ("step", True)):
+            wid, s, t = record(w, 75 * MM, 66 * MM, 4 * MM, stepped)
+            det = make_detector(name, noise)
+            assert det.run(wid, s, t) is None, (name, seed)
+
+
+def test_missing_sticker_falls_back_to_the_force_grasp_and_says_so():
+    w, r = grasp(replace(SQUEEZE_BOTTLE, sticker=False), detector="slope", speed=4 * MM)
+    assert r.used_baseline and "no sticker signal" in r.reason
+    assert w.outcome().grip_force > 19.0  # the hand's own 20 N grasp
+
+
+def test_saturated_sensor_is_an_error_not_a_contact():
+    strong = replace(GLASS_BOTTLE, remanence=0.5)  # 0.5 T: tens of mT at the chip
+    w = GraspWorld(strong, seed=1)
+    with pytest.raises(SaturationError, match="saturated"):
+        minimum_contact_grasp(w.gripper, w.magnetometer, strong.width, detector="slope")
+    assert not w.gripper.moving  # the fingers were stopped
+
+
+def test_bad_detector_name_is_refused():
+    w = GraspWorld(KEY, seed=1)
+    with pytest.raises(ConfigError, match="allowed"):
+        minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, detector="psychic")
+    assert w.gripper.width() == pytest.approx(0.08)
+
+
+def test_contact_json_shape_and_same_seed_same_json(tmp_path):
+    paths = [tmp_path / "a.json", tmp_path / "b.json"]
+    for p in paths:
+        assert main(["contact", "--trials", "1", "--seed", "3", "--json", str(p)]) == 0
+    a, b = (json.loads(p.read_text()) for p in paths)
+    assert a == b
+    assert a["trials"] == 1 and set(a["objects"]) == {"key", "glass_bottle", "squeeze_bottle"}
+    for o in a["objects"].values():
+        assert {"width_magnetic_mm", "width_baseline_mm", "difference_mm", "held", "crushed"} <= set(o)
+        assert o["difference_mm"] == pytest.approx(o["width_magnetic_mm"] - o["width_baseline_mm"], abs=1e-9)
+    assert a["objects"]["squeeze_bottle"]["crushed"] is False
+    assert a["objects"]["squeeze_bottle"]["crushed_baseline"] is True
+    assert np.isfinite(a["objects"]["key"]["width_baseline_mm"])
+
+
+def test_contact_command_refuses_bad_trials(capsys):
+    assert main(["contact", "--trials", "0"]) == 2
+    assert "--trials" in capsys.readouterr().err
