@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 
-MODULES = ["bench", "contact"]
+MODULES = ["bench", "calibrate", "stand", "live", "contact"]
 
 
 def register_all(sub) -> None:
