@@ -214,7 +214,8 @@ class FrankyArm(Arm):
 
     def __init__(self, host: str, limits: MotionLimits | None = None,
                  relative_dynamics: float = 0.05, tool: Pose | None = None,
-                 realtime: bool = False, stream_period: float = 0.001, history: float = 120.0):
+                 realtime: bool = False, stream_period: float = 0.001, history: float = 120.0,
+                 settle_tolerance: float = 2e-6, settle_timeout: float = 1.0):
         if not 0.0 < relative_dynamics <= 1.0:
             raise RobotError(f"relative_dynamics must be in (0, 1]; got {relative_dynamics!r}")
         self.host = str(host)
@@ -224,6 +225,11 @@ class FrankyArm(Arm):
         self.realtime = bool(realtime)
         self.stream_period = float(stream_period)
         self.history = float(history)
+        #: a synchronous move returns once the measured pad moves less than this per 10 ms, m
+        #: (or after ``settle_timeout`` s): the motion generator finishing is not the arm
+        #: arriving, and a localization reads the pose right after its last move
+        self.settle_tolerance = float(settle_tolerance)
+        self.settle_timeout = float(settle_timeout)
         self.default_speed = min(0.01, self.limits.max_speed)
         self._robot = None
         self._franky = None
@@ -329,6 +335,19 @@ class FrankyArm(Arm):
             robot.move(fm, asynchronous=True)
         if not asynchronous:
             self.wait()
+            self.settle()
+
+    def settle(self) -> bool:
+        """Wait until the measured pad stops moving; True if it did within the timeout."""
+        deadline = time.monotonic() + self.settle_timeout
+        last = self.pose().position
+        while time.monotonic() < deadline:
+            time.sleep(0.01)
+            now = self.pose().position
+            if np.linalg.norm(now - last) < self.settle_tolerance:
+                return True
+            last = now
+        return False
 
     def wait(self, timeout: float | None = None) -> bool:
         robot = self._require()
