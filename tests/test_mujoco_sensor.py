@@ -1,0 +1,103 @@
+"""The fingertip MLX90393 in the MuJoCo world: truth at the chip, the stream, pairing with poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+pytest.importorskip("franky_sim")
+
+from magsticker.physics.magnets import Disc  # noqa: E402
+from magsticker.robots.mujoco_arm import MujocoArm, MujocoGripper  # noqa: E402
+from magsticker.robots.pose import Pose  # noqa: E402
+from magsticker.scan import record_scan  # noqa: E402
+from magsticker.world.fast import FastWorld  # noqa: E402
+from magsticker.world.mujoco_sensor import MujocoMagnetometer, draw_fingertip_truth  # noqa: E402
+from magsticker.world.mujoco_world import build_world  # noqa: E402
+from magsticker.world.scene import load_scene  # noqa: E402
+
+MM, UT = 1e-3, 1e-6
+PAD_DOWN = np.diag([1.0, -1.0, -1.0])
+MEAN_TOL = 1.0 * UT  #: mean of 50 samples against the truth: noise 3 uT / sqrt(50) plus quantization
+PEAK_TOL = 1.5 * MM  #: a scan's Bz peak against the disc's centre (sticker imperfections, chip offset)
+
+
+@pytest.fixture(scope="module")
+def key_world():
+    w = build_world(objects=("key",), seed=1)
+    arm, gripper = MujocoArm(w), MujocoGripper(w)
+    mag = MujocoMagnetometer(w, load_scene("paper-disc"), trial_seed=3)
+    return w, arm, gripper, mag
+
+
+def test_same_scene_same_fingertip_as_the_fast_world():
+    scene = load_scene("paper-disc")
+    fast = FastWorld(scene)
+    ambient, chip = draw_fingertip_truth(scene)
+    assert np.allclose(chip.gain_matrix, fast.sensor_truth.gain_matrix)
+    assert np.allclose(ambient.hand_field, fast.ambient.hand_field)
+    assert chip.temperature == pytest.approx(fast.temperature0)
+    # the same chip offset from the pad: pad -> site (-depth z, diag(1,-1,-1)) -> true chip
+    site = Pose([0, 0, -scene.sensor.depth], np.diag([1.0, -1.0, -1.0]))
+    assert np.allclose((site @ chip.in_site).position, fast.sensor_truth.chip_in_pad.position, atol=1e-12)
+
+
+def test_held_still_the_stream_reads_the_truth_within_noise(key_world):
+    w, arm, _, mag = key_world
+    face = w.sticker_poses()["key"]
+    arm.place(Pose(face.position + [0.002, -0.001, 0.008], PAD_DOWN))
+    w.step(30)
+    mag.clear()
+    samples = [mag.read() for _ in range(50)]
+    measured = np.mean([s.field for s in samples], axis=0)
+    expected = mag.chip.gain_matrix @ mag.true_field()
+    assert np.all(np.abs(measured - expected) < MEAN_TOL + 3 * mag.settings.lsb)
+    # the truth itself: the sticker's field is the ideal disc's, give or take its imperfections
+    chip = mag.true_chip_pose()
+    ideal = Disc(10 * MM, 2 * MM, 4000 * UT, face.position - face.rotation[:, 2] * 1 * MM, face.rotation)
+    b_ideal = chip.rotation.T @ ideal.field(chip.position)
+    ambient = chip.rotation.T @ mag.ambient.field_base(chip.position[None], w.time)[0] + mag.ambient.hand_field
+    b_sticker = mag.true_field() - ambient
+    assert b_sticker[2] > 80 * UT  # Eq. 2 gives 122 uT at 10 mm on the axis
+    assert np.dot(b_ideal, b_sticker) / np.linalg.norm(b_ideal) / np.linalg.norm(b_sticker) > 0.98
+    assert 0.7 < np.linalg.norm(b_sticker) / np.linalg.norm(b_ideal) < 1.3
+    # timestamps: arrival = measurement + conversion + latency (+ jitter), on the world's clock
+    lag = np.array([s.t - s.device_time for s in samples])
+    lead = mag.settings.conversion_time + mag.latency
+    assert np.all(lag >= lead - 1e-9) and np.median(lag) < lead + 4 * mag.latency_jitter
+    assert np.allclose(np.diff([s.device_time for s in samples]), 0.01)
+
+
+def test_a_scan_pairs_samples_with_the_pad_poses_and_peaks_over_the_disc(key_world):
+    w, arm, _, mag = key_world
+    face = w.sticker_poses()["key"].position
+    arm.place(Pose(face + [-0.015, 0.0, 0.010], PAD_DOWN))
+    w.step(50)  # samples measured before the jump arrive up to 25 ms later
+    scan = record_scan(arm, mag, face + [0.015, 0.0, 0.010], speed=0.01, latency=mag.latency)
+    assert 280 <= len(scan) <= 310  # 3 s at 100 Hz
+    assert np.all(np.diff(scan.pad_position[:, 0]) >= -0.02 * MM)  # the poses follow the line (servo ripple)
+    assert abs(scan.pad_position[-1, 0] - face[0] - 0.015) < 0.3 * MM
+    assert np.abs(scan.pad_position[:, 1] - face[1]).max() < 0.5 * MM
+    peak = scan.pad_position[np.argmax(scan.bz), 0] - face[0]
+    assert abs(peak) < PEAK_TOL
+
+
+def test_compressing_the_disc_raises_bz(key_world):
+    w, arm, gripper, mag = key_world
+    face = w.sticker_poses()["key"].position
+    gripper.move(0.03)
+    arm.place(Pose([face[0], face[1], 0.0025 + 0.015], PAD_DOWN))
+    gripper.move(0.0052, 0.01)  # just touching (bow 3 mm + disc 2 mm)
+    mag.clear()
+    touch = np.mean([mag.read().field[2] for _ in range(20)])
+    assert gripper.grasp(0.005, 0.01, 20.0)
+    delta, force = w.compression("key")
+    assert delta > 0.5 * MM and force == pytest.approx(20.0, rel=0.15)
+    mag.clear()
+    pressed = np.mean([mag.read().field[2] for _ in range(20)])
+    assert pressed - touch > 1 * UT  # the compressed disc reads higher (physics/mechanics.py)
+    # and the compression term is in the truth: a rigid disc would read the same chip pose differently
+    model = mag._stickers["key"]
+    p = np.array([[0.0, 0.0, 2 * MM - delta]])
+    assert abs(model.field_local(p, delta)[0, 2] - model.truth.field(p)[0, 2]) > 2 * UT
