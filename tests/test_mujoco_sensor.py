@@ -83,8 +83,10 @@ def test_a_scan_pairs_samples_with_the_pad_poses_and_peaks_over_the_disc(key_wor
     assert abs(peak) < PEAK_TOL
 
 
-def test_compressing_the_disc_raises_bz(key_world):
-    w, arm, gripper, mag = key_world
+def test_compressing_the_disc_raises_bz():
+    w = build_world(objects=("key",), seed=1)
+    arm, gripper = MujocoArm(w), MujocoGripper(w)
+    mag = MujocoMagnetometer(w, load_scene("paper-disc"), trial_seed=4)
     face = w.sticker_poses()["key"].position
     gripper.move(0.03)
     arm.place(Pose([face[0], face[1], 0.0025 + 0.015], PAD_DOWN))
