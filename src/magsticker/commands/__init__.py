@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 
-MODULES = ["bench"]
+MODULES = ["bench", "demo"]
 
 
 def register_all(sub) -> None:
