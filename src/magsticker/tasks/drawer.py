@@ -41,15 +41,17 @@ from ..units import MM, UT
 from .common import Task, Trace, TrialResult
 
 PUSH = 0.08  #: m, the paper's push
-SPEED = 0.008  #: m/s
-START_BEFORE_FRONT = 0.065  #: m, fingertips start this far in front of the box's front (vision)
+SPEED = 0.010  #: m/s
+START_BEFORE_FRONT = 0.070  #: m, fingertips start this far in front of the box's front (vision)
 VISION_SD = 3 * MM  #: sd per axis of the vision stand-in's box position
-PAD_ABOVE_DRAWER = 0.020  #: m, pad centre above the drawer front's centre (fingertips on its upper part)
+PAD_ABOVE_DRAWER = 0.027  #: m, pad centre above the drawer front's centre: 5.5 mm of fingertip on the front's top, the chip 5 mm under the sticker
 FINGERTIP_AHEAD = 0.0095  #: m, fingertip ahead of the pad centre along the finger
-ARM_RISE = 20 * UT  #: rise of the channel that arms the stop
-WINDOW = 20  #: samples of the slope
-MAX_SLOPE = 0.2 * UT  #: per sample
+ARM_RISE = 15 * UT  #: rise of the channel from the start that (with ARM_SLOPE) arms the stop
+WINDOW = 20  #: samples of the slope (slope noise sd 1.5 uT * sqrt(12 / (20 * 399)) = 0.06 uT per sample)
+ARM_SLOPE = 0.35 * UT  #: per sample: 6 noise sds; the approach reaches 0.5 to 0.8 at 10 mm/s near the end
+MAX_SLOPE = 0.12 * UT  #: per sample: 2 noise sds
 SETTLE = 0.5  #: s after the push before scoring
+RETREAT = 0.01  #: m the fingertips back off after the push
 CLOSED_TOL = 1 * MM  #: success: drawer gap within it ...
 BOX_TOL = 1 * MM  #: ... and box displacement under it
 #: pad facing +y, fingers pointing +x (into the box): x = world z, y = world x, z = world y
@@ -59,18 +61,21 @@ DRAWER_Z = (0.031, 0.095, 0.159)  #: m, drawer front centres above the table (th
 
 
 class DrawerStop:
-    """Armed (and latched) by a rise of ``ARM_RISE`` from the first sample, then holds when
-    the slope over ``WINDOW`` samples is under ``MAX_SLOPE`` per sample."""
+    """Armed (and latched) once the channel rose ``ARM_RISE`` from its first sample with a
+    slope over ``WINDOW`` samples of at least ``ARM_SLOPE`` per sample (the last millimetres
+    before the drawer shuts); then holds when that slope falls under ``MAX_SLOPE``."""
 
     def __init__(self, channel: Channel):
-        self.arm = ChangeFrom(ARM_RISE, direction=+1, channel=channel)
-        self.slope = Gradient(MAX_SLOPE, window=WINDOW, above=False, channel=channel)
+        self.rise = ChangeFrom(ARM_RISE, direction=+1, channel=channel)
+        self.steep = Gradient(ARM_SLOPE, window=WINDOW, above=True, channel=channel)
+        self.flat = Gradient(MAX_SLOPE, window=WINDOW, above=False, channel=channel)
         self.armed = False
 
     def update(self, t: float, field, saturated: bool = False) -> bool:
         """Take one sample (t s, field (3,) T); True once armed and settled."""
-        self.armed = self.arm.update(t, field, saturated) or self.armed
-        flat = self.slope.update(t, field, saturated)
+        risen, steep = self.rise.update(t, field, saturated), self.steep.update(t, field, saturated)
+        flat = self.flat.update(t, field, saturated)
+        self.armed = self.armed or (risen and steep)
         return self.armed and flat
 
 
@@ -128,8 +133,10 @@ def push(world, arm, gripper, mag, drawer: int, box_seen: np.ndarray, feedback: 
             stop_i = len(b) - 1
             arm.stop()
     arm.wait()
+    pushed = float(arm.pose().position[0] - start[0])
+    arm.move(LinearMotion(arm.pose().translated([-RETREAT, 0, 0]), SPEED))  # let go of the drawer
     return {"t": np.array(t), "x": np.array(x), "b": np.array(b), "stop": stop_i, "armed": armed_i,
-            "authors": authors_i, "pushed": float(arm.pose().position[0] - start[0])}
+            "authors": authors_i, "pushed": pushed}
 
 
 def score(world, drawer: int, box0: np.ndarray) -> dict:
