@@ -9,21 +9,25 @@ the chip-to-sticker geometry stops changing: stop there.
 The stop rule, and why it is not the authors' as written: they stop when the mean
 change over 10 samples is under 1 uT per sample. At the paper's MLX90393 settings
 (DIG_FILT 4, OSR 0) the noise is about 1.5 uT (x, y) and 3 uT (z) per sample, so the
-mean *absolute* change of a still signal is 1.13 * sqrt(2) * sd = 2.4 uT or more: that
-rule never fires, and its signed-change reading (``Settled(mode="net")``) fires at once,
-far from the sticker, where the signal is flat too. Ours:
+mean *absolute* change of a still signal averages 1.13 * sqrt(2) * sd = 2.4 uT, and
+its 10-sample means still dip under 1 uT now and then: the rule fires on noise within
+seconds, far from the sticker, where the signal is flat too (the demo records where:
+``authors_rule_fired_mm``, a few mm into the push); its signed-change reading
+(``Settled(mode="net")``) fires at once. Ours:
 
 - the channel is the field along the sticker's nominal outward normal, in the chip
   frame (the axis its field points along in front of it: the largest change);
-- armed only once that channel has risen ``ARM_RISE`` above its start (the fingertip is
-  then near the closed position: the closed geometry, chip about 13 mm from the face,
-  gives a rise of 50 to 80 uT, the start at 3 to 6 cm gives almost none);
-- then stop when the least-squares slope over ``WINDOW`` samples falls under
-  ``MAX_SLOPE``: with 1.5 uT noise the slope over 20 samples has an sd of
-  1.5 * sqrt(12 / (20 * 399)) = 0.06 uT per sample, while the approach at 8 mm/s rises
-  by 0.4 uT per sample or more over its last centimetre.
+- armed (latched) once that channel has risen ``ARM_RISE`` above its start *and* its
+  least-squares slope over ``WINDOW`` samples reached ``ARM_SLOPE``: the last millimetres
+  before the drawer shuts (the closed geometry puts the chip about 13 mm from the face:
+  a rise of 50 to 80 uT, steepest at the end; the start at 3 to 6 cm gives almost none);
+- then stop when that slope falls under ``MAX_SLOPE``. With 1.5 uT noise the slope over
+  20 samples has an sd of 1.5 * sqrt(12 / (20 * 399)) = 0.06 uT per sample, while the
+  approach at 10 mm/s rises by 0.5 uT per sample or more over its last millimetres.
 
-The push runs at 8 mm/s (the paper: 8 cm in 5 s, 16 mm/s); the result records it. The
+The push runs at 10 mm/s (the paper: 8 cm in 5 s, 16 mm/s): the box starts to slide about
+0.25 s after the drawer shuts (the arm's compliance takes up the force first), and the
+stop needs about half a window plus the sensor's latency. The
 task logic sees only the arm, the magnetometer, and the vision stand-in (the box's
 position with an error); gap and box displacement are scored from the simulation.
 """

@@ -1,0 +1,95 @@
+"""The drawer task once in the MuJoCo world, its stop rule on traces, and the demo runner."""
+
+from __future__ import annotations
+
+import json
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported: the video renders offscreen
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+pytest.importorskip("mujoco")
+pytest.importorskip("franky_sim")
+
+from magsticker.cli import main  # noqa: E402
+from magsticker.contact.rules import Channel  # noqa: E402
+from magsticker.errors import ConfigError  # noqa: E402
+from magsticker.tasks import common, drawer  # noqa: E402
+
+UT = 1e-6
+GAP_TOL_MM = 1.0  #: the target: drawer closed to within 1 mm ...
+BOX_TOL_MM = 1.0  #: ... without moving the box 1 mm
+BASELINE_MIN_BOX_MM = 3.0  #: the full 8 cm push shoves the box (paper: about 2 cm)
+
+
+def _ramp_then_flat(n_ramp=200, n_flat=60, slope=0.6 * UT, sd=1.5 * UT, seed=0):
+    rng = np.random.default_rng(seed)
+    b = np.r_[np.zeros(100), np.arange(n_ramp) * slope, np.full(n_flat, n_ramp * slope)]
+    return b + rng.normal(0, sd, len(b)), 100 + n_ramp
+
+
+def _run(rule, values):
+    for i, v in enumerate(values):
+        if rule.update(i * 0.01, np.array([0.0, v, 0.0])):
+            return i
+    return None
+
+
+def test_stop_rule_waits_for_the_steep_approach_then_fires_soon_after_it_flattens():
+    ch = Channel.axis(1)
+    for seed in range(5):
+        b, flat_from = _ramp_then_flat(seed=seed)
+        i = _run(drawer.DrawerStop(ch), b)
+        assert i is not None and flat_from <= i <= flat_from + drawer.WINDOW  # within one window
+    # noise alone, or a slow rise that never gets steep, never stops the push
+    assert _run(drawer.DrawerStop(ch), np.random.default_rng(1).normal(0, 1.5 * UT, 2000)) is None
+    slow, _ = _ramp_then_flat(n_ramp=600, slope=0.1 * UT)
+    assert _run(drawer.DrawerStop(ch), slow) is None
+
+
+def test_the_authors_rule_as_written_fires_on_noise_alone_at_the_papers_settings():
+    # mean |change| of 1.5 uT noise is 2.4 uT, but 10-sample means dip under 1 uT within seconds
+    still = np.random.default_rng(2).normal(0, 1.5 * UT, 1000)
+    assert _run(drawer.authors_rule(Channel.axis(1)), still) is not None
+
+
+def test_one_trial_closes_the_drawer_without_moving_the_box_and_the_baseline_shoves_it():
+    r = drawer.run_trial(common.trial_seed(1, 0))
+    assert r.status == "ok", r.reason
+    assert r.metrics["stopped_on_signal"]
+    assert r.metrics["drawer_gap_mm"] <= GAP_TOL_MM
+    assert r.metrics["box_displacement_mm"] < BOX_TOL_MM
+    assert r.baseline["box_displacement_mm"] > BASELINE_MIN_BOX_MM
+    assert r.success
+
+
+@pytest.mark.slow
+def test_demo_command_writes_the_demo_json_figure_and_video(tmp_path):
+    js, gif = tmp_path / "d.json", tmp_path / "d.gif"
+    assert main(["demo", "drawer", "--trials", "1", "--seed", "3", "--json", str(js), "--video", str(gif),
+                 "--out", str(tmp_path)]) == 0
+    d = json.loads(js.read_text())
+    for key in ("demo", "trials", "seed", "success_rate", "metrics", "baseline", "trials_detail"):
+        assert key in d
+    assert d["demo"] == "drawer" and d["trials"] == 1 and "box_displacement_mm" in d["metrics"]
+    assert (tmp_path / "drawer.png").stat().st_size > 10_000 and gif.stat().st_size > 10_000
+
+
+def test_demo_refuses_bad_input_before_any_work(capsys):
+    with pytest.raises(ConfigError):
+        common.load("sofa")
+    with pytest.raises(ConfigError):
+        common.run_demo(common.load("drawer"), trials=0)
+    with pytest.raises(ConfigError):
+        common.run_demo(common.load("drawer"), trials=1, video="x.avi")
+    assert main(["demo", "drawer", "--trials", "0"]) == 2
+    assert "trials" in capsys.readouterr().err
+
+
+def test_runner_summary_and_seeds():
+    assert common.trial_seed(1, 0) == common.trial_seed(1, 0) != common.trial_seed(1, 1)
+    s = common.summarize([{"a_mm": 1.0, "ok": True}, {"a_mm": 3.0, "ok": False}])
+    assert s["a_mm"]["mean"] == pytest.approx(2.0) and s["a_mm"]["max"] == 3.0 and s["ok"]["rate"] == 0.5
+    assert set(common.available()) >= {"key", "drawer"}
