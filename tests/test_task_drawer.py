@@ -67,9 +67,16 @@ def test_one_trial_closes_the_drawer_without_moving_the_box_and_the_baseline_sho
 
 @pytest.mark.slow
 def test_demo_command_writes_the_demo_json_figure_and_video(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
     js, gif = tmp_path / "d.json", tmp_path / "d.gif"
-    assert main(["demo", "drawer", "--trials", "1", "--seed", "3", "--json", str(js), "--video", str(gif),
-                 "--out", str(tmp_path)]) == 0
+    # a fresh process: MuJoCo picks its GL backend at its first import (egl renders headless)
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
+    subprocess.run([sys.executable, "-m", "magsticker.cli", "demo", "drawer", "--trials", "1", "--seed", "3",
+                    "--json", str(js), "--video", str(gif), "--out", str(tmp_path)], env=env, check=True,
+                   timeout=600)
     d = json.loads(js.read_text())
     for key in ("demo", "trials", "seed", "success_rate", "metrics", "baseline", "trials_detail"):
         assert key in d

@@ -155,11 +155,12 @@ def run_trial(trial_seed: int, recorder=None) -> TrialResult:
     """One trial: the magnetic stop and the full-push baseline on the same random toolbox."""
     rng = np.random.default_rng([trial_seed, 0xD2A])
     drawer = int(rng.integers(1, 4))
+    seen_error = np.clip(rng.normal(0, VISION_SD, 3), -2 * VISION_SD, 2 * VISION_SD) * [1, 1, 0]
     runs = {}
-    for feedback in (True, False):
+    for feedback in (True, False):  # the same world and the same vision error for both
         w, arm, gripper, mag = make_world(trial_seed)
-        box0 = w.object_pose("toolbox").position.copy()  # scoring only
-        seen = box0 + np.clip(rng.normal(0, VISION_SD, 3), -2 * VISION_SD, 2 * VISION_SD) * [1, 1, 0]
+        box0 = w.object_pose("toolbox").position.copy()  # scoring only (and the vision stand-in's truth)
+        seen = box0 + seen_error
         opened = w.joint_value(f"toolbox_drawer{drawer}_slide")  # scoring only
         try:
             log = push(w, arm, gripper, mag, drawer, seen, feedback, recorder if feedback else None)
