@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 
-MODULES = ["bench", "demo"]
+MODULES = ["bench", "calibrate", "stand", "live", "demo"]
 
 
 def register_all(sub) -> None:

@@ -19,7 +19,6 @@ latency from the position). Both at 20 mm/s: about a third of gauss-3d's motion.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..errors import UnsafeMotionError
 from ..scan import Scan
@@ -27,6 +26,8 @@ from ..units import MM, UT
 from ..world.scene import StickerSpec
 from .base import Localization, Localizer
 from .common import Stopwatch, detect, line_scan, noise_sd
+from .fast_field import sensed_sets, shape_code
+from .solver import least_squares_lm
 from .field_model import StickerFieldModel, tilted_frame
 
 #: lateral offsets (along v) of the search passes, in units of the pass spacing
@@ -63,7 +64,7 @@ class ModelLocalizer(Localizer):
                  close_standoff: float = 5 * MM, search_spacing: float = 25 * MM,
                  search_length: float = 80 * MM, max_residual: float = 4.0,
                  max_relative_residual: float = 0.06, max_sd: float = 1 * MM,
-                 bin_size: int = 2, **kw):
+                 bin_size: int = 2, max_extra_passes: int = 3, refine_sd: float = 0.25 * MM, **kw):
         super().__init__(*a, **kw)
         self.scan_speed = scan_speed
         self.pass_length = pass_length
@@ -76,6 +77,8 @@ class ModelLocalizer(Localizer):
         self.max_relative_residual = max_relative_residual
         self.max_sd = max_sd  #: largest accepted position sd per axis, m
         self.bin_size = bin_size
+        self.max_extra_passes = max_extra_passes  #: crossing passes at most after the first
+        self.refine_sd = refine_sd  #: stop adding passes once every position sd is below this, m
 
     # ------------------------------------------------------------------ procedure
     def localize(self, arm, mag, sticker: StickerSpec) -> Localization:
@@ -106,32 +109,38 @@ class ModelLocalizer(Localizer):
         if fit is None:
             return Localization.refuse("failed", "first pass: the fit did not converge", axes=self.axes,
                                        compute_s=sw.times)
-        # The crossing pass, along v: over the estimated centre and closer if the first fit is
-        # trusted; otherwise through the start at the start's own height (vision's standoff),
-        # which is always safe.
-        center_b = self._plan_cross(fit, arm.pose().position, start, n)
-        planned = center_b is not None
-        if not planned:
-            center_b = start
-        try:
-            scans.append(line_scan(arm, mag, center_b, v, self.pass_length, speed, self.latency))
-        except UnsafeMotionError:
+        # Crossing passes, alternating v and u: each over the current estimate and closer, with
+        # a margin of three sds along the approach axis (always safe), or through the start at
+        # the start's own height (vision's standoff) when the fit is not trusted. A pass is
+        # added only while the position is still poorly determined: usually one suffices.
+        for k in range(self.max_extra_passes):
+            direction = (v, u)[k % 2]
+            center_b = self._plan_cross(fit, arm.pose().position, start, n)
+            planned = center_b is not None
             if not planned:
-                raise
-            # the motion limits refused the planned pass (say, under the table plane): the
-            # first fit was wrong, so cross at the start's height instead
-            planned = False
-            scans.append(line_scan(arm, mag, start, v, self.pass_length, speed, self.latency))
-        sigma = noise_sd(np.concatenate([s.field for s in scans]))
-        with sw:
-            fits = [self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit if planned else None)]
-            if not planned or not self._acceptable(fits[0]):
-                # a second start: a fresh grid over both passes
-                fits.append(self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=None))
-        fits = [f for f in fits if f is not None]
-        if not fits:
-            return Localization.refuse("failed", "joint fit did not converge", axes=self.axes, compute_s=sw.times)
-        fit = min(fits, key=lambda f: f["cost"])
+                center_b = start
+            try:
+                scans.append(line_scan(arm, mag, center_b, direction, self.pass_length, speed, self.latency))
+            except UnsafeMotionError:
+                if not planned:
+                    raise
+                # the motion limits refused the planned pass (say, under the table plane): the
+                # fit was wrong, so cross at the start's height instead
+                planned = False
+                scans.append(line_scan(arm, mag, start, direction, self.pass_length, speed, self.latency))
+            sigma = noise_sd(np.concatenate([s.field for s in scans]))
+            with sw:
+                fits = [self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit if planned else None)]
+                if not planned or not self._acceptable(fits[0]):
+                    # a second start: a fresh grid over all passes
+                    fits.append(self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=None))
+            fits = [f for f in fits if f is not None]
+            if not fits:
+                return Localization.refuse("failed", "joint fit did not converge", axes=self.axes,
+                                           compute_s=sw.times)
+            fit = min(fits, key=lambda f: f["cost"])
+            if self._acceptable(fit) and np.all(fit["sd"] < self.refine_sd):
+                break
         return self._judge(fit, sw)
 
     def _acceptable(self, fit) -> bool:
@@ -140,19 +149,20 @@ class ModelLocalizer(Localizer):
                                     or fit["rms"] <= self.max_relative_residual * fit["signal_rms"])
 
     def _plan_cross(self, fit, here, start, n):
-        """Centre of the crossing pass planned from the first fit, or None if that fit is not
-        trusted for planning a move closer to the sticker."""
+        """Centre of the next crossing pass planned from a fit, or None if that fit is not
+        trusted for planning a move closer to the sticker. The pass goes no closer than
+        ``close_standoff`` nor than three sds (plus 1 mm) of the estimated face, and never up."""
         if not self._acceptable(fit):
             return None
         c_est, sd = fit["center"], fit["sd"]
-        if not (np.all(np.isfinite(sd)) and np.all(np.isfinite(c_est))) or np.max(sd) > 3 * MM:
+        if not (np.all(np.isfinite(sd)) and np.all(np.isfinite(c_est))) or np.max(sd) > 10 * MM:
             return None
         pad_height = (here - c_est) @ n
-        margin = 3 * max(sd[2], 0.3 * MM) + 1 * MM
-        h = max(self.close_standoff, margin)
-        h = min(h, pad_height) if pad_height > h else pad_height  # never go up; never closer than h
+        h = max(self.close_standoff, 3 * sd[2] + 1 * MM)
+        if pad_height <= h:
+            h = pad_height  # already as close as is safe: stay at this height
         center_b = c_est + n * h
-        if pad_height <= 0 or np.linalg.norm(center_b - start) > 0.06:
+        if pad_height <= 0 or np.linalg.norm(center_b - start) > 0.07:
             return None
         return center_b
 
@@ -201,9 +211,18 @@ class ModelLocalizer(Localizer):
         #: finite-difference steps of the parameters that move the sticker or the samples
         steps = {0: 1e-3, 1: 1e-3, 2: 1e-3, 3: 1e-5, 4: 1e-5, 9: 1e-2}
 
+        code = shape_code(sticker)
+
         def sensed(xs):
             """Unit-remanence field in the chip frames (K, N, 3) for parameter sets xs (K, P):
             every set in one kernel call (shift and rotate the observers, not the sticker)."""
+            if code is not None:
+                sets = np.zeros((len(xs), 6))
+                for k, x in enumerate(xs):
+                    sets[k, 0:3] = x[0:3] * MM
+                    sets[k, 3:5] = x[3:5]
+                    sets[k, 5] = x[9] * 1e-3 if fit_latency else 0.0
+                return sensed_sets(pad, vel, off_i, rot_i, origin, F, sets, *code)
             local = []
             frames = []
             for x in xs:
@@ -275,10 +294,8 @@ class ModelLocalizer(Localizer):
             return x
 
         try:
-            r = least_squares(lambda xf: resid(full(xf)), x0[free], jac=lambda xf: jac(full(xf)),
-                              bounds=(lo[free], hi[free]), loss="soft_l1", f_scale=2.0,
-                              x_scale=X_SCALE[: len(x0)][free], ftol=1e-6, xtol=1e-6, gtol=1e-8,
-                              max_nfev=100)
+            r = least_squares_lm(lambda xf: resid(full(xf)), lambda xf: jac(full(xf)), x0[free],
+                                 lo[free], hi[free], f_scale=2.0)
         except (ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(r.x)):
@@ -338,14 +355,22 @@ class ModelLocalizer(Localizer):
         dn = np.array([5, 8, 11, 15, 20, 27, 36]) * MM + ((origin - p_peak) @ n)
         G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
         centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
-        f_all, i0 = [], 0
-        for k, n_k in enumerate(sizes):
-            pts = pad[i0:i0 + n_k] + chip_off[k]
-            # the field is translation invariant: shift the observers instead of the sticker
-            rel = (pts[None, :, :] - centers[:, None, :]).reshape(-1, 3) + origin
-            f_all.append(model.field(rel, origin, F, sticker.remanence).reshape(len(G), n_k, 3) @ chip_rot[k])
-            i0 += n_k
-        f = np.concatenate(f_all, axis=1)
+        code = shape_code(sticker)
+        if code is not None:  # all candidates in one compiled call
+            off_i = np.concatenate([np.repeat(chip_off[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
+            rot_i = np.concatenate([np.repeat(chip_rot[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
+            sets = np.zeros((len(G), 6))
+            sets[:, 0:3] = (centers - origin) @ F
+            f = sticker.remanence * sensed_sets(pad, np.zeros_like(pad), off_i, rot_i, origin, F, sets, *code)
+        else:
+            f_all, i0 = [], 0
+            for k, n_k in enumerate(sizes):
+                pts = pad[i0:i0 + n_k] + chip_off[k]
+                # the field is translation invariant: shift the observers instead of the sticker
+                rel = (pts[None, :, :] - centers[:, None, :]).reshape(-1, 3) + origin
+                f_all.append(model.field(rel, origin, F, sticker.remanence).reshape(len(G), n_k, 3) @ chip_rot[k])
+                i0 += n_k
+            f = np.concatenate(f_all, axis=1)
         y = meas
         k0 = len(y)
         # per candidate: y ~ a * f + b (a: remanence scale, b: ambient), weighted per axis
