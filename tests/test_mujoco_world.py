@@ -224,11 +224,14 @@ def line_scan_speed() -> dict:
     return {"sim_s": sim, "wall_s": wall, "real_time_factor": sim / wall, "steps": len(calls)}
 
 
-def test_a_30mm_scan_runs_many_times_faster_than_real_time():
+def test_a_30mm_scan_takes_its_simulated_time():
+    # Speed is a benchmark (docs/benchmarks/mujoco.md), not a test: only the simulated
+    # duration of the scan is checked here.
     r = line_scan_speed()
     print(f"\n30 mm at 10 mm/s: {r['sim_s']:.3f} s simulated in {r['wall_s']:.3f} s wall, "
           f"{r['real_time_factor']:.1f}x real time ({r['steps']} steps)")
-    assert r["real_time_factor"] > 3.0  # see docs/benchmarks/mujoco.md; the machine is shared
+    assert 3.0 <= r["sim_s"] < 3.5  # 3 s at speed plus the ramps
+    assert r["steps"] == round(r["sim_s"] / 0.001)
 
 
 if __name__ == "__main__":
