@@ -122,6 +122,7 @@ class KinematicArm(Arm):
         self.limits = limits
         self.default_speed = default_speed
         self._segments: list[_Segment] = []
+        self._starts: list[float] = []  # segment command times, increasing
         self._rest = start
         self._rest_since = clock.now()
         self._on_move = on_move
@@ -148,11 +149,14 @@ class KinematicArm(Arm):
         times = np.atleast_1d(np.asarray(times, float))
         pos = np.repeat(self._initial().position[None], len(times), 0)
         rot = np.repeat(self._initial().rotation[None], len(times), 0)
-        for seg in self._segments:
-            m = times >= seg.t0
-            if m.any():
-                p, r = seg.poses_at(times[m])
-                pos[m], rot[m] = p, r
+        if not self._segments:
+            return pos, rot
+        # each time belongs to the latest segment commanded at or before it
+        idx = np.searchsorted(self._starts, times, side="right") - 1
+        for k in np.unique(idx[idx >= 0]):
+            m = idx == k
+            p, r = self._segments[k].poses_at(times[m])
+            pos[m], rot[m] = p, r
         return pos, rot
 
     def _initial(self) -> Pose:
@@ -168,6 +172,7 @@ class KinematicArm(Arm):
         speed = min(motion.speed, self.default_speed * 10) if motion.speed > 0 else self.default_speed
         seg = _Segment(self.clock.now(), current, motion.target, speed, ACCELERATION)
         self._segments.append(seg)
+        self._starts.append(seg.t0)
         self.moves += 1
         self.total_path += seg.length
         if self._on_move is not None:

@@ -124,11 +124,15 @@ class FastWorld:
     # -- truth queries ----------------------------------------------------------------
     def _repeat_at(self, t: np.ndarray) -> np.ndarray:
         out = np.repeat(self._repeat[0][2][None] if self._repeat else self._repeat_last[None], len(t), 0)
-        for t0, t1, a, b in self._repeat:
-            m = t >= t0
-            if m.any():
-                f = np.clip((t[m] - t0) / max(t1 - t0, 1e-9), 0.0, 1.0)[:, None]
-                out[m] = a + f * (b - a)
+        if not self._repeat:
+            return out
+        starts = [r[0] for r in self._repeat]
+        idx = np.searchsorted(starts, t, side="right") - 1
+        for k in np.unique(idx[idx >= 0]):
+            t0, t1, a, b = self._repeat[k]
+            m = idx == k
+            f = np.clip((t[m] - t0) / max(t1 - t0, 1e-9), 0.0, 1.0)[:, None]
+            out[m] = a + f * (b - a)
         return out
 
     def true_pad_poses(self, times) -> tuple[np.ndarray, np.ndarray]:
