@@ -175,8 +175,7 @@ class ModelLocalizer(Localizer):
         if not np.all(fit["sd"] < self.max_sd):
             return Localization.refuse("failed", f"position poorly determined (sd {np.round(fit['sd'] / MM, 2).tolist()} mm)",
                                        axes=self.axes, compute_s=sw.times)
-        axes = ("u", "n") if fit.get("tube") else self.axes
-        return Localization("ok", fit["center"], axes=axes, normal=None if fit.get("tube") else fit["frame"][:, 2],
+        return Localization("ok", fit["center"], axes=self.axes, normal=None if fit.get("tube") else fit["frame"][:, 2],
                             covariance=fit["cov"], residual_rms=fit["rms"], compute_s=sw.times,
                             extras={"remanence_uT": fit["remanence"] / UT, "latency_ms": fit["latency"] * 1e3,
                                     "ambient_uT": (fit["ambient"] / UT).tolist()})
@@ -279,11 +278,11 @@ class ModelLocalizer(Localizer):
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
         free = np.ones(len(x0), bool)
         if _tube(sticker):
-            # A ring around a tube looks the same from anywhere around it: the position around
-            # the tube (v) and the rotation about its axis (tilt a) are one degenerate
-            # direction. Keep the face centre where the pad looks (v = 0) and fit the rest.
-            free[[1, 3]] = False
-            x0[[1, 3]] = 0.0
+            # A ring around a tube looks the same turned about its axis: that rotation (tilt a)
+            # is not observable. Keep it at zero; the face centre then stands for the tube's
+            # axis (offset by the outer radius along n), which is fully determined.
+            free[3] = False
+            x0[3] = 0.0
         xfix = x0.copy()
         if crb_truth is not None:
             return self._crb(crb_truth, origin, F, sticker, jac, free, len(x0))
@@ -343,10 +342,7 @@ class ModelLocalizer(Localizer):
         u, v, n = F.T
         dev = np.linalg.norm(meas - np.median(meas, axis=0), axis=1)
         p_peak = pad[int(np.argmax(dev))]
-        if _tube(sticker):
-            du = ((p_peak - origin) @ u) + np.arange(-9, 9.1, 3.0) * MM
-            dv = np.zeros(1)
-        elif len(sizes) == 1:
+        if len(sizes) == 1:
             du = ((p_peak - origin) @ u) + np.array([-3.0, 0.0, 3.0]) * MM
             dv = ((p_peak - origin) @ v) + np.arange(-20, 20.1, 5.0) * MM
         else:
