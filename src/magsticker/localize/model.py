@@ -45,9 +45,8 @@ def bin_scan(scan: Scan, k: int) -> dict:
     return {"t": t, "pos": pos, "vel": vel, "field": b(scan.field), "rot": scan.pad_rotation}
 
 
-#: typical scales of the parameters (mm, mm, mm, rad, rad, log, uT x3, ms): the steps
-#: the optimizer takes are measured in them
-X_SCALE = np.array([0.3, 0.3, 0.3, 0.01, 0.01, 0.01, 1.0, 1.0, 1.0, 2.0])
+#: largest step of one iteration per parameter (mm, mm, mm, rad, rad, log, uT x3, ms)
+MAX_STEP = np.array([3.0, 3.0, 3.0, 0.05, 0.05, 0.3, 50.0, 50.0, 50.0, 10.0])
 
 
 def _tube(sticker: StickerSpec) -> bool:
@@ -294,7 +293,7 @@ class ModelLocalizer(Localizer):
 
         try:
             r = least_squares_lm(lambda xf: resid(full(xf)), lambda xf: jac(full(xf)), x0[free],
-                                 lo[free], hi[free], f_scale=2.0)
+                                 lo[free], hi[free], f_scale=2.0, max_step=MAX_STEP[: len(x0)][free])
         except (ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(r.x)):

@@ -32,21 +32,26 @@ def soft_l1(r: np.ndarray, f_scale: float) -> tuple[float, np.ndarray]:
 
 
 def least_squares_lm(fun, jac, x0, lo, hi, f_scale: float = 2.0, max_iter: int = 50,
-                     xtol: float = 1e-6, ftol: float = 1e-7) -> Solution:
-    """Minimize the soft-L1 cost of ``fun(x)`` within ``lo <= x <= hi``."""
+                     xtol: float = 1e-6, ftol: float = 1e-7, max_step=None) -> Solution:
+    """Minimize the soft-L1 cost of ``fun(x)`` within ``lo <= x <= hi``.
+
+    ``max_step`` (per parameter, in its own units) bounds every step: a poorly determined
+    direction (one pass alone barely fixes some of them) must not throw the fit far away."""
     x = np.clip(np.asarray(x0, float), lo, hi)
     r = fun(x)
     cost, wts = soft_l1(r, f_scale)
     J = jac(x)
-    lam = 1e-3
+    lam = 1e-2
     nfev, njev = 1, 1
     for _ in range(max_iter):
         A = J.T @ (J * wts[:, None])
         g = J.T @ (wts * r)
-        diag = np.maximum(np.diag(A), 1e-12)
+        diag = np.maximum(np.diag(A), 1e-9 * np.max(np.diag(A)) + 1e-300)
         improved = False
-        for _ in range(10):
+        for _ in range(12):
             step = np.linalg.solve(A + lam * np.diag(diag), -g)
+            if max_step is not None:
+                step *= min(1.0, float(np.min(max_step / np.maximum(np.abs(step), 1e-300))))
             xn = np.clip(x + step, lo, hi)
             rn = fun(xn)
             nfev += 1
@@ -61,7 +66,7 @@ def least_squares_lm(fun, jac, x0, lo, hi, f_scale: float = 2.0, max_iter: int =
         dc = cost - cn
         x, r, cost, wts = xn, rn, cn, wn
         lam = max(lam / 10.0, 1e-9)
-        if np.all(dx <= xtol * (np.abs(x) + 1.0)) or dc <= ftol * cost:
+        if np.all(dx <= xtol * (np.abs(x) + 1.0)) and dc <= ftol * cost:
             break
         J = jac(x)
         njev += 1
