@@ -31,7 +31,7 @@ from .solver import least_squares_lm
 from .field_model import StickerFieldModel, tilted_frame
 
 #: lateral offsets (along v) of the search passes, in units of the pass spacing
-SEARCH_ORDER = (1, -1, 2, -2)
+SEARCH_ORDER = (0, 1, -1, 2, -2)  # 0: the start's own line, longer
 
 
 def bin_scan(scan: Scan, k: int) -> dict:
@@ -63,7 +63,7 @@ class ModelLocalizer(Localizer):
                  close_standoff: float = 5 * MM, search_spacing: float = 25 * MM,
                  search_length: float = 80 * MM, max_residual: float = 4.0,
                  max_relative_residual: float = 0.06, max_sd: float = 1 * MM,
-                 bin_size: int = 2, max_extra_passes: int = 3, refine_sd: float = 0.25 * MM, **kw):
+                 bin_size: int = 2, max_extra_passes: int = 4, min_descent_snr: float = 5.0, refine_sd: float = 0.25 * MM, **kw):
         super().__init__(*a, **kw)
         self.scan_speed = scan_speed
         self.pass_length = pass_length
@@ -77,6 +77,9 @@ class ModelLocalizer(Localizer):
         self.max_sd = max_sd  #: largest accepted position sd per axis, m
         self.bin_size = bin_size
         self.max_extra_passes = max_extra_passes  #: crossing passes at most after the first
+        #: plan the first crossing pass from the first pass's fit only when its signal RMS is
+        #: this many noise sds; otherwise cross at the start
+        self.min_descent_snr = min_descent_snr
         self.refine_sd = refine_sd  #: stop adding passes once every position sd is below this, m
 
     # ------------------------------------------------------------------ procedure
@@ -115,6 +118,10 @@ class ModelLocalizer(Localizer):
         for k in range(self.max_extra_passes):
             direction = (v, u)[k % 2]
             center_b = self._plan_cross(fit, arm.pose().position, start, n)
+            if k == 0 and center_b is not None and self._weak(fit):
+                # One pass of a weak field has more than one explanation: complete the cross
+                # at the start first, and plan from the fit of both passes.
+                center_b = None
             planned = center_b is not None
             if not planned:
                 center_b = start
@@ -129,9 +136,10 @@ class ModelLocalizer(Localizer):
                 scans.append(line_scan(arm, mag, start, direction, self.pass_length, speed, self.latency))
             sigma = noise_sd(np.concatenate([s.field for s in scans]))
             with sw:
-                fits = [self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit if planned else None)]
-                if not planned or not self._acceptable(fits[0]):
-                    # a second start: a fresh grid over all passes
+                # from the previous fit; and, unless that already explains the data with a
+                # well-determined position, from a fresh grid too (the better is kept)
+                fits = [self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=fit)]
+                if not (self._acceptable(fits[0]) and np.all(fits[0]["sd"] < 1 * MM)):
                     fits.append(self.fit(scans, sticker, model, F, sigma, fit_latency=True, init=None))
             fits = [f for f in fits if f is not None]
             if not fits:
@@ -147,22 +155,32 @@ class ModelLocalizer(Localizer):
         return fit is not None and (fit["norm_rms"] <= self.max_residual
                                     or fit["rms"] <= self.max_relative_residual * fit["signal_rms"])
 
+    def _weak(self, fit) -> bool:
+        """Is the fitted sticker signal below ``min_descent_snr`` noise sds (RMS)?"""
+        noise = fit["rms"] / max(fit["norm_rms"], 1e-12)
+        return fit["signal_rms"] < self.min_descent_snr * noise
+
     def _plan_cross(self, fit, here, start, n):
-        """Centre of the next crossing pass planned from a fit, or None if that fit is not
-        trusted for planning a move closer to the sticker. The pass goes no closer than
-        ``close_standoff`` nor than three sds (plus 1 mm) of the estimated face, and never up."""
+        """Centre of the next crossing pass planned from a fit, or None (cross at the start)
+        if the fit does not explain the data. The pass goes over the estimate; it descends
+        only as far as three sds (plus 1 mm) of the estimated face allow, never closer than
+        ``close_standoff``, never up, and not at all while the depth is unknown (sd over
+        10 mm): then it moves across at its own height, which is always safe."""
         if not self._acceptable(fit):
             return None
         c_est, sd = fit["center"], fit["sd"]
-        if not (np.all(np.isfinite(sd)) and np.all(np.isfinite(c_est))) or np.max(sd) > 10 * MM:
+        if not np.all(np.isfinite(c_est)):
             return None
         pad_height = (here - c_est) @ n
-        h = max(self.close_standoff, 3 * sd[2] + 1 * MM)
-        if pad_height <= h:
-            h = pad_height  # already as close as is safe: stay at this height
-        center_b = c_est + n * h
-        if pad_height <= 0 or np.linalg.norm(center_b - start) > 0.07:
+        if pad_height <= 0:
             return None
+        if np.all(np.isfinite(sd)) and sd[2] < 10 * MM:
+            h = min(pad_height, max(self.close_standoff, 3 * sd[2] + 1 * MM))
+        else:
+            h = pad_height
+        center_b = c_est + n * h
+        if np.linalg.norm((center_b - start) - n * ((center_b - start) @ n)) > 0.08:
+            return None  # farther than vision's error allows: not this sticker
         return center_b
 
     def _judge(self, fit, sw) -> Localization:
@@ -343,11 +361,11 @@ class ModelLocalizer(Localizer):
         p_peak = pad[int(np.argmax(dev))]
         if len(sizes) == 1:
             du = ((p_peak - origin) @ u) + np.array([-3.0, 0.0, 3.0]) * MM
-            dv = ((p_peak - origin) @ v) + np.arange(-20, 20.1, 5.0) * MM
+            dv = ((p_peak - origin) @ v) + np.arange(-45, 45.1, 5.0) * MM
         else:
             du = ((p_peak - origin) @ u) + np.arange(-12, 12.1, 4.0) * MM
             dv = ((p_peak - origin) @ v) + np.arange(-12, 12.1, 4.0) * MM
-        dn = np.array([5, 8, 11, 15, 20, 27, 36]) * MM + ((origin - p_peak) @ n)
+        dn = np.array([5, 8, 11, 15, 20, 27, 36, 45]) * MM + ((origin - p_peak) @ n)
         G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
         centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
         code = shape_code(sticker)
