@@ -7,26 +7,68 @@ sizes come from the user's `StickerSpec`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field as dc_field
+
 import numpy as np
 
+from ..errors import ConfigError
 from ..physics import kernels
+from ..units import MU0
 from ..world.scene import StickerSpec
 
 N_RADIAL_TILES = 18  #: coarser than the truth's 36: 2x faster, and a model mismatch of its own
 
 
-class StickerFieldModel:
-    """B of a uniform sticker of ``spec``'s shape at any pose."""
+@dataclass(frozen=True)
+class FieldProfile:
+    """A sticker's own magnetization as a registration measured it, relative to its mean
+    remanence (so a profile of one layer of 1.0 and no dipoles is the uniform magnet).
 
-    def __init__(self, spec: StickerSpec):
+    Attributes:
+        layers: (K,) relative remanence of K equal slices through the thickness, from the
+            approached face inward (mean 1).
+        dipole_positions: (M, 3) point dipoles (clumps, in-plane non-uniformity) in the
+            sticker frame relative to the face centre, m.
+        dipole_moments: (M,) their moments along n as fractions of the whole sticker's moment.
+        polarity: +1; -1 for the same sticker lying upside down (magnetized into its object).
+    """
+
+    layers: np.ndarray = dc_field(default_factory=lambda: np.ones(1))
+    dipole_positions: np.ndarray = dc_field(default_factory=lambda: np.zeros((0, 3)))
+    dipole_moments: np.ndarray = dc_field(default_factory=lambda: np.zeros(0))
+    polarity: int = 1
+
+    def flipped(self, thickness: float) -> "FieldProfile":
+        """The same sticker turned over about its u axis (``thickness`` m): the far face now
+        faces the sensor, the magnetization points into the object."""
+        p = np.array(self.dipole_positions, float).reshape(-1, 3).copy()
+        p[:, 1] *= -1.0
+        p[:, 2] = -thickness - p[:, 2]
+        return FieldProfile(np.asarray(self.layers)[::-1].copy(), p, np.asarray(self.dipole_moments).copy(),
+                            -self.polarity)
+
+
+class StickerFieldModel:
+    """B of a uniform sticker of ``spec``'s shape at any pose, or, given a registered
+    ``profile`` (:class:`FieldProfile`), of that sticker's own layered magnetization."""
+
+    def __init__(self, spec: StickerSpec, profile: FieldProfile | None = None):
         self.spec = spec
+        self.profile = profile
         if spec.shape == "ring" and spec.magnetization == "radial":
+            if profile is not None:
+                raise ConfigError("a registered field profile is not supported for a ring around a tube "
+                                  "(radial magnetization); allowed: disc, axial ring, rect")
             self._tiles = self._radial_tiles(spec)
 
     def field(self, points: np.ndarray, face_center: np.ndarray, frame: np.ndarray,
               remanence: float) -> np.ndarray:
-        """B (N, 3) T in the base frame at ``points`` (N, 3) m."""
+        """B (N, 3) T in the base frame at ``points`` (N, 3) m; ``face_center`` (3,) m,
+        ``frame`` (3, 3), ``remanence`` T."""
         s = self.spec
+        if self.profile is not None:
+            local = (np.asarray(points, float) - face_center) @ frame
+            return (self.local_unit(local) * remanence) @ frame.T
         n = frame[:, 2]
         pts = np.ascontiguousarray(points, dtype=float)
         rot = np.ascontiguousarray(frame, dtype=float)
@@ -51,6 +93,8 @@ class StickerFieldModel:
         sticker frame relative to the face centre (u, v, n axes)."""
         s = self.spec
         pts = np.ascontiguousarray(points_local, dtype=float)
+        if self.profile is not None:
+            return self._profile_unit(pts)
         if not (s.shape == "ring" and s.magnetization == "radial"):
             pts = pts + np.array([0.0, 0.0, s.thickness / 2])  # to the body centre
         if s.shape == "disc":
@@ -63,6 +107,16 @@ class StickerFieldModel:
         pols = np.zeros((len(sides), 3))
         pols[:, 2] = 1.0
         return kernels.cuboids_B_pose(pts, np.ascontiguousarray(local_c), np.ascontiguousarray(local_r), sides, pols)
+
+    def _profile_unit(self, pts: np.ndarray) -> np.ndarray:
+        """Sum of the profile's slices and dipoles (sticker frame, mean remanence 1 T)."""
+        s, pr = self.spec, self.profile
+        out = np.zeros_like(pts)
+        for k, w in enumerate(pr.layers):
+            out += layer_unit(s, pts, k, len(pr.layers)) * w
+        if len(pr.dipole_moments):
+            out += dipole_unit(s, pts, pr.dipole_positions, pr.dipole_moments)
+        return out * pr.polarity
 
     @staticmethod
     def _radial_tiles(s: StickerSpec):
@@ -92,3 +146,32 @@ def tilted_frame(frame: np.ndarray, a: float, b: float) -> np.ndarray:
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     R = np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * (K @ K)
     return R @ frame
+
+
+def sticker_volume(s: StickerSpec) -> float:
+    """m^3 of a disc, axial ring or rect sticker."""
+    if s.shape == "disc":
+        return np.pi * s.radius**2 * s.thickness
+    if s.shape == "ring":
+        return np.pi * (s.outer_radius**2 - s.inner_radius**2) * s.thickness
+    return s.length * s.width * s.thickness
+
+
+def layer_unit(s: StickerSpec, pts: np.ndarray, k: int, n_layers: int) -> np.ndarray:
+    """B (N, 3) in the sticker frame of slice ``k`` of ``n_layers`` (from the approached face
+    inward) magnetized at 1 T, at points (N, 3) m relative to the face centre."""
+    t = s.thickness / n_layers
+    p = np.ascontiguousarray(pts + np.array([0.0, 0.0, (k + 0.5) * t]))
+    if s.shape == "disc":
+        return kernels.cylinder_axial_B(p, s.radius, t, 1.0)
+    if s.shape == "rect":
+        return kernels.cuboid_B(p, s.length, s.width, t, np.array([0.0, 0.0, 1.0]))
+    return kernels.ring_axial_B(p, s.inner_radius, s.outer_radius, t, 1.0)
+
+
+def dipole_unit(s: StickerSpec, pts: np.ndarray, positions: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """B (N, 3) in the sticker frame of point dipoles along n at ``positions`` (M, 3) m, each
+    of ``fractions`` (M,) of the moment of the whole sticker magnetized at 1 T."""
+    m = np.zeros((len(fractions), 3))
+    m[:, 2] = np.asarray(fractions, float) * sticker_volume(s) / MU0
+    return kernels.dipoles_B(np.ascontiguousarray(pts), np.ascontiguousarray(positions, dtype=float), m)

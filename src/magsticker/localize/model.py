@@ -63,8 +63,11 @@ class ModelLocalizer(Localizer):
                  close_standoff: float = 5 * MM, search_spacing: float = 25 * MM,
                  search_length: float = 80 * MM, max_residual: float = 4.0,
                  max_relative_residual: float = 0.06, max_sd: float = 1 * MM,
-                 bin_size: int = 2, **kw):
+                 bin_size: int = 2, registered=None, **kw):
         super().__init__(*a, **kw)
+        #: a registered sticker (calibrate.sticker.RegisteredSticker): its own remanence and
+        #: field profile replace the uniform magnet of the nominal remanence
+        self.registered = registered
         self.scan_speed = scan_speed
         self.pass_length = pass_length
         self.close_standoff = close_standoff
@@ -80,9 +83,11 @@ class ModelLocalizer(Localizer):
     # ------------------------------------------------------------------ procedure
     def localize(self, arm, mag, sticker: StickerSpec) -> Localization:
         sw = Stopwatch()
+        if self.registered is not None:
+            sticker = self.registered.applied_to(sticker)  # refuses another shape or size
         F = sticker.frame
         u, v, n = F.T
-        model = StickerFieldModel(sticker)
+        model = StickerFieldModel(sticker, self.registered.profile() if self.registered is not None else None)
         start = arm.pose().position.copy()
         speed = self.scan_speed
         scans = [line_scan(arm, mag, start, u, self.pass_length, speed, self.latency)]
@@ -95,6 +100,7 @@ class ModelLocalizer(Localizer):
                 s = line_scan(arm, mag, c, u, self.search_length, speed * 2, self.latency)
                 if detect(s, sigma) >= 1.0:
                     scans = [s]
+                    self.last_scans = scans
                     found = True
                     break
             if not found:
@@ -224,8 +230,12 @@ class ModelLocalizer(Localizer):
         def amb_of(x):
             return x[6:9] * UT
 
+        # a registered sticker's strength is known: a prior on the remanence scale (x[5])
+        prior_sd = self.registered.strength_sd() if self.registered is not None else None
+
         def resid(x):
-            return ((predict(x) - meas) * w).ravel()
+            r = ((predict(x) - meas) * w).ravel()
+            return r if prior_sd is None else np.r_[r, x[5] / prior_sd]
 
         def jac(x):
             """d resid / d x: sticker and latency parameters by forward differences (one kernel
@@ -245,7 +255,12 @@ class ModelLocalizer(Localizer):
             for a in range(3):
                 J[:, a, 6 + a] = UT
             J *= w[None, :, None]
-            return J.reshape(n_pts * 3, len(x))[:, free]
+            J = J.reshape(n_pts * 3, len(x))
+            if prior_sd is not None:
+                row = np.zeros((1, len(x)))
+                row[0, 5] = 1.0 / prior_sd
+                J = np.vstack([J, row])
+            return J[:, free]
 
         if init is None:
             x0 = self._initial(pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin)
@@ -284,7 +299,7 @@ class ModelLocalizer(Localizer):
         if not np.all(np.isfinite(r.x)):
             return None
         xr = full(r.x)
-        res = r.fun.reshape(-1, 3)
+        res = (r.fun if prior_sd is None else r.fun[:-1]).reshape(-1, 3)
         norm_rms = float(np.sqrt(np.mean(res**2)))
         J = np.zeros((len(r.fun), len(x0)))
         J[:, free] = r.jac

@@ -1,0 +1,390 @@
+"""Sticker registration: one denser scan fits a sticker's personal model (issue 8).
+
+Every hand-made sticker has its own strength and particle distribution (particles settle
+while it cures: one face is denser). After an ordinary `model` localization, a raster of
+passes at two standoffs records the field close to and farther from the face; a fit of
+the sticker's pose, its mean remanence, the remanence of each slice through its thickness
+and (if the data support it) point dipoles inside it gives its personal model. Which
+refinement is kept is decided by held-out passes: every candidate is fitted on half of
+the passes and scored on the other half (and the other way round); the simplest model
+within 1 % of the best held-out residual wins.
+
+Scan design: serpentine passes along u at 5 mm pad standoff, five lateral lines over
++-0.7 of the sticker's half-size (the near field carries the layer and clump detail),
+then three along v at 9 mm (the slower decay with height separates the layers'
+depths from the remanence; crossing directions separate latency from position), then the
+first pass again: a sticker that moved between passes shows as a shift of that repeat.
+Each pass is 2 extents + 20 mm long at 20 mm/s: about 18 s of scanning for the paper's
+R 10 mm disc, 21 s with the moves between passes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..errors import CalibrationError, ConfigError
+from ..localize.common import line_scan, noise_sd
+from ..localize.field_model import FieldProfile, dipole_unit, layer_unit, tilted_frame
+from ..localize.model import ModelLocalizer, bin_scan
+from ..sensors.geometry import FingertipGeometry
+from ..units import MM, UT
+from ..world.scene import StickerSpec
+from . import files
+
+KIND = "sticker"
+#: candidate personal models: (name, slices through the thickness, with in-plane dipoles)
+CANDIDATES = (("uniform", 1, False), ("layers-2", 2, False), ("layers-3", 3, False), ("layers-2+dipoles", 2, True))
+#: prior sd of one refinement dipole, as a fraction of the sticker's moment (ridge)
+DIPOLE_PRIOR = 0.02
+#: smallest relative sd of a registered remanence a localization assumes
+STRENGTH_FLOOR = 0.005
+SIZE_KEYS = {"disc": ("radius",), "ring": ("inner_radius", "outer_radius"), "rect": ("length", "width")}
+
+
+@dataclass
+class RegisteredSticker:
+    """One sticker's personal model, as a registration measured it.
+
+    Attributes:
+        name: the catalog name.
+        shape: 'disc', 'ring' or 'rect'. sizes: {'radius' | 'inner_radius', 'outer_radius' |
+            'length', 'width': m}. thickness: m.
+        remanence: mean remanence, T; remanence_sd: T.
+        layers: (K,) relative remanence of K slices from the approached face inward (mean 1);
+            layers_sd: (K,).
+        dipole_positions: (M, 3) m in the sticker frame; dipole_moments: (M,) fractions of the
+            whole moment.
+        model: the kept candidate's name. heldout_rms: {candidate: held-out residual RMS, T}.
+        residual_rms: T; signal_rms: T (of the sticker's own field over the scans).
+        motion_time: s of arm motion the registration took.
+    """
+
+    name: str
+    shape: str
+    sizes: dict
+    thickness: float
+    remanence: float
+    remanence_sd: float
+    layers: np.ndarray
+    layers_sd: np.ndarray
+    dipole_positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    dipole_moments: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    model: str = "uniform"
+    heldout_rms: dict = field(default_factory=dict)
+    residual_rms: float = 0.0
+    signal_rms: float = 1.0
+    motion_time: float = 0.0
+
+    # ------------------------------------------------------------------ use
+    def profile(self, flipped: bool = False) -> FieldProfile:
+        """The field profile estimators use; ``flipped``: the sticker lying upside down."""
+        p = FieldProfile(np.asarray(self.layers, float), np.asarray(self.dipole_positions, float).reshape(-1, 3),
+                         np.asarray(self.dipole_moments, float))
+        return p.flipped(self.thickness) if flipped else p
+
+    def strength_sd(self) -> float:
+        """Relative sd of the remanence a localization may assume (a prior on its scale):
+        the registration's own sd, tripled, and never under 0.5 % (temperature, ambient)."""
+        return float(max(3 * self.remanence_sd / self.remanence, STRENGTH_FLOOR))
+
+    def as_spec(self, spec: StickerSpec) -> StickerSpec:
+        """``spec`` (frame, name) with this sticker's shape, sizes and remanence."""
+        return replace(spec, shape=self.shape, thickness=self.thickness, remanence=self.remanence,
+                       magnetization="axial", **self.sizes)
+
+    def applied_to(self, spec: StickerSpec) -> StickerSpec:
+        """``spec`` with the registered remanence; raises ConfigError if ``spec`` describes
+        another shape or size (beyond 2 %): the registration is for one sticker."""
+        mine = self.describe()
+        if spec.shape != self.shape or (spec.shape == "ring" and spec.magnetization != "axial"):
+            raise ConfigError(f"sticker model {self.name!r} is a {mine}; the scene's sticker is a "
+                              f"{spec.shape} ({spec.magnetization}): register this sticker first")
+        for k in (*SIZE_KEYS[self.shape], "thickness"):
+            want = self.sizes[k] if k in self.sizes else self.thickness
+            if abs(getattr(spec, k) - want) > 0.02 * want:
+                raise ConfigError(f"sticker model {self.name!r} is a {mine}; the scene's sticker has {k} "
+                                  f"{getattr(spec, k) / MM:g} mm: register this sticker first")
+        return replace(spec, remanence=self.remanence)
+
+    def describe(self) -> str:
+        sz = ", ".join(f"{k} {v / MM:g} mm" for k, v in self.sizes.items())
+        return f"{self.shape} ({sz}, thickness {self.thickness / MM:g} mm)"
+
+    # ------------------------------------------------------------------ files
+    def quality(self) -> float:
+        """Smaller is better: the relative residual plus the relative remanence sd."""
+        return float(self.residual_rms / max(self.signal_rms, 1e-12) + self.remanence_sd / self.remanence)
+
+    def save(self, path, force: bool = False):
+        payload = {"name": self.name, "shape": self.shape,
+                   "sizes_mm": {k: v / MM for k, v in self.sizes.items()}, "thickness_mm": self.thickness / MM,
+                   "remanence_uT": self.remanence / UT, "remanence_sd_uT": self.remanence_sd / UT,
+                   "layers": np.asarray(self.layers, float).tolist(),
+                   "layers_sd": np.asarray(self.layers_sd, float).tolist(),
+                   "dipole_positions_mm": (np.asarray(self.dipole_positions) / MM).reshape(-1, 3).tolist(),
+                   "dipole_moments": np.asarray(self.dipole_moments, float).tolist(), "model": self.model,
+                   "heldout_rms_uT": {k: v / UT for k, v in self.heldout_rms.items()},
+                   "residual_rms_uT": self.residual_rms / UT, "signal_rms_uT": self.signal_rms / UT,
+                   "motion_time_s": self.motion_time}
+        return files.save(path, KIND, payload, {"score": self.quality()}, force=force)
+
+    @classmethod
+    def load(cls, path) -> "RegisteredSticker":
+        p = files.load(path, KIND)["payload"]
+        try:
+            shape = str(p["shape"])
+            if shape not in SIZE_KEYS:
+                raise ValueError(f"shape {shape!r} is not one of disc, ring, rect")
+            sizes = {k: float(p["sizes_mm"][k]) * MM for k in SIZE_KEYS[shape]}
+            reg = cls(str(p["name"]), shape, sizes, float(p["thickness_mm"]) * MM, float(p["remanence_uT"]) * UT,
+                      float(p["remanence_sd_uT"]) * UT, np.array(p["layers"], float), np.array(p["layers_sd"], float),
+                      np.array(p["dipole_positions_mm"], float).reshape(-1, 3) * MM,
+                      np.array(p["dipole_moments"], float), str(p["model"]),
+                      {k: float(v) * UT for k, v in p.get("heldout_rms_uT", {}).items()},
+                      float(p["residual_rms_uT"]) * UT, float(p["signal_rms_uT"]) * UT,
+                      float(p.get("motion_time_s", 0.0)))
+        except (KeyError, TypeError, ValueError) as e:
+            raise CalibrationError(f"{path}: [payload] is incomplete or malformed ({e})") from None
+        sizes_ok = all(np.isfinite(v) and 0 < v < 0.2 for v in (*reg.sizes.values(), reg.thickness))
+        if not sizes_ok or (shape == "ring" and reg.sizes["inner_radius"] >= reg.sizes["outer_radius"]):
+            raise CalibrationError(f"{path}: [payload] sizes must be positive and under 200 mm (a ring's inner "
+                                   "radius below its outer one)")
+        L = reg.layers
+        if (L.ndim != 1 or not 1 <= len(L) <= 10 or L.shape != reg.layers_sd.shape or not np.all(np.isfinite(L))
+                or abs(L.mean() - 1.0) > 1e-3 or np.any(L < -0.5)):
+            raise CalibrationError(f"{path}: [payload] layers must be 1 to 10 finite relative remanences of "
+                                   f"mean 1 (and as many layers_sd); instead received {L.tolist()}")
+        if not (10 * UT < reg.remanence < 10.0) or len(reg.dipole_moments) != len(reg.dipole_positions):
+            raise CalibrationError(f"{path}: [payload] remanence_uT must be 10 uT to 10 T and each dipole "
+                                   "needs a position and a moment")
+        return reg
+
+
+# ---------------------------------------------------------------------- the scan
+def raster(spec: StickerSpec, center: np.ndarray, standoffs=(5 * MM, 9 * MM)) -> list[tuple]:
+    """The registration passes: (middle (3,) m, direction (3,)) in order, serpentine."""
+    u, v, n = spec.frame.T
+    E = spec.extent
+    out = []
+    for k, off in enumerate(np.linspace(-0.7, 0.7, 5) * E):
+        out.append((center + n * standoffs[0] + v * off, u * (1 if k % 2 == 0 else -1)))
+    for k, off in enumerate(np.linspace(-0.6, 0.6, 3) * E):
+        out.append((center + n * standoffs[1] + u * off, v * (1 if k % 2 == 0 else -1)))
+    out.append(out[0])  # the repeat: did the sticker move?
+    return out
+
+
+def record(arm, mag, spec: StickerSpec, center: np.ndarray, speed: float = 0.02, latency: float = 0.0,
+           progress=None):
+    """Run :func:`raster` over ``center``; returns the scans (the last one repeats the first)."""
+    plan = raster(spec, center)
+    length = 2 * spec.extent + 20 * MM
+    scans = []
+    for i, (mid, d) in enumerate(plan):
+        scans.append(line_scan(arm, mag, mid, d, length, speed, latency, reposition_speed=0.04))
+        if progress:
+            progress(i + 1, len(plan))
+    return scans
+
+
+# ---------------------------------------------------------------------- the fit
+def dipole_grid(spec: StickerSpec) -> np.ndarray:
+    """Fixed positions (M, 3) m of the refinement dipoles, mid-depth, inside the footprint."""
+    z = -spec.thickness / 2
+    if spec.shape == "rect":
+        a, b = np.meshgrid([-spec.length / 3, 0.0, spec.length / 3], [-spec.width / 4, spec.width / 4])
+        return np.column_stack([a.ravel(), b.ravel(), np.full(a.size, z)])
+    r = 0.6 * spec.radius if spec.shape == "disc" else 0.5 * (spec.inner_radius + spec.outer_radius)
+    phi = np.arange(6) * np.pi / 3
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), np.full(6, z)])
+
+
+class _Problem:
+    """The scans as arrays, and the field basis of a candidate model at a pose."""
+
+    def __init__(self, scans, spec: StickerSpec, geometry: FingertipGeometry, bin_size: int = 2):
+        data = [bin_scan(s.valid(), bin_size) for s in scans]
+        self.spec, self.F = spec, spec.frame
+        self.sizes = [len(d["t"]) for d in data]
+        self.pass_id = np.concatenate([np.full(n, i) for i, n in enumerate(self.sizes)])
+        self.pad = np.concatenate([d["pos"] for d in data])
+        self.vel = np.concatenate([d["vel"] for d in data])
+        self.meas = np.concatenate([d["field"] for d in data])
+        self.rot = np.concatenate([np.repeat(geometry.chip_rotation(d["rot"])[None], len(d["t"]), 0) for d in data])
+        self.off = np.concatenate([np.repeat((d["rot"] @ geometry.chip_in_pad().position)[None], len(d["t"]), 0)
+                                   for d in data])
+        sigma = noise_sd(np.concatenate([s.field for s in scans]))
+        self.w = 1.0 / (sigma / np.sqrt(bin_size))
+
+    def basis(self, theta, origin, n_layers, dipoles, mask):
+        """(N, 3, L) chip-frame fields of each linear term (slices, dipoles, ambient) at pose
+        ``theta`` = (centre in F, mm (3); tilt about u, v, rad (2); latency, ms)."""
+        c = origin + self.F @ (theta[0:3] * MM)
+        frame = tilted_frame(self.F, theta[3], theta[4])
+        pts = self.pad[mask] - self.vel[mask] * theta[5] * 1e-3 + self.off[mask]
+        local = np.ascontiguousarray((pts - c) @ frame)
+        cols = [layer_unit(self.spec, local, k, n_layers) for k in range(n_layers)]
+        if dipoles is not None:
+            cols += [dipole_unit(self.spec, local, dipoles[j:j + 1], np.ones(1)) for j in range(len(dipoles))]
+        rot = self.rot[mask]
+        out = [np.einsum("nj,nji->ni", b @ frame.T, rot) for b in cols]
+        out += [np.broadcast_to(np.eye(3)[a] * UT, (int(mask.sum()), 3)) for a in range(3)]
+        return np.stack(out, axis=-1)
+
+
+def _solve_linear(A, y, w, n_dip, remanence):
+    """Weighted least squares of y ~ A @ c with a ridge on the dipole coefficients."""
+    Aw = (A * w[None, :, None]).reshape(-1, A.shape[-1])
+    yw = (y * w).ravel()
+    L = A.shape[-1]
+    if n_dip:
+        P = np.zeros((n_dip, L))
+        k0 = L - 3 - n_dip
+        P[np.arange(n_dip), k0 + np.arange(n_dip)] = 1.0 / (DIPOLE_PRIOR * remanence)
+        Aw, yw = np.vstack([Aw, P]), np.r_[yw, np.zeros(n_dip)]
+    scale = np.maximum(np.linalg.norm(Aw, axis=0), 1e-30)
+    c, *_ = np.linalg.lstsq(Aw / scale, yw, rcond=None)
+    return c / scale
+
+
+def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, origin, train, test=None):
+    """Variable projection: the pose and latency by nonlinear least squares, the slices,
+    dipoles and ambient field solved linearly at every pose. Returns a dict."""
+    dip = dipole_grid(prob.spec) if with_dipoles else None
+    n_dip = 0 if dip is None else len(dip)
+    br0 = prob.spec.remanence
+    y, w = prob.meas[train], prob.w
+
+    def resid(th):
+        A = prob.basis(th, origin, n_layers, dip, train)
+        c = _solve_linear(A, y, w, n_dip, br0)
+        return ((A @ c - y) * w).ravel()
+
+    lo = np.r_[-5, -5, -5, -0.1, -0.1, -20.0]
+    hi = np.r_[5, 5, 5, 0.1, 0.1, 80.0]
+    r = least_squares(resid, np.clip(theta0, lo + 1e-9, hi - 1e-9), bounds=(lo, hi), diff_step=1e-4,
+                      x_scale=np.array([0.1, 0.1, 0.1, 0.003, 0.003, 2.0]), max_nfev=60)
+    A = prob.basis(r.x, origin, n_layers, dip, train)
+    c = _solve_linear(A, y, w, n_dip, br0)
+    out = {"theta": r.x, "coef": c, "n_layers": n_layers, "dipoles": dip, "A": A, "jac_theta": r.jac, "mask": train,
+           "rms": float(np.sqrt(np.mean((A @ c - y) ** 2))),
+           "signal_rms": float(np.sqrt(np.mean((A[..., :-3] @ c[:-3]) ** 2)))}
+    if test is not None:
+        At = prob.basis(r.x, origin, n_layers, dip, test)
+        # the ambient field drifts and each pass has its own arm error: refit only those
+        yt = prob.meas[test] - At[..., :-3] @ c[:-3]
+        amb = np.median(yt, axis=0)
+        out["test_rms"] = float(np.sqrt(np.mean((yt - amb) ** 2)))
+    return out
+
+
+def _uncertainty(prob, f):
+    """sd of the linear coefficients from the full Jacobian (pose by finite differences)."""
+    A, w = f["A"], prob.w
+    Aw = (A * w[None, :, None]).reshape(-1, A.shape[-1])
+    J = np.hstack([f["jac_theta"], Aw])
+    n_dip = 0 if f["dipoles"] is None else len(f["dipoles"])
+    if n_dip:
+        P = np.zeros((n_dip, J.shape[1]))
+        k0 = 6 + A.shape[-1] - 3 - n_dip
+        P[np.arange(n_dip), k0 + np.arange(n_dip)] = 1.0 / (DIPOLE_PRIOR * prob.spec.remanence)
+        J = np.vstack([J, P])
+    res = ((A @ f["coef"] - prob.meas[f["mask"]]) * w).ravel()
+    norm_rms = float(np.sqrt(np.mean(res**2)))
+    cov = np.linalg.pinv(J.T @ J) * max(norm_rms**2, 1.0)
+    return cov[6:, 6:], norm_rms
+
+
+def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: FingertipGeometry | None = None,
+                     latency: float = 0.0, progress=None, max_shift: float = 0.3 * MM) -> RegisteredSticker:
+    """The whole procedure: localize, record the raster, choose and fit the personal model.
+
+    Args:
+        spec: the sticker as its user knows it (shape, sizes, nominal remanence, face normal).
+        geometry: the fingertip calibration's geometry (nominal if None).
+        latency: believed sensor latency, s (a starting value; the fit refines it).
+        max_shift: largest accepted shift between the first pass and its repeat, m.
+    Raises:
+        CalibrationError when the data cannot support a registration; nothing is written.
+    """
+    if spec.shape == "ring" and spec.magnetization == "radial":
+        raise CalibrationError("registration supports discs, axial rings and rectangles, not a ring around a "
+                               "tube (radial magnetization)")
+    geometry = geometry or FingertipGeometry()
+    t0 = arm.now()
+    loc = ModelLocalizer(geometry=geometry, latency=latency).localize(arm, mag, spec)
+    if not loc.ok:
+        raise CalibrationError(f"registration needs the sticker localized first: {loc.status}, {loc.reason}")
+    scans = record(arm, mag, spec, loc.center, latency=latency, progress=progress)
+    motion = arm.now() - t0
+    return fit_registration(scans, name, spec, loc.center, geometry, motion, max_shift)
+
+
+def fit_registration(scans, name, spec, center0, geometry, motion_time=0.0, max_shift=0.3 * MM):
+    """Choose the personal model by held-out passes, fit it to all passes, check it."""
+    prob = _Problem(scans, spec, geometry)
+    n_pass = len(prob.sizes)
+    main = prob.pass_id < n_pass - 1
+    repeat = prob.pass_id == n_pass - 1
+    peak = np.max(np.abs(prob.meas[main] - np.median(prob.meas[main], axis=0)) * prob.w)
+    if peak < 30.0:
+        raise CalibrationError(f"too little signal for a registration (peak {peak:.0f} noise sds, need 30): "
+                               "is the sticker there, and strong enough?")
+    origin = np.asarray(center0, float)
+    theta0 = np.zeros(6)
+    # held-out: passes alternate between two folds (each fold has both standoffs)
+    fold = (prob.pass_id % 2 == 0)
+    held = {}
+    for cname, k, dip in CANDIDATES:
+        tr = [fit_candidate(prob, k, dip, theta0, origin, main & fold, main & ~fold),
+              fit_candidate(prob, k, dip, theta0, origin, main & ~fold, main & fold)]
+        held[cname] = float(np.sqrt(np.mean([t["test_rms"] ** 2 for t in tr])))
+    best = min(held.values())
+    chosen = next(c for c in CANDIDATES if held[c[0]] <= 1.01 * best)
+    f = fit_candidate(prob, chosen[1], chosen[2], theta0, origin, main)
+    cov, norm_rms = _uncertainty(prob, f)
+    k = f["n_layers"]
+    br_k = f["coef"][:k]
+    br = float(br_k.mean())
+    sd_k = np.sqrt(np.clip(np.diag(cov)[:k], 0, None))
+    br_sd = float(np.sqrt(np.clip(np.ones(k) @ cov[:k, :k] @ np.ones(k), 0, None)) / k)
+    if not (0.3 * spec.remanence < br < 3.0 * spec.remanence):
+        raise CalibrationError(f"the fitted remanence {br / UT:.0f} uT is not within 0.3x to 3x the nominal "
+                               f"{spec.remanence / UT:.0f} uT: wrong sticker, or upside down?")
+    if f["rms"] > 0.03 * f["signal_rms"] and norm_rms > 4.0:
+        raise CalibrationError(f"the fit does not explain the data (residual {f['rms'] / UT:.1f} uT RMS, "
+                               f"{100 * f['rms'] / f['signal_rms']:.1f} % of the signal): did the sticker move, "
+                               "or is something magnetic nearby? Nothing was written")
+    shift = _repeat_shift(prob, f, origin, repeat)
+    if shift > max_shift:
+        raise CalibrationError(f"the sticker moved during the registration: the repeated first pass is "
+                               f"{shift / MM:.2f} mm off the first (allowed {max_shift / MM:.2f} mm). Fix it "
+                               "in place and register again; nothing was written")
+    dip = f["dipoles"] if f["dipoles"] is not None else np.zeros((0, 3))
+    moments = f["coef"][k:k + len(dip)] / br
+    return RegisteredSticker(name, spec.shape, {kk: getattr(spec, kk) for kk in SIZE_KEYS[spec.shape]},
+                             spec.thickness, br, br_sd, br_k / br, sd_k / br, dip, moments, chosen[0], held,
+                             f["rms"], f["signal_rms"], motion_time)
+
+
+def _repeat_shift(prob, f, origin, repeat) -> float:
+    """How far (m) the repeated first pass is from the fitted model: fit its own position."""
+    dip, k = f["dipoles"], f["n_layers"]
+    n_dip = 0 if dip is None else len(dip)
+    coef = f["coef"]
+    y = prob.meas[repeat]
+
+    def resid(dx):
+        th = f["theta"].copy()
+        th[0:3] += dx
+        A = prob.basis(th, origin, k, dip, repeat)
+        pred = A[..., :-3] @ coef[:-3]
+        amb = np.median(y - pred, axis=0)
+        return ((pred + amb - y) * prob.w).ravel()
+
+    r = least_squares(resid, np.zeros(3), diff_step=1e-3, x_scale=0.1, max_nfev=40)
+    del n_dip
+    return float(np.linalg.norm(r.x) * MM)
