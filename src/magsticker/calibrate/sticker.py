@@ -36,9 +36,15 @@ from . import files
 
 KIND = "sticker"
 #: candidate personal models: (name, slices through the thickness, with in-plane dipoles)
-CANDIDATES = (("uniform", 1, False), ("layers-2", 2, False), ("layers-3", 3, False), ("layers-2+dipoles", 2, True))
+CANDIDATES = (("uniform", 1, False), ("layers-2", 2, False), ("layers-3", 3, False), ("dipoles", 1, True),
+              ("layers-2+dipoles", 2, True))
+#: prior sd of the difference of neighbouring slices' remanence, as a fraction of the
+#: nominal (the field barely tells a gradient through 2 mm from a shift of the face)
+LAYER_PRIOR = 0.3
 #: prior sd of one refinement dipole, as a fraction of the sticker's moment (ridge)
 DIPOLE_PRIOR = 0.02
+#: a richer candidate is kept only if its held-out residual beats every simpler one's by this fraction
+SELECT_MARGIN = 0.02
 #: smallest relative sd of a registered remanence a localization assumes
 STRENGTH_FLOOR = 0.005
 SIZE_KEYS = {"disc": ("radius",), "ring": ("inner_radius", "outer_radius"), "rect": ("length", "width")}
@@ -177,7 +183,7 @@ def raster(spec: StickerSpec, center: np.ndarray, standoffs=(5 * MM, 9 * MM)) ->
     return out
 
 
-def record(arm, mag, spec: StickerSpec, center: np.ndarray, speed: float = 0.02, latency: float = 0.0,
+def record(arm, mag, spec: StickerSpec, center: np.ndarray, speed: float = 0.025, latency: float = 0.0,
            progress=None):
     """Run :func:`raster` over ``center``; returns the scans (the last one repeats the first)."""
     plan = raster(spec, center)
@@ -235,16 +241,37 @@ class _Problem:
         return np.stack(out, axis=-1)
 
 
-def _solve_linear(A, y, w, n_dip, remanence):
-    """Weighted least squares of y ~ A @ c with a ridge on the dipole coefficients."""
+def _prior_rows(L, n_dip, remanence, grid=None):
+    """(R, L) prior rows on the linear coefficients (slices, dipoles, ambient): neighbouring
+    slices alike within LAYER_PRIOR, each dipole small within DIPOLE_PRIOR, and the dipoles
+    together (nearly exactly) without net moment and without first moment along u and v:
+    they describe non-uniformity only, never a shift of the magnetic centre or a change
+    of strength, which belong to the pose and the remanence."""
+    k = L - 3 - n_dip
+    rows = []
+    for j in range(k - 1):
+        r = np.zeros(L)
+        r[j], r[j + 1] = 1.0, -1.0
+        rows.append(r / (LAYER_PRIOR * remanence))
+    for j in range(n_dip):
+        r = np.zeros(L)
+        r[k + j] = 1.0 / (DIPOLE_PRIOR * remanence)
+        rows.append(r)
+    if n_dip and grid is not None:
+        for weights in (np.ones(n_dip), grid[:, 0] / np.abs(grid[:, 0]).max(), grid[:, 1] / np.abs(grid[:, 1]).max()):
+            r = np.zeros(L)
+            r[k:k + n_dip] = weights * 1e3 / (DIPOLE_PRIOR * remanence)
+            rows.append(r)
+    return np.array(rows).reshape(-1, L)
+
+
+def _solve_linear(A, y, w, n_dip, remanence, grid=None):
+    """Weighted least squares of y ~ A @ c with the priors of :func:`_prior_rows`."""
     Aw = (A * w[None, :, None]).reshape(-1, A.shape[-1])
     yw = (y * w).ravel()
-    L = A.shape[-1]
-    if n_dip:
-        P = np.zeros((n_dip, L))
-        k0 = L - 3 - n_dip
-        P[np.arange(n_dip), k0 + np.arange(n_dip)] = 1.0 / (DIPOLE_PRIOR * remanence)
-        Aw, yw = np.vstack([Aw, P]), np.r_[yw, np.zeros(n_dip)]
+    P = _prior_rows(A.shape[-1], n_dip, remanence, grid)
+    if len(P):
+        Aw, yw = np.vstack([Aw, P]), np.r_[yw, np.zeros(len(P))]
     scale = np.maximum(np.linalg.norm(Aw, axis=0), 1e-30)
     c, *_ = np.linalg.lstsq(Aw / scale, yw, rcond=None)
     return c / scale
@@ -260,7 +287,7 @@ def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, ori
 
     def resid(th):
         A = prob.basis(th, origin, n_layers, dip, train)
-        c = _solve_linear(A, y, w, n_dip, br0)
+        c = _solve_linear(A, y, w, n_dip, br0, dip)
         return ((A @ c - y) * w).ravel()
 
     lo = np.r_[-5, -5, -5, -0.1, -0.1, -20.0]
@@ -268,7 +295,7 @@ def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, ori
     r = least_squares(resid, np.clip(theta0, lo + 1e-9, hi - 1e-9), bounds=(lo, hi), diff_step=1e-4,
                       x_scale=np.array([0.1, 0.1, 0.1, 0.003, 0.003, 2.0]), max_nfev=60)
     A = prob.basis(r.x, origin, n_layers, dip, train)
-    c = _solve_linear(A, y, w, n_dip, br0)
+    c = _solve_linear(A, y, w, n_dip, br0, dip)
     out = {"theta": r.x, "coef": c, "n_layers": n_layers, "dipoles": dip, "A": A, "jac_theta": r.jac, "mask": train,
            "rms": float(np.sqrt(np.mean((A @ c - y) ** 2))),
            "signal_rms": float(np.sqrt(np.mean((A[..., :-3] @ c[:-3]) ** 2)))}
@@ -287,11 +314,9 @@ def _uncertainty(prob, f):
     Aw = (A * w[None, :, None]).reshape(-1, A.shape[-1])
     J = np.hstack([f["jac_theta"], Aw])
     n_dip = 0 if f["dipoles"] is None else len(f["dipoles"])
-    if n_dip:
-        P = np.zeros((n_dip, J.shape[1]))
-        k0 = 6 + A.shape[-1] - 3 - n_dip
-        P[np.arange(n_dip), k0 + np.arange(n_dip)] = 1.0 / (DIPOLE_PRIOR * prob.spec.remanence)
-        J = np.vstack([J, P])
+    P = _prior_rows(A.shape[-1], n_dip, prob.spec.remanence, f["dipoles"])
+    if len(P):
+        J = np.vstack([J, np.hstack([np.zeros((len(P), 6)), P])])
     res = ((A @ f["coef"] - prob.meas[f["mask"]]) * w).ravel()
     norm_rms = float(np.sqrt(np.mean(res**2)))
     cov = np.linalg.pinv(J.T @ J) * max(norm_rms**2, 1.0)
@@ -343,7 +368,7 @@ def fit_registration(scans, name, spec, center0, geometry, motion_time=0.0, max_
               fit_candidate(prob, k, dip, theta0, origin, main & ~fold, main & fold)]
         held[cname] = float(np.sqrt(np.mean([t["test_rms"] ** 2 for t in tr])))
     best = min(held.values())
-    chosen = next(c for c in CANDIDATES if held[c[0]] <= 1.01 * best)
+    chosen = next(c for c in CANDIDATES if held[c[0]] <= (1 + SELECT_MARGIN) * best)
     f = fit_candidate(prob, chosen[1], chosen[2], theta0, origin, main)
     cov, norm_rms = _uncertainty(prob, f)
     k = f["n_layers"]
