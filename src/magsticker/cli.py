@@ -66,6 +66,10 @@ def cmd_localize(args) -> int:
         from .calibrate.fingertip import FingertipCalibration
 
         kw["geometry"] = FingertipCalibration.load(args.fingertip).geometry()
+    if args.sticker_model:
+        from .calibrate.sticker import RegisteredSticker
+
+        kw["registered"] = RegisteredSticker.load(args.sticker_model)
     method = methods.make(args.method, **kw)
     prog, cb = _progress(f"{args.method} on {scene.name}")
     with prog:
@@ -93,6 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
     loc.add_argument("--start", choices=("constant", "random"), default=None)
     loc.add_argument("--json", metavar="FILE")
     loc.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply (magsticker calibrate fingertip)")
+    loc.add_argument("--sticker-model", metavar="FILE",
+                     help="a registered sticker (magsticker register) for --method model")
     loc.set_defaults(func=cmd_localize)
 
     from .commands import register_all

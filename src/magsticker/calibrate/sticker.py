@@ -367,9 +367,14 @@ def fit_registration(scans, name, spec, center0, geometry, motion_time=0.0, max_
         tr = [fit_candidate(prob, k, dip, theta0, origin, main & fold, main & ~fold),
               fit_candidate(prob, k, dip, theta0, origin, main & ~fold, main & fold)]
         held[cname] = float(np.sqrt(np.mean([t["test_rms"] ** 2 for t in tr])))
-    best = min(held.values())
+        if not all(_physical(t) for t in tr):
+            held[cname] = float("inf")  # slices the field cannot tell from a shifted face
+    best = min(held.values())  # the uniform candidate is always physical
     chosen = next(c for c in CANDIDATES if held[c[0]] <= (1 + SELECT_MARGIN) * best)
     f = fit_candidate(prob, chosen[1], chosen[2], theta0, origin, main)
+    if not _physical(f):
+        chosen = CANDIDATES[0]
+        f = fit_candidate(prob, 1, False, theta0, origin, main)
     cov, norm_rms = _uncertainty(prob, f)
     k = f["n_layers"]
     br_k = f["coef"][:k]
@@ -393,6 +398,13 @@ def fit_registration(scans, name, spec, center0, geometry, motion_time=0.0, max_
     return RegisteredSticker(name, spec.shape, {kk: getattr(spec, kk) for kk in SIZE_KEYS[spec.shape]},
                              spec.thickness, br, br_sd, br_k / br, sd_k / br, dip, moments, chosen[0], held,
                              f["rms"], f["signal_rms"], motion_time)
+
+
+def _physical(f) -> bool:
+    """Are the fitted slices a sticker's (each within 0.2x to 1.8x of their mean)?"""
+    br = f["coef"][: f["n_layers"]]
+    rel = br / br.mean()
+    return bool(br.mean() > 0 and np.all((rel > 0.2) & (rel < 1.8)))
 
 
 def _repeat_shift(prob, f, origin, repeat) -> float:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 
-MODULES = ["bench", "calibrate", "stand", "live"]
+MODULES = ["bench", "calibrate", "stand", "live", "register"]
 
 
 def register_all(sub) -> None:

@@ -1,0 +1,100 @@
+"""``magsticker register NAME SCENE`` and ``magsticker identify SCENE`` (issue 8)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def register(sub) -> None:
+    reg = sub.add_parser("register", help="register a sticker: fit its personal model into a catalog")
+    reg.add_argument("name", help="the sticker's catalog name")
+    reg.add_argument("scene", help="scene file or shipped scene (simulated here); its first sticker, or --sticker")
+    reg.add_argument("--catalog", default="stickers", help="catalog folder (one NAME.json per sticker)")
+    reg.add_argument("--sticker", default=None, help="which sticker of the scene (default: the first)")
+    reg.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply")
+    reg.add_argument("--force", action="store_true", help="replace a better existing registration")
+    reg.add_argument("--seed", type=int, default=0, help="trial seed of the simulated run")
+    reg.set_defaults(func=cmd_register)
+
+    idf = sub.add_parser("identify", help="which registered sticker is this, from ordinary model localizations")
+    idf.add_argument("scene")
+    idf.add_argument("--catalog", default="stickers", help="catalog folder")
+    idf.add_argument("--sticker", default=None, help="which sticker of the scene (default: the first)")
+    idf.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply")
+    idf.add_argument("--trials", type=int, default=5, help="localizations from random starts, each identified")
+    idf.add_argument("--seed", type=int, default=None, help="trial seed (default: the scene's seed)")
+    idf.set_defaults(func=cmd_identify)
+
+
+def _geometry(path):
+    if not path:
+        return None
+    from ..calibrate.fingertip import FingertipCalibration
+
+    return FingertipCalibration.load(path).geometry()
+
+
+def cmd_register(args) -> int:
+    from ..calibrate.catalog import Catalog, check_name
+    from ..calibrate.sticker import register_sticker
+    from ..cli import _progress
+    from ..localize.trials import user_view
+    from ..robots.pose import Pose, facing_rotation
+    from ..units import MM
+    from ..world.fast import FastWorld
+    from ..world.scene import load_scene
+
+    check_name(args.name)
+    scene = load_scene(args.scene)
+    spec = scene.sticker(args.sticker)
+    start = Pose(spec.center + spec.frame @ np.array([3.0, -2.0, 10.0]) * MM, facing_rotation(spec.normal))
+    world = FastWorld(scene, trial_seed=args.seed, start=start)
+    prog, cb = _progress(f"registering {args.name}")
+    with prog:
+        reg = register_sticker(world.arm, world.magnetometer, args.name, user_view(spec),
+                               geometry=_geometry(args.fingertip), progress=cb)
+    print(f"sticker {reg.name!r}: {reg.describe()}, model {reg.model!r}")
+    print(f"remanence {reg.remanence * 1e6:.0f} +- {reg.remanence_sd * 1e6:.1f} uT; slices from the face inward "
+          f"{np.round(reg.layers, 3).tolist()} (sd {np.round(reg.layers_sd, 3).tolist()})")
+    print("held-out residual RMS (uT): " + ", ".join(f"{k} {v * 1e6:.3f}" for k, v in reg.heldout_rms.items()))
+    print(f"residual {reg.residual_rms * 1e6:.2f} uT RMS of {reg.signal_rms * 1e6:.1f} uT signal; "
+          f"{reg.motion_time:.1f} s of arm motion")
+    print(f"simulation truth: remanence {world.stickers[spec.name].remanence * 1e6:.0f} uT")
+    print(f"wrote {Catalog(args.catalog).add(reg, force=args.force)}")
+    return 0
+
+
+def cmd_identify(args) -> int:
+    from ..calibrate.catalog import Catalog
+    from ..calibrate.identify import identify
+    from ..cli import _progress
+    from ..errors import CalibrationError
+    from ..localize.model import ModelLocalizer
+    from ..localize.trials import start_offsets, user_view
+    from ..robots.pose import Pose, facing_rotation
+    from ..world.fast import FastWorld
+    from ..world.scene import load_scene
+
+    scene = load_scene(args.scene)
+    spec = scene.sticker(args.sticker)
+    entries = Catalog(args.catalog).all()
+    if not entries:
+        raise CalibrationError(f"{args.catalog}: no registered stickers (magsticker register NAME SCENE "
+                               f"--catalog {args.catalog})")
+    geo = _geometry(args.fingertip)
+    seed = scene.seed if args.seed is None else args.seed
+    offsets = start_offsets(scene, args.trials, seed, "random")
+    prog, cb = _progress(f"identify on {scene.name}")
+    answers = []
+    with prog:
+        for i, off in enumerate(offsets):
+            start = Pose(spec.center + spec.frame @ off, facing_rotation(spec.normal))
+            w = FastWorld(scene, trial_seed=seed * 100_003 + i, start=start)
+            loc = ModelLocalizer(geometry=geo)
+            loc.localize(w.arm, w.magnetometer, user_view(spec))
+            answers.append(identify(loc.last_scans, user_view(spec), entries, geometry=geo))
+            cb(i + 1, len(offsets))
+    for i, a in enumerate(answers):
+        extra = f" ({a.reason})" if a.reason else ""
+        print(f"trial {i}: {a.label()}, confidence {a.confidence:.3f}{extra}")
+    return 0
