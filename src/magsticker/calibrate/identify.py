@@ -3,7 +3,7 @@ ordinary `model` localization, with no extra motion (issue 8).
 
 Every registered sticker is fitted to the scans twice, right side up and upside down
 (polarity reversed: the field flips and the far face, with its own slices, faces the
-sensor), with its own shape, sizes and field profile, its pose and the ambient field
+sensor), with its own shape, sizes and slices through the thickness, its pose and the ambient field
 free and its strength free. Each candidate scores the fit's chi-square plus how far its
 fitted strength is from its registered one (in units of the run-to-run scatter of a
 localization's remanence). The scores give a probability per candidate (a quasi-
@@ -28,6 +28,11 @@ from ..world.scene import StickerSpec
 #: run-to-run relative scatter of a localization's fitted remanence (measured: about 2 %
 #: on paper-disc with the fingertip calibration; see docs/benchmarks/register.md)
 STRENGTH_SCATTER = 0.03
+#: binned samples per correlation length of the residual a model mismatch leaves (a smooth
+#: misfit along a scan, several mm long, at 0.4 mm per binned sample): chi-square
+#: differences are divided by it, or thousands of correlated residuals would outvote
+#: the strength
+MISMATCH_CORRELATION = 10.0
 #: a sticker whose fitted strength is off its best match by more than this is unknown
 STRENGTH_TOL = 0.07
 
@@ -81,12 +86,24 @@ def identify(scans, spec: StickerSpec, registered, geometry: FingertipGeometry |
     F = spec.frame
     sigma = noise_sd(np.concatenate([s.field for s in scans]))
     loc = ModelLocalizer(geometry=geometry, latency=latency)
+    # every candidate from its own grid start, then again from the best candidate's pose
+    # (a start grid can leave one candidate in a poorer minimum): the better of the two
+    cands = [(reg, flipped, reg.as_spec(spec)) for reg in registered for flipped in (False, True)]
+    # slices only: refinement dipoles describe any sticker's small misfit about as well as
+    # their own (measured: another sticker's dipoles fitted better), so they would vote
+    # for flexibility, not identity; size, polarity and strength decide
+    models = [StickerFieldModel(c, reg.profile(fl, dipoles=False)) for reg, fl, c in cands]
+    fits = [loc.fit(scans, c, m, F, sigma, fit_latency=len(scans) > 1) for (_, _, c), m in zip(cands, models)]
+    ok = [f for f in fits if f is not None]
+    if ok:
+        lead = min(ok, key=lambda f: f["cost"])
+        for i, ((_, _, c), m) in enumerate(zip(cands, models)):
+            g = loc.fit(scans, c, m, F, sigma, fit_latency=len(scans) > 1, init=lead)
+            if g is not None and (fits[i] is None or g["cost"] < fits[i]["cost"]):
+                fits[i] = g
     rows = []
-    for reg in registered:
-        cand = reg.as_spec(spec)
-        for flipped in (False, True):
-            model = StickerFieldModel(cand, reg.profile(flipped))
-            f = loc.fit(scans, cand, model, F, sigma, fit_latency=len(scans) > 1)
+    for (reg, flipped, cand), f in zip(cands, fits):
+        if True:
             if f is None:
                 continue
             n_res = sum(len(s.valid()) // loc.bin_size for s in scans) * 3
@@ -95,12 +112,15 @@ def identify(scans, spec: StickerSpec, registered, geometry: FingertipGeometry |
             chi2 = f["norm_rms"] ** 2 * n_res
             rows.append({"name": reg.name, "flipped": flipped, "strength_ratio": float(ratio),
                          "norm_rms": f["norm_rms"], "rms_uT": f["rms"] * 1e6, "relative_rms": f["rms"] / f["signal_rms"],
-                         "chi2": chi2, "score": 0.5 * (chi2 + z**2), "z": z, "fit": f})
+                         "chi2": chi2, "z": z, "fit": f})
     if not rows:
         return Identification(None, False, 1.0, "no candidate fit converged")
     best_norm = min(r["norm_rms"] for r in rows)
-    temp = max(best_norm**2, 1.0)
-    s = np.array([r["score"] for r in rows]) / temp
+    temp = max(best_norm**2, 1.0) * MISMATCH_CORRELATION
+    chi = np.array([r["chi2"] for r in rows])
+    s = 0.5 * ((chi - chi.min()) / temp + np.array([r["z"] for r in rows]) ** 2)
+    for r, sk in zip(rows, s):
+        r["score"] = float(sk)
     p = np.exp(-(s - s.min()))
     p /= p.sum()
     for r, pk in zip(rows, p):

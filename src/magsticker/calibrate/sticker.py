@@ -85,10 +85,14 @@ class RegisteredSticker:
     motion_time: float = 0.0
 
     # ------------------------------------------------------------------ use
-    def profile(self, flipped: bool = False) -> FieldProfile:
-        """The field profile estimators use; ``flipped``: the sticker lying upside down."""
-        p = FieldProfile(np.asarray(self.layers, float), np.asarray(self.dipole_positions, float).reshape(-1, 3),
-                         np.asarray(self.dipole_moments, float))
+    def profile(self, flipped: bool = False, dipoles: bool = True) -> FieldProfile:
+        """The field profile estimators use; ``flipped``: the sticker lying upside down;
+        ``dipoles``: with the refinement dipoles (False: slices only)."""
+        if dipoles:
+            p = FieldProfile(np.asarray(self.layers, float), np.asarray(self.dipole_positions, float).reshape(-1, 3),
+                             np.asarray(self.dipole_moments, float))
+        else:
+            p = FieldProfile(np.asarray(self.layers, float))
         return p.flipped(self.thickness) if flipped else p
 
     def strength_sd(self) -> float:

@@ -1,0 +1,67 @@
+"""Identification tells registered stickers apart (by size and strength), recognizes one
+lying upside down, and reports a sticker it does not know as unknown."""
+
+import numpy as np
+import pytest
+
+from magsticker.bench.identify import flip_truth
+from magsticker.calibrate.catalog import Catalog
+from magsticker.calibrate.identify import identify
+from magsticker.calibrate.sticker import register_sticker
+from magsticker.localize.model import ModelLocalizer
+from magsticker.localize.trials import user_view
+from magsticker.robots.pose import Pose, facing_rotation
+from magsticker.world.fast import FastWorld
+from magsticker.world.scene import parse_scene
+
+#: two registered (strength 12.5 % apart), one unknown (12 % stronger than the strongest)
+STICKERS = [("A", 4000.0, [400, -200, 20]), ("B", 4500.0, [400, 200, 20]), ("X", 5050.0, [650, 0, 20])]
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    sc = parse_scene({"seed": 2, "sticker": [
+        {"name": n, "remanence_uT": br, "center_mm": c, "imperfection": {"remanence_spread": 0.0}}
+        for n, br, c in STICKERS], "sensor": {"imperfection": {"mount_offset_mm": 0.0, "tilt_deg": 0.0}}})
+    cat = Catalog(tmp_path_factory.mktemp("cat"))
+    for i, name in enumerate(("A", "B")):
+        w = _world(sc, name, 50 + i, np.array([3, -2, 10.0]) * 1e-3)
+        cat.add(register_sticker(w.arm, w.magnetometer, name, user_view(sc.sticker(name))))
+    return sc, cat
+
+
+def _world(sc, name, seed, off):
+    spec = sc.sticker(name)
+    return FastWorld(sc, trial_seed=seed, start=Pose(spec.center + spec.frame @ off, facing_rotation(spec.normal)))
+
+
+def _identify(sc, cat, name, seed, flipped=False):
+    w = _world(sc, name, seed, np.r_[np.random.default_rng(seed).uniform(-0.015, 0.015, 2), 0.01])
+    if flipped:
+        flip_truth(w, name)
+    told = user_view(sc.sticker("A"))  # the user only knows "a disc like these"
+    loc = ModelLocalizer()
+    loc.localize(w.arm, w.magnetometer, told)
+    return identify(loc.last_scans, told, cat.all())
+
+
+@pytest.mark.parametrize("name, flipped", [("A", False), ("B", False), ("A", True)])
+def test_registered_stickers_are_identified(setup, name, flipped):
+    sc, cat = setup
+    for seed in (1, 2):
+        ans = _identify(sc, cat, name, seed, flipped)
+        assert (ans.name, ans.flipped) == (name, flipped), ans.reason
+        assert ans.confidence > 0.9
+        assert {(c["name"], c["flipped"]) for c in ans.candidates} == {(n, f) for n in "AB" for f in (False, True)}
+
+
+def test_unknown_sticker_is_unknown(setup):
+    sc, cat = setup
+    ans = _identify(sc, cat, "X", 3)
+    assert ans.name is None and "in strength" in ans.reason
+    assert ans.label() == "unknown"
+
+
+def test_empty_catalog(tmp_path):
+    assert identify([], user_view(parse_scene({"sticker": [{}]}).sticker()), Catalog(tmp_path).all()).reason \
+        == "the catalog is empty"

@@ -1,0 +1,160 @@
+"""Sticker registration recovers a sticker's remanence, is used by the model localizer, is
+stored in a catalog that refuses corrupt, mismatched and worse files, and refuses data
+that cannot support it (no signal, a sticker that moved)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from magsticker.calibrate import sticker as S
+from magsticker.calibrate.catalog import Catalog
+from magsticker.calibrate.sticker import RegisteredSticker, register_sticker
+from magsticker.errors import CalibrationError, ConfigError
+from magsticker.localize.field_model import FieldProfile, StickerFieldModel
+from magsticker.localize.model import ModelLocalizer
+from magsticker.localize.trials import run_trials, user_view
+from magsticker.robots.pose import Pose, facing_rotation
+from magsticker.units import MM, UT
+from magsticker.world.fast import FastWorld
+from magsticker.world.scene import parse_scene
+from magsticker.world.truth import StickerTruth, make_sticker_truth
+
+
+def _scene(**sticker):
+    """A sticker 7.5 % off its nominal strength; the fingertip as a fingertip calibration
+    leaves it (registering with an uncalibrated chip bakes its offset into the sticker)."""
+    st = {"name": "key", "center_mm": [500, 0, 20], "remanence_uT": 4300.0, **sticker}
+    return parse_scene({"seed": 5, "sticker": [st],
+                        "sensor": {"imperfection": {"mount_offset_mm": 0.0, "tilt_deg": 0.0}}})
+
+
+def _world(sc, seed=0):
+    spec = sc.sticker()
+    return FastWorld(sc, trial_seed=seed, start=Pose(spec.center + spec.frame @ np.array([3, -2, 10.0]) * MM,
+                                                     facing_rotation(spec.normal)))
+
+
+@pytest.fixture(scope="module")
+def registered():
+    sc = _scene()
+    w = _world(sc)
+    reg = register_sticker(w.arm, w.magnetometer, "key", user_view(sc.sticker()))
+    return sc, w, reg
+
+
+def test_uniform_profile_is_the_uniform_model():
+    for shape in ({"shape": "disc"}, {"shape": "ring"}, {"shape": "rect"}):
+        spec = _scene(**shape).sticker()
+        pts = spec.center + np.random.default_rng(0).normal(0, 0.01, (50, 3)) + spec.normal * 0.02
+        a = StickerFieldModel(spec).field(pts, spec.center, spec.frame, spec.remanence)
+        b = StickerFieldModel(spec, FieldProfile(np.ones(3))).field(pts, spec.center, spec.frame, spec.remanence)
+        np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-15)
+        f = StickerFieldModel(spec, FieldProfile(np.ones(1)).flipped(spec.thickness))
+        np.testing.assert_allclose(f.field(pts, spec.center, spec.frame, spec.remanence), -a, rtol=1e-9, atol=1e-15)
+
+
+def test_recovers_remanence_with_uncertainty(registered):
+    sc, w, reg = registered
+    truth = w.stickers["key"].remanence
+    assert abs(reg.remanence - truth) < 0.02 * truth  # nominal 4300 is off the truth by the spread
+    assert abs(sc.sticker().remanence - truth) > 0.02 * truth  # the truth really differs from nominal
+    assert 0 < reg.remanence_sd < 0.01 * truth
+    assert reg.model in [c[0] for c in S.CANDIDATES] and set(reg.heldout_rms) == {c[0] for c in S.CANDIDATES}
+    assert abs(np.mean(reg.layers) - 1) < 1e-9 and np.all((reg.layers > 0.2) & (reg.layers < 1.8))
+    assert 10.0 < reg.motion_time < 40.0
+    assert reg.residual_rms < 0.05 * reg.signal_rms
+
+
+def test_registered_model_localizes_and_refuses_another_sticker(registered):
+    sc, _, reg = registered
+    r = run_trials(sc, ModelLocalizer(registered=reg), trials=4, mode="random")
+    assert r["status_counts"]["ok"] == 4
+    for ax in ("u", "v", "n"):
+        assert r["error_mm"][ax]["mean"] < 0.2
+    rems = [d["remanence_uT"] for d in r["trials_detail"]]
+    dev = np.abs(np.array(rems) * UT / reg.remanence - 1)  # the prior holds the strength (softly)
+    assert np.median(dev) < 0.015 and np.all(dev < 0.05)
+    with pytest.raises(ConfigError, match="register this sticker first"):
+        reg.applied_to(_scene(radius_mm=12.0).sticker())
+    with pytest.raises(ConfigError, match="is a disc"):
+        reg.applied_to(_scene(shape="rect").sticker())
+
+
+def test_catalog_round_trip_and_never_a_worse_one(registered, tmp_path):
+    _, _, reg = registered
+    cat = Catalog(tmp_path / "cat")
+    cat.add(reg)
+    back = cat.get("key")
+    assert back.remanence == pytest.approx(reg.remanence) and back.model == reg.model
+    np.testing.assert_allclose(back.layers, reg.layers)
+    np.testing.assert_allclose(back.dipole_positions, reg.dipole_positions, atol=1e-15)
+    assert cat.names() == ["key"] and len(cat.all()) == 1
+    worse = RegisteredSticker(**{**reg.__dict__, "residual_rms": reg.residual_rms * 3})
+    with pytest.raises(CalibrationError, match="existing sticker calibration is better"):
+        cat.add(worse)
+    cat.add(worse, force=True)
+    assert cat.get("key").residual_rms == pytest.approx(reg.residual_rms * 3)
+    with pytest.raises(CalibrationError, match="name 'a/b' is not allowed"):
+        cat.path("a/b")
+    with pytest.raises(CalibrationError, match="no sticker 'lock' is registered"):
+        cat.get("lock")
+
+
+@pytest.mark.parametrize("mutate, words", [
+    (lambda d: d.update(version=2), "version 2 is not supported"),
+    (lambda d: d.update(kind="fingertip"), "is a 'fingertip' calibration"),
+    (lambda d: d["payload"].pop("remanence_uT"), "incomplete or malformed"),
+    (lambda d: d["payload"].update(layers=[3.0, -1.0], layers_sd=[0, 0]), "layers must be"),
+    (lambda d: d["payload"].update(name="other"), "records sticker 'other', not 'key'"),
+])
+def test_corrupt_or_mismatched_files_refused(registered, tmp_path, mutate, words):
+    _, _, reg = registered
+    cat = Catalog(tmp_path)
+    p = cat.add(reg)
+    d = json.loads(p.read_text())
+    mutate(d)
+    p.write_text(json.dumps(d))
+    with pytest.raises(CalibrationError, match=words):
+        cat.get("key")
+    p.write_text("[1, 2")
+    with pytest.raises(CalibrationError, match="not valid JSON"):
+        cat.get("key")
+
+
+def test_too_little_signal_refused():
+    sc = _scene(remanence_uT=60.0, thickness_mm=0.5, radius_mm=3.0)
+    w = _world(sc)
+    with pytest.raises(CalibrationError, match="localized first|too little signal"):
+        register_sticker(w.arm, w.magnetometer, "weak", user_view(sc.sticker()))
+
+
+def test_a_sticker_that_moves_is_refused(tmp_path):
+    sc = _scene()
+    w = _world(sc, seed=3)
+    spec = sc.sticker()
+    loc = ModelLocalizer().localize(w.arm, w.magnetometer, user_view(spec))
+    assert loc.ok
+
+    def bump(done, total):  # someone nudges the sticker by 1 mm after the fourth pass
+        if done == 4:
+            st = w.stickers["key"]
+            w.stickers["key"] = make_sticker_truth(
+                parse_scene({"seed": 5, "sticker": [{"name": "key", "center_mm": [501, 0, 20], "remanence_uT": 4300.0}]}).sticker(),
+                np.random.default_rng([5, 0x571C, 0]))
+            assert isinstance(st, StickerTruth)
+
+    scans = S.record(w.arm, w.magnetometer, user_view(spec), loc.center, progress=bump)
+    with pytest.raises(CalibrationError, match="moved|does not explain"):
+        S.fit_registration(scans, "key", user_view(spec), loc.center, ModelLocalizer().geometry)
+    assert not (tmp_path / "key.json").exists()
+
+
+def test_cli_register_and_localize_with_it(tmp_path, capsys):
+    from magsticker.cli import main
+    assert main(["register", "key", "paper-disc", "--catalog", str(tmp_path)]) == 0
+    assert (tmp_path / "key.json").exists()
+    assert main(["localize", "paper-disc", "--method", "model", "--trials", "2",
+                 "--sticker-model", str(tmp_path / "key.json")]) == 0
+    assert main(["register", "bad/name", "paper-disc", "--catalog", str(tmp_path)]) == 2
+    assert "is not allowed" in capsys.readouterr().err
