@@ -7,15 +7,17 @@ the sticker's pose, its mean remanence, the remanence of each slice through its 
 and (if the data support it) point dipoles inside it gives its personal model. Which
 refinement is kept is decided by held-out passes: every candidate is fitted on half of
 the passes and scored on the other half (and the other way round); the simplest model
-within 1 % of the best held-out residual wins.
+within 2 % of the best held-out residual wins, and slices the field cannot tell from a
+shifted face (any slice outside 0.2x to 1.8x of their mean) are refused as unphysical.
 
 Scan design: serpentine passes along u at 5 mm pad standoff, five lateral lines over
 +-0.7 of the sticker's half-size (the near field carries the layer and clump detail),
 then three along v at 9 mm (the slower decay with height separates the layers'
 depths from the remanence; crossing directions separate latency from position), then the
 first pass again: a sticker that moved between passes shows as a shift of that repeat.
-Each pass is 2 extents + 20 mm long at 20 mm/s: about 18 s of scanning for the paper's
-R 10 mm disc, 21 s with the moves between passes.
+Each pass is 2 extents + 20 mm long at 25 mm/s: for the paper's R 10 mm disc 9 passes of
+1.6 s, about 20 s of raster with the moves between passes, 25 s with the localization
+before it (measured; 28 s for the ring and the rectangle).
 """
 
 from __future__ import annotations
