@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 
-MODULES = ["bench", "calibrate", "stand", "live", "register"]
+MODULES = ["bench", "calibrate", "stand", "live", "contact", "demo", "register"]
 
 
 def register_all(sub) -> None:
