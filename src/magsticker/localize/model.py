@@ -217,7 +217,8 @@ class ModelLocalizer(Localizer):
         #: finite-difference steps of the parameters that move the sticker or the samples
         steps = {0: 1e-3, 1: 1e-3, 2: 1e-3, 3: 1e-5, 4: 1e-5, 9: 1e-2}
 
-        code = shape_code(sticker)
+        # the compiled path knows the uniform magnet only: a registered profile takes the model's
+        code = shape_code(sticker) if model.profile is None else None
 
         def sensed(xs):
             """Unit-remanence field in the chip frames (K, N, 3) for parameter sets xs (K, P):
@@ -367,7 +368,8 @@ class ModelLocalizer(Localizer):
         dn = np.array([5, 8, 11, 15, 20, 27, 36]) * MM + ((origin - p_peak) @ n)
         G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
         centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
-        code = shape_code(sticker)
+        # the compiled path knows the uniform magnet only: a registered profile takes the model's
+        code = shape_code(sticker) if model.profile is None else None
         if code is not None:  # all candidates in one compiled call
             off_i = np.concatenate([np.repeat(chip_off[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
             rot_i = np.concatenate([np.repeat(chip_rot[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
