@@ -6,32 +6,28 @@ from __future__ import annotations
 def _fmt(stat) -> str:
     if stat is None or stat.get("mean") is None:
         return "-"
-    return f"{stat['mean']:.2f} +- {stat['sd']:.2f}"
+    return f"{stat['mean']:.2f} ± {stat['sd']:.2f}"
 
 
 def print_summary(result: dict) -> None:
+    """One row per figure, so the table reads at any terminal width."""
     from rich.console import Console
     from rich.table import Table
 
     e = result["error_mm"]
     t = Table(title=f"{result['method']} on {result['scene']}: {result['trials']} trials, "
                     f"{result['start']} start, seed {result['seed']}")
-    cols = [a for a in ("u", "v", "n") if a in result["axes"]] + ["overall"]
-    for c in cols:
-        t.add_column(f"{c} error (mm)", justify="right")
-    if "tilt_deg" in e:
-        t.add_column("tilt (deg)", justify="right")
-    t.add_column("p95 (mm)", justify="right")
-    t.add_column("success", justify="right")
-    t.add_column("motion (s)", justify="right")
-    t.add_column("fit (ms, median)", justify="right")
-    row = [_fmt(e.get(c)) for c in cols]
-    if "tilt_deg" in e:
-        row.append(_fmt(e["tilt_deg"]))
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+    for c in [a for a in ("u", "v", "n") if a in result["axes"]] + ["overall"]:
+        t.add_row(f"error {c} (mm, mean ± sd)", _fmt(e.get(c)))
     p95 = e["overall"].get("p95")
-    row += ["-" if p95 is None else f"{p95:.2f}", f"{100 * result['success_rate']:.1f} %",
-            f"{result['motion']['time_s']:.1f}", f"{result['compute_ms']['median']:.1f}"]
-    t.add_row(*row)
+    t.add_row("error overall, 95th percentile (mm)", "-" if p95 is None else f"{p95:.2f}")
+    if "tilt_deg" in e:
+        t.add_row("tilt error (deg, mean ± sd)", _fmt(e["tilt_deg"]))
+    t.add_row("success (ok and under 2 mm)", f"{100 * result['success_rate']:.1f} %")
+    t.add_row("arm motion per trial (s)", f"{result['motion']['time_s']:.1f}")
+    t.add_row("fit time (ms, median)", f"{result['compute_ms']['median']:.1f}")
     con = Console()
     con.print(t)
     sc = result["status_counts"]
