@@ -36,11 +36,9 @@ def test_an_empty_bottle_dispenses_nothing_and_bad_settings_are_refused():
 def trial():
     pytest.importorskip("mujoco")
     pytest.importorskip("franky_sim")
-    from _mujoco_mag import MujocoTestMagnetometer
-
     from magsticker.tasks.ketchup import simulate_ketchup
 
-    return simulate_ketchup(3, lambda w, s, seed: MujocoTestMagnetometer(w, s, seed))
+    return simulate_ketchup(3)  # the fingertip MLX90393 of world/mujoco_sensor.py
 
 
 def test_ketchup_run_dispenses_even_squeezes_into_three_cups_without_dropping(trial, tmp_path):
@@ -69,3 +67,16 @@ def test_slip_rule_fires_on_a_falling_baseline_only():
     assert not rule.update(0.0, np.array([0, 0, ut(410)]))  # hysteresis after a squeeze: no slip
     assert not rule.update(0.1, np.array([0, 0, ut(395)]))
     assert rule.update(0.2, np.array([0, 0, ut(391)]))
+
+
+def test_demo_trial_reports_the_demo_metrics_with_units():
+    pytest.importorskip("mujoco")
+    from magsticker.tasks import common, ketchup
+
+    assert common.load("ketchup") is ketchup.TASK
+    r = ketchup.run_trial(common.trial_seed(1, 0))
+    assert r.status == "ok", r.reason
+    assert r.success and r.baseline is None
+    assert r.metrics["grams_per_squeeze_g"] == pytest.approx(GRAMS_PER_SQUEEZE, abs=GRAMS_TOL)
+    assert r.metrics["dispensed_g"] == pytest.approx(6 * r.metrics["grams_per_squeeze_g"], rel=1e-9)
+    assert set(r.trace.signals) == {"Bx", "By", "Bz"} and len(r.trace.x) > 1000

@@ -18,6 +18,7 @@ from ..errors import EstimateError, SaturationError
 from ..robots.base import Arm, Gripper, LinearMotion
 from ..robots.pose import Pose
 from ..sensors.base import Magnetometer, Sample
+from ..units import MM, UT
 
 MIN_NOISE_SD = 0.3e-6  #: T, floor of the noise estimate (quantization of one LSB is 0.24 uT)
 SEGMENT = 0.045  #: m, longest single arm move (the default MotionLimits allow 50 mm)
@@ -126,7 +127,7 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
     w = gripper.width()
     first = read_n(mag, gripper, trace, samples)
     x0 = np.array([base(s.field) for s in first])
-    noise = max(float(np.std(x0, ddof=1)), MIN_NOISE_SD)
+    noise = robust_noise_sd(x0)
     gripper.move(w - step, speed)
     second = read_n(mag, gripper, trace, samples)
     sign = 1.0 if mean_of(second, base) >= x0.mean() else -1.0
@@ -165,6 +166,16 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
                 return MinimumContact(gripper.width(), mean_of(held, base), noise, sign, ev)
 
 
+def robust_noise_sd(x: np.ndarray) -> float:
+    """The noise sd of one sample of a still signal ``x`` (N,) T, from the median absolute
+    successive difference (a step or a stale sample among them does not inflate it, as it
+    would the plain sd), floored at ``MIN_NOISE_SD``."""
+    d = np.diff(np.asarray(x, float))
+    if len(d) < 2:
+        return MIN_NOISE_SD
+    return max(float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0)), MIN_NOISE_SD)
+
+
 def move_in_segments(arm: Arm, target_position, speed: float = 0.03) -> None:
     """Move the pad to ``target_position`` (3,) m in straight segments of at most ``SEGMENT``."""
     start = arm.pose().position
@@ -172,6 +183,17 @@ def move_in_segments(arm: Arm, target_position, speed: float = 0.03) -> None:
     n = max(int(np.ceil(np.linalg.norm(delta) / SEGMENT)), 1)
     for k in range(1, n + 1):
         arm.move(LinearMotion(Pose(start + delta * k / n, arm.pose().rotation), speed))
+
+
+def signal_figure(trace: SignalTrace, title: str, events=()):
+    """The demo figure's `common.Trace` of ``trace``: Bx, By, Bz (uT) and the opening (mm)
+    against time from the first sample (s); ``events`` (t s, label) marked."""
+    from .common import Trace
+
+    t, f, w = trace.arrays()
+    t0 = t[0] if len(t) else 0.0
+    return Trace(t - t0, "time, s", {f"B{a}": f[:, k] / UT for k, a in enumerate("xyz")},
+                 {"opening, mm": w / MM}, [(float(te - t0), label) for te, label in events], title)
 
 
 def plot_trace(trace: SignalTrace, path, title: str, spans=(), span_label: str = "") -> None:

@@ -30,8 +30,9 @@ from ..contact.rules import Channel, ChangeFrom
 from ..errors import ConfigError, EstimateError, MagstickerError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
+from .common import Task, TrialResult
 from .grip import (MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for,
-                   read_n)
+                   read_n, signal_figure)
 
 
 @dataclass(frozen=True)
@@ -195,6 +196,13 @@ VISION_SD = 0.002  #: m, error of the bottle position given to the task
 IMPRATIO = 10.0  #: MuJoCo friction-to-normal impedance ratio for these trials (see below)
 
 
+def default_magnetometer(world, sticker: str, seed: int):
+    """The fingertip MLX90393 of ``world.mujoco_sensor`` (the paper's settings), noise seeded by ``seed``."""
+    from ..world.mujoco_sensor import MujocoMagnetometer
+
+    return MujocoMagnetometer(world, trial_seed=seed)
+
+
 def grip_friction(world) -> None:
     """Elliptic friction cones with ``impratio`` 10 in ``world`` (a ``MujocoWorld``).
 
@@ -209,13 +217,16 @@ def grip_friction(world) -> None:
     world.model.opt.impratio = IMPRATIO
 
 
-def simulate_ketchup(seed: int, make_magnetometer, config: KetchupConfig | None = None) -> dict:
+def simulate_ketchup(seed: int, make_magnetometer=None, config: KetchupConfig | None = None,
+                     recorder=None) -> dict:
     """Build the world with the ketchup bottle, run :func:`run_ketchup` once, score it.
 
     Args:
         seed: the trial's seed (world, vision error, sensor noise).
-        make_magnetometer: ``f(world, sticker_name, seed) -> Magnetometer`` over the world.
+        make_magnetometer: ``f(world, sticker_name, seed) -> Magnetometer`` over the world
+            (default: the fingertip MLX90393 of ``world.mujoco_sensor``).
         config: task settings.
+        recorder: a ``common.VideoRecorder`` to attach, or None.
     Returns:
         a dict with ``status``, ``reason``, the per-trial figures in human units
         (``dispensed_g`` per squeeze, per cup, ``regrasps``, ``dropped``) and ``result``
@@ -231,15 +242,19 @@ def simulate_ketchup(seed: int, make_magnetometer, config: KetchupConfig | None 
     world = build_world(objects=("ketchup",), seed=seed)
     grip_friction(world)
     arm, gripper = MujocoArm(world), MujocoGripper(world)
-    mag = make_magnetometer(world, "ketchup", seed)
+    mag = (make_magnetometer or default_magnetometer)(world, "ketchup", seed)
     bottle = attach_ketchup(world, KetchupBottle())
     log_t, log_m = [], []
     world.add_post_step(lambda t: (log_t.append(t), log_m.append(bottle.dispensed)))
     axis = world.object_pose("ketchup").position
     face = world.sticker_poses()["ketchup"].position
     seen = axis[:2] + rng.normal(0.0, VISION_SD, 2)
+    if recorder is not None:
+        recorder.attach(world, lookat=axis + [0.05, -0.06, 0.08], distance=0.6, azimuth=120, elevation=-20)
     gripper.move(gripper.max_width)
     arm.place(Pose([seen[0], seen[1] - gripper.max_width / 2, face[2]], PAD_PLUS_Y))
+    world.step(100)  # let the hand settle where it was set; samples from before are stale
+    mag.read_available()
     cups = axis[:2] + np.array([[0.0, -0.12], [0.10, -0.12], [0.10, 0.0]])[: len(cfg.squeezes)]
     result = run_ketchup(arm, gripper, mag, cups, seen, cfg)
     t_log, m_log = np.array(log_t), np.array(log_m)
@@ -271,3 +286,41 @@ def simulate_ketchup(seed: int, make_magnetometer, config: KetchupConfig | None 
         "last_cup_offset_mm": float(np.linalg.norm(bottle_xy - cups[-1]) * 1e3),
         "result": result,
     }
+
+
+# -- the demo (``magsticker demo ketchup``) ---------------------------------------------
+SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze of a trial (issue 7)
+
+
+def run_trial(trial_seed: int, recorder=None) -> TrialResult:
+    """One demo trial: :func:`simulate_ketchup` with the fingertip MLX90393. The paper has no
+    baseline without magnetic feedback for this task, so none is run."""
+    r = simulate_ketchup(trial_seed % (2**31), None, recorder=recorder)
+    per = r["dispensed_g"]
+    metrics = {
+        "dispensed_g": float(sum(per)),
+        "grams_per_squeeze_g": r["grams_per_squeeze_mean_g"],
+        "grams_per_squeeze_range_pct": r["grams_per_squeeze_range_pct"],
+        "grams_per_squeeze_cv_pct": r["grams_per_squeeze_cv_pct"],
+        "squeezes": len(per),
+        "cup1_g": r["cup_g"][0] if r["cup_g"] else float("nan"),
+        "cup2_g": r["cup_g"][1] if len(r["cup_g"]) > 1 else float("nan"),
+        "cup3_g": r["cup_g"][2] if len(r["cup_g"]) > 2 else float("nan"),
+        "spilled_before_first_squeeze_g": r["spilled_before_first_squeeze_g"],
+        "regrasps": r["regrasps"],
+        "dropped": r["dropped"],
+    }
+    res = r["result"]
+    ok = r["status"] == "ok"
+    success = (ok and not r["dropped"] and len(per) == sum(KetchupConfig().squeezes)
+               and r["grams_per_squeeze_range_pct"] <= SPREAD_TARGET * 100)
+    events = [(s.t_start, f"squeeze {i + 1}") for i, s in enumerate(res.squeezes)]
+    events += [(t, "regrasp") for t, _ in res.regrasps]
+    trace = signal_figure(res.trace, "ketchup: Bx, By, Bz at the fingertip; 1, 2, 3 squeezes at 20 N", events)
+    return TrialResult(r["status"], bool(success), metrics, reason=r["reason"], trace=trace)
+
+
+TASK = Task("ketchup", "squeeze 1, 2 and 3 times over three cups at 20 N from minimum contact (Fig. 6)",
+            run_trial, f"all six squeezes, no dropped bottle, grams per squeeze within "
+            f"{SPREAD_TARGET * 100:.0f} % of each other ((max - min) / mean)",
+            headline=("grams_per_squeeze_g", "grams_per_squeeze_range_pct", "dispensed_g"))

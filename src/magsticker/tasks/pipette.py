@@ -208,6 +208,8 @@ def simulate_pipette(seed: int, make_magnetometer, config: PipetteConfig | None 
     site = world.sticker_poses()["pipette"].position
     gripper.move(gripper.max_width)
     arm.place(Pose([axis[0], axis[1] - gripper.max_width / 2, site[2] - spec.thickness / 2], PAD_PLUS_Y))
+    world.step(100)  # let the hand settle where it was set; samples from before are stale
+    mag.read_available()
     result = run_pipette(arm, gripper, mag, beaker_xy, dish_xy, cfg)
     vols = [[bulb.dispensed_since(d.t_start, d.t_end) / ML for d in result.drops if d.size == k]
             for k in range(len(cfg.sizes))]
