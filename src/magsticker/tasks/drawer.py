@@ -46,6 +46,7 @@ from .common import Task, Trace, TrialResult
 
 PUSH = 0.08  #: m, the paper's push
 SPEED = 0.010  #: m/s
+FINAL_SPEED = 0.004  #: m/s once the stop is armed (the last millimetres): the force on the box builds 2.5x slower
 START_BEFORE_FRONT = 0.070  #: m, fingertips start this far in front of the box's front (vision)
 VISION_SD = 3 * MM  #: sd per axis of the vision stand-in's box position
 PAD_ABOVE_DRAWER = 0.027  #: m, pad centre above the drawer front's centre: 5.5 mm of fingertip on the front's top, the chip 5 mm under the sticker
@@ -54,6 +55,8 @@ ARM_RISE = 15 * UT  #: rise of the channel from the start that (with ARM_SLOPE) 
 WINDOW = 20  #: samples of the slope (slope noise sd 1.5 uT * sqrt(12 / (20 * 399)) = 0.06 uT per sample)
 ARM_SLOPE = 0.35 * UT  #: per sample: 6 noise sds; the approach reaches 0.5 to 0.8 at 10 mm/s near the end
 MAX_SLOPE = 0.12 * UT  #: per sample: 2 noise sds
+FINAL_WINDOW = 40  #: samples of the slope at ``FINAL_SPEED`` (noise sd 1.5 uT * sqrt(12 / (40 * 1599)) = 0.02 uT per sample)
+FINAL_MAX_SLOPE = 0.06 * UT  #: per sample at ``FINAL_SPEED``: 3 noise sds; the approach there is 0.14 or more
 SETTLE = 0.5  #: s after the push before scoring
 RETREAT = 0.01  #: m the fingertips back off after the push
 CLOSED_TOL = 1 * MM  #: success: drawer gap within it ...
@@ -67,13 +70,21 @@ DRAWER_Z = (0.031, 0.095, 0.159)  #: m, drawer front centres above the table (th
 class DrawerStop:
     """Armed (and latched) once the channel rose ``ARM_RISE`` from its first sample with a
     slope over ``WINDOW`` samples of at least ``ARM_SLOPE`` per sample (the last millimetres
-    before the drawer shuts); then holds when that slope falls under ``MAX_SLOPE``."""
+    before the drawer shuts); then holds when that slope falls under ``max_slope``.
 
-    def __init__(self, channel: Channel):
+    :meth:`rearm` starts the flat test afresh (after the push slowed down: a window that
+    spans the change of speed is not the signal's own slope), with ``max_slope``
+    scaled to the new speed."""
+
+    def __init__(self, channel: Channel, max_slope: float = MAX_SLOPE):
+        self.channel = channel
         self.rise = ChangeFrom(ARM_RISE, direction=+1, channel=channel)
         self.steep = Gradient(ARM_SLOPE, window=WINDOW, above=True, channel=channel)
-        self.flat = Gradient(MAX_SLOPE, window=WINDOW, above=False, channel=channel)
+        self.flat = Gradient(max_slope, window=WINDOW, above=False, channel=channel)
         self.armed = False
+
+    def rearm(self, max_slope: float, window: int = WINDOW) -> None:
+        self.flat = Gradient(max_slope, window=window, above=False, channel=self.channel)
 
     def update(self, t: float, field, saturated: bool = False) -> bool:
         """Take one sample (t s, field (3,) T); True once armed and settled."""
@@ -131,6 +142,10 @@ def push(world, arm, gripper, mag, drawer: int, box_seen: np.ndarray, feedback: 
         fired = rule.update(s.t, s.field, s.saturated)
         if armed_i is None and rule.armed:
             armed_i = len(b) - 1
+            if feedback and FINAL_SPEED < SPEED:  # the last millimetres slowly, the flat test afresh
+                arm.move(LinearMotion(Pose(start + [PUSH, 0, 0], PAD_FORWARD), FINAL_SPEED), asynchronous=True)
+                rule.rearm(FINAL_MAX_SLOPE, FINAL_WINDOW)
+                fired = False
         if authors.update(s.t, s.field, s.saturated) and authors_i is None:
             authors_i = len(b) - 1
         if feedback and fired and stop_i is None:

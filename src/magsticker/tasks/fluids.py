@@ -66,6 +66,15 @@ TIP_RADIUS = 1.8e-3  #: m, outer radius of the pipette tip
 HARKINS_BROWN = 0.6  #: fraction of the ideal Tate volume that falls
 BULB_FULL_VOLUME = 1.0 * ML  #: m^3 displaced at the sleeve's full travel
 DROP_RESIDUAL = 0.1  #: fraction of a drop volume left at the tip after it falls
+SLEEVE_CONTACT_AREA = 0.012 * 0.014  #: m^2, the pad on the chip-side half sleeve (12 mm wide, 14 mm high)
+DENT_VOLUME_FACTOR = 0.5  #: displaced volume / (contact area * indentation): a paraboloidal dent
+
+
+def bulb_volume(travel: float, area: float = SLEEVE_CONTACT_AREA, factor: float = DENT_VOLUME_FACTOR) -> float:
+    """Volume (m^3) the pipette's wall displaces when the pad dents it by ``travel`` m: the
+    contact ``area`` (m^2) times the indentation, times ``factor`` (the dent tapers off
+    around the pad). The MuJoCo pipette: 0.084 mL per mm of the sleeve's compression."""
+    return factor * _positive("bulb_volume area", area, "m^2") * _positive("bulb_volume travel", travel, "m")
 
 
 def _positive(name: str, value: float, unit: str) -> float:

@@ -130,14 +130,17 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
     noise = robust_noise_sd(x0)
     gripper.move(w - step, speed)
     second = read_n(mag, gripper, trace, samples)
-    sign = 1.0 if mean_of(second, base) >= x0.mean() else -1.0
+    # the approach may raise the channel or lower it (a ring's falls); far from the sticker the
+    # first steps show only noise, so watch both orientations and believe the one that fires
     direction = base.values(np.eye(3))  # a projection channel's unit vector
-    oriented = Channel.projection(sign * direction, f"{'' if sign > 0 else '-'}{base.name}")
-    det = StepGradientDetector(noise, step=step, channel=oriented)
-    for s in first:
-        det.update(w, s.field, s.t)
-    for s in second:
-        det.update(gripper.width(), s.field, s.t)
+    dets = {sg: StepGradientDetector(noise, step=step, channel=Channel.projection(
+        sg * direction, f"{'' if sg > 0 else '-'}{base.name}")) for sg in (1.0, -1.0)}
+    for d in dets.values():
+        for s in first:
+            d.update(w, s.field, s.t)
+        for s in second:
+            d.update(gripper.width(), s.field, s.t)
+    sign = 1.0 if mean_of(second, base) >= x0.mean() else -1.0
     target = w - step
     pushing = None
     while True:
@@ -153,8 +156,15 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
             return MinimumContact(width, mean_of(got, base), noise, sign, pushing)
         if pushing is not None:
             continue
-        for s in got:
-            ev = det.update(width, s.field, s.t)
+        events = []
+        for s in got + [None]:
+            evs = {sg: (d.update(width, s.field, s.t) if s is not None else d.end_step())  # a stalled step
+                   for sg, d in dets.items()}                                            # is a step too
+            hit = [(sg, e) for sg, e in evs.items() if e is not None]
+            if hit:
+                sign = hit[0][0]
+            events.append(hit[0][1] if hit else None)
+        for s, ev in zip(got + [got[-1]], events):
             if ev is not None and ev.width > accept_below:
                 trace.mark(s.t, f"flat signal at {ev.width * 1e3:.1f} mm: wider than the object, pushing it")
                 pushing = ev

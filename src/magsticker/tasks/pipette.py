@@ -41,6 +41,11 @@ class PipetteConfig:
         fill_force: grasp force of the full squeeze, N.
         step, speed, min_width: minimum contact (see ``grip.close_to_minimum_contact``).
         pipette_width: the sleeve's width across the grasp (vision's size), m.
+        extra_close: how far past minimum contact the hold closes, m (minimum contact
+            alone is too light a grip to lift the pipette: it slides down the fingers).
+        refill_each_drop: fill before every drop and squeeze each by ``size`` from minimum
+            contact; otherwise fill once per size and squeeze by 1, 2, .. 5 times ``size``
+            (the paper's way, which needs a full-squeeze range over 5 times the largest size).
         lift: height the pipette is lifted out of its rack, m. dip: how far the tip
             goes down into the beaker, m. carry_speed: m/s.
     """
@@ -56,7 +61,9 @@ class PipetteConfig:
     pipette_width: float = 0.017
     lift: float = 0.06
     dip: float = 0.03
-    carry_speed: float = 0.03
+    carry_speed: float = 0.05
+    extra_close: float = 1.0e-3
+    refill_each_drop: bool = True
 
     def __post_init__(self):
         if not self.sizes or any(not s > 0 for s in self.sizes) or int(self.drops) < 1:
@@ -112,21 +119,25 @@ def run_pipette(arm: Arm, gripper: Gripper, mag: Magnetometer, beaker_xy, dish_x
     except EstimateError as e:
         res.status, res.reason = "failed", f"grasp: {e.reason}"
         return res
-    contact_w = res.contact.width
+    contact_w = res.contact.width - cfg.extra_close
+    gripper.move(contact_w, cfg.speed)
     here = np.asarray(arm.pose().position[:2], float)
     offset = here - arm.pose().position[:2]
     try:
         move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
         tr.mark(arm.now(), "lifted")
         for k, size in enumerate(cfg.sizes):
-            _fill(res, arm, gripper, mag, cfg, ch, contact_w, np.asarray(beaker_xy, float) + offset)
-            p = arm.pose().position
-            move_in_segments(arm, np.r_[np.asarray(dish_xy, float) + offset, p[2]], cfg.carry_speed)
-            tr.mark(arm.now(), f"over the dish: drops of {size * 1e6:.0f} uT")
-            base = mean_of(read_n(mag, gripper, tr, 20), ch)
             for j in range(int(cfg.drops)):
-                res.drops.append(_drop(res, gripper, mag, cfg, ch, k, base + res.squeeze_sign * (j + 1) * size,
-                                       base))
+                if j == 0 or cfg.refill_each_drop:
+                    _fill(res, arm, gripper, mag, cfg, ch, contact_w, np.asarray(beaker_xy, float) + offset)
+                    p = arm.pose().position
+                    move_in_segments(arm, np.r_[np.asarray(dish_xy, float) + offset, p[2]], cfg.carry_speed)
+                    tr.mark(arm.now(), f"over the dish: drops of {size * 1e6:.0f} uT")
+                    base = mean_of(read_n(mag, gripper, tr, 20), ch)
+                steps = 1 if cfg.refill_each_drop else j + 1
+                res.drops.append(_drop(res, gripper, mag, cfg, ch, k, base + res.squeeze_sign * steps * size, base))
+                if cfg.refill_each_drop:
+                    gripper.move(contact_w, cfg.speed)
             gripper.move(contact_w, cfg.speed)
             read_n(mag, gripper, tr, 20)
     except MagstickerError as e:
@@ -142,7 +153,7 @@ def _fill(res, arm, gripper, mag, cfg, ch, contact_w, beaker_xy) -> None:
     base = mean_of(read_n(mag, gripper, tr, 20), ch)
     t0 = tr.t[-1]
     gripper.grasp(contact_w - 0.004, cfg.speed, cfg.fill_force, epsilon_inner=0.004, epsilon_outer=0.004)
-    full = mean_of(read_for(mag, gripper, tr, 0.3), ch)
+    full = mean_of(read_for(mag, gripper, tr, 1.0)[-30:], ch)  # the grasp returns before the squeeze settles
     if not np.isfinite(res.full_change):
         res.full_change = full - base
         res.squeeze_sign = 1.0 if full > base else -1.0
@@ -178,7 +189,8 @@ def _drop(res, gripper, mag, cfg, ch, size: int, target: float, base: float) -> 
 PAD_PLUS_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  #: hand down, pad facing +y
 
 
-def simulate_pipette(seed: int, make_magnetometer, config: PipetteConfig | None = None) -> dict:
+def simulate_pipette(seed: int, make_magnetometer=None, config: PipetteConfig | None = None,
+                     recorder=None) -> dict:
     """Build the world with the pipette, run :func:`run_pipette` once, score it.
 
     Args:
@@ -192,19 +204,21 @@ def simulate_pipette(seed: int, make_magnetometer, config: PipetteConfig | None 
     from ..robots.mujoco_arm import MujocoArm, MujocoGripper
     from ..robots.pose import Pose
     from ..world.mujoco_world import build_world
-    from .fluids import ML, Beaker, PipetteBulb, attach_pipette
-    from .ketchup import grip_friction
+    from .fluids import ML, Beaker, PipetteBulb, attach_pipette, bulb_volume
+    from .ketchup import default_magnetometer, grip_friction
 
     cfg = config or PipetteConfig()
     world = build_world(objects=("pipette",), seed=seed)
     grip_friction(world)
     arm, gripper = MujocoArm(world), MujocoGripper(world)
-    mag = make_magnetometer(world, "pipette", seed)
+    mag = (make_magnetometer or default_magnetometer)(world, "pipette", seed)
     spec = world.sticker_spec("pipette")
     axis = world.object_pose("pipette").position
     beaker_xy = axis[:2] + np.array([0.10, 0.0])
-    dish_xy = axis[:2] + np.array([0.10, -0.10])
-    bulb = attach_pipette(world, PipetteBulb(max_compression=spec.max_compression), Beaker(tuple(beaker_xy)))
+    dish_xy = axis[:2] + np.array([0.10, -0.06])
+    bulb = attach_pipette(world, PipetteBulb(max_compression=spec.max_compression,
+                                             full_volume=bulb_volume(spec.max_compression)),
+                          Beaker(tuple(beaker_xy)))
     site = world.sticker_poses()["pipette"].position
     gripper.move(gripper.max_width)
     arm.place(Pose([axis[0], axis[1] - gripper.max_width / 2, site[2] - spec.thickness / 2], PAD_PLUS_Y))
@@ -216,7 +230,8 @@ def simulate_pipette(seed: int, make_magnetometer, config: PipetteConfig | None 
     means = [float(np.mean(v)) if v else float("nan") for v in vols]
     cvs = [float(np.std(v, ddof=1) / np.mean(v) * 100) if len(v) > 1 and np.mean(v) > 0 else float("nan")
            for v in vols]
-    distinct = all(means[i] < means[i + 1] for i in range(len(means) - 1)) and all(np.isfinite(means))
+    # distinct: every drop of a size larger than every drop of the size before
+    distinct = all(v for v in vols) and all(max(vols[i]) < min(vols[i + 1]) - 1e-12 for i in range(len(vols) - 1))
     return {
         "status": result.status, "reason": result.reason,
         "drop_volume_mL": vols,

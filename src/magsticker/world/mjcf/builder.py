@@ -108,7 +108,8 @@ def face_area(shape: str, radius=0.0, inner_radius=0.0, outer_radius=0.0, length
 def add_sticker(parent: ET.Element, object_name: str, name: str, shape: str, face_pos, normal,
                 x_axis, thickness: float, *, radius=0.0, inner_radius=0.0, outer_radius=0.0,
                 length=0.0, width=0.0, contact_area: float | None = None, wall: float | None = None,
-                compress_axis=(0.0, 0.0, -1.0), rgba="0.35 0.35 0.4 1") -> StickerSpec:
+                compress_axis=(0.0, 0.0, -1.0), rgba="0.35 0.35 0.4 1", travel: float | None = None,
+                stiffness: float | None = None, half_sleeve: bool = False) -> StickerSpec:
     """Attach a compressible sticker to the object body ``parent``.
 
     Args:
@@ -128,11 +129,18 @@ def add_sticker(parent: ET.Element, object_name: str, name: str, shape: str, fac
             pipette sleeve: its radial wall).
         compress_axis: (3,) direction the face moves when compressed, sticker frame
             (default -z, into the object).
+        travel: the joint's upper limit, m (default ``MAX_COMPRESSION_FRACTION * wall``).
+        stiffness: the joint's spring, N/m (default ``E * contact_area / wall``).
+        half_sleeve: a sleeve's collision geom is only its half facing +x of the sticker
+            frame (the chip's finger), a box of the wall's thickness and the contact
+            area's width; the full sleeve is drawn, without contacts. So only the pad
+            presses the sleeve's joint, and the far finger presses the tube.
     """
     wall = thickness if wall is None else wall
     area = contact_area if contact_area is not None else face_area(
         shape, radius, inner_radius, outer_radius, length, width)
-    k = STICKER_YOUNGS_MODULUS * area / wall
+    k = STICKER_YOUNGS_MODULUS * area / wall if stiffness is None else float(stiffness)
+    limit = MAX_COMPRESSION_FRACTION * wall if travel is None else float(travel)
     site, body_name, joint = f"sticker_{name}", f"sticker_{name}_body", f"sticker_{name}_compression"
     quat = frame_quat(normal, x_axis)
     sub(parent, "site", name=site, pos=face_pos, quat=quat, size="0.002", rgba="1 0 1 0.5", group="4")
@@ -140,7 +148,7 @@ def add_sticker(parent: ET.Element, object_name: str, name: str, shape: str, fac
     vol = area * thickness
     sub(body, "inertial", pos=(0, 0, -thickness / 2), mass=max(vol * STICKER_DENSITY, 1e-4),
         diaginertia="1e-7 1e-7 1e-7")
-    sub(body, "joint", name=joint, type="slide", axis=compress_axis, range=(0.0, MAX_COMPRESSION_FRACTION * wall),
+    sub(body, "joint", name=joint, type="slide", axis=compress_axis, range=(0.0, limit),
         limited="true", stiffness=k, damping=k * STICKER_DAMPING_TIME, armature=STICKER_ARMATURE,
         frictionloss="0", solreflimit="0.004 1")
     gkw = dict(rgba=rgba, friction="1.0 0.01 0.0005", condim="4", mass="0", contype="1", conaffinity="1")
@@ -150,13 +158,20 @@ def add_sticker(parent: ET.Element, object_name: str, name: str, shape: str, fac
     elif shape == "rect":
         sub(body, "geom", name=f"{body_name}_g0", type="box", size=(length / 2, width / 2, thickness / 2),
             pos=(0, 0, -thickness / 2), **gkw)
+    elif contact_area is not None and half_sleeve:  # the chip-side half of a sleeve presses its joint
+        half_w = contact_area / thickness / 2
+        sub(body, "geom", name=f"{body_name}_g0", type="box",
+            size=((outer_radius - inner_radius) / 2, half_w, thickness / 2),
+            pos=((inner_radius + outer_radius) / 2, 0, -thickness / 2), **gkw)
+        sub(body, "geom", name=f"{body_name}_look", type="cylinder", size=(outer_radius, thickness / 2),
+            pos=(0, 0, -thickness / 2), rgba=rgba, mass="0", contype="0", conaffinity="0", group="1")
     elif contact_area is not None:  # sleeve around a tube: axis along the face normal
         sub(body, "geom", name=f"{body_name}_g0", type="cylinder", size=(outer_radius, thickness / 2),
             pos=(0, 0, -thickness / 2), **gkw)
     else:
         _ring_segments(body, body_name, inner_radius, outer_radius, thickness, gkw)
     return StickerSpec(name, shape, thickness, k, site, body_name, joint, object_name, radius,
-                       inner_radius, outer_radius, length, width, MAX_COMPRESSION_FRACTION * wall)
+                       inner_radius, outer_radius, length, width, limit)
 
 
 def _ring_segments(body, body_name, r_in, r_out, thickness, gkw, n=12) -> None:

@@ -204,12 +204,23 @@ def _drawer(box, i, hx, inner_hy, z0, rng, shell, init) -> StickerSpec:
                        length=0.025, width=0.008)
 
 
+PIPETTE_TRAVEL = 0.0025  #: m, how far the pad can press the sleeve in (the chip stays >= 0.75 mm from the squeezed ring model)
+PIPETTE_STIFFNESS = 1500.0  #: N/m, the plastic tube's wall under the pad (about 1.5 N per mm)
+
+
 def add_pipette(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
     """A 10 mL plastic pipette standing in a rack, a ring sticker (sleeve) around it.
 
     The sleeve (ID 13, OD 17, H 14 mm) compresses radially toward +y (the chip
     finger grasps it from the -y side); its site is the top face centre on the axis,
     z up the pipette, x toward -y.
+
+    Only the chip-side half of the sleeve touches anything (``add_sticker(...,
+    half_sleeve=True)``): the pad pushes it, with the tube's wall under it, in by up to
+    ``PIPETTE_TRAVEL`` against ``PIPETTE_STIFFNESS``, while the far finger presses the
+    tube's rigid far wall. Under the sleeve the tube is a thin core (so the pressed wall
+    has room to move) and that far wall; above and below it the full tube. (One rigid
+    sleeve squeezed by both fingers carried no net load on its joint.)
     """
     x, y, r, length = 0.30, 0.12, 0.0065, 0.17
     rack = sub(wb, "body", name="pipette_rack", pos=(x, y, 0.0))
@@ -219,15 +230,25 @@ def add_pipette(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
             rgba="0.4 0.4 0.4 1")
     body = sub(wb, "body", name="pipette", pos=(x, y, 0.001))
     sub(body, "freejoint", name="pipette_free")
-    sub(body, "geom", name="pipette_tube", type="cylinder", size=(r, length / 2), pos=(0, 0, length / 2),
-        mass="0.008", rgba="0.9 0.9 1 0.6", friction="0.5 0.005 0.0001")
+    h, r_out, wall = 0.014, 0.0085, 0.002
+    top = 0.155  # the sleeve's top face, high on the tube, so the palm clears the bulb
+    look = dict(rgba="0.9 0.9 1 0.6", friction="0.5 0.005 0.0001")
+    margin = 0.003  # the pad (17 mm) is taller than the sleeve (14 mm): the thin part spans it
+    low, up, high = top - h - margin, top + margin, length
+    sub(body, "geom", name="pipette_tube", type="cylinder", size=(r, low / 2), pos=(0, 0, low / 2),
+        mass="0.006", **look)
+    sub(body, "geom", name="pipette_tube_top", type="cylinder", size=(r, (high - up) / 2),
+        pos=(0, 0, (up + high) / 2), mass="0.001", **look)
+    sub(body, "geom", name="pipette_core", type="cylinder", size=(0.003, (up - low) / 2), pos=(0, 0, (up + low) / 2),
+        mass="0.0005", **look)
+    sub(body, "geom", name="pipette_far_wall", type="box", size=(0.006, 0.001, (up - low) / 2),
+        pos=(0, r - 0.001, (up + low) / 2), mass="0.0005", **look)
     sub(body, "geom", name="pipette_bulb", type="sphere", size=(0.009,), pos=(0, 0, length + 0.006),
         mass="0.003", rgba="0.9 0.9 1 0.6")
-    h, r_out, wall = 0.014, 0.0085, 0.002
-    face = (0, 0, 0.155)  # high on the tube, so the palm clears the bulb
-    return [add_sticker(body, "pipette", "pipette", "ring", face, (0, 0, 1), (0, -1, 0), h,
-                        inner_radius=0.0065, outer_radius=r_out, contact_area=0.006 * h, wall=wall,
-                        compress_axis=(-1, 0, 0))]
+    return [add_sticker(body, "pipette", "pipette", "ring", (0, 0, top), (0, 0, 1), (0, -1, 0), h,
+                        inner_radius=0.0065, outer_radius=r_out, contact_area=0.012 * h, wall=wall,
+                        compress_axis=(-1, 0, 0), travel=PIPETTE_TRAVEL, stiffness=PIPETTE_STIFFNESS,
+                        half_sleeve=True)]
 
 
 BUILDERS = {
