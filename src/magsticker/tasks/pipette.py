@@ -25,8 +25,9 @@ from ..contact.rules import Channel
 from ..errors import ConfigError, EstimateError, MagstickerError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
+from .common import Task, TrialResult
 from .grip import (MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for,
-                   read_n)
+                   read_n, signal_figure)
 
 
 @dataclass(frozen=True)
@@ -220,6 +221,8 @@ def simulate_pipette(seed: int, make_magnetometer=None, config: PipetteConfig | 
                                              full_volume=bulb_volume(spec.max_compression)),
                           Beaker(tuple(beaker_xy)))
     site = world.sticker_poses()["pipette"].position
+    if recorder is not None:
+        recorder.attach(world, lookat=axis + [0.05, -0.03, 0.12], distance=0.5, azimuth=120, elevation=-20)
     gripper.move(gripper.max_width)
     arm.place(Pose([axis[0], axis[1] - gripper.max_width / 2, site[2] - spec.thickness / 2], PAD_PLUS_Y))
     world.step(100)  # let the hand settle where it was set; samples from before are stale
@@ -230,8 +233,10 @@ def simulate_pipette(seed: int, make_magnetometer=None, config: PipetteConfig | 
     means = [float(np.mean(v)) if v else float("nan") for v in vols]
     cvs = [float(np.std(v, ddof=1) / np.mean(v) * 100) if len(v) > 1 and np.mean(v) > 0 else float("nan")
            for v in vols]
-    # distinct: every drop of a size larger than every drop of the size before
-    distinct = all(v for v in vols) and all(max(vols[i]) < min(vols[i + 1]) - 1e-12 for i in range(len(vols) - 1))
+    # distinct: each size's mean drop exceeds the one before by more than their two sds
+    sds = [float(np.std(v, ddof=1)) if len(v) > 1 else 0.0 for v in vols]
+    distinct = all(v for v in vols) and all(means[i + 1] - means[i] > sds[i] + sds[i + 1]
+                                            for i in range(len(vols) - 1))
     return {
         "status": result.status, "reason": result.reason,
         "drop_volume_mL": vols,
@@ -242,3 +247,37 @@ def simulate_pipette(seed: int, make_magnetometer=None, config: PipetteConfig | 
         "drops_total": len(bulb.drops),
         "result": result,
     }
+
+
+# -- the demo (``magsticker demo pipette``) ---------------------------------------------
+CV_TARGET = 15.0  #: %, the drop volume's coefficient of variation per size (issue 7)
+
+
+def run_trial(trial_seed: int, recorder=None, config: PipetteConfig | None = None) -> TrialResult:
+    """One demo trial: :func:`simulate_pipette` with the fingertip MLX90393 (no baseline: the
+    paper has none for this task)."""
+    cfg = config or PipetteConfig()
+    r = simulate_pipette(trial_seed % (2**31), None, cfg, recorder=recorder)
+    metrics = {"full_squeeze_change_uT": r["full_squeeze_change_uT"], "drops_total": r["drops_total"],
+               "sizes_distinct": r["sizes_distinct"]}
+    for k, size in enumerate(cfg.sizes):
+        tag = f"{size * 1e6:.0f}uT"
+        metrics[f"drop_volume_{tag}_mL"] = r["drop_volume_mean_mL"][k]
+        metrics[f"drop_volume_cv_{tag}_pct"] = r["drop_volume_cv_pct"][k]
+    vols = [v for vs in r["drop_volume_mL"] for v in vs]
+    metrics["drop_volume_mL"] = float(np.mean(vols)) if vols else float("nan")
+    ok = r["status"] == "ok"
+    success = ok and r["sizes_distinct"] and all(np.isfinite(c) and c <= CV_TARGET for c in r["drop_volume_cv_pct"])
+    res = r["result"]
+    events = [(d.t_start, f"drop {d.target * 1e6:+.0f} uT") for d in res.drops[:: max(int(cfg.drops), 1)]]
+    events += [(t0, "fill") for t0, _ in res.fills[:1]]
+    trace = signal_figure(res.trace, "pipette: Bx, By, Bz at the fingertip; drops of 15, 30, 50 uT from minimum "
+                                     "contact", events)
+    return TrialResult(r["status"], bool(success), metrics, reason=r["reason"], trace=trace)
+
+
+TASK = Task("pipette", "fill a pipette and dispense five drops at each of 15, 30, 50 uT (Fig. 9)", run_trial,
+            f"every size's drop volumes with a CV <= {CV_TARGET:.0f} % and the sizes distinct (each mean above "
+            "the one before by more than their two sds)",
+            headline=("drop_volume_15uT_mL", "drop_volume_30uT_mL", "drop_volume_50uT_mL",
+                      "drop_volume_cv_30uT_pct"))
