@@ -18,6 +18,7 @@ from ..errors import EstimateError, SaturationError
 from ..robots.base import Arm, Gripper, LinearMotion
 from ..robots.pose import Pose
 from ..sensors.base import Magnetometer, Sample
+from ..units import MM, UT
 
 MIN_NOISE_SD = 0.3e-6  #: T, floor of the noise estimate (quantization of one LSB is 0.24 uT)
 SEGMENT = 0.045  #: m, longest single arm move (the default MotionLimits allow 50 mm)
@@ -126,17 +127,20 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
     w = gripper.width()
     first = read_n(mag, gripper, trace, samples)
     x0 = np.array([base(s.field) for s in first])
-    noise = max(float(np.std(x0, ddof=1)), MIN_NOISE_SD)
+    noise = robust_noise_sd(x0)
     gripper.move(w - step, speed)
     second = read_n(mag, gripper, trace, samples)
-    sign = 1.0 if mean_of(second, base) >= x0.mean() else -1.0
+    # the approach may raise the channel or lower it (a ring's falls); far from the sticker the
+    # first steps show only noise, so watch both orientations and believe the one that fires
     direction = base.values(np.eye(3))  # a projection channel's unit vector
-    oriented = Channel.projection(sign * direction, f"{'' if sign > 0 else '-'}{base.name}")
-    det = StepGradientDetector(noise, step=step, channel=oriented)
-    for s in first:
-        det.update(w, s.field, s.t)
-    for s in second:
-        det.update(gripper.width(), s.field, s.t)
+    dets = {sg: StepGradientDetector(noise, step=step, channel=Channel.projection(
+        sg * direction, f"{'' if sg > 0 else '-'}{base.name}")) for sg in (1.0, -1.0)}
+    for d in dets.values():
+        for s in first:
+            d.update(w, s.field, s.t)
+        for s in second:
+            d.update(gripper.width(), s.field, s.t)
+    sign = 1.0 if mean_of(second, base) >= x0.mean() else -1.0
     target = w - step
     pushing = None
     while True:
@@ -152,8 +156,15 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
             return MinimumContact(width, mean_of(got, base), noise, sign, pushing)
         if pushing is not None:
             continue
-        for s in got:
-            ev = det.update(width, s.field, s.t)
+        events = []
+        for s in got + [None]:
+            evs = {sg: (d.update(width, s.field, s.t) if s is not None else d.end_step())  # a stalled step
+                   for sg, d in dets.items()}                                            # is a step too
+            hit = [(sg, e) for sg, e in evs.items() if e is not None]
+            if hit:
+                sign = hit[0][0]
+            events.append(hit[0][1] if hit else None)
+        for s, ev in zip(got + [got[-1]], events):
             if ev is not None and ev.width > accept_below:
                 trace.mark(s.t, f"flat signal at {ev.width * 1e3:.1f} mm: wider than the object, pushing it")
                 pushing = ev
@@ -165,6 +176,16 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
                 return MinimumContact(gripper.width(), mean_of(held, base), noise, sign, ev)
 
 
+def robust_noise_sd(x: np.ndarray) -> float:
+    """The noise sd of one sample of a still signal ``x`` (N,) T, from the median absolute
+    successive difference (a step or a stale sample among them does not inflate it, as it
+    would the plain sd), floored at ``MIN_NOISE_SD``."""
+    d = np.diff(np.asarray(x, float))
+    if len(d) < 2:
+        return MIN_NOISE_SD
+    return max(float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0)), MIN_NOISE_SD)
+
+
 def move_in_segments(arm: Arm, target_position, speed: float = 0.03) -> None:
     """Move the pad to ``target_position`` (3,) m in straight segments of at most ``SEGMENT``."""
     start = arm.pose().position
@@ -172,6 +193,17 @@ def move_in_segments(arm: Arm, target_position, speed: float = 0.03) -> None:
     n = max(int(np.ceil(np.linalg.norm(delta) / SEGMENT)), 1)
     for k in range(1, n + 1):
         arm.move(LinearMotion(Pose(start + delta * k / n, arm.pose().rotation), speed))
+
+
+def signal_figure(trace: SignalTrace, title: str, events=()):
+    """The demo figure's `common.Trace` of ``trace``: Bx, By, Bz (uT) and the opening (mm)
+    against time from the first sample (s); ``events`` (t s, label) marked."""
+    from .common import Trace
+
+    t, f, w = trace.arrays()
+    t0 = t[0] if len(t) else 0.0
+    return Trace(t - t0, "time, s", {f"B{a}": f[:, k] / UT for k, a in enumerate("xyz")},
+                 {"opening, mm": w / MM}, [(float(te - t0), label) for te, label in events], title)
 
 
 def plot_trace(trace: SignalTrace, path, title: str, spans=(), span_label: str = "") -> None:
