@@ -338,12 +338,19 @@ class FrankyArm(Arm):
             self.settle()
 
     def settle(self) -> bool:
-        """Wait until the measured pad stops moving; True if it did within the timeout."""
+        """Wait until the measured pad stops moving; True if it did within the timeout.
+
+        Reads the newest streamed pose (no wait for a fresh one: a slow stream must not turn
+        a settled arm into an error)."""
         deadline = time.monotonic() + self.settle_timeout
-        last = self.pose().position
+        got = self._streamer.ring.latest()
+        if got is None:
+            return False
+        last = got[1].position
         while time.monotonic() < deadline:
             time.sleep(0.01)
-            now = self.pose().position
+            got = self._streamer.ring.latest()
+            now = got[1].position
             if np.linalg.norm(now - last) < self.settle_tolerance:
                 return True
             last = now
