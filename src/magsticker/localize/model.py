@@ -46,7 +46,7 @@ def bin_scan(scan: Scan, k: int) -> dict:
 
 
 #: largest step of one iteration per parameter (mm, mm, mm, rad, rad, log, uT x3, ms)
-MAX_STEP = np.array([3.0, 3.0, 3.0, 0.05, 0.05, 0.3, 50.0, 50.0, 50.0, 10.0])
+MAX_STEP = np.array([5.0, 5.0, 5.0, 0.1, 0.1, 0.3, 50.0, 50.0, 50.0, 10.0])
 
 
 def _tube(sticker: StickerSpec) -> bool:
@@ -378,11 +378,13 @@ class ModelLocalizer(Localizer):
         p_peak = pad[int(np.argmax(dev))]
         if len(sizes) == 1:
             du = ((p_peak - origin) @ u) + np.array([-3.0, 0.0, 3.0]) * MM
-            dv = ((p_peak - origin) @ v) + np.arange(-45, 45.1, 5.0) * MM
+            # a strong field is near the pass; a weak one may be far to either side
+            reach = 20 if dev.max() > 40 * UT else 45
+            dv = ((p_peak - origin) @ v) + np.arange(-reach, reach + 0.1, 5.0) * MM
         else:
             du = ((p_peak - origin) @ u) + np.arange(-12, 12.1, 4.0) * MM
             dv = ((p_peak - origin) @ v) + np.arange(-12, 12.1, 4.0) * MM
-        dn = np.array([5, 8, 11, 15, 20, 27, 36, 45]) * MM + ((origin - p_peak) @ n)
+        dn = np.array([5, 8, 12, 17, 24, 34, 45]) * MM + ((origin - p_peak) @ n)
         G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
         centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
         # the compiled path knows the uniform magnet only: a registered profile takes the model's

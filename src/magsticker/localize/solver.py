@@ -32,7 +32,7 @@ def soft_l1(r: np.ndarray, f_scale: float) -> tuple[float, np.ndarray]:
 
 
 def least_squares_lm(fun, jac, x0, lo, hi, f_scale: float = 2.0, max_iter: int = 50,
-                     xtol: float = 1e-6, ftol: float = 1e-7, max_step=None) -> Solution:
+                     xtol: float = 1e-4, ftol: float = 1e-6, max_step=None) -> Solution:
     """Minimize the soft-L1 cost of ``fun(x)`` within ``lo <= x <= hi``.
 
     ``max_step`` (per parameter, in its own units) bounds every step: a poorly determined
