@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..device import Device
 from .pose import Pose
 
 
@@ -60,22 +61,8 @@ class PoseTrace:
         return self.rotation[idx]
 
 
-class Arm(abc.ABC):
+class Arm(Device, abc.ABC):
     """A robot arm that moves a fingertip in Cartesian space."""
-
-    def connect(self) -> None:  # noqa: B027
-        """Connect to the robot."""
-
-    def disconnect(self) -> None:  # noqa: B027
-        """Release the robot."""
-
-    def __enter__(self):
-        self.connect()
-        return self
-
-    def __exit__(self, *exc):
-        self.disconnect()
-        return False
 
     @abc.abstractmethod
     def now(self) -> float:
@@ -115,24 +102,10 @@ class Arm(abc.ABC):
     default_speed: float = 0.01  #: m/s
 
 
-class Gripper(abc.ABC):
+class Gripper(Device, abc.ABC):
     """A parallel gripper. Widths in m, speeds in m/s, forces in N."""
 
     max_width: float = 0.08
-
-    def connect(self) -> None:  # noqa: B027
-        pass
-
-    def disconnect(self) -> None:  # noqa: B027
-        pass
-
-    def __enter__(self):
-        self.connect()
-        return self
-
-    def __exit__(self, *exc):
-        self.disconnect()
-        return False
 
     @abc.abstractmethod
     def width(self) -> float:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..device import Device
 from ..errors import StaleDataError
 
 
@@ -61,7 +62,7 @@ class SensorStats:
         return dict(self.__dict__)
 
 
-class Magnetometer(abc.ABC):
+class Magnetometer(Device, abc.ABC):
     """A 3-axis magnetometer streaming samples.
 
     Use as a context manager: ``with SerialMagnetometer(url) as mag: ...``.
@@ -69,20 +70,6 @@ class Magnetometer(abc.ABC):
 
     rate_hz: float = 100.0
     stats: SensorStats
-
-    def connect(self) -> None:  # noqa: B027 - optional for backends without a connection
-        """Open the device."""
-
-    def disconnect(self) -> None:  # noqa: B027
-        """Close the device."""
-
-    def __enter__(self):
-        self.connect()
-        return self
-
-    def __exit__(self, *exc):
-        self.disconnect()
-        return False
 
     @abc.abstractmethod
     def read(self, timeout: float = 1.0) -> Sample:

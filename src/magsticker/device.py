@@ -1,0 +1,21 @@
+"""What every device (arm, gripper, magnetometer) shares: open, close, context manager."""
+
+from __future__ import annotations
+
+
+class Device:
+    """Use as ``with device: ...``; backends without a connection keep the no-op methods."""
+
+    def connect(self) -> None:  # noqa: B027 - optional for backends without a connection
+        """Open the device."""
+
+    def disconnect(self) -> None:  # noqa: B027
+        """Close the device."""
+
+    def __enter__(self):
+        self.connect()
+        return self
+
+    def __exit__(self, *exc):
+        self.disconnect()
+        return False
