@@ -34,13 +34,24 @@ from .common import Task, Trace, TrialResult
 
 PAD_DOWN = np.diag([1.0, -1.0, -1.0])  #: pad facing down, hand horizontal pointing -y (off the table edge)
 VISION_ERROR = (5 * MM, 20 * MM)  #: range of the vision stand-in's error magnitude in the table plane, m
-DISC_FACE_Z = 0.005  #: m, nominal height of the disc's face (bow 3 mm + disc 2 mm on the table)
-KEY_MID_Z = 0.0025  #: m, nominal middle of the key's thickness at the bow
+DISC_FACE_Z = 0.0043  #: m, nominal height of the disc's face (bow 2.3 mm + disc 2 mm on the table)
+KEY_MID_Z = 0.00215  #: m, nominal middle of the key's thickness at the bow
 SCAN_STANDOFF = 0.010  #: m, pad above the face while localizing
 GRASP_FORCE = 20.0  #: N, the paper's grasp
 LIFT = 0.03  #: m
 SUCCESS_TOL = 0.5 * MM  #: the keyway's clearance per side in the MuJoCo lock
 METHODS = {"gauss-2d": Gauss2D, "model": ModelLocalizer}
+#: hand pointing down, pad facing +y (away from the door), fingers closing along the door's
+#: normal: the chip finger's back faces the ring, the key hangs below the fingertips
+SCAN_POSE = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]) @ PAD_DOWN
+KEY_OFFSET = 4 * MM  #: chip to the blade's mid-plane along the pad normal (chip depth 2 + key and magnet 2, the paper)
+BLADE_REACH = 68 * MM  #: chip to the blade's tip along the fingers (the key's drawing: disc centre 18 mm past the bow's end, blade 50 mm)
+CHIP_DEPTH = 2 * MM  #: chip behind the pad surface
+RING_STANDOFF = 24 * MM  #: chip to the ring's face while scanning (the finger's back is 20 mm behind the chip)
+PRE_INSERT = 10 * MM  #: blade tip to the ring's face before the insertion
+INSERT_DEPTH = 25 * MM  #: how far the blade tip goes past the ring's face (ring 1.5 + door 20 + 3.5 into the plug)
+LOCK_VISION_ERROR = (5 * MM, 20 * MM)  #: the vision stand-in's error on the keyhole, in the door plane, m
+INSERT_SPEED = 0.01  #: m/s
 
 
 def user_disc(center) -> StickerSpec:
@@ -55,8 +66,9 @@ def make_world(trial_seed: int):
     from ..world.mujoco_sensor import MujocoMagnetometer
     from ..world.mujoco_world import build_world
 
-    w = build_world(objects=("key",), seed=trial_seed % (2**31))
-    arm = MujocoArm(w, MotionLimits(max_step=0.12))
+    w = build_world(objects=("key", "lock"), seed=trial_seed % (2**31))
+    # the hand turns 90 degrees at once between the ring scan and the insertion, and in the lock
+    arm = MujocoArm(w, MotionLimits(max_step=0.12, max_rotation=np.radians(91.0)))
     return w, arm, MujocoGripper(w), MujocoMagnetometer(w, trial_seed=trial_seed)
 
 
@@ -112,6 +124,113 @@ class _Logged:
         return [self._keep(s) for s in self._mag.read_available()]
 
 
+def user_ring(center) -> StickerSpec:
+    """The lock's ring (ID 16, OD 26, T 1.5 mm) as its user knows it, at ``center`` (3,) m, facing +y."""
+    return StickerSpec(name="lock", shape="ring", inner_radius=8 * MM, outer_radius=13 * MM, thickness=1.5 * MM,
+                       remanence=4000 * UT, center=np.asarray(center, float),
+                       normal=np.array([0.0, 1.0, 0.0])).ideal()
+
+
+def lock_vision_error(rng) -> np.ndarray:
+    """(3,) m: a random direction in the door plane (x, z), magnitude uniform in ``LOCK_VISION_ERROR``."""
+    a, r = rng.uniform(0, 2 * np.pi), rng.uniform(*LOCK_VISION_ERROR)
+    return np.array([r * np.cos(a), 0.0, r * np.sin(a)])
+
+
+class _BackFacing:
+    """The magnetometer as a chip facing the ring would read it: the chip reads the ring
+    through the back of its finger, so its Bz is the negative of the paper's (whose chip
+    faced the magnet). Gauss-2d (Eq. 4 from a positive start amplitude) sees -Bz, -Bx."""
+
+    def __init__(self, mag):
+        self._mag = mag
+
+    def __getattr__(self, name):
+        return getattr(self._mag, name)
+
+    @staticmethod
+    def _flip(s):
+        import dataclasses
+
+        f = np.asarray(s.field, float) * np.array([-1.0, 1.0, -1.0])
+        return dataclasses.replace(s, field=f)
+
+    def read(self, timeout: float = 1.0):
+        return self._flip(self._mag.read(timeout))
+
+    def read_available(self):
+        return [self._flip(s) for s in self._mag.read_available()]
+
+
+def insertion_pad_pose(center, tip_gap: float) -> Pose:
+    """Pad pose (pad down, fingers -y) that puts the blade's tip ``tip_gap`` m in front of
+    the ring face at ``center`` (3,), the chip ``KEY_OFFSET`` above the keyway's axis."""
+    chip = np.asarray(center, float) + np.array([0.0, BLADE_REACH + tip_gap, KEY_OFFSET])
+    return Pose(chip - CHIP_DEPTH * np.array([0.0, 0.0, 1.0]), PAD_DOWN)
+
+
+def unlock(world, arm, mag, seen: np.ndarray, method: str | None, score_fn=None) -> dict:
+    """Carry the held key to the lock's vision position ``seen`` (ring face centre), localize
+    the ring there (unless ``method`` is None), insert along -y (the door's normal) and turn
+    180 degrees. ``score_fn()`` is called at the pre-insertion pose (scoring only)."""
+    up = arm.pose().translated([0, 0, 0.10])
+    arm.move(LinearMotion(up, 0.05))
+    scan_pad = seen + np.array([0.0, RING_STANDOFF + CHIP_DEPTH, 0.0])
+    arm.move(LinearMotion(Pose(scan_pad + [0, 0.06, 0.04], SCAN_POSE), 0.05))
+    arm.move(LinearMotion(Pose(scan_pad, SCAN_POSE), 0.03))
+    world.step(100)
+    if method is None:
+        center = seen.copy()
+    else:
+        loc = METHODS[method]().localize(arm, _BackFacing(mag) if method == "gauss-2d" else mag, user_ring(seen))
+        if not loc.ok:
+            raise EstimateError(loc.status, loc.reason)
+        if method == "gauss-2d":  # the chip sits on the ring's axis; the face's depth is the known door plane
+            chip = arm.pose().position - CHIP_DEPTH * np.array([0.0, 1.0, 0.0])
+            center = np.array([chip[0], seen[1], chip[2]])
+        else:
+            center = np.array([loc.position[0], seen[1], loc.position[2]])
+    # back off, turn the hand horizontal (fingers toward the door) and line the blade up
+    here = arm.pose().position
+    arm.move(LinearMotion(Pose(here + [0, 0.06, 0.04], SCAN_POSE), 0.03))
+    pre = insertion_pad_pose(center, PRE_INSERT)
+    arm.move(LinearMotion(Pose(pre.position + [0, 0.03, 0], PAD_DOWN), 0.05))
+    arm.move(LinearMotion(pre, 0.02))
+    world.step(200)
+    scored = score_fn() if score_fn is not None else {}
+    arm.move(LinearMotion(insertion_pad_pose(center, -INSERT_DEPTH), INSERT_SPEED))
+    turned = 0.0
+    try:  # turn 180 degrees about the blade's axis, in two halves
+        axis_pt = center + np.array([0.0, 0.0, 0.0])
+        for k in (1, 2):
+            a = np.pi / 2 * k
+            r = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+            p0 = insertion_pad_pose(center, -INSERT_DEPTH)
+            p = axis_pt + r @ (p0.position - axis_pt)
+            p[1] = p0.position[1]
+            arm.move(LinearMotion(Pose(p, r @ PAD_DOWN), 0.01))
+            turned = a
+    except MagstickerError as e:
+        scored["turn_error"] = str(e)
+    scored["turned_deg"] = float(np.degrees(turned))
+    return {"center": center, **scored}
+
+
+def key_tip_error(world) -> dict:
+    """Scoring only: the blade's tip and a point 25 mm behind it against the keyway axis (mm)."""
+    kp = world.object_pose("key")
+    ring = world.sticker_poses()["lock"].position
+    out = {}
+    for name, along in (("tip", 0.050), ("back", 0.025)):
+        p = kp.position + kp.rotation @ np.array([0.0, -along, 0.001])
+        out[name] = (p - ring)[[0, 2]] / MM
+    ex = max(abs(out["tip"][0]), abs(out["back"][0]))
+    ez = max(abs(out["tip"][1]), abs(out["back"][1]))
+    return {"insertion_error_mm": float(np.hypot(*out["tip"])), "insertion_error_x_mm": float(ex),
+            "insertion_error_z_mm": float(ez),
+            "inserted": bool(ex <= SUCCESS_TOL / MM and ez <= SUCCESS_TOL / MM)}
+
+
 def score(world, mag, run: dict, key_z0: float) -> dict:
     """Grasp error (chip to the disc's true centre, table plane) and whether the key was lifted."""
     face = run["disc_at_grasp"]
@@ -122,30 +241,44 @@ def score(world, mag, run: dict, key_z0: float) -> dict:
 
 
 def run_trial(trial_seed: int, recorder=None, method: str = "gauss-2d") -> TrialResult:
-    """One trial: magnetic localization and the vision-only baseline on the same key."""
+    """One trial: magnetic localization (disc, then ring) and vision alone on the same key and lock."""
     rng = np.random.default_rng([trial_seed, 0x4E7])
     err = vision_error(rng)
+    lerr = lock_vision_error(rng)
     out = {}
+    nan = {"insertion_error_mm": float("nan"), "inserted": False, "plug_turn_deg": 0.0}
     for magnetic in (True, False):
         w, arm, gripper, mag = make_world(trial_seed)
         disc = w.sticker_poses()["key"].position.copy()  # scoring only
+        ring = w.sticker_poses()["lock"].position.copy()  # scoring only
         key_z0 = w.object_pose("key").position[2]
+        m = method if magnetic else None
         try:
-            run = pick(w, arm, gripper, mag, disc + err, method if magnetic else None,
-                       recorder if magnetic else None)
+            run = pick(w, arm, gripper, mag, disc + err, m, recorder if magnetic else None)
+            run["disc_at_grasp"] = disc
+            sc = score(w, mag, run, key_z0)
+            if not sc["held"]:
+                out[magnetic] = ({**sc, **nan, "reason": "key not held"}, run)
+                continue
+            u = unlock(w, arm, mag, ring + lerr, m, lambda: key_tip_error(w))
+            sc.update({k: v for k, v in u.items() if k != "center"})
+            sc["plug_turn_deg"] = float(np.degrees(w.data.qpos[w.model.jnt_qposadr[
+                w.model.joint("lock_plug_turn").id]]))
+            sc["ring_error_mm"] = float(np.linalg.norm((u["center"] - ring)[[0, 2]])) / MM
         except MagstickerError as e:
             if magnetic:
-                return TrialResult("failed", False, {"vision_error_mm": float(np.linalg.norm(err)) / MM},
+                return TrialResult("failed", False, {"vision_error_mm": float(np.linalg.norm(err)) / MM,
+                                                     "lock_vision_error_mm": float(np.linalg.norm(lerr)) / MM},
                                    reason=str(e))
-            out[magnetic] = ({"grasp_error_mm": float("nan"), "held": False}, None)
+            out[magnetic] = ({"grasp_error_mm": float("nan"), "held": False, **nan}, None)
             continue
-        run["disc_at_grasp"] = disc
-        out[magnetic] = (score(w, mag, run, key_z0), run)
+        out[magnetic] = (sc, run)
     (m, run), (b, _) = out[True], out[False]
-    metrics = {"vision_error_mm": float(np.linalg.norm(err)) / MM, **m, "method": method}
-    success = m["held"] and m["grasp_error_mm"] <= SUCCESS_TOL / MM
-    baseline = {**b, "success": bool(b["held"] and b["grasp_error_mm"] <= SUCCESS_TOL / MM)}
-    return TrialResult("ok", bool(success), metrics, baseline=baseline, trace=_trace(run))
+    metrics = {"vision_error_mm": float(np.linalg.norm(err)) / MM,
+               "lock_vision_error_mm": float(np.linalg.norm(lerr)) / MM, **m, "method": method}
+    success = bool(m["held"] and m.get("inserted", False))
+    baseline = {**b, "success": bool(b["held"] and b.get("inserted", False))}
+    return TrialResult("ok", success, metrics, baseline=baseline, trace=_trace(run))
 
 
 def _trace(run: dict) -> Trace:
@@ -154,6 +287,7 @@ def _trace(run: dict) -> Trace:
                  "key: gauss-2d localization of the disc (30 mm then 10 mm passes in x and y)")
 
 
-TASK = Task("key", "localize the key's disc and grasp it at 20 N (Fig. 8A-B; the lock phase is not run)",
-            run_trial, f"key held after the lift with the chip within {SUCCESS_TOL / MM:.1f} mm of the disc's "
-            "centre (the keyway's clearance per side)", headline=("grasp_error_mm",))
+TASK = Task("key", "localize the key's disc, grasp it at 20 N, localize the lock's ring, insert and turn (Fig. 8)",
+            run_trial, f"blade within {SUCCESS_TOL / MM:.1f} mm of the keyway's axis in x and z, at its tip and "
+            "25 mm behind it, at the pre-insertion pose (the keyway's clearance per side)",
+            headline=("insertion_error_mm", "grasp_error_mm"))

@@ -30,7 +30,8 @@ TABLE_FRICTION = 0.35
 
 KEY_BLADE = (0.008, 0.050, 0.002)  #: width, length, thickness of the blade, m
 KEYWAY_CLEARANCE = 0.0005  #: m per side between the key blade and the keyway
-LOCK_CENTRE = np.array([0.70, 0.12, 0.20])  #: keyhole centre on the door's front face, m
+LOCK_CENTRE = np.array([0.45, 0.13, 0.15])  #: keyhole centre on the door's front face (facing +y), m
+LOCK_PANEL = (0.065, 0.025)  #: half width (x) and height (z) of the slotted panel round the keyhole, m (clears the pipette and ketchup)
 DOOR_THICKNESS = 0.02  #: m
 TOOLBOX_CENTRE = (0.68, -0.26)  #: x, y of the toolbox's bottom centre, m
 DRAWER_OPEN_RANGE = (0.03, 0.06)  #: m, how far each drawer starts open (uniform)
@@ -54,14 +55,17 @@ def add_key(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
     """A metal key lying across the table edge, its bow (with the disc sticker) overhanging.
 
     Origin on the table edge line; the blade lies on the table along -y, the bow
-    overhangs along +y, so the lower finger can pass under the sticker.
+    overhangs along +y, so the lower finger can pass under the sticker. The bow is 2.3 mm
+    thick and the disc (T 2 mm) sits on it: gripped at 20 N the disc compresses to its
+    1.3 mm (the limit is soft) and the blade's mid-plane lies 4.0 mm from the chip (measured),
+    the paper's offset.
     """
     w, length, t = KEY_BLADE
     body = sub(wb, "body", name="key", pos=(0.40, TABLE_EDGE_Y, 0.0))
     sub(body, "freejoint", name="key_free")
     sub(body, "geom", name="key_blade", type="box", size=(w / 2, length / 2, t / 2),
         pos=(0, -length / 2, t / 2), density="7800", rgba="0.8 0.75 0.5 1", friction="0.5 0.005 0.0001")
-    bow_half = (0.015, 0.016, 0.0015)
+    bow_half = (0.015, 0.016, 0.00115)  # 2.3 mm: the grasped blade mid-plane 4.0 mm from the chip
     sub(body, "geom", name="key_bow", type="box", size=bow_half, pos=(0, bow_half[1] - 0.002, bow_half[2]),
         density="1200", rgba="0.2 0.3 0.7 1", friction="0.6 0.005 0.0001")
     face = (0.0, 0.018, 2 * bow_half[2] + 0.002)
@@ -69,17 +73,25 @@ def add_key(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
 
 
 def add_lock(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
-    """A vertical door panel facing the robot (-x) with a keyway and a ring sticker around it.
+    """A vertical door panel on the table facing +y (the table's edge, where the key lies),
+    with a keyway and a ring sticker (ID 16, OD 26, T 1.5 mm, the paper's) around it.
 
-    The keyway is a horizontal slot, blade width + 2 * ``KEYWAY_CLEARANCE`` along y and
+    The keyway is a horizontal slot, blade width + 2 * ``KEYWAY_CLEARANCE`` along x and
     blade thickness + 2 * ``KEYWAY_CLEARANCE`` along z, through the door and into a plug
-    that turns on a hinge about x (the lock's cylinder).
+    that turns on a hinge about y (the lock's cylinder). The key, gripped pad-down with
+    the hand pointing -y, enters it along -y.
     """
     c = LOCK_CENTRE
-    door = sub(wb, "body", name="lock", pos=(c[0] + DOOR_THICKNESS / 2, c[1], c[2]))
+    # the door body's frame: x = world -y (into the door), y = world x, z = world z
+    door = sub(wb, "body", name="lock", pos=(c[0], c[1] - DOOR_THICKNESS / 2, c[2]), quat=(0.7071068, 0, 0, -0.7071068))
     slot = (KEY_BLADE[0] / 2 + KEYWAY_CLEARANCE, KEY_BLADE[2] / 2 + KEYWAY_CLEARANCE)
-    panel = (0.15, 0.20)  # half width (y), half height (z)
-    _slotted_plate(door, "lock_door", DOOR_THICKNESS / 2, panel, slot, "0.85 0.85 0.8 1")
+    hw, hh = LOCK_PANEL
+    _slotted_plate(door, "lock_door", DOOR_THICKNESS / 2, (hw, hh), slot, "0.85 0.85 0.8 1")
+    # a leg down to the table; nothing above the panel, so the hand (its housing 200 mm
+    # along the fingers' axis, here the door's normal) clears the door while scanning
+    leg = (c[2] - hh) / 2
+    sub(door, "geom", name="lock_door_leg", type="box", size=(DOOR_THICKNESS / 2, hw, leg), pos=(0, 0, -hh - leg),
+        rgba="0.85 0.85 0.8 1")
     plug = sub(door, "body", name="lock_plug", pos=(DOOR_THICKNESS / 2 + 0.0125, 0, 0))
     sub(plug, "joint", name="lock_plug_turn", type="hinge", axis="1 0 0", range=(0.0, math.pi),
         frictionloss="0.05", damping="0.01")
