@@ -142,17 +142,17 @@ class _BackFacing:
     through the back of its finger, so its Bz is the negative of the paper's (whose chip
     faced the magnet). Gauss-2d (Eq. 4 from a positive start amplitude) sees -Bz, -Bx."""
 
-    def __init__(self, mag):
+    def __init__(self, mag, tare=None):
         self._mag = mag
+        self._tare = np.zeros(3) if tare is None else np.asarray(tare, float)
 
     def __getattr__(self, name):
         return getattr(self._mag, name)
 
-    @staticmethod
-    def _flip(s):
+    def _flip(self, s):
         import dataclasses
 
-        f = np.asarray(s.field, float) * np.array([-1.0, 1.0, -1.0])
+        f = (np.asarray(s.field, float) - self._tare) * np.array([-1.0, 1.0, -1.0])
         return dataclasses.replace(s, field=f)
 
     def read(self, timeout: float = 1.0):
@@ -177,12 +177,17 @@ def unlock(world, arm, mag, seen: np.ndarray, method: str | None, score_fn=None)
     arm.move(LinearMotion(up, 0.05))
     scan_pad = seen + np.array([0.0, RING_STANDOFF + CHIP_DEPTH, 0.0])
     arm.move(LinearMotion(Pose(scan_pad + [0, 0.06, 0.04], SCAN_POSE), 0.05))
+    # tare: the key's own disc, 2 mm from the chip, reads ~400 uT here and moves with the
+    # chip; 60 mm back from the door the ring adds under 1 uT
+    world.step(100)
+    mag.clear()
+    tare = np.median([mag.read().field for _ in range(50)], axis=0)
     arm.move(LinearMotion(Pose(scan_pad, SCAN_POSE), 0.03))
     world.step(100)
     if method is None:
         center = seen.copy()
     else:
-        loc = METHODS[method]().localize(arm, _BackFacing(mag) if method == "gauss-2d" else mag, user_ring(seen))
+        loc = METHODS[method]().localize(arm, _BackFacing(mag, tare) if method == "gauss-2d" else mag, user_ring(seen))
         if not loc.ok:
             raise EstimateError(loc.status, loc.reason)
         if method == "gauss-2d":  # the chip sits on the ring's axis; the face's depth is the known door plane
