@@ -155,14 +155,14 @@ def test_squeezing_the_key_disc_compresses_it_more_the_deeper_it_is_commanded():
     w, arm, gripper = make(objects=("key",))
     face = w.sticker_poses()["key"].position
     gripper.move(0.03)
-    # hand centred on the key's thickness (bow 3 mm + sticker 2 mm): pad 15 mm above the middle
-    arm.place(Pose([face[0], face[1], 0.0025 + 0.015], PAD_DOWN))
+    # hand centred on the key's thickness (bow 2.3 mm + sticker 2 mm): pad 15 mm above the middle
+    arm.place(Pose([face[0], face[1], 0.00215 + 0.015], PAD_DOWN))
     w.step(50)
     seen, every10 = [], []
     w.add_sensor_callback(lambda t, chip, stickers, comp: seen.append((t, comp["key"])))
     w.add_sensor_callback(lambda t, *_: every10.append(t), every=10)
     results = []
-    for width in (0.006, 0.0045, 0.004, 0.0035):
+    for width in (0.006, 0.0038, 0.0033, 0.0028):
         gripper.move(width, 0.01)
         results.append(w.compression("key"))
     delta = np.array([r[0] for r in results])
