@@ -66,14 +66,17 @@ TIP_RADIUS = 1.8e-3  #: m, outer radius of the pipette tip
 HARKINS_BROWN = 0.6  #: fraction of the ideal Tate volume that falls
 BULB_FULL_VOLUME = 1.0 * ML  #: m^3 displaced at the sleeve's full travel
 DROP_RESIDUAL = 0.1  #: fraction of a drop volume left at the tip after it falls
-SLEEVE_CONTACT_AREA = 0.012 * 0.014  #: m^2, the pad on the chip-side half sleeve (12 mm wide, 14 mm high)
-DENT_VOLUME_FACTOR = 0.5  #: displaced volume / (contact area * indentation): a paraboloidal dent
+SLEEVE_CONTACT_AREA = 0.017 * 0.014  #: m^2, the bulb's diameter (17 mm) times the sleeve's height (14 mm)
+DENT_VOLUME_FACTOR = 1.0  #: displaced volume / (area * squeeze): a thin-walled tube pressed flat by
+#: delta loses about its diameter times delta of cross-section (not only the dent under the pad)
 
 
 def bulb_volume(travel: float, area: float = SLEEVE_CONTACT_AREA, factor: float = DENT_VOLUME_FACTOR) -> float:
-    """Volume (m^3) the pipette's wall displaces when the pad dents it by ``travel`` m: the
-    contact ``area`` (m^2) times the indentation, times ``factor`` (the dent tapers off
-    around the pad). The MuJoCo pipette: 0.084 mL per mm of the sleeve's compression."""
+    """Volume (m^3) the pipette's bulb displaces when the pad squeezes it by ``travel`` m:
+    ``area`` (m^2; the bulb's diameter times the squeezed height) times the squeeze, times
+    ``factor``. A thin-walled tube pressed flat by delta loses about diameter * delta of its
+    cross-section. The MuJoCo pipette: 0.24 mL per mm of the sleeve's compression (the
+    earlier 0.084 mL/mm, the dent under the pad alone, drew up at most 0.18 mL)."""
     return factor * _positive("bulb_volume area", area, "m^2") * _positive("bulb_volume travel", travel, "m")
 
 

@@ -39,11 +39,19 @@ class PipetteConfig:
         drops: drops per size.
         increment: finger travel per increment while squeezing toward a target, m.
         hold_time: hold after each drop target is reached, s.
-        fill_force: grasp force of the full squeeze, N.
+        fill_force: grasp force of the full squeeze, N. The sleeve (1500 N/m) reaches its
+            2.5 mm travel at 3.75 N; the gripper's 20 N pushed it 0.6 mm past that soft
+            limit, where the chip saturates.
         step, speed, min_width: minimum contact (see ``grip.close_to_minimum_contact``).
         pipette_width: the sleeve's width across the grasp (vision's size), m.
-        extra_close: how far past minimum contact the hold closes, m (minimum contact
-            alone is too light a grip to lift the pipette: it slides down the fingers).
+        extra_close: how far inside the minimum-contact opening the hold grasp aims, m.
+        hold_force: the hold's grasp force, N. The hold is force-controlled: minimum
+            contact on the sleeve may come out a millimetre wide (the 'object width
+            reached' branch), and a hold at a fixed opening past it then barely touches
+            the sleeve: the pipette slid 17 mm down the fingers on the lift, the pad ended
+            above the sleeve and the full squeeze never compressed it (7 of 10 trials).
+            A light force grips the same way whatever that error, and leaves most of the
+            sleeve's travel for the fill.
         refill_each_drop: fill before every drop and squeeze each by ``size`` from minimum
             contact; otherwise fill once per size and squeeze by 1, 2, .. 5 times ``size``
             (the paper's way, which needs a full-squeeze range over 5 times the largest size).
@@ -55,7 +63,7 @@ class PipetteConfig:
     drops: int = 5
     increment: float = 0.05e-3
     hold_time: float = 0.5
-    fill_force: float = 20.0
+    fill_force: float = 6.0
     step: float = 2e-3
     speed: float = 0.01
     min_width: float = 0.005
@@ -65,6 +73,7 @@ class PipetteConfig:
     carry_speed: float = 0.05
     extra_close: float = 1.0e-3
     refill_each_drop: bool = True
+    hold_force: float = 0.6
 
     def __post_init__(self):
         if not self.sizes or any(not s > 0 for s in self.sizes) or int(self.drops) < 1:
@@ -120,8 +129,7 @@ def run_pipette(arm: Arm, gripper: Gripper, mag: Magnetometer, beaker_xy, dish_x
     except EstimateError as e:
         res.status, res.reason = "failed", f"grasp: {e.reason}"
         return res
-    contact_w = res.contact.width - cfg.extra_close
-    gripper.move(contact_w, cfg.speed)
+    contact_w = _hold(gripper, cfg, res.contact.width)
     here = np.asarray(arm.pose().position[:2], float)
     offset = here - arm.pose().position[:2]
     try:
@@ -138,12 +146,19 @@ def run_pipette(arm: Arm, gripper: Gripper, mag: Magnetometer, beaker_xy, dish_x
                 steps = 1 if cfg.refill_each_drop else j + 1
                 res.drops.append(_drop(res, gripper, mag, cfg, ch, k, base + res.squeeze_sign * steps * size, base))
                 if cfg.refill_each_drop:
-                    gripper.move(contact_w, cfg.speed)
-            gripper.move(contact_w, cfg.speed)
+                    _hold(gripper, cfg, contact_w)
+            _hold(gripper, cfg, contact_w)
             read_n(mag, gripper, tr, 20)
     except MagstickerError as e:
         res.status, res.reason = "failed", str(e)
     return res
+
+
+def _hold(gripper, cfg, width: float) -> float:
+    """Grasp at ``cfg.hold_force`` around ``width`` m (the sleeve's opening); the opening
+    reached, m. From a squeeze the fingers open back until the sleeve pushes with that force."""
+    gripper.grasp(width - cfg.extra_close, cfg.speed, cfg.hold_force, epsilon_inner=0.006, epsilon_outer=0.006)
+    return gripper.width()
 
 
 def _fill(res, arm, gripper, mag, cfg, ch, contact_w, beaker_xy) -> None:
@@ -158,7 +173,7 @@ def _fill(res, arm, gripper, mag, cfg, ch, contact_w, beaker_xy) -> None:
     if not np.isfinite(res.full_change):
         res.full_change = full - base
         res.squeeze_sign = 1.0 if full > base else -1.0
-    gripper.move(contact_w, cfg.speed)
+    _hold(gripper, cfg, contact_w)
     read_for(mag, gripper, tr, 0.5)
     res.fills.append((t0, tr.t[-1]))
     tr.mark(tr.t[-1], "filled")

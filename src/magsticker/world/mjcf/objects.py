@@ -204,7 +204,7 @@ def _drawer(box, i, hx, inner_hy, z0, rng, shell, init) -> StickerSpec:
                        length=0.025, width=0.008)
 
 
-PIPETTE_TRAVEL = 0.0025  #: m, how far the pad can press the sleeve in (the chip stays >= 0.75 mm from the squeezed ring model)
+PIPETTE_TRAVEL = 0.0013  #: m, how far the pad can press the sleeve in (past about 1.4 mm the squeezed-ring field at the chip runs to mT and saturates it)
 PIPETTE_STIFFNESS = 1500.0  #: N/m, the plastic tube's wall under the pad (about 1.5 N per mm)
 
 
