@@ -1,6 +1,6 @@
 """Figures for docs/benchmarks/emulator.md (informative; run by hand):
 
-    PYTHONPATH=src:tests /tmp/venv/bin/python -m circuitpython_standins.bench
+    PYTHONPATH=src:tests python -m circuitpython_standins.bench
 """
 
 from __future__ import annotations
