@@ -75,7 +75,7 @@ def test_a_scan_pairs_samples_with_the_pad_poses_and_peaks_over_the_disc(key_wor
     arm.place(Pose(face + [-0.015, 0.0, 0.010], PAD_DOWN))
     w.step(50)  # samples measured before the jump arrive up to 25 ms later
     scan = record_scan(arm, mag, face + [0.015, 0.0, 0.010], speed=0.01, latency=mag.latency)
-    assert 280 <= len(scan) <= 310  # 3 s at 100 Hz
+    assert 280 <= len(scan) <= 320 and abs(len(scan) - 100 * scan.duration) <= 5  # 3 s + ramps at 100 Hz
     assert np.all(np.diff(scan.pad_position[:, 0]) >= -0.02 * MM)  # the poses follow the line (servo ripple)
     assert abs(scan.pad_position[-1, 0] - face[0] - 0.015) < 0.3 * MM
     assert np.abs(scan.pad_position[:, 1] - face[1]).max() < 0.5 * MM

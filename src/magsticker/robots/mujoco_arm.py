@@ -27,7 +27,7 @@ from ..world.mjcf.scene import ARM_JOINTS, HOME_Q
 from .base import Arm, Gripper, LinearMotion, PoseTrace
 from .pose import Pose
 
-PLAN_DT = 0.004  #: s between inverse-kinematics waypoints
+PLAN_DT = 0.01  #: s between inverse-kinematics waypoints (0.1 mm apart at 10 mm/s)
 MAX_ACCEL = 0.25  #: m/s^2, Cartesian
 MAX_ANGULAR_SPEED = 0.5  #: rad/s
 MAX_ANGULAR_ACCEL = 2.0  #: rad/s^2

@@ -95,8 +95,11 @@ class MujocoWorld:
 
     @property
     def timestep(self) -> float:
-        """Physics step, s."""
-        return float(self.model.opt.timestep)
+        """Physics step, s (read once: the model's option does not change while it runs)."""
+        ts = self.__dict__.get("_timestep")
+        if ts is None:
+            ts = self.__dict__["_timestep"] = float(self.model.opt.timestep)
+        return ts
 
     def add_controller(self, fn: Callable[[float], None]) -> None:
         """Call ``fn(t)`` before every physics step (t in s); it writes ``data.ctrl``."""
