@@ -107,12 +107,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: optional modules and the pip extra that brings each
+EXTRAS = {"mujoco": "sim", "franky_sim": "sim", "franky": "franky", "panda_py": "panda", "mcap": "record",
+          "magpylib": "reference", "adafruit_mlx90393": "adafruit", "adafruit_bus_device": "adafruit"}
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except MagstickerError as e:
         print(f"magsticker: error: {e}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as e:
+        root = (e.name or "").split(".")[0]
+        if root not in EXTRAS:
+            raise
+        print(f"magsticker: error: {root} is not installed; install it with: "
+              f"pip install 'magsticker[{EXTRAS[root]}]'", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("magsticker: interrupted", file=sys.stderr)
