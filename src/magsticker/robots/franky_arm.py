@@ -196,7 +196,35 @@ def pose_to_affine(franky, pose: Pose):
     return franky.Affine(m)
 
 
-class FrankyArm(Arm):
+class StreamedPoseArm(Arm):
+    """An `Arm` whose measured poses come from a background `PoseStreamer`.
+
+    Subclasses set ``self._streamer``, ``self.host``, ``_arm_name`` (for messages) and
+    implement ``_require()`` (raise if not connected, return the robot handle).
+    """
+
+    _arm_name = "the Franka arm"
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def pose(self) -> Pose:
+        """The first pad pose measured after this call (waits about one stream period)."""
+        self._require()
+        got = self._streamer.ring.wait_newer(time.monotonic(), 0.2)
+        if got is None:
+            self._streamer.check(self.host)
+            raise RobotError(f"no new pose from {self._arm_name} at {self.host} within 200 ms")
+        return got[1]
+
+    def pose_trace(self, t0: float, t1: float) -> PoseTrace:
+        self._require()
+        if len(self._streamer.ring) == 0:
+            raise RobotError(f"no poses recorded yet from {self.host}")
+        return self._streamer.ring.trace(t0, t1)
+
+
+class FrankyArm(StreamedPoseArm):
     """A Franka arm (FR3, or franky-sim) whose pose is the fingertip pad frame.
 
     Args:
@@ -288,24 +316,7 @@ class FrankyArm(Arm):
         self._streamer.check(self.host)
         return self._robot
 
-    # -- state ------------------------------------------------------------------------
-    def now(self) -> float:
-        return time.monotonic()
-
-    def pose(self) -> Pose:
-        """The first pad pose measured after this call (waits about one stream period)."""
-        self._require()
-        got = self._streamer.ring.wait_newer(time.monotonic(), 0.2)
-        if got is None:
-            self._streamer.check(self.host)
-            raise RobotError(f"no new pose from the Franka arm at {self.host} within 200 ms")
-        return got[1]
-
-    def pose_trace(self, t0: float, t1: float) -> PoseTrace:
-        self._require()
-        if len(self._streamer.ring) == 0:
-            raise RobotError(f"no poses recorded yet from {self.host}")
-        return self._streamer.ring.trace(t0, t1)
+    # -- state: now(), pose(), pose_trace() from StreamedPoseArm ---------------------
 
     @property
     def is_moving(self) -> bool:

@@ -29,8 +29,8 @@ from typing import Callable
 import numpy as np
 
 from ..errors import MissingExtraError, RobotError
-from .base import Arm, LinearMotion, PoseTrace
-from .franky_arm import PoseStreamer, fingertip_tool, robot_errors
+from .base import LinearMotion
+from .franky_arm import PoseStreamer, StreamedPoseArm, fingertip_tool, robot_errors
 from .pose import Pose
 from .safety import MotionLimits
 
@@ -118,7 +118,7 @@ def plan_linear(current: Pose, motion: LinearMotion, tool: Pose, max_factor: flo
     return PandaPlan(traj, factor, duration, _pad_peak_speed(traj, tool, duration), tool)
 
 
-class PandaArm(Arm):
+class PandaArm(StreamedPoseArm):
     """A Franka Panda (firmware 4.x) through panda-python, pose = fingertip pad frame.
 
     Args:
@@ -135,6 +135,7 @@ class PandaArm(Arm):
         if not 0.0 < speed_factor <= 1.0:
             raise RobotError(f"speed_factor must be in (0, 1]; got {speed_factor!r}")
         self.host = str(host)
+        self._arm_name = "the Panda"
         self.limits = MotionLimits() if limits is None else limits
         self.speed_factor = float(speed_factor)
         self.tool = fingertip_tool() if tool is None else tool
@@ -176,21 +177,6 @@ class PandaArm(Arm):
             raise RobotError(f"PandaArm({self.host!r}) is not connected; call connect()")
         self._streamer.check(self.host)
         return self._panda
-
-    def now(self) -> float:
-        return time.monotonic()
-
-    def pose(self) -> Pose:
-        self._require()
-        got = self._streamer.ring.wait_newer(time.monotonic(), 0.2)
-        if got is None:
-            self._streamer.check(self.host)
-            raise RobotError(f"no new pose from the Panda at {self.host} within 200 ms")
-        return got[1]
-
-    def pose_trace(self, t0: float, t1: float) -> PoseTrace:
-        self._require()
-        return self._streamer.ring.trace(t0, t1)
 
     @property
     def is_moving(self) -> bool:
