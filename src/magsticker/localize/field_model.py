@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..physics import kernels
+from ..physics.tube import tube_tiles
 from ..units import MU0
 from ..world.scene import StickerSpec
 
@@ -124,16 +125,10 @@ class StickerFieldModel:
         ro, ri = s.outer_radius, s.inner_radius
         rm = 0.5 * (ro + ri)
         w = 2 * np.pi * rm / N_RADIAL_TILES
-        u, v, n = np.eye(3)
-        centers, rots = [], []
-        for k in range(N_RADIAL_TILES):
-            phi = 2 * np.pi * k / N_RADIAL_TILES
-            radial = np.cos(phi) * n + np.sin(phi) * np.cross(u, n)
-            tangent = np.cross(u, radial)
-            rots.append(np.column_stack([tangent, u, radial]))
-            centers.append(-n * ro + radial * rm)
+        radials, rots = tube_tiles(N_RADIAL_TILES)
+        centers = np.array([0.0, 0.0, -ro]) + radials * rm
         sides = np.tile([w, s.thickness, ro - ri], (N_RADIAL_TILES, 1))
-        return np.array(centers), np.array(rots), sides
+        return centers, np.ascontiguousarray(rots), sides
 
 
 def tilted_frame(frame: np.ndarray, a: float, b: float) -> np.ndarray:

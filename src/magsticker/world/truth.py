@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
+from ..physics.tube import tube_tiles
 from ..units import MU0
 from .scene import StickerSpec
 
@@ -72,22 +73,20 @@ def _radial_ring_elements(spec, frame, face_center, remanence, settling, dense_f
     radius. ``face_center`` is the point of the outer surface facing the sensor; the tube
     axis is the frame's u axis.
     """
-    axis, n = frame[:, 0], frame[:, 2]
+    n = frame[:, 2]
     ro, ri = spec.outer_radius, spec.inner_radius
     center = face_center - n * ro
     w = 2 * np.pi * 0.5 * (ro + ri) / N_RADIAL_TILES
     radial_layers = 2 if settling > 0 else 1
+    local_radials, local_rots = tube_tiles(N_RADIAL_TILES)
+    radials, rots = local_radials @ frame.T, frame @ local_rots
     out = []
     for j in range(radial_layers):
         t = (ro - ri) / radial_layers
         r_mid = ro - (j + 0.5) * t
         frac = 1.0 - 2.0 * (ro - r_mid) / (ro - ri)
         pol = remanence * (1.0 + settling * dense_face * frac)
-        for k in range(N_RADIAL_TILES):
-            phi = 2 * np.pi * k / N_RADIAL_TILES
-            radial = np.cos(phi) * n + np.sin(phi) * np.cross(axis, n)
-            tangent = np.cross(axis, radial)
-            rot = np.column_stack([tangent, axis, radial])  # local z = radial outward
+        for radial, rot in zip(radials, rots):  # local z = radial outward
             out.append(Rect(w * r_mid / (0.5 * (ro + ri)), spec.thickness, t, pol,
                             center + radial * r_mid, rot))
     return out
