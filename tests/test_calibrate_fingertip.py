@@ -11,7 +11,7 @@ from magsticker.errors import CalibrationError
 from magsticker.localize.trials import user_view
 from magsticker.units import DEG, MM
 from magsticker.world.fast import FastWorld
-from magsticker.world.scene import load_scene, parse_scene
+from magsticker.world.scene import parse_scene
 
 
 @pytest.fixture(scope="module")

@@ -76,9 +76,7 @@ def test_move_until_stops_short_after_crossing_a_plane(arm):
     start = arm.pose()
     plane_z = start.position[2] - 8 * MM
     target = start.translated([0.0, 0.0, -0.03])
-    t0 = arm.now()
     stopped = arm.move_until(LinearMotion(target, 0.02), lambda: arm.pose().position[2] < plane_z)
-    t1 = arm.now()
     end = arm.pose()
     assert stopped
     assert not arm.is_moving

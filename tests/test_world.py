@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from magsticker.robots.pose import Pose, facing_rotation
+from magsticker.robots.pose import Pose
 from magsticker.scan import record_scan
 from magsticker.units import MM, UT
 from magsticker.world.fast import FastWorld

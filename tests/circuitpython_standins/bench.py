@@ -5,7 +5,6 @@
 
 from __future__ import annotations
 
-import itertools
 import tempfile
 import time
 from pathlib import Path
@@ -14,7 +13,7 @@ import numpy as np
 
 import adafruit_mlx90393 as adafruit
 
-from circuitpython_standins.harness import real_time, run_firmware, sim_time
+from circuitpython_standins.harness import real_time, run_firmware
 from magsticker.clock import MonotonicClock, SimClock
 from magsticker.sensors.emulator import (
     CMD_EX, CMD_RM, CMD_SM, ST_ERROR, EmulatedI2CBus, MLX90393Emulator, encode_conf3,

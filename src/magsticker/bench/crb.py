@@ -16,7 +16,6 @@ import argparse
 import numpy as np
 
 from ..localize.model import ModelLocalizer
-from ..localize.common import noise_sd
 from ..localize.field_model import StickerFieldModel
 from ..localize.trials import start_offsets, user_view
 from ..robots.pose import Pose, facing_rotation

@@ -39,13 +39,6 @@ def move_in_steps(arm: Arm, target, speed: float, max_step: float = 0.05) -> Non
         arm.move_to(p0 + d * k / n, speed=speed)
 
 
-def signal_span(scan: Scan) -> float:
-    """Largest peak-to-peak change of any field axis along a scan, T."""
-    if len(scan) < 2:
-        return 0.0
-    return float(np.max(np.ptp(scan.field, axis=0)))
-
-
 class Stopwatch:
     """Collects compute times (s) of a method's fits."""
 

@@ -207,7 +207,6 @@ class ModelLocalizer(Localizer):
     # ------------------------------------------------------------------ the fit
     def fit(self, scans, sticker, model, F, sigma, fit_latency, init=None, crb_truth=None):
         data = [bin_scan(s.valid(), self.bin_size) for s in scans]
-        t = np.concatenate([d["t"] for d in data])
         pad = np.concatenate([d["pos"] for d in data])
         vel = np.concatenate([d["vel"] for d in data])
         meas = np.concatenate([d["field"] for d in data])

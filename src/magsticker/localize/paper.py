@@ -28,7 +28,7 @@ import warnings
 import numpy as np
 from scipy.optimize import curve_fit
 
-from ..physics.equations import bz_on_axis, gaussian
+from ..physics.equations import bz_on_axis, distance_from_bz, gaussian
 from ..units import MM, UT
 from ..world.scene import StickerSpec
 from .base import Localization, Localizer
@@ -157,7 +157,7 @@ class Gauss3D(Gauss2D):
         be = float(np.median(self.offsets)) if self.offsets else 80 * UT
         mag.clear()
         bz_now = np.median([mag.read().field[2] for _ in range(10)])
-        chip_dist = _invert_eq2(bz_now - be, sticker.remanence, R, T)
+        chip_dist = min(distance_from_bz(bz_now - be, sticker.remanence, R, T), 0.2)  # Eq. 2 inverted, 20 cm at most
         pad_dist = max(chip_dist - self.geometry.depth, 0.0)
         safe = pad_dist  # never step further than the nominal-Br reading implies
         rounds = 0
@@ -188,20 +188,6 @@ class Gauss3D(Gauss2D):
         center = pos - n * pad_dist
         return Localization("ok", center, axes=self.axes, compute_s=sw.times,
                             extras={"approach_rounds": rounds})
-
-
-def _invert_eq2(bz, remanence, R, T) -> float:
-    """Chip distance (m) above the face at which Eq. 2 gives ``bz`` (T), by bisection."""
-    lo, hi = 0.0, 0.2
-    if bz <= bz_on_axis(hi, remanence, R, T):
-        return hi
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if bz_on_axis(mid, remanence, R, T) > bz:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
 
 
 def _fit_eq2(travelled, bz, R, T, depth, offset) -> float:
