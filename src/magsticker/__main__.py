@@ -1,0 +1,7 @@
+"""``python -m magsticker``: the same command line as the ``magsticker`` script."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
