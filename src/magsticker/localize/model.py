@@ -63,8 +63,10 @@ class ModelLocalizer(Localizer):
                  close_standoff: float = 5 * MM, search_spacing: float = 25 * MM,
                  search_length: float = 80 * MM, max_residual: float = 4.0,
                  max_relative_residual: float = 0.06, max_sd: float = 1 * MM,
-                 bin_size: int = 2, max_extra_passes: int = 4, min_descent_snr: float = 5.0,
-                 refine_sd: float = 0.25 * MM, registered=None, **kw):
+                 bin_size: int = 2, max_extra_passes: int = 6, min_descent_snr: float = 5.0,
+                 refine_sd: float = 0.25 * MM, remanence_prior_sd: float = 0.3,
+                 approach_fraction: float = 0.5, strong_standoff: float = 12 * MM,
+                 registered=None, **kw):
         super().__init__(*a, **kw)
         #: a registered sticker (calibrate.sticker.RegisteredSticker): its own remanence and
         #: field profile replace the uniform magnet of the nominal remanence
@@ -85,6 +87,21 @@ class ModelLocalizer(Localizer):
         #: this many noise sds; otherwise cross at the start
         self.min_descent_snr = min_descent_snr
         self.refine_sd = refine_sd  #: stop adding passes once every position sd is below this, m
+        #: sd of the log remanence about the nominal a user knows (the paper's recipe gives
+        #: 3500 to 4500 uT, its code 4000 to 5000: about +-30 %). Far from the sticker the
+        #: field's strength and its distance are nearly interchangeable (a stronger magnet
+        #: farther away); without this prior a weak fit drifts to the remanence bound and
+        #: puts the face centimetres too deep, and the next pass would be planned into it.
+        #: Close passes pin the remanence far better than this, so there it does not matter.
+        self.remanence_prior_sd = remanence_prior_sd
+        #: a planned pass descends at most to this fraction of the estimated height above the
+        #: face (the paper's "move half of it"): an estimate from far away may be biased by
+        #: more than its sd says, so the approach is gradual
+        self.approach_fraction = approach_fraction
+        #: passes flown at most this high above the estimated face see a strong field; the
+        #: passes end only once two such passes cross (from far away the first passes only
+        #: find the sticker and bring the pad down to it)
+        self.strong_standoff = strong_standoff
 
     # ------------------------------------------------------------------ procedure
     def localize(self, arm, mag, sticker: StickerSpec) -> Localization:
@@ -153,7 +170,7 @@ class ModelLocalizer(Localizer):
                 return Localization.refuse("failed", "joint fit did not converge", axes=self.axes,
                                            compute_s=sw.times)
             fit = min(fits, key=lambda f: f["cost"])
-            if self._acceptable(fit) and np.all(fit["sd"] < self.refine_sd):
+            if self._acceptable(fit) and np.all(fit["sd"] < self.refine_sd) and self._crossed_close(scans, fit, n):
                 break
         return self._judge(fit, sw)
 
@@ -161,6 +178,18 @@ class ModelLocalizer(Localizer):
         """Does the fit explain the data (within noise, or within a few percent of the signal)?"""
         return fit is not None and (fit["norm_rms"] <= self.max_residual
                                     or fit["rms"] <= self.max_relative_residual * fit["signal_rms"])
+
+    def _crossed_close(self, scans, fit, n) -> bool:
+        """Did two passes in different directions run within ``strong_standoff`` of the
+        estimated face?"""
+        dirs = []
+        for s in scans:
+            p = s.pad_position
+            if len(p) < 2 or np.mean((p - fit["center"]) @ n) > self.strong_standoff:
+                continue
+            d = p[-1] - p[0]
+            dirs.append(d / max(np.linalg.norm(d), 1e-12))
+        return any(abs(a @ b) < 0.5 for i, a in enumerate(dirs) for b in dirs[i + 1:])
 
     def _weak(self, fit) -> bool:
         """Is the fitted sticker signal below ``min_descent_snr`` noise sds (RMS)?"""
@@ -182,7 +211,8 @@ class ModelLocalizer(Localizer):
         if pad_height <= 0:
             return None
         if np.all(np.isfinite(sd)) and sd[2] < 10 * MM:
-            h = min(pad_height, max(self.close_standoff, 3 * sd[2] + 1 * MM))
+            h = min(pad_height, max(self.close_standoff, 3 * sd[2] + 1 * MM,
+                                    self.approach_fraction * pad_height))
         else:
             h = pad_height
         center_b = c_est + n * h
@@ -267,7 +297,7 @@ class ModelLocalizer(Localizer):
             return x[6:9] * UT
 
         # a registered sticker's strength is known: a prior on the remanence scale (x[5])
-        prior_sd = self.registered.strength_sd() if self.registered is not None else None
+        prior_sd = self.registered.strength_sd() if self.registered is not None else self.remanence_prior_sd
 
         def resid(x):
             r = ((predict(x) - meas) * w).ravel()
