@@ -45,8 +45,30 @@ def bin_scan(scan: Scan, k: int) -> dict:
     return {"t": t, "pos": pos, "vel": vel, "field": b(scan.field), "rot": scan.pad_rotation}
 
 
-#: largest step of one iteration per parameter (mm, mm, mm, rad, rad, log, uT x3, ms)
-MAX_STEP = np.array([5.0, 5.0, 5.0, 0.1, 0.1, 0.3, 50.0, 50.0, 50.0, 10.0])
+#: largest step of one iteration per parameter (mm, mm, mm, rad, rad, log, uT x3, ms, uT/cm x5)
+MAX_STEP = np.array([5.0, 5.0, 5.0, 0.1, 0.1, 0.3, 50.0, 50.0, 50.0, 10.0, 2.0, 2.0, 2.0, 2.0, 2.0])
+
+#: a basis of the symmetric traceless 3 x 3 matrices: the gradient of a curl- and
+#: divergence-free field (the ambient, away from its sources) has five degrees of freedom
+GRADIENT_BASIS = np.array([
+    [[1, 0, 0], [0, 0, 0], [0, 0, -1]], [[0, 0, 0], [0, 1, 0], [0, 0, -1]],
+    [[0, 1, 0], [1, 0, 0], [0, 0, 0]], [[0, 0, 1], [0, 0, 0], [1, 0, 0]],
+    [[0, 0, 0], [0, 0, 1], [0, 1, 0]]], float)
+#: the unit of the gradient parameters, T/m per unit (1 uT/cm)
+GRADIENT_UNIT = 1e-4
+
+
+def _strongest_point(scan: Scan, window: int = 15) -> np.ndarray:
+    """(3,) pad position where the smoothed field deviates most from a straight-line trend
+    along the pass (the ambient gradient; as in common.detect)."""
+    f = scan.field
+    x = np.arange(len(f))
+    trend = np.polynomial.polynomial.polyfit(x, f, 1)
+    dev = f - (trend[0] + np.outer(x, trend[1]))
+    if len(dev) > window:
+        dev = np.stack([np.convolve(dev[:, i], np.ones(window) / window, mode="same") for i in range(3)], 1)
+    dev = np.linalg.norm(dev - np.median(dev, axis=0), axis=1)
+    return scan.pad_position[int(np.argmax(dev))].copy()
 
 
 def _tube(sticker: StickerSpec) -> bool:
@@ -64,9 +86,10 @@ class ModelLocalizer(Localizer):
                  search_length: float = 80 * MM, max_residual: float = 4.0,
                  max_relative_residual: float = 0.06, max_sd: float = 1 * MM,
                  bin_size: int = 2, max_extra_passes: int = 6, min_descent_snr: float = 5.0,
-                 refine_sd: float = 0.25 * MM, remanence_prior_sd: float = 0.3,
+                 refine_sd: float = 0.12 * MM, remanence_prior_sd: float = 0.3,
                  approach_fraction: float = 0.5, strong_standoff: float = 12 * MM,
-                 registered=None, **kw):
+                 reverse_passes: bool = True, refine_latency_sd: float = 5e-3,
+                 gradient_span: float = 50 * MM, clear_detect: float = 1.5, registered=None, **kw):
         super().__init__(*a, **kw)
         #: a registered sticker (calibrate.sticker.RegisteredSticker): its own remanence and
         #: field profile replace the uniform magnet of the nominal remanence
@@ -102,6 +125,19 @@ class ModelLocalizer(Localizer):
         #: passes end only once two such passes cross (from far away the first passes only
         #: find the sticker and bring the pad down to it)
         self.strong_standoff = strong_standoff
+        self.reverse_passes = reverse_passes
+        #: ... and the latency's sd is below this, s: a latency traded against the position
+        #: along the first pass shifts the estimate along it while the position sd looks small
+        self.refine_latency_sd = refine_latency_sd
+        #: fit a linear ambient gradient (5 parameters) when the samples span more than this,
+        #: m: over 50 mm a 50 uT/m gradient (steel of the table, the arm's motors) changes the
+        #: ambient by a few uT, as much as a sticker 3 cm away gives; left out, a weak fit
+        #: explains the gradient with a sticker far to one side. Over a 30 mm cross it is
+        #: under 1.5 uT against hundreds: left out there, it cannot trade with the position.
+        self.gradient_span = gradient_span
+        #: a first pass (or search line) whose ``detect`` score is at least this sees the
+        #: sticker clearly; 1 means just above the noise (common.detect)
+        self.clear_detect = clear_detect
 
     # ------------------------------------------------------------------ procedure
     def localize(self, arm, mag, sticker: StickerSpec) -> Localization:
@@ -116,39 +152,51 @@ class ModelLocalizer(Localizer):
         scans = [line_scan(arm, mag, start, u, self.pass_length, speed, self.latency)]
         self.last_scans = scans  # kept for diagnostics (bench/crb.py), not used again
         sigma = noise_sd(scans[0].field)
-        if detect(scans[0], sigma) < 1.0:
-            found = False
+        anchor = start  # where to cross while no fit is trusted: the strongest signal seen
+        d0 = detect(scans[0], sigma)
+        if d0 < self.clear_detect:
+            # No sticker clearly in sight: search lines along u at the start's height, until
+            # one sees the signal clearly above the noise (or the pattern ends). Every line
+            # that saw the sticker at all goes into the fit, the clearest first.
+            seen = [(d0, scans[0])] if d0 >= 1.0 else []
             for k in SEARCH_ORDER:
                 c = start + v * k * self.search_spacing
                 s = line_scan(arm, mag, c, u, self.search_length, speed * 2, self.latency)
-                if detect(s, sigma) >= 1.0:
-                    scans = [s]
-                    self.last_scans = scans
-                    found = True
+                d = detect(s, sigma)
+                if d >= 1.0:
+                    seen.append((d, s))
+                if d >= self.clear_detect:
                     break
-            if not found:
+            if not seen:
                 return Localization.refuse("not_found", "no sticker signal above the noise at the start or "
                                            f"in a search of +-{max(SEARCH_ORDER) * self.search_spacing / MM:.0f} mm",
                                            axes=self.axes, compute_s=sw.times)
+            seen.sort(key=lambda ds: -ds[0])
+            scans = [s for _, s in seen]
+            self.last_scans = scans
+            anchor = _strongest_point(scans[0])
         with sw:
             fit = self.fit(scans, sticker, model, F, sigma, fit_latency=False)
         if fit is None:
             return Localization.refuse("failed", "first pass: the fit did not converge", axes=self.axes,
                                        compute_s=sw.times)
         # Crossing passes, alternating v and u: each over the current estimate and closer, with
-        # a margin of three sds along the approach axis (always safe), or through the start at
-        # the start's own height (vision's standoff) when the fit is not trusted. A pass is
+        # a margin of three sds along the approach axis (always safe), or over the strongest
+        # signal seen at the start's own height (vision's standoff) when the fit is not trusted. A pass is
         # added only while the position is still poorly determined: usually one suffices.
         for k in range(self.max_extra_passes):
-            direction = (v, u)[k % 2]
+            # v, -u, -v, u, ...: the later passes run against the earlier ones, so the
+            # latency (which shifts every sample back along its own motion) separates from
+            # the position instead of trading against it
+            direction = (v, -u, -v, u)[k % 4] if self.reverse_passes else (v, u)[k % 2]
             center_b = self._plan_cross(fit, arm.pose().position, start, n)
             if k == 0 and center_b is not None and self._weak(fit):
                 # One pass of a weak field has more than one explanation: complete the cross
-                # at the start first, and plan from the fit of both passes.
+                # over the strongest signal first, and plan from the fit of both passes.
                 center_b = None
             planned = center_b is not None
             if not planned:
-                center_b = start
+                center_b = anchor
             try:
                 scans.append(line_scan(arm, mag, center_b, direction, self.pass_length, speed, self.latency))
             except UnsafeMotionError:
@@ -157,7 +205,7 @@ class ModelLocalizer(Localizer):
                 # the motion limits refused the planned pass (say, under the table plane): the
                 # fit was wrong, so cross at the start's height instead
                 planned = False
-                scans.append(line_scan(arm, mag, start, direction, self.pass_length, speed, self.latency))
+                scans.append(line_scan(arm, mag, anchor, direction, self.pass_length, speed, self.latency))
             sigma = noise_sd(np.concatenate([s.field for s in scans]))
             with sw:
                 # from the previous fit; and, unless that already explains the data with a
@@ -170,7 +218,8 @@ class ModelLocalizer(Localizer):
                 return Localization.refuse("failed", "joint fit did not converge", axes=self.axes,
                                            compute_s=sw.times)
             fit = min(fits, key=lambda f: f["cost"])
-            if self._acceptable(fit) and np.all(fit["sd"] < self.refine_sd) and self._crossed_close(scans, fit, n):
+            if (self._acceptable(fit) and np.all(fit["sd"] < self.refine_sd) and self._crossed_close(scans, fit, n)
+                    and fit["latency_sd"] < self.refine_latency_sd):
                 break
         return self._judge(fit, sw)
 
@@ -232,6 +281,7 @@ class ModelLocalizer(Localizer):
         return Localization("ok", fit["center"], axes=self.axes, normal=None if fit.get("tube") else fit["frame"][:, 2],
                             covariance=fit["cov"], residual_rms=fit["rms"], compute_s=sw.times,
                             extras={"remanence_uT": fit["remanence"] / UT, "latency_ms": fit["latency"] * 1e3,
+                                    "latency_sd_ms": fit["latency_sd"] * 1e3,
                                     "ambient_uT": (fit["ambient"] / UT).tolist()})
 
     # ------------------------------------------------------------------ the fit
@@ -247,6 +297,7 @@ class ModelLocalizer(Localizer):
         chip_off = [r @ geo.chip_in_pad().position for r in rots]
         w = 1.0 / (sigma / np.sqrt(self.bin_size))
         origin = pad.mean(axis=0)
+        fit_gradient = bool(np.linalg.norm(np.ptp(pad, axis=0)) > self.gradient_span)
 
         def unpack(x):
             c = origin + F @ (x[0:3] * MM)  # position in the sticker frame (u, v, n), mm
@@ -260,6 +311,8 @@ class ModelLocalizer(Localizer):
         off_i = np.concatenate([np.repeat(chip_off[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
         rot_i = np.concatenate([np.repeat(chip_rot[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
         n_pts = len(pad)
+        # the ambient gradient's five basis fields in the chip frames (5, N, 3), T per unit
+        grad_b = np.stack([np.einsum("nj,nji->ni", (pad - origin) @ E.T, rot_i) for E in GRADIENT_BASIS]) * GRADIENT_UNIT
         #: finite-difference steps of the parameters that move the sticker or the samples
         steps = {0: 1e-3, 1: 1e-3, 2: 1e-3, 3: 1e-5, 4: 1e-5, 9: 1e-2}
 
@@ -289,12 +342,12 @@ class ModelLocalizer(Localizer):
                 out[k] = np.einsum("nj,nji->ni", bl[k] @ frame.T, rot_i)
             return out
 
-        def predict(x):
-            _, _, br, amb, _ = unpack(x)
-            return br * sensed([x])[0] + amb
-
         def amb_of(x):
-            return x[6:9] * UT
+            return x[6:9] * UT + np.tensordot(x[10:15], grad_b, axes=1)
+
+        def predict(x):
+            _, _, br, _, _ = unpack(x)
+            return br * sensed([x])[0] + amb_of(x)
 
         # a registered sticker's strength is known: a prior on the remanence scale (x[5])
         prior_sd = self.registered.strength_sd() if self.registered is not None else self.remanence_prior_sd
@@ -320,6 +373,7 @@ class ModelLocalizer(Localizer):
             J[:, :, 5] = br * f[0]
             for a in range(3):
                 J[:, a, 6 + a] = UT
+            J[:, :, 10:15] = grad_b.transpose(1, 2, 0)
             J *= w[None, :, None]
             J = J.reshape(n_pts * 3, len(x))
             if prior_sd is not None:
@@ -328,18 +382,25 @@ class ModelLocalizer(Localizer):
                 J = np.vstack([J, row])
             return J[:, free]
 
+        # x: centre (3, mm), tilt (2, rad), log remanence scale, ambient (3, uT), latency (ms),
+        # ambient gradient (5, uT/cm); the latency and the gradient are fixed unless fitted
         if init is None:
-            x0 = self._initial(pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin)
+            x0 = np.r_[self._initial(pad, meas, w, sticker, model, F, chip_rot, chip_off, sizes, origin),
+                       0.0, np.zeros(5)]
         else:  # continue from a previous fit (its centre is absolute; the origin moved)
-            x0 = np.r_[F.T @ (init["center"] - origin) / MM, init["x"][3:9]]
-        if fit_latency:
-            x0 = np.r_[x0[:9], self.latency * 1e3]
-        lo = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000]
-        hi = np.r_[80, 80, 80, 0.35, 0.35, np.log(3.0), 2000, 2000, 2000]
-        if fit_latency:
-            lo, hi = np.r_[lo, -20.0], np.r_[hi, 80.0]
+            x0 = np.r_[F.T @ (init["center"] - origin) / MM, init["x"][3:9], 0.0, init["x"][10:15]]
+            # the previous gradient is in the ambient about its own origin: move it here
+            x0[6:9] += np.tensordot(init["x"][10:15], GRADIENT_BASIS, axes=1) @ (origin - init["origin"]) \
+                @ rot_i[0] * GRADIENT_UNIT / UT
+        x0[9] = self.latency * 1e3 if fit_latency else 0.0
+        if not fit_gradient:
+            x0[10:15] = 0.0
+        lo = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000, -20.0, -np.full(5, 5.0)]
+        hi = np.r_[80, 80, 80, 0.35, 0.35, np.log(3.0), 2000, 2000, 2000, 80.0, np.full(5, 5.0)]
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
         free = np.ones(len(x0), bool)
+        free[9] = fit_latency
+        free[10:15] = fit_gradient
         if _tube(sticker):
             # A ring around a tube looks the same turned about its axis: that rotation (tilt a)
             # is not observable. Keep it at zero; the face centre then stands for the tube's
@@ -357,7 +418,7 @@ class ModelLocalizer(Localizer):
 
         try:
             r = least_squares_lm(lambda xf: resid(full(xf)), lambda xf: jac(full(xf)), x0[free],
-                                 lo[free], hi[free], f_scale=2.0, max_step=MAX_STEP[: len(x0)][free])
+                                 lo[free], hi[free], f_scale=2.0, max_step=MAX_STEP[free])
         except (ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(r.x)):
@@ -378,7 +439,8 @@ class ModelLocalizer(Localizer):
         return {"x": xr, "center": c, "frame": frame, "remanence": br, "ambient": amb, "latency": tau,
                 "cov": cov, "sd": np.sqrt(np.clip(np.diag(F.T @ cov @ F), 0, None)),
                 "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin,
-                "cost": float(r.cost), "tube": _tube(sticker)}
+                "cost": float(r.cost), "tube": _tube(sticker),
+                "latency_sd": float(np.sqrt(max(cov_x[9, 9], 0.0))) * 1e-3 if fit_latency else np.inf}
 
     @staticmethod
     def _crb(truth, origin, F, sticker, jac, free, n_par):
@@ -401,7 +463,8 @@ class ModelLocalizer(Localizer):
         and the ambient field are solved linearly), all candidates in one kernel call per pass.
 
         One pass: along-track near its peak, across-track +-20 mm. Several passes: a square
-        of +-12 mm around the strongest sample. Depths 4 to 40 mm below the pads."""
+        of +-12 mm (a ring: its outer radius plus 4 mm) around the strongest sample. Depths
+        4 to 40 mm below the pads."""
         u, v, n = F.T
         dev = np.linalg.norm(meas - np.median(meas, axis=0), axis=1)
         p_peak = pad[int(np.argmax(dev))]
@@ -411,8 +474,12 @@ class ModelLocalizer(Localizer):
             reach = 20 if dev.max() > 40 * UT else 45
             dv = ((p_peak - origin) @ v) + np.arange(-reach, reach + 0.1, 5.0) * MM
         else:
-            du = ((p_peak - origin) @ u) + np.arange(-12, 12.1, 4.0) * MM
-            dv = ((p_peak - origin) @ v) + np.arange(-12, 12.1, 4.0) * MM
+            # a ring has no material at its centre: its strongest sample may lie over the
+            # annulus, an outer radius from the centre; reach that far and 4 mm more
+            reach = max(12.0, sticker.extent / MM + 4.0) if sticker.shape == "ring" else 12.0
+            steps = np.linspace(-reach, reach, 2 * int(np.ceil(reach / 4.0)) + 1) * MM
+            du = ((p_peak - origin) @ u) + steps
+            dv = ((p_peak - origin) @ v) + steps
         dn = np.array([5, 8, 12, 17, 24, 34, 45]) * MM + ((origin - p_peak) @ n)
         G = np.stack(np.meshgrid(du, dv, dn, indexing="ij"), -1).reshape(-1, 3)
         centers = origin + G[:, 0:1] * u + G[:, 1:2] * v - G[:, 2:3] * n
