@@ -312,7 +312,8 @@ class ModelLocalizer(Localizer):
         rot_i = np.concatenate([np.repeat(chip_rot[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
         n_pts = len(pad)
         # the ambient gradient's five basis fields in the chip frames (5, N, 3), T per unit
-        grad_b = np.stack([np.einsum("nj,nji->ni", (pad - origin) @ E.T, rot_i) for E in GRADIENT_BASIS]) * GRADIENT_UNIT
+        grad_b = (np.stack([np.einsum("nj,nji->ni", (pad - origin) @ E.T, rot_i) for E in GRADIENT_BASIS])
+                  * GRADIENT_UNIT if fit_gradient else None)
         #: finite-difference steps of the parameters that move the sticker or the samples
         steps = {0: 1e-3, 1: 1e-3, 2: 1e-3, 3: 1e-5, 4: 1e-5, 9: 1e-2}
 
@@ -343,6 +344,8 @@ class ModelLocalizer(Localizer):
             return out
 
         def amb_of(x):
+            if not fit_gradient:
+                return x[6:9] * UT
             return x[6:9] * UT + np.tensordot(x[10:15], grad_b, axes=1)
 
         def predict(x):
@@ -373,7 +376,8 @@ class ModelLocalizer(Localizer):
             J[:, :, 5] = br * f[0]
             for a in range(3):
                 J[:, a, 6 + a] = UT
-            J[:, :, 10:15] = grad_b.transpose(1, 2, 0)
+            if fit_gradient:
+                J[:, :, 10:15] = grad_b.transpose(1, 2, 0)
             J *= w[None, :, None]
             J = J.reshape(n_pts * 3, len(x))
             if prior_sd is not None:
