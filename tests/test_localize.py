@@ -137,3 +137,22 @@ def test_model_is_efficient_on_an_ideal_scene():
     for k in range(3):
         assert 0.3 < r["ratio"][k] < 2.0, r
         assert r["crb_median_mm"][k] < 0.1  # tens of micrometres: noise is not what limits us
+
+
+@pytest.mark.parametrize("trial, offset_mm", [(53, [37.1, 17.6, 30.0]), (190, [16.04, -10.76, 30.0])])
+def test_model_from_far_finds_the_sticker_without_touching_it(trial, offset_mm):
+    # Two far starts of paper-disc-far that once failed: one planned a pass 1 mm into the face
+    # (a weak fit traded remanence for depth), one fitted the ambient gradient as a sticker
+    # 10 cm away. Now: found, and the pad stays well clear of the face all the way.
+    from magsticker.robots.pose import Pose, facing_rotation
+    from magsticker.world.fast import FastWorld
+    sc = load_scene("paper-disc-far")
+    spec = sc.sticker()
+    start = Pose(spec.center + spec.frame @ (np.array(offset_mm) * MM), facing_rotation(spec.normal))
+    w = FastWorld(sc, trial_seed=sc.seed * 100_003 + trial, start=start)
+    loc = make("model").localize(w.arm, w.magnetometer, user_view(spec))
+    truth, normal = w.sticker_truth_in_arm_frame(spec.name)
+    assert loc.status == "ok", loc.reason
+    assert np.linalg.norm(loc.center - truth) < 1 * MM
+    heights = (w.arm.pose_trace(0.0, w.arm.now()).position - truth) @ normal
+    assert heights.min() > 3 * MM, heights.min() / MM
