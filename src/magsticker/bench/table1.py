@@ -74,6 +74,7 @@ def _markdown(results: dict, scene: str, trials: int, elapsed: float, model_tria
              f"{elapsed:.0f} s. Paper axes X, Y (approach), Z are our u, n, v.", "",
              "| method | start | paper X | ours u | paper Y | ours n | paper Z | ours v | paper overall | ours overall | ratio | ours, mean of axes | ratio | success | motion (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    verdict = {"met": [], "not met": []}
     for key, r in results.items():
         m, mode = key.split()
         p = PAPER.get((m, mode))
@@ -87,12 +88,18 @@ def _markdown(results: dict, scene: str, trials: int, elapsed: float, model_tria
         axis_means = [e[a]["mean"] for a in r["axes"] if e.get(a, {}).get("mean") is not None]
         mean_axes = float(np.mean(axis_means)) if axis_means else None
         ratio_axes = "-" if (p is None or mean_axes is None) else f"{mean_axes / p[3][0]:.2f}"
+        if p is not None and mean_axes is not None:
+            verdict["met" if 0.5 <= mean_axes / p[3][0] <= 2.0 else "not met"].append(f"{m} {mode} ({ratio_axes})")
         lines.append(f"| {m} | {mode} | " + " | ".join(cells) + f" | {_paper_cell(p[3] if p else None)} | "
                      f"{_cell(e['overall'])} | {ratio} | {'-' if mean_axes is None else f'{mean_axes:.2f}'} | "
                      f"{ratio_axes} | {100 * r['success_rate']:.0f} % | {r['motion']['time_s']:.1f} |")
     lines += ["", "Ratio: our overall mean over the paper's (the realism target is 0.5 to 2). `overall` is the",
-              "Euclidean norm over the localized axes (DESIGN.md); the paper's overall column reads like the",
-              "mean of its axes (2D scan: X 0.6, Z 0.6, overall 0.6), so the mean of our axes is shown too."]
+              "Euclidean norm over the localized axes (DESIGN.md). The paper's overall column is the mean of",
+              "its axes, not a norm: its 3D Gauss rows give an overall (0.9, 0.8) below their Y error (1.5,",
+              "1.3), which no per-trial Euclidean norm can be (each trial's norm is at least its Y error). So",
+              "the like-for-like comparison is the mean of our axes, its ratio in the second ratio column.",
+              "", "Realism against the paper's own definition (mean of axes, ratio within 0.5 to 2): met for "
+              + (", ".join(verdict["met"]) or "none") + "; not met for " + (", ".join(verdict["not met"]) or "none") + "."]
     return "\n".join(lines) + "\n"
 
 
