@@ -348,9 +348,14 @@ class ModelLocalizer(Localizer):
                 return x[6:9] * UT
             return x[6:9] * UT + np.tensordot(x[10:15], grad_b, axes=1)
 
+        # the solver asks for the Jacobian where it last evaluated the residual: keep that field
+        last = {}
+
         def predict(x):
             _, _, br, _, _ = unpack(x)
-            return br * sensed([x])[0] + amb_of(x)
+            f0 = sensed([x])[0]
+            last["x"], last["f"] = x.copy(), f0
+            return br * f0 + amb_of(x)
 
         # a registered sticker's strength is known: a prior on the remanence scale (x[5])
         prior_sd = self.registered.strength_sd() if self.registered is not None else self.remanence_prior_sd
@@ -369,7 +374,10 @@ class ModelLocalizer(Localizer):
                 xp = x.copy()
                 xp[i] += steps[i]
                 xs.append(xp)
-            f = sensed(xs)
+            if "x" in last and np.array_equal(last["x"], x):
+                f = np.concatenate([last["f"][None], sensed(xs[1:])]) if len(xs) > 1 else last["f"][None]
+            else:
+                f = sensed(xs)
             J = np.zeros((n_pts, 3, len(x)))
             for j, i in enumerate(idx):
                 J[:, :, i] = br * (f[j + 1] - f[0]) / steps[i]
