@@ -1,9 +1,11 @@
 """``model``: our estimator. Fits the sticker's exact field (all three axes) to every
 sample of every scan at once.
 
-Unknowns: the face centre (3), the tilt of the face (2), the remanence (1), the
-ambient field in the chip frame (3) and, once two scans cross, the sensor latency (1).
-Robust (soft-L1) least squares, weighted by the noise measured from the data itself.
+Unknowns: the face centre (3), the tilt of the face (2), the remanence (1, with a prior
+of +-30 % about the nominal), the ambient field in the chip frame (3), once two scans
+cross the sensor latency (1), and when the samples span more than 50 mm the ambient
+field's gradient (5). Robust (soft-L1) least squares, weighted by the noise measured
+from the data itself.
 Returns the estimate with its covariance and residual RMS, or refuses:
 ``not_found`` when no sticker signal rises above the noise even after a search,
 ``failed`` when the fit does not explain the data or leaves the position poorly
@@ -14,6 +16,13 @@ Scan design (chosen for information, not by habit): one 30 mm pass through the s
 then one pass across it, over the estimated centre and closer (a cross: each pass
 pins down the other's along-track axis, and the two directions separate the sensor
 latency from the position). Both at 20 mm/s: about a third of gauss-3d's motion.
+A third pass, against the first, only while a position sd is over 0.12 mm or the
+latency's over 5 ms.
+
+From far away (no clear signal on the first pass): search lines at the start's height
+until one sees the sticker clearly, cross over the strongest signal, then approach
+gradually (each pass at most half the estimated height above the face, never closer
+than three sds), and end only once two crossing passes ran within 12 mm of the face.
 """
 
 from __future__ import annotations
