@@ -98,7 +98,8 @@ class ModelLocalizer(Localizer):
                  refine_sd: float = 0.12 * MM, remanence_prior_sd: float = 0.3,
                  approach_fraction: float = 0.5, strong_standoff: float = 12 * MM,
                  reverse_passes: bool = True, refine_latency_sd: float = 5e-3,
-                 gradient_span: float = 50 * MM, clear_detect: float = 1.5, registered=None, **kw):
+                 gradient_span: float = 50 * MM, clear_detect: float = 1.5, grid_stride: int = 2,
+                 registered=None, **kw):
         super().__init__(*a, **kw)
         #: a registered sticker (calibrate.sticker.RegisteredSticker): its own remanence and
         #: field profile replace the uniform magnet of the nominal remanence
@@ -147,6 +148,7 @@ class ModelLocalizer(Localizer):
         #: a first pass (or search line) whose ``detect`` score is at least this sees the
         #: sticker clearly; 1 means just above the noise (common.detect)
         self.clear_detect = clear_detect
+        self.grid_stride = grid_stride  #: the start grid ranks candidates on every k-th sample
 
     # ------------------------------------------------------------------ procedure
     def localize(self, arm, mag, sticker: StickerSpec) -> Localization:
@@ -511,7 +513,11 @@ class ModelLocalizer(Localizer):
             rot_i = np.concatenate([np.repeat(chip_rot[k][None], n_k, 0) for k, n_k in enumerate(sizes)])
             sets = np.zeros((len(G), 6))
             sets[:, 0:3] = (centers - origin) @ F
-            f = sticker.remanence * sensed_sets(pad, np.zeros_like(pad), off_i, rot_i, origin, F, sets, *code)
+            # every second sample is plenty to rank candidates 4 mm apart (the fit uses all)
+            sub = slice(None, None, self.grid_stride)
+            f = sticker.remanence * sensed_sets(pad[sub], np.zeros_like(pad[sub]), off_i[sub], rot_i[sub],
+                                                origin, F, sets, *code)
+            meas = meas[sub]
         else:
             f_all, i0 = [], 0
             for k, n_k in enumerate(sizes):
