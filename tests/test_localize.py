@@ -156,3 +156,19 @@ def test_model_from_far_finds_the_sticker_without_touching_it(trial, offset_mm):
     assert np.linalg.norm(loc.center - truth) < 1 * MM
     heights = (w.arm.pose_trace(0.0, w.arm.now()).position - truth) @ normal
     assert heights.min() > 3 * MM, heights.min() / MM
+
+
+def test_model_finds_a_ring_whose_strongest_sample_lies_over_its_annulus():
+    # ring-lock trial 117: the first pass runs 13 mm off the centre, along the annulus; a start
+    # grid of +-12 mm around the strongest sample missed the centre and every fit converged
+    # 15 mm off (refused). The ring's grid now reaches its outer radius plus 4 mm.
+    from magsticker.robots.pose import Pose, facing_rotation
+    from magsticker.world.fast import FastWorld
+    sc = load_scene("ring-lock")
+    spec = sc.sticker()
+    start = Pose(spec.center + spec.frame @ (np.array([-13.405, 0.5418, 10.0]) * MM), facing_rotation(spec.normal))
+    w = FastWorld(sc, trial_seed=sc.seed * 100_003 + 117, start=start)
+    loc = make("model").localize(w.arm, w.magnetometer, user_view(spec))
+    truth, _ = w.sticker_truth_in_arm_frame(spec.name)
+    assert loc.status == "ok", loc.reason
+    assert np.linalg.norm(loc.center - truth) < 1 * MM
