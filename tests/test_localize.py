@@ -105,11 +105,30 @@ def test_table1_is_generated(tmp_path):
     r = table1.run(trials=2, out=tmp_path)
     md = (tmp_path / "table1.md").read_text()
     assert md == r["markdown"]
-    assert md.count("\n| ") == 11  # header + 10 rows
+    assert md.count("\n| ") == 13  # header + 12 rows
     assert "| gauss-3d | random | 0.3 +- 0.3 |" in md
+    assert "| gauss-3d-code | random | 0.3 +- 0.3 |" in md  # compared with the paper's 3D row
     assert (tmp_path / "fig5.png").stat().st_size > 1000
     j = json.loads((tmp_path / "table1.json").read_text())
     assert set(j) >= {"model random", "scan-1d constant"}
+
+
+def test_authors_code_radius_biases_the_approach_axis():
+    """The scripts' R = 7.5 mm on an R = 10 mm disc misplaces the surface along n by about a
+    millimetre in every trial (a bias, the paper's Y error), while the lateral axes are the
+    same method's."""
+    from magsticker.localize.paper import AUTHORS_CODE_RADIUS, Gauss3D, Gauss3DCode
+    from magsticker.units import MM
+    scene = load_scene("paper-disc")
+    text = run_trials(scene, Gauss3D(), trials=3, seed=1, mode="constant")
+    code = run_trials(scene, Gauss3DCode(), trials=3, seed=1, mode="constant")
+    assert Gauss3DCode().approach_radius == AUTHORS_CODE_RADIUS == 7.5 * MM
+    assert code["success_rate"] == 1.0
+    n_code = [t["error_mm"]["n"] for t in code["trials_detail"]]
+    assert min(n_code) > 0.7 and max(n_code) < 1.5, n_code
+    assert abs(code["error_mm"]["u"]["mean"] - text["error_mm"]["u"]["mean"]) < 1e-9
+    with pytest.raises(ValueError, match="approach_radius"):
+        Gauss3D(approach_radius=0.0)
 
 
 def test_detector_stays_quiet_on_noise_and_sees_a_sticker():

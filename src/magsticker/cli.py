@@ -91,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     loc = sub.add_parser("localize", help="localization trials in the fast simulated world")
     loc.add_argument("scene")
-    loc.add_argument("--method", required=True, help="scan-1d, scan-2d, gauss-1d, gauss-2d, gauss-3d, model")
+    loc.add_argument("--method", required=True, help="scan-1d, scan-2d, gauss-1d, gauss-2d, gauss-3d, gauss-3d-code (the authors' scripts: R = 7.5 mm on the approach axis), model")
     loc.add_argument("--trials", type=int, default=10)
     loc.add_argument("--seed", type=int, default=None, help="trial seed (default: the scene's seed)")
     loc.add_argument("--start", choices=("constant", "random"), default=None)

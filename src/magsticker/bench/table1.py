@@ -31,6 +31,8 @@ PAPER = {
     ("gauss-3d", "constant"): ((0.3, 0.0), (1.5, 0.5), (0.9, 0.3), (0.9, 0.2)),
     ("gauss-3d", "random"): ((0.3, 0.3), (1.3, 0.4), (0.7, 0.5), (0.8, 0.2)),
 }
+#: our rows compared with a paper row of another name: the authors' scripts' gauss-3d
+AS_PAPER_ROW = {"gauss-3d-code": "gauss-3d"}
 #: the paper's axes X, Y, Z are our u, n, v (Y was the approach axis in the 3D rows)
 PAPER_TO_OURS = ("u", "n", "v")
 
@@ -50,7 +52,8 @@ def run(trials: int = 10, out: str | Path = "out/table1", scene: str = "paper-di
     sc = load_scene(scene)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = [(m, s) for (m, s) in PAPER] + [("model", "constant"), ("model", "random")]
+    rows = ([(m, s) for (m, s) in PAPER] + [("gauss-3d-code", "constant"), ("gauss-3d-code", "random")]
+            + [("model", "constant"), ("model", "random")])
     results = {}
     t0 = time.time()
     for i, (m, mode) in enumerate(rows):
@@ -77,7 +80,7 @@ def _markdown(results: dict, scene: str, trials: int, elapsed: float, model_tria
     verdict = {"met": [], "not met": []}
     for key, r in results.items():
         m, mode = key.split()
-        p = PAPER.get((m, mode))
+        p = PAPER.get((AS_PAPER_ROW.get(m, m), mode))
         e = r["error_mm"]
         cells = []
         for j, ax in enumerate(PAPER_TO_OURS):
@@ -98,6 +101,8 @@ def _markdown(results: dict, scene: str, trials: int, elapsed: float, model_tria
               "its axes, not a norm: its 3D Gauss rows give an overall (0.9, 0.8) below their Y error (1.5,",
               "1.3), which no per-trial Euclidean norm can be (each trial's norm is at least its Y error). So",
               "the like-for-like comparison is the mean of our axes, its ratio in the second ratio column.",
+              "`gauss-3d` fits the approach axis with the sticker's radius (the paper's text), `gauss-3d-code`",
+              "with the authors' scripts' R = 7.5 mm; both are compared with the paper's 3D Gauss rows.",
               "", "Realism against the paper's own definition (mean of axes, ratio within 0.5 to 2): met for "
               + (", ".join(verdict["met"]) or "none") + "; not met for " + (", ".join(verdict["not met"]) or "none") + "."]
     return "\n".join(lines) + "\n"

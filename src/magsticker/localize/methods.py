@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from ..errors import ConfigError
-from .paper import Gauss1D, Gauss2D, Gauss3D, Scan1D, Scan2D
+from .paper import Gauss1D, Gauss2D, Gauss3D, Gauss3DCode, Scan1D, Scan2D
 
-_METHODS = {c.name: c for c in (Scan1D, Scan2D, Gauss1D, Gauss2D, Gauss3D)}
+_METHODS = {c.name: c for c in (Scan1D, Scan2D, Gauss1D, Gauss2D, Gauss3D, Gauss3DCode)}
 
 
 def register(cls) -> None:

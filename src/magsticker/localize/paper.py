@@ -19,6 +19,14 @@ Where the paper is silent we choose what its setup implies, and say so:
   refused rather than followed (we never send the arm to an untrusted estimate);
 - gauss-3d's first approach pass is at most half the distance that Eq. 2 implies from
   the largest Bz seen (so it never touches), 5 mm at most, in 1 s.
+
+The paper's text and the authors' scripts differ in one number that matters here: the
+scripts fit the approach axis with R = 7.5 mm whatever the sticker (PHYSICS.md, marked
+(code)), where the text's sticker has R = 10 mm. ``gauss-3d`` uses the sticker's radius
+(the text); ``gauss-3d-code`` uses the scripts' 7.5 mm. The wrong radius puts the
+fitted surface about 1 mm off along the approach axis, the size of the paper's
+approach-axis error (Table I, Y: 1.5 and 1.3 mm), which the text attributes to the
+magnets not following Eq. 3.
 """
 
 from __future__ import annotations
@@ -38,6 +46,8 @@ from .common import Stopwatch, detect, line_scan, noise_sd
 PASSES = ((30 * MM, 3.0), (10 * MM, 3.0))
 #: Eq. 2 bounds on Br for a T = 2 mm sticker (paper), T
 BR_BOUNDS = (3500 * UT, 4500 * UT)
+#: the disc radius in the authors' approach-axis fit (their scripts), m
+AUTHORS_CODE_RADIUS = 7.5 * MM
 
 
 class _PaperMethod(Localizer):
@@ -143,6 +153,14 @@ class Gauss3D(Gauss2D):
     stop_step = 1 * MM
     max_rounds = 8
 
+    def __init__(self, *a, approach_radius: float | None = None, **kw):
+        """``approach_radius``: the disc radius of the approach-axis Eq. 2 fit, m; None
+        for the sticker's own (the paper's text)."""
+        super().__init__(*a, **kw)
+        if approach_radius is not None and not approach_radius > 0:
+            raise ValueError(f"approach_radius must be positive (m), got {approach_radius!r}")
+        self.approach_radius = approach_radius
+
     def localize(self, arm, mag, sticker):
         loc = super().localize(arm, mag, sticker)
         if not loc.ok:
@@ -151,6 +169,8 @@ class Gauss3D(Gauss2D):
         sw.times = list(loc.compute_s)
         n = sticker.frame[:, 2]
         R, T = (sticker.radius if sticker.shape == "disc" else sticker.extent), sticker.thickness
+        if self.approach_radius is not None:
+            R = self.approach_radius
         # a first guess of the distance from the Bz reading here and the nominal Br (Eq. 2)
         # The ambient offset: what the long passes' Gaussians saw far from the sticker (Be);
         # the paper's start value, 80 uT, if they saw none.
@@ -188,6 +208,15 @@ class Gauss3D(Gauss2D):
         center = pos - n * pad_dist
         return Localization("ok", center, axes=self.axes, compute_s=sw.times,
                             extras={"approach_rounds": rounds})
+
+
+class Gauss3DCode(Gauss3D):
+    """Gauss-3D as the authors' scripts run it: the approach fit with R = 7.5 mm."""
+
+    name = "gauss-3d-code"
+
+    def __init__(self, *a, approach_radius: float | None = AUTHORS_CODE_RADIUS, **kw):
+        super().__init__(*a, approach_radius=approach_radius, **kw)
 
 
 def _fit_eq2(travelled, bz, R, T, depth, offset) -> float:
