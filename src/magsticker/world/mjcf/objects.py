@@ -33,6 +33,8 @@ KEYWAY_CLEARANCE = 0.0005  #: m per side between the key blade and the keyway
 LOCK_CENTRE = np.array([0.45, 0.13, 0.15])  #: keyhole centre on the door's front face (facing +y), m
 LOCK_PANEL = (0.065, 0.025)  #: half width (x) and height (z) of the slotted panel round the keyhole, m (clears the pipette and ketchup)
 DOOR_THICKNESS = 0.02  #: m
+PLUG_HALF = 0.0065  #: m, half side of the door's square bore that holds the turning plug
+PLUG_BEHIND = 0.025  #: m, how far the plug (and its keyway) reaches behind the door
 TOOLBOX_CENTRE = (0.68, -0.26)  #: x, y of the toolbox's bottom centre, m
 DRAWER_OPEN_RANGE = (0.03, 0.06)  #: m, how far each drawer starts open (uniform)
 DRAWER_MASS_RANGE = (0.1, 1.0)  #: kg, each drawer's load (uniform)
@@ -77,26 +79,35 @@ def add_lock(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
     with a keyway and a ring sticker (ID 16, OD 26, T 1.5 mm, the paper's) around it.
 
     The keyway is a horizontal slot, blade width + 2 * ``KEYWAY_CLEARANCE`` along x and
-    blade thickness + 2 * ``KEYWAY_CLEARANCE`` along z, through the door and into a plug
-    that turns on a hinge about y (the lock's cylinder). The key, gripped pad-down with
-    the hand pointing -y, enters it along -y.
+    blade thickness + 2 * ``KEYWAY_CLEARANCE`` along z, cut through the plug (the lock's
+    cylinder), which fills a square bore of the door (half side ``PLUG_HALF``, wider than
+    the turning blade's 4.1 mm radius) from the door's front face to 25 mm behind it and
+    turns on a hinge about y. The key, gripped pad-down with the hand pointing -y, enters
+    it along -y and turns it. (Before, the slot was cut through the door itself, which held
+    the blade against any turn: the plug could not move and the key was pried out of the
+    fingers.)
     """
     c = LOCK_CENTRE
     # the door body's frame: x = world -y (into the door), y = world x, z = world z
     door = sub(wb, "body", name="lock", pos=(c[0], c[1] - DOOR_THICKNESS / 2, c[2]), quat=(0.7071068, 0, 0, -0.7071068))
     slot = (KEY_BLADE[0] / 2 + KEYWAY_CLEARANCE, KEY_BLADE[2] / 2 + KEYWAY_CLEARANCE)
     hw, hh = LOCK_PANEL
-    _slotted_plate(door, "lock_door", DOOR_THICKNESS / 2, (hw, hh), slot, "0.85 0.85 0.8 1")
+    _slotted_plate(door, "lock_door", DOOR_THICKNESS / 2, (hw, hh), (PLUG_HALF, PLUG_HALF), "0.85 0.85 0.8 1")
     # a leg down to the table; nothing above the panel, so the hand (its housing 200 mm
     # along the fingers' axis, here the door's normal) clears the door while scanning
     leg = (c[2] - hh) / 2
     sub(door, "geom", name="lock_door_leg", type="box", size=(DOOR_THICKNESS / 2, hw, leg), pos=(0, 0, -hh - leg),
         rgba="0.85 0.85 0.8 1")
-    plug = sub(door, "body", name="lock_plug", pos=(DOOR_THICKNESS / 2 + 0.0125, 0, 0))
-    sub(plug, "joint", name="lock_plug_turn", type="hinge", axis="1 0 0", range=(0.0, math.pi),
+    depth = DOOR_THICKNESS + PLUG_BEHIND  # the plug's length, front face flush with the door's
+    plug = sub(door, "body", name="lock_plug", pos=(-DOOR_THICKNESS / 2 + depth / 2, 0, 0))
+    # the plug turns anticlockwise as the robot sees it (about world +y, the door's -x), the
+    # way the arm can roll its hand from the insertion pose (its last joint has about 45
+    # degrees left the other way); it stops after half a turn, unlocked
+    sub(plug, "joint", name="lock_plug_turn", type="hinge", axis="-1 0 0", range=(0.0, math.pi),
         frictionloss="0.05", damping="0.01")
-    _slotted_plate(plug, "lock_plug", 0.0125, (0.011, 0.011), slot, "0.7 0.6 0.2 1", mass=0.05)
-    sub(plug, "geom", name="lock_plug_back", type="box", size=(0.002, 0.011, 0.011), pos=(0.0145, 0, 0),
+    inner = PLUG_HALF - 0.0001  # in the bore (door-plug contacts are excluded: a child of a static parent)
+    _slotted_plate(plug, "lock_plug", depth / 2, (inner, inner), slot, "0.7 0.6 0.2 1", mass=0.05)
+    sub(plug, "geom", name="lock_plug_back", type="box", size=(0.002, inner, inner), pos=(depth / 2 + 0.002, 0, 0),
         mass="0.01", rgba="0.7 0.6 0.2 1")
     face = (-DOOR_THICKNESS / 2 - 0.0015, 0, 0)
     return [add_sticker(door, "lock", "lock", "ring", face, (-1, 0, 0), (0, 1, 0), 0.0015,
