@@ -93,6 +93,7 @@ UNLOCKED_DEG = 170.0  #: the plug turned at least this far: unlocked
 LOCK_VISION_ERROR = (5 * MM, 20 * MM)  #: the vision stand-in's error on the keyhole, in the door plane, m
 INSERT_SPEED = 0.01  #: m/s
 TURN_STEPS = 4  #: the 180-degree turn in this many moves (the pad follows the arc closely)
+RING_SCAN_WIDTH = 0.01  #: m, the hand's opening while it localizes the ring
 MODEL_RING = dict(close_standoff=0.05, scan_speed=0.005)  #: see the module docstring
 
 
@@ -228,8 +229,8 @@ def go_to_key(arm, gripper, seen: np.ndarray) -> None:
     scan = np.array([seen[0], seen[1], DISC_FACE_Z + SCAN_STANDOFF])
     above = scan + [0, APPROACH_BACK, 0.10]
     _segments(arm, above, 0.05)
-    gripper.move(0.08, 0.1)
-    arm.move(LinearMotion(Pose(scan + [0, APPROACH_BACK, 0], PAD_DOWN), 0.05))
+    gripper.move(0.08, 0.1)  # the pad rises with the finger as the hand opens
+    _segments(arm, scan + [0, APPROACH_BACK, 0], 0.05)
     arm.move(LinearMotion(Pose(scan, PAD_DOWN), 0.03))
 
 
@@ -276,7 +277,7 @@ def unlock(world, arm, center: np.ndarray, score_fn=None) -> dict:
     degrees. ``score_fn()`` is called at the pre-insertion pose (scoring only)."""
     here = arm.pose().position
     pre = insertion_pad_pose(center, PRE_INSERT)
-    arm.move(LinearMotion(Pose([here[0], here[1], pre.position[2]], PAD_DOWN), 0.05))
+    _segments(arm, [here[0], here[1], pre.position[2]], 0.05)
     _segments(arm, pre.position + [0, 0.03, 0], 0.05)
     arm.move(LinearMotion(pre, 0.02))
     world.step(200)
@@ -356,6 +357,7 @@ def run_once(trial_seed: int, key_err, lock_err, disc_method: str | None, ring_m
     out = {}
     if ring_method is not None:
         scan = ring_scan_pose(seen_ring)
+        gripper.move(RING_SCAN_WIDTH, 0.1)  # the hand's housing stays 104 mm + half this below the pad
         arm.place(Pose(scan.position + [0, 0.06, 0.05], PAD_DOWN))  # set-up: in front of the door
         arm.move(LinearMotion(scan, 0.05))
         w.step(100)

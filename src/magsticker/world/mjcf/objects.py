@@ -30,7 +30,10 @@ TABLE_FRICTION = 0.35
 
 KEY_BLADE = (0.008, 0.050, 0.002)  #: width, length, thickness of the blade, m
 KEYWAY_CLEARANCE = 0.0005  #: m per side between the key blade and the keyway
-LOCK_CENTRE = np.array([0.45, 0.13, 0.15])  #: keyhole centre on the door's front face (facing +y), m
+#: keyhole centre on the door's front face (facing +y), m: 0.25 m above the table, so the hand
+#: pointing at the door (its housing reaches 104 mm each side of the fingers' centre line along
+#: the closing axis, here vertical) clears the table and the key while it localizes the ring
+LOCK_CENTRE = np.array([0.45, 0.13, 0.25])
 LOCK_PANEL = (0.065, 0.025)  #: half width (x) and height (z) of the slotted panel round the keyhole, m (clears the pipette and ketchup)
 DOOR_THICKNESS = 0.02  #: m
 PLUG_HALF = 0.0065  #: m, half side of the door's square bore that holds the turning plug
