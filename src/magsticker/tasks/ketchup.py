@@ -4,15 +4,28 @@ over three cups, alternating minimum contact and a 20 N grasp.
 The robot grasps the soft bottle at minimum contact (closing in 2 mm steps until the
 fingertip signal stops rising with width: the bottle deforms instead of the sticker),
 lifts it, and over each cup squeezes with the gripper's own 20 N grasp for
-``hold_time`` and returns to the minimum-contact opening. Between squeezes, at
-minimum contact, it compares the signal with the baseline it had after the last
-(re)grasp: the heavy bottle slips slowly down the fingers (the paper's downward drift
-in Fig. 6), moving the sticker off the chip, so the signal falls. A fall of more than
-``slip_drop`` (a ``contact.rules.ChangeFrom`` rule, falls only: after a 20 N squeeze
+``hold_time`` and returns to the minimum-contact opening.
+
+Slip (the paper's downward drift in Fig. 6): the heavy bottle slips and pivots down the
+fingers, moving the sticker off the chip, so the signal at the hold falls. The task
+watches it with a ``contact.rules.ChangeFrom`` rule (falls only: after a 20 N squeeze
 the sticker's own hysteresis and a slight pivot of the bottle raise the baseline a
-little, which is not a slip) triggers a regrasp:
-close ``tighten`` m beyond the current hold and take a new baseline - the paper's
-remedy, "close beyond the minimum contact detection to increase grasp strength".
+little, which is not a slip) against the baseline it took after the last (re)grasp: after
+the lift, before every squeeze and after every squeeze (once the hand is back at the
+hold, before the bottle is carried on). Measured in the MuJoCo world (seed 408484264 of
+``demo ketchup --seed 1``): the slip starts while the fingers return from the squeeze to
+the hold (the bottle tilts 2.6 degrees, the signal falls 45 uT in 0.5 s) and runs away
+during the next carry (7.6 degrees, the sticker 10 mm down the pad, 400 uT under the
+first value); checking only before the next squeeze, as before, found it too late.
+
+A fall of more than ``slip_drop`` triggers a regrasp: set the bottle down (lower it by
+the lift; there is table under every cup here - on hardware give a free spot), open to
+the first grasp's opening, find minimum contact again as the first time (the bottle
+stands upright again, so the sticker faces the chip as it did), close
+``extra_close`` plus ``tighten`` per regrasp beyond it (the paper's remedy for a heavy
+bottle: "close beyond the minimum contact detection to increase grasp strength"), take a
+new baseline and lift again. After ``max_regrasps`` the task fails; when minimum contact
+is not found again (no bottle in the hand any more) it fails with that reason.
 
 :func:`run_ketchup` is the task on any `Arm`, `Gripper` and `Magnetometer`; it never
 sees the simulation's truth. The grams dispensed are scored from the world's flow
@@ -51,9 +64,9 @@ class KetchupConfig:
         extra_close: how far past minimum contact the hold closes, m (the paper's advice
             for a heavy bottle: minimum contact alone lets it slide out).
         lift: how high the bottle is lifted, m. carry_speed: arm speed, m/s.
-        slip_drop: fall of the baseline (Bz at minimum contact) that means slip, T.
-        tighten: how much further a regrasp closes, m. max_regrasps: then fail.
-        lost_drop: fall from the first baseline that means the bottle is gone, T.
+        slip_drop: fall of the baseline (Bz at the hold) that means slip, T.
+        tighten: how much further than ``extra_close`` each regrasp closes, m.
+        max_regrasps: then fail.
     """
 
     squeezes: tuple = (1, 2, 3)
@@ -70,13 +83,12 @@ class KetchupConfig:
     carry_speed: float = 0.03
     slip_drop: float = 8e-6
     tighten: float = 1e-3
-    max_regrasps: int = 4
-    lost_drop: float = 100e-6
+    max_regrasps: int = 3
 
     def __post_init__(self):
         if not self.squeezes or any(int(n) < 1 for n in self.squeezes):
             raise ConfigError(f"KetchupConfig.squeezes must be positive counts; got {self.squeezes}")
-        for name in ("squeeze_force", "hold_time", "step", "speed", "slip_drop", "tighten", "lost_drop"):
+        for name in ("squeeze_force", "hold_time", "step", "speed", "slip_drop", "tighten"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"KetchupConfig.{name} must be > 0 (SI units); got {getattr(self, name)}")
 
@@ -103,6 +115,7 @@ class KetchupResult:
     hold_width: float = float("nan")
     squeezes: list = field(default_factory=list)
     regrasps: list = field(default_factory=list)  #: (t s, baseline change T) that triggered each
+    open_width: float = float("nan")  #: the opening the first grasp closed from, m
     trace: SignalTrace = field(default_factory=SignalTrace)
 
 
@@ -126,16 +139,12 @@ def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups, bottle_xy,
         raise ConfigError(f"run_ketchup: {len(cfg.squeezes)} squeeze counts but {len(cups)} cups")
     res = KetchupResult()
     tr = res.trace
+    res.open_width = gripper.width()
     try:
-        res.contact = close_to_minimum_contact(gripper, mag, tr, min_width=cfg.min_width, step=cfg.step,
-                                               speed=cfg.speed, channel=ch,
-                                               accept_below=cfg.bottle_width + cfg.width_margin)
+        _grasp(res, gripper, mag, cfg, ch)
     except EstimateError as e:
         res.status, res.reason = "failed", f"grasp: {e.reason}"
         return res
-    res.hold_width = res.contact.width - cfg.extra_close
-    gripper.move(res.hold_width, cfg.speed)
-    first_baseline = mean_of(read_n(mag, gripper, tr, 20), ch)
     bottle = np.asarray(bottle_xy, float).copy()
     try:
         move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
@@ -146,33 +155,49 @@ def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups, bottle_xy,
             bottle = cup.copy()
             tr.mark(arm.now(), f"over cup {cup_i + 1}")
             for _ in range(int(n)):
-                baseline = _check_slip(res, gripper, mag, cfg, ch, baseline, first_baseline)
+                baseline = _check_slip(res, arm, gripper, mag, cfg, ch, baseline)
                 res.squeezes.append(_squeeze(res, gripper, mag, cfg, ch, cup_i, baseline))
-        _check_slip(res, gripper, mag, cfg, ch, baseline, first_baseline)
+                baseline = _check_slip(res, arm, gripper, mag, cfg, ch, baseline)
+    except EstimateError as e:
+        res.status, res.reason = "failed", f"regrasp: {e.reason}"
     except MagstickerError as e:
         res.status, res.reason = "failed", str(e)
     return res
 
 
-def _check_slip(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch, baseline: float,
-                first: float) -> float:
-    """Compare the signal at minimum contact with ``baseline``; regrasp on a slip. Returns
-    the baseline to use next, T."""
+def _grasp(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch) -> float:
+    """Close to minimum contact from the current opening, then ``extra_close`` plus
+    ``tighten`` per regrasp so far beyond it. Returns the baseline there, T."""
+    tr = res.trace
+    res.contact = close_to_minimum_contact(gripper, mag, tr, min_width=cfg.min_width, step=cfg.step,
+                                           speed=cfg.speed, channel=ch,
+                                           accept_below=cfg.bottle_width + cfg.width_margin)
+    res.hold_width = res.contact.width - cfg.extra_close - cfg.tighten * len(res.regrasps)
+    gripper.move(res.hold_width, cfg.speed)
+    return mean_of(read_n(mag, gripper, tr, 20), ch)
+
+
+def _check_slip(res: KetchupResult, arm, gripper, mag, cfg: KetchupConfig, ch, baseline: float) -> float:
+    """Compare the signal at the hold with ``baseline``; on a slip, regrasp. Returns the
+    baseline to use next, T."""
     tr = res.trace
     samples = read_n(mag, gripper, tr, 20)
-    now = mean_of(samples, ch)
-    if first - now > cfg.lost_drop:
-        raise MagstickerError(f"bottle lost: signal {now * 1e6:.0f} uT, {(first - now) * 1e6:.0f} uT under "
-                              "its first minimum-contact value")
     slipped = ChangeFrom(cfg.slip_drop, baseline=baseline, direction=-1, channel=ch)
     if not slipped.update(samples[-1].t, np.mean([s.field for s in samples], axis=0)):
         return baseline
+    now = mean_of(samples, ch)
     if len(res.regrasps) >= cfg.max_regrasps:
-        raise MagstickerError(f"the bottle keeps slipping after {len(res.regrasps)} regrasps")
+        raise MagstickerError(f"the bottle keeps slipping after {len(res.regrasps)} regrasps "
+                              f"(signal {(now - baseline) * 1e6:+.0f} uT from its baseline)")
     res.regrasps.append((samples[-1].t, now - baseline))
     tr.mark(samples[-1].t, f"slip ({(now - baseline) * 1e6:+.1f} uT): regrasp")
-    res.hold_width = gripper.width() - cfg.tighten
-    gripper.move(res.hold_width, cfg.speed)
+    # set the bottle down, let go, and grasp it again as the first time
+    move_in_segments(arm, arm.pose().position - [0, 0, cfg.lift], cfg.carry_speed)
+    gripper.move(res.open_width, cfg.speed * 2)
+    tr.mark(arm.now(), "set down and opened")
+    _grasp(res, gripper, mag, cfg, ch)
+    move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
+    tr.mark(arm.now(), "lifted again")
     return mean_of(read_n(mag, gripper, tr, 20), ch)
 
 

@@ -75,6 +75,8 @@ VISION_ERROR = (5 * MM, 20 * MM)  #: range of the vision stand-in's error magnit
 DISC_FACE_Z = 0.0043  #: m, nominal height of the disc's face (bow 2.3 mm + disc 2 mm on the table)
 KEY_MID_Z = 0.00215  #: m, nominal middle of the key's thickness at the bow
 SCAN_STANDOFF = 0.010  #: m, pad above the face while localizing the disc
+TABLE_EDGE_Y = 0.25  #: m, the table's edge the key lies across (the set-up, which vision sees; the MJCF's edge)
+EDGE_MARGIN = 0.015  #: m, the disc's localization starts at least this far beyond the edge
 APPROACH_BACK = 0.05  #: m, the hand comes down this far beyond the key (+y, off the table) and slides in
 GRASP_FORCE = 20.0  #: N, the paper's grasp
 LIFT = 0.03  #: m
@@ -93,6 +95,8 @@ UNLOCKED_DEG = 170.0  #: the plug turned at least this far: unlocked
 LOCK_VISION_ERROR = (5 * MM, 20 * MM)  #: the vision stand-in's error on the keyhole, in the door plane, m
 INSERT_SPEED = 0.01  #: m/s
 TURN_STEPS = 4  #: the 180-degree turn in this many moves (the pad follows the arc closely)
+#: model localizations of the ring, each started on the last estimate (see the module docstring)
+RING_ROUNDS = 2
 RING_SCAN_WIDTH = 0.01  #: m, the hand's opening while it localizes the ring
 MODEL_RING = dict(close_standoff=0.05, scan_speed=0.005)  #: see the module docstring
 
@@ -206,18 +210,31 @@ def locate_lock(arm, mag, seen: np.ndarray, method: str) -> np.ndarray:
     made on it)."""
     if method not in RING_METHODS:
         raise MagstickerError(f"key: unknown ring method {method!r}; allowed: {', '.join(RING_METHODS)}")
-    sticker = user_ring(seen)
-    if method == "model":
-        loc = ModelLocalizer(**MODEL_RING).localize(arm, mag, sticker)
-    else:
-        loc = Gauss2D().localize(arm, _AxialAsBz(mag), sticker)
-    if not loc.ok:
-        raise EstimateError(loc.status, f"lock's ring ({method}): {loc.reason}")
-    if method == "gauss-2d":  # the chip sits on the ring's axis
-        centre = chip_position(arm.pose())
-    else:
-        centre = np.asarray(loc.center, float)
-    return np.array([centre[0], seen[1], centre[2]])
+    start = np.asarray(seen, float)
+    for k in range(RING_ROUNDS if method == "model" else 1):
+        if k > 0:  # start the next round on the (trusted) estimate, at the same standoff
+            arm.move(LinearMotion(ring_scan_pose(start), 0.02))
+        sticker = user_ring(start)
+        if method == "model":
+            loc = ModelLocalizer(**MODEL_RING).localize(arm, mag, sticker)
+        else:
+            loc = Gauss2D().localize(arm, _AxialAsBz(mag), sticker)
+        if not loc.ok:
+            raise EstimateError(loc.status, f"lock's ring ({method}, round {k + 1}): {loc.reason}")
+        centre = chip_position(arm.pose()) if method == "gauss-2d" else np.asarray(loc.center, float)
+        start = np.array([centre[0], seen[1], centre[2]])  # the door's plane is known
+    return start
+
+
+def disc_scan_start(seen: np.ndarray) -> np.ndarray:
+    """Where the disc's localization starts: the vision position, but at least
+    ``EDGE_MARGIN`` beyond the table's edge (the bow overhangs it: that is the set-up).
+    The hand's housing reaches 37 mm behind the pad, so a scan pass that brings the pad
+    nearer than about 30 mm to the bow's end (edge + 30 mm) pushes the key (measured: a
+    start 15 mm short of the disc in y moved the key 5 mm and the fit refused)."""
+    out = np.asarray(seen, float).copy()
+    out[1] = max(out[1], TABLE_EDGE_Y + EDGE_MARGIN)
+    return out
 
 
 def go_to_key(arm, gripper, seen: np.ndarray) -> None:
@@ -353,7 +370,7 @@ def run_once(trial_seed: int, key_err, lock_err, disc_method: str | None, ring_m
     key_z0 = w.object_pose("key").position[2]
     log = {"t": [], "field": [], "events": []}
     lm = _Logged(mag, log)
-    seen_disc, seen_ring = disc + key_err, ring + lock_err
+    seen_disc, seen_ring = disc_scan_start(disc + key_err), ring + lock_err
     out = {}
     if ring_method is not None:
         scan = ring_scan_pose(seen_ring)
