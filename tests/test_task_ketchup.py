@@ -11,6 +11,8 @@ from magsticker.tasks.fluids import GRAM, KetchupBottle
 GRAMS_PER_SQUEEZE = 4.0  #: g, the paper's figure
 GRAMS_TOL = 1.0  #: g, how near one squeeze must come to it
 SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze (issue 7)
+SLIPPING_SEED = 408484264  #: a trial whose bottle slips (the signal fell 385 uT before the regrasp existed)
+OUTSIDE_TOL_G = 0.1  #: g, ketchup allowed out of the bottle outside the squeezes (the regrasp too)
 
 
 def test_nothing_flows_below_the_opening_pressure_and_flow_grows_above_it():
@@ -38,7 +40,9 @@ def trial():
     pytest.importorskip("franky_sim")
     from magsticker.tasks.ketchup import simulate_ketchup
 
-    return simulate_ketchup(3)  # the fingertip MLX90393 of world/mujoco_sensor.py
+    # the fingertip MLX90393 of world/mujoco_sensor.py; in this trial of `demo ketchup --seed 1`
+    # (trial_seed(1, 9)) the bottle slips after its first squeeze and must be regrasped
+    return simulate_ketchup(SLIPPING_SEED)
 
 
 def test_ketchup_run_dispenses_even_squeezes_into_three_cups_without_dropping(trial, tmp_path):
@@ -48,7 +52,12 @@ def test_ketchup_run_dispenses_even_squeezes_into_three_cups_without_dropping(tr
     assert np.all(np.abs(grams - GRAMS_PER_SQUEEZE) < GRAMS_TOL)
     assert (grams.max() - grams.min()) / grams.mean() <= SPREAD_TARGET
     assert trial["spilled_before_first_squeeze_g"] < 0.1  # minimum contact holds without squeezing
+    assert trial["outside_squeezes_g"] < OUTSIDE_TOL_G  # nor does the regrasp squeeze any out
     assert not trial["dropped"]
+    assert trial["regrasps"] >= 1  # the slip was seen (a fall of the signal at the hold) and fixed
+    res = trial["result"]
+    slips = [label for _, label in res.trace.events if label.startswith("slip")]
+    assert slips and any(label == "lifted again" for _, label in res.trace.events)
     assert np.allclose(trial["cup_g"], [grams[0], grams[1:3].sum(), grams[3:].sum()])
     res = trial["result"]
     assert res.contact.width < 0.062 + 0.002  # the other finger met the bottle

@@ -1,4 +1,4 @@
-"""The key task in the MuJoCo world: grasp the key, then line its blade up with the keyway."""
+"""The key task in the MuJoCo world: the ring with the empty hand, the disc, insert, turn."""
 
 from __future__ import annotations
 
@@ -8,26 +8,45 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("franky_sim")
 
+from magsticker.errors import EstimateError  # noqa: E402
 from magsticker.tasks import common, key  # noqa: E402
 
-GRASP_TOL_MM = 0.5  #: the MuJoCo keyway's clearance per side
-KEYWAY_TOL_MM = 0.5  #: the same clearance, for the blade against the keyway's axis
+RING_TOL_MM = 0.5  #: the ring's centre in the door plane (the keyway's clearance per side)
+GRASP_X_TOL_MM = 0.5  #: the chip across the blade's axis at the grasp (the same clearance)
+INSERTION_TOL_MM = 0.5  #: the blade against the keyway's axis before the insertion, x and z
+ENTERED_MM = 22.0  #: the tip past the ring's face after the 25 mm insertion
+UNLOCKED_DEG = 170.0  #: the plug's turn (the key turns 180 degrees; the slot's play takes a few)
 
 
-def test_grasp_then_blade_lines_up_with_the_keyway_given_the_rings_true_centre():
-    """The chain after localization: with the ring's true centre (test only: a perfect
-    localization), the paper's 4 mm offset puts the blade within the keyway's clearance."""
+def test_one_trial_localizes_inserts_and_unlocks_in_the_physics_world():
+    """One magnetic run (model on the ring and the disc) of the demo's first trial, scored
+    from the simulation's truth."""
+    r = key.run_trial(common.trial_seed(1, 0), baseline=False)
+    assert r.status == "ok", r.reason
+    m = r.metrics
+    assert m["ring_error_mm"] < RING_TOL_MM
+    assert m["held"] and m["grasp_error_x_mm"] < GRASP_X_TOL_MM
+    assert m["insertion_error_x_mm"] < INSERTION_TOL_MM and m["insertion_error_z_mm"] < INSERTION_TOL_MM
+    assert m["tip_depth_mm"] >= ENTERED_MM and m["entered"] and r.success
+    assert m["turned_deg"] == pytest.approx(180.0) and m["plug_turn_deg"] >= UNLOCKED_DEG and m["unlocked"]
+    assert set(r.trace.signals) == {"Bx", "By", "Bz"} and len(r.trace.x) > 500
+
+
+def test_no_ring_in_sight_refuses_and_the_arm_stays_at_the_scan():
+    """A lock 'seen' 120 mm from where it is: the ring's localization finds nothing and the
+    task refuses (not_found); the arm is not sent anywhere after it."""
     w, arm, gripper, mag = key.make_world(common.trial_seed(1, 0))
-    disc = w.sticker_poses()["key"].position.copy()
     ring = w.sticker_poses()["lock"].position.copy()
-    z0 = w.object_pose("key").position[2]
-    run = key.pick(w, arm, gripper, mag, disc, "gauss-2d")
-    run["disc_at_grasp"] = disc
-    s = key.score(w, mag, run, z0)
-    assert s["held"] and s["grasp_error_mm"] < GRASP_TOL_MM
-    u = key.unlock(w, arm, mag, ring, None, lambda: key.key_tip_error(w))
-    assert u["insertion_error_x_mm"] < KEYWAY_TOL_MM and u["insertion_error_z_mm"] < KEYWAY_TOL_MM
-    assert u["inserted"] and u["turned_deg"] == pytest.approx(180.0)
+    seen = ring + np.array([0.12, 0.0, 0.0])
+    gripper.move(key.RING_SCAN_WIDTH, 0.1)
+    arm.place(key.ring_scan_pose(seen))
+    with pytest.raises(EstimateError) as e:
+        key.locate_lock(arm, mag, seen, "model")
+    assert e.value.status == "not_found"
+    # the search passes stay within +-50 mm of the start in the door plane, at its standoff
+    here = arm.pose().position
+    start = key.ring_scan_pose(seen).position
+    assert abs(here[1] - start[1]) < 1e-3 and np.all(np.abs((here - start)[[0, 2]]) <= 0.05 + 1e-3)
 
 
 def test_vision_errors_are_within_their_stated_ranges_and_seeded():
@@ -37,3 +56,14 @@ def test_vision_errors_are_within_their_stated_ranges_and_seeded():
         a, b = (fn(np.random.default_rng(7)) for _ in range(2))
         assert np.allclose(a, b)
     assert key.lock_vision_error(np.random.default_rng(3))[1] == 0.0  # in the door plane
+
+
+def test_the_axial_view_is_a_rotation_that_hands_the_chips_y_to_the_paper_method_as_bz():
+    class _One:
+        def read(self, timeout=1.0):
+            from magsticker.sensors.base import Sample
+
+            return Sample(t=0.0, field=np.array([1.0, 2.0, 3.0]))
+
+    s = key._AxialAsBz(_One()).read()
+    assert s.field[2] == 2.0 and np.linalg.norm(s.field) == pytest.approx(np.linalg.norm([1.0, 2.0, 3.0]))

@@ -22,7 +22,7 @@ A fall of more than ``slip_drop`` triggers a regrasp: set the bottle down (lower
 the lift; there is table under every cup here - on hardware give a free spot), open to
 the first grasp's opening, find minimum contact again as the first time (the bottle
 stands upright again, so the sticker faces the chip as it did), close
-``extra_close`` plus ``tighten`` per regrasp beyond it (the paper's remedy for a heavy
+``extra_close`` plus ``tighten`` beyond it (the paper's remedy for a heavy
 bottle: "close beyond the minimum contact detection to increase grasp strength"), take a
 new baseline and lift again. After ``max_regrasps`` the task fails; when minimum contact
 is not found again (no bottle in the hand any more) it fails with that reason.
@@ -55,7 +55,11 @@ class KetchupConfig:
     Attributes:
         squeezes: squeezes per cup, in cup order (the paper: 1, 2, 3).
         squeeze_force: the gripper's grasp force for a squeeze, N.
-        hold_time: how long each squeeze is held, s.
+        squeeze_speed: finger speed into and out of a squeeze, m/s.
+        squeeze_depth: how far under the hold the squeeze's grasp aims, m (the bottle's
+            walls give about 8 mm at 20 N).
+        hold_time: how long each squeeze is held once the grasp has closed, s (the
+            closing itself takes about 0.4 s at force: the paper's 4 g in all).
         settle_time: time at minimum contact after a squeeze before the next, s.
         step: closing step to find minimum contact, m. speed: finger speed, m/s.
         min_width: no contact above this opening means no bottle, m.
@@ -65,13 +69,16 @@ class KetchupConfig:
             for a heavy bottle: minimum contact alone lets it slide out).
         lift: how high the bottle is lifted, m. carry_speed: arm speed, m/s.
         slip_drop: fall of the baseline (Bz at the hold) that means slip, T.
-        tighten: how much further than ``extra_close`` each regrasp closes, m.
+        tighten: how much further than ``extra_close`` a regrasp closes, m (once: more
+            presses the contents past the valve at the hold).
         max_regrasps: then fail.
     """
 
     squeezes: tuple = (1, 2, 3)
     squeeze_force: float = 20.0
-    hold_time: float = 0.8
+    squeeze_speed: float = 0.05
+    squeeze_depth: float = 0.008
+    hold_time: float = 0.5
     settle_time: float = 0.5
     step: float = 2e-3
     speed: float = 0.01
@@ -166,13 +173,13 @@ def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups, bottle_xy,
 
 
 def _grasp(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch) -> float:
-    """Close to minimum contact from the current opening, then ``extra_close`` plus
-    ``tighten`` per regrasp so far beyond it. Returns the baseline there, T."""
+    """Close to minimum contact from the current opening, then ``extra_close`` beyond it
+    (plus ``tighten`` on a regrasp). Returns the baseline there, T."""
     tr = res.trace
     res.contact = close_to_minimum_contact(gripper, mag, tr, min_width=cfg.min_width, step=cfg.step,
                                            speed=cfg.speed, channel=ch,
                                            accept_below=cfg.bottle_width + cfg.width_margin)
-    res.hold_width = res.contact.width - cfg.extra_close - cfg.tighten * len(res.regrasps)
+    res.hold_width = res.contact.width - cfg.extra_close - (cfg.tighten if res.regrasps else 0.0)
     gripper.move(res.hold_width, cfg.speed)
     return mean_of(read_n(mag, gripper, tr, 20), ch)
 
@@ -202,16 +209,33 @@ def _check_slip(res: KetchupResult, arm, gripper, mag, cfg: KetchupConfig, ch, b
 
 
 def _squeeze(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch, cup: int, baseline: float) -> Squeeze:
+    """One squeeze: a ``squeeze_force`` grasp, held ``hold_time`` of fresh samples once the
+    grasp call returns, then back to the hold and ``settle_time`` there. Samples that
+    arrived while a gripper call blocked are recorded first (they are older), so the hold
+    and the squeeze's window are on the current time. (Before, they were read as if fresh:
+    the window ended 1.6 s before the fingers were back, a squeeze dispensed 9.2 g of which
+    the window saw 4.1, and the rest flowed during the next carry.)"""
     tr = res.trace
+    _record_buffered(mag, gripper, tr)
     t0 = mag.read().t
     tr.mark(t0, f"squeeze (cup {cup + 1})")
-    target = res.hold_width - 0.012
-    gripper.grasp(target, cfg.speed * 2, cfg.squeeze_force, epsilon_inner=0.012, epsilon_outer=0.012)
+    # aim a little inside the squeezed width (about 8 mm under the hold at 20 N), so the
+    # grasp call returns soon after the force is reached
+    gripper.grasp(res.contact.width - cfg.extra_close - cfg.squeeze_depth, cfg.squeeze_speed, cfg.squeeze_force,
+                  epsilon_inner=0.004, epsilon_outer=cfg.squeeze_depth)
+    _record_buffered(mag, gripper, tr)
     held = read_for(mag, gripper, tr, cfg.hold_time)
-    gripper.move(res.hold_width, cfg.speed * 2)
+    gripper.move(res.hold_width, cfg.squeeze_speed)
+    _record_buffered(mag, gripper, tr)
     after = read_for(mag, gripper, tr, cfg.settle_time)
     peak = max(abs(ch(s.field) - baseline) for s in held)
     return Squeeze(cup, t0, after[-1].t, peak, baseline)
+
+
+def _record_buffered(mag, gripper, tr: SignalTrace) -> None:
+    """Put the samples that arrived while the task was not reading into the trace."""
+    for s in mag.read_available():
+        tr.add(s, gripper.width())
 
 
 # -- one trial in the MuJoCo world, scored from the simulation's truth -------------------
@@ -305,6 +329,7 @@ def simulate_ketchup(seed: int, make_magnetometer=None, config: KetchupConfig | 
         "grams_per_squeeze_range_pct": float((max(per) - min(per)) / mean * 100) if per else float("nan"),
         "grams_per_squeeze_cv_pct": float(np.std(per, ddof=1) / mean * 100) if len(per) > 1 else float("nan"),
         "spilled_before_first_squeeze_g": spilled,
+        "outside_squeezes_g": float(bottle.dispensed / GRAM - sum(per)),  # e.g. while regrasping
         "regrasps": len(result.regrasps),
         "dropped": dropped,
         "bottle_to_pad_z_mm": float((world.object_pose("ketchup").position[2] - pad_z) * 1e3),
@@ -332,6 +357,7 @@ def run_trial(trial_seed: int, recorder=None) -> TrialResult:
         "cup2_g": r["cup_g"][1] if len(r["cup_g"]) > 1 else float("nan"),
         "cup3_g": r["cup_g"][2] if len(r["cup_g"]) > 2 else float("nan"),
         "spilled_before_first_squeeze_g": r["spilled_before_first_squeeze_g"],
+        "outside_squeezes_g": r["outside_squeezes_g"],
         "regrasps": r["regrasps"],
         "dropped": r["dropped"],
     }

@@ -402,7 +402,7 @@ def run_once(trial_seed: int, key_err, lock_err, disc_method: str | None, ring_m
     return out, log
 
 
-def run_trial(trial_seed: int, recorder=None, disc_method: str = "gauss-2d", ring_method: str = "model",
+def run_trial(trial_seed: int, recorder=None, disc_method: str = "model", ring_method: str = "model",
               baseline: bool = True) -> TrialResult:
     """One trial: magnetic localization (the ring with the empty hand, then the disc) and
     vision alone, on the same key, lock and vision errors."""
