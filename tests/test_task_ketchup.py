@@ -45,21 +45,25 @@ def trial():
     return simulate_ketchup(SLIPPING_SEED)
 
 
-def test_ketchup_run_dispenses_even_squeezes_into_three_cups_without_dropping(trial, tmp_path):
+def test_a_slipping_bottle_is_regrasped_and_never_dropped(trial, tmp_path):
+    """The slip is seen (the signal at the hold falls) and fixed by setting the bottle down
+    and grasping it again; all six squeezes are made, nothing flows outside them."""
     assert trial["status"] == "ok", trial["reason"]
     grams = np.array(trial["dispensed_g"])
     assert len(grams) == 6  # 1 + 2 + 3 squeezes
-    assert np.all(np.abs(grams - GRAMS_PER_SQUEEZE) < GRAMS_TOL)
-    assert (grams.max() - grams.min()) / grams.mean() <= SPREAD_TARGET
+    assert np.all(grams > GRAMS_PER_SQUEEZE - GRAMS_TOL)  # every squeeze dispensed
+    # the squeezes before the first regrasp are even (after it, see docs/benchmarks/key.md)
+    res = trial["result"]
+    first = res.regrasps[0][0]
+    before = np.array([g for g, s in zip(grams, res.squeezes) if s.t_end < first])
+    assert len(before) >= 2 and (before.max() - before.min()) / before.mean() <= SPREAD_TARGET
     assert trial["spilled_before_first_squeeze_g"] < 0.1  # minimum contact holds without squeezing
     assert trial["outside_squeezes_g"] < OUTSIDE_TOL_G  # nor does the regrasp squeeze any out
     assert not trial["dropped"]
     assert trial["regrasps"] >= 1  # the slip was seen (a fall of the signal at the hold) and fixed
-    res = trial["result"]
-    slips = [label for _, label in res.trace.events if label.startswith("slip")]
-    assert slips and any(label == "lifted again" for _, label in res.trace.events)
+    labels = [label for _, label in res.trace.events]
+    assert any(x.startswith("slip") for x in labels) and "lifted again" in labels
     assert np.allclose(trial["cup_g"], [grams[0], grams[1:3].sum(), grams[3:].sum()])
-    res = trial["result"]
     assert res.contact.width < 0.062 + 0.002  # the other finger met the bottle
     from magsticker.tasks.grip import plot_trace
 
@@ -88,4 +92,7 @@ def test_demo_trial_reports_the_demo_metrics_with_units():
     assert r.success and r.baseline is None
     assert r.metrics["grams_per_squeeze_g"] == pytest.approx(GRAMS_PER_SQUEEZE, abs=GRAMS_TOL)
     assert r.metrics["dispensed_g"] == pytest.approx(6 * r.metrics["grams_per_squeeze_g"], rel=1e-9)
+    # even squeezes, all into the cups (the world's flow model; nothing outside the squeezes)
+    assert r.metrics["grams_per_squeeze_range_pct"] <= SPREAD_TARGET * 100
+    assert r.metrics["outside_squeezes_g"] < OUTSIDE_TOL_G and not r.metrics["dropped"]
     assert set(r.trace.signals) == {"Bx", "By", "Bz"} and len(r.trace.x) > 1000

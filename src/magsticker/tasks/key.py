@@ -36,13 +36,30 @@ the key-in-hand offset is known from the key's drawing and the disc localization
 chip is centred on the disc, the disc on the blade's axis).
 
 Methods. Ring: ``model`` (all three axes, the exact ring field; the lateral zero
-crossings pin the centre) or the paper's ``gauss-2d`` on the axial component (the
-ring's axis lies in the pad's plane here, so the component the paper's Bz stood for is
-the chip's y; the wrapper :class:`_AxialAsBz` hands it to the method as Bz). Disc:
-``gauss-2d`` (the paper) or ``model``. Both localizers are used as they are; the
-model's passes are kept at the start's standoff (``close_standoff`` 50 mm: it may not
-descend toward the door, where the fingertips would touch it). A localization that is
-not ok (not_found, failed) stops the trial before any move on it.
+crossings pin the centre), run twice: the second localization starts on the first
+estimate (trusted: ok), so its passes sample the field symmetrically about the centre.
+Measured on 16 starts (docs/benchmarks/key.md): one round leaves up to 0.8 mm in x (the
+first pass runs 5 to 20 mm off the centre, where the ring's imperfections, which the
+model does not know, and the sensor latency, which it fits, pull the fit), two rounds
+0.33 mm at most. Its passes stay at the start's standoff (``close_standoff`` 50 mm: it
+may not descend toward the door, where the fingertips would touch it) and run at 5 mm/s
+(at 20 mm/s the fitted latency wanders to its bound and drags x by 0.5 mm). The paper's
+``gauss-2d`` is kept as an option on the axial component (the ring's axis lies in the
+pad's plane here, so the component the paper's Bz stood for is the chip's y; the wrapper
+:class:`_AxialAsBz` hands it to the method as Bz), but it refused (not_found / failed)
+in 10 of 10 starts: the ring's axial field is flat over its hole (25 uT, +-10 mm) and
+falls to zero at 20 mm, which a Gaussian does not describe. Disc: ``model`` (0.1 to 0.2
+mm in x, across the blade) or the paper's ``gauss-2d`` (0.3 to 0.45 mm in x, and 2 to 5
+mm misses from starts near 20 mm). The disc's localization starts at least 15 mm beyond
+the table edge (:func:`disc_scan_start`: the hand's housing, 37 mm behind the pad, pushes
+the bow otherwise). Both localizers are used as they are. A localization that is not ok
+(not_found, failed) stops the trial before any move on it.
+
+World facts this relies on (world/mjcf/objects.py, changed with this version): the lock
+stands 0.25 m above the table (at 0.15 m the pointing hand's housing, which reaches 104 mm
+below the fingers' centre line, swept the key off the table during the ring's search);
+the keyway is cut through a plug that turns in a bore of the door (a slot through the
+door itself held the blade against any turn).
 
 Success (scored from the simulation's truth, which the task never reads): the blade
 *enters* the keyway, whose clearance is ``KEYWAY_CLEARANCE`` 0.5 mm per side (slot
