@@ -72,6 +72,9 @@ class KetchupConfig:
         tighten: how much further than ``extra_close`` a regrasp closes, m (once: more
             presses the contents past the valve at the hold).
         max_regrasps: then fail.
+        relocalize: on a regrasp, localize the sticker and centre the pad on it first.
+        sticker_radius, sticker_thickness, sticker_remanence: the bottle's disc sticker
+            as its user knows it (m, m, T).
     """
 
     squeezes: tuple = (1, 2, 3)
@@ -91,6 +94,10 @@ class KetchupConfig:
     slip_drop: float = 8e-6
     tighten: float = 1e-3
     max_regrasps: int = 3
+    relocalize: bool = True
+    sticker_radius: float = 0.010
+    sticker_thickness: float = 0.002
+    sticker_remanence: float = 4000e-6
 
     def __post_init__(self):
         if not self.squeezes or any(int(n) < 1 for n in self.squeezes):
@@ -202,10 +209,36 @@ def _check_slip(res: KetchupResult, arm, gripper, mag, cfg: KetchupConfig, ch, b
     move_in_segments(arm, arm.pose().position - [0, 0, cfg.lift], cfg.carry_speed)
     gripper.move(res.open_width, cfg.speed * 2)
     tr.mark(arm.now(), "set down and opened")
+    if cfg.relocalize:
+        _recentre(res, arm, mag, cfg)
     _grasp(res, gripper, mag, cfg, ch)
     move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
     tr.mark(arm.now(), "lifted again")
     return mean_of(read_n(mag, gripper, tr, 20), ch)
+
+
+def _recentre(res: KetchupResult, arm, mag, cfg: KetchupConfig) -> None:
+    """Localize the sticker (``model``) from the open hand and centre the pad on it across
+    its face, at the same standoff: a bottle that slid in the grasp stands off the hand's
+    axis once set down, and closing on it there grasps it off its axis (measured: it then
+    hangs tilted 5 to 6.5 degrees). Raises EstimateError when the localization is not ok
+    (no move is made on it)."""
+    from ..localize.model import ModelLocalizer
+    from ..robots.base import LinearMotion
+    from ..robots.pose import Pose
+    from ..world.scene import StickerSpec
+
+    pose = arm.pose()
+    n = pose.rotation[:, 2]  # the pad's outward normal, toward the sticker
+    guess = pose.position + n * (res.open_width - res.contact.width) / 2
+    spec = StickerSpec(name="ketchup", shape="disc", radius=cfg.sticker_radius, thickness=cfg.sticker_thickness,
+                       remanence=cfg.sticker_remanence, center=guess, normal=-n).ideal()
+    loc = ModelLocalizer().localize(arm, mag, spec)
+    if not loc.ok:
+        raise EstimateError(loc.status, f"the sticker after the set-down: {loc.reason}")
+    d = np.asarray(loc.center, float) - guess
+    arm.move(LinearMotion(Pose(pose.position + d - n * (d @ n), pose.rotation), cfg.speed))
+    res.trace.mark(arm.now(), f"re-centred by {np.linalg.norm(d - n * (d @ n)) * 1e3:.1f} mm")
 
 
 def _squeeze(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch, cup: int, baseline: float) -> Squeeze:
