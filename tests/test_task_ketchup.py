@@ -46,23 +46,22 @@ def trial():
 
 
 def test_a_slipping_bottle_is_regrasped_and_never_dropped(trial, tmp_path):
-    """The slip is seen (the signal at the hold falls) and fixed by setting the bottle down
-    and grasping it again; all six squeezes are made, nothing flows outside them."""
+    """The slip is seen (the signal at the hold falls) and fixed by setting the bottle down,
+    re-centring on the sticker and grasping it again; all six squeezes are made and even,
+    nothing flows outside them."""
     assert trial["status"] == "ok", trial["reason"]
     grams = np.array(trial["dispensed_g"])
     assert len(grams) == 6  # 1 + 2 + 3 squeezes
-    assert np.all(grams > GRAMS_PER_SQUEEZE - GRAMS_TOL)  # every squeeze dispensed
-    # the squeezes before the first regrasp are even (after it, see docs/benchmarks/key.md)
+    assert np.all(np.abs(grams - GRAMS_PER_SQUEEZE) < GRAMS_TOL)
+    assert (grams.max() - grams.min()) / grams.mean() <= SPREAD_TARGET  # before and after the regrasp
     res = trial["result"]
-    first = res.regrasps[0][0]
-    before = np.array([g for g, s in zip(grams, res.squeezes) if s.t_end < first])
-    assert len(before) >= 2 and (before.max() - before.min()) / before.mean() <= SPREAD_TARGET
     assert trial["spilled_before_first_squeeze_g"] < 0.1  # minimum contact holds without squeezing
     assert trial["outside_squeezes_g"] < OUTSIDE_TOL_G  # nor does the regrasp squeeze any out
     assert not trial["dropped"]
     assert trial["regrasps"] >= 1  # the slip was seen (a fall of the signal at the hold) and fixed
     labels = [label for _, label in res.trace.events]
     assert any(x.startswith("slip") for x in labels) and "lifted again" in labels
+    assert any(x.startswith("re-centred") for x in labels)
     assert np.allclose(trial["cup_g"], [grams[0], grams[1:3].sum(), grams[3:].sum()])
     assert res.contact.width < 0.062 + 0.002  # the other finger met the bottle
     from magsticker.tasks.grip import plot_trace

@@ -20,8 +20,11 @@ first value); checking only before the next squeeze, as before, found it too lat
 
 A fall of more than ``slip_drop`` triggers a regrasp: set the bottle down (lower it by
 the lift; there is table under every cup here - on hardware give a free spot), open to
-the first grasp's opening, find minimum contact again as the first time (the bottle
-stands upright again, so the sticker faces the chip as it did), close
+the first grasp's opening, localize the sticker with ``model`` and centre the pad on it
+across its face (the bottle slid in the grasp, so it stands off the hand's axis once set
+down: closing on it there grasped it off its axis and it hung tilted 5 to 6.5 degrees,
+after which a 20 N squeeze gave 10.6 g instead of 4.2), find minimum contact again as the
+first time, close
 ``extra_close`` plus ``tighten`` beyond it (the paper's remedy for a heavy
 bottle: "close beyond the minimum contact detection to increase grasp strength"), take a
 new baseline and lift again. After ``max_regrasps`` the task fails; when minimum contact
