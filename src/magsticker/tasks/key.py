@@ -47,7 +47,7 @@ may not descend toward the door, where the fingertips would touch it) and run at
 ``gauss-2d`` is kept as an option on the axial component (the ring's axis lies in the
 pad's plane here, so the component the paper's Bz stood for is the chip's y; the wrapper
 :class:`_AxialAsBz` hands it to the method as Bz), but it refused (not_found / failed)
-in 10 of 10 starts: the ring's axial field is flat over its hole (25 uT, +-10 mm) and
+in 9 of 10 starts and missed by 1.6 mm in the tenth: the ring's axial field is flat over its hole (25 uT, +-10 mm) and
 falls to zero at 20 mm, which a Gaussian does not describe. Disc: ``model`` (0.1 to 0.2
 mm in x, across the blade) or the paper's ``gauss-2d`` (0.3 to 0.45 mm in x, and 2 to 5
 mm misses from starts near 20 mm). The disc's localization starts at least 15 mm beyond
