@@ -11,6 +11,8 @@ from magsticker.tasks.fluids import GRAM, KetchupBottle
 GRAMS_PER_SQUEEZE = 4.0  #: g, the paper's figure
 GRAMS_TOL = 1.0  #: g, how near one squeeze must come to it
 SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze (issue 7)
+SLIPPING_SEED = 408484264  #: a trial whose bottle slips (the signal fell 385 uT before the regrasp existed)
+OUTSIDE_TOL_G = 0.1  #: g, ketchup allowed out of the bottle outside the squeezes (the regrasp too)
 
 
 def test_nothing_flows_below_the_opening_pressure_and_flow_grows_above_it():
@@ -38,19 +40,29 @@ def trial():
     pytest.importorskip("franky_sim")
     from magsticker.tasks.ketchup import simulate_ketchup
 
-    return simulate_ketchup(3)  # the fingertip MLX90393 of world/mujoco_sensor.py
+    # the fingertip MLX90393 of world/mujoco_sensor.py; in this trial of `demo ketchup --seed 1`
+    # (trial_seed(1, 9)) the bottle slips after its first squeeze and must be regrasped
+    return simulate_ketchup(SLIPPING_SEED)
 
 
-def test_ketchup_run_dispenses_even_squeezes_into_three_cups_without_dropping(trial, tmp_path):
+def test_a_slipping_bottle_is_regrasped_and_never_dropped(trial, tmp_path):
+    """The slip is seen (the signal at the hold falls) and fixed by setting the bottle down,
+    re-centring on the sticker and grasping it again; all six squeezes are made and even,
+    nothing flows outside them."""
     assert trial["status"] == "ok", trial["reason"]
     grams = np.array(trial["dispensed_g"])
     assert len(grams) == 6  # 1 + 2 + 3 squeezes
     assert np.all(np.abs(grams - GRAMS_PER_SQUEEZE) < GRAMS_TOL)
-    assert (grams.max() - grams.min()) / grams.mean() <= SPREAD_TARGET
-    assert trial["spilled_before_first_squeeze_g"] < 0.1  # minimum contact holds without squeezing
-    assert not trial["dropped"]
-    assert np.allclose(trial["cup_g"], [grams[0], grams[1:3].sum(), grams[3:].sum()])
+    assert (grams.max() - grams.min()) / grams.mean() <= SPREAD_TARGET  # before and after the regrasp
     res = trial["result"]
+    assert trial["spilled_before_first_squeeze_g"] < 0.1  # minimum contact holds without squeezing
+    assert trial["outside_squeezes_g"] < OUTSIDE_TOL_G  # nor does the regrasp squeeze any out
+    assert not trial["dropped"]
+    assert trial["regrasps"] >= 1  # the slip was seen (a fall of the signal at the hold) and fixed
+    labels = [label for _, label in res.trace.events]
+    assert any(x.startswith("slip") for x in labels) and "lifted again" in labels
+    assert any(x.startswith("re-centred") for x in labels)
+    assert np.allclose(trial["cup_g"], [grams[0], grams[1:3].sum(), grams[3:].sum()])
     assert res.contact.width < 0.062 + 0.002  # the other finger met the bottle
     from magsticker.tasks.grip import plot_trace
 
@@ -79,4 +91,7 @@ def test_demo_trial_reports_the_demo_metrics_with_units():
     assert r.success and r.baseline is None
     assert r.metrics["grams_per_squeeze_g"] == pytest.approx(GRAMS_PER_SQUEEZE, abs=GRAMS_TOL)
     assert r.metrics["dispensed_g"] == pytest.approx(6 * r.metrics["grams_per_squeeze_g"], rel=1e-9)
+    # even squeezes, all into the cups (the world's flow model; nothing outside the squeezes)
+    assert r.metrics["grams_per_squeeze_range_pct"] <= SPREAD_TARGET * 100
+    assert r.metrics["outside_squeezes_g"] < OUTSIDE_TOL_G and not r.metrics["dropped"]
     assert set(r.trace.signals) == {"Bx", "By", "Bz"} and len(r.trace.x) > 1000
