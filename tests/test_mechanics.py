@@ -115,6 +115,43 @@ def test_pipette_ring_signal_falls_as_the_bulb_is_squeezed():
         squeezed_ring(ri, ro, h, BR, 3 * MM)
 
 
+def test_pipette_ring_flattened_alone_reads_higher_indented_it_reads_lower():
+    """Flattening the bulb (thickness kept) moves the ring's flanks, whose field at the chip
+    points back, away from the pad: the signal rises a little. Indenting the sleeve's wall
+    takes the chip into the flanks' embrace and moves material from under it: the signal
+    falls, more when the indented volume flows out sideways."""
+    ri, ro, h = 6.5 * MM, 8.5 * MM, 14 * MM
+    first = chip_bz(squeezed_ring(ri, ro, h, BR, 2 * ro))
+    flat = chip_bz(squeezed_ring(ri, ro, h, BR, 2 * ro - 1 * MM, far_side_fixed=True))
+    assert 0 < flat - first < 30 * UT
+    kept, flowed = [], []
+    for s in np.linspace(0.1, 1.4, 8) * MM:
+        kept.append(chip_bz(squeezed_ring(ri, ro, h, BR, 2 * ro, indent=s, far_side_fixed=True)) - first)
+        flowed.append(chip_bz(squeezed_ring(ri, ro, h, BR, 2 * ro, indent=s, lateral_flow=0.6,
+                                            far_side_fixed=True)) - first)
+    assert np.all(np.diff(kept) < 0) and np.all(np.diff(flowed) < 0)
+    assert np.all(np.array(flowed) < np.array(kept))
+    assert -400 * UT < flowed[-1] < -150 * UT
+
+
+def test_squeezed_ring_far_side_fixed_puts_the_near_face_at_the_pad():
+    ri, ro, h = 6.5 * MM, 8.5 * MM, 14 * MM
+    st = squeezed_ring(ri, ro, h, BR, 2 * ro - 1.2 * MM, far_side_fixed=True, indent=0.3 * MM,
+                       lateral_flow=0.6)
+    assert st.top_face == pytest.approx(-1.5 * MM) and st.compression == pytest.approx(1.5 * MM)
+    z = np.array([[p.position[2] + p.rotation[2, 2] * p.dimensions[2] / 2, p.position[2] - p.rotation[2, 2]
+                   * p.dimensions[2] / 2] for p in st.pieces])
+    assert z.max() <= st.top_face + 0.05 * MM  # nothing above the pad (bulges beside it, not on it)
+    assert z.min() == pytest.approx(-2 * ro, abs=0.05 * MM)  # the far face held where it was
+    # moment: what did not flow stays; 60 % of the indented volume moved to the bulges
+    vol = sum(p.dimensions[0] * p.dimensions[2] * p.polarization[2] for p in st.pieces)
+    ref = squeezed_ring(ri, ro, h, BR, 2 * ro - 1.2 * MM, far_side_fixed=True)
+    vol0 = sum(p.dimensions[0] * p.dimensions[2] * p.polarization[2] for p in ref.pieces)
+    assert vol == pytest.approx(vol0, rel=1e-9)
+    with pytest.raises(ConfigError, match="indent"):
+        squeezed_ring(ri, ro, h, BR, 2 * ro, indent=1.9 * MM)
+
+
 def test_pieces_feed_the_projects_own_kernels():
     from magsticker.physics.magnets import Disc, Rect, Ring
 

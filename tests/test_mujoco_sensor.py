@@ -103,3 +103,33 @@ def test_compressing_the_disc_raises_bz():
     model = mag._stickers["key"]
     p = np.array([[0.0, 0.0, 2 * MM - delta]])
     assert abs(model.field_local(p, delta)[0, 2] - model.truth.field(p)[0, 2]) > 2 * UT
+
+
+def test_squeezing_the_pipette_sleeve_lowers_the_signal_by_the_papers_couple_of_hundred_uT():
+    """The paper: a ring around a symmetric object reads lower with force, about -200 uT at
+    full compression. With the chip on the pad (2 mm behind it) along the sleeve's pressed
+    side, the normal field falls with the joint's travel, by 100 to 350 uT at the joint's
+    limit, and never reads like a chip inside the material (the frame and near-face bugs
+    gave -3.4 mT there)."""
+    from magsticker.world.mujoco_sensor import sleeve_indent
+
+    w = build_world(objects=("pipette",), seed=1)
+    mag = MujocoMagnetometer(w, load_scene("ring-pipette"))
+    spec = w.sticker_spec("pipette")
+    # the sleeve's pose keeps its site's x: the side its joint is pressed from (-y in the base)
+    x_site = w.data.site_xmat[w._sticker_site[w.sticker_names.index("pipette")]].reshape(3, 3)[:, 0]
+    assert np.allclose(w.sticker_poses()["pipette"].rotation[:, 0], x_site)
+    model = mag._stickers["pipette"]
+    deltas = np.linspace(0.0, spec.max_compression, 14)
+    bn = []
+    for d in deltas:
+        p = np.array([[spec.outer_radius + 2 * MM - d, 0.0, -spec.thickness / 2]])
+        b = model.field_local(p, d)[0]
+        assert np.linalg.norm(b) < 400 * UT
+        bn.append(b[0])
+    change = np.array(bn) - bn[0]
+    assert np.all(np.diff(change) < 0)
+    assert -350 * UT < change[-1] < -100 * UT
+    # the wall is the soft part: 6 N indents it by about a millimetre, 0.6 N by about half that
+    assert 0.9 * MM < sleeve_indent(6.0, 8.5 * MM, 2 * MM, 14 * MM, 1.8 * MM) < 1.4 * MM
+    assert 0.3 * MM < sleeve_indent(0.6, 8.5 * MM, 2 * MM, 14 * MM, 1.8 * MM) < 0.7 * MM

@@ -323,7 +323,9 @@ def deformed_disc(radius: float, thickness: float, remanence: float, compression
 
 
 def squeezed_ring(inner_radius: float, outer_radius: float, height: float, remanence: float,
-                  gap: float, wall: float = 0.6e-3, tiles_per_half_turn: int = 24) -> DeformedSticker:
+                  gap: float, wall: float = 0.6e-3, tiles_per_half_turn: int = 24,
+                  far_side_fixed: bool = False, indent: float = 0.0,
+                  lateral_flow: float = 0.0) -> DeformedSticker:
     """A flat sticker wrapped around a squeezable tube (the pipette bulb), squeezed by two pads.
 
     The flat sticker was magnetized through its thickness, so once wrapped its
@@ -335,7 +337,33 @@ def squeezed_ring(inner_radius: float, outer_radius: float, height: float, reman
     run's field as the gap closes, so the chip's signal falls with squeeze.
 
     Frame: origin at the undeformed approached point of the outer surface, z its outward
-    normal (toward the chip's pad), tube axis along y through (0, 0, -outer_radius).
+    normal (toward the chip's pad), undeformed tube axis along y through (0, 0, -outer_radius).
+    Where the squeezed stadium sits in that frame depends on what held the tube:
+
+    * ``far_side_fixed=False``: both pads moved in by the same amount about a fixed axis
+      (a centred two-finger squeeze); the near face is at ``z = gap/2 - outer_radius``.
+    * ``far_side_fixed=True``: the far face stays at ``z = -2 * outer_radius`` and the near
+      face moves with the pad, to ``z = gap - 2 * outer_radius``. This is the MuJoCo
+      pipette, whose far finger holds the tube's rigid far wall while the pad pushes the
+      sleeve's joint in by ``2 * outer_radius - gap`` (the object's frame does not follow
+      the squeeze). Placing that squeeze about the undeformed axis instead puts the near
+      face at only half the pad's travel: the pad, and the chip 2 mm behind it, end up
+      inside the modelled sleeve by half the travel, and the field runs to mT.
+
+    Either way ``top_face`` is the pad's face, so a chip on the pad stays ``depth`` from it.
+
+    The sleeve's own wall under the pad (``indent``): the pad is flat and the sleeve round,
+    so it presses a strip of half-width ``sqrt(2 R indent)`` whose depth falls off as
+    ``indent - x**2 / (2 R)``. This Ecoflex composite is the softest thing in the grasp
+    (a few N crush it by a millimetre, see ``world.mujoco_sensor.sleeve_indent``), and
+    unlike a disc under a pad that covers it (shape factor R / 2T = 2.5, bonded faces:
+    confined, pores close, moment kept, the signal rises) a narrow strip on a tube is
+    unconfined (shape factor about 0.6 to 1.4) and flows out sideways: a fraction
+    ``lateral_flow`` of the lost volume leaves the strip with its particles for two bulges
+    just beside it (spread over one strip half-width each side), the rest closes pores
+    (a thinner, denser wall). Material leaving the 2 mm right under the chip is why the
+    ring's signal *falls* with force, as the paper saw (it rises with bulb flattening
+    alone: tests/test_mechanics.py).
 
     Args:
         inner_radius, outer_radius: of the wrapped sticker, m (the tube's outer radius is
@@ -346,6 +374,10 @@ def squeezed_ring(inner_radius: float, outer_radius: float, height: float, reman
             collapsed) to ``2 * outer_radius`` (just touching).
         wall: tube wall thickness, m (two walls remain when collapsed).
         tiles_per_half_turn: rect pieces per half-circle.
+        far_side_fixed: keep the far face in place (see Frame above) rather than the axis.
+        indent: the pad's indentation of the sleeve's wall at the contact centre, m, in
+            [0, 0.9 * thickness].
+        lateral_flow: fraction of the indented volume that flows out to the bulges, in [0, 1].
     """
     t = outer_radius - inner_radius
     if t <= 0 or height <= 0 or inner_radius <= 0:
@@ -355,10 +387,15 @@ def squeezed_ring(inner_radius: float, outer_radius: float, height: float, reman
     if not g_min - 1e-12 <= gap <= 2.0 * outer_radius + 1e-12:
         raise ConfigError(f"gap {gap * 1e3:.3f} mm outside [{g_min * 1e3:.3f}, "
                           f"{2e3 * outer_radius:.3f}] mm (tube collapsed .. just touching)")
+    if not 0.0 <= indent <= 0.9 * t + 1e-12:
+        raise ConfigError(f"indent {indent * 1e3:.3f} mm outside [0, {0.9e3 * t:.3f}] mm (0.9 of the wall)")
+    if not 0.0 <= lateral_flow <= 1.0:
+        raise ConfigError(f"lateral_flow must be in [0, 1]; got {lateral_flow}")
     r_mid0 = 0.5 * (inner_radius + outer_radius)
     r_mid = min(gap / 2.0, outer_radius) - t / 2.0
     flat = np.pi * (r_mid0 - r_mid)  # perimeter kept: 2*flat + 2*pi*r_mid = 2*pi*r_mid0
-    axis = np.array([0.0, 0.0, -outer_radius])
+    shift = -(outer_radius - gap / 2.0) if far_side_fixed else 0.0  # squeezed axis below the undeformed one
+    axis = np.array([0.0, 0.0, -outer_radius + shift])
     pieces = []
     n_c = int(tiles_per_half_turn)
     n_f = int(np.ceil(flat / (np.pi * r_mid / n_c))) if flat > 1e-9 else 0
@@ -375,7 +412,45 @@ def squeezed_ring(inner_radius: float, outer_radius: float, height: float, reman
             nrm = np.array([np.cos(phi), 0.0, np.sin(phi)])
             pieces.append(_tile(axis, xc + r_mid * nrm[0], r_mid * nrm[2], np.array([-nrm[2], 0, nrm[0]]), nrm,
                                 np.pi * r_mid / n_c, height, t, pol))
-    return DeformedSticker(pieces, float(gap / 2.0 - outer_radius), float(outer_radius - gap / 2.0))
+    near = gap / 2.0 - outer_radius + shift
+    if indent > 0:
+        pieces = _indented(pieces, near - indent, t, lateral_flow)
+    return DeformedSticker(pieces, float(near - indent), float(indent - near))
+
+
+def _indented(tiles: list, pad_z: float, t: float, flow: float) -> list:
+    """The wrapped tiles (in loop order, the first at the near run's -x end) pressed by the
+    flat pad at z = ``pad_z``: thinner under the pad, denser by what did not flow, and the
+    flowed volume added as thickness to the tiles just beside the strip."""
+    pos = np.array([p.position for p in tiles])
+    nrm = np.array([p.rotation[:, 2] for p in tiles])
+    length = np.array([p.dimensions[0] for p in tiles])
+    outer = pos[:, 2] + nrm[:, 2] * t / 2
+    s = np.where(nrm[:, 2] > 0, np.clip(outer - pad_z, 0.0, 0.9 * t) * np.clip(nrm[:, 2], 0, 1), 0.0)
+    # arc position from the near run's centre (the loop starts at its -x end), wrapped
+    u = np.cumsum(length) - length / 2
+    near_flat = [k for k in range(len(tiles)) if nrm[k, 2] > 1 - 1e-9 and pos[k, 2] > pos[:, 2].mean()]
+    u0 = (u[near_flat[0]] - length[near_flat[0]] / 2 + u[near_flat[-1]] + length[near_flat[-1]] / 2) / 2 \
+        if near_flat else 0.0
+    perim = length.sum()
+    u = (u - u0 + perim / 2) % perim - perim / 2
+    pressed = s > 0
+    grow = np.zeros(len(tiles))
+    if pressed.any() and flow > 0:
+        half = max(np.abs(u[pressed]).max() + length[pressed].max() / 2, length.max())
+        for sign in (1.0, -1.0):
+            side = pressed & (sign * u >= 0)
+            vol = flow * float(np.sum((s * length)[side] * np.where(u[side] == 0, 0.5, 1.0)))
+            bulge = ~pressed & (sign * u > 0) & (sign * u < 2 * half)
+            if vol > 0 and bulge.any():
+                grow[bulge] = vol / length[bulge].sum()
+    out = []
+    for k, p in enumerate(tiles):
+        th = t - s[k] + grow[k]
+        j = p.polarization * (t - flow * s[k]) / (t - s[k])  # particles that did not flow stay
+        centre = p.position + nrm[k] * (grow[k] - s[k]) / 2  # the inner face stays on the tube
+        out.append(Piece("rect", (p.dimensions[0], p.dimensions[1], float(th)), centre, p.rotation, j))
+    return out
 
 
 def _tile(axis, x, z, tangent, normal, length, height, t, pol) -> Piece:

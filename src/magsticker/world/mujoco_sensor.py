@@ -37,7 +37,7 @@ from ..sensors.geometry import CHIP_IN_PAD_ROTATION
 from ..sensors.simulated import SimulatedMagnetometer
 from .ambient import AmbientTruth, make_ambient_truth
 from .mjcf.builder import StickerSpec as MjcfSticker
-from .mujoco_world import MujocoWorld
+from .mujoco_world import MujocoWorld, is_sleeve
 from .scene import Scene, StickerSpec, load_scene
 from .truth import StickerTruth, make_sticker_truth
 
@@ -49,6 +49,11 @@ COMPRESSION_STEP = 2e-6
 UNNAMED_SEED_BASE = 1000
 #: the pipette sleeve's tube wall (the squeezed_ring default), m
 SLEEVE_WALL = 0.6e-3
+#: Poisson's ratio of the porous composite (Gibson-Ashby: open-cell foams about 0.3)
+SLEEVE_POISSON = 0.3
+#: fraction of the sleeve's indented volume that flows out sideways: a narrow, unconfined
+#: strip in uniaxial compression spreads by 2 nu of the thickness it loses (see squeezed_ring)
+SLEEVE_LATERAL_FLOW = 2 * SLEEVE_POISSON
 
 
 @dataclass
@@ -87,11 +92,6 @@ def draw_fingertip_truth(scene: Scene) -> tuple[AmbientTruth, ChipTruth]:
     return ambient, ChipTruth(in_site, gain + cross, temperature)
 
 
-def is_sleeve(s: MjcfSticker) -> bool:
-    """A ring wrapped around a tube (the pipette's): it compresses across its wall, not its height."""
-    return s.shape == "ring" and s.max_compression < 0.5 * s.thickness - 1e-9
-
-
 def local_spec(s: MjcfSticker, user: StickerSpec | None) -> StickerSpec:
     """The MuJoCo sticker as a scene `StickerSpec` in its own site frame (face centre at the
     origin, z its outward normal, x its length axis), with the scene's remanence and
@@ -125,12 +125,23 @@ class _StickerModel:
             settling = spec.imperfection.settling
             self._mech = StickerMechanics(spec.thickness, np.pi * spec.radius**2, settling=settling,
                                           dense_face="top" if _dense_is_top(truth) else "bottom")
-        self._rest = self._deformed(0.0) if spec.shape == "disc" or is_sleeve(mj) else None
+        self._sleeve = is_sleeve(mj)
+        self._rest = self._deformed(0.0) if spec.shape == "disc" else None
 
     def field_local(self, p: np.ndarray, compression: float) -> np.ndarray:
-        """B (N, 3) T in the sticker frame at sticker-frame points (N, 3) m."""
-        b = self.truth.field(p)
+        """B (N, 3) T in the sticker frame at sticker-frame points (N, 3) m.
+
+        A sleeve's pressed half moves in with the pad, clumps and all: its truth is
+        evaluated as if carried in by the compression (the point shifted out along site x),
+        and the shape change (squeezed minus undeformed, the latter carried in alike)
+        is added. So the chip never comes nearer the truth's material than the pad lets
+        it; evaluating the rigid truth at the pad's new place instead took the chip to
+        0.4 mm of its surface at full travel, where a clump reads in mT."""
         key = int(round(compression / COMPRESSION_STEP))
+        if key > 0 and self._sleeve:
+            b = self.truth.field(p + np.array([key * COMPRESSION_STEP, 0.0, 0.0]))
+        else:
+            b = self.truth.field(p)
         if key > 0:
             if key != self._delta_key:
                 self._delta_key, self._delta_group = key, self._delta(key * COMPRESSION_STEP)
@@ -140,6 +151,9 @@ class _StickerModel:
     def _delta(self, delta: float) -> MagnetGroup:
         """Magnets whose field is the compressed sticker's minus the uncompressed one's."""
         spec, r = self.truth.spec, self.truth.remanence
+        if self._sleeve:  # squeezed minus undeformed carried in by delta (see field_local)
+            rest = self._deformed(0.0, origin_shift=delta)
+            return MagnetGroup(self._deformed(delta) + [_negated(m) for m in rest])
         if self._rest is not None:
             now = self._deformed(delta)
             return MagnetGroup(now + [_negated(m) for m in self._rest])
@@ -149,17 +163,52 @@ class _StickerModel:
         b = _flat(spec, t - delta, r * t / (t - delta), -delta)
         return MagnetGroup([b, _negated(a)])
 
-    def _deformed(self, delta: float) -> list:
+    def _deformed(self, delta: float, origin_shift: float = 0.0) -> list:
         spec, r = self.truth.spec, self.truth.remanence
         if spec.shape == "disc":
             d = deformed_disc(spec.radius, spec.thickness, r, min(delta, 0.9 * spec.thickness), self._mech)
             return [_piece_magnet(p, np.eye(3), np.zeros(3)) for p in d.pieces]
-        ro = spec.outer_radius
-        gap = max(2 * ro - delta, 2.0 * (SLEEVE_WALL + ro - spec.inner_radius))
-        d = squeezed_ring(spec.inner_radius, ro, spec.thickness, r, gap, wall=SLEEVE_WALL)
+        ro, t = spec.outer_radius, spec.outer_radius - spec.inner_radius
+        # the joint's travel delta, at the joint's spring force, is the sleeve's own wall
+        # indented (softest first) and the rest the bulb flattened; the far finger holds
+        # the far wall, so the near face moves in with the pad
+        indent = sleeve_indent(self.mj.stiffness * delta, ro, t, spec.thickness, min(delta, 0.9 * t))
+        gap = max(2 * ro - (delta - indent), 2.0 * (SLEEVE_WALL + t))
+        d = squeezed_ring(spec.inner_radius, ro, spec.thickness, r, gap, wall=SLEEVE_WALL, far_side_fixed=True,
+                          indent=indent, lateral_flow=SLEEVE_LATERAL_FLOW)
         # squeezed frame: z the outward normal (site x), tube axis y (site z), origin on the surface
         rot = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-        return [_piece_magnet(p, rot, spec.center) for p in d.pieces]
+        origin = spec.center - np.array([origin_shift, 0.0, 0.0])
+        return [_piece_magnet(p, rot, origin) for p in d.pieces]
+
+
+def sleeve_indent(force: float, outer_radius: float, wall: float, height: float, limit: float) -> float:
+    """How far (m) a flat pad pressing with ``force`` N indents a sleeve's own wall.
+
+    The pad meets the round sleeve (outer radius R) along a strip; at indentation s the
+    wall at arc offset x is compressed by ``s - x**2 / (2 R)`` over ``|x| < sqrt(2 R s)``,
+    with the composite's backbone stress (``physics.mechanics``: Gibson-Ashby modulus,
+    exponential stiffening) at that strain: ``F(s) = H * integral of sigma dx``. Solved
+    for s in [0, ``limit``]. At 0.6 N this is about 0.5 mm, at 6 N about 1.2 mm: the
+    wall is softer than the bulb under it, so most of the pad's travel is the wall's."""
+    from ..physics.mechanics import MODULUS, STIFFENING_STRAIN
+
+    def f(s):
+        a = math.sqrt(2 * outer_radius * s)
+        x = np.linspace(-a, a, 81)
+        eps = np.clip((s - x**2 / (2 * outer_radius)) / wall, 0.0, None)
+        sig = MODULUS * STIFFENING_STRAIN * np.expm1(eps / STIFFENING_STRAIN)
+        return height * float(np.sum((sig[1:] + sig[:-1]) / 2 * np.diff(x)))
+
+    if force <= 0 or limit <= 0:
+        return 0.0
+    if f(limit) <= force:
+        return float(limit)
+    lo, hi = 0.0, float(limit)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < force else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def _dense_is_top(truth: StickerTruth) -> bool:

@@ -34,6 +34,11 @@ POSE_CACHE_TOL = 1e-10  #: m (and rotation-matrix units): smaller moves reuse th
 SensorCallback = Callable[[float, Pose, dict, dict], None]
 
 
+def is_sleeve(s: StickerSpec) -> bool:
+    """A ring wrapped around a tube (the pipette's): it compresses across its wall, not its height."""
+    return s.shape == "ring" and s.max_compression < 0.5 * s.thickness - 1e-9
+
+
 class MujocoWorld:
     """The compiled scene and its state; see the module docstring.
 
@@ -66,7 +71,8 @@ class MujocoWorld:
         self._sticker_body = {s.name: self._id(mujoco.mjtObj.mjOBJ_BODY, s.body) for s in self._stickers}
         self._body_sticker = {b: n for n, b in self._sticker_body.items()}
         self._force6 = np.zeros(6)
-        self._round = np.array([s.shape != "rect" for s in self._stickers], bool)
+        # a sleeve keeps its site's x (the side it is pressed from): its squeeze is not round
+        self._round = np.array([s.shape != "rect" and not is_sleeve(s) for s in self._stickers], bool)
         self._pose_cache = None
 
     # -- construction helpers -------------------------------------------------------
@@ -178,7 +184,8 @@ class MujocoWorld:
     def sticker_poses(self) -> dict[str, Pose]:
         """Each sticker's uncompressed face: centre, z the outward normal; x the length
         axis for a rect, else the face's u axis of DESIGN.md (base x projected on the face,
-        base y where x is parallel to the normal). Cached while no sticker site has moved by
+        base y where x is parallel to the normal). A sleeve (the pipette's) keeps its site's
+        x, the side its joint is pressed from, so its squeezed shape faces the pad. Cached while no sticker site has moved by
         more than ``POSE_CACHE_TOL``."""
         d = self.data
         raw = np.concatenate([d.site_xpos[self._sticker_site], d.site_xmat[self._sticker_site]], axis=1)
