@@ -88,6 +88,24 @@ class _Plan:
     def __init__(self, t0: float, q: np.ndarray, qd: np.ndarray, target: Pose):
         self.t0, self.q, self.qd, self.target = t0, q, qd, target
         self.t_end = t0 + PLAN_DT * (len(q) - 1)
+        self._cmd = None
+
+    def command_at(self, t: float, gain: np.ndarray) -> np.ndarray:
+        """``q + gain * qd`` at ``t`` (the servo's position command with velocity feed-forward),
+        interpolated from a table made once per plan and gain (the same array object: the
+        arm's constant ``kv / kp``): the same numbers as
+        :meth:`at`, with one interpolation per physics step instead of two."""
+        if self._cmd is None or self._cmd[0] is not gain:
+            c = self.q + gain * self.qd
+            c[-1] = self.q[-1]  # past the end: hold, no feed-forward
+            self._cmd = (gain, c)
+        c = self._cmd[1]
+        x = (t - self.t0) / PLAN_DT
+        if x >= len(c) - 1:
+            return c[-1]
+        i = max(int(x), 0)
+        a = x - i
+        return c[i] + a * (c[i + 1] - c[i])
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         x = (t - self.t0) / PLAN_DT
@@ -114,6 +132,7 @@ class MujocoArm(Arm):
         self._scratch = mujoco.MjData(m)
         self._kp = m.actuator_gainprm[: len(ARM_JOINTS), 0].copy()
         self._kv = -m.actuator_biasprm[: len(ARM_JOINTS), 2].copy()
+        self._ff = self._kv / self._kp  #: s, velocity feed-forward of the position servos
         self._lo = m.jnt_range[[m.dof_jntid[d] for d in world.arm_dof], 0] + JOINT_MARGIN
         self._hi = m.jnt_range[[m.dof_jntid[d] for d in world.arm_dof], 1] - JOINT_MARGIN
         self._jacp, self._jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
@@ -236,12 +255,12 @@ class MujocoArm(Arm):
     def _control(self, t: float) -> None:
         t_next = t + self.world.timestep
         if self._plan is not None:
-            q, qd = self._plan.at(t_next)
+            cmd = self._plan.command_at(t_next, self._ff)
             if t_next >= self._plan.t_end + SETTLE_TIME:
                 self._hold, self._plan, self._moving = self._plan.q[-1].copy(), None, False
         else:
-            q, qd = self._hold, 0.0
-        self.world.data.ctrl[: len(ARM_JOINTS)] = q + (self._kv / self._kp) * qd
+            cmd = self._hold
+        self.world.data.ctrl[: len(ARM_JOINTS)] = cmd
 
     def _commanded_q(self) -> np.ndarray:
         return (self._plan.at(self.world.time)[0] if self._plan is not None else self._hold).copy()
@@ -291,17 +310,21 @@ class MujocoArm(Arm):
         return s.site_xpos[w.pad_site].copy(), s.site_xmat[w.pad_site].reshape(3, 3).copy(), jac
 
     def _solve_ik(self, target: Pose, q0: np.ndarray, iterations: int = 20,
-                  rest_gain: float = NULL_GAIN * PLAN_DT) -> np.ndarray:
+                  rest_gain: float = NULL_GAIN * PLAN_DT, carried: np.ndarray | None = None) -> np.ndarray:
         """Damped least squares from ``q0``; the first step also moves the redundant joint
-        a fraction ``rest_gain`` of the way home, without moving the pad."""
+        a fraction ``rest_gain`` of the way home, without moving the pad. ``carried``: how far
+        ``q0`` is already from the last solution (an extrapolated guess); its redundant part
+        is taken back in that first step, so the drift home is the same as from the last
+        solution."""
         q = q0.copy()
+        carried = np.zeros(7) if carried is None else carried
         damping = 1e-6 * np.eye(6)
         for k in range(iterations):
             pos, rot, jac = self._fk_jac(q)
             err = np.concatenate([target.position - pos, rotvec_between(rot, target.rotation)])
             if k > 0 and err @ err < IK_TOL**2:
                 return q
-            rest = rest_gain * (HOME - q) if k == 0 else np.zeros(7)
+            rest = rest_gain * (HOME - q) - carried if k == 0 else np.zeros(7)
             step = rest + jac.T @ np.linalg.solve(jac @ jac.T + damping, err - jac @ rest)
             scale = min(1.0, 0.2 / max(np.abs(step).max(), 1e-12))
             q = np.clip(q + scale * step, self._lo, self._hi)
@@ -332,8 +355,11 @@ class MujocoArm(Arm):
             s = fraction(min(k * PLAN_DT, total))
             p = start.position + s * (target.position - start.position)
             r = rotate_by(s * rotvec, start.rotation)
+            # warm start from the last two waypoints' trend (the path is smooth): the same
+            # IK_TOL is met in fewer Jacobian passes
+            guess = np.clip(2 * q[k - 1] - q[k - 2], self._lo, self._hi) if k >= 2 else qk
             try:
-                qk = self._solve_ik(Pose(p, r), qk)
+                qk = self._solve_ik(Pose(p, r), guess, carried=guess - qk)
             except RobotError as e:
                 raise RobotError(f"the line to {target!r} leaves the arm's reach: {e}") from None
             q[k] = qk
@@ -444,6 +470,6 @@ class MujocoGripper(Gripper):
         self.world.run_until(done, timeout)
 
     def _control(self, t: float) -> None:
-        step = self._rate * self.world.timestep
-        self._target += float(np.clip(self._goal - self._target, -step, step))
+        step = self._rate * self.world.timestep  # every physics step: plain floats, no numpy call
+        self._target += min(max(self._goal - self._target, -step), step)
         self.world.data.ctrl[self._act] = self._target

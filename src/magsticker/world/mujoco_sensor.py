@@ -285,6 +285,7 @@ class MujocoMagnetometer(SimulatedMagnetometer):
             idx = named.get(name, UNNAMED_SEED_BASE + k)
             truth = make_sticker_truth(local_spec(mj, user), np.random.default_rng([scene.seed, 0x571C, idx]))
             self._stickers[name] = _StickerModel(mj, truth)
+        self._models = [(name, self._stickers[name]) for name in world.sticker_names]  # world order
         settings = scene.sensor.settings
         rng = np.random.default_rng([scene.seed, 0x7121A1, trial_seed if trial_seed is not None else 0])
         period, ts = 1.0 / settings.rate_hz, world.timestep
@@ -299,6 +300,7 @@ class MujocoMagnetometer(SimulatedMagnetometer):
         self._record_b: list[np.ndarray] = []
         self._k_next = 0
         self._k_first = 0
+        self._t_arm = self._t0 - 0.5 * world.timestep  # the step time at which measurement k_next is taken
         world.add_post_step(self._on_step)
 
     # -- truth (the simulation's; no estimator may call these) ------------------------------
@@ -309,19 +311,27 @@ class MujocoMagnetometer(SimulatedMagnetometer):
     def true_field(self, chip: Pose | None = None, t: float | None = None) -> np.ndarray:
         """The true field (3,) T in the true chip frame, now (or at ``chip``, with the stickers
         where they are now)."""
-        chip = self.true_chip_pose() if chip is None else chip
+        if chip is None:  # the site pose and the chip as built, without Pose objects (every sample)
+            w = self.world
+            rot_site = w.data.site_xmat[w.chip_site].reshape(3, 3)
+            p = w.data.site_xpos[w.chip_site] + rot_site @ self.chip.in_site.position
+            rot = rot_site @ self.chip.in_site.rotation
+        else:
+            p, rot = chip.position, chip.rotation
         t = self.world.time if t is None else t
-        p = chip.position
-        b = self.ambient.field_base(p[None], np.array([t]))[0]
-        poses, comp = self.world.sticker_poses(), self.world.compressions()
-        for name, model in self._stickers.items():
+        a = self.ambient
+        d0 = p - a.origin
+        b = a.field + a.gradient @ d0 + a.drift_direction * (a.drift_rate * t) \
+            + a.wander * math.sin(2 * math.pi * t / a.wander_period)  # ambient.field_base at one point
+        poses, comp = self.world.sticker_poses(copy=False), self.world.compression_values()
+        for k, (name, model) in enumerate(self._models):
             pose = poses[name]
             d = p - pose.position
             if d @ d > FIELD_CUTOFF**2:
                 continue
             local = pose.rotation.T @ d
-            b = b + pose.rotation @ model.field_local(local[None], comp[name][0])[0]
-        return chip.rotation.T @ b + self.ambient.hand_field
+            b = b + pose.rotation @ model.field_local(local[None], comp[k])[0]
+        return rot.T @ b + a.hand_field
 
     def sticker_truth(self, name: str) -> StickerTruth:
         """One sticker's truth, in its own site frame."""
@@ -329,12 +339,13 @@ class MujocoMagnetometer(SimulatedMagnetometer):
 
     # -- recording at the measurement times ---------------------------------------------
     def _on_step(self, t: float) -> None:
-        t_due = self._t0 + self._k_next * self._period
-        if t < t_due - 0.5 * self.world.timestep:
+        if t < self._t_arm:  # every physics step: one comparison until a measurement is due
             return
+        t_due = self._t0 + self._k_next * self._period
         self._record_t.append(t_due)
         self._record_b.append(self.true_field(t=t_due))
         self._k_next += 1
+        self._t_arm = self._t0 + self._k_next * self._period - 0.5 * self.world.timestep
         if len(self._record_t) > 4096 and self._k - self._k_first > 2048:  # forget what was delivered
             drop = self._k - self._k_first - 16
             del self._record_t[:drop], self._record_b[:drop]

@@ -144,6 +144,8 @@ class MujocoWorld:
         for p in self._post_step:
             p(d.time)
         self._steps += 1
+        if not self._sensor_callbacks:
+            return
         due = [fn for fn, every in self._sensor_callbacks if self._steps % every == 0]
         if due:
             chip, stickers, comp = self.chip_pose(), self.sticker_poses(), self.compressions()
@@ -181,16 +183,17 @@ class MujocoWorld:
             raise ConfigError(f"no sticker {name!r}; stickers: {self.sticker_names}")
         return self.spec.stickers[name]
 
-    def sticker_poses(self) -> dict[str, Pose]:
+    def sticker_poses(self, copy: bool = True) -> dict[str, Pose]:
         """Each sticker's uncompressed face: centre, z the outward normal; x the length
         axis for a rect, else the face's u axis of DESIGN.md (base x projected on the face,
         base y where x is parallel to the normal). A sleeve (the pipette's) keeps its site's
         x, the side its joint is pressed from, so its squeezed shape faces the pad. Cached while no sticker site has moved by
-        more than ``POSE_CACHE_TOL``."""
+        more than ``POSE_CACHE_TOL``. ``copy=False`` returns the cached dict itself (read it,
+        do not change it: the sensor's per-sample path)."""
         d = self.data
         raw = np.concatenate([d.site_xpos[self._sticker_site], d.site_xmat[self._sticker_site]], axis=1)
         if self._pose_cache is not None and np.abs(raw - self._pose_cache[0]).max() < POSE_CACHE_TOL:
-            return dict(self._pose_cache[1])
+            return dict(self._pose_cache[1]) if copy else self._pose_cache[1]
         pos, rot = raw[:, :3], raw[:, 3:].reshape(-1, 3, 3).copy()
         n = rot[:, :, 2]
         for ref in (np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])):  # x wins where it can
@@ -201,7 +204,7 @@ class MujocoWorld:
             rot[ok, :, 1] = np.cross(n[ok], u[ok])
         out = {s.name: Pose(pos[k], rot[k]) for k, s in enumerate(self._stickers)}
         self._pose_cache = (raw, out)
-        return dict(out)
+        return dict(out) if copy else out
 
     def object_pose(self, name: str) -> Pose:
         """Pose of the body ``name`` (an object, a drawer, ...), base frame."""
@@ -261,6 +264,11 @@ class MujocoWorld:
         forces = self.pad_contact_forces()
         return {s.name: (float(max(delta[k], 0.0)), forces.get(s.name, 0.0))
                 for k, s in enumerate(self._stickers)}
+
+    def compression_values(self) -> np.ndarray:
+        """Every sticker's compression (m, >= 0), in ``sticker_names`` order, without the
+        contact forces (the field model needs only these)."""
+        return np.maximum(self.data.qpos[self._sticker_qpos], 0.0)
 
     def compression(self, sticker_name: str) -> tuple[float, float]:
         """(compression m, normal force N) of one sticker; see :meth:`compressions`."""
