@@ -110,7 +110,7 @@ def test_squeezing_the_pipette_sleeve_lowers_the_signal_by_the_papers_couple_of_
     full compression. With the chip on the pad (2 mm behind it) along the sleeve's pressed
     side, the normal field falls with the joint's travel, by 100 to 350 uT at the joint's
     limit, and never reads like a chip inside the material (the frame and near-face bugs
-    gave -3.4 mT there)."""
+    gave -3.4 mT at 1.6 mm)."""
     from magsticker.world.mujoco_sensor import sleeve_indent
 
     w = build_world(objects=("pipette",), seed=1)
@@ -128,8 +128,11 @@ def test_squeezing_the_pipette_sleeve_lowers_the_signal_by_the_papers_couple_of_
         assert np.linalg.norm(b) < 400 * UT
         bn.append(b[0])
     change = np.array(bn) - bn[0]
-    assert np.all(np.diff(change) < 0)
+    assert np.all(np.diff(change[deltas <= 2 * MM]) < 0)  # falls over the drops' range
     assert -350 * UT < change[-1] < -100 * UT
+    # past that the wall's indentation barely grows and the bulb's flattening (which alone
+    # raises the signal, test_mechanics.py) holds it level: no rebound of note
+    assert change[-1] - change.min() < 10 * UT
     # the wall is the soft part: 6 N indents it by about a millimetre, 0.6 N by about half that
     assert 0.9 * MM < sleeve_indent(6.0, 8.5 * MM, 2 * MM, 14 * MM, 1.8 * MM) < 1.4 * MM
     assert 0.3 * MM < sleeve_indent(0.6, 8.5 * MM, 2 * MM, 14 * MM, 1.8 * MM) < 0.7 * MM

@@ -65,7 +65,7 @@ def test_pipette_run_in_the_world_draws_up_and_dispenses_without_slipping():
     r = pipette.run_trial(common.trial_seed(1, 0), config=pipette.PipetteConfig(sizes=(15e-6, 30e-6), drops=1))
     assert r.status == "ok", r.reason
     m = r.metrics
-    assert abs(m["full_squeeze_change_uT"]) > FULL_SQUEEZE_MIN_UT
+    assert m["full_squeeze_change_uT"] < -FULL_SQUEEZE_MIN_UT  # it falls, as the paper's ring did
     v = [m["drop_volume_15uT_mL"], m["drop_volume_30uT_mL"]]
     assert v[0] >= (1 - 0.1) * DROP_ML - DROP_TOL  # at least one drop fell at the smallest change
     assert v[1] >= v[0]

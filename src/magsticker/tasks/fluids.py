@@ -24,10 +24,11 @@ ramps add a little. The bottle's MuJoCo mass falls by what it dispenses.
 10 mL pipette (:class:`PipetteBulb`)
 ------------------------------------
 The ring sticker's sleeve sits on the pipette's soft bulb. Its compression joint
-(delta, m) stands for the bulb's squeeze; we take the volume the bulb displaces as
-linear in it, ``V = V_full * delta / delta_max`` (a soft wall pushed in by the pad
-displaces about the pad's projected area times the indentation; ``V_full`` = 1.0 mL
-at the sleeve's full travel). Closing fully with the tip in the liquid expels air;
+(delta, m) stands for the bulb's squeeze (the sleeve's own wall indentation, which the
+field model adds from the joint's force, displaces nothing inside); we take the volume
+the bulb displaces as linear in it, ``V = V_full * delta / delta_max``, with
+``V_full = bulb_volume(delta_max)``: the bulb's diameter times the squeezed height times
+the squeeze, 0.24 mL per mm, 0.31 mL at the MuJoCo sleeve's 1.3 mm travel. Closing fully with the tip in the liquid expels air;
 opening back to minimum contact draws in what the bulb re-expands by. Dispensing:
 squeezing further from where it was filled pushes liquid out of the tip, where it
 hangs as a pendant drop; a drop detaches when it reaches Tate's volume

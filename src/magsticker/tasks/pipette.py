@@ -39,9 +39,9 @@ class PipetteConfig:
         drops: drops per size.
         increment: finger travel per increment while squeezing toward a target, m.
         hold_time: hold after each drop target is reached, s.
-        fill_force: grasp force of the full squeeze, N. The sleeve (1500 N/m) reaches its
-            2.5 mm travel at 3.75 N; the gripper's 20 N pushed it 0.6 mm past that soft
-            limit, where the chip saturates.
+        fill_force: grasp force of the full squeeze, N. The bulb under the sleeve
+            (1500 N/m) reaches its 3 mm travel at 4.5 N; 6 N holds it there (20 N pushed
+            the joint 0.6 mm past that soft limit).
         step, speed, min_width: minimum contact (see ``grip.close_to_minimum_contact``).
         pipette_width: the sleeve's width across the grasp (vision's size), m.
         extra_close: how far inside the minimum-contact opening the hold grasp aims, m.
@@ -50,8 +50,16 @@ class PipetteConfig:
             reached' branch), and a hold at a fixed opening past it then barely touches
             the sleeve: the pipette slid 17 mm down the fingers on the lift, the pad ended
             above the sleeve and the full squeeze never compressed it (7 of 10 trials).
-            A light force grips the same way whatever that error, and leaves most of the
-            sleeve's travel for the fill.
+            A set force grips the same way whatever that error. Why 0.85 N and not less:
+            the signal follows the sleeve's wall indentation, which goes about as the log
+            of the force (``world.mujoco_sensor.sleeve_indent``), while the drawn-up
+            volume follows the bulb's travel, linear in the force; so a signal step
+            dispenses more the firmer the hold. From 0.6 N a 15 uT step drew less than one
+            drop (none fell); from 0.75 N one fell in 2 of 5; 0.9 N gave 1 / 2-3 / 7 drops
+            at 15 / 30 / 50 uT, 1.2 N 3 / 6 / 11 (one trial each, simulate_pipette(1)).
+        step_discard: samples dropped after each increment before the 3 that are averaged:
+            the ones in flight (15 ms USB latency) were measured while the bulb was still
+            settling, and stopping on them overshot the 30 uT step into a third drop.
         refill_each_drop: fill before every drop and squeeze each by ``size`` from minimum
             contact; otherwise fill once per size and squeeze by 1, 2, .. 5 times ``size``
             (the paper's way, which needs a full-squeeze range over 5 times the largest size).
@@ -73,7 +81,8 @@ class PipetteConfig:
     carry_speed: float = 0.05
     extra_close: float = 1.0e-3
     refill_each_drop: bool = True
-    hold_force: float = 0.6
+    hold_force: float = 0.85
+    step_discard: int = 2
 
     def __post_init__(self):
         if not self.sizes or any(not s > 0 for s in self.sizes) or int(self.drops) < 1:
@@ -192,7 +201,7 @@ def _drop(res, gripper, mag, cfg, ch, size: int, target: float, base: float) -> 
             raise MagstickerError(f"the signal change {abs(target - base) * 1e6:.0f} uT was not reached "
                                   "before the fingers closed")
         gripper.move(w, cfg.speed)
-        x = mean_of(read_n(mag, gripper, tr, 3), ch)
+        x = mean_of(read_n(mag, gripper, tr, cfg.step_discard + 3)[cfg.step_discard:], ch)
         if sign * (x - base) < sign * (target - base) - abs(res.full_change) * 2 and False:
             break
     held = read_for(mag, gripper, tr, cfg.hold_time)

@@ -8,8 +8,12 @@ chip, in the chip frame:
   built once in the sticker's own frame and evaluated there at the chip's position, so
   they follow their bodies wherever the physics moves them);
 - the change its compression makes (a disc: ``physics.mechanics.deformed_disc`` minus the
-  undeformed one; the pipette's sleeve: ``squeezed_ring``; a flat ring or a rect: the same
-  porous model on the whole face, thinner and denser with its moment kept);
+  undeformed one; a flat ring or a rect: the same porous model on the whole face, thinner
+  and denser with its moment kept; the pipette's sleeve: ``squeezed_ring``, its joint
+  being the bulb, flattened by delta against the far finger, and the joint's force
+  indenting the sleeve's soft wall under the pad by ``sleeve_indent``, so the chip sits
+  that much deeper than the MuJoCo pad; its squeeze faces the pad because the world keeps
+  the sleeve's site x, the side its joint is pressed from);
 - the ambient field (``world.ambient``: uniform, gradient, drift, the hand's own field);
 - the chip as built: mounting offset and tilt in the fingertip, gain and cross-axis errors.
 
@@ -54,6 +58,8 @@ SLEEVE_POISSON = 0.3
 #: fraction of the sleeve's indented volume that flows out sideways: a narrow, unconfined
 #: strip in uniaxial compression spreads by 2 nu of the thickness it loses (see squeezed_ring)
 SLEEVE_LATERAL_FLOW = 2 * SLEEVE_POISSON
+#: rect tiles per half-turn of the squeezed sleeve (0.5 mm each: the chip is 2 mm away)
+SLEEVE_TILES = 48
 
 
 @dataclass
@@ -126,6 +132,7 @@ class _StickerModel:
             self._mech = StickerMechanics(spec.thickness, np.pi * spec.radius**2, settling=settling,
                                           dense_face="top" if _dense_is_top(truth) else "bottom")
         self._sleeve = is_sleeve(mj)
+        self._indent = 0.0  #: m, the sleeve's wall indentation at the current delta (see _delta)
         self._rest = self._deformed(0.0) if spec.shape == "disc" else None
 
     def field_local(self, p: np.ndarray, compression: float) -> np.ndarray:
@@ -138,21 +145,26 @@ class _StickerModel:
         it; evaluating the rigid truth at the pad's new place instead took the chip to
         0.4 mm of its surface at full travel, where a clump reads in mT."""
         key = int(round(compression / COMPRESSION_STEP))
-        if key > 0 and self._sleeve:
-            b = self.truth.field(p + np.array([key * COMPRESSION_STEP, 0.0, 0.0]))
-        else:
-            b = self.truth.field(p)
-        if key > 0:
-            if key != self._delta_key:
-                self._delta_key, self._delta_group = key, self._delta(key * COMPRESSION_STEP)
-            b = b + self._delta_group.field(p)
-        return b
+        if key <= 0:
+            return self.truth.field(p)
+        if key != self._delta_key:
+            self._delta_key, self._delta_group = key, self._delta(key * COMPRESSION_STEP)
+        if not self._sleeve:
+            return self.truth.field(p) + self._delta_group.field(p)
+        delta = key * COMPRESSION_STEP
+        # the chip is ``indent`` deeper than the MuJoCo pad (see _delta); the truth carried in
+        # by delta + indent is evaluated at p + delta x
+        inward = np.array([self._indent, 0.0, 0.0])
+        return self.truth.field(p + np.array([delta, 0.0, 0.0])) + self._delta_group.field(p - inward)
 
     def _delta(self, delta: float) -> MagnetGroup:
         """Magnets whose field is the compressed sticker's minus the uncompressed one's."""
         spec, r = self.truth.spec, self.truth.remanence
-        if self._sleeve:  # squeezed minus undeformed carried in by delta (see field_local)
-            rest = self._deformed(0.0, origin_shift=delta)
+        if self._sleeve:  # squeezed minus undeformed carried in with the pad (see field_local)
+            spec = self.truth.spec
+            t = spec.outer_radius - spec.inner_radius
+            self._indent = sleeve_indent(self.mj.stiffness * delta, spec.outer_radius, t, spec.thickness, 0.9 * t)
+            rest = self._deformed(0.0, origin_shift=delta + self._indent)
             return MagnetGroup(self._deformed(delta) + [_negated(m) for m in rest])
         if self._rest is not None:
             now = self._deformed(delta)
@@ -169,13 +181,12 @@ class _StickerModel:
             d = deformed_disc(spec.radius, spec.thickness, r, min(delta, 0.9 * spec.thickness), self._mech)
             return [_piece_magnet(p, np.eye(3), np.zeros(3)) for p in d.pieces]
         ro, t = spec.outer_radius, spec.outer_radius - spec.inner_radius
-        # the joint's travel delta, at the joint's spring force, is the sleeve's own wall
-        # indented (softest first) and the rest the bulb flattened; the far finger holds
-        # the far wall, so the near face moves in with the pad
-        indent = sleeve_indent(self.mj.stiffness * delta, ro, t, spec.thickness, min(delta, 0.9 * t))
-        gap = max(2 * ro - (delta - indent), 2.0 * (SLEEVE_WALL + t))
+        # the joint is the bulb: delta flattens it (the far finger holds the far wall, so
+        # the near face moves in by delta); its spring force indents the sleeve's wall
+        indent = self._indent if delta > 0 else 0.0
+        gap = max(2 * ro - delta, 2.0 * (SLEEVE_WALL + t))
         d = squeezed_ring(spec.inner_radius, ro, spec.thickness, r, gap, wall=SLEEVE_WALL, far_side_fixed=True,
-                          indent=indent, lateral_flow=SLEEVE_LATERAL_FLOW)
+                          indent=indent, lateral_flow=SLEEVE_LATERAL_FLOW, tiles_per_half_turn=SLEEVE_TILES)
         # squeezed frame: z the outward normal (site x), tube axis y (site z), origin on the surface
         rot = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
         origin = spec.center - np.array([origin_shift, 0.0, 0.0])
@@ -189,8 +200,10 @@ def sleeve_indent(force: float, outer_radius: float, wall: float, height: float,
     wall at arc offset x is compressed by ``s - x**2 / (2 R)`` over ``|x| < sqrt(2 R s)``,
     with the composite's backbone stress (``physics.mechanics``: Gibson-Ashby modulus,
     exponential stiffening) at that strain: ``F(s) = H * integral of sigma dx``. Solved
-    for s in [0, ``limit``]. At 0.6 N this is about 0.5 mm, at 6 N about 1.2 mm: the
-    wall is softer than the bulb under it, so most of the pad's travel is the wall's."""
+    for s in [0, ``limit``]. At 0.6 N this is about 0.5 mm, at 6 N about 1.2 mm: it
+    stiffens fast, while the bulb under it (the MuJoCo joint, 1.5 N/mm) keeps giving, so
+    the signal follows the force (the paper's "relative force feedback") and the volume
+    the bulb's travel."""
     from ..physics.mechanics import MODULUS, STIFFENING_STRAIN
 
     def f(s):

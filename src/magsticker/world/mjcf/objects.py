@@ -216,7 +216,10 @@ def _drawer(box, i, hx, inner_hy, z0, rng, shell, init) -> StickerSpec:
                        length=0.025, width=0.008)
 
 
-PIPETTE_TRAVEL = 0.0013  #: m, how far the pad can press the sleeve in (past about 1.4 mm the squeezed-ring field at the chip runs to mT and saturates it)
+#: m, how far the pad can flatten the bulb under the sleeve (the sleeve's box then stops 0.5 mm
+#: short of the 3 mm core). It was 1.3 mm while the sensor's squeezed ring read mT past 1.4 mm
+#: (a field-model bug, fixed in world/mujoco_sensor.py): a 13 mm bulb gives far more.
+PIPETTE_TRAVEL = 0.003
 PIPETTE_STIFFNESS = 1500.0  #: N/m, the plastic tube's wall under the pad (about 1.5 N per mm)
 
 
