@@ -120,7 +120,7 @@ def test_accepted_moves_stay_inside_and_never_speed_up(delta, speed):
     try:
         out = lim.check(START, m)
     except UnsafeMotionError:
-        assert np.linalg.norm(delta) > lim.max_step
+        assert np.linalg.norm(delta) > lim.max_step - 1e-12  # START + delta - START rounds (0.05 m exactly)
         return
     p = out.target.position
     assert np.all(p >= lim.workspace_min) and np.all(p <= lim.workspace_max)

@@ -138,12 +138,14 @@ class _StickerModel:
     def field_local(self, p: np.ndarray, compression: float) -> np.ndarray:
         """B (N, 3) T in the sticker frame at sticker-frame points (N, 3) m.
 
-        A sleeve's pressed half moves in with the pad, clumps and all: its truth is
-        evaluated as if carried in by the compression (the point shifted out along site x),
-        and the shape change (squeezed minus undeformed, the latter carried in alike)
-        is added. So the chip never comes nearer the truth's material than the pad lets
-        it; evaluating the rigid truth at the pad's new place instead took the chip to
-        0.4 mm of its surface at full travel, where a clump reads in mT."""
+        A sleeve: the true chip is ``indent`` deeper than the MuJoCo one (the pad also
+        dents the sleeve's wall, which the joint does not model), and the pressed half
+        moves in with the pad, clumps and all: the truth is evaluated as if carried in by
+        ``delta + indent`` (so at ``p + delta`` along site x), and the shape change
+        (squeezed minus undeformed, the latter carried in alike) at the true chip. So the
+        chip never comes nearer the truth's material than the pad lets it; evaluating the
+        rigid truth at the pad's new place instead took the chip to 0.4 mm of its surface
+        at 1.6 mm of travel, where a clump reads in mT."""
         key = int(round(compression / COMPRESSION_STEP))
         if key <= 0:
             return self.truth.field(p)
@@ -161,7 +163,6 @@ class _StickerModel:
         """Magnets whose field is the compressed sticker's minus the uncompressed one's."""
         spec, r = self.truth.spec, self.truth.remanence
         if self._sleeve:  # squeezed minus undeformed carried in with the pad (see field_local)
-            spec = self.truth.spec
             t = spec.outer_radius - spec.inner_radius
             self._indent = sleeve_indent(self.mj.stiffness * delta, spec.outer_radius, t, spec.thickness, 0.9 * t)
             rest = self._deformed(0.0, origin_shift=delta + self._indent)
