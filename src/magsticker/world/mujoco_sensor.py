@@ -8,8 +8,12 @@ chip, in the chip frame:
   built once in the sticker's own frame and evaluated there at the chip's position, so
   they follow their bodies wherever the physics moves them);
 - the change its compression makes (a disc: ``physics.mechanics.deformed_disc`` minus the
-  undeformed one; the pipette's sleeve: ``squeezed_ring``; a flat ring or a rect: the same
-  porous model on the whole face, thinner and denser with its moment kept);
+  undeformed one; a flat ring or a rect: the same porous model on the whole face, thinner
+  and denser with its moment kept; the pipette's sleeve: ``squeezed_ring``, its joint
+  being the bulb, flattened by delta against the far finger, and the joint's force
+  indenting the sleeve's soft wall under the pad by ``sleeve_indent``, so the chip sits
+  that much deeper than the MuJoCo pad; its squeeze faces the pad because the world keeps
+  the sleeve's site x, the side its joint is pressed from);
 - the ambient field (``world.ambient``: uniform, gradient, drift, the hand's own field);
 - the chip as built: mounting offset and tilt in the fingertip, gain and cross-axis errors.
 
@@ -37,7 +41,7 @@ from ..sensors.geometry import CHIP_IN_PAD_ROTATION
 from ..sensors.simulated import SimulatedMagnetometer
 from .ambient import AmbientTruth, make_ambient_truth
 from .mjcf.builder import StickerSpec as MjcfSticker
-from .mujoco_world import MujocoWorld
+from .mujoco_world import MujocoWorld, is_sleeve
 from .scene import Scene, StickerSpec, load_scene
 from .truth import StickerTruth, make_sticker_truth
 
@@ -49,6 +53,13 @@ COMPRESSION_STEP = 2e-6
 UNNAMED_SEED_BASE = 1000
 #: the pipette sleeve's tube wall (the squeezed_ring default), m
 SLEEVE_WALL = 0.6e-3
+#: Poisson's ratio of the porous composite (Gibson-Ashby: open-cell foams about 0.3)
+SLEEVE_POISSON = 0.3
+#: fraction of the sleeve's indented volume that flows out sideways: a narrow, unconfined
+#: strip in uniaxial compression spreads by 2 nu of the thickness it loses (see squeezed_ring)
+SLEEVE_LATERAL_FLOW = 2 * SLEEVE_POISSON
+#: rect tiles per half-turn of the squeezed sleeve (0.5 mm each: the chip is 2 mm away)
+SLEEVE_TILES = 48
 
 
 @dataclass
@@ -87,11 +98,6 @@ def draw_fingertip_truth(scene: Scene) -> tuple[AmbientTruth, ChipTruth]:
     return ambient, ChipTruth(in_site, gain + cross, temperature)
 
 
-def is_sleeve(s: MjcfSticker) -> bool:
-    """A ring wrapped around a tube (the pipette's): it compresses across its wall, not its height."""
-    return s.shape == "ring" and s.max_compression < 0.5 * s.thickness - 1e-9
-
-
 def local_spec(s: MjcfSticker, user: StickerSpec | None) -> StickerSpec:
     """The MuJoCo sticker as a scene `StickerSpec` in its own site frame (face centre at the
     origin, z its outward normal, x its length axis), with the scene's remanence and
@@ -125,21 +131,42 @@ class _StickerModel:
             settling = spec.imperfection.settling
             self._mech = StickerMechanics(spec.thickness, np.pi * spec.radius**2, settling=settling,
                                           dense_face="top" if _dense_is_top(truth) else "bottom")
-        self._rest = self._deformed(0.0) if spec.shape == "disc" or is_sleeve(mj) else None
+        self._sleeve = is_sleeve(mj)
+        self._indent = 0.0  #: m, the sleeve's wall indentation at the current delta (see _delta)
+        self._rest = self._deformed(0.0) if spec.shape == "disc" else None
 
     def field_local(self, p: np.ndarray, compression: float) -> np.ndarray:
-        """B (N, 3) T in the sticker frame at sticker-frame points (N, 3) m."""
-        b = self.truth.field(p)
+        """B (N, 3) T in the sticker frame at sticker-frame points (N, 3) m.
+
+        A sleeve: the true chip is ``indent`` deeper than the MuJoCo one (the pad also
+        dents the sleeve's wall, which the joint does not model), and the pressed half
+        moves in with the pad, clumps and all: the truth is evaluated as if carried in by
+        ``delta + indent`` (so at ``p + delta`` along site x), and the shape change
+        (squeezed minus undeformed, the latter carried in alike) at the true chip. So the
+        chip never comes nearer the truth's material than the pad lets it; evaluating the
+        rigid truth at the pad's new place instead took the chip to 0.4 mm of its surface
+        at 1.6 mm of travel, where a clump reads in mT."""
         key = int(round(compression / COMPRESSION_STEP))
-        if key > 0:
-            if key != self._delta_key:
-                self._delta_key, self._delta_group = key, self._delta(key * COMPRESSION_STEP)
-            b = b + self._delta_group.field(p)
-        return b
+        if key <= 0:
+            return self.truth.field(p)
+        if key != self._delta_key:
+            self._delta_key, self._delta_group = key, self._delta(key * COMPRESSION_STEP)
+        if not self._sleeve:
+            return self.truth.field(p) + self._delta_group.field(p)
+        delta = key * COMPRESSION_STEP
+        # the chip is ``indent`` deeper than the MuJoCo pad (see _delta); the truth carried in
+        # by delta + indent is evaluated at p + delta x
+        inward = np.array([self._indent, 0.0, 0.0])
+        return self.truth.field(p + np.array([delta, 0.0, 0.0])) + self._delta_group.field(p - inward)
 
     def _delta(self, delta: float) -> MagnetGroup:
         """Magnets whose field is the compressed sticker's minus the uncompressed one's."""
         spec, r = self.truth.spec, self.truth.remanence
+        if self._sleeve:  # squeezed minus undeformed carried in with the pad (see field_local)
+            t = spec.outer_radius - spec.inner_radius
+            self._indent = sleeve_indent(self.mj.stiffness * delta, spec.outer_radius, t, spec.thickness, 0.9 * t)
+            rest = self._deformed(0.0, origin_shift=delta + self._indent)
+            return MagnetGroup(self._deformed(delta) + [_negated(m) for m in rest])
         if self._rest is not None:
             now = self._deformed(delta)
             return MagnetGroup(now + [_negated(m) for m in self._rest])
@@ -149,17 +176,53 @@ class _StickerModel:
         b = _flat(spec, t - delta, r * t / (t - delta), -delta)
         return MagnetGroup([b, _negated(a)])
 
-    def _deformed(self, delta: float) -> list:
+    def _deformed(self, delta: float, origin_shift: float = 0.0) -> list:
         spec, r = self.truth.spec, self.truth.remanence
         if spec.shape == "disc":
             d = deformed_disc(spec.radius, spec.thickness, r, min(delta, 0.9 * spec.thickness), self._mech)
             return [_piece_magnet(p, np.eye(3), np.zeros(3)) for p in d.pieces]
-        ro = spec.outer_radius
-        gap = max(2 * ro - delta, 2.0 * (SLEEVE_WALL + ro - spec.inner_radius))
-        d = squeezed_ring(spec.inner_radius, ro, spec.thickness, r, gap, wall=SLEEVE_WALL)
+        ro, t = spec.outer_radius, spec.outer_radius - spec.inner_radius
+        # the joint is the bulb: delta flattens it (the far finger holds the far wall, so
+        # the near face moves in by delta); its spring force indents the sleeve's wall
+        indent = self._indent if delta > 0 else 0.0
+        gap = max(2 * ro - delta, 2.0 * (SLEEVE_WALL + t))
+        d = squeezed_ring(spec.inner_radius, ro, spec.thickness, r, gap, wall=SLEEVE_WALL, far_side_fixed=True,
+                          indent=indent, lateral_flow=SLEEVE_LATERAL_FLOW, tiles_per_half_turn=SLEEVE_TILES)
         # squeezed frame: z the outward normal (site x), tube axis y (site z), origin on the surface
         rot = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-        return [_piece_magnet(p, rot, spec.center) for p in d.pieces]
+        origin = spec.center - np.array([origin_shift, 0.0, 0.0])
+        return [_piece_magnet(p, rot, origin) for p in d.pieces]
+
+
+def sleeve_indent(force: float, outer_radius: float, wall: float, height: float, limit: float) -> float:
+    """How far (m) a flat pad pressing with ``force`` N indents a sleeve's own wall.
+
+    The pad meets the round sleeve (outer radius R) along a strip; at indentation s the
+    wall at arc offset x is compressed by ``s - x**2 / (2 R)`` over ``|x| < sqrt(2 R s)``,
+    with the composite's backbone stress (``physics.mechanics``: Gibson-Ashby modulus,
+    exponential stiffening) at that strain: ``F(s) = H * integral of sigma dx``. Solved
+    for s in [0, ``limit``]. At 0.6 N this is about 0.5 mm, at 6 N about 1.2 mm: it
+    stiffens fast, while the bulb under it (the MuJoCo joint, 1.5 N/mm) keeps giving, so
+    the signal follows the force (the paper's "relative force feedback") and the volume
+    the bulb's travel."""
+    from ..physics.mechanics import MODULUS, STIFFENING_STRAIN
+
+    def f(s):
+        a = math.sqrt(2 * outer_radius * s)
+        x = np.linspace(-a, a, 81)
+        eps = np.clip((s - x**2 / (2 * outer_radius)) / wall, 0.0, None)
+        sig = MODULUS * STIFFENING_STRAIN * np.expm1(eps / STIFFENING_STRAIN)
+        return height * float(np.sum((sig[1:] + sig[:-1]) / 2 * np.diff(x)))
+
+    if force <= 0 or limit <= 0:
+        return 0.0
+    if f(limit) <= force:
+        return float(limit)
+    lo, hi = 0.0, float(limit)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < force else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def _dense_is_top(truth: StickerTruth) -> bool:
@@ -236,6 +299,7 @@ class MujocoMagnetometer(SimulatedMagnetometer):
             idx = named.get(name, UNNAMED_SEED_BASE + k)
             truth = make_sticker_truth(local_spec(mj, user), np.random.default_rng([scene.seed, 0x571C, idx]))
             self._stickers[name] = _StickerModel(mj, truth)
+        self._models = [(name, self._stickers[name]) for name in world.sticker_names]  # world order
         settings = scene.sensor.settings
         rng = np.random.default_rng([scene.seed, 0x7121A1, trial_seed if trial_seed is not None else 0])
         period, ts = 1.0 / settings.rate_hz, world.timestep
@@ -250,6 +314,7 @@ class MujocoMagnetometer(SimulatedMagnetometer):
         self._record_b: list[np.ndarray] = []
         self._k_next = 0
         self._k_first = 0
+        self._t_arm = self._t0 - 0.5 * world.timestep  # the step time at which measurement k_next is taken
         world.add_post_step(self._on_step)
 
     # -- truth (the simulation's; no estimator may call these) ------------------------------
@@ -260,19 +325,27 @@ class MujocoMagnetometer(SimulatedMagnetometer):
     def true_field(self, chip: Pose | None = None, t: float | None = None) -> np.ndarray:
         """The true field (3,) T in the true chip frame, now (or at ``chip``, with the stickers
         where they are now)."""
-        chip = self.true_chip_pose() if chip is None else chip
+        if chip is None:  # the site pose and the chip as built, without Pose objects (every sample)
+            w = self.world
+            rot_site = w.data.site_xmat[w.chip_site].reshape(3, 3)
+            p = w.data.site_xpos[w.chip_site] + rot_site @ self.chip.in_site.position
+            rot = rot_site @ self.chip.in_site.rotation
+        else:
+            p, rot = chip.position, chip.rotation
         t = self.world.time if t is None else t
-        p = chip.position
-        b = self.ambient.field_base(p[None], np.array([t]))[0]
-        poses, comp = self.world.sticker_poses(), self.world.compressions()
-        for name, model in self._stickers.items():
+        a = self.ambient
+        d0 = p - a.origin
+        b = a.field + a.gradient @ d0 + a.drift_direction * (a.drift_rate * t) \
+            + a.wander * math.sin(2 * math.pi * t / a.wander_period)  # ambient.field_base at one point
+        poses, comp = self.world.sticker_poses(copy=False), self.world.compression_values()
+        for k, (name, model) in enumerate(self._models):
             pose = poses[name]
             d = p - pose.position
             if d @ d > FIELD_CUTOFF**2:
                 continue
             local = pose.rotation.T @ d
-            b = b + pose.rotation @ model.field_local(local[None], comp[name][0])[0]
-        return chip.rotation.T @ b + self.ambient.hand_field
+            b = b + pose.rotation @ model.field_local(local[None], comp[k])[0]
+        return rot.T @ b + a.hand_field
 
     def sticker_truth(self, name: str) -> StickerTruth:
         """One sticker's truth, in its own site frame."""
@@ -280,12 +353,13 @@ class MujocoMagnetometer(SimulatedMagnetometer):
 
     # -- recording at the measurement times ---------------------------------------------
     def _on_step(self, t: float) -> None:
-        t_due = self._t0 + self._k_next * self._period
-        if t < t_due - 0.5 * self.world.timestep:
+        if t < self._t_arm:  # every physics step: one comparison until a measurement is due
             return
+        t_due = self._t0 + self._k_next * self._period
         self._record_t.append(t_due)
         self._record_b.append(self.true_field(t=t_due))
         self._k_next += 1
+        self._t_arm = self._t0 + self._k_next * self._period - 0.5 * self.world.timestep
         if len(self._record_t) > 4096 and self._k - self._k_first > 2048:  # forget what was delivered
             drop = self._k - self._k_first - 16
             del self._record_t[:drop], self._record_b[:drop]

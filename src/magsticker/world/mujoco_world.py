@@ -34,6 +34,11 @@ POSE_CACHE_TOL = 1e-10  #: m (and rotation-matrix units): smaller moves reuse th
 SensorCallback = Callable[[float, Pose, dict, dict], None]
 
 
+def is_sleeve(s: StickerSpec) -> bool:
+    """A ring wrapped around a tube (the pipette's): it compresses across its wall, not its height."""
+    return s.shape == "ring" and s.max_compression < 0.5 * s.thickness - 1e-9
+
+
 class MujocoWorld:
     """The compiled scene and its state; see the module docstring.
 
@@ -66,7 +71,8 @@ class MujocoWorld:
         self._sticker_body = {s.name: self._id(mujoco.mjtObj.mjOBJ_BODY, s.body) for s in self._stickers}
         self._body_sticker = {b: n for n, b in self._sticker_body.items()}
         self._force6 = np.zeros(6)
-        self._round = np.array([s.shape != "rect" for s in self._stickers], bool)
+        # a sleeve keeps its site's x (the side it is pressed from): its squeeze is not round
+        self._round = np.array([s.shape != "rect" and not is_sleeve(s) for s in self._stickers], bool)
         self._pose_cache = None
 
     # -- construction helpers -------------------------------------------------------
@@ -138,6 +144,8 @@ class MujocoWorld:
         for p in self._post_step:
             p(d.time)
         self._steps += 1
+        if not self._sensor_callbacks:
+            return
         due = [fn for fn, every in self._sensor_callbacks if self._steps % every == 0]
         if due:
             chip, stickers, comp = self.chip_pose(), self.sticker_poses(), self.compressions()
@@ -175,15 +183,17 @@ class MujocoWorld:
             raise ConfigError(f"no sticker {name!r}; stickers: {self.sticker_names}")
         return self.spec.stickers[name]
 
-    def sticker_poses(self) -> dict[str, Pose]:
+    def sticker_poses(self, copy: bool = True) -> dict[str, Pose]:
         """Each sticker's uncompressed face: centre, z the outward normal; x the length
         axis for a rect, else the face's u axis of DESIGN.md (base x projected on the face,
-        base y where x is parallel to the normal). Cached while no sticker site has moved by
-        more than ``POSE_CACHE_TOL``."""
+        base y where x is parallel to the normal). A sleeve (the pipette's) keeps its site's
+        x, the side its joint is pressed from, so its squeezed shape faces the pad. Cached while no sticker site has moved by
+        more than ``POSE_CACHE_TOL``. ``copy=False`` returns the cached dict itself (read it,
+        do not change it: the sensor's per-sample path)."""
         d = self.data
         raw = np.concatenate([d.site_xpos[self._sticker_site], d.site_xmat[self._sticker_site]], axis=1)
         if self._pose_cache is not None and np.abs(raw - self._pose_cache[0]).max() < POSE_CACHE_TOL:
-            return dict(self._pose_cache[1])
+            return dict(self._pose_cache[1]) if copy else self._pose_cache[1]
         pos, rot = raw[:, :3], raw[:, 3:].reshape(-1, 3, 3).copy()
         n = rot[:, :, 2]
         for ref in (np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])):  # x wins where it can
@@ -194,7 +204,7 @@ class MujocoWorld:
             rot[ok, :, 1] = np.cross(n[ok], u[ok])
         out = {s.name: Pose(pos[k], rot[k]) for k, s in enumerate(self._stickers)}
         self._pose_cache = (raw, out)
-        return dict(out)
+        return dict(out) if copy else out
 
     def object_pose(self, name: str) -> Pose:
         """Pose of the body ``name`` (an object, a drawer, ...), base frame."""
@@ -254,6 +264,11 @@ class MujocoWorld:
         forces = self.pad_contact_forces()
         return {s.name: (float(max(delta[k], 0.0)), forces.get(s.name, 0.0))
                 for k, s in enumerate(self._stickers)}
+
+    def compression_values(self) -> np.ndarray:
+        """Every sticker's compression (m, >= 0), in ``sticker_names`` order, without the
+        contact forces (the field model needs only these)."""
+        return np.maximum(self.data.qpos[self._sticker_qpos], 0.0)
 
     def compression(self, sticker_name: str) -> tuple[float, float]:
         """(compression m, normal force N) of one sticker; see :meth:`compressions`."""
