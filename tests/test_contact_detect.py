@@ -8,7 +8,7 @@ from scipy.optimize import brentq
 from _field import chip_bz
 from magsticker.contact.detect import (SlopeChangeDetector, StepGradientDetector,
                                        ThresholdDetector)
-from magsticker.errors import SaturationError
+from magsticker.errors import ConfigError, SaturationError
 from magsticker.physics.mechanics import StickerMechanics, deformed_disc
 from magsticker.units import MM, UT
 
@@ -114,3 +114,88 @@ def test_saturated_sample_raises(soft_t2):
     det.reset()
     with pytest.raises(SaturationError):
         det.update(0.04, [0, 0, 1e-3], 0.0, saturated=True)
+
+
+# -- KinkDetector (ours): the slope-change test at a few lags from running sums ----------
+from magsticker.bench.detection import ApproachSim, KinkPlan, run_object  # noqa: E402
+from magsticker.contact.detect import KinkDetector, hinge_statistics, kink_threshold  # noqa: E402
+
+
+def test_hinge_statistic_is_the_least_squares_t_value_of_a_hinge_over_a_quadratic():
+    rng = np.random.default_rng(0)
+    u = np.linspace(0.0, 3.0, 900)
+    s = 5 + 13 * u - 2 * u**2 + rng.normal(0, 3.0, len(u))
+    window, lags = 400, (50, 150)
+    z = hinge_statistics(u, s, window, lags, 3.0)
+    assert np.isnan(z[: window - 1]).all() and np.isfinite(z[window - 1:]).all()
+    for i in (window - 1, 700, len(u) - 1):
+        uu, ss = u[i - window + 1: i + 1], s[i - window + 1: i + 1]
+        for j, m in enumerate(lags):
+            x = np.column_stack([np.ones(window), uu, uu**2, np.maximum(0, uu - uu[window - m])])
+            b = np.linalg.lstsq(x, ss, rcond=None)[0]
+            t = b[3] / (3.0 * np.sqrt(np.linalg.inv(x.T @ x)[3, 3]))
+            assert z[i, j] == pytest.approx(t, rel=1e-6, abs=1e-8)
+
+
+def test_hinge_statistic_is_standard_normal_on_noise_and_grows_with_a_slope_change():
+    rng = np.random.default_rng(3)
+    u = np.linspace(0.0, 20.0, 40000)
+    z = hinge_statistics(u, 7 * u + rng.normal(0, 2.0, len(u)), 800, (100,), 2.0)[:, 0]
+    z = z[np.isfinite(z)]
+    assert abs(z.mean()) < 0.1 and 0.9 < z.std() < 1.1
+    kinked = 7 * u - 100.0 * np.maximum(0, u - 10.0)  # noise-free, slope 7 -> -93 at u = 10
+    zk = hinge_statistics(u, kinked, 800, (100,), 2.0)[:, 0]
+    i = np.searchsorted(u, 10.0) + 99  # the window whose lag-100 kink sits at u = 10
+    assert zk[i] < -5 and abs(zk[i - 2000]) < 1e-6
+
+
+def test_kink_threshold_follows_bonferroni():
+    assert kink_threshold(1e-4, 1) == pytest.approx(3.891, abs=1e-3)
+    assert kink_threshold(1e-4, 1000) > kink_threshold(1e-4, 10)
+    with pytest.raises(ConfigError):
+        kink_threshold(0.0, 10)
+
+
+@pytest.fixture(scope="module")
+def bottle_sim():
+    return ApproachSim("squeeze_bottle", seed=1, digital_filter=4, rate_hz=240.0)
+
+
+def test_kink_detector_online_equals_recorded_trace_and_finds_the_bottle_within_0_3_mm(bottle_sim):
+    rng = np.random.default_rng(4)
+    wc, g = bottle_sim.draw(rng)
+    w, bz, t, _ = bottle_sim.continuous(rng, wc, g, 0.05 * MM)
+    window, lags = KinkPlan().samples(0.05 * MM, 240.0)
+    det = KinkDetector(bottle_sim.noise_z, window=window, lags=lags, looks=len(w))
+    ev = det.run(w, bz, t)
+    assert ev is not None and -0.3 * MM <= ev.width - wc <= 0.0
+    assert ev.confidence > 0.999 and "slope change down" in ev.rule
+    det.reset()  # online: fed sample by sample from a full window before the event on
+    k0 = ev.index - window - 20
+    online = None
+    for k in range(k0, len(w)):
+        online = det.update(w[k], bz[k], t[k])
+        if online is not None:
+            break
+    assert online is not None and k == ev.index and online.width == ev.width
+
+
+def test_kink_detector_bench_no_false_detection_and_rigid_contact_is_invisible_here(bottle_sim):
+    r = run_object(bottle_sim, 4, 0.05 * MM, stepped=True)
+    assert r["ours"]["false_detections"] == 0 and r["ours"]["within_0.3mm"] == 4
+    assert r["threshold"]["false_detections"] == 4  # the authors' rule fires on the approach
+    key = ApproachSim("key", seed=1, digital_filter=4, rate_hz=240.0)
+    rk = run_object(key, 3, 0.05 * MM, stepped=False)
+    assert rk["ours"]["false_detections"] == 0  # never before contact (it misses it instead)
+
+
+def test_kink_detector_quiet_on_noise_alone_and_refuses_saturation():
+    rng = np.random.default_rng(8)
+    det = KinkDetector(3e-6, window=300, lags=(40, 80), looks=5000)
+    w = np.linspace(0.07, 0.06, 5000)
+    assert det.run(w, 50e-6 + rng.normal(0, 3e-6, len(w)), np.arange(len(w)) * 0.01) is None
+    det.reset()
+    with pytest.raises(SaturationError):
+        det.update(0.04, [0, 0, 1e-3], 0.0, saturated=True)
+    with pytest.raises(ConfigError):
+        KinkDetector(3e-6, window=50, lags=(60,))

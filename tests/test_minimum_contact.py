@@ -47,14 +47,15 @@ def test_authors_threshold_rule_stops_before_touching():
     assert not w.outcome().held  # nothing to hold it with
 
 
-def test_noise_alone_never_triggers_the_step_or_slope_detector():
+def test_noise_alone_never_triggers_the_step_slope_or_kink_detector():
     obj = replace(GLASS_BOTTLE, sticker=False)  # nothing but ambient field and noise
     for seed in range(12):
         w = GraspWorld(obj, seed=1, trial_seed=seed)
         noise = float(w.scene.sensor.settings.noise_sd[2])
-        for name, stepped in (("slope", False), ("step", True)):
+        for name, stepped, kw in (("slope", False, {}), ("step", True, {}),
+                                  ("kink", False, dict(window=100, lags=(20, 40), looks=225))):
             wid, s, t = record(w, 75 * MM, 66 * MM, 4 * MM, stepped)
-            det = make_detector(name, noise)
+            det = make_detector(name, noise, **kw)
             assert det.run(wid, s, t) is None, (name, seed)
 
 

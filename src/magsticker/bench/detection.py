@@ -1,14 +1,30 @@
 """Detection benchmark: how close to the true first contact each detector declares it.
 
-``python -m magsticker.bench.detection [--trials N] [--speed MM_S] [--out FILE]``
+``python -m magsticker.bench.detection [--trials N] [--out FILE] [--quick]``
 
-Per object and sensor setting, N noisy approaches in the grasp world (world/grasp.py):
-a continuous closing at ``speed`` from 6 mm of width before contact to 2 mm past it
-(our slope-change detector and the authors' 13 uT rule run on the same recording), and a
-closing in 2 mm steps of 20 samples (the paper's step rule) with the same seeds. The
-error is the gripper width when contact is declared minus the true contact width
-(positive: declared before contact, a false detection). Force at detection is the true
-contact force then. The truth is read only here, after the fact, never by a detector.
+Per object (key, glass bottle, squeeze bottle), sensor setting and closing speed, N
+noisy approaches simulated all at once with numpy (:class:`ApproachSim`) from the grasp
+world's truth (world/grasp.py: the truth sticker's field at the chip against pad
+position, deformed by ``physics.mechanics`` in contact; the series split of squeeze
+between sticker and body), not by stepping the world sample by sample. Kept from the
+world, per approach:
+
+* randomness: where the object really is against where the hand expects it (contact
+  width uniform in expected +- ``CONTACT_SPREAD``), the sticker's strength (field scaled
+  by 1 +- ``STRENGTH_SPREAD``), the chip's sampling phase, noise and latency jitter;
+* the sensor model: the fingertip's gain and cross-axis matrix, the MLX90393 noise of
+  the setting on each axis, quantization to its LSB, the ambient and hand field;
+* timing: the chip measures at its own instants; the host pairs each sample with the
+  gripper width read when the sample *arrives* (conversion time + USB latency +
+  jitter later), as ``contact.minimum_contact`` does; the fingers stand still
+  ``stop_latency`` after a stop.
+
+Three rules on the same approaches: ours (:class:`contact.detect.KinkDetector`, on the
+continuous closing), the authors' code (Bz 13 uT above its running minimum, same
+trace) and the paper's rule (2 mm steps of 20 samples from 12 mm before the expected
+contact, gradient rule; the same object, sticker and noise stream). Error = gripper
+width when contact is declared minus the true contact width, mm: positive = declared
+before contact (a false detection). The truth is read only here, to score.
 """
 
 from __future__ import annotations
@@ -18,22 +34,135 @@ import datetime
 import json
 import platform
 import sys
+import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..contact.minimum_contact import make_detector
+from ..contact.detect import KinkDetector, StepGradientDetector, hinge_statistics
 from ..contact.rules import Channel
-from ..units import MM
-from ..world.grasp import OBJECTS, GraspWorld
+from ..units import MM, UT
+from ..world.grasp import OBJECTS, GraspWorld, ObjectLoad, truth_mechanics
 
-#: (label, DIG_FILT, rate Hz): the paper's setting, and a quieter one at the rate it allows
-SETTINGS = (("paper DF4 OSR0 100 Hz", 4, 100.0), ("quiet DF6 OSR0 70 Hz", 6, 70.0))
 TARGET = 0.3 * MM  #: declared within this of the true first contact
+CONTACT_SPREAD = 1.0 * MM  #: true contact width within expected +- this
+STRENGTH_SPREAD = 0.1  #: sticker field scaled by a factor uniform in 1 +- this
+START_MARGIN = 3.0 * MM  #: continuous closing starts this far above the expected contact
+OVERTRAVEL = 1.0 * MM  #: and ends this far past the true contact
+STEP_START = 12.0 * MM  #: the step rule starts this far above the expected contact
+FALSE_ALARM = 1e-4  #: per-approach false-alarm probability our threshold is set for
+#: (label, DIG_FILT, OSR, rate Hz): the paper's setting; the same filter at the chip's full rate
+SETTINGS = {"paper": ("DF4 OSR0 100 Hz (paper)", 4, 0, 100.0),
+            "fast": ("DF4 OSR0 240 Hz", 4, 0, 240.0)}
+
+
+@dataclass(frozen=True)
+class KinkPlan:
+    """Our detector's window and lags in mm of closing (converted to samples per speed)."""
+
+    window: float = 1.5 * MM
+    lags: tuple = (0.1 * MM, 0.15 * MM, 0.2 * MM, 0.25 * MM)
+
+    def samples(self, speed: float, rate: float) -> tuple[int, tuple]:
+        per = speed / rate  # m of closing per sample
+        return int(round(self.window / per)), tuple(max(3, int(round(m / per))) for m in self.lags)
+
+
+class ApproachSim:
+    """Vectorized noisy approaches on one object, built from one grasp world (its truth).
+
+    Args:
+        name: object name.
+        seed: truth seed (sticker, fingertip, ambient).
+        digital_filter, oversampling, rate_hz: the chip's settings.
+    """
+
+    def __init__(self, name: str, seed: int = 1, digital_filter: int = 4, oversampling: int = 0,
+                 rate_hz: float = 100.0):
+        w = GraspWorld(name, seed=seed, digital_filter=digital_filter, oversampling=oversampling,
+                       rate_hz=rate_hz)
+        self.name, self.object = name, w.object
+        self.width = w.object.width
+        rot = w.arm.pose().rotation
+        cp = w.sensor_truth.chip_in_pad
+        rc = rot @ cp.rotation
+        self.q, self.b = w._q_grid, w._b_grid @ rc  # sticker field, chip frame, vs pad position
+        chip = w.center + w.normal * self.width / 2 + rot @ cp.position
+        self.ambient = (w.ambient.field_base(chip[None], np.zeros(1)) @ rc)[0] + w.ambient.hand_field
+        self.gain = w.sensor_truth.gain_matrix
+        self.settings = w.scene.sensor.settings
+        si = w.scene.sensor.imperfection
+        self.latency, self.jitter = si.latency, si.latency_jitter
+        self.stop_latency = w.gripper.stop_latency
+        self.noise_z = float(np.hypot(self.settings.noise_sd[2], self.settings.lsb[2] / np.sqrt(12.0)))
+        self._mech = lambda: truth_mechanics(w.sticker_truth)
+        self._tables = {}
+
+    def compression_table(self, speed: float):
+        """(squeeze m, sticker compression m) on a first loading at ``speed`` m/s of width."""
+        if speed not in self._tables:
+            load = ObjectLoad(self.object, self._mech())
+            sq = np.linspace(0.0, OVERTRAVEL + 0.2 * MM, 241)
+            dt = (sq[1] - sq[0]) / speed
+            delta = [0.0]
+            for k, x in enumerate(sq[1:], 1):
+                load.settle(self.width - x, k * dt, dt)
+                delta.append(load.delta)
+            self._tables[speed] = (sq, np.array(delta))
+        return self._tables[speed]
+
+    def field(self, width, contact_width, strength, speed):
+        """True chip-frame field (N, 3) T at finger opening ``width`` (N,) m."""
+        sq, dl = self.compression_table(speed)
+        gap = (width - contact_width) / 2.0
+        q = np.where(gap > 0, gap, -np.interp(contact_width - width, sq, dl))
+        b = np.stack([np.interp(q, self.q, self.b[:, k]) for k in range(3)], axis=1)
+        return strength * b + self.ambient
+
+    def sense(self, true, rng):
+        """What the chip reports: gain and cross-axis, noise, quantization (T)."""
+        s = self.settings
+        x = true @ self.gain.T + rng.normal(0.0, 1.0, true.shape) * s.noise_sd
+        return np.round(x / s.lsb) * s.lsb
+
+    def draw(self, rng):
+        """(true contact width m, strength factor) of one approach."""
+        return (self.width + rng.uniform(-CONTACT_SPREAD, CONTACT_SPREAD),
+                1.0 + rng.uniform(-STRENGTH_SPREAD, STRENGTH_SPREAD))
+
+    def continuous(self, rng, contact_width, strength, speed):
+        """One continuous closing from expected + START_MARGIN to OVERTRAVEL past contact.
+
+        Returns (readback widths m, Bz T, arrival times s, width-at-time function)."""
+        rate = self.settings.rate_hz
+        start, end = self.width + START_MARGIN, contact_width - OVERTRAVEL
+        t_end = (start - end) / speed
+
+        def width_at(t):
+            return np.clip(start - speed * np.maximum(t, 0.0), end, start)
+
+        t_meas = rng.uniform(0, 1 / rate) - 0.05 + np.arange(int((t_end + 0.05) * rate)) / rate
+        arrive = t_meas + self.settings.conversion_time + self.latency + \
+            np.abs(rng.normal(0.0, self.jitter, len(t_meas)))
+        arrive = np.maximum.accumulate(arrive)
+        bz = self.sense(self.field(width_at(t_meas), contact_width, strength, speed), rng)[:, 2]
+        keep = arrive <= t_end
+        return width_at(arrive[keep]), bz[keep], arrive[keep], width_at
+
+    def stepped(self, rng, contact_width, strength, step=2 * MM, per_step=20):
+        """The paper's protocol: 2 mm steps from STEP_START above expected, ``per_step``
+        samples at each step once the fingers stand still. Returns (widths m, Bz T)."""
+        start = self.width + STEP_START
+        steps = np.arange(start, contact_width - 4 * MM, -step)
+        w = np.repeat(steps, per_step)
+        bz = self.sense(self.field(w, contact_width, strength, 1 * MM), rng)[:, 2]
+        return w, bz
 
 
 def record(world: GraspWorld, start: float, end: float, speed: float, stepped: bool,
            step: float = 2 * MM, per_step: int = 20):
-    """(widths m, Bz T, times s) of one closing; the gripper and magnetometer interfaces only."""
+    """(widths m, Bz T, times s) of one closing in a full grasp world, sample by sample
+    through the gripper and magnetometer interfaces only (the slow path, for tests)."""
     g, mag, ch = world.gripper, world.magnetometer, Channel.bz()
     g.move(start, 0.02)
     mag.clear()
@@ -53,91 +182,129 @@ def record(world: GraspWorld, start: float, end: float, speed: float, stepped: b
     return np.array(w), np.array(s), np.array(t)
 
 
-def _run_stepped(det, w, s, t, per_step=20):
-    det.reset()
-    for i in range(len(w)):
-        ev = det.update(w[i], s[i], t[i])
-        if ev is None and (i + 1) % per_step == 0:
-            ev = det.end_step()
-        if ev is not None:
-            return ev
-    return None
-
-
-def trial(name: str, k: int, df: int, rate: float, speed: float, seed: int = 1) -> dict:
-    out = {}
-    for stepped in (False, True):
-        world = GraspWorld(name, seed=seed, trial_seed=k, digital_filter=df, rate_hz=rate)
-        wc = world.object.width
-        noise = float(world.scene.sensor.settings.noise_sd[2])
-        w, s, t = record(world, wc + 6 * MM, wc - 2 * MM, speed, stepped)
-        hist_t, hist_f = np.array(world.gripper.history_t), np.array(world.gripper.history_f)
-        dets = ("step",) if stepped else ("slope", "threshold")
-        for d in dets:
-            det = make_detector(d, noise)
-            ev = _run_stepped(det, w, s, t) if stepped else det.run(w, s, t)
-            if ev is None:
-                out[d] = (np.nan, np.nan)
-            else:
-                out[d] = (ev.width - wc, float(np.interp(ev.t, hist_t, hist_f)))
+def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = KinkPlan(),
+               seed: int = 1, stepped: bool = True) -> dict:
+    """All three rules on ``trials`` approaches of one object at one speed."""
+    rate = sim.settings.rate_hz
+    window, lags = plan.samples(speed, rate)
+    n_looks = int((START_MARGIN + CONTACT_SPREAD + OVERTRAVEL) / speed * rate)
+    det = KinkDetector(sim.noise_z, window=window, lags=lags, false_alarm=FALSE_ALARM, looks=n_looks)
+    rows = {"ours": [], "threshold": [], "step": []}
+    for k in range(trials):
+        rng = np.random.default_rng([seed, list(OBJECTS).index(sim.name), int(rate), int(speed * 1e7), k])
+        wc, g = sim.draw(rng)
+        w, bz, t, width_at = sim.continuous(rng, wc, g, speed)
+        z = hinge_statistics(w[0] - w, bz, window, lags, sim.noise_z)
+        hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= det.threshold)
+        if len(hit):
+            i = hit[0]
+            rows["ours"].append((w[i] - wc, width_at(t[i] + sim.stop_latency) - wc))
+        else:
+            rows["ours"].append((np.nan, np.nan))
+        rise = bz - np.minimum.accumulate(bz)
+        hit = np.flatnonzero(rise >= 13 * UT)
+        rows["threshold"].append((w[hit[0]] - wc,) * 2 if len(hit) else (np.nan, np.nan))
+        if stepped:
+            ws, bs = sim.stepped(rng, wc, g)
+            sd = StepGradientDetector(sim.noise_z)
+            sd.reset()
+            ev = None
+            for i in range(len(ws)):
+                ev = sd.update(ws[i], bs[i], i / rate)
+                if ev is None and (i + 1) % 20 == 0:
+                    ev = sd.end_step()
+                if ev is not None:
+                    break
+            rows["step"].append((ev.width - wc,) * 2 if ev is not None else (np.nan, np.nan))
+    out = {"threshold_z": det.threshold, "window_samples": window, "lags_samples": list(lags),
+           "window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags]}
+    for name, r in rows.items():
+        if r:
+            out[name] = summarize(np.array(r))
     return out
 
 
-def summarize(rows: list[dict]) -> dict:
-    res = {}
-    for d in ("slope", "threshold", "step"):
-        e = np.array([r[d][0] for r in rows]) / MM
-        f = np.array([r[d][1] for r in rows])
-        found = np.isfinite(e)
-        ef, ff = e[found], f[found]
-        res[d] = {"declared": int(found.sum()), "missed": int((~found).sum()),
-                  "false_detections": int((ef > 0).sum()),
-                  "within_0.3mm": int((np.abs(ef) <= TARGET / MM).sum()),
-                  "error_mm": {"mean": _f(ef.mean() if len(ef) else np.nan), "sd": _f(ef.std() if len(ef) else np.nan),
-                               "p5": _f(np.percentile(ef, 5) if len(ef) else np.nan),
-                               "p95": _f(np.percentile(ef, 95) if len(ef) else np.nan)},
-                  "force_N": {"mean": _f(ff.mean() if len(ff) else np.nan), "max": _f(ff.max() if len(ff) else np.nan)}}
-    return res
+def summarize(r: np.ndarray) -> dict:
+    """Rows (declared error m, stop error m) -> counts and error distribution in mm."""
+    e, stop = r[:, 0] / MM, r[:, 1] / MM
+    found = np.isfinite(e)
+    ef, sf = e[found], stop[found]
+    after = ef[ef <= 0]
+
+    def stats(x):
+        if not len(x):
+            return None
+        a = np.abs(x)
+        return {"mean": _f(x.mean()), "p95_abs": _f(np.percentile(a, 95)), "max_abs": _f(a.max())}
+
+    return {"approaches": int(len(e)), "declared": int(found.sum()), "missed": int((~found).sum()),
+            "false_detections": int((ef > 0).sum()),
+            "within_0.3mm": int(((ef <= 0) & (ef >= -TARGET / MM)).sum()),
+            "error_mm": stats(ef), "error_after_contact_mm": stats(after),
+            "stop_error_mm": stats(sf)}
 
 
 def _f(x):
-    return None if not np.isfinite(x) else round(float(x), 3)
+    return None if not np.isfinite(x) else round(float(x), 4)
 
 
-def run(trials: int = 1000, speed: float = 1 * MM, progress=None) -> dict:
-    result = {"trials": trials, "speed_mm_s": speed / MM, "date": datetime.date.today().isoformat(),
-              "machine": platform.machine(), "python": sys.version.split()[0], "settings": {}}
-    total, done = trials * len(OBJECTS) * len(SETTINGS), 0
-    for label, df, rate in SETTINGS:
-        per = {}
+def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"),
+        seed: int = 1, plan: KinkPlan = KinkPlan(), progress=None) -> dict:
+    result = {"trials": trials, "date": datetime.date.today().isoformat(),
+              "machine": platform.machine(), "python": sys.version.split()[0],
+              "contact_spread_mm": CONTACT_SPREAD / MM, "strength_spread": STRENGTH_SPREAD,
+              "start_margin_mm": START_MARGIN / MM, "false_alarm_per_approach": FALSE_ALARM,
+              "runs": []}
+    total = len(settings) * len(speeds) * len(OBJECTS)
+    done = 0
+    for key in settings:
+        label, df, osr, rate = SETTINGS[key]
         for name in OBJECTS:
-            rows = []
-            for k in range(trials):
-                rows.append(trial(name, k, df, rate, speed))
+            sim = ApproachSim(name, seed, df, osr, rate)
+            for j, v in enumerate(speeds):
+                t0 = time.perf_counter()
+                r = run_object(sim, trials, v, plan, seed, stepped=(j == 0))
+                r.update(setting=label, object=name, speed_mm_s=v / MM, noise_z_uT=sim.noise_z / UT,
+                         seconds=round(time.perf_counter() - t0, 1))
+                result["runs"].append(r)
                 done += 1
                 if progress:
                     progress(done, total)
-            per[name] = summarize(rows)
-        result["settings"][label] = per
     return result
+
+
+def table(result: dict) -> str:
+    """Markdown table of a run."""
+    lines = ["| setting | object | speed mm/s | rule | declared | false | within 0.3 mm | "
+             "error mean mm | abs p95 mm | abs max mm |", "|---" * 10 + "|"]
+    for r in result["runs"]:
+        for rule in ("ours", "threshold", "step"):
+            if rule not in r:
+                continue
+            s = r[rule]
+            e = s["error_mm"] or {}
+            lines.append(f"| {r['setting']} | {r['object']} | {r['speed_mm_s']:g} | {rule} | "
+                         f"{s['declared']}/{s['approaches']} | {s['false_detections']} | "
+                         f"{s['within_0.3mm']} | {e.get('mean')} | {e.get('p95_abs')} | {e.get('max_abs')} |")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m magsticker.bench.detection", description=__doc__.splitlines()[0])
     p.add_argument("--trials", type=int, default=1000)
-    p.add_argument("--speed", type=float, default=1.0, help="closing speed, mm/s of width")
+    p.add_argument("--speeds", type=float, nargs="+", default=[0.05, 0.02], help="closing speeds, mm/s of width")
+    p.add_argument("--settings", nargs="+", default=["paper", "fast"], choices=list(SETTINGS))
     p.add_argument("--out", default=None, help="JSON file")
     a = p.parse_args(argv)
     from ..cli import _progress
 
-    prog, cb = _progress("detection approaches")
+    prog, cb = _progress("detection runs")
     with prog:
-        r = run(a.trials, a.speed * MM, cb)
-    text = json.dumps(r, indent=1)
-    print(text)
+        r = run(a.trials, [v * MM for v in a.speeds], a.settings, progress=cb)
+    print(table(r))
     if a.out:
         with open(a.out, "w") as fh:
-            fh.write(text)
+            fh.write(json.dumps(r, indent=1))
     return 0
 
 

@@ -10,7 +10,10 @@ times)`` on a recorded trace. Three detectors:
   signal gradient (per metre of closing) of each step with the previous one; stop on a
   large change (a hard object compresses the sticker) or a near-zero gradient (a soft
   object deforms instead).
-* :class:`SlopeChangeDetector` - ours: a sequential generalized likelihood ratio (GLR)
+* :class:`KinkDetector` - ours, the default: the same kink test done at a few lags
+  from running sums (O(N)), threshold from the noise model for a per-approach
+  false-alarm rate; fast enough for slow closings with thousands of samples.
+* :class:`SlopeChangeDetector` - the earlier version of ours: a sequential generalized likelihood ratio (GLR)
   test for a *kink* in signal vs width. Before contact the signal follows a smooth
   approach curve (locally quadratic in width); contact changes its slope, up or down,
   at some unknown width. Over a sliding window it compares a quadratic with a quadratic
@@ -224,3 +227,175 @@ class SlopeChangeDetector(_Detector):
             return ContactEvent(self._i, w, t, f"slope change at {self.kink_width * 1e3:.2f} mm "
                                 f"(GLR {g:.0f})", float(chi2.cdf(g, 1)))
         return None
+
+
+def _window_sums(x, window: int) -> np.ndarray:
+    """Sum of ``x`` over the last ``window`` samples ending at each index (NaN before full)."""
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    out = np.full(len(x), np.nan)
+    if len(x) >= window:
+        out[window - 1:] = c[window:] - c[:-window]
+    return out
+
+
+def hinge_statistics(closing, signal, window: int, lags, noise_sd: float) -> np.ndarray:
+    """Signed z statistics of a slope change ("hinge") in signal vs closing distance.
+
+    For each sample ``i`` and each lag ``m`` in ``lags``: over the last ``window``
+    samples (ending at ``i``) the signal is modelled as a quadratic in the closing
+    distance (the free approach, its coefficients unknown) plus, from sample
+    ``k = i - m + 1`` on, a ramp ``a * (closing - closing[k])`` (a slope change at
+    ``k``). Returns ``z = a_hat / sd(a_hat)`` with the quadratic profiled out, using
+    the white-noise sd ``noise_sd``: under pure noise on a quadratic approach each z is
+    exactly N(0, 1); a slope change ``a`` gives a mean of ``a * sqrt(D) / noise_sd``
+    (``D`` = the ramp's squared norm orthogonal to the quadratic).
+
+    All windows are done at once from cumulative sums (O(N) per lag), so the same
+    function serves a recorded trace and the online detector (its buffer).
+
+    Args:
+        closing: (N,) closing distance, increasing with time (e.g. start width - width), any unit.
+        signal: (N,) channel values, same unit as ``noise_sd``.
+        window: samples per window (> max lag + 3).
+        lags: samples since the hypothesized kink (each >= 3).
+        noise_sd: sd of one sample.
+
+    Returns (N, len(lags)) z, NaN where the window is not full yet.
+    """
+    u = np.asarray(closing, float)
+    s = np.asarray(signal, float)
+    lags = [int(m) for m in lags]
+    if u.shape != s.shape or u.ndim != 1:
+        raise ConfigError("closing and signal must be equal-length 1-D arrays")
+    if min(lags) < 3 or window <= max(lags) + 3:
+        raise ConfigError(f"lags must be >= 3 and window ({window}) > max lag + 3; got lags {lags}")
+    if not noise_sd > 0:
+        raise ConfigError(f"noise_sd must be > 0; got {noise_sd}")
+    n = len(u)
+    out = np.full((n, len(lags)), np.nan)
+    if n < window:
+        return out
+    # centre and scale for conditioning (the statistic is invariant to both)
+    scale = max(np.ptp(u[-window:]), 1e-12)
+    u = (u - u.mean()) / scale
+    s = (s - s.mean()) / noise_sd
+    up = [np.ones(n), u, u**2, u**3, u**4]
+    S = [_window_sums(x, window) for x in up]  # S_p, p = 0..4
+    T = [_window_sums(s * up[p], window) for p in range(3)]
+    rows = slice(window - 1, n)
+    A = np.empty((n - window + 1, 3, 3))
+    for a in range(3):
+        for b in range(3):
+            A[:, a, b] = S[a + b][rows]
+    e0 = np.stack([T[p][rows] for p in range(3)], axis=1)
+    A_inv_e0 = np.linalg.solve(A, e0[..., None])[..., 0]
+    uk_all = u
+    for j, m in enumerate(lags):
+        P = [_window_sums(x, m) for x in up[:4]]  # sub-window sums, p = 0..3
+        Q = [_window_sums(s * up[p], m) for p in range(2)]
+        uk = np.full(n, np.nan)
+        uk[m - 1:] = uk_all[: n - m + 1]  # closing at the kink sample k = i - m + 1
+        uk, P = uk[rows], [p[rows] for p in P]
+        Q = [q[rows] for q in Q]
+        c = np.stack([P[p + 1] - uk * P[p] for p in range(3)], axis=1)
+        d = P[2] - 2 * uk * P[1] + uk**2 * P[0]
+        f = Q[1] - uk * Q[0]
+        A_inv_c = np.linalg.solve(A, c[..., None])[..., 0]
+        num = f - np.einsum("ij,ij->i", c, A_inv_e0)
+        den = d - np.einsum("ij,ij->i", c, A_inv_c)
+        out[rows, j] = num / np.sqrt(np.maximum(den, 1e-300))
+    return out
+
+
+def kink_threshold(false_alarm: float, looks: int) -> float:
+    """|z| threshold so that ``looks`` two-sided N(0, 1) tests together false-alarm with
+    probability at most ``false_alarm`` (Bonferroni; conservative for correlated looks)."""
+    if not 0 < false_alarm < 1 or looks < 1:
+        raise ConfigError(f"false_alarm must be in (0, 1) and looks >= 1; got {false_alarm}, {looks}")
+    return float(norm.isf(false_alarm / (2.0 * looks)))
+
+
+class KinkDetector(_Detector):
+    """Ours: a sequential test for a slope change of the signal against gripper closing.
+
+    Before contact the signal follows the free approach, smooth in the closing distance
+    (a quadratic over one window, fitted online from the approach samples themselves:
+    no sticker model needed). At contact the slope changes: a hard object only
+    compresses the sticker, a soft one deforms instead. :func:`hinge_statistics` tests,
+    at every sample, a slope change ``lags`` samples back against the quadratic fitted
+    to the whole window, both signs, with the chip's noise sd; the detector fires at
+    the first sample where any ``|z|`` reaches ``threshold``.
+
+    The threshold comes from the noise model: :func:`kink_threshold` with
+    ``false_alarm`` per approach of ``looks`` samples (Bonferroni over samples and lags).
+
+    Args:
+        noise_sd: sd of one sample's channel value, T.
+        window: samples per window.
+        lags: samples since the kink to test (e.g. 0.1, 0.2, 0.25 mm of closing).
+        threshold: |z| to fire (default from ``false_alarm`` and ``looks``).
+        false_alarm: per-approach false-alarm probability the default threshold allows.
+        looks: samples per approach the default threshold is set for.
+    """
+
+    def __init__(self, noise_sd: float, window: int = 600, lags=(100, 200, 300),
+                 threshold: float | None = None, false_alarm: float = 1e-4, looks: int = 20000,
+                 channel: Channel | None = None):
+        if not noise_sd > 0:
+            raise ConfigError(f"KinkDetector.noise_sd must be > 0 T; got {noise_sd}")
+        self.noise_sd, self.window = float(noise_sd), int(window)
+        self.lags = tuple(int(m) for m in lags)
+        if min(self.lags) < 3 or self.window <= max(self.lags) + 3:
+            raise ConfigError(f"KinkDetector lags must be >= 3 and window > max lag + 3; got "
+                              f"{self.lags}, {self.window}")
+        self.threshold = (kink_threshold(false_alarm, looks * len(self.lags)) if threshold is None
+                          else float(threshold))
+        self.channel = channel or Channel.bz()
+        self.reset()
+
+    def _reset(self):
+        self._buf = deque(maxlen=self.window)
+        self._w0 = None
+        self.statistic = 0.0
+        self.kink_width = float("nan")
+
+    def _event(self, i, w, t, z_row, widths):
+        j = int(np.nanargmax(np.abs(z_row)))
+        m = self.lags[j]
+        self.kink_width = float(widths[-m])
+        z = float(z_row[j])
+        return ContactEvent(i, w, t, f"slope change {'down' if z < 0 else 'up'} at about "
+                            f"{self.kink_width * 1e3:.2f} mm (z {z:+.1f}, threshold {self.threshold:.1f})",
+                            float(1.0 - 2.0 * norm.sf(abs(z))))
+
+    def _update(self, w, f, t, sat):
+        x = _value(self.channel, t, f, sat)
+        if self._w0 is None:
+            self._w0 = w
+        self._buf.append((w, x))
+        if len(self._buf) < self.window:
+            return None
+        a = np.array(self._buf)
+        z = hinge_statistics(self._w0 - a[:, 0], a[:, 1], self.window, self.lags, self.noise_sd)[-1]
+        self.statistic = float(np.max(np.abs(z)))
+        if self.statistic >= self.threshold:
+            return self._event(self._i, w, t, z, a[:, 0])
+        return None
+
+    def run(self, widths, fields, times, saturated=None) -> ContactEvent | None:
+        """The first event on a recorded trace (all windows at once; the same numbers as
+        feeding :meth:`update` sample by sample)."""
+        self.reset()
+        widths, times = np.asarray(widths, float), np.asarray(times, float)
+        sat = np.zeros(len(times), bool) if saturated is None else np.asarray(saturated, bool)
+        vals = np.array([_value(self.channel, t, f, s) for t, f, s in zip(times, fields, sat)], float)
+        if len(vals) < self.window:
+            return None
+        # the online detector sees windows of its buffer; every full window is one row here
+        z = hinge_statistics(widths[0] - widths, vals, self.window, self.lags, self.noise_sd)
+        hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= self.threshold)
+        if len(hit) == 0:
+            return None
+        i = int(hit[0])
+        self._i = i
+        return self._event(i, float(widths[i]), float(times[i]), z[i], widths[: i + 1])

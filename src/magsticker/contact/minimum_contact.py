@@ -7,7 +7,9 @@ Detectors, chosen by name (contact/detect.py):
 * ``"step"``: the paper's rule, closing in 2 mm steps of width and stopping on a large
   gradient change or a near-zero gradient;
 * ``"threshold"``: the authors' code, Bz 13 uT above its running minimum;
-* ``"slope"``: ours, a GLR test for a kink in Bz against width using the chip's noise
+* ``"kink"``: ours, a sequential test for a slope change at a few lags (running sums),
+  threshold from the noise model; for slow continuous closings;
+* ``"slope"``: our earlier GLR test for a kink in Bz against width using the chip's noise
   model; used while closing continuously.
 
 A missing sticker shows as no rise of the signal while the fingers approach where the
@@ -26,15 +28,18 @@ import numpy as np
 from ..errors import ConfigError, SaturationError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
-from .detect import ContactEvent, SlopeChangeDetector, StepGradientDetector, ThresholdDetector
+from .detect import (ContactEvent, KinkDetector, SlopeChangeDetector, StepGradientDetector,
+                     ThresholdDetector)
 from .rules import Channel
 
-DETECTORS = ("slope", "step", "threshold")
+DETECTORS = ("kink", "slope", "step", "threshold")
 
 
 def make_detector(name: str, noise_sd: float, **kw):
-    """A fresh detector by name (``slope``, ``step``, ``threshold``); ``noise_sd`` is the Bz
+    """A fresh detector by name (``kink``, ``slope``, ``step``, ``threshold``); ``noise_sd`` is the Bz
     noise of one sample, T; keyword arguments go to its constructor."""
+    if name == "kink":
+        return KinkDetector(noise_sd, **kw)
     if name == "slope":
         return SlopeChangeDetector(noise_sd, **kw)
     if name == "step":
