@@ -103,7 +103,7 @@ def test_save_load_round_trip_and_refusals(tmp_path):
     with pytest.raises(CalibrationError, match="other hardware"):
         ForceCalibration.load(p, expect={"sticker": "key"})
     d = json.loads(p.read_text())
-    d["version"] = 2
+    d["version"] = 3
     p.write_text(json.dumps(d))
     with pytest.raises(CalibrationError, match="version"):
         ForceCalibration.load(p)

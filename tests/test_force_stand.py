@@ -127,3 +127,57 @@ def test_calibrate_force_command_round_trip_refusal_and_rms(tmp_path, capsys):
     with pytest.raises(CalibrationError):
         ForceCalibration.load(out)
     assert main(["calibrate-force", "--digital-filter", "0", "--out", str(out)]) == 2  # forbidden setting
+
+
+# -- the force fused with the crosshead's known motion -----------------------------------
+from magsticker.contact.force import FusedForceEstimator  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def report(stand):
+    return calibrate(stand, cycles=2, held_out_cycles=1, smoothing=(0,))
+
+
+def test_fused_estimator_meets_half_a_newton_on_held_out_speeds_at_the_papers_settings(report):
+    fu = report.evaluation["fused"]
+    assert fu["samples"] > 300
+    assert fu["rms_N"] < 0.5 and fu["loading_rms_N"] < 0.5 and fu["unloading_rms_N"] < 0.5
+    assert all(abs(e) < 0.05 for e in fu["contact_position_error_mm"])  # contact found from the signal
+    assert report.evaluation["best"]["rms_N"] > fu["rms_N"]  # the signal alone does far worse here
+
+
+def test_fused_estimator_does_not_depend_on_where_the_position_zero_is(stand, report):
+    cal = report.calibration
+    r = stand.run(50 * MM_PER_MIN, start_gap=2 * MM, seed=77)
+    noise = float(report.evaluation["noise_z_uT"]) * UT
+    out = []
+    for offset in (0.0, 3.7 * MM):
+        est = FusedForceEstimator(cal, noise, ambient=report.meta["ambient_bz_T"])
+        out.append([est.update(offset - g, b).force_N for g, b in zip(r.gap, r.bz)])
+    assert np.allclose(out[0], out[1], atol=1e-6)
+    f, ft = np.array(out[0]), r.force_true
+    m = (ft > 0) & (ft <= 20.0)
+    assert np.sqrt(np.mean((f[m] - ft[m]) ** 2)) < 0.6 and f[0] == 0.0
+
+
+def test_motion_curves_round_trip_and_refusals(tmp_path, report):
+    cal = report.calibration
+    p = tmp_path / "force.json"
+    cal.save(p)
+    back = ForceCalibration.load(p)
+    x = np.linspace(-1 * MM, 1 * MM, 9)
+    assert np.allclose(back.motion.signal_at(x), cal.motion.signal_at(x))
+    assert back.motion.transition == cal.motion.transition
+    d = json.loads(p.read_text())
+    d["motion"]["position_m"] = d["motion"]["position_m"][::-1]
+    p.write_text(json.dumps(d))
+    with pytest.raises(CalibrationError, match="position_m must increase"):
+        ForceCalibration.load(p)
+    d = json.loads(cal.save(p) or p.read_text())
+    del d["motion"]
+    d["version"] = 1  # an older, signal-only file still loads, and the fused estimator says why not
+    p.write_text(json.dumps(d))
+    old = ForceCalibration.load(p)
+    assert old.motion is None
+    with pytest.raises(CalibrationError, match="no motion curves"):
+        FusedForceEstimator(old, 3e-6)

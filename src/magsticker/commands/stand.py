@@ -56,7 +56,8 @@ def cmd_characterize(args) -> int:
 def _describe(cal) -> str:
     lines = [f"calibration for sticker {cal.meta.get('sticker')!r} ({cal.meta.get('sensor_settings', '?')})",
              f"  signal range {cal.signal_range[0] * 1e6:.2f} .. {cal.signal_range[1] * 1e6:.2f} uT, "
-             f"force range {cal.force_range[0]:.1f} .. {cal.force_range[1]:.1f} N",
+             f"force range {cal.force_range[0]:.1f} .. {cal.force_range[1]:.1f} N; motion curves "
+             f"{'present' if cal.motion is not None else 'absent (signal-only file)'}",
              "  branch      signal uT -> force N (knots)                       fit residual N"]
     for name in ("loading", "unloading"):
         b = getattr(cal, name)
@@ -107,7 +108,14 @@ def cmd_calibrate_force(args) -> int:
         print(f"  {float(k):9g}   {e['rms_N']:9.2f}   {e['loading_rms_N']:9.2f}   "
               f"{e['unloading_rms_N']:11.2f}   {e['bias_N']:+6.2f}")
     best = ev["best"]
-    verdict = "met" if best["rms_N"] <= 0.5 else "NOT met"
-    print(f"held-out RMS force error {best['rms_N']:.2f} N (smoothing {ev['best_smoothing']:g}); "
-          f"target 0.5 N {verdict}; ReSkin 0.07-0.38 N")
+    print(f"signal only (ForceEstimator): held-out RMS force error {best['rms_N']:.2f} N "
+          f"(smoothing {ev['best_smoothing']:g})")
+    fu = ev["fused"]
+    print(f"fused with the crosshead position (FusedForceEstimator, contact found from the signal, "
+          f"blend {ev['transition_mm']:g} mm): overall {fu['rms_N']:.2f} N, loading {fu['loading_rms_N']:.2f} N, "
+          f"unloading {fu['unloading_rms_N']:.2f} N, bias {fu['bias_N']:+.2f} N; contact position error "
+          f"{', '.join(f'{v * 1e3:+.0f}' for v in fu['contact_position_error_mm'])} um")
+    figure = min(best["rms_N"], fu["rms_N"])
+    verdict = "met" if figure <= 0.5 else "NOT met"
+    print(f"held-out RMS force error {figure:.2f} N; target 0.5 N {verdict}; ReSkin 0.07-0.38 N")
     return 0

@@ -26,7 +26,8 @@ import numpy as np
 
 from ..errors import CalibrationError, ConfigError
 from ..units import MM, MM_PER_MIN
-from .force import ForceCalibration, ForceEstimator, fit_force_calibration
+from .force import (Branch, FusedForceEstimator, ForceCalibration, ForceEstimator, MotionCurves,
+                    _fit_branch, fit_force_calibration)
 
 #: load, N, that marks first contact on the stand
 CONTACT_FORCE = 0.05
@@ -64,6 +65,12 @@ class CycleRows:
     force_true: np.ndarray
     contact_gap: float
     contact_bz: float
+    #: the whole run as the instruments give it (crosshead gap m, Bz T, load N), and the
+    #: true force N (scoring only): for the motion curves and the fused estimator
+    gap: np.ndarray | None = None
+    bz: np.ndarray | None = None
+    load: np.ndarray | None = None
+    force_true_run: np.ndarray | None = None
 
 
 def contact_point(run, contact_force: float = CONTACT_FORCE, upto: float = 3.0) -> tuple[int, float]:
@@ -100,7 +107,9 @@ def cycle_rows(run, contact_force: float = CONTACT_FORCE, window: float = APPROA
     s0 = contact_value(run.gap[approach], run.bz[approach], g0, window)
     sel = (np.arange(len(run.t)) >= i0) & ~run.saturated & (run.gap <= g0)  # in contact (crosshead)
     rows = np.column_stack([g0 - run.gap[sel], run.bz[sel] - s0, run.force[sel], run.direction[sel]])
-    return CycleRows(rows, run.force_true[sel], g0, s0)
+    ok = ~run.saturated
+    return CycleRows(rows, run.force_true[sel], g0, s0, run.gap[ok], run.bz[ok], run.force[ok],
+                     run.force_true[ok])
 
 
 def signal_on_compression(cycles, degree: int = 4) -> list[np.ndarray]:
@@ -145,6 +154,101 @@ def force_errors(cal: ForceCalibration, cycles, noise_sd: float, smoothing: floa
     return {"rms_N": rms(both), "loading_rms_N": rms(err["loading"]),
             "unloading_rms_N": rms(err["unloading"]), "samples": len(both),
             "bias_N": float(np.mean(both)) if both else float("nan")}
+
+
+#: bin width of the signal-against-position curve, m
+SIGNAL_BIN = 0.02 * MM
+#: candidate blend travels after a reversal, m (the one that fits the calibration cycles best is kept)
+TRANSITIONS = tuple(x * MM for x in (0.01, 0.02, 0.04, 0.08))
+
+
+def fit_motion_curves(cycles, ambient: float, noise_sd: float, knots: int = 16,
+                      min_force: float = CONTACT_FORCE) -> MotionCurves:
+    """:class:`MotionCurves` from calibration cycles (CycleRows with their whole runs).
+
+    Force against compression per branch from the load cell (compression = crosshead
+    travel past the load-cell contact point); the signal against position from the
+    binned mean Bz (minus ``ambient``) of every sample of every cycle, made increasing
+    (pool-adjacent-violators); the reversal blend travel from :data:`TRANSITIONS`, the one
+    whose estimator fits the calibration cycles' load cell best.
+    """
+    a = np.concatenate([c.rows for c in cycles])
+    branches = []
+    for sign, name in ((1, "loading"), (-1, "unloading")):
+        m = (np.sign(a[:, 3]) == sign) & (a[:, 2] >= min_force)
+        if m.sum() < 3 * knots:
+            raise CalibrationError(f"motion {name}: {int(m.sum())} rows in contact; need at least {3 * knots}")
+        branches.append(_fit_branch(np.r_[0.0, a[m, 0]], np.r_[0.0, a[m, 2]], knots))
+    if any(c.gap is None for c in cycles):
+        raise CalibrationError("motion curves need the whole runs (CycleRows from cycle_rows)")
+    x = np.concatenate([c.contact_gap - c.gap for c in cycles])  # + into the sticker
+    y = np.concatenate([c.bz for c in cycles]) - ambient
+    lo = max(min(c.contact_gap - c.gap.max() for c in cycles), -10 * MM)
+    hi = min(x.max(), min((c.contact_gap - c.gap).max() for c in cycles))
+    edges = np.arange(lo, hi + SIGNAL_BIN / 2, SIGNAL_BIN)
+    idx = np.digitize(x, edges) - 1
+    keep = (idx >= 0) & (idx < len(edges) - 1)
+    cnt = np.bincount(idx[keep], minlength=len(edges) - 1)
+    xs = np.bincount(idx[keep], x[keep], minlength=len(edges) - 1)
+    ys = np.bincount(idx[keep], y[keep], minlength=len(edges) - 1)
+    ok = cnt > 0
+    px, py, w = xs[ok] / cnt[ok], ys[ok] / cnt[ok], cnt[ok]
+    py = isotonic_weighted(py, w)
+    keep2 = np.r_[True, np.diff(px) > 0]
+    curves = MotionCurves(branches[0], branches[1], px[keep2], py[keep2], TRANSITIONS[0])
+    best, best_err = TRANSITIONS[0], np.inf
+    for tr in TRANSITIONS:
+        curves.transition = tr
+        cal = ForceCalibration(branches[0], branches[1], {}, curves)
+        err = []
+        for c in cycles:  # against the load cell, all calibration data
+            est = FusedForceEstimator(cal, noise_sd, ambient)
+            for g, b, f in zip(c.gap, c.bz, c.load):
+                e = est.update(-g, b)
+                if f > min_force:
+                    err.append(e.force_N - f)
+        rms = float(np.sqrt(np.mean(np.square(err))))
+        if rms < best_err:
+            best, best_err = tr, rms
+    curves.transition = best
+    return curves
+
+
+def isotonic_weighted(y, w):
+    from .force import isotonic
+
+    return isotonic(y, w)
+
+
+def fused_errors(cal: ForceCalibration, cycles, noise_sd: float, ambient: float, rng,
+                 force_range=FORCE_RANGE) -> dict:
+    """RMS force error, N, of :class:`FusedForceEstimator` on held-out ``cycles``.
+
+    Each cycle's crosshead positions get an unknown random offset (the estimator must find
+    contact from the signal); errors count where the true force is in ``force_range``."""
+    err = {"loading": [], "unloading": []}
+    p0_err = []
+    for c in cycles:
+        est = FusedForceEstimator(cal, noise_sd, ambient)
+        offset = float(rng.uniform(-5 * MM, 5 * MM))
+        prev = None
+        for g, b, f in zip(c.gap, c.bz, c.force_true_run):
+            p = offset - g
+            e = est.update(p, b)
+            loading = prev is None or p >= prev
+            prev = p
+            if force_range[0] < f <= force_range[1]:
+                err["loading" if loading else "unloading"].append(e.force_N - f)
+        p0_err.append(est.contact_position - (offset - c.contact_gap))
+
+    def rms(x):
+        return float(np.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
+
+    both = err["loading"] + err["unloading"]
+    return {"rms_N": rms(both), "loading_rms_N": rms(err["loading"]),
+            "unloading_rms_N": rms(err["unloading"]), "samples": len(both),
+            "bias_N": float(np.mean(both)) if both else float("nan"),
+            "contact_position_error_mm": [round(float(v) / MM, 4) for v in p0_err]}
 
 
 @dataclass
@@ -204,9 +308,15 @@ def calibrate(stand, speeds=CAL_SPEEDS, held_out=HELD_OUT_SPEEDS, cycles: int = 
     rows = signal_on_compression(train) if denoise else [c.rows for c in train]
     cal = fit_force_calibration(rows, meta=meta)
     noise_z = float(np.hypot(s.noise_sd[2], s.lsb[2] / np.sqrt(12.0)))  # noise + quantization
+    ambient_cal = float(stand.baseline(seed=1)[2])  # sticker off the plate, before calibrating
+    cal.motion = fit_motion_curves(train, ambient_cal, noise_z)
+    meta["ambient_bz_T"] = ambient_cal
     evals = {str(k): force_errors(cal, test, noise_z, smoothing=k) for k in smoothing}
     best = min(evals, key=lambda k: evals[k]["rms_N"])
+    ambient_test = float(stand.baseline(seed=2)[2])  # measured again before the held-out cycles
+    fused = fused_errors(cal, test, noise_z, ambient_test, np.random.default_rng([7, len(test)]))
     evaluation = {"held_out_speeds_mm_min": [v / MM_PER_MIN for v in held_out],
+                  "fused": fused, "transition_mm": cal.motion.transition / MM,
                   "held_out_cycles": held_out_cycles, "denoised": bool(denoise), "noise_z_uT": noise_z * 1e6,
                   "by_smoothing": evals, "best_smoothing": float(best), "best": evals[best],
                   "force_range_N": list(FORCE_RANGE)}

@@ -7,6 +7,15 @@ each fitted by isotonic regression (pool-adjacent-violators) and resampled on kn
 at signal quantiles, interpolated with a monotone cubic (PCHIP). The estimator follows
 the direction the signal moves, with a switching band so noise does not flip it, and
 blends from one branch to the other after a reversal.
+
+Version 2 files may also hold :class:`MotionCurves` for :class:`FusedForceEstimator`,
+which uses the known motion of the pad (a force stand's crosshead, a gripper's width
+readback) with the signal: force against the pad's travel past first contact per
+branch, and the signal against the pad's position around contact. The one unknown,
+where contact happens on the position axis, is estimated from every sample's signal
+(approach included), so noise averages over the whole press instead of hitting each
+sample's force. It assumes the pad's travel past contact goes into the sticker (a
+force stand, a rigid object); on a soft object use :class:`ForceEstimator`.
 """
 
 from __future__ import annotations
@@ -21,7 +30,8 @@ from scipy.interpolate import PchipInterpolator
 from ..errors import CalibrationError, ConfigError
 
 FORMAT = "magsticker.force_calibration"
-VERSION = 1
+VERSION = 2
+READABLE_VERSIONS = (1, 2)
 
 
 def isotonic(y, w=None) -> np.ndarray:
@@ -93,6 +103,7 @@ class ForceCalibration:
     loading: Branch
     unloading: Branch
     meta: dict = field(default_factory=dict)
+    motion: "MotionCurves | None" = None
 
     @property
     def signal_range(self) -> tuple[float, float]:
@@ -108,8 +119,18 @@ class ForceCalibration:
     def to_dict(self) -> dict:
         def br(b):
             return {"signal_T": b.signal.tolist(), "force_N": b.force.tolist(), "residual_sd_N": b.residual_sd}
-        return {"format": FORMAT, "version": VERSION, "meta": self.meta,
-                "loading": br(self.loading), "unloading": br(self.unloading)}
+        d = {"format": FORMAT, "version": VERSION, "meta": self.meta,
+             "loading": br(self.loading), "unloading": br(self.unloading)}
+        if self.motion is not None:
+            m = self.motion
+            d["motion"] = {"loading": {"compression_m": m.loading.signal.tolist(), "force_N": m.loading.force.tolist(),
+                                       "residual_sd_N": m.loading.residual_sd},
+                           "unloading": {"compression_m": m.unloading.signal.tolist(),
+                                         "force_N": m.unloading.force.tolist(),
+                                         "residual_sd_N": m.unloading.residual_sd},
+                           "position_m": m.position.tolist(), "signal_T": m.signal.tolist(),
+                           "transition_m": m.transition}
+        return d
 
     def save(self, path) -> None:
         """Write the calibration as JSON to ``path``."""
@@ -130,26 +151,45 @@ class ForceCalibration:
     def from_dict(cls, d, where: str = "<dict>", expect: dict | None = None) -> "ForceCalibration":
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise CalibrationError(f"{where}: [format] is not {FORMAT!r}")
-        if d.get("version") != VERSION:
+        if d.get("version") not in READABLE_VERSIONS:
             raise CalibrationError(f"{where}: [version] is {d.get('version')!r}; this magsticker reads "
-                                   f"version {VERSION} only")
+                                   f"versions {', '.join(map(str, READABLE_VERSIONS))}")
         meta = d.get("meta", {})
         for k, v in (expect or {}).items():
             if meta.get(k) != v:
                 raise CalibrationError(f"{where}: [meta.{k}] is {meta.get(k)!r}, expected {v!r}: "
                                        "this calibration is for other hardware")
-        return cls(_branch_from(d, "loading", where), _branch_from(d, "unloading", where), meta)
+        motion = None
+        if d.get("version") >= 2 and d.get("motion") is not None:
+            motion = _motion_from(d["motion"], where)
+        return cls(_branch_from(d, "loading", where), _branch_from(d, "unloading", where), meta, motion)
 
 
-def _branch_from(d, key, where) -> Branch:
+def _motion_from(m, where) -> "MotionCurves":
+    if not isinstance(m, dict):
+        raise CalibrationError(f"{where}: [motion] must be an object")
+    lo = _branch_from(m, "loading", f"{where} motion", "compression_m")
+    un = _branch_from(m, "unloading", f"{where} motion", "compression_m")
+    try:
+        x, sig, tr = np.asarray(m["position_m"], float), np.asarray(m["signal_T"], float), float(m["transition_m"])
+    except (TypeError, KeyError, ValueError) as e:
+        raise CalibrationError(f"{where}: [motion] needs position_m, signal_T lists and transition_m ({e})") from None
+    if x.ndim != 1 or x.shape != sig.shape or len(x) < 3 or not (np.all(np.isfinite(x)) and np.all(np.isfinite(sig))):
+        raise CalibrationError(f"{where}: [motion] position_m and signal_T must be equal lists of >= 3 finite numbers")
+    if np.any(np.diff(x) <= 0) or not (np.isfinite(tr) and tr > 0):
+        raise CalibrationError(f"{where}: [motion] position_m must increase and transition_m be > 0")
+    return MotionCurves(lo, un, x, sig, tr)
+
+
+def _branch_from(d, key, where, x_key: str = "signal_T") -> Branch:
     b = d.get(key)
     try:
-        s, f = np.asarray(b["signal_T"], float), np.asarray(b["force_N"], float)
+        s, f = np.asarray(b[x_key], float), np.asarray(b["force_N"], float)
         sd = float(b["residual_sd_N"])
     except (TypeError, KeyError, ValueError) as e:
-        raise CalibrationError(f"{where}: [{key}] needs signal_T, force_N, residual_sd_N lists ({e})") from None
+        raise CalibrationError(f"{where}: [{key}] needs {x_key}, force_N, residual_sd_N lists ({e})") from None
     if s.ndim != 1 or s.shape != f.shape or len(s) < 3:
-        raise CalibrationError(f"{where}: [{key}] signal_T and force_N must be equal lists of >= 3 numbers")
+        raise CalibrationError(f"{where}: [{key}] {x_key} and force_N must be equal lists of >= 3 numbers")
     if not (np.all(np.isfinite(s)) and np.all(np.isfinite(f)) and np.isfinite(sd) and sd >= 0):
         raise CalibrationError(f"{where}: [{key}] holds non-finite values")
     if np.any(np.diff(s) <= 0) or np.any(np.diff(f) < 0):
@@ -267,3 +307,147 @@ class ForceEstimator:
         cur = self._curve(self.branch)
         sd = float(np.hypot(cur.residual_sd, cur.slope(s) * self.noise_sd))
         return ForceEstimate(f, self.branch, bool(in_range), sd)
+
+
+# -- fused with the pad's known motion ---------------------------------------------------
+@dataclass
+class MotionCurves:
+    """What :class:`FusedForceEstimator` needs. SI units.
+
+    Attributes:
+        loading, unloading: force N against compression m (the pad's travel past first
+            contact), one monotone branch each (:class:`Branch` with compression as its x).
+        position: (K,) pad position relative to first contact, m, increasing into the
+            sticker (negative: still above it).
+        signal: (K,) the chip's Bz minus the ambient at those positions, T (increasing).
+        transition: pad travel after a reversal over which the force blends from one
+            branch to the other, m.
+    """
+
+    loading: Branch
+    unloading: Branch
+    position: np.ndarray
+    signal: np.ndarray
+    transition: float
+
+    def __post_init__(self):
+        self.position = np.asarray(self.position, float)
+        self.signal = np.asarray(self.signal, float)
+        k = max(2, len(self.position) // 10)
+        self._slope_lo = float(np.polyfit(self.position[:k], self.signal[:k], 1)[0])
+        self._slope_hi = float(np.polyfit(self.position[-k:], self.signal[-k:], 1)[0])
+
+    def signal_at(self, x) -> np.ndarray:
+        """Expected Bz minus ambient, T, with the pad at ``x`` m from first contact (linear
+        beyond the calibrated range)."""
+        x = np.asarray(x, float)
+        p, s = self.position, self.signal
+        y = np.interp(x, p, s)
+        y = np.where(x < p[0], s[0] + self._slope_lo * (x - p[0]), y)
+        return np.where(x > p[-1], s[-1] + self._slope_hi * (x - p[-1]), y)
+
+    def position_of(self, y: float) -> float:
+        """The calibrated position whose signal is ``y`` T (S is increasing)."""
+        return float(np.interp(y, np.maximum.accumulate(self.signal), self.position))
+
+
+class FusedForceEstimator:
+    """Force from the pad's known position and the signal (see module docstring).
+
+    Per sample: the pad ``position`` (m, any zero, increasing as the pad moves into the
+    sticker) and the chip's Bz (T). The estimator finds the contact position ``p0``
+    by least squares of all samples against ``MotionCurves.signal_at(position - p0)``
+    (a grid of candidates, ``search`` m either side of a first guess from the signal
+    level, refined by a parabola), then gives the force of the branch the pad's motion
+    is on at compression ``position - p0``, blended after a reversal.
+
+    Args:
+        calibration: a :class:`ForceCalibration` with ``motion``.
+        noise_sd: Bz noise of one sample, T.
+        ambient: Bz of the ambient field at the chip, T (measured with the sticker away).
+        search: half-width of the contact-position search, m.
+        step: grid spacing of the search, m.
+    """
+
+    def __init__(self, calibration: ForceCalibration, noise_sd: float, ambient: float = 0.0,
+                 search: float = 0.5e-3, step: float = 2e-6):
+        if calibration.motion is None:
+            raise CalibrationError("this force calibration has no motion curves (a version 1 file or "
+                                   "one fitted without the stand's positions): use ForceEstimator")
+        if not (noise_sd > 0 and search > 0 and step > 0):
+            raise ConfigError(f"noise_sd (T), search and step (m) must be > 0; got {noise_sd}, {search}, {step}")
+        self.cal, self.m = calibration, calibration.motion
+        self.noise_sd, self.ambient = float(noise_sd), float(ambient)
+        self.search, self.step = float(search), float(step)
+        self.reset()
+
+    def reset(self) -> None:
+        self._grid = None
+        self._sse = None
+        self._pending: list[tuple[float, float]] = []
+        self._p_prev = None
+        self.branch = "loading"
+        self._rev = None  # (compression, force offset) at the last reversal
+        self._last = (0.0, 0.0)  # (compression, force) of the previous sample
+        self.contact_position = float("nan")
+        self.n_used = 0
+
+    def _add(self, p, y):
+        x = p - self._grid
+        r = y - self.m.signal_at(x)
+        self._sse += r * r
+        self.n_used += 1
+
+    def _p0(self) -> tuple[float, float]:
+        i = int(np.argmin(self._sse))
+        p0 = float(self._grid[i])
+        if 0 < i < len(self._sse) - 1:
+            a, b, c = self._sse[i - 1: i + 2]
+            den = a - 2 * b + c
+            if den > 0:
+                p0 += 0.5 * (a - c) / den * self.step
+                curv = den / self.step**2  # d2 SSE / dp0^2, 1/m^2 (SSE in T^2)
+                return p0, float(np.sqrt(2.0 * self.noise_sd**2 / curv))
+        return p0, float("inf")
+
+    def update(self, position: float, bz: float) -> ForceEstimate:
+        """Take one sample; the force estimate now."""
+        p, b = float(position), float(bz)
+        if not (np.isfinite(p) and np.isfinite(b)):
+            raise ConfigError(f"position (m) and Bz (T) must be finite; got {position}, {bz}")
+        y = b - self.ambient
+        # direction from the known motion
+        if self._p_prev is not None and p != self._p_prev:
+            new = "loading" if p > self._p_prev else "unloading"
+            if new != self.branch:
+                d_rev, f_rev = self._last
+                self._rev = (d_rev, f_rev - float(self._curve(new)(d_rev)))
+                self.branch = new
+        self._p_prev = p
+        if y >= self.m.signal[0]:  # inside the calibrated signal range: informative
+            if self._grid is None:
+                guess = p - self.m.position_of(y)
+                self._grid = guess + np.arange(-self.search, self.search + self.step / 2, self.step)
+                self._sse = np.zeros(len(self._grid))
+            self._add(p, y)
+        if self._grid is None:
+            return ForceEstimate(0.0, self.branch, True, 0.0)
+        p0, sd_p0 = self._p0()
+        edge = min(abs(p0 - self._grid[0]), abs(self._grid[-1] - p0))
+        self.contact_position = p0
+        d = p - p0
+        if d <= 0:
+            self._last = (0.0, 0.0)
+            return ForceEstimate(0.0, self.branch, bool(edge > 2 * self.step), 0.0)
+        cur = self._curve(self.branch)
+        f = float(cur(d))
+        if self._rev is not None:
+            f += self._rev[1] * np.exp(-abs(d - self._rev[0]) / self.m.transition)
+        f = max(f, 0.0)
+        self._last = (d, f)
+        in_range = d <= cur.signal[-1] * 1.02 and edge > 2 * self.step
+        sd = float(np.hypot(cur.residual_sd, cur.slope(d) * sd_p0)) if np.isfinite(sd_p0) else float("inf")
+        return ForceEstimate(f, self.branch, bool(in_range), sd)
+
+    def _curve(self, branch) -> Branch:
+        return self.m.loading if branch == "loading" else self.m.unloading
