@@ -115,6 +115,9 @@ def cmd_calibrate_force(args) -> int:
           f"blend {ev['transition_mm']:g} mm): overall {fu['rms_N']:.2f} N, loading {fu['loading_rms_N']:.2f} N, "
           f"unloading {fu['unloading_rms_N']:.2f} N, bias {fu['bias_N']:+.2f} N; contact position error "
           f"{', '.join(f'{v * 1e3:+.0f}' for v in fu['contact_position_error_mm'])} um")
+    ff = ev["fused_ambient_fitted"]
+    print(f"  the same with the ambient fitted too (prior 5 uT off, sd 10 uT; no baseline): overall "
+          f"{ff['rms_N']:.2f} N, loading {ff['loading_rms_N']:.2f} N, unloading {ff['unloading_rms_N']:.2f} N")
     figure = min(best["rms_N"], fu["rms_N"])
     verdict = "met" if figure <= 0.5 else "NOT met"
     print(f"held-out RMS force error {figure:.2f} N; target 0.5 N {verdict}; ReSkin 0.07-0.38 N")

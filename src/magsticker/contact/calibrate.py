@@ -221,7 +221,7 @@ def isotonic_weighted(y, w):
 
 
 def fused_errors(cal: ForceCalibration, cycles, noise_sd: float, ambient: float, rng,
-                 force_range=FORCE_RANGE) -> dict:
+                 force_range=FORCE_RANGE, ambient_sd: float | None = None) -> dict:
     """RMS force error, N, of :class:`FusedForceEstimator` on held-out ``cycles``.
 
     Each cycle's crosshead positions get an unknown random offset (the estimator must find
@@ -229,7 +229,7 @@ def fused_errors(cal: ForceCalibration, cycles, noise_sd: float, ambient: float,
     err = {"loading": [], "unloading": []}
     p0_err = []
     for c in cycles:
-        est = FusedForceEstimator(cal, noise_sd, ambient)
+        est = FusedForceEstimator(cal, noise_sd, ambient, ambient_sd=ambient_sd)
         offset = float(rng.uniform(-5 * MM, 5 * MM))
         prev = None
         for g, b, f in zip(c.gap, c.bz, c.force_true_run):
@@ -315,8 +315,12 @@ def calibrate(stand, speeds=CAL_SPEEDS, held_out=HELD_OUT_SPEEDS, cycles: int = 
     best = min(evals, key=lambda k: evals[k]["rms_N"])
     ambient_test = float(stand.baseline(seed=2)[2])  # measured again before the held-out cycles
     fused = fused_errors(cal, test, noise_z, ambient_test, np.random.default_rng([7, len(test)]))
+    # the same with the ambient fitted too and only a loose prior (10 uT): no baseline needed
+    fused_free = fused_errors(cal, test, noise_z, ambient_test + 5e-6, np.random.default_rng([7, len(test)]),
+                              ambient_sd=10e-6)
     evaluation = {"held_out_speeds_mm_min": [v / MM_PER_MIN for v in held_out],
-                  "fused": fused, "transition_mm": cal.motion.transition / MM,
+                  "fused": fused, "fused_ambient_fitted": fused_free,
+                  "transition_mm": cal.motion.transition / MM,
                   "held_out_cycles": held_out_cycles, "denoised": bool(denoise), "noise_z_uT": noise_z * 1e6,
                   "by_smoothing": evals, "best_smoothing": float(best), "best": evals[best],
                   "force_range_N": list(FORCE_RANGE)}

@@ -367,10 +367,14 @@ class FusedForceEstimator:
         ambient: Bz of the ambient field at the chip, T (measured with the sticker away).
         search: half-width of the contact-position search, m.
         step: grid spacing of the search, m.
+        ambient_sd: uncertainty of ``ambient``, T. None: taken as exact. Otherwise the
+            ambient is fitted with the contact position (profiled out per candidate,
+            with ``ambient`` as a Gaussian prior of this sd; ``inf``: no prior). Possible
+            because the signal's slope against the pad's position changes at contact.
     """
 
     def __init__(self, calibration: ForceCalibration, noise_sd: float, ambient: float = 0.0,
-                 search: float = 0.5e-3, step: float = 2e-6):
+                 search: float = 0.5e-3, step: float = 2e-6, ambient_sd: float | None = None):
         if calibration.motion is None:
             raise CalibrationError("this force calibration has no motion curves (a version 1 file or "
                                    "one fitted without the stand's positions): use ForceEstimator")
@@ -379,11 +383,17 @@ class FusedForceEstimator:
         self.cal, self.m = calibration, calibration.motion
         self.noise_sd, self.ambient = float(noise_sd), float(ambient)
         self.search, self.step = float(search), float(step)
+        if ambient_sd is not None and not ambient_sd > 0:
+            raise ConfigError(f"ambient_sd must be > 0 T (or None: ambient exact); got {ambient_sd}")
+        self._lam = 0.0 if ambient_sd is None else (self.noise_sd / float(ambient_sd)) ** 2
+        self.fit_ambient = ambient_sd is not None
         self.reset()
 
     def reset(self) -> None:
         self._grid = None
         self._sse = None
+        self._sum = None
+        self.ambient_fit = self.ambient
         self._pending: list[tuple[float, float]] = []
         self._p_prev = None
         self.branch = "loading"
@@ -396,13 +406,22 @@ class FusedForceEstimator:
         x = p - self._grid
         r = y - self.m.signal_at(x)
         self._sse += r * r
+        self._sum += r
         self.n_used += 1
 
+    def _objective(self) -> np.ndarray:
+        if not self.fit_ambient:
+            return self._sse
+        return self._sse - self._sum**2 / (self.n_used + self._lam)
+
     def _p0(self) -> tuple[float, float]:
-        i = int(np.argmin(self._sse))
+        obj = self._objective()
+        i = int(np.argmin(obj))
         p0 = float(self._grid[i])
-        if 0 < i < len(self._sse) - 1:
-            a, b, c = self._sse[i - 1: i + 2]
+        if self.fit_ambient:
+            self.ambient_fit = self.ambient + float(self._sum[i] / (self.n_used + self._lam))
+        if 0 < i < len(obj) - 1:
+            a, b, c = obj[i - 1: i + 2]
             den = a - 2 * b + c
             if den > 0:
                 p0 += 0.5 * (a - c) / den * self.step
@@ -429,6 +448,7 @@ class FusedForceEstimator:
                 guess = p - self.m.position_of(y)
                 self._grid = guess + np.arange(-self.search, self.search + self.step / 2, self.step)
                 self._sse = np.zeros(len(self._grid))
+                self._sum = np.zeros(len(self._grid))
             self._add(p, y)
         if self._grid is None:
             return ForceEstimate(0.0, self.branch, True, 0.0)
