@@ -94,26 +94,34 @@ class ApproachSim:
         si = w.scene.sensor.imperfection
         self.latency, self.jitter = si.latency, si.latency_jitter
         self.stop_latency = w.gripper.stop_latency
+        self.max_force = w.gripper.max_force
         self.noise_z = float(np.hypot(self.settings.noise_sd[2], self.settings.lsb[2] / np.sqrt(12.0)))
         self._mech = lambda: truth_mechanics(w.sticker_truth)
         self._tables = {}
 
     def compression_table(self, speed: float):
-        """(squeeze m, sticker compression m) on a first loading at ``speed`` m/s of width."""
+        """(squeeze m, sticker compression m, force N) on a first loading at ``speed`` m/s of width."""
         if speed not in self._tables:
             load = ObjectLoad(self.object, self._mech())
-            sq = np.linspace(0.0, OVERTRAVEL + 0.2 * MM, 241)
+            sq = np.linspace(0.0, 5 * MM, 1001)
             dt = (sq[1] - sq[0]) / speed
-            delta = [0.0]
+            delta, force = [0.0], [0.0]
             for k, x in enumerate(sq[1:], 1):
                 load.settle(self.width - x, k * dt, dt)
                 delta.append(load.delta)
-            self._tables[speed] = (sq, np.array(delta))
+                force.append(load.force)
+            self._tables[speed] = (sq, np.array(delta), np.array(force))
         return self._tables[speed]
+
+    def blocked_squeeze(self, speed: float) -> float:
+        """Squeeze, m, at which the hand's move force cap blocks the fingers."""
+        sq, _, f = self.compression_table(speed)
+        over = np.flatnonzero(f > self.max_force)
+        return float(sq[over[0]]) if len(over) else np.inf
 
     def field(self, width, contact_width, strength, speed):
         """True chip-frame field (N, 3) T at finger opening ``width`` (N,) m."""
-        sq, dl = self.compression_table(speed)
+        sq, dl, _ = self.compression_table(speed)
         gap = (width - contact_width) / 2.0
         q = np.where(gap > 0, gap, -np.interp(contact_width - width, sq, dl))
         b = np.stack([np.interp(q, self.q, self.b[:, k]) for k in range(3)], axis=1)
@@ -151,9 +159,11 @@ class ApproachSim:
 
     def stepped(self, rng, contact_width, strength, step=2 * MM, per_step=20):
         """The paper's protocol: 2 mm steps from STEP_START above expected, ``per_step``
-        samples at each step once the fingers stand still. Returns (widths m, Bz T)."""
+        samples at each step once the fingers stand still; a step the hand's force cap
+        blocks ends where the fingers stopped. Returns (widths m, Bz T)."""
         start = self.width + STEP_START
-        steps = np.arange(start, contact_width - 4 * MM, -step)
+        steps = np.arange(start, self.width - 5 * MM - 1e-9, -step)  # to min_width, as minimum_contact_grasp
+        steps = np.maximum(steps, contact_width - self.blocked_squeeze(1 * MM))
         w = np.repeat(steps, per_step)
         bz = self.sense(self.field(w, contact_width, strength, 1 * MM), rng)[:, 2]
         return w, bz
@@ -217,7 +227,8 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
                     break
             rows["step"].append((ev.width - wc,) * 2 if ev is not None else (np.nan, np.nan))
     out = {"threshold_z": det.threshold, "window_samples": window, "lags_samples": list(lags),
-           "window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags]}
+           "window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags],
+           "_errors_mm": {name: (np.array(r)[:, 0] / MM).tolist() for name, r in rows.items() if r}}
     for name, r in rows.items():
         if r:
             out[name] = summarize(np.array(r))
@@ -249,7 +260,7 @@ def _f(x):
 
 
 def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"),
-        seed: int = 1, plan: KinkPlan = KinkPlan(), progress=None) -> dict:
+        seed: int = 1, plan: KinkPlan = KinkPlan(), progress=None, png: str | None = None) -> dict:
     result = {"trials": trials, "date": datetime.date.today().isoformat(),
               "machine": platform.machine(), "python": sys.version.split()[0],
               "contact_spread_mm": CONTACT_SPREAD / MM, "strength_spread": STRENGTH_SPREAD,
@@ -270,7 +281,50 @@ def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "f
                 done += 1
                 if progress:
                     progress(done, total)
+    if png:
+        plot(result, png)
+        result["figure"] = str(png)
+    for r in result["runs"]:
+        r.pop("_errors_mm", None)
     return result
+
+
+def plot(result: dict, path) -> None:
+    """Per object: the error distribution of each rule at each speed (ours) and, for the
+    paper's and the authors' rules, at the first speed (their closings do not depend on it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    objs = list(OBJECTS)
+    sets = sorted({r["setting"] for r in result["runs"]})
+    fig, axes = plt.subplots(len(sets), len(objs), figsize=(4.4 * len(objs), 3.2 * len(sets)), squeeze=False)
+    for a, st in enumerate(sets):
+        for b, name in enumerate(objs):
+            ax = axes[a][b]
+            runs = [r for r in result["runs"] if r["setting"] == st and r["object"] == name]
+            bins = np.linspace(-2.5, 7.0, 96)
+            for r in runs:
+                e = np.array(r["_errors_mm"]["ours"], float)
+                lab = f"ours {r['speed_mm_s']:g} mm/s ({np.isfinite(e).sum()} declared)"
+                ax.hist(np.clip(e[np.isfinite(e)], -2.5, 7), bins, histtype="step", label=lab)
+            for rule, style in (("threshold", ":"), ("step", "--")):
+                r0 = next((r for r in runs if rule in r["_errors_mm"]), None)
+                if r0 is None:
+                    continue
+                e = np.array(r0["_errors_mm"][rule], float)
+                ax.hist(np.clip(e[np.isfinite(e)], -2.5, 7), bins, histtype="step", ls=style, color="k",
+                        label=f"{'authors 13 uT' if rule == 'threshold' else 'paper 2 mm steps'} "
+                              f"({np.isfinite(e).sum()} declared)")
+            ax.axvspan(-TARGET / MM, 0, color="g", alpha=0.15, lw=0)
+            ax.set_title(f"{name.replace('_', ' ')}, {st}", fontsize=9)
+            ax.set_xlabel("declared width - true contact width (mm); > 0: before contact")
+            ax.set_ylabel("approaches")
+            ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def table(result: dict) -> str:
@@ -295,12 +349,13 @@ def main(argv=None) -> int:
     p.add_argument("--speeds", type=float, nargs="+", default=[0.05, 0.02], help="closing speeds, mm/s of width")
     p.add_argument("--settings", nargs="+", default=["paper", "fast"], choices=list(SETTINGS))
     p.add_argument("--out", default=None, help="JSON file")
+    p.add_argument("--png", default=None, help="figure of the error distributions")
     a = p.parse_args(argv)
     from ..cli import _progress
 
     prog, cb = _progress("detection runs")
     with prog:
-        r = run(a.trials, [v * MM for v in a.speeds], a.settings, progress=cb)
+        r = run(a.trials, [v * MM for v in a.speeds], a.settings, progress=cb, png=a.png)
     print(table(r))
     if a.out:
         with open(a.out, "w") as fh:

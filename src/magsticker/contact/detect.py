@@ -131,6 +131,10 @@ class StepGradientDetector(_Detector):
         if len(self._steps) < 3:
             return None
         (w0, m0, n0), (w1, m1, n1), (w2, m2, n2) = self._steps[-3:]
+        if abs(w1 - w2) < 1e-6:  # the fingers did not move over a step: something blocks them
+            return ContactEvent(i, w, t, "fingers blocked (no width change over a step)", 1.0)
+        if abs(w0 - w1) < 1e-6:
+            return None
         g1, g2 = (m1 - m0) / (w0 - w1), (m2 - m1) / (w1 - w2)
         sd = self._gradient_sd(n1, n2)
         if g1 < 3 * sd:
