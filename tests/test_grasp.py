@@ -94,3 +94,51 @@ def test_continuous_closing_moves_the_fingers_as_the_magnetometer_is_read():
         widths.append(w.gripper.width())
     assert np.all(np.diff(widths) < 0)
     assert w.gripper.width() == pytest.approx(0.08 - 0.01 * w.clock.now(), abs=0.2 * MM)
+
+
+# -- objects off the grasp centre: the first finger pushes them across the table ----------
+from magsticker.bench.detection import ApproachSim  # noqa: E402
+
+
+def _slow_closing(world, end, speed=0.5 * MM):
+    g = world.gripper
+    t0 = world.clock.now()
+    g.move(end, speed)
+    ts = np.linspace(t0, world.clock.now(), 3000)
+    return g.width_at(ts), world.load.q_at(ts)
+
+
+@pytest.mark.parametrize("offset", [0.6 * MM, -0.6 * MM])
+def test_off_centre_key_is_pushed_by_the_first_finger_then_pinched(offset):
+    w = GraspWorld("key", seed=1, offset=offset)
+    W = w.object.width
+    assert w.load.contact_width == pytest.approx(W + 1.2 * MM)
+    w.gripper.move(W + 2 * MM, 0.02)
+    assert not w.load.pinched
+    wid, q = _slow_closing(w, W + 0.3 * MM)
+    assert not w.load.pinched and w.lift().held is False  # one finger cannot lift it
+    near = np.abs(wid - (W + 0.6 * MM)) < 0.01 * MM  # between first contact and the pinch
+    if offset > 0:  # the sensing finger pushes: the sticker stays at the pad, barely compressed
+        assert np.all(q[near] < 0) and np.all(q[near] > -0.05 * MM)
+    else:  # the bare finger pushes the object toward the chip: the gap closes at the full rate
+        assert np.allclose(q[near], wid[near] - W, atol=2e-6)
+
+
+def test_off_centre_squeeze_bottle_is_held_once_pinched():
+    w = GraspWorld("squeeze_bottle", seed=1, offset=0.5 * MM)
+    w.gripper.move(w.object.width + 2 * MM, 0.02)
+    w.gripper.grasp(w.object.width, force=20.0, epsilon_inner=0.05, epsilon_outer=0.05)
+    assert w.load.pinched and w.lift().held
+
+
+@pytest.mark.parametrize("name, offset", [("key", 0.4 * MM), ("squeeze_bottle", 0.7 * MM),
+                                          ("glass_bottle", -0.5 * MM), ("glass_bottle", 0.0)])
+def test_detection_bench_pad_position_is_the_worlds(name, offset):
+    """The vectorized bench's closed form equals the world's stateful load on a slow closing."""
+    w = GraspWorld(name, seed=1, offset=offset)
+    W = w.object.width
+    w.gripper.move(W + 2 * abs(offset) + 1 * MM, 0.02)
+    wid, q = _slow_closing(w, W - 0.8 * MM)
+    sim = ApproachSim(name, seed=1)
+    qb = sim.pad_position(wid, W, offset, 0.5 * MM)
+    assert np.max(np.abs(qb - q)) < 0.02 * MM

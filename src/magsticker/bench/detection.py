@@ -9,9 +9,11 @@ position, deformed by ``physics.mechanics`` in contact; the series split of sque
 between sticker and body), not by stepping the world sample by sample. Kept from the
 world, per approach:
 
-* randomness: where the object really is against where the hand expects it (contact
-  width uniform in expected +- ``CONTACT_SPREAD``), the sticker's strength (field scaled
-  by 1 +- ``STRENGTH_SPREAD``), the chip's sampling phase, noise and latency jitter;
+* randomness: where the object really is against where the hand expects it (its width
+  with sticker uniform in expected +- ``CONTACT_SPREAD``, and optionally its centre off
+  the grasp centre, uniform in +- ``offset_spread``: one finger then touches first and
+  pushes it across the table, world/grasp.py), the sticker's strength (field scaled by
+  1 +- ``STRENGTH_SPREAD``), the chip's sampling phase, noise and latency jitter;
 * the sensor model: the fingertip's gain and cross-axis matrix, the MLX90393 noise of
   the setting on each axis, quantization to its LSB, the ambient and hand field;
 * timing: the chip measures at its own instants; the host pairs each sample with the
@@ -95,6 +97,7 @@ class ApproachSim:
         self.latency, self.jitter = si.latency, si.latency_jitter
         self.stop_latency = w.gripper.stop_latency
         self.max_force = w.gripper.max_force
+        self.f_slide = w.load.f_slide
         self.noise_z = float(np.hypot(self.settings.noise_sd[2], self.settings.lsb[2] / np.sqrt(12.0)))
         self._mech = lambda: truth_mechanics(w.sticker_truth)
         self._tables = {}
@@ -119,11 +122,26 @@ class ApproachSim:
         over = np.flatnonzero(f > self.max_force)
         return float(sq[over[0]]) if len(over) else np.inf
 
-    def field(self, width, contact_width, strength, speed):
-        """True chip-frame field (N, 3) T at finger opening ``width`` (N,) m."""
-        sq, dl, _ = self.compression_table(speed)
-        gap = (width - contact_width) / 2.0
-        q = np.where(gap > 0, gap, -np.interp(contact_width - width, sq, dl))
+    def pad_position(self, width, pinch_width, offset, speed):
+        """Pad position above the sticker face (> 0) or -compression (N,) m at ``width``
+        (N,) m on a first closing: the world's ObjectLoad on a monotone closing, from its
+        tables (the object ``offset`` m off centre, pushed by the first finger)."""
+        sq, dl, f = self.compression_table(speed)
+        width = np.asarray(width, float)
+        if offset > 0:  # the sensing finger first: compress to the sliding force, push, pinch
+            c_slide = float(np.interp(self.f_slide, f, sq)) if self.f_slide < f[-1] else sq[-1]
+            x = pinch_width + 2 * offset - width
+            c = np.maximum(np.minimum(x / 2, c_slide), x - 2 * offset)
+            return np.where(x <= 0, -x / 2, -np.interp(c, sq, dl))
+        a = -offset  # the bare finger first (or both at once): it pushes, the gap closes at full rate
+        return np.where(width >= pinch_width + 2 * a, (width - pinch_width) / 2 + a,
+                        np.where(width >= pinch_width, width - pinch_width,
+                                 -np.interp(pinch_width - width, sq, dl)))
+
+    def field(self, width, pinch_width, strength, speed, offset: float = 0.0):
+        """True chip-frame field (N, 3) T at finger opening ``width`` (N,) m; ``pinch_width``
+        is the object's width with its sticker."""
+        q = self.pad_position(width, pinch_width, offset, speed)
         b = np.stack([np.interp(q, self.q, self.b[:, k]) for k in range(3)], axis=1)
         return strength * b + self.ambient
 
@@ -133,17 +151,21 @@ class ApproachSim:
         x = true @ self.gain.T + rng.normal(0.0, 1.0, true.shape) * s.noise_sd
         return np.round(x / s.lsb) * s.lsb
 
-    def draw(self, rng):
-        """(true contact width m, strength factor) of one approach."""
-        return (self.width + rng.uniform(-CONTACT_SPREAD, CONTACT_SPREAD),
-                1.0 + rng.uniform(-STRENGTH_SPREAD, STRENGTH_SPREAD))
+    def draw(self, rng, offset_spread: float = 0.0):
+        """(pinch width m, offset m, strength factor) of one approach; the true first
+        contact is at ``pinch width + 2 |offset|``."""
+        wc = self.width + rng.uniform(-CONTACT_SPREAD, CONTACT_SPREAD)
+        g = 1.0 + rng.uniform(-STRENGTH_SPREAD, STRENGTH_SPREAD)
+        e = rng.uniform(-offset_spread, offset_spread) if offset_spread > 0 else 0.0
+        return wc, e, g
 
-    def continuous(self, rng, contact_width, strength, speed):
-        """One continuous closing from expected + START_MARGIN to OVERTRAVEL past contact.
+    def continuous(self, rng, pinch_width, strength, speed, offset: float = 0.0, margin: float = START_MARGIN):
+        """One continuous closing from expected + ``margin`` to OVERTRAVEL past the pinch.
 
         Returns (readback widths m, Bz T, arrival times s, width-at-time function)."""
         rate = self.settings.rate_hz
-        start, end = self.width + START_MARGIN, contact_width - OVERTRAVEL
+        contact_width = pinch_width
+        start, end = self.width + margin, contact_width - OVERTRAVEL
         t_end = (start - end) / speed
 
         def width_at(t):
@@ -153,11 +175,11 @@ class ApproachSim:
         arrive = t_meas + self.settings.conversion_time + self.latency + \
             np.abs(rng.normal(0.0, self.jitter, len(t_meas)))
         arrive = np.maximum.accumulate(arrive)
-        bz = self.sense(self.field(width_at(t_meas), contact_width, strength, speed), rng)[:, 2]
+        bz = self.sense(self.field(width_at(t_meas), contact_width, strength, speed, offset), rng)[:, 2]
         keep = arrive <= t_end
         return width_at(arrive[keep]), bz[keep], arrive[keep], width_at
 
-    def stepped(self, rng, contact_width, strength, step=2 * MM, per_step=20):
+    def stepped(self, rng, contact_width, strength, step=2 * MM, per_step=20, offset: float = 0.0):
         """The paper's protocol: 2 mm steps from STEP_START above expected, ``per_step``
         samples at each step once the fingers stand still; a step the hand's force cap
         blocks ends where the fingers stopped. Returns (widths m, Bz T)."""
@@ -165,7 +187,7 @@ class ApproachSim:
         steps = np.arange(start, self.width - 5 * MM - 1e-9, -step)  # to min_width, as minimum_contact_grasp
         steps = np.maximum(steps, contact_width - self.blocked_squeeze(1 * MM))
         w = np.repeat(steps, per_step)
-        bz = self.sense(self.field(w, contact_width, strength, 1 * MM), rng)[:, 2]
+        bz = self.sense(self.field(w, contact_width, strength, 1 * MM, offset), rng)[:, 2]
         return w, bz
 
 
@@ -193,17 +215,20 @@ def record(world: GraspWorld, start: float, end: float, speed: float, stepped: b
 
 
 def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = KinkPlan(),
-               seed: int = 1, stepped: bool = True) -> dict:
+               seed: int = 1, stepped: bool = True, offset_spread: float = 0.0) -> dict:
     """All three rules on ``trials`` approaches of one object at one speed."""
     rate = sim.settings.rate_hz
     window, lags = plan.samples(speed, rate)
-    n_looks = int((START_MARGIN + CONTACT_SPREAD + OVERTRAVEL) / speed * rate)
+    margin = START_MARGIN + 2 * offset_spread
+    n_looks = int((margin + CONTACT_SPREAD + OVERTRAVEL) / speed * rate)
     det = KinkDetector(sim.noise_z, window=window, lags=lags, false_alarm=FALSE_ALARM, looks=n_looks)
     rows = {"ours": [], "threshold": [], "step": []}
     for k in range(trials):
-        rng = np.random.default_rng([seed, list(OBJECTS).index(sim.name), int(rate), int(speed * 1e7), k])
-        wc, g = sim.draw(rng)
-        w, bz, t, width_at = sim.continuous(rng, wc, g, speed)
+        rng = np.random.default_rng([seed, list(OBJECTS).index(sim.name), int(rate), int(speed * 1e7),
+                                     int(round(offset_spread * 1e6)), k])
+        wp, e, g = sim.draw(rng, offset_spread)
+        wc = wp + 2 * abs(e)  # the true first contact
+        w, bz, t, width_at = sim.continuous(rng, wp, g, speed, e, margin)
         z = hinge_statistics(w[0] - w, bz, window, lags, sim.noise_z)
         hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= det.threshold)
         if len(hit):
@@ -215,7 +240,7 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
         hit = np.flatnonzero(rise >= 13 * UT)
         rows["threshold"].append((w[hit[0]] - wc,) * 2 if len(hit) else (np.nan, np.nan))
         if stepped:
-            ws, bs = sim.stepped(rng, wc, g)
+            ws, bs = sim.stepped(rng, wp, g, offset=e)
             sd = StepGradientDetector(sim.noise_z)
             sd.reset()
             ev = None
@@ -260,11 +285,13 @@ def _f(x):
 
 
 def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"),
-        seed: int = 1, plan: KinkPlan = KinkPlan(), progress=None, png: str | None = None) -> dict:
+        seed: int = 1, plan: KinkPlan = KinkPlan(), progress=None, png: str | None = None,
+        offset_spread: float = 0.0) -> dict:
     result = {"trials": trials, "date": datetime.date.today().isoformat(),
               "machine": platform.machine(), "python": sys.version.split()[0],
               "contact_spread_mm": CONTACT_SPREAD / MM, "strength_spread": STRENGTH_SPREAD,
-              "start_margin_mm": START_MARGIN / MM, "false_alarm_per_approach": FALSE_ALARM,
+              "start_margin_mm": (START_MARGIN + 2 * offset_spread) / MM, "false_alarm_per_approach": FALSE_ALARM,
+              "offset_spread_mm": offset_spread / MM,
               "runs": []}
     total = len(settings) * len(speeds) * len(OBJECTS)
     done = 0
@@ -274,7 +301,7 @@ def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "f
             sim = ApproachSim(name, seed, df, osr, rate)
             for j, v in enumerate(speeds):
                 t0 = time.perf_counter()
-                r = run_object(sim, trials, v, plan, seed, stepped=(j == 0))
+                r = run_object(sim, trials, v, plan, seed, stepped=(j == 0), offset_spread=offset_spread)
                 r.update(setting=label, object=name, speed_mm_s=v / MM, noise_z_uT=sim.noise_z / UT,
                          seconds=round(time.perf_counter() - t0, 1))
                 result["runs"].append(r)
@@ -350,12 +377,15 @@ def main(argv=None) -> int:
     p.add_argument("--settings", nargs="+", default=["paper", "fast"], choices=list(SETTINGS))
     p.add_argument("--out", default=None, help="JSON file")
     p.add_argument("--png", default=None, help="figure of the error distributions")
+    p.add_argument("--offset-spread", type=float, default=0.0,
+                   help="objects off the grasp centre by up to this, mm (0: centred)")
     a = p.parse_args(argv)
     from ..cli import _progress
 
     prog, cb = _progress("detection runs")
     with prog:
-        r = run(a.trials, [v * MM for v in a.speeds], a.settings, progress=cb, png=a.png)
+        r = run(a.trials, [v * MM for v in a.speeds], a.settings, progress=cb, png=a.png,
+                offset_spread=a.offset_spread * MM)
     print(table(r))
     if a.out:
         with open(a.out, "w") as fh:

@@ -15,6 +15,14 @@ grasp centre (the point midway between the fingers) with the sensing pad's orien
 and which has a :class:`~magsticker.robots.fast_gripper.SimGripper` on the same clock.
 Lifting with the arm checks friction (``mu`` x grip force x 2 fingers) against weight.
 Nothing here may be read by an estimator or detector; benchmarks read the outcome.
+
+An object need not sit centred between the fingers (``offset``, along the closing axis,
+> 0 toward the sensing finger). The hand closes symmetrically, so one finger touches
+first and pushes the object across the table, which holds it with friction
+``TABLE_FRICTION`` x weight, until the other finger touches (the pinch). While the
+sensing finger pushes, the sticker and body are loaded by that friction force only;
+while the bare finger pushes, the body slides at once (its deformation under that
+small force is neglected). With ``offset`` 0 (the default) both fingers touch at once.
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ GRAVITY = 9.81  #: m/s^2
 FRICTION = 0.8  #: friction coefficient of the finger pads on the object and sticker
 SOLID_STIFFNESS = 1e7  #: N/m, what a fully compressed sticker or a rigid body pushes back with
 MAX_STRAIN = 0.9  #: the sticker's compression is tabulated up to this fraction of its thickness
+TABLE_FRICTION = 0.5  #: friction coefficient between an object and the table it stands on
 
 
 @dataclass(frozen=True)
@@ -101,11 +110,23 @@ class ObjectLoad:
     Args:
         obj: the object.
         mechanics: the sticker's mechanics (None if it has no sticker).
+        offset: the object's centre off the grasp centre along the closing axis, m
+            (> 0: toward the sensing finger).
+        table_friction: friction coefficient with the table (sets the pushing force).
     """
 
-    def __init__(self, obj: GraspObject, mechanics: StickerMechanics | None):
+    def __init__(self, obj: GraspObject, mechanics: StickerMechanics | None, offset: float = 0.0,
+                 table_friction: float = TABLE_FRICTION):
+        if not (np.isfinite(offset) and abs(offset) < 0.02):
+            raise ConfigError(f"object offset must be finite and within 20 mm of the grasp centre; got {offset} m")
+        if not table_friction >= 0:
+            raise ConfigError(f"table_friction must be >= 0; got {table_friction}")
         self.obj, self.mech = obj, mechanics
-        self.contact_width = obj.width
+        self.offset = float(offset)
+        self.u = 0.0  #: how far the fingers pushed the object along +y (sensing side), m
+        self.f_slide = float(table_friction) * obj.mass * GRAVITY  #: N, to slide it on the table
+        self.contact_width = obj.width + 2.0 * abs(self.offset)  #: first contact, either finger
+        self.pinched = False  #: both fingers on the object now
         self.delta_max = MAX_STRAIN * obj.thickness
         if mechanics is not None:
             self._grid = np.linspace(0.0, self.delta_max, 361)
@@ -156,18 +177,55 @@ class ObjectLoad:
         delta = self._split(squeeze, mult, visc)
         return delta, squeeze - delta, float(self._sticker_force(delta, mult, visc))
 
+    def _slide_squeeze(self, hi: float) -> float:
+        """Squeeze of the sticker side, m in [0, hi], whose force is the sliding force."""
+        lo = 0.0
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            if self._force(mid)[2] > self.f_slide:
+                hi = mid
+            else:
+                lo = mid
+        return 0.5 * (lo + hi)
+
+    def _resolve(self, width: float):
+        """(sticker compression m, body deformation m, force N, object push u m, pinched,
+        q m) at finger opening ``width`` from the present state."""
+        s = self.obj.width - width
+        e, u = self.offset, self.u
+        ps, pb = s / 2 + e + u, s / 2 - e - u  # sensing / bare side overlaps, rigid object
+        if ps > 0 and pb > 0:
+            delta, d, f = self._force(s)
+            return delta, d, f, u, True, -delta
+        if ps > 0:  # the sensing finger alone pushes on the sticker
+            delta, d, f = self._force(ps)
+            if f > self.f_slide:
+                c = self._slide_squeeze(ps)
+                u = c - s / 2 - e
+                if s - c > 0:  # slid into the bare finger
+                    delta, d, f = self._force(s)
+                    return delta, d, f, u, True, -delta
+                delta, d, f = self._force(c)
+            return delta, d, f, u, False, -delta
+        if pb > 0:  # the bare finger alone pushes the body: it slides at once
+            u = s / 2 - e
+            if s > 0:
+                delta, d, f = self._force(s)
+                return delta, d, f, u, True, -delta
+            return 0.0, 0.0, (self.f_slide if self.f_slide > 0 else 0.0), u, False, -s
+        return 0.0, 0.0, 0.0, u, False, -ps
+
     def trial_force(self, width: float) -> float:
-        return self._force(self.contact_width - width)[2]
+        return self._resolve(width)[2]
 
     def settle(self, width: float, t: float, dt: float) -> float:
-        squeeze = self.contact_width - width
-        delta, d, f = self._force(squeeze)
+        delta, d, f, u, pinched, q = self._resolve(width)
         if self.mech is not None:
-            self.mech.step(min(delta, self.delta_max * 0.999) if squeeze > 0 else -1.0, dt)
-        self.delta, self.deformation, self.force = delta, d, f
+            self.mech.step(min(delta, self.delta_max * 0.999) if q < 0 else -1.0, dt)
+        self.delta, self.deformation, self.force, self.u, self.pinched = delta, d, f, u, pinched
         self.max_deformation = max(self.max_deformation, d)
         self.t_hist.append(t)
-        self.q_hist.append(-delta if squeeze > 0 else -squeeze / 2.0)
+        self.q_hist.append(q)
         return f
 
     def q_at(self, times) -> np.ndarray:
@@ -265,13 +323,15 @@ class GraspWorld(FastWorld):
         trial_seed: noise and latency seed.
         open_width: initial opening, m.
         digital_filter, oversampling, rate_hz: the chip's settings.
+        offset, table_friction: where the object stands off the grasp centre, m, and its
+            friction with the table (see the module docstring).
     """
 
     def __init__(self, obj: GraspObject | str, seed: int = 1, trial_seed: int | None = None,
                  open_width: float = 0.08, digital_filter: int = 4, oversampling: int = 0,
-                 rate_hz: float = 100.0):
+                 rate_hz: float = 100.0, offset: float = 0.0, table_friction: float = TABLE_FRICTION):
         self.object = get_object(obj) if isinstance(obj, str) else obj
-        if open_width < self.object.width:
+        if open_width < self.object.width + 2 * abs(offset):
             raise ConfigError(f"open_width {open_width / MM:.1f} mm is narrower than the "
                               f"{self.object.name} ({self.object.width / MM:.1f} mm)")
         scene = grasp_scene(self.object, seed, digital_filter, oversampling, rate_hz)
@@ -281,7 +341,7 @@ class GraspWorld(FastWorld):
         st = next(iter(self.stickers.values()), None)
         self.sticker_truth = st
         self.mechanics = truth_mechanics(st) if st is not None else None
-        self.load = ObjectLoad(self.object, self.mechanics)
+        self.load = ObjectLoad(self.object, self.mechanics, offset, table_friction)
         self.load.settle(open_width, self.clock.now(), 0.0)
         self.gripper = SimGripper(self.clock, self.load, open_width, limits=self.limits)
         self._q_grid, self._b_grid = self._field_table() if st is not None else (None, None)
@@ -324,7 +384,7 @@ class GraspWorld(FastWorld):
         slipped = times >= self._lift_t
         if slipped.any() and self.sticker_truth is not None:  # the object stayed on the table
             b[slipped] = self.ambient.field_base(chip[slipped], times[slipped]) + \
-                self.sticker_truth.field(chip[slipped])
+                self.sticker_truth.field(chip[slipped] - self.normal * (self.load.offset + self.load.u))
         rc = rot @ c.rotation
         b_chip = np.einsum("nji,nj->ni", rc, b) + self.ambient.hand_field
         return b_chip, np.full(len(times), self.temperature0)
@@ -337,7 +397,7 @@ class GraspWorld(FastWorld):
             f = self.load.force
             friction = 2.0 * FRICTION * f
             weight = self.object.mass * GRAVITY
-            held = friction >= weight
+            held = friction >= weight and self.load.pinched
             self._lift = LiftOutcome(True, bool(held), self.crushed, f, friction, weight,
                                      self.load.max_deformation)
             if not held:
