@@ -98,3 +98,14 @@ def test_contact_json_shape_and_same_seed_same_json(tmp_path):
 def test_contact_command_refuses_bad_trials(capsys):
     assert main(["contact", "--trials", "0"]) == 2
     assert "--trials" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_kink_detector_through_the_world_stops_on_the_squeeze_bottle_near_contact():
+    """Sample by sample through the Gripper and Magnetometer interfaces (about 30 s)."""
+    w = GraspWorld(SQUEEZE_BOTTLE, seed=1, trial_seed=0)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, detector="kink", speed=0.05 * MM,
+                              start_width=w.object.width + 3 * MM, min_width=w.object.width - 1 * MM,
+                              presence_rise=8e-6)
+    assert r.status == "contact" and "slope change down" in r.reason
+    assert -0.5 * MM < r.contact_width - SQUEEZE_BOTTLE.width < 0.0

@@ -37,11 +37,10 @@ import json
 import platform
 import sys
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..contact.detect import KinkDetector, StepGradientDetector, hinge_statistics
+from ..contact.detect import KinkDetector, KinkPlan, StepGradientDetector, hinge_statistics
 from ..contact.rules import Channel
 from ..units import MM, UT
 from ..world.grasp import OBJECTS, GraspWorld, ObjectLoad, truth_mechanics
@@ -56,18 +55,6 @@ FALSE_ALARM = 1e-4  #: per-approach false-alarm probability our threshold is set
 #: (label, DIG_FILT, OSR, rate Hz): the paper's setting; the same filter at the chip's full rate
 SETTINGS = {"paper": ("DF4 OSR0 100 Hz (paper)", 4, 0, 100.0),
             "fast": ("DF4 OSR0 240 Hz", 4, 0, 240.0)}
-
-
-@dataclass(frozen=True)
-class KinkPlan:
-    """Our detector's window and lags in mm of closing (converted to samples per speed)."""
-
-    window: float = 1.5 * MM
-    lags: tuple = (0.1 * MM, 0.15 * MM, 0.2 * MM, 0.25 * MM)
-
-    def samples(self, speed: float, rate: float) -> tuple[int, tuple]:
-        per = speed / rate  # m of closing per sample
-        return int(round(self.window / per)), tuple(max(3, int(round(m / per))) for m in self.lags)
 
 
 class ApproachSim:

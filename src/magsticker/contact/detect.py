@@ -311,6 +311,19 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float) -> np.
     return out
 
 
+@dataclass(frozen=True)
+class KinkPlan:
+    """The KinkDetector's window and lags as closing distances, m (converted to samples for a
+    closing speed m/s and sample rate Hz): 1.5 mm of window, kinks 0.1 to 0.25 mm back."""
+
+    window: float = 1.5e-3
+    lags: tuple = (0.1e-3, 0.15e-3, 0.2e-3, 0.25e-3)
+
+    def samples(self, speed: float, rate: float) -> tuple[int, tuple]:
+        per = speed / rate  # m of closing per sample
+        return int(round(self.window / per)), tuple(max(3, int(round(m / per))) for m in self.lags)
+
+
 def kink_threshold(false_alarm: float, looks: int) -> float:
     """|z| threshold so that ``looks`` two-sided N(0, 1) tests together false-alarm with
     probability at most ``false_alarm`` (Bonferroni; conservative for correlated looks)."""

@@ -28,11 +28,13 @@ import numpy as np
 from ..errors import ConfigError, SaturationError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
-from .detect import (ContactEvent, KinkDetector, SlopeChangeDetector, StepGradientDetector,
+from .detect import (ContactEvent, KinkDetector, KinkPlan, SlopeChangeDetector, StepGradientDetector,
                      ThresholdDetector)
 from .rules import Channel
 
 DETECTORS = ("kink", "slope", "step", "threshold")
+#: the sticker's presence is judged after at least this much closing, m
+PRESENCE_SPAN = 0.001
 
 
 def make_detector(name: str, noise_sd: float, **kw):
@@ -143,7 +145,9 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
         hold_rise: after contact, keep closing until Bz has risen this much more, T (0: stop
             at contact). Heavier objects need some grip force to be lifted.
         presence_rise: the signal must have risen this much, T, by the time the fingers are
-            ``presence_margin`` m of width from ``expected_width``, or the sticker is missing.
+            ``presence_margin`` m of width from ``expected_width`` (and have closed at least
+            ``PRESENCE_SPAN``), or the sticker is missing. A closing that starts near the
+            object sees less rise: pass a smaller one (about 13 uT per mm of closing).
         baseline_force: force of the fallback grasp, N.
         arm: lift with it after the grasp (None: no lift).
         lift_height: m.
@@ -158,7 +162,17 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
     if not stop_at < start <= gripper.max_width:
         raise ConfigError(f"need min_width < start_width <= {gripper.max_width * 1e3:.0f} mm; got "
                           f"{stop_at * 1e3:.2f} and {start * 1e3:.2f} mm")
-    det = make_detector(detector, _noise_sd(mag, noise_sd), **(detector_options or {}))
+    options = dict(detector_options or {})
+    if detector == "kink" and "window" not in options:
+        # window and lags as closing distances (KinkPlan) at this speed and sample rate
+        rate = getattr(getattr(mag, "settings", None), "rate_hz", None)
+        if rate is None:
+            raise ConfigError("the kink detector needs window and lags (samples) in detector_options: "
+                              "this magnetometer does not say its sample rate")
+        window, lags = KinkPlan().samples(speed, rate)
+        looks = int((start - stop_at) / speed * rate)
+        options.update(window=window, lags=lags, looks=max(looks, window))
+    det = make_detector(detector, _noise_sd(mag, noise_sd), **options)
     det.reset()
     channel = Channel.bz()
     gripper.move(start, speed=max(speed, 0.02))
@@ -169,8 +183,8 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
         outcome = _close_stepped(gripper, mag, det, trace, channel, start, stop_at, step,
                                  samples_per_step, presence_at, presence_rise)
     else:
-        outcome = _close_continuous(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
-                                    presence_rise)
+        outcome = _close_continuous(gripper, mag, det, trace, channel, stop_at, speed,
+                                    min(presence_at, start - PRESENCE_SPAN), presence_rise)
     event, reason = outcome
     if event is not None and hold_rise > 0:
         _hold(gripper, mag, trace, channel, stop_at, speed, hold_rise)
