@@ -163,7 +163,7 @@ def bottle_sim():
 
 def test_kink_detector_online_equals_recorded_trace_and_finds_the_bottle_within_0_3_mm(bottle_sim):
     rng = np.random.default_rng(4)
-    wc, g = bottle_sim.draw(rng)
+    wc, _, g = bottle_sim.draw(rng)
     w, bz, t, _ = bottle_sim.continuous(rng, wc, g, 0.05 * MM)
     window, lags = KinkPlan().samples(0.05 * MM, 240.0)
     det = KinkDetector(bottle_sim.noise_z, window=window, lags=lags, looks=len(w))
