@@ -211,8 +211,10 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
     det = KinkDetector(sim.noise_z, window=window, lags=lags, false_alarm=FALSE_ALARM, looks=n_looks)
     rows = {"ours": [], "threshold": [], "step": []}
     for k in range(trials):
-        rng = np.random.default_rng([seed, list(OBJECTS).index(sim.name), int(rate), int(speed * 1e7),
-                                     int(round(offset_spread * 1e6)), k])
+        key = [seed, list(OBJECTS).index(sim.name), int(rate), int(speed * 1e7)]
+        if offset_spread > 0:
+            key.append(int(round(offset_spread * 1e6)))
+        rng = np.random.default_rng(key + [k])
         wp, e, g = sim.draw(rng, offset_spread)
         wc = wp + 2 * abs(e)  # the true first contact
         w, bz, t, width_at = sim.continuous(rng, wp, g, speed, e, margin)
