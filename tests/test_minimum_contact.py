@@ -47,14 +47,15 @@ def test_authors_threshold_rule_stops_before_touching():
     assert not w.outcome().held  # nothing to hold it with
 
 
-def test_noise_alone_never_triggers_the_step_or_slope_detector():
+def test_noise_alone_never_triggers_the_step_slope_or_kink_detector():
     obj = replace(GLASS_BOTTLE, sticker=False)  # nothing but ambient field and noise
     for seed in range(12):
         w = GraspWorld(obj, seed=1, trial_seed=seed)
         noise = float(w.scene.sensor.settings.noise_sd[2])
-        for name, stepped in (("slope", False), ("step", True)):
+        for name, stepped, kw in (("slope", False, {}), ("step", True, {}),
+                                  ("kink", False, dict(window=100, lags=(20, 40), looks=225))):
             wid, s, t = record(w, 75 * MM, 66 * MM, 4 * MM, stepped)
-            det = make_detector(name, noise)
+            det = make_detector(name, noise, **kw)
             assert det.run(wid, s, t) is None, (name, seed)
 
 
@@ -97,3 +98,14 @@ def test_contact_json_shape_and_same_seed_same_json(tmp_path):
 def test_contact_command_refuses_bad_trials(capsys):
     assert main(["contact", "--trials", "0"]) == 2
     assert "--trials" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_kink_detector_through_the_world_stops_on_the_squeeze_bottle_near_contact():
+    """Sample by sample through the Gripper and Magnetometer interfaces (about 30 s)."""
+    w = GraspWorld(SQUEEZE_BOTTLE, seed=1, trial_seed=0)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, detector="kink", speed=0.05 * MM,
+                              start_width=w.object.width + 3 * MM, min_width=w.object.width - 1 * MM,
+                              presence_rise=8e-6)
+    assert r.status == "contact" and "slope change down" in r.reason
+    assert -0.5 * MM < r.contact_width - SQUEEZE_BOTTLE.width < 0.0
