@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import CalibrationError, ConfigError
 from ..units import MM, MM_PER_MIN
-from .force import (Branch, FusedForceEstimator, ForceCalibration, ForceEstimator, MotionCurves,
+from .force import (FusedForceEstimator, ForceCalibration, ForceEstimator, MotionCurves,
                     _fit_branch, fit_force_calibration)
 
 #: load, N, that marks first contact on the stand
