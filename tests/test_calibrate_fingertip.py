@@ -31,9 +31,11 @@ def test_recovers_lateral_offset_and_tilt(calibrated):
     assert np.linalg.norm(off[:2]) > 0.2 * MM  # the fingertip really is off
     np.testing.assert_allclose(cal.offset[:2], off[:2], atol=0.08 * MM)
     np.testing.assert_allclose(cal.tilt, tilt, atol=0.4 * DEG)
-    assert abs(cal.offset[2] - off[2]) < 0.25 * MM  # along the approach axis: weakly determined
+    assert abs(cal.offset[2] - off[2]) < 0.12 * MM  # along the approach axis: the weakest (sd ~0.04 mm)
     assert cal.motion_time < 60.0
     assert np.all(cal.offset_sd < 0.05 * MM) and np.all(cal.tilt_sd < 0.3 * DEG)
+    # the sds include the arm's repeatability (0.05 mm per axis per move), not the noise alone
+    assert cal.offset_sd[2] > 0.02 * MM and np.all(cal.offset_sd[:2] > 0.01 * MM)
 
 
 def test_calibrated_geometry_makes_localization_better(calibrated):

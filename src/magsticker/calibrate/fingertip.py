@@ -11,6 +11,14 @@ frame (Earth, room) and in the chip frame (the hand's own steel), and the sensor
 Turning about the approach axis separates the lateral offset and the chip's rotation from
 the sticker; tilting separates the offset along the approach axis from the sticker's
 height; the two ambient terms separate because one turns with the chip and one does not.
+
+What limits it is the arm's repeatability (about 0.1 mm per move), not the sensor's
+noise: every pass has its own small offset, which the fit carries as nuisance parameters
+with that prior (six per pass), so the reported sds include it. The offset along the
+approach axis is the weakest (seen only through the tilted passes, at sin(35 deg) of
+itself): sd about 0.04 mm. Touching the sticker's face with the contact detector would fix
+that axis more directly, but the fast simulated world has no contact between the pad and
+a sticker yet (a world change), so it is not done here.
 """
 
 from __future__ import annotations
@@ -34,6 +42,11 @@ from ..world.scene import StickerSpec
 from . import files
 
 KIND = "fingertip"
+#: the arm's repeatability (a move ends within this of its target), m; per axis sd half of it
+ARM_REPEATABILITY = 0.1 * MM
+#: global parameters of the fit (sticker 6, chip offset 3 and rotation 3, ambient 6,
+#: latency 1, gains 6); then 6 pass offsets (mm) per pass
+N_FIT = 25
 
 
 @dataclass
@@ -92,11 +105,15 @@ class FingertipCalibration:
                    float(p.get("residual_rms_uT", 0.0)) * UT, float(p.get("motion_time_s", 0.0)))
 
 
-def orientations(sticker: StickerSpec, yaws_deg=(0, 90, 180, 270), tilt_deg=25.0,
-                 tilt_dirs_deg=(0, 90, 180, 270)) -> list[np.ndarray]:
+def orientations(sticker: StickerSpec, yaws_deg=(0, 90, 180, 270), tilt_deg=35.0,
+                 tilt_dirs_deg=(0, 60, 120, 180, 240, 300)) -> list[np.ndarray]:
     """Pad orientations facing the sticker: turned about the approach axis, then tilted by
     ``tilt_deg`` toward several directions. Each pass carries its own random repeatability
-    error of the arm (+-0.1 mm): that, not the sensor's noise, limits the calibration."""
+    error of the arm (+-0.1 mm): that, not the sensor's noise, limits the calibration. The
+    offset along the approach axis is seen only through the tilted passes (it moves the
+    chip sideways by sin(tilt) of itself), so they are many and steep: six at 35 deg
+    (measured over ten trial seeds on paper-disc: that axis's sd 0.05 -> 0.038 mm against
+    four at 25 deg, in 55 s instead of 50 s of arm motion)."""
     base = facing_rotation(sticker.normal)
     out = [base @ Rotation.from_euler("z", y, degrees=True).as_matrix() for y in yaws_deg]
     for d in np.radians(tilt_dirs_deg):
@@ -116,7 +133,7 @@ def rotate_in_steps(arm: Arm, rotation: np.ndarray, speed: float, max_angle: flo
 
 
 def record(arm: Arm, mag: Magnetometer, sticker: StickerSpec, center: np.ndarray, height: float = 7 * MM,
-           pass_length: float = 20 * MM, speed: float = 0.025, rotations=None, progress=None,
+           pass_length: float = 16 * MM, speed: float = 0.025, rotations=None, progress=None,
            reposition_speed: float = 0.04):
     """Cross passes over ``center`` at each orientation; returns the scans."""
     F = sticker.frame
@@ -135,11 +152,22 @@ def record(arm: Arm, mag: Magnetometer, sticker: StickerSpec, center: np.ndarray
     return scans
 
 
-def fit(scans, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size: int = 2):
-    """Joint fit of the sticker, the chip's pose in the pad frame and the ambient fields."""
+def fit(scans, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size: int = 2,
+        arm_repeatability: float = ARM_REPEATABILITY):
+    """Joint fit of the sticker, the chip's pose in the pad frame and the ambient fields.
+
+    Each pass also gets its own offset of the pad, changing linearly along the pass from
+    the error left by the move before it to its own (the arm's repeatability: prior sd of
+    half ``arm_repeatability`` per axis): that error, not the sensor's noise, is what limits
+    the calibration, and without it the reported sds were 2 to 4 times too small."""
     F = sticker.frame
     model = StickerFieldModel(sticker)
     data = [bin_scan(s.valid(), bin_size) for s in scans]
+    data = [d for d in data if len(d["t"]) >= 2]
+    P = len(data)
+    repeat_sd = arm_repeatability / 2
+    # per sample: its pass and how far along it (0 to 1)
+    frac = [(d["t"] - d["t"][0]) / max(d["t"][-1] - d["t"][0], 1e-9) for d in data]
     sigma = noise_sd(np.concatenate([s.field for s in scans]))
     w = 1.0 / (sigma / np.sqrt(bin_size))
     origin = center0
@@ -165,27 +193,59 @@ def fit(scans, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size
     def predict(x):
         c, frame, br, off, rot, earth, hand, tau = unpack(x)
         G = gain(x)
+        dl = x[N_FIT:].reshape(P, 2, 3) * MM
         out = []
-        for d in data:
+        for k, d in enumerate(data):
             R = d["rot"]
             chip_rot = R @ CHIP_IN_PAD_ROTATION @ rot
-            pts = d["pos"] - d["vel"] * tau + R @ (nominal + off)
+            shift = ((1 - frac[k])[:, None] * dl[k, 0] + frac[k][:, None] * dl[k, 1]) @ F.T
+            pts = d["pos"] - d["vel"] * tau + R @ (nominal + off) + shift
             b = model.field(pts, c, frame, br) + earth
             out.append((b @ chip_rot + hand) @ G.T)
         return np.concatenate(out)
 
     meas = np.concatenate([d["field"] for d in data])
 
-    def resid(x):
-        return ((predict(x) - meas) * w).ravel()
+    n_meas = meas.size
+    pass_of = np.concatenate([np.full(len(d["t"]), k) for k, d in enumerate(data)])
+    fr = np.concatenate(frac)
 
-    x0 = np.zeros(25)  # the sticker where the localization put it, the chip nominal
-    lo = np.r_[[-10] * 3, [-0.2] * 2, np.log(0.3), [-3] * 3, [-0.2] * 3, [-2000] * 6, -20, [-0.2] * 3, [-0.1] * 3]
-    hi = np.r_[[10] * 3, [0.2] * 2, np.log(3.0), [3] * 3, [0.2] * 3, [2000] * 6, 80, [0.2] * 3, [0.1] * 3]
-    r = least_squares(resid, x0, bounds=(lo, hi), loss="soft_l1", f_scale=2.0, x_scale="jac", max_nfev=300)
-    res = r.fun.reshape(-1, 3)
+    def resid(x):
+        return np.r_[((predict(x) - meas) * w).ravel(), x[N_FIT:] * MM / repeat_sd]
+
+    steps = np.r_[[1e-4] * 3, [1e-5] * 2, 1e-5, [1e-4] * 3, [1e-5] * 3, [1e-3] * 6, 1e-3, [1e-5] * 3, [1e-5] * 3]
+
+    def jac(x):
+        """Finite differences for the 25 global parameters; a pass offset moves that pass's
+        samples, the same as moving the sticker the other way (columns from the centre's)."""
+        f0 = resid(x)[:n_meas]
+        J = np.zeros((n_meas + 6 * P, len(x)))
+        for i in range(N_FIT):
+            xp = x.copy()
+            h = steps[i] if xp[i] + steps[i] <= hi[i] else -steps[i]
+            xp[i] += h
+            J[:n_meas, i] = (resid(xp)[:n_meas] - f0) / h
+        Jc = -J[:n_meas, 0:3].reshape(-1, 3, 3)  # d/d(centre) in F, per mm
+        for k in range(P):
+            m = pass_of == k
+            rows = np.flatnonzero(np.repeat(m, 3))
+            base = N_FIT + 6 * k
+            J[rows, base:base + 3] = (Jc[m] * (1 - fr[m])[:, None, None]).reshape(-1, 3)
+            J[rows, base + 3:base + 6] = (Jc[m] * fr[m][:, None, None]).reshape(-1, 3)
+        J[n_meas + np.arange(6 * P), N_FIT + np.arange(6 * P)] = MM / repeat_sd
+        return J
+
+    x0 = np.zeros(N_FIT + 6 * P)  # the sticker where the localization put it, the chip nominal
+    lo = np.r_[[-10] * 3, [-0.2] * 2, np.log(0.3), [-3] * 3, [-0.2] * 3, [-2000] * 6, -20, [-0.2] * 3, [-0.1] * 3,
+               [-2.0] * (6 * P)]
+    hi = np.r_[[10] * 3, [0.2] * 2, np.log(3.0), [3] * 3, [0.2] * 3, [2000] * 6, 80, [0.2] * 3, [0.1] * 3,
+               [2.0] * (6 * P)]
+    r = least_squares(resid, x0, jac=jac, bounds=(lo, hi), loss="soft_l1", f_scale=2.0, x_scale="jac",
+                      max_nfev=100)
+    res = r.fun[:n_meas].reshape(-1, 3)
     norm_rms = float(np.sqrt(np.mean(res**2)))
-    cov = np.linalg.pinv(r.jac.T @ r.jac) * max(norm_rms**2, 1.0)
+    Jf = jac(r.x)
+    cov = np.linalg.pinv(Jf.T @ Jf) * max(norm_rms**2, 1.0)
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     pred = predict(r.x)
     c, frame, br, off, rot, earth, hand, tau = unpack(r.x)
