@@ -6,9 +6,8 @@ import pytest
 
 from magsticker.bench.identify import flip_truth
 from magsticker.calibrate.catalog import Catalog
-from magsticker.calibrate.identify import identify
+from magsticker.calibrate.identify import LR_MAX, identify, localize_for_identification
 from magsticker.calibrate.sticker import register_sticker
-from magsticker.localize.model import ModelLocalizer
 from magsticker.localize.trials import user_view
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.world.fast import FastWorld
@@ -40,9 +39,8 @@ def _identify(sc, cat, name, seed, flipped=False):
     if flipped:
         flip_truth(w, name)
     told = user_view(sc.sticker("A"))  # the user only knows "a disc like these"
-    loc = ModelLocalizer()
-    loc.localize(w.arm, w.magnetometer, told)
-    return identify(loc.last_scans, told, cat.all())
+    _, scans, _ = localize_for_identification(w.arm, w.magnetometer, told)
+    return identify(scans, told, cat.all())
 
 
 @pytest.mark.parametrize("name", ["A", "B"])
@@ -56,21 +54,21 @@ def test_registered_stickers_are_identified(setup, name):
 
 
 def test_upside_down_is_told_apart(setup):
-    """The ordinary localization cannot fit a reversed sticker, so its scans are poorer (the
-    crossing pass runs at the start, not over the sticker): the polarity is always told
-    apart, the strength check may still call it unknown (docs/benchmarks/register.md)."""
+    """The ordinary localization refuses a reversed sticker; the second one, with the polarity
+    reversed, crosses over it, and identification names it and its polarity."""
     sc, cat = setup
     for seed in (1, 2):
         ans = _identify(sc, cat, "A", seed, flipped=True)
-        assert ans.candidates[0]["flipped"] and ans.candidates[0]["name"] == "A"
-        assert ans.name is None or (ans.name, ans.flipped) == ("A", True)
+        assert (ans.name, ans.flipped) == ("A", True), ans.reason
+        assert ans.label() == "A (upside down)"
 
 
 def test_unknown_sticker_is_unknown(setup):
     sc, cat = setup
     ans = _identify(sc, cat, "X", 3)
-    assert ans.name is None and "in strength" in ans.reason
+    assert ans.name is None and "in strength" in ans.reason and ans.lr > LR_MAX
     assert ans.label() == "unknown"
+    assert ans.free["strength_ratio"] > 1.06  # the free fit sees it stronger than B
 
 
 def test_empty_catalog(tmp_path):

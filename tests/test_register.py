@@ -62,8 +62,10 @@ def test_recovers_remanence_with_uncertainty(registered):
     assert 0 < reg.remanence_sd < 0.01 * truth
     assert reg.model in [c[0] for c in S.CANDIDATES] and set(reg.heldout_rms) == {c[0] for c in S.CANDIDATES}
     assert abs(np.mean(reg.layers) - 1) < 1e-9 and np.all((reg.layers > 0.2) & (reg.layers < 1.8))
-    assert 10.0 < reg.motion_time < 40.0
+    assert 10.0 < reg.motion_time < 45.0  # raster and three ordinary localizations
     assert reg.residual_rms < 0.05 * reg.signal_rms
+    # the strength identification will see: measured by three localizations, near the raster's
+    assert abs(reg.seen_remanence / reg.remanence - 1) < 0.1 and 0 < reg.seen_remanence_sd < 0.05 * reg.remanence
 
 
 def test_registered_model_localizes_and_refuses_another_sticker(registered):
@@ -87,6 +89,8 @@ def test_catalog_round_trip_and_never_a_worse_one(registered, tmp_path):
     cat.add(reg)
     back = cat.get("key")
     assert back.remanence == pytest.approx(reg.remanence) and back.model == reg.model
+    assert back.seen_remanence == pytest.approx(reg.seen_remanence)
+    assert back.seen_remanence_sd == pytest.approx(reg.seen_remanence_sd)
     np.testing.assert_allclose(back.layers, reg.layers)
     np.testing.assert_allclose(back.dipole_positions, reg.dipole_positions, atol=1e-15)
     assert cat.names() == ["key"] and len(cat.all()) == 1
@@ -107,6 +111,7 @@ def test_catalog_round_trip_and_never_a_worse_one(registered, tmp_path):
     (lambda d: d["payload"].pop("remanence_uT"), "incomplete or malformed"),
     (lambda d: d["payload"].update(layers=[3.0, -1.0], layers_sd=[0, 0]), "layers must be"),
     (lambda d: d["payload"].update(name="other"), "records sticker 'other', not 'key'"),
+    (lambda d: d["payload"].update(seen_remanence_uT=1.0), "seen_remanence_uT within 0.5x to 2x"),
 ])
 def test_corrupt_or_mismatched_files_refused(registered, tmp_path, mutate, words):
     _, _, reg = registered

@@ -6,8 +6,11 @@ one fingertip and one arm, as in a lab; each has its own imperfections (settling
 tilt) from its own seed, and no remanence spread, so their nominal differences are
 their true ones. The fingertip is calibrated on the first sticker, each registered
 sticker is registered once into a temporary catalog, then every trial starts an ordinary
-`model` localization from a random start (knowing only "a disc of about R 10 mm") and
-identifies from its scans. Scoring reads the truth; identification never does.
+`model` localization from a random start (knowing only "a disc of about R 10 mm"; one
+more with the polarity reversed if the first refuses and the reversed polarity explains
+its scans better) and identifies from its scans (with up to two more passes over the
+localized face while two candidates stay within reach: probability under 0.9). Scoring reads the truth; identification
+never does. Prints the confusion matrix (truth rows, answers columns).
 
 Run: ``python -m magsticker.bench.identify [--trials N] [--seed S]``.
 """
@@ -22,9 +25,8 @@ import numpy as np
 
 from ..calibrate.catalog import Catalog
 from ..calibrate.fingertip import calibrate_fingertip
-from ..calibrate.identify import identify
+from ..calibrate.identify import identify_sticker
 from ..calibrate.sticker import register_sticker
-from ..localize.model import ModelLocalizer
 from ..localize.trials import user_view
 from ..physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
 from ..robots.pose import Pose, facing_rotation
@@ -92,13 +94,12 @@ def trial(scene: Scene, target: str, flipped: bool, offset, trial_seed: int, cat
     if flipped:
         flip_truth(w, target)
     told = replace(user_view(spec), radius=10e-3, remanence=4000e-6)  # "a disc of about R 10 mm"
-    loc = ModelLocalizer(geometry=geo)
-    loc.localize(w.arm, w.magnetometer, told)
-    ident = identify(loc.last_scans, told, cat.all(), geometry=geo)
+    ident, scans, motion = identify_sticker(w.arm, w.magnetometer, told, cat.all(), geometry=geo)
     known = target in dict((n, 0) for n, _, _ in REGISTERED)
     correct = (ident.name == target and ident.flipped == flipped) if known else ident.name is None
     return {"target": target, "flipped": flipped, "known": known, "answer": ident.label(),
-            "confidence": ident.confidence, "correct": bool(correct), "reason": ident.reason}
+            "confidence": ident.confidence, "correct": bool(correct), "reason": ident.reason,
+            "lr": ident.lr, "motion_s": motion, "passes": len(scans)}
 
 
 def run(trials: int = 100, seed: int = 1, progress=None) -> dict:
@@ -121,11 +122,41 @@ def run(trials: int = 100, seed: int = 1, progress=None) -> dict:
     k = [r for r in rows if r["known"]]
     u = [r for r in rows if not r["known"]]
     kf = [r for r in k if r["flipped"]]
-    return {"trials": len(rows), "seed": seed,
+    return {"trials": len(rows), "seed": seed, "confusion": confusion(rows),
+            "motion_s_median": {"right side up": float(np.median([r["motion_s"] for r in rows if not r["flipped"]])),
+                                "upside down": float(np.median([r["motion_s"] for r in kf])) if kf else None},
             "known_correct": float(np.mean([r["correct"] for r in k])),
             "flipped_correct": float(np.mean([r["correct"] for r in kf])) if kf else None,
             "unknown_as_unknown": float(np.mean([r["correct"] for r in u])),
             "n_known": len(k), "n_flipped": len(kf), "n_unknown": len(u), "rows": rows}
+
+
+def truth_label(r) -> str:
+    return f"{r['target']} (upside down)" if r["flipped"] else r["target"]
+
+
+def confusion(rows) -> dict:
+    """{truth label: {answer label: count}}."""
+    out: dict = {}
+    for r in rows:
+        row = out.setdefault(truth_label(r), {})
+        row[r["answer"]] = row.get(r["answer"], 0) + 1
+    return out
+
+
+def confusion_table(conf: dict) -> str:
+    """The confusion matrix as a markdown table (truth rows, answer columns)."""
+    names = [n for n, _, _ in REGISTERED]
+    cols = names + [f"{n} (upside down)" for n in names] + ["unknown"]
+    rows = [f"{n}" for n in names] + [f"{n} (upside down)" for n in names] + [n for n, _, _ in UNKNOWN]
+    cols = [c for c in cols if any(c in conf.get(r, {}) for r in rows)]
+    short = [c.replace(" (upside down)", "~") for c in cols]
+    lines = ["| truth \\ answer | " + " | ".join(short) + " |", "|---" * (len(cols) + 1) + "|"]
+    for r in rows:
+        if r in conf:
+            lines.append(f"| {r.replace(' (upside down)', '~')} | " + " | ".join(str(conf[r].get(c, 0) or "")
+                                                                        for c in cols) + " |")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
@@ -141,10 +172,15 @@ def main(argv=None) -> int:
     print(f"registered stickers identified correctly: {100 * r['known_correct']:.1f} % of {r['n_known']} "
           f"(upside down: {100 * (r['flipped_correct'] or 0):.1f} % of {r['n_flipped']})")
     print(f"unknown stickers reported unknown: {100 * r['unknown_as_unknown']:.1f} % of {r['n_unknown']}")
+    m = r["motion_s_median"]
+    print(f"arm motion per identification (median): {m['right side up']:.1f} s right side up"
+          + (f", {m['upside down']:.1f} s upside down (a second localization)" if m["upside down"] else ""))
+    print("confusion matrix (~: upside down):")
+    print(confusion_table(r["confusion"]))
     wrong = [x for x in r["rows"] if not x["correct"]]
     for x in wrong[:20]:
         print(f"  wrong: {x['target']}{' (flipped)' if x['flipped'] else ''} -> {x['answer']} "
-              f"(confidence {x['confidence']:.2f}) {x['reason']}")
+              f"(confidence {x['confidence']:.2f}, lr {x['lr']:.1f}) {x['reason']}")
     return 0
 
 

@@ -1,40 +1,81 @@
 """Identification: which registered sticker is this (or none of them), from the scans of an
-ordinary `model` localization, with no extra motion (issue 8).
+ordinary `model` localization, with no extra motion for a sticker the right side up (issue 8).
 
-Every registered sticker is fitted to the scans twice, right side up and upside down
-(polarity reversed: the field flips and the far face, with its own slices, faces the
-sensor), with its own shape, sizes and slices through the thickness, its pose and the ambient field
-free and its strength free. Each candidate scores the fit's chi-square plus how far its
-fitted strength is from its registered one (in units of the run-to-run scatter of a
-localization's remanence). The scores give a probability per candidate (a quasi-
-likelihood: chi-squares scaled by the best fit's excess residual). The best candidate
-is the answer unless its strength is off by more than ``strength_tol`` or its fit does
-not explain the data: then the sticker is unknown.
+A likelihood ratio between the registered models, with a noise and mismatch model that
+says what really limits one localization's scans:
+
+* the sensor's white noise (measured from the data, as the localization does), its scale
+  inflated by the best candidate's residual (model mismatch the candidates share);
+* the arm's repeatability: each move ends within about 0.1 mm of where it was sent, so
+  every pass carries its own small offset, changing linearly along the pass from the
+  error left by the move before it to its own (6 nuisance parameters per pass, prior sd
+  half the repeatability per axis). A 0.05 mm error of the depth at 7 mm is 2 % of the
+  field: this, not the noise, is why one localization's strength scatters;
+* each registered sticker's strength *as an ordinary localization sees it*: a uniform or
+  sliced model fitted to two passes sees a sticker's clumps and settling as a strength
+  2 % lower to 8 % higher than the registration's raster does (measured on the five
+  stickers of the benchmark), so the registration also localizes the sticker three times
+  and records that strength (``RegisteredSticker.seen_remanence``, prior sd its scatter,
+  at least ``STRENGTH_FLOOR``; 3 % for an older file without it);
+* its in-plane size, nominal within ``SIZE_SD`` (a fit sees it 1 to 2 % off).
+
+Every registered sticker is fitted twice, right side up and upside down (the field flips
+and the far face, with its own slices, faces the sensor): its pose, ambient field,
+latency and the pass offsets free, strength and size under their priors. Each
+candidate's score is the Laplace approximation of its marginal likelihood (the chi-square
+with the priors at the best fit plus the log-determinant of the information); the scores
+give each candidate's posterior probability (equal prior). The best candidate is the
+answer unless a goodness-of-fit test says the sticker is none of them: the likelihood
+ratio ``lr`` of the best candidate against the same sticker with its strength and
+in-plane size free (for a true match about a chi-square of 2 degrees of freedom). Its
+threshold ``LR_MAX`` was set on held-out trials (seed 11, not the scored seed-1 trials;
+docs/benchmarks/register.md).
+
+A sticker lying upside down is refused by the ordinary localization (its remanence is
+positive): :func:`localize_for_identification` then localizes once more with the
+polarity reversed, so that its crossing pass also runs over the sticker (about 15 s more
+arm motion, for an upside-down sticker only).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.stats import norm
 
-from ..localize.common import noise_sd
-from ..localize.field_model import StickerFieldModel
-from ..localize.model import ModelLocalizer
+from ..localize.common import line_scan, move_in_steps, noise_sd
+from ..localize.field_model import StickerFieldModel, tilted_frame
+from ..localize.model import ModelLocalizer, bin_scan
 from ..sensors.geometry import FingertipGeometry
+from ..units import MM, UT
 from ..world.scene import StickerSpec
 
-#: run-to-run relative scatter of a localization's fitted remanence (measured: about 2 %
-#: on paper-disc with the fingertip calibration; see docs/benchmarks/register.md)
-STRENGTH_SCATTER = 0.03
-#: binned samples per correlation length of the residual a model mismatch leaves (a smooth
-#: misfit along a scan, several mm long, at 0.4 mm per binned sample): chi-square
-#: differences are divided by it, or thousands of correlated residuals would outvote
-#: the strength
-MISMATCH_CORRELATION = 10.0
-#: a sticker whose fitted strength is off its best match by more than this is unknown
-STRENGTH_TOL = 0.07
+#: relative sd of the strength a localization sees, at least assumed (the registration's
+#: localizations of one sticker scatter by about 1 %)
+STRENGTH_FLOOR = 0.015
+#: relative sd assumed when the registration did not measure the strength a localization
+#: sees (an older file), or for a sticker upside down (the far face towards the sensor): a
+#: localization's view differs from the raster's by -2 to +5 % (measured, five stickers)
+UNSEEN_STRENGTH_SD = 0.03
+#: relative sd for a sticker upside down, at least: the registration saw it right side up only
+FLIPPED_STRENGTH_SD = 0.025
+#: relative sd of the in-plane size a fit of the registered model finds: the sticker is its
+#: nominal size, but clumps and settling make a fit see it 1 to 2 % larger or smaller
+#: (measured on held-out trials, seed 11)
+SIZE_SD = 0.02
+#: the arm's repeatability (a move ends within this of its target), m; per axis sd half of it
+ARM_REPEATABILITY = 0.1 * MM
+#: goodness-of-fit threshold on the likelihood ratio against a free strength and size
+#: (in units of the residual scale); set on held-out trials (seed 11)
+LR_MAX = 14.0
+#: a best fit leaving more than this many noise sds and this fraction of the signal is no match
+MAX_NORM_RMS, MAX_RELATIVE_RMS = 4.0, 0.06
+
+#: parameters: face centre in the sticker frame (mm, 3), tilt about u and v (rad, 2),
+#: log strength relative to the candidate's registered one (1), ambient (uT, 3),
+#: latency (ms, 1), relative in-plane size change (1); then 6 offsets (mm) per pass
+N_GLOBAL = 11
+STEPS = {0: 1e-3, 1: 1e-3, 2: 1e-3, 3: 1e-5, 4: 1e-5, 9: 1e-2, 10: 1e-4}
 
 
 @dataclass
@@ -44,10 +85,12 @@ class Identification:
     Attributes:
         name: the registered sticker, or None for unknown.
         flipped: True if it lies upside down (reversed polarity).
-        confidence: probability of the answer (0 to 1).
+        confidence: posterior probability of the answer among the registered candidates
+            (for unknown: of the best candidate, which was refused).
         reason: why unknown, in words ('' otherwise).
-        candidates: per candidate and polarity: name, flipped, probability, strength_ratio,
-            norm_rms (noise sds), rms_uT, score.
+        lr: the goodness-of-fit likelihood ratio of the best candidate (threshold ``LR_MAX``).
+        candidates: per candidate and polarity, best first: name, flipped, probability,
+            strength_ratio (fitted / registered), norm_rms (noise sds), rms_uT, score.
     """
 
     name: str | None
@@ -55,6 +98,8 @@ class Identification:
     confidence: float
     reason: str = ""
     candidates: list = field(default_factory=list)
+    lr: float = float("nan")
+    free: dict = field(default_factory=dict)
 
     @property
     def known(self) -> bool:
@@ -66,9 +111,285 @@ class Identification:
         return f"{self.name} (upside down)" if self.flipped else self.name
 
 
+def reversed_spec(spec: StickerSpec) -> StickerSpec:
+    """``spec`` with its polarity reversed (the sticker upside down, to first order)."""
+    return replace(spec, remanence=-spec.remanence)
+
+
+def localize_for_identification(arm, mag, spec: StickerSpec, geometry: FingertipGeometry | None = None,
+                                latency: float = 0.0):
+    """An ordinary `model` localization; if it refuses and the reversed polarity explains its
+    scans better, a second one from the same start with the polarity reversed (so the
+    crossing pass runs over an upside-down sticker too).
+
+    Returns (localization, scans of both, reversed: bool); the arm has moved, nothing else."""
+    start = arm.pose().position.copy()
+    loc = ModelLocalizer(geometry=geometry, latency=latency)
+    res = loc.localize(arm, mag, spec)
+    scans = list(loc.last_scans)
+    if res.ok or res.status == "not_found" or not scans:
+        return res, scans, False
+    sigma = noise_sd(np.concatenate([s.field for s in scans]))
+    fits = {}
+    for rev in (False, True):
+        sp = reversed_spec(spec) if rev else spec
+        fits[rev] = loc.fit(scans, sp, StickerFieldModel(sp), spec.frame, sigma, fit_latency=len(scans) > 1)
+    if fits[True] is None or (fits[False] is not None and fits[False]["cost"] <= fits[True]["cost"]):
+        return res, scans, False
+    move_in_steps(arm, start, 0.04)
+    loc2 = ModelLocalizer(geometry=geometry, latency=latency)
+    res2 = loc2.localize(arm, mag, reversed_spec(spec))
+    return (res2 if res2.ok else res), scans + list(loc2.last_scans), True
+
+
+class _Data:
+    """The scans as binned arrays, with the pass of each sample and its fraction along it."""
+
+    def __init__(self, scans, geometry: FingertipGeometry, bin_size: int, sigma):
+        data = [bin_scan(s.valid(), bin_size) for s in scans]
+        data = [d for d in data if len(d["t"]) >= 2]
+        self.pad = np.concatenate([d["pos"] for d in data])
+        self.vel = np.concatenate([d["vel"] for d in data])
+        self.meas = np.concatenate([d["field"] for d in data])
+        self.rot = np.concatenate([np.repeat(geometry.chip_rotation(d["rot"])[None], len(d["t"]), 0) for d in data])
+        self.off = np.concatenate([np.repeat((d["rot"] @ geometry.chip_in_pad().position)[None], len(d["t"]), 0)
+                                   for d in data])
+        self.pass_id = np.concatenate([np.full(len(d["t"]), k) for k, d in enumerate(data)])
+        self.frac = np.concatenate([(d["t"] - d["t"][0]) / max(d["t"][-1] - d["t"][0], 1e-9) for d in data])
+        self.n_pass = len(data)
+        self.w = 1.0 / (np.asarray(sigma) / np.sqrt(bin_size))
+        self.n = len(self.pad)
+
+
+class _Candidate:
+    """One registered sticker in one polarity: its field model and the fit of it."""
+
+    def __init__(self, reg, flipped: bool, spec: StickerSpec, floor: float = STRENGTH_FLOOR):
+        self.reg, self.flipped = reg, flipped
+        # the strength prior: (log centre relative to the registered remanence, sd), centred
+        # on the strength the registration's own localizations saw when it measured that
+        if reg.seen_remanence is not None:
+            sd = max(float(reg.seen_remanence_sd or 0.0) / reg.seen_remanence, floor)
+            self.prior = (float(np.log(reg.seen_remanence / reg.remanence)),
+                          max(sd, FLIPPED_STRENGTH_SD) if flipped else sd)
+        else:
+            self.prior = (0.0, max(reg.remanence_sd / reg.remanence, UNSEEN_STRENGTH_SD))
+        self.spec = reg.as_spec(spec)
+        self.profile = reg.profile(flipped, dipoles=False)
+        self.sign = float(self.profile.polarity)
+        #: one slice: the uniform magnet, which the localization's compiled path evaluates
+        self.uniform = len(self.profile.layers) == 1
+        self._models = {}
+
+    def key(self):
+        """Candidates of one key have the same field up to the strength (one start fit each)."""
+        s = self.spec
+        return (s.shape, s.radius, s.inner_radius, s.outer_radius, s.length, s.width, s.thickness,
+                tuple(np.round(self.profile.layers, 9)), self.flipped)
+
+    def start_model(self):
+        """(spec, model) for the localization's fit: the polarity in the spec's sign if uniform."""
+        if self.uniform:
+            sp = replace(self.spec, remanence=self.sign * self.spec.remanence)
+            return sp, StickerFieldModel(sp)
+        return self.spec, StickerFieldModel(self.spec, self.profile)
+
+    def model(self, eps: float) -> StickerFieldModel:
+        """The field model with every in-plane size scaled by (1 + eps)."""
+        key = round(float(eps), 12)
+        if key not in self._models:
+            if len(self._models) > 8:
+                self._models.clear()
+            s = self.spec
+            sizes = {k: getattr(s, k) * (1 + eps) for k in ("radius", "inner_radius", "outer_radius", "length",
+                                                               "width") if getattr(s, k, None) is not None}
+            self._models[key] = StickerFieldModel(replace(s, **sizes), None if self.uniform else self.profile)
+        return self._models[key]
+
+
+def _unit(d: _Data, cand: _Candidate, F, origin, th, shift=None):
+    """Chip-frame field (N, 3) of the candidate at unit strength for parameters ``th``;
+    ``shift`` (N, 3) m: the pass offsets of each sample, in the base frame."""
+    c = origin + F @ (th[0:3] * MM)
+    frame = tilted_frame(F, th[3], th[4])
+    pts = d.pad - d.vel * th[9] * 1e-3 + d.off
+    if shift is not None:
+        pts = pts + shift
+    b = cand.model(th[10]).local_unit(np.ascontiguousarray((pts - c) @ frame)) @ frame.T
+    if cand.uniform:
+        b = b * cand.sign
+    return np.einsum("nj,nji->ni", b, d.rot)
+
+
+def _fit(d: _Data, cand: _Candidate, F, origin, th0, tau: float, strength_prior, size_sd: float | None,
+         fit_latency: bool, repeat_sd: float, max_iter: int = 12):
+    """Gauss-Newton (Marquardt-damped) fit of one candidate with the pass offsets and the
+    priors (``strength_prior``: (log centre, sd) or None for a free strength; ``size_sd``:
+    sd of the relative size change, or None for a free size); returns dict(x, chi2 (data,
+    scaled by tau), prior, logdet, ...)."""
+    P = d.n_pass
+    n_par = N_GLOBAL + 6 * P
+    free = np.ones(n_par, bool)
+    free[9] = fit_latency
+    x = np.r_[th0, np.zeros(6 * P)]
+    s = np.sqrt(tau)
+    rem = cand.reg.remanence
+    ws = d.w / s
+    # (N, 6P): how each pass offset (start/end, per axis, F coordinates) shifts each sample
+    a_start = (1 - d.frac)
+    a_end = d.frac
+    rows = np.arange(d.n)
+
+    def shifts(x):
+        dl = x[N_GLOBAL:].reshape(P, 2, 3)
+        loc = a_start[:, None] * dl[d.pass_id, 0] + a_end[:, None] * dl[d.pass_id, 1]
+        return loc @ F.T * MM
+
+    def prior_rows(x):
+        r = [x[N_GLOBAL:] * MM / repeat_sd]
+        if strength_prior is not None:
+            r.append([(x[5] - strength_prior[0]) / strength_prior[1]])
+        if size_sd is not None:
+            r.append([x[10] / size_sd])
+        return np.concatenate([np.ravel(v) for v in r])
+
+    def resid(x, unit=None):
+        sh = shifts(x)
+        u = _unit(d, cand, F, origin, x, sh) if unit is None else unit
+        pred = rem * np.exp(x[5]) * u + x[6:9] * UT
+        return np.r_[((pred - d.meas) * ws).ravel(), prior_rows(x)], u
+
+    def jac(x, u0):
+        br = rem * np.exp(x[5])
+        sh = shifts(x)
+        J = np.zeros((d.n, 3, n_par))
+        for i, h in STEPS.items():
+            if not free[i]:
+                continue
+            xp = x.copy()
+            xp[i] += h
+            J[:, :, i] = br * (_unit(d, cand, F, origin, xp, sh) - u0) / h
+        J[:, :, 5] = br * u0
+        for a in range(3):
+            J[:, a, 6 + a] = UT
+        # a pass offset moves its samples: the same as moving the sticker the other way
+        Jc = -J[:, :, 0:3]
+        for p in range(P):
+            m = d.pass_id == p
+            base = N_GLOBAL + 6 * p
+            J[m, :, base:base + 3] = Jc[m] * a_start[m, None, None]
+            J[m, :, base + 3:base + 6] = Jc[m] * a_end[m, None, None]
+        J = (J * ws[None, :, None]).reshape(d.n * 3, n_par)
+        Jp = np.zeros((len(prior_rows(x)), n_par))
+        Jp[np.arange(6 * P), N_GLOBAL + np.arange(6 * P)] = MM / repeat_sd
+        k = 6 * P
+        if strength_prior is not None:
+            Jp[k, 5] = 1.0 / strength_prior[1]
+            k += 1
+        if size_sd is not None:
+            Jp[k, 10] = 1.0 / size_sd
+        return np.vstack([J, Jp])[:, free]
+
+    del rows
+    r, u = resid(x)
+    cost = float(r @ r)
+    lam = 1e-3
+    for _ in range(max_iter):
+        J = jac(x, u)
+        H = J.T @ J
+        g = J.T @ r
+        dg = np.maximum(np.diag(H), 1e-12 * np.max(np.diag(H)))
+        done = False
+        for _ in range(8):
+            try:
+                step = np.linalg.solve(H + lam * np.diag(dg), -g)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            xn = x.copy()
+            xn[free] += step
+            xn[3:5] = np.clip(xn[3:5], -0.35, 0.35)
+            xn[10] = np.clip(xn[10], -0.4, 0.4)
+            rn, un = resid(xn)
+            cn = float(rn @ rn)
+            if cn <= cost:
+                break
+            lam *= 10
+        else:
+            done = True
+        if done:
+            break
+        dc = cost - cn
+        x, r, u, cost = xn, rn, un, cn
+        lam = max(lam / 10, 1e-9)
+        if dc < 1e-3 * max(1.0, 1e-6 * cost):
+            break
+    J = jac(x, u)
+    H = J.T @ J
+    sign, logdet = np.linalg.slogdet(H)
+    n_data = d.n * 3
+    data_r = r[:n_data]
+    chi2 = float(data_r @ data_r)
+    sig = rem * np.exp(x[5]) * u
+    return {"x": x, "chi2": chi2, "prior": float(r[n_data:] @ r[n_data:]), "cost": cost,
+            "logdet": float(logdet) if sign > 0 else float("inf"),
+            "norm_rms": float(np.sqrt(chi2 * tau / n_data)),
+            "rms": float(np.sqrt(np.mean(((data_r * s).reshape(-1, 3) / d.w) ** 2))),
+            "signal_rms": float(np.sqrt(np.mean(sig**2))), "strength_ratio": float(np.exp(x[5])),
+            "size_change": float(x[10])}
+
+
+def _start(scans, spec, cands, geometry, latency):
+    """Starting fits of every candidate (the ordinary localization's fit from its own grid
+    start, then again from the best candidate's pose: a grid can leave one in a poorer
+    minimum); returns (fits, data, residual scale tau, fit_latency), data None if none converged."""
+    F = spec.frame
+    sigma = noise_sd(np.concatenate([s.field for s in scans]))
+    loc = ModelLocalizer(geometry=geometry, latency=latency)
+    fit_latency = len(scans) > 1
+    keys = list(dict.fromkeys(c.key() for c in cands))
+    first = {c.key(): c for c in reversed(cands)}
+    models = {k: first[k].start_model() for k in keys}
+    fits = {k: loc.fit(scans, *models[k], F, sigma, fit_latency=fit_latency) for k in keys}
+    ok = [f for f in fits.values() if f is not None]
+    if not ok:
+        return [None] * len(cands), None, 1.0, fit_latency
+    lead = min(ok, key=lambda f: f["cost"])
+    for k in keys:
+        g = loc.fit(scans, *models[k], F, sigma, fit_latency=fit_latency, init=lead)
+        if g is not None and (fits[k] is None or g["cost"] < fits[k]["cost"]):
+            fits[k] = g
+    tau = max(1.0, min(f["norm_rms"] for f in ok) ** 2)
+    return [fits[c.key()] for c in cands], _Data(scans, geometry, loc.bin_size, sigma), tau, fit_latency
+
+
+def _theta0(f, cand, F, origin):
+    """The candidate's starting parameters from a start fit (of it, or of a candidate of the same key)."""
+    strength = np.log(max(abs(f["remanence"]), 1e-12) / cand.reg.remanence)
+    return np.r_[F.T @ (f["center"] - origin) / MM, f["x"][3:5], strength, f["x"][6:9], f["latency"] * 1e3, 0.0]
+
+
+def seen_strength(scans, spec: StickerSpec, reg, geometry: FingertipGeometry | None = None,
+                  latency: float = 0.0, arm_repeatability: float = ARM_REPEATABILITY) -> float | None:
+    """The remanence (T) that identification's model of ``reg`` (right side up, strength free)
+    finds from an ordinary localization's ``scans`` of it; None if the fit fails."""
+    geometry = geometry or FingertipGeometry()
+    scans = [s for s in scans if len(s.valid()) >= 8]
+    if not scans:
+        return None
+    c = _Candidate(reg, False, spec)
+    fits, d, tau, fit_latency = _start(scans, spec, [c], geometry, latency)
+    if d is None or fits[0] is None:
+        return None
+    origin = d.pad.mean(axis=0)
+    g = _fit(d, c, spec.frame, origin, _theta0(fits[0], c, spec.frame, origin), tau, None, SIZE_SD, fit_latency,
+             arm_repeatability / 2)
+    return float(reg.remanence * g["strength_ratio"])
+
+
 def identify(scans, spec: StickerSpec, registered, geometry: FingertipGeometry | None = None,
-             latency: float = 0.0, strength_tol: float = STRENGTH_TOL,
-             strength_scatter: float = STRENGTH_SCATTER) -> Identification:
+             latency: float = 0.0, strength_floor: float = STRENGTH_FLOOR, lr_max: float = LR_MAX,
+             arm_repeatability: float = ARM_REPEATABILITY) -> Identification:
     """Identify the sticker seen in ``scans`` (a localization's, e.g. ``ModelLocalizer.last_scans``).
 
     Args:
@@ -76,67 +397,80 @@ def identify(scans, spec: StickerSpec, registered, geometry: FingertipGeometry |
         spec: the sticker as its user knows it (its face normal gives the frame).
         registered: the catalog's `RegisteredSticker` entries.
         geometry: the fingertip calibration's geometry. latency: believed latency, s.
-        strength_tol: largest accepted relative strength difference from the best match.
-        strength_scatter: relative sd of a localization's fitted remanence.
+        strength_floor: smallest relative sd of a registered strength assumed.
+        lr_max: goodness-of-fit threshold (see the module docstring).
+        arm_repeatability: m; each pass's offset has a prior sd of half of it per axis.
     """
     geometry = geometry or FingertipGeometry()
     registered = list(registered)
     if not registered:
         return Identification(None, False, 1.0, "the catalog is empty")
+    scans = [s for s in scans if len(s.valid()) >= 8]
+    if not scans:
+        return Identification(None, False, 1.0, "no scans to identify from")
     F = spec.frame
-    sigma = noise_sd(np.concatenate([s.field for s in scans]))
-    loc = ModelLocalizer(geometry=geometry, latency=latency)
-    # every candidate from its own grid start, then again from the best candidate's pose
-    # (a start grid can leave one candidate in a poorer minimum): the better of the two
-    cands = [(reg, flipped, reg.as_spec(spec)) for reg in registered for flipped in (False, True)]
-    # slices only: refinement dipoles describe any sticker's small misfit about as well as
-    # their own (measured: another sticker's dipoles fitted better), so they would vote
-    # for flexibility, not identity; size, polarity and strength decide
-    models = [StickerFieldModel(c, reg.profile(fl, dipoles=False)) for reg, fl, c in cands]
-    fits = [loc.fit(scans, c, m, F, sigma, fit_latency=len(scans) > 1) for (_, _, c), m in zip(cands, models)]
-    ok = [f for f in fits if f is not None]
-    if ok:
-        lead = min(ok, key=lambda f: f["cost"])
-        for i, ((_, _, c), m) in enumerate(zip(cands, models)):
-            g = loc.fit(scans, c, m, F, sigma, fit_latency=len(scans) > 1, init=lead)
-            if g is not None and (fits[i] is None or g["cost"] < fits[i]["cost"]):
-                fits[i] = g
+    cands = [_Candidate(reg, flipped, spec, strength_floor) for reg in registered for flipped in (False, True)]
+    fits, d, tau, fit_latency = _start(scans, spec, cands, geometry, latency)
+    if d is None:
+        return Identification(None, False, 1.0, "no candidate fit converged")
+    origin = d.pad.mean(axis=0)
+    repeat_sd = arm_repeatability / 2
     rows = []
-    for (reg, flipped, cand), f in zip(cands, fits):
-        if True:
-            if f is None:
-                continue
-            n_res = sum(len(s.valid()) // loc.bin_size for s in scans) * 3
-            ratio = f["remanence"] / reg.remanence
-            z = np.log(ratio) / strength_scatter
-            chi2 = f["norm_rms"] ** 2 * n_res
-            rows.append({"name": reg.name, "flipped": flipped, "strength_ratio": float(ratio),
-                         "norm_rms": f["norm_rms"], "rms_uT": f["rms"] * 1e6, "relative_rms": f["rms"] / f["signal_rms"],
-                         "chi2": chi2, "z": z, "fit": f})
+    for c, f in zip(cands, fits):
+        if f is None:
+            continue
+        g = _fit(d, c, F, origin, _theta0(f, c, F, origin), tau, c.prior, SIZE_SD, fit_latency, repeat_sd)
+        rows.append({"name": c.reg.name, "flipped": c.flipped, "strength_ratio": g["strength_ratio"],
+                     "norm_rms": g["norm_rms"], "rms_uT": g["rms"] / UT,
+                     "relative_rms": g["rms"] / max(g["signal_rms"], 1e-30),
+                     "score": g["chi2"] + g["prior"] + g["logdet"], "_fit": g, "_cand": c})
     if not rows:
         return Identification(None, False, 1.0, "no candidate fit converged")
-    best_norm = min(r["norm_rms"] for r in rows)
-    temp = max(best_norm**2, 1.0) * MISMATCH_CORRELATION
-    chi = np.array([r["chi2"] for r in rows])
-    s = 0.5 * ((chi - chi.min()) / temp + np.array([r["z"] for r in rows]) ** 2)
-    for r, sk in zip(rows, s):
-        r["score"] = float(sk)
-    p = np.exp(-(s - s.min()))
+    s = np.array([r["score"] for r in rows])
+    p = np.exp(-0.5 * (s - s.min()))
     p /= p.sum()
     for r, pk in zip(rows, p):
         r["probability"] = float(pk)
-    order = np.argsort(-p)
-    rows = [rows[i] for i in order]
+    rows.sort(key=lambda r: -r["probability"])
     best = rows[0]
-    public = [{k: v for k, v in r.items() if k != "fit"} for r in rows]
-    off = abs(np.log(best["strength_ratio"]))
-    if off > np.log1p(strength_tol):
-        conf = float(1 - 2 * norm.sf((off - np.log1p(strength_tol)) / strength_scatter))
-        return Identification(None, False, max(conf, 0.0), f"closest is {best['name']}"
-                              f"{' upside down' if best['flipped'] else ''} but {100 * (best['strength_ratio'] - 1):+.1f} % "
-                              f"in strength (allowed +-{100 * strength_tol:.0f} %)", public)
-    if best["norm_rms"] > 4.0 and best["relative_rms"] > 0.06:
-        return Identification(None, False, 1.0, f"no registered sticker explains the field (best {best['name']}: "
-                              f"residual {best['rms_uT']:.1f} uT RMS, {100 * best['relative_rms']:.0f} % of the signal)",
-                              public)
-    return Identification(best["name"], best["flipped"], best["probability"], "", public)
+    # goodness of fit: the best candidate against itself with strength and size free
+    g0, c0 = best["_fit"], best["_cand"]
+    free = _fit(d, c0, F, origin, g0["x"][:N_GLOBAL].copy(), tau, None, None, fit_latency, repeat_sd)
+    lr = max(0.0, (g0["chi2"] + g0["prior"]) - (free["chi2"] + free["prior"]))
+    public = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
+    fr = {"strength_ratio": free["strength_ratio"], "size_change": free["size_change"],
+          "strength_ratio_prior": g0["strength_ratio"], "norm_rms": free["norm_rms"]}
+    label = f"{best['name']}{' upside down' if best['flipped'] else ''}"
+    if best["norm_rms"] > MAX_NORM_RMS and best["relative_rms"] > MAX_RELATIVE_RMS:
+        return Identification(None, False, best["probability"], f"no registered sticker explains the field (best "
+                              f"{label}: residual {best['rms_uT']:.1f} uT RMS, {100 * best['relative_rms']:.0f} % "
+                              "of the signal)", public, lr, fr)
+    if lr > lr_max:
+        return Identification(None, False, best["probability"], f"closest is {label}, but a sticker "
+                              f"{100 * (free['strength_ratio'] - 1):+.1f} % in strength and "
+                              f"{100 * free['size_change']:+.1f} % in size explains the field better "
+                              f"(likelihood ratio {lr:.1f} > {lr_max:g})", public, lr, fr)
+    return Identification(best["name"], best["flipped"], best["probability"], "", public, lr, fr)
+
+
+def identify_sticker(arm, mag, spec: StickerSpec, registered, geometry: FingertipGeometry | None = None,
+                     latency: float = 0.0, min_confidence: float = 0.9, max_extra: int = 2,
+                     standoff: float = 6 * MM, **kw):
+    """The whole procedure: :func:`localize_for_identification`, then :func:`identify`; while
+    the answer is a registered sticker with a probability under ``min_confidence`` (two
+    candidates the scans cannot tell apart: a weak pass, a far start), one more pass over
+    the localized face at ``standoff`` (never on an untrusted estimate: only if the
+    localization succeeded), alternately along v and u, up to ``max_extra`` passes.
+
+    Returns (Identification, scans, arm motion s)."""
+    registered = list(registered)
+    t0 = arm.now()
+    res, scans, _ = localize_for_identification(arm, mag, spec, geometry, latency)
+    ans = identify(scans, spec, registered, geometry, latency, **kw)
+    u, v, n = spec.frame.T
+    for k in range(max_extra):
+        if not (res.ok and ans.known and ans.confidence < min_confidence):
+            break
+        scans.append(line_scan(arm, mag, res.center + n * standoff, (v, u)[k % 2], 30 * MM, 0.02, latency))
+        ans = identify(scans, spec, registered, geometry, latency, **kw)
+    return ans, scans, arm.now() - t0

@@ -28,7 +28,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import CalibrationError, ConfigError
-from ..localize.common import line_scan, noise_sd
+from ..localize.common import line_scan, move_in_steps, noise_sd
 from ..localize.field_model import FieldProfile, dipole_unit, layer_unit, tilted_frame
 from ..localize.model import ModelLocalizer, bin_scan
 from ..sensors.geometry import FingertipGeometry
@@ -68,6 +68,13 @@ class RegisteredSticker:
         model: the kept candidate's name. heldout_rms: {candidate: held-out residual RMS, T}.
         residual_rms: T; signal_rms: T (of the sticker's own field over the scans).
         motion_time: s of arm motion the registration took.
+        seen_remanence: the strength the identification's model finds from the scans of an
+            ordinary localization of this sticker (the mean over the registration's own
+            localizations), T; None if not measured. It differs from ``remanence`` by a few
+            percent: a uniform or sliced model fitted to two passes sees the sticker's
+            imperfections (clumps, settling) as a different strength than the raster does.
+        seen_remanence_sd: sd of one localization's ``seen_remanence``, T (scatter of the
+            registration's localizations).
     """
 
     name: str
@@ -85,6 +92,8 @@ class RegisteredSticker:
     residual_rms: float = 0.0
     signal_rms: float = 1.0
     motion_time: float = 0.0
+    seen_remanence: float | None = None
+    seen_remanence_sd: float | None = None
 
     # ------------------------------------------------------------------ use
     def profile(self, flipped: bool = False, dipoles: bool = True) -> FieldProfile:
@@ -141,6 +150,9 @@ class RegisteredSticker:
                    "heldout_rms_uT": {k: v / UT for k, v in self.heldout_rms.items()},
                    "residual_rms_uT": self.residual_rms / UT, "signal_rms_uT": self.signal_rms / UT,
                    "motion_time_s": self.motion_time}
+        if self.seen_remanence is not None:
+            payload["seen_remanence_uT"] = self.seen_remanence / UT
+            payload["seen_remanence_sd_uT"] = float(self.seen_remanence_sd or 0.0) / UT
         return files.save(path, KIND, payload, {"score": self.quality()}, force=force)
 
     @classmethod
@@ -158,6 +170,9 @@ class RegisteredSticker:
                       {k: float(v) * UT for k, v in p.get("heldout_rms_uT", {}).items()},
                       float(p["residual_rms_uT"]) * UT, float(p["signal_rms_uT"]) * UT,
                       float(p.get("motion_time_s", 0.0)))
+            if "seen_remanence_uT" in p:
+                reg.seen_remanence = float(p["seen_remanence_uT"]) * UT
+                reg.seen_remanence_sd = float(p["seen_remanence_sd_uT"]) * UT
         except (KeyError, TypeError, ValueError) as e:
             raise CalibrationError(f"{path}: [payload] is incomplete or malformed ({e})") from None
         sizes_ok = all(np.isfinite(v) and 0 < v < 0.2 for v in (*reg.sizes.values(), reg.thickness))
@@ -169,9 +184,12 @@ class RegisteredSticker:
                 or abs(L.mean() - 1.0) > 1e-3 or np.any(L < -0.5)):
             raise CalibrationError(f"{path}: [payload] layers must be 1 to 10 finite relative remanences of "
                                    f"mean 1 (and as many layers_sd); instead received {L.tolist()}")
-        if not (10 * UT < reg.remanence < 10.0) or len(reg.dipole_moments) != len(reg.dipole_positions):
-            raise CalibrationError(f"{path}: [payload] remanence_uT must be 10 uT to 10 T and each dipole "
-                                   "needs a position and a moment")
+        seen_ok = reg.seen_remanence is None or (0.5 * reg.remanence < reg.seen_remanence < 2 * reg.remanence
+                                                 and 0 <= reg.seen_remanence_sd < reg.seen_remanence)
+        if (not (10 * UT < reg.remanence < 10.0) or len(reg.dipole_moments) != len(reg.dipole_positions)
+                or not seen_ok):
+            raise CalibrationError(f"{path}: [payload] remanence_uT must be 10 uT to 10 T, seen_remanence_uT "
+                                   "within 0.5x to 2x of it, and each dipole needs a position and a moment")
         return reg
 
 
@@ -329,8 +347,14 @@ def _uncertainty(prob, f):
     return cov[6:, 6:], norm_rms
 
 
+#: lateral start offsets (u, v) of the registration's extra ordinary localizations, m, at
+#: the first localization's standoff
+VIEW_STARTS = ((6 * MM, -6 * MM), (-6 * MM, 6 * MM))
+
+
 def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: FingertipGeometry | None = None,
-                     latency: float = 0.0, progress=None, max_shift: float = 0.3 * MM) -> RegisteredSticker:
+                     latency: float = 0.0, progress=None, max_shift: float = 0.3 * MM,
+                     views=VIEW_STARTS) -> RegisteredSticker:
     """The whole procedure: localize, record the raster, choose and fit the personal model.
 
     Args:
@@ -338,6 +362,9 @@ def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: Fingertip
         geometry: the fingertip calibration's geometry (nominal if None).
         latency: believed sensor latency, s (a starting value; the fit refines it).
         max_shift: largest accepted shift between the first pass and its repeat, m.
+        views: start offsets (u, v) m of the extra ordinary localizations after the raster;
+            with the first one, they measure the strength identification will see
+            (``seen_remanence``). Empty: not measured.
     Raises:
         CalibrationError when the data cannot support a registration; nothing is written.
     """
@@ -346,12 +373,31 @@ def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: Fingertip
                                "tube (radial magnetization)")
     geometry = geometry or FingertipGeometry()
     t0 = arm.now()
-    loc = ModelLocalizer(geometry=geometry, latency=latency).localize(arm, mag, spec)
+    start = arm.pose().position.copy()
+    first = ModelLocalizer(geometry=geometry, latency=latency)
+    loc = first.localize(arm, mag, spec)
     if not loc.ok:
         raise CalibrationError(f"registration needs the sticker localized first: {loc.status}, {loc.reason}")
     scans = record(arm, mag, spec, loc.center, latency=latency, progress=progress)
+    view_scans = [list(first.last_scans)]
+    u, v, n = spec.frame.T
+    height = max((start - loc.center) @ n, 5 * MM)
+    for du, dv in views:
+        move_in_steps(arm, loc.center + n * height + u * du + v * dv, 0.04)
+        other = ModelLocalizer(geometry=geometry, latency=latency)
+        if other.localize(arm, mag, spec).ok:
+            view_scans.append(list(other.last_scans))
     motion = arm.now() - t0
-    return fit_registration(scans, name, spec, loc.center, geometry, motion, max_shift)
+    reg = fit_registration(scans, name, spec, loc.center, geometry, motion, max_shift)
+    if views:
+        from .identify import seen_strength
+
+        seen = [seen_strength(vs, spec, reg, geometry, latency) for vs in view_scans]
+        seen = [x for x in seen if x is not None]
+        if len(seen) >= 2:
+            reg.seen_remanence = float(np.mean(seen))
+            reg.seen_remanence_sd = float(np.std(seen, ddof=1))
+    return reg
 
 
 def fit_registration(scans, name, spec, center0, geometry, motion_time=0.0, max_shift=0.3 * MM):

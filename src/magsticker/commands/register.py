@@ -59,6 +59,9 @@ def cmd_register(args) -> int:
     print("held-out residual RMS (uT): " + ", ".join(f"{k} {v * 1e6:.3f}" for k, v in reg.heldout_rms.items()))
     print(f"residual {reg.residual_rms * 1e6:.2f} uT RMS of {reg.signal_rms * 1e6:.1f} uT signal; "
           f"{reg.motion_time:.1f} s of arm motion")
+    if reg.seen_remanence is not None:
+        print(f"strength an ordinary localization sees: {reg.seen_remanence * 1e6:.0f} +- "
+              f"{reg.seen_remanence_sd * 1e6:.0f} uT (identification's prior)")
     print(f"simulation truth: remanence {world.stickers[spec.name].remanence * 1e6:.0f} uT")
     print(f"wrote {Catalog(args.catalog).add(reg, force=args.force)}")
     return 0
@@ -66,10 +69,9 @@ def cmd_register(args) -> int:
 
 def cmd_identify(args) -> int:
     from ..calibrate.catalog import Catalog
-    from ..calibrate.identify import identify
+    from ..calibrate.identify import identify_sticker
     from ..cli import _progress
     from ..errors import CalibrationError
-    from ..localize.model import ModelLocalizer
     from ..localize.trials import start_offsets, user_view
     from ..robots.pose import Pose, facing_rotation
     from ..world.fast import FastWorld
@@ -90,11 +92,10 @@ def cmd_identify(args) -> int:
         for i, off in enumerate(offsets):
             start = Pose(spec.center + spec.frame @ off, facing_rotation(spec.normal))
             w = FastWorld(scene, trial_seed=seed * 100_003 + i, start=start)
-            loc = ModelLocalizer(geometry=geo)
-            loc.localize(w.arm, w.magnetometer, user_view(spec))
-            answers.append(identify(loc.last_scans, user_view(spec), entries, geometry=geo))
+            answers.append(identify_sticker(w.arm, w.magnetometer, user_view(spec), entries, geometry=geo)[0])
             cb(i + 1, len(offsets))
     for i, a in enumerate(answers):
         extra = f" ({a.reason})" if a.reason else ""
-        print(f"trial {i}: {a.label()}, confidence {a.confidence:.3f}{extra}")
+        print(f"trial {i}: {a.label()}, confidence {a.confidence:.3f}, goodness-of-fit likelihood ratio "
+              f"{a.lr:.1f}{extra}")
     return 0
