@@ -238,7 +238,6 @@ def _fit(d: _Data, cand: _Candidate, F, origin, th0, tau: float, strength_prior,
     # (N, 6P): how each pass offset (start/end, per axis, F coordinates) shifts each sample
     a_start = (1 - d.frac)
     a_end = d.frac
-    rows = np.arange(d.n)
 
     def shifts(x):
         dl = x[N_GLOBAL:].reshape(P, 2, 3)
@@ -290,7 +289,6 @@ def _fit(d: _Data, cand: _Candidate, F, origin, th0, tau: float, strength_prior,
             Jp[k, 10] = 1.0 / size_sd
         return np.vstack([J, Jp])[:, free]
 
-    del rows
     r, u = resid(x)
     cost = float(r @ r)
     lam = 1e-3
