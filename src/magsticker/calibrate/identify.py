@@ -68,6 +68,10 @@ ARM_REPEATABILITY = 0.1 * MM
 #: goodness-of-fit threshold on the likelihood ratio against a free strength and size
 #: (in units of the residual scale); set on held-out trials (seed 11)
 LR_MAX = 14.0
+#: sd of the free fit's log strength above which identification takes one more pass (the
+#: scans then cannot tell strength from distance well enough for 10 % neighbours); set on
+#: held-out trials (seed 11)
+MAX_STRENGTH_SD = 0.03
 #: a best fit leaving more than this many noise sds and this fraction of the signal is no match
 MAX_NORM_RMS, MAX_RELATIVE_RMS = 4.0, 0.06
 
@@ -325,6 +329,10 @@ def _fit(d: _Data, cand: _Candidate, F, origin, th0, tau: float, strength_prior,
     J = jac(x, u)
     H = J.T @ J
     sign, logdet = np.linalg.slogdet(H)
+    try:  # sd of the log strength (its column among the free parameters)
+        strength_sd = float(np.sqrt(max(np.linalg.inv(H)[int(free[:5].sum()), int(free[:5].sum())], 0.0)))
+    except np.linalg.LinAlgError:
+        strength_sd = float("inf")
     n_data = d.n * 3
     data_r = r[:n_data]
     chi2 = float(data_r @ data_r)
@@ -334,7 +342,7 @@ def _fit(d: _Data, cand: _Candidate, F, origin, th0, tau: float, strength_prior,
             "norm_rms": float(np.sqrt(chi2 * tau / n_data)),
             "rms": float(np.sqrt(np.mean(((data_r * s).reshape(-1, 3) / d.w) ** 2))),
             "signal_rms": float(np.sqrt(np.mean(sig**2))), "strength_ratio": float(np.exp(x[5])),
-            "size_change": float(x[10])}
+            "size_change": float(x[10]), "strength_sd": strength_sd}
 
 
 def _start(scans, spec, cands, geometry, latency):
@@ -437,7 +445,8 @@ def identify(scans, spec: StickerSpec, registered, geometry: FingertipGeometry |
     lr = max(0.0, (g0["chi2"] + g0["prior"]) - (free["chi2"] + free["prior"]))
     public = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
     fr = {"strength_ratio": free["strength_ratio"], "size_change": free["size_change"],
-          "strength_ratio_prior": g0["strength_ratio"], "norm_rms": free["norm_rms"]}
+          "strength_ratio_prior": g0["strength_ratio"], "norm_rms": free["norm_rms"],
+          "strength_sd": free["strength_sd"]}
     label = f"{best['name']}{' upside down' if best['flipped'] else ''}"
     if best["norm_rms"] > MAX_NORM_RMS and best["relative_rms"] > MAX_RELATIVE_RMS:
         return Identification(None, False, best["probability"], f"no registered sticker explains the field (best "
@@ -452,13 +461,15 @@ def identify(scans, spec: StickerSpec, registered, geometry: FingertipGeometry |
 
 
 def identify_sticker(arm, mag, spec: StickerSpec, registered, geometry: FingertipGeometry | None = None,
-                     latency: float = 0.0, min_confidence: float = 0.9, max_extra: int = 2,
-                     standoff: float = 6 * MM, **kw):
+                     latency: float = 0.0, min_confidence: float = 0.9, max_strength_sd: float = MAX_STRENGTH_SD,
+                     max_extra: int = 2, standoff: float = 6 * MM, **kw):
     """The whole procedure: :func:`localize_for_identification`, then :func:`identify`; while
     the answer is a registered sticker with a probability under ``min_confidence`` (two
-    candidates the scans cannot tell apart: a weak pass, a far start), one more pass over
-    the localized face at ``standoff`` (never on an untrusted estimate: only if the
-    localization succeeded), alternately along v and u, up to ``max_extra`` passes.
+    candidates the scans cannot tell apart: a weak pass, a far start), or the scans fix
+    the strength only within ``max_strength_sd`` or worse (the goodness-of-fit test could
+    not tell a sticker 10 % stronger), one more pass over the localized face at
+    ``standoff`` (never on an untrusted estimate: only if the localization succeeded),
+    alternately along v and u, up to ``max_extra`` passes.
 
     Returns (Identification, scans, arm motion s)."""
     registered = list(registered)
@@ -467,7 +478,8 @@ def identify_sticker(arm, mag, spec: StickerSpec, registered, geometry: Fingerti
     ans = identify(scans, spec, registered, geometry, latency, **kw)
     u, v, n = spec.frame.T
     for k in range(max_extra):
-        if not (res.ok and ans.known and ans.confidence < min_confidence):
+        weak = ans.free.get("strength_sd", 0.0) > max_strength_sd
+        if not (res.ok and ans.known and (ans.confidence < min_confidence or weak)):
             break
         scans.append(line_scan(arm, mag, res.center + n * standoff, (v, u)[k % 2], 30 * MM, 0.02, latency))
         ans = identify(scans, spec, registered, geometry, latency, **kw)
