@@ -5,6 +5,13 @@ once with the magnetic stop (contact/minimum_contact.py, detector chosen by name
 once with the 20 N baseline in a fresh world with the same truth and noise seed, lifts,
 and records the final widths, whether the object was held and whether it was crushed.
 Figures in the JSON are means over trials (DESIGN.md "Contact JSON").
+
+Each trial's object stands off the grasp centre along the closing axis by
+``world.grasp.placement_offset(seed, trial)`` (uniform in +- ``PLACEMENT_HALF_WIDTH``,
+1.75 mm; ``placement=0`` centres it), the same in both grasps. The default magnetic stop
+is ``pinch`` (contact/minimum_contact.py) closing at 0.05 mm/s of width with the chip at
+its full 240 Hz (DIG_FILT 4, OSR 0, the paper's filter), from 3 mm plus twice the
+placement half-width above the expected width (where the object may first be touched).
 """
 
 from __future__ import annotations
@@ -15,20 +22,40 @@ import numpy as np
 
 from ..contact.minimum_contact import minimum_contact_grasp
 from ..units import MM, UT
-from ..world.grasp import OBJECTS, GraspWorld
+from ..world.grasp import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, placement_offset
 
 #: the paper's differences, magnetic minus baseline width, mm (Section V.B)
 PAPER_DIFFERENCE_MM = {"key": 1.03, "glass_bottle": 1.31, "squeeze_bottle": 15.79}
+#: the default magnetic stop's closing: speed m/s of width, chip rate Hz, margin m
+PINCH_SPEED, PINCH_RATE_HZ, PINCH_MARGIN = 0.05e-3, 240.0, 3e-3
 
 
-def grasp_pair(name: str, seed: int, trial: int, detector: str = "step", digital_filter: int = 4,
-               rate_hz: float = 100.0, **options) -> dict:
-    """One magnetic grasp and one baseline grasp of object ``name``; widths m, forces N."""
-    w = GraspWorld(name, seed=seed, trial_seed=trial, digital_filter=digital_filter, rate_hz=rate_hz)
+def default_options(detector: str, placement: float) -> dict:
+    """Closing options of a detector for Figure 3 (``pinch``: slow, continuous, from far
+    enough out for the placement spread; the others: their defaults)."""
+    if detector == "pinch":
+        return {"speed": PINCH_SPEED, "rate_hz": PINCH_RATE_HZ,
+                "start_margin": PINCH_MARGIN + 2 * placement,
+                "detector_options": {"stride": 8}}
+    return {}
+
+
+def grasp_pair(name: str, seed: int, trial: int, detector: str = "pinch", digital_filter: int = 4,
+               rate_hz: float = 100.0, offset: float = 0.0, start_margin: float | None = None,
+               **options) -> dict:
+    """One magnetic grasp and one baseline grasp of object ``name`` standing ``offset`` m
+    off the grasp centre; widths m, forces N."""
+    w = GraspWorld(name, seed=seed, trial_seed=trial, digital_filter=digital_filter, rate_hz=rate_hz,
+                   offset=offset)
+    if start_margin is not None:
+        options["start_width"] = w.object.width + start_margin
+        options.setdefault("presence_margin", 0.6 * start_margin)
+        options.setdefault("presence_rise", 5e-6)
     r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, detector=detector,
                               arm=w.arm, **options)
     om = w.outcome()
-    b = GraspWorld(name, seed=seed, trial_seed=trial, digital_filter=digital_filter, rate_hz=rate_hz)
+    b = GraspWorld(name, seed=seed, trial_seed=trial, digital_filter=digital_filter, rate_hz=rate_hz,
+                   offset=offset)
     b.gripper.move(w.object.width + 0.012)
     b.gripper.grasp(b.object.width, speed=0.02, force=20.0, epsilon_inner=0.05, epsilon_outer=0.05)
     width_b = b.gripper.width()
@@ -36,18 +63,29 @@ def grasp_pair(name: str, seed: int, trial: int, detector: str = "step", digital
     bz_b = float(np.mean([b.magnetometer.read().field[2] for _ in range(10)]))
     ob = b.lift()
     return {"magnetic": r, "outcome_magnetic": om, "width_baseline": width_b, "bz_baseline": bz_b,
-            "outcome_baseline": ob, "contact_width": w.object.width}
+            "outcome_baseline": ob, "contact_width": w.load.contact_width,
+            "pinch_width": w.object.width, "offset": offset}
 
 
-def run(trials: int = 3, seed: int = 1, detector: str = "step", out: str | None = None,
-        digital_filter: int = 4, rate_hz: float = 100.0, progress=None, **options) -> dict:
-    """Figure 3 for every object; returns the contact JSON (plus per-trial detail)."""
+def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None = None,
+        digital_filter: int = 4, rate_hz: float | None = None, progress=None,
+        placement: float = PLACEMENT_HALF_WIDTH, objects_only=None, **options) -> dict:
+    """Figure 3 for every object (or those named in ``objects_only``); returns the contact
+    JSON (plus per-trial detail). ``placement``: half-width of the objects' placement
+    spread, m (0: centred). Other keyword arguments go to ``minimum_contact_grasp`` and
+    override the detector's defaults (:func:`default_options`)."""
+    opts = default_options(detector, placement)
+    opts.update(options)
+    rate = float(opts.pop("rate_hz", 100.0) if rate_hz is None else rate_hz)
+    opts.pop("rate_hz", None)
     objects, pairs = {}, {}
-    total, done = trials * len(OBJECTS), 0
-    for name in OBJECTS:
+    names = list(objects_only or OBJECTS)
+    total, done = trials * len(names), 0
+    for name in names:
         rows = []
         for k in range(trials):
-            rows.append(grasp_pair(name, seed, k, detector, digital_filter, rate_hz, **options))
+            rows.append(grasp_pair(name, seed, k, detector, digital_filter, rate,
+                                   offset=placement_offset(seed, k, placement), **dict(opts)))
             done += 1
             if progress:
                 progress(done, total)
@@ -66,11 +104,16 @@ def run(trials: int = 3, seed: int = 1, detector: str = "step", out: str | None 
             "grip_force_magnetic_N": float(np.mean([p["outcome_magnetic"].grip_force for p in rows])),
             "grip_force_baseline_N": float(np.mean([p["outcome_baseline"].grip_force for p in rows])),
             "contact_width_mm": float(rows[0]["contact_width"] / MM),
+            "offsets_mm": [float(p["offset"] / MM) for p in rows],
+            "first_contact_widths_mm": [float(p["contact_width"] / MM) for p in rows],
+            "pinch_width_mm": float(rows[0]["pinch_width"] / MM),
             "statuses": [p["magnetic"].status for p in rows],
             "reasons": [p["magnetic"].reason for p in rows],
         }
     result = {"objects": objects, "trials": int(trials), "seed": int(seed), "detector": detector,
-              "sensor": {"digital_filter": digital_filter, "rate_hz": rate_hz}}
+              "sensor": {"digital_filter": digital_filter, "rate_hz": rate},
+              "placement_half_width_mm": placement / MM,
+              "closing_speed_mm_s": opts.get("speed", 0.004) / MM if detector != "step" else None}
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
         result["figure"] = str(plot(pairs, Path(out) / "fig3.png"))

@@ -43,7 +43,7 @@ import numpy as np
 from ..contact.detect import KinkDetector, KinkPlan, StepGradientDetector, hinge_statistics
 from ..contact.rules import Channel
 from ..units import MM, UT
-from ..world.grasp import OBJECTS, GraspWorld, ObjectLoad, truth_mechanics
+from ..world.grasp import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
 
 TARGET = 0.3 * MM  #: declared within this of the true first contact
 CONTACT_SPREAD = 1.0 * MM  #: true contact width within expected +- this
@@ -366,8 +366,9 @@ def main(argv=None) -> int:
     p.add_argument("--settings", nargs="+", default=["paper", "fast"], choices=list(SETTINGS))
     p.add_argument("--out", default=None, help="JSON file")
     p.add_argument("--png", default=None, help="figure of the error distributions")
-    p.add_argument("--offset-spread", type=float, default=0.0,
-                   help="objects off the grasp centre by up to this, mm (0: centred)")
+    p.add_argument("--offset-spread", type=float, default=PLACEMENT_HALF_WIDTH / MM,
+                   help="objects off the grasp centre uniform in +- this, mm (default: "
+                        "world.grasp.PLACEMENT_HALF_WIDTH; 0: centred)")
     a = p.parse_args(argv)
     from ..cli import _progress
 

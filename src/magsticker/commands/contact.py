@@ -9,7 +9,12 @@ def register(sub) -> None:
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--trials", type=int, default=3)
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--detector", default="step", help="step (the paper's), threshold (the authors' code), slope (ours)")
+    p.add_argument("--detector", default="pinch",
+                   help="pinch (ours: first contact, then the pinch, then a small Bz rise; default), "
+                        "step (the paper's), threshold (the authors' code), kink, slope")
+    p.add_argument("--placement-mm", type=float, default=None,
+                   help="objects stand off the grasp centre uniform in +- this, mm, seeded per trial "
+                        "(default: world.grasp.PLACEMENT_HALF_WIDTH, 1.75 mm; 0: centred)")
     p.set_defaults(func=cmd_contact)
 
 
@@ -18,12 +23,18 @@ def cmd_contact(args) -> int:
     from ..cli import _progress, _write_json
     from ..errors import ConfigError
 
+    from ..units import MM
+    from ..world.grasp import PLACEMENT_HALF_WIDTH
+
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1; instead received {args.trials}")
+    placement = PLACEMENT_HALF_WIDTH if args.placement_mm is None else args.placement_mm * MM
+    if not 0 <= placement < 0.02:
+        raise ConfigError(f"--placement-mm must be in [0, 20); instead received {args.placement_mm}")
     prog, cb = _progress("Figure 3 grasps")
     with prog:
         r = contact_fig3.run(trials=args.trials, seed=args.seed, detector=args.detector, out=args.out,
-                             progress=cb)
+                             progress=cb, placement=placement)
     print(contact_fig3.markdown(r))
     if args.out:
         print(f"wrote {r['figure']}")

@@ -242,7 +242,7 @@ def _window_sums(x, window: int) -> np.ndarray:
     return out
 
 
-def hinge_statistics(closing, signal, window: int, lags, noise_sd: float) -> np.ndarray:
+def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree: int = 2) -> np.ndarray:
     """Signed z statistics of a slope change ("hinge") in signal vs closing distance.
 
     For each sample ``i`` and each lag ``m`` in ``lags``: over the last ``window``
@@ -263,6 +263,8 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float) -> np.
         window: samples per window (> max lag + 3).
         lags: samples since the hypothesized kink (each >= 3).
         noise_sd: sd of one sample.
+        degree: of the polynomial approach profiled out (2: the quadratic above; 1: a
+            straight line, for a short stretch known to be straight, e.g. a pushed object).
 
     Returns (N, len(lags)) z, NaN where the window is not full yet.
     """
@@ -283,25 +285,28 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float) -> np.
     scale = max(np.ptp(u[-window:]), 1e-12)
     u = (u - u.mean()) / scale
     s = (s - s.mean()) / noise_sd
-    up = [np.ones(n), u, u**2, u**3, u**4]
-    S = [_window_sums(x, window) for x in up]  # S_p, p = 0..4
-    T = [_window_sums(s * up[p], window) for p in range(3)]
+    if degree not in (1, 2):
+        raise ConfigError(f"degree must be 1 or 2; got {degree}")
+    k = degree + 1
+    up = [u**p for p in range(2 * degree + 1)]
+    S = [_window_sums(x, window) for x in up]  # S_p, p = 0..2 degree
+    T = [_window_sums(s * up[p], window) for p in range(k)]
     rows = slice(window - 1, n)
-    A = np.empty((n - window + 1, 3, 3))
-    for a in range(3):
-        for b in range(3):
+    A = np.empty((n - window + 1, k, k))
+    for a in range(k):
+        for b in range(k):
             A[:, a, b] = S[a + b][rows]
-    e0 = np.stack([T[p][rows] for p in range(3)], axis=1)
+    e0 = np.stack([T[p][rows] for p in range(k)], axis=1)
     A_inv_e0 = np.linalg.solve(A, e0[..., None])[..., 0]
     uk_all = u
     for j, m in enumerate(lags):
-        P = [_window_sums(x, m) for x in up[:4]]  # sub-window sums, p = 0..3
+        P = [_window_sums(u**p, m) for p in range(k + 1)]  # sub-window sums, p = 0..degree + 1
         Q = [_window_sums(s * up[p], m) for p in range(2)]
         uk = np.full(n, np.nan)
         uk[m - 1:] = uk_all[: n - m + 1]  # closing at the kink sample k = i - m + 1
         uk, P = uk[rows], [p[rows] for p in P]
         Q = [q[rows] for q in Q]
-        c = np.stack([P[p + 1] - uk * P[p] for p in range(3)], axis=1)
+        c = np.stack([P[p + 1] - uk * P[p] for p in range(k)], axis=1)
         d = P[2] - 2 * uk * P[1] + uk**2 * P[0]
         f = Q[1] - uk * Q[0]
         A_inv_c = np.linalg.solve(A, c[..., None])[..., 0]
@@ -353,11 +358,20 @@ class KinkDetector(_Detector):
         threshold: |z| to fire (default from ``false_alarm`` and ``looks``).
         false_alarm: per-approach false-alarm probability the default threshold allows.
         looks: samples per approach the default threshold is set for.
+        sign: +1 (only slope increases fire), -1 (only decreases) or 0 (both); the
+            threshold stays the two-sided one (conservative for one sign).
+        stride: test every ``stride``-th sample only (fewer looks: the false-alarm bound
+            still holds; a kink is declared at most ``stride - 1`` samples later).
     """
 
     def __init__(self, noise_sd: float, window: int = 600, lags=(100, 200, 300),
                  threshold: float | None = None, false_alarm: float = 1e-4, looks: int = 20000,
-                 channel: Channel | None = None):
+                 channel: Channel | None = None, sign: int = 0, stride: int = 1):
+        if sign not in (-1, 0, 1):
+            raise ConfigError(f"KinkDetector.sign must be -1, 0 or +1; got {sign}")
+        if not (isinstance(stride, (int, np.integer)) and stride >= 1):
+            raise ConfigError(f"KinkDetector.stride must be an integer >= 1; got {stride}")
+        self.sign, self.stride = int(sign), int(stride)
         if not noise_sd > 0:
             raise ConfigError(f"KinkDetector.noise_sd must be > 0 T; got {noise_sd}")
         self.noise_sd, self.window = float(noise_sd), int(window)
@@ -375,12 +389,14 @@ class KinkDetector(_Detector):
         self._w0 = None
         self.statistic = 0.0
         self.kink_width = float("nan")
+        self.kink_sign = 0  #: +1: the slope against closing rose at the kink; -1: it fell
 
     def _event(self, i, w, t, z_row, widths):
         j = int(np.nanargmax(np.abs(z_row)))
         m = self.lags[j]
         self.kink_width = float(widths[-m])
         z = float(z_row[j])
+        self.kink_sign = 1 if z > 0 else -1
         return ContactEvent(i, w, t, f"slope change {'down' if z < 0 else 'up'} at about "
                             f"{self.kink_width * 1e3:.2f} mm (z {z:+.1f}, threshold {self.threshold:.1f})",
                             float(1.0 - 2.0 * norm.sf(abs(z))))
@@ -390,10 +406,12 @@ class KinkDetector(_Detector):
         if self._w0 is None:
             self._w0 = w
         self._buf.append((w, x))
-        if len(self._buf) < self.window:
+        if len(self._buf) < self.window or self._i % self.stride:
             return None
         a = np.array(self._buf)
         z = hinge_statistics(self._w0 - a[:, 0], a[:, 1], self.window, self.lags, self.noise_sd)[-1]
+        if self.sign:
+            z = np.where(np.sign(z) == self.sign, z, 0.0)
         self.statistic = float(np.max(np.abs(z)))
         if self.statistic >= self.threshold:
             return self._event(self._i, w, t, z, a[:, 0])
@@ -410,6 +428,10 @@ class KinkDetector(_Detector):
             return None
         # the online detector sees windows of its buffer; every full window is one row here
         z = hinge_statistics(widths[0] - widths, vals, self.window, self.lags, self.noise_sd)
+        if self.sign:
+            z = np.where(np.sign(z) == self.sign, z, 0.0)
+        if self.stride > 1:
+            z[np.arange(len(z)) % self.stride != 0] = np.nan
         hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= self.threshold)
         if len(hit) == 0:
             return None

@@ -9,6 +9,17 @@ Detectors, chosen by name (contact/detect.py):
 * ``"threshold"``: the authors' code, Bz 13 uT above its running minimum;
 * ``"kink"``: ours, a sequential test for a slope change at a few lags (running sums),
   threshold from the noise model; for slow continuous closings;
+* ``"pinch"``: ours for objects that stand off the grasp centre (they always do, by
+  millimetres): the first finger to touch pushes the object across the table until the
+  other finger touches (the pinch), and only then is the object held. Two kinks in Bz
+  against closing: at first contact (the slope falls to ~0 if the sensing finger pushes,
+  the sticker riding with the object; it doubles if the bare finger pushes the object
+  toward the chip) and at the pinch, where it changes back (opposite sign). The first is
+  found by a ``KinkDetector``; the pinch by a hinge test of that opposite sign on
+  the samples after the first kink (a straight-line approach, ``PINCH_PLAN``); then the fingers
+  close on until Bz has risen ``grip_rise`` above its value at the pinch. That rise is the
+  sticker's own compression, so the same rise means about the same grip force on a rigid
+  and a soft object (the soft one's wall deforms meanwhile, the near-zero-gradient case);
 * ``"slope"``: our earlier GLR test for a kink in Bz against width using the chip's noise
   model; used while closing continuously.
 
@@ -28,11 +39,20 @@ import numpy as np
 from ..errors import ConfigError, SaturationError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
+from scipy.stats import norm
+
 from .detect import (ContactEvent, KinkDetector, KinkPlan, SlopeChangeDetector, StepGradientDetector,
-                     ThresholdDetector)
+                     ThresholdDetector, hinge_statistics, kink_threshold)
 from .rules import Channel
 
-DETECTORS = ("kink", "slope", "step", "threshold")
+DETECTORS = ("kink", "pinch", "slope", "step", "threshold")
+#: the pinch search's window and lags as closing distances after the first kink
+PINCH_PLAN = KinkPlan(window=1.0e-3, lags=(0.1e-3, 0.2e-3, 0.3e-3, 0.5e-3))
+#: Bz rise past the pinch at which the fingers stop, T: about 0.34 mm of sticker compression
+#: (~11.8 uT/mm for the T = 2 mm disc, world/grasp.py's table), ~2.2 N on a first loading of
+#: the paper's disc sticker: enough to lift the 300 g glass bottle (1.84 N with two pads at
+#: friction 0.8) with ~0.05 mm of margin over the noise of the mean (~0.4 uT).
+GRIP_RISE = 4e-6
 #: the sticker's presence is judged after at least this much closing, m
 PRESENCE_SPAN = 0.001
 
@@ -128,7 +148,7 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
                           hold_rise: float = 0.0, presence_rise: float = 30e-6,
                           presence_margin: float = 0.004, baseline_force: float = 20.0,
                           arm: Arm | None = None, lift_height: float = 0.05,
-                          detector_options: dict | None = None) -> MinimumContactResult:
+                          detector_options: dict | None = None, grip_rise: float = GRIP_RISE) -> MinimumContactResult:
     """Close on an object until first contact, then (with ``arm``) lift it.
 
     Args:
@@ -152,6 +172,7 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
         arm: lift with it after the grasp (None: no lift).
         lift_height: m.
         detector_options: keyword arguments for the detector's constructor.
+        grip_rise: for ``pinch``: Bz rise past the pinch at which the fingers stop, T.
     """
     if not expected_width > 0:
         raise ConfigError(f"expected_width must be > 0 m; instead received {expected_width}")
@@ -163,7 +184,7 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
         raise ConfigError(f"need min_width < start_width <= {gripper.max_width * 1e3:.0f} mm; got "
                           f"{stop_at * 1e3:.2f} and {start * 1e3:.2f} mm")
     options = dict(detector_options or {})
-    if detector == "kink" and "window" not in options:
+    if detector in ("kink", "pinch") and "window" not in options:
         # window and lags as closing distances (KinkPlan) at this speed and sample rate
         rate = getattr(getattr(mag, "settings", None), "rate_hz", None)
         if rate is None:
@@ -172,14 +193,17 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
         window, lags = KinkPlan().samples(speed, rate)
         looks = int((start - stop_at) / speed * rate)
         options.update(window=window, lags=lags, looks=max(looks, window))
-    det = make_detector(detector, _noise_sd(mag, noise_sd), **options)
+    det = make_detector("kink" if detector == "pinch" else detector, _noise_sd(mag, noise_sd), **options)
     det.reset()
     channel = Channel.bz()
     gripper.move(start, speed=max(speed, 0.02))
     mag.clear()
     trace = _Trace()
     presence_at = expected_width + presence_margin
-    if detector == "step":
+    if detector == "pinch":
+        outcome = _close_pinch(gripper, mag, det, trace, channel, stop_at, speed,
+                               min(presence_at, start - PRESENCE_SPAN), presence_rise, options, grip_rise)
+    elif detector == "step":
         outcome = _close_stepped(gripper, mag, det, trace, channel, start, stop_at, step,
                                  samples_per_step, presence_at, presence_rise)
     else:
@@ -205,8 +229,10 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
     return result
 
 
-def _close_continuous(gripper, mag, det, trace, channel, stop_at, speed, presence_at, presence_rise):
-    gripper.move_async(stop_at, speed)
+def _close_continuous(gripper, mag, det, trace, channel, stop_at, speed, presence_at, presence_rise,
+                      start: bool = True, stop: bool = True):
+    if start:
+        gripper.move_async(stop_at, speed)
     checked = False
     last_w, still = None, 0
     while True:
@@ -220,7 +246,8 @@ def _close_continuous(gripper, mag, det, trace, channel, stop_at, speed, presenc
                               "force grasp instead")
         ev = det.update(w, s.field, s.t)
         if ev is not None:
-            gripper.stop()
+            if stop:
+                gripper.stop()
             return ev, ""
         still = still + 1 if last_w is not None and abs(w - last_w) < 1e-7 else 0
         last_w = w
@@ -256,3 +283,61 @@ def _hold(gripper, mag, trace, channel, stop_at, speed, hold_rise, n: int = 10):
         if np.mean(trace.s[-n:]) - ref >= hold_rise or w <= stop_at + 1e-6:
             gripper.stop()
             return
+
+
+def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at, presence_rise,
+                 options, grip_rise):
+    """First kink, then the opposite-sign kink (the pinch), then close until Bz rose
+    ``grip_rise`` above its value at the pinch. Returns (event of the pinch, reason).
+
+    The pinch search: on the samples since the first kink only (up to ``PINCH_PLAN.window``
+    of closing, at least its longest lag plus 0.1 mm), a straight line (the pushed object:
+    the gap constant, or closing at the full rate) plus a slope change at each of
+    ``PINCH_PLAN.lags``, :func:`hinge_statistics` with degree 1, of the sign opposite to the
+    first kink's; threshold from the noise model as the first detector's.
+    """
+    first, reason = _close_continuous(gripper, mag, det, trace, channel, stop_at, speed,
+                                      presence_at, presence_rise, stop=False)
+    if first is None:
+        return None, reason
+    rate = 1.0 / max(float(np.median(np.diff(trace.t[-200:]))), 1e-6)
+    wmax, lags = PINCH_PLAN.samples(speed, rate)
+    wmin = max(lags) + max(3, int(round(1e-4 / speed * rate)))
+    stride = int(options.get("stride", 1))
+    looks = int(options.get("looks", 20000))
+    thr = kink_threshold(1e-4, looks * len(lags))
+    sign, k1 = -det.kink_sign, det.kink_width
+    i1 = int(np.searchsorted(-np.asarray(trace.w), -k1, side="right"))  # first sample past k1
+    k2, ev, n_read = np.nan, None, 0
+    still, last_w = 0, None
+    while True:
+        s, w = _read(mag, gripper, trace, channel)
+        n_read += 1
+        seg = len(trace.w) - i1
+        if seg >= wmin and n_read % stride == 0:
+            m = min(seg, wmax)
+            ws, ss = np.asarray(trace.w[-m:]), np.asarray(trace.s[-m:])
+            z = hinge_statistics(ws[0] - ws, ss, m, lags, det.noise_sd, degree=1)[-1] * sign
+            if np.nanmax(z) >= thr:
+                j = int(np.nanargmax(z))
+                k2 = float(ws[-lags[j]])
+                ev = ContactEvent(len(trace.w) - 1, w, s.t, "", float(1.0 - 2.0 * norm.sf(z[j])))
+                break
+        still = still + 1 if last_w is not None and abs(w - last_w) < 1e-7 else 0
+        last_w = w
+        if w <= stop_at + 1e-6 or still > 20:
+            gripper.stop()
+            return None, (f"first contact at about {k1 * 1e3:.2f} mm but no pinch detected down to "
+                          f"{w * 1e3:.2f} mm; used the force grasp instead")
+    w_arr, s_arr = np.array(trace.w), np.array(trace.s)
+    near = (w_arr <= k2) & (w_arr >= k2 - 0.03e-3)
+    ref = float(np.mean(s_arr[near])) if near.any() else float(s_arr[-1])
+    n = max(10, int(round(0.03e-3 / speed * rate)))
+    while True:
+        _, w = _read(mag, gripper, trace, channel)
+        if np.mean(trace.s[-n:]) - ref >= grip_rise or w <= stop_at + 1e-6:
+            gripper.stop()
+            break
+    rule = (f"first contact at about {k1 * 1e3:.2f} mm (slope {'up' if det.kink_sign > 0 else 'down'}), "
+            f"pinch at about {k2 * 1e3:.2f} mm; closed until Bz rose {grip_rise * 1e6:.1f} uT past it")
+    return ContactEvent(ev.index, ev.width, ev.t, rule, ev.confidence), ""

@@ -46,6 +46,27 @@ FRICTION = 0.8  #: friction coefficient of the finger pads on the object and sti
 SOLID_STIFFNESS = 1e7  #: N/m, what a fully compressed sticker or a rigid body pushes back with
 MAX_STRAIN = 0.9  #: the sticker's compression is tabulated up to this fraction of its thickness
 TABLE_FRICTION = 0.5  #: friction coefficient between an object and the table it stands on
+#: half-width, m, of where an object stands along the closing axis relative to the grasp
+#: centre (uniform in +- this; sd = half-width / sqrt(3) = 1.01 mm). Why: the hand is
+#: aimed at the object's centre as vision or a placement gives it, and along the closing
+#: axis that is known only to millimetres: an RGB-D camera at ~0.5 m gives the centre of
+#: a small object to about +- 1 mm, the arm's absolute accuracy adds about +- 0.5 mm, and a
+#: hand- or robot-placed object stands within its placement tolerance. Uniform: a bounded
+#: tolerance, no preferred side. The sticker is on the object's side facing the sensing
+#: finger (the chip's side), as in the paper's Fig. 3B.
+PLACEMENT_HALF_WIDTH = 1.75e-3
+
+
+def placement_offset(seed: int, trial: int, half_width: float = PLACEMENT_HALF_WIDTH) -> float:
+    """The object's offset off the grasp centre, m, for one trial: uniform in
+    +- ``half_width`` from a generator seeded by (seed, trial), so the same seed gives the
+    same placement. ``half_width`` 0: centred."""
+    if not (np.isfinite(half_width) and 0 <= half_width < 0.02):
+        raise ConfigError(f"placement half-width must be in [0, 20) mm; got {half_width} m")
+    if half_width == 0:
+        return 0.0
+    rng = np.random.default_rng([int(seed), int(trial), 0x9A5])
+    return float(rng.uniform(-half_width, half_width))
 
 
 @dataclass(frozen=True)
