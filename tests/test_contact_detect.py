@@ -199,3 +199,37 @@ def test_kink_detector_quiet_on_noise_alone_and_refuses_saturation():
         det.update(0.04, [0, 0, 1e-3], 0.0, saturated=True)
     with pytest.raises(ConfigError):
         KinkDetector(3e-6, window=50, lags=(60,))
+
+
+def test_hinge_statistic_degree_1_is_the_t_value_of_a_hinge_over_a_line():
+    rng = np.random.default_rng(1)
+    u = np.linspace(0.0, 2.0, 600)
+    s = 3 + 4 * u + rng.normal(0, 2.0, len(u))
+    window, lags = 300, (40, 120)
+    z = hinge_statistics(u, s, window, lags, 2.0, degree=1)
+    for i in (window - 1, len(u) - 1):
+        uu, ss = u[i - window + 1: i + 1], s[i - window + 1: i + 1]
+        for j, m in enumerate(lags):
+            x = np.column_stack([np.ones(window), uu, np.maximum(0, uu - uu[window - m])])
+            b = np.linalg.lstsq(x, ss, rcond=None)[0]
+            assert z[i, j] == pytest.approx(b[2] / (2.0 * np.sqrt(np.linalg.inv(x.T @ x)[2, 2])), rel=1e-6)
+    with pytest.raises(ConfigError):
+        hinge_statistics(u, s, window, lags, 2.0, degree=3)
+
+
+def test_kink_detector_sign_and_stride():
+    rng = np.random.default_rng(2)
+    w = np.linspace(0.010, 0.008, 4000)  # 2 mm of closing
+    u = w[0] - w
+    bz = 13e-3 * u - 13e-3 * np.maximum(0, u - 1e-3) + rng.normal(0, 1e-6, len(u))  # slope falls to 0
+    t = np.arange(len(w)) * 0.01
+    kw = dict(window=1500, lags=(100, 200), looks=4000)
+    down = KinkDetector(1e-6, sign=-1, **kw).run(w, bz, t)
+    assert down is not None and "down" in down.rule and abs(w[2000] - down.width) < 0.2e-3
+    n = 2600  # up to 0.3 mm past the kink: no slope increase (later, the quadratic base's misfit of
+    # the aged kink shows as one: why the pinch search uses the samples after the first kink only)
+    assert KinkDetector(1e-6, sign=+1, **kw).run(w[:n], bz[:n], t[:n]) is None
+    strided = KinkDetector(1e-6, stride=8, **kw).run(w, bz, t)
+    assert strided.index % 8 == 0 and 0 <= strided.index - down.index < 8
+    with pytest.raises(ConfigError):
+        KinkDetector(1e-6, sign=2, **kw)

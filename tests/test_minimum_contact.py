@@ -83,7 +83,7 @@ def test_bad_detector_name_is_refused():
 def test_contact_json_shape_and_same_seed_same_json(tmp_path):
     paths = [tmp_path / "a.json", tmp_path / "b.json"]
     for p in paths:
-        assert main(["contact", "--trials", "1", "--seed", "3", "--json", str(p)]) == 0
+        assert main(["contact", "--trials", "1", "--seed", "3", "--detector", "step", "--json", str(p)]) == 0
     a, b = (json.loads(p.read_text()) for p in paths)
     assert a == b
     assert a["trials"] == 1 and set(a["objects"]) == {"key", "glass_bottle", "squeeze_bottle"}
@@ -93,6 +93,24 @@ def test_contact_json_shape_and_same_seed_same_json(tmp_path):
     assert a["objects"]["squeeze_bottle"]["crushed"] is False
     assert a["objects"]["squeeze_bottle"]["crushed_baseline"] is True
     assert np.isfinite(a["objects"]["key"]["width_baseline_mm"])
+    offsets = a["objects"]["key"]["offsets_mm"]  # seeded placement, the same for every object
+    assert len(offsets) == 1 and 0 < abs(offsets[0]) <= 1.75
+    assert a["objects"]["glass_bottle"]["offsets_mm"] == offsets
+    assert a["objects"]["key"]["first_contact_widths_mm"][0] == pytest.approx(
+        a["objects"]["key"]["pinch_width_mm"] + 2 * abs(offsets[0]))
+
+
+def test_placement_offset_is_seeded_bounded_and_zero_when_centred():
+    from magsticker.world.grasp import PLACEMENT_HALF_WIDTH, placement_offset
+
+    a = [placement_offset(1, k) for k in range(400)]
+    assert a == [placement_offset(1, k) for k in range(400)]
+    assert a != [placement_offset(2, k) for k in range(400)]
+    assert max(abs(x) for x in a) <= PLACEMENT_HALF_WIDTH
+    assert np.std(a) == pytest.approx(PLACEMENT_HALF_WIDTH / np.sqrt(3), rel=0.1)
+    assert placement_offset(1, 0, 0.0) == 0.0
+    with pytest.raises(ConfigError):
+        placement_offset(1, 0, -1e-3)
 
 
 def test_contact_command_refuses_bad_trials(capsys):
@@ -109,3 +127,21 @@ def test_kink_detector_through_the_world_stops_on_the_squeeze_bottle_near_contac
                               presence_rise=8e-6)
     assert r.status == "contact" and "slope change down" in r.reason
     assert -0.5 * MM < r.contact_width - SQUEEZE_BOTTLE.width < 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("obj, offset", [(KEY, 0.5 * MM), (KEY, -0.6 * MM), (SQUEEZE_BOTTLE, 0.5 * MM)])
+def test_pinch_stop_through_the_world_holds_the_object_just_past_the_pinch(obj, offset):
+    """Off centre: first contact, the push, the pinch, then a small Bz rise (20 to 60 s each)."""
+    w = GraspWorld(obj, seed=1, trial_seed=0, rate_hz=240.0, offset=offset)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, obj.width, detector="pinch", speed=0.05 * MM,
+                              start_width=obj.width + 3 * MM, presence_margin=1.8 * MM,
+                              presence_rise=5e-6, arm=w.arm, detector_options={"stride": 8})
+    o = w.outcome()
+    assert r.status == "contact" and "pinch at about" in r.reason
+    assert o.held and not o.crushed
+    pinch = obj.width  # the second finger touches at the object's own width
+    if np.isinf(obj.stiffness):
+        assert 0.2 * MM < pinch - r.width < 0.6 * MM  # compressed a few tenths, not to 20 N
+    else:
+        assert pinch - r.width < 5 * MM and o.grip_force < 5.0

@@ -359,7 +359,10 @@ class KinkDetector(_Detector):
         false_alarm: per-approach false-alarm probability the default threshold allows.
         looks: samples per approach the default threshold is set for.
         sign: +1 (only slope increases fire), -1 (only decreases) or 0 (both); the
-            threshold stays the two-sided one (conservative for one sign).
+            threshold stays the two-sided one (conservative for one sign). Note that a kink
+            that has aged in the window (past the longest lag) is misfitted by the quadratic
+            and later shows as a slope change of the opposite sign: to find a second kink,
+            test only the samples after the first (as ``minimum_contact``'s pinch search does).
         stride: test every ``stride``-th sample only (fewer looks: the false-alarm bound
             still holds; a kink is declared at most ``stride - 1`` samples later).
     """
