@@ -45,7 +45,7 @@ import numpy as np
 
 from ..localize.common import line_scan, move_in_steps, noise_sd
 from ..localize.field_model import StickerFieldModel, tilted_frame
-from ..localize.model import ModelLocalizer, bin_scan
+from ..localize.model import GRADIENT_BASIS, GRADIENT_UNIT, ModelLocalizer, bin_scan
 from ..sensors.geometry import FingertipGeometry
 from ..units import MM, UT
 from ..world.scene import StickerSpec
@@ -75,10 +75,15 @@ MAX_STRENGTH_SD = 0.03
 #: a best fit leaving more than this many noise sds and this fraction of the signal is no match
 MAX_NORM_RMS, MAX_RELATIVE_RMS = 4.0, 0.06
 
+#: samples spanning more than this (m) fit the ambient field's gradient, as the localization
+#: does: over 50 mm a table's or motor's gradient changes the ambient by a few uT
+GRADIENT_SPAN = 50 * MM
+
 #: parameters: face centre in the sticker frame (mm, 3), tilt about u and v (rad, 2),
 #: log strength relative to the candidate's registered one (1), ambient (uT, 3),
-#: latency (ms, 1), relative in-plane size change (1); then 6 offsets (mm) per pass
-N_GLOBAL = 11
+#: latency (ms, 1), relative in-plane size change (1), ambient gradient (uT/cm, 5; fixed at
+#: zero unless the samples span more than ``GRADIENT_SPAN``); then 6 offsets (mm) per pass
+N_GLOBAL = 16
 STEPS = {0: 1e-3, 1: 1e-3, 2: 1e-3, 3: 1e-5, 4: 1e-5, 9: 1e-2, 10: 1e-4}
 
 
@@ -161,6 +166,13 @@ class _Data:
         self.pass_id = np.concatenate([np.full(len(d["t"]), k) for k, d in enumerate(data)])
         self.frac = np.concatenate([(d["t"] - d["t"][0]) / max(d["t"][-1] - d["t"][0], 1e-9) for d in data])
         self.n_pass = len(data)
+        #: the ambient gradient's five basis fields in the chip frames (5, N, 3), T per unit,
+        #: about the samples' mean position (None when the span is under GRADIENT_SPAN)
+        self.grad_b = None
+        if np.linalg.norm(np.ptp(self.pad, axis=0)) > GRADIENT_SPAN:
+            rel = self.pad - self.pad.mean(axis=0)
+            self.grad_b = np.stack([np.einsum("nj,nji->ni", rel @ E.T, self.rot) for E in GRADIENT_BASIS]) \
+                * GRADIENT_UNIT
         self.w = 1.0 / (np.asarray(sigma) / np.sqrt(bin_size))
         self.n = len(self.pad)
 
@@ -235,7 +247,10 @@ def _fit(d: _Data, cand: _Candidate, F, origin, th0, tau: float, strength_prior,
     n_par = N_GLOBAL + 6 * P
     free = np.ones(n_par, bool)
     free[9] = fit_latency
+    free[11:16] = d.grad_b is not None
     x = np.r_[th0, np.zeros(6 * P)]
+    if d.grad_b is None:
+        x[11:16] = 0.0
     s = np.sqrt(tau)
     rem = cand.reg.remanence
     ws = d.w / s
@@ -260,6 +275,8 @@ def _fit(d: _Data, cand: _Candidate, F, origin, th0, tau: float, strength_prior,
         sh = shifts(x)
         u = _unit(d, cand, F, origin, x, sh) if unit is None else unit
         pred = rem * np.exp(x[5]) * u + x[6:9] * UT
+        if d.grad_b is not None:
+            pred = pred + np.tensordot(x[11:16], d.grad_b, axes=1)
         return np.r_[((pred - d.meas) * ws).ravel(), prior_rows(x)], u
 
     def jac(x, u0):
@@ -275,6 +292,8 @@ def _fit(d: _Data, cand: _Candidate, F, origin, th0, tau: float, strength_prior,
         J[:, :, 5] = br * u0
         for a in range(3):
             J[:, a, 6 + a] = UT
+        if d.grad_b is not None:
+            J[:, :, 11:16] = d.grad_b.transpose(1, 2, 0)
         # a pass offset moves its samples: the same as moving the sticker the other way
         Jc = -J[:, :, 0:3]
         for p in range(P):
@@ -372,7 +391,10 @@ def _start(scans, spec, cands, geometry, latency):
 def _theta0(f, cand, F, origin):
     """The candidate's starting parameters from a start fit (of it, or of a candidate of the same key)."""
     strength = np.log(max(abs(f["remanence"]), 1e-12) / cand.reg.remanence)
-    return np.r_[F.T @ (f["center"] - origin) / MM, f["x"][3:5], strength, f["x"][6:9], f["latency"] * 1e3, 0.0]
+    x = np.asarray(f["x"])
+    grad = x[10:15] if len(x) >= 15 else np.zeros(5)
+    # the start fit's ambient and gradient are about the mean of the same binned samples
+    return np.r_[F.T @ (f["center"] - origin) / MM, x[3:5], strength, x[6:9], f["latency"] * 1e3, 0.0, grad]
 
 
 def seen_strength(scans, spec: StickerSpec, reg, geometry: FingertipGeometry | None = None,
