@@ -18,6 +18,8 @@ says what really limits one localization's scans:
   and records that strength (``RegisteredSticker.seen_remanence``, prior sd its scatter,
   at least ``STRENGTH_FLOOR``; 3 % for an older file without it);
 * its in-plane size, nominal within ``SIZE_SD`` (a fit sees it 1 to 2 % off).
+* the ambient field's gradient (5 parameters) when the samples span over ``GRADIENT_SPAN``,
+  as the localization fits it: left out, a wide localization reads it as another strength.
 
 Every registered sticker is fitted twice, right side up and upside down (the field flips
 and the far face, with its own slices, faces the sensor): its pose, ambient field,
