@@ -51,6 +51,7 @@ from ..localize.model import GRADIENT_BASIS, GRADIENT_UNIT, ModelLocalizer, bin_
 from ..sensors.geometry import FingertipGeometry
 from ..units import MM, UT
 from ..world.scene import StickerSpec
+from .sticker import stack_binned
 
 #: relative sd of the strength a localization sees, at least assumed (the registration's
 #: localizations of one sticker scatter by about 1 %)
@@ -159,12 +160,7 @@ class _Data:
     def __init__(self, scans, geometry: FingertipGeometry, bin_size: int, sigma):
         data = [bin_scan(s.valid(), bin_size) for s in scans]
         data = [d for d in data if len(d["t"]) >= 2]
-        self.pad = np.concatenate([d["pos"] for d in data])
-        self.vel = np.concatenate([d["vel"] for d in data])
-        self.meas = np.concatenate([d["field"] for d in data])
-        self.rot = np.concatenate([np.repeat(geometry.chip_rotation(d["rot"])[None], len(d["t"]), 0) for d in data])
-        self.off = np.concatenate([np.repeat((d["rot"] @ geometry.chip_in_pad().position)[None], len(d["t"]), 0)
-                                   for d in data])
+        self.pad, self.vel, self.meas, self.rot, self.off = stack_binned(data, geometry)
         self.pass_id = np.concatenate([np.full(len(d["t"]), k) for k, d in enumerate(data)])
         self.frac = np.concatenate([(d["t"] - d["t"][0]) / max(d["t"][-1] - d["t"][0], 1e-9) for d in data])
         self.n_pass = len(data)

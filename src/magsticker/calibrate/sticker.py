@@ -232,6 +232,18 @@ def dipole_grid(spec: StickerSpec) -> np.ndarray:
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), np.full(6, z)])
 
 
+
+def stack_binned(data: list[dict], geometry: FingertipGeometry):
+    """Binned passes (``bin_scan``) stacked: pad position, pad velocity and field per bin,
+    and per bin the chip's rotation and its offset from the pad in the arm's frame."""
+    pad = np.concatenate([d["pos"] for d in data])
+    vel = np.concatenate([d["vel"] for d in data])
+    meas = np.concatenate([d["field"] for d in data])
+    rot = np.concatenate([np.repeat(geometry.chip_rotation(d["rot"])[None], len(d["t"]), 0) for d in data])
+    off = np.concatenate([np.repeat((d["rot"] @ geometry.chip_in_pad().position)[None], len(d["t"]), 0)
+                          for d in data])
+    return pad, vel, meas, rot, off
+
 class _Problem:
     """The scans as arrays, and the field basis of a candidate model at a pose."""
 
@@ -240,12 +252,7 @@ class _Problem:
         self.spec, self.F = spec, spec.frame
         self.sizes = [len(d["t"]) for d in data]
         self.pass_id = np.concatenate([np.full(n, i) for i, n in enumerate(self.sizes)])
-        self.pad = np.concatenate([d["pos"] for d in data])
-        self.vel = np.concatenate([d["vel"] for d in data])
-        self.meas = np.concatenate([d["field"] for d in data])
-        self.rot = np.concatenate([np.repeat(geometry.chip_rotation(d["rot"])[None], len(d["t"]), 0) for d in data])
-        self.off = np.concatenate([np.repeat((d["rot"] @ geometry.chip_in_pad().position)[None], len(d["t"]), 0)
-                                   for d in data])
+        self.pad, self.vel, self.meas, self.rot, self.off = stack_binned(data, geometry)
         sigma = noise_sd(np.concatenate([s.field for s in scans]))
         self.w = 1.0 / (sigma / np.sqrt(bin_size))
 
