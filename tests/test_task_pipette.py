@@ -73,3 +73,62 @@ def test_pipette_run_in_the_world_draws_up_and_dispenses_without_slipping():
 
 
 FULL_SQUEEZE_MIN_UT = 30.0  #: uT: the full squeeze moves the signal (one rigid sleeve gave 0.2 uT)
+
+
+class _Fingers:
+    """A gripper for `_drop` alone: it goes where it is told."""
+
+    def __init__(self, width: float):
+        self.w = width
+        self.moves = 0
+
+    def width(self) -> float:
+        return self.w
+
+    def move(self, width: float, speed: float) -> None:
+        self.w = width
+        self.moves += 1
+
+
+class _SqueezedSleeve:
+    """Bz falls ``per_m`` T per metre of closing; the first ``flight`` samples after each
+    move read ``overshoot`` T lower (the fingers still pressing in) before it settles."""
+
+    def __init__(self, fingers: _Fingers, per_m: float, flight: int, overshoot: float):
+        self.f, self.w0, self.per_m, self.flight, self.overshoot = fingers, fingers.w, per_m, flight, overshoot
+        self.t, self.since, self.moves = 0.0, 0, 0
+
+    def read_available(self):
+        return []
+
+    def read(self, timeout: float = 1.0):
+        import numpy as np
+
+        from magsticker.sensors.base import Sample
+
+        if self.f.moves != self.moves:
+            self.moves, self.since = self.f.moves, 0
+        self.since += 1
+        self.t += 0.014
+        bz = -self.per_m * (self.w0 - self.f.w) - (self.overshoot if self.since <= self.flight else 0.0)
+        return Sample(self.t, np.array([0.0, 0.0, bz]), 25.0, False)
+
+
+def test_a_drop_target_crossed_only_in_flight_is_not_taken_as_reached():
+    """One increment moves Bz by 4.5 uT; in flight it reads 3 uT lower for 5 samples. Three
+    increments settle at -13.5 uT, short of a -15 uT target, though their in-flight 3-sample
+    mean reads -16.5 uT: the squeeze must go on to the fourth increment (-18 uT settled).
+    (Stopping at three is what held back a 15 uT drop in the demo's trial 0.)"""
+    from magsticker.contact.rules import Channel
+    from magsticker.tasks.pipette import PipetteConfig, PipetteResult, _drop
+
+    cfg = PipetteConfig(hold_time=0.1)
+    fingers = _Fingers(0.0145)
+    mag = _SqueezedSleeve(fingers, per_m=4.5e-6 / cfg.increment, flight=5, overshoot=3e-6)
+    res = PipetteResult()
+    res.trace.add(mag.read(), fingers.width())
+    d = _drop(res, fingers, mag, cfg, Channel.bz(), 0, -15e-6, 0.0)
+    assert fingers.moves == 4
+    assert d.reached == pytest.approx(-18e-6)
+    with pytest.raises(ConfigError, match="confirm_samples"):
+        PipetteConfig(confirm_samples=0)

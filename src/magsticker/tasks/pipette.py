@@ -60,6 +60,15 @@ class PipetteConfig:
         step_discard: samples dropped after each increment before the 3 that are averaged:
             the ones in flight (15 ms USB latency) were measured while the bulb was still
             settling, and stopping on them overshot the 30 uT step into a third drop.
+        confirm_samples: when the 3-sample mean first reads past a drop's target, this many
+            more samples are averaged and the squeeze stops only if their mean is past it
+            too (else it goes on by another increment). A sample's Bz scatters by about
+            3.5 uT here (sensor noise plus the sleeve's jitter) and one increment moves it
+            by about 4.5 uT, so a 3-sample mean (about 2 uT) often crossed a 15 uT target one
+            increment early: one such stop (settled -14.4 uT) pushed out less than a Tate
+            drop, surface tension held it and the next drop was two (trial 0, CV 56 %).
+        base_samples: samples averaged for the signal at the hold that each drop's target
+            is counted from (20 gave about 0.8 uT of scatter on every target).
         refill_each_drop: fill before every drop and squeeze each by ``size`` from minimum
             contact; otherwise fill once per size and squeeze by 1, 2, .. 5 times ``size``
             (the paper's way, which needs a full-squeeze range over 5 times the largest size).
@@ -83,10 +92,15 @@ class PipetteConfig:
     refill_each_drop: bool = True
     hold_force: float = 0.85
     step_discard: int = 2
+    confirm_samples: int = 20
+    base_samples: int = 50
 
     def __post_init__(self):
         if not self.sizes or any(not s > 0 for s in self.sizes) or int(self.drops) < 1:
             raise ConfigError(f"PipetteConfig: sizes must be > 0 T and drops >= 1; got {self.sizes}, {self.drops}")
+        if int(self.confirm_samples) < 1 or int(self.base_samples) < 1:
+            raise ConfigError("PipetteConfig.confirm_samples and base_samples must be >= 1; got "
+                              f"{self.confirm_samples}, {self.base_samples}")
         for name in ("increment", "hold_time", "fill_force", "step", "speed"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"PipetteConfig.{name} must be > 0 (SI units); got {getattr(self, name)}")
@@ -151,7 +165,7 @@ def run_pipette(arm: Arm, gripper: Gripper, mag: Magnetometer, beaker_xy, dish_x
                     p = arm.pose().position
                     move_in_segments(arm, np.r_[np.asarray(dish_xy, float) + offset, p[2]], cfg.carry_speed)
                     tr.mark(arm.now(), f"over the dish: drops of {size * 1e6:.0f} uT")
-                    base = mean_of(read_n(mag, gripper, tr, 20), ch)
+                    base = mean_of(read_n(mag, gripper, tr, cfg.base_samples), ch)
                 steps = 1 if cfg.refill_each_drop else j + 1
                 res.drops.append(_drop(res, gripper, mag, cfg, ch, k, base + res.squeeze_sign * steps * size, base))
                 if cfg.refill_each_drop:
@@ -195,15 +209,17 @@ def _drop(res, gripper, mag, cfg, ch, size: int, target: float, base: float) -> 
     t0 = tr.t[-1]
     w = gripper.width()
     x = mean_of(read_n(mag, gripper, tr, 3), ch)
-    while sign * (x - target) < 0:
+    while True:
+        if sign * (x - target) >= 0:  # past the target on a short mean: confirm on a longer one
+            x = mean_of(read_n(mag, gripper, tr, int(cfg.confirm_samples)), ch)
+            if sign * (x - target) >= 0:
+                break
         w -= cfg.increment
         if w < cfg.min_width:
             raise MagstickerError(f"the signal change {abs(target - base) * 1e6:.0f} uT was not reached "
                                   "before the fingers closed")
         gripper.move(w, cfg.speed)
         x = mean_of(read_n(mag, gripper, tr, cfg.step_discard + 3)[cfg.step_discard:], ch)
-        if sign * (x - base) < sign * (target - base) - abs(res.full_change) * 2 and False:
-            break
     held = read_for(mag, gripper, tr, cfg.hold_time)
     reached = mean_of(held[-10:], ch) - base
     tr.mark(tr.t[-1], f"drop: {reached * 1e6:+.0f} uT")
