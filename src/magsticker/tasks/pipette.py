@@ -63,7 +63,7 @@ class PipetteConfig:
         confirm_samples: when the 3-sample mean first reads past a drop's target, this many
             more samples are averaged and the squeeze stops only if their mean is past it
             too (else it goes on by another increment). A sample's Bz scatters by about
-            3.5 uT here (sensor noise plus the sleeve's jitter) and one increment moves it
+            3.5 uT here (seen at a fixed opening in trial 0) and one increment moves it
             by about 4.5 uT, so a 3-sample mean (about 2 uT) often crossed a 15 uT target one
             increment early: one such stop (settled -14.4 uT) pushed out less than a Tate
             drop, surface tension held it and the next drop was two (trial 0, CV 56 %).
