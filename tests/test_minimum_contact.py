@@ -132,12 +132,8 @@ def test_kink_detector_through_the_world_stops_on_the_squeeze_bottle_near_contac
 @pytest.mark.slow
 @pytest.mark.parametrize("obj, offset", [
     (KEY, 0.5 * MM),
-    pytest.param(KEY, -0.6 * MM, marks=pytest.mark.xfail(strict=True, reason=(
-        "known: the bare finger pushes, the gap closes at the full rate (curved), and the pinch "
-        "search's straight line declares a false pinch before the real one (docs/benchmarks/grasp.md)"))),
-    pytest.param(SQUEEZE_BOTTLE, 0.5 * MM, marks=pytest.mark.xfail(strict=True, reason=(
-        "known: the sensing finger pushes; at the pinch the slope returns from ~0 to only ~3 uT/mm "
-        "(the wall takes most of the squeeze) and is not found; the force grasp is used")))])
+    (KEY, -0.6 * MM),  # the bare finger pushes: the gap closes at the full (curved) rate
+    (SQUEEZE_BOTTLE, 0.5 * MM)])  # the sensing finger pushes; the pinch is invisible (wall squeezes)
 def test_pinch_stop_through_the_world_holds_the_object_just_past_the_pinch(obj, offset):
     """Off centre: first contact, the push, the pinch, then a small Bz rise (20 to 60 s each)."""
     w = GraspWorld(obj, seed=1, trial_seed=0, rate_hz=240.0, offset=offset)
@@ -145,7 +141,11 @@ def test_pinch_stop_through_the_world_holds_the_object_just_past_the_pinch(obj, 
                               start_width=obj.width + 3 * MM, presence_margin=1.8 * MM,
                               presence_rise=5e-6, arm=w.arm, detector_options={"stride": 8})
     o = w.outcome()
-    assert r.status == "contact" and "pinch at about" in r.reason
+    assert r.status == "contact"
+    if np.isinf(obj.stiffness):
+        assert "pinch at about" in r.reason
+    else:  # the soft-object stop: near-zero gradient for 2 x 1.75 + 1 mm past first contact
+        assert "near-zero gradient" in r.reason and "soft object" in r.reason
     assert o.held and not o.crushed
     pinch = obj.width  # the second finger touches at the object's own width
     if np.isinf(obj.stiffness):

@@ -55,6 +55,19 @@ PINCH_PLAN = KinkPlan(window=1.0e-3, lags=(0.1e-3, 0.2e-3, 0.3e-3, 0.5e-3))
 GRIP_RISE = 4e-6
 #: the sticker's presence is judged after at least this much closing, m
 PRESENCE_SPAN = 0.001
+#: how far off the grasp centre the object may stand along the closing axis, m (the aim's
+#: accuracy: an RGB-D camera's object centre, ~1 mm, plus the arm's ~0.5 mm); the first
+#: finger pushes the object for at most twice this before the pinch
+PLACEMENT_TOLERANCE = 1.75e-3
+#: the soft-object stop (the paper's near-zero gradient): after a first kink that drops the
+#: slope, a slope below this, T per m of closing, held over the last ``PINCH_PLAN.window``...
+SOFT_SLOPE = 4e-3
+#: ...once the fingers have closed 2 x the placement tolerance (the longest push) plus this
+#: past the first kink, m: then at least this much of a soft object's squeeze (1.2 N/mm
+#: bottle: >= 1.2 N, enough for 150 g at friction 0.8) and at most 2 x 1.75 + 1 = 4.5 mm,
+#: far from a 10 mm crush. A rigid pinch raises the slope back to ~12 uT/mm (the sticker's
+#: compression), 3x this bound, and is found by the hinge test before.
+SOFT_SQUEEZE = 1.0e-3
 
 
 def make_detector(name: str, noise_sd: float, **kw):
@@ -148,7 +161,8 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
                           hold_rise: float = 0.0, presence_rise: float = 30e-6,
                           presence_margin: float = 0.004, baseline_force: float = 20.0,
                           arm: Arm | None = None, lift_height: float = 0.05,
-                          detector_options: dict | None = None, grip_rise: float = GRIP_RISE) -> MinimumContactResult:
+                          detector_options: dict | None = None, grip_rise: float = GRIP_RISE,
+                          placement_tolerance: float = PLACEMENT_TOLERANCE) -> MinimumContactResult:
     """Close on an object until first contact, then (with ``arm``) lift it.
 
     Args:
@@ -173,6 +187,8 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
         lift_height: m.
         detector_options: keyword arguments for the detector's constructor.
         grip_rise: for ``pinch``: Bz rise past the pinch at which the fingers stop, T.
+        placement_tolerance: for ``pinch``: how far off the grasp centre the object may
+            stand, m (sets the travel of the soft-object stop).
     """
     if not expected_width > 0:
         raise ConfigError(f"expected_width must be > 0 m; instead received {expected_width}")
@@ -202,7 +218,8 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
     presence_at = expected_width + presence_margin
     if detector == "pinch":
         outcome = _close_pinch(gripper, mag, det, trace, channel, stop_at, speed,
-                               min(presence_at, start - PRESENCE_SPAN), presence_rise, options, grip_rise)
+                               min(presence_at, start - PRESENCE_SPAN), presence_rise, options, grip_rise,
+                               placement_tolerance)
     elif detector == "step":
         outcome = _close_stepped(gripper, mag, det, trace, channel, start, stop_at, step,
                                  samples_per_step, presence_at, presence_rise)
@@ -286,15 +303,24 @@ def _hold(gripper, mag, trace, channel, stop_at, speed, hold_rise, n: int = 10):
 
 
 def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at, presence_rise,
-                 options, grip_rise):
+                 options, grip_rise, placement_tolerance=PLACEMENT_TOLERANCE):
     """First kink, then the opposite-sign kink (the pinch), then close until Bz rose
     ``grip_rise`` above its value at the pinch. Returns (event of the pinch, reason).
 
     The pinch search: on the samples since the first kink only (up to ``PINCH_PLAN.window``
-    of closing, at least its longest lag plus 0.1 mm), a straight line (the pushed object:
-    the gap constant, or closing at the full rate) plus a slope change at each of
-    ``PINCH_PLAN.lags``, :func:`hinge_statistics` with degree 1, of the sign opposite to the
-    first kink's; threshold from the noise model as the first detector's.
+    of closing, at least its longest lag plus 0.1 mm), a polynomial approach plus a slope
+    change at each of ``PINCH_PLAN.lags``, :func:`hinge_statistics`, of the sign opposite
+    to the first kink's; threshold from the noise model as the first detector's. The
+    polynomial: a straight line after a slope drop (the sensing finger pushes: the sticker
+    rides with the object, the gap constant); a quadratic after a slope rise (the bare
+    finger pushes the object toward the chip: the gap closes at the full rate, and the
+    field's curvature over 1 mm at that rate is ~4x the half-rate approach's, which a
+    straight line mistakes for a pinch 0.7 to 0.9 mm early).
+
+    Soft-object stop (the paper's near-zero gradient): after a slope drop, if the fingers
+    have closed ``2 * placement_tolerance + SOFT_SQUEEZE`` past the first kink and the
+    slope over the last window is still below ``SOFT_SLOPE``, the object is being squeezed
+    (its wall takes the closing, the sticker hardly compresses): stop there.
     """
     first, reason = _close_continuous(gripper, mag, det, trace, channel, stop_at, speed,
                                       presence_at, presence_rise, stop=False)
@@ -307,6 +333,8 @@ def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
     looks = int(options.get("looks", 20000))
     thr = kink_threshold(1e-4, looks * len(lags))
     sign, k1 = -det.kink_sign, det.kink_width
+    degree = 2 if det.kink_sign > 0 else 1
+    soft_at = k1 - (2.0 * placement_tolerance + SOFT_SQUEEZE) if det.kink_sign < 0 else -np.inf
     i1 = int(np.searchsorted(-np.asarray(trace.w), -k1, side="right"))  # first sample past k1
     k2, ev, n_read = np.nan, None, 0
     still, last_w = 0, None
@@ -317,12 +345,20 @@ def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
         if seg >= wmin and n_read % stride == 0:
             m = min(seg, wmax)
             ws, ss = np.asarray(trace.w[-m:]), np.asarray(trace.s[-m:])
-            z = hinge_statistics(ws[0] - ws, ss, m, lags, det.noise_sd, degree=1)[-1] * sign
+            z = hinge_statistics(ws[0] - ws, ss, m, lags, det.noise_sd, degree=degree)[-1] * sign
             if np.nanmax(z) >= thr:
                 j = int(np.nanargmax(z))
                 k2 = float(ws[-lags[j]])
                 ev = ContactEvent(len(trace.w) - 1, w, s.t, "", float(1.0 - 2.0 * norm.sf(z[j])))
                 break
+            if w <= soft_at:
+                slope = float(np.polyfit(ws[0] - ws, ss, 1)[0])
+                if slope < SOFT_SLOPE:
+                    gripper.stop()
+                    rule = (f"first contact at about {k1 * 1e3:.2f} mm (slope down), then a near-zero "
+                            f"gradient ({slope * 1e3:.1f} uT/mm < {SOFT_SLOPE * 1e3:.0f} uT/mm) for "
+                            f"{(k1 - w) * 1e3:.2f} mm of closing: a soft object squeezed; stopped")
+                    return ContactEvent(len(trace.w) - 1, w, s.t, rule, 1.0), ""
         still = still + 1 if last_w is not None and abs(w - last_w) < 1e-7 else 0
         last_w = w
         if w <= stop_at + 1e-6 or still > 20:
