@@ -36,7 +36,8 @@ def default_options(detector: str, placement: float) -> dict:
     if detector == "pinch":
         return {"speed": PINCH_SPEED, "rate_hz": PINCH_RATE_HZ,
                 "start_margin": PINCH_MARGIN + 2 * placement,
-                "detector_options": {"stride": 8}}
+                "detector_options": {"stride": 8},
+                "placement_tolerance": placement}  # the soft stop's travel: 2 x this + 1 mm
     return {}
 
 
