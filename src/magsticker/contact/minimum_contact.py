@@ -16,10 +16,13 @@ Detectors, chosen by name (contact/detect.py):
   the sticker riding with the object; it doubles if the bare finger pushes the object
   toward the chip) and at the pinch, where it changes back (opposite sign). The first is
   found by a ``KinkDetector``; the pinch by a hinge test of that opposite sign on
-  the samples after the first kink (a straight-line approach, ``PINCH_PLAN``); then the fingers
+  the samples after the first kink (``PINCH_PLAN``; over a straight line after a slope drop,
+  over a quadratic after a slope rise, whose full-rate gap is curved); then the fingers
   close on until Bz has risen ``grip_rise`` above its value at the pinch. That rise is the
   sticker's own compression, so the same rise means about the same grip force on a rigid
-  and a soft object (the soft one's wall deforms meanwhile, the near-zero-gradient case);
+  and a soft object. When the sensing finger pushes a soft object the pinch leaves no kink
+  (the wall takes the squeeze, Bz stays flat): the paper's near-zero-gradient stop then
+  ends the closing ``2 * placement_tolerance + SOFT_SQUEEZE`` past the first kink;
 * ``"slope"``: our earlier GLR test for a kink in Bz against width using the chip's noise
   model; used while closing continuously.
 
