@@ -143,15 +143,6 @@ def tilted_frame(frame: np.ndarray, a: float, b: float) -> np.ndarray:
     return R @ frame
 
 
-def sticker_volume(s: StickerSpec) -> float:
-    """m^3 of a disc, axial ring or rect sticker."""
-    if s.shape == "disc":
-        return np.pi * s.radius**2 * s.thickness
-    if s.shape == "ring":
-        return np.pi * (s.outer_radius**2 - s.inner_radius**2) * s.thickness
-    return s.length * s.width * s.thickness
-
-
 def layer_unit(s: StickerSpec, pts: np.ndarray, k: int, n_layers: int) -> np.ndarray:
     """B (N, 3) in the sticker frame of slice ``k`` of ``n_layers`` (from the approached face
     inward) magnetized at 1 T, at points (N, 3) m relative to the face centre."""
@@ -168,5 +159,5 @@ def dipole_unit(s: StickerSpec, pts: np.ndarray, positions: np.ndarray, fraction
     """B (N, 3) in the sticker frame of point dipoles along n at ``positions`` (M, 3) m, each
     of ``fractions`` (M,) of the moment of the whole sticker magnetized at 1 T."""
     m = np.zeros((len(fractions), 3))
-    m[:, 2] = np.asarray(fractions, float) * sticker_volume(s) / MU0
+    m[:, 2] = np.asarray(fractions, float) * s.volume / MU0
     return kernels.dipoles_B(np.ascontiguousarray(pts), np.ascontiguousarray(positions, dtype=float), m)

@@ -92,6 +92,15 @@ class StickerSpec:
             return self.outer_radius
         return 0.5 * float(np.hypot(self.length, self.width))
 
+    @property
+    def volume(self) -> float:
+        """Volume of the magnetized material, m^3 (disc, axial ring or rectangle)."""
+        if self.shape == "disc":
+            return float(np.pi * self.radius**2 * self.thickness)
+        if self.shape == "ring":
+            return float(np.pi * (self.outer_radius**2 - self.inner_radius**2) * self.thickness)
+        return self.length * self.width * self.thickness
+
     def ideal(self) -> "StickerSpec":
         """The same sticker with no imperfection (what an estimator may assume)."""
         return replace(self, imperfection=StickerImperfection(0.0, 0.0, 0, 0.0, 0.0, 0.0))

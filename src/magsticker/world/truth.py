@@ -129,7 +129,7 @@ def make_sticker_truth(spec: StickerSpec, rng: np.random.Generator) -> StickerTr
     face_center = spec.center + frame[:, :2] @ shift
     remanence = spec.remanence * max(0.2, 1.0 + imp.remanence_spread * rng.standard_normal())
     dense_face = 1 if rng.random() < 0.5 else -1
-    moment_total = remanence / MU0 * _volume(spec)
+    moment_total = remanence / MU0 * spec.volume
     clump_fracs = imp.clump_strength * rng.uniform(0.5, 1.5, imp.clumps)
     # Clumps take their particles from the rest: the layers carry what is left.
     layer_scale = max(0.0, 1.0 - clump_fracs.sum())
@@ -141,14 +141,6 @@ def make_sticker_truth(spec: StickerSpec, rng: np.random.Generator) -> StickerTr
             else _radial_direction(spec, frame, face_center, p)
         magnets.append(Dipole(direction * frac * moment_total, p))
     return StickerTruth(spec, frame, face_center, remanence, MagnetGroup(magnets))
-
-
-def _volume(spec: StickerSpec) -> float:
-    if spec.shape == "disc":
-        return np.pi * spec.radius**2 * spec.thickness
-    if spec.shape == "ring":
-        return np.pi * (spec.outer_radius**2 - spec.inner_radius**2) * spec.thickness
-    return spec.length * spec.width * spec.thickness
 
 
 def _random_point_inside(spec, frame, face_center, rng) -> np.ndarray:
