@@ -15,8 +15,8 @@ import numpy as np
 from ..contact.detect import ContactEvent, StepGradientDetector
 from ..contact.rules import Channel
 from ..errors import EstimateError, SaturationError
-from ..robots.base import Arm, Gripper, LinearMotion
-from ..robots.pose import Pose
+from ..localize.common import move_in_steps
+from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer, Sample
 from ..units import MM, UT
 
@@ -188,11 +188,7 @@ def robust_noise_sd(x: np.ndarray) -> float:
 
 def move_in_segments(arm: Arm, target_position, speed: float = 0.03) -> None:
     """Move the pad to ``target_position`` (3,) m in straight segments of at most ``SEGMENT``."""
-    start = arm.pose().position
-    delta = np.asarray(target_position, float) - start
-    n = max(int(np.ceil(np.linalg.norm(delta) / SEGMENT)), 1)
-    for k in range(1, n + 1):
-        arm.move(LinearMotion(Pose(start + delta * k / n, arm.pose().rotation), speed))
+    move_in_steps(arm, target_position, speed, max_step=SEGMENT)
 
 
 def signal_figure(trace: SignalTrace, title: str, events=()):
