@@ -113,9 +113,10 @@ def test_pose_trace_is_monotonic_and_follows_the_motion(arm):
     assert off_line.max() < 0.2 * MM
     # the pad's speed along the line is the commanded one: per-axis scaling is right. The
     # stream is stamped with wall time and franky-sim falls below real time on a loaded
-    # 2-core machine (0.75x seen), so only "never faster" is tight; the floor is loose.
+    # 2-core machine (0.75x seen; below 0.5x with benchmarks running beside the tests), so
+    # only "never faster" is tight; the floor only says the pad moved at all.
     v = speeds_along(trace, u)
-    assert 0.5 * speed < v.max() < 1.15 * speed
+    assert 0.25 * speed < v.max() < 1.15 * speed
     # and the trace interpolates: half the way is reached between t0 and t1
     half = start.position + delta / 2
     t_half = trace.t[np.argmin(np.linalg.norm(trace.position - half, axis=1))]
