@@ -191,3 +191,22 @@ def test_model_finds_a_ring_whose_strongest_sample_lies_over_its_annulus():
     truth, _ = w.sticker_truth_in_arm_frame(spec.name)
     assert loc.status == "ok", loc.reason
     assert np.linalg.norm(loc.center - truth) < 1 * MM
+
+
+def test_an_arm_settling_off_its_targets_biases_a_paper_method_once_not_per_move():
+    # A settle offset along v: the paper methods' measured scans are right, their last
+    # commanded move lands off by the offset (once, however many moves they made); u and
+    # the model estimate are untouched.
+    base = _quiet_scene()
+    shifted = _quiet_scene()
+    from dataclasses import replace
+    shifted = replace(shifted, arm=replace(shifted.arm, settle_offset=np.array([0.0, 0.5 * MM, 0.0])))
+    for method in ("gauss-2d", "gauss-3d"):
+        r0 = run_trials(base, make(method), trials=2, mode="constant")
+        r1 = run_trials(shifted, make(method), trials=2, mode="constant")
+        for d0, d1 in zip(r0["trials_detail"], r1["trials_detail"]):
+            dv = (d1["estimate_mm"][1] - d1["truth_mm"][1]) - (d0["estimate_mm"][1] - d0["truth_mm"][1])
+            assert dv == pytest.approx(0.5, abs=0.1), method
+            assert abs(d1["estimate_mm"][0] - d0["estimate_mm"][0]) < 0.1
+    m = run_trials(shifted, make("model"), trials=2, mode="constant")
+    assert m["error_mm"]["v"]["mean"] < 0.1

@@ -81,3 +81,11 @@ def test_scene_check_command(tmp_path, capsys):
     bad.write_text('[[sticker]]\nshape = "disc"\nthickness_mm = 0\n')
     assert main(["scene", "check", str(bad)]) == 2
     assert "[sticker[0].thickness_mm] must be > 0" in capsys.readouterr().err
+
+
+def test_arm_settle_offset_parses_defaults_to_zero_and_is_bounded():
+    np.testing.assert_allclose(parse_scene({"sticker": [{}]}).arm.settle_offset, 0.0)
+    s = parse_scene({"sticker": [{}], "arm": {"settle_offset_mm": [0, 0.5, -0.2]}})
+    np.testing.assert_allclose(s.arm.settle_offset, np.array([0, 0.5, -0.2]) * MM)
+    with pytest.raises(SceneError, match="settle_offset_mm"):
+        parse_scene({"sticker": [{}], "arm": {"settle_offset_mm": [0, 9, 0]}})

@@ -96,3 +96,15 @@ def test_arm_errors_cancel_in_the_arm_frame():
     np.testing.assert_allclose(w.arm_error.to_true(c_arm), true_c, atol=1e-12)
     assert np.linalg.norm(c_arm - true_c) < 3 * sc.arm.accuracy * np.sqrt(3) + 1e-3
     assert n_arm @ sc.sticker().normal > np.cos(np.radians(5))
+
+
+def test_an_arm_that_settles_off_its_targets_reports_where_it_is():
+    sc = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}], "arm": {"settle_offset_mm": [0, 0.5, 0]}})
+    w = FastWorld(sc, trial_seed=1)
+    target = w.arm.pose().position + np.array([3, -2, -5]) * MM
+    w.arm.move_to(target, speed=0.01)
+    np.testing.assert_allclose(w.arm.pose().position, target + [0, 0.5 * MM, 0], atol=1e-12)
+    # the truth follows what the arm reports, so the offset is physical, not a reading error
+    pos, _ = w.true_pad_poses([w.clock.now()])
+    np.testing.assert_allclose(pos[0], w.arm_error.to_true(w.arm.pose().position) + w._repeat_at(
+        np.array([w.clock.now()]))[0], atol=1e-12)

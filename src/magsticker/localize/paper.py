@@ -15,6 +15,10 @@ Where the paper is silent we choose what its setup implies, and say so:
   speed of the 30 mm pass (10 mm/s, the authors' 30 mm in 3 s);
 - axis order u, v, u, v (both axes coarse, then both fine);
 - no latency correction (the authors stamped samples on arrival);
+- each move's target is built from the previous commanded target, not from the pose
+  the arm reports (the authors' scripts carry ``correct_x`` / ``correct_z``), so an arm
+  that settles off its targets (ArmSpec.settle_offset) lands off by that once, not
+  once per move;
 - a fit whose mu lies more than 15 mm beyond its pass, or that does not converge, is
   refused rather than followed (we never send the arm to an untrusted estimate);
 - gauss-3d's first approach pass is at most half the distance that Eq. 2 implies from
@@ -71,9 +75,13 @@ class _PaperMethod(Localizer):
         sw = Stopwatch()
         self.offsets, self._last_offset = [], None
         dirs = self._axes_vectors(sticker)
+        # Targets are built from the coordinates the method commanded (the authors'
+        # correct_x / correct_z), not from the pose the arm reports: an arm that settles
+        # off its targets would otherwise drift by that offset with every move.
+        self._commanded = arm.pose().position.copy()
         for length, duration in self.passes:
             for axis_name, d in zip(self.axes, dirs):
-                here = arm.pose().position
+                here = self._commanded
                 scan = line_scan(arm, mag, here, d, length, length / duration, self.latency,
                                  reposition_speed=self.passes[0][0] / self.passes[0][1])
                 if detect(scan, noise_sd(scan.field)) < 1.0:
@@ -87,7 +95,8 @@ class _PaperMethod(Localizer):
                     return Localization.refuse("failed", f"{axis_name} pass: {why}", axes=self.axes)
                 if length == self.passes[0][0] and self._last_offset is not None:
                     self.offsets.append(self._last_offset)
-                arm.move_to(here + d * target_s, speed=self.passes[0][0] / self.passes[0][1])
+                self._commanded = here + d * target_s
+                arm.move_to(self._commanded, speed=self.passes[0][0] / self.passes[0][1])
         return self._finish(arm, sticker, sw)
 
     def peak(self, s, bz, sticker, length):
@@ -183,11 +192,13 @@ class Gauss3D(Gauss2D):
         rounds = 0
         while True:
             rounds += 1
-            p0 = arm.pose().position
+            p0 = arm.pose().position  # measured: the samples' reference
             length = min(self.max_approach_pass, 0.5 * pad_dist)
             if length < 0.2 * MM:
                 break
-            scan = line_scan(arm, mag, p0 - n * length / 2, -n, length, length / self.approach_duration, self.latency)
+            c0 = self._commanded
+            scan = line_scan(arm, mag, c0 - n * length / 2, -n, length, length / self.approach_duration, self.latency)
+            self._commanded = c0 - n * length
             travelled = (p0 - scan.pad_position) @ n  # toward the sticker, m
             with sw:
                 try:
@@ -202,7 +213,8 @@ class Gauss3D(Gauss2D):
             if step < self.stop_step or rounds >= self.max_rounds:
                 break
             safe -= step
-            arm.move_to(arm.pose().position - n * step, speed=length / self.approach_duration)
+            self._commanded = self._commanded - n * step
+            arm.move_to(self._commanded, speed=length / self.approach_duration)
             pad_dist -= step
         pos = arm.pose().position
         center = pos - n * pad_dist

@@ -114,11 +114,15 @@ class KinematicArm(Arm):
         default_speed: m/s.
         on_move: called with each new segment's (t_start, t_end) so the world can draw
             the arm's repeatability error for it.
+        settle_offset: (3,) m, base frame: every move ends this far from its commanded
+            target and the arm reports where it ended (a compliant controller's
+            steady-state error under an unmodelled load; ArmSpec). None for none.
     """
 
     def __init__(self, clock: SimClock, start: Pose, limits=None, default_speed: float = 0.01,
-                 on_move: Callable[[float, float], None] | None = None):
+                 on_move: Callable[[float, float], None] | None = None, settle_offset=None):
         self.clock = clock
+        self.settle_offset = np.zeros(3) if settle_offset is None else np.asarray(settle_offset, float)
         self.limits = limits
         self.default_speed = default_speed
         self._segments: list[_Segment] = []
@@ -170,7 +174,10 @@ class KinematicArm(Arm):
         if self.limits is not None:
             motion = self.limits.check(current, motion)
         speed = min(motion.speed, self.default_speed * 10) if motion.speed > 0 else self.default_speed
-        seg = _Segment(self.clock.now(), current, motion.target, speed, ACCELERATION)
+        end = motion.target
+        if np.any(self.settle_offset):
+            end = Pose(end.position + self.settle_offset, end.rotation)
+        seg = _Segment(self.clock.now(), current, end, speed, ACCELERATION)
         self._segments.append(seg)
         self._starts.append(seg.t0)
         self.moves += 1

@@ -89,7 +89,7 @@ class FastWorld:
             start = Pose(c + n * 0.05, facing_rotation(n))
         self.limits = scene_limits(scene)
         self.arm = KinematicArm(self.clock, start, limits=self.limits, default_speed=scene.arm.speed,
-                                on_move=self._on_move)
+                                on_move=self._on_move, settle_offset=scene.arm.settle_offset)
         si = scene.sensor.imperfection
         self.magnetometer = SimulatedMagnetometer(
             self.clock, scene.sensor.settings, self._measure, self.rng,

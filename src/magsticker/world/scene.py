@@ -137,11 +137,19 @@ class AmbientSpec:
 
 @dataclass(frozen=True)
 class ArmSpec:
-    """Arm errors and default speed: m, m, m/s."""
+    """Arm errors and default speed: m, m, m/s.
+
+    ``settle_offset`` (3,) m, base frame: where the arm comes to rest relative to each
+    commanded target, and honestly reports (its encoders see it). An arm under Cartesian
+    impedance control with an unmodelled load hangs ``m g / K`` below every target (the
+    paper's frankapy moves: K = 3000 N/m, so 0.1 kg is 0.33 mm). Poses it measured while
+    scanning are right; only a commanded move lands off. Zero by default.
+    """
 
     repeatability: float = 0.1 * MM
     accuracy: float = 0.3 * MM
     speed: float = 10 * MM
+    settle_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 @dataclass(frozen=True)
@@ -336,7 +344,11 @@ def _arm(r: _Reader) -> ArmSpec:
         repeatability=r.number("repeatability_mm", 0.1, minimum=0.0, maximum=10.0, unit="mm") * MM,
         accuracy=r.number("accuracy_mm", 0.3, minimum=0.0, maximum=50.0, unit="mm") * MM,
         speed=r.number("speed_mm_s", 10.0, minimum=0.0, strict_min=True, maximum=250.0, unit="mm/s") * MM,
+        settle_offset=r.vector("settle_offset_mm", [0.0, 0.0, 0.0], unit="mm") * MM,
     )
+    if np.linalg.norm(a.settle_offset) > 5 * MM:
+        raise r.err("settle_offset_mm", "must be at most 5 mm long (a controller's steady-state error); "
+                    f"instead received {np.round(a.settle_offset / MM, 3).tolist()}")
     r.done()
     return a
 
@@ -433,7 +445,8 @@ def describe(scene: Scene) -> str:
     lines.append(f"  ambient: {np.round(a.field / UT, 2).tolist()} uT, gradient {a.gradient / UT:g} uT/m, "
                  f"drift {a.drift / UT * 60:g} uT/min")
     lines.append(f"  arm: repeatability {scene.arm.repeatability / MM:g} mm, accuracy "
-                 f"{scene.arm.accuracy / MM:g} mm, speed {scene.arm.speed / MM:g} mm/s")
+                 f"{scene.arm.accuracy / MM:g} mm, speed {scene.arm.speed / MM:g} mm/s, settles "
+                 f"{np.round(scene.arm.settle_offset / MM, 3).tolist()} mm off each target")
     st = scene.start
     lines.append(f"  start: {st.mode}, offset {np.round(st.offset / MM, 2).tolist()} mm, box "
                  f"+-{st.box / MM:g} mm, standoff {st.standoff / MM:g} mm")
