@@ -35,9 +35,11 @@ def test_scan_samples_are_quantized_timed_and_paired():
     assert np.all(dt >= 0)
     assert np.median(dt) == pytest.approx(0.01, abs=0.002)  # 100 Hz
     assert len(s) == pytest.approx(s.duration * 100, abs=8)
-    # pad positions follow the straight line of the scan
+    # pad positions follow the straight line of the scan (where the arm settles: the scene's
+    # settle offset off the commanded line)
     c = sc.sticker().center
-    np.testing.assert_allclose(s.pad_position[:, 1:], np.tile([c[1], c[2] + 8 * MM], (len(s), 1)), atol=1e-9)
+    line = np.array([c[1], c[2] + 8 * MM]) + sc.arm.settle_offset[1:]
+    np.testing.assert_allclose(s.pad_position[:, 1:], np.tile(line, (len(s), 1)), atol=1e-9)
     # the field peaks over the sticker; Bz is positive with the north face toward the pad
     i = np.argmax(s.bz)
     assert abs(s.pad_position[i, 0] - c[0]) < 2 * MM
