@@ -210,3 +210,20 @@ def test_an_arm_settling_off_its_targets_biases_a_paper_method_once_not_per_move
             assert abs(d1["estimate_mm"][0] - d0["estimate_mm"][0]) < 0.1
     m = run_trials(shifted, make("model"), trials=2, mode="constant")
     assert m["error_mm"]["v"]["mean"] < 0.1
+
+
+def test_a_gaussian_fit_that_finds_a_dip_is_refused_not_followed(monkeypatch):
+    # curve_fit can converge on a narrow negative dip of the noise at a pass edge (seen on
+    # 10 mm passes: -13 uT, sigma 1.4 mm); the method must refuse it, not move there
+    from magsticker.localize import paper
+    from magsticker.units import UT
+    spec = _quiet_scene().sticker()
+    s = np.linspace(-5, 5, 300) * MM
+    monkeypatch.setattr(paper, "fit_gaussian", lambda s, bz, st: (4.6 * MM, np.array([-13.0, 4.6, 1.4, 80.0])))
+    mu, why = paper.Gauss1D().peak(s, np.full(s.size, 80 * UT), spec, 10 * MM)
+    assert mu is None and "dip" in why
+    monkeypatch.undo()
+    rng = np.random.default_rng(3)
+    bump = 80 * UT + 300 * UT * np.exp(-0.5 * ((s - 1 * MM) / (8 * MM)) ** 2) + rng.normal(0, 1.5 * UT, s.size)
+    mu, why = paper.Gauss1D().peak(s, bump, spec, 10 * MM)
+    assert mu == pytest.approx(1 * MM, abs=0.3 * MM) and why == ""

@@ -47,7 +47,7 @@ def _paper_cell(p) -> str:
     return "-" if p is None else f"{p[0]:.1f} +- {p[1]:.1f}"
 
 
-def run(trials: int = 10, out: str | Path = "out/table1", scene: str = "paper-disc", seed: int | None = None,
+def run(trials: int = 10, out: str | Path = "out/table1", scene: str = "paper-plate", seed: int | None = None,
         model_trials: int | None = None, progress=None) -> dict:
     sc = load_scene(scene)
     out = Path(out)

@@ -10,7 +10,7 @@ def register(sub) -> None:
     t1.add_argument("--trials", type=int, default=10)
     t1.add_argument("--model-trials", type=int, default=None, help="trials for the model rows (default --trials)")
     t1.add_argument("--seed", type=int, default=None)
-    t1.add_argument("--scene", default="paper-disc")
+    t1.add_argument("--scene", default="paper-plate", help="default: the paper's Table I rig (paper-plate)")
     t1.add_argument("--out", default="out/table1")
     t1.set_defaults(func=cmd_bench_table1)
 

@@ -145,6 +145,10 @@ class Gauss1D(_PaperMethod):
             return None, str(e)
         if abs(mu) > length / 2 + 15 * MM:
             return None, f"fitted centre {mu / MM:.1f} mm is far outside the {length / MM:.0f} mm pass"
+        if not p[0] > 0:
+            # Eq. 4 is the sticker's Bz peak; a negative amplitude is a dip of the noise (seen on
+            # 10 mm passes: -13 uT, sigma 1.4 mm at the pass edge), not the sticker
+            return None, f"the fit found a dip ({p[0]:.0f} uT at {mu / MM:.1f} mm), not the sticker's peak"
         self._last_offset = p[3] * UT
         return mu, ""
 
