@@ -35,9 +35,11 @@ def test_scan_samples_are_quantized_timed_and_paired():
     assert np.all(dt >= 0)
     assert np.median(dt) == pytest.approx(0.01, abs=0.002)  # 100 Hz
     assert len(s) == pytest.approx(s.duration * 100, abs=8)
-    # pad positions follow the straight line of the scan
+    # pad positions follow the straight line of the scan (where the arm settles: the scene's
+    # settle offset off the commanded line)
     c = sc.sticker().center
-    np.testing.assert_allclose(s.pad_position[:, 1:], np.tile([c[1], c[2] + 8 * MM], (len(s), 1)), atol=1e-9)
+    line = np.array([c[1], c[2] + 8 * MM]) + sc.arm.settle_offset[1:]
+    np.testing.assert_allclose(s.pad_position[:, 1:], np.tile(line, (len(s), 1)), atol=1e-9)
     # the field peaks over the sticker; Bz is positive with the north face toward the pad
     i = np.argmax(s.bz)
     assert abs(s.pad_position[i, 0] - c[0]) < 2 * MM
@@ -96,3 +98,15 @@ def test_arm_errors_cancel_in_the_arm_frame():
     np.testing.assert_allclose(w.arm_error.to_true(c_arm), true_c, atol=1e-12)
     assert np.linalg.norm(c_arm - true_c) < 3 * sc.arm.accuracy * np.sqrt(3) + 1e-3
     assert n_arm @ sc.sticker().normal > np.cos(np.radians(5))
+
+
+def test_an_arm_that_settles_off_its_targets_reports_where_it_is():
+    sc = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}], "arm": {"settle_offset_mm": [0, 0.5, 0]}})
+    w = FastWorld(sc, trial_seed=1)
+    target = w.arm.pose().position + np.array([3, -2, -5]) * MM
+    w.arm.move_to(target, speed=0.01)
+    np.testing.assert_allclose(w.arm.pose().position, target + [0, 0.5 * MM, 0], atol=1e-12)
+    # the truth follows what the arm reports, so the offset is physical, not a reading error
+    pos, _ = w.true_pad_poses([w.clock.now()])
+    np.testing.assert_allclose(pos[0], w.arm_error.to_true(w.arm.pose().position) + w._repeat_at(
+        np.array([w.clock.now()]))[0], atol=1e-12)
