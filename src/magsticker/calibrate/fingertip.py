@@ -29,12 +29,13 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from ..errors import CalibrationError
-from ..localize.common import line_scan, noise_sd
+from ..errors import CalibrationError, SensorError
+from ..localize.common import move_in_steps, noise_sd
 from ..localize.field_model import StickerFieldModel, tilted_frame
 from ..localize.model import ModelLocalizer, bin_scan
 from ..robots.base import Arm
 from ..robots.pose import facing_rotation
+from ..scan import Scan, scan_from_samples
 from ..sensors.base import Magnetometer
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION, FingertipGeometry
 from ..units import DEG, MM, UT
@@ -44,9 +45,27 @@ from . import files
 KIND = "fingertip"
 #: the arm's repeatability (a move ends within this of its target), m; per axis sd half of it
 ARM_REPEATABILITY = 0.1 * MM
-#: global parameters of the fit (sticker 6, chip offset 3 and rotation 3, ambient 6,
-#: latency 1, gains 6); then 6 pass offsets (mm) per pass
-N_FIT = 25
+#: global parameters of the fit: sticker 6, chip offset 3 and rotation 3, ambient 6 (base and
+#: chip frame), latency 1, gains 6, the field's correction at the hover point 3; then the
+#: arm's offsets: 6 per pass (its start and end), 3 per still pose
+N_FIT = 28
+#: time after a move before a still pose's samples count: the MLX90393's conversion plus the
+#: USB latency (about 20 ms here), so that no sample was measured while the arm still moved, s
+SETTLE = 0.03
+#: half-diagonal of the fingertip pad (17 x 17 mm), m, and the clearance its lowest corner
+#: keeps above the sticker's face while tilted, m
+PAD_CORNER = 12 * MM
+CLEARANCE = 0.5 * MM
+#: the hover's candidates: tilts (deg) and distances of the hover point from the sticker's
+#: axis (in units of its lateral half-size, ``StickerSpec.extent``)
+HOVER_TILTS = (20.0, 25.0, 30.0)
+HOVER_LATERALS = (0.7, 1.0, 1.2)
+#: the wrist's turning rate (robots/kinematic.py: 0.5 rad/s) and the fixed cost of a move
+#: (command to motion, speed ramp), for planning
+TURN_RATE = 0.5
+MOVE_OVERHEAD = 0.07
+#: arm motion the whole calibration may take (the target: under 60 s), s
+TIME_BUDGET = 58.0
 
 
 @dataclass
@@ -105,73 +124,235 @@ class FingertipCalibration:
                    float(p.get("residual_rms_uT", 0.0)) * UT, float(p.get("motion_time_s", 0.0)))
 
 
-def orientations(sticker: StickerSpec, yaws_deg=(0, 90, 180, 270), tilt_deg=35.0,
-                 tilt_dirs_deg=(0, 60, 120, 180, 240, 300)) -> list[np.ndarray]:
-    """Pad orientations facing the sticker: turned about the approach axis, then tilted by
-    ``tilt_deg`` toward several directions. Each pass carries its own random repeatability
-    error of the arm (+-0.1 mm): that, not the sensor's noise, limits the calibration. The
-    offset along the approach axis is seen only through the tilted passes (it moves the
-    chip sideways by sin(tilt) of itself), so they are many and steep: six at 35 deg
-    (measured over ten trial seeds on paper-disc: that axis's sd 0.05 -> 0.038 mm against
-    four at 25 deg, in 55 s instead of 50 s of arm motion)."""
+def hover_rotations(sticker: StickerSpec, n_poses: int = 200, tilt_deg: float = 30.0,
+                    azimuth_step_deg: float = 8.0, yaw_step_deg: float = 2.0) -> list[np.ndarray]:
+    """Pad orientations of the hover: tilted by ``tilt_deg`` from facing the sticker, the
+    tilt's direction stepping round by ``azimuth_step_deg`` and the wrist turning about the
+    approach axis by ``yaw_step_deg`` per pose (a slow spiral: the first pose tilted half
+    as far, so no move turns by more than about 15 deg).
+
+    Why: each pose sees the chip offset as R_k @ offset plus that move's own arm error
+    (sd 0.05 mm per axis); only the differences between poses are seen (the sticker's
+    position takes their mean). The offset along the approach axis moves the chip sideways
+    by sin(tilt) of itself, so its sd is about 0.05 mm / (sin(tilt) sqrt(N)): many poses,
+    all steeply tilted, and small turns between them (the wrist turns at 0.5 rad/s, so a
+    pose costs about 0.45 s with its dwell). The turning wrist (270 deg over the hover)
+    makes the lateral offset, and the chip's rotation about the approach axis, seen too."""
     base = facing_rotation(sticker.normal)
-    out = [base @ Rotation.from_euler("z", y, degrees=True).as_matrix() for y in yaws_deg]
-    for d in np.radians(tilt_dirs_deg):
-        axis = np.array([np.cos(d), np.sin(d), 0.0])
-        out.append(base @ Rotation.from_rotvec(axis * np.radians(tilt_deg)).as_matrix())
+    out = []
+    for k in range(n_poses):
+        tilt = np.radians(tilt_deg) * (0.5 if k == 0 else 1.0)
+        az = np.radians(azimuth_step_deg * k)
+        turn = Rotation.from_euler("z", yaw_step_deg * k, degrees=True).as_matrix()
+        tip = Rotation.from_rotvec(tilt * np.array([np.cos(az), np.sin(az), 0.0])).as_matrix()
+        out.append(base @ turn @ tip)
     return out
 
 
-def rotate_in_steps(arm: Arm, rotation: np.ndarray, speed: float, max_angle: float = 25 * DEG) -> None:
-    """Turn the pad to ``rotation`` about its own origin, in steps the limits accept."""
+def turn_about(arm: Arm, point: np.ndarray, nominal: np.ndarray, rotation: np.ndarray, speed: float,
+               max_angle: float = 25 * DEG) -> None:
+    """Turn the pad to ``rotation`` keeping the nominal chip (``nominal``, pad coordinates) at
+    ``point`` (base frame), in steps the motion limits accept."""
     cur = arm.pose()
     rel = Rotation.from_matrix(cur.rotation.T @ rotation)
     n = max(1, int(np.ceil(rel.magnitude() / max_angle)))
     for k in range(1, n + 1):
-        step = Rotation.from_rotvec(rel.as_rotvec() * k / n).as_matrix()
-        arm.move_to(cur.position, speed=speed, rotation=cur.rotation @ step)
+        R = cur.rotation @ Rotation.from_rotvec(rel.as_rotvec() * k / n).as_matrix()
+        arm.move_to(point - R @ nominal, speed=speed, rotation=R)
 
 
-def record(arm: Arm, mag: Magnetometer, sticker: StickerSpec, center: np.ndarray, height: float = 7 * MM,
-           pass_length: float = 16 * MM, speed: float = 0.025, rotations=None, progress=None,
-           reposition_speed: float = 0.04):
-    """Cross passes over ``center`` at each orientation; returns the scans."""
+def still_scan(arm: Arm, mag: Magnetometer, dwell: float, settle: float = SETTLE) -> Scan:
+    """The samples of ``dwell`` s with the arm at rest, from ``settle`` s after now."""
+    rot = arm.pose().rotation
+    mag.clear()
+    t0 = arm.now()
+    samples = []
+    while arm.now() < t0 + settle + dwell:
+        try:
+            samples.append(mag.read(timeout=max(t0 + settle + dwell - arm.now(), 1e-3)))
+        except SensorError:
+            break
+    samples = [s for s in samples if s.t >= t0 + settle]
+    return scan_from_samples(samples, arm, t0, arm.now(), rot)
+
+
+@dataclass
+class HoverPlan:
+    """Where to hover and how to turn: the nominal chip's point (3,) m (base frame), the pad
+    orientations, and what the plan expects (offset sd (3,) m)."""
+
+    point: np.ndarray
+    rotations: list
+    tilt: float
+    lateral: float
+    standoff: float
+    offset_sd: np.ndarray
+
+
+def corner_standoff(tilt: float, depth: float) -> float:
+    """Pad standoff (m) at which the pad, turned by ``tilt`` (rad) about the nominal chip
+    ``depth`` behind it, keeps its lowest corner ``CLEARANCE`` above the face."""
+    return CLEARANCE + PAD_CORNER * np.sin(tilt) - depth * (1 - np.cos(tilt))
+
+
+def poses_in(rotations, duration: float, dwell: float) -> int:
+    """How many of ``rotations`` (each a turn, then ``SETTLE`` + ``dwell``) fit in ``duration`` s."""
+    t = 0.0
+    for k in range(1, len(rotations)):
+        t += MOVE_OVERHEAD + Rotation.from_matrix(rotations[k - 1].T @ rotations[k]).magnitude() / TURN_RATE
+        t += SETTLE + dwell
+        if t > duration:
+            return k
+    return len(rotations)
+
+
+def predicted_offset_sd(model: StickerFieldModel, sticker: StickerSpec, center, point, rotations, sigma,
+                        samples: int, arm_repeatability: float = ARM_REPEATABILITY) -> np.ndarray:
+    """The chip offset's sd (3,) m a hover would give (Cramer-Rao, linearized): each pose
+    reads the sticker's field B and gradient G at its point (the nominal model), shifted by
+    R_k @ offset and by that pose's arm error (prior sd half ``arm_repeatability``), with
+    ``samples`` samples of noise ``sigma`` (3,); unknown besides: any linear map of the chip
+    (gains and rotation, 9), the hand's field (chip frame) and the field's error at the
+    point (base frame). On the sticker's axis B and G are symmetric about it and the offset
+    along the approach axis is lost in the gains and the hand's field (the chip's sideways
+    shift reads as a scaled field plus a constant): the point must be off the axis."""
     F = sticker.frame
-    u, v, n = F.T
-    rotations = orientations(sticker) if rotations is None else rotations
-    scans = []
-    above = center + n * height
-    for i, R in enumerate(rotations):
-        arm.move_to(above, speed=reposition_speed)
-        rotate_in_steps(arm, R, reposition_speed)
-        for d in (u, v):
-            scans.append(line_scan(arm, mag, above, d, pass_length, speed, reposition_speed=reposition_speed))
+    h = 1e-6
+
+    def b_at(p):
+        return model.field(np.atleast_2d(p), center, F, sticker.remanence)[0]
+
+    K = len(rotations)
+    w = np.sqrt(samples) / np.asarray(sigma)
+    B = b_at(point)
+    G = np.stack([(b_at(point + h * e) - b_at(point - h * e)) / (2 * h) for e in np.eye(3)], axis=1)
+    J = np.zeros((6 * K, 18 + 3 * K))
+    for k, R in enumerate(rotations):
+        Q = R @ CHIP_IN_PAD_ROTATION
+        rows = slice(3 * k, 3 * k + 3)
+        e = 18 + 3 * k
+        J[rows, 0:3] = Q.T @ G @ R
+        J[rows, 3:12] = np.kron(np.eye(3), (Q.T @ B)[None])  # d(M b)/dM, M row by row
+        J[rows, 12:15] = np.eye(3)
+        J[rows, 15:18] = Q.T
+        J[rows, e:e + 3] = Q.T @ G
+        J[rows] *= w[:, None]
+        J[3 * K + 3 * k + np.arange(3), e + np.arange(3)] = 2 / arm_repeatability
+    cov = np.linalg.pinv(J.T @ J)
+    return np.sqrt(np.clip(np.diag(cov)[:3], 0, None))
+
+
+def plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma, duration: float,
+               dwell: float = 0.1, tilts_deg=HOVER_TILTS, laterals=HOVER_LATERALS) -> HoverPlan:
+    """Choose the hover by information: for each candidate tilt (at the standoff its pad
+    corner allows) and distance of the point from the sticker's axis (along u), the spiral
+    of poses that fits in ``duration`` s and its predicted offset sd; keep the smallest
+    worst axis. A steeper tilt sees the approach
+    axis better (sin(tilt)) but must hover higher (weaker gradient); which wins depends on
+    the sticker (a ring's field is strongest inside its rim)."""
+    model = StickerFieldModel(sticker)
+    u, _, n = sticker.frame.T
+    samples = max(1, int(dwell * 100))
+    best = None
+    for tilt_deg in tilts_deg:
+        tilt = tilt_deg * DEG
+        standoff = corner_standoff(tilt, depth)
+        rots = hover_rotations(sticker, tilt_deg=tilt_deg)
+        rots = rots[:poses_in(rots, duration, dwell)]
+        for lat in laterals:
+            point = center + n * (standoff + depth) + u * lat * sticker.extent
+            sd = predicted_offset_sd(model, sticker, center, point, rots, sigma, samples)
+            if best is None or np.max(sd) < np.max(best.offset_sd):
+                best = HoverPlan(point, rots, tilt, lat, standoff, sd)
+    return best
+
+
+def record(arm: Arm, mag: Magnetometer, sticker: StickerSpec, plan: HoverPlan, depth: float,
+           deadline: float = np.inf, dwell: float = 0.1, speed: float = 0.01, progress=None,
+           reposition_speed: float = 0.04) -> list[Scan]:
+    """Hover the nominal chip at ``plan.point`` and turn the pad about it through the plan's
+    orientations, as many as end (back facing the sticker) by the arm time ``deadline``;
+    one still scan of ``dwell`` s after each turn."""
+    nominal = np.array([0.0, 0.0, -depth])
+    point = plan.point
+    base = facing_rotation(sticker.normal)
+    move_in_steps(arm, point - base @ nominal, reposition_speed)
+    turn_about(arm, point, nominal, base, speed)
+    poses = []
+    last = 0.0
+    for i, R in enumerate(plan.rotations):
+        back = Rotation.from_matrix(R.T @ base).magnitude() / TURN_RATE + 2 * MOVE_OVERHEAD  # the turn back, s
+        if arm.now() + last + back > deadline:
+            break
+        t = arm.now()
+        turn_about(arm, point, nominal, R, speed)
+        poses.append(still_scan(arm, mag, dwell))
+        last = arm.now() - t
         if progress:
-            progress(i + 1, len(rotations))
-    rotate_in_steps(arm, facing_rotation(sticker.normal), reposition_speed)
-    return scans
+            progress(i + 1, len(plan.rotations))
+    turn_about(arm, point, nominal, base, speed)
+    return poses
 
 
-def fit(scans, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size: int = 2,
+def _rows(passes, poses, bin_size: int) -> dict:
+    """Every row of the fit (a bin of a pass, or a still pose's mean), stacked, with the
+    weights of each row on the arm offsets it carries: a pass's offset changes linearly
+    along it from the error the move before left (its start) to its own (its end); a still
+    pose has the one error of the move that brought it there."""
+    groups = []
+    for s in passes:
+        d = bin_scan(s.valid(), bin_size)
+        if len(d["t"]) >= 2:
+            f = (d["t"] - d["t"][0]) / max(d["t"][-1] - d["t"][0], 1e-9)
+            groups.append((d, np.full(len(d["t"]), float(bin_size)), False, [1 - f, f]))
+    for s in poses:
+        s = s.valid()
+        if len(s):
+            d = {"t": s.t.mean(keepdims=True), "pos": s.pad_position.mean(axis=0, keepdims=True),
+                 "vel": np.zeros((1, 3)), "field": s.field.mean(axis=0, keepdims=True), "rot": s.pad_rotation}
+            groups.append((d, np.array([float(len(s))]), True, [np.ones(1)]))
+    n_blocks = sum(len(g[3]) for g in groups)
+    rows = sum(len(g[0]["t"]) for g in groups)
+    A = np.zeros((rows, n_blocks))  # row -> weight on each arm-offset block (3 parameters)
+    r = b = 0
+    for d, _, _, weights in groups:
+        m = len(d["t"])
+        for wgt in weights:
+            A[r:r + m, b] = wgt
+            b += 1
+        r += m
+    cat = lambda key: np.concatenate([g[0][key] for g in groups])  # noqa: E731
+    rot = np.concatenate([np.repeat(g[0]["rot"][None], len(g[0]["t"]), 0) for g in groups])
+    return {"t": cat("t"), "pos": cat("pos"), "vel": cat("vel"), "field": cat("field"), "rot": rot,
+            "count": np.concatenate([g[1] for g in groups]), "A": A, "n_passes": sum(not g[2] for g in groups),
+            "still": np.concatenate([np.full(len(g[0]["t"]), g[2]) for g in groups])}
+
+
+def fit(passes, poses, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size: int = 2,
         arm_repeatability: float = ARM_REPEATABILITY):
-    """Joint fit of the sticker, the chip's pose in the pad frame and the ambient fields.
+    """Joint fit of the sticker, the chip's pose in the pad frame and the ambient fields to
+    the localization's ``passes`` and the hover's still ``poses``.
 
-    Each pass also gets its own offset of the pad, changing linearly along the pass from
-    the error left by the move before it to its own (the arm's repeatability: prior sd of
-    half ``arm_repeatability`` per axis): that error, not the sensor's noise, is what limits
-    the calibration, and without it the reported sds were 2 to 4 times too small."""
+    Every pass and pose also gets the arm's offsets of its moves (prior sd of half
+    ``arm_repeatability`` per axis, see `_rows`): that error, not the sensor's noise, is
+    what limits the calibration. The passes pin the sticker (position, tilt, strength) and
+    the field's gradient; the poses, all with the nominal chip at one point, see the chip's
+    offset (R_k @ offset moves the true chip) and rotation (the field turns in the chip
+    frame with R_k). A free base-frame field at that point (3 parameters) takes the
+    sticker model's error there (clumps, settling: a few percent of the field), which
+    would otherwise read as a tilt."""
     F = sticker.frame
     model = StickerFieldModel(sticker)
-    data = [bin_scan(s.valid(), bin_size) for s in scans]
-    data = [d for d in data if len(d["t"]) >= 2]
-    P = len(data)
+    D = _rows(passes, poses, bin_size)
+    A, still = D["A"], D["still"]
+    n_blocks = A.shape[1]
     repeat_sd = arm_repeatability / 2
-    # per sample: its pass and how far along it (0 to 1)
-    frac = [(d["t"] - d["t"][0]) / max(d["t"][-1] - d["t"][0], 1e-9) for d in data]
-    sigma = noise_sd(np.concatenate([s.field for s in scans]))
-    w = 1.0 / (sigma / np.sqrt(bin_size))
+    sigma = noise_sd(np.concatenate([s.field for s in passes + poses]))
+    W = np.sqrt(D["count"])[:, None] / sigma  # (rows, 3)
     origin = center0
     nominal = np.array([0.0, 0.0, -depth])
+    meas = D["field"]
+    n_meas = meas.size
 
     def unpack(x):
         c = origin + F @ (x[0:3] * MM)
@@ -179,7 +360,12 @@ def fit(scans, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size
         br = sticker.remanence * np.exp(x[5])
         off = x[6:9] * MM
         rot = Rotation.from_rotvec(x[9:12]).as_matrix()
-        return c, frame, br, off, rot, x[12:15] * UT, x[15:18] * UT, x[18] * 1e-3
+        return c, frame, br, off, rot, x[12:15] * UT, x[15:18] * UT, x[18] * 1e-3, x[25:28] * UT
+
+    def base_field(x):
+        """The ambient field in the base frame at each row (Earth's and the room's) and, at
+        the hover point, the sticker model's error there."""
+        return x[12:15] * UT + still[:, None] * x[25:28] * UT
 
     def gain(x):
         """The chip's sensitivity: per-axis gains and a symmetric cross-axis part (the
@@ -190,56 +376,46 @@ def fit(scans, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size
         g[1, 2] = g[2, 1] = x[24]
         return g
 
+    def ambient(x):
+        """The field the rows would read without the sticker's model (chip frame, with gains)."""
+        c, frame, br, off, rot, earth, hand, tau, local = unpack(x)
+        chip_rot = D["rot"] @ (CHIP_IN_PAD_ROTATION @ rot)
+        b = base_field(x)
+        return (np.einsum("nji,nj->ni", chip_rot, b) + hand) @ gain(x).T
+
     def predict(x):
-        c, frame, br, off, rot, earth, hand, tau = unpack(x)
-        G = gain(x)
-        dl = x[N_FIT:].reshape(P, 2, 3) * MM
-        out = []
-        for k, d in enumerate(data):
-            R = d["rot"]
-            chip_rot = R @ CHIP_IN_PAD_ROTATION @ rot
-            shift = ((1 - frac[k])[:, None] * dl[k, 0] + frac[k][:, None] * dl[k, 1]) @ F.T
-            pts = d["pos"] - d["vel"] * tau + R @ (nominal + off) + shift
-            b = model.field(pts, c, frame, br) + earth
-            out.append((b @ chip_rot + hand) @ G.T)
-        return np.concatenate(out)
-
-    meas = np.concatenate([d["field"] for d in data])
-
-    n_meas = meas.size
-    pass_of = np.concatenate([np.full(len(d["t"]), k) for k, d in enumerate(data)])
-    fr = np.concatenate(frac)
+        c, frame, br, off, rot, earth, hand, tau, local = unpack(x)
+        chip_rot = D["rot"] @ (CHIP_IN_PAD_ROTATION @ rot)
+        shift = (A @ x[N_FIT:].reshape(n_blocks, 3) * MM) @ F.T
+        pts = D["pos"] - D["vel"] * tau + D["rot"] @ (nominal + off) + shift
+        b = model.field(pts, c, frame, br) + base_field(x)
+        return (np.einsum("nji,nj->ni", chip_rot, b) + hand) @ gain(x).T
 
     def resid(x):
-        return np.r_[((predict(x) - meas) * w).ravel(), x[N_FIT:] * MM / repeat_sd]
+        return np.r_[((predict(x) - meas) * W).ravel(), x[N_FIT:] * MM / repeat_sd]
 
-    steps = np.r_[[1e-4] * 3, [1e-5] * 2, 1e-5, [1e-4] * 3, [1e-5] * 3, [1e-3] * 6, 1e-3, [1e-5] * 3, [1e-5] * 3]
+    steps = np.r_[[1e-4] * 3, [1e-5] * 2, 1e-5, [1e-4] * 3, [1e-5] * 3, [1e-3] * 6, 1e-3, [1e-5] * 6, [1e-3] * 3]
+    lo = np.r_[[-10] * 3, [-0.2] * 2, np.log(0.3), [-3] * 3, [-0.2] * 3, [-2000] * 6, -20, [-0.2] * 3, [-0.1] * 3,
+               [-500] * 3, [-2.0] * (3 * n_blocks)]
+    hi = np.r_[[10] * 3, [0.2] * 2, np.log(3.0), [3] * 3, [0.2] * 3, [2000] * 6, 80, [0.2] * 3, [0.1] * 3,
+               [500] * 3, [2.0] * (3 * n_blocks)]
 
     def jac(x):
-        """Finite differences for the 25 global parameters; a pass offset moves that pass's
+        """Finite differences for the global parameters; an arm offset moves its rows'
         samples, the same as moving the sticker the other way (columns from the centre's)."""
         f0 = resid(x)[:n_meas]
-        J = np.zeros((n_meas + 6 * P, len(x)))
+        J = np.zeros((n_meas + 3 * n_blocks, len(x)))
         for i in range(N_FIT):
             xp = x.copy()
             h = steps[i] if xp[i] + steps[i] <= hi[i] else -steps[i]
             xp[i] += h
             J[:n_meas, i] = (resid(xp)[:n_meas] - f0) / h
-        Jc = -J[:n_meas, 0:3].reshape(-1, 3, 3)  # d/d(centre) in F, per mm
-        for k in range(P):
-            m = pass_of == k
-            rows = np.flatnonzero(np.repeat(m, 3))
-            base = N_FIT + 6 * k
-            J[rows, base:base + 3] = (Jc[m] * (1 - fr[m])[:, None, None]).reshape(-1, 3)
-            J[rows, base + 3:base + 6] = (Jc[m] * fr[m][:, None, None]).reshape(-1, 3)
-        J[n_meas + np.arange(6 * P), N_FIT + np.arange(6 * P)] = MM / repeat_sd
+        Jc = -J[:n_meas, 0:3].reshape(-1, 3, 3)  # d(row's 3 components)/d(centre in F, mm)
+        J[:n_meas, N_FIT:] = np.einsum("rb,rik->ribk", A, Jc).reshape(n_meas, 3 * n_blocks)
+        J[n_meas + np.arange(3 * n_blocks), N_FIT + np.arange(3 * n_blocks)] = MM / repeat_sd
         return J
 
-    x0 = np.zeros(N_FIT + 6 * P)  # the sticker where the localization put it, the chip nominal
-    lo = np.r_[[-10] * 3, [-0.2] * 2, np.log(0.3), [-3] * 3, [-0.2] * 3, [-2000] * 6, -20, [-0.2] * 3, [-0.1] * 3,
-               [-2.0] * (6 * P)]
-    hi = np.r_[[10] * 3, [0.2] * 2, np.log(3.0), [3] * 3, [0.2] * 3, [2000] * 6, 80, [0.2] * 3, [0.1] * 3,
-               [2.0] * (6 * P)]
+    x0 = np.zeros(N_FIT + 3 * n_blocks)  # the sticker where the localization put it, the chip nominal
     r = least_squares(resid, x0, jac=jac, bounds=(lo, hi), loss="soft_l1", f_scale=2.0, x_scale="jac",
                       max_nfev=100)
     res = r.fun[:n_meas].reshape(-1, 3)
@@ -248,29 +424,36 @@ def fit(scans, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size
     cov = np.linalg.pinv(Jf.T @ Jf) * max(norm_rms**2, 1.0)
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     pred = predict(r.x)
-    c, frame, br, off, rot, earth, hand, tau = unpack(r.x)
-    G = gain(r.x)
-    signal = pred - (np.concatenate([np.repeat((G @ ((CHIP_IN_PAD_ROTATION @ rot).T @ d["rot"].T @ earth + hand))[None],
-                                               len(d["t"]), 0) for d in data]))
+    c, frame, br, off, rot, earth, hand, tau, local = unpack(r.x)
     return {"offset": off, "rotation": rot, "offset_sd": sd[6:9] * MM, "tilt_sd": sd[9:12],
-            "rms": float(np.sqrt(np.mean((res / w) ** 2))), "norm_rms": norm_rms,
-            "signal_rms": float(np.sqrt(np.mean(signal**2))), "center": c, "remanence": br,
-            "latency": tau, "earth": earth, "hand": hand, "gain": G}
+            "rms": float(np.sqrt(np.mean((res / W) ** 2))), "norm_rms": norm_rms,
+            "signal_rms": float(np.sqrt(np.mean((pred - ambient(r.x)) ** 2))), "center": c, "remanence": br,
+            "latency": tau, "earth": earth, "hand": hand, "local": local, "gain": gain(r.x),
+            "poses": int(still.sum()), "passes": D["n_passes"]}
 
 
 def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
-                        geometry: FingertipGeometry | None = None, progress=None) -> FingertipCalibration:
-    """The whole procedure: localize, record the orientations, fit, check.
+                        geometry: FingertipGeometry | None = None, progress=None,
+                        time_budget: float = TIME_BUDGET, **hover) -> FingertipCalibration:
+    """The whole procedure: localize, hover and turn, fit, check, in ``time_budget`` s of
+    arm time. ``hover``: ``dwell`` (s per pose) and the options of `plan_hover`.
 
     Raises :class:`CalibrationError` when the data cannot support a calibration (no
     sticker, a fit that does not explain the data, an offset left undetermined)."""
     geometry = geometry or FingertipGeometry()
     t0 = arm.now()
-    loc = ModelLocalizer(geometry=geometry).localize(arm, mag, sticker)
+    localizer = ModelLocalizer(geometry=geometry)
+    loc = localizer.localize(arm, mag, sticker)
     if not loc.ok:
         raise CalibrationError(f"fingertip calibration needs the sticker localized first: {loc.status}, {loc.reason}")
-    scans = record(arm, mag, sticker, loc.center, progress=progress)
-    f = fit(scans, sticker, geometry.depth, loc.center)
+    passes = list(localizer.last_scans)
+    dwell = hover.pop("dwell", 0.1)
+    sigma = noise_sd(np.concatenate([s.field for s in passes]))
+    left = t0 + time_budget - arm.now() - 2.0  # the move to the point and the turn back
+    plan = plan_hover(sticker, loc.center, geometry.depth, sigma, left, dwell=dwell, **hover)
+    poses = record(arm, mag, sticker, plan, geometry.depth, deadline=t0 + time_budget, dwell=dwell,
+                   progress=progress)
+    f = fit(passes, poses, sticker, geometry.depth, loc.center)
     motion = arm.now() - t0
     if f["norm_rms"] > 4.0 and f["rms"] > 0.06 * f["signal_rms"]:
         raise CalibrationError(
