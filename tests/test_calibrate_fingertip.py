@@ -25,17 +25,40 @@ def calibrated():
     return sc, w, cal
 
 
-def test_recovers_lateral_offset_and_tilt(calibrated):
+def test_recovers_offset_and_tilt(calibrated):
     sc, w, cal = calibrated
     off, tilt = true_fingertip(w)
     assert np.linalg.norm(off[:2]) > 0.2 * MM  # the fingertip really is off
-    np.testing.assert_allclose(cal.offset[:2], off[:2], atol=0.08 * MM)
-    np.testing.assert_allclose(cal.tilt, tilt, atol=0.4 * DEG)
-    assert abs(cal.offset[2] - off[2]) < 0.12 * MM  # along the approach axis: the weakest (sd ~0.04 mm)
+    np.testing.assert_allclose(cal.offset, off, atol=0.05 * MM)  # the target, on every axis
+    np.testing.assert_allclose(cal.tilt, tilt, atol=0.3 * DEG)
     assert cal.motion_time < 60.0
-    assert np.all(cal.offset_sd < 0.05 * MM) and np.all(cal.tilt_sd < 0.3 * DEG)
+    assert np.all(cal.offset_sd < 0.03 * MM) and np.all(cal.tilt_sd < 0.2 * DEG)
     # the sds include the arm's repeatability (0.05 mm per axis per move), not the noise alone
-    assert cal.offset_sd[2] > 0.02 * MM and np.all(cal.offset_sd[:2] > 0.01 * MM)
+    assert cal.offset_sd[2] > 0.01 * MM and np.all(cal.offset_sd[:2] > 0.005 * MM)
+
+
+def test_plan_avoids_the_axis_where_the_approach_offset_is_lost():
+    """On the sticker's axis the chip's sideways shift reads as a scaled field plus a
+    constant (gains and the hand's field take it): the Cramer-Rao sd along the approach
+    axis is huge there, and the plan hovers off the axis."""
+    from magsticker.calibrate.fingertip import hover_rotations, plan_hover, predicted_offset_sd
+    from magsticker.localize.field_model import StickerFieldModel
+    spec = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}]}).sticker().ideal()
+    n, u = spec.normal, spec.frame[:, 0]
+    rots = hover_rotations(spec)[:100]
+    sigma = np.full(3, 2e-6)
+    model = StickerFieldModel(spec)
+    on = predicted_offset_sd(model, spec, spec.center, spec.center + n * 8 * MM, rots, sigma, 10)
+    off = predicted_offset_sd(model, spec, spec.center, spec.center + n * 8 * MM + u * 12 * MM, rots, sigma, 10)
+    assert on[2] > 0.2 * MM and off[2] < 0.04 * MM
+    plan = plan_hover(spec, spec.center, 2 * MM, sigma, 45.0)
+    assert np.linalg.norm(np.cross(plan.point - spec.center, n)) > 5 * MM
+    assert np.max(plan.offset_sd) < 0.03 * MM and len(plan.rotations) > 60
+    # every turn the arm's limits accept (30 deg), the pad's corner above the face
+    angles = [np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1, 1)))
+              for a, b in zip(plan.rotations[:-1], plan.rotations[1:])]
+    assert max(angles) < 30
+    assert plan.standoff > 12 * MM * np.sin(plan.tilt) - 2 * MM
 
 
 def test_calibrated_geometry_makes_localization_better(calibrated):
@@ -82,6 +105,15 @@ def test_bad_files_are_refused(calibrated, tmp_path, mutate, words):
     p.write_text("{not json")
     with pytest.raises(CalibrationError, match="not valid JSON"):
         FingertipCalibration.load(p)
+
+
+def test_too_short_a_hover_is_refused():
+    """A few seconds of hover cannot pin the chip: refused as undetermined, with the sds."""
+    sc = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}], "seed": 4})
+    w = FastWorld(sc, trial_seed=1)
+    w.arm.move_to(sc.sticker().center + np.array([0.0, 0.0, 0.01]))
+    with pytest.raises(CalibrationError, match="undetermined"):
+        calibrate_fingertip(w.arm, w.magnetometer, user_view(sc.sticker()), time_budget=10.0)
 
 
 def test_no_sticker_is_refused_and_nothing_written(tmp_path):

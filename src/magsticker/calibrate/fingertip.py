@@ -3,22 +3,34 @@
 Nobody knows exactly where the MLX90393 sits in a 3D-printed fingertip: a few tenths of
 a millimetre and a degree or two off (print and solder tolerances). No fit of a single
 orientation can tell: a chip offset shifts every estimate the same way. But the offset
-turns with the wrist and the sticker does not. So: localize one sticker, then record a
-short cross of passes over it at several wrist orientations (turned about the approach
-axis, and tilted), and fit everything at once: the sticker (position, tilt, remanence),
-the chip's offset (3) and rotation (3) in the pad frame, the ambient field in the base
-frame (Earth, room) and in the chip frame (the hand's own steel), and the sensor latency.
-Turning about the approach axis separates the lateral offset and the chip's rotation from
-the sticker; tilting separates the offset along the approach axis from the sticker's
-height; the two ambient terms separate because one turns with the chip and one does not.
+turns with the wrist and the sticker does not.
 
-What limits it is the arm's repeatability (about 0.1 mm per move), not the sensor's
-noise: every pass has its own small offset, which the fit carries as nuisance parameters
-with that prior (six per pass), so the reported sds include it. The offset along the
-approach axis is the weakest (seen only through the tilted passes, at sin(35 deg) of
-itself): sd about 0.04 mm. Touching the sticker's face with the contact detector would fix
-that axis more directly, but the fast simulated world has no contact between the pad and
-a sticker yet (a world change), so it is not done here.
+"Hover and turn": localize one sticker (its passes stay in the fit: they pin the sticker's
+position, tilt and strength, hence the field and its gradient), then hold the *nominal*
+chip at one point near the sticker and turn the pad about that point: about 130 poses,
+each tilted 20 to 30 deg from facing the sticker, the tilt's direction stepping round and
+the wrist turning about the approach axis a little each pose; 0.1 s of still samples after
+each turn. The nominal chip never moves, so the sticker model's error there is one
+constant (fitted); only the true chip moves, by R_k @ offset. Each pose carries the one
+repeatability error of the move that brought it there (sd 0.05 mm per axis), a nuisance
+with that prior, and no latency (the arm is still). One fit of everything: the sticker,
+the chip's offset and rotation, the ambient field in the base frame (Earth, room) and in
+the chip frame (the hand's steel), the chip's gains, the latency (the passes), the field's
+error at the hover point, the sticker's turn about its normal (a rectangle), and the arm
+offsets of every pass and pose.
+
+Why so, measured: the arm's repeatability, not the sensor's noise, limits it. The offset
+along the approach axis is seen through the tilt (the chip moves sideways by sin(tilt) of
+it), so about 0.05 mm / (sin(tilt) sqrt(N)) over N poses, and short turns between steeply
+tilted poses buy the most poses per second (the wrist turns at 0.5 rad/s). The point must
+be off the sticker's axis: on it, field and gradient are symmetric about the axis, and the
+chip's sideways shift reads exactly as a scaled field plus a constant in the chip frame,
+which the gains and the hand's field take (a Cramer-Rao computation,
+`predicted_offset_sd`, gives an sd of 0.4 mm there). Tilt and point are chosen per sticker
+by that computation (`plan_hover`), the standoff by the pad's corner: the tilted pad keeps
+0.5 mm above the face. The earlier design (two crossing passes at each of ten orientations,
+55 s) reached 0.038 mm on the approach axis; most of its motion was repositioning whose
+arm errors the fit then had to discard.
 """
 
 from __future__ import annotations
@@ -46,9 +58,12 @@ KIND = "fingertip"
 #: the arm's repeatability (a move ends within this of its target), m; per axis sd half of it
 ARM_REPEATABILITY = 0.1 * MM
 #: global parameters of the fit: sticker 6, chip offset 3 and rotation 3, ambient 6 (base and
-#: chip frame), latency 1, gains 6, the field's correction at the hover point 3; then the
-#: arm's offsets: 6 per pass (its start and end), 3 per still pose
-N_FIT = 28
+#: chip frame), latency 1, gains 6, the field's correction at the hover point 3, the
+#: sticker's turn about its normal 1; then the arm's offsets: 6 per pass (its start and
+#: end), 3 per still pose
+N_FIT = 29
+#: prior sd of the sticker's turn about its normal (it is placed by hand), rad
+SPIN_PRIOR_SD = 5 * DEG
 #: time after a move before a still pose's samples count: the MLX90393's conversion plus the
 #: USB latency (about 20 ms here), so that no sample was measured while the arm still moved, s
 SETTLE = 0.03
@@ -135,9 +150,9 @@ def hover_rotations(sticker: StickerSpec, n_poses: int = 200, tilt_deg: float = 
     (sd 0.05 mm per axis); only the differences between poses are seen (the sticker's
     position takes their mean). The offset along the approach axis moves the chip sideways
     by sin(tilt) of itself, so its sd is about 0.05 mm / (sin(tilt) sqrt(N)): many poses,
-    all steeply tilted, and small turns between them (the wrist turns at 0.5 rad/s, so a
-    pose costs about 0.45 s with its dwell). The turning wrist (270 deg over the hover)
-    makes the lateral offset, and the chip's rotation about the approach axis, seen too."""
+    all steeply tilted, and small turns between them (the wrist turns at 0.5 rad/s; a pose
+    costs about 0.3 s with its 0.1 s dwell). The turning wrist (260 to 300 deg over the
+    hover) makes the lateral offset, and the chip's rotation about the approach axis, seen."""
     base = facing_rotation(sticker.normal)
     out = []
     for k in range(n_poses):
@@ -356,7 +371,10 @@ def fit(passes, poses, sticker: StickerSpec, depth: float, center0: np.ndarray, 
 
     def unpack(x):
         c = origin + F @ (x[0:3] * MM)
-        frame = tilted_frame(F, x[3], x[4])
+        # the sticker's turn about its normal: nothing for a disc or a ring, but a rectangle's
+        # pattern turned by its clumps would otherwise be explained by turning the chip
+        spin = Rotation.from_rotvec([0.0, 0.0, x[28]]).as_matrix()
+        frame = tilted_frame(F, x[3], x[4]) @ spin
         br = sticker.remanence * np.exp(x[5])
         off = x[6:9] * MM
         rot = Rotation.from_rotvec(x[9:12]).as_matrix()
@@ -392,19 +410,19 @@ def fit(passes, poses, sticker: StickerSpec, depth: float, center0: np.ndarray, 
         return (np.einsum("nji,nj->ni", chip_rot, b) + hand) @ gain(x).T
 
     def resid(x):
-        return np.r_[((predict(x) - meas) * W).ravel(), x[N_FIT:] * MM / repeat_sd]
+        return np.r_[((predict(x) - meas) * W).ravel(), x[28] / SPIN_PRIOR_SD, x[N_FIT:] * MM / repeat_sd]
 
-    steps = np.r_[[1e-4] * 3, [1e-5] * 2, 1e-5, [1e-4] * 3, [1e-5] * 3, [1e-3] * 6, 1e-3, [1e-5] * 6, [1e-3] * 3]
+    steps = np.r_[[1e-4] * 3, [1e-5] * 2, 1e-5, [1e-4] * 3, [1e-5] * 3, [1e-3] * 6, 1e-3, [1e-5] * 6, [1e-3] * 3, 1e-5]
     lo = np.r_[[-10] * 3, [-0.2] * 2, np.log(0.3), [-3] * 3, [-0.2] * 3, [-2000] * 6, -20, [-0.2] * 3, [-0.1] * 3,
-               [-500] * 3, [-2.0] * (3 * n_blocks)]
+               [-500] * 3, -0.2, [-2.0] * (3 * n_blocks)]
     hi = np.r_[[10] * 3, [0.2] * 2, np.log(3.0), [3] * 3, [0.2] * 3, [2000] * 6, 80, [0.2] * 3, [0.1] * 3,
-               [500] * 3, [2.0] * (3 * n_blocks)]
+               [500] * 3, 0.2, [2.0] * (3 * n_blocks)]
 
     def jac(x):
         """Finite differences for the global parameters; an arm offset moves its rows'
         samples, the same as moving the sticker the other way (columns from the centre's)."""
         f0 = resid(x)[:n_meas]
-        J = np.zeros((n_meas + 3 * n_blocks, len(x)))
+        J = np.zeros((n_meas + 1 + 3 * n_blocks, len(x)))
         for i in range(N_FIT):
             xp = x.copy()
             h = steps[i] if xp[i] + steps[i] <= hi[i] else -steps[i]
@@ -412,7 +430,8 @@ def fit(passes, poses, sticker: StickerSpec, depth: float, center0: np.ndarray, 
             J[:n_meas, i] = (resid(xp)[:n_meas] - f0) / h
         Jc = -J[:n_meas, 0:3].reshape(-1, 3, 3)  # d(row's 3 components)/d(centre in F, mm)
         J[:n_meas, N_FIT:] = np.einsum("rb,rik->ribk", A, Jc).reshape(n_meas, 3 * n_blocks)
-        J[n_meas + np.arange(3 * n_blocks), N_FIT + np.arange(3 * n_blocks)] = MM / repeat_sd
+        J[n_meas, 28] = 1 / SPIN_PRIOR_SD
+        J[n_meas + 1 + np.arange(3 * n_blocks), N_FIT + np.arange(3 * n_blocks)] = MM / repeat_sd
         return J
 
     x0 = np.zeros(N_FIT + 3 * n_blocks)  # the sticker where the localization put it, the chip nominal
@@ -462,7 +481,7 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
     if np.max(f["offset_sd"]) > 0.05 * MM or np.max(f["tilt_sd"]) > 0.3 * DEG:
         raise CalibrationError(
             f"the data leave the chip's pose undetermined (sd {np.round(f['offset_sd'] / MM, 3).tolist()} mm, "
-            f"{np.round(f['tilt_sd'] / DEG, 2).tolist()} deg): use a stronger sticker or a closer height")
+            f"{np.round(f['tilt_sd'] / DEG, 2).tolist()} deg): use a stronger sticker, or allow more time")
     return FingertipCalibration(geometry.depth, f["offset"], f["rotation"], f["offset_sd"], f["tilt_sd"],
                                 f["rms"], motion)
 
