@@ -41,16 +41,16 @@ def test_plan_avoids_the_axis_where_the_approach_offset_is_lost():
     """On the sticker's axis the chip's sideways shift reads as a scaled field plus a
     constant (gains and the hand's field take it): the Cramer-Rao sd along the approach
     axis is huge there, and the plan hovers off the axis."""
-    from magsticker.calibrate.fingertip import hover_rotations, plan_hover, predicted_offset_sd
+    from magsticker.calibrate.fingertip import hover_rotations, plan_hover, predicted_sd
     from magsticker.localize.field_model import StickerFieldModel
     spec = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}]}).sticker().ideal()
     n, u = spec.normal, spec.frame[:, 0]
     rots = hover_rotations(spec)[:100]
     sigma = np.full(3, 2e-6)
     model = StickerFieldModel(spec)
-    on = predicted_offset_sd(model, spec, spec.center, spec.center + n * 8 * MM, rots, sigma, 10)
-    off = predicted_offset_sd(model, spec, spec.center, spec.center + n * 8 * MM + u * 12 * MM, rots, sigma, 10)
-    assert on[2] > 0.2 * MM and off[2] < 0.04 * MM
+    on, _ = predicted_sd(model, spec, spec.center, spec.center + n * 8 * MM, rots, sigma, 10)
+    off, tilt = predicted_sd(model, spec, spec.center, spec.center + n * 8 * MM + u * 12 * MM, rots, sigma, 10)
+    assert on[2] > 0.2 * MM and off[2] < 0.04 * MM and np.all(tilt < 0.3 * DEG)
     plan = plan_hover(spec, spec.center, 2 * MM, sigma, 45.0)
     assert np.linalg.norm(np.cross(plan.point - spec.center, n)) > 5 * MM
     assert np.max(plan.offset_sd) < 0.03 * MM and len(plan.rotations) > 60

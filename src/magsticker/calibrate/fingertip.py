@@ -26,7 +26,7 @@ tilted poses buy the most poses per second (the wrist turns at 0.5 rad/s). The p
 be off the sticker's axis: on it, field and gradient are symmetric about the axis, and the
 chip's sideways shift reads exactly as a scaled field plus a constant in the chip frame,
 which the gains and the hand's field take (a Cramer-Rao computation,
-`predicted_offset_sd`, gives an sd of 0.4 mm there). Tilt and point are chosen per sticker
+`predicted_sd`, gives an sd of 0.4 mm there). Tilt and point are chosen per sticker
 by that computation (`plan_hover`), the standoff by the pad's corner: the tilted pad keeps
 0.5 mm above the face. The earlier design (two crossing passes at each of ten orientations,
 55 s) reached 0.038 mm on the approach axis; most of its motion was repositioning whose
@@ -194,7 +194,9 @@ def still_scan(arm: Arm, mag: Magnetometer, dwell: float, settle: float = SETTLE
 @dataclass
 class HoverPlan:
     """Where to hover and how to turn: the nominal chip's point (3,) m (base frame), the pad
-    orientations, and what the plan expects (offset sd (3,) m)."""
+    orientations, and what the plan expects from the hover alone (offset sd (3,) m, tilt sd
+    (3,) rad; the tilt comes out better in the fit, where the localization's passes, whose
+    field turns through wide angles, pin the chip's gains)."""
 
     point: np.ndarray
     rotations: list
@@ -202,6 +204,7 @@ class HoverPlan:
     lateral: float
     standoff: float
     offset_sd: np.ndarray
+    tilt_sd: np.ndarray
 
 
 def corner_standoff(tilt: float, depth: float) -> float:
@@ -221,9 +224,10 @@ def poses_in(rotations, duration: float, dwell: float) -> int:
     return len(rotations)
 
 
-def predicted_offset_sd(model: StickerFieldModel, sticker: StickerSpec, center, point, rotations, sigma,
+def predicted_sd(model: StickerFieldModel, sticker: StickerSpec, center, point, rotations, sigma,
                         samples: int, arm_repeatability: float = ARM_REPEATABILITY) -> np.ndarray:
-    """The chip offset's sd (3,) m a hover would give (Cramer-Rao, linearized): each pose
+    """The chip offset's sd (3,) m and tilt's sd (3,) rad a hover would give (Cramer-Rao,
+    linearized): each pose
     reads the sticker's field B and gradient G at its point (the nominal model), shifted by
     R_k @ offset and by that pose's arm error (prior sd half ``arm_repeatability``), with
     ``samples`` samples of noise ``sigma`` (3,); unknown besides: any linear map of the chip
@@ -253,8 +257,15 @@ def predicted_offset_sd(model: StickerFieldModel, sticker: StickerSpec, center, 
         J[rows, e:e + 3] = Q.T @ G
         J[rows] *= w[:, None]
         J[3 * K + 3 * k + np.arange(3), e + np.arange(3)] = 2 / arm_repeatability
-    cov = np.linalg.pinv(J.T @ J)
-    return np.sqrt(np.clip(np.diag(cov)[:3], 0, None))
+    # the linear map as a symmetric part (gains, cross-axis) and a rotation: M = S - [tilt]x
+    T = np.zeros((9, 9))
+    for a, (i, j) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
+        T[3 * i + j, a] = T[3 * j + i, a] = 1.0
+    for a in range(3):
+        T[:, 6 + a] = -np.cross(np.eye(3)[a], np.eye(3)).T.ravel()  # -[e_a]x, row by row
+    J[:, 3:12] = J[:, 3:12] @ T
+    sd = np.sqrt(np.clip(np.diag(np.linalg.pinv(J.T @ J)), 0, None))
+    return sd[:3], sd[9:12]
 
 
 def plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma, duration: float,
@@ -262,7 +273,9 @@ def plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma, du
     """Choose the hover by information: for each candidate tilt (at the standoff its pad
     corner allows) and distance of the point from the sticker's axis (along u), the spiral
     of poses that fits in ``duration`` s and its predicted offset sd; keep the smallest
-    worst axis. A steeper tilt sees the approach
+    worst axis (of the offset: the passes pin the tilt as well, and weighing the hover's own
+    tilt sd chose, on ring-lock, a point giving the tilt sd 0.12 instead of 0.15 deg but the
+    approach axis 0.029 instead of 0.023 mm). A steeper tilt sees the approach
     axis better (sin(tilt)) but must hover higher (weaker gradient); which wins depends on
     the sticker (a ring's field is strongest inside its rim)."""
     model = StickerFieldModel(sticker)
@@ -276,9 +289,9 @@ def plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma, du
         rots = rots[:poses_in(rots, duration, dwell)]
         for lat in laterals:
             point = center + n * (standoff + depth) + u * lat * sticker.extent
-            sd = predicted_offset_sd(model, sticker, center, point, rots, sigma, samples)
+            sd, tilt_sd = predicted_sd(model, sticker, center, point, rots, sigma, samples)
             if best is None or np.max(sd) < np.max(best.offset_sd):
-                best = HoverPlan(point, rots, tilt, lat, standoff, sd)
+                best = HoverPlan(point, rots, tilt, lat, standoff, sd, tilt_sd)
     return best
 
 
