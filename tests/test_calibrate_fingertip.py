@@ -121,3 +121,14 @@ def test_no_sticker_is_refused_and_nothing_written(tmp_path):
     w = FastWorld(sc)
     with pytest.raises(CalibrationError, match="localized first: not_found"):
         calibrate_fingertip(w.arm, w.magnetometer, user_view(sc.sticker()))
+
+
+def test_bench_scores_runs_against_the_targets():
+    from magsticker.bench.fingertip import seed_range, summary
+    assert seed_range("0-2,5") == [0, 1, 2, 5]
+    good = {"seed": 0, "offset_err": np.array([0.01, -0.02, 0.04]) * MM, "tilt_err": np.array([0.1, 0.0, -0.2]) * DEG,
+            "offset_sd": np.full(3, 0.01 * MM), "tilt_sd": np.full(3, 0.1 * DEG), "motion": 57.0}
+    bad = dict(good, seed=1, offset_err=np.array([0.0, 0.0, -0.06]) * MM, tilt_err=np.array([0.0, 0.31, 0.0]) * DEG)
+    s = summary([good, bad, {"seed": 2, "refused": "undetermined"}])
+    assert s["runs"] == 3 and s["refused"] == 1 and s["offset_within"] == 1 and s["tilt_within"] == 1
+    np.testing.assert_allclose(s["offset_max"], np.array([0.01, 0.02, 0.06]) * MM)

@@ -99,8 +99,8 @@ def main(argv=None) -> int:
             print(f"| {name} | all {s['runs']} refused | | | | | | |")
             continue
         n = s["runs"]
-        print(f"| {name} | {_fmt(s['offset_max'], MM, 3)} | {_fmt(s['offset_rms'], MM, 3)} | {s['offset_within']} of {n} "
-              f"| {_fmt(s['tilt_max'], DEG, 2)} | {s['tilt_within']} of {n} "
+        print(f"| {name} | {_fmt(s['offset_max'], MM, 3)} | {_fmt(s['offset_rms'], MM, 3)} "
+              f"| {s['offset_within']} of {n} | {_fmt(s['tilt_max'], DEG, 2)} | {s['tilt_within']} of {n} "
               f"| {_fmt(s['offset_sd'], MM, 3)} / {_fmt(s['tilt_sd'], DEG, 2)} | {s['motion_max']:.1f} s |"
               + (f" ({s['refused']} refused)" if s["refused"] else ""), flush=True)
     return 0

@@ -7,7 +7,7 @@ turns with the wrist and the sticker does not.
 
 "Hover and turn": localize one sticker (its passes stay in the fit: they pin the sticker's
 position, tilt and strength, hence the field and its gradient), then hold the *nominal*
-chip at one point near the sticker and turn the pad about that point: about 130 poses,
+chip at one point near the sticker and turn the pad about that point: 130 to 150 poses,
 each tilted 20 to 30 deg from facing the sticker, the tilt's direction stepping round and
 the wrist turning about the approach axis a little each pose; 0.1 s of still samples after
 each turn. The nominal chip never moves, so the sticker model's error there is one
@@ -26,7 +26,7 @@ tilted poses buy the most poses per second (the wrist turns at 0.5 rad/s). The p
 be off the sticker's axis: on it, field and gradient are symmetric about the axis, and the
 chip's sideways shift reads exactly as a scaled field plus a constant in the chip frame,
 which the gains and the hand's field take (a Cramer-Rao computation,
-`predicted_sd`, gives an sd of 0.4 mm there). Tilt and point are chosen per sticker
+`predicted_sd`, gives an sd of about 0.5 mm there). Tilt and point are chosen per sticker
 by that computation (`plan_hover`), the standoff by the pad's corner: the tilted pad keeps
 0.5 mm above the face. The earlier design (two crossing passes at each of ten orientations,
 55 s) reached 0.038 mm on the approach axis; most of its motion was repositioning whose
