@@ -227,3 +227,16 @@ def test_a_gaussian_fit_that_finds_a_dip_is_refused_not_followed(monkeypatch):
     bump = 80 * UT + 300 * UT * np.exp(-0.5 * ((s - 1 * MM) / (8 * MM)) ** 2) + rng.normal(0, 1.5 * UT, s.size)
     mu, why = paper.Gauss1D().peak(s, bump, spec, 10 * MM)
     assert mu == pytest.approx(1 * MM, abs=0.3 * MM) and why == ""
+
+
+def test_noise_sd_recovers_white_noise_through_steps_and_ramps():
+    from magsticker.localize.common import noise_sd
+    from magsticker.units import UT
+    rng = np.random.default_rng(5)
+    white = rng.normal(0, 2 * UT, (4000, 3))
+    np.testing.assert_allclose(noise_sd(white), 2 * UT, rtol=0.06)
+    still = white[:, 0] + np.where(np.arange(4000) > 2000, 50 * UT, 0.0)  # a step of 50 uT
+    assert noise_sd(still, order=1) == pytest.approx(2 * UT, rel=0.06)
+    ramp = white + np.linspace(0, 5000 * UT, 4000)[:, None]  # a scan's steady rise
+    np.testing.assert_allclose(noise_sd(ramp), 2 * UT, rtol=0.06)
+    assert noise_sd(white[:3]).shape == (3,) and noise_sd(white[:2, 0], order=1, default=7.0) == 7.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -54,13 +55,22 @@ class Stopwatch:
         return False
 
 
-def noise_sd(field: np.ndarray) -> np.ndarray:
-    """(3,) per-axis white-noise sd estimated from second differences (robust MAD), T."""
-    if len(field) < 5:
-        return np.full(3, 1 * UT)
-    d2 = field[2:] - 2 * field[1:-1] + field[:-2]
-    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
-    return np.maximum(1.4826 * mad / np.sqrt(6.0), 0.05 * UT)
+def noise_sd(field: np.ndarray, order: int = 2, floor: float = 0.05 * UT, default: float = 1 * UT):
+    """Per-axis white-noise sd of one sample, T: (3,) for (N, 3) samples, a float for (N,).
+
+    From the median absolute deviation of the ``order``-th differences (white noise of sd s
+    gives differences of sd s * sqrt(C(2 order, order)): sqrt(2) for the first, sqrt(6) for
+    the second), so a step or a stale sample among them does not inflate it as it would the
+    plain sd. Second differences (the default) also cancel a steady ramp (a scan); first
+    differences suit a still signal. Floored at ``floor``; ``default`` when there are fewer
+    than ``order + 3`` samples."""
+    x = np.asarray(field, float)
+    if len(x) < order + 3:
+        return np.full(x.shape[1:], default) if x.ndim > 1 else float(default)
+    d = np.diff(x, n=order, axis=0)
+    mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
+    sd = np.maximum(1.4826 * mad / np.sqrt(math.comb(2 * order, order)), floor)
+    return sd if x.ndim > 1 else float(sd)
 
 
 def detect(scan: Scan, sigma: np.ndarray, window: int = 15, factor: float = 10.0) -> float:

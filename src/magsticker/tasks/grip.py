@@ -15,7 +15,7 @@ import numpy as np
 from ..contact.detect import ContactEvent, StepGradientDetector
 from ..contact.rules import Channel
 from ..errors import EstimateError, SaturationError
-from ..localize.common import move_in_steps
+from ..localize.common import move_in_steps, noise_sd
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer, Sample
 from ..units import MM, UT
@@ -127,7 +127,7 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
     w = gripper.width()
     first = read_n(mag, gripper, trace, samples)
     x0 = np.array([base(s.field) for s in first])
-    noise = robust_noise_sd(x0)
+    noise = noise_sd(x0, order=1, floor=MIN_NOISE_SD, default=MIN_NOISE_SD)  # a still signal
     gripper.move(w - step, speed)
     second = read_n(mag, gripper, trace, samples)
     # the approach may raise the channel or lower it (a ring's falls); far from the sticker the
@@ -174,16 +174,6 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
                 held = read_n(mag, gripper, trace, samples)
                 trace.mark(held[-1].t, f"minimum contact ({ev.rule})")
                 return MinimumContact(gripper.width(), mean_of(held, base), noise, sign, ev)
-
-
-def robust_noise_sd(x: np.ndarray) -> float:
-    """The noise sd of one sample of a still signal ``x`` (N,) T, from the median absolute
-    successive difference (a step or a stale sample among them does not inflate it, as it
-    would the plain sd), floored at ``MIN_NOISE_SD``."""
-    d = np.diff(np.asarray(x, float))
-    if len(d) < 2:
-        return MIN_NOISE_SD
-    return max(float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0)), MIN_NOISE_SD)
 
 
 def move_in_segments(arm: Arm, target_position, speed: float = 0.03) -> None:
