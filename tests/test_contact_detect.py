@@ -214,7 +214,21 @@ def test_hinge_statistic_degree_1_is_the_t_value_of_a_hinge_over_a_line():
             b = np.linalg.lstsq(x, ss, rcond=None)[0]
             assert z[i, j] == pytest.approx(b[2] / (2.0 * np.sqrt(np.linalg.inv(x.T @ x)[2, 2])), rel=1e-6)
     with pytest.raises(ConfigError):
-        hinge_statistics(u, s, window, lags, 2.0, degree=3)
+        hinge_statistics(u, s, window, lags, 2.0, degree=4)
+
+
+def test_hinge_statistic_degree_3_is_the_t_value_of_a_hinge_over_a_cubic():
+    rng = np.random.default_rng(5)
+    u = np.linspace(0.0, 6.0, 3000)
+    s = 3 + 13 * u - 1.2 * u**2 + 0.1 * u**3 + rng.normal(0, 3.0, len(u))
+    window, lags = 1200, (100, 300)
+    z = hinge_statistics(u, s, window, lags, 3.0, degree=3)
+    for i in (window - 1, 2100, len(u) - 1):
+        uu, ss = u[i - window + 1: i + 1], s[i - window + 1: i + 1]
+        for j, m in enumerate(lags):
+            x = np.column_stack([uu**p for p in range(4)] + [np.maximum(0, uu - uu[window - m])])
+            b = np.linalg.lstsq(x, ss, rcond=None)[0]
+            assert z[i, j] == pytest.approx(b[4] / (3.0 * np.sqrt(np.linalg.inv(x.T @ x)[4, 4])), rel=1e-5)
 
 
 def test_kink_detector_sign_and_stride():
@@ -233,3 +247,63 @@ def test_kink_detector_sign_and_stride():
     assert strided.index % 8 == 0 and 0 <= strided.index - down.index < 8
     with pytest.raises(ConfigError):
         KinkDetector(1e-6, sign=2, **kw)
+
+
+def test_hinge_fit_places_a_kink_between_coarse_lags_and_gives_the_signal_there():
+    from magsticker.contact.detect import hinge_fit
+
+    rng = np.random.default_rng(11)
+    u = np.linspace(0.0, 1.0e-3, 4800)  # 1 mm of closing at 0.05 mm/s, 240 Hz
+    c0 = 0.63e-3  # full-rate approach (26 uT/mm, curved), then compression (11.7 uT/mm)
+    clean = 380e-6 + 26e-3 * u - 2.0 * u**2 - 14.3e-3 * np.maximum(u - c0, 0.0)
+    c, at, a = hinge_fit(u, clean + rng.normal(0, 3.04e-6, len(u)), degree=2, step=24)
+    assert abs(c - c0) < 0.03e-3
+    b0 = 380e-6 + 26e-3 * c0 - 2.0 * c0**2
+    assert abs(at - b0) < 0.6e-6 and a == pytest.approx(-14.3e-3, rel=0.2)
+    with pytest.raises(ConfigError):
+        hinge_fit(u[:10], clean[:10])
+    with pytest.raises(ConfigError):
+        hinge_fit(u, clean, degree=4)
+
+
+def test_long_plan_cubic_detector_quiet_on_noise_alone_and_refuses_saturation_and_bad_degree():
+    from magsticker.bench.detection import START_MARGIN, start_margin
+    from magsticker.contact.detect import LONG_PLAN
+
+    window, lags = LONG_PLAN.samples(0.05 * MM, 240.0)
+    rng = np.random.default_rng(9)
+    w = np.linspace(0.070, 0.062, 2 * window)  # 8 mm of a curved approach, noise only on it
+    u = w[0] - w
+    bz = 300e-6 + 13e-3 * u - 1.5 * u**2 + 60.0 * u**3 + rng.normal(0, 3e-6, len(u))
+    det = KinkDetector(3e-6, window=window, lags=lags, looks=len(w), degree=LONG_PLAN.degree, stride=24)
+    assert det.run(w, bz, np.arange(len(w)) / 240.0) is None
+    det.reset()
+    with pytest.raises(SaturationError):
+        det.update(0.04, [0, 0, 1e-3], 0.0, saturated=True)
+    with pytest.raises(ConfigError):
+        KinkDetector(3e-6, window=window, lags=lags, degree=4)
+    # the closing starts far enough out that the long window is full at the earliest contact
+    assert start_margin(KinkPlan(), 1.75 * MM) == pytest.approx(START_MARGIN + 3.5 * MM)
+    assert start_margin(LONG_PLAN, 1.75 * MM) == pytest.approx(5.5 * MM + 3.5 * MM)
+
+
+def test_long_plan_sees_the_glass_bottle_loading_to_its_sliding_force_the_default_does_not():
+    """Noise-free statistic 0.3 mm past first contact, sensing finger pushing (slope 12.3 -> 5.9
+    uT/mm): the noncentrality against the per-approach threshold (docs/benchmarks/grasp.md)."""
+    from magsticker.bench.detection import FALSE_ALARM
+    from magsticker.contact.detect import LONG_PLAN
+
+    sim = ApproachSim("glass_bottle", seed=1, digital_filter=4, rate_hz=240.0)
+    v, e = 0.05 * MM, 0.9 * MM
+    wc = sim.width + 2 * e
+    w = np.arange(wc + 6 * MM, wc - 0.3 * MM, -v / 240.0)
+    bz = sim.field(w, sim.width, 1.0, v, e)[:, 2]
+    zmax = {}
+    for name, plan in (("default", KinkPlan()), ("long", LONG_PLAN)):
+        window, lags = plan.samples(v, 240.0)
+        z = hinge_statistics(w[0] - w, bz, window, lags, sim.noise_z, degree=plan.degree)
+        before = w > wc
+        thr = kink_threshold(FALSE_ALARM, 50000 * len(lags))
+        zmax[name] = (np.nanmax(np.abs(z[~before])) / thr, np.nanmax(np.abs(z[before])))
+    assert zmax["default"][0] < 1.0 < 1.2 < zmax["long"][0]
+    assert zmax["long"][1] < 0.5  # the cubic follows the approach: no bias before contact

@@ -108,6 +108,9 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
             "offsets_mm": [float(p["offset"] / MM) for p in rows],
             "first_contact_widths_mm": [float(p["contact_width"] / MM) for p in rows],
             "pinch_width_mm": float(rows[0]["pinch_width"] / MM),
+            "held_trials": [bool(p["outcome_magnetic"].held) for p in rows],
+            "grip_force_trials_N": [float(p["outcome_magnetic"].grip_force) for p in rows],
+            "width_magnetic_trials_mm": [float(p["magnetic"].width / MM) for p in rows],
             "statuses": [p["magnetic"].status for p in rows],
             "reasons": [p["magnetic"].reason for p in rows],
         }

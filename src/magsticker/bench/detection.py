@@ -40,7 +40,7 @@ import time
 
 import numpy as np
 
-from ..contact.detect import KinkDetector, KinkPlan, StepGradientDetector, hinge_statistics
+from ..contact.detect import LONG_PLAN, KinkDetector, KinkPlan, StepGradientDetector, hinge_statistics
 from ..contact.rules import Channel
 from ..units import MM, UT
 from ..world.grasp import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
@@ -52,6 +52,10 @@ START_MARGIN = 3.0 * MM  #: continuous closing starts this far above the expecte
 OVERTRAVEL = 1.0 * MM  #: and ends this far past the true contact
 STEP_START = 12.0 * MM  #: the step rule starts this far above the expected contact
 FALSE_ALARM = 1e-4  #: per-approach false-alarm probability our threshold is set for
+#: the closing starts at least this much of approach before the earliest possible first
+#: contact beyond the detector's window, so the window is full of approach there
+WINDOW_CLEARANCE = 0.5 * MM
+PLANS = {"default": KinkPlan(), "long": LONG_PLAN}  #: ours' window, lags and polynomial by name
 #: (label, DIG_FILT, OSR, rate Hz): the paper's setting; the same filter at the chip's full rate
 SETTINGS = {"paper": ("DF4 OSR0 100 Hz (paper)", 4, 0, 100.0),
             "fast": ("DF4 OSR0 240 Hz", 4, 0, 240.0)}
@@ -201,14 +205,22 @@ def record(world: GraspWorld, start: float, end: float, speed: float, stepped: b
     return np.array(w), np.array(s), np.array(t)
 
 
+def start_margin(plan: KinkPlan, offset_spread: float) -> float:
+    """How far above the expected contact the continuous closing starts, m: START_MARGIN,
+    or more if the plan's window needs it, plus the longest push (2 x ``offset_spread``)."""
+    return max(START_MARGIN, plan.window + CONTACT_SPREAD + WINDOW_CLEARANCE) + 2 * offset_spread
+
+
 def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = KinkPlan(),
-               seed: int = 1, stepped: bool = True, offset_spread: float = 0.0) -> dict:
-    """All three rules on ``trials`` approaches of one object at one speed."""
+               seed: int = 1, stepped: bool = True, offset_spread: float = 0.0, stride: int = 1) -> dict:
+    """All three rules on ``trials`` approaches of one object at one speed. Ours tests every
+    ``stride``-th sample (its threshold counts only those looks)."""
     rate = sim.settings.rate_hz
     window, lags = plan.samples(speed, rate)
-    margin = START_MARGIN + 2 * offset_spread
-    n_looks = int((margin + CONTACT_SPREAD + OVERTRAVEL) / speed * rate)
-    det = KinkDetector(sim.noise_z, window=window, lags=lags, false_alarm=FALSE_ALARM, looks=n_looks)
+    margin = start_margin(plan, offset_spread)
+    n_looks = int((margin + CONTACT_SPREAD + OVERTRAVEL) / speed * rate) // stride
+    det = KinkDetector(sim.noise_z, window=window, lags=lags, false_alarm=FALSE_ALARM, looks=n_looks,
+                       stride=stride, degree=plan.degree)
     rows = {"ours": [], "threshold": [], "step": []}
     for k in range(trials):
         key = [seed, list(OBJECTS).index(sim.name), int(rate), int(speed * 1e7)]
@@ -218,7 +230,8 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
         wp, e, g = sim.draw(rng, offset_spread)
         wc = wp + 2 * abs(e)  # the true first contact
         w, bz, t, width_at = sim.continuous(rng, wp, g, speed, e, margin)
-        z = hinge_statistics(w[0] - w, bz, window, lags, sim.noise_z)
+        z = hinge_statistics(w[0] - w, bz, window, lags, sim.noise_z, degree=plan.degree)
+        z[np.arange(len(z)) % stride != 0] = np.nan  # as KinkDetector(stride=...).run
         hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= det.threshold)
         if len(hit):
             i = hit[0]
@@ -242,6 +255,7 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
             rows["step"].append((ev.width - wc,) * 2 if ev is not None else (np.nan, np.nan))
     out = {"threshold_z": det.threshold, "window_samples": window, "lags_samples": list(lags),
            "window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags],
+           "degree": plan.degree, "stride": stride, "start_margin_mm": margin / MM,
            "_errors_mm": {name: (np.array(r)[:, 0] / MM).tolist() for name, r in rows.items() if r}}
     for name, r in rows.items():
         if r:
@@ -275,11 +289,13 @@ def _f(x):
 
 def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"),
         seed: int = 1, plan: KinkPlan = KinkPlan(), progress=None, png: str | None = None,
-        offset_spread: float = 0.0) -> dict:
-    result = {"trials": trials, "date": datetime.date.today().isoformat(),
+        offset_spread: float = 0.0, stride: int = 1) -> dict:
+    result = {"trials": trials, "seed": seed, "date": datetime.date.today().isoformat(),
               "machine": platform.machine(), "python": sys.version.split()[0],
               "contact_spread_mm": CONTACT_SPREAD / MM, "strength_spread": STRENGTH_SPREAD,
-              "start_margin_mm": (START_MARGIN + 2 * offset_spread) / MM, "false_alarm_per_approach": FALSE_ALARM,
+              "start_margin_mm": start_margin(plan, offset_spread) / MM, "false_alarm_per_approach": FALSE_ALARM,
+              "plan": {"window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags],
+                       "degree": plan.degree, "stride": stride},
               "offset_spread_mm": offset_spread / MM,
               "runs": []}
     total = len(settings) * len(speeds) * len(OBJECTS)
@@ -290,7 +306,8 @@ def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "f
             sim = ApproachSim(name, seed, df, osr, rate)
             for j, v in enumerate(speeds):
                 t0 = time.perf_counter()
-                r = run_object(sim, trials, v, plan, seed, stepped=(j == 0), offset_spread=offset_spread)
+                r = run_object(sim, trials, v, plan, seed, stepped=(j == 0), offset_spread=offset_spread,
+                               stride=stride)
                 r.update(setting=label, object=name, speed_mm_s=v / MM, noise_z_uT=sim.noise_z / UT,
                          seconds=round(time.perf_counter() - t0, 1))
                 result["runs"].append(r)
@@ -369,13 +386,19 @@ def main(argv=None) -> int:
     p.add_argument("--offset-spread", type=float, default=PLACEMENT_HALF_WIDTH / MM,
                    help="objects off the grasp centre uniform in +- this, mm (default: "
                         "world.grasp.PLACEMENT_HALF_WIDTH; 0: centred)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the truth and the approaches")
+    p.add_argument("--plan", default="default", choices=list(PLANS),
+                   help="ours' window, lags and approach polynomial (contact.detect.KinkPlan; long: LONG_PLAN)")
+    p.add_argument("--stride", type=int, default=1, help="ours tests every N-th sample (fewer looks)")
     a = p.parse_args(argv)
+    if a.trials < 1 or a.stride < 1:
+        p.error("--trials and --stride must be >= 1")
     from ..cli import _progress
 
     prog, cb = _progress("detection runs")
     with prog:
-        r = run(a.trials, [v * MM for v in a.speeds], a.settings, progress=cb, png=a.png,
-                offset_spread=a.offset_spread * MM)
+        r = run(a.trials, [v * MM for v in a.speeds], a.settings, seed=a.seed, plan=PLANS[a.plan],
+                progress=cb, png=a.png, offset_spread=a.offset_spread * MM, stride=a.stride)
     print(table(r))
     if a.out:
         with open(a.out, "w") as fh:

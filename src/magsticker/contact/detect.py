@@ -264,7 +264,8 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree
         lags: samples since the hypothesized kink (each >= 3).
         noise_sd: sd of one sample.
         degree: of the polynomial approach profiled out (2: the quadratic above; 1: a
-            straight line, for a short stretch known to be straight, e.g. a pushed object).
+            straight line, for a short stretch known to be straight, e.g. a pushed object;
+            3: a cubic, for a window long enough that the approach's curvature changes).
 
     Returns (N, len(lags)) z, NaN where the window is not full yet.
     """
@@ -285,8 +286,8 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree
     scale = max(np.ptp(u[-window:]), 1e-12)
     u = (u - u.mean()) / scale
     s = (s - s.mean()) / noise_sd
-    if degree not in (1, 2):
-        raise ConfigError(f"degree must be 1 or 2; got {degree}")
+    if degree not in (1, 2, 3):
+        raise ConfigError(f"degree must be 1, 2 or 3; got {degree}")
     k = degree + 1
     up = [u**p for p in range(2 * degree + 1)]
     S = [_window_sums(x, window) for x in up]  # S_p, p = 0..2 degree
@@ -316,17 +317,61 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree
     return out
 
 
+def hinge_fit(closing, signal, degree: int = 2, step: int = 1, edge: int = 8) -> tuple[float, float, float]:
+    """Least-squares position of one slope change in ``signal`` against ``closing``: a
+    polynomial of ``degree`` plus a ramp ``a * (closing - c)`` from ``c`` on, with ``c``
+    tried at every ``step``-th sample (keeping ``edge`` samples on each side); the ``c``
+    with the least residual (the maximum-likelihood change point under white noise).
+
+    Used to place a kink that a hinge test has declared at one of a few coarse lags (its
+    position then known only to the lag spacing, ~0.1 mm). Returns (c, the fitted signal at
+    ``c``, the slope change ``a``), in the units of the inputs."""
+    u = np.asarray(closing, float)
+    s = np.asarray(signal, float)
+    if u.shape != s.shape or u.ndim != 1:
+        raise ConfigError("closing and signal must be equal-length 1-D arrays")
+    if degree not in (1, 2, 3) or step < 1 or edge < degree + 2:
+        raise ConfigError(f"hinge_fit needs degree 1 to 3, step >= 1, edge >= degree + 2; got "
+                          f"{degree}, {step}, {edge}")
+    if len(u) < 2 * edge + 1:
+        raise ConfigError(f"hinge_fit needs at least {2 * edge + 1} samples; got {len(u)}")
+    u0, sc = u.mean(), max(np.ptp(u), 1e-300)
+    x = (u - u0) / sc
+    base = np.column_stack([x**p for p in range(degree + 1)])
+    best = (np.inf, 0.0, 0.0, 0.0)
+    for k in range(edge, len(u) - edge, step):
+        ramp = np.maximum(x - x[k], 0.0)
+        X = np.column_stack([base, ramp])
+        b, *_ = np.linalg.lstsq(X, s, rcond=None)
+        rss = float(np.sum((s - X @ b) ** 2))
+        if rss < best[0]:
+            best = (rss, float(u[k]), float(base[k] @ b[:-1]), float(b[-1] / sc))
+    return best[1], best[2], best[3]
+
+
 @dataclass(frozen=True)
 class KinkPlan:
     """The KinkDetector's window and lags as closing distances, m (converted to samples for a
-    closing speed m/s and sample rate Hz): 1.5 mm of window, kinks 0.1 to 0.25 mm back."""
+    closing speed m/s and sample rate Hz), and the degree of the approach polynomial: by
+    default 1.5 mm of window, a quadratic, kinks 0.1 to 0.25 mm back (:data:`LONG_PLAN`:
+    a longer window and a cubic, for more power)."""
 
     window: float = 1.5e-3
     lags: tuple = (0.1e-3, 0.15e-3, 0.2e-3, 0.25e-3)
+    degree: int = 2
 
     def samples(self, speed: float, rate: float) -> tuple[int, tuple]:
         per = speed / rate  # m of closing per sample
         return int(round(self.window / per)), tuple(max(3, int(round(m / per))) for m in self.lags)
+
+
+#: more power for a small slope change (the glass bottle's sticker loading to its 1.47 N
+#: sliding force: 12.3 -> 5.9 uT per mm of closing) at the price of a longer approach: a
+#: cubic approach over 4 mm (a quadratic over a window longer than ~2 mm misfits the
+#: approach's changing curvature, a bias of up to 1.7 in z before contact; the cubic's is
+#: <= 0.2) and kinks up to 0.3 mm back, the target's whole span. Noise-free z 0.3 mm past
+#: the glass bottle's first contact: 8.7 against 6.2 with the default plan (docs/benchmarks/grasp.md).
+LONG_PLAN = KinkPlan(window=4.0e-3, lags=(0.1e-3, 0.2e-3, 0.3e-3), degree=3)
 
 
 def kink_threshold(false_alarm: float, looks: int) -> float:
@@ -364,17 +409,21 @@ class KinkDetector(_Detector):
             and later shows as a slope change of the opposite sign: to find a second kink,
             test only the samples after the first (as ``minimum_contact``'s pinch search does).
         stride: test every ``stride``-th sample only (fewer looks: the false-alarm bound
-            still holds; a kink is declared at most ``stride - 1`` samples later).
+            still holds, and ``looks`` may count only the tested samples; a kink is declared
+            at most ``stride - 1`` samples later).
+        degree: of the approach polynomial (:func:`hinge_statistics`; a plan's ``degree``).
     """
 
     def __init__(self, noise_sd: float, window: int = 600, lags=(100, 200, 300),
                  threshold: float | None = None, false_alarm: float = 1e-4, looks: int = 20000,
-                 channel: Channel | None = None, sign: int = 0, stride: int = 1):
+                 channel: Channel | None = None, sign: int = 0, stride: int = 1, degree: int = 2):
         if sign not in (-1, 0, 1):
             raise ConfigError(f"KinkDetector.sign must be -1, 0 or +1; got {sign}")
         if not (isinstance(stride, (int, np.integer)) and stride >= 1):
             raise ConfigError(f"KinkDetector.stride must be an integer >= 1; got {stride}")
-        self.sign, self.stride = int(sign), int(stride)
+        if degree not in (1, 2, 3):
+            raise ConfigError(f"KinkDetector.degree must be 1, 2 or 3; got {degree}")
+        self.sign, self.stride, self.degree = int(sign), int(stride), int(degree)
         if not noise_sd > 0:
             raise ConfigError(f"KinkDetector.noise_sd must be > 0 T; got {noise_sd}")
         self.noise_sd, self.window = float(noise_sd), int(window)
@@ -412,7 +461,8 @@ class KinkDetector(_Detector):
         if len(self._buf) < self.window or self._i % self.stride:
             return None
         a = np.array(self._buf)
-        z = hinge_statistics(self._w0 - a[:, 0], a[:, 1], self.window, self.lags, self.noise_sd)[-1]
+        z = hinge_statistics(self._w0 - a[:, 0], a[:, 1], self.window, self.lags, self.noise_sd,
+                             degree=self.degree)[-1]
         if self.sign:
             z = np.where(np.sign(z) == self.sign, z, 0.0)
         self.statistic = float(np.max(np.abs(z)))
@@ -430,7 +480,8 @@ class KinkDetector(_Detector):
         if len(vals) < self.window:
             return None
         # the online detector sees windows of its buffer; every full window is one row here
-        z = hinge_statistics(widths[0] - widths, vals, self.window, self.lags, self.noise_sd)
+        z = hinge_statistics(widths[0] - widths, vals, self.window, self.lags, self.noise_sd,
+                             degree=self.degree)
         if self.sign:
             z = np.where(np.sign(z) == self.sign, z, 0.0)
         if self.stride > 1:

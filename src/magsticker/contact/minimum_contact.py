@@ -45,7 +45,7 @@ from ..sensors.base import Magnetometer
 from scipy.stats import norm
 
 from .detect import (ContactEvent, KinkDetector, KinkPlan, SlopeChangeDetector, StepGradientDetector,
-                     ThresholdDetector, hinge_statistics, kink_threshold)
+                     ThresholdDetector, hinge_fit, hinge_statistics, kink_threshold)
 from .rules import Channel
 
 DETECTORS = ("kink", "pinch", "slope", "step", "threshold")
@@ -71,6 +71,8 @@ SOFT_SLOPE = 4e-3
 #: far from a 10 mm crush. A rigid pinch raises the slope back to ~12 uT/mm (the sticker's
 #: compression), 3x this bound, and is found by the hinge test before.
 SOFT_SQUEEZE = 1.0e-3
+#: a declared kink is placed by least squares (``hinge_fit``) on candidates this far apart, m
+KINK_RESOLUTION = 5e-6
 
 
 def make_detector(name: str, noise_sd: float, **kw):
@@ -307,8 +309,17 @@ def _hold(gripper, mag, trace, channel, stop_at, speed, hold_rise, n: int = 10):
 
 def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at, presence_rise,
                  options, grip_rise, placement_tolerance=PLACEMENT_TOLERANCE):
-    """First kink, then the opposite-sign kink (the pinch), then close until Bz rose
-    ``grip_rise`` above its value at the pinch. Returns (event of the pinch, reason).
+    """First kink, then the opposite-sign kink (the pinch), then close until the sticker's
+    own compression has raised Bz by ``grip_rise``. Returns (event of the pinch, reason).
+
+    Where that rise counts from: the pinch when the bare finger pushed (slope up: the
+    sticker is first touched at the pinch); first contact when the sensing finger pushed
+    (slope down: the sticker was already loaded to the object's sliding force before the
+    pinch, ~0.24 mm for the 300 g glass bottle, and that compression grips too). Both
+    reference values are the least-squares fit's value at the kink (``hinge_fit``), not the
+    coarse lag at which the hinge test fired: a pinch declared one 0.1 mm lag early on the
+    full-rate approach (~26 uT/mm) would count ~2.6 uT of approach as compression and stop
+    with half the grip (docs/benchmarks/grasp.md).
 
     The pinch search: on the samples since the first kink only (up to ``PINCH_PLAN.window``
     of closing, at least its longest lag plus 0.1 mm), a polynomial approach plus a slope
@@ -337,6 +348,12 @@ def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
     thr = kink_threshold(1e-4, looks * len(lags))
     sign, k1 = -det.kink_sign, det.kink_width
     degree = 2 if det.kink_sign > 0 else 1
+    fit_step = max(1, int(round(KINK_RESOLUTION / speed * rate)))
+    ref1 = np.nan
+    if det.kink_sign < 0:  # the sensing finger pushes: the rise counts from first contact
+        wb, sb = np.asarray(trace.w[-det.window:]), np.asarray(trace.s[-det.window:])
+        c1, ref1, _ = hinge_fit(wb[0] - wb, sb, degree=2, step=fit_step)
+        k1_fit = float(wb[0] - c1)  # reported; the pinch search keeps the test's own k1
     soft_at = k1 - (2.0 * placement_tolerance + SOFT_SQUEEZE) if det.kink_sign < 0 else -np.inf
     i1 = int(np.searchsorted(-np.asarray(trace.w), -k1, side="right"))  # first sample past k1
     k2, ev, n_read = np.nan, None, 0
@@ -368,15 +385,17 @@ def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
             gripper.stop()
             return None, (f"first contact at about {k1 * 1e3:.2f} mm but no pinch detected down to "
                           f"{w * 1e3:.2f} mm; used the force grasp instead")
-    w_arr, s_arr = np.array(trace.w), np.array(trace.s)
-    near = (w_arr <= k2) & (w_arr >= k2 - 0.03e-3)
-    ref = float(np.mean(s_arr[near])) if near.any() else float(s_arr[-1])
+    c2, ref2, _ = hinge_fit(ws[0] - ws, ss, degree=degree, step=fit_step)
+    k2 = float(ws[0] - c2)
+    ref = ref1 if det.kink_sign < 0 else ref2
     n = max(10, int(round(0.03e-3 / speed * rate)))
     while True:
         _, w = _read(mag, gripper, trace, channel)
         if np.mean(trace.s[-n:]) - ref >= grip_rise or w <= stop_at + 1e-6:
             gripper.stop()
             break
+    k1 = k1_fit if det.kink_sign < 0 else k1
     rule = (f"first contact at about {k1 * 1e3:.2f} mm (slope {'up' if det.kink_sign > 0 else 'down'}), "
-            f"pinch at about {k2 * 1e3:.2f} mm; closed until Bz rose {grip_rise * 1e6:.1f} uT past it")
+            f"pinch at about {k2 * 1e3:.2f} mm; closed until Bz rose {grip_rise * 1e6:.1f} uT past its value "
+            f"at {'the pinch' if det.kink_sign > 0 else 'first contact'}")
     return ContactEvent(ev.index, ev.width, ev.t, rule, ev.confidence), ""
