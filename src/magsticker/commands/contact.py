@@ -9,12 +9,14 @@ def register(sub) -> None:
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--trials", type=int, default=3)
     p.add_argument("--seed", type=int, default=1)
-    # The paper's step rule stays the default: our pinch stop finds the pinch when the
-    # sensing finger pushes the object first, but declares it early when the bare finger
-    # pushes, and misses a squeeze bottle's (docs/benchmarks/grasp.md).
-    p.add_argument("--detector", default="step",
-                   help="step (the paper's; default), threshold (the authors' code), "
-                        "pinch (ours: first contact, then the pinch, then a small Bz rise), kink, slope")
+    # Our pinch stop is the default: with objects off the grasp centre (they always are, by
+    # millimetres) it holds all three objects on every trial, the paper's step rule none of
+    # the rigid ones (it stops at the first finger's touch, before the pinch;
+    # docs/benchmarks/grasp.md).
+    p.add_argument("--detector", default="pinch",
+                   help="pinch (ours, default: first contact, then the pinch, then a small Bz rise "
+                        "from the sticker's own compression), step (the paper's), threshold (the "
+                        "authors' code), kink, slope")
     p.add_argument("--placement-mm", type=float, default=None,
                    help="objects stand off the grasp centre uniform in +- this, mm, seeded per trial "
                         "(default: world.grasp.PLACEMENT_HALF_WIDTH, 1.75 mm; 0: centred)")

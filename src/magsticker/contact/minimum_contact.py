@@ -18,8 +18,10 @@ Detectors, chosen by name (contact/detect.py):
   found by a ``KinkDetector``; the pinch by a hinge test of that opposite sign on
   the samples after the first kink (``PINCH_PLAN``; over a straight line after a slope drop,
   over a quadratic after a slope rise, whose full-rate gap is curved); then the fingers
-  close on until Bz has risen ``grip_rise`` above its value at the pinch. That rise is the
-  sticker's own compression, so the same rise means about the same grip force on a rigid
+  close on until the sticker's own compression has raised Bz by ``grip_rise``: counted from
+  the least-squares pinch after a slope rise (the sticker is first touched there), from the
+  least-squares first contact after a slope drop (the push already compressed the sticker
+  to the object's sliding force). The same rise means about the same grip force on a rigid
   and a soft object. When the sensing finger pushes a soft object the pinch leaves no kink
   (the wall takes the squeeze, Bz stays flat): the paper's near-zero-gradient stop then
   ends the closing ``2 * placement_tolerance + SOFT_SQUEEZE`` past the first kink;
