@@ -11,7 +11,7 @@ from magsticker.errors import CalibrationError
 from magsticker.localize.trials import user_view
 from magsticker.units import DEG, MM
 from magsticker.world.fast import FastWorld
-from magsticker.world.scene import parse_scene
+from magsticker.world.scene import load_scene, parse_scene
 
 
 @pytest.fixture(scope="module")
@@ -59,6 +59,26 @@ def test_plan_avoids_the_axis_where_the_approach_offset_is_lost():
               for a, b in zip(plan.rotations[:-1], plan.rotations[1:])]
     assert max(angles) < 30
     assert plan.standoff > 12 * MM * np.sin(plan.tilt) - 2 * MM
+
+
+def test_ring_plan_splits_between_the_rim_and_the_material():
+    """Over a ring's material the field is nearly along the approach axis and the chip's
+    tilt about x and y is poorly told from the gains; beyond the rim the wrist's turn sweeps
+    the outward field round the chip. The plan hovers at both, and the pair's predicted
+    tilt sd is below the single point's at no great cost on the approach axis."""
+    from magsticker.calibrate.fingertip import hover_rotations, plan_hover, predicted_sd, predicted_sd_legs
+    from magsticker.localize.field_model import StickerFieldModel
+    spec = load_scene("ring-lock").sticker().ideal()
+    sigma = np.array([1.4, 1.45, 3.2]) * 1e-6  # the noise its localization measures
+    plan = plan_hover(spec, spec.center, 2 * MM, sigma, 42.0)
+    assert len(plan.points) == 2 and len(plan.legs[0]) > 30 and len(plan.legs[1]) > 30
+    radial = [np.linalg.norm(np.cross(p - spec.center, spec.normal)) for p in plan.points]
+    assert min(radial) < spec.outer_radius < max(radial)
+    model = StickerFieldModel(spec)
+    inner = [p for p, r in zip(plan.points, radial) if r < spec.outer_radius][0]
+    one_sd, one_tilt = predicted_sd(model, spec, spec.center, inner, plan.rotations, sigma, 10)
+    two_sd, two_tilt = predicted_sd_legs(model, spec, spec.center, list(zip(plan.points, plan.legs)), sigma, 10)
+    assert np.max(two_tilt[:2]) < 0.85 * np.max(one_tilt[:2]) and two_sd[2] < 1.5 * one_sd[2]
 
 
 def test_calibrated_geometry_makes_localization_better(calibrated):

@@ -17,15 +17,13 @@ import argparse
 
 import numpy as np
 
-from ..calibrate.fingertip import calibrate_fingertip, true_fingertip
+from ..calibrate.fingertip import OFFSET_TARGET, TILT_TARGET, calibrate_fingertip, true_fingertip
 from ..errors import CalibrationError
 from ..localize.trials import user_view
 from ..units import DEG, MM
 from ..world.fast import FastWorld
 from ..world.scene import load_scene
 
-OFFSET_TARGET = 0.05 * MM
-TILT_TARGET = 0.3 * DEG
 MOTION_TARGET = 60.0
 
 

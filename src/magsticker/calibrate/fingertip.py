@@ -16,7 +16,7 @@ repeatability error of the move that brought it there (sd 0.05 mm per axis), a n
 with that prior, and no latency (the arm is still). One fit of everything: the sticker,
 the chip's offset and rotation, the ambient field in the base frame (Earth, room) and in
 the chip frame (the hand's steel), the chip's gains, the latency (the passes), the field's
-error at the hover point, the sticker's turn about its normal (a rectangle), and the arm
+error at each hover point, the sticker's turn about its normal (a rectangle), and the arm
 offsets of every pass and pose.
 
 Why so, measured: the arm's repeatability, not the sensor's noise, limits it. The offset
@@ -31,6 +31,14 @@ by that computation (`plan_hover`), the standoff by the pad's corner: the tilted
 0.5 mm above the face. The earlier design (two crossing passes at each of ten orientations,
 55 s) reached 0.038 mm on the approach axis; most of its motion was repositioning whose
 arm errors the fit then had to discard.
+
+Two points where one cannot do both (a ring): the chip's tilt about its x and y axes is
+told from the gains' cross-axis terms by how the field turns in the chip frame. Over a
+ring's material the field is nearly along the approach axis, so only the pad's own tilt
+turns it (tilt sd 0.15 deg on ring-lock, the same with a flawless ring in the simulation:
+not the ring model's error); beyond its rim the field turns outward and the wrist's turn
+sweeps it round the chip (0.09 deg), but the gradient there sees the approach axis less.
+The plan then splits the spiral between the two (half each, no turn between them).
 """
 
 from __future__ import annotations
@@ -75,6 +83,9 @@ CLEARANCE = 0.5 * MM
 #: axis (in units of its lateral half-size, ``StickerSpec.extent``)
 HOVER_TILTS = (20.0, 25.0, 30.0)
 HOVER_LATERALS = (0.7, 1.0, 1.2)
+#: the calibration's targets (issue 8): every offset axis within, every tilt component within
+OFFSET_TARGET = 0.05 * MM
+TILT_TARGET = 0.3 * DEG
 #: the wrist's turning rate (robots/kinematic.py: 0.5 rad/s) and the fixed cost of a move
 #: (command to motion, speed ramp), for planning
 TURN_RATE = 0.5
@@ -193,18 +204,27 @@ def still_scan(arm: Arm, mag: Magnetometer, dwell: float, settle: float = SETTLE
 
 @dataclass
 class HoverPlan:
-    """Where to hover and how to turn: the nominal chip's point (3,) m (base frame), the pad
-    orientations, and what the plan expects from the hover alone (offset sd (3,) m, tilt sd
-    (3,) rad; the tilt comes out better in the fit, where the localization's passes, whose
-    field turns through wide angles, pin the chip's gains)."""
+    """Where to hover and how to turn: the nominal chip's points (base frame, m; one or
+    two), the pad orientations at each (one spiral, split between the points), and what
+    the plan expects from the hover alone (offset sd (3,) m, tilt sd (3,) rad; the tilt
+    comes out better in the fit, where the localization's passes, whose field turns through
+    wide angles, pin the chip's gains)."""
 
-    point: np.ndarray
-    rotations: list
+    points: list
+    legs: list
     tilt: float
-    lateral: float
+    laterals: tuple
     standoff: float
     offset_sd: np.ndarray
     tilt_sd: np.ndarray
+
+    @property
+    def point(self) -> np.ndarray:
+        return self.points[0]
+
+    @property
+    def rotations(self) -> list:
+        return [R for leg in self.legs for R in leg]
 
 
 def corner_standoff(tilt: float, depth: float) -> float:
@@ -226,37 +246,53 @@ def poses_in(rotations, duration: float, dwell: float) -> int:
 
 def predicted_sd(model: StickerFieldModel, sticker: StickerSpec, center, point, rotations, sigma,
                         samples: int, arm_repeatability: float = ARM_REPEATABILITY) -> np.ndarray:
+    """The chip offset's sd (3,) m and tilt's sd (3,) rad a hover at ``point`` through
+    ``rotations`` would give; see `predicted_sd_legs`."""
+    return predicted_sd_legs(model, sticker, center, [(point, rotations)], sigma, samples, arm_repeatability)
+
+
+def predicted_sd_legs(model: StickerFieldModel, sticker: StickerSpec, center, legs, sigma, samples: int,
+                      arm_repeatability: float = ARM_REPEATABILITY) -> np.ndarray:
     """The chip offset's sd (3,) m and tilt's sd (3,) rad a hover would give (Cramer-Rao,
-    linearized): each pose
+    linearized), ``legs`` a list of (point, rotations): each pose
     reads the sticker's field B and gradient G at its point (the nominal model), shifted by
     R_k @ offset and by that pose's arm error (prior sd half ``arm_repeatability``), with
     ``samples`` samples of noise ``sigma`` (3,); unknown besides: any linear map of the chip
     (gains and rotation, 9), the hand's field (chip frame) and the field's error at the
-    point (base frame). On the sticker's axis B and G are symmetric about it and the offset
-    along the approach axis is lost in the gains and the hand's field (the chip's sideways
-    shift reads as a scaled field plus a constant): the point must be off the axis."""
+    point (base frame, one per leg). On the sticker's axis B and G are symmetric about it and
+    the offset along the approach axis is lost in the gains and the hand's field (the chip's
+    sideways shift reads as a scaled field plus a constant): the point must be off the axis.
+    Where the field is nearly along the approach axis, the chip's tilt about its x and y
+    axes is told from the gains' cross-axis terms only through the field's sideways part
+    (sin(tilt) of it); where the field turns sideways (beyond a ring's rim), the wrist's
+    turn sweeps it round the chip and separates them."""
     F = sticker.frame
     h = 1e-6
 
     def b_at(p):
         return model.field(np.atleast_2d(p), center, F, sticker.remanence)[0]
 
-    K = len(rotations)
+    L = len(legs)
+    K = sum(len(rots) for _, rots in legs)
     w = np.sqrt(samples) / np.asarray(sigma)
-    B = b_at(point)
-    G = np.stack([(b_at(point + h * e) - b_at(point - h * e)) / (2 * h) for e in np.eye(3)], axis=1)
-    J = np.zeros((6 * K, 18 + 3 * K))
-    for k, R in enumerate(rotations):
-        Q = R @ CHIP_IN_PAD_ROTATION
-        rows = slice(3 * k, 3 * k + 3)
-        e = 18 + 3 * k
-        J[rows, 0:3] = Q.T @ G @ R
-        J[rows, 3:12] = np.kron(np.eye(3), (Q.T @ B)[None])  # d(M b)/dM, M row by row
-        J[rows, 12:15] = np.eye(3)
-        J[rows, 15:18] = Q.T
-        J[rows, e:e + 3] = Q.T @ G
-        J[rows] *= w[:, None]
-        J[3 * K + 3 * k + np.arange(3), e + np.arange(3)] = 2 / arm_repeatability
+    g0 = 15 + 3 * L  # the shared columns (offset 3, linear map 9, hand 3) and each leg's field error
+    J = np.zeros((6 * K, g0 + 3 * K))
+    k = 0
+    for leg, (point, rotations) in enumerate(legs):
+        B = b_at(point)
+        G = np.stack([(b_at(point + h * e) - b_at(point - h * e)) / (2 * h) for e in np.eye(3)], axis=1)
+        for R in rotations:
+            Q = R @ CHIP_IN_PAD_ROTATION
+            rows = slice(3 * k, 3 * k + 3)
+            e = g0 + 3 * k
+            J[rows, 0:3] = Q.T @ G @ R
+            J[rows, 3:12] = np.kron(np.eye(3), (Q.T @ B)[None])  # d(M b)/dM, M row by row
+            J[rows, 12:15] = np.eye(3)
+            J[rows, 15 + 3 * leg:18 + 3 * leg] = Q.T
+            J[rows, e:e + 3] = Q.T @ G
+            J[rows] *= w[:, None]
+            J[3 * K + 3 * k + np.arange(3), e + np.arange(3)] = 2 / arm_repeatability
+            k += 1
     # the linear map as a symmetric part (gains, cross-axis) and a rotation: M = S - [tilt]x
     T = np.zeros((9, 9))
     for a, (i, j) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
@@ -269,15 +305,29 @@ def predicted_sd(model: StickerFieldModel, sticker: StickerSpec, center, point, 
 
 
 def plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma, duration: float,
-               dwell: float = 0.1, tilts_deg=HOVER_TILTS, laterals=HOVER_LATERALS) -> HoverPlan:
+               dwell: float = 0.1, tilts_deg=HOVER_TILTS, laterals=HOVER_LATERALS,
+               two_points: bool | None = None) -> HoverPlan:
     """Choose the hover by information: for each candidate tilt (at the standoff its pad
     corner allows) and distance of the point from the sticker's axis (along u), the spiral
     of poses that fits in ``duration`` s and its predicted offset sd; keep the smallest
-    worst axis (of the offset: the passes pin the tilt as well, and weighing the hover's own
-    tilt sd chose, on ring-lock, a point giving the tilt sd 0.12 instead of 0.15 deg but the
-    approach axis 0.029 instead of 0.023 mm). A steeper tilt sees the approach
-    axis better (sin(tilt)) but must hover higher (weaker gradient); which wins depends on
-    the sticker (a ring's field is strongest inside its rim)."""
+    worst axis. A steeper tilt sees the approach axis better (sin(tilt)) but must hover
+    higher (weaker gradient); which wins depends on the sticker (a ring's field is
+    strongest inside its rim).
+
+    Then, if that point lies inside the sticker's rim (``two_points``, by default for a
+    ring), a second point beyond the rim, at the same tilt and standoff, takes half the
+    spiral (the one of ``laterals`` beyond the rim with the smallest predicted tilt sd of
+    the pair). Why: over a ring's material the field is strong and along the axis, its
+    gradient large: the approach axis is seen best, but the chip's tilt about x and y only
+    through the sideways part the pad's tilt gives the field (tilt sd 0.15 deg on
+    ring-lock, with the same lean on a flawless ring). Beyond the rim the field turns
+    outward: the wrist's turn sweeps a large sideways field round the chip, which tells
+    its tilt from the gains' cross-axis terms (0.09 deg there alone), but the gradient is
+    weaker (approach axis 0.031 instead of 0.023 mm). Half the poses at each: 0.11 deg and
+    0.026 mm. A disc's or rectangle's best point is already beyond its edge (1.2 half-sizes)
+    and sees both. (Choosing by the pair's own offset and tilt sds against their targets
+    picked worse designs: the hover's tilt sd alone is pessimistic, the passes pin the
+    gains as well.)"""
     model = StickerFieldModel(sticker)
     u, _, n = sticker.frame.T
     samples = max(1, int(dwell * 100))
@@ -291,54 +341,79 @@ def plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma, du
             point = center + n * (standoff + depth) + u * lat * sticker.extent
             sd, tilt_sd = predicted_sd(model, sticker, center, point, rots, sigma, samples)
             if best is None or np.max(sd) < np.max(best.offset_sd):
-                best = HoverPlan(point, rots, tilt, lat, standoff, sd, tilt_sd)
-    return best
+                best = HoverPlan([point], [rots], tilt, (lat,), standoff, sd, tilt_sd)
+    if two_points is None:
+        two_points = sticker.shape == "ring"
+    beyond = [lat for lat in laterals if lat > 1.0]
+    if not (two_points and best.laterals[0] < 1.0 and beyond):
+        return best
+    rots = best.legs[0]
+    legs = [rots[:len(rots) // 2], rots[len(rots) // 2:]]
+    pair = None
+    for lat in beyond:
+        points = [best.point, center + n * (best.standoff + depth) + u * lat * sticker.extent]
+        sd, tilt_sd = predicted_sd_legs(model, sticker, center, list(zip(points, legs)), sigma, samples)
+        if pair is None or np.max(tilt_sd) < np.max(pair.tilt_sd):
+            pair = HoverPlan(points, legs, best.tilt, (best.laterals[0], lat), best.standoff, sd, tilt_sd)
+    return pair
 
 
 def record(arm: Arm, mag: Magnetometer, sticker: StickerSpec, plan: HoverPlan, depth: float,
            deadline: float = np.inf, dwell: float = 0.1, speed: float = 0.01, progress=None,
-           reposition_speed: float = 0.04) -> list[Scan]:
-    """Hover the nominal chip at ``plan.point`` and turn the pad about it through the plan's
-    orientations, as many as end (back facing the sticker) by the arm time ``deadline``;
-    one still scan of ``dwell`` s after each turn."""
+           reposition_speed: float = 0.04) -> list[list[Scan]]:
+    """Hover the nominal chip at each of ``plan.points`` in turn and turn the pad about it
+    through that leg's orientations, as many as end (back facing the sticker) by the arm
+    time ``deadline``, the time shared evenly between the legs; one still scan of ``dwell``
+    s after each turn. Between points the pad keeps its orientation (the standoff allows
+    the tilt at both). Returns the still scans of each leg."""
     nominal = np.array([0.0, 0.0, -depth])
-    point = plan.point
     base = facing_rotation(sticker.normal)
-    move_in_steps(arm, point - base @ nominal, reposition_speed)
-    turn_about(arm, point, nominal, base, speed)
-    poses = []
-    last = 0.0
-    for i, R in enumerate(plan.rotations):
-        back = Rotation.from_matrix(R.T @ base).magnitude() / TURN_RATE + 2 * MOVE_OVERHEAD  # the turn back, s
-        if arm.now() + last + back > deadline:
-            break
-        t = arm.now()
-        turn_about(arm, point, nominal, R, speed)
-        poses.append(still_scan(arm, mag, dwell))
-        last = arm.now() - t
-        if progress:
-            progress(i + 1, len(plan.rotations))
-    turn_about(arm, point, nominal, base, speed)
-    return poses
+    move_in_steps(arm, plan.points[0] - base @ nominal, reposition_speed)
+    turn_about(arm, plan.points[0], nominal, base, speed)
+    start = arm.now()
+    out = []
+    done, total = 0, len(plan.rotations)
+    for j, (point, rotations) in enumerate(zip(plan.points, plan.legs)):
+        if j:
+            move_in_steps(arm, point - arm.pose().rotation @ nominal, reposition_speed)
+        leg_end = start + (deadline - start) * (j + 1) / len(plan.legs) if np.isfinite(deadline) else deadline
+        poses = []
+        last = 0.0
+        for R in rotations:
+            back = Rotation.from_matrix(R.T @ base).magnitude() / TURN_RATE + 2 * MOVE_OVERHEAD  # the turn back, s
+            if arm.now() + last + back > leg_end:
+                break
+            t = arm.now()
+            turn_about(arm, point, nominal, R, speed)
+            poses.append(still_scan(arm, mag, dwell))
+            last = arm.now() - t
+            done += 1
+            if progress:
+                progress(done, total)
+        out.append(poses)
+    turn_about(arm, plan.points[-1], nominal, base, speed)
+    return out
 
 
-def _rows(passes, poses, bin_size: int) -> dict:
+def _rows(passes, legs, bin_size: int) -> dict:
     """Every row of the fit (a bin of a pass, or a still pose's mean), stacked, with the
     weights of each row on the arm offsets it carries: a pass's offset changes linearly
     along it from the error the move before left (its start) to its own (its end); a still
-    pose has the one error of the move that brought it there."""
+    pose has the one error of the move that brought it there. ``legs``: the still poses of
+    each hover point; a row's ``leg`` is 0 for a pass, l + 1 for a pose of leg l."""
     groups = []
     for s in passes:
         d = bin_scan(s.valid(), bin_size)
         if len(d["t"]) >= 2:
             f = (d["t"] - d["t"][0]) / max(d["t"][-1] - d["t"][0], 1e-9)
-            groups.append((d, np.full(len(d["t"]), float(bin_size)), False, [1 - f, f]))
-    for s in poses:
-        s = s.valid()
-        if len(s):
-            d = {"t": s.t.mean(keepdims=True), "pos": s.pad_position.mean(axis=0, keepdims=True),
-                 "vel": np.zeros((1, 3)), "field": s.field.mean(axis=0, keepdims=True), "rot": s.pad_rotation}
-            groups.append((d, np.array([float(len(s))]), True, [np.ones(1)]))
+            groups.append((d, np.full(len(d["t"]), float(bin_size)), 0, [1 - f, f]))
+    for leg, poses in enumerate(legs):
+        for s in poses:
+            s = s.valid()
+            if len(s):
+                d = {"t": s.t.mean(keepdims=True), "pos": s.pad_position.mean(axis=0, keepdims=True),
+                     "vel": np.zeros((1, 3)), "field": s.field.mean(axis=0, keepdims=True), "rot": s.pad_rotation}
+                groups.append((d, np.array([float(len(s))]), leg + 1, [np.ones(1)]))
     n_blocks = sum(len(g[3]) for g in groups)
     rows = sum(len(g[0]["t"]) for g in groups)
     A = np.zeros((rows, n_blocks))  # row -> weight on each arm-offset block (3 parameters)
@@ -353,29 +428,36 @@ def _rows(passes, poses, bin_size: int) -> dict:
     rot = np.concatenate([np.repeat(g[0]["rot"][None], len(g[0]["t"]), 0) for g in groups])
     return {"t": cat("t"), "pos": cat("pos"), "vel": cat("vel"), "field": cat("field"), "rot": rot,
             "count": np.concatenate([g[1] for g in groups]), "A": A, "n_passes": sum(not g[2] for g in groups),
-            "still": np.concatenate([np.full(len(g[0]["t"]), g[2]) for g in groups])}
+            "leg": np.concatenate([np.full(len(g[0]["t"]), g[2]) for g in groups])}
 
 
-def fit(passes, poses, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size: int = 2,
+def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, bin_size: int = 2,
         arm_repeatability: float = ARM_REPEATABILITY):
     """Joint fit of the sticker, the chip's pose in the pad frame and the ambient fields to
-    the localization's ``passes`` and the hover's still ``poses``.
+    the localization's ``passes`` and the hover's still poses (``legs``: a list of each
+    hover point's poses; a flat list of scans is one point).
 
     Every pass and pose also gets the arm's offsets of its moves (prior sd of half
     ``arm_repeatability`` per axis, see `_rows`): that error, not the sensor's noise, is
     what limits the calibration. The passes pin the sticker (position, tilt, strength) and
     the field's gradient; the poses, all with the nominal chip at one point, see the chip's
     offset (R_k @ offset moves the true chip) and rotation (the field turns in the chip
-    frame with R_k). A free base-frame field at that point (3 parameters) takes the
+    frame with R_k). A free base-frame field at each point (3 parameters) takes the
     sticker model's error there (clumps, settling: a few percent of the field), which
     would otherwise read as a tilt."""
     F = sticker.frame
     model = StickerFieldModel(sticker)
-    D = _rows(passes, poses, bin_size)
-    A, still = D["A"], D["still"]
+    if legs and isinstance(legs[0], Scan):
+        legs = [legs]
+    D = _rows(passes, legs, bin_size)
+    A, leg = D["A"], D["leg"]
     n_blocks = A.shape[1]
+    # the global parameters: N_FIT, then the field's error (3) at each point after the first
+    extra = 3 * max(len(legs) - 1, 0)
+    n_glob = N_FIT + extra
+    cols = [25] + [N_FIT + 3 * j for j in range(len(legs) - 1)]
     repeat_sd = arm_repeatability / 2
-    sigma = noise_sd(np.concatenate([s.field for s in passes + poses]))
+    sigma = noise_sd(np.concatenate([s.field for s in passes + [p for poses in legs for p in poses]]))
     W = np.sqrt(D["count"])[:, None] / sigma  # (rows, 3)
     origin = center0
     nominal = np.array([0.0, 0.0, -depth])
@@ -395,8 +477,11 @@ def fit(passes, poses, sticker: StickerSpec, depth: float, center0: np.ndarray, 
 
     def base_field(x):
         """The ambient field in the base frame at each row (Earth's and the room's) and, at
-        the hover point, the sticker model's error there."""
-        return x[12:15] * UT + still[:, None] * x[25:28] * UT
+        the hover points, the sticker model's error there."""
+        local = np.zeros((len(leg), 3))
+        for j, c in enumerate(cols):
+            local[leg == j + 1] = x[c:c + 3]
+        return x[12:15] * UT + local * UT
 
     def gain(x):
         """The chip's sensitivity: per-axis gains and a symmetric cross-axis part (the
@@ -417,37 +502,38 @@ def fit(passes, poses, sticker: StickerSpec, depth: float, center0: np.ndarray, 
     def predict(x):
         c, frame, br, off, rot, earth, hand, tau, local = unpack(x)
         chip_rot = D["rot"] @ (CHIP_IN_PAD_ROTATION @ rot)
-        shift = (A @ x[N_FIT:].reshape(n_blocks, 3) * MM) @ F.T
+        shift = (A @ x[n_glob:].reshape(n_blocks, 3) * MM) @ F.T
         pts = D["pos"] - D["vel"] * tau + D["rot"] @ (nominal + off) + shift
         b = model.field(pts, c, frame, br) + base_field(x)
         return (np.einsum("nji,nj->ni", chip_rot, b) + hand) @ gain(x).T
 
     def resid(x):
-        return np.r_[((predict(x) - meas) * W).ravel(), x[28] / SPIN_PRIOR_SD, x[N_FIT:] * MM / repeat_sd]
+        return np.r_[((predict(x) - meas) * W).ravel(), x[28] / SPIN_PRIOR_SD, x[n_glob:] * MM / repeat_sd]
 
-    steps = np.r_[[1e-4] * 3, [1e-5] * 2, 1e-5, [1e-4] * 3, [1e-5] * 3, [1e-3] * 6, 1e-3, [1e-5] * 6, [1e-3] * 3, 1e-5]
+    steps = np.r_[[1e-4] * 3, [1e-5] * 2, 1e-5, [1e-4] * 3, [1e-5] * 3, [1e-3] * 6, 1e-3, [1e-5] * 6, [1e-3] * 3, 1e-5,
+                  [1e-3] * extra]
     lo = np.r_[[-10] * 3, [-0.2] * 2, np.log(0.3), [-3] * 3, [-0.2] * 3, [-2000] * 6, -20, [-0.2] * 3, [-0.1] * 3,
-               [-500] * 3, -0.2, [-2.0] * (3 * n_blocks)]
+               [-500] * 3, -0.2, [-500] * extra, [-2.0] * (3 * n_blocks)]
     hi = np.r_[[10] * 3, [0.2] * 2, np.log(3.0), [3] * 3, [0.2] * 3, [2000] * 6, 80, [0.2] * 3, [0.1] * 3,
-               [500] * 3, 0.2, [2.0] * (3 * n_blocks)]
+               [500] * 3, 0.2, [500] * extra, [2.0] * (3 * n_blocks)]
 
     def jac(x):
         """Finite differences for the global parameters; an arm offset moves its rows'
         samples, the same as moving the sticker the other way (columns from the centre's)."""
         f0 = resid(x)[:n_meas]
         J = np.zeros((n_meas + 1 + 3 * n_blocks, len(x)))
-        for i in range(N_FIT):
+        for i in range(n_glob):
             xp = x.copy()
             h = steps[i] if xp[i] + steps[i] <= hi[i] else -steps[i]
             xp[i] += h
             J[:n_meas, i] = (resid(xp)[:n_meas] - f0) / h
         Jc = -J[:n_meas, 0:3].reshape(-1, 3, 3)  # d(row's 3 components)/d(centre in F, mm)
-        J[:n_meas, N_FIT:] = np.einsum("rb,rik->ribk", A, Jc).reshape(n_meas, 3 * n_blocks)
+        J[:n_meas, n_glob:] = np.einsum("rb,rik->ribk", A, Jc).reshape(n_meas, 3 * n_blocks)
         J[n_meas, 28] = 1 / SPIN_PRIOR_SD
-        J[n_meas + 1 + np.arange(3 * n_blocks), N_FIT + np.arange(3 * n_blocks)] = MM / repeat_sd
+        J[n_meas + 1 + np.arange(3 * n_blocks), n_glob + np.arange(3 * n_blocks)] = MM / repeat_sd
         return J
 
-    x0 = np.zeros(N_FIT + 3 * n_blocks)  # the sticker where the localization put it, the chip nominal
+    x0 = np.zeros(n_glob + 3 * n_blocks)  # the sticker where the localization put it, the chip nominal
     r = least_squares(resid, x0, jac=jac, bounds=(lo, hi), loss="soft_l1", f_scale=2.0, x_scale="jac",
                       max_nfev=100)
     res = r.fun[:n_meas].reshape(-1, 3)
@@ -461,7 +547,7 @@ def fit(passes, poses, sticker: StickerSpec, depth: float, center0: np.ndarray, 
             "rms": float(np.sqrt(np.mean((res / W) ** 2))), "norm_rms": norm_rms,
             "signal_rms": float(np.sqrt(np.mean((pred - ambient(r.x)) ** 2))), "center": c, "remanence": br,
             "latency": tau, "earth": earth, "hand": hand, "local": local, "gain": gain(r.x),
-            "poses": int(still.sum()), "passes": D["n_passes"]}
+            "poses": int(np.sum(leg > 0)), "passes": D["n_passes"]}
 
 
 def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
@@ -483,9 +569,9 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
     sigma = noise_sd(np.concatenate([s.field for s in passes]))
     left = t0 + time_budget - arm.now() - 2.0  # the move to the point and the turn back
     plan = plan_hover(sticker, loc.center, geometry.depth, sigma, left, dwell=dwell, **hover)
-    poses = record(arm, mag, sticker, plan, geometry.depth, deadline=t0 + time_budget, dwell=dwell,
-                   progress=progress)
-    f = fit(passes, poses, sticker, geometry.depth, loc.center)
+    legs = record(arm, mag, sticker, plan, geometry.depth, deadline=t0 + time_budget, dwell=dwell,
+                  progress=progress)
+    f = fit(passes, legs, sticker, geometry.depth, loc.center)
     motion = arm.now() - t0
     if f["norm_rms"] > 4.0 and f["rms"] > 0.06 * f["signal_rms"]:
         raise CalibrationError(
