@@ -49,6 +49,22 @@ def test_kinematics_match_franky_sim():
         assert np.allclose(ours.rotation, theirs.rotation, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", ["paper-disc", "paper-plate", "rect-drawer", "ring-lock"])
+def test_ik_reaches_every_shipped_scenes_start_pose(name):
+    # faces on vertical plates (paper-plate, rect-drawer) need a long wrist swing from the
+    # home pose: the damped least squares must be given the iterations to get there
+    from franky_sim.mujoco_simulator import DEFAULT_INITIAL_JOINT_POS
+    from magsticker.robots.franky_arm import fingertip_tool
+
+    kin, tool = FR3Kinematics(), fingertip_tool()
+    target = start_pose(load_scene(name)) @ tool.inverse()
+    q = kin.inverse(target, DEFAULT_INITIAL_JOINT_POS)
+    got = kin.ee_pose(q)
+    assert np.linalg.norm(got.position - target.position) < 1e-5
+    assert np.allclose(got.rotation, target.rotation, atol=1e-5)
+    assert np.all(q >= kin.model.lowerPositionLimit) and np.all(q <= kin.model.upperPositionLimit)
+
+
 def test_arm_starts_at_the_scenes_start_pose_and_sensor_reads_the_sticker(served, scene):
     srv, arm, mag = served
     start = start_pose(scene)

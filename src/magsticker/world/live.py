@@ -356,7 +356,7 @@ class FR3Kinematics:
         m = self.data.oMf[self.tcp]
         return Pose(np.array(m.translation), np.array(m.rotation))
 
-    def inverse(self, target: Pose, q0, iterations: int = 200, tol: float = 1e-6) -> np.ndarray:
+    def inverse(self, target: Pose, q0, iterations: int = 3000, tol: float = 1e-6) -> np.ndarray:
         """Joint angles (7,) rad putting the TCP at ``target``, by damped least squares from
         ``q0``; ConfigError if it does not converge within ``tol`` m (and rad)."""
         from scipy.spatial.transform import Rotation
