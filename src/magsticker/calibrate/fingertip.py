@@ -70,6 +70,9 @@ ARM_REPEATABILITY = 0.1 * MM
 #: sticker's turn about its normal 1; then the arm's offsets: 6 per pass (its start and
 #: end), 3 per still pose
 N_FIT = 29
+#: where in the fit's parameters the field's correction at the first hover point starts (3
+#: values; the other points' follow the N_FIT globals)
+LOCAL_FIELD = 25
 #: prior sd of the sticker's turn about its normal (it is placed by hand), rad
 SPIN_PRIOR_SD = 5 * DEG
 #: time after a move before a still pose's samples count: the MLX90393's conversion plus the
@@ -245,7 +248,7 @@ def poses_in(rotations, duration: float, dwell: float) -> int:
 
 
 def predicted_sd(model: StickerFieldModel, sticker: StickerSpec, center, point, rotations, sigma,
-                        samples: int, arm_repeatability: float = ARM_REPEATABILITY) -> np.ndarray:
+                 samples: int, arm_repeatability: float = ARM_REPEATABILITY) -> np.ndarray:
     """The chip offset's sd (3,) m and tilt's sd (3,) rad a hover at ``point`` through
     ``rotations`` would give; see `predicted_sd_legs`."""
     return predicted_sd_legs(model, sticker, center, [(point, rotations)], sigma, samples, arm_repeatability)
@@ -455,7 +458,7 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
     # the global parameters: N_FIT, then the field's error (3) at each point after the first
     extra = 3 * max(len(legs) - 1, 0)
     n_glob = N_FIT + extra
-    cols = [25] + [N_FIT + 3 * j for j in range(len(legs) - 1)]
+    cols = [LOCAL_FIELD] + [N_FIT + 3 * j for j in range(len(legs) - 1)]
     repeat_sd = arm_repeatability / 2
     sigma = noise_sd(np.concatenate([s.field for s in passes + [p for poses in legs for p in poses]]))
     W = np.sqrt(D["count"])[:, None] / sigma  # (rows, 3)
@@ -473,7 +476,7 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
         br = sticker.remanence * np.exp(x[5])
         off = x[6:9] * MM
         rot = Rotation.from_rotvec(x[9:12]).as_matrix()
-        return c, frame, br, off, rot, x[12:15] * UT, x[15:18] * UT, x[18] * 1e-3, x[25:28] * UT
+        return c, frame, br, off, rot, x[12:15] * UT, x[15:18] * UT, x[18] * 1e-3, x[LOCAL_FIELD:LOCAL_FIELD + 3] * UT
 
     def base_field(x):
         """The ambient field in the base frame at each row (Earth's and the room's) and, at
@@ -577,7 +580,7 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
         raise CalibrationError(
             f"the fit does not explain the data (residual {f['rms'] / UT:.1f} uT RMS, {f['norm_rms']:.1f} noise "
             "sds): did the sticker move, or is something magnetic nearby? Nothing was written")
-    if np.max(f["offset_sd"]) > 0.05 * MM or np.max(f["tilt_sd"]) > 0.3 * DEG:
+    if np.max(f["offset_sd"]) > OFFSET_TARGET or np.max(f["tilt_sd"]) > TILT_TARGET:
         raise CalibrationError(
             f"the data leave the chip's pose undetermined (sd {np.round(f['offset_sd'] / MM, 3).tolist()} mm, "
             f"{np.round(f['tilt_sd'] / DEG, 2).tolist()} deg): use a stronger sticker, or allow more time")
