@@ -153,6 +153,40 @@ def test_reference_chip_and_custom_settings_from_config(tmp_path, where):
     assert "reference 0x%02X" % ref.address in run.printed
 
 
+@pytest.mark.parametrize("stall", [0.004, 0.035])
+def test_a_stalled_loop_catches_up_or_skips_but_never_bursts(tmp_path, stall):
+    """The host (or a USB write) stalls the loop once, delaying one start. Late by less than
+    a period: the next start is back on the 100 Hz grid. Late by more: the next conversion
+    starts at once and a new grid runs from it; the missed conversions are not fired back to
+    back."""
+    clock, buses, (tip,) = world()
+    tm = sim_time(clock)
+    real_sleep, stalled = tm.sleep, []
+
+    def sleep(seconds):
+        real_sleep(seconds)
+        if not stalled and clock.now() > 1.2:
+            stalled.append(clock.now())
+            clock.sleep(stall)
+
+    tm.sleep = sleep
+    run = run_firmware(tmp_path, tm, clock, buses, config={"max_frames": 40})
+    frames = decode(run.data)
+    assert [f["seq"] for f in frames] == list(range(40)) and stalled
+    t = np.array([f["t_us"] for f in frames])
+    periods = np.diff(t)
+    conv_us = conversion_time_ms(4, 0) * 1e3
+    assert np.all(periods >= conv_us)  # never two conversions closer than one takes
+    k = int(np.argmax(periods > 10000))  # the start the stall delayed is frame k + 1
+    assert periods[k] == pytest.approx(10000 + stall * 1e6, abs=1.0)
+    assert np.all(periods[:k] == 10000)
+    if stall < 0.01:  # late by less than a period: the next start is back on the first grid
+        assert np.all((t[k + 2:] - t[0]) % 10000 == 0)
+    else:  # late by more: one conversion at once, then a new grid from it, nothing missed re-run
+        assert conv_us <= periods[k + 1] < 10000 and np.all(periods[k + 2:] == 10000)
+    check_against_truth(frames, tip, 0)
+
+
 def test_max_rate_runs_back_to_back_at_the_conversion_time(tmp_path):
     clock, buses, (tip,) = world(transfer=False)
     cfg = {"rate_hz": "max", "digital_filter": 2, "oversampling": 0, "max_frames": 100}

@@ -87,10 +87,15 @@ def test_firmware_streams_at_the_scene_rate_with_consecutive_seq(scene):
     seqs = [s.seq for s in samples]
     assert seqs == list(range(seqs[0], seqs[0] + 101))
     dt = np.diff([s.device_time for s in samples])
-    # the firmware's own 100 Hz schedule (each start is when its sleep returned)
-    # the firmware's loop runs in CPython on a shared machine: the mean rate is exact, single
-    # periods jitter with the load (wall clock), so they are bounded loosely
-    assert abs(np.mean(dt) - 0.01) < 1e-4 and np.all(np.abs(dt - 0.01) < 9e-3), dt
+    # the firmware's own 100 Hz schedule (each start is when its sleep returned). Its loop runs
+    # in CPython on a shared machine, so a stall of the host delays a start, and a stall of more
+    # than a period skips ahead rather than bursting (the exact schedule, stalls included, is
+    # tested on simulated time in test_firmware.py). On the wall clock: the typical period is
+    # the scene's, most periods are on time, none is shorter than a conversion (no burst), and
+    # the stream is never faster than its schedule.
+    assert abs(np.median(dt) - 0.01) < 2e-4, dt
+    assert np.mean(np.abs(dt - 0.01) < 1e-3) >= 0.8, dt
+    assert np.all(dt > 0.004) and dt.sum() > 100 * 0.01 - 2e-3, dt
     assert dev.error is None
 
 
