@@ -5,11 +5,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from magsticker.robots.fast_gripper import SimGripper
+from magsticker.robots.fast_gripper import HAND_STIFFNESS, SimGripper
 from magsticker.clock import SimClock
 from magsticker.errors import ConfigError, UnsafeMotionError
 from magsticker.units import MM, UT
-from magsticker.world.grasp import GLASS_BOTTLE, KEY, SQUEEZE_BOTTLE, GraspWorld, ObjectLoad
+from magsticker.world.grasp import (GLASS_BOTTLE, KEY, SOLID_STIFFNESS, SQUEEZE_BOTTLE, GraspWorld,
+                                    ObjectLoad)
 
 FORCE_TOL = 1.0  # N: the grasp ends within this of its force (relaxation while it stands)
 
@@ -30,8 +31,27 @@ def test_force_grasp_of_a_rigid_key_compresses_the_sticker_about_a_millimetre():
     assert w.gripper.grasp(KEY.width, force=20.0)
     assert abs(w.gripper.force() - 20.0) < FORCE_TOL
     # StickerMechanics: 20 N at 1 mm for T = 2 mm; loading runs 12 % above the backbone
-    assert 0.85 * MM < KEY.width - w.gripper.width() < 1.0 * MM
-    assert w.load.deformation == 0.0
+    assert 0.85 * MM < w.load.delta < 1.0 * MM
+    assert w.load.deformation == pytest.approx(w.gripper.force() / SOLID_STIFFNESS, rel=1e-3)  # rigid
+    # the width the hand reports is short of the pads' by the hand's own deflection
+    travel = w.load.delta + w.load.deformation + w.gripper.force() / HAND_STIFFNESS
+    assert abs((KEY.width - w.gripper.width()) - travel) < 1e-6
+
+
+def test_the_hand_deflects_in_series_and_a_rigid_hand_does_not():
+    """A rigid block (the key without its sticker): the reported width at 20 N is short of
+    the block by force / HAND_STIFFNESS, which is how a user measures it on a real hand
+    (two forces, one block); with ``hand_stiffness=inf`` the old rigid hand."""
+    block = replace(KEY, sticker=False)
+    for k in (HAND_STIFFNESS, np.inf):
+        load = ObjectLoad(block, None, hand_stiffness=k)
+        g = SimGripper(SimClock(), load, width=block.width + 1 * MM)
+        g.grasp(block.width, force=20.0)
+        f = g.force()
+        assert abs(f - 20.0) < 0.1
+        assert (block.width - g.width()) == pytest.approx(f / k + f / SOLID_STIFFNESS, abs=1e-7)
+    with pytest.raises(ConfigError, match="hand_stiffness"):
+        ObjectLoad(block, None, hand_stiffness=0.0)
 
 
 def test_squeeze_bottle_deforms_long_before_its_sticker_and_the_20N_grasp_crushes_it():
@@ -40,7 +60,8 @@ def test_squeeze_bottle_deforms_long_before_its_sticker_and_the_20N_grasp_crushe
     d, delta, f = w.load.deformation, w.load.delta, w.gripper.force()
     assert abs(f - 20.0) < FORCE_TOL
     assert d == pytest.approx(f / SQUEEZE_BOTTLE.stiffness, rel=0.02)  # same force through both
-    assert abs(d + delta - (SQUEEZE_BOTTLE.width - w.gripper.width())) < 1e-6  # travel = sum
+    travel = d + delta + f / HAND_STIFFNESS  # bottle, sticker and hand in series
+    assert abs(travel - (SQUEEZE_BOTTLE.width - w.gripper.width())) < 1e-6
     assert d > 10 * delta
     o = w.lift()
     assert o.held and o.crushed

@@ -134,9 +134,7 @@ def test_kink_detector_through_the_world_stops_on_the_squeeze_bottle_near_contac
     (KEY, 0.5 * MM),
     (KEY, -0.6 * MM),  # the bare finger pushes: the gap closes at the full (curved) rate
     (SQUEEZE_BOTTLE, 0.5 * MM),  # the sensing finger pushes; the pinch is invisible (wall squeezes)
-    pytest.param(GLASS_BOTTLE, -0.6 * MM, marks=pytest.mark.xfail(strict=True, reason=(
-        "first contact found at 63.25 mm (true 63.20) but no pinch detected: the procedure falls back "
-        "to the 20 N grasp (held, no magnetic stop); docs/benchmarks/grasp.md, contact branch")))])
+    (GLASS_BOTTLE, -0.6 * MM)])  # fell back to the 20 N grasp with a rigid hand (grasp.md)
 def test_pinch_stop_through_the_world_holds_the_object_just_past_the_pinch(obj, offset):
     """Off centre: first contact, the push, the pinch, then a small Bz rise (20 to 60 s each)."""
     w = GraspWorld(obj, seed=1, trial_seed=0, rate_hz=240.0, offset=offset)

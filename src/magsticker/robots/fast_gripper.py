@@ -27,6 +27,22 @@ from ..errors import ConfigError, UnsafeMotionError
 from .base import Gripper
 
 
+#: N/m, the two fingers of the hand together, from the motor (whose position is the width
+#: the hand reports) to the pads: finger bending, the 3D-printed sensing fingertip, the
+#: drive's play. Why it must exist: the paper's own force stand puts its T = 2 mm sticker
+#: at 20 N near 1 mm of compression (the damage limit), yet its Figure 3 grasps the
+#: glass bottle +1.31 mm wider with the magnetic stop than at 20 N; a rigid bottle cannot
+#: give that unless something besides the sticker yields by a few tenths of a millimetre.
+#: The value is chosen on one figure only, the key's (+1.03 mm): our sticker alone
+#: accounts for +0.62 mm there (a rigid hand, `docs/benchmarks/grasp.md`), the rest,
+#: about 0.4 mm over the ~17 N between the stop and the 20 N grasp, gives 43 N/mm. The
+#: glass bottle and the squeeze bottle are then predictions, not fits. On a real hand it
+#: is measured by grasping a rigid block at 20 N and at 70 N: the width difference over
+#: 50 N. Not modelled: the hand's grasp force overshoot (libfranka issues 111 and 136
+#: report 30 to 35 N delivered for 20 to 25 N commanded), which would add to it.
+HAND_STIFFNESS = 43e3
+
+
 class FingerLoad(Protocol):
     """What the fingers squeeze. Widths m, forces N, times s."""
 

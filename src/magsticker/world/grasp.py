@@ -34,7 +34,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..physics.magnets import Dipole, Disc, MagnetGroup
 from ..physics.mechanics import PAD_RADIUS, StickerMechanics, deformed_disc
-from ..robots.fast_gripper import SimGripper
+from ..robots.fast_gripper import HAND_STIFFNESS, SimGripper
 from ..robots.pose import Pose, facing_rotation
 from ..units import MM
 from .fast import FastWorld
@@ -108,6 +108,15 @@ class GraspObject:
         soft = self.stiffness * np.minimum(d, self.collapse)
         return soft + SOLID_STIFFNESS * np.maximum(d - self.collapse, 0.0)
 
+    def body_deformation(self, f):
+        """Deformation, m, of the body under force ``f`` N (>= 0): the inverse of
+        :meth:`body_force`."""
+        f = np.maximum(np.asarray(f, float), 0.0)
+        if not np.isfinite(self.stiffness):
+            return f / SOLID_STIFFNESS
+        f_walls = self.stiffness * self.collapse  # force at which the walls meet
+        return np.where(f <= f_walls, f / self.stiffness, self.collapse + (f - f_walls) / SOLID_STIFFNESS)
+
 
 #: the paper's three objects (Fig. 3B). The squeeze bottle: a 50 mm PE bottle whose wall
 #: gives 1.2 N/mm (about a third of a T = 2 mm sticker's small-strain stiffness of
@@ -126,7 +135,12 @@ def get_object(name: str) -> GraspObject:
 
 
 class ObjectLoad:
-    """Sticker and body as series springs between the fingers (a ``FingerLoad``).
+    """Sticker, body and hand as series springs between the fingers (a ``FingerLoad``).
+
+    The squeeze of the hand's opening (``contact_width`` less the width the hand reports)
+    goes into the sticker's compression, the body's deformation and the hand's own
+    deflection (fingers, fingertip, drive: ``hand_stiffness``, see
+    :data:`~magsticker.robots.fast_gripper.HAND_STIFFNESS`), one force through all three.
 
     Args:
         obj: the object.
@@ -134,15 +148,19 @@ class ObjectLoad:
         offset: the object's centre off the grasp centre along the closing axis, m
             (> 0: toward the sensing finger).
         table_friction: friction coefficient with the table (sets the pushing force).
+        hand_stiffness: N/m of the two fingers together (``inf``: a rigid hand).
     """
 
     def __init__(self, obj: GraspObject, mechanics: StickerMechanics | None, offset: float = 0.0,
-                 table_friction: float = TABLE_FRICTION):
+                 table_friction: float = TABLE_FRICTION, hand_stiffness: float = HAND_STIFFNESS):
         if not (np.isfinite(offset) and abs(offset) < 0.02):
             raise ConfigError(f"object offset must be finite and within 20 mm of the grasp centre; got {offset} m")
         if not table_friction >= 0:
             raise ConfigError(f"table_friction must be >= 0; got {table_friction}")
+        if not hand_stiffness > 0:
+            raise ConfigError(f"hand_stiffness must be > 0 N/m (inf: rigid); got {hand_stiffness}")
         self.obj, self.mech = obj, mechanics
+        self.hand_compliance = 1.0 / float(hand_stiffness)  #: m/N
         self.offset = float(offset)
         self.u = 0.0  #: how far the fingers pushed the object along +y (sensing side), m
         self.f_slide = float(table_friction) * obj.mass * GRAVITY  #: N, to slide it on the table
@@ -164,16 +182,30 @@ class ObjectLoad:
         over = np.maximum(delta - self.delta_max, 0.0)
         return mult * fe + visc + SOLID_STIFFNESS * over
 
+    def _rest(self, f):
+        """Deformation, m, of everything in series with the sticker (body and hand) at ``f`` N."""
+        return self.obj.body_deformation(f) + self.hand_compliance * np.maximum(f, 0.0)
+
     def _split(self, squeeze: float, mult: float, visc: float) -> float:
-        """Sticker compression delta m with sticker force = body force at ``squeeze`` m."""
+        """Sticker compression delta m at which delta plus the body's and the hand's
+        deformation under the sticker's force makes up ``squeeze`` m."""
         if self.mech is None:
             return 0.0
-        if not np.isfinite(self.obj.stiffness):
-            return squeeze
         lo, hi = 0.0, squeeze
         for _ in range(50):
             mid = 0.5 * (lo + hi)
-            if self._sticker_force(mid, mult, visc) > self.obj.body_force(squeeze - mid):
+            if mid + self._rest(self._sticker_force(mid, mult, visc)) > squeeze:
+                hi = mid
+            else:
+                lo = mid
+        return 0.5 * (lo + hi)
+
+    def _bare_force(self, squeeze: float) -> float:
+        """Force, N, of body and hand in series at ``squeeze`` m (no sticker)."""
+        lo, hi = 0.0, float(self.obj.body_force(squeeze))  # the body alone is stiffer
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if self._rest(mid) > squeeze:
                 hi = mid
             else:
                 lo = mid
@@ -193,10 +225,16 @@ class ObjectLoad:
         if squeeze <= 0:
             return 0.0, 0.0, 0.0
         if self.mech is None:
-            return 0.0, squeeze, float(self.obj.body_force(squeeze))
+            f = self._bare_force(squeeze)
+            return 0.0, float(self.obj.body_deformation(f)), f
+        # the hysteresis state depends on where the sticker goes, which depends on it: a
+        # first split with the whole squeeze as the sticker's, then one with that split's
         mult, visc = self._multiplier(min(squeeze, self.delta_max))
         delta = self._split(squeeze, mult, visc)
-        return delta, squeeze - delta, float(self._sticker_force(delta, mult, visc))
+        mult, visc = self._multiplier(min(delta, self.delta_max))
+        delta = self._split(squeeze, mult, visc)
+        f = float(self._sticker_force(delta, mult, visc))
+        return delta, float(self.obj.body_deformation(f)), f
 
     def _slide_squeeze(self, hi: float) -> float:
         """Squeeze of the sticker side, m in [0, hi], whose force is the sliding force."""
