@@ -395,6 +395,26 @@ def test_cel_reproduces_the_complete_elliptic_integrals():
     assert np.isnan(kernels.cel(0.0, 1.0, 1.0, 1.0))
 
 
+def test_a_nan_input_gives_nan_and_returns():
+    """Bulirsch's AGM stopped only on convergence, and NaN never converges: a NaN position
+    (a sticker centre nobody knows yet) hung the ring's field forever. In a child process
+    with a deadline, so a regression fails instead of hanging the suite."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from magsticker.physics import kernels\n"
+        "p = np.array([[np.nan, 0.0, 0.01], [0.0, 0.0, 0.01]])\n"
+        "ring = kernels.ring_B_pose(p, np.array([np.nan, 0.0, 0.0]), np.eye(3), 0.008, 0.013, 0.0015, 0.004)\n"
+        "disc = kernels.disc_B_pose(p, np.zeros(3), np.eye(3), 0.01, 0.002, 0.004)\n"
+        "assert np.all(np.isnan(ring)) and np.all(np.isnan(disc[0])) and np.all(np.isfinite(disc[1]))\n"
+        "assert np.isnan(kernels.cel(np.nan, 1.0, 1.0, 1.0)) and np.isnan(kernels.cel(0.5, np.nan, 1.0, 1.0))\n"
+        "assert all(np.isnan(kernels.cel_pair(np.inf, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+
+
 # ------------------------------------------------------------------------ benchmark
 def test_benchmark_contenders_compute_the_same_field():
     from magsticker.bench import field as bench

@@ -38,6 +38,7 @@ from numba import njit
 from ..units import MU0
 
 _CEL_TOL = 1e-8  # AGM convergence is quadratic: this gives full double precision
+_CEL_MAX_ITER = 64  # a bound on the AGM rounds, so no input can loop forever
 _EDGE_RTOL = 1e-15  # relative distance to count as "on an edge" (magpylib's choice)
 _DIPOLE_K = MU0 / (4.0 * np.pi)  # T m / A
 
@@ -68,15 +69,16 @@ def cel(kc, p, c, s):
 
     cel(kc, p, c, s) = int_0^{pi/2} (c cos^2 t + s sin^2 t) /
     ((cos^2 t + p sin^2 t) sqrt(cos^2 t + kc^2 sin^2 t)) dt.
-    Returns NaN for kc == 0 (the integral diverges).
+    Returns NaN for kc == 0 (the integral diverges) and for a non-finite argument (the AGM
+    runs at most ``_CEL_MAX_ITER`` rounds; it converges in under 10 for any finite modulus).
     """
-    if kc == 0.0:
+    if kc == 0.0 or not (np.isfinite(kc) and np.isfinite(p) and np.isfinite(c) and np.isfinite(s)):
         return np.nan
     p, c, s = _cel_prepare(kc, p, c, s)
     em = 1.0
     qc = abs(kc)
     kk = qc
-    while True:
+    for _ in range(_CEL_MAX_ITER):
         g = kk / p
         c, s = c + s / p, 2.0 * (s + c * g)
         p = p + g
@@ -96,14 +98,15 @@ def cel_pair(kc, p1, c1, s1, p2, c2, s2):
     The AGM sequence of Bulirsch's algorithm depends on kc alone, so two
     integrals with the same modulus share it (half the square roots).
     """
-    if kc == 0.0:
+    if kc == 0.0 or not (np.isfinite(kc) and np.isfinite(p1) and np.isfinite(c1) and np.isfinite(s1)
+                         and np.isfinite(p2) and np.isfinite(c2) and np.isfinite(s2)):
         return np.nan, np.nan
     p1, c1, s1 = _cel_prepare(kc, p1, c1, s1)
     p2, c2, s2 = _cel_prepare(kc, p2, c2, s2)
     em = 1.0
     qc = abs(kc)
     kk = qc
-    while True:
+    for _ in range(_CEL_MAX_ITER):
         g1 = kk / p1
         c1, s1 = c1 + s1 / p1, 2.0 * (s1 + c1 * g1)
         p1 = p1 + g1
