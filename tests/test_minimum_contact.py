@@ -81,9 +81,11 @@ def test_bad_detector_name_is_refused():
 
 
 def test_contact_json_shape_and_same_seed_same_json(tmp_path):
+    """Same seed, same JSON, whether the grasp pairs run one after another or in two processes."""
     paths = [tmp_path / "a.json", tmp_path / "b.json"]
-    for p in paths:
-        assert main(["contact", "--trials", "1", "--seed", "3", "--detector", "step", "--json", str(p)]) == 0
+    for p, jobs in zip(paths, ("1", "2")):
+        assert main(["contact", "--trials", "1", "--seed", "3", "--detector", "step", "--json", str(p),
+                     "--jobs", jobs]) == 0
     a, b = (json.loads(p.read_text()) for p in paths)
     assert a == b
     assert a["trials"] == 1 and set(a["objects"]) == {"key", "glass_bottle", "squeeze_bottle"}
@@ -116,6 +118,8 @@ def test_placement_offset_is_seeded_bounded_and_zero_when_centred():
 def test_contact_command_refuses_bad_trials(capsys):
     assert main(["contact", "--trials", "0"]) == 2
     assert "--trials" in capsys.readouterr().err
+    assert main(["contact", "--jobs", "0"]) == 2
+    assert "--jobs" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..contact.minimum_contact import minimum_contact_grasp
 from ..units import MM, UT
 from ..world.grasp import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, placement_offset
@@ -68,28 +69,47 @@ def grasp_pair(name: str, seed: int, trial: int, detector: str = "pinch", digita
             "pinch_width": w.object.width, "offset": offset}
 
 
+def _pair_job(job: tuple) -> dict:
+    name, seed, k, detector, digital_filter, rate, offset, opts = job
+    return grasp_pair(name, seed, k, detector, digital_filter, rate, offset=offset, **opts)
+
+
 def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None = None,
         digital_filter: int = 4, rate_hz: float | None = None, progress=None,
-        placement: float = PLACEMENT_HALF_WIDTH, objects_only=None, **options) -> dict:
+        placement: float = PLACEMENT_HALF_WIDTH, objects_only=None, jobs: int = 1, **options) -> dict:
     """Figure 3 for every object (or those named in ``objects_only``); returns the contact
     JSON (plus per-trial detail). ``placement``: half-width of the objects' placement
-    spread, m (0: centred). Other keyword arguments go to ``minimum_contact_grasp`` and
-    override the detector's defaults (:func:`default_options`)."""
+    spread, m (0: centred). ``jobs``: grasp pairs run in that many processes (each pair is
+    its own seeded world, so the result does not depend on it). Other keyword arguments go
+    to ``minimum_contact_grasp`` and override the detector's defaults
+    (:func:`default_options`)."""
     opts = default_options(detector, placement)
     opts.update(options)
     rate = float(opts.pop("rate_hz", 100.0) if rate_hz is None else rate_hz)
     opts.pop("rate_hz", None)
+    if int(jobs) < 1:
+        raise ConfigError(f"jobs must be >= 1; got {jobs}")
     objects, pairs = {}, {}
     names = list(objects_only or OBJECTS)
-    total, done = trials * len(names), 0
-    for name in names:
-        rows = []
-        for k in range(trials):
-            rows.append(grasp_pair(name, seed, k, detector, digital_filter, rate,
-                                   offset=placement_offset(seed, k, placement), **dict(opts)))
-            done += 1
+    work = [(name, seed, k, detector, digital_filter, rate, placement_offset(seed, k, placement), dict(opts))
+            for name in names for k in range(trials)]
+    results = [None] * len(work)
+    if int(jobs) == 1:
+        for i, job in enumerate(work):
+            results[i] = _pair_job(job)
             if progress:
-                progress(done, total)
+                progress(i + 1, len(work))
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=int(jobs)) as pool:
+            futures = {pool.submit(_pair_job, job): i for i, job in enumerate(work)}
+            for done, fut in enumerate(as_completed(futures), 1):
+                results[futures[fut]] = fut.result()
+                if progress:
+                    progress(done, len(work))
+    for name in names:
+        rows = [r for job, r in zip(work, results) if job[0] == name]
         pairs[name] = rows
         wm = np.array([p["magnetic"].width for p in rows])
         wb = np.array([p["width_baseline"] for p in rows])

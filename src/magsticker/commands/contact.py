@@ -20,6 +20,9 @@ def register(sub) -> None:
     p.add_argument("--placement-mm", type=float, default=None,
                    help="objects stand off the grasp centre uniform in +- this, mm, seeded per trial "
                         "(default: world.grasp.PLACEMENT_HALF_WIDTH, 1.75 mm; 0: centred)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="grasp pairs to run at once in separate processes (the result is the same; "
+                        "Figure 3 takes 20 to 70 min on one core)")
     p.set_defaults(func=cmd_contact)
 
 
@@ -33,13 +36,15 @@ def cmd_contact(args) -> int:
 
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1; instead received {args.trials}")
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1; instead received {args.jobs}")
     placement = PLACEMENT_HALF_WIDTH if args.placement_mm is None else args.placement_mm * MM
     if not 0 <= placement < 0.02:
         raise ConfigError(f"--placement-mm must be in [0, 20); instead received {args.placement_mm}")
     prog, cb = _progress("Figure 3 grasps")
     with prog:
         r = contact_fig3.run(trials=args.trials, seed=args.seed, detector=args.detector, out=args.out,
-                             progress=cb, placement=placement)
+                             progress=cb, placement=placement, jobs=args.jobs)
     print(contact_fig3.markdown(r))
     if args.out:
         print(f"wrote {r['figure']}")
