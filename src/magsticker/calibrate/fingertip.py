@@ -67,9 +67,12 @@ KIND = "fingertip"
 ARM_REPEATABILITY = 0.1 * MM
 #: global parameters of the fit: sticker 6, chip offset 3 and rotation 3, ambient 6 (base and
 #: chip frame), latency 1, gains 6, the field's correction at the hover point 3, the
-#: sticker's turn about its normal 1; then the arm's offsets: 6 per pass (its start and
-#: end), 3 per still pose
-N_FIT = 29
+#: sticker's turn about its normal 1, the passes' own turn of the field 3; then the arm's
+#: offsets: 6 per pass (its start and end), 3 per still pose
+N_FIT = 32
+#: where the passes' own small turn of the field in the chip frame starts (3 values, a
+#: rotation vector; see `fit`)
+PASS_TURN = 29
 #: where in the fit's parameters the field's correction at the first hover point starts (3
 #: values; the other points' follow the N_FIT globals)
 LOCAL_FIELD = 25
@@ -447,7 +450,18 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
     offset (R_k @ offset moves the true chip) and rotation (the field turns in the chip
     frame with R_k). A free base-frame field at each point (3 parameters) takes the
     sticker model's error there (clumps, settling: a few percent of the field), which
-    would otherwise read as a tilt."""
+    would otherwise read as a tilt.
+
+    The passes do not measure the chip's rotation: they get their own small turn of the
+    field in the chip frame (3 parameters, no prior), and the rotation is the hover's. Why:
+    along a pass the sticker model's error is not one constant. Clumps make a field that
+    no axisymmetric model has (a ring's or a disc's: its sideways part is radial), a
+    sideways part of a few tenths of a percent that turns with the azimuth round the
+    sticker, and to a pass facing the sticker that reads as the chip turned about its
+    normal (and, where the field is steep, about x and y). On ring-lock the shared
+    rotation was biased by -0.26 deg about z on a seed whose error without the passes'
+    pull was -0.16 (and -0.11 with a flawless sticker). The passes still pin the sticker,
+    the field's gradient, the gains and the latency."""
     F = sticker.frame
     model = StickerFieldModel(sticker)
     if legs and isinstance(legs[0], Scan):
@@ -495,16 +509,26 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
         g[1, 2] = g[2, 1] = x[24]
         return g
 
+    passes = leg == 0
+
+    def chip_rotations(x, rot):
+        """Each row's chip orientation in the base frame: the hover's rotation, and on the
+        passes their own turn after it."""
+        out = D["rot"] @ (CHIP_IN_PAD_ROTATION @ rot)
+        turn = Rotation.from_rotvec(x[PASS_TURN:PASS_TURN + 3]).as_matrix()
+        out[passes] = out[passes] @ turn
+        return out
+
     def ambient(x):
         """The field the rows would read without the sticker's model (chip frame, with gains)."""
         c, frame, br, off, rot, earth, hand, tau, local = unpack(x)
-        chip_rot = D["rot"] @ (CHIP_IN_PAD_ROTATION @ rot)
+        chip_rot = chip_rotations(x, rot)
         b = base_field(x)
         return (np.einsum("nji,nj->ni", chip_rot, b) + hand) @ gain(x).T
 
     def predict(x):
         c, frame, br, off, rot, earth, hand, tau, local = unpack(x)
-        chip_rot = D["rot"] @ (CHIP_IN_PAD_ROTATION @ rot)
+        chip_rot = chip_rotations(x, rot)
         shift = (A @ x[n_glob:].reshape(n_blocks, 3) * MM) @ F.T
         pts = D["pos"] - D["vel"] * tau + D["rot"] @ (nominal + off) + shift
         b = model.field(pts, c, frame, br) + base_field(x)
@@ -514,11 +538,11 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
         return np.r_[((predict(x) - meas) * W).ravel(), x[28] / SPIN_PRIOR_SD, x[n_glob:] * MM / repeat_sd]
 
     steps = np.r_[[1e-4] * 3, [1e-5] * 2, 1e-5, [1e-4] * 3, [1e-5] * 3, [1e-3] * 6, 1e-3, [1e-5] * 6, [1e-3] * 3, 1e-5,
-                  [1e-3] * extra]
+                  [1e-5] * 3, [1e-3] * extra]
     lo = np.r_[[-10] * 3, [-0.2] * 2, np.log(0.3), [-3] * 3, [-0.2] * 3, [-2000] * 6, -20, [-0.2] * 3, [-0.1] * 3,
-               [-500] * 3, -0.2, [-500] * extra, [-2.0] * (3 * n_blocks)]
+               [-500] * 3, -0.2, [-0.2] * 3, [-500] * extra, [-2.0] * (3 * n_blocks)]
     hi = np.r_[[10] * 3, [0.2] * 2, np.log(3.0), [3] * 3, [0.2] * 3, [2000] * 6, 80, [0.2] * 3, [0.1] * 3,
-               [500] * 3, 0.2, [500] * extra, [2.0] * (3 * n_blocks)]
+               [500] * 3, 0.2, [0.2] * 3, [500] * extra, [2.0] * (3 * n_blocks)]
 
     def jac(x):
         """Finite differences for the global parameters; an arm offset moves its rows'
