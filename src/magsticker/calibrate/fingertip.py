@@ -71,7 +71,7 @@ ARM_REPEATABILITY = 0.1 * MM
 #: offsets: 6 per pass (its start and end), 3 per still pose
 N_FIT = 32
 #: where the passes' own small turn of the field in the chip frame starts (3 values, a
-#: rotation vector; see `fit`)
+#: rotation vector; a disc's and a ring's only, see `fit`)
 PASS_TURN = 29
 #: where in the fit's parameters the field's correction at the first hover point starts (3
 #: values; the other points' follow the N_FIT globals)
@@ -452,16 +452,19 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
     sticker model's error there (clumps, settling: a few percent of the field), which
     would otherwise read as a tilt.
 
-    The passes do not measure the chip's rotation: they get their own small turn of the
-    field in the chip frame (3 parameters, no prior), and the rotation is the hover's. Why:
-    along a pass the sticker model's error is not one constant. Clumps make a field that
-    no axisymmetric model has (a ring's or a disc's: its sideways part is radial), a
-    sideways part of a few tenths of a percent that turns with the azimuth round the
+    Over an axisymmetric sticker (a disc, a ring) the passes do not measure the chip's
+    rotation: they get their own small turn of the field in the chip frame (3 parameters,
+    no prior), and the rotation is the hover's. Why: along a pass the sticker model's
+    error is not one constant. Clumps make a field that no axisymmetric model has (its
+    sideways part is radial), a sideways part that turns with the azimuth round the
     sticker, and to a pass facing the sticker that reads as the chip turned about its
-    normal (and, where the field is steep, about x and y). On ring-lock the shared
-    rotation was biased by -0.26 deg about z on a seed whose error without the passes'
-    pull was -0.16 (and -0.11 with a flawless sticker). The passes still pin the sticker,
-    the field's gradient, the gains and the latency."""
+    normal; the sticker's turn about its normal, which takes it for a rectangle, changes
+    nothing in an axisymmetric model. On ring-lock (seed 32) the shared rotation was off
+    by -0.26 deg about z, -0.16 with the passes' own turn, -0.11 with a flawless sticker.
+    A rectangle keeps one rotation: its passes see the chip's turn in a pattern the
+    sticker's turn cannot mimic (without them its tilt sd about z grew from 0.12 to 0.18
+    deg). The passes still pin the sticker, the field's gradient, the gains and the
+    latency."""
     F = sticker.frame
     model = StickerFieldModel(sticker)
     if legs and isinstance(legs[0], Scan):
@@ -509,11 +512,12 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
         g[1, 2] = g[2, 1] = x[24]
         return g
 
-    passes = leg == 0
+    # the rows whose chip orientation takes the passes' own turn (none for a rectangle)
+    passes = (leg == 0) if sticker.shape in ("disc", "ring") else np.zeros(len(leg), bool)
 
     def chip_rotations(x, rot):
-        """Each row's chip orientation in the base frame: the hover's rotation, and on the
-        passes their own turn after it."""
+        """Each row's chip orientation in the base frame: the hover's rotation, and on an
+        axisymmetric sticker's passes their own turn after it."""
         out = D["rot"] @ (CHIP_IN_PAD_ROTATION @ rot)
         turn = Rotation.from_rotvec(x[PASS_TURN:PASS_TURN + 3]).as_matrix()
         out[passes] = out[passes] @ turn
