@@ -513,14 +513,14 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
         return g
 
     # the rows whose chip orientation takes the passes' own turn (none for a rectangle)
-    passes = (leg == 0) if sticker.shape in ("disc", "ring") else np.zeros(len(leg), bool)
+    pass_rows = (leg == 0) if sticker.shape in ("disc", "ring") else np.zeros(len(leg), bool)
 
     def chip_rotations(x, rot):
         """Each row's chip orientation in the base frame: the hover's rotation, and on an
         axisymmetric sticker's passes their own turn after it."""
         out = D["rot"] @ (CHIP_IN_PAD_ROTATION @ rot)
         turn = Rotation.from_rotvec(x[PASS_TURN:PASS_TURN + 3]).as_matrix()
-        out[passes] = out[passes] @ turn
+        out[pass_rows] = out[pass_rows] @ turn
         return out
 
     def ambient(x):
