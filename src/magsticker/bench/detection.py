@@ -40,7 +40,8 @@ import time
 
 import numpy as np
 
-from ..contact.detect import LONG_PLAN, KinkDetector, KinkPlan, StepGradientDetector, hinge_statistics
+from ..contact.detect import (LONG_PLAN, KinkDetector, KinkPlan, StepGradientDetector, first_kink,
+                              hinge_statistics)
 from ..contact.rules import Channel
 from ..units import MM, UT
 from ..world.grasp import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
@@ -231,10 +232,8 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
         wc = wp + 2 * abs(e)  # the true first contact
         w, bz, t, width_at = sim.continuous(rng, wp, g, speed, e, margin)
         z = hinge_statistics(w[0] - w, bz, window, lags, sim.noise_z, degree=plan.degree)
-        z[np.arange(len(z)) % stride != 0] = np.nan  # as KinkDetector(stride=...).run
-        hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= det.threshold)
-        if len(hit):
-            i = hit[0]
+        i = first_kink(z, det.threshold, stride)  # KinkDetector.run's rule, on the Bz channel
+        if i is not None:
             rows["ours"].append((w[i] - wc, width_at(t[i] + sim.stop_latency) - wc))
         else:
             rows["ours"].append((np.nan, np.nan))

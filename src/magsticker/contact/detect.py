@@ -374,6 +374,17 @@ class KinkPlan:
 LONG_PLAN = KinkPlan(window=4.0e-3, lags=(0.1e-3, 0.2e-3, 0.3e-3), degree=3)
 
 
+def first_kink(z: np.ndarray, threshold: float, stride: int = 1) -> int | None:
+    """Index of the first row of hinge statistics ``z`` (N, lags) whose largest |z| reaches
+    ``threshold``, testing only every ``stride``-th row (as :class:`KinkDetector` does
+    online); None if none does. NaN (a window not yet full) never fires. ``z`` is changed in
+    place where the stride skips a row."""
+    if stride > 1:
+        z[np.arange(len(z)) % stride != 0] = np.nan
+    hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= threshold)
+    return int(hit[0]) if len(hit) else None
+
+
 def kink_threshold(false_alarm: float, looks: int) -> float:
     """|z| threshold so that ``looks`` two-sided N(0, 1) tests together false-alarm with
     probability at most ``false_alarm`` (Bonferroni; conservative for correlated looks)."""
@@ -484,11 +495,8 @@ class KinkDetector(_Detector):
                              degree=self.degree)
         if self.sign:
             z = np.where(np.sign(z) == self.sign, z, 0.0)
-        if self.stride > 1:
-            z[np.arange(len(z)) % self.stride != 0] = np.nan
-        hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= self.threshold)
-        if len(hit) == 0:
+        i = first_kink(z, self.threshold, self.stride)
+        if i is None:
             return None
-        i = int(hit[0])
         self._i = i
         return self._event(i, float(widths[i]), float(times[i]), z[i], widths[: i + 1])
