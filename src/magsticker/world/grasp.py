@@ -134,6 +134,18 @@ def get_object(name: str) -> GraspObject:
     return OBJECTS[name]
 
 
+def _bisect(past, lo: float, hi: float, rounds: int) -> float:
+    """The point in [lo, hi] where the monotone test ``past(x)`` turns True, by ``rounds``
+    halvings (the midpoint of the last bracket)."""
+    for _ in range(rounds):
+        mid = 0.5 * (lo + hi)
+        if past(mid):
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
+
+
 class ObjectLoad:
     """Sticker, body and hand as series springs between the fingers (a ``FingerLoad``).
 
@@ -191,25 +203,12 @@ class ObjectLoad:
         deformation under the sticker's force makes up ``squeeze`` m."""
         if self.mech is None:
             return 0.0
-        lo, hi = 0.0, squeeze
-        for _ in range(50):
-            mid = 0.5 * (lo + hi)
-            if mid + self._rest(self._sticker_force(mid, mult, visc)) > squeeze:
-                hi = mid
-            else:
-                lo = mid
-        return 0.5 * (lo + hi)
+        return _bisect(lambda d: d + self._rest(self._sticker_force(d, mult, visc)) > squeeze, 0.0, squeeze, 50)
 
     def _bare_force(self, squeeze: float) -> float:
         """Force, N, of body and hand in series at ``squeeze`` m (no sticker)."""
-        lo, hi = 0.0, float(self.obj.body_force(squeeze))  # the body alone is stiffer
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if self._rest(mid) > squeeze:
-                hi = mid
-            else:
-                lo = mid
-        return 0.5 * (lo + hi)
+        hi = float(self.obj.body_force(squeeze))  # the body alone is stiffer
+        return _bisect(lambda f: self._rest(f) > squeeze, 0.0, hi, 60)
 
     def _multiplier(self, delta: float) -> tuple[float, float]:
         """(hysteresis factor, viscous overstress N) after moving the sticker to ``delta``."""
@@ -238,14 +237,7 @@ class ObjectLoad:
 
     def _slide_squeeze(self, hi: float) -> float:
         """Squeeze of the sticker side, m in [0, hi], whose force is the sliding force."""
-        lo = 0.0
-        for _ in range(50):
-            mid = 0.5 * (lo + hi)
-            if self._force(mid)[2] > self.f_slide:
-                hi = mid
-            else:
-                lo = mid
-        return 0.5 * (lo + hi)
+        return _bisect(lambda c: self._force(c)[2] > self.f_slide, 0.0, hi, 50)
 
     def _resolve(self, width: float):
         """(sticker compression m, body deformation m, force N, object push u m, pinched,
