@@ -163,3 +163,52 @@ def test_detection_bench_pad_position_is_the_worlds(name, offset):
     sim = ApproachSim(name, seed=1)
     qb = sim.pad_position(wid, W, offset, 0.5 * MM)
     assert np.max(np.abs(qb - q)) < 0.02 * MM
+
+
+# -- a closing led by the sensing finger (the arm carries the hand at half the speed) ------
+from magsticker.robots.base import LinearMotion  # noqa: E402
+from magsticker.robots.pose import Pose  # noqa: E402
+
+
+def _led_closing(world, end, speed=0.5 * MM):
+    """Close to ``end`` while the arm carries the hand along the sensing pad's outward
+    normal at half the closing speed (minimum_contact_grasp's ``lead``)."""
+    g, arm = world.gripper, world.arm
+    start = g.width()
+    p = arm.pose()
+    arm.move(LinearMotion(Pose(p.position + p.rotation[:, 2] * (start - end) / 2, p.rotation), speed / 2),
+             asynchronous=True)
+    return _slow_closing(world, end, speed)
+
+
+@pytest.mark.parametrize("name, offset", [("key", 0.0), ("key", -1.0 * MM), ("glass_bottle", 1.2 * MM),
+                                          ("squeeze_bottle", 0.0)])
+def test_led_closing_the_sensing_finger_touches_first_wherever_the_object_stands(name, offset):
+    """Centred, a symmetric closing touches with both fingers at once; led, the bare finger
+    stands still, so the sensing finger closes its gap at the full rate and touches first,
+    then pushes the object (the gap constant) to the bare finger: the bench's closed form
+    for it is the world's."""
+    w = GraspWorld(name, seed=1, offset=offset)
+    W = w.object.width
+    start = W + 4 * MM
+    w.gripper.move(start, 0.02)
+    x_bare = (w.arm.pose().position - w.center) @ w.normal - start / 2  # the bare finger's face
+    wid, q = _led_closing(w, W - 0.8 * MM)
+    # (the arm starts 50 ms after the fingers: KinematicArm.START_DELAY, 0.0125 mm here)
+    assert w.load.touched_width == pytest.approx((start + W) / 2 + offset, abs=0.03 * MM)
+    assert w.load.pinched and w.load.u < 0  # pushed toward the bare finger, then held
+    # the bare finger stood still (but for the arm's 50 ms start: 0.0125 mm at this speed)
+    assert (w.arm.pose().position - w.center) @ w.normal - w.gripper.width() / 2 == pytest.approx(x_bare, abs=0.02 * MM)
+    free = (wid > w.load.touched_width + 0.01 * MM) & (wid < start - 0.05 * MM)  # the arm under way
+    assert np.polyfit(wid[free], q[free], 1)[0] == pytest.approx(1.0, abs=1e-3)  # the full rate (not 0.5)
+    sim = ApproachSim(name, seed=1)
+    qb = sim.pad_position(wid, W, offset, 0.5 * MM, lead_start=start)
+    assert np.max(np.abs(qb - q)) < 0.02 * MM
+
+
+def test_an_arm_move_along_the_table_is_not_a_lift():
+    w = GraspWorld("key", seed=1)
+    p = w.arm.pose().position
+    w.arm.move_to(p + np.array([0.0, 0.002, 0.0]), speed=0.01)
+    assert w.outcome().lifted is False
+    assert w.lift().lifted is True

@@ -114,14 +114,22 @@ class ApproachSim:
         over = np.flatnonzero(f > self.max_force)
         return float(sq[over[0]]) if len(over) else np.inf
 
-    def pad_position(self, width, pinch_width, offset, speed):
+    def pad_position(self, width, pinch_width, offset, speed, lead_start: float | None = None):
         """Pad position above the sticker face (> 0) or -compression (N,) m at ``width``
         (N,) m on a first closing: the world's ObjectLoad on a monotone closing, from its
-        tables (the object ``offset`` m off centre, pushed by the first finger)."""
+        tables (the object ``offset`` m off centre, pushed by the first finger). With
+        ``lead_start`` (m), the closing is led by the sensing finger from that opening on
+        (the bare finger stands still: minimum_contact_grasp's ``lead``)."""
         sq, dl, f = self.compression_table(speed)
         width = np.asarray(width, float)
+        c_slide = float(np.interp(self.f_slide, f, sq)) if self.f_slide < f[-1] else sq[-1]
+        if lead_start is not None:  # the sensing finger closes its gap, pushes across the bare one, pinch
+            gap_s = (lead_start - pinch_width) / 2 - offset
+            gap_b = (lead_start - pinch_width) / 2 + offset
+            x = lead_start - gap_s - width  # closing past the sensing finger's touch
+            c = np.maximum(np.minimum(x, c_slide), x - gap_b)
+            return np.where(x <= 0, -x, -np.interp(c, sq, dl))
         if offset > 0:  # the sensing finger first: compress to the sliding force, push, pinch
-            c_slide = float(np.interp(self.f_slide, f, sq)) if self.f_slide < f[-1] else sq[-1]
             x = pinch_width + 2 * offset - width
             c = np.maximum(np.minimum(x / 2, c_slide), x - 2 * offset)
             return np.where(x <= 0, -x / 2, -np.interp(c, sq, dl))
@@ -130,10 +138,10 @@ class ApproachSim:
                         np.where(width >= pinch_width, width - pinch_width,
                                  -np.interp(pinch_width - width, sq, dl)))
 
-    def field(self, width, pinch_width, strength, speed, offset: float = 0.0):
+    def field(self, width, pinch_width, strength, speed, offset: float = 0.0, lead_start: float | None = None):
         """True chip-frame field (N, 3) T at finger opening ``width`` (N,) m; ``pinch_width``
         is the object's width with its sticker."""
-        q = self.pad_position(width, pinch_width, offset, speed)
+        q = self.pad_position(width, pinch_width, offset, speed, lead_start)
         b = np.stack([np.interp(q, self.q, self.b[:, k]) for k in range(3)], axis=1)
         return strength * b + self.ambient
 
@@ -151,8 +159,10 @@ class ApproachSim:
         e = rng.uniform(-offset_spread, offset_spread) if offset_spread > 0 else 0.0
         return wc, e, g
 
-    def continuous(self, rng, pinch_width, strength, speed, offset: float = 0.0, margin: float = START_MARGIN):
-        """One continuous closing from expected + ``margin`` to OVERTRAVEL past the pinch.
+    def continuous(self, rng, pinch_width, strength, speed, offset: float = 0.0, margin: float = START_MARGIN,
+                   lead: bool = False):
+        """One continuous closing from expected + ``margin`` to OVERTRAVEL past the pinch
+        (``lead``: led by the sensing finger from there on).
 
         Returns (readback widths m, Bz T, arrival times s, width-at-time function)."""
         rate = self.settings.rate_hz
@@ -167,7 +177,8 @@ class ApproachSim:
         arrive = t_meas + self.settings.conversion_time + self.latency + \
             np.abs(rng.normal(0.0, self.jitter, len(t_meas)))
         arrive = np.maximum.accumulate(arrive)
-        bz = self.sense(self.field(width_at(t_meas), contact_width, strength, speed, offset), rng)[:, 2]
+        bz = self.sense(self.field(width_at(t_meas), contact_width, strength, speed, offset,
+                                   start if lead else None), rng)[:, 2]
         keep = arrive <= t_end
         return width_at(arrive[keep]), bz[keep], arrive[keep], width_at
 
@@ -206,19 +217,29 @@ def record(world: GraspWorld, start: float, end: float, speed: float, stepped: b
     return np.array(w), np.array(s), np.array(t)
 
 
-def start_margin(plan: KinkPlan, offset_spread: float) -> float:
+def start_margin(plan: KinkPlan, offset_spread: float, lead: bool = False) -> float:
     """How far above the expected contact the continuous closing starts, m: START_MARGIN,
-    or more if the plan's window needs it, plus the longest push (2 x ``offset_spread``)."""
+    or more if the plan's window needs it, plus the longest push (2 x ``offset_spread``).
+    Led by the sensing finger (``plan`` then the leading plan), the closing from the start
+    is that finger's own gap, half the opening past the object less its offset: twice the
+    window and clearance, and the offset, on top of the contact spread."""
+    if lead:
+        return CONTACT_SPREAD + 2 * (plan.window + WINDOW_CLEARANCE + offset_spread)
     return max(START_MARGIN, plan.window + CONTACT_SPREAD + WINDOW_CLEARANCE) + 2 * offset_spread
 
 
 def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = KinkPlan(),
-               seed: int = 1, stepped: bool = True, offset_spread: float = 0.0, stride: int = 1) -> dict:
+               seed: int = 1, stepped: bool = True, offset_spread: float = 0.0, stride: int = 1,
+               lead: bool = False) -> dict:
     """All three rules on ``trials`` approaches of one object at one speed. Ours tests every
-    ``stride``-th sample (its threshold counts only those looks)."""
+    ``stride``-th sample (its threshold counts only those looks). ``lead``: ours and the
+    authors' rule on closings led by the sensing finger (``plan.leading()``); the paper's
+    steps stay symmetric."""
     rate = sim.settings.rate_hz
+    if lead:
+        plan = plan.leading()
     window, lags = plan.samples(speed, rate)
-    margin = start_margin(plan, offset_spread)
+    margin = start_margin(plan, offset_spread, lead)
     n_looks = int((margin + CONTACT_SPREAD + OVERTRAVEL) / speed * rate) // stride
     det = KinkDetector(sim.noise_z, window=window, lags=lags, false_alarm=FALSE_ALARM, looks=n_looks,
                        stride=stride, degree=plan.degree)
@@ -229,8 +250,9 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
             key.append(int(round(offset_spread * 1e6)))
         rng = np.random.default_rng(key + [k])
         wp, e, g = sim.draw(rng, offset_spread)
-        wc = wp + 2 * abs(e)  # the true first contact
-        w, bz, t, width_at = sim.continuous(rng, wp, g, speed, e, margin)
+        w, bz, t, width_at = sim.continuous(rng, wp, g, speed, e, margin, lead)
+        # the true first contact: the sensing finger's touch when it leads, else either finger's
+        wc = (sim.width + margin + wp) / 2 + e if lead else wp + 2 * abs(e)
         z = hinge_statistics(w[0] - w, bz, window, lags, sim.noise_z, degree=plan.degree)
         i = first_kink(z, det.threshold, stride)  # KinkDetector.run's rule, on the Bz channel
         if i is not None:
@@ -251,10 +273,11 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
                     ev = sd.end_step()
                 if ev is not None:
                     break
-            rows["step"].append((ev.width - wc,) * 2 if ev is not None else (np.nan, np.nan))
+            wc_step = wp + 2 * abs(e)  # its steps close symmetrically
+            rows["step"].append((ev.width - wc_step,) * 2 if ev is not None else (np.nan, np.nan))
     out = {"threshold_z": det.threshold, "window_samples": window, "lags_samples": list(lags),
            "window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags],
-           "degree": plan.degree, "stride": stride, "start_margin_mm": margin / MM,
+           "degree": plan.degree, "stride": stride, "start_margin_mm": margin / MM, "lead": lead,
            "_errors_mm": {name: (np.array(r)[:, 0] / MM).tolist() for name, r in rows.items() if r}}
     for name, r in rows.items():
         if r:
@@ -288,13 +311,15 @@ def _f(x):
 
 def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"),
         seed: int = 1, plan: KinkPlan = KinkPlan(), progress=None, png: str | None = None,
-        offset_spread: float = 0.0, stride: int = 1) -> dict:
+        offset_spread: float = 0.0, stride: int = 1, lead: bool = False, steps: bool = True) -> dict:
+    used = plan.leading() if lead else plan
     result = {"trials": trials, "seed": seed, "date": datetime.date.today().isoformat(),
               "machine": platform.machine(), "python": sys.version.split()[0],
               "contact_spread_mm": CONTACT_SPREAD / MM, "strength_spread": STRENGTH_SPREAD,
-              "start_margin_mm": start_margin(plan, offset_spread) / MM, "false_alarm_per_approach": FALSE_ALARM,
-              "plan": {"window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags],
-                       "degree": plan.degree, "stride": stride},
+              "start_margin_mm": start_margin(used, offset_spread, lead) / MM, "false_alarm_per_approach": FALSE_ALARM,
+              "plan": {"window_mm": used.window / MM, "lags_mm": [m / MM for m in used.lags],
+                       "degree": used.degree, "stride": stride},
+              "lead": lead,
               "offset_spread_mm": offset_spread / MM,
               "runs": []}
     total = len(settings) * len(speeds) * len(OBJECTS)
@@ -305,8 +330,8 @@ def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "f
             sim = ApproachSim(name, seed, df, osr, rate)
             for j, v in enumerate(speeds):
                 t0 = time.perf_counter()
-                r = run_object(sim, trials, v, plan, seed, stepped=(j == 0), offset_spread=offset_spread,
-                               stride=stride)
+                r = run_object(sim, trials, v, plan, seed, stepped=(j == 0 and steps), offset_spread=offset_spread,
+                               stride=stride, lead=lead)
                 r.update(setting=label, object=name, speed_mm_s=v / MM, noise_z_uT=sim.noise_z / UT,
                          seconds=round(time.perf_counter() - t0, 1))
                 result["runs"].append(r)
@@ -389,6 +414,10 @@ def main(argv=None) -> int:
     p.add_argument("--plan", default="default", choices=list(PLANS),
                    help="ours' window, lags and approach polynomial (contact.detect.KinkPlan; long: LONG_PLAN)")
     p.add_argument("--stride", type=int, default=1, help="ours tests every N-th sample (fewer looks)")
+    p.add_argument("--lead", action="store_true",
+                   help="closings led by the sensing finger (minimum_contact_grasp lead=True; the "
+                        "plan's window halved); the paper's steps stay symmetric")
+    p.add_argument("--no-steps", action="store_true", help="skip the paper's stepped rule")
     a = p.parse_args(argv)
     if a.trials < 1 or a.stride < 1:
         p.error("--trials and --stride must be >= 1")
@@ -397,7 +426,8 @@ def main(argv=None) -> int:
     prog, cb = _progress("detection runs")
     with prog:
         r = run(a.trials, [v * MM for v in a.speeds], a.settings, seed=a.seed, plan=PLANS[a.plan],
-                progress=cb, png=a.png, offset_spread=a.offset_spread * MM, stride=a.stride)
+                progress=cb, png=a.png, offset_spread=a.offset_spread * MM, stride=a.stride, lead=a.lead,
+                steps=not a.no_steps)
     print(table(r))
     if a.out:
         with open(a.out, "w") as fh:

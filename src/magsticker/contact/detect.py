@@ -364,6 +364,13 @@ class KinkPlan:
         per = speed / rate  # m of closing per sample
         return int(round(self.window / per)), tuple(max(3, int(round(m / per))) for m in self.lags)
 
+    def leading(self) -> "KinkPlan":
+        """The plan for a closing led by the sensing finger (``minimum_contact_grasp(lead=True)``):
+        that finger then travels the whole closing, not half of it, so the window is halved
+        to span the same approach of the chip to the sticker (the span over which the
+        approach polynomial was chosen); the lags stay, as closing past contact."""
+        return KinkPlan(self.window / 2, self.lags, self.degree)
+
 
 #: more power for a small slope change (the glass bottle's sticker loading to its 1.47 N
 #: sliding force: 12.3 -> 5.9 uT per mm of closing) at the price of a longer approach: a

@@ -48,8 +48,9 @@ class FingerLoad(Protocol):
 
     contact_width: float  #: finger opening at first contact, m
 
-    def trial_force(self, width: float) -> float:
-        """Force the load would push back with at ``width`` now, N (changes nothing)."""
+    def trial_force(self, width: float, t: float | None = None) -> float:
+        """Force the load would push back with at ``width`` at time ``t`` (None: now), N
+        (changes nothing)."""
 
     def settle(self, width: float, t: float, dt: float) -> float:
         """Advance the load to finger opening ``width`` at time ``t`` after ``dt``; force N."""
@@ -102,8 +103,8 @@ class SimGripper(Gripper):
                 dt = min(t - self._t, self.max_step / max(self._speed, 1e-9))
                 step = float(np.clip(self._goal - self._w, -self._speed * dt, self._speed * dt))
                 w_next = self._w + step
-                if step < 0 and self._load_force(w_next, trial=True) > self._cap:
-                    w_next = self._width_at_cap(w_next)
+                if step < 0 and self._load_force(w_next, trial=True, t=self._t + dt) > self._cap:
+                    w_next = self._width_at_cap(w_next, self._t + dt)
                     self._blocked = True
             else:
                 dt = min(t - self._t, 0.01)  # standing still: the load only relaxes
@@ -115,19 +116,19 @@ class SimGripper(Gripper):
             self.history_w.append(self._w)
             self.history_f.append(self._force)
 
-    def _load_force(self, width: float, trial: bool, dt: float = 0.0) -> float:
+    def _load_force(self, width: float, trial: bool, dt: float = 0.0, t: float | None = None) -> float:
         if self.load is None:
             return 0.0
         if trial:
-            return self.load.trial_force(width)
+            return self.load.trial_force(width, t)
         return self.load.settle(width, self._t, dt)
 
-    def _width_at_cap(self, w_lo: float) -> float:
-        """Width in [w_lo, current] where the load force reaches the cap (bisection)."""
+    def _width_at_cap(self, w_lo: float, t: float) -> float:
+        """Width in [w_lo, current] where the load force at time ``t`` reaches the cap (bisection)."""
         hi, lo = self._w, w_lo
         for _ in range(40):
             mid = 0.5 * (hi + lo)
-            if self._load_force(mid, trial=True) > self._cap:
+            if self._load_force(mid, trial=True, t=t) > self._cap:
                 lo = mid
             else:
                 hi = mid

@@ -23,6 +23,12 @@ first and pushes the object across the table, which holds it with friction
 sensing finger pushes, the sticker and body are loaded by that friction force only;
 while the bare finger pushes, the body slides at once (its deformation under that
 small force is neglected). With ``offset`` 0 (the default) both fingers touch at once.
+
+The hand itself may move along the closing axis while it closes (``hand_shift``: the arm
+carrying it; :func:`contact.minimum_contact.minimum_contact_grasp` with ``lead`` moves it
+toward the object's side at half the closing speed, so that the bare finger stands still
+and the sensing finger closes at the full rate). The object stands on the table and only
+the fingers move it; once pinched it moves with the hand.
 """
 
 from __future__ import annotations
@@ -55,6 +61,8 @@ TABLE_FRICTION = 0.5  #: friction coefficient between an object and the table it
 #: tolerance, no preferred side. The sticker is on the object's side facing the sensing
 #: finger (the chip's side), as in the paper's Fig. 3B.
 PLACEMENT_HALF_WIDTH = 1.75e-3
+#: an arm move that rises more than this, m, lifts the object (a move along the table does not)
+LIFT_RISE = 1e-3
 
 
 def placement_offset(seed: int, trial: int, half_width: float = PLACEMENT_HALF_WIDTH) -> float:
@@ -161,10 +169,14 @@ class ObjectLoad:
             (> 0: toward the sensing finger).
         table_friction: friction coefficient with the table (sets the pushing force).
         hand_stiffness: N/m of the two fingers together (``inf``: a rigid hand).
+        hand_shift: optional callable, time s -> how far the hand (the grasp centre) has
+            moved along the closing axis since the start, m (> 0: toward the sensing
+            finger's side); None: the hand stands still.
     """
 
     def __init__(self, obj: GraspObject, mechanics: StickerMechanics | None, offset: float = 0.0,
-                 table_friction: float = TABLE_FRICTION, hand_stiffness: float = HAND_STIFFNESS):
+                 table_friction: float = TABLE_FRICTION, hand_stiffness: float = HAND_STIFFNESS,
+                 hand_shift=None):
         if not (np.isfinite(offset) and abs(offset) < 0.02):
             raise ConfigError(f"object offset must be finite and within 20 mm of the grasp centre; got {offset} m")
         if not table_friction >= 0:
@@ -174,9 +186,13 @@ class ObjectLoad:
         self.obj, self.mech = obj, mechanics
         self.hand_compliance = 1.0 / float(hand_stiffness)  #: m/N
         self.offset = float(offset)
+        self.hand_shift = hand_shift
+        self._c = 0.0  #: the hand's shift at the time being resolved, m
+        self._held_at = 0.0  #: the object's centre off the grasp centre while pinched, m
         self.u = 0.0  #: how far the fingers pushed the object along +y (sensing side), m
         self.f_slide = float(table_friction) * obj.mass * GRAVITY  #: N, to slide it on the table
-        self.contact_width = obj.width + 2.0 * abs(self.offset)  #: first contact, either finger
+        self.contact_width = obj.width + 2.0 * abs(self.offset)  #: first contact, either finger, hand still
+        self.touched_width = np.nan  #: opening at which a finger first touched the object, m (NaN: not yet)
         self.pinched = False  #: both fingers on the object now
         self.delta_max = MAX_STRAIN * obj.thickness
         if mechanics is not None:
@@ -203,7 +219,26 @@ class ObjectLoad:
         deformation under the sticker's force makes up ``squeeze`` m."""
         if self.mech is None:
             return 0.0
-        return _bisect(lambda d: d + self._rest(self._sticker_force(d, mult, visc)) > squeeze, 0.0, squeeze, 50)
+
+        def total(d):  # squeeze taken up with the sticker at compression d (increasing in d)
+            return d + self._rest(self._sticker_force(d, mult, visc))
+
+        # bracket on the sticker's table, then on 64 points of that cell, at once (numpy);
+        # within the last cell (28 nm) the total is linear but where the body's walls meet
+        lo, hi = 0.0, float(squeeze)
+        for grid in (self._grid[self._grid < hi], None):
+            d = grid if grid is not None else np.linspace(lo, hi, 65)
+            past = np.flatnonzero(total(d) > squeeze)
+            if len(past) and past[0] > 0:
+                lo, hi = float(d[past[0] - 1]), float(d[past[0]])
+            elif not len(past):
+                lo = float(d[-1])
+            else:
+                return 0.0 if squeeze <= 0 else _bisect(lambda x: total(x) > squeeze, 0.0, float(d[0]), 40)
+        g_lo, g_hi = float(total(lo)), float(total(hi))
+        if not g_hi > g_lo:
+            return 0.5 * (lo + hi)
+        return lo + (squeeze - g_lo) * (hi - lo) / (g_hi - g_lo)
 
     def _bare_force(self, squeeze: float) -> float:
         """Force, N, of body and hand in series at ``squeeze`` m (no sticker)."""
@@ -236,14 +271,43 @@ class ObjectLoad:
         return delta, float(self.obj.body_deformation(f)), f
 
     def _slide_squeeze(self, hi: float) -> float:
-        """Squeeze of the sticker side, m in [0, hi], whose force is the sliding force."""
-        return _bisect(lambda c: self._force(c)[2] > self.f_slide, 0.0, hi, 50)
+        """Squeeze of the sticker side, m in [0, hi], whose force is the sliding force: the
+        force is monotone in the squeeze, so a bracketing secant (Illinois) finds it in a
+        few evaluations, to 1e-13 m (bisection if it does not)."""
+        f_of = lambda c: self._force(c)[2] - self.f_slide  # noqa: E731
+        a, b = 0.0, float(hi)
+        fa, fb = f_of(a), f_of(b)
+        if fa > 0:
+            return a
+        if fb <= 0:
+            return b
+        side = 0
+        for _ in range(60):
+            if b - a <= 1e-13:
+                return 0.5 * (a + b)
+            c = (a * fb - b * fa) / (fb - fa)
+            if not a < c < b:
+                c = 0.5 * (a + b)
+            fc = f_of(c)
+            if fc > 0:
+                b, fb = c, fc
+                if side == -1:
+                    fa *= 0.5
+                side = -1
+            else:
+                a, fa = c, fc
+                if side == 1:
+                    fb *= 0.5
+                side = 1
+        return _bisect(lambda c: f_of(c) > 0, a, b, 40)
 
     def _resolve(self, width: float):
         """(sticker compression m, body deformation m, force N, object push u m, pinched,
         q m) at finger opening ``width`` from the present state."""
         s = self.obj.width - width
-        e, u = self.offset, self.u
+        e, u = self.offset - self._c, self.u  # the object's place off the grasp centre, at rest
+        if self.pinched:  # held between the fingers: it moves with the hand
+            u = self._held_at - e
         ps, pb = s / 2 + e + u, s / 2 - e - u  # sensing / bare side overlaps, rigid object
         if ps > 0 and pb > 0:
             delta, d, f = self._force(s)
@@ -266,11 +330,23 @@ class ObjectLoad:
             return 0.0, 0.0, (self.f_slide if self.f_slide > 0 else 0.0), u, False, -s
         return 0.0, 0.0, 0.0, u, False, -ps
 
-    def trial_force(self, width: float) -> float:
+    def _shift_to(self, t: float | None) -> None:
+        if self.hand_shift is not None and t is not None:
+            self._c = float(self.hand_shift(t))
+
+    def trial_force(self, width: float, t: float | None = None) -> float:
+        self._shift_to(t)
         return self._resolve(width)[2]
 
     def settle(self, width: float, t: float, dt: float) -> float:
+        self._shift_to(t)
         delta, d, f, u, pinched, q = self._resolve(width)
+        if pinched:
+            self._held_at = self.offset - self._c + u
+        if not np.isfinite(self.touched_width):
+            s, e = self.obj.width - width, self.offset - self._c + u
+            if s / 2 + e > 0 or s / 2 - e > 0:  # either finger's overlap with the object
+                self.touched_width = float(width)
         if self.mech is not None:
             self.mech.step(min(delta, self.delta_max * 0.999) if q < 0 else -1.0, dt)
         self.delta, self.deformation, self.force, self.u, self.pinched = delta, d, f, u, pinched
@@ -392,7 +468,8 @@ class GraspWorld(FastWorld):
         st = next(iter(self.stickers.values()), None)
         self.sticker_truth = st
         self.mechanics = truth_mechanics(st) if st is not None else None
-        self.load = ObjectLoad(self.object, self.mechanics, offset, table_friction)
+        self.load = ObjectLoad(self.object, self.mechanics, offset, table_friction,
+                               hand_shift=self._hand_shift)
         self.load.settle(open_width, self.clock.now(), 0.0)
         self.gripper = SimGripper(self.clock, self.load, open_width, limits=self.limits)
         self._q_grid, self._b_grid = self._field_table() if st is not None else (None, None)
@@ -400,6 +477,11 @@ class GraspWorld(FastWorld):
         self._lift_t = np.inf
 
     # -- truth -------------------------------------------------------------------------
+    def _hand_shift(self, t: float) -> float:
+        """How far the arm has carried the grasp centre along the closing axis by time ``t``, m."""
+        pos, _ = self.true_pad_poses(np.array([t]))
+        return float((pos[0] - self.center) @ self.normal)
+
     def _chip_offset(self) -> np.ndarray:
         rot = facing_rotation(self.normal)
         return rot @ self.sensor_truth.chip_in_pad.position
@@ -443,7 +525,9 @@ class GraspWorld(FastWorld):
     # -- lifting -----------------------------------------------------------------------
     def _on_move(self, t0: float, t1: float) -> None:
         super()._on_move(t0, t1)
-        if self._lift is None:
+        seg = self.arm._segments[-1]  # the move just commanded
+        rising = seg.end.position[2] - seg.start.position[2] > LIFT_RISE
+        if self._lift is None and rising:
             self.gripper.advance(t0)
             f = self.load.force
             friction = 2.0 * FRICTION * f
