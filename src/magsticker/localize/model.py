@@ -35,7 +35,7 @@ from ..units import MM, UT
 from ..world.scene import StickerSpec
 from .base import Localization, Localizer
 from .common import Stopwatch, detect, line_scan, noise_sd
-from .fast_field import sensed_sets, shape_code
+from .fast_field import difference_columns, grid_misfit, sensed_sets, shape_code
 from .solver import least_squares_lm
 from .field_model import StickerFieldModel, tilted_frame
 
@@ -78,6 +78,28 @@ def _strongest_point(scan: Scan, window: int = 15) -> np.ndarray:
         dev = np.stack([np.convolve(dev[:, i], np.ones(window) / window, mode="same") for i in range(3)], 1)
     dev = np.linalg.norm(dev - np.median(dev, axis=0), axis=1)
     return scan.pad_position[int(np.argmax(dev))].copy()
+
+
+def _project(f: np.ndarray, y: np.ndarray, w: np.ndarray):
+    """Variable projection of the grid start: per candidate g, the measured field y (N, 3) T
+    ~ a * f[g] + b with f (G, N, 3) T the candidate's field, a its remanence scale and b (3,)
+    a constant ambient, weighted per axis by w (3,) 1/T. Returns a (G,), b (G, 3) and the
+    weighted misfit (G,), inf where a <= 0 (fast_field.grid_misfit ranks the same way)."""
+    fw = f * w
+    yw = y * w
+    sff = np.einsum("gij,gij->g", fw, fw)
+    sfw = np.einsum("gij,j->gj", fw, w)  # sum_i f_ij w_j
+    sfy = np.einsum("gij,ij->g", fw, yw)
+    sw2 = len(y) * w**2
+    syw = (yw * w).sum(axis=0)
+    # normal equations of [a, b1, b2, b3]: eliminate b analytically
+    denom = sff - np.sum(sfw**2 / sw2, axis=1)
+    a = (sfy - np.sum(sfw * syw / sw2, axis=1)) / np.where(denom > 0, denom, np.inf)
+    b = (syw[None, :] - a[:, None] * sfw) / sw2
+    pred = a[:, None, None] * f + b[:, None, :]
+    err = np.sum(((pred - y[None]) * w) ** 2, axis=(1, 2))
+    err[a <= 0] = np.inf
+    return a, b, err
 
 
 def _tube(sticker: StickerSpec) -> bool:
@@ -331,16 +353,19 @@ class ModelLocalizer(Localizer):
         # the compiled path knows the uniform magnet only: a registered profile takes the model's
         code = shape_code(sticker) if model.profile is None else None
 
+        def kernel_sets(xs):
+            """(K, 6) sets of the compiled kernels for parameter sets xs (K, P)."""
+            sets = np.empty((len(xs), 6))
+            sets[:, 0:3] = xs[:, 0:3] * MM
+            sets[:, 3:5] = xs[:, 3:5]
+            sets[:, 5] = xs[:, 9] * 1e-3 if fit_latency else 0.0
+            return sets
+
         def sensed(xs):
             """Unit-remanence field in the chip frames (K, N, 3) for parameter sets xs (K, P):
             every set in one kernel call (shift and rotate the observers, not the sticker)."""
             if code is not None:
-                sets = np.zeros((len(xs), 6))
-                for k, x in enumerate(xs):
-                    sets[k, 0:3] = x[0:3] * MM
-                    sets[k, 3:5] = x[3:5]
-                    sets[k, 5] = x[9] * 1e-3 if fit_latency else 0.0
-                return sensed_sets(pad, vel, off_i, rot_i, origin, F, sets, *code)
+                return sensed_sets(pad, vel, off_i, rot_i, origin, F, kernel_sets(xs), *code)
             local = []
             frames = []
             for x in xs:
@@ -362,48 +387,45 @@ class ModelLocalizer(Localizer):
         # the solver asks for the Jacobian where it last evaluated the residual: keep that field
         last = {}
 
+        def unit_field(x):
+            """The unit-remanence field (N, 3) at x, from the last evaluation when it was at x."""
+            if "x" not in last or not np.array_equal(last["x"], x):
+                last["x"], last["f"] = x.copy(), sensed(x[None])[0]
+            return last["f"]
+
         def predict(x):
-            _, _, br, _, _ = unpack(x)
-            f0 = sensed([x])[0]
-            last["x"], last["f"] = x.copy(), f0
-            return br * f0 + amb_of(x)
+            return sticker.remanence * np.exp(x[5]) * unit_field(x) + amb_of(x)
 
         # a registered sticker's strength is known: a prior on the remanence scale (x[5])
         prior_sd = self.registered.strength_sd() if self.registered is not None else self.remanence_prior_sd
 
         def resid(x):
             r = ((predict(x) - meas) * w).ravel()
-            return r if prior_sd is None else np.r_[r, x[5] / prior_sd]
+            return r if prior_sd is None else np.append(r, x[5] / prior_sd)
 
         def jac(x):
-            """d resid / d x: sticker and latency parameters by forward differences (one kernel
-            call for all of them), remanence and ambient analytically."""
-            _, _, br, _, _ = unpack(x)
-            idx = [i for i in steps if i < len(x) and free[i]]
-            xs = [x]
-            for i in idx:
-                xp = x.copy()
-                xp[i] += steps[i]
-                xs.append(xp)
-            if "x" in last and np.array_equal(last["x"], x):
-                f = np.concatenate([last["f"][None], sensed(xs[1:])]) if len(xs) > 1 else last["f"][None]
+            """d resid / d x, the free columns only: sticker and latency parameters by forward
+            differences (one kernel call for all of them), remanence and ambient analytically."""
+            br = sticker.remanence * np.exp(x[5])
+            f0 = unit_field(x)
+            xs = np.repeat(x[None], len(fd_idx), 0)
+            xs[np.arange(len(fd_idx)), fd_idx] += fd_steps
+            # column-major, as the solver always had it (its products then round the same way)
+            J = np.empty((n_pts * 3 + (prior_sd is not None), n_free), order="F")
+            Jp = J[:n_pts * 3].reshape(n_pts, 3, n_free)  # a view: rows 3 i + a
+            if code is not None:  # straight into J
+                difference_columns(pad, vel, off_i, rot_i, origin, F, kernel_sets(xs), *code, f0, br, fd_steps,
+                                   w, J, col[fd_idx])
             else:
-                f = sensed(xs)
-            J = np.zeros((n_pts, 3, len(x)))
-            for j, i in enumerate(idx):
-                J[:, :, i] = br * (f[j + 1] - f[0]) / steps[i]
-            J[:, :, 5] = br * f[0]
-            for a in range(3):
-                J[:, a, 6 + a] = UT
+                Jp[:, :, col[fd_idx]] = (br * (sensed(xs) - f0) / fd_steps[:, None, None] * w).transpose(1, 2, 0)
+            Jp[:, :, col[5]] = br * f0 * w
+            Jp[:, :, col[6]:col[6] + 3] = np.diag(UT * w)
             if fit_gradient:
-                J[:, :, 10:15] = grad_b.transpose(1, 2, 0)
-            J *= w[None, :, None]
-            J = J.reshape(n_pts * 3, len(x))
+                Jp[:, :, col[10]:col[10] + 5] = grad_bw
             if prior_sd is not None:
-                row = np.zeros((1, len(x)))
-                row[0, 5] = 1.0 / prior_sd
-                J = np.vstack([J, row])
-            return J[:, free]
+                J[-1] = 0.0
+                J[-1, col[5]] = 1.0 / prior_sd
+            return J
 
         # x: centre (3, mm), tilt (2, rad), log remanence scale, ambient (3, uT), latency (ms),
         # ambient gradient (5, uT/cm); the latency and the gradient are fixed unless fitted
@@ -431,6 +453,13 @@ class ModelLocalizer(Localizer):
             free[3] = False
             x0[3] = 0.0
         xfix = x0.copy()
+        # the Jacobian's columns: the free parameters' (col: a parameter's column), and which
+        # of them the finite differences take
+        n_free = int(free.sum())
+        col = np.cumsum(free) - 1
+        fd_idx = np.array([i for i in steps if free[i]], int)
+        fd_steps = np.array([steps[i] for i in fd_idx])
+        grad_bw = grad_b.transpose(1, 2, 0) * w[None, :, None] if fit_gradient else None
         if crb_truth is not None:
             return self._crb(crb_truth, origin, F, sticker, jac, free, len(x0))
 
@@ -515,9 +544,14 @@ class ModelLocalizer(Localizer):
             sets[:, 0:3] = (centers - origin) @ F
             # every second sample is plenty to rank candidates 4 mm apart (the fit uses all)
             sub = slice(None, None, self.grid_stride)
-            f = sticker.remanence * sensed_sets(pad[sub], np.zeros_like(pad[sub]), off_i[sub], rot_i[sub],
-                                                origin, F, sets, *code)
-            meas = meas[sub]
+            pad, off_i, rot_i, y = (np.ascontiguousarray(a[sub]) for a in (pad, off_i, rot_i, meas))
+            # rank the candidates without a (G, N, 3) array of fields (allocating and sweeping
+            # it took longer than the kernel); then the best one's field, projected as before
+            g = int(np.argmin(grid_misfit(pad, off_i, rot_i, origin, F, sets, *code, sticker.remanence, y, w)))
+            f = sticker.remanence * sensed_sets(pad, np.zeros_like(pad), off_i, rot_i, origin, F, sets[g:g + 1],
+                                                *code)
+            a, b, err = _project(f, y, w)
+            k = 0  # the one candidate projected
         else:
             f_all, i0 = [], 0
             for k, n_k in enumerate(sizes):
@@ -527,24 +561,8 @@ class ModelLocalizer(Localizer):
                 f_all.append(model.field(rel, origin, F, sticker.remanence).reshape(len(G), n_k, 3) @ chip_rot[k])
                 i0 += n_k
             f = np.concatenate(f_all, axis=1)
-        y = meas
-        k0 = len(y)
-        # per candidate: y ~ a * f + b (a: remanence scale, b: ambient), weighted per axis
-        fw = f * w
-        yw = y * w
-        sff = np.einsum("gij,gij->g", fw, fw)
-        sfw = np.einsum("gij,j->gj", fw, w)  # sum_i f_ij w_j
-        sfy = np.einsum("gij,ij->g", fw, yw)
-        sw2 = k0 * w**2
-        syw = (yw * w).sum(axis=0)
-        # normal equations of [a, b1, b2, b3]: eliminate b analytically
-        denom = sff - np.sum(sfw**2 / sw2, axis=1)
-        a = (sfy - np.sum(sfw * syw / sw2, axis=1)) / np.where(denom > 0, denom, np.inf)
-        b = (syw[None, :] - a[:, None] * sfw) / sw2
-        pred = a[:, None, None] * f + b[:, None, :]
-        err = np.sum(((pred - y[None]) * w) ** 2, axis=(1, 2))
-        err[a <= 0] = np.inf
-        g = int(np.argmin(err))
-        if not np.isfinite(err[g]):
+            a, b, err = _project(f, meas, w)
+            g = k = int(np.argmin(err))
+        if not np.isfinite(err[k]):
             return np.zeros(9)
-        return np.r_[F.T @ (centers[g] - origin) / MM, 0.0, 0.0, np.log(np.clip(a[g], 0.31, 2.9)), b[g] / UT]
+        return np.r_[F.T @ (centers[g] - origin) / MM, 0.0, 0.0, np.log(np.clip(a[k], 0.31, 2.9)), b[k] / UT]

@@ -41,15 +41,16 @@ def least_squares_lm(fun, jac, x0, lo, hi, f_scale: float = 2.0, max_iter: int =
     r = fun(x)
     cost, wts = soft_l1(r, f_scale)
     J = jac(x)
+    current = True  # J is the Jacobian at x
     lam = 1e-2
     nfev, njev = 1, 1
     for _ in range(max_iter):
         A = J.T @ (J * wts[:, None])
         g = J.T @ (wts * r)
-        diag = np.maximum(np.diag(A), 1e-9 * np.max(np.diag(A)) + 1e-300)
+        damping = np.diag(np.maximum(np.diag(A), 1e-9 * np.max(np.diag(A)) + 1e-300))
         improved = False
         for _ in range(12):
-            step = np.linalg.solve(A + lam * np.diag(diag), -g)
+            step = np.linalg.solve(A + lam * damping, -g)
             if max_step is not None:
                 step *= min(1.0, float(np.min(max_step / np.maximum(np.abs(step), 1e-300))))
             xn = np.clip(x + step, lo, hi)
@@ -65,10 +66,14 @@ def least_squares_lm(fun, jac, x0, lo, hi, f_scale: float = 2.0, max_iter: int =
         dx = np.abs(xn - x)
         dc = cost - cn
         x, r, cost, wts = xn, rn, cn, wn
+        current = False
         lam = max(lam / 10.0, 1e-9)
         if np.all(dx <= xtol * (np.abs(x) + 1.0)) and dc <= ftol * cost:
             break
         J = jac(x)
+        current = True
         njev += 1
-    J = jac(x)
-    return Solution(x, r, J, cost, nfev, njev + 1, True)
+    if not current:  # the covariance wants the Jacobian at the solution
+        J = jac(x)
+        njev += 1
+    return Solution(x, r, J, cost, nfev, njev, True)
