@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
+from threadpoolctl import threadpool_limits
 
 from ..errors import CalibrationError, SensorError
 from ..localize.common import move_in_steps, noise_sd
@@ -538,8 +539,14 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
         b = model.field(pts, c, frame, br) + base_field(x)
         return (np.einsum("nji,nj->ni", chip_rot, b) + hand) @ gain(x).T
 
+    last = {}  # the solver asks for the Jacobian where it last evaluated the residual
+
     def resid(x):
-        return np.r_[((predict(x) - meas) * W).ravel(), x[28] / SPIN_PRIOR_SD, x[n_glob:] * MM / repeat_sd]
+        key = x.tobytes()
+        if last.get("key") != key:
+            r = np.r_[((predict(x) - meas) * W).ravel(), x[28] / SPIN_PRIOR_SD, x[n_glob:] * MM / repeat_sd]
+            last.update(key=key, r=r)
+        return last["r"].copy()
 
     steps = np.r_[[1e-4] * 3, [1e-5] * 2, 1e-5, [1e-4] * 3, [1e-5] * 3, [1e-3] * 6, 1e-3, [1e-5] * 6, [1e-3] * 3, 1e-5,
                   [1e-5] * 3, [1e-3] * extra]
@@ -548,12 +555,23 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
     hi = np.r_[[10] * 3, [0.2] * 2, np.log(3.0), [3] * 3, [0.2] * 3, [2000] * 6, 80, [0.2] * 3, [0.1] * 3,
                [500] * 3, 0.2, [0.2] * 3, [500] * extra, [2.0] * (3 * n_blocks)]
 
+    # the parameters that act: over a rectangle the passes' own turn does nothing (see
+    # pass_rows), so it leaves the solve instead of costing 3 model evaluations a Jacobian
+    free = np.ones(n_glob + 3 * n_blocks, bool)
+    if not pass_rows.any():
+        free[PASS_TURN:PASS_TURN + 3] = False
+
+    def full(xf):
+        x = np.zeros(len(free))
+        x[free] = xf
+        return x
+
     def jac(x):
         """Finite differences for the global parameters; an arm offset moves its rows'
         samples, the same as moving the sticker the other way (columns from the centre's)."""
         f0 = resid(x)[:n_meas]
         J = np.zeros((n_meas + 1 + 3 * n_blocks, len(x)))
-        for i in range(n_glob):
+        for i in np.flatnonzero(free[:n_glob]):
             xp = x.copy()
             h = steps[i] if xp[i] + steps[i] <= hi[i] else -steps[i]
             xp[i] += h
@@ -565,19 +583,25 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
         return J
 
     x0 = np.zeros(n_glob + 3 * n_blocks)  # the sticker where the localization put it, the chip nominal
-    r = least_squares(resid, x0, jac=jac, bounds=(lo, hi), loss="soft_l1", f_scale=2.0, x_scale="jac",
-                      max_nfev=100)
-    res = r.fun[:n_meas].reshape(-1, 3)
-    norm_rms = float(np.sqrt(np.mean(res**2)))
-    Jf = jac(r.x)
-    cov = np.linalg.pinv(Jf.T @ Jf) * max(norm_rms**2, 1.0)
+    # One BLAS thread: the solver's SVD of a Jacobian of some 400 columns is the fit's cost,
+    # and on a machine whose other core is busy two BLAS threads took it 6 to 25 times longer
+    # (0.9 to 3.6 s instead of 0.14 s a call), so that the fit's time was the machine's load.
+    with threadpool_limits(1, user_api="blas"):
+        r = least_squares(lambda xf: resid(full(xf)), x0[free],
+                          jac=lambda xf: jac(full(xf)) if free.all() else jac(full(xf))[:, free],
+                          bounds=(lo[free], hi[free]), loss="soft_l1", f_scale=2.0, x_scale="jac", max_nfev=100)
+        xr = full(r.x)
+        Jf = jac(xr)  # all columns (the idle ones zero), as the sds below are indexed
+        res = r.fun[:n_meas].reshape(-1, 3)
+        norm_rms = float(np.sqrt(np.mean(res**2)))
+        cov = np.linalg.pinv(Jf.T @ Jf) * max(norm_rms**2, 1.0)
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
-    pred = predict(r.x)
-    c, frame, br, off, rot, earth, hand, tau, local = unpack(r.x)
+    pred = predict(xr)
+    c, frame, br, off, rot, earth, hand, tau, local = unpack(xr)
     return {"offset": off, "rotation": rot, "offset_sd": sd[6:9] * MM, "tilt_sd": sd[9:12],
             "rms": float(np.sqrt(np.mean((res / W) ** 2))), "norm_rms": norm_rms,
-            "signal_rms": float(np.sqrt(np.mean((pred - ambient(r.x)) ** 2))), "center": c, "remanence": br,
-            "latency": tau, "earth": earth, "hand": hand, "local": local, "gain": gain(r.x),
+            "signal_rms": float(np.sqrt(np.mean((pred - ambient(xr)) ** 2))), "center": c, "remanence": br,
+            "latency": tau, "earth": earth, "hand": hand, "local": local, "gain": gain(xr),
             "poses": int(np.sum(leg > 0)), "passes": D["n_passes"]}
 
 

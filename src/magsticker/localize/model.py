@@ -57,6 +57,10 @@ def bin_scan(scan: Scan, k: int) -> dict:
 #: largest step of one iteration per parameter (mm, mm, mm, rad, rad, log, uT x3, ms, uT/cm x5)
 MAX_STEP = np.array([5.0, 5.0, 5.0, 0.1, 0.1, 0.3, 50.0, 50.0, 50.0, 10.0, 2.0, 2.0, 2.0, 2.0, 2.0])
 
+#: the parameters' box (units as in MAX_STEP)
+LOWER = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000, -20.0, -np.full(5, 5.0)]
+UPPER = np.r_[80, 80, 80, 0.35, 0.35, np.log(3.0), 2000, 2000, 2000, 80.0, np.full(5, 5.0)]
+
 #: a basis of the symmetric traceless 3 x 3 matrices: the gradient of a curl- and
 #: divergence-free field (the ambient, away from its sources) has five degrees of freedom
 GRADIENT_BASIS = np.array([
@@ -171,10 +175,12 @@ class ModelLocalizer(Localizer):
         #: sticker clearly; 1 means just above the noise (common.detect)
         self.clear_detect = clear_detect
         self.grid_stride = grid_stride  #: the start grid ranks candidates on every k-th sample
+        self._bins = {}  # id(scan) -> (scan, its bins): every fit of a localization bins the earlier scans again
 
     # ------------------------------------------------------------------ procedure
     def localize(self, arm, mag, sticker: StickerSpec) -> Localization:
         sw = Stopwatch()
+        self._bins.clear()
         if self.registered is not None:
             sticker = self.registered.applied_to(sticker)  # refuses another shape or size
         F = sticker.frame
@@ -319,7 +325,7 @@ class ModelLocalizer(Localizer):
 
     # ------------------------------------------------------------------ the fit
     def fit(self, scans, sticker, model, F, sigma, fit_latency, init=None, crb_truth=None):
-        data = [bin_scan(s.valid(), self.bin_size) for s in scans]
+        data = [self._binned(s) for s in scans]
         pad = np.concatenate([d["pos"] for d in data])
         vel = np.concatenate([d["vel"] for d in data])
         meas = np.concatenate([d["field"] for d in data])
@@ -440,8 +446,7 @@ class ModelLocalizer(Localizer):
         x0[9] = self.latency * 1e3 if fit_latency else 0.0
         if not fit_gradient:
             x0[10:15] = 0.0
-        lo = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000, -20.0, -np.full(5, 5.0)]
-        hi = np.r_[80, 80, 80, 0.35, 0.35, np.log(3.0), 2000, 2000, 2000, 80.0, np.full(5, 5.0)]
+        lo, hi = LOWER, UPPER
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
         free = np.ones(len(x0), bool)
         free[9] = fit_latency
@@ -493,6 +498,17 @@ class ModelLocalizer(Localizer):
                 "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin,
                 "cost": float(r.cost), "tube": _tube(sticker),
                 "latency_sd": float(np.sqrt(max(cov_x[9, 9], 0.0))) * 1e-3 if fit_latency else np.inf}
+
+    def _binned(self, scan: Scan) -> dict:
+        """``bin_scan`` of the scan's valid samples, computed once per scan (scans are not
+        changed after they are recorded; the scan is kept with its bins, so its id is not
+        reused while cached)."""
+        hit = self._bins.get(id(scan))
+        if hit is None or hit[0] is not scan:
+            if len(self._bins) >= 32:
+                self._bins.clear()
+            hit = self._bins[id(scan)] = (scan, bin_scan(scan.valid(), self.bin_size))
+        return hit[1]
 
     @staticmethod
     def _crb(truth, origin, F, sticker, jac, free, n_par):

@@ -26,9 +26,8 @@ class Solution:
 
 def soft_l1(r: np.ndarray, f_scale: float) -> tuple[float, np.ndarray]:
     """scipy's soft-L1 cost 0.5 * sum(rho) and the IRLS weights rho'(z) (z = (r/f)^2)."""
-    z = (r / f_scale) ** 2
-    rho = 2.0 * (np.sqrt(1.0 + z) - 1.0)
-    return 0.5 * f_scale**2 * float(np.sum(rho)), 1.0 / np.sqrt(1.0 + z)
+    s = np.sqrt(1.0 + (r / f_scale) ** 2)
+    return 0.5 * f_scale**2 * float(np.sum(2.0 * (s - 1.0))), 1.0 / s
 
 
 def least_squares_lm(fun, jac, x0, lo, hi, f_scale: float = 2.0, max_iter: int = 50,
@@ -53,7 +52,7 @@ def least_squares_lm(fun, jac, x0, lo, hi, f_scale: float = 2.0, max_iter: int =
             step = np.linalg.solve(A + lam * damping, -g)
             if max_step is not None:
                 step *= min(1.0, float(np.min(max_step / np.maximum(np.abs(step), 1e-300))))
-            xn = np.clip(x + step, lo, hi)
+            xn = np.minimum(np.maximum(x + step, lo), hi)  # np.clip, without its overhead
             rn = fun(xn)
             nfev += 1
             cn, wn = soft_l1(rn, f_scale)
