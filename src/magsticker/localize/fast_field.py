@@ -4,10 +4,10 @@ finite-difference neighbours), with the observers shifted by the latency and rot
 each sample's chip frame. Shapes: disc, axial ring, rectangle (the tube ring stays on the
 object path of field_model.py).
 
-`sensed_sets` returns the fields; `difference_columns` writes the finite-difference
-columns of the fit's Jacobian straight into it, and `grid_misfit` ranks the grid start's
+`sensed_sets` returns the fields; `residual` writes the fit's weighted residual,
+`difference_columns` the finite-difference columns of its Jacobian, and `grid_misfit` ranks the grid start's
 candidates, so that neither makes a (K, N, 3) array: on small fits allocating and sweeping
-those cost more than the field itself. All three evaluate one sample with the same
+those cost more than the field itself. All evaluate one sample with the same
 `_sensed_point`, so their fields agree to the last bit."""
 
 from __future__ import annotations
@@ -89,6 +89,23 @@ def sensed_sets(pad, vel, off, rot_i, origin, F, sets, shape, d1, d2, d3):
             out[k, i, 0], out[k, i, 1], out[k, i, 2] = _sensed_point(pad, vel, off, rot_i, i, c, frame,
                                                                      sets[k, 5], shape, d1, d2, d3)
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def residual(pad, vel, off, rot_i, origin, F, s, shape, d1, d2, d3, br, amb, meas, w, f, r):
+    """The fit's weighted residual for one set ``s`` (6,) (as in `sensed_sets`), in place:
+    ``f`` (N, 3) gets the unit-remanence field and r[3 i + a] = (br * f[i, a] + amb[i, a] -
+    meas[i, a]) * w[a], with br the remanence (T), ``amb`` the ambient field (N, 3) or (1, 3)
+    (one for every sample) T, ``meas`` (N, 3) T, ``w`` (3,) 1/T; ``r`` may be longer (the
+    rest is left alone)."""
+    N = pad.shape[0]
+    frame, c = _set_pose(F, origin, s)
+    each = amb.shape[0] > 1
+    for i in range(N):
+        f[i, 0], f[i, 1], f[i, 2] = _sensed_point(pad, vel, off, rot_i, i, c, frame, s[5], shape, d1, d2, d3)
+        k = i if each else 0
+        for a in range(3):
+            r[3 * i + a] = (br * f[i, a] + amb[k, a] - meas[i, a]) * w[a]
 
 
 @njit(cache=True, error_model="numpy")

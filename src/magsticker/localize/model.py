@@ -35,7 +35,7 @@ from ..units import MM, UT
 from ..world.scene import StickerSpec
 from .base import Localization, Localizer
 from .common import Stopwatch, detect, line_scan, noise_sd
-from .fast_field import difference_columns, grid_misfit, sensed_sets, shape_code
+from .fast_field import difference_columns, grid_misfit, residual, sensed_sets, shape_code
 from .solver import least_squares_lm
 from .field_model import StickerFieldModel, tilted_frame
 
@@ -406,8 +406,18 @@ class ModelLocalizer(Localizer):
         prior_sd = self.registered.strength_sd() if self.registered is not None else self.remanence_prior_sd
 
         def resid(x):
-            r = ((predict(x) - meas) * w).ravel()
-            return r if prior_sd is None else np.append(r, x[5] / prior_sd)
+            if code is None:
+                r = ((predict(x) - meas) * w).ravel()
+                return r if prior_sd is None else np.append(r, x[5] / prior_sd)
+            # compiled: the same numbers in one call, the field kept for the Jacobian
+            r = np.empty(n_pts * 3 + (prior_sd is not None))
+            f0 = np.empty((n_pts, 3))
+            residual(pad, vel, off_i, rot_i, origin, F, kernel_sets(x[None])[0], *code,
+                     sticker.remanence * np.exp(x[5]), amb_of(x).reshape(-1, 3), meas, w, f0, r)
+            last["x"], last["f"] = x.copy(), f0
+            if prior_sd is not None:
+                r[-1] = x[5] / prior_sd
+            return r
 
         def jac(x):
             """d resid / d x, the free columns only: sticker and latency parameters by forward
