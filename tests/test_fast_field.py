@@ -46,10 +46,12 @@ def test_residual_and_difference_columns_repeat_the_numpy_forms_bit_for_bit(code
 
     J = np.zeros((3 * n, 8), order="F")
     cols = np.array([0, 1, 2, 3, 4, 7])
-    difference_columns(pad, vel, off, rot, origin, F, sets, *code, f0, br, steps, w, J, cols)
+    difference_columns(pad, vel, off, rot, origin, F, s0, np.arange(6), np.diag(sets), *code, f0, br, steps, w,
+                       J, cols, 6)
     want = (br * (f_np[1:] - f_np[0]) / steps[:, None, None] * w).transpose(1, 2, 0).reshape(3 * n, 6)
     assert np.array_equal(J[:, cols], want)
-    assert not J[:, [5, 6]].any()  # other columns untouched
+    assert np.array_equal(J[:, 6], (br * f_np[0] * w).ravel())  # the log remanence's column
+    assert not J[:, 5].any()  # other columns untouched
 
 
 @pytest.mark.parametrize("code", SHAPES)

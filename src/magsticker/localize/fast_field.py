@@ -109,20 +109,29 @@ def residual(pad, vel, off, rot_i, origin, F, s, shape, d1, d2, d3, br, amb, mea
 
 
 @njit(cache=True, error_model="numpy")
-def difference_columns(pad, vel, off, rot_i, origin, F, sets, shape, d1, d2, d3, f0, br, steps, w, J, cols):
-    """Forward-difference columns of the weighted residual, written into ``J`` in place.
+def difference_columns(pad, vel, off, rot_i, origin, F, s0, entry, moved, shape, d1, d2, d3, f0, br, steps, w,
+                       J, cols, col_br):
+    """The fit's Jacobian columns that need the field, written into ``J`` in place.
 
-    Set k of ``sets`` (K, 6) (as in `sensed_sets`) is the point moved by ``steps[k]`` along
-    one parameter; row 3 i + a of column ``cols[k]`` gets br * (b_k - f0) / steps[k] * w[a]
-    for sample i, axis a: the remanence ``br`` (T) times the unit field's change over the
-    step, weighted (``f0`` (N, 3): the unit field at the point itself, ``w`` (3,) 1/T).
-    The fields go straight into the Jacobian: no (K, N, 3) array, no copy."""
-    K, N = sets.shape[0], pad.shape[0]
-    for k in range(K):
-        frame, c = _set_pose(F, origin, sets[k])
+    Forward differences: the point's set ``s0`` (6,) (as in `sensed_sets`) with entry
+    ``entry[k]`` replaced by ``moved[k]`` is the point moved by ``steps[k]`` along one
+    parameter; row 3 i + a of column ``cols[k]`` gets br * (b_k - f0) / steps[k] * w[a] for
+    sample i, axis a: the remanence ``br`` (T) times the unit field's change over the step,
+    weighted (``f0`` (N, 3): the unit field at the point, ``w`` (3,) 1/T). Column ``col_br``
+    (if >= 0) gets br * f0 * w, the derivative by the log remanence. The fields go straight
+    into the Jacobian: no (K, N, 3) array, no copy."""
+    N = pad.shape[0]
+    if col_br >= 0:
+        for i in range(N):
+            for a in range(3):
+                J[3 * i + a, col_br] = br * f0[i, a] * w[a]
+    for k in range(len(cols)):
+        sk = s0.copy()
+        sk[entry[k]] = moved[k]
+        frame, c = _set_pose(F, origin, sk)
         h, col = steps[k], cols[k]
         for i in range(N):
-            b0, b1, b2 = _sensed_point(pad, vel, off, rot_i, i, c, frame, sets[k, 5], shape, d1, d2, d3)
+            b0, b1, b2 = _sensed_point(pad, vel, off, rot_i, i, c, frame, sk[5], shape, d1, d2, d3)
             J[3 * i, col] = br * (b0 - f0[i, 0]) / h * w[0]
             J[3 * i + 1, col] = br * (b1 - f0[i, 1]) / h * w[1]
             J[3 * i + 2, col] = br * (b2 - f0[i, 2]) / h * w[2]

@@ -396,7 +396,7 @@ class ModelLocalizer(Localizer):
         def unit_field(x):
             """The unit-remanence field (N, 3) at x, from the last evaluation when it was at x."""
             if "x" not in last or not np.array_equal(last["x"], x):
-                last["x"], last["f"] = x.copy(), sensed(x[None])[0]
+                last["x"], last["f"], last["s"] = x.copy(), sensed(x[None])[0], kernel_sets(x[None])[0]
             return last["f"]
 
         def predict(x):
@@ -412,9 +412,10 @@ class ModelLocalizer(Localizer):
             # compiled: the same numbers in one call, the field kept for the Jacobian
             r = np.empty(n_pts * 3 + (prior_sd is not None))
             f0 = np.empty((n_pts, 3))
-            residual(pad, vel, off_i, rot_i, origin, F, kernel_sets(x[None])[0], *code,
-                     sticker.remanence * np.exp(x[5]), amb_of(x).reshape(-1, 3), meas, w, f0, r)
-            last["x"], last["f"] = x.copy(), f0
+            s0 = kernel_sets(x[None])[0]
+            residual(pad, vel, off_i, rot_i, origin, F, s0, *code, sticker.remanence * np.exp(x[5]),
+                     amb_of(x).reshape(-1, 3), meas, w, f0, r)
+            last["x"], last["f"], last["s"] = x.copy(), f0, s0
             if prior_sd is not None:
                 r[-1] = x[5] / prior_sd
             return r
@@ -424,23 +425,16 @@ class ModelLocalizer(Localizer):
             differences (one kernel call for all of them), remanence and ambient analytically."""
             br = sticker.remanence * np.exp(x[5])
             f0 = unit_field(x)
-            xs = np.repeat(x[None], len(fd_idx), 0)
-            xs[np.arange(len(fd_idx)), fd_idx] += fd_steps
-            # column-major, as the solver always had it (its products then round the same way)
-            J = np.empty((n_pts * 3 + (prior_sd is not None), n_free), order="F")
-            Jp = J[:n_pts * 3].reshape(n_pts, 3, n_free)  # a view: rows 3 i + a
+            J = J_fixed.copy(order="F")
             if code is not None:  # straight into J
-                difference_columns(pad, vel, off_i, rot_i, origin, F, kernel_sets(xs), *code, f0, br, fd_steps,
-                                   w, J, col[fd_idx])
+                difference_columns(pad, vel, off_i, rot_i, origin, F, last["s"], fd_entry,
+                                   (x[fd_idx] + fd_steps) * fd_scale, *code, f0, br, fd_steps, w, J, fd_cols, col[5])
             else:
-                Jp[:, :, col[fd_idx]] = (br * (sensed(xs) - f0) / fd_steps[:, None, None] * w).transpose(1, 2, 0)
-            Jp[:, :, col[5]] = br * f0 * w
-            Jp[:, :, col[6]:col[6] + 3] = np.diag(UT * w)
-            if fit_gradient:
-                Jp[:, :, col[10]:col[10] + 5] = grad_bw
-            if prior_sd is not None:
-                J[-1] = 0.0
-                J[-1, col[5]] = 1.0 / prior_sd
+                xs = np.repeat(x[None], len(fd_idx), 0)
+                xs[np.arange(len(fd_idx)), fd_idx] += fd_steps
+                Jp = J[:n_pts * 3].reshape(n_pts, 3, n_free)  # a view: rows 3 i + a
+                Jp[:, :, fd_cols] = (br * (sensed(xs) - f0) / fd_steps[:, None, None] * w).transpose(1, 2, 0)
+                Jp[:, :, col[5]] = br * f0 * w
             return J
 
         # x: centre (3, mm), tilt (2, rad), log remanence scale, ambient (3, uT), latency (ms),
@@ -474,7 +468,19 @@ class ModelLocalizer(Localizer):
         col = np.cumsum(free) - 1
         fd_idx = np.array([i for i in steps if free[i]], int)
         fd_steps = np.array([steps[i] for i in fd_idx])
-        grad_bw = grad_b.transpose(1, 2, 0) * w[None, :, None] if fit_gradient else None
+        fd_cols = col[fd_idx]
+        # where each step lands in the compiled kernels' set (kernel_sets) and in its units
+        fd_entry = np.array([5 if i == 9 else i for i in fd_idx])
+        fd_scale = np.array([MM if i < 3 else 1e-3 if i == 9 else 1.0 for i in fd_idx])
+        # the Jacobian's columns that do not depend on x: the ambient, its gradient, the prior;
+        # column-major, as the solver always had it (its products then round the same way)
+        J_fixed = np.zeros((n_pts * 3 + (prior_sd is not None), n_free), order="F")
+        J_fixed[:n_pts * 3].reshape(n_pts, 3, n_free)[:, :, col[6]:col[6] + 3] = np.diag(UT * w)
+        if fit_gradient:
+            J_fixed[:n_pts * 3].reshape(n_pts, 3, n_free)[:, :, col[10]:col[10] + 5] = \
+                grad_b.transpose(1, 2, 0) * w[None, :, None]
+        if prior_sd is not None:
+            J_fixed[-1, col[5]] = 1.0 / prior_sd
         if crb_truth is not None:
             return self._crb(crb_truth, origin, F, sticker, jac, free, len(x0))
 
