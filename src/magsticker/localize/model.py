@@ -57,6 +57,8 @@ def bin_scan(scan: Scan, k: int) -> dict:
 #: largest step of one iteration per parameter (mm, mm, mm, rad, rad, log, uT x3, ms, uT/cm x5)
 MAX_STEP = np.array([5.0, 5.0, 5.0, 0.1, 0.1, 0.3, 50.0, 50.0, 50.0, 10.0, 2.0, 2.0, 2.0, 2.0, 2.0])
 
+#: the parameters that make a compiled kernel's set (fast_field.sensed_sets): centre, tilts, latency
+SET_OF = np.array([0, 1, 2, 3, 4, 9])
 #: the parameters' box (units as in MAX_STEP)
 LOWER = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000, -20.0, -np.full(5, 5.0)]
 UPPER = np.r_[80, 80, 80, 0.35, 0.35, np.log(3.0), 2000, 2000, 2000, 80.0, np.full(5, 5.0)]
@@ -359,13 +361,13 @@ class ModelLocalizer(Localizer):
         # the compiled path knows the uniform magnet only: a registered profile takes the model's
         code = shape_code(sticker) if model.profile is None else None
 
+        # the compiled kernels' set (face centre m, tilts rad, latency s) of parameters x:
+        # x[SET_OF] * set_scale (the latency's scale 0 while it is not fitted)
+        set_scale = np.array([MM, MM, MM, 1.0, 1.0, 1e-3 if fit_latency else 0.0])
+
         def kernel_sets(xs):
             """(K, 6) sets of the compiled kernels for parameter sets xs (K, P)."""
-            sets = np.empty((len(xs), 6))
-            sets[:, 0:3] = xs[:, 0:3] * MM
-            sets[:, 3:5] = xs[:, 3:5]
-            sets[:, 5] = xs[:, 9] * 1e-3 if fit_latency else 0.0
-            return sets
+            return xs[:, SET_OF] * set_scale
 
         def sensed(xs):
             """Unit-remanence field in the chip frames (K, N, 3) for parameter sets xs (K, P):
@@ -412,7 +414,7 @@ class ModelLocalizer(Localizer):
             # compiled: the same numbers in one call, the field kept for the Jacobian
             r = np.empty(n_pts * 3 + (prior_sd is not None))
             f0 = np.empty((n_pts, 3))
-            s0 = kernel_sets(x[None])[0]
+            s0 = x[SET_OF] * set_scale
             residual(pad, vel, off_i, rot_i, origin, F, s0, *code, sticker.remanence * np.exp(x[5]),
                      amb_of(x).reshape(-1, 3), meas, w, f0, r)
             last["x"], last["f"], last["s"] = x.copy(), f0, s0
@@ -470,8 +472,8 @@ class ModelLocalizer(Localizer):
         fd_steps = np.array([steps[i] for i in fd_idx])
         fd_cols = col[fd_idx]
         # where each step lands in the compiled kernels' set (kernel_sets) and in its units
-        fd_entry = np.array([5 if i == 9 else i for i in fd_idx])
-        fd_scale = np.array([MM if i < 3 else 1e-3 if i == 9 else 1.0 for i in fd_idx])
+        fd_entry = np.searchsorted(SET_OF, fd_idx)
+        fd_scale = set_scale[fd_entry]
         # the Jacobian's columns that do not depend on x: the ambient, its gradient, the prior;
         # column-major, as the solver always had it (its products then round the same way)
         J_fixed = np.zeros((n_pts * 3 + (prior_sd is not None), n_free), order="F")

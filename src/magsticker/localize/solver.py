@@ -46,7 +46,8 @@ def least_squares_lm(fun, jac, x0, lo, hi, f_scale: float = 2.0, max_iter: int =
     for _ in range(max_iter):
         A = J.T @ (J * wts[:, None])
         g = J.T @ (wts * r)
-        damping = np.diag(np.maximum(np.diag(A), 1e-9 * np.max(np.diag(A)) + 1e-300))
+        d = A.diagonal()
+        damping = np.diag(np.maximum(d, 1e-9 * d.max() + 1e-300))
         improved = False
         for _ in range(12):
             step = np.linalg.solve(A + lam * damping, -g)
