@@ -79,3 +79,13 @@ def test_grid_misfit_refuses_a_negative_remanence():
     w = np.ones(3) / UT
     y = -sensed_sets(pad, np.zeros_like(pad), off, rot, origin, F, sets[:1], *SHAPES[0])[0]  # upside down
     assert np.all(np.isinf(grid_misfit(pad, off, rot, origin, F, sets, *SHAPES[0], 1.0, y, w)))
+
+
+def test_fit_time_bench_times_every_fit_block_both_ways(capsys):
+    from magsticker.bench import fit_time
+
+    assert fit_time.main(["--trials", "2"]) == 0
+    out = capsys.readouterr().out
+    wall, cpu = (float(out.split(" ms " + k)[0].split()[-1]) for k in ("wall clock", "CPU"))
+    assert len(fit_time.CPU) >= 4 and 0 < cpu <= wall * 1.05  # a thread's CPU time never exceeds the wall clock
+    assert "success 100.0 %" in out
