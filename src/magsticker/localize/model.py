@@ -35,7 +35,7 @@ from ..units import MM, UT
 from ..world.scene import StickerSpec
 from .base import Localization, Localizer
 from .common import Stopwatch, detect, line_scan, noise_sd
-from .fast_field import sensed_sets, shape_code
+from .fast_field import difference_columns, grid_misfit, residual, sensed_sets, shape_code
 from .solver import least_squares_lm
 from .field_model import StickerFieldModel, tilted_frame
 
@@ -56,6 +56,12 @@ def bin_scan(scan: Scan, k: int) -> dict:
 
 #: largest step of one iteration per parameter (mm, mm, mm, rad, rad, log, uT x3, ms, uT/cm x5)
 MAX_STEP = np.array([5.0, 5.0, 5.0, 0.1, 0.1, 0.3, 50.0, 50.0, 50.0, 10.0, 2.0, 2.0, 2.0, 2.0, 2.0])
+
+#: the parameters that make a compiled kernel's set (fast_field.sensed_sets): centre, tilts, latency
+SET_OF = np.array([0, 1, 2, 3, 4, 9])
+#: the parameters' box (units as in MAX_STEP)
+LOWER = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000, -20.0, -np.full(5, 5.0)]
+UPPER = np.r_[80, 80, 80, 0.35, 0.35, np.log(3.0), 2000, 2000, 2000, 80.0, np.full(5, 5.0)]
 
 #: a basis of the symmetric traceless 3 x 3 matrices: the gradient of a curl- and
 #: divergence-free field (the ambient, away from its sources) has five degrees of freedom
@@ -78,6 +84,28 @@ def _strongest_point(scan: Scan, window: int = 15) -> np.ndarray:
         dev = np.stack([np.convolve(dev[:, i], np.ones(window) / window, mode="same") for i in range(3)], 1)
     dev = np.linalg.norm(dev - np.median(dev, axis=0), axis=1)
     return scan.pad_position[int(np.argmax(dev))].copy()
+
+
+def _project(f: np.ndarray, y: np.ndarray, w: np.ndarray):
+    """Variable projection of the grid start: per candidate g, the measured field y (N, 3) T
+    ~ a * f[g] + b with f (G, N, 3) T the candidate's field, a its remanence scale and b (3,)
+    a constant ambient, weighted per axis by w (3,) 1/T. Returns a (G,), b (G, 3) and the
+    weighted misfit (G,), inf where a <= 0 (fast_field.grid_misfit ranks the same way)."""
+    fw = f * w
+    yw = y * w
+    sff = np.einsum("gij,gij->g", fw, fw)
+    sfw = np.einsum("gij,j->gj", fw, w)  # sum_i f_ij w_j
+    sfy = np.einsum("gij,ij->g", fw, yw)
+    sw2 = len(y) * w**2
+    syw = (yw * w).sum(axis=0)
+    # normal equations of [a, b1, b2, b3]: eliminate b analytically
+    denom = sff - np.sum(sfw**2 / sw2, axis=1)
+    a = (sfy - np.sum(sfw * syw / sw2, axis=1)) / np.where(denom > 0, denom, np.inf)
+    b = (syw[None, :] - a[:, None] * sfw) / sw2
+    pred = a[:, None, None] * f + b[:, None, :]
+    err = np.sum(((pred - y[None]) * w) ** 2, axis=(1, 2))
+    err[a <= 0] = np.inf
+    return a, b, err
 
 
 def _tube(sticker: StickerSpec) -> bool:
@@ -149,10 +177,12 @@ class ModelLocalizer(Localizer):
         #: sticker clearly; 1 means just above the noise (common.detect)
         self.clear_detect = clear_detect
         self.grid_stride = grid_stride  #: the start grid ranks candidates on every k-th sample
+        self._bins = {}  # id(scan) -> (scan, its bins): every fit of a localization bins the earlier scans again
 
     # ------------------------------------------------------------------ procedure
     def localize(self, arm, mag, sticker: StickerSpec) -> Localization:
         sw = Stopwatch()
+        self._bins.clear()
         if self.registered is not None:
             sticker = self.registered.applied_to(sticker)  # refuses another shape or size
         F = sticker.frame
@@ -297,7 +327,7 @@ class ModelLocalizer(Localizer):
 
     # ------------------------------------------------------------------ the fit
     def fit(self, scans, sticker, model, F, sigma, fit_latency, init=None, crb_truth=None):
-        data = [bin_scan(s.valid(), self.bin_size) for s in scans]
+        data = [self._binned(s) for s in scans]
         pad = np.concatenate([d["pos"] for d in data])
         vel = np.concatenate([d["vel"] for d in data])
         meas = np.concatenate([d["field"] for d in data])
@@ -331,16 +361,19 @@ class ModelLocalizer(Localizer):
         # the compiled path knows the uniform magnet only: a registered profile takes the model's
         code = shape_code(sticker) if model.profile is None else None
 
+        # the compiled kernels' set (face centre m, tilts rad, latency s) of parameters x:
+        # x[SET_OF] * set_scale (the latency's scale 0 while it is not fitted)
+        set_scale = np.array([MM, MM, MM, 1.0, 1.0, 1e-3 if fit_latency else 0.0])
+
+        def kernel_sets(xs):
+            """(K, 6) sets of the compiled kernels for parameter sets xs (K, P)."""
+            return xs[:, SET_OF] * set_scale
+
         def sensed(xs):
             """Unit-remanence field in the chip frames (K, N, 3) for parameter sets xs (K, P):
             every set in one kernel call (shift and rotate the observers, not the sticker)."""
             if code is not None:
-                sets = np.zeros((len(xs), 6))
-                for k, x in enumerate(xs):
-                    sets[k, 0:3] = x[0:3] * MM
-                    sets[k, 3:5] = x[3:5]
-                    sets[k, 5] = x[9] * 1e-3 if fit_latency else 0.0
-                return sensed_sets(pad, vel, off_i, rot_i, origin, F, sets, *code)
+                return sensed_sets(pad, vel, off_i, rot_i, origin, F, kernel_sets(xs), *code)
             local = []
             frames = []
             for x in xs:
@@ -362,48 +395,49 @@ class ModelLocalizer(Localizer):
         # the solver asks for the Jacobian where it last evaluated the residual: keep that field
         last = {}
 
+        def unit_field(x):
+            """The unit-remanence field (N, 3) at x, from the last evaluation when it was at x."""
+            if "x" not in last or not np.array_equal(last["x"], x):
+                last["x"], last["f"], last["s"] = x.copy(), sensed(x[None])[0], kernel_sets(x[None])[0]
+            return last["f"]
+
         def predict(x):
-            _, _, br, _, _ = unpack(x)
-            f0 = sensed([x])[0]
-            last["x"], last["f"] = x.copy(), f0
-            return br * f0 + amb_of(x)
+            return sticker.remanence * np.exp(x[5]) * unit_field(x) + amb_of(x)
 
         # a registered sticker's strength is known: a prior on the remanence scale (x[5])
         prior_sd = self.registered.strength_sd() if self.registered is not None else self.remanence_prior_sd
 
         def resid(x):
-            r = ((predict(x) - meas) * w).ravel()
-            return r if prior_sd is None else np.r_[r, x[5] / prior_sd]
+            if code is None:
+                r = ((predict(x) - meas) * w).ravel()
+                return r if prior_sd is None else np.append(r, x[5] / prior_sd)
+            # compiled: the same numbers in one call, the field kept for the Jacobian
+            r = np.empty(n_pts * 3 + (prior_sd is not None))
+            f0 = np.empty((n_pts, 3))
+            s0 = x[SET_OF] * set_scale
+            residual(pad, vel, off_i, rot_i, origin, F, s0, *code, sticker.remanence * np.exp(x[5]),
+                     amb_of(x).reshape(-1, 3), meas, w, f0, r)
+            last["x"], last["f"], last["s"] = x.copy(), f0, s0
+            if prior_sd is not None:
+                r[-1] = x[5] / prior_sd
+            return r
 
         def jac(x):
-            """d resid / d x: sticker and latency parameters by forward differences (one kernel
-            call for all of them), remanence and ambient analytically."""
-            _, _, br, _, _ = unpack(x)
-            idx = [i for i in steps if i < len(x) and free[i]]
-            xs = [x]
-            for i in idx:
-                xp = x.copy()
-                xp[i] += steps[i]
-                xs.append(xp)
-            if "x" in last and np.array_equal(last["x"], x):
-                f = np.concatenate([last["f"][None], sensed(xs[1:])]) if len(xs) > 1 else last["f"][None]
+            """d resid / d x, the free columns only: sticker and latency parameters by forward
+            differences (one kernel call for all of them), remanence and ambient analytically."""
+            br = sticker.remanence * np.exp(x[5])
+            f0 = unit_field(x)
+            J = J_fixed.copy(order="F")
+            if code is not None:  # straight into J
+                difference_columns(pad, vel, off_i, rot_i, origin, F, last["s"], fd_entry,
+                                   (x[fd_idx] + fd_steps) * fd_scale, *code, f0, br, fd_steps, w, J, fd_cols, col[5])
             else:
-                f = sensed(xs)
-            J = np.zeros((n_pts, 3, len(x)))
-            for j, i in enumerate(idx):
-                J[:, :, i] = br * (f[j + 1] - f[0]) / steps[i]
-            J[:, :, 5] = br * f[0]
-            for a in range(3):
-                J[:, a, 6 + a] = UT
-            if fit_gradient:
-                J[:, :, 10:15] = grad_b.transpose(1, 2, 0)
-            J *= w[None, :, None]
-            J = J.reshape(n_pts * 3, len(x))
-            if prior_sd is not None:
-                row = np.zeros((1, len(x)))
-                row[0, 5] = 1.0 / prior_sd
-                J = np.vstack([J, row])
-            return J[:, free]
+                xs = np.repeat(x[None], len(fd_idx), 0)
+                xs[np.arange(len(fd_idx)), fd_idx] += fd_steps
+                Jp = J[:n_pts * 3].reshape(n_pts, 3, n_free)  # a view: rows 3 i + a
+                Jp[:, :, fd_cols] = (br * (sensed(xs) - f0) / fd_steps[:, None, None] * w).transpose(1, 2, 0)
+                Jp[:, :, col[5]] = br * f0 * w
+            return J
 
         # x: centre (3, mm), tilt (2, rad), log remanence scale, ambient (3, uT), latency (ms),
         # ambient gradient (5, uT/cm); the latency and the gradient are fixed unless fitted
@@ -418,8 +452,7 @@ class ModelLocalizer(Localizer):
         x0[9] = self.latency * 1e3 if fit_latency else 0.0
         if not fit_gradient:
             x0[10:15] = 0.0
-        lo = np.r_[-80, -80, -80, -0.35, -0.35, np.log(0.3), -2000, -2000, -2000, -20.0, -np.full(5, 5.0)]
-        hi = np.r_[80, 80, 80, 0.35, 0.35, np.log(3.0), 2000, 2000, 2000, 80.0, np.full(5, 5.0)]
+        lo, hi = LOWER, UPPER
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
         free = np.ones(len(x0), bool)
         free[9] = fit_latency
@@ -431,6 +464,25 @@ class ModelLocalizer(Localizer):
             free[3] = False
             x0[3] = 0.0
         xfix = x0.copy()
+        # the Jacobian's columns: the free parameters' (col: a parameter's column), and which
+        # of them the finite differences take
+        n_free = int(free.sum())
+        col = np.cumsum(free) - 1
+        fd_idx = np.array([i for i in steps if free[i]], int)
+        fd_steps = np.array([steps[i] for i in fd_idx])
+        fd_cols = col[fd_idx]
+        # where each step lands in the compiled kernels' set (kernel_sets) and in its units
+        fd_entry = np.searchsorted(SET_OF, fd_idx)
+        fd_scale = set_scale[fd_entry]
+        # the Jacobian's columns that do not depend on x: the ambient, its gradient, the prior;
+        # column-major, as the solver always had it (its products then round the same way)
+        J_fixed = np.zeros((n_pts * 3 + (prior_sd is not None), n_free), order="F")
+        J_fixed[:n_pts * 3].reshape(n_pts, 3, n_free)[:, :, col[6]:col[6] + 3] = np.diag(UT * w)
+        if fit_gradient:
+            J_fixed[:n_pts * 3].reshape(n_pts, 3, n_free)[:, :, col[10]:col[10] + 5] = \
+                grad_b.transpose(1, 2, 0) * w[None, :, None]
+        if prior_sd is not None:
+            J_fixed[-1, col[5]] = 1.0 / prior_sd
         if crb_truth is not None:
             return self._crb(crb_truth, origin, F, sticker, jac, free, len(x0))
 
@@ -464,6 +516,17 @@ class ModelLocalizer(Localizer):
                 "norm_rms": norm_rms, "rms": rms, "signal_rms": signal_rms, "origin": origin,
                 "cost": float(r.cost), "tube": _tube(sticker),
                 "latency_sd": float(np.sqrt(max(cov_x[9, 9], 0.0))) * 1e-3 if fit_latency else np.inf}
+
+    def _binned(self, scan: Scan) -> dict:
+        """``bin_scan`` of the scan's valid samples, computed once per scan (scans are not
+        changed after they are recorded; the scan is kept with its bins, so its id is not
+        reused while cached)."""
+        hit = self._bins.get(id(scan))
+        if hit is None or hit[0] is not scan:
+            if len(self._bins) >= 32:
+                self._bins.clear()
+            hit = self._bins[id(scan)] = (scan, bin_scan(scan.valid(), self.bin_size))
+        return hit[1]
 
     @staticmethod
     def _crb(truth, origin, F, sticker, jac, free, n_par):
@@ -515,9 +578,14 @@ class ModelLocalizer(Localizer):
             sets[:, 0:3] = (centers - origin) @ F
             # every second sample is plenty to rank candidates 4 mm apart (the fit uses all)
             sub = slice(None, None, self.grid_stride)
-            f = sticker.remanence * sensed_sets(pad[sub], np.zeros_like(pad[sub]), off_i[sub], rot_i[sub],
-                                                origin, F, sets, *code)
-            meas = meas[sub]
+            pad, off_i, rot_i, y = (np.ascontiguousarray(a[sub]) for a in (pad, off_i, rot_i, meas))
+            # rank the candidates without a (G, N, 3) array of fields (allocating and sweeping
+            # it took longer than the kernel); then the best one's field, projected as before
+            g = int(np.argmin(grid_misfit(pad, off_i, rot_i, origin, F, sets, *code, sticker.remanence, y, w)))
+            f = sticker.remanence * sensed_sets(pad, np.zeros_like(pad), off_i, rot_i, origin, F, sets[g:g + 1],
+                                                *code)
+            a, b, err = _project(f, y, w)
+            k = 0  # the one candidate projected
         else:
             f_all, i0 = [], 0
             for k, n_k in enumerate(sizes):
@@ -527,24 +595,8 @@ class ModelLocalizer(Localizer):
                 f_all.append(model.field(rel, origin, F, sticker.remanence).reshape(len(G), n_k, 3) @ chip_rot[k])
                 i0 += n_k
             f = np.concatenate(f_all, axis=1)
-        y = meas
-        k0 = len(y)
-        # per candidate: y ~ a * f + b (a: remanence scale, b: ambient), weighted per axis
-        fw = f * w
-        yw = y * w
-        sff = np.einsum("gij,gij->g", fw, fw)
-        sfw = np.einsum("gij,j->gj", fw, w)  # sum_i f_ij w_j
-        sfy = np.einsum("gij,ij->g", fw, yw)
-        sw2 = k0 * w**2
-        syw = (yw * w).sum(axis=0)
-        # normal equations of [a, b1, b2, b3]: eliminate b analytically
-        denom = sff - np.sum(sfw**2 / sw2, axis=1)
-        a = (sfy - np.sum(sfw * syw / sw2, axis=1)) / np.where(denom > 0, denom, np.inf)
-        b = (syw[None, :] - a[:, None] * sfw) / sw2
-        pred = a[:, None, None] * f + b[:, None, :]
-        err = np.sum(((pred - y[None]) * w) ** 2, axis=(1, 2))
-        err[a <= 0] = np.inf
-        g = int(np.argmin(err))
-        if not np.isfinite(err[g]):
+            a, b, err = _project(f, meas, w)
+            g = k = int(np.argmin(err))
+        if not np.isfinite(err[k]):
             return np.zeros(9)
-        return np.r_[F.T @ (centers[g] - origin) / MM, 0.0, 0.0, np.log(np.clip(a[g], 0.31, 2.9)), b[g] / UT]
+        return np.r_[F.T @ (centers[g] - origin) / MM, 0.0, 0.0, np.log(np.clip(a[k], 0.31, 2.9)), b[k] / UT]
