@@ -152,3 +152,39 @@ def test_bench_scores_runs_against_the_targets():
     s = summary([good, bad, {"seed": 2, "refused": "undetermined"}])
     assert s["runs"] == 3 and s["refused"] == 1 and s["offset_within"] == 1 and s["tilt_within"] == 1
     np.testing.assert_allclose(s["offset_max"], np.array([0.01, 0.02, 0.06]) * MM)
+
+
+def test_an_offset_the_hover_cannot_see_gets_an_infinite_sd():
+    """A pad turned about one fixed axis of its own (the tilt's direction fixed in the pad,
+    the wrist turning) loses the approach axis to the hand's field and the gains: the
+    pseudo-inverse alone reported a small sd for it, so a planner could have taken it."""
+    from magsticker.calibrate.fingertip import hover_rotations, predicted_sd_legs
+    from magsticker.localize.field_model import StickerFieldModel
+    spec = load_scene("ring-lock").sticker().ideal()
+    u, _, n = spec.frame.T
+    point = spec.center + n * 6.5 * MM + u * 0.7 * spec.extent
+    model = StickerFieldModel(spec)
+    sigma = np.array([1.7, 1.5, 3.1]) * 1e-6
+    cone = hover_rotations(spec, n_poses=60, tilt_deg=20, azimuth_step_deg=0.0, yaw_step_deg=4.0)
+    sd, _ = predicted_sd_legs(model, spec, spec.center, [(point, cone)], sigma, 10)
+    assert np.isinf(sd[2])
+    spiral = hover_rotations(spec, n_poses=60, tilt_deg=20)
+    sd, tilt = predicted_sd_legs(model, spec, spec.center, [(point, spiral)], sigma, 10)
+    assert np.all(np.isfinite(sd)) and sd[2] < 0.1 * MM and np.all(np.isfinite(tilt))
+    # a nuisance taken as known can only help; an unknown name is refused
+    known, _ = predicted_sd_legs(model, spec, spec.center, [(point, spiral)], sigma, 10, known=("gains", "hand"))
+    assert np.all(known <= sd * (1 + 1e-9)) and known[2] < sd[2]
+    with pytest.raises(ValueError, match="not nuisances"):
+        predicted_sd_legs(model, spec, spec.center, [(point, spiral)], sigma, 10, known=("latency",))
+
+
+def test_crb_bench_reproduces_the_ring_plan():
+    """The bench's base row is the plan ring-lock gets (same points, poses and sds)."""
+    from magsticker.bench.fingertip_crb import DURATION, SIGMA, predict
+    from magsticker.calibrate.fingertip import plan_hover
+    spec = load_scene("ring-lock").sticker().ideal()
+    plan = plan_hover(spec, spec.center, 2 * MM, SIGMA, DURATION, tilts_deg=(20.0,), laterals=(0.7, 1.2))
+    assert plan.laterals == (0.7, 1.2)
+    r = predict("ring-lock")
+    assert r["poses"] == [len(leg) for leg in plan.legs]
+    np.testing.assert_allclose(r["offset_sd"], plan.offset_sd, rtol=1e-6)

@@ -89,6 +89,8 @@ CLEARANCE = 0.5 * MM
 #: axis (in units of its lateral half-size, ``StickerSpec.extent``)
 HOVER_TILTS = (20.0, 25.0, 30.0)
 HOVER_LATERALS = (0.7, 1.0, 1.2)
+#: the nuisances `predicted_sd_legs` can take as known (a diagnosis of what each costs)
+KNOWN_NUISANCES = ("gains", "hand", "local")
 #: the calibration's targets (issue 8): every offset axis within, every tilt component within
 OFFSET_TARGET = 0.05 * MM
 TILT_TARGET = 0.3 * DEG
@@ -258,7 +260,7 @@ def predicted_sd(model: StickerFieldModel, sticker: StickerSpec, center, point, 
 
 
 def predicted_sd_legs(model: StickerFieldModel, sticker: StickerSpec, center, legs, sigma, samples: int,
-                      arm_repeatability: float = ARM_REPEATABILITY) -> np.ndarray:
+                      arm_repeatability: float = ARM_REPEATABILITY, known: tuple = ()) -> np.ndarray:
     """The chip offset's sd (3,) m and tilt's sd (3,) rad a hover would give (Cramer-Rao,
     linearized), ``legs`` a list of (point, rotations): each pose
     reads the sticker's field B and gradient G at its point (the nominal model), shifted by
@@ -271,7 +273,19 @@ def predicted_sd_legs(model: StickerFieldModel, sticker: StickerSpec, center, le
     Where the field is nearly along the approach axis, the chip's tilt about its x and y
     axes is told from the gains' cross-axis terms only through the field's sideways part
     (sin(tilt) of it); where the field turns sideways (beyond a ring's rim), the wrist's
-    turn sweeps it round the chip and separates them."""
+    turn sweeps it round the chip and separates them.
+
+    ``known``: nuisances to treat as known, to see what each costs (a diagnosis, not a
+    plan): any of "gains" (the symmetric part of the linear map: gains and cross-axis),
+    "hand" (the hand's field), "local" (the field's error at each point, which is the
+    same as one shift of all of a point's poses). A parameter the hover cannot tell
+    apart from the others (its column in the span of theirs) gets an infinite sd: the
+    pseudo-inverse alone would report the part of it that is seen, which can be small
+    (a pad turned about one fixed axis of its own loses the approach axis entirely).
+    Arm time and the plan's other options are the caller's (`plan_hover`)."""
+    unknown = set(known) - set(KNOWN_NUISANCES)
+    if unknown:
+        raise ValueError(f"known: {sorted(unknown)} are not nuisances of the hover; choose from {KNOWN_NUISANCES}")
     F = sticker.frame
     h = 1e-6
 
@@ -306,7 +320,17 @@ def predicted_sd_legs(model: StickerFieldModel, sticker: StickerSpec, center, le
     for a in range(3):
         T[:, 6 + a] = -np.cross(np.eye(3)[a], np.eye(3)).T.ravel()  # -[e_a]x, row by row
     J[:, 3:12] = J[:, 3:12] @ T
-    sd = np.sqrt(np.clip(np.diag(np.linalg.pinv(J.T @ J)), 0, None))
+    keep = np.ones(J.shape[1], bool)
+    keep[3:9] = "gains" not in known
+    keep[12:15] = "hand" not in known
+    keep[15:g0] = "local" not in known
+    Jk = J[:, keep]
+    scale = np.maximum(np.linalg.norm(Jk, axis=0), 1e-300)  # unit columns: the cut below is relative
+    H = (Jk / scale).T @ (Jk / scale)
+    C = np.linalg.pinv(H, rcond=1e-10, hermitian=True)
+    seen = np.abs(np.diag(C @ H) - 1.0) < 1e-3  # the parameter is in the row space: observable
+    sd = np.full(J.shape[1], np.inf)
+    sd[keep] = np.where(seen, np.sqrt(np.clip(np.diag(C), 0, None)) / scale, np.inf)
     return sd[:3], sd[9:12]
 
 
