@@ -180,11 +180,11 @@ def test_an_offset_the_hover_cannot_see_gets_an_infinite_sd():
 
 def test_crb_bench_reproduces_the_ring_plan():
     """The bench's base row is the plan ring-lock gets (same points, poses and sds)."""
-    from magsticker.bench.fingertip_crb import DURATION, SIGMA, predict
+    from magsticker.bench.fingertip_crb import SIGMA, predict
     from magsticker.calibrate.fingertip import plan_hover
     spec = load_scene("ring-lock").sticker().ideal()
-    plan = plan_hover(spec, spec.center, 2 * MM, SIGMA, DURATION, tilts_deg=(20.0,), laterals=(0.7, 1.2))
+    plan = plan_hover(spec, spec.center, 2 * MM, SIGMA, 20.0, tilts_deg=(20.0,), laterals=(0.7, 1.2))
     assert plan.laterals == (0.7, 1.2)
-    r = predict("ring-lock")
+    r = predict("ring-lock", duration=20.0)
     assert r["poses"] == [len(leg) for leg in plan.legs]
     np.testing.assert_allclose(r["offset_sd"], plan.offset_sd, rtol=1e-6)
