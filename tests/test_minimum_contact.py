@@ -80,6 +80,18 @@ def test_bad_detector_name_is_refused():
     assert w.gripper.width() == pytest.approx(0.08)
 
 
+def test_lead_needs_the_arm_and_a_continuous_detector_and_changes_nothing_when_refused():
+    w = GraspWorld(KEY, seed=1)
+    p0 = w.arm.pose().position.copy()
+    with pytest.raises(ConfigError, match="needs the arm"):
+        minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, detector="pinch", lead=True)
+    with pytest.raises(ConfigError, match="continuous detector"):
+        minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, detector="step", lead=True, arm=w.arm)
+    assert w.gripper.width() == pytest.approx(0.08)
+    assert np.allclose(w.arm.pose().position, p0)
+    assert main(["contact", "--lead", "--detector", "step"]) == 2
+
+
 def test_contact_json_shape_and_same_seed_same_json(tmp_path):
     """Same seed, same JSON, whether the grasp pairs run one after another or in two processes."""
     paths = [tmp_path / "a.json", tmp_path / "b.json"]
@@ -157,3 +169,31 @@ def test_pinch_stop_through_the_world_holds_the_object_just_past_the_pinch(obj, 
         assert 0.2 * MM < pinch - r.width < 0.6 * MM  # compressed a few tenths, not to 20 N
     else:
         assert pinch - r.width < 5 * MM and o.grip_force < 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("obj", [KEY, GLASS_BOTTLE])
+def test_led_closing_finds_a_centred_rigid_object_and_holds_it(obj):
+    """Centred, a symmetric closing touches with both fingers at once and Bz keeps its slope
+    (the contact is invisible, docs/benchmarks/grasp.md); led by the sensing finger, the
+    first contact is that finger's, declared within 0.3 mm, then the pinch, and the object
+    is held with a few newtons (2 to 5 min each)."""
+    from magsticker.contact.minimum_contact import lead_start_margin
+
+    w = GraspWorld(obj, seed=1, trial_seed=0, rate_hz=240.0, offset=0.0)
+    margin = lead_start_margin(0.5 * MM)
+    p0 = w.arm.pose().position.copy()
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, obj.width, detector="pinch", speed=0.05 * MM,
+                              start_width=obj.width + margin, presence_margin=0.6 * margin,
+                              presence_rise=5e-6, arm=w.arm, detector_options={"stride": 8},
+                              placement_tolerance=0.5 * MM, lead=True)
+    o = w.outcome()
+    assert r.status == "contact" and "pinch at about" in r.reason
+    first = float(r.reason.split("first contact at about ")[1].split(" mm")[0]) * MM
+    assert abs(first - w.load.touched_width) < 0.3 * MM
+    assert w.load.touched_width == pytest.approx(obj.width + margin / 2, abs=0.02 * MM)  # the sensing finger's
+    assert o.held and not o.crushed and 1.0 < o.grip_force < 8.0
+    assert 0.1 * MM < obj.width - r.width < 0.8 * MM
+    # the arm carried the hand toward the bare finger by about half the closing to first contact, then stopped
+    moved = (p0 - w.arm.pose().position) @ w.normal
+    assert 0.4 * (margin / 2) < moved < 0.6 * (margin / 2) + 0.3 * MM

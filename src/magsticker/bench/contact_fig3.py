@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from ..contact.minimum_contact import minimum_contact_grasp
+from ..contact.minimum_contact import lead_start_margin, minimum_contact_grasp
 from ..units import MM, UT
 from ..world.grasp import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, placement_offset
 
@@ -31,15 +31,17 @@ PAPER_DIFFERENCE_MM = {"key": 1.03, "glass_bottle": 1.31, "squeeze_bottle": 15.7
 PINCH_SPEED, PINCH_RATE_HZ, PINCH_MARGIN = 0.05e-3, 240.0, 3e-3
 
 
-def default_options(detector: str, placement: float) -> dict:
+def default_options(detector: str, placement: float, lead: bool = False) -> dict:
     """Closing options of a detector for Figure 3 (``pinch``: slow, continuous, from far
-    enough out for the placement spread; the others: their defaults)."""
+    enough out for the placement spread; the others: their defaults). ``lead``: closings
+    led by the sensing finger, from ``lead_start_margin`` above the expected width."""
+    out = {"lead": True, "start_margin": lead_start_margin(placement)} if lead else {}
     if detector == "pinch":
         return {"speed": PINCH_SPEED, "rate_hz": PINCH_RATE_HZ,
                 "start_margin": PINCH_MARGIN + 2 * placement,
                 "detector_options": {"stride": 8},
-                "placement_tolerance": placement}  # the soft stop's travel: 2 x this + 1 mm
-    return {}
+                "placement_tolerance": placement, **out}  # the soft stop's travel: 2 x this + 1 mm
+    return out
 
 
 def grasp_pair(name: str, seed: int, trial: int, detector: str = "pinch", digital_filter: int = 4,
@@ -65,7 +67,10 @@ def grasp_pair(name: str, seed: int, trial: int, detector: str = "pinch", digita
     bz_b = float(np.mean([b.magnetometer.read().field[2] for _ in range(10)]))
     ob = b.lift()
     return {"magnetic": r, "outcome_magnetic": om, "width_baseline": width_b, "bz_baseline": bz_b,
-            "outcome_baseline": ob, "contact_width": w.load.contact_width,
+            "outcome_baseline": ob,
+            # the sensing finger leads: it touches first, at an opening the closing sets
+            "contact_width": (w.load.touched_width if options.get("lead") and np.isfinite(w.load.touched_width)
+                              else w.load.contact_width),
             "pinch_width": w.object.width, "offset": offset}
 
 
@@ -76,14 +81,15 @@ def _pair_job(job: tuple) -> dict:
 
 def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None = None,
         digital_filter: int = 4, rate_hz: float | None = None, progress=None,
-        placement: float = PLACEMENT_HALF_WIDTH, objects_only=None, jobs: int = 1, **options) -> dict:
+        placement: float = PLACEMENT_HALF_WIDTH, objects_only=None, jobs: int = 1, lead: bool = False,
+        **options) -> dict:
     """Figure 3 for every object (or those named in ``objects_only``); returns the contact
     JSON (plus per-trial detail). ``placement``: half-width of the objects' placement
     spread, m (0: centred). ``jobs``: grasp pairs run in that many processes (each pair is
     its own seeded world, so the result does not depend on it). Other keyword arguments go
     to ``minimum_contact_grasp`` and override the detector's defaults
     (:func:`default_options`)."""
-    opts = default_options(detector, placement)
+    opts = default_options(detector, placement, lead)
     opts.update(options)
     rate = float(opts.pop("rate_hz", 100.0) if rate_hz is None else rate_hz)
     opts.pop("rate_hz", None)
@@ -136,7 +142,7 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
         }
     result = {"objects": objects, "trials": int(trials), "seed": int(seed), "detector": detector,
               "sensor": {"digital_filter": digital_filter, "rate_hz": rate},
-              "placement_half_width_mm": placement / MM,
+              "placement_half_width_mm": placement / MM, "lead": bool(opts.get("lead", False)),
               "closing_speed_mm_s": opts.get("speed", 0.004) / MM if detector != "step" else None}
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)

@@ -23,6 +23,10 @@ def register(sub) -> None:
     p.add_argument("--jobs", type=int, default=1,
                    help="grasp pairs to run at once in separate processes (the result is the same; "
                         "Figure 3 takes 20 to 70 min on one core)")
+    p.add_argument("--lead", action="store_true",
+                   help="lead with the sensing finger: the arm carries the hand at half the closing "
+                        "speed so the bare finger stands still (pinch, kink, slope, threshold; "
+                        "contact.minimum_contact)")
     p.set_defaults(func=cmd_contact)
 
 
@@ -30,6 +34,9 @@ def cmd_contact(args) -> int:
     from ..bench import contact_fig3
     from ..cli import _progress, _write_json
     from ..errors import ConfigError
+
+    if args.lead and args.detector == "step":
+        raise ConfigError("--lead needs a continuous detector (pinch, kink, slope, threshold), not step")
 
     from ..units import MM
     from ..world.grasp import PLACEMENT_HALF_WIDTH
@@ -44,7 +51,7 @@ def cmd_contact(args) -> int:
     prog, cb = _progress("Figure 3 grasps")
     with prog:
         r = contact_fig3.run(trials=args.trials, seed=args.seed, detector=args.detector, out=args.out,
-                             progress=cb, placement=placement, jobs=args.jobs)
+                             progress=cb, placement=placement, jobs=args.jobs, lead=args.lead)
     print(contact_fig3.markdown(r))
     if args.out:
         print(f"wrote {r['figure']}")

@@ -28,6 +28,21 @@ Detectors, chosen by name (contact/detect.py):
 * ``"slope"``: our earlier GLR test for a kink in Bz against width using the chip's noise
   model; used while closing continuously.
 
+**Leading with the sensing finger** (``lead=True``, with an ``arm``; continuous detectors):
+the hand closes symmetrically, so with the object centred both fingers touch at once, and
+past that touch the compressed sticker's magnetic centre nears the chip at the same half
+rate as the free approach did: Bz keeps its slope and the contact is invisible
+(docs/benchmarks/grasp.md: 12.6 -> 11.8 uT/mm, noise-free z 0.2). With ``lead`` the arm
+carries the hand along the sensing pad's outward normal at half the closing speed while
+the fingers close, so the bare finger stands still and the sensing finger alone closes on
+the object at the full rate. Whatever the placement, the sensing finger then touches
+first, and the slope in Bz falls from the full-rate approach to ~0 as the object, pushed,
+rides with the pad (to half if it cannot slide). At the first contact the arm stops, and
+the fingers close symmetrically to the pinch as after any sensing-finger push. The price:
+the object is pushed across the table for half the bare finger's gap (at most
+``(start_width - contact) / 2 + placement_tolerance``). The detector's window is
+:meth:`~contact.detect.KinkPlan.leading` (half the closing, the same approach of the chip).
+
 A missing sticker shows as no rise of the signal while the fingers approach where the
 object should be (``expected_width``): the procedure then falls back to the hand's own
 force grasp and says so. A saturated sample stops the fingers and raises
@@ -42,11 +57,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError, SaturationError
-from ..robots.base import Arm, Gripper
+from ..robots.base import Arm, Gripper, LinearMotion
+from ..robots.pose import Pose
 from ..sensors.base import Magnetometer
 from scipy.stats import norm
 
-from .detect import (ContactEvent, KinkDetector, KinkPlan, SlopeChangeDetector, StepGradientDetector,
+from .detect import (LONG_PLAN, ContactEvent, KinkDetector, KinkPlan, SlopeChangeDetector, StepGradientDetector,
                      ThresholdDetector, hinge_fit, hinge_statistics, kink_threshold)
 from .rules import Channel
 
@@ -73,8 +89,25 @@ SOFT_SLOPE = 4e-3
 #: far from a 10 mm crush. A rigid pinch raises the slope back to ~12 uT/mm (the sticker's
 #: compression), 3x this bound, and is found by the hinge test before.
 SOFT_SQUEEZE = 1.0e-3
+#: the first kink's plan when the sensing finger leads: LONG_PLAN's cubic over the same
+#: 2 mm approach of the chip (2 mm of closing, not 4). The default plan's quadratic over
+#: 0.75 mm rounds off the glass bottle's kink, whose slope falls over the ~0.3 mm that the
+#: sticker takes to load to the bottle's sliding force (max |z| 3.7, never declared).
+#: The closing must start at least this window plus clearance before the sensing finger's
+#: earliest touch: ``LEAD_START_MARGIN`` with the placement's offsets on top.
+LEAD_PLAN = LONG_PLAN.leading()
+#: how far above the expected width a led closing starts with a centred object, m; twice
+#: the placement tolerance on top for an object off centre (``lead_start_margin``)
+LEAD_START_MARGIN = 2 * (LEAD_PLAN.window + 0.5e-3)
 #: a declared kink is placed by least squares (``hinge_fit``) on candidates this far apart, m
 KINK_RESOLUTION = 5e-6
+
+
+def lead_start_margin(placement_tolerance: float = PLACEMENT_TOLERANCE) -> float:
+    """How far above the expected width a closing led by the sensing finger starts, m: its
+    gap, half of that, then holds the detector's window and 0.5 mm of clearance before the
+    touch of an object standing ``placement_tolerance`` toward it."""
+    return LEAD_START_MARGIN + 2.0 * placement_tolerance
 
 
 def make_detector(name: str, noise_sd: float, **kw):
@@ -169,7 +202,8 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
                           presence_margin: float = 0.004, baseline_force: float = 20.0,
                           arm: Arm | None = None, lift_height: float = 0.05,
                           detector_options: dict | None = None, grip_rise: float = GRIP_RISE,
-                          placement_tolerance: float = PLACEMENT_TOLERANCE) -> MinimumContactResult:
+                          placement_tolerance: float = PLACEMENT_TOLERANCE,
+                          lead: bool = False) -> MinimumContactResult:
     """Close on an object until first contact, then (with ``arm``) lift it.
 
     Args:
@@ -196,6 +230,9 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
         grip_rise: for ``pinch``: Bz rise past the pinch at which the fingers stop, T.
         placement_tolerance: for ``pinch``: how far off the grasp centre the object may
             stand, m (sets the travel of the soft-object stop).
+        lead: lead with the sensing finger (see the module docstring): needs ``arm`` and a
+            continuous detector; the arm moves along the sensing pad's outward normal
+            (its z axis) during the approach.
     """
     if not expected_width > 0:
         raise ConfigError(f"expected_width must be > 0 m; instead received {expected_width}")
@@ -206,6 +243,10 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
     if not stop_at < start <= gripper.max_width:
         raise ConfigError(f"need min_width < start_width <= {gripper.max_width * 1e3:.0f} mm; got "
                           f"{stop_at * 1e3:.2f} and {start * 1e3:.2f} mm")
+    if lead and arm is None:
+        raise ConfigError("lead=True needs the arm: it carries the hand so that the bare finger stands still")
+    if lead and detector == "step":
+        raise ConfigError("lead=True needs a continuous detector (kink, pinch, slope, threshold), not step")
     options = dict(detector_options or {})
     if detector in ("kink", "pinch") and "window" not in options:
         # window and lags as closing distances (KinkPlan) at this speed and sample rate
@@ -213,9 +254,10 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
         if rate is None:
             raise ConfigError("the kink detector needs window and lags (samples) in detector_options: "
                               "this magnetometer does not say its sample rate")
-        window, lags = KinkPlan().samples(speed, rate)
+        plan = LEAD_PLAN if lead else KinkPlan()
+        window, lags = plan.samples(speed, rate)
         looks = int((start - stop_at) / speed * rate)
-        options.update(window=window, lags=lags, looks=max(looks, window))
+        options.update(window=window, lags=lags, looks=max(looks, window), degree=plan.degree)
     det = make_detector("kink" if detector == "pinch" else detector, _noise_sd(mag, noise_sd), **options)
     det.reset()
     channel = Channel.bz()
@@ -223,16 +265,21 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
     mag.clear()
     trace = _Trace()
     presence_at = expected_width + presence_margin
-    if detector == "pinch":
-        outcome = _close_pinch(gripper, mag, det, trace, channel, stop_at, speed,
-                               min(presence_at, start - PRESENCE_SPAN), presence_rise, options, grip_rise,
-                               placement_tolerance)
-    elif detector == "step":
-        outcome = _close_stepped(gripper, mag, det, trace, channel, start, stop_at, step,
-                                 samples_per_step, presence_at, presence_rise)
-    else:
-        outcome = _close_continuous(gripper, mag, det, trace, channel, stop_at, speed,
-                                    min(presence_at, start - PRESENCE_SPAN), presence_rise)
+    leader = _Lead(arm, start, stop_at, speed) if lead else None
+    try:
+        if detector == "pinch":
+            outcome = _close_pinch(gripper, mag, det, trace, channel, stop_at, speed,
+                                   min(presence_at, start - PRESENCE_SPAN), presence_rise, options, grip_rise,
+                                   placement_tolerance, leader)
+        elif detector == "step":
+            outcome = _close_stepped(gripper, mag, det, trace, channel, start, stop_at, step,
+                                     samples_per_step, presence_at, presence_rise)
+        else:
+            outcome = _close_continuous(gripper, mag, det, trace, channel, stop_at, speed,
+                                        min(presence_at, start - PRESENCE_SPAN), presence_rise, leader=leader)
+    finally:
+        if leader is not None:
+            leader.stop()
     event, reason = outcome
     if event is not None and hold_rise > 0:
         _hold(gripper, mag, trace, channel, stop_at, speed, hold_rise)
@@ -253,9 +300,32 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
     return result
 
 
+class _Lead:
+    """The arm's part of a closing led by the sensing finger: along the sensing pad's outward
+    normal at half the closing speed, for half the closing, so the bare finger stands still."""
+
+    def __init__(self, arm: Arm, start: float, stop_at: float, speed: float):
+        self.arm, self.travel, self.speed = arm, 0.5 * (start - stop_at), 0.5 * speed
+        self.moving = False
+
+    def begin(self) -> None:
+        p = self.arm.pose()
+        target = Pose(p.position + p.rotation[:, 2] * self.travel, p.rotation)
+        self.arm.move(LinearMotion(target, self.speed), asynchronous=True)
+        self.moving = True
+
+    def stop(self) -> None:
+        if self.moving:
+            self.arm.stop()
+            self.arm.wait()
+            self.moving = False
+
+
 def _close_continuous(gripper, mag, det, trace, channel, stop_at, speed, presence_at, presence_rise,
-                      start: bool = True, stop: bool = True):
+                      start: bool = True, stop: bool = True, leader: _Lead | None = None):
     if start:
+        if leader is not None:
+            leader.begin()
         gripper.move_async(stop_at, speed)
     checked = False
     last_w, still = None, 0
@@ -270,6 +340,8 @@ def _close_continuous(gripper, mag, det, trace, channel, stop_at, speed, presenc
                               "force grasp instead")
         ev = det.update(w, s.field, s.t)
         if ev is not None:
+            if leader is not None:
+                leader.stop()
             if stop:
                 gripper.stop()
             return ev, ""
@@ -310,7 +382,7 @@ def _hold(gripper, mag, trace, channel, stop_at, speed, hold_rise, n: int = 10):
 
 
 def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at, presence_rise,
-                 options, grip_rise, placement_tolerance=PLACEMENT_TOLERANCE):
+                 options, grip_rise, placement_tolerance=PLACEMENT_TOLERANCE, leader: _Lead | None = None):
     """First kink, then the opposite-sign kink (the pinch), then close until the sticker's
     own compression has raised Bz by ``grip_rise``. Returns (event of the pinch, reason).
 
@@ -338,8 +410,9 @@ def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
     slope over the last window is still below ``SOFT_SLOPE``, the object is being squeezed
     (its wall takes the closing, the sticker hardly compresses): stop there.
     """
+    w_start = float(gripper.width())
     first, reason = _close_continuous(gripper, mag, det, trace, channel, stop_at, speed,
-                                      presence_at, presence_rise, stop=False)
+                                      presence_at, presence_rise, stop=False, leader=leader)
     if first is None:
         return None, reason
     rate = 1.0 / max(float(np.median(np.diff(trace.t[-200:]))), 1e-6)
@@ -354,9 +427,13 @@ def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
     ref1 = np.nan
     if det.kink_sign < 0:  # the sensing finger pushes: the rise counts from first contact
         wb, sb = np.asarray(trace.w[-det.window:]), np.asarray(trace.s[-det.window:])
-        c1, ref1, _ = hinge_fit(wb[0] - wb, sb, degree=2, step=fit_step)
+        c1, ref1, _ = hinge_fit(wb[0] - wb, sb, degree=det.degree, step=fit_step)
         k1_fit = float(wb[0] - c1)  # reported; the pinch search keeps the test's own k1
-    soft_at = k1 - (2.0 * placement_tolerance + SOFT_SQUEEZE) if det.kink_sign < 0 else -np.inf
+    # the longest closing from the first kink to the pinch: twice the placement tolerance
+    # (a symmetric closing), plus the sensing finger's travel to first contact when it led
+    # (the bare finger's gap then is that travel plus twice the object's offset)
+    push = 2.0 * placement_tolerance + (w_start - k1 if leader is not None else 0.0)
+    soft_at = k1 - (push + SOFT_SQUEEZE) if det.kink_sign < 0 else -np.inf
     i1 = int(np.searchsorted(-np.asarray(trace.w), -k1, side="right"))  # first sample past k1
     k2, ev, n_read = np.nan, None, 0
     still, last_w = 0, None
