@@ -338,6 +338,16 @@ def predicted_sd_legs(model: StickerFieldModel, sticker: StickerSpec, center, le
 def plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma, duration: float,
                dwell: float = 0.1, tilts_deg=HOVER_TILTS, laterals=HOVER_LATERALS,
                two_points: bool | None = None) -> HoverPlan:
+    """:func:`_plan_hover` on one BLAS thread: its pseudo-inverses are small, and two threads
+    on a 2-core machine whose other core is busy make each many times slower (as the fit's,
+    docs/benchmarks/fit-speed.md)."""
+    with threadpool_limits(1, user_api="blas"):
+        return _plan_hover(sticker, center, depth, sigma, duration, dwell, tilts_deg, laterals, two_points)
+
+
+def _plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma, duration: float,
+                dwell: float = 0.1, tilts_deg=HOVER_TILTS, laterals=HOVER_LATERALS,
+                two_points: bool | None = None) -> HoverPlan:
     """Choose the hover by information: for each candidate tilt (at the standoff its pad
     corner allows) and distance of the point from the sticker's axis (along u), the spiral
     of poses that fits in ``duration`` s and its predicted offset sd; keep the smallest
