@@ -212,3 +212,15 @@ def test_an_arm_move_along_the_table_is_not_a_lift():
     w.arm.move_to(p + np.array([0.0, 0.002, 0.0]), speed=0.01)
     assert w.outcome().lifted is False
     assert w.lift().lifted is True
+
+
+def test_history_interpolation_reads_only_the_recent_part_and_gives_the_same_numbers():
+    from magsticker.robots.fast_gripper import interp_history
+
+    rng = np.random.default_rng(0)
+    t = list(np.cumsum(rng.uniform(0.0, 1.0, 1000)))
+    t[400] = t[401]  # a repeated time, as a standing finger's history may have
+    v = list(rng.normal(size=1000))
+    for q in (np.array([t[500] + 0.3]), np.array([t[0] - 5.0, t[10]]), np.array([t[-1] + 9.0]),
+              np.array([t[401]]), rng.uniform(-10.0, t[-1] + 10.0, 50), np.zeros(0)):
+        assert np.array_equal(interp_history(q, t, v), np.interp(q, t, v))

@@ -18,6 +18,7 @@ commanded force or at ``force_floor``, whichever is larger.
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from typing import Protocol
 
 import numpy as np
@@ -41,6 +42,18 @@ from .base import Gripper
 #: 50 N. Not modelled: the hand's grasp force overshoot (libfranka issues 111 and 136
 #: report 30 to 35 N delivered for 20 to 25 N commanded), which would add to it.
 HAND_STIFFNESS = 43e3
+
+
+def interp_history(times, t_hist: list, v_hist: list) -> np.ndarray:
+    """``np.interp(times, t_hist, v_hist)`` for a growing history (increasing ``t_hist``),
+    reading only its part from the earliest of ``times`` on: the same numbers, in time
+    independent of the history's length (a closing read sample by sample would otherwise
+    convert the whole history at every sample, quadratic in the closing's length)."""
+    times = np.asarray(times, float)
+    if times.size == 0 or not len(t_hist):
+        return np.interp(times, t_hist, v_hist)
+    i0 = max(bisect_left(t_hist, float(np.min(times))) - 1, 0)
+    return np.interp(times, t_hist[i0:], v_hist[i0:])
 
 
 class FingerLoad(Protocol):
@@ -198,4 +211,4 @@ class SimGripper(Gripper):
     def width_at(self, times) -> np.ndarray:
         """Finger opening (N,) m at past ``times`` (N,) s, from the integration history."""
         self.advance(float(np.max(times)))
-        return np.interp(times, self.history_t, self.history_w)
+        return interp_history(times, self.history_t, self.history_w)

@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..physics.magnets import Dipole, Disc, MagnetGroup
 from ..physics.mechanics import PAD_RADIUS, StickerMechanics, deformed_disc
-from ..robots.fast_gripper import HAND_STIFFNESS, SimGripper
+from ..robots.fast_gripper import HAND_STIFFNESS, SimGripper, interp_history
 from ..robots.pose import Pose, facing_rotation
 from ..units import MM
 from .fast import FastWorld
@@ -358,7 +358,7 @@ class ObjectLoad:
     def q_at(self, times) -> np.ndarray:
         """Pad position above the undeformed sticker face (N,) m at ``times``: the gap before
         contact, minus the compression in contact."""
-        return np.interp(times, self.t_hist, self.q_hist)
+        return interp_history(times, self.t_hist, self.q_hist)
 
 
 def deformed_truth(truth: StickerTruth, mechanics: StickerMechanics, delta: float,
