@@ -39,8 +39,9 @@ the object at the full rate. Whatever the placement, the sensing finger then tou
 first, and the slope in Bz falls from the full-rate approach to ~0 as the object, pushed,
 rides with the pad (to half if it cannot slide). At the first contact the arm stops, and
 the fingers close symmetrically to the pinch as after any sensing-finger push. The price:
-the object is pushed across the table for half the bare finger's gap (at most
-``(start_width - contact) / 2 + placement_tolerance``). The detector's window is
+the object is pushed across the table for half the bare finger's gap at the touch (half the
+opening then less the object's width; the pinch comes at the object's own width, so the
+soft-object stop ends a led closing at ``expected_width - SOFT_SQUEEZE``). The detector's window is
 :meth:`~contact.detect.KinkPlan.leading` (half the closing, the same approach of the chip).
 
 A missing sticker shows as no rise of the signal while the fingers approach where the
@@ -270,7 +271,7 @@ def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: f
         if detector == "pinch":
             outcome = _close_pinch(gripper, mag, det, trace, channel, stop_at, speed,
                                    min(presence_at, start - PRESENCE_SPAN), presence_rise, options, grip_rise,
-                                   placement_tolerance, leader)
+                                   placement_tolerance, leader, expected_width)
         elif detector == "step":
             outcome = _close_stepped(gripper, mag, det, trace, channel, start, stop_at, step,
                                      samples_per_step, presence_at, presence_rise)
@@ -382,7 +383,8 @@ def _hold(gripper, mag, trace, channel, stop_at, speed, hold_rise, n: int = 10):
 
 
 def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at, presence_rise,
-                 options, grip_rise, placement_tolerance=PLACEMENT_TOLERANCE, leader: _Lead | None = None):
+                 options, grip_rise, placement_tolerance=PLACEMENT_TOLERANCE, leader: _Lead | None = None,
+                 expected_width: float = np.nan):
     """First kink, then the opposite-sign kink (the pinch), then close until the sticker's
     own compression has raised Bz by ``grip_rise``. Returns (event of the pinch, reason).
 
@@ -406,11 +408,11 @@ def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
     straight line mistakes for a pinch 0.7 to 0.9 mm early).
 
     Soft-object stop (the paper's near-zero gradient): after a slope drop, if the fingers
-    have closed ``2 * placement_tolerance + SOFT_SQUEEZE`` past the first kink and the
+    have closed ``2 * placement_tolerance + SOFT_SQUEEZE`` past the first kink (led by the
+    sensing finger: once they are ``SOFT_SQUEEZE`` inside ``expected_width``) and the
     slope over the last window is still below ``SOFT_SLOPE``, the object is being squeezed
     (its wall takes the closing, the sticker hardly compresses): stop there.
     """
-    w_start = float(gripper.width())
     first, reason = _close_continuous(gripper, mag, det, trace, channel, stop_at, speed,
                                       presence_at, presence_rise, stop=False, leader=leader)
     if first is None:
@@ -429,11 +431,16 @@ def _close_pinch(gripper, mag, det, trace, channel, stop_at, speed, presence_at,
         wb, sb = np.asarray(trace.w[-det.window:]), np.asarray(trace.s[-det.window:])
         c1, ref1, _ = hinge_fit(wb[0] - wb, sb, degree=det.degree, step=fit_step)
         k1_fit = float(wb[0] - c1)  # reported; the pinch search keeps the test's own k1
-    # the longest closing from the first kink to the pinch: twice the placement tolerance
-    # (a symmetric closing), plus the sensing finger's travel to first contact when it led
-    # (the bare finger's gap then is that travel plus twice the object's offset)
-    push = 2.0 * placement_tolerance + (w_start - k1 if leader is not None else 0.0)
-    soft_at = k1 - (push + SOFT_SQUEEZE) if det.kink_sign < 0 else -np.inf
+    # where the soft-object stop may end the closing. Symmetric: the longest closing from the
+    # first kink to the pinch is twice the placement tolerance. Led: the bare finger stood
+    # still, so at the sensing finger's touch the opening is the object plus the bare gap,
+    # and the pinch comes at the object's own width, wherever it stood
+    if det.kink_sign >= 0:
+        soft_at = -np.inf
+    elif leader is not None:
+        soft_at = expected_width - SOFT_SQUEEZE
+    else:
+        soft_at = k1 - (2.0 * placement_tolerance + SOFT_SQUEEZE)
     i1 = int(np.searchsorted(-np.asarray(trace.w), -k1, side="right"))  # first sample past k1
     k2, ev, n_read = np.nan, None, 0
     still, last_w = 0, None
