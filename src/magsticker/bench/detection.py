@@ -114,6 +114,16 @@ class ApproachSim:
         over = np.flatnonzero(f > self.max_force)
         return float(sq[over[0]]) if len(over) else np.inf
 
+    @staticmethod
+    def first_contact(pinch_width: float, offset: float, lead_start: float | None = None) -> float:
+        """Opening, m, at the true first contact: either finger's on a symmetric closing (the
+        nearer side's gap, twice, on top of the object's width); the sensing finger's when
+        it leads from ``lead_start`` (its own gap is half the opening past the object, less
+        the offset toward it)."""
+        if lead_start is None:
+            return pinch_width + 2 * abs(offset)
+        return lead_start - ((lead_start - pinch_width) / 2 - offset)
+
     def pad_position(self, width, pinch_width, offset, speed, lead_start: float | None = None):
         """Pad position above the sticker face (> 0) or -compression (N,) m at ``width``
         (N,) m on a first closing: the world's ObjectLoad on a monotone closing, from its
@@ -124,13 +134,12 @@ class ApproachSim:
         width = np.asarray(width, float)
         c_slide = float(np.interp(self.f_slide, f, sq)) if self.f_slide < f[-1] else sq[-1]
         if lead_start is not None:  # the sensing finger closes its gap, pushes across the bare one, pinch
-            gap_s = (lead_start - pinch_width) / 2 - offset
             gap_b = (lead_start - pinch_width) / 2 + offset
-            x = lead_start - gap_s - width  # closing past the sensing finger's touch
+            x = self.first_contact(pinch_width, offset, lead_start) - width  # closing past the touch
             c = np.maximum(np.minimum(x, c_slide), x - gap_b)
             return np.where(x <= 0, -x, -np.interp(c, sq, dl))
         if offset > 0:  # the sensing finger first: compress to the sliding force, push, pinch
-            x = pinch_width + 2 * offset - width
+            x = self.first_contact(pinch_width, offset) - width
             c = np.maximum(np.minimum(x / 2, c_slide), x - 2 * offset)
             return np.where(x <= 0, -x / 2, -np.interp(c, sq, dl))
         a = -offset  # the bare finger first (or both at once): it pushes, the gap closes at full rate
@@ -233,11 +242,9 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
                lead: bool = False) -> dict:
     """All three rules on ``trials`` approaches of one object at one speed. Ours tests every
     ``stride``-th sample (its threshold counts only those looks). ``lead``: ours and the
-    authors' rule on closings led by the sensing finger (``plan.leading()``); the paper's
-    steps stay symmetric."""
+    authors' rule on closings led by the sensing finger (``plan`` is then the one for it,
+    e.g. ``KinkPlan.leading()``); the paper's steps stay symmetric."""
     rate = sim.settings.rate_hz
-    if lead:
-        plan = plan.leading()
     window, lags = plan.samples(speed, rate)
     margin = start_margin(plan, offset_spread, lead)
     n_looks = int((margin + CONTACT_SPREAD + OVERTRAVEL) / speed * rate) // stride
@@ -251,8 +258,7 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
         rng = np.random.default_rng(key + [k])
         wp, e, g = sim.draw(rng, offset_spread)
         w, bz, t, width_at = sim.continuous(rng, wp, g, speed, e, margin, lead)
-        # the true first contact: the sensing finger's touch when it leads, else either finger's
-        wc = (sim.width + margin + wp) / 2 + e if lead else wp + 2 * abs(e)
+        wc = sim.first_contact(wp, e, sim.width + margin if lead else None)
         z = hinge_statistics(w[0] - w, bz, window, lags, sim.noise_z, degree=plan.degree)
         i = first_kink(z, det.threshold, stride)  # KinkDetector.run's rule, on the Bz channel
         if i is not None:
@@ -273,7 +279,7 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = Kin
                     ev = sd.end_step()
                 if ev is not None:
                     break
-            wc_step = wp + 2 * abs(e)  # its steps close symmetrically
+            wc_step = sim.first_contact(wp, e)  # its steps close symmetrically
             rows["step"].append((ev.width - wc_step,) * 2 if ev is not None else (np.nan, np.nan))
     out = {"threshold_z": det.threshold, "window_samples": window, "lags_samples": list(lags),
            "window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags],
@@ -330,7 +336,7 @@ def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "f
             sim = ApproachSim(name, seed, df, osr, rate)
             for j, v in enumerate(speeds):
                 t0 = time.perf_counter()
-                r = run_object(sim, trials, v, plan, seed, stepped=(j == 0 and steps), offset_spread=offset_spread,
+                r = run_object(sim, trials, v, used, seed, stepped=(j == 0 and steps), offset_spread=offset_spread,
                                stride=stride, lead=lead)
                 r.update(setting=label, object=name, speed_mm_s=v / MM, noise_z_uT=sim.noise_z / UT,
                          seconds=round(time.perf_counter() - t0, 1))

@@ -223,18 +223,18 @@ class ObjectLoad:
         def total(d):  # squeeze taken up with the sticker at compression d (increasing in d)
             return d + self._rest(self._sticker_force(d, mult, visc))
 
+        if squeeze <= 0 or total(0.0) > squeeze:  # none, or the body and hand alone take it all
+            return 0.0
         # bracket on the sticker's table, then on 64 points of that cell, at once (numpy);
         # within the last cell (28 nm) the total is linear but where the body's walls meet
         lo, hi = 0.0, float(squeeze)
-        for grid in (self._grid[self._grid < hi], None):
-            d = grid if grid is not None else np.linspace(lo, hi, 65)
+        for d in (self._grid[self._grid < hi], None):
+            d = np.linspace(lo, hi, 65) if d is None else d
             past = np.flatnonzero(total(d) > squeeze)
-            if len(past) and past[0] > 0:
+            if len(past):  # past[0] > 0: total(d[0]) <= squeeze
                 lo, hi = float(d[past[0] - 1]), float(d[past[0]])
-            elif not len(past):
-                lo = float(d[-1])
             else:
-                return 0.0 if squeeze <= 0 else _bisect(lambda x: total(x) > squeeze, 0.0, float(d[0]), 40)
+                lo = float(d[-1])
         g_lo, g_hi = float(total(lo)), float(total(hi))
         if not g_hi > g_lo:
             return 0.5 * (lo + hi)
@@ -301,6 +301,12 @@ class ObjectLoad:
                 side = 1
         return _bisect(lambda c: f_of(c) > 0, a, b, 40)
 
+    @staticmethod
+    def _overlaps(s: float, e: float, u: float) -> tuple[float, float]:
+        """(sensing, bare) finger's overlap with a rigid object, m (> 0: touching), at squeeze
+        ``s`` m of the opening, the object resting ``e`` m off the grasp centre and pushed ``u`` m."""
+        return s / 2 + e + u, s / 2 - e - u
+
     def _resolve(self, width: float):
         """(sticker compression m, body deformation m, force N, object push u m, pinched,
         q m) at finger opening ``width`` from the present state."""
@@ -308,7 +314,7 @@ class ObjectLoad:
         e, u = self.offset - self._c, self.u  # the object's place off the grasp centre, at rest
         if self.pinched:  # held between the fingers: it moves with the hand
             u = self._held_at - e
-        ps, pb = s / 2 + e + u, s / 2 - e - u  # sensing / bare side overlaps, rigid object
+        ps, pb = self._overlaps(s, e, u)
         if ps > 0 and pb > 0:
             delta, d, f = self._force(s)
             return delta, d, f, u, True, -delta
@@ -343,10 +349,9 @@ class ObjectLoad:
         delta, d, f, u, pinched, q = self._resolve(width)
         if pinched:
             self._held_at = self.offset - self._c + u
-        if not np.isfinite(self.touched_width):
-            s, e = self.obj.width - width, self.offset - self._c + u
-            if s / 2 + e > 0 or s / 2 - e > 0:  # either finger's overlap with the object
-                self.touched_width = float(width)
+        if not np.isfinite(self.touched_width) and \
+                max(self._overlaps(self.obj.width - width, self.offset - self._c, u)) > 0:
+            self.touched_width = float(width)  # either finger's first touch
         if self.mech is not None:
             self.mech.step(min(delta, self.delta_max * 0.999) if q < 0 else -1.0, dt)
         self.delta, self.deformation, self.force, self.u, self.pinched = delta, d, f, u, pinched
