@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..device import Device
-from ..errors import StaleDataError
+from ..errors import SensorError, StaleDataError
 
 
 @dataclass(frozen=True)
@@ -70,6 +70,8 @@ class Magnetometer(Device, abc.ABC):
 
     rate_hz: float = 100.0
     stats: SensorStats
+    #: the chip settings of the samples being read now (an ``MLX90393Settings``), None if unknown
+    settings = None
 
     @abc.abstractmethod
     def read(self, timeout: float = 1.0) -> Sample:
@@ -82,6 +84,17 @@ class Magnetometer(Device, abc.ABC):
     @abc.abstractmethod
     def latest(self) -> Sample | None:
         """The newest sample that has arrived, or None."""
+
+    def configure(self, settings, timeout: float = 1.0) -> None:
+        """Switch the chip to ``settings`` (an ``MLX90393Settings``: gain, resolution,
+        filters, rate) while it streams, e.g. a quieter filter for a still hover.
+
+        On return ``self.settings`` and ``self.rate_hz`` are the new ones and every sample
+        read from then on was measured with them; samples measured before the switch and
+        not yet read are discarded (they count as read, not as lost). Raises
+        :class:`SensorError` if this magnetometer cannot change its settings, or the device
+        refused or did not confirm them within ``timeout`` s; the old settings then stay."""
+        raise SensorError(f"{type(self).__name__} cannot change its chip settings while it streams")
 
     def clear(self) -> None:
         """Discard buffered samples (they count as read, not as lost)."""
