@@ -110,3 +110,53 @@ def test_an_arm_that_settles_off_its_targets_reports_where_it_is():
     pos, _ = w.true_pad_poses([w.clock.now()])
     np.testing.assert_allclose(pos[0], w.arm_error.to_true(w.arm.pose().position) + w._repeat_at(
         np.array([w.clock.now()]))[0], atol=1e-12)
+
+
+def test_the_chip_settings_switch_while_streaming():
+    """configure() as the firmware does it: the quieter filter's noise, the new rate, the
+    old samples not read discarded, the clock moved only to the first new sample, and a
+    switch that cannot be confirmed in time refused with nothing changed."""
+    from dataclasses import replace
+
+    from magsticker.errors import SensorError
+
+    sc = load_scene("paper-disc")
+    w = FastWorld(sc, trial_seed=3)
+    mag, fast = w.magnetometer, sc.sensor.settings
+    quiet = replace(fast, oversampling=1, rate_hz=50.0)
+    w.arm.move_to(sc.sticker().center + np.array([0, 0, 30 * MM]))  # far: the field barely changes
+    w.clock.sleep(0.5)
+    mag.clear()
+
+    def still(seconds):
+        t_end = w.clock.now() + seconds
+        out = []
+        while w.clock.now() < t_end:
+            out.append(mag.read())
+        return out
+
+    before = still(1.0)
+    w.clock.sleep(0.2)  # 20 samples arrive unread
+    t_switch = w.clock.now()
+    mag.configure(quiet)
+    assert mag.settings == quiet and mag.rate_hz == 50.0
+    waited = w.clock.now() - t_switch
+    # the command's trip, the measurement under way, the new conversion, the frame's trip
+    lo = 2 * mag.latency + quiet.conversion_time
+    assert lo < waited < lo + 1 / fast.rate_hz + 1e-3 + 4 * mag.latency_jitter
+    after = still(2.0)
+    assert after[0].t == pytest.approx(t_switch + waited)  # the confirming sample is kept
+    assert all(s.device_time > t_switch for s in after)  # nothing measured before the switch
+    assert np.median(np.diff([s.t for s in after])) == pytest.approx(0.02, abs=0.002)
+    sd_fast = np.std([s.field for s in before], axis=0)
+    sd_quiet = np.std([s.field for s in after], axis=0)
+    # twice the averaged conversions: noise / sqrt(2) (the quantization step adds a little)
+    np.testing.assert_allclose(sd_quiet / sd_fast, 2 ** -0.5, rtol=0.3)
+    assert np.allclose(sd_fast, fast.noise_sd, rtol=0.3) and np.allclose(sd_quiet, quiet.noise_sd, rtol=0.3)
+    assert [s.seq for s in after] == list(range(after[0].seq, after[0].seq + len(after)))
+    # refused when it cannot be confirmed in time: the settings and the stream stay
+    t = w.clock.now()
+    with pytest.raises(SensorError, match="old ones"):
+        mag.configure(fast, timeout=1e-4)
+    assert mag.settings == quiet and w.clock.now() == t
+    assert np.median(np.diff([s.t for s in still(0.5)])) == pytest.approx(0.02, abs=0.002)

@@ -20,6 +20,10 @@ from .base import Magnetometer, Sample, SensorStats
 from .mlx90393 import MLX90393Settings, counts_to_tesla, quantize
 
 
+#: time the firmware takes to write new settings into the chip's registers over I2C, s
+APPLY_TIME = 0.5e-3
+
+
 class SimulatedMagnetometer(Magnetometer):
     """A fingertip MLX90393 in a simulated world.
 
@@ -48,7 +52,8 @@ class SimulatedMagnetometer(Magnetometer):
         self.latency = latency
         self.latency_jitter = latency_jitter
         self._period = 1.0 / settings.rate_hz
-        self._t0 = t0
+        self._t0 = t0  # the start of measurement self._k_base
+        self._k_base = 0
         self._k = 0  # next measurement index to generate
         self._last_arrival = -np.inf
         self._arr = np.zeros(0)
@@ -61,12 +66,16 @@ class SimulatedMagnetometer(Magnetometer):
         return self.clock.now()
 
     # -- generation -------------------------------------------------------------------
+    def _t_meas(self, ks: np.ndarray) -> np.ndarray:
+        """Start times of measurements ``ks`` (on the schedule of the current settings)."""
+        return self._t0 + (ks - self._k_base) * self._period
+
     def _arrivals(self, k_hi: int) -> np.ndarray:
         """Arrival times of measurements self._k .. k_hi (drawn once each, then cached)."""
         need = k_hi - self._k + 1 - len(self._arr)
         if need > 0:
             ks = np.arange(self._k + len(self._arr), k_hi + 1)
-            t_meas = self._t0 + ks * self._period
+            t_meas = self._t_meas(ks)
             jitter = np.abs(self._rng.normal(0.0, self.latency_jitter, len(ks))) if self.latency_jitter else 0.0
             arr = t_meas + self.settings.conversion_time + self.latency + jitter
             prev = self._arr[-1] if len(self._arr) else self._last_arrival
@@ -77,7 +86,7 @@ class SimulatedMagnetometer(Magnetometer):
     def _generate_until(self, t_now: float) -> None:
         """Make every sample that has arrived by ``t_now``."""
         lead = self.settings.conversion_time + self.latency
-        k_hi = int(np.floor((t_now - lead - self._t0) / self._period + 1e-9))
+        k_hi = self._k_base + int(np.floor((t_now - lead - self._t0) / self._period + 1e-9))
         if k_hi < self._k:
             return
         arrivals = self._arrivals(k_hi)
@@ -86,7 +95,7 @@ class SimulatedMagnetometer(Magnetometer):
             return
         ks = np.arange(self._k, self._k + n)
         arrivals = arrivals[:n]
-        t_meas = self._t0 + ks * self._period
+        t_meas = self._t_meas(ks)
         true, temp = self._measure(t_meas)
         sensed = true @ self._gain.T
         sensed = sensed + self._rng.normal(0.0, 1.0, sensed.shape) * self.settings.noise_sd
@@ -133,10 +142,40 @@ class SimulatedMagnetometer(Magnetometer):
         self._generate_until(self.clock.now())
         return self._latest
 
+    def configure(self, settings: MLX90393Settings, timeout: float = 1.0) -> None:
+        """Switch the chip's settings as the firmware does (docs/protocol.md): the command
+        reaches the device after the USB latency, the measurement under way finishes, the
+        registers are written (``APPLY_TIME``) and the new schedule starts there. Returns
+        once the first sample measured with the new settings has arrived, as
+        `SerialMagnetometer` waits for its confirmation; the older samples not yet read are
+        discarded (they count as read)."""
+        if not isinstance(settings, MLX90393Settings):
+            raise SensorError(f"configure needs an MLX90393Settings; instead received {settings!r}")
+        now = self.clock.now()
+        t_cmd = now + self.latency
+        # the last measurement started by the time the command arrives, and its end
+        k_last = self._k_base + int(np.floor((t_cmd - self._t0) / self._period + 1e-9))
+        t_end = float(self._t_meas(np.array([k_last]))[0]) + self.settings.conversion_time
+        t_apply = max(t_cmd, t_end) + APPLY_TIME
+        if t_apply + settings.conversion_time + self.latency - now > timeout:
+            raise SensorError(f"the new settings would not be confirmed within {timeout:.3f} s; "
+                              f"the old ones ({self.settings.describe()}) stay")
+        self._generate_until(now)
+        self._pending = []
+        self._arr = np.zeros(0)
+        self._k = self._k_base = max(k_last + 1, self._k)
+        self._t0 = t_apply
+        self.settings = settings
+        self.rate_hz = settings.rate_hz
+        self._period = 1.0 / settings.rate_hz
+        t_first = self._next_arrival()
+        self.clock.advance_to(max(t_first, now))
+        self._generate_until(self.clock.now())
+
     def skip_to_now(self) -> None:
         """Forget measurements made before now without computing them (a long idle time)."""
         lead = self.settings.conversion_time + self.latency
-        k_now = int(np.floor((self.clock.now() - lead - self._t0) / self._period)) - 2
+        k_now = self._k_base + int(np.floor((self.clock.now() - lead - self._t0) / self._period)) - 2
         if k_now > self._k:
             skip = k_now - self._k
             self._arr = self._arr[skip:]
