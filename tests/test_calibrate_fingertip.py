@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from magsticker.calibrate.fingertip import FingertipCalibration, calibrate_fingertip, true_fingertip
-from magsticker.errors import CalibrationError
+from magsticker.errors import CalibrationError, SensorError
 from magsticker.localize.trials import user_view
 from magsticker.units import DEG, MM
 from magsticker.world.fast import FastWorld
@@ -35,6 +35,11 @@ def test_recovers_offset_and_tilt(calibrated):
     assert np.all(cal.offset_sd < 0.03 * MM) and np.all(cal.tilt_sd < 0.2 * DEG)
     # the sds include the arm's repeatability (0.05 mm per axis per move), not the noise alone
     assert cal.offset_sd[2] > 0.01 * MM and np.all(cal.offset_sd[:2] > 0.005 * MM)
+    # the hover ran at the quietest settings of 100 Hz, and the stream is back as it was
+    assert cal.hover_settings.startswith("GAIN_SEL=7 RES=0 OSR=1 DIG_FILT=4") and "100 Hz" in cal.hover_settings
+    assert w.magnetometer.settings == sc.sensor.settings
+    after = [w.magnetometer.read() for _ in range(50)]
+    assert np.median(np.diff([a.t for a in after])) == pytest.approx(0.01, abs=0.002)
 
 
 def test_plan_avoids_the_axis_where_the_approach_offset_is_lost():
@@ -66,7 +71,7 @@ def test_ring_plan_splits_between_the_rim_and_the_material():
     tilt about x and y is poorly told from the gains; beyond the rim the wrist's turn sweeps
     the outward field round the chip. The plan hovers at both, and the pair's predicted
     tilt sd is below the single point's at no great cost on the approach axis."""
-    from magsticker.calibrate.fingertip import hover_rotations, plan_hover, predicted_sd, predicted_sd_legs
+    from magsticker.calibrate.fingertip import plan_hover, predicted_sd, predicted_sd_legs
     from magsticker.localize.field_model import StickerFieldModel
     spec = load_scene("ring-lock").sticker().ideal()
     sigma = np.array([1.4, 1.45, 3.2]) * 1e-6  # the noise its localization measures
@@ -98,6 +103,7 @@ def test_file_round_trip_and_never_overwritten_by_a_worse_one(calibrated, tmp_pa
     cal.save(p)
     back = FingertipCalibration.load(p)
     np.testing.assert_allclose(back.offset, cal.offset, atol=1e-12)
+    assert back.hover_settings == cal.hover_settings
     np.testing.assert_allclose(back.rotation, cal.rotation, atol=1e-9)
     worse = FingertipCalibration(cal.depth, cal.offset, cal.rotation, cal.offset_sd * 3, cal.tilt_sd * 3,
                                  cal.residual_rms)
@@ -134,6 +140,50 @@ def test_too_short_a_hover_is_refused():
     w.arm.move_to(sc.sticker().center + np.array([0.0, 0.0, 0.01]))
     with pytest.raises(CalibrationError, match="undetermined"):
         calibrate_fingertip(w.arm, w.magnetometer, user_view(sc.sticker()), time_budget=10.0)
+
+
+class _Fixed:
+    """A magnetometer that streams on but cannot switch its settings (older firmware)."""
+
+    def __init__(self, mag):
+        self._mag = mag
+
+    def __getattr__(self, name):
+        return getattr(self._mag, name)
+
+    def configure(self, settings, timeout=1.0):
+        raise SensorError("no reply to the settings command within 1 s: older firmware?")
+
+
+def test_the_hover_settings_fall_back_or_refuse_and_are_always_restored():
+    """Quiet by default: kept as streamed (and said so) when the magnetometer cannot switch;
+    settings asked for explicitly are an error then; an abort mid-hover restores them."""
+    from dataclasses import replace
+
+    sc = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}], "seed": 4})
+    w = FastWorld(sc, trial_seed=2)
+    start = sc.sticker().center + np.array([0.0, 0.0, 0.01])
+    w.arm.move_to(start)
+    quiet = replace(sc.sensor.settings, oversampling=1)
+    with pytest.raises(SensorError, match="older firmware"):
+        calibrate_fingertip(w.arm, _Fixed(w.magnetometer), user_view(sc.sticker()), hover_settings=quiet)
+
+    class Abort(Exception):
+        pass
+
+    def abort_at_3(done, total):
+        assert w.magnetometer.settings == quiet  # the hover runs quiet
+        if done == 3:
+            raise Abort
+
+    w.arm.move_to(start)
+    with pytest.raises(Abort):
+        calibrate_fingertip(w.arm, w.magnetometer, user_view(sc.sticker()), hover_settings=quiet,
+                            progress=abort_at_3)
+    assert w.magnetometer.settings == sc.sensor.settings
+    w.arm.move_to(start)
+    with pytest.raises(CalibrationError, match="undetermined"):  # a short hover, as streamed
+        calibrate_fingertip(w.arm, _Fixed(w.magnetometer), user_view(sc.sticker()), time_budget=12.0)
 
 
 def test_no_sticker_is_refused_and_nothing_written(tmp_path):

@@ -8,12 +8,16 @@ as built is the scene's, the same in every run), the pad 10 mm above the sticker
 every offset axis within 0.05 mm, every tilt component within 0.3 deg, under 60 s of arm
 motion.
 
-Run: ``python -m magsticker.bench.fingertip --seeds 0-9 --scenes paper-disc ring-lock rect-drawer``.
+Run: ``python -m magsticker.bench.fingertip --seeds 0-9 --scenes paper-disc ring-lock rect-drawer``
+(``--hover-settings streamed`` keeps the scene's chip settings for the hover instead of the
+quietest at its rate; ``--jobs 2`` runs two seeds at a time).
 """
 
 from __future__ import annotations
 
 import argparse
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 
 import numpy as np
 
@@ -36,14 +40,15 @@ def seed_range(text: str) -> list[int]:
     return out
 
 
-def run_one(scene, seed: int) -> dict:
-    """One calibration of ``scene`` with trial seed ``seed``, scored."""
+def run_one(scene, seed: int, hover_settings="quiet") -> dict:
+    """One calibration of ``scene`` with trial seed ``seed``, scored (``hover_settings``:
+    see `calibrate_fingertip`)."""
     world = FastWorld(scene, trial_seed=seed)
     spec = scene.sticker()
     world.arm.move_to(spec.center + spec.normal * 0.01)
     off, tilt = true_fingertip(world)
     try:
-        cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec))
+        cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec), hover_settings=hover_settings)
     except CalibrationError as e:
         return {"seed": seed, "refused": str(e)}
     return {"seed": seed, "offset_err": cal.offset - off, "tilt_err": cal.tilt - tilt, "offset_sd": cal.offset_sd,
@@ -66,6 +71,20 @@ def summary(rows: list[dict]) -> dict:
             "motion_max": max(r["motion"] for r in ok)}
 
 
+class _Serial:
+    """``map`` in this process (one job), as a context manager like the pool."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    @staticmethod
+    def map(fn, items):
+        return map(fn, items)
+
+
 def _fmt(v, scale, digits):
     return " / ".join(f"{x / scale:.{digits}f}" for x in v)
 
@@ -74,8 +93,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="0-9", help="trial seeds: '0-9', '10-19', '1,4'")
     ap.add_argument("--scenes", nargs="+", default=["paper-disc", "ring-lock", "rect-drawer"])
+    ap.add_argument("--hover-settings", choices=("quiet", "streamed"), default="quiet",
+                    help="the chip settings of the still hover: the quietest at the rate (default) or the scene's")
+    ap.add_argument("--jobs", type=int, default=1, help="seeds run at a time (processes)")
     args = ap.parse_args(argv)
     seeds = seed_range(args.seeds)
+    hover = None if args.hover_settings == "streamed" else "quiet"
     print("| scene | max abs. offset error u / v / n (mm) | RMS | runs within 0.05 mm on every axis "
           "| max abs. tilt error x / y / z (deg) | runs within 0.3 deg | mean reported sd offset (mm) / tilt (deg) "
           "| arm motion (max) |")
@@ -83,15 +106,17 @@ def main(argv=None) -> int:
     for name in args.scenes:
         scene = load_scene(name)
         rows = []
-        for seed in seeds:
-            r = run_one(scene, seed)
-            rows.append(r)
-            if "refused" in r:
-                print(f"  {name} seed {seed}: refused: {r['refused']}", flush=True)
-            else:
-                print(f"  {name} seed {seed}: offset error {_fmt(r['offset_err'], MM, 3)} mm "
-                      f"(sd {_fmt(r['offset_sd'], MM, 3)}), tilt error {_fmt(r['tilt_err'], DEG, 2)} deg "
-                      f"(sd {_fmt(r['tilt_sd'], DEG, 2)}), {r['motion']:.1f} s", flush=True)
+        one = partial(run_one, scene, hover_settings=hover)
+        with ProcessPoolExecutor(args.jobs) if args.jobs > 1 else _Serial() as pool:
+            results = pool.map(one, seeds)
+            for seed, r in zip(seeds, results):
+                rows.append(r)
+                if "refused" in r:
+                    print(f"  {name} seed {seed}: refused: {r['refused']}", flush=True)
+                else:
+                    print(f"  {name} seed {seed}: offset error {_fmt(r['offset_err'], MM, 3)} mm "
+                          f"(sd {_fmt(r['offset_sd'], MM, 3)}), tilt error {_fmt(r['tilt_err'], DEG, 2)} deg "
+                          f"(sd {_fmt(r['tilt_sd'], DEG, 2)}), {r['motion']:.1f} s", flush=True)
         s = summary(rows)
         if "offset_max" not in s:
             print(f"| {name} | all {s['runs']} refused | | | | | | |")

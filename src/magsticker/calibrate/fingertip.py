@@ -51,7 +51,7 @@ from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
 from ..errors import CalibrationError, SensorError
-from ..localize.common import move_in_steps, noise_sd
+from ..localize.common import move_in_steps, noise_sd, pooled_noise_sd
 from ..localize.field_model import StickerFieldModel, tilted_frame
 from ..localize.model import ModelLocalizer, bin_scan
 from ..robots.base import Arm
@@ -59,6 +59,7 @@ from ..robots.pose import facing_rotation
 from ..scan import Scan, scan_from_samples
 from ..sensors.base import Magnetometer
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION, FingertipGeometry
+from ..sensors.mlx90393 import quietest_at_rate
 from ..units import DEG, MM, UT
 from ..world.scene import StickerSpec
 from . import files
@@ -122,6 +123,7 @@ class FingertipCalibration:
     tilt_sd: np.ndarray
     residual_rms: float
     motion_time: float = 0.0
+    hover_settings: str = ""  #: the chip settings the hover ran at (a description)
 
     def geometry(self) -> FingertipGeometry:
         return FingertipGeometry(self.depth, np.asarray(self.offset), np.asarray(self.rotation))
@@ -135,7 +137,8 @@ class FingertipCalibration:
         payload = {"depth_mm": self.depth / MM, "offset_mm": (self.offset / MM).tolist(),
                    "tilt_rotvec_deg": (self.tilt / DEG).tolist(),
                    "offset_sd_mm": (self.offset_sd / MM).tolist(), "tilt_sd_deg": (self.tilt_sd / DEG).tolist(),
-                   "residual_rms_uT": self.residual_rms / UT, "motion_time_s": self.motion_time}
+                   "residual_rms_uT": self.residual_rms / UT, "motion_time_s": self.motion_time,
+                   "hover_settings": self.hover_settings}
         score = float(np.linalg.norm(self.offset_sd) / MM + np.linalg.norm(self.tilt_sd) / DEG * 0.1)
         return files.save(path, KIND, payload, {"score": score}, force=force)
 
@@ -156,7 +159,8 @@ class FingertipCalibration:
             raise CalibrationError(f"{path}: an offset of {np.linalg.norm(off) / MM:.2f} mm or a tilt of "
                                    f"{np.linalg.norm(rv) / DEG:.1f} deg is not a fingertip (max 5 mm, 20 deg)")
         return cls(depth, off, Rotation.from_rotvec(rv).as_matrix(), osd, tsd,
-                   float(p.get("residual_rms_uT", 0.0)) * UT, float(p.get("motion_time_s", 0.0)))
+                   float(p.get("residual_rms_uT", 0.0)) * UT, float(p.get("motion_time_s", 0.0)),
+                   str(p.get("hover_settings", "")))
 
 
 def hover_rotations(sticker: StickerSpec, n_poses: int = 200, tilt_deg: float = 30.0,
@@ -512,8 +516,10 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
     n_glob = N_FIT + extra
     cols = [LOCAL_FIELD] + [N_FIT + 3 * j for j in range(len(legs) - 1)]
     repeat_sd = arm_repeatability / 2
-    sigma = noise_sd(np.concatenate([s.field for s in passes + [p for poses in legs for p in poses]]))
-    W = np.sqrt(D["count"])[:, None] / sigma  # (rows, 3)
+    # each part's own noise: the hover may run quieter chip settings than the passes
+    sigma_pass = noise_sd(np.concatenate([s.field for s in passes])) if passes else np.full(3, UT)
+    sigma_pose = pooled_noise_sd([p.valid().field for poses in legs for p in poses])
+    W = np.sqrt(D["count"])[:, None] / np.where((leg > 0)[:, None], sigma_pose, sigma_pass)  # (rows, 3)
     origin = center0
     nominal = np.array([0.0, 0.0, -depth])
     meas = D["field"]
@@ -641,9 +647,16 @@ def fit(passes, legs, sticker: StickerSpec, depth: float, center0: np.ndarray, b
 
 def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
                         geometry: FingertipGeometry | None = None, progress=None,
-                        time_budget: float = TIME_BUDGET, **hover) -> FingertipCalibration:
+                        time_budget: float = TIME_BUDGET, hover_settings="quiet",
+                        **hover) -> FingertipCalibration:
     """The whole procedure: localize, hover and turn, fit, check, in ``time_budget`` s of
     arm time. ``hover``: ``dwell`` (s per pose) and the options of `plan_hover`.
+
+    ``hover_settings``: the chip settings for the still hover. "quiet" (the default): the
+    quietest the sample rate allows (`quietest_at_rate`; at the paper's 100 Hz the noise
+    falls by sqrt(2)), if the magnetometer can switch while streaming (the result says when
+    it could not); an ``MLX90393Settings``: those (an error if the magnetometer cannot);
+    None: as it streams. The magnetometer is switched back afterwards, whatever happens.
 
     Raises :class:`CalibrationError` when the data cannot support a calibration (no
     sticker, a fit that does not explain the data, an offset left undetermined)."""
@@ -656,10 +669,18 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
     passes = list(localizer.last_scans)
     dwell = hover.pop("dwell", 0.1)
     sigma = noise_sd(np.concatenate([s.field for s in passes]))
-    left = t0 + time_budget - arm.now() - 2.0  # the move to the point and the turn back
-    plan = plan_hover(sticker, loc.center, geometry.depth, sigma, left, dwell=dwell, **hover)
-    legs = record(arm, mag, sticker, plan, geometry.depth, deadline=t0 + time_budget, dwell=dwell,
-                  progress=progress)
+    streamed = mag.settings
+    used, switched = _switch_for_hover(mag, hover_settings)
+    try:
+        if switched:
+            sigma = sigma * mag.settings.noise_sd / streamed.noise_sd
+        left = t0 + time_budget - arm.now() - 2.0  # the move to the point and the turn back
+        plan = plan_hover(sticker, loc.center, geometry.depth, sigma, left, dwell=dwell, **hover)
+        legs = record(arm, mag, sticker, plan, geometry.depth, deadline=t0 + time_budget, dwell=dwell,
+                      progress=progress)
+    finally:
+        if switched:
+            mag.configure(streamed)
     f = fit(passes, legs, sticker, geometry.depth, loc.center)
     motion = arm.now() - t0
     if f["norm_rms"] > 4.0 and f["rms"] > 0.06 * f["signal_rms"]:
@@ -671,7 +692,32 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
             f"the data leave the chip's pose undetermined (sd {np.round(f['offset_sd'] / MM, 3).tolist()} mm, "
             f"{np.round(f['tilt_sd'] / DEG, 2).tolist()} deg): use a stronger sticker, or allow more time")
     return FingertipCalibration(geometry.depth, f["offset"], f["rotation"], f["offset_sd"], f["tilt_sd"],
-                                f["rms"], motion)
+                                f["rms"], motion, used)
+
+
+def _switch_for_hover(mag: Magnetometer, hover_settings) -> tuple[str, bool]:
+    """Switch ``mag`` to the hover's settings (see `calibrate_fingertip`): what the hover
+    runs at (a description), and whether ``mag`` was switched."""
+    now = mag.settings
+    if hover_settings is None or (hover_settings == "quiet" and now is None):
+        return f"as streamed ({now.describe() if now is not None else 'settings unknown'})", False
+    if isinstance(hover_settings, str):
+        if hover_settings != "quiet":
+            raise CalibrationError(f"hover_settings must be 'quiet', None or MLX90393Settings; "
+                                   f"instead received {hover_settings!r}")
+        want = quietest_at_rate(now)
+        if want == now:
+            return f"as streamed ({now.describe()}: none quieter at its rate)", False
+        try:
+            mag.configure(want)
+        except SensorError as e:
+            return f"as streamed ({now.describe()}): the magnetometer could not switch ({e})", False
+        return mag.settings.describe(), True
+    if now is None:
+        raise CalibrationError("hover_settings given, but the magnetometer's own settings are unknown, "
+                               "so they could not be restored afterwards")
+    mag.configure(hover_settings)
+    return mag.settings.describe(), True
 
 
 def true_fingertip(world) -> tuple[np.ndarray, np.ndarray]:

@@ -67,10 +67,26 @@ def noise_sd(field: np.ndarray, order: int = 2, floor: float = 0.05 * UT, defaul
     x = np.asarray(field, float)
     if len(x) < order + 3:
         return np.full(x.shape[1:], default) if x.ndim > 1 else float(default)
-    d = np.diff(x, n=order, axis=0)
-    mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
-    sd = np.maximum(1.4826 * mad / np.sqrt(math.comb(2 * order, order)), floor)
+    sd = _mad_sd(np.diff(x, n=order, axis=0), order, floor)
     return sd if x.ndim > 1 else float(sd)
+
+
+def pooled_noise_sd(fields, order: int = 1, floor: float = 0.05 * UT, default: float = 1 * UT) -> np.ndarray:
+    """Per-axis white-noise sd (3,) T of one sample from many short (N_k, 3) recordings
+    (still poses), as `noise_sd` but from the differences within each recording only, so
+    the steps between them do not count."""
+    d = [np.diff(np.asarray(f, float), n=order, axis=0) for f in fields if len(f) > order]
+    d = np.concatenate(d) if d else np.zeros((0, 3))
+    if len(d) < 3:
+        return np.full(3, default)
+    return _mad_sd(d, order, floor)
+
+
+def _mad_sd(d: np.ndarray, order: int, floor: float) -> np.ndarray:
+    """The sd of one sample from its ``order``-th differences ``d``, by their median
+    absolute deviation."""
+    mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
+    return np.maximum(1.4826 * mad / np.sqrt(math.comb(2 * order, order)), floor)
 
 
 def detect(scan: Scan, sigma: np.ndarray, window: int = 15, factor: float = 10.0) -> float:

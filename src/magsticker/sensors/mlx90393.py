@@ -7,7 +7,7 @@ register-level emulator, and by every backend that turns raw counts into tesla.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -157,6 +157,24 @@ def validate(s: MLX90393Settings) -> None:
         raise ConfigError(
             f"MLX90393 rate {s.rate_hz:g} Hz is faster than one conversion allows with "
             f"DIG_FILT={s.digital_filter} OSR={s.oversampling} ({s.max_rate_hz:.1f} Hz at most)")
+
+
+def quietest_at_rate(s: MLX90393Settings, busy: float = 0.8) -> MLX90393Settings:
+    """The settings that average the most conversions, (2 + 2^DIG_FILT) * 2^OSR, while one
+    conversion takes at most ``busy`` of ``s``'s sample period (the rest is the firmware's
+    reads and frame); the same gain, resolution, HALLCONF and rate. A still sensor gains
+    the most from it: at the paper's 100 Hz, DIG_FILT 4 OSR 0 (18 averaged, 4.15 ms) becomes
+    DIG_FILT 4 OSR 1 (36, 7.61 ms), the noise / sqrt(2). ``s`` itself if nothing is quieter."""
+    best, key = s, ((2 + 2**s.digital_filter) * 2**s.oversampling, -s.conversion_time)
+    for df in range(8):
+        for osr in range(4):
+            if s.hallconf == 0xC and df in (0, 1) and osr in (0, 1):
+                continue
+            t = conversion_time_ms(df, osr) * 1e-3
+            k = ((2 + 2**df) * 2**osr, -t)
+            if t <= busy / s.rate_hz and k > key:
+                best, key = replace(s, digital_filter=df, oversampling=osr), k
+    return best
 
 
 def quantize(field: np.ndarray, settings: MLX90393Settings) -> tuple[np.ndarray, np.ndarray]:
