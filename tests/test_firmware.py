@@ -31,10 +31,22 @@ def crc_ccitt_false(data: bytes) -> int:
     return crc
 
 
-def decode(stream: bytes) -> list[dict]:
-    """Every frame in ``stream``; fails the test on any byte that is not part of a frame."""
+def decode(stream: bytes, replies: list | None = None) -> list[dict]:
+    """Every frame in ``stream``; fails the test on any byte that is not part of a frame
+    (or of a command reply, appended to ``replies`` with the number of frames before it)."""
     frames, i = [], 0
     while i < len(stream):
+        if replies is not None and stream[i:i + 2] == b"\x3c\xc3":
+            body = stream[i:i + 20]
+            assert len(body) == 20 and body[2] == 1, "truncated reply"
+            assert struct.unpack_from("<H", body, 18)[0] == crc_ccitt_false(body[2:18])
+            command, token, status = body[3:6]
+            rate_mhz, seq = struct.unpack_from("<II", body, 10)
+            replies.append({"after": len(frames), "command": command, "token": token,
+                            "status": status, "settings": body[6:10], "rate_mhz": rate_mhz,
+                            "seq": seq})
+            i += 20
+            continue
         assert stream[i:i + 2] == b"\xa5\x5a", f"garbage at byte {i}"
         version, n = stream[i + 2], stream[i + 3]
         assert version == 1 and n in (1, 2)
@@ -95,9 +107,10 @@ def check_against_truth(frames, chip, slot):
     """Frame k carries the chip's k-th conversion, within half an LSB plus 5 sigma."""
     history = list(chip.history)
     assert len(history) == len(frames)
-    s = settings_of(frames[0])
-    tol = 0.5 * s.lsb + 5 * s.noise_sd
     for frame, m in zip(frames, history):
+        s = settings_of(frame)
+        assert m.settings == s  # the settings the frame names are those the chip measured with
+        tol = 0.5 * s.lsb + 5 * s.noise_sd
         sensor = frame["sensors"][slot]
         assert sensor[0] & 0x10 == 0, f"ERROR bit in status 0x{sensor[0]:02X}"
         assert np.all(np.abs(field_of(sensor, s) - m.field) <= tol)
@@ -324,3 +337,191 @@ def test_nothing_wired_to_the_i2c_pins_is_reported(tmp_path):
     run = run_firmware(tmp_path, sim_time(clock, budget=3.0), clock, buses={}, config=None)
     assert run.stopped and run.data == b""
     assert "magsticker-fw error: No pull up found on SDA or SCL" in run.printed
+
+
+# --- commands from the host (docs/protocol.md "Commands") ---------------------------------
+def set_settings(token, gain=7, res=(0, 0, 0), osr=0, dig_filt=4, osr2=0, hallconf=0xC,
+                 rate_mhz=100_000, crc=None, version=1, command=1):
+    """A SET-SETTINGS command built from docs/protocol.md."""
+    rx, ry, rz = res
+    body = bytes([version, command, token, gain, rx | ry << 2 | rz << 4,
+                  osr | dig_filt << 2 | osr2 << 5, hallconf]) + struct.pack("<I", rate_mhz)
+    return b"\xc3\x3c" + body + struct.pack("<H", crc_ccitt_false(body) if crc is None else crc)
+
+
+def conf(chip):
+    f = decode_conf(chip.registers)
+    return f["gain_sel"], f["res_xyz"], f["osr"], f["dig_filt"], f["osr2"], f["hallconf"]
+
+
+def test_host_encoder_writes_the_documented_command():
+    from magsticker.sensors.protocol import encode_set_settings
+
+    s = MLX90393Settings(oversampling=1, digital_filter=4, rate_hz=100.0)
+    assert encode_set_settings(s, token=9) == set_settings(9, osr=1)
+    assert encode_set_settings(s, 3, osr2=2, back_to_back=True) == set_settings(3, osr=1, osr2=2, rate_mhz=0)
+
+
+def test_set_settings_switches_the_chip_the_frames_and_the_rate(tmp_path):
+    """DIG_FILT 4 OSR 1 at 100 Hz for a still hover, then DIG_FILT 2 OSR 0 at 200 Hz, then
+    back to the defaults: after each reply the chip's registers, the frames' settings and
+    their period are the new ones, and every frame carries the conversion it describes."""
+    clock, buses, (tip, ref) = world(reference="same")
+    host = [(1.2, set_settings(1, osr=1)),
+            (1.5, set_settings(2, dig_filt=2, rate_mhz=200_000)),
+            (1.8, set_settings(3))]
+    run = run_firmware(tmp_path, sim_time(clock, budget=2.1), clock, buses,
+                       config={"reference_address": 13}, host=host)
+    replies = []
+    frames = decode(run.data, replies)
+    assert [f["seq"] for f in frames] == list(range(len(frames)))  # no frame lost or repeated
+    assert [(r["token"], r["status"]) for r in replies] == [(1, 0), (2, 0), (3, 0)]
+    assert [r["rate_mhz"] for r in replies] == [100_000, 200_000, 100_000]
+    wanted = [(7, (0, 0, 0), 0, 4, 0, 0xC), (7, (0, 0, 0), 1, 4, 0, 0xC),
+              (7, (0, 0, 0), 0, 2, 0, 0xC), (7, (0, 0, 0), 0, 4, 0, 0xC)]
+    bounds = [0] + [r["after"] for r in replies] + [len(frames)]
+    t = np.array([f["t_us"] for f in frames])
+    for k, (a, b) in enumerate(zip(bounds, bounds[1:])):
+        seg = frames[a:b]
+        fs = seg[0]["settings"]
+        assert (fs["gain_sel"], fs["res"], fs["osr"], fs["dig_filt"], fs["osr2"], fs["hallconf"]) == wanted[k]
+        assert all(f["settings"] == fs for f in seg)
+        period = 5000 if k == 2 else 10000
+        assert set(np.diff(t[a:b])) == {period}, k  # the rate follows the command
+        if k:
+            reply = replies[k - 1]
+            assert reply["seq"] == seg[0]["seq"]  # the first frame with the new settings
+            assert reply["settings"] == bytes([fs["gain_sel"], 0, fs["osr"] | fs["dig_filt"] << 2, 0xC])
+            # the new schedule starts once both chips are written (reset + registers, under
+            # 10 ms each), not on the old grid
+            assert conversion_time_ms(*wanted[k - 1][3:1:-1]) * 1e3 < t[a] - t[a - 1] < 25000
+        # the chips measured each segment's frames with the segment's settings
+        for chip in (tip, ref):
+            assert {m.settings.oversampling for m in list(chip.history)[a:b]} == {wanted[k][2]}
+            assert {m.settings.digital_filter for m in list(chip.history)[a:b]} == {wanted[k][3]}
+    # applied at the first boundary after it arrived: within a period plus writing both chips
+    assert 1.2 <= tip.history[bounds[1]].t_start < 1.2 + 0.025
+    assert conf(tip) == conf(ref) == wanted[3]
+    assert len(frames[bounds[2]:bounds[3]]) >= 55  # 0.3 s at 200 Hz
+    check_against_truth(frames, tip, 0)
+    check_against_truth(frames, ref, 1)
+    # never a blocking read: only what had arrived, at most 64 bytes a measurement
+    assert all(len(data) <= 64 for _t, data in run.channel.reads)
+
+
+def test_hover_settings_stay_at_100_hz_and_are_quieter(tmp_path):
+    """DIG_FILT 4 OSR 1 converts in 7.6 ms, still inside a 10 ms period; the chip's noise
+    halves as the number of averaged conversions doubles (seen in the emulator's truth)."""
+    clock, buses, (tip,) = world(transfer=False)
+    run = run_firmware(tmp_path, sim_time(clock, budget=4.0), clock, buses,
+                       config={}, host=[(2.0, set_settings(1, osr=1))])
+    replies = []
+    frames = decode(run.data, replies)
+    k = replies[0]["after"]
+    s_old, s_new = settings_of(frames[0]), settings_of(frames[k])
+    assert conversion_time_ms(4, 1) == pytest.approx(7.6, abs=0.01)
+    assert set(np.diff([f["t_us"] for f in frames[k:]])) == {10000}
+    err = [np.array([field_of(f["sensors"][0], s) - m.field for f, m in zip(fr, hist)])
+           for fr, hist, s in ((frames[:k], list(tip.history)[:k], s_old),
+                               (frames[k:], list(tip.history)[k:], s_new))]
+    sd_old, sd_new = err[0].std(0), err[1].std(0)
+    assert np.all(sd_new < 0.85 * sd_old), (sd_old, sd_new)
+
+
+@pytest.mark.parametrize("payload, status", [
+    (set_settings(5, crc=0x1234), 1),                      # damaged on the line
+    (set_settings(5, version=2), 2),                       # a later command version
+    (set_settings(5, command=7), 2),                       # an unknown command
+    (set_settings(5, gain=9), 3),                          # GAIN_SEL out of range
+    (set_settings(5, hallconf=0x0), 3),                    # HALLCONF other than 0xC
+    (set_settings(5, res=(0, 0, 0), osr=0, dig_filt=4, osr2=0)[:6] + b"\xc0"
+     + set_settings(5)[7:13] + b"\0\0", 1),               # reserved bits, CRC not updated
+    (set_settings(5, dig_filt=1, osr=0), 4),               # forbidden at HALLCONF 0xC
+    (set_settings(5, rate_mhz=300_000), 5),                # faster than DIG_FILT 4 allows
+    (set_settings(5, dig_filt=7, osr=3, rate_mhz=10_000), 5),  # 200 ms conversion at 10 Hz
+])
+def test_a_refused_command_is_answered_and_changes_nothing(tmp_path, payload, status):
+    clock, buses, (tip,) = world()
+    run = run_firmware(tmp_path, sim_time(clock, budget=1.5), clock, buses, config=None,
+                       host=[(1.2, payload)])
+    replies = []
+    frames = decode(run.data, replies)
+    assert [(r["token"], r["status"]) for r in replies] == [(5, status)]
+    assert replies[0]["settings"] == bytes([7, 0, 4 << 2, 0xC]) and replies[0]["rate_mhz"] == 100_000
+    assert len(frames) == 50 and set(np.diff([f["t_us"] for f in frames])) == {10000}
+    assert all(f["settings"] == frames[0]["settings"] for f in frames)
+    assert conf(tip) == (7, (0, 0, 0), 0, 4, 0, 0xC)
+    check_against_truth(frames, tip, 0)
+
+
+def test_reserved_bits_with_a_good_crc_are_refused(tmp_path):
+    clock, buses, (tip,) = world()
+    bad = bytearray(set_settings(6))
+    bad[6] |= 0x40  # a RES bit pair beyond z
+    body = bytes(bad[2:13])
+    bad[13:15] = struct.pack("<H", crc_ccitt_false(body))
+    run = run_firmware(tmp_path, sim_time(clock, budget=1.3), clock, buses, config=None,
+                       host=[(1.1, bytes(bad))])
+    replies = []
+    decode(run.data, replies)
+    assert [(r["token"], r["status"]) for r in replies] == [(6, 3)]
+    assert conf(tip) == (7, (0, 0, 0), 0, 4, 0, 0xC)
+
+
+def test_garbage_and_split_commands_from_the_host(tmp_path):
+    """Line noise changes nothing and is not answered, except a stray marker with version 1,
+    which reads as a damaged command (answered: bad CRC, nothing changed); a command that
+    arrives in pieces over several measurements is applied once it is complete."""
+    clock, buses, (tip,) = world()
+    rng = np.random.default_rng(3)
+    # at most 64 bytes are read per measurement, so 600 bytes of noise are gone by 1.25 s
+    noise = rng.integers(0, 256, 600, dtype=np.uint8).tobytes().replace(b"\xc3\x3c", b"\xc3\x00")
+    cmd = set_settings(8, osr=1)
+    host = [(1.05, noise[:200]), (1.1, b"\xc3\x3c\x01"), (1.15, noise[200:] + b"\xc3"),
+            (1.3, cmd[:4]), (1.32, cmd[4:11]), (1.35, cmd[11:])]
+    run = run_firmware(tmp_path, sim_time(clock, budget=1.6), clock, buses, config=None, host=host)
+    replies = []
+    frames = decode(run.data, replies)
+    assert [r["status"] for r in replies] == [1, 0] and replies[1]["token"] == 8
+    assert all(f["settings"]["osr"] == 0 for f in frames[:replies[1]["after"]])
+    k = replies[1]["after"]
+    assert 1.35 <= tip.history[k].t_start < 1.35 + 0.02  # a period + writing the chip
+    assert all(f["settings"]["osr"] == 0 for f in frames[:k]) and frames[k]["settings"]["osr"] == 1
+    assert set(np.diff([f["t_us"] for f in frames[:k]])) == {10000}  # the noise never delayed it
+    assert conf(tip)[2:4] == (1, 4)
+
+
+def test_text_format_reads_no_commands(tmp_path):
+    clock, buses, (tip,) = world()
+    run = run_firmware(tmp_path, sim_time(clock), clock, buses,
+                       config={"format": "text", "max_frames": 30}, host=[(1.05, set_settings(1, osr=1))])
+    assert run.channel.reads == [] and len(run.data.decode().splitlines()) == 30
+    assert conf(tip)[2] == 0
+
+
+def test_host_decoder_counts_replies_not_garbage(tmp_path):
+    """The host's FrameDecoder takes the new firmware's stream with replies in it: every
+    frame, the replies in stream order, no garbage or corruption; ``feed`` (what older
+    callers use) still returns every frame."""
+    from magsticker.sensors.protocol import Frame, FrameDecoder, Reply
+
+    clock, buses, _ = world()
+    run = run_firmware(tmp_path, sim_time(clock, budget=1.5), clock, buses, config=None,
+                       host=[(1.1, set_settings(1, osr=1)), (1.3, set_settings(2, dig_filt=1))])
+    expected = []
+    frames = decode(run.data, expected)
+    dec, items = FrameDecoder(), []
+    for i in range(0, len(run.data), 7):
+        items += dec.feed_all(run.data[i:i + 7])
+    st = dec.stats
+    assert (st.frames, st.replies, st.garbage_bytes, st.corrupt, st.dropped) == (len(frames), 2, 0, 0, 0)
+    kinds = [type(x) for x in items]
+    assert [i for i, k in enumerate(kinds) if k is Reply] == [r["after"] + j for j, r in enumerate(expected)]
+    replies = [x for x in items if type(x) is Reply]
+    assert [(r.token, r.status, r.applied) for r in replies] == [(1, 0, True), (2, 4, False)]
+    assert replies[0].seq == frames[expected[0]["after"]]["seq"]
+    assert replies[0].settings_raw == items[kinds.index(Reply) + 1].settings_raw
+    old = FrameDecoder()
+    assert [f.seq for f in old.feed(run.data)] == [f["seq"] for f in frames]
+    assert all(type(f) is Frame for f in old.feed(b"")) and len(old.replies) == 2
+    assert old.stats.garbage_bytes == 0

@@ -235,3 +235,86 @@ def test_fuzz_check_itself_catches_a_broken_decoder():
     serial_bench.check_decoder(FUZZ_FRAMES, ops, 7)
     with pytest.raises(AssertionError, match="corrupt frame delivered as good"):
         serial_bench.check_decoder(FUZZ_FRAMES, ops, 7, decoder_cls=ForgetfulDecoder)
+
+
+# ---------------------------------------------------------------- commands and replies
+
+def test_set_settings_command_layout_matches_docs():
+    s = MLX90393Settings(gain_sel=5, resolution=(1, 2, 3), oversampling=1, digital_filter=4, rate_hz=50.0)
+    cmd = protocol.encode_set_settings(s, token=0x2A, osr2=1)
+    assert len(cmd) == protocol.COMMAND_SIZE == 15 and cmd[:2] == b"\xc3\x3c"
+    assert cmd[2:5] == bytes([1, 1, 0x2A])
+    assert cmd[5:9] == bytes([5, 1 | 2 << 2 | 3 << 4, 1 | 4 << 2 | 1 << 5, 0xC]) == encode_settings(s, osr2=1)
+    assert int.from_bytes(cmd[9:13], "little") == 50_000  # mHz
+    assert int.from_bytes(cmd[13:15], "little") == protocol.crc16(cmd[2:13])
+    assert protocol.encode_set_settings(s, 1, back_to_back=True)[9:13] == b"\0\0\0\0"
+    with pytest.raises(ConfigError, match="token must be 0..255"):
+        protocol.encode_set_settings(s, 256)
+
+
+def test_command_decoder_finds_commands_in_noise_split_anywhere():
+    s = MLX90393Settings(oversampling=1)
+    a, b = protocol.encode_set_settings(s, 1), protocol.encode_set_settings(PAPER, 2)
+    stream = b"noise\xc3" + a + b"\x00\xc3\xc3" + b
+    dec, got = protocol.CommandDecoder(), []
+    for byte in stream:  # one byte at a time
+        got += dec.feed(bytes([byte]))
+    assert [(c.token, c.status, c.settings_raw, c.rate_mhz) for c in got] == [
+        (1, protocol.APPLIED, encode_settings(s), 100_000), (2, protocol.APPLIED, encode_settings(PAPER), 100_000)]
+    assert dec.garbage_bytes == len(stream) - 30
+
+
+def test_command_decoder_reports_what_it_must_refuse():
+    good = protocol.encode_set_settings(PAPER, 7)
+    damaged = good[:6] + bytes([good[6] ^ 1]) + good[7:]
+    later = b"\xc3\x3c\x02\x01\x09" + bytes(10)
+    body = bytes([1, 0x55, 3]) + bytes(8)
+    unknown = b"\xc3\x3c" + body + protocol.crc16(body).to_bytes(2, "little")
+    got = protocol.CommandDecoder().feed(damaged + later + unknown + good)
+    assert [(c.token, c.status) for c in got] == [
+        (7, protocol.BAD_CRC), (9, protocol.BAD_COMMAND), (3, protocol.BAD_COMMAND), (7, protocol.APPLIED)]
+
+
+def test_reply_roundtrip_and_rate():
+    raw = encode_settings(MLX90393Settings(oversampling=1))
+    r = protocol.decode_reply(protocol.encode_reply(1, 9, protocol.APPLIED, raw, 100_000, 2**32 + 5))
+    assert (r.command, r.token, r.status, r.settings_raw, r.rate_mhz, r.seq) == (1, 9, 0, raw, 100_000, 5)
+    assert r.applied and r.reason == "applied" and r.rate_hz == 100.0
+    back = protocol.decode_reply(protocol.encode_reply(1, 9, protocol.BAD_RATE, raw, 0, 0))
+    assert not back.applied and "faster" in back.reason
+    assert back.rate_hz == pytest.approx(1e3 / 7.605, rel=1e-3)  # back to back: 1 / conversion
+    bad = bytearray(protocol.encode_reply(1, 9, 0, raw, 0, 0))
+    bad[8] ^= 4
+    with pytest.raises(FrameError, match="CRC"):
+        protocol.decode_reply(bytes(bad))
+
+
+def test_decoder_returns_replies_in_order_and_counts_them_not_as_garbage():
+    frames = make_frames(6)
+    reply = protocol.encode_reply(1, 4, protocol.APPLIED, encode_settings(PAPER), 100_000, 3)
+    stream = b"".join(frames[:3]) + reply + b"".join(frames[3:]) + reply
+    for chunk in (1, 5, 27, len(stream)):
+        dec, items = FrameDecoder(), []
+        for i in range(0, len(stream), chunk):
+            items += dec.feed_all(stream[i:i + chunk])
+        kinds = [type(x).__name__ for x in items]
+        assert kinds == ["Frame"] * 3 + ["Reply"] + ["Frame"] * 3 + ["Reply"], chunk
+        st = dec.stats
+        assert (st.frames, st.replies, st.garbage_bytes, st.corrupt, st.dropped) == (6, 2, 0, 0, 0)
+    dec = FrameDecoder()  # feed(): frames only, the replies kept aside
+    assert [f.seq for f in dec.feed(stream)] == list(range(6))
+    assert [r.seq for r in dec.replies] == [3, 3] and dec.stats.garbage_bytes == 0
+
+
+def test_a_damaged_reply_or_a_stray_reply_marker_is_garbage_not_corruption():
+    frames = make_frames(4)
+    reply = bytearray(protocol.encode_reply(1, 4, 0, encode_settings(PAPER), 100_000, 2))
+    reply[7] ^= 0x10
+    stray = b"\x3c\xc3\x01xyz"
+    stream = frames[0] + bytes(reply) + frames[1] + stray + frames[2] + b"\x3c" + frames[3] + b"\x3c"
+    dec = FrameDecoder()
+    got = dec.feed(stream) + dec.flush()
+    assert [f.seq for f in got] == [0, 1, 2, 3]
+    st = dec.stats
+    assert (st.replies, st.corrupt, st.dropped) == (0, 0, 0)
+    assert st.garbage_bytes == len(stream) - 4 * 27

@@ -27,8 +27,27 @@ DEFAULTS = {
 OVERHEAD_MS = 1.0
 
 
+#: why settings are refused: the status a command's reply carries (docs/protocol.md)
+BAD_SETTINGS, BAD_FILTER, BAD_RATE = 3, 4, 5
+
+
 class ConfigError(ValueError):
-    """The configuration file asks for something the chip or this firmware cannot do."""
+    """The configuration file (or a command) asks for something the chip or this firmware
+    cannot do; ``reason`` is the reply status of a command refused for it."""
+
+    reason = BAD_SETTINGS
+
+
+class FilterError(ConfigError):
+    """DIG_FILT 0/1 with OSR 0/1, forbidden at HALLCONF 0xC."""
+
+    reason = BAD_FILTER
+
+
+class RateError(ConfigError):
+    """A rate faster than the conversion allows."""
+
+    reason = BAD_RATE
 
 
 def conversion_ms(dig_filt, osr, osr2):
@@ -104,7 +123,7 @@ def _check_chip(where, cfg):
              cfg["hallconf"])
     df, osr = cfg["digital_filter"], cfg["oversampling"]
     if df in (0, 1) and osr in (0, 1):
-        raise ConfigError("%s: [digital_filter] %d with [oversampling] %d is not allowed at "
+        raise FilterError("%s: [digital_filter] %d with [oversampling] %d is not allowed at "
                           "HALLCONF 0xC (datasheet): use digital_filter >= 2 or oversampling >= 2"
                           % (where, df, osr))
     period_ms = conversion_ms(df, osr, cfg["osr2"]) + OVERHEAD_MS
@@ -114,7 +133,7 @@ def _check_chip(where, cfg):
     if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate > 0:
         _bad(where, "rate_hz", 'a positive number of Hz or "max"', rate)
     if 1000.0 / rate < period_ms:
-        raise ConfigError("%s: [rate_hz] %s is faster than digital_filter %d, oversampling %d, "
+        raise RateError("%s: [rate_hz] %s is faster than digital_filter %d, oversampling %d, "
                           "osr2 %d allow (%.1f Hz at most; or use \"max\")"
                           % (where, rate, df, osr, cfg["osr2"], 1000.0 / period_ms))
 

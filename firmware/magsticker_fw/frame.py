@@ -31,6 +31,10 @@ class FramePacker:
         self.length = 18 + 9 * n_sensors
         self.buf = bytearray(self.length)
         self.buf[0], self.buf[1], self.buf[2], self.buf[3] = SYNC0, SYNC1, VERSION, n_sensors
+        self.set_settings(settings)
+
+    def set_settings(self, settings):
+        """Carry the 4 ``settings`` bytes in the frames from now on."""
         self.buf[12:16] = settings
 
     def pack(self, seq_lo, seq_hi, t_lo, t_hi, readings):

@@ -5,6 +5,7 @@ import sys
 
 from . import config as config_mod
 from .chip import MLX90393, ST_ERROR, ST_SM
+from .command import CommandReader
 from .frame import FramePacker, settings_bytes
 from .ticks import WRAP, DeviceClock, diff, sleep_us
 
@@ -86,12 +87,19 @@ def run(config_path="config.json"):
     stream(cfg, chips, data)
 
 
-def stream(cfg, chips, out):
+def timing(cfg):
+    """(wait after SM, period) in us: the conversion time + 20 us, and 1 / rate (0: "max")."""
     conv_us = config_mod.conversion_ms(cfg["digital_filter"], cfg["oversampling"], cfg["osr2"]) * 1000
-    wait_us = int(math.ceil(conv_us)) + 20
-    period_us = 0 if cfg["rate_hz"] == "max" else int(round(1000000 / cfg["rate_hz"]))
+    return int(math.ceil(conv_us)) + 20, 0 if cfg["rate_hz"] == "max" else int(round(1000000 / cfg["rate_hz"]))
+
+
+def stream(cfg, chips, out):
+    """Measure and send frames on ``out`` until ``max_frames``; between two measurements
+    read the host's commands from ``out`` (binary format only) and apply them."""
+    wait_us, period_us = timing(cfg)
     packer = FramePacker(len(chips), settings_bytes(cfg))
     text = cfg["format"] == "text"
+    commands = None if text or not hasattr(out, "in_waiting") else CommandReader(out)
     clock = DeviceClock()
     seq_lo = seq_hi = frames = 0
     next_start = clock.poll()
@@ -115,3 +123,10 @@ def stream(cfg, chips, out):
         if cfg["max_frames"] and frames >= cfg["max_frames"]:
             return frames
         next_start = (next_start + period_us) & (WRAP - 1) if period_us else clock.poll()
+        got = None if commands is None else commands.poll()
+        if got is not None:  # at a measurement boundary: the next frame has the new settings
+            cfg, changed = commands.answer(got, cfg, chips, seq_lo, seq_hi)
+            if changed:
+                wait_us, period_us = timing(cfg)
+                packer.set_settings(settings_bytes(cfg))
+                next_start = clock.poll()  # the new schedule starts now

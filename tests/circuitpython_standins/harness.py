@@ -58,6 +58,7 @@ class Run:
     printed: str            #: what print() wrote
     stopped: bool           #: True if the time budget ended it (else it returned)
     opened: list            #: I2C buses opened: (scl, sda, frequency)
+    channel: object = None  #: the usb_cdc.Serial frames went to (its reads, write times)
 
 
 @contextlib.contextmanager
@@ -78,6 +79,7 @@ def circuitpython(time_module, clock, buses: dict, data_channel: bool = True):
         busio.BUSES.update(buses)
         busio.opened.clear()
         supervisor.clock = clock
+        usb_cdc.clock = clock
         usb_cdc.reset(data_channel)
         yield types.SimpleNamespace(busio=busio, usb_cdc=usb_cdc)
     finally:
@@ -88,9 +90,10 @@ def circuitpython(time_module, clock, buses: dict, data_channel: bool = True):
 
 
 def run_firmware(workdir: Path, time_module, clock=None, buses=None, config: dict | str | None = None,
-                 data_channel: bool = True) -> Run:
+                 data_channel: bool = True, host=()) -> Run:
     """Run firmware/code.py with ``config`` (dict -> config.json, str -> raw file text,
-    None -> no file) in ``workdir``; ``buses`` maps (scl, sda) pin names to buses."""
+    None -> no file) in ``workdir``; ``buses`` maps (scl, sda) pin names to buses;
+    ``host``: (time s, bytes) the host sends on the frames' channel."""
     import json
     import os
 
@@ -101,6 +104,9 @@ def run_firmware(workdir: Path, time_module, clock=None, buses=None, config: dic
     stopped = False
     cwd = os.getcwd()
     with circuitpython(time_module, clock, buses or {}, data_channel) as cp:
+        channel = cp.usb_cdc.data if data_channel else cp.usb_cdc.console
+        for at, payload in host:
+            channel.send(payload, at)
         os.chdir(workdir)
         try:
             with contextlib.redirect_stdout(out):
@@ -111,4 +117,4 @@ def run_firmware(workdir: Path, time_module, clock=None, buses=None, config: dic
             os.chdir(cwd)
         data = None if cp.usb_cdc.data is None else bytes(cp.usb_cdc.data.written)
         return Run(data, bytes(cp.usb_cdc.console.written), out.getvalue(), stopped,
-                   list(cp.busio.opened))
+                   list(cp.busio.opened), channel)

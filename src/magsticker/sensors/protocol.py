@@ -9,6 +9,11 @@ The CRC covers everything after the sync marker. Sensor 0 is the fingertip chip,
 (if present) the reference chip. The 16-bit words are the chip's own; counts become tesla
 here, once, through the chip model (:mod:`magsticker.sensors.mlx90393`).
 
+Host -> device commands (docs/protocol.md "Commands"): SET-SETTINGS (``C3 3C``, 15
+bytes) switches the chip's settings and rate while it streams; the device answers with a
+REPLY (``3C C3``, 20 bytes) between two frames, which :class:`FrameDecoder` returns in
+stream order with the frames (:meth:`FrameDecoder.feed_all`).
+
 Also the authors' original text format (:class:`TextLineDecoder`): ASCII lines of
 space-separated floats, ``x y z t`` (fingertip only) or ``rx ry rz rt x y z t``
 (reference first, then fingertip), fields in uT as the Adafruit driver's ``magnetic``
@@ -21,6 +26,7 @@ case (split frames, flipped bits, garbage, truncation) is tested on bytes.
 from __future__ import annotations
 
 import binascii
+import collections
 import struct
 from dataclasses import dataclass
 from functools import lru_cache
@@ -42,6 +48,24 @@ READING_SIZE = 9  #: bytes per sensor reading
 CRC_SIZE = 2
 STATUS_ERROR = 0x10  #: the ERROR bit of the MLX90393 status byte (BURST WOC SM ERROR SED RS D1 D0)
 
+CMD_SYNC = b"\xc3\x3c"  #: host -> device command marker
+REPLY_SYNC = b"\x3c\xc3"  #: device -> host reply marker
+CMD_VERSION = 1
+CMD_SET_SETTINGS = 0x01
+COMMAND_SIZE = 15  #: bytes in a v1 command
+REPLY_SIZE = 20  #: bytes in a v1 reply
+#: reply status codes (docs/protocol.md "Commands")
+APPLIED, BAD_CRC, BAD_COMMAND, BAD_SETTINGS, BAD_FILTER, BAD_RATE, CHIP_FAILED = range(7)
+REPLY_STATUS = {
+    APPLIED: "applied",
+    BAD_CRC: "the command arrived damaged (its CRC did not match)",
+    BAD_COMMAND: "the device does not know this command or command version",
+    BAD_SETTINGS: "a settings value is out of range for the firmware (GAIN_SEL, RES, HALLCONF, rate)",
+    BAD_FILTER: "DIG_FILT 0/1 with OSR 0/1 is forbidden at HALLCONF 0xC (datasheet)",
+    BAD_RATE: "the rate is faster than one conversion (+ the firmware's 1 ms) allows with these filters",
+    CHIP_FAILED: "a chip refused the new registers; the device wrote the old settings back",
+}
+
 _U32 = 1 << 32
 _HALF_U32 = 1 << 31
 #: a backward jump of the sequence number larger than this is a device restart, not reordering
@@ -50,6 +74,8 @@ RESTART_JUMP = 1024
 _HEAD = struct.Struct("<BBII4s")  # from offset 2: version, n_sensors, seq, device_time_us, settings
 _READING = struct.Struct("<BHHHH")
 _CRC = struct.Struct("<H")
+_COMMAND = struct.Struct("<BBB4sI")  # from offset 2: version, command, token, settings, rate_mhz
+_REPLY = struct.Struct("<BBBB4sII")  # from offset 2: version, command, token, status, settings, rate, seq
 _BODY = {n: struct.Struct("<BBII4s" + "BHHHH" * n) for n in range(1, MAX_SENSORS + 1)}
 
 
@@ -183,13 +209,167 @@ def _parse(buf, pos: int, n: int) -> Frame | None:
     return Frame(v[2], v[3], v[4], readings)
 
 
+# ---------------------------------------------------------------- commands and replies
+
+class Command(NamedTuple):
+    """A host -> device command as the device parsed it.
+
+    Attributes:
+        command: the command code (``CMD_SET_SETTINGS``).
+        token: the host's token, echoed in the reply.
+        settings_raw: the 4 settings bytes asked for.
+        rate_mhz: the rate asked for, mHz; 0: back to back.
+        status: ``APPLIED`` if it is well formed (the settings are not checked here),
+            else ``BAD_CRC`` or ``BAD_COMMAND``: the reply the device owes.
+    """
+
+    command: int
+    token: int
+    settings_raw: bytes
+    rate_mhz: int
+    status: int = APPLIED
+
+
+class Reply(NamedTuple):
+    """The device's answer to a command.
+
+    Attributes:
+        command: the command answered.
+        token: the command's token.
+        status: ``APPLIED`` or the reason of the refusal (``REPLY_STATUS``).
+        settings_raw: the settings in effect after the reply (new if applied, else old).
+        rate_mhz: the rate in effect, mHz; 0: back to back.
+        seq: the device's sequence number of the next frame (as on the wire).
+    """
+
+    command: int
+    token: int
+    status: int
+    settings_raw: bytes
+    rate_mhz: int
+    seq: int
+
+    @property
+    def applied(self) -> bool:
+        return self.status == APPLIED
+
+    @property
+    def reason(self) -> str:
+        return REPLY_STATUS.get(self.status, f"unknown reply status {self.status}")
+
+    @property
+    def rate_hz(self) -> float:
+        """The rate in effect, Hz (the fastest the settings allow when back to back)."""
+        return self.rate_mhz / 1e3 if self.rate_mhz else decode_settings(self.settings_raw).max_rate_hz
+
+
+def rate_to_mhz(rate_hz: float | None) -> int:
+    """A command's rate field, mHz, for ``rate_hz`` Hz (None: back to back, 0)."""
+    if rate_hz is None:
+        return 0
+    if not (rate_hz > 0 and rate_hz * 1e3 < _U32):
+        raise ConfigError(f"command rate must be > 0 Hz and below {_U32 / 1e3:.0f} Hz; "
+                          f"instead received {rate_hz!r}")
+    return max(1, int(round(rate_hz * 1e3)))
+
+
+def encode_set_settings(settings: MLX90393Settings, token: int, osr2: int = 0,
+                        back_to_back: bool = False) -> bytes:
+    """The SET-SETTINGS command for chip settings ``settings`` at ``settings.rate_hz``
+    (``back_to_back``: as fast as the conversion allows), carrying ``token`` 0..255 and
+    the temperature oversampling ``osr2`` (not in the chip model)."""
+    if not 0 <= token <= 255:
+        raise ConfigError(f"command token must be 0..255; instead received {token!r}")
+    rate = None if back_to_back else settings.rate_hz
+    body = _COMMAND.pack(CMD_VERSION, CMD_SET_SETTINGS, token, encode_settings(settings, osr2),
+                         rate_to_mhz(rate))
+    return CMD_SYNC + body + _CRC.pack(crc16(body))
+
+
+def encode_reply(command: int, token: int, status: int, settings_raw: bytes, rate_mhz: int,
+                 seq: int) -> bytes:
+    """A device's REPLY (the virtual devices answer with it)."""
+    body = _REPLY.pack(CMD_VERSION, command, token, status, bytes(settings_raw), rate_mhz, seq % _U32)
+    return REPLY_SYNC + body + _CRC.pack(crc16(body))
+
+
+def decode_reply(buf: bytes) -> Reply:
+    """Decode exactly one reply; raises :class:`FrameError` saying what is wrong."""
+    buf = bytes(buf)
+    if len(buf) != REPLY_SIZE or buf[:2] != REPLY_SYNC:
+        raise FrameError(f"not a reply: {len(buf)} bytes starting {buf[:2].hex()} "
+                         f"(need {REPLY_SIZE} starting 3cc3)")
+    reply = _parse_reply(buf, 0)
+    if reply is None:
+        raise FrameError("reply version or CRC does not match its contents")
+    return reply
+
+
+def _parse_reply(buf, pos: int) -> Reply | None:
+    """The reply at ``pos`` (sync already checked, REPLY_SIZE bytes there), None if bad."""
+    end = pos + REPLY_SIZE - CRC_SIZE
+    if buf[pos + 2] != CMD_VERSION or crc16(bytes(buf[pos + 2:end])) != _CRC.unpack_from(buf, end)[0]:
+        return None
+    v = _REPLY.unpack_from(buf, pos + 2)
+    return Reply(v[1], v[2], v[3], v[4], v[5], v[6])
+
+
+class CommandDecoder:
+    """The device side of the commands: feed it the bytes the host wrote, get commands.
+
+    Bytes that are not a command are skipped (counted in ``garbage_bytes``). A v1
+    command with a bad CRC, or a marker with another version, comes back with status
+    ``BAD_CRC`` / ``BAD_COMMAND``, so the device can answer it; a well-formed command of
+    an unknown code comes back ``BAD_COMMAND``. The firmware (firmware/magsticker_fw/
+    command.py) parses the same way.
+    """
+
+    def __init__(self):
+        self._buf = bytearray()
+        self.garbage_bytes = 0
+
+    def feed(self, data: bytes) -> list[Command]:
+        buf = self._buf
+        buf += data
+        out: list[Command] = []
+        while True:
+            i = buf.find(CMD_SYNC)
+            if i < 0:
+                keep = 1 if buf[-1:] == CMD_SYNC[:1] else 0
+                self.garbage_bytes += len(buf) - keep
+                del buf[:len(buf) - keep]
+                return out
+            self.garbage_bytes += i
+            del buf[:i]
+            if len(buf) < 5:
+                return out
+            if buf[2] != CMD_VERSION:
+                out.append(Command(buf[3], buf[4], b"\0\0\0\0", 0, BAD_COMMAND))
+                self.garbage_bytes += 2
+                del buf[:2]
+                continue
+            if len(buf) < COMMAND_SIZE:
+                return out
+            end = COMMAND_SIZE - CRC_SIZE
+            _v, cmd, token, raw, rate = _COMMAND.unpack_from(buf, 2)
+            if crc16(bytes(buf[2:end])) != _CRC.unpack_from(buf, end)[0]:
+                out.append(Command(cmd, token, raw, rate, BAD_CRC))
+                self.garbage_bytes += 2
+                del buf[:2]
+                continue
+            out.append(Command(cmd, token, raw, rate, APPLIED if cmd == CMD_SET_SETTINGS else BAD_COMMAND))
+            del buf[:COMMAND_SIZE]
+
+
 # ---------------------------------------------------------------- stream decoder
 
 @dataclass
 class DecoderStats:
-    """What a decoder has seen. Every byte is either in a good frame or in ``garbage_bytes``."""
+    """What a decoder has seen. Every byte is in a good frame, in a good reply or in
+    ``garbage_bytes``."""
 
     frames: int = 0  #: good frames returned
+    replies: int = 0  #: good command replies found between the frames (not garbage)
     dropped: int = 0  #: sequence gaps: frames the device sent that never arrived intact
     corrupt: int = 0  #: sync markers followed by a bad version, length or CRC
     out_of_order: int = 0  #: frames whose seq is not after the previous one (incl. duplicates)
@@ -207,12 +387,19 @@ class FrameDecoder:
     (a late frame stays counted in its gap too: serial links do not reorder, so a step
     back means duplication or a device bug). A jump back of more than ``RESTART_JUMP``
     is a device restart: the unwrapped seq continues by one, the device time restarts.
+
+    Replies to commands (``3C C3``) between the frames are recognised by their own CRC
+    and counted in ``stats.replies``, never as garbage or corruption. :meth:`feed` returns
+    only the frames (and keeps the newest replies in :attr:`replies`);
+    :meth:`feed_all` returns frames and replies in stream order.
     """
 
     def __init__(self, max_buffer: int = 1 << 16):
         self.stats = DecoderStats()
         self._buf = bytearray()
         self._max_buffer = max_buffer
+        #: the newest replies :meth:`feed` and :meth:`flush` found (feed_all returns them instead)
+        self.replies: collections.deque[Reply] = collections.deque(maxlen=64)
         self.reset_sequence()
 
     def reset_sequence(self) -> None:
@@ -224,24 +411,54 @@ class FrameDecoder:
 
     def feed(self, data: bytes) -> list[Frame]:
         """Bytes in, good frames out (oldest first); partial frames wait for more bytes."""
+        return self._frames_only(self.feed_all(data))
+
+    def feed_all(self, data: bytes) -> list[Frame | Reply]:
+        """Bytes in, good frames and replies out, in the order they were sent."""
         self._buf += data
         return self._scan(final=False)
 
     def flush(self) -> list[Frame]:
         """End of stream: frames still in the buffer, the rest (a truncated frame) is garbage."""
-        out = self._scan(final=True)
+        out = self._frames_only(self._scan(final=True))
         self.stats.garbage_bytes += len(self._buf)
         self._buf.clear()
         return out
 
-    def _scan(self, final: bool) -> list[Frame]:
+    def _frames_only(self, items: list) -> list[Frame]:
+        frames = [x for x in items if type(x) is Frame]
+        if len(frames) < len(items):
+            self.replies.extend(x for x in items if type(x) is Reply)
+        return frames
+
+    def _scan(self, final: bool) -> list[Frame | Reply]:
         buf = self._buf
-        out: list[Frame] = []
+        out: list = []
         pos, size, stats = 0, len(buf), self.stats
+        rep = buf.find(REPLY_SYNC)  # the next reply marker; searched again once passed
         while True:
+            if 0 <= rep < pos:
+                rep = buf.find(REPLY_SYNC, pos)
             i = buf.find(SYNC, pos)
+            if rep >= 0 and (i < 0 or rep < i):
+                stats.garbage_bytes += rep - pos
+                pos = rep
+                if size - pos < REPLY_SIZE:
+                    if not final:
+                        break
+                    reply = None
+                else:
+                    reply = _parse_reply(buf, pos)
+                if reply is None:  # a marker in garbage, or a damaged reply: skip a byte
+                    stats.garbage_bytes += 1
+                    pos += 1
+                    continue
+                stats.replies += 1
+                out.append(reply)
+                pos += REPLY_SIZE
+                continue
             if i < 0:
-                keep = size - 1 if size > pos and buf[-1] == SYNC[0] else size
+                keep = size - 1 if size > pos and buf[-1] in (SYNC[0], REPLY_SYNC[0]) else size
                 stats.garbage_bytes += keep - pos
                 pos = keep
                 break
@@ -507,6 +724,9 @@ def text_record_to_sample(rec: TextRecord, host_time: float, saturated: bool = F
 
 __all__ = [
     "SYNC", "VERSION", "STATUS_ERROR", "Reading", "Frame", "FrameError", "FrameDecoder",
+    "CMD_SYNC", "REPLY_SYNC", "CMD_SET_SETTINGS", "APPLIED", "BAD_CRC", "BAD_COMMAND", "BAD_SETTINGS",
+    "BAD_FILTER", "BAD_RATE", "CHIP_FAILED", "REPLY_STATUS", "Command", "Reply", "CommandDecoder",
+    "encode_set_settings", "encode_reply", "decode_reply", "rate_to_mhz",
     "DecoderStats", "encode_frame", "decode_frame", "encode_settings", "decode_settings",
     "frame_length", "crc16", "frame_to_sample", "frames_to_samples", "sample_readings", "TextLineDecoder",
     "TextRecord", "TextStats", "text_record_to_sample",
