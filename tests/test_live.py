@@ -9,14 +9,17 @@ import signal
 import subprocess
 import sys
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from magsticker import cli
-from magsticker.errors import ConfigError
+from magsticker.errors import ConfigError, SensorError
 from magsticker.robots.pose import Pose
+from magsticker.sensors.emulator import decode_conf
+from magsticker.sensors.mlx90393 import MLX90393Settings
 from magsticker.sensors.replay import ReplayMagnetometer
 from magsticker.sensors.serial_mag import SerialMagnetometer
 from magsticker.units import MM, UT
@@ -117,6 +120,50 @@ def test_scripted_path_goes_back_and_forth():
     assert np.allclose(xs, [0, 0.005, 0.01, 0.005, 0.0])
     with pytest.raises(ConfigError, match="speed must be > 0"):
         ScriptedPath([[0, 0, 0]], np.eye(3), speed=0.0)
+
+
+HOVER = MLX90393Settings(digital_filter=4, oversampling=1, rate_hz=100.0)  # 7.6 ms, quieter
+
+
+def test_configure_over_the_pty_switches_the_chip_and_its_noise(device, scene):
+    """SerialMagnetometer.configure through a real pty, against the real firmware (its
+    command reader, the chip driver writing the emulator's registers) and the chip model:
+    the hover settings stay at 100 Hz and their noise is 1/sqrt(2) of the default's
+    (twice the averaged conversions)."""
+    with SerialMagnetometer(device.port) as mag:
+        before = read_n(mag, 100)
+        assert mag.settings == scene.sensor.settings
+        mag.configure(HOVER, timeout=2.0)
+        assert mag.settings is HOVER and mag.rate_hz == 100.0
+        after = read_n(mag, 101)
+        st = mag.stats
+    assert st.dropped == 0 and st.corrupt == 0 and st.garbage_bytes == 0
+    assert after[0].seq > before[-1].seq
+    dt = np.diff([s.device_time for s in after])
+    assert abs(np.median(dt) - 0.01) < 2e-4, dt
+    ratio = np.mean(np.std([s.field for s in after], 0) / np.std([s.field for s in before], 0))
+    assert 0.55 < ratio < 0.87, ratio  # sqrt(18 / 36) = 0.71
+    if hasattr(device, "chip"):  # the firmware engine: the emulated chip's own registers
+        f = decode_conf(device.chip.registers)
+        assert (f["osr"], f["dig_filt"], f["gain_sel"]) == (1, 4, 7)
+        assert device.chip.history[-1].settings == replace(HOVER, rate_hz=1e-3)
+    else:
+        assert device.settings == HOVER
+
+
+def test_the_firmware_refuses_a_rate_its_loop_cannot_keep(scene):
+    """200 Hz is within the chip's 4.15 ms conversion, not within the firmware's conversion
+    + 1 ms: the firmware refuses, says why, and streams on unchanged."""
+    world = LiveWorld(scene, FixedPose(start_pose(scene)))
+    with make_device(world, "firmware") as dev, SerialMagnetometer(dev.port) as mag:
+        mag.read(timeout=2.0)
+        with pytest.raises(SensorError, match="refused .*200 Hz.*: the rate is faster than one "
+                                              "conversion"):
+            mag.configure(MLX90393Settings(rate_hz=200.0), timeout=2.0)
+        assert mag.settings == scene.sensor.settings and mag.rate_hz == 100.0
+        dt = np.diff([s.device_time for s in read_n(mag, 20)])
+        assert decode_conf(dev.chip.registers)["osr"] == 0
+    assert abs(np.median(dt) - 0.01) < 2e-4 and dev.error is None
 
 
 def test_unknown_engine_is_refused(scene):

@@ -264,3 +264,114 @@ def test_socket_url_reads_frames_from_tcp():
     finally:
         srv.close()
     th.join(5.0)
+
+
+# ---------------------------------------------------------------- configure (SET-SETTINGS)
+HOVER = MLX90393Settings(digital_filter=4, oversampling=1, rate_hz=100.0)  # 7.6 ms, quieter
+
+
+def test_configure_switches_the_virtual_device_over_the_pty():
+    """Samples buffered before the switch are discarded; from the return on, every sample
+    is the device's first frame with the new settings or later, at the new rate."""
+    from magsticker.sensors.protocol import decode_reply
+
+    with VirtualSensorDevice(constant_source(FIELD), rate_hz=100) as dev, SerialMagnetometer(dev.port) as mag:
+        mag.read(timeout=2.0)
+        assert mag.settings == PAPER and mag.rate_hz == 100.0  # tracked from the frames
+        time.sleep(0.1)  # ~10 samples wait unread
+        fast = MLX90393Settings(digital_filter=2, rate_hz=400.0)
+        mag.configure(fast)
+        assert mag.settings is fast and mag.rate_hz == 400.0
+        assert dev.settings == fast and dev.rate_hz == 400.0
+        (reply,) = [decode_reply(r) for r in dev.replies]
+        assert reply.applied and reply.rate_mhz == 400_000
+        got = [mag.read(timeout=2.0) for _ in range(40)]
+        assert got[0].seq == reply.seq  # nothing measured before the switch is left
+        assert [s.seq for s in got] == list(range(reply.seq, reply.seq + 40))
+        np.testing.assert_allclose(np.diff([s.device_time for s in got]), 1 / 400, atol=2e-6)
+        np.testing.assert_allclose(got[-1].field, FIELD, atol=fast.lsb.max())
+        mag.configure(HOVER)
+        assert mag.settings is HOVER and dev.settings == HOVER
+        got = [mag.read(timeout=2.0) for _ in range(5)]
+        np.testing.assert_allclose(np.diff([s.device_time for s in got]), 1 / 100, atol=2e-6)
+        st = mag.stats
+        assert (st.dropped, st.corrupt, st.garbage_bytes, st.overflowed) == (0, 0, 0, 0)
+        assert mag.stray_replies == 0
+
+
+def test_configure_against_firmware_without_commands_says_so():
+    dev = VirtualSensorDevice(constant_source(FIELD), rate_hz=100, commands=False).start()
+    try:
+        with SerialMagnetometer(dev.port) as mag:
+            mag.read(timeout=2.0)
+            with pytest.raises(SensorError, match=r"no reply .* while \d+ frames arrived: its firmware "
+                                                  r"does not take commands .*reflash firmware/"):
+                mag.configure(HOVER, timeout=0.3)
+            assert mag.settings == PAPER and dev.settings == PAPER
+            assert mag.read(timeout=2.0).seq > 0  # still streaming
+    finally:
+        dev.unplug()
+
+
+def test_configure_a_text_stream_is_refused_clearly():
+    with SerialMagnetometer("loop://", format="auto", text_settings=PAPER) as mag:
+        mag.transport.write(b"12.5 -3.0 40.25 26.0\n")
+        mag.read(timeout=2.0)
+        with pytest.raises(SensorError, match="text lines, which carry no commands"):
+            mag.configure(HOVER)
+        assert mag.settings == PAPER
+    with SerialMagnetometer("loop://", format="binary") as mag:
+        with pytest.raises(SensorError, match="TCMP_EN 0"):
+            mag.configure(MLX90393Settings(temperature_compensation=True))
+        with pytest.raises(SensorError, match="takes MLX90393Settings"):
+            mag.configure({"digital_filter": 4})
+
+
+def test_settings_follow_the_frames_and_replies_on_loop():
+    """``settings`` follows whatever the frames carry; a refusal names the reason and keeps
+    the old settings; a reply no configure waits for is counted, not acted on."""
+    from magsticker.sensors.protocol import BAD_FILTER, encode_reply, encode_settings
+
+    other = MLX90393Settings(gain_sel=5, resolution=1, digital_filter=6, oversampling=2, rate_hz=10.0)
+    with SerialMagnetometer("loop://", rate_hz=100.0) as mag:
+        mag.transport.write(frame(0))
+        mag.read(timeout=2.0)
+        assert mag.settings == PAPER
+        readings = sample_readings(FIELD, 25.0, other)
+        mag.transport.write(encode_frame(1, 10_000, other, readings))
+        mag.read(timeout=2.0)
+        assert mag.settings == replace_rate(other, mag.settings.rate_hz)
+        assert mag.rate_hz == pytest.approx(other.max_rate_hz)  # 100 Hz nominal, at most the chip's
+        mag.transport.write(encode_reply(1, 77, BAD_FILTER, encode_settings(other), 10_000, 2))
+        assert wait_until(lambda: mag.stray_replies == 1)
+        assert mag.stats.garbage_bytes == 0
+
+
+def replace_rate(s, rate):
+    from dataclasses import replace
+
+    return replace(s, rate_hz=rate)
+
+
+class RefusingDevice(VirtualSensorDevice):
+    """Answers every command with a refusal (BAD_RATE), as the firmware does for a rate its
+    1 ms overhead cannot keep up with."""
+
+    def obey_commands(self):
+        from magsticker.sensors.protocol import BAD_RATE, encode_reply, encode_settings, rate_to_mhz
+
+        for cmd in self._commands.feed(self.read_host()):
+            self._pending += encode_reply(cmd.command, cmd.token, BAD_RATE, encode_settings(self.settings),
+                                          rate_to_mhz(self.rate_hz), self.seq)
+        return False
+
+
+def test_a_refusal_is_a_sensor_error_naming_why_and_nothing_changes():
+    with RefusingDevice(constant_source(FIELD), rate_hz=100) as dev, SerialMagnetometer(dev.port) as mag:
+        mag.read(timeout=2.0)
+        with pytest.raises(SensorError, match="refused GAIN_SEL=7 .* DIG_FILT=4 .*: the rate is faster "
+                                              "than one conversion .*it keeps GAIN_SEL=7"):
+            mag.configure(MLX90393Settings(rate_hz=200.0))
+        assert mag.settings == PAPER and mag.rate_hz == 100.0
+        before = mag.read(timeout=2.0).seq
+        assert mag.read(timeout=2.0).seq == before + 1

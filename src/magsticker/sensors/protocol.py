@@ -28,7 +28,7 @@ from __future__ import annotations
 import binascii
 import collections
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -312,6 +312,29 @@ def _parse_reply(buf, pos: int) -> Reply | None:
         return None
     v = _REPLY.unpack_from(buf, pos + 2)
     return Reply(v[1], v[2], v[3], v[4], v[5], v[6])
+
+
+def check_command(cmd: Command) -> tuple[int, MLX90393Settings | None]:
+    """What a device owes ``cmd`` by the chip model's rules (:func:`mlx90393.validate`):
+    ``(APPLIED, the settings at the asked rate)`` (back to back: the fastest the settings
+    allow), or ``(the refusal status, None)``."""
+    if cmd.status != APPLIED:
+        return cmd.status, None
+    try:
+        s = decode_settings(cmd.settings_raw)
+    except ConfigError:
+        raw = cmd.settings_raw
+        try:  # the same bytes with an always-allowed filter: was the DIG_FILT/OSR pair the fault?
+            decode_settings(bytes([raw[0], raw[1], raw[2] | 7 << 2, raw[3]]))
+        except ConfigError:
+            return BAD_SETTINGS, None
+        return BAD_FILTER, None
+    if cmd.rate_mhz == 0:
+        return APPLIED, s
+    try:
+        return APPLIED, replace(s, rate_hz=cmd.rate_mhz / 1e3)
+    except ConfigError:
+        return BAD_RATE, None
 
 
 class CommandDecoder:
@@ -726,7 +749,7 @@ __all__ = [
     "SYNC", "VERSION", "STATUS_ERROR", "Reading", "Frame", "FrameError", "FrameDecoder",
     "CMD_SYNC", "REPLY_SYNC", "CMD_SET_SETTINGS", "APPLIED", "BAD_CRC", "BAD_COMMAND", "BAD_SETTINGS",
     "BAD_FILTER", "BAD_RATE", "CHIP_FAILED", "REPLY_STATUS", "Command", "Reply", "CommandDecoder",
-    "encode_set_settings", "encode_reply", "decode_reply", "rate_to_mhz",
+    "check_command", "encode_set_settings", "encode_reply", "decode_reply", "rate_to_mhz",
     "DecoderStats", "encode_frame", "decode_frame", "encode_settings", "decode_settings",
     "frame_length", "crc16", "frame_to_sample", "frames_to_samples", "sample_readings", "TextLineDecoder",
     "TextRecord", "TextStats", "text_record_to_sample",

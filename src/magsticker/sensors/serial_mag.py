@@ -6,6 +6,11 @@ the decoder (binary frames, or the authors' text lines) into a ring buffer and k
 newest sample behind a lock, stamped on arrival with the monotonic clock shared with the
 arm. If the port vanishes (cable pulled) the thread reopens it until it reappears. An
 exception in the thread is stored and raised to the caller on every call after it.
+
+:meth:`SerialMagnetometer.configure` switches the chip's settings while it streams: it
+writes a SET-SETTINGS command (docs/protocol.md "Commands") and waits for the device's
+reply, which comes between the last frame measured with the old settings and the first
+measured with the new ones. ``settings`` also follows the settings the frames carry.
 """
 
 from __future__ import annotations
@@ -23,7 +28,10 @@ from ..errors import SensorError
 from .base import Magnetometer, Sample, SensorStats
 from .clock_map import DeviceClockMapper
 from .mlx90393 import MLX90393Settings
-from .protocol import FrameDecoder, TextLineDecoder, decode_settings, frames_to_samples, text_record_to_sample
+from .protocol import (
+    FrameDecoder, Reply, TextLineDecoder, decode_settings, encode_set_settings, frames_to_samples,
+    text_record_to_sample,
+)
 
 FORMATS = ("auto", "binary", "text")
 
@@ -49,7 +57,10 @@ class SerialMagnetometer(Magnetometer):
         reconnect: reopen the port after it vanishes; if False, the loss is an error.
         reconnect_interval: wait between attempts to reopen, s.
         text_settings: chip settings behind a text stream (for its saturation flag).
-        rate_hz: nominal sample rate, Hz.
+        rate_hz: nominal sample rate, Hz (the confirmed one after :meth:`configure`).
+
+    ``settings`` is the chip settings of the newest frames (None before the first), with
+    ``rate_hz`` as their rate; for a text stream, ``text_settings``.
     """
 
     def __init__(self, url: str, baudrate: int = 115200, format: str = "auto", buffer: int = 4096,
@@ -78,6 +89,13 @@ class SerialMagnetometer(Magnetometer):
         self._port: serial.SerialBase | None = None
         self._text_seq = 0
         self.connected_since = float("nan")  #: s, when the port was last (re)opened
+        self.settings = text_settings
+        self._settings_raw: bytes | None = None  # the settings bytes of the newest frames
+        self._token = 0  # of the last command sent
+        self._pending: int | None = None  # token of the command configure() waits for
+        self._reply: Reply | None = None
+        self._fresh_from = 0  # stats.received when the awaited command was applied
+        self.stray_replies = 0  #: replies to no pending command (late, or to another host)
 
     # ------------------------------------------------------------ lifecycle
     def connect(self) -> None:
@@ -157,8 +175,15 @@ class SerialMagnetometer(Magnetometer):
     def _ingest(self, data: bytes, t: float) -> None:
         fmt = self.format
         if fmt in ("auto", "binary"):
-            frames = self._binary.feed(data)
-            if frames and fmt == "auto":
+            frames: list = []
+            for item in self._binary.feed_all(data):
+                if type(item) is Reply:  # the frames before it were measured with the old settings
+                    self._ingest_frames(frames, t)
+                    self._on_reply(item)
+                    frames = []
+                else:
+                    frames.append(item)
+            if self._binary.stats.frames and fmt == "auto":
                 self.format = "binary"
             self._ingest_frames(frames, t)
         if fmt in ("auto", "text"):
@@ -183,7 +208,32 @@ class SerialMagnetometer(Magnetometer):
                 out.append(replace(smp, t_measured=self._clock_map.measured_at(f.device_time_us * 1e-6, conv)))
             self._ingest_samples(out)
         with self._cond:
+            if frames and frames[-1].settings_raw != self._settings_raw:
+                self._track(frames[-1].settings_raw)
             self._sync_stats()
+
+    def _track(self, raw: bytes, rate_hz: float | None = None) -> None:
+        """``settings`` from a frame's settings bytes: at ``rate_hz`` (a reply's), else at the
+        nominal rate, at most what the settings allow. Call with the lock held."""
+        s = decode_settings(raw)
+        rate = self.rate_hz if rate_hz is None else rate_hz
+        self.settings = replace(s, rate_hz=min(rate, s.max_rate_hz))
+        self.rate_hz = self.settings.rate_hz
+        self._settings_raw = raw
+
+    def _on_reply(self, reply: Reply) -> None:
+        with self._cond:
+            if reply.applied:
+                self._track(reply.settings_raw, reply.rate_hz)
+            if reply.token != self._pending or self._reply is not None:
+                self.stray_replies += 1
+                return
+            self._reply = reply
+            if reply.applied:  # everything buffered was measured before the switch
+                self._ring.clear()
+                self._latest = None
+                self._fresh_from = self._stats.received
+            self._cond.notify_all()
 
     def _ingest_samples(self, samples: list[Sample]) -> None:
         with self._cond:
@@ -240,6 +290,79 @@ class SerialMagnetometer(Magnetometer):
         with self._cond:
             self._check()
             return self._latest
+
+    def configure(self, settings: MLX90393Settings, timeout: float = 1.0) -> None:
+        """Switch the chip to ``settings`` (and ``settings.rate_hz``) while it streams.
+
+        Sends SET-SETTINGS (docs/protocol.md "Commands"; the device's temperature
+        oversampling OSR2 is kept) and waits up to ``timeout`` s in all for the reply and
+        the first sample measured with the new settings. On return ``settings`` is
+        ``settings`` and ``rate_hz`` its rate; the samples measured before the switch and
+        not yet read are discarded (they count as read). :class:`SensorError`, the old
+        settings staying, if the stream is the authors' text format (no commands), the
+        device refuses (saying why), or no reply comes (firmware without commands).
+        """
+        if not isinstance(settings, MLX90393Settings):
+            raise SensorError(f"configure takes MLX90393Settings; instead received {settings!r}")
+        if settings.temperature_compensation:
+            raise SensorError("the firmware runs the chip with TCMP_EN 0; temperature_compensation "
+                              "cannot be switched on from the host")
+        end = time.monotonic() + timeout
+        with self._cond:
+            self._cond.wait_for(lambda: self.format != "auto" or self._error is not None, timeout)
+            self._check()
+            if self.format == "text":
+                raise SensorError(
+                    f"{self.url!r} streams the authors' text lines, which carry no commands: its "
+                    "chip settings cannot be changed from the host (flash this repository's "
+                    "firmware/, binary format, to switch them while streaming)")
+            if self.format == "auto":
+                raise SensorError(f"nothing decodable arrived from {self.url!r} within {timeout:g} s: "
+                                  "cannot send settings to a device that does not stream")
+            self._token = self._token % 255 + 1
+            self._pending, self._reply = self._token, None
+            raw = self._settings_raw
+            frames0 = self._binary.stats.frames
+            port = self._port
+        try:
+            if port is None:
+                raise serial.SerialException("the port is gone, reopening")
+            port.write(encode_set_settings(settings, self._token, osr2=raw[2] >> 5 & 3 if raw else 0))
+            port.flush()
+            with self._cond:
+                self._cond.wait_for(lambda: self._reply is not None or self._error is not None,
+                                    max(end - time.monotonic(), 0.0))
+                self._check()
+                reply = self._reply
+                if reply is None:
+                    raise SensorError(self._no_reply(timeout, self._binary.stats.frames - frames0))
+                if not reply.applied:
+                    raise SensorError(f"{self.url!r} refused {settings.describe()}: {reply.reason}; "
+                                      f"it keeps {self.settings.describe() if self.settings else 'its settings'}")
+                # _on_reply tracked what the device confirmed; it is what was asked, up to the
+                # mHz of the rate on the wire: keep the caller's exact value
+                if (replace(self.settings, rate_hz=settings.rate_hz) == settings
+                        and abs(self.rate_hz - settings.rate_hz) < 1e-3):
+                    self.settings, self.rate_hz = settings, settings.rate_hz
+                if not self._cond.wait_for(lambda: self._stats.received > self._fresh_from
+                                           or self._error is not None, max(end - time.monotonic(), 0.0)):
+                    raise SensorError(f"{self.url!r} applied {settings.describe()} but sent no sample "
+                                      f"with them within {timeout:g} s")
+                self._check()
+        except (serial.SerialException, OSError) as e:
+            raise SensorError(f"cannot send settings to {self.url!r}: {e}") from e
+        finally:
+            with self._cond:
+                self._pending = None
+
+    def _no_reply(self, timeout: float, frames: int) -> str:
+        if frames:
+            return (f"no reply to the settings command from {self.url!r} within {timeout:g} s while "
+                    f"{frames} frames arrived: its firmware does not take commands (older than "
+                    "magsticker-fw 1.1); reflash firmware/ (firmware/README.md). The settings are "
+                    "unchanged")
+        return (f"no reply to the settings command and no frame from {self.url!r} within "
+                f"{timeout:g} s: is the device still streaming?")
 
     @property
     def stats(self) -> SensorStats:

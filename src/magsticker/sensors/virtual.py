@@ -6,6 +6,10 @@ else. Any serial client (``SerialMagnetometer``, ``miniterm``, a C program) open
 ``device.port`` as if it were ``/dev/ttyACM0``. The field comes from a ``sample_source``
 callable, quantized through the chip model, so the host sees what the chip would report.
 ``magsticker sim sensor SCENE`` runs one and prints ``port: PATH`` first.
+
+Like the firmware, it reads SET-SETTINGS commands (docs/protocol.md "Commands") from the
+port between two frames and obeys them: new chip settings and rate from the next frame
+on, announced by a reply just before it.
 """
 
 from __future__ import annotations
@@ -25,7 +29,10 @@ import numpy as np
 
 from ..errors import SensorError
 from .mlx90393 import MLX90393Settings
-from .protocol import encode_frame, sample_readings
+from .protocol import (
+    CommandDecoder, check_command, encode_frame, encode_reply, encode_settings, rate_to_mhz,
+    sample_readings,
+)
 
 SampleSource = Callable[[float], object]
 
@@ -65,14 +72,19 @@ class VirtualSensorDevice:
         clock: monotonic clock, s.
         tx_buffer: bytes the device may queue when nobody reads; beyond it frames are
             dropped (their seq numbers still advance, so the host counts them).
+        commands: obey the host's commands; False plays firmware older than commands
+            (it never reads the port).
 
-    The rate is not checked against the chip's conversion time, so transport stress
-    tests can run faster than a real chip (1 kHz); the frames carry ``settings``.
+    The rate given here is not checked against the chip's conversion time, so transport
+    stress tests can run faster than a real chip (1 kHz); the frames carry ``settings``.
+    A command is checked by the chip model (a rate up to 1 / conversion time).
+    ``settings`` and ``rate_hz`` are the ones in effect.
     """
 
     def __init__(self, sample_source: SampleSource, rate_hz: float = 100.0,
                  settings: MLX90393Settings | None = None, link: str | None = None,
-                 clock: Callable[[], float] = time.monotonic, tx_buffer: int = 1 << 16):
+                 clock: Callable[[], float] = time.monotonic, tx_buffer: int = 1 << 16,
+                 commands: bool = True):
         if not rate_hz > 0:
             raise SensorError(f"virtual sensor rate_hz must be > 0 Hz; instead received {rate_hz!r}")
         self.source, self.rate_hz = sample_source, float(rate_hz)
@@ -80,6 +92,9 @@ class VirtualSensorDevice:
         self.link, self._clock, self._tx_buffer = link, clock, tx_buffer
         self._master = self._slave = -1
         self._pending = bytearray()
+        self.commands = commands
+        self._commands = CommandDecoder()
+        self.replies: list[bytes] = []  #: every reply sent, in order
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.seq = 0
@@ -154,19 +169,43 @@ class VirtualSensorDevice:
 
     # ------------------------------------------------------------ writer
     def _run(self) -> None:
-        period = 1.0 / self.rate_hz
         t0 = self.t0 = self._clock()
-        k = 0
+        base, k = t0, 0  # frame k of the current schedule is due at base + k / rate
         try:
             while not self._stop.is_set():
-                due = t0 + k * period
+                due = base + k / self.rate_hz
                 wait = due - self._clock()
                 if wait > 0 and self._stop.wait(wait):
                     break
-                self._emit(k * period)
+                if self.commands and self.obey_commands():  # a new schedule from now
+                    base, k = max(due, self._clock()), 0
+                    due = base
+                self._emit(due - t0)
                 k += 1
         except BaseException as e:  # noqa: BLE001 - kept for the owner to inspect
             self.error = e
+
+    def read_host(self, limit: int = 4096) -> bytes:
+        """What the host wrote to the port since the last call, without waiting."""
+        try:
+            return os.read(self._master, limit)
+        except OSError:  # nothing there (EAGAIN), or the host side is closed (EIO)
+            return b""
+
+    def obey_commands(self) -> bool:
+        """Apply the commands that arrived (call it between two frames); True if the
+        settings changed. Each command is answered before the next frame."""
+        changed = False
+        for cmd in self._commands.feed(self.read_host()):
+            status, new = check_command(cmd)
+            if new is not None:
+                self.settings, self.rate_hz, changed = new, new.rate_hz, True
+            reply = encode_reply(cmd.command, cmd.token, status, encode_settings(self.settings),
+                                 rate_to_mhz(self.rate_hz), self.seq)
+            self.replies.append(reply)
+            self._pending += reply  # never dropped: the host waits for it
+            self._flush()
+        return changed
 
     def _emit(self, t: float) -> None:
         field, temp, ref, ref_temp, status = _unpack(self.source(t))
@@ -177,8 +216,8 @@ class VirtualSensorDevice:
         self.queue_frame(frame)
 
     def queue_frame(self, frame: bytes) -> bool:
-        """Queue one encoded frame for the port (a subclass's writer loop calls this);
-        False if the tx buffer is full and the frame was dropped (and counted)."""
+        """Queue one encoded frame (or reply) for the port (a subclass's writer loop calls
+        this); False if the tx buffer is full and it was dropped (and counted)."""
         if len(self._pending) + len(frame) > self._tx_buffer:
             self.frames_dropped += 1
             return False

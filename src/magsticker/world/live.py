@@ -254,16 +254,29 @@ class _Stopped(Exception):
 
 
 class _PtyChannel:
-    """The firmware's ``usb_cdc.data``: frames go into the device's pty."""
+    """The firmware's ``usb_cdc.data``: frames go into the device's pty, and what the host
+    writes to the pty comes back through ``in_waiting`` and ``read`` (the firmware's
+    commands)."""
 
     def __init__(self, device: "FirmwareSensorDevice"):
         self.device = device
+        self._rx = bytearray()
 
     def write(self, buf) -> int:
         if self.device._stop.is_set():
             raise _Stopped
         self.device.queue_frame(bytes(buf))
         return len(buf)
+
+    @property
+    def in_waiting(self) -> int:
+        self._rx += self.device.read_host()
+        return len(self._rx)
+
+    def read(self, n: int) -> bytes:
+        out = bytes(self._rx[:n])
+        del self._rx[:n]
+        return out
 
 
 class FirmwareSensorDevice(VirtualSensorDevice):
@@ -306,15 +319,17 @@ class FirmwareSensorDevice(VirtualSensorDevice):
 
 def model_device(world: LiveWorld, rate_hz: float | None = None, seed: int | None = None,
                  link: str | None = None) -> VirtualSensorDevice:
-    """A chip-model virtual sensor (no firmware): the field plus the settings' noise,
-    quantized into protocol v1 frames by :class:`VirtualSensorDevice`."""
+    """A chip-model virtual sensor (no firmware): the field plus the noise of the settings
+    in effect (they change with the host's commands), quantized into protocol v1 frames by
+    :class:`VirtualSensorDevice`."""
     s = world.settings
     rng = np.random.default_rng([world.scene.seed if seed is None else seed, 0x11FE])
     holder = {}
 
     def source(t_device: float):
-        t = holder["device"].t0 + t_device
-        return world.chip_field(t) + rng.standard_normal(3) * s.noise_sd, world.temperature
+        dev = holder["device"]
+        t = dev.t0 + t_device
+        return world.chip_field(t) + rng.standard_normal(3) * dev.settings.noise_sd, world.temperature
 
     world.warm_up()
     dev = VirtualSensorDevice(source, rate_hz=s.rate_hz if rate_hz is None else rate_hz,
