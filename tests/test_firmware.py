@@ -525,3 +525,41 @@ def test_host_decoder_counts_replies_not_garbage(tmp_path):
     assert [f.seq for f in old.feed(run.data)] == [f["seq"] for f in frames]
     assert all(type(f) is Frame for f in old.feed(b"")) and len(old.replies) == 2
     assert old.stats.garbage_bytes == 0
+
+
+def test_a_chip_refusing_the_new_registers_gets_the_old_ones_back(tmp_path):
+    """The fingertip takes the new settings, the reference then fails to answer once: the
+    reply says so (status 6) and both chips, and the frames, keep the old settings."""
+    clock, buses, (tip, ref) = world(reference="same")
+    real_write, failed = ref.write, []
+
+    def flaky_write(data):
+        if clock.now() > 1.2 and not failed and data[0] == 0x60:  # the first register write
+            failed.append(clock.now())
+            raise OSError(5, "I2C NACK")
+        real_write(data)
+
+    ref.write = flaky_write
+    run = run_firmware(tmp_path, sim_time(clock, budget=1.6), clock, buses,
+                       config={"reference_address": 13}, host=[(1.2, set_settings(4, osr=1))])
+    replies = []
+    frames = decode(run.data, replies)
+    assert failed and [(r["token"], r["status"]) for r in replies] == [(4, 6)]
+    assert replies[0]["settings"] == bytes([7, 0, 4 << 2, 0xC])
+    assert conf(tip) == conf(ref) == (7, (0, 0, 0), 0, 4, 0, 0xC)
+    assert all(f["settings"]["osr"] == 0 for f in frames) and len(frames) >= 55
+    assert [f["seq"] for f in frames] == list(range(len(frames)))
+    check_against_truth(frames, tip, 0)
+    check_against_truth(frames, ref, 1)
+
+
+def test_commands_work_on_the_console_port_without_boot_py(tmp_path):
+    """Without the data port the frames (and so the replies) share the console port; the
+    firmware reads its commands there."""
+    clock, buses, (tip,) = world()
+    run = run_firmware(tmp_path, sim_time(clock, budget=1.4), clock, buses, config=None,
+                       data_channel=False, host=[(1.2, set_settings(2, osr=1))])
+    replies = []
+    frames = decode(run.console, replies)
+    assert [(r["token"], r["status"]) for r in replies] == [(2, 0)] and run.printed == ""
+    assert frames[-1]["settings"]["osr"] == 1 and conf(tip)[2] == 1
