@@ -147,8 +147,7 @@ def test_configure_over_the_pty_switches_the_chip_and_its_noise(device, scene):
         f = decode_conf(device.chip.registers)
         assert (f["osr"], f["dig_filt"], f["gain_sel"]) == (1, 4, 7)
         assert device.chip.history[-1].settings == replace(HOVER, rate_hz=1e-3)
-    else:
-        assert device.settings == HOVER
+    assert device.settings == HOVER and device.rate_hz == 100.0
 
 
 def test_the_firmware_refuses_a_rate_its_loop_cannot_keep(scene):

@@ -308,6 +308,7 @@ class SerialMagnetometer(Magnetometer):
             raise SensorError("the firmware runs the chip with TCMP_EN 0; temperature_compensation "
                               "cannot be switched on from the host")
         end = time.monotonic() + timeout
+        self._check()
         with self._cond:
             self._cond.wait_for(lambda: self.format != "auto" or self._error is not None, timeout)
             self._check()

@@ -36,7 +36,7 @@ import math
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Protocol
 
@@ -48,6 +48,7 @@ from ..robots.franky_arm import PoseRing
 from ..robots.pose import Pose, facing_rotation
 from ..sensors.emulator import EmulatedI2CBus, MLX90393Emulator
 from ..sensors.mlx90393 import MLX90393Settings
+from ..sensors.protocol import REPLY_SYNC, decode_reply, decode_settings
 from ..sensors.virtual import VirtualSensorDevice
 from .fast import FastWorld
 from .scene import Scene
@@ -265,7 +266,10 @@ class _PtyChannel:
     def write(self, buf) -> int:
         if self.device._stop.is_set():
             raise _Stopped
-        self.device.queue_frame(bytes(buf))
+        data = bytes(buf)
+        if data[:2] == REPLY_SYNC:  # the firmware answered a command
+            self.device.note_reply(data)
+        self.device.queue_frame(data)
         return len(buf)
 
     @property
@@ -289,7 +293,8 @@ class FirmwareSensorDevice(VirtualSensorDevice):
         link: optional symlink to the pty (see :class:`VirtualSensorDevice`).
         firmware_dir: folder holding ``magsticker_fw`` (the checkout's ``firmware/``).
 
-    :attr:`chip` is the emulator (its ``history`` holds every conversion).
+    :attr:`chip` is the emulator (its ``history`` holds every conversion). The firmware
+    itself answers the host's commands; ``settings`` and ``rate_hz`` follow its replies.
     """
 
     def __init__(self, world: LiveWorld, rate_hz: float | None = None, seed: int | None = None,
@@ -302,6 +307,14 @@ class FirmwareSensorDevice(VirtualSensorDevice):
         seed = world.scene.seed if seed is None else seed
         self.chip = MLX90393Emulator(world.chip_field, 0x0C, clock=MonotonicClock(),
                                      temperature_C=world.temperature, seed=seed, history=1000)
+
+    def note_reply(self, data: bytes) -> None:
+        """Keep the firmware's reply; applied settings become ``settings`` / ``rate_hz``."""
+        reply = decode_reply(data)
+        self.replies.append(data)
+        if reply.applied:
+            self.rate_hz = reply.rate_hz
+            self.settings = replace(decode_settings(reply.settings_raw), rate_hz=self.rate_hz)
 
     def _run(self) -> None:
         _config, chip_mod, main = self._fw
