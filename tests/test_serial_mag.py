@@ -341,7 +341,8 @@ def test_settings_follow_the_frames_and_replies_on_loop():
         mag.transport.write(encode_frame(1, 10_000, other, readings))
         mag.read(timeout=2.0)
         assert mag.settings == replace_rate(other, mag.settings.rate_hz)
-        assert mag.rate_hz == pytest.approx(other.max_rate_hz)  # 100 Hz nominal, at most the chip's
+        # the nominal 100 Hz stays; the settings' rate is at most what the chip allows
+        assert mag.rate_hz == 100.0 and mag.settings.rate_hz == pytest.approx(other.max_rate_hz)
         mag.transport.write(encode_reply(1, 77, BAD_FILTER, encode_settings(other), 10_000, 2))
         assert wait_until(lambda: mag.stray_replies == 1)
         assert mag.stats.garbage_bytes == 0

@@ -213,12 +213,13 @@ class SerialMagnetometer(Magnetometer):
             self._sync_stats()
 
     def _track(self, raw: bytes, rate_hz: float | None = None) -> None:
-        """``settings`` from a frame's settings bytes: at ``rate_hz`` (a reply's), else at the
-        nominal rate, at most what the settings allow. Call with the lock held."""
+        """``settings`` from a frame's settings bytes: at ``rate_hz`` (a reply's, which
+        becomes ``rate_hz`` too), else at the nominal rate, at most what the settings
+        allow. Call with the lock held."""
         s = decode_settings(raw)
-        rate = self.rate_hz if rate_hz is None else rate_hz
-        self.settings = replace(s, rate_hz=min(rate, s.max_rate_hz))
-        self.rate_hz = self.settings.rate_hz
+        if rate_hz is not None:
+            self.rate_hz = rate_hz
+        self.settings = replace(s, rate_hz=min(self.rate_hz, s.max_rate_hz))
         self._settings_raw = raw
 
     def _on_reply(self, reply: Reply) -> None:
@@ -320,15 +321,15 @@ class SerialMagnetometer(Magnetometer):
             if self.format == "auto":
                 raise SensorError(f"nothing decodable arrived from {self.url!r} within {timeout:g} s: "
                                   "cannot send settings to a device that does not stream")
-            self._token = self._token % 255 + 1
-            self._pending, self._reply = self._token, None
+            self._token = token = self._token % 255 + 1
+            self._pending, self._reply = token, None
             raw = self._settings_raw
             frames0 = self._binary.stats.frames
             port = self._port
         try:
             if port is None:
                 raise serial.SerialException("the port is gone, reopening")
-            port.write(encode_set_settings(settings, self._token, osr2=raw[2] >> 5 & 3 if raw else 0))
+            port.write(encode_set_settings(settings, token, osr2=raw[2] >> 5 & 3 if raw else 0))
             port.flush()
             with self._cond:
                 self._cond.wait_for(lambda: self._reply is not None or self._error is not None,
