@@ -36,7 +36,7 @@ import math
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Protocol
 
@@ -48,6 +48,7 @@ from ..robots.franky_arm import PoseRing
 from ..robots.pose import Pose, facing_rotation
 from ..sensors.emulator import EmulatedI2CBus, MLX90393Emulator
 from ..sensors.mlx90393 import MLX90393Settings
+from ..sensors.protocol import REPLY_SYNC, decode_reply, decode_settings
 from ..sensors.virtual import VirtualSensorDevice
 from .fast import FastWorld
 from .scene import Scene
@@ -254,16 +255,32 @@ class _Stopped(Exception):
 
 
 class _PtyChannel:
-    """The firmware's ``usb_cdc.data``: frames go into the device's pty."""
+    """The firmware's ``usb_cdc.data``: frames go into the device's pty, and what the host
+    writes to the pty comes back through ``in_waiting`` and ``read`` (the firmware's
+    commands)."""
 
     def __init__(self, device: "FirmwareSensorDevice"):
         self.device = device
+        self._rx = bytearray()
 
     def write(self, buf) -> int:
         if self.device._stop.is_set():
             raise _Stopped
-        self.device.queue_frame(bytes(buf))
+        data = bytes(buf)
+        if data[:2] == REPLY_SYNC:  # the firmware answered a command
+            self.device.note_reply(data)
+        self.device.queue_frame(data)
         return len(buf)
+
+    @property
+    def in_waiting(self) -> int:
+        self._rx += self.device.read_host()
+        return len(self._rx)
+
+    def read(self, n: int) -> bytes:
+        out = bytes(self._rx[:n])
+        del self._rx[:n]
+        return out
 
 
 class FirmwareSensorDevice(VirtualSensorDevice):
@@ -276,7 +293,8 @@ class FirmwareSensorDevice(VirtualSensorDevice):
         link: optional symlink to the pty (see :class:`VirtualSensorDevice`).
         firmware_dir: folder holding ``magsticker_fw`` (the checkout's ``firmware/``).
 
-    :attr:`chip` is the emulator (its ``history`` holds every conversion).
+    :attr:`chip` is the emulator (its ``history`` holds every conversion). The firmware
+    itself answers the host's commands; ``settings`` and ``rate_hz`` follow its replies.
     """
 
     def __init__(self, world: LiveWorld, rate_hz: float | None = None, seed: int | None = None,
@@ -289,6 +307,14 @@ class FirmwareSensorDevice(VirtualSensorDevice):
         seed = world.scene.seed if seed is None else seed
         self.chip = MLX90393Emulator(world.chip_field, 0x0C, clock=MonotonicClock(),
                                      temperature_C=world.temperature, seed=seed, history=1000)
+
+    def note_reply(self, data: bytes) -> None:
+        """Keep the firmware's reply; applied settings become ``settings`` / ``rate_hz``."""
+        reply = decode_reply(data)
+        self.replies.append(data)
+        if reply.applied:
+            self.rate_hz = reply.rate_hz
+            self.settings = replace(decode_settings(reply.settings_raw), rate_hz=self.rate_hz)
 
     def _run(self) -> None:
         _config, chip_mod, main = self._fw
@@ -306,15 +332,17 @@ class FirmwareSensorDevice(VirtualSensorDevice):
 
 def model_device(world: LiveWorld, rate_hz: float | None = None, seed: int | None = None,
                  link: str | None = None) -> VirtualSensorDevice:
-    """A chip-model virtual sensor (no firmware): the field plus the settings' noise,
-    quantized into protocol v1 frames by :class:`VirtualSensorDevice`."""
+    """A chip-model virtual sensor (no firmware): the field plus the noise of the settings
+    in effect (they change with the host's commands), quantized into protocol v1 frames by
+    :class:`VirtualSensorDevice`."""
     s = world.settings
     rng = np.random.default_rng([world.scene.seed if seed is None else seed, 0x11FE])
     holder = {}
 
     def source(t_device: float):
-        t = holder["device"].t0 + t_device
-        return world.chip_field(t) + rng.standard_normal(3) * s.noise_sd, world.temperature
+        dev = holder["device"]
+        t = dev.t0 + t_device
+        return world.chip_field(t) + rng.standard_normal(3) * dev.settings.noise_sd, world.temperature
 
     world.warm_up()
     dev = VirtualSensorDevice(source, rate_hz=s.rate_hz if rate_hz is None else rate_hz,
