@@ -376,3 +376,25 @@ def test_a_refusal_is_a_sensor_error_naming_why_and_nothing_changes():
         assert mag.settings == PAPER and mag.rate_hz == 100.0
         before = mag.read(timeout=2.0).seq
         assert mag.read(timeout=2.0).seq == before + 1
+
+
+def test_record_switches_the_settings_first_from_the_command_line(tmp_path, capsys):
+    """``magsticker record --set osr=1 dig_filt=4``: the device streams the new settings
+    before the first recorded sample; a key the chip has not, or a forbidden pair, is an
+    error naming it, and nothing is recorded."""
+    from magsticker.cli import main
+
+    with VirtualSensorDevice(constant_source(FIELD), rate_hz=100) as dev:
+        out = tmp_path / "quiet.mcap"
+        assert main(["record", "--port", dev.port, "--out", str(out), "--duration", "0.3",
+                     "--set", "osr=1", "dig_filt=4"]) == 0
+        printed = capsys.readouterr().out
+        assert "settings: GAIN_SEL=7 RES=0 OSR=1 DIG_FILT=4" in printed and out.exists()
+        assert dev.settings.oversampling == 1 and dev.settings.digital_filter == 4
+        for bad, words in ((["osr=1", "filter=4"], "KEY one of gain_sel"), (["osr=x"], "'x' is not a number"),
+                           (["osr=0", "dig_filt=1"], "not allowed")):
+            assert main(["record", "--port", dev.port, "--out", str(tmp_path / "bad.mcap"),
+                         "--duration", "0.3", "--set", *bad]) == 2
+            assert words in capsys.readouterr().err
+            assert not (tmp_path / "bad.mcap").exists()
+        assert dev.settings.oversampling == 1

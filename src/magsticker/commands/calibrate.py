@@ -13,6 +13,9 @@ def register(sub) -> None:
     ft.add_argument("--out", default="fingertip.json", help="calibration file to write")
     ft.add_argument("--force", action="store_true", help="replace a better existing calibration")
     ft.add_argument("--seed", type=int, default=0, help="trial seed of the simulated run")
+    ft.add_argument("--hover-settings", choices=("quiet", "streamed"), default="quiet",
+                    help="chip settings of the still hover: the quietest its rate allows, switched "
+                         "back afterwards (default), or as it streams")
     ft.set_defaults(func=cmd_fingertip)
 
 
@@ -30,12 +33,14 @@ def cmd_fingertip(args) -> int:
     world.arm.move_to(spec.center + spec.normal * 0.01)
     prog, cb = _progress("fingertip calibration")
     with prog:
-        cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec), progress=cb)
+        cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec), progress=cb,
+                                  hover_settings=None if args.hover_settings == "streamed" else "quiet")
     print(f"chip offset in the pad frame: {np.round(cal.offset / MM, 3).tolist()} mm "
           f"(sd {np.round(cal.offset_sd / MM, 3).tolist()})")
     print(f"chip tilt (rotation vector): {np.round(cal.tilt / DEG, 2).tolist()} deg "
           f"(sd {np.round(cal.tilt_sd / DEG, 2).tolist()})")
-    print(f"residual {cal.residual_rms * 1e6:.2f} uT RMS; {cal.motion_time:.1f} s of arm motion")
+    print(f"residual {cal.residual_rms * 1e6:.2f} uT RMS; {cal.motion_time:.1f} s of arm motion; "
+          f"hover at {cal.hover_settings}")
     off, tilt = true_fingertip(world)
     print(f"simulation truth: offset {np.round(off / MM, 3).tolist()} mm, tilt {np.round(tilt / DEG, 2).tolist()} deg")
     p = cal.save(args.out, force=args.force)

@@ -40,6 +40,7 @@ def register(sub) -> None:
     st.add_argument("--port", required=True, help="pyserial URL (/dev/ttyACM0, a 'sim sensor' port...)")
     st.add_argument("--baud", type=int, default=115200)
     st.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
+    _settings_option(st)
     st.set_defaults(func=cmd_stream)
 
     rec = sub.add_parser("record", help="record a sensor port to MCAP")
@@ -47,7 +48,29 @@ def register(sub) -> None:
     rec.add_argument("--out", required=True, help="output .mcap file")
     rec.add_argument("--baud", type=int, default=115200)
     rec.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
+    _settings_option(rec)
     rec.set_defaults(func=cmd_record)
+
+
+def _settings_option(p) -> None:
+    p.add_argument("--set", nargs="+", metavar="KEY=VALUE", default=[],
+                   help="switch the chip's settings first (firmware 1.1 or later; docs/protocol.md): "
+                        "gain_sel, res, osr, dig_filt, rate_hz, e.g. --set osr=1 dig_filt=4")
+
+
+def _apply_settings(mag, pairs, timeout: float = 2.0) -> None:
+    """Switch ``mag`` to its current settings with ``pairs`` changed, once the first frame
+    has told what they are; prints what it now streams."""
+    from ..errors import SensorError
+    from ..sensors.mlx90393 import settings_with
+
+    if not pairs:
+        return
+    mag.read(timeout=timeout)
+    if mag.settings is None:
+        raise SensorError(f"{mag.url!r} does not say its chip settings (a text stream?): cannot change them")
+    mag.configure(settings_with(mag.settings, pairs), timeout=timeout)
+    print(f"settings: {mag.settings.describe()}", flush=True)
 
 
 def _common(p) -> None:
@@ -151,6 +174,7 @@ def cmd_stream(args) -> int:
     from ..sensors.stream_view import run_stream
 
     with SerialMagnetometer(args.port, baudrate=args.baud) as mag:
+        _apply_settings(mag, args.set)
         stats = run_stream(mag, duration=args.duration)
     print(f"received {stats.received}, dropped {stats.dropped}, corrupt {stats.corrupt}, "
           f"overflowed {stats.overflowed}, reconnects {stats.reconnects}")
@@ -162,6 +186,7 @@ def cmd_record(args) -> int:
     from ..sensors.serial_mag import SerialMagnetometer
 
     with SerialMagnetometer(args.port, baudrate=args.baud) as mag:
+        _apply_settings(mag, args.set)
         stats = record(mag, args.out, duration=args.duration, metadata={"port": args.port})
     print(f"wrote {args.out}: {stats.received} samples, dropped {stats.dropped}, "
           f"corrupt {stats.corrupt}")

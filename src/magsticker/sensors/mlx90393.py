@@ -177,6 +177,35 @@ def quietest_at_rate(s: MLX90393Settings, busy: float = 0.8) -> MLX90393Settings
     return best
 
 
+#: the keys `settings_with` takes, and the field each sets
+SETTING_KEYS = {"gain_sel": "gain_sel", "res": "resolution", "osr": "oversampling",
+                "dig_filt": "digital_filter", "rate_hz": "rate_hz"}
+
+
+def settings_with(base: MLX90393Settings, pairs) -> MLX90393Settings:
+    """``base`` with ``pairs`` ("key=value" strings, as on a command line: gain_sel, res
+    (one value or x,y,z), osr, dig_filt, rate_hz) changed; :class:`ConfigError` naming the
+    pair for an unknown key, a value that is not a number, or settings the chip forbids."""
+    change = {}
+    for pair in pairs:
+        key, eq, value = str(pair).partition("=")
+        key = key.strip().lower()
+        if not eq or key not in SETTING_KEYS:
+            raise ConfigError(f"chip setting {pair!r} must be KEY=VALUE with KEY one of "
+                              f"{', '.join(SETTING_KEYS)}")
+        try:
+            if key == "rate_hz":
+                v = float(value)
+            elif key == "res" and "," in value:
+                v = tuple(int(x) for x in value.split(","))
+            else:
+                v = int(value)
+        except ValueError:
+            raise ConfigError(f"chip setting {pair!r}: {value!r} is not a number") from None
+        change[SETTING_KEYS[key]] = v
+    return replace(base, **change)
+
+
 def quantize(field: np.ndarray, settings: MLX90393Settings) -> tuple[np.ndarray, np.ndarray]:
     """Field (N, 3) T -> (counts (N, 3) int, saturated (N, 3) bool).
 
