@@ -62,7 +62,7 @@ def test_recovers_remanence_with_uncertainty(registered):
     assert 0 < reg.remanence_sd < 0.01 * truth
     assert reg.model in [c[0] for c in S.CANDIDATES] and set(reg.heldout_rms) == {c[0] for c in S.CANDIDATES}
     assert abs(np.mean(reg.layers) - 1) < 1e-9 and np.all((reg.layers > 0.2) & (reg.layers < 1.8))
-    assert 10.0 < reg.motion_time < 45.0  # raster and three ordinary localizations
+    assert 10.0 < reg.motion_time < 80.0  # raster, three ordinary localizations and the touch
     assert reg.residual_rms < 0.05 * reg.signal_rms
     # the strength identification will see: measured by three localizations, near the raster's
     assert abs(reg.seen_remanence / reg.remanence - 1) < 0.1 and 0 < reg.seen_remanence_sd < 0.05 * reg.remanence
@@ -75,8 +75,10 @@ def test_registered_model_localizes_and_refuses_another_sticker(registered):
     for ax in ("u", "v", "n"):
         assert r["error_mm"][ax]["mean"] < 0.2
     rems = [d["remanence_uT"] for d in r["trials_detail"]]
-    dev = np.abs(np.array(rems) * UT / reg.remanence - 1)  # the prior holds the strength (softly)
-    assert np.median(dev) < 0.015 and np.all(dev < 0.05)
+    # the prior holds the strength (softly; a localization's two passes see the clumps that the
+    # registered slices take up as a strength a couple of percent off)
+    dev = np.abs(np.array(rems) * UT / reg.remanence - 1)
+    assert np.median(dev) < 0.025 and np.all(dev < 0.08)
     with pytest.raises(ConfigError, match="register this sticker first"):
         reg.applied_to(_scene(radius_mm=12.0).sticker())
     with pytest.raises(ConfigError, match="is a disc"):
@@ -125,6 +127,32 @@ def test_corrupt_or_mismatched_files_refused(registered, tmp_path, mutate, words
     p.write_text("[1, 2")
     with pytest.raises(CalibrationError, match="not valid JSON"):
         cat.get("key")
+
+
+def test_the_touch_fixes_the_face_and_the_slices(registered):
+    """The disc's face touched: its height within 0.06 mm of the truth, and the fit, holding
+    it, takes the settled particles as slices with the truth's dense face first or last."""
+    from magsticker.calibrate.quiet import quiet_sensor
+    from magsticker.calibrate.touch import touch_face
+
+    sc, _, reg = registered
+    assert reg.face_sd is not None and 0 < reg.face_sd < 0.04 * MM
+    assert reg.model.startswith("layers") and len(reg.layers) >= 2
+    truth = [m.polarization for m in _world(sc).stickers["key"].magnets.magnets if hasattr(m, "polarization")]
+    assert (reg.layers[0] > reg.layers[-1]) == (truth[0] > truth[-1])
+    w = _world(sc, seed=2)
+    spec = user_view(sc.sticker())
+    loc = ModelLocalizer().localize(w.arm, w.magnetometer, spec)
+    face = (w.sticker_truth_in_arm_frame("key")[0] - loc.center) @ spec.normal
+    with quiet_sensor(w.magnetometer):  # as the registration touches
+        t = touch_face(w.arm, w.magnetometer, spec, loc.center)
+    assert abs(t.height - face) < max(3 * t.sd, 0.03 * MM) and t.sd < 0.05 * MM and len(t.kinks) == 8
+    assert all(k.slope < 0 for k in t.kinks)  # the field's slope falls at every touch
+    with pytest.raises(CalibrationError, match="saw no contact"):  # a face 2 mm lower than it is
+        touch_face(w.arm, w.magnetometer, spec, loc.center + spec.normal * 2 * MM)
+    ring = _scene(shape="ring", inner_radius_mm=4.0, outer_radius_mm=10.0).sticker()
+    with pytest.raises(CalibrationError, match="supported for disc"):
+        touch_face(w.arm, w.magnetometer, user_view(ring), loc.center)
 
 
 def test_too_little_signal_refused():

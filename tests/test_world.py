@@ -160,3 +160,49 @@ def test_the_chip_settings_switch_while_streaming():
         mag.configure(fast, timeout=1e-4)
     assert mag.settings == quiet and w.clock.now() == t
     assert np.median(np.diff([s.t for s in still(0.5)])) == pytest.approx(0.02, abs=0.002)
+
+
+def test_the_pad_presses_a_disc_sticker():
+    """Below a disc's true face the pad compresses it (the force stand's model): the field
+    is continuous at the touch and grows more slowly after it; beside the disc, or over a
+    ring, nothing is compressed."""
+    from dataclasses import replace
+
+    sc = load_scene("paper-disc")
+    sc = replace(sc, arm=replace(sc.arm, repeatability=0.0))  # every move ends where it was sent
+    w = FastWorld(sc, trial_seed=0)
+    st = w.stickers[sc.sticker().name]
+    n = st.frame[:, 2]
+    face = w.arm_error.to_reported(st.face_center)  # where the arm must go to meet the true face
+    heights = np.linspace(0.3, -0.3, 61) * MM  # of the pad surface above the face
+    w.arm.move_to(face + n * 2 * MM)
+    # hold the pad at each height and read the chip's noise-free field there
+    fields = []
+    for h in heights:
+        w.arm.move_to(face + n * h, speed=0.01)
+        t = np.array([w.clock.now()])
+        pos, rot = w.true_chip_poses(t)
+        delta = w.compression(t)
+        b = w.field_base(pos, t) + (w._pressed_field(st.spec.name, pos, delta[st.spec.name]) if delta else 0)
+        fields.append(np.linalg.norm(b))
+        assert bool(delta) == (h < -1e-9)
+        if delta:
+            np.testing.assert_allclose(delta[st.spec.name], -h, atol=1e-8)  # 10 nm: the arm's scale error
+    fields = np.array(fields) / UT
+    slope = -np.diff(fields) / np.diff(heights / MM)  # uT per mm of descent
+    above, below = slope[:15].mean(), slope[-15:].mean()
+    assert below < 0.9 * above and below > 0.3 * above  # the top moves with the pad
+    # the field is continuous (no step beyond the free slope's), its slope breaks once, at the touch
+    step = abs(heights[1] - heights[0]) / MM
+    assert np.max(np.abs(np.diff(fields))) < 1.05 * above * step
+    jumps = np.flatnonzero(np.abs(np.diff(slope)) > 0.2 * above)
+    assert len(jumps) == 1 and abs(heights[jumps[0] + 1]) < 1e-9
+    # beside the disc (lateral 12 mm > its 10 mm radius) the pad presses nothing
+    u = st.frame[:, 0]
+    w.arm.move_to(face + n * 2 * MM + u * 12 * MM)
+    w.arm.move_to(face - n * 0.2 * MM + u * 12 * MM, speed=0.01)
+    assert not w.compression(np.array([w.clock.now()]))
+    ring = FastWorld(load_scene("ring-lock"), trial_seed=0)
+    rs = next(iter(ring.stickers.values()))
+    ring.arm.move_to(ring.arm_error.to_reported(rs.face_center) - rs.frame[:, 2] * 0.2 * MM, speed=0.02)
+    assert not ring.compression(np.array([ring.clock.now()]))

@@ -59,10 +59,10 @@ from ..robots.pose import facing_rotation
 from ..scan import Scan, scan_from_samples
 from ..sensors.base import Magnetometer
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION, FingertipGeometry
-from ..sensors.mlx90393 import quietest_at_rate
 from ..units import DEG, MM, UT
 from ..world.scene import StickerSpec
 from . import files
+from .quiet import quiet_sensor
 
 KIND = "fingertip"
 #: the arm's repeatability (a move ends within this of its target), m; per axis sd half of it
@@ -670,17 +670,13 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
     dwell = hover.pop("dwell", 0.1)
     sigma = noise_sd(np.concatenate([s.field for s in passes]))
     streamed = mag.settings
-    used, switched = _switch_for_hover(mag, hover_settings)
-    try:
-        if switched:
+    with quiet_sensor(mag, hover_settings) as used:
+        if used.switched:
             sigma = sigma * mag.settings.noise_sd / streamed.noise_sd
         left = t0 + time_budget - arm.now() - 2.0  # the move to the point and the turn back
         plan = plan_hover(sticker, loc.center, geometry.depth, sigma, left, dwell=dwell, **hover)
         legs = record(arm, mag, sticker, plan, geometry.depth, deadline=t0 + time_budget, dwell=dwell,
                       progress=progress)
-    finally:
-        if switched:
-            mag.configure(streamed)
     f = fit(passes, legs, sticker, geometry.depth, loc.center)
     motion = arm.now() - t0
     if f["norm_rms"] > 4.0 and f["rms"] > 0.06 * f["signal_rms"]:
@@ -692,32 +688,7 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
             f"the data leave the chip's pose undetermined (sd {np.round(f['offset_sd'] / MM, 3).tolist()} mm, "
             f"{np.round(f['tilt_sd'] / DEG, 2).tolist()} deg): use a stronger sticker, or allow more time")
     return FingertipCalibration(geometry.depth, f["offset"], f["rotation"], f["offset_sd"], f["tilt_sd"],
-                                f["rms"], motion, used)
-
-
-def _switch_for_hover(mag: Magnetometer, hover_settings) -> tuple[str, bool]:
-    """Switch ``mag`` to the hover's settings (see `calibrate_fingertip`): what the hover
-    runs at (a description), and whether ``mag`` was switched."""
-    now = mag.settings
-    if hover_settings is None or (hover_settings == "quiet" and now is None):
-        return f"as streamed ({now.describe() if now is not None else 'settings unknown'})", False
-    if isinstance(hover_settings, str):
-        if hover_settings != "quiet":
-            raise CalibrationError(f"hover_settings must be 'quiet', None or MLX90393Settings; "
-                                   f"instead received {hover_settings!r}")
-        want = quietest_at_rate(now)
-        if want == now:
-            return f"as streamed ({now.describe()}: none quieter at its rate)", False
-        try:
-            mag.configure(want)
-        except SensorError as e:
-            return f"as streamed ({now.describe()}): the magnetometer could not switch ({e})", False
-        return mag.settings.describe(), True
-    if now is None:
-        raise CalibrationError("hover_settings given, but the magnetometer's own settings are unknown, "
-                               "so they could not be restored afterwards")
-    mag.configure(hover_settings)
-    return mag.settings.describe(), True
+                                f["rms"], motion, used.description)
 
 
 def true_fingertip(world) -> tuple[np.ndarray, np.ndarray]:

@@ -15,6 +15,14 @@ Scan design: serpentine passes along u at 5 mm pad standoff, five lateral lines 
 then three along v at 9 mm (the slower decay with height separates the layers'
 depths from the remanence; crossing directions separate latency from position), then the
 first pass again: a sticker that moved between passes shows as a shift of that repeat.
+
+Then, for a disc, the pad **touches the face** (`calibrate.touch`: four slow presses, down
+and up, each finding where the field's slope breaks as the sticker starts to compress),
+and the fit holds the face at that height within the touch's sd. The field alone cannot
+tell a settled sticker (its magnetic centre deeper) from one whose face is lower; with the
+face fixed, the slices through the thickness become measurable, and every later
+localization with the registered model finds the face, not the magnetic centre's guess
+of it. Without the touch the face is the field's and the slices are the prior's.
 Each pass is 2 extents + 20 mm long at 25 mm/s: for the paper's R 10 mm disc 9 passes of
 1.6 s, about 20 s of raster with the moves between passes, 25 s with the localization
 before it (measured; 28 s for the ring and the rectangle).
@@ -35,6 +43,8 @@ from ..sensors.geometry import FingertipGeometry
 from ..units import MM, UT
 from ..world.scene import StickerSpec
 from . import files
+from .quiet import quiet_sensor
+from .touch import touch_face
 
 KIND = "sticker"
 #: candidate personal models: (name, slices through the thickness, with in-plane dipoles)
@@ -94,6 +104,7 @@ class RegisteredSticker:
     motion_time: float = 0.0
     seen_remanence: float | None = None
     seen_remanence_sd: float | None = None
+    face_sd: float | None = None  #: sd (m) of the touched face height the fit held, None if not touched
 
     # ------------------------------------------------------------------ use
     def profile(self, flipped: bool = False, dipoles: bool = True) -> FieldProfile:
@@ -153,6 +164,8 @@ class RegisteredSticker:
         if self.seen_remanence is not None:
             payload["seen_remanence_uT"] = self.seen_remanence / UT
             payload["seen_remanence_sd_uT"] = float(self.seen_remanence_sd or 0.0) / UT
+        if self.face_sd is not None:
+            payload["face_touch_sd_mm"] = self.face_sd / MM
         return files.save(path, KIND, payload, {"score": self.quality()}, force=force)
 
     @classmethod
@@ -173,6 +186,8 @@ class RegisteredSticker:
             if "seen_remanence_uT" in p:
                 reg.seen_remanence = float(p["seen_remanence_uT"]) * UT
                 reg.seen_remanence_sd = float(p["seen_remanence_sd_uT"]) * UT
+            if "face_touch_sd_mm" in p:
+                reg.face_sd = float(p["face_touch_sd_mm"]) * MM
         except (KeyError, TypeError, ValueError) as e:
             raise CalibrationError(f"{path}: [payload] is incomplete or malformed ({e})") from None
         sizes_ok = all(np.isfinite(v) and 0 < v < 0.2 for v in (*reg.sizes.values(), reg.thickness))
@@ -308,18 +323,23 @@ def _solve_linear(A, y, w, n_dip, remanence, grid=None):
     return c / scale
 
 
-def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, origin, train, test=None):
+def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, origin, train, test=None,
+                  face=None):
     """Variable projection: the pose and latency by nonlinear least squares, the slices,
-    dipoles and ambient field solved linearly at every pose. Returns a dict."""
+    dipoles and ambient field solved linearly at every pose. ``face``: (height, sd) m of
+    the touched face above ``origin`` along the sticker's normal, held as a measurement of
+    the pose's normal coordinate. Returns a dict."""
     dip = dipole_grid(prob.spec) if with_dipoles else None
     n_dip = 0 if dip is None else len(dip)
     br0 = prob.spec.remanence
     y, w = prob.meas[train], prob.w
+    pin = _face_row(face)
 
     def resid(th):
         A = prob.basis(th, origin, n_layers, dip, train)
         c = _solve_linear(A, y, w, n_dip, br0, dip)
-        return ((A @ c - y) * w).ravel()
+        r = ((A @ c - y) * w).ravel()
+        return r if pin is None else np.r_[r, pin[0] @ th - pin[1]]
 
     lo = np.r_[-5, -5, -5, -0.1, -0.1, -20.0]
     hi = np.r_[5, 5, 5, 0.1, 0.1, 80.0]
@@ -327,7 +347,9 @@ def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, ori
                       x_scale=np.array([0.1, 0.1, 0.1, 0.003, 0.003, 2.0]), max_nfev=60)
     A = prob.basis(r.x, origin, n_layers, dip, train)
     c = _solve_linear(A, y, w, n_dip, br0, dip)
-    out = {"theta": r.x, "coef": c, "n_layers": n_layers, "dipoles": dip, "A": A, "jac_theta": r.jac, "mask": train,
+    jac = r.jac if pin is None else r.jac[:-1]  # the data's rows; the touch's is `pin`
+    out = {"theta": r.x, "coef": c, "n_layers": n_layers, "dipoles": dip, "A": A, "jac_theta": jac, "mask": train,
+           "pin": pin,
            "rms": float(np.sqrt(np.mean((A @ c - y) ** 2))),
            "signal_rms": float(np.sqrt(np.mean((A[..., :-3] @ c[:-3]) ** 2)))}
     if test is not None:
@@ -339,6 +361,17 @@ def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, ori
     return out
 
 
+def _face_row(face):
+    """The touch as one residual row on the pose (centre in F, mm; tilts; latency):
+    (row (6,), target), so that ``row @ theta - target`` is in sds; None without a touch."""
+    if face is None:
+        return None
+    height, sd = face
+    row = np.zeros(6)
+    row[2] = MM / sd
+    return row, height / sd
+
+
 def _uncertainty(prob, f):
     """sd of the linear coefficients from the full Jacobian (pose by finite differences)."""
     A, w = f["A"], prob.w
@@ -348,6 +381,8 @@ def _uncertainty(prob, f):
     P = _prior_rows(A.shape[-1], n_dip, prob.spec.remanence, f["dipoles"])
     if len(P):
         J = np.vstack([J, np.hstack([np.zeros((len(P), 6)), P])])
+    if f.get("pin") is not None:
+        J = np.vstack([J, np.r_[f["pin"][0], np.zeros(A.shape[-1])]])
     res = ((A @ f["coef"] - prob.meas[f["mask"]]) * w).ravel()
     norm_rms = float(np.sqrt(np.mean(res**2)))
     cov = np.linalg.pinv(J.T @ J) * max(norm_rms**2, 1.0)
@@ -361,8 +396,10 @@ VIEW_STARTS = ((6 * MM, -6 * MM), (-6 * MM, 6 * MM))
 
 def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: FingertipGeometry | None = None,
                      latency: float = 0.0, progress=None, max_shift: float = 0.3 * MM,
-                     views=VIEW_STARTS) -> RegisteredSticker:
-    """The whole procedure: localize, record the raster, choose and fit the personal model.
+                     views=VIEW_STARTS, touch: bool | None = None,
+                     sensor_settings="quiet") -> RegisteredSticker:
+    """The whole procedure: localize, record the raster, touch the face, choose and fit
+    the personal model.
 
     Args:
         spec: the sticker as its user knows it (shape, sizes, nominal remanence, face normal).
@@ -372,6 +409,10 @@ def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: Fingertip
         views: start offsets (u, v) m of the extra ordinary localizations after the raster;
             with the first one, they measure the strength identification will see
             (``seen_remanence``). Empty: not measured.
+        touch: press the pad onto the face to fix its height (`calibrate.touch`); None:
+            for a disc (the only shape whose compression the simulation models).
+        sensor_settings: the chip's settings for the touch's slow presses (see
+            `calibrate.quiet.quiet_sensor`; "quiet" by default, switched back after).
     Raises:
         CalibrationError when the data cannot support a registration; nothing is written.
     """
@@ -394,8 +435,14 @@ def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: Fingertip
         other = ModelLocalizer(geometry=geometry, latency=latency)
         if other.localize(arm, mag, spec).ok:
             view_scans.append(list(other.last_scans))
+    face = None
+    if spec.shape == "disc" if touch is None else touch:
+        with quiet_sensor(mag, sensor_settings):
+            br = loc.extras.get("remanence_uT")
+            ft = touch_face(arm, mag, spec, loc.center, geometry, remanence=None if br is None else br * UT)
+        face = (ft.height, ft.sd)
     motion = arm.now() - t0
-    reg = fit_registration(scans, name, spec, loc.center, geometry, motion, max_shift)
+    reg = fit_registration(scans, name, spec, loc.center, geometry, motion, max_shift, face=face)
     if views:
         from .identify import seen_strength
 
@@ -407,8 +454,9 @@ def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: Fingertip
     return reg
 
 
-def fit_registration(scans, name, spec, center0, geometry, motion_time=0.0, max_shift=0.3 * MM):
-    """Choose the personal model by held-out passes, fit it to all passes, check it."""
+def fit_registration(scans, name, spec, center0, geometry, motion_time=0.0, max_shift=0.3 * MM, face=None):
+    """Choose the personal model by held-out passes, fit it to all passes, check it.
+    ``face``: (height, sd) m of the touched face above ``center0`` along the normal, or None."""
     prob = _Problem(scans, spec, geometry)
     n_pass = len(prob.sizes)
     main = prob.pass_id < n_pass - 1
@@ -423,17 +471,22 @@ def fit_registration(scans, name, spec, center0, geometry, motion_time=0.0, max_
     fold = (prob.pass_id % 2 == 0)
     held = {}
     for cname, k, dip in CANDIDATES:
-        tr = [fit_candidate(prob, k, dip, theta0, origin, main & fold, main & ~fold),
-              fit_candidate(prob, k, dip, theta0, origin, main & ~fold, main & fold)]
+        tr = [fit_candidate(prob, k, dip, theta0, origin, main & fold, main & ~fold, face),
+              fit_candidate(prob, k, dip, theta0, origin, main & ~fold, main & fold, face)]
         held[cname] = float(np.sqrt(np.mean([t["test_rms"] ** 2 for t in tr])))
         if not all(_physical(t) for t in tr):
             held[cname] = float("inf")  # slices the field cannot tell from a shifted face
-    best = min(held.values())  # the uniform candidate is always physical
-    chosen = next(c for c in CANDIDATES if held[c[0]] <= (1 + SELECT_MARGIN) * best)
-    f = fit_candidate(prob, chosen[1], chosen[2], theta0, origin, main)
+    # With the face touched the slices are what the touch measures (the held-out field
+    # cannot tell them from a shifted face, which the touch now forbids): sliced
+    # candidates only, unless none of them is physical. The uniform one always is.
+    pool = [c for c in CANDIDATES if c[1] >= 2 and np.isfinite(held[c[0]])] if face is not None else []
+    pool = pool or list(CANDIDATES)
+    best = min(held[c[0]] for c in pool)
+    chosen = next(c for c in pool if held[c[0]] <= (1 + SELECT_MARGIN) * best)
+    f = fit_candidate(prob, chosen[1], chosen[2], theta0, origin, main, face=face)
     if not _physical(f):
         chosen = CANDIDATES[0]
-        f = fit_candidate(prob, 1, False, theta0, origin, main)
+        f = fit_candidate(prob, 1, False, theta0, origin, main, face=face)
     cov, norm_rms = _uncertainty(prob, f)
     k = f["n_layers"]
     br_k = f["coef"][:k]
@@ -456,7 +509,8 @@ def fit_registration(scans, name, spec, center0, geometry, motion_time=0.0, max_
     moments = f["coef"][k:k + len(dip)] / br
     return RegisteredSticker(name, spec.shape, {kk: getattr(spec, kk) for kk in SIZE_KEYS[spec.shape]},
                              spec.thickness, br, br_sd, br_k / br, sd_k / br, dip, moments, chosen[0], held,
-                             f["rms"], f["signal_rms"], motion_time)
+                             f["rms"], f["signal_rms"], motion_time,
+                             face_sd=None if face is None else float(face[1]))
 
 
 def _physical(f) -> bool:

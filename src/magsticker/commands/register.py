@@ -14,6 +14,8 @@ def register(sub) -> None:
     reg.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply")
     reg.add_argument("--force", action="store_true", help="replace a better existing registration")
     reg.add_argument("--seed", type=int, default=0, help="trial seed of the simulated run")
+    reg.add_argument("--no-touch", action="store_true",
+                     help="do not press the pad onto a disc's face (its height then is the field's guess)")
     reg.set_defaults(func=cmd_register)
 
     idf = sub.add_parser("identify", help="which registered sticker is this, from ordinary model localizations")
@@ -52,7 +54,8 @@ def cmd_register(args) -> int:
     prog, cb = _progress(f"registering {args.name}")
     with prog:
         reg = register_sticker(world.arm, world.magnetometer, args.name, user_view(spec),
-                               geometry=_geometry(args.fingertip), progress=cb)
+                               geometry=_geometry(args.fingertip), progress=cb,
+                               touch=False if args.no_touch else None)
     print(f"sticker {reg.name!r}: {reg.describe()}, model {reg.model!r}")
     print(f"remanence {reg.remanence * 1e6:.0f} +- {reg.remanence_sd * 1e6:.1f} uT; slices from the face inward "
           f"{np.round(reg.layers, 3).tolist()} (sd {np.round(reg.layers_sd, 3).tolist()})")
@@ -62,7 +65,12 @@ def cmd_register(args) -> int:
     if reg.seen_remanence is not None:
         print(f"strength an ordinary localization sees: {reg.seen_remanence * 1e6:.0f} +- "
               f"{reg.seen_remanence_sd * 1e6:.0f} uT (identification's prior)")
-    print(f"simulation truth: remanence {world.stickers[spec.name].remanence * 1e6:.0f} uT")
+    print("face: " + (f"touched, its height held within {reg.face_sd / MM:.3f} mm (sd)" if reg.face_sd is not None
+                      else "not touched (the field's guess of it)"))
+    truth = world.stickers[spec.name]
+    slices = [m.polarization / truth.remanence for m in truth.magnets.magnets if hasattr(m, "polarization")]
+    print(f"simulation truth: remanence {truth.remanence * 1e6:.0f} uT, slices from the face inward "
+          f"{np.round(slices, 3).tolist()} and {len(truth.magnets.magnets) - len(slices)} clumps")
     print(f"wrote {Catalog(args.catalog).add(reg, force=args.force)}")
     return 0
 

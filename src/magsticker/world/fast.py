@@ -5,6 +5,14 @@ Truth (sticker imperfections, the chip's mounting offset and tilt, gain errors, 
 ambient field, the arm's systematic and random errors, latency, noise) is drawn once
 from the scene's seed and lives here; the estimators only see the `Arm` and
 `Magnetometer` interfaces and the scene's nominal description.
+
+The pad touches too: where its true surface goes below a disc sticker's true face, the
+sticker is compressed by that much, and its field is the force stand's compressed disc
+(world/force_stand.py: each settling slice thins by its own strain, keeping its
+particles; clumps under the pad move with their slice). As on the stand, the pad is taken
+centred on the disc and parallel to its face (a touch within a few mm of the centre); the
+kinematic arm is not stopped by the sticker (a position-controlled arm presses on, and
+reports where it is). Rings and rectangles are not compressed here.
 """
 
 from __future__ import annotations
@@ -97,6 +105,7 @@ class FastWorld:
             latency_jitter=si.latency_jitter, t0=float(self.rng.uniform(0, 1 / scene.sensor.settings.rate_hz)))
         self.temperature0 = 25.0 + truth_rng.normal(0, 2.0)
         self.extra_field = None  #: optional callable(points, t) -> (N, 3) T added to the field
+        self._stand: dict = {}  # per disc sticker: its stand model, mechanics and compressed magnets
 
     # -- truth draws ------------------------------------------------------------------
     def _draw_sensor(self, rng) -> SensorTruth:
@@ -157,9 +166,52 @@ class FastWorld:
             b = b + self.extra_field(points, times)
         return b
 
+    def compression(self, times) -> dict[str, np.ndarray]:
+        """How far (m, >= 0) the pad's true surface is pressed into each disc sticker's
+        true face at times (N,) s, for the discs it presses at some of them."""
+        pad, _ = self.true_pad_poses(times)
+        out = {}
+        for name, st in self.stickers.items():
+            if st.spec.shape != "disc":
+                continue
+            rel = st.face_center - pad
+            n = st.frame[:, 2]
+            delta = rel @ n
+            lateral = np.linalg.norm(rel - np.outer(delta, n), axis=1)
+            delta = np.where((lateral < st.spec.radius) & (delta > 1e-12), np.minimum(delta, 0.9 * st.spec.thickness), 0.0)
+            if np.any(delta > 0):
+                out[name] = delta
+        return out
+
+    def _pressed_field(self, name: str, points: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """The change (N, 3) T of sticker ``name``'s field at base-frame ``points`` from its
+        compression ``delta`` (N,) m (zero where it is not pressed)."""
+        from .force_stand import sticker_magnets, stand_sticker
+
+        st = self.stickers[name]
+        if name not in self._stand:
+            stand = stand_sticker(st)
+            self._stand[name] = (stand, stand.mechanics(), {})
+        stand, mech, cache = self._stand[name]
+        out = np.zeros((len(points), 3))
+        pressed = np.flatnonzero(delta > 0)
+        local = (points[pressed] - st.face_center) @ st.frame
+        key = np.round(delta[pressed] / 1e-7).astype(int)  # 0.1 um steps
+        for k in np.unique(key):
+            if k not in cache:
+                if len(cache) > 4096:
+                    cache.clear()
+                cache[k] = sticker_magnets(stand, mech, k * 1e-7)
+            m = key == k
+            out[pressed[m]] = cache[k].field(local[m]) @ st.frame.T
+        out[pressed] -= st.field(points[pressed])
+        return out
+
     def _measure(self, times: np.ndarray):
         pos, rot = self.true_chip_poses(times)
         b = self.field_base(pos, times)
+        for name, delta in self.compression(times).items():
+            b = b + self._pressed_field(name, pos, delta)
         b_chip = np.einsum("nji,nj->ni", rot, b) + self.ambient.hand_field
         temp = np.full(len(times), self.temperature0)
         return b_chip, temp

@@ -1,0 +1,63 @@
+"""The chip's quietest settings for the still or slow parts of a calibration.
+
+A still hover or a slow press gains nothing from a short conversion: at the paper's 100 Hz
+the chip converts for 4.15 ms and idles for the rest of the period. Averaging twice as
+many conversions (DIG_FILT 4 OSR 1, 7.61 ms) keeps 100 Hz and cuts the noise by sqrt(2)
+(`sensors.mlx90393.quietest_at_rate`). `quiet_sensor` switches the magnetometer for the
+block it wraps and back afterwards, whatever happens in it.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+from ..errors import CalibrationError, SensorError
+from ..sensors.mlx90393 import quietest_at_rate
+
+
+@dataclass
+class Quiet:
+    """What the block ran at: a ``description`` of the settings, and whether the
+    magnetometer was ``switched`` for it."""
+
+    description: str
+    switched: bool
+    restore: object = None  #: the settings to go back to
+
+
+@contextmanager
+def quiet_sensor(mag, settings="quiet"):
+    """Run the block with ``mag`` at ``settings``: "quiet" (the quietest its rate allows,
+    if it can switch while streaming; else as it streams, and the description says why),
+    an ``MLX90393Settings`` (an error if it cannot switch), or None (as it streams).
+    Yields a `Quiet`; switches back on the way out."""
+    q = _switch(mag, settings)
+    try:
+        yield q
+    finally:
+        if q.switched:
+            mag.configure(q.restore)
+
+
+def _switch(mag, settings) -> Quiet:
+    now = mag.settings
+    if settings is None or (settings == "quiet" and now is None):
+        return Quiet(f"as streamed ({now.describe() if now is not None else 'settings unknown'})", False)
+    if isinstance(settings, str):
+        if settings != "quiet":
+            raise CalibrationError(f"sensor settings must be 'quiet', None or MLX90393Settings; "
+                                   f"instead received {settings!r}")
+        want = quietest_at_rate(now)
+        if want == now:
+            return Quiet(f"as streamed ({now.describe()}: none quieter at its rate)", False)
+        try:
+            mag.configure(want)
+        except SensorError as e:
+            return Quiet(f"as streamed ({now.describe()}): the magnetometer could not switch ({e})", False)
+    else:
+        if now is None:
+            raise CalibrationError("sensor settings given, but the magnetometer's own settings are unknown, "
+                                   "so they could not be restored afterwards")
+        mag.configure(settings)
+    return Quiet(mag.settings.describe(), True, now)

@@ -1,0 +1,176 @@
+"""Touching a sticker's face: the geometric reference the field alone cannot give (issue 8).
+
+A sticker's field fixes where its *magnetization* is, not where its face is: particles
+that settled while it cured (one face denser) move the effective magnetic depth by about
+a twentieth of the thickness (0.1 mm for 2 mm), and at 5 to 9 mm the field cannot tell
+that from the face standing 0.1 mm lower (docs/benchmarks/register.md). Every later
+localization then reports the face that far off along the normal. Pressing the pad onto
+the face tells it: from the first touch on, the soft sticker compresses under the pad and
+its top moves with it, so the field the chip reads grows more slowly than the free
+approach's. That kink is where the face is.
+
+How it is measured: the pad, centred over the localized sticker and facing it, moves
+slowly along the normal from ``above`` the localized face to ``below`` it and back (each
+way one measurement, each move with its own arm error). Along each, |B| is fitted as
+
+    |B|(s) = a + b s + c |B_free(s)| + d max(s0 - s, 0)
+
+with s the pad's height above the localized face, |B_free| the localization's model of the
+free approach (its shape only; a, b and c take its errors, which are smooth over a
+millimetre), and the kink's height s0 searched on a 2 um grid (least squares at each).
+The kink's sd comes from the residual-sum curve. A press whose best hinge rises, or sits
+at the end of its range, saw no contact and is refused; so are presses of which fewer than
+half show the fall clearly (d below zero by ``MIN_T`` of its sd: the kink is a gentle one,
+a fall of 15 to 25 uT/mm on a slope of about 100, so a single press may not).
+
+Measured (paper-disc, fast world, the calibrated fingertip, 10 trial seeds): four presses
+(eight kinks) find the true face 0.046 mm RMS off (mean +0.012), 0.022 mm with a perfect
+arm (the rest of it is the arm's repeatability); eight presses, 0.031 mm (mean +0.025).
+The reported sd (0.03 to 0.04 mm) adds the model's share as a shared error
+(``MODEL_SD``). Only discs are pressed in the simulation (world/fast.py), so only discs
+are touched here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import CalibrationError
+from ..localize.common import move_in_steps
+from ..localize.field_model import StickerFieldModel
+from ..robots.pose import facing_rotation
+from ..scan import Scan, record_scan
+from ..sensors.geometry import FingertipGeometry
+from ..units import MM, UT
+from ..world.scene import StickerSpec
+
+#: start height of a press above the localized face, m
+ABOVE = 0.4 * MM
+#: end of a press below the localized face, m (the localization is good to about 0.15 mm;
+#: 0.45 mm of a 2 mm elastomer disc is a few newtons at most)
+BELOW = 0.45 * MM
+#: press speed, m/s
+SPEED = 0.2 * MM
+#: a press shows the contact clearly if its hinge term is this many of its sds below zero
+MIN_T = 2.0
+#: the kink's search grid step, m
+GRID_STEP = 2e-6
+#: presses whose kinks scatter more than this (sd, m) are refused (the sticker moved)
+MAX_SCATTER = 0.2 * MM
+#: the arm's repeatability per axis (sd), m: the floor of one touch's sd
+ARM_SD = 0.05 * MM
+#: the free field's model error, as a shared error of all presses, m: with a perfect arm
+#: (no repeatability) four presses over paper-disc found its face 0.022 mm RMS off (10 seeds)
+MODEL_SD = 0.02 * MM
+
+
+@dataclass
+class Kink:
+    """Where one press found the face: ``height`` (m) of the pad above the reference
+    face when contact began, its ``sd`` (m), and the hinge's slope (T/m, < 0) with its t."""
+
+    height: float
+    sd: float
+    slope: float
+    t: float
+
+
+@dataclass
+class FaceTouch:
+    """The face found by touching: ``height`` (m) above the reference face (the
+    localized one) along ``normal``, its ``sd`` (m), and each press's `Kink`."""
+
+    height: float
+    sd: float
+    normal: np.ndarray
+    kinks: list
+
+
+def kink(scan: Scan, center: np.ndarray, normal: np.ndarray, free_field, chip_in_pad: np.ndarray) -> Kink:
+    """The contact's height in one press ``scan`` (see the module's docstring).
+
+    ``free_field(chip_positions (N, 3)) -> (N, 3)`` T: a model of the free approach;
+    ``chip_in_pad`` (3,) m: the chip's position in the pad frame.
+    Raises :class:`CalibrationError` when the press shows no contact."""
+    s = (scan.pad_position - center) @ normal
+    b = np.linalg.norm(scan.field, axis=1)
+    chip = scan.pad_position + scan.pad_rotation @ chip_in_pad
+    free = np.linalg.norm(free_field(chip), axis=1)
+    base = np.c_[np.ones_like(s), s / MM]
+    y = (b - free) / UT
+    grid = np.arange(s.min() + 0.05 * MM, s.max() - 0.05 * MM, GRID_STEP)
+    if len(s) < 20 or len(grid) < 10:
+        raise CalibrationError(f"a press of {len(s)} samples over {np.ptp(s) / MM:.2f} mm is too short to "
+                               "find the face")
+    sse = np.empty(len(grid))
+    for i, s0 in enumerate(grid):
+        A = np.c_[base, np.maximum(s0 - s, 0.0) / MM]
+        c, *_ = np.linalg.lstsq(A, y, rcond=None)
+        sse[i] = np.sum((A @ c - y) ** 2)
+    i = int(np.argmin(sse))
+    s0 = grid[i]
+    A = np.c_[base, np.maximum(s0 - s, 0.0) / MM]
+    c, *_ = np.linalg.lstsq(A, y, rcond=None)
+    var = sse[i] / max(len(s) - 4, 1)
+    cov = np.linalg.pinv(A.T @ A) * var
+    t = c[-1] / np.sqrt(max(cov[-1, -1], 1e-30))
+    if not c[-1] < 0 or i in (0, len(grid) - 1):
+        raise CalibrationError(
+            f"a press saw no contact (the field's slope does not fall anywhere between "
+            f"{(s.min() + 0.05 * MM) / MM:+.2f} and {(s.max() - 0.05 * MM) / MM:+.2f} mm of the localized face): "
+            "is the sticker there, soft enough, and where the localization put it?")
+    # sd from the residual-sum curve: SSE - SSE_min = var at one sd
+    near = np.abs(grid - s0) <= 0.05 * MM
+    a2 = np.polyfit((grid[near] - s0) / MM, sse[near], 2)[0]
+    sd = np.sqrt(var / a2) * MM if a2 > 0 else 0.05 * MM
+    return Kink(float(s0), float(sd), float(c[-1] * UT / MM), float(t))
+
+
+def touch_face(arm, mag, spec: StickerSpec, center: np.ndarray, geometry: FingertipGeometry | None = None,
+               presses: int = 4, remanence: float | None = None, progress=None) -> FaceTouch:
+    """Press the pad onto the face of the sticker localized at ``center`` (face centre, m,
+    arm frame) ``presses`` times, down and up; the face's height above ``center`` along the
+    sticker's normal. Ends where it began (``ABOVE`` over the face).
+
+    Raises :class:`CalibrationError` for a sticker that is not a disc, a press without
+    contact, or presses that disagree (the sticker moved)."""
+    if spec.shape != "disc":
+        raise CalibrationError(f"touching the face is supported for disc stickers; {spec.name!r} is a "
+                               f"{spec.shape} (its compression is not modelled, so it cannot be checked)")
+    geometry = geometry or FingertipGeometry()
+    n = spec.normal / np.linalg.norm(spec.normal)
+    R = facing_rotation(n)
+    model = StickerFieldModel(spec)
+    br = spec.remanence if remanence is None else remanence
+    free = lambda p: model.field(p, center, spec.frame, br)  # noqa: E731
+    chip = geometry.chip_in_pad().position
+    kinks = []
+    top, bottom = center + n * ABOVE, center - n * BELOW
+    move_in_steps(arm, top + n * 2 * MM, 0.02)
+    arm.move_to(top, speed=0.005, rotation=R)
+    for k in range(presses):
+        for goal in (bottom, top):
+            kinks.append(kink(record_scan(arm, mag, goal, speed=SPEED), center, n, free, chip))
+            if progress:
+                progress(len(kinks), 2 * presses)
+        if k == 0:  # centre the later presses on the face the first one found
+            found = np.mean([kk.height for kk in kinks])
+            top, bottom = center + n * (found + ABOVE), center + n * (found - BELOW)
+            arm.move_to(top, speed=0.005)
+    clear = sum(kk.t <= -MIN_T for kk in kinks)
+    if 2 * clear < len(kinks):
+        raise CalibrationError(f"only {clear} of {len(kinks)} presses show the contact clearly (the field's "
+                               f"slope falling by {MIN_T:g} sds): a thin or hard sticker shows too little; "
+                               "the registration goes on without a touch only if told (touch=False)")
+    h = np.array([kk.height for kk in kinks])
+    var = np.array([kk.sd ** 2 for kk in kinks]) + ARM_SD ** 2
+    scatter = float(np.std(h, ddof=1)) if len(h) > 1 else 0.0
+    if scatter > MAX_SCATTER:
+        raise CalibrationError(f"the presses found the face {scatter / MM:.2f} mm apart (sd; allowed "
+                               f"{MAX_SCATTER / MM:.2f}): did the sticker move or slip under the pad?")
+    w = 1.0 / var
+    height = float(np.sum(w * h) / np.sum(w))
+    sd = max(float(1.0 / np.sqrt(np.sum(w))), scatter / np.sqrt(len(h)))
+    return FaceTouch(height, float(np.hypot(sd, MODEL_SD)), n, kinks)
