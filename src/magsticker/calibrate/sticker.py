@@ -57,6 +57,12 @@ LAYER_PRIOR = 0.3
 DIPOLE_PRIOR = 0.02
 #: a richer candidate is kept only if its held-out residual beats every simpler one's by this fraction
 SELECT_MARGIN = 0.02
+#: how tightly the fit holds the face at the touch's height, m. Not the touch's sd (that one
+#: goes into the slices' uncertainty): along the valley where a deeper magnetization and a
+#: lower face read alike, the field's own pull is the model's error (clumps), not a
+#: measurement; held at the touch's sd (0.03 mm) it dragged the face off by up to 2 sds and
+#: the slices to 1.61 / 0.39 (ideal: 1.38 / 0.62), and a localization's n to 0.2 mm
+FACE_HOLD = 0.002 * MM
 #: smallest relative sd of a registered remanence a localization assumes
 STRENGTH_FLOOR = 0.005
 SIZE_KEYS = {"disc": ("radius",), "ring": ("inner_radius", "outer_radius"), "rect": ("length", "width")}
@@ -333,7 +339,7 @@ def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, ori
     n_dip = 0 if dip is None else len(dip)
     br0 = prob.spec.remanence
     y, w = prob.meas[train], prob.w
-    pin = _face_row(face)
+    pin = _face_row(face, FACE_HOLD)
 
     def resid(th):
         A = prob.basis(th, origin, n_layers, dip, train)
@@ -349,7 +355,7 @@ def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, ori
     c = _solve_linear(A, y, w, n_dip, br0, dip)
     jac = r.jac if pin is None else r.jac[:-1]  # the data's rows; the touch's is `pin`
     out = {"theta": r.x, "coef": c, "n_layers": n_layers, "dipoles": dip, "A": A, "jac_theta": jac, "mask": train,
-           "pin": pin,
+           "pin": _face_row(face),
            "rms": float(np.sqrt(np.mean((A @ c - y) ** 2))),
            "signal_rms": float(np.sqrt(np.mean((A[..., :-3] @ c[:-3]) ** 2)))}
     if test is not None:
@@ -361,12 +367,14 @@ def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, ori
     return out
 
 
-def _face_row(face):
+def _face_row(face, hold: float | None = None):
     """The touch as one residual row on the pose (centre in F, mm; tilts; latency):
-    (row (6,), target), so that ``row @ theta - target`` is in sds; None without a touch."""
+    (row (6,), target), so that ``row @ theta - target`` is in sds (of ``hold`` m if given,
+    else of the touch's own sd); None without a touch."""
     if face is None:
         return None
     height, sd = face
+    sd = sd if hold is None else hold
     row = np.zeros(6)
     row[2] = MM / sd
     return row, height / sd

@@ -13,14 +13,18 @@ How it is measured: the pad, centred over the localized sticker and facing it, m
 slowly along the normal from ``above`` the localized face to ``below`` it and back (each
 way one measurement, each move with its own arm error). Along each, |B| is fitted as
 
-    |B|(s) = a + b s + c |B_free(s)| + d max(s0 - s, 0)
+    |B|(s) - |B_free(s)| = a + b s + d h(max(s0 - s, 0)),    h(x) = x - k x^2
 
 with s the pad's height above the localized face, |B_free| the localization's model of the
-free approach (its shape only; a, b and c take its errors, which are smooth over a
-millimetre), and the kink's height s0 searched on a 2 um grid (least squares at each).
+free approach (a and b take its errors, which are smooth over a millimetre), h the shape
+of the compression's effect (its curvature k from the nominal sticker pressed as on the
+force stand: about 0.4 /mm for the paper's disc; a straight hinge put the face 0.012 mm
+high even without noise, a free curvature is lost in the noise), and the kink's height s0
+searched on a 2 um grid (least squares at each).
 The kink's sd comes from the residual-sum curve. A press whose best hinge rises, or sits
-at the end of its range, saw no contact and is refused; so are presses of which fewer than
-half show the fall clearly (d below zero by ``MIN_T`` of its sd: the kink is a gentle one,
+at the end of its range, saw no contact: it is counted and left out, and the touch is
+refused if half of them or more are; so it is if fewer than half of the others show the
+fall clearly (d below zero by ``MIN_T`` of its sd: the kink is a gentle one,
 a fall of 15 to 25 uT/mm on a slope of about 100, so a single press may not).
 
 Measured (paper-disc, fast world, the calibrated fingertip, 10 trial seeds): four presses
@@ -80,19 +84,43 @@ class Kink:
 @dataclass
 class FaceTouch:
     """The face found by touching: ``height`` (m) above the reference face (the
-    localized one) along ``normal``, its ``sd`` (m), and each press's `Kink`."""
+    localized one) along ``normal``, its ``sd`` (m), each press's `Kink`, and how many
+    presses found no face (``missed``; fewer than half are allowed)."""
 
     height: float
     sd: float
     normal: np.ndarray
     kinks: list
+    missed: int = 0
 
 
-def kink(scan: Scan, center: np.ndarray, normal: np.ndarray, free_field, chip_in_pad: np.ndarray) -> Kink:
+def compression_curvature(spec: StickerSpec, depth: float, travel: float = 0.6 * MM) -> float:
+    """k (1/m) of h(x) = x - k x^2, the shape of the change of |B| at a chip ``depth`` m
+    behind the pad as the pad compresses the nominal disc ``spec`` by x (its slices thinning
+    alike: the force stand's model with no settling and no clumps), fitted over ``travel``."""
+    from ..world.force_stand import StandSticker, sticker_magnets
+
+    st = StandSticker(spec.radius, spec.thickness, spec.remanence, 0.0, "top", 1, np.zeros((0, 3)),
+                      np.zeros((0, 3)), float(spec.youngs_modulus))
+    mech = st.mechanics()
+    x = np.linspace(0.0, travel, 7)[1:]
+    chip = np.c_[np.zeros((len(x), 2)), depth - x]  # the pad surface at -x, stand frame
+    free = np.linalg.norm(sticker_magnets(st, mech, 0.0).field(chip), axis=1)
+    pressed = np.array([np.linalg.norm(sticker_magnets(st, mech, xi).field(c[None]))
+                        for xi, c in zip(x, chip)])
+    d = pressed - free
+    # d = a x + b x^2, least squares; k = -b / a
+    a, b = np.linalg.lstsq(np.c_[x, x**2], d, rcond=None)[0]
+    return float(-b / a) if a != 0 else 0.0
+
+
+def kink(scan: Scan, center: np.ndarray, normal: np.ndarray, free_field, chip_in_pad: np.ndarray,
+         curvature: float = 0.0) -> Kink:
     """The contact's height in one press ``scan`` (see the module's docstring).
 
     ``free_field(chip_positions (N, 3)) -> (N, 3)`` T: a model of the free approach;
-    ``chip_in_pad`` (3,) m: the chip's position in the pad frame.
+    ``chip_in_pad`` (3,) m: the chip's position in the pad frame; ``curvature``: k of the
+    compression's shape, 1/m (`compression_curvature`).
     Raises :class:`CalibrationError` when the press shows no contact."""
     s = (scan.pad_position - center) @ normal
     b = np.linalg.norm(scan.field, axis=1)
@@ -106,12 +134,12 @@ def kink(scan: Scan, center: np.ndarray, normal: np.ndarray, free_field, chip_in
                                "find the face")
     sse = np.empty(len(grid))
     for i, s0 in enumerate(grid):
-        A = np.c_[base, np.maximum(s0 - s, 0.0) / MM]
+        A = np.c_[base, _hinge(s0 - s, curvature)]
         c, *_ = np.linalg.lstsq(A, y, rcond=None)
         sse[i] = np.sum((A @ c - y) ** 2)
     i = int(np.argmin(sse))
     s0 = grid[i]
-    A = np.c_[base, np.maximum(s0 - s, 0.0) / MM]
+    A = np.c_[base, _hinge(s0 - s, curvature)]
     c, *_ = np.linalg.lstsq(A, y, rcond=None)
     var = sse[i] / max(len(s) - 4, 1)
     cov = np.linalg.pinv(A.T @ A) * var
@@ -126,6 +154,12 @@ def kink(scan: Scan, center: np.ndarray, normal: np.ndarray, free_field, chip_in
     a2 = np.polyfit((grid[near] - s0) / MM, sse[near], 2)[0]
     sd = np.sqrt(var / a2) * MM if a2 > 0 else 0.05 * MM
     return Kink(float(s0), float(sd), float(c[-1] * UT / MM), float(t))
+
+
+def _hinge(x: np.ndarray, curvature: float) -> np.ndarray:
+    """h(max(x, 0)) in mm: the compression's shape (x in m)."""
+    x = np.maximum(x, 0.0)
+    return (x - curvature * x**2) / MM
 
 
 def touch_face(arm, mag, spec: StickerSpec, center: np.ndarray, geometry: FingertipGeometry | None = None,
@@ -146,19 +180,25 @@ def touch_face(arm, mag, spec: StickerSpec, center: np.ndarray, geometry: Finger
     br = spec.remanence if remanence is None else remanence
     free = lambda p: model.field(p, center, spec.frame, br)  # noqa: E731
     chip = geometry.chip_in_pad().position
-    kinks = []
+    curvature = compression_curvature(spec, -chip[2])
+    kinks, missed = [], []
     top, bottom = center + n * ABOVE, center - n * BELOW
     move_in_steps(arm, top + n * 2 * MM, 0.02)
     arm.move_to(top, speed=0.005, rotation=R)
     for k in range(presses):
         for goal in (bottom, top):
-            kinks.append(kink(record_scan(arm, mag, goal, speed=SPEED), center, n, free, chip))
+            try:
+                kinks.append(kink(record_scan(arm, mag, goal, speed=SPEED), center, n, free, chip, curvature))
+            except CalibrationError as e:  # one noisy press: counted, and the others decide
+                missed.append(str(e))
             if progress:
-                progress(len(kinks), 2 * presses)
-        if k == 0:  # centre the later presses on the face the first one found
+                progress(len(kinks) + len(missed), 2 * presses)
+        if k == 0 and kinks:  # centre the later presses on the face the first one found
             found = np.mean([kk.height for kk in kinks])
             top, bottom = center + n * (found + ABOVE), center + n * (found - BELOW)
             arm.move_to(top, speed=0.005)
+    if len(kinks) <= presses:  # half the 2 * presses or more found no face
+        raise CalibrationError(f"{len(missed)} of {2 * presses} presses found no face; the first: {missed[0]}")
     clear = sum(kk.t <= -MIN_T for kk in kinks)
     if 2 * clear < len(kinks):
         raise CalibrationError(f"only {clear} of {len(kinks)} presses show the contact clearly (the field's "
@@ -173,4 +213,4 @@ def touch_face(arm, mag, spec: StickerSpec, center: np.ndarray, geometry: Finger
     w = 1.0 / var
     height = float(np.sum(w * h) / np.sum(w))
     sd = max(float(1.0 / np.sqrt(np.sum(w))), scatter / np.sqrt(len(h)))
-    return FaceTouch(height, float(np.hypot(sd, MODEL_SD)), n, kinks)
+    return FaceTouch(height, float(np.hypot(sd, MODEL_SD)), n, kinks, len(missed))
