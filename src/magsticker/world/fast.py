@@ -153,9 +153,12 @@ class FastWorld:
         return pos, rot
 
     def true_chip_poses(self, times) -> tuple[np.ndarray, np.ndarray]:
-        pos, rot = self.true_pad_poses(times)
+        return self._chip_of(*self.true_pad_poses(times))
+
+    def _chip_of(self, pad: np.ndarray, pad_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """True chip positions (N, 3) and rotations (N, 3, 3) from the true pad's."""
         c = self.sensor_truth.chip_in_pad
-        return pos + rot @ c.position, rot @ c.rotation
+        return pad + pad_rot @ c.position, pad_rot @ c.rotation
 
     def field_base(self, points, times) -> np.ndarray:
         """True field (N, 3) T in the base frame at points (N, 3) and times (N,)."""
@@ -166,10 +169,12 @@ class FastWorld:
             b = b + self.extra_field(points, times)
         return b
 
-    def compression(self, times) -> dict[str, np.ndarray]:
+    def compression(self, times, pad: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """How far (m, >= 0) the pad's true surface is pressed into each disc sticker's
-        true face at times (N,) s, for the discs it presses at some of them."""
-        pad, _ = self.true_pad_poses(times)
+        true face at times (N,) s, for the discs it presses at some of them (``pad``: the
+        true pad positions (N, 3) at those times, if known)."""
+        if pad is None:
+            pad, _ = self.true_pad_poses(times)
         out = {}
         for name, st in self.stickers.items():
             if st.spec.shape != "disc":
@@ -208,9 +213,10 @@ class FastWorld:
         return out
 
     def _measure(self, times: np.ndarray):
-        pos, rot = self.true_chip_poses(times)
+        pad, pad_rot = self.true_pad_poses(times)
+        pos, rot = self._chip_of(pad, pad_rot)
         b = self.field_base(pos, times)
-        for name, delta in self.compression(times).items():
+        for name, delta in self.compression(times, pad).items():
             b = b + self._pressed_field(name, pos, delta)
         b_chip = np.einsum("nji,nj->ni", rot, b) + self.ambient.hand_field
         temp = np.full(len(times), self.temperature0)
