@@ -13,6 +13,10 @@ def register(sub) -> None:
     ft.add_argument("--out", default="fingertip.json", help="calibration file to write")
     ft.add_argument("--force", action="store_true", help="replace a better existing calibration")
     ft.add_argument("--seed", type=int, default=0, help="trial seed of the simulated run")
+    ft.add_argument("--time", type=float, default=None, metavar="S",
+                    help="arm time the calibration may take, s (default 58: the 60 s target; over a ring, "
+                         "110 lets the hover's 200 poses finish, about 79 s, and takes the approach "
+                         "axis' sd from 0.024 to 0.017 mm)")
     ft.add_argument("--hover-settings", choices=("quiet", "streamed"), default="quiet",
                     help="chip settings of the still hover: the quietest its rate allows, switched "
                          "back afterwards (default), or as it streams")
@@ -33,8 +37,9 @@ def cmd_fingertip(args) -> int:
     world.arm.move_to(spec.center + spec.normal * 0.01)
     prog, cb = _progress("fingertip calibration")
     with prog:
+        budget = {} if args.time is None else {"time_budget": args.time}
         cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec), progress=cb,
-                                  hover_settings=None if args.hover_settings == "streamed" else "quiet")
+                                  hover_settings=None if args.hover_settings == "streamed" else "quiet", **budget)
     print(f"chip offset in the pad frame: {np.round(cal.offset / MM, 3).tolist()} mm "
           f"(sd {np.round(cal.offset_sd / MM, 3).tolist()})")
     print(f"chip tilt (rotation vector): {np.round(cal.tilt / DEG, 2).tolist()} deg "
