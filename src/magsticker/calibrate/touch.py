@@ -10,28 +10,29 @@ its top moves with it, so the field the chip reads grows more slowly than the fr
 approach's. That kink is where the face is.
 
 How it is measured: the pad, centred over the localized sticker and facing it, moves
-slowly along the normal from ``above`` the localized face to ``below`` it and back (each
-way one measurement, each move with its own arm error). Along each, |B| is fitted as
+slowly along the normal from ``ABOVE`` the localized face to ``BELOW`` it and back (each
+way one measurement, each move with its own arm error); the later presses are centred on
+the face the first one found. Along each, |B| is fitted as
 
     |B|(s) - |B_free(s)| = a + b s + d h(max(s0 - s, 0)),    h(x) = x - k x^2
 
 with s the pad's height above the localized face, |B_free| the localization's model of the
 free approach (a and b take its errors, which are smooth over a millimetre), h the shape
 of the compression's effect (its curvature k from the nominal sticker pressed as on the
-force stand: about 0.4 /mm for the paper's disc; a straight hinge put the face 0.012 mm
+force stand: about 0.19 /mm for the paper's disc; a straight hinge put the face 0.012 mm
 high even without noise, a free curvature is lost in the noise), and the kink's height s0
 searched on a 2 um grid (least squares at each).
 The kink's sd comes from the residual-sum curve. A press whose best hinge rises, or sits
 at the end of its range, saw no contact: it is counted and left out, and the touch is
 refused if half of them or more are; so it is if fewer than half of the others show the
-fall clearly (d below zero by ``MIN_T`` of its sd: the kink is a gentle one,
-a fall of 15 to 25 uT/mm on a slope of about 100, so a single press may not).
+fall clearly (d below zero by ``MIN_T`` of its sd: the kink is a gentle one, the
+paper's disc's slope falling from about 27 to 12 uT/mm, so a single press may not).
 
-Measured (paper-disc, fast world, the calibrated fingertip, 10 trial seeds): four presses
-(eight kinks) find the true face 0.046 mm RMS off (mean +0.012), 0.022 mm with a perfect
-arm (the rest of it is the arm's repeatability); eight presses, 0.031 mm (mean +0.025).
-The reported sd (0.03 to 0.04 mm) adds the model's share as a shared error
-(``MODEL_SD``). Only discs are pressed in the simulation (world/fast.py), so only discs
+Measured (`python -m magsticker.bench.touch`: paper-disc, fast world, the calibrated
+fingertip, quiet settings): four presses (eight kinks) find the true face +0.014 mm off on
+average, 0.026 mm RMS, 0.060 at most over 30 seeds; 0.017 mm RMS with a perfect arm (10
+seeds; the rest is the arm's repeatability). The reported sd (about 0.03 mm) adds the
+model's share as a shared error (``MODEL_SD``). Only discs are pressed in the simulation (world/fast.py), so only discs
 are touched here.
 """
 
@@ -66,7 +67,7 @@ MAX_SCATTER = 0.2 * MM
 #: the arm's repeatability per axis (sd), m: the floor of one touch's sd
 ARM_SD = 0.05 * MM
 #: the free field's model error, as a shared error of all presses, m: with a perfect arm
-#: (no repeatability) four presses over paper-disc found its face 0.022 mm RMS off (10 seeds)
+#: (no repeatability) four presses over paper-disc found its face 0.017 mm RMS off (10 seeds)
 MODEL_SD = 0.02 * MM
 
 
