@@ -56,6 +56,10 @@ ABOVE = 0.4 * MM
 #: end of a press below the localized face, m (the localization is good to about 0.15 mm;
 #: 0.45 mm of a 2 mm elastomer disc is a few newtons at most)
 BELOW = 0.45 * MM
+#: the later presses are centred on the first's face, at most this far from the localized
+#: face, m (so no press ends more than BELOW + this, 0.75 mm, below it: about 9 N on the
+#: paper's disc if the localized face is right, and the first press found it wrong)
+RECENTRE_MAX = 0.3 * MM
 #: press speed, m/s
 SPEED = 0.2 * MM
 #: a press shows the contact clearly if its hinge term is this many of its sds below zero
@@ -195,7 +199,7 @@ def touch_face(arm, mag, spec: StickerSpec, center: np.ndarray, geometry: Finger
             if progress:
                 progress(len(kinks) + len(missed), 2 * presses)
         if k == 0 and kinks:  # centre the later presses on the face the first one found
-            found = np.mean([kk.height for kk in kinks])
+            found = float(np.clip(np.mean([kk.height for kk in kinks]), -RECENTRE_MAX, RECENTRE_MAX))
             top, bottom = center + n * (found + ABOVE), center + n * (found - BELOW)
             arm.move_to(top, speed=0.005)
     if len(kinks) <= presses:  # half the 2 * presses or more found no face
