@@ -18,7 +18,8 @@ first pass again: a sticker that moved between passes shows as a shift of that r
 
 Then, for a disc, the pad **touches the face** (`calibrate.touch`: four slow presses, down
 and up, each finding where the field's slope breaks as the sticker starts to compress),
-and the fit holds the face at that height within the touch's sd. The field alone cannot
+and the fit holds the face at that height (``FACE_HOLD``; the touch's own sd goes into the
+slices' uncertainty), choosing among the sliced candidates only. The field alone cannot
 tell a settled sticker (its magnetic centre deeper) from one whose face is lower; with the
 face fixed, the slices through the thickness become measurable, and every later
 localization with the registered model finds the face, not the magnetic centre's guess
