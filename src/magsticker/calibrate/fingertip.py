@@ -11,8 +11,9 @@ chip at one point near the sticker and turn the pad about that point: 130 to 150
 each tilted 20 to 30 deg from facing the sticker, the tilt's direction stepping round and
 the wrist turning about the approach axis a little each pose; 0.1 s of still samples after
 each turn, at the chip's quietest settings for its rate (`calibrate.quiet`: at 100 Hz the
-noise / sqrt 2; the tilt's sd fell from 0.12 to 0.09 deg over a ring). The nominal chip never moves, so the sticker model's error there is one
-constant (fitted); only the true chip moves, by R_k @ offset. Each pose carries the one
+noise / sqrt 2; the tilt's sd fell from 0.12 to 0.09 deg over a ring). The nominal chip
+never moves, so the sticker model's error there is one constant (fitted); only the true
+chip moves, by R_k @ offset. Each pose carries the one
 repeatability error of the move that brought it there (sd 0.05 mm per axis), a nuisance
 with that prior, and no latency (the arm is still). One fit of everything: the sticker,
 the chip's offset and rotation, the ambient field in the base frame (Earth, room) and in

@@ -356,7 +356,7 @@ def fit_candidate(prob: _Problem, n_layers: int, with_dipoles: bool, theta0, ori
     c = _solve_linear(A, y, w, n_dip, br0, dip)
     jac = r.jac if pin is None else r.jac[:-1]  # the data's rows; the touch's is `pin`
     out = {"theta": r.x, "coef": c, "n_layers": n_layers, "dipoles": dip, "A": A, "jac_theta": jac, "mask": train,
-           "pin": _face_row(face),
+           "face_row": _face_row(face),  # at the touch's own sd: for the uncertainty
            "rms": float(np.sqrt(np.mean((A @ c - y) ** 2))),
            "signal_rms": float(np.sqrt(np.mean((A[..., :-3] @ c[:-3]) ** 2)))}
     if test is not None:
@@ -390,8 +390,8 @@ def _uncertainty(prob, f):
     P = _prior_rows(A.shape[-1], n_dip, prob.spec.remanence, f["dipoles"])
     if len(P):
         J = np.vstack([J, np.hstack([np.zeros((len(P), 6)), P])])
-    if f.get("pin") is not None:
-        J = np.vstack([J, np.r_[f["pin"][0], np.zeros(A.shape[-1])]])
+    if f["face_row"] is not None:
+        J = np.vstack([J, np.r_[f["face_row"][0], np.zeros(A.shape[-1])]])
     res = ((A @ f["coef"] - prob.meas[f["mask"]]) * w).ravel()
     norm_rms = float(np.sqrt(np.mean(res**2)))
     cov = np.linalg.pinv(J.T @ J) * max(norm_rms**2, 1.0)
@@ -445,7 +445,9 @@ def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: Fingertip
         if other.localize(arm, mag, spec).ok:
             view_scans.append(list(other.last_scans))
     face = None
-    if spec.shape == "disc" if touch is None else touch:
+    if touch is None:
+        touch = spec.shape == "disc"
+    if touch:
         with quiet_sensor(mag, sensor_settings):
             br = loc.extras.get("remanence_uT")
             ft = touch_face(arm, mag, spec, loc.center, geometry, remanence=None if br is None else br * UT)

@@ -138,14 +138,15 @@ def kink(scan: Scan, center: np.ndarray, normal: np.ndarray, free_field, chip_in
         raise CalibrationError(f"a press of {len(s)} samples over {np.ptp(s) / MM:.2f} mm is too short to "
                                "find the face")
     sse = np.empty(len(grid))
+    fits = []
     for i, s0 in enumerate(grid):
         A = np.c_[base, _hinge(s0 - s, curvature)]
         c, *_ = np.linalg.lstsq(A, y, rcond=None)
         sse[i] = np.sum((A @ c - y) ** 2)
+        fits.append((A, c))
     i = int(np.argmin(sse))
     s0 = grid[i]
-    A = np.c_[base, _hinge(s0 - s, curvature)]
-    c, *_ = np.linalg.lstsq(A, y, rcond=None)
+    A, c = fits[i]
     var = sse[i] / max(len(s) - 4, 1)
     cov = np.linalg.pinv(A.T @ A) * var
     t = c[-1] / np.sqrt(max(cov[-1, -1], 1e-30))
@@ -171,10 +172,11 @@ def touch_face(arm, mag, spec: StickerSpec, center: np.ndarray, geometry: Finger
                presses: int = 4, remanence: float | None = None, progress=None) -> FaceTouch:
     """Press the pad onto the face of the sticker localized at ``center`` (face centre, m,
     arm frame) ``presses`` times, down and up; the face's height above ``center`` along the
-    sticker's normal. Ends where it began (``ABOVE`` over the face).
+    sticker's normal. Ends ``ABOVE`` over the face the first press found.
 
-    Raises :class:`CalibrationError` for a sticker that is not a disc, a press without
-    contact, or presses that disagree (the sticker moved)."""
+    Raises :class:`CalibrationError` for a sticker that is not a disc, half the presses or
+    more without contact, too few showing it clearly, or presses that disagree (the
+    sticker moved)."""
     if spec.shape != "disc":
         raise CalibrationError(f"touching the face is supported for disc stickers; {spec.name!r} is a "
                                f"{spec.shape} (its compression is not modelled, so it cannot be checked)")

@@ -168,12 +168,13 @@ def quietest_at_rate(s: MLX90393Settings, busy: float = 0.8) -> MLX90393Settings
     best, key = s, ((2 + 2**s.digital_filter) * 2**s.oversampling, -s.conversion_time)
     for df in range(8):
         for osr in range(4):
-            if s.hallconf == 0xC and df in (0, 1) and osr in (0, 1):
-                continue
             t = conversion_time_ms(df, osr) * 1e-3
             k = ((2 + 2**df) * 2**osr, -t)
             if t <= busy / s.rate_hz and k > key:
-                best, key = replace(s, digital_filter=df, oversampling=osr), k
+                try:
+                    best, key = replace(s, digital_filter=df, oversampling=osr), k
+                except ConfigError:  # a pair the chip forbids (`validate`)
+                    continue
     return best
 
 

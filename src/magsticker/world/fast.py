@@ -183,7 +183,8 @@ class FastWorld:
             n = st.frame[:, 2]
             delta = rel @ n
             lateral = np.linalg.norm(rel - np.outer(delta, n), axis=1)
-            delta = np.where((lateral < st.spec.radius) & (delta > 1e-12), np.minimum(delta, 0.9 * st.spec.thickness), 0.0)
+            touching = (lateral < st.spec.radius) & (delta > 1e-12)
+            delta = np.where(touching, np.minimum(delta, 0.9 * st.spec.thickness), 0.0)
             if np.any(delta > 0):
                 out[name] = delta
         return out
