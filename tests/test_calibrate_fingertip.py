@@ -8,10 +8,10 @@ import pytest
 
 from magsticker.calibrate.fingertip import FingertipCalibration, calibrate_fingertip, true_fingertip
 from magsticker.errors import CalibrationError, SensorError
-from magsticker.localize.trials import user_view
+from magsticker.sim.trials import user_view
 from magsticker.units import DEG, MM
-from magsticker.world.fast import FastWorld
-from magsticker.world.scene import load_scene, parse_scene
+from magsticker.sim.fast_world import FastWorld
+from magsticker.spec.scene import load_scene, parse_scene
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_ring_plan_splits_between_the_rim_and_the_material():
 
 def test_calibrated_geometry_makes_localization_better(calibrated):
     from magsticker.localize.model import ModelLocalizer
-    from magsticker.localize.trials import run_trials
+    from magsticker.sim.trials import run_trials
     sc, w, cal = calibrated
     nominal = run_trials(sc, ModelLocalizer(), trials=6, mode="random")
     fixed = run_trials(sc, ModelLocalizer(geometry=cal.geometry()), trials=6, mode="random")
@@ -194,7 +194,7 @@ def test_no_sticker_is_refused_and_nothing_written(tmp_path):
 
 
 def test_bench_scores_runs_against_the_targets():
-    from magsticker.bench.fingertip import seed_range, summary
+    from benchmarks.fingertip import seed_range, summary
     assert seed_range("0-2,5") == [0, 1, 2, 5]
     good = {"seed": 0, "offset_err": np.array([0.01, -0.02, 0.04]) * MM, "tilt_err": np.array([0.1, 0.0, -0.2]) * DEG,
             "offset_sd": np.full(3, 0.01 * MM), "tilt_sd": np.full(3, 0.1 * DEG), "motion": 57.0}
@@ -230,7 +230,7 @@ def test_an_offset_the_hover_cannot_see_gets_an_infinite_sd():
 
 def test_crb_bench_reproduces_the_ring_plan():
     """The bench's base row is the plan ring-lock gets (same points, poses and sds)."""
-    from magsticker.bench.fingertip_crb import SIGMA, predict
+    from benchmarks.fingertip_crb import SIGMA, predict
     from magsticker.calibrate.fingertip import plan_hover
     spec = load_scene("ring-lock").sticker().ideal()
     plan = plan_hover(spec, spec.center, 2 * MM, SIGMA, 20.0, tilts_deg=(20.0,), laterals=(0.7, 1.2))

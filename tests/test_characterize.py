@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from magsticker.bench import characterize
+from magsticker.repro import fig2 as characterize
 from magsticker.cli import main
 from magsticker.physics.equations import bz_on_axis
 from magsticker.units import MM

@@ -4,8 +4,7 @@ replace, to the last bit where the fit's results depend on it."""
 import numpy as np
 import pytest
 
-from magsticker.localize.fast_field import (DISC, RECT, RING, difference_columns, grid_misfit, residual,
-                                            sensed_sets)
+from magsticker.localize.fast_field import DISC, RECT, RING, difference_columns, grid_misfit, residual, sensed_sets
 from magsticker.localize.model import _project
 from magsticker.units import MM, UT
 
@@ -82,7 +81,7 @@ def test_grid_misfit_refuses_a_negative_remanence():
 
 
 def test_fit_time_bench_times_every_fit_block_both_ways(capsys):
-    from magsticker.bench import fit_time
+    from benchmarks import fit_time
 
     assert fit_time.main(["--trials", "2"]) == 0
     out = capsys.readouterr().out

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from _field import chip_bz
-from magsticker.contact.force import (ForceCalibration, ForceEstimator, fit_force_calibration,
-                                      isotonic)
+from magsticker.contact.force import ForceCalibration, ForceEstimator, fit_force_calibration, isotonic
 from magsticker.errors import CalibrationError
 from magsticker.physics.mechanics import StickerMechanics, deformed_disc
 from magsticker.units import MM, MM_PER_MIN, UT

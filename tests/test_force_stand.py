@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from magsticker.cli import main
-from magsticker.contact.calibrate import calibrate, contact_point, cycle_rows
+from magsticker.contact.force_calibration import calibrate, contact_point, cycle_rows
 from magsticker.contact.force import ForceCalibration
 from magsticker.errors import CalibrationError, ConfigError
 from magsticker.physics.equations import bz_on_axis
 from magsticker.units import MM, MM_PER_MIN, UT
-from magsticker.world.force_stand import ForceStand, _moved_clumps, sticker_magnets
-from magsticker.world.scene import load_scene
-from magsticker.world.truth import make_sticker_truth
+from magsticker.sim.force_stand import ForceStand, _moved_clumps, sticker_magnets
+from magsticker.spec.scene import load_scene
+from magsticker.sim.truth import make_sticker_truth
 
 SCENE = load_scene("paper-disc")
 

@@ -14,9 +14,8 @@ pytest.importorskip("franky_sim")
 
 from magsticker.errors import RobotError, UnsafeMotionError  # noqa: E402
 from magsticker.robots.base import LinearMotion  # noqa: E402
-from magsticker.robots.franky_arm import (FrankyArm, FrankyGripper,  # noqa: E402
-                                          affine_to_pose, fingertip_tool)
-from magsticker.world.franky_server import start_franky_sim  # noqa: E402
+from magsticker.robots.franky_arm import FrankyArm, FrankyGripper, affine_to_pose, fingertip_tool
+from magsticker.sim.live.franky_server import start_franky_sim  # noqa: E402
 
 MM = 1e-3
 

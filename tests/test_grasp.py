@@ -5,12 +5,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from magsticker.robots.fast_gripper import HAND_STIFFNESS, SimGripper
+from magsticker.sim.gripper import HAND_STIFFNESS, SimGripper
 from magsticker.clock import SimClock
 from magsticker.errors import ConfigError, UnsafeMotionError
 from magsticker.units import MM, UT
-from magsticker.world.grasp import (GLASS_BOTTLE, KEY, SOLID_STIFFNESS, SQUEEZE_BOTTLE, GraspWorld,
-                                    ObjectLoad)
+from magsticker.sim.grasp_world import GLASS_BOTTLE, KEY, SOLID_STIFFNESS, SQUEEZE_BOTTLE, GraspWorld, ObjectLoad
 
 FORCE_TOL = 1.0  # N: the grasp ends within this of its force (relaxation while it stands)
 
@@ -118,7 +117,7 @@ def test_continuous_closing_moves_the_fingers_as_the_magnetometer_is_read():
 
 
 # -- objects off the grasp centre: the first finger pushes them across the table ----------
-from magsticker.bench.detection import ApproachSim  # noqa: E402
+from benchmarks.detection import ApproachSim  # noqa: E402
 
 
 def _slow_closing(world, end, speed=0.5 * MM):
@@ -215,7 +214,7 @@ def test_an_arm_move_along_the_table_is_not_a_lift():
 
 
 def test_history_interpolation_reads_only_the_recent_part_and_gives_the_same_numbers():
-    from magsticker.robots.fast_gripper import interp_history
+    from magsticker.sim.gripper import interp_history
 
     rng = np.random.default_rng(0)
     t = list(np.cumsum(rng.uniform(0.0, 1.0, 1000)))

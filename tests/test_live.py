@@ -15,17 +15,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from magsticker import cli
+from magsticker.cli import main as cli_main
 from magsticker.errors import ConfigError, SensorError
 from magsticker.robots.pose import Pose
-from magsticker.sensors.emulator import decode_conf
+from magsticker.sim.live.emulator import decode_conf
 from magsticker.sensors.mlx90393 import MLX90393Settings
 from magsticker.sensors.replay import ReplayMagnetometer
-from magsticker.sensors.serial_mag import SerialMagnetometer
+from magsticker.sensors.serial import SerialMagnetometer
 from magsticker.units import MM, UT
-from magsticker.world.fast import FastWorld
-from magsticker.world.live import (FixedPose, LiveWorld, ScriptedPath, make_device, start_pose)
-from magsticker.world.scene import load_scene
+from magsticker.sim.fast_world import FastWorld
+from magsticker.sim.live.devices import FixedPose, LiveWorld, ScriptedPath, make_device, start_pose
+from magsticker.spec.scene import load_scene
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -181,7 +181,7 @@ def firmware_port(scene):
 
 def test_record_command_writes_mcap_that_replays(firmware_port, tmp_path, capsys):
     out = tmp_path / "rec.mcap"
-    assert cli.main(["record", "--port", firmware_port, "--out", str(out), "--duration", "1.0"]) == 0
+    assert cli_main(["record", "--port", firmware_port, "--out", str(out), "--duration", "1.0"]) == 0
     assert "samples, dropped 0, corrupt 0" in capsys.readouterr().out
     with ReplayMagnetometer(out, speed="full") as rep:
         n = len(rep)
@@ -193,7 +193,7 @@ def test_record_command_writes_mcap_that_replays(firmware_port, tmp_path, capsys
 
 
 def test_stream_command_shows_the_port(firmware_port, capsys):
-    assert cli.main(["stream", "--port", firmware_port, "--duration", "0.6"]) == 0
+    assert cli_main(["stream", "--port", firmware_port, "--duration", "0.6"]) == 0
     out = capsys.readouterr().out
     assert "fingertip uT" in out
     received = int(out.split("received ")[-1].split(",")[0])
@@ -224,5 +224,5 @@ def test_sim_sensor_command_prints_port_first_and_stops_on_ctrl_c(tmp_path):
 
 
 def test_bad_cli_input_exits_non_zero_with_the_reason(capsys):
-    assert cli.main(["sim", "sensor", "paper-disc", "--path-mm", "1,2;3"]) == 2
+    assert cli_main(["sim", "sensor", "paper-disc", "--path-mm", "1,2;3"]) == 2
     assert "--path-mm must be two or more 'x,y,z' points" in capsys.readouterr().err

@@ -8,9 +8,9 @@ import pytest
 
 from magsticker.cli import main
 from magsticker.localize.methods import make
-from magsticker.localize.trials import run_trials, user_view
+from magsticker.sim.trials import run_trials, user_view
 from magsticker.units import MM
-from magsticker.world.scene import load_scene, parse_scene
+from magsticker.spec.scene import load_scene, parse_scene
 
 QUIET = {"settling": 0, "remanence_spread": 0, "clumps": 0, "tilt_deg": 0}
 
@@ -69,7 +69,7 @@ def test_model_refuses_data_from_the_wrong_shape():
     # when the passes cross the sticker. (Known limit: from a start whose passes see only one
     # end of the rectangle, a disc can explain the data at noise level; see BENCHMARKS.md.)
     from magsticker.robots.pose import Pose, facing_rotation
-    from magsticker.world.fast import FastWorld
+    from magsticker.sim.fast_world import FastWorld
     rect = _quiet_scene("rect", length_mm=40, width_mm=6, thickness_mm=3)
     spec = rect.sticker()
     wrong = user_view(load_scene("paper-disc").sticker())
@@ -101,7 +101,7 @@ def test_unknown_method_is_a_clear_error(capsys):
 
 
 def test_table1_is_generated(tmp_path):
-    from magsticker.bench import table1
+    from magsticker.repro import table1
     r = table1.run(trials=2, out=tmp_path)
     md = (tmp_path / "table1.md").read_text()
     assert md == r["markdown"]
@@ -134,7 +134,7 @@ def test_authors_code_radius_biases_the_approach_axis():
 def test_detector_stays_quiet_on_noise_and_sees_a_sticker():
     from magsticker.localize.common import line_scan
     from magsticker.localize.common import detect, noise_sd
-    from magsticker.world.fast import FastWorld
+    from magsticker.sim.fast_world import FastWorld
     none = parse_scene({"sticker": [{"center_mm": [500, 0, 20], "remanence_uT": 0.001}]})
     vals = []
     for seed in range(30):
@@ -150,7 +150,7 @@ def test_detector_stays_quiet_on_noise_and_sees_a_sticker():
 
 def test_model_is_efficient_on_an_ideal_scene():
     """With only sensor noise left, the error is of the size of the Cramer-Rao bound."""
-    from magsticker.bench.crb import run
+    from benchmarks.crb import run
     r = run(trials=8, seed=3)
     assert r["trials_ok"] == 8
     for k in range(3):
@@ -164,7 +164,7 @@ def test_model_from_far_finds_the_sticker_without_touching_it(trial, offset_mm):
     # (a weak fit traded remanence for depth), one fitted the ambient gradient as a sticker
     # 10 cm away. Now: found, and the pad stays well clear of the face all the way.
     from magsticker.robots.pose import Pose, facing_rotation
-    from magsticker.world.fast import FastWorld
+    from magsticker.sim.fast_world import FastWorld
     sc = load_scene("paper-disc-far")
     spec = sc.sticker()
     start = Pose(spec.center + spec.frame @ (np.array(offset_mm) * MM), facing_rotation(spec.normal))
@@ -182,7 +182,7 @@ def test_model_finds_a_ring_whose_strongest_sample_lies_over_its_annulus():
     # grid of +-12 mm around the strongest sample missed the centre and every fit converged
     # 15 mm off (refused). The ring's grid now reaches its outer radius plus 4 mm.
     from magsticker.robots.pose import Pose, facing_rotation
-    from magsticker.world.fast import FastWorld
+    from magsticker.sim.fast_world import FastWorld
     sc = load_scene("ring-lock")
     spec = sc.sticker()
     start = Pose(spec.center + spec.frame @ (np.array([-13.405, 0.5418, 10.0]) * MM), facing_rotation(spec.normal))

@@ -6,8 +6,7 @@ import pytest
 
 from _field import chip_bz
 from magsticker.errors import ConfigError
-from magsticker.physics.mechanics import (StickerMechanics, deformed_disc, settled_layers,
-                                          squeezed_ring)
+from magsticker.physics.mechanics import StickerMechanics, deformed_disc, settled_layers, squeezed_ring
 from magsticker.units import MM, MM_PER_MIN, UT
 
 R, BR = 10 * MM, 4000 * UT

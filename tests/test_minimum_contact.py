@@ -6,12 +6,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from magsticker.bench.detection import record
+from benchmarks.detection import record
 from magsticker.cli import main
 from magsticker.contact.minimum_contact import make_detector, minimum_contact_grasp
 from magsticker.errors import ConfigError, SaturationError
 from magsticker.units import MM
-from magsticker.world.grasp import GLASS_BOTTLE, KEY, SQUEEZE_BOTTLE, GraspWorld
+from magsticker.sim.grasp_world import GLASS_BOTTLE, KEY, SQUEEZE_BOTTLE, GraspWorld
 
 ONE_STEP = 2.0 * MM + 0.05 * MM  # the paper's rule stops at most one 2 mm step past contact
 UNCRUSHED = SQUEEZE_BOTTLE.crush_limit
@@ -115,7 +115,7 @@ def test_contact_json_shape_and_same_seed_same_json(tmp_path):
 
 
 def test_placement_offset_is_seeded_bounded_and_zero_when_centred():
-    from magsticker.world.grasp import PLACEMENT_HALF_WIDTH, placement_offset
+    from magsticker.sim.grasp_world import PLACEMENT_HALF_WIDTH, placement_offset
 
     a = [placement_offset(1, k) for k in range(400)]
     assert a == [placement_offset(1, k) for k in range(400)]

@@ -9,13 +9,13 @@ pytest.importorskip("mujoco")
 pytest.importorskip("franky_sim")
 
 from magsticker.physics.magnets import Disc  # noqa: E402
-from magsticker.robots.mujoco_arm import MujocoArm, MujocoGripper  # noqa: E402
+from magsticker.sim.mujoco.arm import MujocoArm, MujocoGripper  # noqa: E402
 from magsticker.robots.pose import Pose  # noqa: E402
-from magsticker.scan import record_scan  # noqa: E402
-from magsticker.world.fast import FastWorld  # noqa: E402
-from magsticker.world.mujoco_sensor import MujocoMagnetometer, draw_fingertip_truth  # noqa: E402
-from magsticker.world.mujoco_world import build_world  # noqa: E402
-from magsticker.world.scene import load_scene  # noqa: E402
+from magsticker.localize.scan import record_scan  # noqa: E402
+from magsticker.sim.fast_world import FastWorld  # noqa: E402
+from magsticker.sim.mujoco.magnetometer import MujocoMagnetometer, draw_fingertip_truth  # noqa: E402
+from magsticker.sim.mujoco.world import build_world  # noqa: E402
+from magsticker.spec.scene import load_scene  # noqa: E402
 
 MM, UT = 1e-3, 1e-6
 PAD_DOWN = np.diag([1.0, -1.0, -1.0])
@@ -111,7 +111,7 @@ def test_squeezing_the_pipette_sleeve_lowers_the_signal_by_the_papers_couple_of_
     side, the normal field falls with the joint's travel, by 100 to 350 uT at the joint's
     limit, and never reads like a chip inside the material (the frame and near-face bugs
     gave -3.4 mT at 1.6 mm)."""
-    from magsticker.world.mujoco_sensor import sleeve_indent
+    from magsticker.sim.mujoco.magnetometer import sleeve_indent
 
     w = build_world(objects=("pipette",), seed=1)
     mag = MujocoMagnetometer(w, load_scene("ring-pipette"))

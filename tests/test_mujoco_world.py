@@ -15,10 +15,10 @@ pytest.importorskip("franky_sim")
 
 from magsticker.errors import ConfigError, RobotError, UnsafeMotionError  # noqa: E402
 from magsticker.robots.base import LinearMotion  # noqa: E402
-from magsticker.robots.mujoco_arm import MujocoArm, MujocoGripper  # noqa: E402
+from magsticker.sim.mujoco.arm import MujocoArm, MujocoGripper  # noqa: E402
 from magsticker.robots.pose import Pose  # noqa: E402
 from magsticker.sensors.geometry import FingertipGeometry  # noqa: E402
-from magsticker.world.mujoco_world import build_world  # noqa: E402
+from magsticker.sim.mujoco.world import build_world  # noqa: E402
 
 MM = 1e-3
 PAD_DOWN = np.diag([1.0, -1.0, -1.0])  # pad facing down: hand horizontal, pointing -y
@@ -67,7 +67,7 @@ def test_objects_rest_on_the_table_and_the_key_overhangs_its_edge(world_once):
         assert abs(w.object_pose(name).position[2]) < 0.5 * MM, name
     key_face = w.sticker_poses()["key"]
     assert key_face.rotation[:, 2] @ [0, 0, 1] > 0.999
-    from magsticker.world.mjcf.objects import TABLE_EDGE_Y
+    from magsticker.sim.mujoco.mjcf.objects import TABLE_EDGE_Y
     assert key_face.position[1] - 10 * MM > TABLE_EDGE_Y  # the whole disc is past the edge
 
 

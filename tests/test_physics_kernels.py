@@ -417,7 +417,7 @@ def test_a_nan_input_gives_nan_and_returns():
 
 # ------------------------------------------------------------------------ benchmark
 def test_benchmark_contenders_compute_the_same_field():
-    from magsticker.bench import field as bench
+    from benchmarks import field as bench
 
     report = bench.run(points=(1, 50), repeats=1, min_time=0.001)
     assert set(report["results"]) >= {"magsticker Disc.field", "magsticker kernels.disc_B_pose",
@@ -425,5 +425,5 @@ def test_benchmark_contenders_compute_the_same_field():
     for res in report["results"].values():
         for n, r in res.items():
             assert r["max_dev_T"] < 1e-15 and r["s_per_call"] > 0 and r["points_per_s"] == n / r["s_per_call"]
-    text = bench.format_report(report, "python -m magsticker.bench.field")
+    text = bench.format_report(report, "python -m benchmarks.field")
     assert "| magsticker Disc.field | 50 |" in text

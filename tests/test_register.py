@@ -13,12 +13,12 @@ from magsticker.calibrate.sticker import RegisteredSticker, register_sticker
 from magsticker.errors import CalibrationError, ConfigError
 from magsticker.localize.field_model import FieldProfile, StickerFieldModel
 from magsticker.localize.model import ModelLocalizer
-from magsticker.localize.trials import run_trials, user_view
+from magsticker.sim.trials import run_trials, user_view
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.units import MM, UT
-from magsticker.world.fast import FastWorld
-from magsticker.world.scene import parse_scene
-from magsticker.world.truth import StickerTruth, make_sticker_truth
+from magsticker.sim.fast_world import FastWorld
+from magsticker.spec.scene import parse_scene
+from magsticker.sim.truth import StickerTruth, make_sticker_truth
 
 
 def _scene(**sticker):

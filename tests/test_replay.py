@@ -13,8 +13,8 @@ from magsticker.robots.pose import Pose
 from magsticker.sensors.base import Sample, SensorStats
 from magsticker.sensors.recording import POSE_TOPIC, SAMPLE_TOPIC, Recorder, record
 from magsticker.sensors.replay import ReplayMagnetometer
-from magsticker.sensors.serial_mag import SerialMagnetometer
-from magsticker.sensors.virtual import VirtualSensorDevice, constant_source
+from magsticker.sensors.serial import SerialMagnetometer
+from magsticker.sim.live.virtual import VirtualSensorDevice, constant_source
 
 
 def make_samples(n, t0=10.0, dt=0.01):

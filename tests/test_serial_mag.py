@@ -11,8 +11,8 @@ import pytest
 from magsticker.errors import SensorError, StaleDataError
 from magsticker.sensors.mlx90393 import MLX90393Settings
 from magsticker.sensors.protocol import Reading, encode_frame, sample_readings
-from magsticker.sensors.serial_mag import SerialMagnetometer
-from magsticker.sensors.virtual import VirtualSensorDevice, constant_source
+from magsticker.sensors.serial import SerialMagnetometer
+from magsticker.sim.live.virtual import VirtualSensorDevice, constant_source
 
 PAPER = MLX90393Settings()
 FIELD = np.array([30e-6, -12e-6, 45e-6])
@@ -173,7 +173,7 @@ def test_stream_view_shows_axes_rate_and_counts():
 
     from rich.console import Console
 
-    from magsticker.sensors.stream_view import StreamState, run_stream, sparkline
+    from magsticker.cli.stream_view import StreamState, run_stream, sparkline
 
     assert sparkline([0, 1, 2, 3, 4, 5, 6, 7]) == "▁▂▃▄▅▆▇█"
     assert sparkline([5, 5, 5]) == "▅▅▅"
@@ -203,7 +203,7 @@ def Sample_(t):
 def test_serve_prints_the_port_first_and_nothing_but_frames_go_on_it():
     import io
 
-    from magsticker.sensors.virtual import serve
+    from magsticker.sim.live.virtual import serve
 
     class Out(io.StringIO):
         def __init__(self):

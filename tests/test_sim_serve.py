@@ -9,15 +9,15 @@ import pytest
 pytest.importorskip("franky")
 pytest.importorskip("franky_sim")
 
-from magsticker.bench.franky_localize import pairing_errors, run_trial  # noqa: E402
+from benchmarks.franky_localize import pairing_errors, run_trial  # noqa: E402
 from magsticker.localize.paper import Gauss2D  # noqa: E402
 from magsticker.robots.base import LinearMotion  # noqa: E402
 from magsticker.robots.franky_arm import FrankyArm  # noqa: E402
-from magsticker.sensors.serial_mag import SerialMagnetometer  # noqa: E402
+from magsticker.sensors.serial import SerialMagnetometer  # noqa: E402
 from magsticker.units import MM, UT  # noqa: E402
-from magsticker.world.fast import scene_limits  # noqa: E402
-from magsticker.world.live import FR3Kinematics, start_pose, start_serve  # noqa: E402
-from magsticker.world.scene import load_scene  # noqa: E402
+from magsticker.sim.fast_world import scene_limits  # noqa: E402
+from magsticker.sim.live.devices import FR3Kinematics, start_pose, start_serve  # noqa: E402
+from magsticker.spec.scene import load_scene  # noqa: E402
 
 
 @pytest.fixture(scope="module")

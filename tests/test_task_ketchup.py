@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from magsticker.errors import ConfigError
-from magsticker.tasks.fluids import GRAM, KetchupBottle
+from magsticker.sim.fluids import GRAM, KetchupBottle
 
 GRAMS_PER_SQUEEZE = 4.0  #: g, the paper's figure
 GRAMS_TOL = 1.0  #: g, how near one squeeze must come to it

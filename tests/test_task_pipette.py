@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from magsticker.errors import ConfigError
-from magsticker.tasks.fluids import ML, PipetteBulb
+from magsticker.sim.fluids import ML, PipetteBulb
 
 DROP_ML = 0.05  #: mL, the paper's smallest drop
 DROP_TOL = 0.005  #: mL

@@ -58,11 +58,11 @@ from ..localize.field_model import StickerFieldModel, tilted_frame
 from ..localize.model import ModelLocalizer, bin_scan
 from ..robots.base import Arm
 from ..robots.pose import facing_rotation
-from ..scan import Scan, scan_from_samples
+from ..localize.scan import Scan, scan_from_samples
 from ..sensors.base import Magnetometer
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION, FingertipGeometry
 from ..units import DEG, MM, UT
-from ..world.scene import StickerSpec
+from ..spec.scene import StickerSpec
 from . import files
 from .quiet import quiet_sensor
 

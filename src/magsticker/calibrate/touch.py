@@ -28,7 +28,7 @@ refused if half of them or more are; so it is if fewer than half of the others s
 fall clearly (d below zero by ``MIN_T`` of its sd: the kink is a gentle one, the
 paper's disc's slope falling from about 27 to 12 uT/mm, so a single press may not).
 
-Measured (`python -m magsticker.bench.touch`: paper-disc, fast world, the calibrated
+Measured (`python -m benchmarks.touch`: paper-disc, fast world, the calibrated
 fingertip, quiet settings): four presses (eight kinks) find the true face +0.014 mm off on
 average, 0.026 mm RMS, 0.060 at most over 30 seeds; 0.017 mm RMS with a perfect arm (10
 seeds; the rest is the arm's repeatability). The reported sd (about 0.03 mm) adds the
@@ -46,10 +46,10 @@ from ..errors import CalibrationError
 from ..localize.common import move_in_steps
 from ..localize.field_model import StickerFieldModel
 from ..robots.pose import facing_rotation
-from ..scan import Scan, record_scan
+from ..localize.scan import Scan, record_scan
 from ..sensors.geometry import FingertipGeometry
 from ..units import MM, UT
-from ..world.scene import StickerSpec
+from ..spec.scene import StickerSpec
 
 #: start height of a press above the localized face, m
 ABOVE = 0.4 * MM
@@ -103,7 +103,7 @@ def compression_curvature(spec: StickerSpec, depth: float, travel: float = 0.6 *
     """k (1/m) of h(x) = x - k x^2, the shape of the change of |B| at a chip ``depth`` m
     behind the pad as the pad compresses the nominal disc ``spec`` by x (its slices thinning
     alike: the force stand's model with no settling and no clumps), fitted over ``travel``."""
-    from ..world.force_stand import StandSticker, sticker_magnets
+    from ..sim.force_stand import StandSticker, sticker_magnets
 
     st = StandSticker(spec.radius, spec.thickness, spec.remanence, 0.0, "top", 1, np.zeros((0, 3)),
                       np.zeros((0, 3)), float(spec.youngs_modulus))

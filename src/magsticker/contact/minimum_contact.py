@@ -63,8 +63,8 @@ from ..robots.pose import Pose
 from ..sensors.base import Magnetometer
 from scipy.stats import norm
 
-from .detect import (LONG_PLAN, ContactEvent, KinkDetector, KinkPlan, SlopeChangeDetector, StepGradientDetector,
-                     ThresholdDetector, hinge_fit, hinge_statistics, kink_threshold)
+from .detectors import (LONG_PLAN, ContactEvent, KinkDetector, KinkPlan, SlopeChangeDetector,
+    StepGradientDetector, ThresholdDetector, hinge_fit, hinge_statistics, kink_threshold)
 from .rules import Channel
 
 DETECTORS = ("kink", "pinch", "slope", "step", "threshold")

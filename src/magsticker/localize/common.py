@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from ..robots.base import Arm
-from ..scan import Scan, record_scan
+from .scan import Scan, record_scan
 from ..sensors.base import Magnetometer
 from ..units import UT
 

@@ -30,9 +30,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import UnsafeMotionError
-from ..scan import Scan
+from .scan import Scan
 from ..units import MM, UT
-from ..world.scene import StickerSpec
+from ..spec.scene import StickerSpec
 from .base import Localization, Localizer
 from .common import Stopwatch, detect, line_scan, noise_sd
 from .fast_field import difference_columns, grid_misfit, residual, sensed_sets, shape_code

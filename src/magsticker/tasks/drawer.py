@@ -101,10 +101,10 @@ def authors_rule(channel: Channel):
 
 def make_world(trial_seed: int):
     """The toolbox world of one trial, with arm, gripper and fingertip sensor."""
-    from ..robots.mujoco_arm import MujocoArm, MujocoGripper
+    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
     from ..robots.safety import MotionLimits
-    from ..world.mujoco_sensor import MujocoMagnetometer
-    from ..world.mujoco_world import build_world
+    from ..sim.mujoco.magnetometer import MujocoMagnetometer
+    from ..sim.mujoco.world import build_world
 
     w = build_world(objects=("toolbox",), seed=trial_seed % (2**31))
     arm = MujocoArm(w, MotionLimits(max_step=PUSH + 0.01))

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..contact.detect import ContactEvent, StepGradientDetector
+from ..contact.detectors import ContactEvent, StepGradientDetector
 from ..contact.rules import Channel
 from ..errors import EstimateError, SaturationError
 from ..localize.common import move_in_steps, noise_sd

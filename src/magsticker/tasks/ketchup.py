@@ -48,7 +48,7 @@ from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
 from .common import Task, TrialResult
 from .grip import (MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for,
-                   read_n, signal_figure)
+    read_n, signal_figure)
 
 
 @dataclass(frozen=True)
@@ -229,7 +229,7 @@ def _recentre(res: KetchupResult, arm, mag, cfg: KetchupConfig) -> None:
     from ..localize.model import ModelLocalizer
     from ..robots.base import LinearMotion
     from ..robots.pose import Pose
-    from ..world.scene import StickerSpec
+    from ..spec.scene import StickerSpec
 
     pose = arm.pose()
     n = pose.rotation[:, 2]  # the pad's outward normal, toward the sticker
@@ -283,7 +283,7 @@ IMPRATIO = 10.0  #: MuJoCo friction-to-normal impedance ratio for these trials (
 
 def default_magnetometer(world, sticker: str, seed: int):
     """The fingertip MLX90393 of ``world.mujoco_sensor`` (the paper's settings), noise seeded by ``seed``."""
-    from ..world.mujoco_sensor import MujocoMagnetometer
+    from ..sim.mujoco.magnetometer import MujocoMagnetometer
 
     return MujocoMagnetometer(world, trial_seed=seed)
 
@@ -317,10 +317,10 @@ def simulate_ketchup(seed: int, make_magnetometer=None, config: KetchupConfig | 
         (``dispensed_g`` per squeeze, per cup, ``regrasps``, ``dropped``) and ``result``
         (the `KetchupResult`, for figures).
     """
-    from ..robots.mujoco_arm import MujocoArm, MujocoGripper
+    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
     from ..robots.pose import Pose
-    from ..world.mujoco_world import build_world
-    from .fluids import GRAM, KetchupBottle, attach_ketchup
+    from ..sim.mujoco.world import build_world
+    from ..sim.fluids import GRAM, KetchupBottle, attach_ketchup
 
     cfg = config or KetchupConfig()
     rng = np.random.default_rng([seed, 0xCA7])

@@ -84,7 +84,7 @@ from ..robots.base import LinearMotion
 from ..robots.pose import Pose
 from ..sensors.geometry import FingertipGeometry
 from ..units import MM, UT
-from ..world.scene import StickerSpec
+from ..spec.scene import StickerSpec
 from .common import Task, Trace, TrialResult
 
 PAD_DOWN = np.diag([1.0, -1.0, -1.0])  #: pad facing down, hand horizontal pointing -y (at the door, off the table edge)
@@ -132,10 +132,10 @@ def user_ring(center) -> StickerSpec:
 
 
 def make_world(trial_seed: int):
-    from ..robots.mujoco_arm import MujocoArm, MujocoGripper
+    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
     from ..robots.safety import MotionLimits
-    from ..world.mujoco_sensor import MujocoMagnetometer
-    from ..world.mujoco_world import build_world
+    from ..sim.mujoco.magnetometer import MujocoMagnetometer
+    from ..sim.mujoco.world import build_world
 
     w = build_world(objects=("key", "lock"), seed=trial_seed % (2**31))
     # the key turns in the lock in moves of 45 degrees

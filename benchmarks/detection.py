@@ -1,0 +1,445 @@
+"""Detection benchmark: how close to the true first contact each detector declares it.
+
+``python -m benchmarks.detection [--trials N] [--out FILE] [--quick]``
+
+Per object (key, glass bottle, squeeze bottle), sensor setting and closing speed, N
+noisy approaches simulated all at once with numpy (:class:`ApproachSim`) from the grasp
+world's truth (world/grasp.py: the truth sticker's field at the chip against pad
+position, deformed by ``physics.mechanics`` in contact; the series split of squeeze
+between sticker and body), not by stepping the world sample by sample. Kept from the
+world, per approach:
+
+* randomness: where the object really is against where the hand expects it (its width
+  with sticker uniform in expected +- ``CONTACT_SPREAD``, and optionally its centre off
+  the grasp centre, uniform in +- ``offset_spread``: one finger then touches first and
+  pushes it across the table, world/grasp.py), the sticker's strength (field scaled by
+  1 +- ``STRENGTH_SPREAD``), the chip's sampling phase, noise and latency jitter;
+* the sensor model: the fingertip's gain and cross-axis matrix, the MLX90393 noise of
+  the setting on each axis, quantization to its LSB, the ambient and hand field;
+* timing: the chip measures at its own instants; the host pairs each sample with the
+  gripper width read when the sample *arrives* (conversion time + USB latency +
+  jitter later), as ``contact.minimum_contact`` does; the fingers stand still
+  ``stop_latency`` after a stop.
+
+Three rules on the same approaches: ours (:class:`contact.detect.KinkDetector`, on the
+continuous closing), the authors' code (Bz 13 uT above its running minimum, same
+trace) and the paper's rule (2 mm steps of 20 samples from 12 mm before the expected
+contact, gradient rule; the same object, sticker and noise stream). Error = gripper
+width when contact is declared minus the true contact width, mm: positive = declared
+before contact (a false detection). The truth is read only here, to score.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import platform
+import sys
+import time
+
+import numpy as np
+
+from magsticker.contact.detectors import (LONG_PLAN, KinkDetector, KinkPlan, StepGradientDetector, first_kink,
+    hinge_statistics)
+from magsticker.contact.rules import Channel
+from magsticker.units import MM, UT
+from magsticker.sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
+
+TARGET = 0.3 * MM  #: declared within this of the true first contact
+CONTACT_SPREAD = 1.0 * MM  #: true contact width within expected +- this
+STRENGTH_SPREAD = 0.1  #: sticker field scaled by a factor uniform in 1 +- this
+START_MARGIN = 3.0 * MM  #: continuous closing starts this far above the expected contact
+OVERTRAVEL = 1.0 * MM  #: and ends this far past the true contact
+STEP_START = 12.0 * MM  #: the step rule starts this far above the expected contact
+FALSE_ALARM = 1e-4  #: per-approach false-alarm probability our threshold is set for
+#: the closing starts at least this much of approach before the earliest possible first
+#: contact beyond the detector's window, so the window is full of approach there
+WINDOW_CLEARANCE = 0.5 * MM
+PLANS = {"default": KinkPlan(), "long": LONG_PLAN}  #: ours' window, lags and polynomial by name
+#: (label, DIG_FILT, OSR, rate Hz): the paper's setting; the same filter at the chip's full rate
+SETTINGS = {"paper": ("DF4 OSR0 100 Hz (paper)", 4, 0, 100.0),
+            "fast": ("DF4 OSR0 240 Hz", 4, 0, 240.0)}
+
+
+class ApproachSim:
+    """Vectorized noisy approaches on one object, built from one grasp world (its truth).
+
+    Args:
+        name: object name.
+        seed: truth seed (sticker, fingertip, ambient).
+        digital_filter, oversampling, rate_hz: the chip's settings.
+    """
+
+    def __init__(self, name: str, seed: int = 1, digital_filter: int = 4, oversampling: int = 0,
+                 rate_hz: float = 100.0):
+        w = GraspWorld(name, seed=seed, digital_filter=digital_filter, oversampling=oversampling,
+                       rate_hz=rate_hz)
+        self.name, self.object = name, w.object
+        self.width = w.object.width
+        rot = w.arm.pose().rotation
+        cp = w.sensor_truth.chip_in_pad
+        rc = rot @ cp.rotation
+        self.q, self.b = w._q_grid, w._b_grid @ rc  # sticker field, chip frame, vs pad position
+        chip = w.center + w.normal * self.width / 2 + rot @ cp.position
+        self.ambient = (w.ambient.field_base(chip[None], np.zeros(1)) @ rc)[0] + w.ambient.hand_field
+        self.gain = w.sensor_truth.gain_matrix
+        self.settings = w.scene.sensor.settings
+        si = w.scene.sensor.imperfection
+        self.latency, self.jitter = si.latency, si.latency_jitter
+        self.stop_latency = w.gripper.stop_latency
+        self.max_force = w.gripper.max_force
+        self.f_slide = w.load.f_slide
+        self.noise_z = float(np.hypot(self.settings.noise_sd[2], self.settings.lsb[2] / np.sqrt(12.0)))
+        self._mech = lambda: truth_mechanics(w.sticker_truth)
+        self._tables = {}
+
+    def compression_table(self, speed: float):
+        """(squeeze m, sticker compression m, force N) on a first loading at ``speed`` m/s of width."""
+        if speed not in self._tables:
+            load = ObjectLoad(self.object, self._mech())
+            sq = np.linspace(0.0, 5 * MM, 1001)
+            dt = (sq[1] - sq[0]) / speed
+            delta, force = [0.0], [0.0]
+            for k, x in enumerate(sq[1:], 1):
+                load.settle(self.width - x, k * dt, dt)
+                delta.append(load.delta)
+                force.append(load.force)
+            self._tables[speed] = (sq, np.array(delta), np.array(force))
+        return self._tables[speed]
+
+    def blocked_squeeze(self, speed: float) -> float:
+        """Squeeze, m, at which the hand's move force cap blocks the fingers."""
+        sq, _, f = self.compression_table(speed)
+        over = np.flatnonzero(f > self.max_force)
+        return float(sq[over[0]]) if len(over) else np.inf
+
+    @staticmethod
+    def first_contact(pinch_width: float, offset: float, lead_start: float | None = None) -> float:
+        """Opening, m, at the true first contact: either finger's on a symmetric closing (the
+        nearer side's gap, twice, on top of the object's width); the sensing finger's when
+        it leads from ``lead_start`` (its own gap is half the opening past the object, less
+        the offset toward it)."""
+        if lead_start is None:
+            return pinch_width + 2 * abs(offset)
+        return lead_start - ((lead_start - pinch_width) / 2 - offset)
+
+    def pad_position(self, width, pinch_width, offset, speed, lead_start: float | None = None):
+        """Pad position above the sticker face (> 0) or -compression (N,) m at ``width``
+        (N,) m on a first closing: the world's ObjectLoad on a monotone closing, from its
+        tables (the object ``offset`` m off centre, pushed by the first finger). With
+        ``lead_start`` (m), the closing is led by the sensing finger from that opening on
+        (the bare finger stands still: minimum_contact_grasp's ``lead``)."""
+        sq, dl, f = self.compression_table(speed)
+        width = np.asarray(width, float)
+        c_slide = float(np.interp(self.f_slide, f, sq)) if self.f_slide < f[-1] else sq[-1]
+        if lead_start is not None:  # the sensing finger closes its gap, pushes across the bare one, pinch
+            gap_b = (lead_start - pinch_width) / 2 + offset
+            x = self.first_contact(pinch_width, offset, lead_start) - width  # closing past the touch
+            c = np.maximum(np.minimum(x, c_slide), x - gap_b)
+            return np.where(x <= 0, -x, -np.interp(c, sq, dl))
+        if offset > 0:  # the sensing finger first: compress to the sliding force, push, pinch
+            x = self.first_contact(pinch_width, offset) - width
+            c = np.maximum(np.minimum(x / 2, c_slide), x - 2 * offset)
+            return np.where(x <= 0, -x / 2, -np.interp(c, sq, dl))
+        a = -offset  # the bare finger first (or both at once): it pushes, the gap closes at full rate
+        return np.where(width >= pinch_width + 2 * a, (width - pinch_width) / 2 + a,
+                        np.where(width >= pinch_width, width - pinch_width,
+                                 -np.interp(pinch_width - width, sq, dl)))
+
+    def field(self, width, pinch_width, strength, speed, offset: float = 0.0, lead_start: float | None = None):
+        """True chip-frame field (N, 3) T at finger opening ``width`` (N,) m; ``pinch_width``
+        is the object's width with its sticker."""
+        q = self.pad_position(width, pinch_width, offset, speed, lead_start)
+        b = np.stack([np.interp(q, self.q, self.b[:, k]) for k in range(3)], axis=1)
+        return strength * b + self.ambient
+
+    def sense(self, true, rng):
+        """What the chip reports: gain and cross-axis, noise, quantization (T)."""
+        s = self.settings
+        x = true @ self.gain.T + rng.normal(0.0, 1.0, true.shape) * s.noise_sd
+        return np.round(x / s.lsb) * s.lsb
+
+    def draw(self, rng, offset_spread: float = 0.0):
+        """(pinch width m, offset m, strength factor) of one approach; the true first
+        contact is at ``pinch width + 2 |offset|``."""
+        wc = self.width + rng.uniform(-CONTACT_SPREAD, CONTACT_SPREAD)
+        g = 1.0 + rng.uniform(-STRENGTH_SPREAD, STRENGTH_SPREAD)
+        e = rng.uniform(-offset_spread, offset_spread) if offset_spread > 0 else 0.0
+        return wc, e, g
+
+    def continuous(self, rng, pinch_width, strength, speed, offset: float = 0.0, margin: float = START_MARGIN,
+                   lead: bool = False):
+        """One continuous closing from expected + ``margin`` to OVERTRAVEL past the pinch
+        (``lead``: led by the sensing finger from there on).
+
+        Returns (readback widths m, Bz T, arrival times s, width-at-time function)."""
+        rate = self.settings.rate_hz
+        contact_width = pinch_width
+        start, end = self.width + margin, contact_width - OVERTRAVEL
+        t_end = (start - end) / speed
+
+        def width_at(t):
+            return np.clip(start - speed * np.maximum(t, 0.0), end, start)
+
+        t_meas = rng.uniform(0, 1 / rate) - 0.05 + np.arange(int((t_end + 0.05) * rate)) / rate
+        arrive = t_meas + self.settings.conversion_time + self.latency + \
+            np.abs(rng.normal(0.0, self.jitter, len(t_meas)))
+        arrive = np.maximum.accumulate(arrive)
+        bz = self.sense(self.field(width_at(t_meas), contact_width, strength, speed, offset,
+                                   start if lead else None), rng)[:, 2]
+        keep = arrive <= t_end
+        return width_at(arrive[keep]), bz[keep], arrive[keep], width_at
+
+    def stepped(self, rng, contact_width, strength, step=2 * MM, per_step=20, offset: float = 0.0):
+        """The paper's protocol: 2 mm steps from STEP_START above expected, ``per_step``
+        samples at each step once the fingers stand still; a step the hand's force cap
+        blocks ends where the fingers stopped. Returns (widths m, Bz T)."""
+        start = self.width + STEP_START
+        steps = np.arange(start, self.width - 5 * MM - 1e-9, -step)  # to min_width, as minimum_contact_grasp
+        steps = np.maximum(steps, contact_width - self.blocked_squeeze(1 * MM))
+        w = np.repeat(steps, per_step)
+        bz = self.sense(self.field(w, contact_width, strength, 1 * MM, offset), rng)[:, 2]
+        return w, bz
+
+
+def record(world: GraspWorld, start: float, end: float, speed: float, stepped: bool,
+           step: float = 2 * MM, per_step: int = 20):
+    """(widths m, Bz T, times s) of one closing in a full grasp world, sample by sample
+    through the gripper and magnetometer interfaces only (the slow path, for tests)."""
+    g, mag, ch = world.gripper, world.magnetometer, Channel.bz()
+    g.move(start, 0.02)
+    mag.clear()
+    w, s, t = [], [], []
+    if stepped:
+        for target in np.arange(start, end - 1e-9, -step):
+            g.move(float(target))
+            mag.clear()
+            for _ in range(per_step):
+                x = mag.read()
+                w.append(g.width()), s.append(ch(x.field)), t.append(x.t)
+    else:
+        g.move_async(end, speed)
+        while g.width() > end + 1e-7 and g.moving:
+            x = mag.read()
+            w.append(g.width()), s.append(ch(x.field)), t.append(x.t)
+    return np.array(w), np.array(s), np.array(t)
+
+
+def start_margin(plan: KinkPlan, offset_spread: float, lead: bool = False) -> float:
+    """How far above the expected contact the continuous closing starts, m: START_MARGIN,
+    or more if the plan's window needs it, plus the longest push (2 x ``offset_spread``).
+    Led by the sensing finger (``plan`` then the leading plan), the closing from the start
+    is that finger's own gap, half the opening past the object less its offset: twice the
+    window and clearance, and the offset, on top of the contact spread."""
+    if lead:
+        return CONTACT_SPREAD + 2 * (plan.window + WINDOW_CLEARANCE + offset_spread)
+    return max(START_MARGIN, plan.window + CONTACT_SPREAD + WINDOW_CLEARANCE) + 2 * offset_spread
+
+
+def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = KinkPlan(),
+               seed: int = 1, stepped: bool = True, offset_spread: float = 0.0, stride: int = 1,
+               lead: bool = False) -> dict:
+    """All three rules on ``trials`` approaches of one object at one speed. Ours tests every
+    ``stride``-th sample (its threshold counts only those looks). ``lead``: ours and the
+    authors' rule on closings led by the sensing finger (``plan`` is then the one for it,
+    e.g. ``KinkPlan.leading()``); the paper's steps stay symmetric."""
+    rate = sim.settings.rate_hz
+    window, lags = plan.samples(speed, rate)
+    margin = start_margin(plan, offset_spread, lead)
+    n_looks = int((margin + CONTACT_SPREAD + OVERTRAVEL) / speed * rate) // stride
+    det = KinkDetector(sim.noise_z, window=window, lags=lags, false_alarm=FALSE_ALARM, looks=n_looks,
+                       stride=stride, degree=plan.degree)
+    rows = {"ours": [], "threshold": [], "step": []}
+    for k in range(trials):
+        key = [seed, list(OBJECTS).index(sim.name), int(rate), int(speed * 1e7)]
+        if offset_spread > 0:
+            key.append(int(round(offset_spread * 1e6)))
+        rng = np.random.default_rng(key + [k])
+        wp, e, g = sim.draw(rng, offset_spread)
+        w, bz, t, width_at = sim.continuous(rng, wp, g, speed, e, margin, lead)
+        wc = sim.first_contact(wp, e, sim.width + margin if lead else None)
+        z = hinge_statistics(w[0] - w, bz, window, lags, sim.noise_z, degree=plan.degree)
+        i = first_kink(z, det.threshold, stride)  # KinkDetector.run's rule, on the Bz channel
+        if i is not None:
+            rows["ours"].append((w[i] - wc, width_at(t[i] + sim.stop_latency) - wc))
+        else:
+            rows["ours"].append((np.nan, np.nan))
+        rise = bz - np.minimum.accumulate(bz)
+        hit = np.flatnonzero(rise >= 13 * UT)
+        rows["threshold"].append((w[hit[0]] - wc,) * 2 if len(hit) else (np.nan, np.nan))
+        if stepped:
+            ws, bs = sim.stepped(rng, wp, g, offset=e)
+            sd = StepGradientDetector(sim.noise_z)
+            sd.reset()
+            ev = None
+            for i in range(len(ws)):
+                ev = sd.update(ws[i], bs[i], i / rate)
+                if ev is None and (i + 1) % 20 == 0:
+                    ev = sd.end_step()
+                if ev is not None:
+                    break
+            wc_step = sim.first_contact(wp, e)  # its steps close symmetrically
+            rows["step"].append((ev.width - wc_step,) * 2 if ev is not None else (np.nan, np.nan))
+    out = {"threshold_z": det.threshold, "window_samples": window, "lags_samples": list(lags),
+           "window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags],
+           "degree": plan.degree, "stride": stride, "start_margin_mm": margin / MM, "lead": lead,
+           "_errors_mm": {name: (np.array(r)[:, 0] / MM).tolist() for name, r in rows.items() if r}}
+    for name, r in rows.items():
+        if r:
+            out[name] = summarize(np.array(r))
+    return out
+
+
+def summarize(r: np.ndarray) -> dict:
+    """Rows (declared error m, stop error m) -> counts and error distribution in mm."""
+    e, stop = r[:, 0] / MM, r[:, 1] / MM
+    found = np.isfinite(e)
+    ef, sf = e[found], stop[found]
+    after = ef[ef <= 0]
+
+    def stats(x):
+        if not len(x):
+            return None
+        a = np.abs(x)
+        return {"mean": _f(x.mean()), "p95_abs": _f(np.percentile(a, 95)), "max_abs": _f(a.max())}
+
+    return {"approaches": int(len(e)), "declared": int(found.sum()), "missed": int((~found).sum()),
+            "false_detections": int((ef > 0).sum()),
+            "within_0.3mm": int(((ef <= 0) & (ef >= -TARGET / MM)).sum()),
+            "error_mm": stats(ef), "error_after_contact_mm": stats(after),
+            "stop_error_mm": stats(sf)}
+
+
+def _f(x):
+    return None if not np.isfinite(x) else round(float(x), 4)
+
+
+def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"),
+        seed: int = 1, plan: KinkPlan = KinkPlan(), progress=None, png: str | None = None,
+        offset_spread: float = 0.0, stride: int = 1, lead: bool = False, steps: bool = True) -> dict:
+    used = plan.leading() if lead else plan
+    result = {"trials": trials, "seed": seed, "date": datetime.date.today().isoformat(),
+              "machine": platform.machine(), "python": sys.version.split()[0],
+              "contact_spread_mm": CONTACT_SPREAD / MM, "strength_spread": STRENGTH_SPREAD,
+              "start_margin_mm": start_margin(used, offset_spread, lead) / MM, "false_alarm_per_approach": FALSE_ALARM,
+              "plan": {"window_mm": used.window / MM, "lags_mm": [m / MM for m in used.lags],
+                       "degree": used.degree, "stride": stride},
+              "lead": lead,
+              "offset_spread_mm": offset_spread / MM,
+              "runs": []}
+    total = len(settings) * len(speeds) * len(OBJECTS)
+    done = 0
+    for key in settings:
+        label, df, osr, rate = SETTINGS[key]
+        for name in OBJECTS:
+            sim = ApproachSim(name, seed, df, osr, rate)
+            for j, v in enumerate(speeds):
+                t0 = time.perf_counter()
+                r = run_object(sim, trials, v, used, seed, stepped=(j == 0 and steps), offset_spread=offset_spread,
+                               stride=stride, lead=lead)
+                r.update(setting=label, object=name, speed_mm_s=v / MM, noise_z_uT=sim.noise_z / UT,
+                         seconds=round(time.perf_counter() - t0, 1))
+                result["runs"].append(r)
+                done += 1
+                if progress:
+                    progress(done, total)
+    if png:
+        plot(result, png)
+        result["figure"] = str(png)
+    for r in result["runs"]:
+        r.pop("_errors_mm", None)
+    return result
+
+
+def plot(result: dict, path) -> None:
+    """Per object: the error distribution of each rule at each speed (ours) and, for the
+    paper's and the authors' rules, at the first speed (their closings do not depend on it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    objs = list(OBJECTS)
+    sets = sorted({r["setting"] for r in result["runs"]})
+    fig, axes = plt.subplots(len(sets), len(objs), figsize=(4.4 * len(objs), 3.2 * len(sets)), squeeze=False)
+    for a, st in enumerate(sets):
+        for b, name in enumerate(objs):
+            ax = axes[a][b]
+            runs = [r for r in result["runs"] if r["setting"] == st and r["object"] == name]
+            bins = np.linspace(-2.5, 7.0, 96)
+            for r in runs:
+                e = np.array(r["_errors_mm"]["ours"], float)
+                lab = f"ours {r['speed_mm_s']:g} mm/s ({np.isfinite(e).sum()} declared)"
+                ax.hist(np.clip(e[np.isfinite(e)], -2.5, 7), bins, histtype="step", label=lab)
+            for rule, style in (("threshold", ":"), ("step", "--")):
+                r0 = next((r for r in runs if rule in r["_errors_mm"]), None)
+                if r0 is None:
+                    continue
+                e = np.array(r0["_errors_mm"][rule], float)
+                ax.hist(np.clip(e[np.isfinite(e)], -2.5, 7), bins, histtype="step", ls=style, color="k",
+                        label=f"{'authors 13 uT' if rule == 'threshold' else 'paper 2 mm steps'} "
+                              f"({np.isfinite(e).sum()} declared)")
+            ax.axvspan(-TARGET / MM, 0, color="g", alpha=0.15, lw=0)
+            ax.set_title(f"{name.replace('_', ' ')}, {st}", fontsize=9)
+            ax.set_xlabel("declared width - true contact width (mm); > 0: before contact")
+            ax.set_ylabel("approaches")
+            ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def table(result: dict) -> str:
+    """Markdown table of a run."""
+    lines = ["| setting | object | speed mm/s | rule | declared | false | within 0.3 mm | "
+             "error mean mm | abs p95 mm | abs max mm |", "|---" * 10 + "|"]
+    for r in result["runs"]:
+        for rule in ("ours", "threshold", "step"):
+            if rule not in r:
+                continue
+            s = r[rule]
+            e = s["error_mm"] or {}
+            lines.append(f"| {r['setting']} | {r['object']} | {r['speed_mm_s']:g} | {rule} | "
+                         f"{s['declared']}/{s['approaches']} | {s['false_detections']} | "
+                         f"{s['within_0.3mm']} | {e.get('mean')} | {e.get('p95_abs')} | {e.get('max_abs')} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.detection", description=__doc__.splitlines()[0])
+    p.add_argument("--trials", type=int, default=1000)
+    p.add_argument("--speeds", type=float, nargs="+", default=[0.05, 0.02], help="closing speeds, mm/s of width")
+    p.add_argument("--settings", nargs="+", default=["paper", "fast"], choices=list(SETTINGS))
+    p.add_argument("--out", default=None, help="JSON file")
+    p.add_argument("--png", default=None, help="figure of the error distributions")
+    p.add_argument("--offset-spread", type=float, default=PLACEMENT_HALF_WIDTH / MM,
+                   help="objects off the grasp centre uniform in +- this, mm (default: "
+                        "world.grasp.PLACEMENT_HALF_WIDTH; 0: centred)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the truth and the approaches")
+    p.add_argument("--plan", default="default", choices=list(PLANS),
+                   help="ours' window, lags and approach polynomial (contact.detect.KinkPlan; long: LONG_PLAN)")
+    p.add_argument("--stride", type=int, default=1, help="ours tests every N-th sample (fewer looks)")
+    p.add_argument("--lead", action="store_true",
+                   help="closings led by the sensing finger (minimum_contact_grasp lead=True; the "
+                        "plan's window halved); the paper's steps stay symmetric")
+    p.add_argument("--no-steps", action="store_true", help="skip the paper's stepped rule")
+    a = p.parse_args(argv)
+    if a.trials < 1 or a.stride < 1:
+        p.error("--trials and --stride must be >= 1")
+    from magsticker.cli.main import _progress
+
+    prog, cb = _progress("detection runs")
+    with prog:
+        r = run(a.trials, [v * MM for v in a.speeds], a.settings, seed=a.seed, plan=PLANS[a.plan],
+                progress=cb, png=a.png, offset_spread=a.offset_spread * MM, stride=a.stride, lead=a.lead,
+                steps=not a.no_steps)
+    print(table(r))
+    if a.out:
+        with open(a.out, "w") as fh:
+            fh.write(json.dumps(r, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

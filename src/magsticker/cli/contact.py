@@ -1,0 +1,60 @@
+"""``magsticker contact``: the paper's Figure 3 (minimum-contact grasps vs the 20 N grasp)."""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("contact", help="the paper's Figure 3: minimum-contact grasps vs the 20 N grasp")
+    p.add_argument("--out", default=None, help="directory for fig3.png")
+    p.add_argument("--json", metavar="FILE")
+    p.add_argument("--trials", type=int, default=3)
+    p.add_argument("--seed", type=int, default=1)
+    # Our pinch stop is the default: with objects off the grasp centre (they always are, by
+    # millimetres) it holds all three objects on every trial, the paper's step rule none of
+    # the rigid ones (it stops at the first finger's touch, before the pinch;
+    # docs/benchmarks/grasp.md).
+    p.add_argument("--detector", default="pinch",
+                   help="pinch (ours, default: first contact, then the pinch, then a small Bz rise "
+                        "from the sticker's own compression), step (the paper's), threshold (the "
+                        "authors' code), kink, slope")
+    p.add_argument("--placement-mm", type=float, default=None,
+                   help="objects stand off the grasp centre uniform in +- this, mm, seeded per trial "
+                        "(default: world.grasp.PLACEMENT_HALF_WIDTH, 1.75 mm; 0: centred)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="grasp pairs to run at once in separate processes (the result is the same; "
+                        "Figure 3 takes 20 to 70 min on one core)")
+    p.add_argument("--lead", action="store_true",
+                   help="lead with the sensing finger: the arm carries the hand at half the closing "
+                        "speed so the bare finger stands still (pinch, kink, slope, threshold; "
+                        "contact.minimum_contact)")
+    p.set_defaults(func=cmd_contact)
+
+
+def cmd_contact(args) -> int:
+    from ..repro import fig3 as contact_fig3
+    from .main import _progress, _write_json
+    from ..errors import ConfigError
+
+    if args.lead and args.detector == "step":
+        raise ConfigError("--lead needs a continuous detector (pinch, kink, slope, threshold), not step")
+
+    from ..units import MM
+    from ..sim.grasp_world import PLACEMENT_HALF_WIDTH
+
+    if args.trials < 1:
+        raise ConfigError(f"--trials must be >= 1; instead received {args.trials}")
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1; instead received {args.jobs}")
+    placement = PLACEMENT_HALF_WIDTH if args.placement_mm is None else args.placement_mm * MM
+    if not 0 <= placement < 0.02:
+        raise ConfigError(f"--placement-mm must be in [0, 20); instead received {args.placement_mm}")
+    prog, cb = _progress("Figure 3 grasps")
+    with prog:
+        r = contact_fig3.run(trials=args.trials, seed=args.seed, detector=args.detector, out=args.out,
+                             progress=cb, placement=placement, jobs=args.jobs, lead=args.lead)
+    print(contact_fig3.markdown(r))
+    if args.out:
+        print(f"wrote {r['figure']}")
+    if args.json:
+        _write_json(args.json, r)
+    return 0

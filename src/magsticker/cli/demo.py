@@ -1,0 +1,83 @@
+"""``magsticker demo NAME``: the paper's demonstrations (Section VI) in the MuJoCo world."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+NAMES = ("key", "drawer", "ketchup", "pipette", "all")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="the paper's demonstrations in the MuJoCo world, with and without "
+                                    "magnetic feedback")
+    p.add_argument("name", choices=NAMES)
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--json", metavar="FILE", help="the demo JSON (for all: {'demos': [...]})")
+    p.add_argument("--video", metavar="FILE", help="an animated .gif of the first trial (for all: FILE-NAME.gif)")
+    p.add_argument("--out", metavar="DIR", default="out/demo", help="folder for the figures (NAME.png)")
+    p.set_defaults(func=cmd_demo)
+
+
+def _video_for(path: str | None, name: str, many: bool) -> str | None:
+    if path is None or not many:
+        return path
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}-{name}{p.suffix}"))
+
+
+def cmd_demo(args) -> int:
+    from .main import _progress, _write_json
+    from ..tasks import common
+
+    names = common.available() if args.name == "all" else [args.name]
+    tasks = [common.load(n) for n in names]  # refuses an unknown or missing task before any work
+    many = args.name == "all"
+    results, rows = [], []
+    for task in tasks:
+        prog, cb = _progress(f"demo {task.name}")
+        with prog:
+            r = common.run_demo(task, trials=args.trials, seed=args.seed, progress=cb,
+                                video=_video_for(args.video, task.name, many), out=args.out)
+        results.append(r)
+        rows.append(common.headline_row(task, r))
+        if not many:
+            _print_one(task, r)
+    if many:
+        _print_table(rows)
+    if args.json:
+        _write_json(args.json, {"demos": results} if many else results[0])
+    for r in results:
+        for k in ("figure", "video"):
+            if k in r:
+                print(f"wrote {r[k]}")
+    return 0
+
+
+def _print_one(task, r: dict) -> None:
+    print(f"demo {task.name}: {task.title}")
+    print(f"  trials {r['trials']}, seed {r['seed']}, success {100 * r['success_rate']:.0f} % ({task.success_rule})")
+    for part in ("metrics", "baseline"):
+        for key, m in r[part].items():
+            print(f"  {part:8s} {key:32s} {common_stat(m)}")
+    bad = [d for d in r["trials_detail"] if d["status"] != "ok"]
+    for d in bad:
+        print(f"  trial seed {d['seed']}: {d['status']}: {d['reason']}")
+
+
+def common_stat(m: dict) -> str:
+    from ..tasks.common import _stat
+
+    return _stat(m)
+
+
+def _print_table(rows: list[list[str]]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="magsticker demo all")
+    for h in ("demo", "trials", "success", "figures (magnetic, baseline in brackets)"):
+        t.add_column(h)
+    for r in rows:
+        t.add_row(r[0], r[1], r[2], "\n".join(r[3:]))
+    Console().print(t)

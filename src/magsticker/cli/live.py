@@ -1,0 +1,193 @@
+"""``magsticker sim sensor|serve``, ``magsticker stream``, ``magsticker record``: the simulated
+sensor (and arm) behind the real interfaces, and the tools that read any sensor port."""
+
+from __future__ import annotations
+
+import sys
+import threading
+
+import numpy as np
+
+
+def register(sub) -> None:
+    sim = sub.add_parser("sim", help="the simulation behind real interfaces (pty, libfranka)")
+    ssub = sim.add_subparsers(dest="sim_command", required=True)
+
+    sen = ssub.add_parser("sensor", help="a virtual fingertip sensor on a pseudo-terminal "
+                          "(first line: 'port: PATH')")
+    _common(sen)
+    where = sen.add_mutually_exclusive_group()
+    where.add_argument("--offset-mm", type=float, nargs=3, metavar=("U", "V", "N"),
+                       help="pad offset from the first sticker's face centre in its (u, v, n) "
+                            "frame, mm (default: the scene's [start] offset_mm)")
+    where.add_argument("--pose-mm", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                       help="pad position in the base frame, mm, facing the first sticker")
+    where.add_argument("--path-mm", metavar="X,Y,Z;X,Y,Z;...",
+                       help="a scripted path: pad positions in the base frame, mm, travelled "
+                            "back and forth at --speed-mm-s")
+    sen.add_argument("--speed-mm-s", type=float, default=10.0, help="speed along --path-mm, mm/s")
+    sen.set_defaults(func=cmd_sim_sensor)
+
+    srv = ssub.add_parser("serve", help="franky-sim (libfranka protocol) plus the virtual "
+                          "sensor following its fingertip (prints 'robot: HOST', 'port: PATH')")
+    _common(srv)
+    srv.add_argument("--offset-mm", type=float, nargs=3, metavar=("U", "V", "N"),
+                     help="start pad offset from the first sticker's face, mm (default: the "
+                          "scene's [start] offset_mm)")
+    srv.set_defaults(func=cmd_sim_serve)
+
+    st = sub.add_parser("stream", help="live terminal view of a sensor port")
+    st.add_argument("--port", required=True, help="pyserial URL (/dev/ttyACM0, a 'sim sensor' port...)")
+    st.add_argument("--baud", type=int, default=115200)
+    st.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
+    _settings_option(st)
+    st.set_defaults(func=cmd_stream)
+
+    rec = sub.add_parser("record", help="record a sensor port to MCAP")
+    rec.add_argument("--port", required=True, help="pyserial URL")
+    rec.add_argument("--out", required=True, help="output .mcap file")
+    rec.add_argument("--baud", type=int, default=115200)
+    rec.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
+    _settings_option(rec)
+    rec.set_defaults(func=cmd_record)
+
+
+def _settings_option(p) -> None:
+    p.add_argument("--set", nargs="+", metavar="KEY=VALUE", default=[],
+                   help="switch the chip's settings first (firmware 1.1 or later; docs/protocol.md): "
+                        "gain_sel, res, osr, dig_filt, rate_hz, e.g. --set osr=1 dig_filt=4")
+
+
+def _apply_settings(mag, pairs, timeout: float = 2.0) -> None:
+    """Switch ``mag`` to its current settings with ``pairs`` changed, once the first frame
+    has told what they are; prints what it now streams."""
+    from ..errors import SensorError
+    from ..sensors.mlx90393 import settings_with
+
+    if not pairs:
+        return
+    mag.read(timeout=timeout)
+    if mag.settings is None:
+        raise SensorError(f"{mag.url!r} does not say its chip settings (a text stream?): cannot change them")
+    mag.configure(settings_with(mag.settings, pairs), timeout=timeout)
+    print(f"settings: {mag.settings.describe()}", flush=True)
+
+
+def _common(p) -> None:
+    p.add_argument("scene", help="a scene file, or a shipped scene's name (paper-disc, ...)")
+    p.add_argument("--engine", choices=("firmware", "model"), default="firmware",
+                   help="firmware: the real firmware over the register-level MLX90393 emulator "
+                        "(default); model: the chip model alone")
+    p.add_argument("--link", help="also make this symlink to the pty (a stable port name)")
+    p.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
+    p.add_argument("--perfect-arm", action="store_true",
+                   help="no systematic arm error between reported and true poses")
+
+
+def _bad(option: str, value, allowed: str):
+    from ..errors import ConfigError
+
+    raise ConfigError(f"sim sensor {option} must be {allowed}; instead received {value!r}")
+
+
+def pose_source(scene, args):
+    """The pose source the sim sensor options ask for (mm at the edge, m inside)."""
+    from ..robots.pose import Pose
+    from ..units import MM
+    from ..sim.live.devices import FixedPose, ScriptedPath, start_pose
+
+    rot = start_pose(scene).rotation
+    if args.pose_mm is not None:
+        p = np.asarray(args.pose_mm, float)
+        if not np.all(np.isfinite(p)):
+            _bad("--pose-mm", args.pose_mm, "three finite numbers, mm")
+        return FixedPose(Pose(p * MM, rot))
+    if args.path_mm:
+        try:
+            pts = np.array([[float(x) for x in w.split(",")] for w in args.path_mm.split(";") if w.strip()])
+        except ValueError:
+            pts = None
+        if pts is None or pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
+            _bad("--path-mm", args.path_mm, "two or more 'x,y,z' points in mm separated by ';'")
+        if not args.speed_mm_s > 0:
+            _bad("--speed-mm-s", args.speed_mm_s, "> 0 mm/s")
+        return ScriptedPath(pts * MM, rot, args.speed_mm_s * MM)
+    off = None if args.offset_mm is None else np.asarray(args.offset_mm, float) * MM
+    return FixedPose(start_pose(scene, off))
+
+
+def _wait(duration, check) -> None:
+    """Block until ``duration`` s pass (forever if None) or Ctrl-C; ``check()`` every 0.5 s."""
+    stop = threading.Event()
+    remaining = duration
+    try:
+        while remaining is None or remaining > 0:
+            step = 0.5 if remaining is None else min(0.5, remaining)
+            stop.wait(step)
+            check()
+            if remaining is not None:
+                remaining -= step
+    except KeyboardInterrupt:
+        pass
+
+
+def cmd_sim_sensor(args) -> int:
+    from ..errors import SensorError
+    from ..sim.live.devices import LiveWorld, make_device
+    from ..spec.scene import load_scene
+
+    scene = load_scene(args.scene)
+    world = LiveWorld(scene, pose_source(scene, args), arm_error=not args.perfect_arm)
+    device = make_device(world, args.engine, link=args.link)
+
+    def check():
+        if device.error is not None:
+            raise SensorError(f"virtual sensor failed: {device.error!r}") from device.error
+
+    with device:
+        print(f"port: {device.port}", flush=True)
+        print(f"# {scene.name}: {args.engine} engine, {scene.sensor.settings.describe()}; "
+              "Ctrl-C stops", file=sys.stderr, flush=True)
+        _wait(args.duration, check)
+    return 0
+
+
+def cmd_sim_serve(args) -> int:
+    from ..units import MM
+    from ..sim.live.devices import start_pose, start_serve
+    from ..spec.scene import load_scene
+
+    scene = load_scene(args.scene)
+    off = None if args.offset_mm is None else np.asarray(args.offset_mm, float) * MM
+    with start_serve(scene, engine=args.engine, start=start_pose(scene, off), link=args.link,
+                     arm_error=not args.perfect_arm) as srv:
+        print(f"robot: {srv.host}", flush=True)
+        print(f"port: {srv.port}", flush=True)
+        print(f"# {scene.name}: franky-sim FR3 on {srv.host}, pad at {srv.history.pad_pose(0.0)!r}; "
+              "Ctrl-C stops", file=sys.stderr, flush=True)
+        _wait(args.duration, srv.check)
+    return 0
+
+
+def cmd_stream(args) -> int:
+    from ..sensors.serial import SerialMagnetometer
+    from .stream_view import run_stream
+
+    with SerialMagnetometer(args.port, baudrate=args.baud) as mag:
+        _apply_settings(mag, args.set)
+        stats = run_stream(mag, duration=args.duration)
+    print(f"received {stats.received}, dropped {stats.dropped}, corrupt {stats.corrupt}, "
+          f"overflowed {stats.overflowed}, reconnects {stats.reconnects}")
+    return 0
+
+
+def cmd_record(args) -> int:
+    from ..sensors.recording import record
+    from ..sensors.serial import SerialMagnetometer
+
+    with SerialMagnetometer(args.port, baudrate=args.baud) as mag:
+        _apply_settings(mag, args.set)
+        stats = record(mag, args.out, duration=args.duration, metadata={"port": args.port})
+    print(f"wrote {args.out}: {stats.received} samples, dropped {stats.dropped}, "
+          f"corrupt {stats.corrupt}")
+    return 0

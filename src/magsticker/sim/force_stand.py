@@ -1,0 +1,313 @@
+"""The paper's force stand (Section V.A, Figure 2A) in simulation: a simulated Instron.
+
+A disc sticker lies on the bottom plate; the fingertip (an MLX90393 ``depth`` inside
+the pad) is on the top plate, which moves straight down at a set speed (the paper's 25,
+50, 75, 100 mm/min) from a start gap to a compression and back. The stand records
+the crosshead position, the load cell's force and the chip's readings.
+
+Stand frame: origin at the centre of the sticker's undeformed top face, z up (the
+sticker's magnetization direction). ``gap`` is the pad surface's height above that
+face; a negative gap is a compression ``delta = -gap``.
+
+What is simulated, and how
+--------------------------
+* The sticker is the scene's sticker as :func:`world.truth.make_sticker_truth` draws
+  it (remanence spread, settling gradient, clumps, from the scene's seed: the same
+  sticker the fast world holds), laid flat on the plate: its placement tilt and offset
+  belong to an object, not to a stand, so they are dropped.
+* Before contact the field is that truth field, exactly.
+* In contact the pad compresses the sticker by ``delta``; the force comes from
+  :class:`physics.mechanics.StickerMechanics` (stateful: hysteresis and relaxation),
+  stepped at every chip sample, built with the same settling gradient and dense face
+  as the truth sticker and with its modulus scaled by the sticker's Young's modulus.
+  The field comes from :func:`physics.mechanics.deformed_disc`, whose slices are the
+  truth's settling layers (same count, same magnetization profile, checked): each
+  slice thins by its own strain, keeping its particles (moment conserved). Clumps move
+  with the slice that holds them: a clump under the pad keeps its place within its
+  slice's thickness (its height is scaled with the slice's strain), its lateral
+  position and its moment; a clump outside the pad does not move.
+* The fingertip is the scene's: its chip's mounting offset, tilt, gain and cross-axis
+  errors are the fast world's draws; its settings, noise and quantization are those of
+  :class:`sensors.simulated.SimulatedMagnetometer`; the scene's ambient field is added.
+  Each reading is paired with the crosshead at the chip's own measurement time (the
+  stand and the chip share a trigger, as in a careful bench set-up); USB latency does
+  not shift the pairing.
+* The load cell reads the force with white noise of ``load_cell_noise`` N.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..clock import SimClock
+from ..errors import ConfigError
+from ..physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
+from ..physics.mechanics import MODULUS, PAD_RADIUS, SOLID_MODULUS, StickerMechanics, deformed_disc
+from ..robots.pose import facing_rotation
+from ..sensors.mlx90393 import MLX90393Settings
+from .magnetometer import SimulatedMagnetometer
+from ..units import MM, MM_PER_MIN
+from .fast_world import FastWorld
+from ..spec.scene import Scene, StickerSpec
+from .truth import StickerTruth, make_sticker_truth
+
+#: the paper's crosshead speeds, m/s
+PAPER_SPEEDS = tuple(v * MM_PER_MIN for v in (25.0, 50.0, 75.0, 100.0))
+#: Instron start height above the sticker (Figure 2B), m
+START_GAP = 40 * MM
+#: load-cell noise, N (sd; a 100 N cell at 0.01 % of full scale)
+LOAD_CELL_NOISE = 0.01
+#: crossheads move at most this fast here (the Instron's slowest/fastest sensible), m/s
+SPEED_RANGE = (1 * MM_PER_MIN, 1000 * MM_PER_MIN)
+
+_PIECES = {"disc": Disc, "ring": Ring, "rect": Rect}
+
+
+@dataclass(frozen=True)
+class StandSticker:
+    """A disc sticker flat on the bottom plate, in the stand frame.
+
+    Attributes:
+        radius: m.
+        thickness: m.
+        remanence: mean polarization of its settling layers, T (the clumps hold the rest).
+        settling: magnetization gradient through the thickness, unitless.
+        dense_face: "top" (the face the pad touches) or "bottom".
+        n_layers: settling slices.
+        clump_positions: (k, 3) m, stand frame.
+        clump_moments: (k, 3) A m^2, stand frame.
+        youngs_modulus: Pa.
+    """
+
+    radius: float
+    thickness: float
+    remanence: float
+    settling: float
+    dense_face: str
+    n_layers: int
+    clump_positions: np.ndarray
+    clump_moments: np.ndarray
+    youngs_modulus: float
+
+    def mechanics(self) -> StickerMechanics:
+        """A fresh mechanics model of this sticker (same slices as its magnetization)."""
+        return StickerMechanics.disc(self.radius, self.thickness,
+                                     modulus=MODULUS * self.youngs_modulus / SOLID_MODULUS,
+                                     settling=self.settling, n_layers=self.n_layers,
+                                     dense_face=self.dense_face)
+
+
+def stand_sticker(truth: StickerTruth) -> StandSticker:
+    """The truth sticker laid flat on the stand: its layers and clumps in its own frame.
+
+    Raises ConfigError for shapes other than a disc (the paper's stand used discs; the
+    deformed model exists for discs only).
+    """
+    spec = truth.spec
+    if spec.shape != "disc":
+        raise ConfigError(f"the force stand models disc stickers; sticker {spec.name!r} is a "
+                          f"{spec.shape}: allowed shape: disc")
+    frame, c = truth.frame, truth.face_center
+    layers = [m for m in truth.magnets if isinstance(m, Disc)]
+    dipoles = [m for m in truth.magnets if isinstance(m, Dipole)]
+    pol = np.array([m.polarization for m in layers])  # approached face first
+    n = len(layers)
+    dense = "top" if pol[0] >= pol[-1] else "bottom"
+    settling = float(spec.imperfection.settling) if n > 1 else 0.0
+    st = StandSticker(spec.radius, spec.thickness, float(pol.mean()), settling, dense, n,
+                      np.array([frame.T @ (d.position - c) for d in dipoles]).reshape(-1, 3),
+                      np.array([frame.T @ d.moment for d in dipoles]).reshape(-1, 3),
+                      float(spec.youngs_modulus))
+    profile = st.mechanics().layers.magnetization[::-1] * st.remanence  # top slice first
+    if not np.allclose(profile, pol, rtol=1e-9, atol=1e-15):
+        raise ConfigError(f"sticker {spec.name!r}: its truth layers do not follow the linear settling "
+                          "profile the mechanics model assumes")
+    return st
+
+
+def sticker_magnets(st: StandSticker, mech: StickerMechanics, compression: float) -> MagnetGroup:
+    """The sticker compressed by ``compression`` m under the pad, as magnets (stand frame).
+
+    Uses the slices' equilibrium strains (the geometry follows the crosshead; the
+    force's history lives in ``mech``'s state, which this does not touch).
+    """
+    d = max(float(compression), 0.0)
+    deformed = deformed_disc(st.radius, st.thickness, st.remanence, d, mech)
+    mags = [_PIECES[p.shape](**p.kwargs()) for p in deformed.pieces]
+    pos = _moved_clumps(st, mech, d)
+    mags += [Dipole(m, p) for m, p in zip(st.clump_moments, pos)]
+    return MagnetGroup(mags)
+
+
+def _moved_clumps(st: StandSticker, mech: StickerMechanics, delta: float) -> np.ndarray:
+    """Clump positions (k, 3) m after compression ``delta`` m: each clump under the pad
+    keeps its fractional height inside its slice; outside the pad nothing moves."""
+    p = st.clump_positions.copy()
+    if delta <= 0 or len(p) == 0:
+        return p
+    h0 = mech.layers.fraction * st.thickness  # bottom slice first
+    h1 = h0 * (1.0 - mech.layer_strains(delta))
+    z0 = -st.thickness + np.r_[0.0, np.cumsum(h0)]
+    z1 = -st.thickness + np.r_[0.0, np.cumsum(h1)]
+    under = np.hypot(p[:, 0], p[:, 1]) < min(st.radius, PAD_RADIUS)
+    k = np.clip(np.searchsorted(z0, p[:, 2], side="right") - 1, 0, len(h0) - 1)
+    frac = (p[:, 2] - z0[k]) / h0[k]
+    p[under, 2] = (z1[k] + frac * h1[k])[under]
+    return p
+
+
+@dataclass
+class StandRun:
+    """One force-stand run, one row per chip sample.
+
+    Attributes:
+        speed: crosshead speed, m/s.
+        t: chip measurement times, s.
+        gap: pad surface above the undeformed sticker face, m (crosshead reading).
+        compression: true compression, m (max(-gap, 0)).
+        force: load-cell reading, N.
+        force_true: the force itself, N (simulation truth: for scoring, never for fitting).
+        field: (N, 3) chip reading in the chip frame, T.
+        saturated: (N,) any axis saturated.
+        direction: (N,) +1 while the crosshead moves down (loading), -1 up (unloading).
+        thickness: sticker thickness, m.
+    """
+
+    speed: float
+    t: np.ndarray
+    gap: np.ndarray
+    compression: np.ndarray
+    force: np.ndarray
+    force_true: np.ndarray
+    field: np.ndarray
+    saturated: np.ndarray
+    direction: np.ndarray
+    thickness: float
+
+    @property
+    def bz(self) -> np.ndarray:
+        """Chip z reading (the paper's signal), T."""
+        return self.field[:, 2]
+
+
+class ForceStand:
+    """A simulated Instron with the scene's fingertip over one of the scene's stickers.
+
+    Args:
+        scene: gives the sticker, the fingertip (chip settings and imperfections, from the
+            fast world's draws) and the ambient field.
+        sticker: the sticker's name (default: the scene's first).
+        thickness: replace the sticker's thickness, m (Figure 2B's T = 1, 2, 4 mm discs:
+            the same imperfection draws on a thinner or thicker disc).
+        settings: replace the scene's chip settings (e.g. more averaging at a lower rate).
+        load_cell_noise: sd of the load cell, N.
+    """
+
+    def __init__(self, scene: Scene, sticker: str | None = None, thickness: float | None = None,
+                 settings: MLX90393Settings | None = None, load_cell_noise: float = LOAD_CELL_NOISE):
+        spec: StickerSpec = scene.sticker(sticker)
+        index = [s.name for s in scene.stickers].index(spec.name)
+        if thickness is not None:
+            if not thickness > 0:
+                raise ConfigError(f"ForceStand thickness must be > 0 m; got {thickness}")
+            spec = replace(spec, thickness=float(thickness))
+        if load_cell_noise < 0:
+            raise ConfigError(f"load_cell_noise must be >= 0 N; got {load_cell_noise}")
+        self.scene, self.spec = scene, spec
+        world = FastWorld(scene)  # the same fingertip and ambient as the fast world
+        self.sensor_truth, self.ambient = world.sensor_truth, world.ambient
+        # the same draws as FastWorld's sticker (its rng stream), on this thickness
+        truth = make_sticker_truth(spec, np.random.default_rng([scene.seed, 0x571C, index]))
+        self.sticker = stand_sticker(truth)
+        self._origin = truth.face_center  # ambient field sampled around the sticker's place
+        self.settings = settings or scene.sensor.settings
+        self.load_cell_noise = float(load_cell_noise)
+        self._pad_rot = facing_rotation(np.array([0.0, 0.0, 1.0]))
+        cp = self.sensor_truth.chip_in_pad
+        self._chip_offset = self._pad_rot @ cp.position  # chip - pad centre, stand frame
+        self._chip_rot = self._pad_rot @ cp.rotation
+        self._mech = self.sticker.mechanics()
+        self._undeformed = sticker_magnets(self.sticker, self._mech, 0.0)
+
+    # -- field ------------------------------------------------------------------------
+    def chip_field(self, gap, times) -> np.ndarray:
+        """True field (N, 3) T in the chip frame with the pad at ``gap`` (N,) m at ``times`` (N,) s."""
+        gap = np.atleast_1d(np.asarray(gap, float))
+        pts = np.zeros((len(gap), 3))
+        pts[:, 2] = gap
+        pts += self._chip_offset
+        b = np.zeros_like(pts)
+        free = gap >= 0
+        if free.any():
+            b[free] = self._undeformed.field(pts[free])
+        for i in np.flatnonzero(~free):
+            b[i] = sticker_magnets(self.sticker, self._mech, -gap[i]).field(pts[i])
+        b += self.ambient.field_base(pts + self._origin, np.asarray(times, float))
+        return b @ self._chip_rot  # rows: R^T b
+
+    # -- runs -------------------------------------------------------------------------
+    def _check_motion(self, speed, start_gap, depth):
+        lo, hi = SPEED_RANGE
+        if not lo <= speed <= hi:
+            raise ConfigError(f"crosshead speed {speed / MM_PER_MIN:g} mm/min outside "
+                              f"[{lo / MM_PER_MIN:g}, {hi / MM_PER_MIN:g}] mm/min")
+        if start_gap < 0:
+            raise ConfigError(f"start gap must be >= 0 mm; got {start_gap / MM:g} mm")
+        if not 0 < depth < self.spec.thickness:
+            raise ConfigError(f"compression depth {depth / MM:g} mm must be in (0, "
+                              f"{self.spec.thickness / MM:g}) mm (the sticker's thickness; half is the "
+                              "damage limit)")
+
+    def run(self, speed: float, start_gap: float = START_GAP, depth: float | None = None,
+            seed: int = 0) -> StandRun:
+        """Down from ``start_gap`` m to a compression ``depth`` m (default half the
+        thickness) at ``speed`` m/s and straight back up; readings at the chip's rate.
+
+        ``seed`` draws the run's noise (chip, load cell, sampling phase); the sticker and
+        fingertip are the scene's whatever the seed. Same seed, same run.
+        """
+        depth = 0.5 * self.spec.thickness if depth is None else float(depth)
+        speed, start_gap = float(speed), float(start_gap)
+        self._check_motion(speed, start_gap, depth)
+        t_turn = (start_gap + depth) / speed
+        rng = np.random.default_rng([self.scene.seed, 0x57A4D, int(seed)])
+
+        def gap_at(t):
+            return start_gap - speed * np.minimum(t, 2 * t_turn - t)
+
+        si = self.scene.sensor.imperfection
+        clock = SimClock()
+        mag = SimulatedMagnetometer(
+            clock, self.settings, lambda t: (self.chip_field(gap_at(t), t), np.full(len(t), 25.0)), rng,
+            gain_matrix=self.sensor_truth.gain_matrix, latency=si.latency,
+            latency_jitter=si.latency_jitter, t0=float(rng.uniform(0, 1 / self.settings.rate_hz)))
+        clock.advance_to(2 * t_turn + si.latency + 10 * si.latency_jitter + 2 * self.settings.conversion_time)
+        samples = [s for s in mag.read_available() if s.device_time <= 2 * t_turn]
+        t = np.array([s.device_time for s in samples])
+        gap = gap_at(t)
+        comp = np.maximum(-gap, 0.0)
+        mech = self.sticker.mechanics()
+        f_true, t_prev = np.empty(len(t)), 0.0
+        for i, (ti, d) in enumerate(zip(t, -gap)):
+            f_true[i] = mech.step(d, ti - t_prev)
+            t_prev = ti
+        force = f_true + rng.normal(0.0, self.load_cell_noise, len(t))
+        return StandRun(speed, t, gap, comp, force, f_true,
+                        np.array([s.field for s in samples]), np.array([s.saturated for s in samples]),
+                        np.where(t <= t_turn, 1.0, -1.0), self.spec.thickness)
+
+    def baseline(self, duration: float = 2.0, gap: float = START_GAP, seed: int = 0) -> np.ndarray:
+        """Mean chip reading (3,) T with the sticker taken off the plate, the pad at
+        ``gap`` m, over ``duration`` s: the ambient field as the fingertip reads it."""
+        rng = np.random.default_rng([self.scene.seed, 0xBA5E, int(seed)])
+        clock = SimClock()
+        pts = self._chip_offset + np.array([0.0, 0.0, gap]) + self._origin
+
+        def ambient(t):
+            return self.ambient.field_base(np.repeat(pts[None], len(t), 0), t) @ self._chip_rot, np.full(len(t), 25.0)
+
+        mag = SimulatedMagnetometer(clock, self.settings, ambient, rng, gain_matrix=self.sensor_truth.gain_matrix)
+        clock.advance_to(duration)
+        return np.mean([s.field for s in mag.read_available()], axis=0)

@@ -1,0 +1,174 @@
+"""The simulation's truth: imperfect stickers as superpositions of simple magnets.
+
+A real sticker is not a uniform magnet (PHYSICS.md): particles settle while it cures
+(one face denser), remanence varies from sticker to sticker, particles clump, and it
+sits on its object a little tilted and off the spot its user measured. Its truth field
+here is a superposition of thin layers (with a magnetization gradient through the
+thickness) and small clumps (point dipoles), so an estimator that assumes the ideal
+uniform magnet sees a realistic model mismatch. No estimator may import this module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
+from ..physics.tube import tube_tiles
+from ..units import MU0
+from ..spec.scene import StickerSpec
+
+#: layers through the thickness used to represent the settling gradient
+N_LAYERS = 6
+#: tiles around the circumference of a radially magnetized ring
+N_RADIAL_TILES = 36
+
+
+def sticker_elements(spec: StickerSpec, frame: np.ndarray, face_center: np.ndarray,
+                     remanence: float, settling: float = 0.0, dense_face: int = -1,
+                     layers: int = N_LAYERS):
+    """Magnets that make up a sticker with a linear magnetization gradient.
+
+    Args:
+        spec: the sticker (shape and sizes).
+        frame: (3, 3) columns u, v, n of the sticker in the base frame.
+        face_center: (3,) centre of the approached face, m.
+        remanence: mean remanence, T.
+        settling: gradient amplitude (0 uniform): the dense face has (1 + settling) times
+            the mean magnetization, the other face (1 - settling) times.
+        dense_face: +1 if the approached face is the dense one, -1 if the far face is.
+        layers: slices through the thickness.
+    Returns:
+        list of magnets (physics.magnets objects).
+    """
+    n = frame[:, 2]
+    T = spec.thickness
+    if spec.shape == "ring" and spec.magnetization == "radial":
+        return _radial_ring_elements(spec, frame, face_center, remanence, settling, dense_face, layers)
+    layers = layers if settling > 0 else 1
+    out = []
+    for k in range(layers):
+        # layer centre, measured from the approached face inward: 0 .. T
+        depth = (k + 0.5) * T / layers
+        frac = 1.0 - 2.0 * depth / T  # +1 at the approached face, -1 at the far one
+        scale = 1.0 + settling * dense_face * frac
+        pos = face_center - n * depth
+        t = T / layers
+        pol = remanence * scale
+        if spec.shape == "disc":
+            out.append(Disc(spec.radius, t, pol, pos, frame))
+        elif spec.shape == "ring":
+            out.append(Ring(spec.inner_radius, spec.outer_radius, t, pol, pos, frame))
+        else:
+            out.append(Rect(spec.length, spec.width, t, pol, pos, frame))
+    return out
+
+
+def _radial_ring_elements(spec, frame, face_center, remanence, settling, dense_face, layers):
+    """A sticker rolled around a tube: magnetized through its thickness, i.e. radially.
+
+    Built of thin cuboid tiles around the circumference, each magnetized along its own
+    radius. ``face_center`` is the point of the outer surface facing the sensor; the tube
+    axis is the frame's u axis.
+    """
+    n = frame[:, 2]
+    ro, ri = spec.outer_radius, spec.inner_radius
+    center = face_center - n * ro
+    w = 2 * np.pi * 0.5 * (ro + ri) / N_RADIAL_TILES
+    radial_layers = 2 if settling > 0 else 1
+    local_radials, local_rots = tube_tiles(N_RADIAL_TILES)
+    radials, rots = local_radials @ frame.T, frame @ local_rots
+    out = []
+    for j in range(radial_layers):
+        t = (ro - ri) / radial_layers
+        r_mid = ro - (j + 0.5) * t
+        frac = 1.0 - 2.0 * (ro - r_mid) / (ro - ri)
+        pol = remanence * (1.0 + settling * dense_face * frac)
+        for radial, rot in zip(radials, rots):  # local z = radial outward
+            out.append(Rect(w * r_mid / (0.5 * (ro + ri)), spec.thickness, t, pol,
+                            center + radial * r_mid, rot))
+    return out
+
+
+def ideal_sticker(spec: StickerSpec) -> MagnetGroup:
+    """The uniform magnet a user would assume: nominal pose, nominal remanence."""
+    return MagnetGroup(sticker_elements(spec, spec.frame, spec.center, spec.remanence))
+
+
+@dataclass
+class StickerTruth:
+    """One sticker as it really is in a simulated world.
+
+    Attributes:
+        spec: the sticker as its user describes it.
+        frame: (3, 3) true u, v, n (tilted from the nominal).
+        face_center: (3,) true face centre, m.
+        remanence: true mean remanence, T.
+        magnets: the superposition that produces its field.
+    """
+
+    spec: StickerSpec
+    frame: np.ndarray
+    face_center: np.ndarray
+    remanence: float
+    magnets: MagnetGroup
+
+    def field(self, points) -> np.ndarray:
+        """B (N, 3), T, at base-frame points (N, 3), m."""
+        return self.magnets.field(points)
+
+
+def make_sticker_truth(spec: StickerSpec, rng: np.random.Generator) -> StickerTruth:
+    """Draw one imperfect sticker from its spec's ``[sticker.imperfection]``."""
+    imp = spec.imperfection
+    tilt = Rotation.from_rotvec(np.r_[rng.normal(0, imp.tilt, 2), 0.0] @ spec.frame.T) if imp.tilt else None
+    frame = spec.frame if tilt is None else tilt.as_matrix() @ spec.frame
+    shift = rng.normal(0, imp.center_offset, 2) if imp.center_offset else np.zeros(2)
+    face_center = spec.center + frame[:, :2] @ shift
+    remanence = spec.remanence * max(0.2, 1.0 + imp.remanence_spread * rng.standard_normal())
+    dense_face = 1 if rng.random() < 0.5 else -1
+    moment_total = remanence / MU0 * spec.volume
+    clump_fracs = imp.clump_strength * rng.uniform(0.5, 1.5, imp.clumps)
+    # Clumps take their particles from the rest: the layers carry what is left.
+    layer_scale = max(0.0, 1.0 - clump_fracs.sum())
+    magnets = sticker_elements(spec, frame, face_center, remanence * layer_scale,
+                               imp.settling, dense_face)
+    for frac in clump_fracs:
+        p = _random_point_inside(spec, frame, face_center, rng)
+        direction = frame[:, 2] if not (spec.shape == "ring" and spec.magnetization == "radial") \
+            else _radial_direction(spec, frame, face_center, p)
+        magnets.append(Dipole(direction * frac * moment_total, p))
+    return StickerTruth(spec, frame, face_center, remanence, MagnetGroup(magnets))
+
+
+def _random_point_inside(spec, frame, face_center, rng) -> np.ndarray:
+    """A point inside the sticker, kept 0.5 mm from its faces (clumps are inside)."""
+    u, v, n = frame.T
+    margin = min(0.5e-3, 0.25 * spec.thickness)
+    if spec.shape == "ring" and spec.magnetization == "radial":
+        center = face_center - n * spec.outer_radius
+        phi = rng.uniform(0, 2 * np.pi)
+        r = rng.uniform(spec.inner_radius + margin / 2, spec.outer_radius - margin / 2)
+        radial = np.cos(phi) * n + np.sin(phi) * np.cross(u, n)
+        return center + radial * r + u * rng.uniform(-0.45, 0.45) * spec.thickness
+    depth = rng.uniform(margin, spec.thickness - margin)
+    if spec.shape == "rect":
+        a = rng.uniform(-0.45, 0.45) * spec.length
+        b = rng.uniform(-0.45, 0.45) * spec.width
+    else:
+        r_lo = spec.inner_radius if spec.shape == "ring" else 0.0
+        r_hi = spec.outer_radius if spec.shape == "ring" else spec.radius
+        r = np.sqrt(rng.uniform(r_lo**2, (0.9 * r_hi) ** 2))
+        phi = rng.uniform(0, 2 * np.pi)
+        a, b = r * np.cos(phi), r * np.sin(phi)
+    return face_center + u * a + v * b - n * depth
+
+
+def _radial_direction(spec, frame, face_center, p) -> np.ndarray:
+    axis, n = frame[:, 0], frame[:, 2]
+    center = face_center - n * spec.outer_radius
+    d = p - center
+    d = d - axis * (d @ axis)
+    return d / np.linalg.norm(d)
