@@ -13,7 +13,8 @@ from magsticker.contact.force import ForceCalibration
 from magsticker.errors import CalibrationError, ConfigError
 from magsticker.physics.equations import bz_on_axis
 from magsticker.units import MM, MM_PER_MIN, UT
-from magsticker.sim.force_stand import ForceStand, _moved_clumps, sticker_magnets
+from magsticker.physics.compression import moved_clumps as _moved_clumps, pressed_magnets as sticker_magnets
+from magsticker.sim.force_stand import ForceStand
 from magsticker.spec.scene import load_scene
 from magsticker.sim.truth import make_sticker_truth
 

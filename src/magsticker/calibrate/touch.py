@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..physics.compression import PressedDisc, pressed_magnets
 from ..errors import CalibrationError
 from ..localize.common import move_in_steps
 from ..localize.field_model import StickerFieldModel
@@ -103,15 +104,13 @@ def compression_curvature(spec: StickerSpec, depth: float, travel: float = 0.6 *
     """k (1/m) of h(x) = x - k x^2, the shape of the change of |B| at a chip ``depth`` m
     behind the pad as the pad compresses the nominal disc ``spec`` by x (its slices thinning
     alike: the force stand's model with no settling and no clumps), fitted over ``travel``."""
-    from ..sim.force_stand import StandSticker, sticker_magnets
-
-    st = StandSticker(spec.radius, spec.thickness, spec.remanence, 0.0, "top", 1, np.zeros((0, 3)),
+    st = PressedDisc(spec.radius, spec.thickness, spec.remanence, 0.0, "top", 1, np.zeros((0, 3)),
                       np.zeros((0, 3)), float(spec.youngs_modulus))
     mech = st.mechanics()
     x = np.linspace(0.0, travel, 7)[1:]
     chip = np.c_[np.zeros((len(x), 2)), depth - x]  # the pad surface at -x, stand frame
-    free = np.linalg.norm(sticker_magnets(st, mech, 0.0).field(chip), axis=1)
-    pressed = np.array([np.linalg.norm(sticker_magnets(st, mech, xi).field(c[None]))
+    free = np.linalg.norm(pressed_magnets(st, mech, 0.0).field(chip), axis=1)
+    pressed = np.array([np.linalg.norm(pressed_magnets(st, mech, xi).field(c[None]))
                         for xi, c in zip(x, chip)])
     d = pressed - free
     # d = a x + b x^2, least squares; k = -b / a

@@ -192,11 +192,12 @@ class FastWorld:
     def _pressed_field(self, name: str, points: np.ndarray, delta: np.ndarray) -> np.ndarray:
         """The change (N, 3) T of sticker ``name``'s field at base-frame ``points`` from its
         compression ``delta`` (N,) m (zero where it is not pressed)."""
-        from .force_stand import sticker_magnets, stand_sticker
+        from ..physics.compression import pressed_magnets
+        from .truth import pressed_disc
 
         st = self.stickers[name]
         if name not in self._stand:
-            stand = stand_sticker(st)
+            stand = pressed_disc(st)
             self._stand[name] = (stand, stand.mechanics(), {})
         stand, mech, cache = self._stand[name]
         out = np.zeros((len(points), 3))
@@ -207,7 +208,7 @@ class FastWorld:
             if k not in cache:
                 if len(cache) > 4096:
                     cache.clear()
-                cache[k] = sticker_magnets(stand, mech, k * 1e-7)
+                cache[k] = pressed_magnets(stand, mech, k * 1e-7)
             m = key == k
             out[pressed[m]] = cache[k].field(local[m]) @ st.frame.T
         out[pressed] -= st.field(points[pressed])

@@ -43,15 +43,15 @@ import numpy as np
 
 from ..clock import SimClock
 from ..errors import ConfigError
-from ..physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
-from ..physics.mechanics import MODULUS, PAD_RADIUS, SOLID_MODULUS, StickerMechanics, deformed_disc
+from ..physics.compression import PressedDisc, pressed_magnets
+from ..physics.mechanics import StickerMechanics
 from ..robots.pose import facing_rotation
 from ..sensors.mlx90393 import MLX90393Settings
 from .magnetometer import SimulatedMagnetometer
 from ..units import MM, MM_PER_MIN
 from .fast_world import FastWorld
 from ..spec.scene import Scene, StickerSpec
-from .truth import StickerTruth, make_sticker_truth
+from .truth import StickerTruth, make_sticker_truth, pressed_disc
 
 #: the paper's crosshead speeds, m/s
 PAPER_SPEEDS = tuple(v * MM_PER_MIN for v in (25.0, 50.0, 75.0, 100.0))
@@ -61,102 +61,6 @@ START_GAP = 40 * MM
 LOAD_CELL_NOISE = 0.01
 #: crossheads move at most this fast here (the Instron's slowest/fastest sensible), m/s
 SPEED_RANGE = (1 * MM_PER_MIN, 1000 * MM_PER_MIN)
-
-_PIECES = {"disc": Disc, "ring": Ring, "rect": Rect}
-
-
-@dataclass(frozen=True)
-class StandSticker:
-    """A disc sticker flat on the bottom plate, in the stand frame.
-
-    Attributes:
-        radius: m.
-        thickness: m.
-        remanence: mean polarization of its settling layers, T (the clumps hold the rest).
-        settling: magnetization gradient through the thickness, unitless.
-        dense_face: "top" (the face the pad touches) or "bottom".
-        n_layers: settling slices.
-        clump_positions: (k, 3) m, stand frame.
-        clump_moments: (k, 3) A m^2, stand frame.
-        youngs_modulus: Pa.
-    """
-
-    radius: float
-    thickness: float
-    remanence: float
-    settling: float
-    dense_face: str
-    n_layers: int
-    clump_positions: np.ndarray
-    clump_moments: np.ndarray
-    youngs_modulus: float
-
-    def mechanics(self) -> StickerMechanics:
-        """A fresh mechanics model of this sticker (same slices as its magnetization)."""
-        return StickerMechanics.disc(self.radius, self.thickness,
-                                     modulus=MODULUS * self.youngs_modulus / SOLID_MODULUS,
-                                     settling=self.settling, n_layers=self.n_layers,
-                                     dense_face=self.dense_face)
-
-
-def stand_sticker(truth: StickerTruth) -> StandSticker:
-    """The truth sticker laid flat on the stand: its layers and clumps in its own frame.
-
-    Raises ConfigError for shapes other than a disc (the paper's stand used discs; the
-    deformed model exists for discs only).
-    """
-    spec = truth.spec
-    if spec.shape != "disc":
-        raise ConfigError(f"the force stand models disc stickers; sticker {spec.name!r} is a "
-                          f"{spec.shape}: allowed shape: disc")
-    frame, c = truth.frame, truth.face_center
-    layers = [m for m in truth.magnets if isinstance(m, Disc)]
-    dipoles = [m for m in truth.magnets if isinstance(m, Dipole)]
-    pol = np.array([m.polarization for m in layers])  # approached face first
-    n = len(layers)
-    dense = "top" if pol[0] >= pol[-1] else "bottom"
-    settling = float(spec.imperfection.settling) if n > 1 else 0.0
-    st = StandSticker(spec.radius, spec.thickness, float(pol.mean()), settling, dense, n,
-                      np.array([frame.T @ (d.position - c) for d in dipoles]).reshape(-1, 3),
-                      np.array([frame.T @ d.moment for d in dipoles]).reshape(-1, 3),
-                      float(spec.youngs_modulus))
-    profile = st.mechanics().layers.magnetization[::-1] * st.remanence  # top slice first
-    if not np.allclose(profile, pol, rtol=1e-9, atol=1e-15):
-        raise ConfigError(f"sticker {spec.name!r}: its truth layers do not follow the linear settling "
-                          "profile the mechanics model assumes")
-    return st
-
-
-def sticker_magnets(st: StandSticker, mech: StickerMechanics, compression: float) -> MagnetGroup:
-    """The sticker compressed by ``compression`` m under the pad, as magnets (stand frame).
-
-    Uses the slices' equilibrium strains (the geometry follows the crosshead; the
-    force's history lives in ``mech``'s state, which this does not touch).
-    """
-    d = max(float(compression), 0.0)
-    deformed = deformed_disc(st.radius, st.thickness, st.remanence, d, mech)
-    mags = [_PIECES[p.shape](**p.kwargs()) for p in deformed.pieces]
-    pos = _moved_clumps(st, mech, d)
-    mags += [Dipole(m, p) for m, p in zip(st.clump_moments, pos)]
-    return MagnetGroup(mags)
-
-
-def _moved_clumps(st: StandSticker, mech: StickerMechanics, delta: float) -> np.ndarray:
-    """Clump positions (k, 3) m after compression ``delta`` m: each clump under the pad
-    keeps its fractional height inside its slice; outside the pad nothing moves."""
-    p = st.clump_positions.copy()
-    if delta <= 0 or len(p) == 0:
-        return p
-    h0 = mech.layers.fraction * st.thickness  # bottom slice first
-    h1 = h0 * (1.0 - mech.layer_strains(delta))
-    z0 = -st.thickness + np.r_[0.0, np.cumsum(h0)]
-    z1 = -st.thickness + np.r_[0.0, np.cumsum(h1)]
-    under = np.hypot(p[:, 0], p[:, 1]) < min(st.radius, PAD_RADIUS)
-    k = np.clip(np.searchsorted(z0, p[:, 2], side="right") - 1, 0, len(h0) - 1)
-    frac = (p[:, 2] - z0[k]) / h0[k]
-    p[under, 2] = (z1[k] + frac * h1[k])[under]
-    return p
-
 
 @dataclass
 class StandRun:
@@ -220,7 +124,7 @@ class ForceStand:
         self.sensor_truth, self.ambient = world.sensor_truth, world.ambient
         # the same draws as FastWorld's sticker (its rng stream), on this thickness
         truth = make_sticker_truth(spec, np.random.default_rng([scene.seed, 0x571C, index]))
-        self.sticker = stand_sticker(truth)
+        self.sticker = pressed_disc(truth)
         self._origin = truth.face_center  # ambient field sampled around the sticker's place
         self.settings = settings or scene.sensor.settings
         self.load_cell_noise = float(load_cell_noise)
@@ -229,7 +133,7 @@ class ForceStand:
         self._chip_offset = self._pad_rot @ cp.position  # chip - pad centre, stand frame
         self._chip_rot = self._pad_rot @ cp.rotation
         self._mech = self.sticker.mechanics()
-        self._undeformed = sticker_magnets(self.sticker, self._mech, 0.0)
+        self._undeformed = pressed_magnets(self.sticker, self._mech, 0.0)
 
     # -- field ------------------------------------------------------------------------
     def chip_field(self, gap, times) -> np.ndarray:
@@ -243,7 +147,7 @@ class ForceStand:
         if free.any():
             b[free] = self._undeformed.field(pts[free])
         for i in np.flatnonzero(~free):
-            b[i] = sticker_magnets(self.sticker, self._mech, -gap[i]).field(pts[i])
+            b[i] = pressed_magnets(self.sticker, self._mech, -gap[i]).field(pts[i])
         b += self.ambient.field_base(pts + self._origin, np.asarray(times, float))
         return b @ self._chip_rot  # rows: R^T b
 

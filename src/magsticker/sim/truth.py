@@ -16,6 +16,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
+from ..errors import ConfigError
+from ..physics.compression import PressedDisc
 from ..physics.tube import tube_tiles
 from ..units import MU0
 from ..spec.scene import StickerSpec
@@ -172,3 +174,31 @@ def _radial_direction(spec, frame, face_center, p) -> np.ndarray:
     d = p - center
     d = d - axis * (d @ axis)
     return d / np.linalg.norm(d)
+
+
+def pressed_disc(truth: StickerTruth) -> PressedDisc:
+    """The truth sticker laid flat on the stand: its layers and clumps in its own frame.
+
+    Raises ConfigError for shapes other than a disc (the paper's stand used discs; the
+    deformed model exists for discs only).
+    """
+    spec = truth.spec
+    if spec.shape != "disc":
+        raise ConfigError(f"the force stand models disc stickers; sticker {spec.name!r} is a "
+                          f"{spec.shape}: allowed shape: disc")
+    frame, c = truth.frame, truth.face_center
+    layers = [m for m in truth.magnets if isinstance(m, Disc)]
+    dipoles = [m for m in truth.magnets if isinstance(m, Dipole)]
+    pol = np.array([m.polarization for m in layers])  # approached face first
+    n = len(layers)
+    dense = "top" if pol[0] >= pol[-1] else "bottom"
+    settling = float(spec.imperfection.settling) if n > 1 else 0.0
+    st = PressedDisc(spec.radius, spec.thickness, float(pol.mean()), settling, dense, n,
+                      np.array([frame.T @ (d.position - c) for d in dipoles]).reshape(-1, 3),
+                      np.array([frame.T @ d.moment for d in dipoles]).reshape(-1, 3),
+                      float(spec.youngs_modulus))
+    profile = st.mechanics().layers.magnetization[::-1] * st.remanence  # top slice first
+    if not np.allclose(profile, pol, rtol=1e-9, atol=1e-15):
+        raise ConfigError(f"sticker {spec.name!r}: its truth layers do not follow the linear settling "
+                          "profile the mechanics model assumes")
+    return st
