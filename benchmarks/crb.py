@@ -17,7 +17,8 @@ import numpy as np
 
 from magsticker.localize.model import ModelLocalizer
 from magsticker.localize.field_model import StickerFieldModel
-from magsticker.sim.trials import start_offsets, user_view
+from magsticker.sim.trials import start_offsets
+from magsticker.spec.sticker import user_view
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld
 from magsticker.spec.scene import Scene, parse_scene

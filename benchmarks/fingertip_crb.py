@@ -70,7 +70,7 @@ VARIANTS = [
 def predict(scene_name: str = "ring-lock", depth: float = 2 * MM, duration: float = DURATION, **change) -> dict:
     """The hover's predicted offset and tilt sds for the base plan with ``change``."""
     o = {**BASE, **change}
-    spec = load_scene(scene_name).sticker().ideal()
+    spec = load_scene(scene_name).sticker()
     u, _, n = spec.frame.T
     tilt = o["tilt"] * DEG
     standoff = corner_standoff(tilt, depth) if o["standoff"] is None else o["standoff"]

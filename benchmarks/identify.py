@@ -27,7 +27,7 @@ from magsticker.calibrate.catalog import Catalog
 from magsticker.calibrate.fingertip import calibrate_fingertip
 from magsticker.calibrate.identify import identify_sticker
 from magsticker.calibrate.sticker import register_sticker
-from magsticker.sim.trials import user_view
+from magsticker.spec.sticker import user_view
 from magsticker.physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld

@@ -21,7 +21,7 @@ from magsticker.calibrate.fingertip import calibrate_fingertip
 from magsticker.calibrate.quiet import quiet_sensor
 from magsticker.calibrate.touch import touch_face
 from magsticker.localize.model import ModelLocalizer
-from magsticker.sim.trials import user_view
+from magsticker.spec.sticker import user_view
 from magsticker.units import MM
 from magsticker.sim.fast_world import FastWorld
 from magsticker.spec.scene import load_scene

@@ -8,7 +8,7 @@ import pytest
 
 from magsticker.calibrate.fingertip import FingertipCalibration, calibrate_fingertip, true_fingertip
 from magsticker.errors import CalibrationError, SensorError
-from magsticker.sim.trials import user_view
+from magsticker.spec.sticker import user_view
 from magsticker.units import DEG, MM
 from magsticker.sim.fast_world import FastWorld
 from magsticker.spec.scene import load_scene, parse_scene
@@ -48,7 +48,7 @@ def test_plan_avoids_the_axis_where_the_approach_offset_is_lost():
     axis is huge there, and the plan hovers off the axis."""
     from magsticker.calibrate.fingertip import hover_rotations, plan_hover, predicted_sd
     from magsticker.localize.field_model import StickerFieldModel
-    spec = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}]}).sticker().ideal()
+    spec = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}]}).sticker()
     n, u = spec.normal, spec.frame[:, 0]
     rots = hover_rotations(spec)[:100]
     sigma = np.full(3, 2e-6)
@@ -73,7 +73,7 @@ def test_ring_plan_splits_between_the_rim_and_the_material():
     tilt sd is below the single point's at no great cost on the approach axis."""
     from magsticker.calibrate.fingertip import plan_hover, predicted_sd, predicted_sd_legs
     from magsticker.localize.field_model import StickerFieldModel
-    spec = load_scene("ring-lock").sticker().ideal()
+    spec = load_scene("ring-lock").sticker()
     sigma = np.array([1.4, 1.45, 3.2]) * 1e-6  # the noise its localization measures
     plan = plan_hover(spec, spec.center, 2 * MM, sigma, 42.0)
     assert len(plan.points) == 2 and len(plan.legs[0]) > 30 and len(plan.legs[1]) > 30
@@ -210,7 +210,7 @@ def test_an_offset_the_hover_cannot_see_gets_an_infinite_sd():
     pseudo-inverse alone reported a small sd for it, so a planner could have taken it."""
     from magsticker.calibrate.fingertip import hover_rotations, predicted_sd_legs
     from magsticker.localize.field_model import StickerFieldModel
-    spec = load_scene("ring-lock").sticker().ideal()
+    spec = load_scene("ring-lock").sticker()
     u, _, n = spec.frame.T
     point = spec.center + n * 6.5 * MM + u * 0.7 * spec.extent
     model = StickerFieldModel(spec)
@@ -232,7 +232,7 @@ def test_crb_bench_reproduces_the_ring_plan():
     """The bench's base row is the plan ring-lock gets (same points, poses and sds)."""
     from benchmarks.fingertip_crb import SIGMA, predict
     from magsticker.calibrate.fingertip import plan_hover
-    spec = load_scene("ring-lock").sticker().ideal()
+    spec = load_scene("ring-lock").sticker()
     plan = plan_hover(spec, spec.center, 2 * MM, SIGMA, 20.0, tilts_deg=(20.0,), laterals=(0.7, 1.2))
     assert plan.laterals == (0.7, 1.2)
     r = predict("ring-lock", duration=20.0)

@@ -27,14 +27,14 @@ def stand():
 
 
 def test_stand_sticker_is_the_fast_worlds_truth_sticker(stand):
-    truth = make_sticker_truth(SCENE.sticker(), np.random.default_rng([SCENE.seed, 0x571C, 0]))
+    truth = make_sticker_truth(SCENE.sticker(), SCENE.imperfection(), np.random.default_rng([SCENE.seed, 0x571C, 0]))
     rng = np.random.default_rng(1)
     pts = rng.normal(0, 10 * MM, (200, 3))
     pts[:, 2] = np.abs(pts[:, 2]) + 1 * MM  # above the face
     ours = sticker_magnets(stand.sticker, stand.sticker.mechanics(), 0.0).field(pts)
     ref = truth.field(truth.face_center + pts @ truth.frame.T) @ truth.frame
     assert np.abs(ours - ref).max() < 1e-9 * np.abs(ref).max()
-    assert len(stand.sticker.clump_moments) == SCENE.sticker().imperfection.clumps
+    assert len(stand.sticker.clump_moments) == SCENE.imperfection().clumps
 
 
 def test_compression_keeps_the_particles_and_the_clumps_inside(stand):

@@ -8,7 +8,7 @@ from benchmarks.identify import flip_truth
 from magsticker.calibrate.catalog import Catalog
 from magsticker.calibrate.identify import LR_MAX, identify, localize_for_identification
 from magsticker.calibrate.sticker import register_sticker
-from magsticker.sim.trials import user_view
+from magsticker.spec.sticker import user_view
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld
 from magsticker.spec.scene import parse_scene

@@ -8,7 +8,8 @@ import pytest
 
 from magsticker.cli import main
 from magsticker.localize.methods import make
-from magsticker.sim.trials import run_trials, user_view
+from magsticker.sim.trials import run_trials
+from magsticker.spec.sticker import user_view
 from magsticker.units import MM
 from magsticker.spec.scene import load_scene, parse_scene
 
@@ -35,7 +36,7 @@ def test_user_view_hides_the_position_and_the_truth():
     spec = load_scene("paper-disc").sticker()
     v = user_view(spec)
     assert np.all(np.isnan(v.center))
-    assert v.imperfection.clumps == 0 and v.imperfection.settling == 0
+    assert not hasattr(v, "imperfection")  # the spec type cannot carry the truth
     np.testing.assert_allclose(v.normal, spec.normal)
 
 

@@ -13,7 +13,8 @@ from magsticker.calibrate.sticker import RegisteredSticker, register_sticker
 from magsticker.errors import CalibrationError, ConfigError
 from magsticker.localize.field_model import FieldProfile, StickerFieldModel
 from magsticker.localize.model import ModelLocalizer
-from magsticker.sim.trials import run_trials, user_view
+from magsticker.sim.trials import run_trials
+from magsticker.spec.sticker import user_view
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.units import MM, UT
 from magsticker.sim.fast_world import FastWorld
@@ -172,9 +173,9 @@ def test_a_sticker_that_moves_is_refused(tmp_path):
     def bump(done, total):  # someone nudges the sticker by 1 mm after the fourth pass
         if done == 4:
             st = w.stickers["key"]
-            w.stickers["key"] = make_sticker_truth(
-                parse_scene({"seed": 5, "sticker": [{"name": "key", "center_mm": [501, 0, 20], "remanence_uT": 4300.0}]}).sticker(),
-                np.random.default_rng([5, 0x571C, 0]))
+            other = parse_scene({"seed": 5, "sticker": [{"name": "key", "center_mm": [501, 0, 20],
+                                                         "remanence_uT": 4300.0}]})
+            w.stickers["key"] = make_sticker_truth(other.sticker(), other.imperfection(), np.random.default_rng([5, 0x571C, 0]))
             assert isinstance(st, StickerTruth)
 
     scans = S.record(w.arm, w.magnetometer, user_view(spec), loc.center, progress=bump)

@@ -62,7 +62,7 @@ from ..localize.scan import Scan, scan_from_samples
 from ..sensors.base import Magnetometer
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION, FingertipGeometry
 from ..units import DEG, MM, UT
-from ..spec.scene import StickerSpec
+from ..spec.sticker import StickerSpec
 from . import files
 from .quiet import quiet_sensor
 

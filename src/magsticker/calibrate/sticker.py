@@ -42,7 +42,7 @@ from ..localize.field_model import FieldProfile, dipole_unit, layer_unit, tilted
 from ..localize.model import ModelLocalizer, bin_scan
 from ..sensors.geometry import FingertipGeometry
 from ..units import MM, UT
-from ..spec.scene import StickerSpec
+from ..spec.sticker import StickerSpec
 from . import files
 from .quiet import quiet_sensor
 from .touch import touch_face

@@ -50,7 +50,7 @@ from ..robots.pose import facing_rotation
 from ..localize.scan import Scan, record_scan
 from ..sensors.geometry import FingertipGeometry
 from ..units import MM, UT
-from ..spec.scene import StickerSpec
+from ..spec.sticker import StickerSpec
 
 #: start height of a press above the localized face, m
 ABOVE = 0.4 * MM

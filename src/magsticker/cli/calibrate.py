@@ -26,7 +26,7 @@ def register(sub) -> None:
 def cmd_fingertip(args) -> int:
     from ..calibrate.fingertip import calibrate_fingertip, true_fingertip
     from .main import _progress
-    from ..sim.trials import user_view
+    from ..spec.sticker import user_view
     from ..units import DEG, MM
     from ..sim.fast_world import FastWorld
     from ..spec.scene import load_scene

@@ -40,7 +40,7 @@ def cmd_register(args) -> int:
     from ..calibrate.catalog import Catalog, check_name
     from ..calibrate.sticker import register_sticker
     from .main import _progress
-    from ..sim.trials import user_view
+    from ..spec.sticker import user_view
     from ..robots.pose import Pose, facing_rotation
     from ..units import MM
     from ..sim.fast_world import FastWorld
@@ -80,7 +80,8 @@ def cmd_identify(args) -> int:
     from ..calibrate.identify import identify_sticker
     from .main import _progress
     from ..errors import CalibrationError
-    from ..sim.trials import start_offsets, user_view
+    from ..sim.trials import start_offsets
+    from ..spec.sticker import user_view
     from ..robots.pose import Pose, facing_rotation
     from ..sim.fast_world import FastWorld
     from ..spec.scene import load_scene

@@ -16,7 +16,7 @@ import numpy as np
 from ..robots.base import Arm
 from ..sensors.base import Magnetometer
 from ..sensors.geometry import FingertipGeometry
-from ..spec.scene import StickerSpec
+from ..spec.sticker import StickerSpec
 
 STATUSES = ("ok", "not_found", "failed")
 

@@ -15,7 +15,7 @@ from ..errors import ConfigError
 from ..physics import kernels
 from ..physics.tube import tube_tiles
 from ..units import MU0
-from ..spec.scene import StickerSpec
+from ..spec.sticker import StickerSpec
 
 N_RADIAL_TILES = 18  #: coarser than the truth's 36: 2x faster, and a model mismatch of its own
 

@@ -32,7 +32,7 @@ import numpy as np
 from ..errors import UnsafeMotionError
 from .scan import Scan
 from ..units import MM, UT
-from ..spec.scene import StickerSpec
+from ..spec.sticker import StickerSpec
 from .base import Localization, Localizer
 from .common import Stopwatch, detect, line_scan, noise_sd
 from .fast_field import difference_columns, grid_misfit, residual, sensed_sets, shape_code

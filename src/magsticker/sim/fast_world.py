@@ -81,7 +81,7 @@ class FastWorld:
         truth_rng = np.random.default_rng([scene.seed, 0x5EED])
         self.rng = np.random.default_rng([scene.seed, 0x7121A1, trial_seed if trial_seed is not None else 0])
         self.stickers: dict[str, StickerTruth] = {
-            s.name: make_sticker_truth(s, np.random.default_rng([scene.seed, 0x571C, i]))
+            s.name: make_sticker_truth(s, scene.imperfection(s.name), np.random.default_rng([scene.seed, 0x571C, i]))
             for i, s in enumerate(scene.stickers)}
         origin = scene.stickers[0].center if scene.stickers else np.array([0.5, 0.0, 0.0])
         self.ambient: AmbientTruth = make_ambient_truth(scene.ambient, truth_rng, origin)

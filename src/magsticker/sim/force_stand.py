@@ -50,7 +50,8 @@ from ..sensors.mlx90393 import MLX90393Settings
 from .magnetometer import SimulatedMagnetometer
 from ..units import MM, MM_PER_MIN
 from .fast_world import FastWorld
-from ..spec.scene import Scene, StickerSpec
+from ..spec.scene import Scene
+from ..spec.sticker import StickerSpec
 from .truth import StickerTruth, make_sticker_truth, pressed_disc
 
 #: the paper's crosshead speeds, m/s
@@ -123,7 +124,7 @@ class ForceStand:
         world = FastWorld(scene)  # the same fingertip and ambient as the fast world
         self.sensor_truth, self.ambient = world.sensor_truth, world.ambient
         # the same draws as FastWorld's sticker (its rng stream), on this thickness
-        truth = make_sticker_truth(spec, np.random.default_rng([scene.seed, 0x571C, index]))
+        truth = make_sticker_truth(spec, scene.imperfection(spec.name), np.random.default_rng([scene.seed, 0x571C, index]))
         self.sticker = pressed_disc(truth)
         self._origin = truth.face_center  # ambient field sampled around the sticker's place
         self.settings = settings or scene.sensor.settings

@@ -408,7 +408,7 @@ def truth_mechanics(truth: StickerTruth) -> StickerMechanics:
     spec = truth.spec
     layers = [m for m in truth.magnets if isinstance(m, Disc)]
     dense = "top" if layers[0].polarization > layers[-1].polarization else "bottom"
-    return StickerMechanics.disc(spec.radius, spec.thickness, settling=spec.imperfection.settling,
+    return StickerMechanics.disc(spec.radius, spec.thickness, settling=truth.imperfection.settling,
                                  n_layers=len(layers), dense_face=dense)
 
 

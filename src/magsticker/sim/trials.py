@@ -16,18 +16,11 @@ import numpy as np
 
 from ..robots.pose import Pose, facing_rotation
 from .fast_world import FastWorld
-from ..spec.scene import Scene, StickerSpec
+from ..spec.scene import Scene
+from ..spec.sticker import StickerSpec, user_view
 from ..localize.base import Localization, Localizer
 
 AXES = ("u", "v", "n")
-
-
-def user_view(spec: StickerSpec) -> StickerSpec:
-    """The sticker as a method may know it: shape, size, nominal strength, face direction.
-
-    The face centre is hidden (NaN): a method starts from where the arm is.
-    """
-    return replace(spec.ideal(), center=np.full(3, np.nan))
 
 
 def start_offsets(scene: Scene, trials: int, seed: int, mode: str | None = None) -> np.ndarray:

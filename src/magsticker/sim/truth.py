@@ -10,7 +10,7 @@ uniform magnet sees a realistic model mismatch. No estimator may import this mod
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -20,7 +20,8 @@ from ..errors import ConfigError
 from ..physics.compression import PressedDisc
 from ..physics.tube import tube_tiles
 from ..units import MU0
-from ..spec.scene import StickerSpec
+from ..spec.scene import StickerImperfection
+from ..spec.sticker import StickerSpec
 
 #: layers through the thickness used to represent the settling gradient
 N_LAYERS = 6
@@ -109,6 +110,7 @@ class StickerTruth:
         face_center: (3,) true face centre, m.
         remanence: true mean remanence, T.
         magnets: the superposition that produces its field.
+        imperfection: the scene's imperfection ranges it was drawn from.
     """
 
     spec: StickerSpec
@@ -116,15 +118,15 @@ class StickerTruth:
     face_center: np.ndarray
     remanence: float
     magnets: MagnetGroup
+    imperfection: StickerImperfection = field(default_factory=StickerImperfection)
 
     def field(self, points) -> np.ndarray:
         """B (N, 3), T, at base-frame points (N, 3), m."""
         return self.magnets.field(points)
 
 
-def make_sticker_truth(spec: StickerSpec, rng: np.random.Generator) -> StickerTruth:
-    """Draw one imperfect sticker from its spec's ``[sticker.imperfection]``."""
-    imp = spec.imperfection
+def make_sticker_truth(spec: StickerSpec, imp: StickerImperfection, rng: np.random.Generator) -> StickerTruth:
+    """Draw one imperfect sticker: the nominal ``spec`` with the scene's ``[sticker.imperfection]``."""
     tilt = Rotation.from_rotvec(np.r_[rng.normal(0, imp.tilt, 2), 0.0] @ spec.frame.T) if imp.tilt else None
     frame = spec.frame if tilt is None else tilt.as_matrix() @ spec.frame
     shift = rng.normal(0, imp.center_offset, 2) if imp.center_offset else np.zeros(2)
@@ -142,7 +144,7 @@ def make_sticker_truth(spec: StickerSpec, rng: np.random.Generator) -> StickerTr
         direction = frame[:, 2] if not (spec.shape == "ring" and spec.magnetization == "radial") \
             else _radial_direction(spec, frame, face_center, p)
         magnets.append(Dipole(direction * frac * moment_total, p))
-    return StickerTruth(spec, frame, face_center, remanence, MagnetGroup(magnets))
+    return StickerTruth(spec, frame, face_center, remanence, MagnetGroup(magnets), imp)
 
 
 def _random_point_inside(spec, frame, face_center, rng) -> np.ndarray:
@@ -192,7 +194,7 @@ def pressed_disc(truth: StickerTruth) -> PressedDisc:
     pol = np.array([m.polarization for m in layers])  # approached face first
     n = len(layers)
     dense = "top" if pol[0] >= pol[-1] else "bottom"
-    settling = float(spec.imperfection.settling) if n > 1 else 0.0
+    settling = float(truth.imperfection.settling) if n > 1 else 0.0
     st = PressedDisc(spec.radius, spec.thickness, float(pol.mean()), settling, dense, n,
                       np.array([frame.T @ (d.position - c) for d in dipoles]).reshape(-1, 3),
                       np.array([frame.T @ d.moment for d in dipoles]).reshape(-1, 3),

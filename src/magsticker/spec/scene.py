@@ -14,12 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, SceneError
-from ..robots.pose import face_u_axis
 from ..sensors.mlx90393 import MLX90393Settings
+from .sticker import SHAPES, StickerSpec
+from .validation import TableReader
 from ..units import DEG, KPA, MM, UT
-
-SHAPES = ("disc", "ring", "rect")
-
 
 @dataclass(frozen=True)
 class StickerImperfection:
@@ -42,68 +40,6 @@ class StickerImperfection:
     clump_strength: float = 0.005
     tilt: float = 1.0 * DEG
     center_offset: float = 0.0
-
-
-@dataclass(frozen=True)
-class StickerSpec:
-    """A sticker as its user knows it, plus (separately) its simulated imperfection.
-
-    Lengths in m, remanence in T, angles in rad, modulus in Pa. ``center`` is the centre
-    of the approached face, ``normal`` its outward unit normal (magnetization direction).
-    """
-
-    name: str = "sticker"
-    shape: str = "disc"
-    radius: float = 10 * MM
-    inner_radius: float = 8 * MM
-    outer_radius: float = 13 * MM
-    length: float = 25 * MM
-    width: float = 8 * MM
-    thickness: float = 2 * MM
-    remanence: float = 4000 * UT
-    center: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.0, 0.0]))
-    normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
-    yaw: float = 0.0
-    magnetization: str = "axial"  # rings: "axial" or "radial" (wrapped around a tube)
-    axis: np.ndarray | None = None  # radial rings: the tube's axis
-    youngs_modulus: float = 100 * KPA
-    imperfection: StickerImperfection = field(default_factory=StickerImperfection)
-
-    @property
-    def frame(self) -> np.ndarray:
-        """(3, 3) columns u, v, n of the sticker frame in the base frame (DESIGN.md)."""
-        n = self.normal / np.linalg.norm(self.normal)
-        if self.shape == "ring" and self.magnetization == "radial":
-            u = np.asarray(self.axis, float) / np.linalg.norm(self.axis)
-        else:
-            u = face_u_axis(n)
-            if self.shape == "rect" and self.yaw:
-                v0 = np.cross(n, u)
-                u = np.cos(self.yaw) * u + np.sin(self.yaw) * v0
-        v = np.cross(n, u)
-        return np.column_stack([u, v, n])
-
-    @property
-    def extent(self) -> float:
-        """Largest lateral half-size of the face, m."""
-        if self.shape == "disc":
-            return self.radius
-        if self.shape == "ring":
-            return self.outer_radius
-        return 0.5 * float(np.hypot(self.length, self.width))
-
-    @property
-    def volume(self) -> float:
-        """Volume of the magnetized material, m^3 (disc, axial ring or rectangle)."""
-        if self.shape == "disc":
-            return float(np.pi * self.radius**2 * self.thickness)
-        if self.shape == "ring":
-            return float(np.pi * (self.outer_radius**2 - self.inner_radius**2) * self.thickness)
-        return self.length * self.width * self.thickness
-
-    def ideal(self) -> "StickerSpec":
-        """The same sticker with no imperfection (what an estimator may assume)."""
-        return replace(self, imperfection=StickerImperfection(0.0, 0.0, 0, 0.0, 0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -166,7 +102,9 @@ class StartSpec:
 class Scene:
     name: str = "scene"
     seed: int = 1
-    stickers: tuple = ()
+    stickers: tuple[StickerSpec, ...] = ()
+    #: the simulated truth of each sticker, in the order of ``stickers``
+    imperfections: tuple[StickerImperfection, ...] = ()
     sensor: SensorSpec = field(default_factory=SensorSpec)
     ambient: AmbientSpec = field(default_factory=AmbientSpec)
     arm: ArmSpec = field(default_factory=ArmSpec)
@@ -184,74 +122,18 @@ class Scene:
         raise SceneError(self.source, "sticker", f"no sticker named {name!r}; have "
                          f"{[s.name for s in self.stickers]}")
 
+    def imperfection(self, name: str | None = None) -> StickerImperfection:
+        """The simulated truth of sticker ``name`` (the first if None): for ``magsticker.sim`` only."""
+        spec = self.sticker(name)
+        if len(self.imperfections) != len(self.stickers):
+            return StickerImperfection()
+        return self.imperfections[[s.name for s in self.stickers].index(spec.name)]
+
 
 # --------------------------------------------------------------------------- parsing
 
 
-class _Reader:
-    """Takes keys out of one TOML table, checking type and range, and refuses leftovers."""
-
-    def __init__(self, file: str, path: str, table: dict):
-        if not isinstance(table, dict):
-            raise SceneError(file, path, f"must be a table; instead received {type(table).__name__}")
-        self.file, self.path, self.table = file, path, dict(table)
-
-    def _key(self, key):
-        return f"{self.path}.{key}" if self.path else key
-
-    def err(self, key, msg):
-        return SceneError(self.file, self._key(key), msg)
-
-    def number(self, key, default, *, unit="", minimum=None, maximum=None, strict_min=False,
-               integer=False):
-        v = self.table.pop(key, default)
-        kind = "an integer" if integer else "a number"
-        ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
-        if isinstance(v, bool) or not ok_type:
-            raise self.err(key, f"must be {kind}{' in ' + unit if unit else ''}; instead received {v!r}")
-        v = int(v) if integer else float(v)
-        if not np.isfinite(v):
-            raise self.err(key, f"must be finite; instead received {v!r}")
-        if minimum is not None and (v <= minimum if strict_min else v < minimum):
-            rel = ">" if strict_min else ">="
-            raise self.err(key, f"must be {rel} {minimum:g}{' ' + unit if unit else ''}; instead received {v:g}")
-        if maximum is not None and v > maximum:
-            raise self.err(key, f"must be <= {maximum:g}{' ' + unit if unit else ''}; instead received {v:g}")
-        return v
-
-    def vector(self, key, default, *, unit="", nonzero=False):
-        v = self.table.pop(key, default)
-        if v is None:
-            return None
-        if (not isinstance(v, (list, tuple)) or len(v) != 3
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
-            raise self.err(key, f"must be a list of 3 numbers{' in ' + unit if unit else ''}; instead received {v!r}")
-        a = np.array(v, dtype=float)
-        if not np.all(np.isfinite(a)):
-            raise self.err(key, f"must be finite; instead received {v!r}")
-        if nonzero and np.linalg.norm(a) < 1e-12:
-            raise self.err(key, "must be a non-zero vector")
-        return a
-
-    def string(self, key, default, choices=None):
-        v = self.table.pop(key, default)
-        if not isinstance(v, str):
-            raise self.err(key, f"must be a string; instead received {v!r}")
-        if choices and v not in choices:
-            raise self.err(key, f"must be one of {', '.join(map(repr, choices))}; instead received {v!r}")
-        return v
-
-    def sub(self, key) -> "_Reader":
-        return _Reader(self.file, self._key(key), self.table.pop(key, {}))
-
-    def done(self):
-        if self.table:
-            keys = ", ".join(sorted(self.table))
-            raise SceneError(self.file, self.path or "scene", f"unknown key(s): {keys}")
-
-
-def _sticker(r: _Reader, index: int) -> StickerSpec:
-    d = StickerSpec()
+def _sticker(r: TableReader, index: int) -> tuple[StickerSpec, StickerImperfection]:
     name = r.string("name", f"sticker{index}")
     shape = r.string("shape", "disc", SHAPES)
     pos = dict(minimum=0.0, strict_min=True, unit="mm")
@@ -282,7 +164,7 @@ def _sticker(r: _Reader, index: int) -> StickerSpec:
             raise r.err("axis", "must be perpendicular to normal for a radially magnetized ring")
     E = r.number("youngs_modulus_kPa", 100.0, minimum=0.0, strict_min=True, unit="kPa") * KPA
     ri = r.sub("imperfection")
-    di = d.imperfection
+    di = StickerImperfection()
     imp = StickerImperfection(
         settling=ri.number("settling", di.settling, minimum=0.0, maximum=0.95),
         remanence_spread=ri.number("remanence_spread", di.remanence_spread, minimum=0.0, maximum=0.5),
@@ -294,11 +176,12 @@ def _sticker(r: _Reader, index: int) -> StickerSpec:
     )
     ri.done()
     r.done()
-    return StickerSpec(name=name, shape=shape, thickness=thickness, remanence=rem, center=center,
-                       normal=normal, yaw=yaw, axis=axis, youngs_modulus=E, imperfection=imp, **kw)
+    spec = StickerSpec(name=name, shape=shape, thickness=thickness, remanence=rem, center=center,
+                       normal=normal, yaw=yaw, axis=axis, youngs_modulus=E, **kw)
+    return spec, imp
 
 
-def _sensor(r: _Reader) -> SensorSpec:
+def _sensor(r: TableReader) -> SensorSpec:
     chip = r.string("chip", "mlx90393", ("mlx90393",))
     args = dict(
         gain_sel=r.number("gain_sel", 7, minimum=0, maximum=7, integer=True),
@@ -329,7 +212,7 @@ def _sensor(r: _Reader) -> SensorSpec:
     return SensorSpec(chip=chip, settings=settings, depth=depth, imperfection=imp)
 
 
-def _ambient(r: _Reader) -> AmbientSpec:
+def _ambient(r: TableReader) -> AmbientSpec:
     a = AmbientSpec(
         field=r.vector("field_uT", [20.0, -5.0, 45.0], unit="uT") * UT,
         gradient=r.number("gradient_uT_per_m", 50.0, minimum=0.0, unit="uT/m") * UT,
@@ -339,7 +222,7 @@ def _ambient(r: _Reader) -> AmbientSpec:
     return a
 
 
-def _arm(r: _Reader) -> ArmSpec:
+def _arm(r: TableReader) -> ArmSpec:
     a = ArmSpec(
         repeatability=r.number("repeatability_mm", 0.1, minimum=0.0, maximum=10.0, unit="mm") * MM,
         accuracy=r.number("accuracy_mm", 0.3, minimum=0.0, maximum=50.0, unit="mm") * MM,
@@ -353,7 +236,7 @@ def _arm(r: _Reader) -> ArmSpec:
     return a
 
 
-def _start(r: _Reader) -> StartSpec:
+def _start(r: TableReader) -> StartSpec:
     s = StartSpec(
         mode=r.string("mode", "random", ("constant", "random")),
         offset=r.vector("offset_mm", [5.0, 5.0, 10.0], unit="mm") * MM,
@@ -366,7 +249,7 @@ def _start(r: _Reader) -> StartSpec:
 
 def parse_scene(data: dict, source: str = "<memory>") -> Scene:
     """Build a :class:`Scene` from parsed TOML; raises :class:`SceneError`."""
-    r = _Reader(source, "", data)
+    r = TableReader(source, "", data)
     name = r.string("name", Path(source).stem if source != "<memory>" else "scene")
     seed = r.number("seed", 1, minimum=0, integer=True)
     raw = r.table.pop("sticker", [])
@@ -374,7 +257,9 @@ def parse_scene(data: dict, source: str = "<memory>") -> Scene:
         raw = [raw]
     if not isinstance(raw, list):
         raise SceneError(source, "sticker", "must be an array of tables ([[sticker]])")
-    stickers = tuple(_sticker(_Reader(source, f"sticker[{i}]", t), i) for i, t in enumerate(raw))
+    parsed = [_sticker(TableReader(source, f"sticker[{i}]", t), i) for i, t in enumerate(raw)]
+    stickers = tuple(spec for spec, _ in parsed)
+    imperfections = tuple(imp for _, imp in parsed)
     names = [s.name for s in stickers]
     if len(set(names)) != len(names):
         raise SceneError(source, "sticker", f"sticker names must be unique; instead received {names}")
@@ -383,7 +268,7 @@ def parse_scene(data: dict, source: str = "<memory>") -> Scene:
     arm = _arm(r.sub("arm"))
     start = _start(r.sub("start"))
     r.done()
-    return Scene(name=name, seed=seed, stickers=stickers, sensor=sensor, ambient=ambient,
+    return Scene(name=name, seed=seed, stickers=stickers, imperfections=imperfections, sensor=sensor, ambient=ambient,
                  arm=arm, start=start, source=str(source))
 
 
@@ -430,7 +315,7 @@ def describe(scene: Scene) -> str:
             size = f"{st.length / MM:g} x {st.width / MM:g} mm"
         c = np.round(st.center / MM, 3).tolist()
         n = np.round(st.normal, 4).tolist()
-        im = st.imperfection
+        im = scene.imperfection(st.name)
         lines.append(f"  sticker {st.name!r}: {st.shape} {size}, T {st.thickness / MM:g} mm, "
                      f"Br {st.remanence / UT:g} uT, face centre {c} mm, normal {n}; truth: settling "
                      f"{im.settling:g}, spread {im.remanence_spread:g}, {im.clumps} clumps")

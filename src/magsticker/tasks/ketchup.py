@@ -229,13 +229,13 @@ def _recentre(res: KetchupResult, arm, mag, cfg: KetchupConfig) -> None:
     from ..localize.model import ModelLocalizer
     from ..robots.base import LinearMotion
     from ..robots.pose import Pose
-    from ..spec.scene import StickerSpec
+    from ..spec.sticker import StickerSpec
 
     pose = arm.pose()
     n = pose.rotation[:, 2]  # the pad's outward normal, toward the sticker
     guess = pose.position + n * (res.open_width - res.contact.width) / 2
     spec = StickerSpec(name="ketchup", shape="disc", radius=cfg.sticker_radius, thickness=cfg.sticker_thickness,
-                       remanence=cfg.sticker_remanence, center=guess, normal=-n).ideal()
+                       remanence=cfg.sticker_remanence, center=guess, normal=-n)
     loc = ModelLocalizer().localize(arm, mag, spec)
     if not loc.ok:
         raise EstimateError(loc.status, f"the sticker after the set-down: {loc.reason}")

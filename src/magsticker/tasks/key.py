@@ -84,7 +84,7 @@ from ..robots.base import LinearMotion
 from ..robots.pose import Pose
 from ..sensors.geometry import FingertipGeometry
 from ..units import MM, UT
-from ..spec.scene import StickerSpec
+from ..spec.sticker import StickerSpec
 from .common import Task, Trace, TrialResult
 
 PAD_DOWN = np.diag([1.0, -1.0, -1.0])  #: pad facing down, hand horizontal pointing -y (at the door, off the table edge)
@@ -121,14 +121,14 @@ MODEL_RING = dict(close_standoff=0.05, scan_speed=0.005)  #: see the module docs
 def user_disc(center) -> StickerSpec:
     """The key's disc as its user knows it, at the vision position ``center`` (3,) m."""
     return StickerSpec(name="key", shape="disc", radius=10 * MM, thickness=2 * MM, remanence=4000 * UT,
-                       center=np.asarray(center, float), normal=np.array([0.0, 0.0, 1.0])).ideal()
+                       center=np.asarray(center, float), normal=np.array([0.0, 0.0, 1.0]))
 
 
 def user_ring(center) -> StickerSpec:
     """The lock's ring (ID 16, OD 26, T 1.5 mm) as its user knows it, at ``center`` (3,) m, facing +y."""
     return StickerSpec(name="lock", shape="ring", inner_radius=8 * MM, outer_radius=13 * MM, thickness=1.5 * MM,
                        remanence=4000 * UT, center=np.asarray(center, float),
-                       normal=np.array([0.0, 1.0, 0.0])).ideal()
+                       normal=np.array([0.0, 1.0, 0.0]))
 
 
 def make_world(trial_seed: int):

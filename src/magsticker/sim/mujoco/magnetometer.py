@@ -42,7 +42,8 @@ from ..magnetometer import SimulatedMagnetometer
 from ..ambient import AmbientTruth, make_ambient_truth
 from .mjcf.builder import StickerSpec as MjcfSticker
 from .world import MujocoWorld, is_sleeve
-from ...spec.scene import Scene, StickerSpec, load_scene
+from ...spec.scene import Scene, load_scene, StickerImperfection
+from ...spec.sticker import StickerSpec
 from ..truth import StickerTruth, make_sticker_truth
 
 #: stickers farther than this from the chip are left out (a 2 mm disc gives < 0.05 uT there), m
@@ -99,9 +100,9 @@ def draw_fingertip_truth(scene: Scene) -> tuple[AmbientTruth, ChipTruth]:
 
 
 def local_spec(s: MjcfSticker, user: StickerSpec | None) -> StickerSpec:
-    """The MuJoCo sticker as a scene `StickerSpec` in its own site frame (face centre at the
-    origin, z its outward normal, x its length axis), with the scene's remanence and
-    imperfection when the scene names it (defaults otherwise)."""
+    """The MuJoCo sticker as a `StickerSpec` in its own site frame (face centre at the
+    origin, z its outward normal, x its length axis), with the scene's remanence when the
+    scene names it (defaults otherwise)."""
     base = user if user is not None else StickerSpec()
     kw = dict(name=s.name, shape=s.shape, thickness=s.thickness, center=np.zeros(3),
               normal=np.array([0.0, 0.0, 1.0]), yaw=0.0, magnetization="axial", axis=None)
@@ -128,7 +129,7 @@ class _StickerModel:
         spec = truth.spec
         self._mech = None
         if spec.shape == "disc":
-            settling = spec.imperfection.settling
+            settling = truth.imperfection.settling
             self._mech = StickerMechanics(spec.thickness, np.pi * spec.radius**2, settling=settling,
                                           dense_face="top" if _dense_is_top(truth) else "bottom")
         self._sleeve = is_sleeve(mj)
@@ -297,7 +298,8 @@ class MujocoMagnetometer(SimulatedMagnetometer):
             mj = world.sticker_spec(name)
             user = scene.stickers[named[name]] if name in named else None
             idx = named.get(name, UNNAMED_SEED_BASE + k)
-            truth = make_sticker_truth(local_spec(mj, user), np.random.default_rng([scene.seed, 0x571C, idx]))
+            imp = scene.imperfection(name) if name in named else StickerImperfection()
+            truth = make_sticker_truth(local_spec(mj, user), imp, np.random.default_rng([scene.seed, 0x571C, idx]))
             self._stickers[name] = _StickerModel(mj, truth)
         self._models = [(name, self._stickers[name]) for name in world.sticker_names]  # world order
         settings = scene.sensor.settings

@@ -1,0 +1,69 @@
+"""Reading TOML tables with one error template: the file, the key, what is allowed."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SceneError
+
+
+class TableReader:
+    """Takes keys out of one TOML table, checking type and range, and refuses leftovers."""
+
+    def __init__(self, file: str, path: str, table: dict):
+        if not isinstance(table, dict):
+            raise SceneError(file, path, f"must be a table; instead received {type(table).__name__}")
+        self.file, self.path, self.table = file, path, dict(table)
+
+    def _key(self, key):
+        return f"{self.path}.{key}" if self.path else key
+
+    def err(self, key, msg):
+        return SceneError(self.file, self._key(key), msg)
+
+    def number(self, key, default, *, unit="", minimum=None, maximum=None, strict_min=False,
+               integer=False):
+        v = self.table.pop(key, default)
+        kind = "an integer" if integer else "a number"
+        ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
+        if isinstance(v, bool) or not ok_type:
+            raise self.err(key, f"must be {kind}{' in ' + unit if unit else ''}; instead received {v!r}")
+        v = int(v) if integer else float(v)
+        if not np.isfinite(v):
+            raise self.err(key, f"must be finite; instead received {v!r}")
+        if minimum is not None and (v <= minimum if strict_min else v < minimum):
+            rel = ">" if strict_min else ">="
+            raise self.err(key, f"must be {rel} {minimum:g}{' ' + unit if unit else ''}; instead received {v:g}")
+        if maximum is not None and v > maximum:
+            raise self.err(key, f"must be <= {maximum:g}{' ' + unit if unit else ''}; instead received {v:g}")
+        return v
+
+    def vector(self, key, default, *, unit="", nonzero=False):
+        v = self.table.pop(key, default)
+        if v is None:
+            return None
+        if (not isinstance(v, (list, tuple)) or len(v) != 3
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+            raise self.err(key, f"must be a list of 3 numbers{' in ' + unit if unit else ''}; instead received {v!r}")
+        a = np.array(v, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise self.err(key, f"must be finite; instead received {v!r}")
+        if nonzero and np.linalg.norm(a) < 1e-12:
+            raise self.err(key, "must be a non-zero vector")
+        return a
+
+    def string(self, key, default, choices=None):
+        v = self.table.pop(key, default)
+        if not isinstance(v, str):
+            raise self.err(key, f"must be a string; instead received {v!r}")
+        if choices and v not in choices:
+            raise self.err(key, f"must be one of {', '.join(map(repr, choices))}; instead received {v!r}")
+        return v
+
+    def sub(self, key) -> "TableReader":
+        return TableReader(self.file, self._key(key), self.table.pop(key, {}))
+
+    def done(self):
+        if self.table:
+            keys = ", ".join(sorted(self.table))
+            raise SceneError(self.file, self.path or "scene", f"unknown key(s): {keys}")
