@@ -15,13 +15,13 @@ import argparse
 
 import numpy as np
 
-from magsticker.localize.model import ModelLocalizer
 from magsticker.localize.field_model import StickerFieldModel
-from magsticker.sim.trials import start_offsets
-from magsticker.spec.sticker import user_view
+from magsticker.localize.model import ModelLocalizer
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld
+from magsticker.sim.trials import start_offsets
 from magsticker.spec.scene import Scene, parse_scene
+from magsticker.spec.sticker import user_view
 
 
 def ideal_scene(base: str | None = None) -> Scene:

@@ -40,11 +40,17 @@ import time
 
 import numpy as np
 
-from magsticker.contact.detectors import (LONG_PLAN, KinkDetector, KinkPlan, StepGradientDetector, first_kink,
-    hinge_statistics)
+from magsticker.contact.detectors import (
+    LONG_PLAN,
+    KinkDetector,
+    KinkPlan,
+    StepGradientDetector,
+    first_kink,
+    hinge_statistics,
+)
 from magsticker.contact.rules import Channel
-from magsticker.units import MM, UT
 from magsticker.sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
+from magsticker.units import MM, UT
 
 TARGET = 0.3 * MM  #: declared within this of the true first contact
 CONTACT_SPREAD = 1.0 * MM  #: true contact width within expected +- this

@@ -167,7 +167,7 @@ def format_report(report: dict, command: str) -> str:
         "# Disc field: magsticker vs magpylib",
         "",
         f"- command: `{command}`",
-        f"- date: {datetime.datetime.now(datetime.timezone.utc).date().isoformat()}",
+        f"- date: {datetime.datetime.now(datetime.UTC).date().isoformat()}",
         f"- machine: {platform.machine()}, {_cpu_model()}",
         f"- python {v['python']}, numpy {v['numpy']}, numba {v['numba']}, magpylib {v['magpylib']}",
         f"- best of {report['repeats']} interleaved rounds of at least {report['min_time_s']} s each;"

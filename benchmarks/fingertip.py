@@ -23,10 +23,10 @@ import numpy as np
 
 from magsticker.calibrate.fingertip import OFFSET_TARGET, TILT_TARGET, calibrate_fingertip, true_fingertip
 from magsticker.errors import CalibrationError
-from magsticker.spec.sticker import user_view
-from magsticker.units import DEG, MM
 from magsticker.sim.fast_world import FastWorld
 from magsticker.spec.scene import load_scene
+from magsticker.spec.sticker import user_view
+from magsticker.units import DEG, MM
 
 MOTION_TARGET = 60.0
 

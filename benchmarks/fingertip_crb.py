@@ -21,8 +21,8 @@ import numpy as np
 
 from magsticker.calibrate.fingertip import corner_standoff, hover_rotations, poses_in, predicted_sd_legs
 from magsticker.localize.field_model import StickerFieldModel
-from magsticker.units import DEG, MM, UT
 from magsticker.spec.scene import load_scene
+from magsticker.units import DEG, MM, UT
 
 #: the noise ring-lock's localization measured (seed 1), T per axis
 SIGMA = np.array([1.7, 1.5, 3.1]) * UT

@@ -27,12 +27,12 @@ from magsticker.calibrate.catalog import Catalog
 from magsticker.calibrate.fingertip import calibrate_fingertip
 from magsticker.calibrate.identify import identify_sticker
 from magsticker.calibrate.sticker import register_sticker
-from magsticker.spec.sticker import user_view
 from magsticker.physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld
-from magsticker.spec.scene import Scene, parse_scene
 from magsticker.sim.truth import StickerTruth
+from magsticker.spec.scene import Scene, parse_scene
+from magsticker.spec.sticker import user_view
 
 #: name, radius mm, remanence uT
 REGISTERED = (("A", 10.0, 4000.0), ("B", 10.0, 4500.0), ("C", 10.0, 3500.0), ("D", 9.0, 4000.0), ("E", 11.0, 4000.0))

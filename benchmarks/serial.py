@@ -20,8 +20,16 @@ import numpy as np
 
 from magsticker.errors import SensorError
 from magsticker.sensors.mlx90393 import MLX90393Settings
-from magsticker.sensors.protocol import (SYNC, FrameDecoder, Reading, decode_frame, encode_frame, frame_length,
-    frame_to_sample, frames_to_samples)
+from magsticker.sensors.protocol import (
+    SYNC,
+    FrameDecoder,
+    Reading,
+    decode_frame,
+    encode_frame,
+    frame_length,
+    frame_to_sample,
+    frames_to_samples,
+)
 
 PAPER = MLX90393Settings()
 
@@ -158,7 +166,7 @@ def device_main(rate_hz: float, seconds: float) -> int:
 
     rng = np.random.default_rng(0)
     earth = np.array([20e-6, -5e-6, 45e-6])
-    src = lambda t: (earth + rng.normal(0, 1e-6, 3), 25.0, earth)  # noqa: E731
+    src = lambda t: (earth + rng.normal(0, 1e-6, 3), 25.0, earth)
     # 1 kHz is beyond any allowed chip setting: the runs stress the transport and the
     # decoder; the frames carry the paper's settings.
     dev = VirtualSensorDevice(src, rate_hz=rate_hz, settings=PAPER).start()

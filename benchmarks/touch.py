@@ -17,15 +17,15 @@ from dataclasses import replace
 
 import numpy as np
 
+from benchmarks.fingertip import seed_range
 from magsticker.calibrate.fingertip import calibrate_fingertip
 from magsticker.calibrate.quiet import quiet_sensor
 from magsticker.calibrate.touch import touch_face
 from magsticker.localize.model import ModelLocalizer
-from magsticker.spec.sticker import user_view
-from magsticker.units import MM
 from magsticker.sim.fast_world import FastWorld
 from magsticker.spec.scene import load_scene
-from benchmarks.fingertip import seed_range
+from magsticker.spec.sticker import user_view
+from magsticker.units import MM
 
 
 def run(scene_name: str = "paper-disc", seeds=range(10), presses: int = 4, perfect_arm: bool = False) -> list[dict]:

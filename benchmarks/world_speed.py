@@ -13,9 +13,9 @@ import time
 import numpy as np
 
 from magsticker.localize.scan import record_scan
-from magsticker.units import MM
 from magsticker.sim.fast_world import FastWorld
 from magsticker.spec.scene import load_scene
+from magsticker.units import MM
 
 
 def run(scans: int = 40, scene: str = "paper-disc") -> dict:

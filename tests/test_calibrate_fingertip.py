@@ -8,10 +8,10 @@ import pytest
 
 from magsticker.calibrate.fingertip import FingertipCalibration, calibrate_fingertip, true_fingertip
 from magsticker.errors import CalibrationError, SensorError
-from magsticker.spec.sticker import user_view
-from magsticker.units import DEG, MM
 from magsticker.sim.fast_world import FastWorld
 from magsticker.spec.scene import load_scene, parse_scene
+from magsticker.spec.sticker import user_view
+from magsticker.units import DEG, MM
 
 
 @pytest.fixture(scope="module")

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from magsticker.repro import fig2 as characterize
 from magsticker.cli import main
 from magsticker.physics.equations import bz_on_axis
+from magsticker.repro import fig2 as characterize
 from magsticker.units import MM
 
 
@@ -31,7 +31,7 @@ def test_signal_changes_most_over_0_to_20N_and_flattens_above(fig2):
             for c in fig2["compression"].values() for r in c["trials"]]
     sig, f, d = np.concatenate(rows).T
     load = d > 0
-    slope = lambda m: np.polyfit(f[m], sig[m], 1)[0]  # noqa: E731  uT per N
+    slope = lambda m: np.polyfit(f[m], sig[m], 1)[0]
     lo, hi = slope(load & (f < 5)), slope(load & (f > 15))
     assert lo > 1.0 and lo > 3 * hi
 

@@ -3,9 +3,9 @@
 import magpylib as mp
 import numpy as np
 import pytest
+from _field import chip_bz
 from scipy.optimize import brentq
 
-from _field import chip_bz
 from magsticker.contact.detectors import SlopeChangeDetector, StepGradientDetector, ThresholdDetector
 from magsticker.errors import ConfigError, SaturationError
 from magsticker.physics.mechanics import StickerMechanics, deformed_disc
@@ -33,7 +33,7 @@ class Closing:
     def compression(self, squeeze):
         if self.k is None:
             return min(squeeze, self.deltas[-1])
-        f = lambda d: self.mech.force_static(d) - self.k * (squeeze - d)  # noqa: E731
+        f = lambda d: self.mech.force_static(d) - self.k * (squeeze - d)
         return brentq(f, 0.0, min(squeeze, self.deltas[-1]))
 
     def signal(self, width):

@@ -6,17 +6,33 @@ from __future__ import annotations
 import itertools
 import struct
 
+import adafruit_mlx90393 as adafruit
 import numpy as np
 import pytest
 
-import adafruit_mlx90393 as adafruit
-
 from magsticker.clock import SimClock
 from magsticker.errors import ConfigError
-from magsticker.sim.live.emulator import (CMD_EX, CMD_HR, CMD_HS, CMD_RM, CMD_RR, CMD_RT, CMD_SB, CMD_SM, CMD_WR,
-    D_NO_DATA, ST_BURST, ST_ERROR, ST_RS, ST_SM, EmulatedI2CBus, MLX90393Emulator, decode_conf, encode_conf3)
-from magsticker.sensors.mlx90393 import (MLX90393Settings, conversion_time_ms, counts_to_temperature,
-    raw_word_to_counts)
+from magsticker.sensors.mlx90393 import MLX90393Settings, conversion_time_ms, counts_to_temperature, raw_word_to_counts
+from magsticker.sim.live.emulator import (
+    CMD_EX,
+    CMD_HR,
+    CMD_HS,
+    CMD_RM,
+    CMD_RR,
+    CMD_RT,
+    CMD_SB,
+    CMD_SM,
+    CMD_WR,
+    D_NO_DATA,
+    ST_BURST,
+    ST_ERROR,
+    ST_RS,
+    ST_SM,
+    EmulatedI2CBus,
+    MLX90393Emulator,
+    decode_conf,
+    encode_conf3,
+)
 
 ALL = 0xF  # zyxt: T, X, Y, Z
 XYZ = 0xE
@@ -128,7 +144,7 @@ def test_rm_returns_only_selected_words_in_t_x_y_z_order():
 
 
 def test_field_is_sampled_at_the_middle_of_the_conversion():
-    ramp = lambda t: np.array([0.0, 0.0, 1e-3 * t])  # 1 mT/s  # noqa: E731
+    ramp = lambda t: np.array([0.0, 0.0, 1e-3 * t])  # 1 mT/s
     chip, clock = configured(field=ramp, dig_filt=7, osr=3)
     clock.advance_to(2.0)
     chip.write(bytes([CMD_SM | XYZ]))

@@ -4,8 +4,8 @@ import json
 
 import numpy as np
 import pytest
-
 from _field import chip_bz
+
 from magsticker.contact.force import ForceCalibration, ForceEstimator, fit_force_calibration, isotonic
 from magsticker.errors import CalibrationError
 from magsticker.physics.mechanics import StickerMechanics, deformed_disc
@@ -15,7 +15,7 @@ R, T, BR = 10 * MM, 2 * MM, 4000 * UT
 MECH = StickerMechanics.disc(R, T, settling=0.3)
 _D = np.linspace(0, 1.2 * MM, 25)
 _S = np.array([chip_bz(deformed_disc(R, T, BR, d, MECH)) for d in _D])
-SIGNAL = lambda d: np.interp(d, _D, _S - _S[0])  # noqa: E731  signal change, T
+SIGNAL = lambda d: np.interp(d, _D, _S - _S[0])
 
 
 def force_stand(speed, noise_sd, rng, depth=1.0 * MM, rate=100.0, trials=1):

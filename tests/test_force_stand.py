@@ -8,15 +8,16 @@ import numpy as np
 import pytest
 
 from magsticker.cli import main
-from magsticker.contact.force_calibration import calibrate, contact_point, cycle_rows
 from magsticker.contact.force import ForceCalibration
+from magsticker.contact.force_calibration import calibrate, contact_point, cycle_rows
 from magsticker.errors import CalibrationError, ConfigError
+from magsticker.physics.compression import moved_clumps as _moved_clumps
+from magsticker.physics.compression import pressed_magnets as sticker_magnets
 from magsticker.physics.equations import bz_on_axis
-from magsticker.units import MM, MM_PER_MIN, UT
-from magsticker.physics.compression import moved_clumps as _moved_clumps, pressed_magnets as sticker_magnets
 from magsticker.sim.force_stand import ForceStand
-from magsticker.spec.scene import load_scene
 from magsticker.sim.truth import make_sticker_truth
+from magsticker.spec.scene import load_scene
+from magsticker.units import MM, MM_PER_MIN, UT
 
 SCENE = load_scene("paper-disc")
 

@@ -12,10 +12,10 @@ import pytest
 pytest.importorskip("franky")
 pytest.importorskip("franky_sim")
 
-from magsticker.errors import RobotError, UnsafeMotionError  # noqa: E402
-from magsticker.robots.base import LinearMotion  # noqa: E402
+from magsticker.errors import RobotError, UnsafeMotionError
+from magsticker.robots.base import LinearMotion
 from magsticker.robots.franky_arm import FrankyArm, FrankyGripper, affine_to_pose, fingertip_tool
-from magsticker.sim.live.franky_server import start_franky_sim  # noqa: E402
+from magsticker.sim.live.franky_server import start_franky_sim
 
 MM = 1e-3
 

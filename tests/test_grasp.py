@@ -5,11 +5,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from magsticker.sim.gripper import HAND_STIFFNESS, SimGripper
 from magsticker.clock import SimClock
 from magsticker.errors import ConfigError, UnsafeMotionError
-from magsticker.units import MM, UT
 from magsticker.sim.grasp_world import GLASS_BOTTLE, KEY, SOLID_STIFFNESS, SQUEEZE_BOTTLE, GraspWorld, ObjectLoad
+from magsticker.sim.gripper import HAND_STIFFNESS, SimGripper
+from magsticker.units import MM, UT
 
 FORCE_TOL = 1.0  # N: the grasp ends within this of its force (relaxation while it stands)
 

@@ -8,10 +8,10 @@ from benchmarks.identify import flip_truth
 from magsticker.calibrate.catalog import Catalog
 from magsticker.calibrate.identify import LR_MAX, identify, localize_for_identification
 from magsticker.calibrate.sticker import register_sticker
-from magsticker.spec.sticker import user_view
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld
 from magsticker.spec.scene import parse_scene
+from magsticker.spec.sticker import user_view
 
 #: two registered (strength 12.5 % apart), one unknown 20 % stronger than the strongest. Not
 #: closer: each sticker's own clumps and settling (this scene's seed) shift the strength a

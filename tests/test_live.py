@@ -18,14 +18,14 @@ import pytest
 from magsticker.cli import main as cli_main
 from magsticker.errors import ConfigError, SensorError
 from magsticker.robots.pose import Pose
-from magsticker.sim.live.emulator import decode_conf
 from magsticker.sensors.mlx90393 import MLX90393Settings
 from magsticker.sensors.replay import ReplayMagnetometer
 from magsticker.sensors.serial import SerialMagnetometer
-from magsticker.units import MM, UT
 from magsticker.sim.fast_world import FastWorld
 from magsticker.sim.live.devices import FixedPose, LiveWorld, ScriptedPath, make_device, start_pose
+from magsticker.sim.live.emulator import decode_conf
 from magsticker.spec.scene import load_scene
+from magsticker.units import MM, UT
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 

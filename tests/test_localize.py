@@ -9,9 +9,9 @@ import pytest
 from magsticker.cli import main
 from magsticker.localize.methods import make
 from magsticker.sim.trials import run_trials
+from magsticker.spec.scene import load_scene, parse_scene
 from magsticker.spec.sticker import user_view
 from magsticker.units import MM
-from magsticker.spec.scene import load_scene, parse_scene
 
 QUIET = {"settling": 0, "remanence_spread": 0, "clumps": 0, "tilt_deg": 0}
 
@@ -133,8 +133,7 @@ def test_authors_code_radius_biases_the_approach_axis():
 
 
 def test_detector_stays_quiet_on_noise_and_sees_a_sticker():
-    from magsticker.localize.common import line_scan
-    from magsticker.localize.common import detect, noise_sd
+    from magsticker.localize.common import detect, line_scan, noise_sd
     from magsticker.sim.fast_world import FastWorld
     none = parse_scene({"sticker": [{"center_mm": [500, 0, 20], "remanence_uT": 0.001}]})
     vals = []

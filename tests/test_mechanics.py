@@ -3,8 +3,8 @@
 import magpylib as mp
 import numpy as np
 import pytest
-
 from _field import chip_bz
+
 from magsticker.errors import ConfigError
 from magsticker.physics.mechanics import StickerMechanics, deformed_disc, settled_layers, squeezed_ring
 from magsticker.units import MM, MM_PER_MIN, UT

@@ -10,8 +10,8 @@ from benchmarks.detection import record
 from magsticker.cli import main
 from magsticker.contact.minimum_contact import make_detector, minimum_contact_grasp
 from magsticker.errors import ConfigError, SaturationError
-from magsticker.units import MM
 from magsticker.sim.grasp_world import GLASS_BOTTLE, KEY, SQUEEZE_BOTTLE, GraspWorld
+from magsticker.units import MM
 
 ONE_STEP = 2.0 * MM + 0.05 * MM  # the paper's rule stops at most one 2 mm step past contact
 UNCRUSHED = SQUEEZE_BOTTLE.crush_limit

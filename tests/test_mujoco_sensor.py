@@ -8,14 +8,14 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("franky_sim")
 
-from magsticker.physics.magnets import Disc  # noqa: E402
-from magsticker.sim.mujoco.arm import MujocoArm, MujocoGripper  # noqa: E402
-from magsticker.robots.pose import Pose  # noqa: E402
-from magsticker.localize.scan import record_scan  # noqa: E402
-from magsticker.sim.fast_world import FastWorld  # noqa: E402
-from magsticker.sim.mujoco.magnetometer import MujocoMagnetometer, draw_fingertip_truth  # noqa: E402
-from magsticker.sim.mujoco.world import build_world  # noqa: E402
-from magsticker.spec.scene import load_scene  # noqa: E402
+from magsticker.localize.scan import record_scan
+from magsticker.physics.magnets import Disc
+from magsticker.robots.pose import Pose
+from magsticker.sim.fast_world import FastWorld
+from magsticker.sim.mujoco.arm import MujocoArm, MujocoGripper
+from magsticker.sim.mujoco.magnetometer import MujocoMagnetometer, draw_fingertip_truth
+from magsticker.sim.mujoco.world import build_world
+from magsticker.spec.scene import load_scene
 
 MM, UT = 1e-3, 1e-6
 PAD_DOWN = np.diag([1.0, -1.0, -1.0])

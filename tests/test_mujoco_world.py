@@ -13,12 +13,12 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("franky_sim")
 
-from magsticker.errors import ConfigError, RobotError, UnsafeMotionError  # noqa: E402
-from magsticker.robots.base import LinearMotion  # noqa: E402
-from magsticker.sim.mujoco.arm import MujocoArm, MujocoGripper  # noqa: E402
-from magsticker.robots.pose import Pose  # noqa: E402
-from magsticker.sensors.geometry import FingertipGeometry  # noqa: E402
-from magsticker.sim.mujoco.world import build_world  # noqa: E402
+from magsticker.errors import ConfigError, RobotError, UnsafeMotionError
+from magsticker.robots.base import LinearMotion
+from magsticker.robots.pose import Pose
+from magsticker.sensors.geometry import FingertipGeometry
+from magsticker.sim.mujoco.arm import MujocoArm, MujocoGripper
+from magsticker.sim.mujoco.world import build_world
 
 MM = 1e-3
 PAD_DOWN = np.diag([1.0, -1.0, -1.0])  # pad facing down: hand horizontal, pointing -y

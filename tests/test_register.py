@@ -13,13 +13,13 @@ from magsticker.calibrate.sticker import RegisteredSticker, register_sticker
 from magsticker.errors import CalibrationError, ConfigError
 from magsticker.localize.field_model import FieldProfile, StickerFieldModel
 from magsticker.localize.model import ModelLocalizer
-from magsticker.sim.trials import run_trials
-from magsticker.spec.sticker import user_view
 from magsticker.robots.pose import Pose, facing_rotation
-from magsticker.units import MM, UT
 from magsticker.sim.fast_world import FastWorld
-from magsticker.spec.scene import parse_scene
+from magsticker.sim.trials import run_trials
 from magsticker.sim.truth import StickerTruth, make_sticker_truth
+from magsticker.spec.scene import parse_scene
+from magsticker.spec.sticker import user_view
+from magsticker.units import MM, UT
 
 
 def _scene(**sticker):

@@ -5,8 +5,8 @@ import pytest
 
 from magsticker.cli import main
 from magsticker.errors import SceneError
-from magsticker.units import MM, UT
 from magsticker.spec.scene import load_scene, parse_scene, shipped_scenes
+from magsticker.units import MM, UT
 
 
 def test_shipped_scenes_parse_with_paper_values():

@@ -9,15 +9,15 @@ import pytest
 pytest.importorskip("franky")
 pytest.importorskip("franky_sim")
 
-from benchmarks.franky_localize import pairing_errors, run_trial  # noqa: E402
-from magsticker.localize.paper import Gauss2D  # noqa: E402
-from magsticker.robots.base import LinearMotion  # noqa: E402
-from magsticker.robots.franky_arm import FrankyArm  # noqa: E402
-from magsticker.sensors.serial import SerialMagnetometer  # noqa: E402
-from magsticker.units import MM, UT  # noqa: E402
-from magsticker.sim.fast_world import scene_limits  # noqa: E402
-from magsticker.sim.live.devices import FR3Kinematics, start_pose, start_serve  # noqa: E402
-from magsticker.spec.scene import load_scene  # noqa: E402
+from benchmarks.franky_localize import pairing_errors, run_trial
+from magsticker.localize.paper import Gauss2D
+from magsticker.robots.base import LinearMotion
+from magsticker.robots.franky_arm import FrankyArm
+from magsticker.sensors.serial import SerialMagnetometer
+from magsticker.sim.fast_world import scene_limits
+from magsticker.sim.live.devices import FR3Kinematics, start_pose, start_serve
+from magsticker.spec.scene import load_scene
+from magsticker.units import MM, UT
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +54,7 @@ def test_ik_reaches_every_shipped_scenes_start_pose(name):
     # faces on vertical plates (paper-plate, rect-drawer) need a long wrist swing from the
     # home pose: the damped least squares must be given the iterations to get there
     from franky_sim.mujoco_simulator import DEFAULT_INITIAL_JOINT_POS
+
     from magsticker.robots.franky_arm import fingertip_tool
 
     kin, tool = FR3Kinematics(), fingertip_tool()

@@ -7,16 +7,16 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported: the video renders offscreen
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
 pytest.importorskip("mujoco")
 pytest.importorskip("franky_sim")
 
-from magsticker.cli import main  # noqa: E402
-from magsticker.contact.rules import Channel  # noqa: E402
-from magsticker.errors import ConfigError  # noqa: E402
-from magsticker.tasks import common, drawer  # noqa: E402
+from magsticker.cli import main
+from magsticker.contact.rules import Channel
+from magsticker.errors import ConfigError
+from magsticker.tasks import common, drawer
 
 UT = 1e-6
 GAP_TOL_MM = 1.0  #: the target: drawer closed to within 1 mm ...

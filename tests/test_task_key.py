@@ -8,8 +8,8 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("franky_sim")
 
-from magsticker.errors import EstimateError  # noqa: E402
-from magsticker.tasks import common, key  # noqa: E402
+from magsticker.errors import EstimateError
+from magsticker.tasks import common, key
 
 RING_TOL_MM = 0.5  #: the ring's centre in the door plane (the keyway's clearance per side)
 GRASP_X_TOL_MM = 0.5  #: the chip across the blade's axis at the grasp (the same clearance)

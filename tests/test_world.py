@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from magsticker.robots.pose import Pose
 from magsticker.localize.scan import record_scan
-from magsticker.units import MM, UT
+from magsticker.robots.pose import Pose
 from magsticker.sim.fast_world import FastWorld
-from magsticker.spec.scene import load_scene, parse_scene
 from magsticker.sim.truth import ideal_sticker
+from magsticker.spec.scene import load_scene, parse_scene
+from magsticker.units import MM, UT
 
 
 def _scan(world, y=0.0, h=8 * MM):

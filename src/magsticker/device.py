@@ -6,10 +6,10 @@ from __future__ import annotations
 class Device:
     """Use as ``with device: ...``; backends without a connection keep the no-op methods."""
 
-    def connect(self) -> None:  # noqa: B027 - optional for backends without a connection
+    def connect(self) -> None:
         """Open the device."""
 
-    def disconnect(self) -> None:  # noqa: B027
+    def disconnect(self) -> None:
         """Close the device."""
 
     def __enter__(self):

@@ -14,6 +14,6 @@ SDA, SCL = D0, D2  # the Trinket M0's I2C pins
 A0, A1, A2, A3, A4 = (Pin("A%d" % i) for i in range(5))
 
 
-def I2C():  # noqa: N802 - CircuitPython's name
+def I2C():
     import busio
     return busio.I2C(SCL, SDA)

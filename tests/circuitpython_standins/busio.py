@@ -5,7 +5,7 @@ BUSES = {}
 opened = []  #: (scl, sda, frequency) of every I2C the firmware opened
 
 
-def I2C(scl, sda, *, frequency=100000, timeout=255):  # noqa: N802 - CircuitPython's name
+def I2C(scl, sda, *, frequency=100000, timeout=255):
     bus = BUSES.get((scl.name, sda.name))
     if bus is None:  # what CircuitPython says when nothing is wired to the pins
         raise RuntimeError("No pull up found on SDA or SCL; check your wiring")

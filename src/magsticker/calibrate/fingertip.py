@@ -56,13 +56,13 @@ from ..errors import CalibrationError, SensorError
 from ..localize.common import move_in_steps, noise_sd, pooled_noise_sd
 from ..localize.field_model import StickerFieldModel, tilted_frame
 from ..localize.model import ModelLocalizer, bin_scan
+from ..localize.scan import Scan, scan_from_samples
 from ..robots.base import Arm
 from ..robots.pose import facing_rotation
-from ..localize.scan import Scan, scan_from_samples
 from ..sensors.base import Magnetometer
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION, FingertipGeometry
-from ..units import DEG, MM, UT
 from ..spec.sticker import StickerSpec
+from ..units import DEG, MM, UT
 from . import files
 from .quiet import quiet_sensor
 
@@ -145,7 +145,7 @@ class FingertipCalibration:
         return files.save(path, KIND, payload, {"score": score}, force=force)
 
     @classmethod
-    def load(cls, path) -> "FingertipCalibration":
+    def load(cls, path) -> FingertipCalibration:
         p = files.load(path, KIND)["payload"]
         try:
             depth = float(p["depth_mm"]) * MM
@@ -471,7 +471,7 @@ def _rows(passes, legs, bin_size: int) -> dict:
             A[r:r + m, b] = wgt
             b += 1
         r += m
-    cat = lambda key: np.concatenate([g[0][key] for g in groups])  # noqa: E731
+    cat = lambda key: np.concatenate([g[0][key] for g in groups])
     rot = np.concatenate([np.repeat(g[0]["rot"][None], len(g[0]["t"]), 0) for g in groups])
     return {"t": cat("t"), "pos": cat("pos"), "vel": cat("vel"), "field": cat("field"), "rot": rot,
             "count": np.concatenate([g[1] for g in groups]), "A": A, "n_passes": sum(not g[2] for g in groups),

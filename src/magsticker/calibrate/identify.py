@@ -49,8 +49,8 @@ from ..localize.common import line_scan, move_in_steps, noise_sd
 from ..localize.field_model import StickerFieldModel, tilted_frame
 from ..localize.model import GRADIENT_BASIS, GRADIENT_UNIT, ModelLocalizer, bin_scan
 from ..sensors.geometry import FingertipGeometry
-from ..units import MM, UT
 from ..spec.sticker import StickerSpec
+from ..units import MM, UT
 from .sticker import stack_binned
 
 #: relative sd of the strength a localization sees, at least assumed (the registration's

@@ -41,8 +41,8 @@ from ..localize.common import line_scan, move_in_steps, noise_sd
 from ..localize.field_model import FieldProfile, dipole_unit, layer_unit, tilted_frame
 from ..localize.model import ModelLocalizer, bin_scan
 from ..sensors.geometry import FingertipGeometry
-from ..units import MM, UT
 from ..spec.sticker import StickerSpec
+from ..units import MM, UT
 from . import files
 from .quiet import quiet_sensor
 from .touch import touch_face
@@ -176,7 +176,7 @@ class RegisteredSticker:
         return files.save(path, KIND, payload, {"score": self.quality()}, force=force)
 
     @classmethod
-    def load(cls, path) -> "RegisteredSticker":
+    def load(cls, path) -> RegisteredSticker:
         p = files.load(path, KIND)["payload"]
         try:
             shape = str(p["shape"])

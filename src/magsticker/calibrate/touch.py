@@ -42,15 +42,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..physics.compression import PressedDisc, pressed_magnets
 from ..errors import CalibrationError
 from ..localize.common import move_in_steps
 from ..localize.field_model import StickerFieldModel
-from ..robots.pose import facing_rotation
 from ..localize.scan import Scan, record_scan
+from ..physics.compression import PressedDisc, pressed_magnets
+from ..robots.pose import facing_rotation
 from ..sensors.geometry import FingertipGeometry
-from ..units import MM, UT
 from ..spec.sticker import StickerSpec
+from ..units import MM, UT
 
 #: start height of a press above the localized face, m
 ABOVE = 0.4 * MM
@@ -184,7 +184,7 @@ def touch_face(arm, mag, spec: StickerSpec, center: np.ndarray, geometry: Finger
     R = facing_rotation(n)
     model = StickerFieldModel(spec)
     br = spec.remanence if remanence is None else remanence
-    free = lambda p: model.field(p, center, spec.frame, br)  # noqa: E731
+    free = lambda p: model.field(p, center, spec.frame, br)
     chip = geometry.chip_in_pad().position
     curvature = compression_curvature(spec, -chip[2])
     kinks, missed = [], []

@@ -25,11 +25,11 @@ def register(sub) -> None:
 
 def cmd_fingertip(args) -> int:
     from ..calibrate.fingertip import calibrate_fingertip, true_fingertip
-    from .main import _progress
-    from ..spec.sticker import user_view
-    from ..units import DEG, MM
     from ..sim.fast_world import FastWorld
     from ..spec.scene import load_scene
+    from ..spec.sticker import user_view
+    from ..units import DEG, MM
+    from .main import _progress
 
     scene = load_scene(args.scene)
     world = FastWorld(scene, trial_seed=args.seed)

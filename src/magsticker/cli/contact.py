@@ -31,15 +31,15 @@ def register(sub) -> None:
 
 
 def cmd_contact(args) -> int:
+    from ..errors import ConfigError
     from ..repro import fig3 as contact_fig3
     from .main import _progress, _write_json
-    from ..errors import ConfigError
 
     if args.lead and args.detector == "step":
         raise ConfigError("--lead needs a continuous detector (pinch, kink, slope, threshold), not step")
 
-    from ..units import MM
     from ..sim.grasp_world import PLACEMENT_HALF_WIDTH
+    from ..units import MM
 
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1; instead received {args.trials}")

@@ -27,8 +27,8 @@ def _video_for(path: str | None, name: str, many: bool) -> str | None:
 
 
 def cmd_demo(args) -> int:
-    from .main import _progress, _write_json
     from ..tasks import common
+    from .main import _progress, _write_json
 
     names = common.available() if args.name == "all" else [args.name]
     tasks = [common.load(n) for n in names]  # refuses an unknown or missing task before any work

@@ -93,8 +93,8 @@ def _bad(option: str, value, allowed: str):
 def pose_source(scene, args):
     """The pose source the sim sensor options ask for (mm at the edge, m inside)."""
     from ..robots.pose import Pose
-    from ..units import MM
     from ..sim.live.devices import FixedPose, ScriptedPath, start_pose
+    from ..units import MM
 
     rot = start_pose(scene).rotation
     if args.pose_mm is not None:
@@ -153,9 +153,9 @@ def cmd_sim_sensor(args) -> int:
 
 
 def cmd_sim_serve(args) -> int:
-    from ..units import MM
     from ..sim.live.devices import start_pose, start_serve
     from ..spec.scene import load_scene
+    from ..units import MM
 
     scene = load_scene(args.scene)
     off = None if args.offset_mm is None else np.asarray(args.offset_mm, float) * MM

@@ -39,12 +39,12 @@ def _geometry(path):
 def cmd_register(args) -> int:
     from ..calibrate.catalog import Catalog, check_name
     from ..calibrate.sticker import register_sticker
-    from .main import _progress
-    from ..spec.sticker import user_view
     from ..robots.pose import Pose, facing_rotation
-    from ..units import MM
     from ..sim.fast_world import FastWorld
     from ..spec.scene import load_scene
+    from ..spec.sticker import user_view
+    from ..units import MM
+    from .main import _progress
 
     check_name(args.name)
     scene = load_scene(args.scene)
@@ -78,13 +78,13 @@ def cmd_register(args) -> int:
 def cmd_identify(args) -> int:
     from ..calibrate.catalog import Catalog
     from ..calibrate.identify import identify_sticker
-    from .main import _progress
     from ..errors import CalibrationError
-    from ..sim.trials import start_offsets
-    from ..spec.sticker import user_view
     from ..robots.pose import Pose, facing_rotation
     from ..sim.fast_world import FastWorld
+    from ..sim.trials import start_offsets
     from ..spec.scene import load_scene
+    from ..spec.sticker import user_view
+    from .main import _progress
 
     scene = load_scene(args.scene)
     spec = scene.sticker(args.sticker)

@@ -33,9 +33,9 @@ def register(sub) -> None:
 
 
 def cmd_characterize(args) -> int:
+    from ..errors import ConfigError
     from ..repro import fig2 as characterize
     from .main import _progress, _write_json
-    from ..errors import ConfigError
 
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1; got {args.trials}")
@@ -69,13 +69,13 @@ def _describe(cal) -> str:
 def cmd_calibrate_force(args) -> int:
     from dataclasses import replace
 
-    from .main import _progress
-    from ..contact.force_calibration import calibrate
     from ..contact.force import ForceCalibration
+    from ..contact.force_calibration import calibrate
     from ..errors import ConfigError
-    from ..units import MM, MM_PER_MIN
     from ..sim.force_stand import ForceStand
     from ..spec.scene import load_scene
+    from ..units import MM, MM_PER_MIN
+    from .main import _progress
 
     if args.check:
         print(_describe(ForceCalibration.load(args.check)))

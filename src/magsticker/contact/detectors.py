@@ -364,7 +364,7 @@ class KinkPlan:
         per = speed / rate  # m of closing per sample
         return int(round(self.window / per)), tuple(max(3, int(round(m / per))) for m in self.lags)
 
-    def leading(self) -> "KinkPlan":
+    def leading(self) -> KinkPlan:
         """The plan for a closing led by the sensing finger (``minimum_contact_grasp(lead=True)``):
         that finger then travels the whole closing, not half of it, so the window is halved
         to span the same approach of the chip to the sticker (the span over which the

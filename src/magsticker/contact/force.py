@@ -103,7 +103,7 @@ class ForceCalibration:
     loading: Branch
     unloading: Branch
     meta: dict = field(default_factory=dict)
-    motion: "MotionCurves | None" = None
+    motion: MotionCurves | None = None
 
     @property
     def signal_range(self) -> tuple[float, float]:
@@ -137,7 +137,7 @@ class ForceCalibration:
         Path(path).write_text(json.dumps(self.to_dict(), indent=1))
 
     @classmethod
-    def load(cls, path, expect: dict | None = None) -> "ForceCalibration":
+    def load(cls, path, expect: dict | None = None) -> ForceCalibration:
         """Read a calibration; refuses a corrupt file, another version, or one whose meta
         differs from ``expect`` (e.g. ``{"sticker": "pipette"}``) with :class:`CalibrationError`."""
         path = Path(path)
@@ -148,7 +148,7 @@ class ForceCalibration:
         return cls.from_dict(d, str(path), expect)
 
     @classmethod
-    def from_dict(cls, d, where: str = "<dict>", expect: dict | None = None) -> "ForceCalibration":
+    def from_dict(cls, d, where: str = "<dict>", expect: dict | None = None) -> ForceCalibration:
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise CalibrationError(f"{where}: [format] is not {FORMAT!r}")
         if d.get("version") not in READABLE_VERSIONS:
@@ -165,7 +165,7 @@ class ForceCalibration:
         return cls(_branch_from(d, "loading", where), _branch_from(d, "unloading", where), meta, motion)
 
 
-def _motion_from(m, where) -> "MotionCurves":
+def _motion_from(m, where) -> MotionCurves:
     if not isinstance(m, dict):
         raise CalibrationError(f"{where}: [motion] must be an object")
     lo = _branch_from(m, "loading", f"{where} motion", "compression_m")

@@ -43,22 +43,22 @@ class Channel:
             self._u = self._u / n
 
     @classmethod
-    def bz(cls) -> "Channel":
+    def bz(cls) -> Channel:
         return cls("Bz", (0.0, 0.0, 1.0))
 
     @classmethod
-    def axis(cls, i: int) -> "Channel":
+    def axis(cls, i: int) -> Channel:
         if i not in (0, 1, 2):
             raise ConfigError(f"Channel.axis takes 0, 1 or 2; got {i}")
         return cls("B" + "xyz"[i], np.eye(3)[i])
 
     @classmethod
-    def projection(cls, direction, name: str | None = None) -> "Channel":
+    def projection(cls, direction, name: str | None = None) -> Channel:
         """The field along a unit ``direction`` (3,) in the chip frame."""
         return cls(name or f"B.{np.round(direction, 3).tolist()}", direction)
 
     @classmethod
-    def norm(cls) -> "Channel":
+    def norm(cls) -> Channel:
         return cls("|B|")
 
     def __call__(self, field) -> float:
@@ -129,13 +129,13 @@ class Rule(abc.ABC):
     def describe(self) -> str:
         """The rule in human units."""
 
-    def __and__(self, other: "Rule") -> "AllOf":
+    def __and__(self, other: Rule) -> AllOf:
         return AllOf(self, other)
 
-    def __or__(self, other: "Rule") -> "AnyOf":
+    def __or__(self, other: Rule) -> AnyOf:
         return AnyOf(self, other)
 
-    def __invert__(self) -> "Not":
+    def __invert__(self) -> Not:
         return Not(self)
 
     def __repr__(self) -> str:

@@ -47,7 +47,7 @@ class Localization:
     extras: dict = field(default_factory=dict)
 
     @classmethod
-    def refuse(cls, status: str, reason: str, axes=("u", "v"), **kw) -> "Localization":
+    def refuse(cls, status: str, reason: str, axes=("u", "v"), **kw) -> Localization:
         return cls(status=status, center=np.full(3, np.nan), axes=axes, reason=reason, **kw)
 
     @property

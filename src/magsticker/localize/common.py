@@ -8,9 +8,9 @@ import time
 import numpy as np
 
 from ..robots.base import Arm
-from .scan import Scan, record_scan
 from ..sensors.base import Magnetometer
 from ..units import UT
+from .scan import Scan, record_scan
 
 
 def line_scan(arm: Arm, mag: Magnetometer, center, direction, length: float, speed: float,

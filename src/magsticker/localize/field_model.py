@@ -7,15 +7,16 @@ sizes come from the user's `StickerSpec`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass
+from dataclasses import field as dc_field
 
 import numpy as np
 
 from ..errors import ConfigError
 from ..physics import kernels
 from ..physics.tube import tube_tiles
-from ..units import MU0
 from ..spec.sticker import StickerSpec
+from ..units import MU0
 
 N_RADIAL_TILES = 18  #: coarser than the truth's 36: 2x faster, and a model mismatch of its own
 
@@ -39,7 +40,7 @@ class FieldProfile:
     dipole_moments: np.ndarray = dc_field(default_factory=lambda: np.zeros(0))
     polarity: int = 1
 
-    def flipped(self, thickness: float) -> "FieldProfile":
+    def flipped(self, thickness: float) -> FieldProfile:
         """The same sticker turned over about its u axis (``thickness`` m): the far face now
         faces the sensor, the magnetization points into the object."""
         p = np.array(self.dipole_positions, float).reshape(-1, 3).copy()

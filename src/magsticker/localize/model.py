@@ -30,14 +30,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import UnsafeMotionError
-from .scan import Scan
-from ..units import MM, UT
 from ..spec.sticker import StickerSpec
+from ..units import MM, UT
 from .base import Localization, Localizer
 from .common import Stopwatch, detect, line_scan, noise_sd
 from .fast_field import difference_columns, grid_misfit, residual, sensed_sets, shape_code
-from .solver import least_squares_lm
 from .field_model import StickerFieldModel, tilted_frame
+from .scan import Scan
+from .solver import least_squares_lm
 
 #: lateral offsets (along v) of the search passes, in units of the pass spacing
 SEARCH_ORDER = (0, 1, -1, 2, -2)  # 0: the start's own line, longer
@@ -509,7 +509,7 @@ class ModelLocalizer(Localizer):
             return None
         c, frame, br, amb, tau = unpack(xr)
         cov = F @ cov_x[:3, :3] @ F.T * MM**2
-        rms = float(np.sqrt(np.mean(((res / w) ** 2))))
+        rms = float(np.sqrt(np.mean((res / w) ** 2)))
         signal_rms = float(np.sqrt(np.mean((predict(xr) - amb_of(xr)) ** 2)))
         return {"x": xr, "center": c, "frame": frame, "remanence": br, "ambient": amb, "latency": tau,
                 "cov": cov, "sd": np.sqrt(np.clip(np.diag(F.T @ cov @ F), 0, None)),

@@ -41,8 +41,8 @@ import numpy as np
 from scipy.optimize import curve_fit
 
 from ..physics.equations import bz_on_axis, distance_from_bz, gaussian
-from ..units import MM, UT
 from ..spec.sticker import StickerSpec
+from ..units import MM, UT
 from .base import Localization, Localizer
 from .common import Stopwatch, detect, line_scan, noise_sd
 

@@ -51,7 +51,7 @@ class Scan:
     def bz(self) -> np.ndarray:
         return self.field[:, 2]
 
-    def valid(self) -> "Scan":
+    def valid(self) -> Scan:
         """The same scan without saturated samples."""
         ok = ~self.saturated
         return Scan(self.t[ok], self.pad_position[ok], self.pad_rotation, self.field[ok],

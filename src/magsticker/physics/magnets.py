@@ -17,7 +17,8 @@ Bad input raises :class:`magsticker.errors.ConfigError` with one message shape:
 from __future__ import annotations
 
 import numbers
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass
+from dataclasses import field as dc_field
 
 import numpy as np
 

@@ -145,7 +145,7 @@ class StickerMechanics:
         self.reset()
 
     @classmethod
-    def disc(cls, radius: float, thickness: float, pad_size=PAD_SIZE, **kw) -> "StickerMechanics":
+    def disc(cls, radius: float, thickness: float, pad_size=PAD_SIZE, **kw) -> StickerMechanics:
         """A disc of ``radius`` m and ``thickness`` m under a pad of ``pad_size`` (m, m)."""
         area = min(np.pi * radius**2, pad_size[0] * pad_size[1])
         return cls(thickness=thickness, contact_area=area, **kw)

@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..contact.force_calibration import contact_value
-from ..units import MM, MM_PER_MIN, UT
 from ..sim.force_stand import PAPER_SPEEDS, START_GAP, ForceStand
 from ..spec.scene import load_scene
+from ..units import MM, MM_PER_MIN, UT
 
 THICKNESSES = (1 * MM, 2 * MM, 4 * MM)
 APPROACH_SPEED = 100 * MM_PER_MIN  #: Figure 2B runs, m/s

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
 from ..contact.minimum_contact import lead_start_margin, minimum_contact_grasp
-from ..units import MM, UT
+from ..errors import ConfigError
 from ..sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, placement_offset
+from ..units import MM, UT
 
 #: the paper's differences, magnetic minus baseline width, mm (Section V.B)
 PAPER_DIFFERENCE_MM = {"key": 1.03, "glass_bottle": 1.31, "squeeze_bottle": 15.79}

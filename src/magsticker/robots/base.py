@@ -127,7 +127,7 @@ class Gripper(Device, abc.ABC):
         """Start moving the fingers to ``width``; default: blocking move."""
         self.move(width, speed)
 
-    def stop(self) -> None:  # noqa: B027
+    def stop(self) -> None:
         """Stop the fingers where they are."""
 
     def is_grasped(self) -> bool:

@@ -23,7 +23,7 @@ import contextlib
 import math
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -167,7 +167,7 @@ class PoseStreamer:
                     self.ring.append(stamp, pose)
                     last = robot_t
                 self._stop.wait(self.period)
-        except BaseException as e:  # noqa: BLE001 - re-raised to the caller by check()
+        except BaseException as e:
             self.error = e
         with self.ring._cond:
             self.ring._cond.notify_all()

@@ -23,8 +23,8 @@ import contextlib
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -41,7 +41,7 @@ def import_panda_py():
     """panda_py, or :class:`MissingExtraError` naming the extra that installs it."""
     try:
         import panda_py
-        import panda_py.controllers  # noqa: F401
+        import panda_py.controllers
     except ImportError as e:
         raise MissingExtraError("panda-python", "panda") from e
     return panda_py
@@ -219,7 +219,7 @@ class PandaArm(StreamedPoseArm):
                 if t > min(plan.duration, t_stop) + 0.2:
                     break
             panda.stop_controller()
-        except BaseException as e:  # noqa: BLE001 - re-raised by wait()
+        except BaseException as e:
             self._motion_error = e
 
     def wait(self, timeout: float | None = None) -> bool:

@@ -27,19 +27,19 @@ class Pose:
         object.__setattr__(self, "rotation", r)
 
     @classmethod
-    def identity(cls) -> "Pose":
+    def identity(cls) -> Pose:
         return cls(np.zeros(3), np.eye(3))
 
     @classmethod
-    def from_xyz(cls, xyz, rotation=None) -> "Pose":
+    def from_xyz(cls, xyz, rotation=None) -> Pose:
         return cls(np.asarray(xyz, float), np.eye(3) if rotation is None else rotation)
 
     @classmethod
-    def from_quaternion(cls, xyz, quat_xyzw) -> "Pose":
+    def from_quaternion(cls, xyz, quat_xyzw) -> Pose:
         return cls(np.asarray(xyz, float), Rotation.from_quat(quat_xyzw).as_matrix())
 
     @classmethod
-    def from_rotvec(cls, xyz, rotvec) -> "Pose":
+    def from_rotvec(cls, xyz, rotvec) -> Pose:
         return cls(np.asarray(xyz, float), Rotation.from_rotvec(rotvec).as_matrix())
 
     @property
@@ -47,10 +47,10 @@ class Pose:
         """(x, y, z, w)."""
         return Rotation.from_matrix(self.rotation).as_quat()
 
-    def __matmul__(self, other: "Pose") -> "Pose":
+    def __matmul__(self, other: Pose) -> Pose:
         return Pose(self.rotation @ other.position + self.position, self.rotation @ other.rotation)
 
-    def inverse(self) -> "Pose":
+    def inverse(self) -> Pose:
         rt = self.rotation.T
         return Pose(-rt @ self.position, rt)
 
@@ -58,14 +58,14 @@ class Pose:
         """Local points (..., 3) to base coordinates."""
         return np.asarray(points, float) @ self.rotation.T + self.position
 
-    def translated(self, delta) -> "Pose":
+    def translated(self, delta) -> Pose:
         """The same orientation, moved by ``delta`` (3,) m in the base frame."""
         return Pose(self.position + np.asarray(delta, float), self.rotation)
 
-    def with_position(self, xyz) -> "Pose":
+    def with_position(self, xyz) -> Pose:
         return Pose(np.asarray(xyz, float), self.rotation)
 
-    def angle_to(self, other: "Pose") -> float:
+    def angle_to(self, other: Pose) -> float:
         """Rotation angle between the two orientations, rad."""
         return float(Rotation.from_matrix(self.rotation.T @ other.rotation).magnitude())
 

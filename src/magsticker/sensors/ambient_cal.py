@@ -92,7 +92,7 @@ class AmbientCalibration:
         Path(path).write_text(json.dumps(self.to_json(), indent=2) + "\n")
 
     @classmethod
-    def load(cls, path) -> "AmbientCalibration":
+    def load(cls, path) -> AmbientCalibration:
         """Read a calibration file; :class:`CalibrationError` names the file and the bad key."""
         path = str(path)
         try:
@@ -102,7 +102,7 @@ class AmbientCalibration:
         return cls.from_json(doc, path)
 
     @classmethod
-    def from_json(cls, doc, path: str = "<json>") -> "AmbientCalibration":
+    def from_json(cls, doc, path: str = "<json>") -> AmbientCalibration:
         def bad(key, msg):
             raise CalibrationError(f"{path}: [{key}] {msg}")
 

@@ -19,8 +19,8 @@ import collections
 import functools
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Callable
 
 import serial
 
@@ -28,8 +28,15 @@ from ..errors import SensorError
 from .base import Magnetometer, Sample, SensorStats
 from .clock_map import DeviceClockMapper
 from .mlx90393 import MLX90393Settings
-from .protocol import (FrameDecoder, Reply, TextLineDecoder, decode_settings, encode_set_settings,
-    frames_to_samples, text_record_to_sample)
+from .protocol import (
+    FrameDecoder,
+    Reply,
+    TextLineDecoder,
+    decode_settings,
+    encode_set_settings,
+    frames_to_samples,
+    text_record_to_sample,
+)
 
 FORMATS = ("auto", "binary", "text")
 
@@ -147,7 +154,7 @@ class SerialMagnetometer(Magnetometer):
                     continue
                 if data:
                     self._ingest(data, self._clock())
-        except BaseException as e:  # noqa: BLE001 - stored and raised to the caller
+        except BaseException as e:
             with self._cond:
                 self._error = e
                 self._cond.notify_all()

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..units import UT
 from ..spec.scene import AmbientSpec
+from ..units import UT
 
 #: hard-iron field of the Franka hand at the fingertip chip, sd per axis, T
 HAND_FIELD_SD = 10 * UT

@@ -24,13 +24,13 @@ from scipy.spatial.transform import Rotation
 
 from ..clock import SimClock
 from ..robots.base import Arm
-from .kinematic_arm import KinematicArm
 from ..robots.pose import Pose, facing_rotation
 from ..robots.safety import MotionLimits
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION
-from .magnetometer import SimulatedMagnetometer
-from .ambient import AmbientTruth, make_ambient_truth
 from ..spec.scene import Scene
+from .ambient import AmbientTruth, make_ambient_truth
+from .kinematic_arm import KinematicArm
+from .magnetometer import SimulatedMagnetometer
 from .truth import StickerTruth, make_sticker_truth
 
 

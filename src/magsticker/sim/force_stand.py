@@ -43,16 +43,15 @@ import numpy as np
 
 from ..clock import SimClock
 from ..errors import ConfigError
-from ..physics.compression import PressedDisc, pressed_magnets
-from ..physics.mechanics import StickerMechanics
+from ..physics.compression import pressed_magnets
 from ..robots.pose import facing_rotation
 from ..sensors.mlx90393 import MLX90393Settings
-from .magnetometer import SimulatedMagnetometer
-from ..units import MM, MM_PER_MIN
-from .fast_world import FastWorld
 from ..spec.scene import Scene
 from ..spec.sticker import StickerSpec
-from .truth import StickerTruth, make_sticker_truth, pressed_disc
+from ..units import MM, MM_PER_MIN
+from .fast_world import FastWorld
+from .magnetometer import SimulatedMagnetometer
+from .truth import make_sticker_truth, pressed_disc
 
 #: the paper's crosshead speeds, m/s
 PAPER_SPEEDS = tuple(v * MM_PER_MIN for v in (25.0, 50.0, 75.0, 100.0))

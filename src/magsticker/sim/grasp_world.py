@@ -40,11 +40,11 @@ import numpy as np
 from ..errors import ConfigError
 from ..physics.magnets import Dipole, Disc, MagnetGroup
 from ..physics.mechanics import PAD_RADIUS, StickerMechanics, deformed_disc
-from .gripper import HAND_STIFFNESS, SimGripper, interp_history
 from ..robots.pose import Pose, facing_rotation
+from ..spec.scene import Scene, parse_scene
 from ..units import MM
 from .fast_world import FastWorld
-from ..spec.scene import Scene, parse_scene
+from .gripper import HAND_STIFFNESS, SimGripper, interp_history
 from .truth import StickerTruth
 
 GRAVITY = 9.81  #: m/s^2
@@ -274,7 +274,7 @@ class ObjectLoad:
         """Squeeze of the sticker side, m in [0, hi], whose force is the sliding force: the
         force is monotone in the squeeze, so a bracketing secant (Illinois) finds it in a
         few evaluations, to 1e-13 m (bisection if it does not)."""
-        f_of = lambda c: self._force(c)[2] - self.f_slide  # noqa: E731
+        f_of = lambda c: self._force(c)[2] - self.f_slide
         a, b = 0.0, float(hi)
         fa, fb = f_of(a), f_of(b)
         if fa > 0:

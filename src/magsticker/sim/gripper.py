@@ -27,7 +27,6 @@ from ..clock import SimClock
 from ..errors import ConfigError, UnsafeMotionError
 from ..robots.base import Gripper
 
-
 #: N/m, the two fingers of the hand together, from the motor (whose position is the width
 #: the hand reports) to the pads: finger bending, the 3D-printed sensing fingertip, the
 #: drive's play. Why it must exist: the paper's own force stand puts its T = 2 mm sticker

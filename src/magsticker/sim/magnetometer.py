@@ -10,7 +10,7 @@ conversion time plus a USB latency with jitter.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -18,7 +18,6 @@ from ..clock import SimClock
 from ..errors import SensorError
 from ..sensors.base import Magnetometer, Sample, SensorStats
 from ..sensors.mlx90393 import MLX90393Settings, counts_to_tesla, quantize
-
 
 #: time the firmware takes to write new settings into the chip's registers over I2C, s
 APPLY_TIME = 0.5e-3

@@ -10,15 +10,14 @@ compared with the truth expressed in the arm's own frame.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import numpy as np
 
-from ..robots.pose import Pose, facing_rotation
-from .fast_world import FastWorld
-from ..spec.scene import Scene
-from ..spec.sticker import StickerSpec, user_view
 from ..localize.base import Localization, Localizer
+from ..robots.pose import Pose, facing_rotation
+from ..spec.scene import Scene
+from ..spec.sticker import user_view
+from .fast_world import FastWorld
 
 AXES = ("u", "v", "n")
 

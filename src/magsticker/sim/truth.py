@@ -15,13 +15,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
 from ..errors import ConfigError
 from ..physics.compression import PressedDisc
+from ..physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
 from ..physics.tube import tube_tiles
-from ..units import MU0
 from ..spec.scene import StickerImperfection
 from ..spec.sticker import StickerSpec
+from ..units import MU0
 
 #: layers through the thickness used to represent the settling gradient
 N_LAYERS = 6

@@ -8,16 +8,17 @@ and what is allowed (:class:`magsticker.errors.SceneError`). See DESIGN.md.
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ConfigError, SceneError
 from ..sensors.mlx90393 import MLX90393Settings
+from ..units import DEG, KPA, MM, UT
 from .sticker import SHAPES, StickerSpec
 from .validation import TableReader
-from ..units import DEG, KPA, MM, UT
+
 
 @dataclass(frozen=True)
 class StickerImperfection:

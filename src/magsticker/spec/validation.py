@@ -60,7 +60,7 @@ class TableReader:
             raise self.err(key, f"must be one of {', '.join(map(repr, choices))}; instead received {v!r}")
         return v
 
-    def sub(self, key) -> "TableReader":
+    def sub(self, key) -> TableReader:
         return TableReader(self.file, self._key(key), self.table.pop(key, {}))
 
     def done(self):

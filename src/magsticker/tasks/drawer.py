@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..contact.rules import Channel, ChangeFrom, Gradient, Settled
+from ..contact.rules import ChangeFrom, Channel, Gradient, Settled
 from ..errors import MagstickerError, SensorError
 from ..robots.base import LinearMotion
 from ..robots.pose import Pose
@@ -101,8 +101,8 @@ def authors_rule(channel: Channel):
 
 def make_world(trial_seed: int):
     """The toolbox world of one trial, with arm, gripper and fingertip sensor."""
-    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
     from ..robots.safety import MotionLimits
+    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
     from ..sim.mujoco.magnetometer import MujocoMagnetometer
     from ..sim.mujoco.world import build_world
 

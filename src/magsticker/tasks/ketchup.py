@@ -42,13 +42,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..contact.rules import Channel, ChangeFrom
+from ..contact.rules import ChangeFrom, Channel
 from ..errors import ConfigError, EstimateError, MagstickerError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
 from .common import Task, TrialResult
-from .grip import (MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for,
-    read_n, signal_figure)
+from .grip import (
+    MinimumContact,
+    SignalTrace,
+    close_to_minimum_contact,
+    mean_of,
+    move_in_segments,
+    read_for,
+    read_n,
+    signal_figure,
+)
 
 
 @dataclass(frozen=True)
@@ -317,10 +325,10 @@ def simulate_ketchup(seed: int, make_magnetometer=None, config: KetchupConfig | 
         (``dispensed_g`` per squeeze, per cup, ``regrasps``, ``dropped``) and ``result``
         (the `KetchupResult`, for figures).
     """
-    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
     from ..robots.pose import Pose
-    from ..sim.mujoco.world import build_world
     from ..sim.fluids import GRAM, KetchupBottle, attach_ketchup
+    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
+    from ..sim.mujoco.world import build_world
 
     cfg = config or KetchupConfig()
     rng = np.random.default_rng([seed, 0xCA7])

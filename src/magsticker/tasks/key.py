@@ -83,8 +83,8 @@ from ..localize.paper import Gauss2D
 from ..robots.base import LinearMotion
 from ..robots.pose import Pose
 from ..sensors.geometry import FingertipGeometry
-from ..units import MM, UT
 from ..spec.sticker import StickerSpec
+from ..units import MM, UT
 from .common import Task, Trace, TrialResult
 
 PAD_DOWN = np.diag([1.0, -1.0, -1.0])  #: pad facing down, hand horizontal pointing -y (at the door, off the table edge)
@@ -132,8 +132,8 @@ def user_ring(center) -> StickerSpec:
 
 
 def make_world(trial_seed: int):
-    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
     from ..robots.safety import MotionLimits
+    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
     from ..sim.mujoco.magnetometer import MujocoMagnetometer
     from ..sim.mujoco.world import build_world
 

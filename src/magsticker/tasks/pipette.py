@@ -26,8 +26,16 @@ from ..errors import ConfigError, EstimateError, MagstickerError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
 from .common import Task, TrialResult
-from .grip import (MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for,
-    read_n, signal_figure)
+from .grip import (
+    MinimumContact,
+    SignalTrace,
+    close_to_minimum_contact,
+    mean_of,
+    move_in_segments,
+    read_for,
+    read_n,
+    signal_figure,
+)
 
 
 @dataclass(frozen=True)
@@ -242,10 +250,10 @@ def simulate_pipette(seed: int, make_magnetometer=None, config: PipetteConfig | 
         per-trial figures in human units (``drop_volume_mL`` per size, their mean and
         CV), ``status``, ``reason`` and ``result`` (the `PipetteResult`).
     """
-    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
     from ..robots.pose import Pose
-    from ..sim.mujoco.world import build_world
     from ..sim.fluids import ML, Beaker, PipetteBulb, attach_pipette, bulb_volume
+    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
+    from ..sim.mujoco.world import build_world
     from .ketchup import default_magnetometer, grip_friction
 
     cfg = config or PipetteConfig()

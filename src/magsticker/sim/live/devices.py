@@ -36,9 +36,10 @@ import math
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -46,12 +47,12 @@ from ...clock import MonotonicClock
 from ...errors import ConfigError, SensorError
 from ...robots.franky_arm import PoseRing
 from ...robots.pose import Pose, facing_rotation
-from .emulator import EmulatedI2CBus, MLX90393Emulator
 from ...sensors.mlx90393 import MLX90393Settings
 from ...sensors.protocol import REPLY_SYNC, decode_reply, decode_settings
-from .virtual import VirtualSensorDevice
-from ..fast_world import FastWorld
 from ...spec.scene import Scene
+from ..fast_world import FastWorld
+from .emulator import EmulatedI2CBus, MLX90393Emulator
+from .virtual import VirtualSensorDevice
 
 #: where the firmware lives in a source checkout (outside the package)
 FIRMWARE_DIR = Path(__file__).resolve().parents[4] / "firmware"
@@ -259,7 +260,7 @@ class _PtyChannel:
     writes to the pty comes back through ``in_waiting`` and ``read`` (the firmware's
     commands)."""
 
-    def __init__(self, device: "FirmwareSensorDevice"):
+    def __init__(self, device: FirmwareSensorDevice):
         self.device = device
         self._rx = bytearray()
 
@@ -326,7 +327,7 @@ class FirmwareSensorDevice(VirtualSensorDevice):
             main.stream(self.config, [chip], _PtyChannel(self))
         except _Stopped:
             pass
-        except BaseException as e:  # noqa: BLE001 - kept for the owner to inspect
+        except BaseException as e:
             self.error = e
 
 
@@ -360,10 +361,9 @@ class FR3Kinematics:
     """
 
     def __init__(self):
+        import franky_sim
         import pinocchio as pin
         from franky_sim.base_simulator import RobotParameters
-
-        import franky_sim
 
         self._pin = pin
         urdf = Path(franky_sim.__file__).parent / "assets" / "fr3_clean.urdf"

@@ -19,7 +19,7 @@ import logging
 import threading
 import time
 import xml.etree.ElementTree as ET
-from typing import Callable
+from collections.abc import Callable
 
 from ...errors import MissingExtraError, RobotError
 
@@ -64,7 +64,7 @@ class FrankySim:
             while not self._stop.is_set():
                 self._server.run_once(self._realtime)
                 self.steps += 1
-        except BaseException as e:  # noqa: BLE001 - stored and re-raised to the caller
+        except BaseException as e:
             self._error = e
             logger.error("franky-sim loop on %s stopped: %r", self.host, e)
 

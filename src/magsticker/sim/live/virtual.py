@@ -22,15 +22,21 @@ import termios
 import threading
 import time
 import tty
-from collections.abc import Mapping
-from typing import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
 from ...errors import SensorError
 from ...sensors.mlx90393 import MLX90393Settings
-from ...sensors.protocol import (CommandDecoder, check_command, encode_frame, encode_reply, encode_settings,
-    rate_to_mhz, sample_readings)
+from ...sensors.protocol import (
+    CommandDecoder,
+    check_command,
+    encode_frame,
+    encode_reply,
+    encode_settings,
+    rate_to_mhz,
+    sample_readings,
+)
 
 SampleSource = Callable[[float], object]
 
@@ -110,7 +116,7 @@ class VirtualSensorDevice:
             raise SensorError("the virtual sensor is not running: call start()")
         return self.link or os.ttyname(self._slave)
 
-    def start(self) -> "VirtualSensorDevice":
+    def start(self) -> VirtualSensorDevice:
         """Open the pty and start writing frames."""
         self.plug(restart=False)
         return self
@@ -180,7 +186,7 @@ class VirtualSensorDevice:
                     due = base
                 self._emit(due - t0)
                 k += 1
-        except BaseException as e:  # noqa: BLE001 - kept for the owner to inspect
+        except BaseException as e:
             self.error = e
 
     def read_host(self, limit: int = 4096) -> bytes:

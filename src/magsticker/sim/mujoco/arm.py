@@ -22,10 +22,10 @@ import mujoco
 import numpy as np
 
 from ...errors import RobotError, UnsafeMotionError
-from .world import MujocoWorld
-from .mjcf.scene import ARM_JOINTS, HOME_Q
 from ...robots.base import Arm, Gripper, LinearMotion, PoseTrace
 from ...robots.pose import Pose
+from .mjcf.scene import ARM_JOINTS, HOME_Q
+from .world import MujocoWorld
 
 PLAN_DT = 0.01  #: s between inverse-kinematics waypoints (0.1 mm apart at 10 mm/s)
 MAX_ACCEL = 0.25  #: m/s^2, Cartesian

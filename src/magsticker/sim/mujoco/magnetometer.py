@@ -38,13 +38,13 @@ from ...physics.magnets import Disc, MagnetGroup, Rect, Ring
 from ...physics.mechanics import StickerMechanics, deformed_disc, squeezed_ring
 from ...robots.pose import Pose
 from ...sensors.geometry import CHIP_IN_PAD_ROTATION
-from ..magnetometer import SimulatedMagnetometer
+from ...spec.scene import Scene, StickerImperfection, load_scene
+from ...spec.sticker import StickerSpec
 from ..ambient import AmbientTruth, make_ambient_truth
+from ..magnetometer import SimulatedMagnetometer
+from ..truth import StickerTruth, make_sticker_truth
 from .mjcf.builder import StickerSpec as MjcfSticker
 from .world import MujocoWorld, is_sleeve
-from ...spec.scene import Scene, load_scene, StickerImperfection
-from ...spec.sticker import StickerSpec
-from ..truth import StickerTruth, make_sticker_truth
 
 #: stickers farther than this from the chip are left out (a 2 mm disc gives < 0.05 uT there), m
 FIELD_CUTOFF = 0.20

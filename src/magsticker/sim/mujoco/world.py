@@ -17,7 +17,7 @@ is reported beside it (see ``world/mjcf/builder.py`` for the sticker model).
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
