@@ -19,7 +19,7 @@ from magsticker.localize.field_model import StickerFieldModel
 from magsticker.localize.model import ModelLocalizer
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld
-from magsticker.sim.trials import start_offsets
+from magsticker.sim.starts import start_offsets
 from magsticker.spec.scene import Scene, parse_scene
 from magsticker.spec.sticker import user_view
 

@@ -40,14 +40,8 @@ import time
 
 import numpy as np
 
-from magsticker.contact.detectors import (
-    LONG_PLAN,
-    KinkDetector,
-    KinkPlan,
-    StepGradientDetector,
-    first_kink,
-    hinge_statistics,
-)
+from magsticker.contact.detectors import (LONG_PLAN, KinkDetector, KinkPlan, StepGradientDetector, first_kink,
+    hinge_statistics)
 from magsticker.contact.rules import Channel
 from magsticker.sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
 from magsticker.units import MM, UT
@@ -433,9 +427,9 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     if a.trials < 1 or a.stride < 1:
         p.error("--trials and --stride must be >= 1")
-    from magsticker.cli.main import _progress
+    from magsticker.cli.console import progress
 
-    prog, cb = _progress("detection runs")
+    prog, cb = progress("detection runs")
     with prog:
         r = run(a.trials, [v * MM for v in a.speeds], a.settings, seed=a.seed, plan=PLANS[a.plan],
                 progress=cb, png=a.png, offset_spread=a.offset_spread * MM, stride=a.stride, lead=a.lead,

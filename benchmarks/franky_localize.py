@@ -23,7 +23,7 @@ import numpy as np
 from magsticker.localize import methods
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import scene_limits
-from magsticker.sim.trials import start_offsets
+from magsticker.sim.starts import start_offsets
 from magsticker.spec.scene import Scene, load_scene
 from magsticker.spec.sticker import user_view
 

@@ -164,9 +164,9 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=100, help="trials of registered and of unknown stickers each")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
-    from magsticker.cli.main import _progress
+    from magsticker.cli.console import progress
 
-    prog, cb = _progress("identification")
+    prog, cb = progress("identification")
     with prog:
         r = run(args.trials, args.seed, progress=cb)
     print(f"registered stickers identified correctly: {100 * r['known_correct']:.1f} % of {r['n_known']} "

@@ -12,13 +12,8 @@ import pytest
 from circuitpython_standins.harness import FIRMWARE, circuitpython, run_firmware, sim_time
 
 from magsticker.clock import SimClock
-from magsticker.sensors.mlx90393 import (
-    MLX90393Settings,
-    conversion_time_ms,
-    counts_to_temperature,
-    counts_to_tesla,
-    raw_word_to_counts,
-)
+from magsticker.sensors.mlx90393 import (MLX90393Settings, conversion_time_ms, counts_to_temperature,
+    counts_to_tesla, raw_word_to_counts)
 from magsticker.sim.live.emulator import EmulatedI2CBus, MLX90393Emulator, decode_conf
 
 MAIN_PINS = ("D2", "D0")  # Trinket M0: SCL, SDA

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
 
-def register(sub) -> None:
+
+def register(sub: argparse._SubParsersAction) -> None:
     bench = sub.add_parser("bench", help="reproductions of the paper's tables and figures")
     bsub = bench.add_subparsers(dest="bench_command", required=True)
     t1 = bsub.add_parser("table1", help="the paper's Table I beside ours, and Figure 5")
@@ -15,11 +17,11 @@ def register(sub) -> None:
     t1.set_defaults(func=cmd_bench_table1)
 
 
-def cmd_bench_table1(args) -> int:
+def cmd_bench_table1(args: argparse.Namespace) -> int:
     from ..repro import table1
-    from .main import _progress
+    from .console import progress
 
-    prog, cb = _progress("Table I")
+    prog, cb = progress("Table I")
     with prog:
         r = table1.run(trials=args.trials, out=args.out, scene=args.scene, seed=args.seed,
                        model_trials=args.model_trials, progress=cb)

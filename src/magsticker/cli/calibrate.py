@@ -1,11 +1,15 @@
-"""``magsticker calibrate fingertip SCENE``: where the chip really sits (issue 8)."""
+"""``magsticker calibrate fingertip SCENE`` (where the chip really sits in the fingertip)
+and ``magsticker calibrate-force`` (a force calibration on the simulated force stand)."""
 
 from __future__ import annotations
+
+import argparse
+from pathlib import Path
 
 import numpy as np
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     cal = sub.add_parser("calibrate", help="calibrations a user does once (fingertip)")
     csub = cal.add_subparsers(dest="calibrate_command", required=True)
     ft = csub.add_parser("fingertip", help="measure the chip's offset and tilt in the fingertip")
@@ -22,20 +26,37 @@ def register(sub) -> None:
                          "back afterwards (default), or as it streams")
     ft.set_defaults(func=cmd_fingertip)
 
+    cf = sub.add_parser("calibrate-force", help="force calibration on the simulated force stand")
+    cf.add_argument("--scene", default="paper-disc")
+    cf.add_argument("--sticker", default=None, help="sticker name (default: the scene's first)")
+    cf.add_argument("--out", default="out/force_calibration.json", help="calibration file to write")
+    cf.add_argument("--speeds", type=float, nargs="+", default=[25.0, 100.0], metavar="MM_PER_MIN",
+                    help="crosshead speeds for fitting, mm/min")
+    cf.add_argument("--held-out", type=float, nargs="+", default=[50.0, 75.0], metavar="MM_PER_MIN",
+                    help="speeds for the held-out evaluation only, mm/min")
+    cf.add_argument("--cycles", type=int, default=3, help="cycles per calibration speed")
+    cf.add_argument("--held-out-cycles", type=int, default=2)
+    cf.add_argument("--thickness-mm", type=float, default=None, help="replace the sticker's thickness, mm")
+    cf.add_argument("--oversampling", type=int, default=None, help="replace the chip's OSR")
+    cf.add_argument("--digital-filter", type=int, default=None, help="replace the chip's DIG_FILT")
+    cf.add_argument("--rate-hz", type=float, default=None, help="replace the chip's rate, Hz")
+    cf.add_argument("--check", metavar="FILE", help="only load and describe a calibration file")
+    cf.set_defaults(func=cmd_calibrate_force)
 
-def cmd_fingertip(args) -> int:
+
+def cmd_fingertip(args: argparse.Namespace) -> int:
     from ..calibrate.fingertip import calibrate_fingertip, true_fingertip
     from ..sim.fast_world import FastWorld
     from ..spec.scene import load_scene
     from ..spec.sticker import user_view
     from ..units import DEG, MM
-    from .main import _progress
+    from .console import progress
 
     scene = load_scene(args.scene)
     world = FastWorld(scene, trial_seed=args.seed)
     spec = scene.sticker()
     world.arm.move_to(spec.center + spec.normal * 0.01)
-    prog, cb = _progress("fingertip calibration")
+    prog, cb = progress("fingertip calibration")
     with prog:
         budget = {} if args.time is None else {"time_budget": args.time}
         cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec), progress=cb,
@@ -50,4 +71,75 @@ def cmd_fingertip(args) -> int:
     print(f"simulation truth: offset {np.round(off / MM, 3).tolist()} mm, tilt {np.round(tilt / DEG, 2).tolist()} deg")
     p = cal.save(args.out, force=args.force)
     print(f"wrote {p}")
+    return 0
+
+
+def _describe(cal) -> str:
+    lines = [f"calibration for sticker {cal.meta.get('sticker')!r} ({cal.meta.get('sensor_settings', '?')})",
+             f"  signal range {cal.signal_range[0] * 1e6:.2f} .. {cal.signal_range[1] * 1e6:.2f} uT, "
+             f"force range {cal.force_range[0]:.1f} .. {cal.force_range[1]:.1f} N; motion curves "
+             f"{'present' if cal.motion is not None else 'absent (signal-only file)'}",
+             "  branch      signal uT -> force N (knots)                       fit residual N"]
+    for name in ("loading", "unloading"):
+        b = getattr(cal, name)
+        knots = ", ".join(f"{s * 1e6:.1f}:{f:.1f}" for s, f in zip(b.signal[::3], b.force[::3]))
+        lines.append(f"  {name:10s}  {knots:50s} {b.residual_sd:.2f}")
+    return "\n".join(lines)
+
+
+def cmd_calibrate_force(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from ..contact.force import ForceCalibration
+    from ..contact.force_calibration import calibrate
+    from ..errors import ConfigError
+    from ..sim.force_stand import ForceStand
+    from ..spec.scene import load_scene
+    from ..units import MM, MM_PER_MIN
+    from .console import progress
+
+    if args.check:
+        print(_describe(ForceCalibration.load(args.check)))
+        return 0
+    scene = load_scene(args.scene)
+    settings = scene.sensor.settings
+    changes = {k: v for k, v in (("oversampling", args.oversampling), ("digital_filter", args.digital_filter),
+                                 ("rate_hz", args.rate_hz)) if v is not None}
+    if changes:
+        settings = replace(settings, **changes)  # validated: forbidden settings are refused
+    if args.cycles < 1 or args.held_out_cycles < 1:
+        raise ConfigError(f"--cycles and --held-out-cycles must be >= 1; got {args.cycles}, {args.held_out_cycles}")
+    thickness = None if args.thickness_mm is None else args.thickness_mm * MM
+    stand = ForceStand(scene, sticker=args.sticker, thickness=thickness, settings=settings)
+    prog, cb = progress("force-stand cycles")
+    with prog:
+        rep = calibrate(stand, speeds=[v * MM_PER_MIN for v in args.speeds],
+                        held_out=[v * MM_PER_MIN for v in args.held_out], cycles=args.cycles,
+                        held_out_cycles=args.held_out_cycles, progress=cb)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rep.calibration.save(out)
+    ev = rep.evaluation
+    print(_describe(rep.calibration))
+    print(f"wrote {out}")
+    print(f"held-out cycles at {ev['held_out_speeds_mm_min']} mm/min ({ev['held_out_cycles']} each), "
+          f"Z noise {ev['noise_z_uT']:.2f} uT (with quantization), RMS force error over 0-20 N:")
+    print("  smoothing   overall N   loading N   unloading N   bias N")
+    for k, e in ev["by_smoothing"].items():
+        print(f"  {float(k):9g}   {e['rms_N']:9.2f}   {e['loading_rms_N']:9.2f}   "
+              f"{e['unloading_rms_N']:11.2f}   {e['bias_N']:+6.2f}")
+    best = ev["best"]
+    print(f"signal only (ForceEstimator): held-out RMS force error {best['rms_N']:.2f} N "
+          f"(smoothing {ev['best_smoothing']:g})")
+    fu = ev["fused"]
+    print(f"fused with the crosshead position (FusedForceEstimator, contact found from the signal, "
+          f"blend {ev['transition_mm']:g} mm): overall {fu['rms_N']:.2f} N, loading {fu['loading_rms_N']:.2f} N, "
+          f"unloading {fu['unloading_rms_N']:.2f} N, bias {fu['bias_N']:+.2f} N; contact position error "
+          f"{', '.join(f'{v * 1e3:+.0f}' for v in fu['contact_position_error_mm'])} um")
+    ff = ev["fused_ambient_fitted"]
+    print(f"  the same with the ambient fitted too (prior 5 uT off, sd 10 uT; no baseline): overall "
+          f"{ff['rms_N']:.2f} N, loading {ff['loading_rms_N']:.2f} N, unloading {ff['unloading_rms_N']:.2f} N")
+    figure = min(best["rms_N"], fu["rms_N"])
+    verdict = "met" if figure <= 0.5 else "NOT met"
+    print(f"held-out RMS force error {figure:.2f} N; target 0.5 N {verdict}; ReSkin 0.07-0.38 N")
     return 0

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
 
-def register(sub) -> None:
+
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("contact", help="the paper's Figure 3: minimum-contact grasps vs the 20 N grasp")
     p.add_argument("--out", default=None, help="directory for fig3.png")
     p.add_argument("--json", metavar="FILE")
@@ -30,10 +32,10 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_contact)
 
 
-def cmd_contact(args) -> int:
+def cmd_contact(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
     from ..repro import fig3 as contact_fig3
-    from .main import _progress, _write_json
+    from .console import progress, write_json
 
     if args.lead and args.detector == "step":
         raise ConfigError("--lead needs a continuous detector (pinch, kink, slope, threshold), not step")
@@ -48,7 +50,7 @@ def cmd_contact(args) -> int:
     placement = PLACEMENT_HALF_WIDTH if args.placement_mm is None else args.placement_mm * MM
     if not 0 <= placement < 0.02:
         raise ConfigError(f"--placement-mm must be in [0, 20); instead received {args.placement_mm}")
-    prog, cb = _progress("Figure 3 grasps")
+    prog, cb = progress("Figure 3 grasps")
     with prog:
         r = contact_fig3.run(trials=args.trials, seed=args.seed, detector=args.detector, out=args.out,
                              progress=cb, placement=placement, jobs=args.jobs, lead=args.lead)
@@ -56,5 +58,5 @@ def cmd_contact(args) -> int:
     if args.out:
         print(f"wrote {r['figure']}")
     if args.json:
-        _write_json(args.json, r)
+        write_json(args.json, r)
     return 0

@@ -28,14 +28,14 @@ def _video_for(path: str | None, name: str, many: bool) -> str | None:
 
 def cmd_demo(args) -> int:
     from ..tasks import common
-    from .main import _progress, _write_json
+    from .console import progress, write_json
 
     names = common.available() if args.name == "all" else [args.name]
     tasks = [common.load(n) for n in names]  # refuses an unknown or missing task before any work
     many = args.name == "all"
     results, rows = [], []
     for task in tasks:
-        prog, cb = _progress(f"demo {task.name}")
+        prog, cb = progress(f"demo {task.name}")
         with prog:
             r = common.run_demo(task, trials=args.trials, seed=args.seed, progress=cb,
                                 video=_video_for(args.video, task.name, many), out=args.out)
@@ -46,7 +46,7 @@ def cmd_demo(args) -> int:
     if many:
         _print_table(rows)
     if args.json:
-        _write_json(args.json, {"demos": results} if many else results[0])
+        write_json(args.json, {"demos": results} if many else results[0])
     for r in results:
         for k in ("figure", "video"):
             if k in r:

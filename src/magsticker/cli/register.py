@@ -1,11 +1,16 @@
-"""``magsticker register NAME SCENE`` and ``magsticker identify SCENE`` (issue 8)."""
+"""``magsticker register NAME SCENE``: one denser scan fits a sticker's personal model
+into a catalog (one versioned file per sticker)."""
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 
+from .console import fingertip_geometry
 
-def register(sub) -> None:
+
+def register(sub: argparse._SubParsersAction) -> None:
     reg = sub.add_parser("register", help="register a sticker: fit its personal model into a catalog")
     reg.add_argument("name", help="the sticker's catalog name")
     reg.add_argument("scene", help="scene file or shipped scene (simulated here); its first sticker, or --sticker")
@@ -18,25 +23,8 @@ def register(sub) -> None:
                      help="do not press the pad onto a disc's face (its height then is the field's guess)")
     reg.set_defaults(func=cmd_register)
 
-    idf = sub.add_parser("identify", help="which registered sticker is this, from ordinary model localizations")
-    idf.add_argument("scene")
-    idf.add_argument("--catalog", default="stickers", help="catalog folder")
-    idf.add_argument("--sticker", default=None, help="which sticker of the scene (default: the first)")
-    idf.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply")
-    idf.add_argument("--trials", type=int, default=5, help="localizations from random starts, each identified")
-    idf.add_argument("--seed", type=int, default=None, help="trial seed (default: the scene's seed)")
-    idf.set_defaults(func=cmd_identify)
 
-
-def _geometry(path):
-    if not path:
-        return None
-    from ..calibrate.fingertip import FingertipCalibration
-
-    return FingertipCalibration.load(path).geometry()
-
-
-def cmd_register(args) -> int:
+def cmd_register(args: argparse.Namespace) -> int:
     from ..calibrate.catalog import Catalog, check_name
     from ..calibrate.sticker import register_sticker
     from ..robots.pose import Pose, facing_rotation
@@ -44,17 +32,17 @@ def cmd_register(args) -> int:
     from ..spec.scene import load_scene
     from ..spec.sticker import user_view
     from ..units import MM
-    from .main import _progress
+    from .console import progress
 
     check_name(args.name)
     scene = load_scene(args.scene)
     spec = scene.sticker(args.sticker)
     start = Pose(spec.center + spec.frame @ np.array([3.0, -2.0, 10.0]) * MM, facing_rotation(spec.normal))
     world = FastWorld(scene, trial_seed=args.seed, start=start)
-    prog, cb = _progress(f"registering {args.name}")
+    prog, cb = progress(f"registering {args.name}")
     with prog:
         reg = register_sticker(world.arm, world.magnetometer, args.name, user_view(spec),
-                               geometry=_geometry(args.fingertip), progress=cb,
+                               geometry=fingertip_geometry(args.fingertip), progress=cb,
                                touch=False if args.no_touch else None)
     print(f"sticker {reg.name!r}: {reg.describe()}, model {reg.model!r}")
     print(f"remanence {reg.remanence * 1e6:.0f} +- {reg.remanence_sd * 1e6:.1f} uT; slices from the face inward "
@@ -72,39 +60,4 @@ def cmd_register(args) -> int:
     print(f"simulation truth: remanence {truth.remanence * 1e6:.0f} uT, slices from the face inward "
           f"{np.round(slices, 3).tolist()} and {len(truth.magnets.magnets) - len(slices)} clumps")
     print(f"wrote {Catalog(args.catalog).add(reg, force=args.force)}")
-    return 0
-
-
-def cmd_identify(args) -> int:
-    from ..calibrate.catalog import Catalog
-    from ..calibrate.identify import identify_sticker
-    from ..errors import CalibrationError
-    from ..robots.pose import Pose, facing_rotation
-    from ..sim.fast_world import FastWorld
-    from ..sim.trials import start_offsets
-    from ..spec.scene import load_scene
-    from ..spec.sticker import user_view
-    from .main import _progress
-
-    scene = load_scene(args.scene)
-    spec = scene.sticker(args.sticker)
-    entries = Catalog(args.catalog).all()
-    if not entries:
-        raise CalibrationError(f"{args.catalog}: no registered stickers (magsticker register NAME SCENE "
-                               f"--catalog {args.catalog})")
-    geo = _geometry(args.fingertip)
-    seed = scene.seed if args.seed is None else args.seed
-    offsets = start_offsets(scene, args.trials, seed, "random")
-    prog, cb = _progress(f"identify on {scene.name}")
-    answers = []
-    with prog:
-        for i, off in enumerate(offsets):
-            start = Pose(spec.center + spec.frame @ off, facing_rotation(spec.normal))
-            w = FastWorld(scene, trial_seed=seed * 100_003 + i, start=start)
-            answers.append(identify_sticker(w.arm, w.magnetometer, user_view(spec), entries, geometry=geo)[0])
-            cb(i + 1, len(offsets))
-    for i, a in enumerate(answers):
-        extra = f" ({a.reason})" if a.reason else ""
-        print(f"trial {i}: {a.label()}, confidence {a.confidence:.3f}, goodness-of-fit likelihood ratio "
-              f"{a.lr:.1f}{extra}")
     return 0

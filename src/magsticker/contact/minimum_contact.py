@@ -62,18 +62,8 @@ from ..errors import ConfigError, SaturationError
 from ..robots.base import Arm, Gripper, LinearMotion
 from ..robots.pose import Pose
 from ..sensors.base import Magnetometer
-from .detectors import (
-    LONG_PLAN,
-    ContactEvent,
-    KinkDetector,
-    KinkPlan,
-    SlopeChangeDetector,
-    StepGradientDetector,
-    ThresholdDetector,
-    hinge_fit,
-    hinge_statistics,
-    kink_threshold,
-)
+from .detectors import (LONG_PLAN, ContactEvent, KinkDetector, KinkPlan, SlopeChangeDetector,
+    StepGradientDetector, ThresholdDetector, hinge_fit, hinge_statistics, kink_threshold)
 from .rules import Channel
 
 DETECTORS = ("kink", "pinch", "slope", "step", "threshold")

@@ -27,7 +27,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..errors import MagstickerError, MissingExtraError, RobotError
+from .._extras import require
+from ..errors import MagstickerError, RobotError
 from .base import Arm, Gripper, LinearMotion, PoseTrace
 from .pose import Pose
 from .safety import MotionLimits
@@ -51,10 +52,7 @@ def fingertip_tool(tip: float = 0.0, side: float = 0.0) -> Pose:
 
 def import_franky():
     """franky, or :class:`MissingExtraError` naming the extra that installs it."""
-    try:
-        import franky
-    except ImportError as e:
-        raise MissingExtraError("franky-control", "franky") from e
+    franky = require("franky")
     return franky
 
 

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import MissingExtraError, RobotError
+from .._extras import require
+from ..errors import RobotError
 from .base import LinearMotion
 from .franky_arm import PoseStreamer, StreamedPoseArm, fingertip_tool, robot_errors
 from .pose import Pose
@@ -39,11 +40,8 @@ _REFERENCE_FACTOR = 0.01  #: speed factor of the reference plan; peak speed scal
 
 def import_panda_py():
     """panda_py, or :class:`MissingExtraError` naming the extra that installs it."""
-    try:
-        import panda_py
-        import panda_py.controllers
-    except ImportError as e:
-        raise MissingExtraError("panda-python", "panda") from e
+    panda_py = require("panda_py")
+    require("panda_py.controllers")
     return panda_py
 
 

@@ -21,8 +21,8 @@ import math
 import threading
 from pathlib import Path
 
-from .. import __version__
-from ..errors import MissingExtraError
+from .._version import __version__
+from .._extras import require
 from .base import Magnetometer, Sample, SensorStats
 
 SAMPLE_TOPIC = "/magsticker/sample"
@@ -60,10 +60,7 @@ POSE_JSON_SCHEMA = {
 
 
 def _mcap_writer():
-    try:
-        from mcap.writer import Writer
-    except ImportError as e:
-        raise MissingExtraError("mcap", "record") from e
+    Writer = require("mcap.writer").Writer
     return Writer
 
 

@@ -18,17 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import MissingExtraError, SensorError
+from .._extras import require
+from ..errors import SensorError
 from ..robots.base import PoseTrace
 from .base import Magnetometer, Sample, SensorStats
 from .recording import POSE_TOPIC, SAMPLE_TOPIC
 
 
 def _reader(f):
-    try:
-        from mcap.reader import make_reader
-    except ImportError as e:
-        raise MissingExtraError("mcap", "record") from e
+    make_reader = require("mcap.reader").make_reader
     return make_reader(f)
 
 

@@ -28,15 +28,8 @@ from ..errors import SensorError
 from .base import Magnetometer, Sample, SensorStats
 from .clock_map import DeviceClockMapper
 from .mlx90393 import MLX90393Settings
-from .protocol import (
-    FrameDecoder,
-    Reply,
-    TextLineDecoder,
-    decode_settings,
-    encode_set_settings,
-    frames_to_samples,
-    text_record_to_sample,
-)
+from .protocol import (FrameDecoder, Reply, TextLineDecoder, decode_settings, encode_set_settings,
+    frames_to_samples, text_record_to_sample)
 
 FORMATS = ("auto", "binary", "text")
 

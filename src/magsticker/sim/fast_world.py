@@ -28,6 +28,7 @@ from ..robots.pose import Pose, facing_rotation
 from ..robots.safety import MotionLimits
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION
 from ..spec.scene import Scene
+from .starts import start_offsets, start_pose
 from .ambient import AmbientTruth, make_ambient_truth
 from .kinematic_arm import KinematicArm
 from .magnetometer import SimulatedMagnetometer
@@ -75,6 +76,14 @@ class FastWorld:
             fingertip and robot in every trial, as in a lab.
         start: initial fingertip pad pose; default 5 cm above the first sticker.
     """
+
+    @classmethod
+    def at_start(cls, scene: Scene, trial_seed: int = 0, sticker: str | None = None) -> FastWorld:
+        """A world whose pad starts where the scene's localization trials start: its
+        ``[start]`` table (the constant offset, or one random offset drawn from ``trial_seed``)
+        relative to ``sticker`` (the first by default)."""
+        offset = start_offsets(scene, 1, trial_seed)[0]
+        return cls(scene, trial_seed=trial_seed, start=start_pose(scene, offset, sticker))
 
     def __init__(self, scene: Scene, trial_seed: int | None = None, start: Pose | None = None):
         self.scene = scene

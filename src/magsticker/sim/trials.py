@@ -18,19 +18,9 @@ from ..robots.pose import Pose, facing_rotation
 from ..spec.scene import Scene
 from ..spec.sticker import user_view
 from .fast_world import FastWorld
+from .starts import start_offsets
 
 AXES = ("u", "v", "n")
-
-
-def start_offsets(scene: Scene, trials: int, seed: int, mode: str | None = None) -> np.ndarray:
-    """(trials, 3) start offsets of the fingertip pad in the sticker frame (u, v, n), m."""
-    st = scene.start
-    mode = mode or st.mode
-    if mode == "constant":
-        return np.repeat(np.asarray(st.offset, float)[None], trials, 0)
-    rng = np.random.default_rng([seed, 0x57A27])
-    uv = rng.uniform(-st.box, st.box, (trials, 2))
-    return np.column_stack([uv, np.full(trials, st.standoff)])
 
 
 def run_trial(scene: Scene, method: Localizer, offset: np.ndarray, trial_seed: int,

@@ -26,16 +26,8 @@ from ..errors import ConfigError, EstimateError, MagstickerError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
 from .common import Task, TrialResult
-from .grip import (
-    MinimumContact,
-    SignalTrace,
-    close_to_minimum_contact,
-    mean_of,
-    move_in_segments,
-    read_for,
-    read_n,
-    signal_figure,
-)
+from .grip import (MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for,
+    read_n, signal_figure)
 
 
 @dataclass(frozen=True)

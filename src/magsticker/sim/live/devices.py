@@ -51,6 +51,7 @@ from ...sensors.mlx90393 import MLX90393Settings
 from ...sensors.protocol import REPLY_SYNC, decode_reply, decode_settings
 from ...spec.scene import Scene
 from ..fast_world import FastWorld
+from ..starts import start_pose
 from .emulator import EmulatedI2CBus, MLX90393Emulator
 from .virtual import VirtualSensorDevice
 
@@ -205,16 +206,6 @@ class LiveWorld:
         """Pad pose facing a sticker (the first by default) at ``offset`` (u, v, n) m from its
         nominal face centre; the scene's ``[start] offset_mm`` if None."""
         return start_pose(self.scene, offset, sticker)
-
-
-def start_pose(scene: Scene, offset=None, sticker: str | None = None) -> Pose:
-    """Pad pose facing ``sticker`` (the first) at ``offset`` (u, v, n) m from its nominal face
-    centre; the scene's ``[start] offset_mm`` if None. Without stickers: 5 cm above 0.5 m."""
-    if not scene.stickers:
-        return Pose(np.array([0.5, 0.0, 0.05]), facing_rotation([0, 0, 1.0]))
-    spec = scene.sticker(sticker)
-    off = np.asarray(scene.start.offset if offset is None else offset, float)
-    return Pose(spec.center + spec.frame @ off, facing_rotation(spec.normal))
 
 
 # ---------------------------------------------------------------- the firmware
@@ -527,6 +518,6 @@ def make_device(world: LiveWorld, engine: str = "firmware", **kw) -> VirtualSens
     raise ConfigError(f"sensor engine must be one of {ENGINES}; instead received {engine!r}")
 
 
-__all__ = ["LiveWorld", "FixedPose", "ScriptedPath", "PoseHistory", "Evaluation", "start_pose",
+__all__ = ["LiveWorld", "FixedPose", "ScriptedPath", "PoseHistory", "Evaluation",
            "FirmwareSensorDevice", "model_device", "make_device", "load_firmware", "ENGINES",
            "FR3Kinematics", "sticker_geoms", "LiveServe", "start_serve"]

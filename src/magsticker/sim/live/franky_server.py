@@ -21,18 +21,15 @@ import time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
 
-from ...errors import MissingExtraError, RobotError
+from ..._extras import require
+from ...errors import RobotError
 
 logger = logging.getLogger(__name__)
 
 
 def _import_franky_sim():
-    try:
-        import franky_sim
-        from franky_sim.mujoco_simulator import MujocoSimulator
-    except ImportError as e:  # pragma: no cover - depends on the environment
-        raise MissingExtraError("franky-sim", "sim") from e
-    return franky_sim, MujocoSimulator
+    franky_sim = require("franky_sim")
+    return franky_sim, require("franky_sim.mujoco_simulator").MujocoSimulator
 
 
 class FrankySim:

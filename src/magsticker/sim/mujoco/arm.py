@@ -24,6 +24,7 @@ import numpy as np
 from ...errors import RobotError, UnsafeMotionError
 from ...robots.base import Arm, Gripper, LinearMotion, PoseTrace
 from ...robots.pose import Pose
+from ...robots.safety import MotionLimits
 from .mjcf.scene import ARM_JOINTS, HOME_Q
 from .world import MujocoWorld
 
@@ -375,10 +376,6 @@ PLACE_SEEDS = ((0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785), (0.0, 0.3, 0.0, -2.0, 1.5
 
 
 def _default_limits():
-    try:
-        from ...robots.safety import MotionLimits
-    except ImportError:
-        return None
     return MotionLimits()
 
 

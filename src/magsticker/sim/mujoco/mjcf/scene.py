@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ....errors import ConfigError, MissingExtraError
+from ...._extras import require
+from ....errors import ConfigError
 from .builder import StickerSpec, sub
 from .fingertip import add_fingertip
 from .objects import BUILDERS, FLOOR_Z, add_table
@@ -46,10 +47,7 @@ class SceneSpec:
 
 def fr3_assets() -> Path:
     """franky-sim's asset folder (fr3.xml and meshes)."""
-    try:
-        import franky_sim
-    except ImportError as e:  # pragma: no cover - depends on the install
-        raise MissingExtraError("franky-sim", "sim") from e
+    franky_sim = require("franky_sim")
     return Path(franky_sim.__file__).parent / "assets"
 
 

@@ -1,15 +1,16 @@
-"""``magsticker sim sensor|serve``, ``magsticker stream``, ``magsticker record``: the simulated
-sensor (and arm) behind the real interfaces, and the tools that read any sensor port."""
+"""``magsticker sim sensor|serve``: the simulated sensor (and arm) behind the real
+interfaces: a pseudo-terminal that speaks the firmware's protocol, and franky-sim."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 import threading
 
 import numpy as np
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     sim = sub.add_parser("sim", help="the simulation behind real interfaces (pty, libfranka)")
     ssub = sim.add_subparsers(dest="sim_command", required=True)
 
@@ -36,42 +37,6 @@ def register(sub) -> None:
                           "scene's [start] offset_mm)")
     srv.set_defaults(func=cmd_sim_serve)
 
-    st = sub.add_parser("stream", help="live terminal view of a sensor port")
-    st.add_argument("--port", required=True, help="pyserial URL (/dev/ttyACM0, a 'sim sensor' port...)")
-    st.add_argument("--baud", type=int, default=115200)
-    st.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
-    _settings_option(st)
-    st.set_defaults(func=cmd_stream)
-
-    rec = sub.add_parser("record", help="record a sensor port to MCAP")
-    rec.add_argument("--port", required=True, help="pyserial URL")
-    rec.add_argument("--out", required=True, help="output .mcap file")
-    rec.add_argument("--baud", type=int, default=115200)
-    rec.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
-    _settings_option(rec)
-    rec.set_defaults(func=cmd_record)
-
-
-def _settings_option(p) -> None:
-    p.add_argument("--set", nargs="+", metavar="KEY=VALUE", default=[],
-                   help="switch the chip's settings first (firmware 1.1 or later; docs/protocol.md): "
-                        "gain_sel, res, osr, dig_filt, rate_hz, e.g. --set osr=1 dig_filt=4")
-
-
-def _apply_settings(mag, pairs, timeout: float = 2.0) -> None:
-    """Switch ``mag`` to its current settings with ``pairs`` changed, once the first frame
-    has told what they are; prints what it now streams."""
-    from ..errors import SensorError
-    from ..sensors.mlx90393 import settings_with
-
-    if not pairs:
-        return
-    mag.read(timeout=timeout)
-    if mag.settings is None:
-        raise SensorError(f"{mag.url!r} does not say its chip settings (a text stream?): cannot change them")
-    mag.configure(settings_with(mag.settings, pairs), timeout=timeout)
-    print(f"settings: {mag.settings.describe()}", flush=True)
-
 
 def _common(p) -> None:
     p.add_argument("scene", help="a scene file, or a shipped scene's name (paper-disc, ...)")
@@ -93,7 +58,8 @@ def _bad(option: str, value, allowed: str):
 def pose_source(scene, args):
     """The pose source the sim sensor options ask for (mm at the edge, m inside)."""
     from ..robots.pose import Pose
-    from ..sim.live.devices import FixedPose, ScriptedPath, start_pose
+    from ..sim.live.devices import FixedPose, ScriptedPath
+    from ..sim.starts import start_pose
     from ..units import MM
 
     rot = start_pose(scene).rotation
@@ -153,7 +119,8 @@ def cmd_sim_sensor(args) -> int:
 
 
 def cmd_sim_serve(args) -> int:
-    from ..sim.live.devices import start_pose, start_serve
+    from ..sim.live.devices import start_serve
+    from ..sim.starts import start_pose
     from ..spec.scene import load_scene
     from ..units import MM
 
@@ -166,28 +133,4 @@ def cmd_sim_serve(args) -> int:
         print(f"# {scene.name}: franky-sim FR3 on {srv.host}, pad at {srv.history.pad_pose(0.0)!r}; "
               "Ctrl-C stops", file=sys.stderr, flush=True)
         _wait(args.duration, srv.check)
-    return 0
-
-
-def cmd_stream(args) -> int:
-    from ..sensors.serial import SerialMagnetometer
-    from .stream_view import run_stream
-
-    with SerialMagnetometer(args.port, baudrate=args.baud) as mag:
-        _apply_settings(mag, args.set)
-        stats = run_stream(mag, duration=args.duration)
-    print(f"received {stats.received}, dropped {stats.dropped}, corrupt {stats.corrupt}, "
-          f"overflowed {stats.overflowed}, reconnects {stats.reconnects}")
-    return 0
-
-
-def cmd_record(args) -> int:
-    from ..sensors.recording import record
-    from ..sensors.serial import SerialMagnetometer
-
-    with SerialMagnetometer(args.port, baudrate=args.baud) as mag:
-        _apply_settings(mag, args.set)
-        stats = record(mag, args.out, duration=args.duration, metadata={"port": args.port})
-    print(f"wrote {args.out}: {stats.received} samples, dropped {stats.dropped}, "
-          f"corrupt {stats.corrupt}")
     return 0

@@ -1,0 +1,54 @@
+"""``magsticker identify SCENE``: which registered sticker this is, or unknown, from
+ordinary model localizations."""
+
+from __future__ import annotations
+
+import argparse
+
+from .console import fingertip_geometry
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    idf = sub.add_parser("identify", help="which registered sticker is this, from ordinary model localizations")
+    idf.add_argument("scene")
+    idf.add_argument("--catalog", default="stickers", help="catalog folder")
+    idf.add_argument("--sticker", default=None, help="which sticker of the scene (default: the first)")
+    idf.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply")
+    idf.add_argument("--trials", type=int, default=5, help="localizations from random starts, each identified")
+    idf.add_argument("--seed", type=int, default=None, help="trial seed (default: the scene's seed)")
+    idf.set_defaults(func=cmd_identify)
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from ..calibrate.catalog import Catalog
+    from ..calibrate.identify import identify_sticker
+    from ..errors import CalibrationError
+    from ..robots.pose import Pose, facing_rotation
+    from ..sim.fast_world import FastWorld
+    from ..sim.starts import start_offsets
+    from ..spec.scene import load_scene
+    from ..spec.sticker import user_view
+    from .console import progress
+
+    scene = load_scene(args.scene)
+    spec = scene.sticker(args.sticker)
+    entries = Catalog(args.catalog).all()
+    if not entries:
+        raise CalibrationError(f"{args.catalog}: no registered stickers (magsticker register NAME SCENE "
+                               f"--catalog {args.catalog})")
+    geo = fingertip_geometry(args.fingertip)
+    seed = scene.seed if args.seed is None else args.seed
+    offsets = start_offsets(scene, args.trials, seed, "random")
+    prog, cb = progress(f"identify on {scene.name}")
+    answers = []
+    with prog:
+        for i, off in enumerate(offsets):
+            start = Pose(spec.center + spec.frame @ off, facing_rotation(spec.normal))
+            w = FastWorld(scene, trial_seed=seed * 100_003 + i, start=start)
+            answers.append(identify_sticker(w.arm, w.magnetometer, user_view(spec), entries, geometry=geo)[0])
+            cb(i + 1, len(offsets))
+    for i, a in enumerate(answers):
+        extra = f" ({a.reason})" if a.reason else ""
+        print(f"trial {i}: {a.label()}, confidence {a.confidence:.3f}, goodness-of-fit likelihood ratio "
+              f"{a.lr:.1f}{extra}")
+    return 0
