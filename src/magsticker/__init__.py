@@ -55,7 +55,28 @@ _PUBLIC = {
     "EstimateError": ("errors", "EstimateError"),
 }
 
-__all__ = ["__version__", *_PUBLIC]
+__all__ = [
+    "__version__",
+    "load_scene",
+    "Scene",
+    "StickerSpec",
+    "user_view",
+    "FastWorld",
+    "make_method",
+    "method_names",
+    "Localization",
+    "Localizer",
+    "Arm",
+    "Gripper",
+    "Pose",
+    "Magnetometer",
+    "Sample",
+    "MagstickerError",
+    "ConfigError",
+    "SceneError",
+    "SensorError",
+    "EstimateError",
+]
 
 
 def __getattr__(name: str) -> Any:
