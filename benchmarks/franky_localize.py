@@ -124,7 +124,7 @@ def run(scene_name: str = "paper-disc", method_name: str = "gauss-2d", trials: i
     """``trials`` localizations through franky-sim and the pty; a summary dict."""
     from magsticker.robots.franky_arm import FrankyArm
     from magsticker.sensors.serial import SerialMagnetometer
-    from magsticker.sim.live.devices import start_serve
+    from magsticker.sim.live.serve import start_serve
 
     scene = load_scene(scene_name)
     offsets = start_offsets(scene, trials, seed, mode)

@@ -15,7 +15,7 @@ from magsticker.robots.base import LinearMotion
 from magsticker.robots.franky_arm import FrankyArm
 from magsticker.sensors.serial import SerialMagnetometer
 from magsticker.sim.fast_world import scene_limits
-from magsticker.sim.live.devices import FR3Kinematics, start_serve
+from magsticker.sim.live.serve import FR3Kinematics, start_serve
 from magsticker.sim.starts import start_pose
 from magsticker.spec.scene import load_scene
 from magsticker.units import MM, UT

@@ -58,7 +58,7 @@ def _bad(option: str, value, allowed: str):
 def pose_source(scene, args):
     """The pose source the sim sensor options ask for (mm at the edge, m inside)."""
     from ..robots.pose import Pose
-    from ..sim.live.devices import FixedPose, ScriptedPath
+    from ..sim.live.world import FixedPose, ScriptedPath
     from ..sim.starts import start_pose
     from ..units import MM
 
@@ -99,7 +99,8 @@ def _wait(duration, check) -> None:
 
 def cmd_sim_sensor(args) -> int:
     from ..errors import SensorError
-    from ..sim.live.devices import LiveWorld, make_device
+    from ..sim.live.world import LiveWorld
+    from ..sim.live.firmware_device import make_device
     from ..spec.scene import load_scene
 
     scene = load_scene(args.scene)
@@ -119,7 +120,7 @@ def cmd_sim_sensor(args) -> int:
 
 
 def cmd_sim_serve(args) -> int:
-    from ..sim.live.devices import start_serve
+    from ..sim.live.serve import start_serve
     from ..sim.starts import start_pose
     from ..spec.scene import load_scene
     from ..units import MM

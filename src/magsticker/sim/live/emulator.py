@@ -40,8 +40,13 @@ import numpy as np
 
 from ...clock import Clock, MonotonicClock
 from ...errors import ConfigError
-from ...sensors.mlx90393 import (MLX90393Settings, conversion_time_ms, counts_to_raw_word, quantize,
-    temperature_to_counts)
+from ...sensors.mlx90393 import (
+    MLX90393Settings,
+    conversion_time_ms,
+    counts_to_raw_word,
+    quantize,
+    temperature_to_counts,
+)
 
 # --- command bytes (upper nibble) ----------------------------------------------------
 CMD_NOP, CMD_SB, CMD_SW, CMD_SM, CMD_RM = 0x00, 0x10, 0x20, 0x30, 0x40

@@ -28,8 +28,15 @@ import numpy as np
 
 from ...errors import SensorError
 from ...sensors.mlx90393 import MLX90393Settings
-from ...sensors.protocol import (CommandDecoder, check_command, encode_frame, encode_reply, encode_settings,
-    rate_to_mhz, sample_readings)
+from ...sensors.protocol import (
+    CommandDecoder,
+    check_command,
+    encode_frame,
+    encode_reply,
+    encode_settings,
+    rate_to_mhz,
+    sample_readings,
+)
 
 SampleSource = Callable[[float], object]
 
