@@ -196,8 +196,8 @@ def test_record_command_writes_mcap_that_replays(firmware_port, tmp_path, capsys
 
 def test_stream_command_shows_the_port(firmware_port, capsys):
     assert cli_main(["stream", "--port", firmware_port, "--duration", "0.6"]) == 0
-    out = capsys.readouterr().out
-    assert "fingertip uT" in out
+    out = capsys.readouterr().out  # not a terminal: one line per sample after a header
+    assert out.startswith("# t_s x_uT y_uT z_uT")
     received = int(out.split("received ")[-1].split(",")[0])
     assert received >= 30
 

@@ -112,11 +112,12 @@ def test_record_from_a_virtual_device_and_replay(tmp_path):
     path = tmp_path / "live.mcap"
     with VirtualSensorDevice(constant_source(field), rate_hz=200) as dev, \
             SerialMagnetometer(dev.port) as mag:
-        stats = record(mag, path, duration=0.3, metadata={"port": dev.port})
-    assert stats.received >= 30 and stats.dropped == 0
+        summary = record(mag, path, duration=0.3, metadata={"port": dev.port})
+    stats = summary.stats
+    assert stats.received >= 30 and stats.dropped == 0 and summary.gaps == ()
     replay = ReplayMagnetometer(path, speed="full")
     got = replay.read_available()
-    assert len(got) == stats.received
+    assert len(got) == stats.received == summary.samples
     seqs = [s.seq for s in got]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     np.testing.assert_allclose(got[-1].field, field, atol=0.25e-6)
@@ -131,3 +132,38 @@ def test_unknown_temperature_and_device_time_roundtrip_as_null(tmp_path):
     assert m["temperature_C"] is None and m["device_time_s"] is None
     (s,) = ReplayMagnetometer(path, speed="full").read_available()
     assert np.isnan(s.temperature) and np.isnan(s.device_time)
+
+
+def test_a_device_unplugged_mid_recording_is_reported_as_a_gap_and_the_file_keeps_what_came(tmp_path):
+    import threading
+
+    path = tmp_path / "unplugged.mcap"
+    with VirtualSensorDevice(constant_source(np.array([1e-6, 2e-6, 3e-6])), rate_hz=100) as dev, \
+            SerialMagnetometer(dev.port, reconnect_interval=0.05) as mag:
+        timer = threading.Timer(0.6, dev.unplug)
+        timer.start()
+        summary = record(mag, path, duration=2.0, timeout=0.3)
+        timer.join()
+    assert len(summary.gaps) == 1
+    start, end = summary.gaps[0]
+    assert end - start > 1.0  # silent from the unplug to the end of the recording
+    assert 30 <= summary.samples <= 80  # about 0.6 s at 100 Hz came before the unplug
+    assert len(ReplayMagnetometer(path, speed="full").read_available()) == summary.samples
+
+
+def test_record_command_exits_non_zero_and_names_the_gap(tmp_path, capsys):
+    import threading
+
+    from magsticker.cli import main
+
+    out = tmp_path / "cli.mcap"
+    with VirtualSensorDevice(constant_source(np.array([1e-6, 2e-6, 3e-6])), rate_hz=100) as dev:
+        port = dev.port
+        timer = threading.Timer(1.0, dev.unplug)
+        timer.start()
+        code = main(["record", "--port", port, "--out", str(out), "--duration", "2.5"])
+        timer.join()
+    err = capsys.readouterr().err
+    assert code == 3
+    assert "went silent or was unplugged" in err and "s into the recording" in err
+    assert main(["record", "--port", port, "--out", str(out), "--duration", "1"]) == 2  # exists: no --force

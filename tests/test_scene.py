@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from magsticker.cli import main
-from magsticker.errors import SceneError
+from magsticker.errors import ConfigError, SceneError
 from magsticker.spec.scene import load_scene, parse_scene, shipped_scenes
 from magsticker.units import MM, UT
 
@@ -67,7 +67,7 @@ def test_bad_scenes_say_file_key_and_what_is_allowed(data, key, words):
 def test_malformed_toml_and_missing_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("name = \n")
-    with pytest.raises(SceneError, match="not valid TOML"):
+    with pytest.raises(ConfigError, match=r"bad.toml: not valid TOML: .*line 1"):
         load_scene(bad)
     with pytest.raises(SceneError, match="cannot be read"):
         load_scene(tmp_path / "missing.toml")

@@ -181,7 +181,7 @@ def test_stream_view_shows_axes_rate_and_counts():
     console = Console(file=buf, width=120, force_terminal=False)
     src = constant_source(FIELD, reference=REF)
     with VirtualSensorDevice(src, rate_hz=100) as dev, SerialMagnetometer(dev.port) as mag:
-        stats = run_stream(mag, duration=0.5, console=console)
+        stats = run_stream(mag, duration=0.5, console=console, plain=False)
     out = buf.getvalue()
     assert stats.received >= 20
     q_tip = np.round(FIELD / PAPER.lsb) * PAPER.lsb * 1e6  # what the chip reports, uT

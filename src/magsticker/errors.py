@@ -23,6 +23,10 @@ class SensorError(MagstickerError):
     """The magnetometer failed: disconnected, silent, or its thread died."""
 
 
+class SensorTimeout(SensorError):
+    """No sample arrived within the time allowed; the sensor may still come back."""
+
+
 class StaleDataError(SensorError):
     """The newest sample is older than the caller allows."""
 

@@ -4,27 +4,31 @@ from __future__ import annotations
 
 import argparse
 
+from .console import COUNT, SEED, check_output_dir, progress
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     bench = sub.add_parser("bench", help="reproductions of the paper's tables and figures")
     bsub = bench.add_subparsers(dest="bench_command", required=True)
     t1 = bsub.add_parser("table1", help="the paper's Table I beside ours, and Figure 5")
-    t1.add_argument("--trials", type=int, default=10)
-    t1.add_argument("--model-trials", type=int, default=None, help="trials for the model rows (default --trials)")
-    t1.add_argument("--seed", type=int, default=None)
+    t1.add_argument("--trials", type=COUNT, default=10)
+    t1.add_argument("--model-trials", type=COUNT, default=None, help="trials for the model rows (default --trials)")
+    t1.add_argument("--seed", type=SEED, default=None)
     t1.add_argument("--scene", default="paper-plate", help="default: the paper's Table I rig (paper-plate)")
-    t1.add_argument("--out", default="out/table1")
+    t1.add_argument("--out", metavar="DIR", default=None,
+                    help="write table1.md, table1.json and fig5.png here (default: print the table only)")
     t1.set_defaults(func=cmd_bench_table1)
 
 
 def cmd_bench_table1(args: argparse.Namespace) -> int:
     from ..repro import table1
-    from .console import progress
 
+    check_output_dir(args.out, "--out")
     prog, cb = progress("Table I")
     with prog:
         r = table1.run(trials=args.trials, out=args.out, scene=args.scene, seed=args.seed,
                        model_trials=args.model_trials, progress=cb)
     print(r["markdown"])
-    print(f"wrote {r['out']}/table1.md, table1.json, fig5.png")
+    if args.out:
+        print(f"wrote {r['out']}/table1.md, table1.json, fig5.png")
     return 0

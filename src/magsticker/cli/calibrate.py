@@ -8,16 +8,18 @@ from pathlib import Path
 
 import numpy as np
 
+from .console import COUNT, SEED, check_output_file, number, progress, whole
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     cal = sub.add_parser("calibrate", help="calibrations a user does once (fingertip)")
     csub = cal.add_subparsers(dest="calibrate_command", required=True)
     ft = csub.add_parser("fingertip", help="measure the chip's offset and tilt in the fingertip")
     ft.add_argument("scene", help="scene file or shipped scene (simulated here)")
-    ft.add_argument("--out", default="fingertip.json", help="calibration file to write")
-    ft.add_argument("--force", action="store_true", help="replace a better existing calibration")
-    ft.add_argument("--seed", type=int, default=0, help="trial seed of the simulated run")
-    ft.add_argument("--time", type=float, default=None, metavar="S",
+    ft.add_argument("--out", metavar="FILE", required=True, help="calibration file to write")
+    ft.add_argument("--force", action="store_true", help="replace an existing calibration file")
+    ft.add_argument("--seed", type=SEED, default=0, help="trial seed of the simulated run")
+    ft.add_argument("--time", type=number(above=0.0), default=None, metavar="S",
                     help="arm time the calibration may take, s (default 58: the 60 s target; over a ring, "
                          "110 lets the hover's 200 poses finish, about 79 s, and takes the approach "
                          "axis' sd from 0.024 to 0.017 mm)")
@@ -29,17 +31,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     cf = sub.add_parser("calibrate-force", help="force calibration on the simulated force stand")
     cf.add_argument("--scene", default="paper-disc")
     cf.add_argument("--sticker", default=None, help="sticker name (default: the scene's first)")
-    cf.add_argument("--out", default="out/force_calibration.json", help="calibration file to write")
-    cf.add_argument("--speeds", type=float, nargs="+", default=[25.0, 100.0], metavar="MM_PER_MIN",
+    cf.add_argument("--out", metavar="FILE", default=None, help="calibration file to write (required unless --check)")
+    cf.add_argument("--force", action="store_true", help="replace an existing calibration file")
+    cf.add_argument("--speeds", type=number(above=0.0), nargs="+", default=[25.0, 100.0], metavar="MM_PER_MIN",
                     help="crosshead speeds for fitting, mm/min")
-    cf.add_argument("--held-out", type=float, nargs="+", default=[50.0, 75.0], metavar="MM_PER_MIN",
+    cf.add_argument("--held-out", type=number(above=0.0), nargs="+", default=[50.0, 75.0], metavar="MM_PER_MIN",
                     help="speeds for the held-out evaluation only, mm/min")
-    cf.add_argument("--cycles", type=int, default=3, help="cycles per calibration speed")
-    cf.add_argument("--held-out-cycles", type=int, default=2)
-    cf.add_argument("--thickness-mm", type=float, default=None, help="replace the sticker's thickness, mm")
-    cf.add_argument("--oversampling", type=int, default=None, help="replace the chip's OSR")
-    cf.add_argument("--digital-filter", type=int, default=None, help="replace the chip's DIG_FILT")
-    cf.add_argument("--rate-hz", type=float, default=None, help="replace the chip's rate, Hz")
+    cf.add_argument("--cycles", type=COUNT, default=3, help="cycles per calibration speed")
+    cf.add_argument("--held-out-cycles", type=COUNT, default=2)
+    cf.add_argument("--thickness-mm", type=number(above=0.0), default=None, help="replace the sticker's thickness, mm")
+    cf.add_argument("--oversampling", type=whole(0), default=None, help="replace the chip's OSR")
+    cf.add_argument("--digital-filter", type=whole(0), default=None, help="replace the chip's DIG_FILT")
+    cf.add_argument("--rate-hz", type=number(above=0.0), default=None, help="replace the chip's rate, Hz")
     cf.add_argument("--check", metavar="FILE", help="only load and describe a calibration file")
     cf.set_defaults(func=cmd_calibrate_force)
 
@@ -50,8 +53,8 @@ def cmd_fingertip(args: argparse.Namespace) -> int:
     from ..spec.scene import load_scene
     from ..spec.sticker import user_view
     from ..units import DEG, MM
-    from .console import progress
 
+    check_output_file(args.out, "--out", args.force)
     scene = load_scene(args.scene)
     world = FastWorld(scene, trial_seed=args.seed)
     spec = scene.sticker()
@@ -96,19 +99,19 @@ def cmd_calibrate_force(args: argparse.Namespace) -> int:
     from ..sim.force_stand import ForceStand
     from ..spec.scene import load_scene
     from ..units import MM, MM_PER_MIN
-    from .console import progress
 
     if args.check:
         print(_describe(ForceCalibration.load(args.check)))
         return 0
+    if args.out is None:
+        raise ConfigError("--out FILE is required (or --check FILE to describe a calibration)")
+    check_output_file(args.out, "--out", args.force)
     scene = load_scene(args.scene)
     settings = scene.sensor.settings
     changes = {k: v for k, v in (("oversampling", args.oversampling), ("digital_filter", args.digital_filter),
                                  ("rate_hz", args.rate_hz)) if v is not None}
     if changes:
         settings = replace(settings, **changes)  # validated: forbidden settings are refused
-    if args.cycles < 1 or args.held_out_cycles < 1:
-        raise ConfigError(f"--cycles and --held-out-cycles must be >= 1; got {args.cycles}, {args.held_out_cycles}")
     thickness = None if args.thickness_mm is None else args.thickness_mm * MM
     stand = ForceStand(scene, sticker=args.sticker, thickness=thickness, settings=settings)
     prog, cb = progress("force-stand cycles")

@@ -6,12 +6,17 @@ status 2 and a one-line reason on bad input.
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..errors import ConfigError
 
 
 def progress(description: str) -> tuple[Any, Callable[[int, int | None], None]]:
@@ -52,3 +57,85 @@ def fingertip_geometry(path: str | None) -> Any:
     from ..calibrate.fingertip import FingertipCalibration
 
     return FingertipCalibration.load(path).geometry()
+
+
+# ------------------------------------------------------------------ argument types
+def whole(minimum: int) -> Callable[[str], int]:
+    """argparse type: a whole number >= ``minimum`` (one wording for every range error)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number; instead received {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}; instead received {value}")
+        return value
+
+    parse.__name__ = f"whole number >= {minimum}"
+    return parse
+
+
+def number(minimum: float | None = None, *, above: float | None = None,
+           maximum: float | None = None) -> Callable[[str], float]:
+    """argparse type: a finite number, >= ``minimum``, > ``above``, <= ``maximum`` as given."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number; instead received {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be finite; instead received {text!r}")
+        if minimum is not None and value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum:g}; instead received {value:g}")
+        if above is not None and value <= above:
+            raise argparse.ArgumentTypeError(f"must be > {above:g}; instead received {value:g}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be <= {maximum:g}; instead received {value:g}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+#: argparse types used across commands
+COUNT = whole(1)
+SEED = whole(0)
+SECONDS = number(above=0.0)
+
+
+# ------------------------------------------------------------------ outputs
+def check_output_file(path: str | Path | None, option: str, force: bool = False) -> Path | None:
+    """Refuse, before any work, an output file that exists (without ``force``), is a folder,
+    or whose folder cannot be made; returns the path (None stays None)."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{option} {p}: is a folder; give a file name")
+    if p.exists() and not force:
+        raise ConfigError(f"{option} {p}: exists; pass --force to replace it")
+    _check_parent(p, option)
+    return p
+
+
+def check_output_dir(path: str | Path | None, option: str) -> Path | None:
+    """Refuse, before any work, an output folder that is a file or cannot be made."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"{option} {p}: is a file, not a folder")
+    _check_parent(p, option)
+    return p
+
+
+def _check_parent(p: Path, option: str) -> None:
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"{option} {p}: {parent} is a file, not a folder")
+            if not os.access(parent, os.W_OK):
+                raise ConfigError(f"{option} {p}: {parent} is not writable")
+            return

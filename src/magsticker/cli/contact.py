@@ -4,25 +4,28 @@ from __future__ import annotations
 
 import argparse
 
+from .console import COUNT, SEED, check_output_dir, check_output_file, progress, write_json
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("contact", help="the paper's Figure 3: minimum-contact grasps vs the 20 N grasp")
-    p.add_argument("--out", default=None, help="directory for fig3.png")
-    p.add_argument("--json", metavar="FILE")
-    p.add_argument("--trials", type=int, default=3)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--out", metavar="DIR", default=None, help="directory for fig3.png")
+    p.add_argument("--json", metavar="FILE", help="write the results here (refused if it exists, unless --force)")
+    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.add_argument("--trials", type=COUNT, default=3)
+    p.add_argument("--seed", type=SEED, default=1)
     # Our pinch stop is the default: with objects off the grasp centre (they always are, by
     # millimetres) it holds all three objects on every trial, the paper's step rule none of
     # the rigid ones (it stops at the first finger's touch, before the pinch;
     # docs/benchmarks/grasp.md).
-    p.add_argument("--detector", default="pinch",
+    p.add_argument("--detector", default="pinch", choices=("pinch", "step", "threshold", "kink", "slope"),
                    help="pinch (ours, default: first contact, then the pinch, then a small Bz rise "
                         "from the sticker's own compression), step (the paper's), threshold (the "
                         "authors' code), kink, slope")
     p.add_argument("--placement-mm", type=float, default=None,
                    help="objects stand off the grasp centre uniform in +- this, mm, seeded per trial "
-                        "(default: world.grasp.PLACEMENT_HALF_WIDTH, 1.75 mm; 0: centred)")
-    p.add_argument("--jobs", type=int, default=1,
+                        "(default 1.75 mm; 0: centred)")
+    p.add_argument("--jobs", type=COUNT, default=1,
                    help="grasp pairs to run at once in separate processes (the result is the same; "
                         "Figure 3 takes 20 to 70 min on one core)")
     p.add_argument("--lead", action="store_true",
@@ -35,7 +38,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_contact(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
     from ..repro import fig3 as contact_fig3
-    from .console import progress, write_json
 
     if args.lead and args.detector == "step":
         raise ConfigError("--lead needs a continuous detector (pinch, kink, slope, threshold), not step")
@@ -43,10 +45,10 @@ def cmd_contact(args: argparse.Namespace) -> int:
     from ..sim.grasp_world import PLACEMENT_HALF_WIDTH
     from ..units import MM
 
-    if args.trials < 1:
-        raise ConfigError(f"--trials must be >= 1; instead received {args.trials}")
-    if args.jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1; instead received {args.jobs}")
+    out = check_output_dir(args.out, "--out")
+    if out is not None:
+        check_output_file(out / "fig3.png", "--out", args.force)
+    check_output_file(args.json, "--json", args.force)
     placement = PLACEMENT_HALF_WIDTH if args.placement_mm is None else args.placement_mm * MM
     if not 0 <= placement < 0.02:
         raise ConfigError(f"--placement-mm must be in [0, 20); instead received {args.placement_mm}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from .console import fingertip_geometry
+from .console import COUNT, SEED, fingertip_geometry
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,8 +14,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     idf.add_argument("--catalog", default="stickers", help="catalog folder")
     idf.add_argument("--sticker", default=None, help="which sticker of the scene (default: the first)")
     idf.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply")
-    idf.add_argument("--trials", type=int, default=5, help="localizations from random starts, each identified")
-    idf.add_argument("--seed", type=int, default=None, help="trial seed (default: the scene's seed)")
+    idf.add_argument("--trials", type=COUNT, default=5, help="localizations from random starts, each identified")
+    idf.add_argument("--seed", type=SEED, default=None, help="trial seed (default: the scene's seed)")
     idf.set_defaults(func=cmd_identify)
 
 

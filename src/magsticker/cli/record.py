@@ -3,27 +3,41 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
+from .console import COUNT, SECONDS, check_output_file
 from .port import add_settings_option, apply_settings
+
+#: exit status of a recording that was written but missed samples (the device went silent)
+EXIT_GAPS = 3
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     rec = sub.add_parser("record", help="record a sensor port to MCAP")
     rec.add_argument("--port", required=True, help="pyserial URL")
-    rec.add_argument("--out", required=True, help="output .mcap file")
-    rec.add_argument("--baud", type=int, default=115200)
-    rec.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
+    rec.add_argument("--out", metavar="FILE", required=True, help="output .mcap file")
+    rec.add_argument("--force", action="store_true", help="replace an existing --out file")
+    rec.add_argument("--baud", type=COUNT, default=115200)
+    rec.add_argument("--duration", type=SECONDS, default=None, help="seconds (default: until Ctrl-C)")
     add_settings_option(rec)
     rec.set_defaults(func=cmd_record)
 
 
 def cmd_record(args: argparse.Namespace) -> int:
+    """Exit 0 on a complete recording, 3 when the device went silent (the gaps are named)."""
     from ..sensors.recording import record
     from ..sensors.serial import SerialMagnetometer
 
+    check_output_file(args.out, "--out", args.force)
     with SerialMagnetometer(args.port, baudrate=args.baud) as mag:
         apply_settings(mag, args.set)
-        stats = record(mag, args.out, duration=args.duration, metadata={"port": args.port})
-    print(f"wrote {args.out}: {stats.received} samples, dropped {stats.dropped}, "
-          f"corrupt {stats.corrupt}")
-    return 0
+        t0 = mag.now()
+        summary = record(mag, args.out, duration=args.duration, metadata={"port": args.port})
+    st = summary.stats
+    print(f"wrote {args.out}: {summary.samples} samples, dropped {st.dropped}, corrupt {st.corrupt}, "
+          f"reconnects {st.reconnects}")
+    for start, end in summary.gaps:
+        print(f"magsticker: error: no sample from {args.port} from {start - t0:.2f} s to {end - t0:.2f} s "
+              f"into the recording ({end - start:.2f} s): the device went silent or was unplugged",
+              file=sys.stderr)
+    return EXIT_GAPS if summary.gaps else 0

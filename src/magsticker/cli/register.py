@@ -7,7 +7,7 @@ import argparse
 
 import numpy as np
 
-from .console import fingertip_geometry
+from .console import SEED, check_output_file, fingertip_geometry
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,8 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     reg.add_argument("--catalog", default="stickers", help="catalog folder (one NAME.json per sticker)")
     reg.add_argument("--sticker", default=None, help="which sticker of the scene (default: the first)")
     reg.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply")
-    reg.add_argument("--force", action="store_true", help="replace a better existing registration")
-    reg.add_argument("--seed", type=int, default=0, help="trial seed of the simulated run")
+    reg.add_argument("--force", action="store_true", help="replace an existing registration of that name")
+    reg.add_argument("--seed", type=SEED, default=0, help="trial seed of the simulated run")
     reg.add_argument("--no-touch", action="store_true",
                      help="do not press the pad onto a disc's face (its height then is the field's guess)")
     reg.set_defaults(func=cmd_register)
@@ -35,6 +35,7 @@ def cmd_register(args: argparse.Namespace) -> int:
     from .console import progress
 
     check_name(args.name)
+    check_output_file(Catalog(args.catalog).path(args.name), f"catalog entry {args.name!r}:", args.force)
     scene = load_scene(args.scene)
     spec = scene.sticker(args.sticker)
     start = Pose(spec.center + spec.frame @ np.array([3.0, -2.0, 10.0]) * MM, facing_rotation(spec.normal))

@@ -9,6 +9,8 @@ import threading
 
 import numpy as np
 
+from .console import SECONDS, number
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     sim = sub.add_parser("sim", help="the simulation behind real interfaces (pty, libfranka)")
@@ -18,21 +20,21 @@ def register(sub: argparse._SubParsersAction) -> None:
                           "(first line: 'port: PATH')")
     _common(sen)
     where = sen.add_mutually_exclusive_group()
-    where.add_argument("--offset-mm", type=float, nargs=3, metavar=("U", "V", "N"),
+    where.add_argument("--offset-mm", type=number(), nargs=3, metavar=("U", "V", "N"),
                        help="pad offset from the first sticker's face centre in its (u, v, n) "
                             "frame, mm (default: the scene's [start] offset_mm)")
-    where.add_argument("--pose-mm", type=float, nargs=3, metavar=("X", "Y", "Z"),
+    where.add_argument("--pose-mm", type=number(), nargs=3, metavar=("X", "Y", "Z"),
                        help="pad position in the base frame, mm, facing the first sticker")
     where.add_argument("--path-mm", metavar="X,Y,Z;X,Y,Z;...",
                        help="a scripted path: pad positions in the base frame, mm, travelled "
                             "back and forth at --speed-mm-s")
-    sen.add_argument("--speed-mm-s", type=float, default=10.0, help="speed along --path-mm, mm/s")
+    sen.add_argument("--speed-mm-s", type=number(above=0.0), default=10.0, help="speed along --path-mm, mm/s")
     sen.set_defaults(func=cmd_sim_sensor)
 
     srv = ssub.add_parser("serve", help="franky-sim (libfranka protocol) plus the virtual "
                           "sensor following its fingertip (prints 'robot: HOST', 'port: PATH')")
     _common(srv)
-    srv.add_argument("--offset-mm", type=float, nargs=3, metavar=("U", "V", "N"),
+    srv.add_argument("--offset-mm", type=number(), nargs=3, metavar=("U", "V", "N"),
                      help="start pad offset from the first sticker's face, mm (default: the "
                           "scene's [start] offset_mm)")
     srv.set_defaults(func=cmd_sim_serve)
@@ -44,7 +46,7 @@ def _common(p) -> None:
                    help="firmware: the real firmware over the register-level MLX90393 emulator "
                         "(default); model: the chip model alone")
     p.add_argument("--link", help="also make this symlink to the pty (a stable port name)")
-    p.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
+    p.add_argument("--duration", type=SECONDS, default=None, help="seconds (default: until Ctrl-C)")
     p.add_argument("--perfect-arm", action="store_true",
                    help="no systematic arm error between reported and true poses")
 
@@ -99,8 +101,8 @@ def _wait(duration, check) -> None:
 
 def cmd_sim_sensor(args) -> int:
     from ..errors import SensorError
-    from ..sim.live.world import LiveWorld
     from ..sim.live.firmware_device import make_device
+    from ..sim.live.world import LiveWorld
     from ..spec.scene import load_scene
 
     scene = load_scene(args.scene)

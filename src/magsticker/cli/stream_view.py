@@ -7,11 +7,12 @@ axis over the last seconds, the measured rate, and the drop / corrupt / error co
 from __future__ import annotations
 
 import collections
+import sys
 import threading
 
 import numpy as np
 
-from ..errors import SensorError
+from ..errors import SensorTimeout
 from ..sensors.base import Magnetometer, Sample, SensorStats
 
 BLOCKS = "▁▂▃▄▅▆▇█"
@@ -77,32 +78,85 @@ class StreamState:
 
 
 def run_stream(mag: Magnetometer, duration: float | None = None, refresh_hz: float = 10.0,
-               console=None, stop: threading.Event | None = None) -> SensorStats:
-    """Show ``mag`` (connected) live until ``duration`` s pass, ``stop`` is set or Ctrl-C.
+               console=None, stop: threading.Event | None = None, plain: bool | None = None) -> SensorStats:
+    """Show ``mag`` (connected) until ``duration`` s pass, ``stop`` is set or Ctrl-C.
 
-    Returns the magnetometer's stats at the end. A read that times out is shown as an
-    error and the view keeps going (the sensor may come back); other sensor errors end it.
+    On a terminal, a live table; otherwise (``plain``, default: stdout is not a terminal)
+    one line per sample a script can parse, after a ``#`` header: host time s, x, y, z and
+    |B| in uT, the sequence number and a saturation flag. A read that times out counts as
+    an error and the stream goes on (the sensor may come back); other sensor errors end it.
+    Returns the magnetometer's stats at the end.
     """
-    from rich.live import Live
-
     stop = stop or threading.Event()
-    state = StreamState()
     end = None if duration is None else mag.now() + duration
     period = 1.0 / refresh_hz
-    with Live(state.table(mag.stats), console=console, refresh_per_second=refresh_hz) as live:
+    if plain is None:
+        plain = not sys.stdout.isatty()
+    view = _PlainView() if plain else _LiveView(console, refresh_hz)
+    with view:
         try:
             while not stop.is_set() and (end is None or mag.now() < end):
                 try:
-                    state.add([mag.read(timeout=period)] + mag.read_available())
-                except SensorError as e:
-                    if "no sample" not in str(e):
-                        raise
-                    state.errors += 1
-                    state.last_error = str(e)
-                live.update(state.table(mag.stats))
+                    view.add([mag.read(timeout=period)] + mag.read_available())
+                except SensorTimeout as e:
+                    view.error(str(e))
+                view.show(mag.stats)
         except KeyboardInterrupt:
             pass
     return mag.stats
+
+
+class _LiveView:
+    """The rich table, redrawn in place."""
+
+    def __init__(self, console, refresh_hz: float):
+        from rich.live import Live
+
+        self.state = StreamState()
+        self._live = Live(self.state.table(SensorStats()), console=console, refresh_per_second=refresh_hz)
+
+    def __enter__(self):
+        self._live.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        self._live.__exit__(*exc)
+        print(flush=True)  # the summary that follows starts on a line of its own
+
+    def add(self, samples: list[Sample]) -> None:
+        self.state.add(samples)
+
+    def error(self, text: str) -> None:
+        self.state.errors += 1
+        self.state.last_error = text
+
+    def show(self, stats: SensorStats) -> None:
+        self._live.update(self.state.table(stats))
+
+
+class _PlainView:
+    """One line per sample on stdout, flushed, for pipes and files."""
+
+    HEADER = "# t_s x_uT y_uT z_uT norm_uT seq saturated"
+
+    def __enter__(self):
+        print(self.HEADER, flush=True)
+        return self
+
+    def __exit__(self, *exc):
+        return None
+
+    def add(self, samples: list[Sample]) -> None:
+        for s in samples:
+            b = s.field * 1e6
+            print(f"{s.t:.6f} {b[0]:.3f} {b[1]:.3f} {b[2]:.3f} {np.linalg.norm(b):.3f} {s.seq} "
+                  f"{int(bool(s.saturated))}", flush=True)
+
+    def error(self, text: str) -> None:
+        print(f"# {text}", flush=True)
+
+    def show(self, stats: SensorStats) -> None:
+        return None
 
 
 __all__ = ["run_stream", "sparkline", "StreamState"]

@@ -47,11 +47,9 @@ def _paper_cell(p) -> str:
     return "-" if p is None else f"{p[0]:.1f} +- {p[1]:.1f}"
 
 
-def run(trials: int = 10, out: str | Path = "out/table1", scene: str = "paper-plate", seed: int | None = None,
+def run(trials: int = 10, out: str | Path | None = None, scene: str = "paper-plate", seed: int | None = None,
         model_trials: int | None = None, progress=None) -> dict:
     sc = load_scene(scene)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     rows = ([(m, s) for (m, s) in PAPER] + [("gauss-3d-code", "constant"), ("gauss-3d-code", "random")]
             + [("model", "constant"), ("model", "random")])
     results = {}
@@ -63,6 +61,10 @@ def run(trials: int = 10, out: str | Path = "out/table1", scene: str = "paper-pl
             progress(i + 1, len(rows))
     elapsed = time.time() - t0
     md = _markdown(results, sc.name, trials, elapsed, model_trials, settle_offset=sc.arm.settle_offset)
+    if out is None:
+        return {"markdown": md, "results": results, "out": None}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     (out / "table1.md").write_text(md)
     (out / "table1.json").write_text(json.dumps(results, indent=1, default=float))
     _fig5(results, out / "fig5.png")

@@ -19,10 +19,12 @@ from __future__ import annotations
 import json
 import math
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
-from .._version import __version__
 from .._extras import require
+from .._version import __version__
+from ..errors import SensorTimeout
 from .base import Magnetometer, Sample, SensorStats
 
 SAMPLE_TOPIC = "/magsticker/sample"
@@ -142,9 +144,25 @@ class Recorder:
         return False
 
 
+@dataclass(frozen=True)
+class RecordingSummary:
+    """What a recording holds and what it missed.
+
+    Attributes:
+        stats: the magnetometer's counts at the end (also written into the file).
+        samples: samples written.
+        gaps: (start, end) on the magnetometer's clock, s, of every stretch in which no
+            sample arrived for longer than the read timeout (the device silent or gone).
+    """
+
+    stats: SensorStats
+    samples: int
+    gaps: tuple[tuple[float, float], ...] = ()
+
+
 def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
            stop: threading.Event | None = None, metadata: dict | None = None,
-           on_samples=None) -> SensorStats:
+           on_samples=None, timeout: float = 1.0) -> RecordingSummary:
     """Record ``mag`` (connected) into ``path`` for ``duration`` s, or until ``stop`` is set.
 
     Args:
@@ -156,26 +174,42 @@ def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
         stop: event that ends the recording early.
         metadata: extra strings for the file's metadata.
         on_samples: called with each batch of samples (for a live view).
+        timeout: s without a sample that counts as a gap; the recording goes on through a
+            gap (the device may come back) and reports it.
 
-    Returns the magnetometer's stats at the end (also written into the file).
+    A sensor error other than silence ends the recording; what was written stays readable.
     """
     stop = stop or threading.Event()
     end = None if duration is None else mag.now() + duration
+    gaps: list[tuple[float, float]] = []
+    silent_since: float | None = None
+    written = 0
     with Recorder(path, metadata) as rec:
         try:
             while not stop.is_set() and (end is None or mag.now() < end):
-                batch = [mag.read(timeout=1.0)] + mag.read_available()
+                try:
+                    batch = [mag.read(timeout=timeout)] + mag.read_available()
+                except SensorTimeout:
+                    if silent_since is None:
+                        silent_since = mag.now() - timeout
+                    continue
+                if silent_since is not None:
+                    gaps.append((silent_since, batch[0].t))
+                    silent_since = None
                 for s in batch:
                     rec.write_sample(s)
+                written += len(batch)
                 if arm is not None:
                     rec.write_pose(arm.now(), arm.pose())
                 if on_samples is not None:
                     on_samples(batch)
         except KeyboardInterrupt:
             pass
+        if silent_since is not None:
+            gaps.append((silent_since, mag.now()))
         stats = mag.stats
         rec.close(stats)
-    return stats
+    return RecordingSummary(stats, written, tuple(gaps))
 
 
-__all__ = ["Recorder", "record", "sample_to_json", "SAMPLE_TOPIC", "POSE_TOPIC"]
+__all__ = ["Recorder", "RecordingSummary", "record", "sample_to_json", "SAMPLE_TOPIC", "POSE_TOPIC"]

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .._extras import require
-from ..errors import SensorError
+from ..errors import SensorError, SensorTimeout
 from ..robots.base import PoseTrace
 from .base import Magnetometer, Sample, SensorStats
 from .recording import POSE_TOPIC, SAMPLE_TOPIC
@@ -140,7 +140,7 @@ class ReplayMagnetometer(Magnetometer):
             wait = self._due(k) - self._clock()
             if wait > timeout:
                 time.sleep(max(timeout, 0.0))
-                raise SensorError(f"replay of {self.path}: no sample within {timeout:g} s")
+                raise SensorTimeout(f"replay of {self.path}: no sample within {timeout:g} s")
             if wait > 0:
                 time.sleep(wait)
         self._next = k + 1

@@ -24,7 +24,7 @@ from dataclasses import replace
 
 import serial
 
-from ..errors import SensorError
+from ..errors import SensorError, SensorTimeout
 from .base import Magnetometer, Sample, SensorStats
 from .clock_map import DeviceClockMapper
 from .mlx90393 import MLX90393Settings
@@ -273,7 +273,7 @@ class SerialMagnetometer(Magnetometer):
                 return self._ring.popleft()
             st = self._stats
         state = "the port is gone, reopening" if self._port is None else "the port is open"
-        raise SensorError(
+        raise SensorTimeout(
             f"no sample from {self.url!r} within {timeout:g} s ({state}; received {st.received}, "
             f"corrupt {st.corrupt}, garbage {st.garbage_bytes} bytes: check the cable, the "
             "baud rate and that the firmware speaks docs/protocol.md)")

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..clock import SimClock
-from ..errors import SensorError
+from ..errors import SensorError, SensorTimeout
 from ..sensors.base import Magnetometer, Sample, SensorStats
 from ..sensors.mlx90393 import MLX90393Settings, counts_to_tesla, quantize
 
@@ -125,7 +125,7 @@ class SimulatedMagnetometer(Magnetometer):
             t_next = self._next_arrival()
             if t_next - self.clock.now() > timeout:
                 self.clock.sleep(timeout)
-                raise SensorError(f"no sample within {timeout:.3f} s")
+                raise SensorTimeout(f"no sample within {timeout:.3f} s")
             self.clock.advance_to(t_next)
             self._generate_until(t_next)
             if not self._pending:  # pragma: no cover - a rounding guard

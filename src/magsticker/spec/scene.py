@@ -283,7 +283,7 @@ def load_scene(path) -> Scene:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise SceneError(str(p), "syntax", f"is not valid TOML: {e}") from None
+        raise ConfigError(f"{p}: not valid TOML: {e}") from None
     return parse_scene(data, str(p))
 
 
