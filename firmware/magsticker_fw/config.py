@@ -51,8 +51,8 @@ class RateError(ConfigError):
 
 
 def conversion_ms(dig_filt, osr, osr2):
-    """XYZ + T conversion time, ms (PHYSICS.md formula plus the 0.3 ms that matches the
-    datasheet table; the same as magsticker.sensors.mlx90393.conversion_time_ms)."""
+    """XYZ + T conversion time, ms (the datasheet's formula plus the 0.3 ms that matches
+    its table; the same as magsticker.sensors.mlx90393.conversion_time_ms)."""
     return 3 * (0.067 + (2 + 2 ** dig_filt) * 2 ** osr * 0.064) + 0.3 + 2 ** osr2 * 0.192
 
 

@@ -1,7 +1,9 @@
-"""Physics: exact magnet fields (kernels, objects) and the paper's equations.
+"""Physics: exact magnet fields, the paper's equations and the soft sticker's mechanics. SI.
 
-Layers: ``kernels`` (compiled, SI, no validation; for hot loops) under
-``magnets`` (validated objects). ``equations`` holds the paper's Eq. 2 to 4.
+``kernels`` (compiled, no validation; for hot loops) under ``magnets`` (validated
+objects); ``equations`` holds the paper's Eq. 2 to 4; ``mechanics`` the sticker's force,
+hysteresis and deformed geometry; ``compression`` a disc pressed under the pad; ``tube``
+a sticker rolled round a tube. Nothing here knows a simulated rig's truth.
 """
 
 from .equations import (

@@ -5,6 +5,8 @@ equilibrium strain (``physics.mechanics.StickerMechanics``) and keeps its partic
 its moment is conserved; a clump under the pad keeps its fractional height inside its
 slice, a clump outside the pad does not move. Frame: origin at the centre of the
 undeformed top face, z along the magnetization (out of the face the pad touches).
+Used by the force stand, the fast world and the touch of a registration
+(docs/notes/2026-12-17-registration-touch.md).
 """
 
 from __future__ import annotations

@@ -1,33 +1,18 @@
 """Exact magnet field kernels: compiled (numba), SI, no validation.
 
-Every function here takes float64 arrays in SI units (points in m, polarization
-J = mu0 * M in T, dipole moments in A m^2) and returns the flux density B in T.
-Nothing is checked: the object API in ``physics/magnets.py`` validates, the hot
-loops of estimators call these directly.
+Every function takes float64 arrays in SI units (points in m, polarization J = mu0 * M in
+T, dipole moments in A m^2) and returns the flux density B in T. Nothing is checked: the
+object API in ``physics/magnets.py`` validates, the hot loops of estimators call these
+directly. Closed forms: an axially magnetized cylinder (a ring is the outer cylinder minus
+the inner one), a cuboid, a point dipole; a point exactly on an edge gives (0, 0, 0).
 
-Closed forms:
+Frames: a "local" kernel wants points in the magnet's own frame (origin at the body centre,
+cylinder axis = z, magnetization +z for discs and rings). A ``*_pose`` kernel wants
+base-frame points, the body centre (3,) in the base frame and ``rotation`` (3, 3) mapping
+magnet-local vectors to base vectors; it returns base-frame B.
 
-- axially magnetized cylinder: Derby & Olbert, Am. J. Phys. 78 (2010) 229, with
-  Bulirsch's generalized complete elliptic integral ``cel`` (Numer. Math. 13
-  (1969) 305), as in magpylib's ``magnet_cylinder_axial_Bfield``; a ring is the
-  outer cylinder minus the inner one.
-- cuboid: the surface-charge closed form (Yang 1990, Engel-Herbert 2005,
-  Camacho 2013), evaluated in one octant by symmetry to avoid indeterminate
-  forms along edge extensions (Cichon 2019), as magpylib does.
-- point dipole.
-
-Points exactly on an edge (where the closed forms diverge) return (0, 0, 0), as
-magpylib does. The on-axis case (rho = 0) is exact. Closer to a cuboid edge than
-about 1e-8 of its size (0.1 nm for a centimetre magnet) the logarithms lose all
-digits and a component may come out inf or NaN, as magpylib's do; far away
-(hundreds of sizes) the cuboid form keeps about 1e-6 of relative precision, the
-cylinder form about eps * (distance / size)^2.
-
-Frames: a "local" kernel wants points in the magnet's own frame (origin at the
-body centre, cylinder axis = z, magnetization +z for discs and rings). A
-``*_pose`` kernel wants base-frame points, the body centre (3,) in the base
-frame and ``rotation`` (3, 3) mapping magnet-local vectors to base vectors; it
-returns base-frame B.
+See docs/notes/2026-12-14-field-kernels.md for the closed forms' sources, their precision
+near edges and far away, and the speed against magpylib.
 """
 
 from __future__ import annotations

@@ -1,43 +1,18 @@
 """Soft-sticker mechanics: force from compression, hysteresis, and the deformed sticker.
 
-The model (all SI; constants below, each with its reason)
----------------------------------------------------------
-The sticker is cast Ecoflex 00-30 with 1:1 (by weight) NdFeB powder, degassed for only
-3 minutes. We treat it as a *porous* elastomer composite:
+The sticker is a porous elastomer composite (Ecoflex 00-30 with NdFeB powder) in settled
+slices that act in series: one stress, each slice its own strain, the particle-poor face
+softest. :class:`StickerMechanics` gives the force (N) on a pad compressing it by ``delta``
+(m): an exponential backbone calibrated to 20 N at half the thickness of the paper's
+T = 2 mm, R = 10 mm disc under a Franka pad, times a rate-independent hysteresis element,
+plus a small viscoelastic overstress; :meth:`StickerMechanics.step` advances that history.
+:func:`deformed_disc` and :func:`squeezed_ring` give the magnets of a pressed disc and of a
+ring squeezed round a tube: a slice under the pad thins by its own strain and keeps its
+particles (moment conserved), unless a fraction ``lateral_flow`` bulges out at the rim.
+All SI (m, N, Pa, T, s); each constant below carries its reason.
 
-* Backbone (long-time, equilibrium) nominal stress of one layer at compressive strain
-  ``eps = delta / T``::
-
-      sigma(eps) = E0 * k * eps_s * (exp(eps / eps_s) - 1)
-
-  small-strain modulus ``E0 * k``, tangent stiffness growing as ``exp(eps / eps_s)``
-  (pores closing, then the nearly incompressible solid locking), so force flattens
-  the signal above about 20 N. ``E0`` is the Gibson-Ashby modulus of a foam of solid
-  modulus 100 kPa (the paper's Ecoflex figure) and porosity 0.5: ``(1 - 0.5)**2 *
-  100 kPa = 25 kPa``. ``eps_s`` is then calibrated so a T = 2 mm, R = 10 mm disc under
-  a Franka pad gives 20 N at 1 mm (half its thickness), as on the paper's force stand.
-* Settling: particles sink while curing, so the particle volume fraction falls
-  linearly through the thickness, ``phi = phi0 * (1 + s * (1 - 2 zeta))`` (``zeta`` = 0
-  at the dense face, ``s`` = ``settling``). Each of ``n_layers`` slices has a modulus
-  scaled by the Guth-Gold factor ``1 + 2.5 phi + 14.1 phi**2`` (relative to the mean)
-  and a magnetization scaled by ``phi / phi0``. The slices act in series: one stress,
-  each slice its own strain, so the soft, particle-poor face compresses first.
-* Hysteresis: a rate-independent Dahl element multiplies the backbone,
-  ``F = F_e * (1 + h * z)``, ``dz = (sign(d delta) - z) * |d delta| / (c * T)``:
-  loading runs ``h`` above the backbone, unloading ``h`` below, and the branch
-  switches over a travel of about ``c * T``. Plus a small quasi-linear viscoelastic
-  overstress with a broad (log-spaced) relaxation spectrum, so speeds of 25 to
-  100 mm/min give nearly the same loop, as the paper saw.
-
-Geometry under compression (``deformed_disc``)
-----------------------------------------------
-The region under the pad (an equivalent-area circle) gets thinner layer by layer. A
-porous composite loses volume as its pores close; the particles stay where they are,
-so a thinner slice is denser in magnetization (moment conserved). A fraction
-``lateral_flow`` of the lost volume instead flows out and bulges at the rim, carrying
-its particles. The paper's observation (the fingertip signal *rises* with compression
-for T = 2 mm) requires ``lateral_flow`` near 0: with 10 % flow the rim bulge already
-makes the T = 2 mm signal fall (tests/test_mechanics.py shows both).
+See docs/notes/2026-12-14-contact-mechanics.md for the model's equations and why, and
+docs/notes/2026-12-14-force-stand.md for what it gives on the simulated force stand.
 """
 
 from __future__ import annotations
@@ -50,7 +25,7 @@ from scipy.optimize import brentq
 from ..errors import ConfigError
 
 SOLID_MODULUS = 100e3  #: Ecoflex 00-30 Young's modulus, Pa (paper)
-POROSITY = 0.5  #: void fraction of the cast composite (inferred; see module docstring)
+POROSITY = 0.5  #: void fraction of the cast composite (inferred; docs/notes/2026-12-14-contact-mechanics.md)
 MODULUS = SOLID_MODULUS * (1.0 - POROSITY) ** 2  #: small-strain modulus E0, Pa (Gibson-Ashby)
 STIFFENING_STRAIN = 0.1861  #: eps_s, calibrated: 20 N at 1 mm for the T = 2, R = 10 mm disc
 PARTICLE_FRACTION = 0.123  #: NdFeB volume fraction at 1:1 by weight (7.6 vs 1.07 g/cm^3)

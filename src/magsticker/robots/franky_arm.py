@@ -1,20 +1,18 @@
 """Franka Research 3 (and franky-sim) through franky-control.
 
-`FrankyArm` moves the fingertip pad in straight lines with franky's
-``CartesianMotion`` and streams the measured pose into a ring buffer stamped with
-``time.monotonic()``, the clock the serial magnetometer stamps its samples with, so
-`scan.record_scan` can pair them. `FrankyGripper` drives the Franka hand.
+`FrankyArm` moves the fingertip pad in straight lines with franky's ``CartesianMotion``
+and streams the measured pose into a ring buffer stamped with ``time.monotonic()``, the
+clock the serial magnetometer stamps its samples with, so `localize.scan.record_scan` can
+pair them. `FrankyGripper` drives the Franka hand.
 
-Speeds only go down the layers. franky scales the robot's own limits (FR3: 1.7 m/s
-per translational axis) by a global ``relative_dynamics`` factor (default 0.05, so at
-most 85 mm/s per axis, 0.65 m/s^2); each motion multiplies that by its own factor
-<= 1, computed so the pad's speed along the line does not exceed the (already capped)
-``LinearMotion.speed``. franky limits each axis separately and keeps them in phase,
-so a move along a diagonal is scaled by its largest component.
-
-franky's own reactions fire on force and time only. To stop on a magnetometer
-condition, :meth:`FrankyArm.move_until` starts an asynchronous move and replaces it
-with a ``CartesianStopMotion`` (a jerk-limited stop) when the condition turns true.
+Speeds only go down the layers: franky scales the robot's own limits (FR3: 1.7 m/s per
+translational axis) by a global ``relative_dynamics`` (default 0.05: at most 85 mm/s per
+axis, 0.65 m/s^2), and each motion multiplies that by its own factor <= 1, chosen so the
+pad's speed along the line does not exceed the (already capped) ``LinearMotion.speed``;
+franky limits each axis separately, so a diagonal is scaled by its largest component.
+:meth:`FrankyArm.move_until` stops on a magnetometer condition by replacing an
+asynchronous move with a jerk-limited ``CartesianStopMotion`` (franky's own reactions
+fire on force and time only). See docs/robots.md for set-up and the first moves.
 """
 
 from __future__ import annotations

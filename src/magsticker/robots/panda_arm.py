@@ -2,19 +2,17 @@
 
 franky-control's wheels bundle libfranka 0.21, which speaks only to an FR3; a Panda on
 firmware 4.x needs libfranka 0.9/0.10, which panda-python bundles. `PandaArm` has the
-same interface and the same safety as `FrankyArm`:
-
-- every motion passes :meth:`MotionLimits.check` first;
-- a straight pad move becomes a panda-python ``CartesianTrajectory`` of the hand TCP
-  (``pad @ tool^-1``) whose speed factor is chosen from the planned profile so that
-  the pad's peak speed is the motion's speed (:func:`plan_linear`, testable offline);
-  the global ``speed_factor`` caps it, so each layer can only slow the motion;
-- the trajectory is tracked by panda-python's Cartesian impedance controller from a
-  motion thread, which :meth:`PandaArm.stop` ends by freezing the reference where it is;
-- the measured pose streams into the same monotonic-stamped ring as `FrankyArm`'s.
+same interface and the same safety as `FrankyArm`: every motion passes
+:meth:`MotionLimits.check` first; a straight pad move becomes a panda-python
+``CartesianTrajectory`` of the hand TCP (``pad @ tool^-1``) whose speed factor is chosen
+from the planned profile so that the pad's peak speed is the motion's speed
+(:func:`plan_linear`, testable offline), capped by the global ``speed_factor``; it is
+tracked by panda-python's Cartesian impedance controller from a motion thread, which
+:meth:`PandaArm.stop` ends by freezing the reference where it is; the measured pose
+streams into the same monotonic-stamped ring as `FrankyArm`'s.
 
 Without a Panda this module can plan and check but not move: connecting raises
-:class:`RobotError` (``Connection to FCI refused`` when nothing answers).
+:class:`RobotError` (``Connection to FCI refused`` when nothing answers). See docs/robots.md.
 """
 
 from __future__ import annotations

@@ -80,7 +80,7 @@ def facing_rotation(normal) -> np.ndarray:
 
     That is the pad facing a sticker face whose outward normal is ``normal``. The pad's
     x axis is the base x axis projected onto the face (the base y axis where x is
-    parallel to the normal), like the sticker frame's u axis of DESIGN.md.
+    parallel to the normal), like the sticker frame's u axis (docs/scenes.md).
     """
     n = np.asarray(normal, float)
     n = n / np.linalg.norm(n)

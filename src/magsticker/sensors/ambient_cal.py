@@ -1,9 +1,8 @@
-"""Earth-field removal with a reference chip, as in the authors' setup (PHYSICS.md).
+"""Earth-field removal with a reference chip, as in the authors' setup.
 
-A second MLX90393 on the fingertip board, away from the pad, sees the ambient field
-(Earth, the arm's steel) but hardly the sticker. From a free-motion sweep (the arm or a
-hand turns the fingertip through many orientations for about 45 s, far from any
-sticker):
+A second MLX90393 on the fingertip board, away from the pad, sees the ambient field (Earth,
+the arm's steel) but hardly the sticker. From a free-motion sweep (the fingertip turned
+through many orientations for about 45 s, far from any sticker):
 
 1. hard-iron offsets ``(max + min) / 2`` and per-axis scales ``mean(half range) /
    half range`` for each chip, so each reads a sphere about zero;
@@ -12,8 +11,8 @@ sticker):
 3. ``signal = calibrated fingertip - map(calibrated reference)``: what the sticker adds.
 
 `AmbientCalibration` is saved as versioned JSON (uT at the edge), refused with a
-`CalibrationError` naming the file and key when corrupt; `CalibratedMagnetometer` wraps
-any `Magnetometer` so every sample's field is the signal.
+`CalibrationError` naming the file and key when corrupt; `CalibratedMagnetometer` wraps any
+`Magnetometer` so every sample's field is the signal. Figures: docs/notes/2026-12-14-serial.md.
 """
 
 from __future__ import annotations

@@ -8,7 +8,8 @@ it plus the offset between the two clocks. Mapping a device stamp through that r
 minimum removes the varying part (the jitter), and subtracting half the known conversion
 time puts the stamp at the middle of the conversion, when the field was sensed. What is
 left is the smallest transport delay (a fraction of a millisecond on USB). A window of a
-couple of seconds follows the slow drift between the two crystals.
+couple of seconds follows the slow drift between the two crystals. The pairing errors it
+leaves: docs/notes/2026-12-14-live-simulation.md.
 """
 
 from __future__ import annotations

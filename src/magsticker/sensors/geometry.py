@@ -5,9 +5,10 @@ The chip's frame: origin at the Hall plate, z axis pointing *into* the finger
 choice a sticker whose magnetization points out of its face toward the pad
 reads a positive Bz, as in the paper.
 
-The truth (sensors/mlx90393 imperfections: mounting offset, tilt) lives in the
-simulation; a fingertip calibration (calibrate/) measures it and gives a
-`FingertipGeometry` with those corrections, which every estimator applies.
+The truth (the chip's real mounting offset and tilt, the scene's
+``[sensor.imperfection]``) lives in the simulation; a fingertip calibration
+(``magsticker.calibrate.fingertip``) measures it and gives a `FingertipGeometry` with
+those corrections, which every estimator applies.
 """
 
 from __future__ import annotations

@@ -1,8 +1,10 @@
 """The Melexis MLX90393 as a model: settings, LSB, range, conversion time, noise.
 
-Numbers from the datasheet as quoted by public drivers (PHYSICS.md "The sensor").
-Used by the simulated magnetometer (quantization, saturation, timing, noise), by the
-register-level emulator, and by every backend that turns raw counts into tesla.
+Numbers from the datasheet as public drivers quote it (its sensitivity table at HALLCONF
+0xC, its conversion-time formula and table, its noise figures at OSR 0 DIG_FILT 6 and
+OSR 3 DIG_FILT 7). Used by the simulated magnetometer (quantization, saturation, timing,
+noise), by the register-level emulator, and by every backend that turns raw counts into
+tesla.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ _TCONV_OVERHEAD_MS = 0.3
 
 def conversion_time_ms(df: int, osr: int, osr2: int = 0, axes: int = 3, temperature: bool = True) -> float:
     """XYZ(+T) conversion time, ms: 3*(0.067 + (2 + 2^DF) * 2^OSR * 0.064) + 2^OSR2 * 0.192
-    plus a 0.3 ms overhead (PHYSICS.md; matches the datasheet table to 0.01 ms)."""
+    plus a 0.3 ms overhead (the datasheet's formula; with it, the datasheet's table to 0.01 ms)."""
     t = axes * (0.067 + (2 + 2**df) * 2**osr * 0.064) + _TCONV_OVERHEAD_MS
     if temperature:
         t += 2**osr2 * 0.192

@@ -7,12 +7,10 @@ from the scene's seed and lives here; the estimators only see the `Arm` and
 `Magnetometer` interfaces and the scene's nominal description.
 
 The pad touches too: where its true surface goes below a disc sticker's true face, the
-sticker is compressed by that much, and its field is the force stand's compressed disc
-(world/force_stand.py: each settling slice thins by its own strain, keeping its
-particles; clumps under the pad move with their slice). As on the stand, the pad is taken
-centred on the disc and parallel to its face (a touch within a few mm of the centre); the
-kinematic arm is not stopped by the sticker (a position-controlled arm presses on, and
-reports where it is). Rings and rectangles are not compressed here.
+sticker is compressed by that much and its field is the pressed disc of
+``physics.compression`` (the pad taken centred on the disc and parallel to its face; the
+kinematic arm is not stopped by it). Rings and rectangles are not compressed here. See
+docs/notes/2026-12-17-registration-touch.md.
 """
 
 from __future__ import annotations

@@ -1,38 +1,17 @@
 """The paper's force stand (Section V.A, Figure 2A) in simulation: a simulated Instron.
 
-A disc sticker lies on the bottom plate; the fingertip (an MLX90393 ``depth`` inside
-the pad) is on the top plate, which moves straight down at a set speed (the paper's 25,
-50, 75, 100 mm/min) from a start gap to a compression and back. The stand records
-the crosshead position, the load cell's force and the chip's readings.
+A disc sticker lies on the bottom plate; the fingertip (an MLX90393 ``depth`` inside the
+pad) is on the top plate, which moves straight down at a set speed (the paper's 25, 50,
+75, 100 mm/min) from a start gap to a compression and back. The stand records the
+crosshead position, the load cell's force (white noise of ``load_cell_noise`` N) and the
+chip's readings, each paired with the crosshead at the chip's own measurement time.
 
 Stand frame: origin at the centre of the sticker's undeformed top face, z up (the
-sticker's magnetization direction). ``gap`` is the pad surface's height above that
-face; a negative gap is a compression ``delta = -gap``.
-
-What is simulated, and how
---------------------------
-* The sticker is the scene's sticker as :func:`world.truth.make_sticker_truth` draws
-  it (remanence spread, settling gradient, clumps, from the scene's seed: the same
-  sticker the fast world holds), laid flat on the plate: its placement tilt and offset
-  belong to an object, not to a stand, so they are dropped.
-* Before contact the field is that truth field, exactly.
-* In contact the pad compresses the sticker by ``delta``; the force comes from
-  :class:`physics.mechanics.StickerMechanics` (stateful: hysteresis and relaxation),
-  stepped at every chip sample, built with the same settling gradient and dense face
-  as the truth sticker and with its modulus scaled by the sticker's Young's modulus.
-  The field comes from :func:`physics.mechanics.deformed_disc`, whose slices are the
-  truth's settling layers (same count, same magnetization profile, checked): each
-  slice thins by its own strain, keeping its particles (moment conserved). Clumps move
-  with the slice that holds them: a clump under the pad keeps its place within its
-  slice's thickness (its height is scaled with the slice's strain), its lateral
-  position and its moment; a clump outside the pad does not move.
-* The fingertip is the scene's: its chip's mounting offset, tilt, gain and cross-axis
-  errors are the fast world's draws; its settings, noise and quantization are those of
-  :class:`sensors.simulated.SimulatedMagnetometer`; the scene's ambient field is added.
-  Each reading is paired with the crosshead at the chip's own measurement time (the
-  stand and the chip share a trigger, as in a careful bench set-up); USB latency does
-  not shift the pairing.
-* The load cell reads the force with white noise of ``load_cell_noise`` N.
+sticker's magnetization direction). ``gap`` is the pad surface's height above that face;
+a negative gap is a compression ``delta = -gap``. The sticker (laid flat), the chip and
+the ambient are the fast world's truth for the scene; in contact the force comes from
+``physics.mechanics.StickerMechanics`` (with its history) and the field from the pressed
+disc of ``physics.compression``. See docs/notes/2026-12-14-force-stand.md.
 """
 
 from __future__ import annotations

@@ -6,14 +6,12 @@ between them is a :class:`FingerLoad`: it says at which width the fingers first 
 it and what force it pushes back with as they squeeze further (the world's object and
 sticker mechanics). The fingers stop where that force reaches their force cap:
 ``max_force`` for a plain :meth:`move` (the hand is blocked), the grasp force for
-:meth:`grasp`.
+:meth:`grasp`; a grasp ends at the commanded force or at ``force_floor``, whichever is
+larger (the Franka hand cannot feel forces below about 20 N).
 
 Time only passes when someone waits on the clock (a blocking move, a magnetometer
 read); every query first integrates the fingers and their load up to the clock's now,
 so a continuous closing read sample by sample sees the fingers where they are.
-
-The Franka hand cannot feel forces below about 20 N (PHYSICS.md): its grasp ends at the
-commanded force or at ``force_floor``, whichever is larger.
 """
 
 from __future__ import annotations
@@ -34,7 +32,7 @@ from ..robots.base import Gripper
 #: glass bottle +1.31 mm wider with the magnetic stop than at 20 N; a rigid bottle cannot
 #: give that unless something besides the sticker yields by a few tenths of a millimetre.
 #: The value is chosen on one figure only, the key's (+1.03 mm): our sticker alone
-#: accounts for +0.62 mm there (a rigid hand, `docs/benchmarks/grasp.md`), the rest,
+#: accounts for +0.62 mm there (a rigid hand, docs/notes/2026-12-16-grasp-fitted-kink-and-long-plan.md), the rest,
 #: about 0.4 mm over the ~17 N between the stop and the 20 N grasp, gives 43 N/mm. The
 #: glass bottle and the squeeze bottle are then predictions, not fits. On a real hand it
 #: is measured by grasping a rigid block at 20 N and at 70 N: the width difference over

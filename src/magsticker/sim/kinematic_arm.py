@@ -1,7 +1,7 @@
 """A kinematic arm for the fast simulated world: straight lines, no physics engine.
 
 It reports the pose it believes it has (what a real arm's encoders and kinematics
-say); the world (world/fast.py) maps that to the true pose through the arm's errors.
+say); the world (``sim.fast_world``) maps that to the true pose through the arm's errors.
 Time is a :class:`~magsticker.clock.SimClock`: a move takes no computer time, and
 asynchronous moves progress as the clock advances (when anyone waits, or reads the
 simulated magnetometer).

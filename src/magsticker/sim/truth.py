@@ -1,11 +1,12 @@
 """The simulation's truth: imperfect stickers as superpositions of simple magnets.
 
-A real sticker is not a uniform magnet (PHYSICS.md): particles settle while it cures
-(one face denser), remanence varies from sticker to sticker, particles clump, and it
-sits on its object a little tilted and off the spot its user measured. Its truth field
-here is a superposition of thin layers (with a magnetization gradient through the
-thickness) and small clumps (point dipoles), so an estimator that assumes the ideal
-uniform magnet sees a realistic model mismatch. No estimator may import this module.
+A real sticker is not a uniform magnet: particles settle while it cures (one face
+denser), remanence varies from sticker to sticker, particles clump, and it sits on its
+object a little tilted and off the spot its user measured (the scene's
+``[sticker.imperfection]``, docs/scenes.md). Its truth field here is a superposition of
+thin layers (with a magnetization gradient through the thickness) and small clumps (point
+dipoles), so an estimator that assumes the ideal uniform magnet sees a realistic model
+mismatch. No estimator may import this module.
 """
 
 from __future__ import annotations

@@ -2,7 +2,9 @@
 
 Human units at the edge (mm, uT, N, degrees, s, Hz, kPa), converted here, once, to SI.
 Unknown keys, wrong types and impossible values are refused with the file, the key
-and what is allowed (:class:`magsticker.errors.SceneError`). See DESIGN.md.
+and what is allowed (:class:`magsticker.errors.SceneError`). The ``imperfection`` tables
+parse into ``Scene.imperfections`` (the simulated truth, for ``magsticker.sim`` only).
+Every key with its unit, default and allowed range: docs/scenes.md.
 """
 
 from __future__ import annotations

@@ -4,7 +4,8 @@ A ``StickerSpec`` holds nothing of a simulated rig's truth (that is the scene fi
 ``[sticker.imperfection]``, read only by ``magsticker.sim``). SI units: m, T, rad, Pa.
 The sticker frame (u, v, n): n is the outward normal of the face the sensor approaches
 (the magnetization direction), u and v span the face; for a rectangle u runs along its
-length, otherwise u is the base x axis projected onto the face (y where x is parallel to n).
+length, for a ring around a tube u is the tube's axis, otherwise u is the base x axis
+projected onto the face (y where x is parallel to n). See docs/scenes.md.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """A register-level emulator of the Melexis MLX90393 and an emulated I2C bus.
 
-`MLX90393Emulator` speaks the chip's I2C command set byte for byte (PHYSICS.md "The
-sensor"): a command byte ``0bCCCCzyxt``, then a reply that starts with the status byte
+`MLX90393Emulator` speaks the chip's I2C command set byte for byte, as the datasheet
+gives it: a command byte ``0bCCCCzyxt``, then a reply that starts with the status byte
 (BURST, WOC, SM, ERROR, SED, RS, D1, D0) and, for RR and RM, big-endian 16-bit words
 (RM: T, X, Y, Z, only those selected). It keeps the chip's 64-word register file, takes
 the conversion time from :func:`magsticker.sensors.mlx90393.conversion_time_ms`, and

@@ -11,7 +11,7 @@ something deflects it by the joint servo's compliance.
 
 Time passes only as the physics steps: a synchronous move steps until the motion
 ends; an asynchronous one returns at once and time advances in :meth:`wait` or
-``world.step``.
+``world.step``. Speed: docs/notes/2026-12-14-mujoco-speed.md.
 """
 
 from __future__ import annotations

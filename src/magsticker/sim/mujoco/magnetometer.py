@@ -1,28 +1,18 @@
 """The fingertip MLX90393 in the MuJoCo world: a `Magnetometer` on the world's own time.
 
 At each of the chip's measurement times (the scene's rate, a random phase quantized to
-the 1 ms physics step) a post-step hook of the world computes the true field at the
-chip, in the chip frame:
+the 1 ms physics step) a post-step hook of the world computes the true field at the chip,
+in the chip frame: every sticker's truth field (drawn as in ``sim.truth``, following its
+body wherever the physics moves it), the change its compression makes (a disc, a flat
+ring or a rect pressed thinner with its moment kept; the pipette's sleeve squeezed round
+its bulb by ``squeezed_ring`` and indented under the pad by ``sleeve_indent``), the
+ambient field, and the chip as built (mounting offset and tilt, gain and cross-axis errors).
 
-- every sticker's truth field (imperfect stickers drawn like ``world.truth.make_sticker_truth``,
-  built once in the sticker's own frame and evaluated there at the chip's position, so
-  they follow their bodies wherever the physics moves them);
-- the change its compression makes (a disc: ``physics.mechanics.deformed_disc`` minus the
-  undeformed one; a flat ring or a rect: the same porous model on the whole face, thinner
-  and denser with its moment kept; the pipette's sleeve: ``squeezed_ring``, its joint
-  being the bulb, flattened by delta against the far finger, and the joint's force
-  indenting the sleeve's soft wall under the pad by ``sleeve_indent``, so the chip sits
-  that much deeper than the MuJoCo pad; its squeeze faces the pad because the world keeps
-  the sleeve's site x, the side its joint is pressed from);
-- the ambient field (``world.ambient``: uniform, gradient, drift, the hand's own field);
-- the chip as built: mounting offset and tilt in the fingertip, gain and cross-axis errors.
-
-The stream itself is a `SimulatedMagnetometer` (noise, quantization to counts, visible
-saturation, conversion time, USB latency with jitter) on a clock that *is* the world's
-time: a ``read()`` that waits steps the physics until the next sample arrives. The truth
-comes from the scene and its seed exactly as in `FastWorld` (the same draws in the same
-order), so the same scene means the same fingertip in both worlds. No estimator may
-read ``MujocoMagnetometer.truth``.
+The stream is a `SimulatedMagnetometer` (noise, quantization, saturation, conversion
+time, USB latency with jitter) on a clock that *is* the world's time: a ``read()`` that
+waits steps the physics. The truth comes from the scene and its seed exactly as in
+`FastWorld`, so the same scene means the same fingertip in both worlds. No estimator may
+read ``MujocoMagnetometer.truth``. See docs/notes/2026-12-14-mujoco-speed.md.
 """
 
 from __future__ import annotations

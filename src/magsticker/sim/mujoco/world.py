@@ -12,7 +12,7 @@ field model and the MLX90393 model plug in from outside::
     world.step(1000)
 
 A sticker's pose is its *uncompressed* face (it follows its object); its compression
-is reported beside it (see ``world/mjcf/builder.py`` for the sticker model).
+is reported beside it (see ``sim/mujoco/mjcf/builder.py`` for the sticker model).
 """
 
 from __future__ import annotations
@@ -184,11 +184,12 @@ class MujocoWorld:
 
     def sticker_poses(self, copy: bool = True) -> dict[str, Pose]:
         """Each sticker's uncompressed face: centre, z the outward normal; x the length
-        axis for a rect, else the face's u axis of DESIGN.md (base x projected on the face,
-        base y where x is parallel to the normal). A sleeve (the pipette's) keeps its site's
-        x, the side its joint is pressed from, so its squeezed shape faces the pad. Cached while no sticker site has moved by
-        more than ``POSE_CACHE_TOL``. ``copy=False`` returns the cached dict itself (read it,
-        do not change it: the sensor's per-sample path)."""
+        axis for a rect, else the sticker frame's u axis (docs/scenes.md: base x projected
+        on the face, base y where x is parallel to the normal). A sleeve (the pipette's)
+        keeps its site's x, the side its joint is pressed from, so its squeezed shape faces
+        the pad. Cached while no sticker site has moved by more than ``POSE_CACHE_TOL``.
+        ``copy=False`` returns the cached dict itself (read it, do not change it: the
+        sensor's per-sample path)."""
         d = self.data
         raw = np.concatenate([d.site_xpos[self._sticker_site], d.site_xmat[self._sticker_site]], axis=1)
         if self._pose_cache is not None and np.abs(raw - self._pose_cache[0]).max() < POSE_CACHE_TOL:

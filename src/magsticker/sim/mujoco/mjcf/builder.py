@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-STICKER_YOUNGS_MODULUS = 100e3  #: Pa, Ecoflex 00-30 with NdFeB powder (PHYSICS.md)
+STICKER_YOUNGS_MODULUS = 100e3  #: Pa, Ecoflex 00-30 with NdFeB powder (the paper's figure)
 STICKER_DENSITY = 2200.0  #: kg/m^3, silicone and NdFeB powder 1:1 by weight
 STICKER_DAMPING_TIME = 0.02  #: s, viscous time constant (damping = stiffness * this)
 STICKER_ARMATURE = 0.02  #: kg on the compression joint, keeps the stiff spring stable at 1 ms steps

@@ -232,7 +232,7 @@ def _drawer(box, i, hx, inner_hy, z0, rng, shell, init) -> StickerSpec:
 
 #: m, how far the pad can flatten the bulb under the sleeve (the sleeve's box then stops 0.5 mm
 #: short of the 3 mm core). It was 1.3 mm while the sensor's squeezed ring read mT past 1.4 mm
-#: (a field-model bug, fixed in world/mujoco_sensor.py): a 13 mm bulb gives far more.
+#: (a field-model bug, fixed in sim/mujoco/magnetometer.py): a 13 mm bulb gives far more.
 PIPETTE_TRAVEL = 0.003
 PIPETTE_STIFFNESS = 1500.0  #: N/m, the plastic tube's wall under the pad (about 1.5 N per mm)
 
