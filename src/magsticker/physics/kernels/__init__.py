@@ -9,7 +9,7 @@ frame (origin at the body centre, cylinder axis z, magnetization +z for discs an
 A ``*_pose`` kernel (``posed``) wants base-frame points, the body centre and the rotation
 from magnet-local to base vectors, and returns base-frame B. Points exactly on an edge,
 where the closed forms diverge, return (0, 0, 0), as magpylib does. Precision near edges
-and far away: docs/notes/2026-12-24-field-kernels.md.
+and far away: docs/notes/2026-12-14-field-kernels.md.
 """
 
 from .cuboid import _cuboid_point, cuboid_B
