@@ -1,6 +1,6 @@
 """How fast the disc field is: our kernel and object API beside magpylib's.
 
-    python -m benchmarks.field [--repeats 5] [--out docs/benchmarks/field.md]
+    python -m benchmarks.field [--repeats 5] [--out REPORT.md]
 
 Every contender evaluates the same posed disc (R = 10 mm, T = 2 mm, tilted,
 off the origin) at the same points, interleaved in one run, so they see the
@@ -187,15 +187,16 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.field", description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="rounds per measurement (best counts)")
     parser.add_argument("--min-time", type=float, default=0.2, help="least duration of one round, s")
-    parser.add_argument("--out", type=Path, default=Path("docs/benchmarks/field.md"), help="Markdown report")
+    parser.add_argument("--out", type=Path, default=None, help="also write the Markdown report here")
     args = parser.parse_args(argv)
     report = run(repeats=args.repeats, min_time=args.min_time)
     command = "python -m benchmarks.field " + " ".join(sys.argv[1:] if argv is None else argv)
     text = format_report(report, command.strip())
     print(text)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
-    print(f"written: {args.out}")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"written: {args.out}")
     return 0
 
 

@@ -4,7 +4,7 @@ For the key, the glass bottle and the squeeze bottle (world/grasp.py), each tria
 once with the magnetic stop (contact/minimum_contact.py, detector chosen by name) and
 once with the 20 N baseline in a fresh world with the same truth and noise seed, lifts,
 and records the final widths, whether the object was held and whether it was crushed.
-Figures in the JSON are means over trials (DESIGN.md "Contact JSON").
+Figures in the JSON are means over trials (docs/json.md, "Contact JSON").
 
 Each trial's object stands off the grasp centre along the closing axis by
 ``world.grasp.placement_offset(seed, trial)`` (uniform in +- ``PLACEMENT_HALF_WIDTH``,

@@ -100,7 +100,7 @@ def _markdown(results: dict, scene: str, trials: int, elapsed: float, model_tria
                      f"{_cell(e['overall'])} | {ratio} | {'-' if mean_axes is None else f'{mean_axes:.2f}'} | "
                      f"{ratio_axes} | {100 * r['success_rate']:.0f} % | {r['motion']['time_s']:.1f} |")
     lines += ["", "Ratio: our overall mean over the paper's (the realism target is 0.5 to 2). `overall` is the",
-              "Euclidean norm over the localized axes (DESIGN.md). The paper's overall column is the mean of",
+              "Euclidean norm over the localized axes (docs/json.md). The paper's overall column is the mean of",
               "its axes, not a norm: its 3D Gauss rows give an overall (0.9, 0.8) below their Y error (1.5,",
               "1.3), which no per-trial Euclidean norm can be (each trial's norm is at least its Y error). So",
               "the like-for-like comparison is the mean of our axes, its ratio in the second ratio column.",
@@ -112,8 +112,8 @@ def _markdown(results: dict, scene: str, trials: int, elapsed: float, model_tria
                   "(`[arm] settle_offset_mm`: a Cartesian impedance controller under an unmodelled load, the",
                   "paper's gravity axis Z being our v). The paper rows end with a commanded move, so it is in",
                   "their error; `model` reports an estimate from measured poses, so it is not in its error",
-                  "(an arm sent to that estimate would land off by it too). docs/benchmarks/localize.md,",
-                  "\"Table I realism\", has the analysis."]
+                  "(an arm sent to that estimate would land off by it too). The analysis:",
+                  "docs/notes/2026-12-16-table1-realism.md."]
     lines += ["", "Realism against the paper's own definition (mean of axes, ratio within 0.5 to 2): met for "
               + (", ".join(verdict["met"]) or "none") + "; not met for " + (", ".join(verdict["not met"]) or "none") + "."]
     return "\n".join(lines) + "\n"
