@@ -108,10 +108,10 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
                              accept_below: float = float("inf")) -> MinimumContact:
     """The paper's minimum contact: close in ``step`` m steps from the current opening,
     watching the signal, until the gradient per step changes a lot or nearly vanishes
-    (``contact.detect.StepGradientDetector``); then open back to that step.
+    (``contact.detectors.StepGradientDetector``); then open back to that step.
 
-    The channel is oriented so the approach raises it (a disc's Bz rises as the chip
-    nears it; a ring's may fall), from the first two steps.
+    The approach may raise the channel or lower it (a disc's Bz rises as the chip nears
+    it; a ring's may fall): both orientations are watched and the one that fires is believed.
 
     Args:
         min_width: the opening below which no contact means no object, m.
@@ -124,25 +124,9 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
         EstimateError: no contact down to ``min_width`` (status "not_found").
     """
     base = channel or Channel.bz()
-    w = gripper.width()
-    first = read_n(mag, gripper, trace, samples)
-    x0 = np.array([base(s.field) for s in first])
-    noise = noise_sd(x0, order=1, floor=MIN_NOISE_SD, default=MIN_NOISE_SD)  # a still signal
-    gripper.move(w - step, speed)
-    second = read_n(mag, gripper, trace, samples)
-    # the approach may raise the channel or lower it (a ring's falls); far from the sticker the
-    # first steps show only noise, so watch both orientations and believe the one that fires
-    direction = base.values(np.eye(3))  # a projection channel's unit vector
-    dets = {sg: StepGradientDetector(noise, step=step, channel=Channel.projection(
-        sg * direction, f"{'' if sg > 0 else '-'}{base.name}")) for sg in (1.0, -1.0)}
-    for d in dets.values():
-        for s in first:
-            d.update(w, s.field, s.t)
-        for s in second:
-            d.update(gripper.width(), s.field, s.t)
-    sign = 1.0 if mean_of(second, base) >= x0.mean() else -1.0
-    target = w - step
-    pushing = None
+    closing = _first_step(gripper, mag, trace, base, step, speed, samples)
+    target = closing.start_width - step
+    pushing: ContactEvent | None = None
     while True:
         target -= step
         if target < min_width:
@@ -153,18 +137,10 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
         if pushing is not None and width <= accept_below:
             # the pad was already on the sticker; the other finger now meets the object
             trace.mark(got[-1].t, "minimum contact (object width reached while the pad touched)")
-            return MinimumContact(width, mean_of(got, base), noise, sign, pushing)
+            return MinimumContact(width, mean_of(got, base), closing.noise, closing.sign, pushing)
         if pushing is not None:
             continue
-        events = []
-        for s in got + [None]:
-            evs = {sg: (d.update(width, s.field, s.t) if s is not None else d.end_step())  # a stalled step
-                   for sg, d in dets.items()}                                            # is a step too
-            hit = [(sg, e) for sg, e in evs.items() if e is not None]
-            if hit:
-                sign = hit[0][0]
-            events.append(hit[0][1] if hit else None)
-        for s, ev in zip(got + [got[-1]], events):
+        for s, ev in zip(got + [got[-1]], closing.feed_step(width, got)):
             if ev is not None and ev.width > accept_below:
                 trace.mark(s.t, f"flat signal at {ev.width * 1e3:.1f} mm: wider than the object, pushing it")
                 pushing = ev
@@ -173,7 +149,56 @@ def close_to_minimum_contact(gripper: Gripper, mag: Magnetometer, trace: SignalT
                 gripper.move(ev.width, speed)
                 held = read_n(mag, gripper, trace, samples)
                 trace.mark(held[-1].t, f"minimum contact ({ev.rule})")
-                return MinimumContact(gripper.width(), mean_of(held, base), noise, sign, ev)
+                return MinimumContact(gripper.width(), mean_of(held, base), closing.noise, closing.sign, ev)
+
+
+@dataclass
+class _Closing:
+    """The state of a closing: the opening it started from (m), the still signal's noise
+    (T), one step-gradient detector per orientation of the channel, and the orientation
+    believed so far (+1: the approach raises the channel)."""
+
+    start_width: float
+    noise: float
+    detectors: dict[float, StepGradientDetector]
+    sign: float
+
+    def feed_step(self, width: float, got: list[Sample]) -> list[ContactEvent | None]:
+        """Give both detectors one step's samples at ``width`` m, then the step's end (a
+        stalled step is a step too). Returns, per sample and for the end, the event of the
+        first orientation that fired, or None; ``sign`` follows the last that fired."""
+        events: list[ContactEvent | None] = []
+        for s in [*got, None]:
+            fired = {sg: (d.update(width, s.field, s.t) if s is not None else d.end_step())
+                     for sg, d in self.detectors.items()}
+            hit = [(sg, e) for sg, e in fired.items() if e is not None]
+            if hit:
+                self.sign = hit[0][0]
+            events.append(hit[0][1] if hit else None)
+        return events
+
+
+def _first_step(gripper: Gripper, mag: Magnetometer, trace: SignalTrace, base: Channel, step: float,
+                speed: float, samples: int) -> _Closing:
+    """Read the still signal (its noise), close one ``step`` m, and start both orientations'
+    detectors on the two steps. Far from the sticker the first steps show only noise, so
+    the orientation they suggest is a guess that a detector's event overrides."""
+    w = gripper.width()
+    first = read_n(mag, gripper, trace, samples)
+    x0 = np.array([base(s.field) for s in first])
+    noise = noise_sd(x0, order=1, floor=MIN_NOISE_SD, default=MIN_NOISE_SD)  # a still signal
+    gripper.move(w - step, speed)
+    second = read_n(mag, gripper, trace, samples)
+    direction = base.values(np.eye(3))  # a projection channel's unit vector
+    dets = {sg: StepGradientDetector(noise, step=step, channel=Channel.projection(
+        sg * direction, f"{'' if sg > 0 else '-'}{base.name}")) for sg in (1.0, -1.0)}
+    for d in dets.values():
+        for s in first:
+            d.update(w, s.field, s.t)
+        for s in second:
+            d.update(gripper.width(), s.field, s.t)
+    sign = 1.0 if mean_of(second, base) >= x0.mean() else -1.0
+    return _Closing(w, float(noise), dets, sign)
 
 
 def move_in_segments(arm: Arm, target_position, speed: float = 0.03) -> None:
