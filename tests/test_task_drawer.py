@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported: the video renders offscreen
-
 import numpy as np
 import pytest
 
@@ -16,7 +14,9 @@ pytest.importorskip("franky_sim")
 from magsticker.cli import main
 from magsticker.contact.rules import Channel
 from magsticker.errors import ConfigError
-from magsticker.tasks import common, drawer
+from magsticker.repro import demos
+from magsticker.repro.demos import drawer as drawer_demo
+from magsticker.tasks import drawer
 
 UT = 1e-6
 GAP_TOL_MM = 1.0  #: the target: drawer closed to within 1 mm ...
@@ -56,7 +56,7 @@ def test_the_authors_rule_as_written_fires_on_noise_alone_at_the_papers_settings
 
 
 def test_one_trial_closes_the_drawer_without_moving_the_box_and_the_baseline_shoves_it():
-    r = drawer.run_trial(common.trial_seed(1, 0))
+    r = drawer_demo.run_trial(demos.trial_seed(1, 0))
     assert r.status == "ok", r.reason
     assert r.metrics["stopped_on_signal"]
     assert r.metrics["drawer_gap_mm"] <= GAP_TOL_MM
@@ -86,17 +86,17 @@ def test_demo_command_writes_the_demo_json_figure_and_video(tmp_path):
 
 def test_demo_refuses_bad_input_before_any_work(capsys):
     with pytest.raises(ConfigError):
-        common.load("sofa")
+        demos.load("sofa")
     with pytest.raises(ConfigError):
-        common.run_demo(common.load("drawer"), trials=0)
+        demos.run_demo(demos.load("drawer"), trials=0)
     with pytest.raises(ConfigError):
-        common.run_demo(common.load("drawer"), trials=1, video="x.avi")
+        demos.run_demo(demos.load("drawer"), trials=1, video="x.avi")
     assert main(["demo", "drawer", "--trials", "0"]) == 2
     assert "trials" in capsys.readouterr().err
 
 
 def test_runner_summary_and_seeds():
-    assert common.trial_seed(1, 0) == common.trial_seed(1, 0) != common.trial_seed(1, 1)
-    s = common.summarize([{"a_mm": 1.0, "ok": True}, {"a_mm": 3.0, "ok": False}])
+    assert demos.trial_seed(1, 0) == demos.trial_seed(1, 0) != demos.trial_seed(1, 1)
+    s = demos.summarize([{"a_mm": 1.0, "ok": True}, {"a_mm": 3.0, "ok": False}])
     assert s["a_mm"]["mean"] == pytest.approx(2.0) and s["a_mm"]["max"] == 3.0 and s["ok"]["rate"] == 0.5
-    assert set(common.available()) >= {"key", "drawer"}
+    assert set(demos.available()) >= {"key", "drawer"}

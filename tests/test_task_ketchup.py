@@ -38,7 +38,7 @@ def test_an_empty_bottle_dispenses_nothing_and_bad_settings_are_refused():
 def trial():
     pytest.importorskip("mujoco")
     pytest.importorskip("franky_sim")
-    from magsticker.tasks.ketchup import simulate_ketchup
+    from magsticker.repro.demos.ketchup import simulate_ketchup
 
     # the fingertip MLX90393 of world/mujoco_sensor.py; in this trial of `demo ketchup --seed 1`
     # (trial_seed(1, 9)) the bottle slips after its first squeeze and must be regrasped
@@ -49,25 +49,25 @@ def test_a_slipping_bottle_is_regrasped_and_never_dropped(trial, tmp_path):
     """The slip is seen (the signal at the hold falls) and fixed by setting the bottle down,
     re-centring on the sticker and grasping it again; all six squeezes are made and even,
     nothing flows outside them."""
-    assert trial["status"] == "ok", trial["reason"]
-    grams = np.array(trial["dispensed_g"])
+    assert trial.status == "ok", trial.reason
+    grams = np.array(trial.dispensed_g)
     assert len(grams) == 6  # 1 + 2 + 3 squeezes
     assert np.all(np.abs(grams - GRAMS_PER_SQUEEZE) < GRAMS_TOL)
     assert (grams.max() - grams.min()) / grams.mean() <= SPREAD_TARGET  # before and after the regrasp
-    res = trial["result"]
-    assert trial["spilled_before_first_squeeze_g"] < 0.1  # minimum contact holds without squeezing
-    assert trial["outside_squeezes_g"] < OUTSIDE_TOL_G  # nor does the regrasp squeeze any out
-    assert not trial["dropped"]
-    assert trial["regrasps"] >= 1  # the slip was seen (a fall of the signal at the hold) and fixed
+    res = trial.result
+    assert trial.spilled_before_first_squeeze_g < 0.1  # minimum contact holds without squeezing
+    assert trial.outside_squeezes_g < OUTSIDE_TOL_G  # nor does the regrasp squeeze any out
+    assert not trial.dropped
+    assert trial.regrasps >= 1  # the slip was seen (a fall of the signal at the hold) and fixed
     labels = [label for _, label in res.trace.events]
     assert any(x.startswith("slip") for x in labels) and "lifted again" in labels
     assert any(x.startswith("re-centred") for x in labels)
-    assert np.allclose(trial["cup_g"], [grams[0], grams[1:3].sum(), grams[3:].sum()])
-    assert res.contact.width < 0.062 + 0.002  # the other finger met the bottle
-    from magsticker.tasks.grip import plot_trace
+    assert np.allclose(trial.cup_g, [grams[0], grams[1:3].sum(), grams[3:].sum()])
+    assert res.contact is not None and res.contact.width < 0.062 + 0.002  # the other finger met the bottle
+    from magsticker.repro.demos.media import plot_signal_trace
 
     out = tmp_path / "ketchup.png"
-    plot_trace(res.trace, out, "ketchup", [(s.t_start, s.t_end) for s in res.squeezes], "squeeze")
+    plot_signal_trace(res.trace, out, "ketchup", [(s.t_start, s.t_end) for s in res.squeezes], "squeeze")
     assert out.stat().st_size > 10_000
 
 
@@ -83,10 +83,11 @@ def test_slip_rule_fires_on_a_falling_baseline_only():
 
 def test_demo_trial_reports_the_demo_metrics_with_units():
     pytest.importorskip("mujoco")
-    from magsticker.tasks import common, ketchup
+    from magsticker.repro import demos
+    from magsticker.repro.demos import ketchup
 
-    assert common.load("ketchup") is ketchup.TASK
-    r = ketchup.run_trial(common.trial_seed(1, 0))
+    assert demos.load("ketchup") is ketchup.TASK
+    r = ketchup.run_trial(demos.trial_seed(1, 0))
     assert r.status == "ok", r.reason
     assert r.success and r.baseline is None
     assert r.metrics["grams_per_squeeze_g"] == pytest.approx(GRAMS_PER_SQUEEZE, abs=GRAMS_TOL)

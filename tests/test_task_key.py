@@ -9,7 +9,9 @@ pytest.importorskip("mujoco")
 pytest.importorskip("franky_sim")
 
 from magsticker.errors import EstimateError
-from magsticker.tasks import common, key
+from magsticker.repro import demos
+from magsticker.repro.demos import key as key_demo
+from magsticker.tasks import key
 
 RING_TOL_MM = 0.5  #: the ring's centre in the door plane (the keyway's clearance per side)
 GRASP_X_TOL_MM = 0.5  #: the chip across the blade's axis at the grasp (the same clearance)
@@ -21,7 +23,7 @@ UNLOCKED_DEG = 170.0  #: the plug's turn (the key turns 180 degrees; the slot's 
 def test_one_trial_localizes_inserts_and_unlocks_in_the_physics_world():
     """One magnetic run (model on the ring and the disc) of the demo's first trial, scored
     from the simulation's truth."""
-    r = key.run_trial(common.trial_seed(1, 0), baseline=False)
+    r = key_demo.run_trial(demos.trial_seed(1, 0), baseline=False)
     assert r.status == "ok", r.reason
     m = r.metrics
     assert m["ring_error_mm"] < RING_TOL_MM
@@ -35,7 +37,7 @@ def test_one_trial_localizes_inserts_and_unlocks_in_the_physics_world():
 def test_no_ring_in_sight_refuses_and_the_arm_stays_at_the_scan():
     """A lock 'seen' 120 mm from where it is: the ring's localization finds nothing and the
     task refuses (not_found); the arm is not sent anywhere after it."""
-    w, arm, gripper, mag = key.make_world(common.trial_seed(1, 0))
+    w, arm, gripper, mag = key_demo.make_world(demos.trial_seed(1, 0))
     ring = w.sticker_poses()["lock"].position.copy()
     seen = ring + np.array([0.12, 0.0, 0.0])
     gripper.move(key.RING_SCAN_WIDTH, 0.1)
@@ -50,12 +52,13 @@ def test_no_ring_in_sight_refuses_and_the_arm_stays_at_the_scan():
 
 
 def test_vision_errors_are_within_their_stated_ranges_and_seeded():
-    for fn, rng_range in ((key.vision_error, key.VISION_ERROR), (key.lock_vision_error, key.LOCK_VISION_ERROR)):
+    for fn, rng_range in ((key_demo.vision_error, key_demo.VISION_ERROR),
+                          (key_demo.lock_vision_error, key_demo.LOCK_VISION_ERROR)):
         errs = [np.linalg.norm(fn(np.random.default_rng(s))) for s in range(200)]
         assert min(errs) >= rng_range[0] and max(errs) <= rng_range[1]
         a, b = (fn(np.random.default_rng(7)) for _ in range(2))
         assert np.allclose(a, b)
-    assert key.lock_vision_error(np.random.default_rng(3))[1] == 0.0  # in the door plane
+    assert key_demo.lock_vision_error(np.random.default_rng(3))[1] == 0.0  # in the door plane
 
 
 def test_the_axial_view_is_a_rotation_that_hands_the_chips_y_to_the_paper_method_as_bz():

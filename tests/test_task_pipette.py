@@ -59,10 +59,12 @@ def test_pipette_run_in_the_world_draws_up_and_dispenses_without_slipping():
     too-wide minimum contact the pipette slid 17 mm down the fingers and nothing was drawn.)"""
     pytest.importorskip("mujoco")
     pytest.importorskip("franky_sim")
-    from magsticker.tasks import common, pipette
+    from magsticker.repro import demos
+    from magsticker.repro.demos import pipette
+    from magsticker.tasks.pipette import PipetteConfig
 
-    assert common.load("pipette") is pipette.TASK
-    r = pipette.run_trial(common.trial_seed(1, 0), config=pipette.PipetteConfig(sizes=(15e-6, 30e-6), drops=1))
+    assert demos.load("pipette") is pipette.TASK
+    r = pipette.run_trial(demos.trial_seed(1, 0), config=PipetteConfig(sizes=(15e-6, 30e-6), drops=1))
     assert r.status == "ok", r.reason
     m = r.metrics
     assert m["full_squeeze_change_uT"] < -FULL_SQUEEZE_MIN_UT  # it falls, as the paper's ring did

@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from ..repro.demos import Task
 
 NAMES = ("key", "drawer", "ketchup", "pipette", "all")
 
 
-def register(sub) -> None:
+def register(sub: Any) -> None:
+    """Add the ``demo`` command to the subparsers ``sub``."""
     p = sub.add_parser("demo", help="the paper's demonstrations in the MuJoCo world, with and without "
                                     "magnetic feedback")
     p.add_argument("name", choices=NAMES)
@@ -26,21 +32,26 @@ def _video_for(path: str | None, name: str, many: bool) -> str | None:
     return str(p.with_name(f"{p.stem}-{name}{p.suffix}"))
 
 
-def cmd_demo(args) -> int:
-    from ..tasks import common
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Run the demo(s), print their figures, write the JSON where asked; the exit status."""
+    from ..repro import demos
+    from ..repro.demos.media import use_offscreen_gl
     from .main import _progress, _write_json
 
-    names = common.available() if args.name == "all" else [args.name]
-    tasks = [common.load(n) for n in names]  # refuses an unknown or missing task before any work
+    if args.video:
+        use_offscreen_gl()  # before the demo modules import mujoco
+    names = demos.available() if args.name == "all" else [args.name]
+    tasks = [demos.load(n) for n in names]  # refuses an unknown or missing task before any work
     many = args.name == "all"
-    results, rows = [], []
+    results: list[dict] = []
+    rows: list[list[str]] = []
     for task in tasks:
         prog, cb = _progress(f"demo {task.name}")
         with prog:
-            r = common.run_demo(task, trials=args.trials, seed=args.seed, progress=cb,
-                                video=_video_for(args.video, task.name, many), out=args.out)
+            r = demos.run_demo(task, trials=args.trials, seed=args.seed, progress=cb,
+                               video=_video_for(args.video, task.name, many), out=args.out)
         results.append(r)
-        rows.append(common.headline_row(task, r))
+        rows.append(demos.headline_row(task, r))
         if not many:
             _print_one(task, r)
     if many:
@@ -54,21 +65,17 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def _print_one(task, r: dict) -> None:
+def _print_one(task: Task, r: dict) -> None:
+    from ..repro.demos import format_stat
+
     print(f"demo {task.name}: {task.title}")
     print(f"  trials {r['trials']}, seed {r['seed']}, success {100 * r['success_rate']:.0f} % ({task.success_rule})")
     for part in ("metrics", "baseline"):
         for key, m in r[part].items():
-            print(f"  {part:8s} {key:32s} {common_stat(m)}")
+            print(f"  {part:8s} {key:32s} {format_stat(m)}")
     bad = [d for d in r["trials_detail"] if d["status"] != "ok"]
     for d in bad:
         print(f"  trial seed {d['seed']}: {d['status']}: {d['reason']}")
-
-
-def common_stat(m: dict) -> str:
-    from ..tasks.common import _stat
-
-    return _stat(m)
 
 
 def _print_table(rows: list[list[str]]) -> None:

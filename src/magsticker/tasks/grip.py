@@ -18,7 +18,6 @@ from ..errors import EstimateError, SaturationError
 from ..localize.common import move_in_steps, noise_sd
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer, Sample
-from ..units import MM, UT
 
 MIN_NOISE_SD = 0.3e-6  #: T, floor of the noise estimate (quantization of one LSB is 0.24 uT)
 SEGMENT = 0.045  #: m, longest single arm move (the default MotionLimits allow 50 mm)
@@ -33,10 +32,10 @@ class SignalTrace:
         opening at each sample, m. events: (t s, label) in order.
     """
 
-    t: list = field(default_factory=list)
-    fields: list = field(default_factory=list)
-    width: list = field(default_factory=list)
-    events: list = field(default_factory=list)
+    t: list[float] = field(default_factory=list)
+    fields: list[np.ndarray] = field(default_factory=list)
+    width: list[float] = field(default_factory=list)
+    events: list[tuple[float, str]] = field(default_factory=list)
 
     def add(self, s: Sample, width: float) -> None:
         if s.saturated:
@@ -204,43 +203,3 @@ def _first_step(gripper: Gripper, mag: Magnetometer, trace: SignalTrace, base: C
 def move_in_segments(arm: Arm, target_position, speed: float = 0.03) -> None:
     """Move the pad to ``target_position`` (3,) m in straight segments of at most ``SEGMENT``."""
     move_in_steps(arm, target_position, speed, max_step=SEGMENT)
-
-
-def signal_figure(trace: SignalTrace, title: str, events=()):
-    """The demo figure's `common.Trace` of ``trace``: Bx, By, Bz (uT) and the opening (mm)
-    against time from the first sample (s); ``events`` (t s, label) marked."""
-    from .common import Trace
-
-    t, f, w = trace.arrays()
-    t0 = t[0] if len(t) else 0.0
-    return Trace(t - t0, "time, s", {f"B{a}": f[:, k] / UT for k, a in enumerate("xyz")},
-                 {"opening, mm": w / MM}, [(float(te - t0), label) for te, label in events], title)
-
-
-def plot_trace(trace: SignalTrace, path, title: str, spans=(), span_label: str = "") -> None:
-    """PNG of the three field axes (uT) and the gripper opening (mm) against time, with
-    the events as vertical lines and ``spans`` ((t0, t1) s) shaded, like the paper's
-    Figures 6 and 9."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t, f, w = trace.arrays()
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(10, 6), height_ratios=(3, 1))
-    for k, name in enumerate("xyz"):
-        a1.plot(t, f[:, k] * 1e6, lw=0.8, label=f"B{name}")
-    for i, (t0, t1) in enumerate(spans):
-        a1.axvspan(t0, t1, color="tab:red", alpha=0.15, label=span_label if i == 0 else None)
-    for te, label in trace.events:
-        if label.startswith(("minimum contact", "slip", "lifted", "filled")):
-            a1.axvline(te, color="k", lw=0.6, ls=":")
-    a1.set_ylabel("field (uT)")
-    a1.legend(loc="best", fontsize=8)
-    a1.set_title(title)
-    a2.plot(t, w * 1e3, color="k", lw=0.8)
-    a2.set_ylabel("opening (mm)")
-    a2.set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -1,39 +1,17 @@
 """The ketchup task (paper Section VI.A, Figure 6): squeeze a bottle 1, 2 and 3 times
 over three cups, alternating minimum contact and a 20 N grasp.
 
-The robot grasps the soft bottle at minimum contact (closing in 2 mm steps until the
-fingertip signal stops rising with width: the bottle deforms instead of the sticker),
-lifts it, and over each cup squeezes with the gripper's own 20 N grasp for
-``hold_time`` and returns to the minimum-contact opening.
-
-Slip (the paper's downward drift in Fig. 6): the heavy bottle slips and pivots down the
-fingers, moving the sticker off the chip, so the signal at the hold falls. The task
-watches it with a ``contact.rules.ChangeFrom`` rule (falls only: after a 20 N squeeze
-the sticker's own hysteresis and a slight pivot of the bottle raise the baseline a
-little, which is not a slip) against the baseline it took after the last (re)grasp: after
-the lift, before every squeeze and after every squeeze (once the hand is back at the
-hold, before the bottle is carried on). Measured in the MuJoCo world (seed 408484264 of
-``demo ketchup --seed 1``): the slip starts while the fingers return from the squeeze to
-the hold (the bottle tilts 2.6 degrees, the signal falls 45 uT in 0.5 s) and runs away
-during the next carry (7.6 degrees, the sticker 10 mm down the pad, 400 uT under the
-first value); checking only before the next squeeze, as before, found it too late.
-
-A fall of more than ``slip_drop`` triggers a regrasp: set the bottle down (lower it by
-the lift; there is table under every cup here - on hardware give a free spot), open to
-the first grasp's opening, localize the sticker with ``model`` and centre the pad on it
-across its face (the bottle slid in the grasp, so it stands off the hand's axis once set
-down: closing on it there grasped it off its axis and it hung tilted 5 to 6.5 degrees,
-after which a 20 N squeeze gave 10.6 g instead of 4.2), find minimum contact again as the
-first time, close
-``extra_close`` plus ``tighten`` beyond it (the paper's remedy for a heavy
-bottle: "close beyond the minimum contact detection to increase grasp strength"), take a
-new baseline and lift again. After ``max_regrasps`` the task fails; when minimum contact
-is not found again (no bottle in the hand any more) it fails with that reason.
-
-:func:`run_ketchup` is the task on any `Arm`, `Gripper` and `Magnetometer`; it never
-sees the simulation's truth. The grams dispensed are scored from the world's flow
-model by :func:`simulate_ketchup`, which builds the MuJoCo world, runs the task once
-and scores it.
+:func:`run_ketchup`, on any `Arm`, `Gripper` and `Magnetometer`, grasps the soft bottle
+at minimum contact (closing in 2 mm steps until the fingertip signal stops rising with
+width: the bottle deforms instead of the sticker), closes ``extra_close`` beyond it, lifts
+it, and over each cup squeezes with the gripper's own 20 N grasp for ``hold_time`` and
+returns to the hold. A fall of the signal at the hold by more than ``slip_drop`` from the
+baseline taken after the last (re)grasp (checked before and after every squeeze) is a
+slip: the bottle is set down, the sticker localized and the pad centred on it, and the
+bottle grasped again ``tighten`` firmer; after ``max_regrasps`` the task fails. The
+bottle's position comes from vision, the sticker's description from the config; the task
+never sees the simulation. Why slip is watched this way, and the measurements behind
+the settings: docs/notes/design-tasks.md.
 """
 
 from __future__ import annotations
@@ -44,9 +22,11 @@ import numpy as np
 
 from ..contact.rules import ChangeFrom, Channel
 from ..errors import ConfigError, EstimateError, MagstickerError
-from ..robots.base import Arm, Gripper
+from ..localize.model import ModelLocalizer
+from ..robots.base import Arm, Gripper, LinearMotion
+from ..robots.pose import Pose
 from ..sensors.base import Magnetometer
-from .common import Task, TrialResult
+from ..spec.sticker import StickerSpec
 from .grip import (
     MinimumContact,
     SignalTrace,
@@ -55,7 +35,6 @@ from .grip import (
     move_in_segments,
     read_for,
     read_n,
-    signal_figure,
 )
 
 
@@ -88,7 +67,7 @@ class KetchupConfig:
             as its user knows it (m, m, T).
     """
 
-    squeezes: tuple = (1, 2, 3)
+    squeezes: tuple[int, ...] = (1, 2, 3)
     squeeze_force: float = 20.0
     squeeze_speed: float = 0.05
     squeeze_depth: float = 0.008
@@ -110,7 +89,7 @@ class KetchupConfig:
     sticker_thickness: float = 0.002
     sticker_remanence: float = 4000e-6
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not self.squeezes or any(int(n) < 1 for n in self.squeezes):
             raise ConfigError(f"KetchupConfig.squeezes must be positive counts; got {self.squeezes}")
         for name in ("squeeze_force", "hold_time", "step", "speed", "slip_drop", "tighten"):
@@ -132,19 +111,35 @@ class Squeeze:
 
 @dataclass
 class KetchupResult:
-    """What the task did. status "ok" or "failed" (with reason)."""
+    """What the task did.
+
+    Attributes:
+        status: "ok" or "failed" (then ``reason`` says why).
+        contact: the last minimum contact (None until the first grasp found it).
+        hold_width: the opening the bottle is held at, m.
+        squeezes: the squeezes made, in order.
+        regrasps: (t s, baseline change T) of each slip that triggered a regrasp.
+        open_width: the opening the first grasp closed from, m.
+        trace: everything the task read.
+    """
 
     status: str = "ok"
     reason: str = ""
     contact: MinimumContact | None = None
     hold_width: float = float("nan")
-    squeezes: list = field(default_factory=list)
-    regrasps: list = field(default_factory=list)  #: (t s, baseline change T) that triggered each
-    open_width: float = float("nan")  #: the opening the first grasp closed from, m
+    squeezes: list[Squeeze] = field(default_factory=list)
+    regrasps: list[tuple[float, float]] = field(default_factory=list)
+    open_width: float = float("nan")
     trace: SignalTrace = field(default_factory=SignalTrace)
 
+    def contact_width(self) -> float:
+        """The opening at the last minimum contact, m (the grasp found it before any use)."""
+        if self.contact is None:
+            raise EstimateError("not_found", "no minimum contact yet")
+        return self.contact.width
 
-def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups, bottle_xy,
+
+def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups: np.ndarray, bottle_xy: np.ndarray,
                 config: KetchupConfig | None = None, channel: Channel | None = None) -> KetchupResult:
     """Grasp the bottle at minimum contact, lift it, and squeeze over each cup.
 
@@ -190,19 +185,20 @@ def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups, bottle_xy,
     return res
 
 
-def _grasp(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch) -> float:
+def _grasp(res: KetchupResult, gripper: Gripper, mag: Magnetometer, cfg: KetchupConfig, ch: Channel) -> float:
     """Close to minimum contact from the current opening, then ``extra_close`` beyond it
     (plus ``tighten`` on a regrasp). Returns the baseline there, T."""
     tr = res.trace
     res.contact = close_to_minimum_contact(gripper, mag, tr, min_width=cfg.min_width, step=cfg.step,
                                            speed=cfg.speed, channel=ch,
                                            accept_below=cfg.bottle_width + cfg.width_margin)
-    res.hold_width = res.contact.width - cfg.extra_close - (cfg.tighten if res.regrasps else 0.0)
+    res.hold_width = res.contact_width() - cfg.extra_close - (cfg.tighten if res.regrasps else 0.0)
     gripper.move(res.hold_width, cfg.speed)
     return mean_of(read_n(mag, gripper, tr, 20), ch)
 
 
-def _check_slip(res: KetchupResult, arm, gripper, mag, cfg: KetchupConfig, ch, baseline: float) -> float:
+def _check_slip(res: KetchupResult, arm: Arm, gripper: Gripper, mag: Magnetometer, cfg: KetchupConfig,
+                ch: Channel, baseline: float) -> float:
     """Compare the signal at the hold with ``baseline``; on a slip, regrasp. Returns the
     baseline to use next, T."""
     tr = res.trace
@@ -228,20 +224,15 @@ def _check_slip(res: KetchupResult, arm, gripper, mag, cfg: KetchupConfig, ch, b
     return mean_of(read_n(mag, gripper, tr, 20), ch)
 
 
-def _recentre(res: KetchupResult, arm, mag, cfg: KetchupConfig) -> None:
+def _recentre(res: KetchupResult, arm: Arm, mag: Magnetometer, cfg: KetchupConfig) -> None:
     """Localize the sticker (``model``) from the open hand and centre the pad on it across
     its face, at the same standoff: a bottle that slid in the grasp stands off the hand's
     axis once set down, and closing on it there grasps it off its axis (measured: it then
     hangs tilted 5 to 6.5 degrees). Raises EstimateError when the localization is not ok
     (no move is made on it)."""
-    from ..localize.model import ModelLocalizer
-    from ..robots.base import LinearMotion
-    from ..robots.pose import Pose
-    from ..spec.sticker import StickerSpec
-
     pose = arm.pose()
     n = pose.rotation[:, 2]  # the pad's outward normal, toward the sticker
-    guess = pose.position + n * (res.open_width - res.contact.width) / 2
+    guess = pose.position + n * (res.open_width - res.contact_width()) / 2
     spec = StickerSpec(name="ketchup", shape="disc", radius=cfg.sticker_radius, thickness=cfg.sticker_thickness,
                        remanence=cfg.sticker_remanence, center=guess, normal=-n)
     loc = ModelLocalizer().localize(arm, mag, spec)
@@ -252,20 +243,19 @@ def _recentre(res: KetchupResult, arm, mag, cfg: KetchupConfig) -> None:
     res.trace.mark(arm.now(), f"re-centred by {np.linalg.norm(d - n * (d @ n)) * 1e3:.1f} mm")
 
 
-def _squeeze(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch, cup: int, baseline: float) -> Squeeze:
+def _squeeze(res: KetchupResult, gripper: Gripper, mag: Magnetometer, cfg: KetchupConfig, ch: Channel, cup: int,
+             baseline: float) -> Squeeze:
     """One squeeze: a ``squeeze_force`` grasp, held ``hold_time`` of fresh samples once the
     grasp call returns, then back to the hold and ``settle_time`` there. Samples that
     arrived while a gripper call blocked are recorded first (they are older), so the hold
-    and the squeeze's window are on the current time. (Before, they were read as if fresh:
-    the window ended 1.6 s before the fingers were back, a squeeze dispensed 9.2 g of which
-    the window saw 4.1, and the rest flowed during the next carry.)"""
+    and the squeeze's window are on the current time."""
     tr = res.trace
     _record_buffered(mag, gripper, tr)
     t0 = mag.read().t
     tr.mark(t0, f"squeeze (cup {cup + 1})")
     # aim a little inside the squeezed width (about 8 mm under the hold at 20 N), so the
     # grasp call returns soon after the force is reached
-    gripper.grasp(res.contact.width - cfg.extra_close - cfg.squeeze_depth, cfg.squeeze_speed, cfg.squeeze_force,
+    gripper.grasp(res.contact_width() - cfg.extra_close - cfg.squeeze_depth, cfg.squeeze_speed, cfg.squeeze_force,
                   epsilon_inner=0.004, epsilon_outer=cfg.squeeze_depth)
     _record_buffered(mag, gripper, tr)
     held = read_for(mag, gripper, tr, cfg.hold_time)
@@ -276,146 +266,7 @@ def _squeeze(res: KetchupResult, gripper, mag, cfg: KetchupConfig, ch, cup: int,
     return Squeeze(cup, t0, after[-1].t, peak, baseline)
 
 
-def _record_buffered(mag, gripper, tr: SignalTrace) -> None:
+def _record_buffered(mag: Magnetometer, gripper: Gripper, tr: SignalTrace) -> None:
     """Put the samples that arrived while the task was not reading into the trace."""
     for s in mag.read_available():
         tr.add(s, gripper.width())
-
-
-# -- one trial in the MuJoCo world, scored from the simulation's truth -------------------
-PAD_PLUS_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  #: hand down, pad facing +y
-CUP_RADIUS = 0.035  #: m
-VISION_SD = 0.002  #: m, error of the bottle position given to the task
-IMPRATIO = 10.0  #: MuJoCo friction-to-normal impedance ratio for these trials (see below)
-
-
-def default_magnetometer(world, sticker: str, seed: int):
-    """The fingertip MLX90393 of ``world.mujoco_sensor`` (the paper's settings), noise seeded by ``seed``."""
-    from ..sim.mujoco.magnetometer import MujocoMagnetometer
-
-    return MujocoMagnetometer(world, trial_seed=seed)
-
-
-def grip_friction(world) -> None:
-    """Elliptic friction cones with ``impratio`` 10 in ``world`` (a ``MujocoWorld``).
-
-    With the scene's default pyramidal cones a held bottle creeps down the fingers at
-    about 3 mm/s whatever the grip force (the solver's soft friction, not Coulomb
-    friction). With elliptic cones and a higher impratio a firm grip creeps about
-    0.05 mm/s - the paper's slow slip - and a grip below the Coulomb limit slides.
-    """
-    import mujoco
-
-    world.model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    world.model.opt.impratio = IMPRATIO
-
-
-def simulate_ketchup(seed: int, make_magnetometer=None, config: KetchupConfig | None = None,
-                     recorder=None) -> dict:
-    """Build the world with the ketchup bottle, run :func:`run_ketchup` once, score it.
-
-    Args:
-        seed: the trial's seed (world, vision error, sensor noise).
-        make_magnetometer: ``f(world, sticker_name, seed) -> Magnetometer`` over the world
-            (default: the fingertip MLX90393 of ``world.mujoco_sensor``).
-        config: task settings.
-        recorder: a ``common.VideoRecorder`` to attach, or None.
-    Returns:
-        a dict with ``status``, ``reason``, the per-trial figures in human units
-        (``dispensed_g`` per squeeze, per cup, ``regrasps``, ``dropped``) and ``result``
-        (the `KetchupResult`, for figures).
-    """
-    from ..robots.pose import Pose
-    from ..sim.fluids import GRAM, KetchupBottle, attach_ketchup
-    from ..sim.mujoco.arm import MujocoArm, MujocoGripper
-    from ..sim.mujoco.world import build_world
-
-    cfg = config or KetchupConfig()
-    rng = np.random.default_rng([seed, 0xCA7])
-    world = build_world(objects=("ketchup",), seed=seed)
-    grip_friction(world)
-    arm, gripper = MujocoArm(world), MujocoGripper(world)
-    mag = (make_magnetometer or default_magnetometer)(world, "ketchup", seed)
-    bottle = attach_ketchup(world, KetchupBottle())
-    log_t, log_m = [], []
-    world.add_post_step(lambda t: (log_t.append(t), log_m.append(bottle.dispensed)))
-    axis = world.object_pose("ketchup").position
-    face = world.sticker_poses()["ketchup"].position
-    seen = axis[:2] + rng.normal(0.0, VISION_SD, 2)
-    if recorder is not None:
-        recorder.attach(world, lookat=axis + [0.05, -0.06, 0.08], distance=0.6, azimuth=120, elevation=-20)
-    gripper.move(gripper.max_width)
-    arm.place(Pose([seen[0], seen[1] - gripper.max_width / 2, face[2]], PAD_PLUS_Y))
-    world.step(100)  # let the hand settle where it was set; samples from before are stale
-    mag.read_available()
-    cups = axis[:2] + np.array([[0.0, -0.12], [0.10, -0.12], [0.10, 0.0]])[: len(cfg.squeezes)]
-    result = run_ketchup(arm, gripper, mag, cups, seen, cfg)
-    t_log, m_log = np.array(log_t), np.array(log_m)
-
-    def grams(t0, t1):
-        return float(np.interp(t1, t_log, m_log) - np.interp(t0, t_log, m_log)) / GRAM
-
-    per = [grams(s.t_start, s.t_end) for s in result.squeezes]
-    pad_z = arm.pose().position[2]
-    dropped = bool(world.object_pose("ketchup").position[2] < 0.5 * cfg.lift)  # back on the table or below
-    spilled = grams(0.0, result.squeezes[0].t_start) if result.squeezes else bottle.dispensed / GRAM
-    cup_g = [sum(g for g, s in zip(per, result.squeezes) if s.cup == i) for i in range(len(cfg.squeezes))]
-    bottle_xy = world.object_pose("ketchup").position[:2]
-    status, reason = result.status, result.reason
-    if status == "ok" and dropped:
-        status, reason = "failed", "dropped the bottle"
-    mean = float(np.mean(per)) if per else float("nan")
-    return {
-        "status": status, "reason": reason,
-        "dispensed_g": per,
-        "cup_g": cup_g,
-        "grams_per_squeeze_mean_g": mean,
-        "grams_per_squeeze_range_pct": float((max(per) - min(per)) / mean * 100) if per else float("nan"),
-        "grams_per_squeeze_cv_pct": float(np.std(per, ddof=1) / mean * 100) if len(per) > 1 else float("nan"),
-        "spilled_before_first_squeeze_g": spilled,
-        "outside_squeezes_g": float(bottle.dispensed / GRAM - sum(per)),  # e.g. while regrasping
-        "regrasps": len(result.regrasps),
-        "dropped": dropped,
-        "bottle_to_pad_z_mm": float((world.object_pose("ketchup").position[2] - pad_z) * 1e3),
-        "last_cup_offset_mm": float(np.linalg.norm(bottle_xy - cups[-1]) * 1e3),
-        "result": result,
-    }
-
-
-# -- the demo (``magsticker demo ketchup``) ---------------------------------------------
-SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze of a trial (issue 7)
-
-
-def run_trial(trial_seed: int, recorder=None) -> TrialResult:
-    """One demo trial: :func:`simulate_ketchup` with the fingertip MLX90393. The paper has no
-    baseline without magnetic feedback for this task, so none is run."""
-    r = simulate_ketchup(trial_seed % (2**31), None, recorder=recorder)
-    per = r["dispensed_g"]
-    metrics = {
-        "dispensed_g": float(sum(per)),
-        "grams_per_squeeze_g": r["grams_per_squeeze_mean_g"],
-        "grams_per_squeeze_range_pct": r["grams_per_squeeze_range_pct"],
-        "grams_per_squeeze_cv_pct": r["grams_per_squeeze_cv_pct"],
-        "squeezes": len(per),
-        "cup1_g": r["cup_g"][0] if r["cup_g"] else float("nan"),
-        "cup2_g": r["cup_g"][1] if len(r["cup_g"]) > 1 else float("nan"),
-        "cup3_g": r["cup_g"][2] if len(r["cup_g"]) > 2 else float("nan"),
-        "spilled_before_first_squeeze_g": r["spilled_before_first_squeeze_g"],
-        "outside_squeezes_g": r["outside_squeezes_g"],
-        "regrasps": r["regrasps"],
-        "dropped": r["dropped"],
-    }
-    res = r["result"]
-    ok = r["status"] == "ok"
-    success = (ok and not r["dropped"] and len(per) == sum(KetchupConfig().squeezes)
-               and r["grams_per_squeeze_range_pct"] <= SPREAD_TARGET * 100)
-    events = [(s.t_start, f"squeeze {i + 1}") for i, s in enumerate(res.squeezes)]
-    events += [(t, "regrasp") for t, _ in res.regrasps]
-    trace = signal_figure(res.trace, "ketchup: Bx, By, Bz at the fingertip; 1, 2, 3 squeezes at 20 N", events)
-    return TrialResult(r["status"], bool(success), metrics, reason=r["reason"], trace=trace)
-
-
-TASK = Task("ketchup", "squeeze 1, 2 and 3 times over three cups at 20 N from minimum contact (Fig. 6)",
-            run_trial, f"all six squeezes, no dropped bottle, grams per squeeze within "
-            f"{SPREAD_TARGET * 100:.0f} % of each other ((max - min) / mean)",
-            headline=("grams_per_squeeze_g", "grams_per_squeeze_range_pct", "dispensed_g"))

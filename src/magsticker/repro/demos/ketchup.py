@@ -1,0 +1,166 @@
+"""``magsticker demo ketchup``: squeeze 1, 2 and 3 times over three cups at 20 N (Fig. 6).
+
+:func:`simulate_ketchup` builds the MuJoCo world with the ketchup bottle (grip friction of
+`wiring.grip_friction`, the world's flow model attached), sets the open hand around the
+bottle where vision sees it (``VISION_SD`` per axis), runs
+`magsticker.tasks.ketchup.run_ketchup` once and scores the grams dispensed from the flow
+model. The paper has no baseline without magnetic feedback for this task, so none is run.
+Success: all six squeezes, no dropped bottle, grams per squeeze within ``SPREAD_TARGET``
+of each other ((max - min) / mean).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...sim.fluids import GRAM, KetchupBottle, attach_ketchup
+from ...sim.mujoco.arm import MujocoArm, MujocoGripper
+from ...sim.mujoco.world import MujocoWorld, build_world
+from ...tasks.ketchup import KetchupConfig, KetchupResult, run_ketchup
+from .media import VideoRecorder, signal_figure
+from .results import Task, TrialResult
+from .wiring import MagnetometerFactory, default_magnetometer, grip_friction, open_hand_around
+
+VISION_SD = 0.002  #: m, error of the bottle position given to the task
+CUP_OFFSETS = np.array([[0.0, -0.12], [0.10, -0.12], [0.10, 0.0]])  #: m, the cups' centres from the bottle's axis
+SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze of a trial
+
+
+@dataclass
+class KetchupTrial:
+    """One run, scored from the world (human units).
+
+    Attributes:
+        status, reason: the task's, or "failed" with "dropped the bottle".
+        dispensed_g: grams per squeeze, in order. cup_g: grams per cup.
+        grams_per_squeeze_mean_g, grams_per_squeeze_range_pct, grams_per_squeeze_cv_pct:
+            their mean, (max - min) / mean and sd / mean (NaN when undefined).
+        spilled_before_first_squeeze_g: grams out before the first squeeze.
+        outside_squeezes_g: grams out outside the squeezes (e.g. while regrasping).
+        regrasps: how many. dropped: the bottle is back on the table or below.
+        bottle_to_pad_z_mm: the bottle's origin below the pad at the end.
+        last_cup_offset_mm: the bottle's axis from the last cup's centre at the end.
+        result: what the task did (for figures).
+    """
+
+    status: str
+    reason: str
+    dispensed_g: list[float]
+    cup_g: list[float]
+    grams_per_squeeze_mean_g: float
+    grams_per_squeeze_range_pct: float
+    grams_per_squeeze_cv_pct: float
+    spilled_before_first_squeeze_g: float
+    outside_squeezes_g: float
+    regrasps: int
+    dropped: bool
+    bottle_to_pad_z_mm: float
+    last_cup_offset_mm: float
+    result: KetchupResult
+
+
+class _FlowLog:
+    """The bottle's dispensed mass (kg) after every physics step, against time (s)."""
+
+    def __init__(self, bottle: KetchupBottle):
+        self.bottle = bottle
+        self.t: list[float] = []
+        self.mass: list[float] = []
+
+    def __call__(self, t: float) -> None:
+        self.t.append(t)
+        self.mass.append(self.bottle.dispensed)
+
+    def grams(self, t0: float, t1: float) -> float:
+        """Grams dispensed between ``t0`` and ``t1`` s."""
+        t, m = np.array(self.t), np.array(self.mass)
+        return float(np.interp(t1, t, m) - np.interp(t0, t, m)) / GRAM
+
+
+def simulate_ketchup(seed: int, make_magnetometer: MagnetometerFactory | None = None,
+                     config: KetchupConfig | None = None, recorder: VideoRecorder | None = None) -> KetchupTrial:
+    """Build the world with the ketchup bottle, run the task once, score it.
+
+    Args:
+        seed: the trial's seed (world, vision error, sensor noise).
+        make_magnetometer: the fingertip over the world (default `wiring.default_magnetometer`).
+        config: task settings.
+        recorder: a `VideoRecorder` to attach, or None.
+    """
+    cfg = config or KetchupConfig()
+    rng = np.random.default_rng([seed, 0xCA7])
+    world = build_world(objects=("ketchup",), seed=seed)
+    grip_friction(world)
+    arm, gripper = MujocoArm(world), MujocoGripper(world)
+    mag = (make_magnetometer or default_magnetometer)(world, "ketchup", seed)
+    bottle = attach_ketchup(world, KetchupBottle())
+    flow = _FlowLog(bottle)
+    world.add_post_step(flow)
+    axis = world.object_pose("ketchup").position
+    face = world.sticker_poses()["ketchup"].position
+    seen = axis[:2] + rng.normal(0.0, VISION_SD, 2)
+    if recorder is not None:
+        recorder.attach(world, lookat=axis + [0.05, -0.06, 0.08], distance=0.6, azimuth=120, elevation=-20)
+    open_hand_around(world, arm, gripper, mag, seen, face[2])
+    cups = axis[:2] + CUP_OFFSETS[: len(cfg.squeezes)]
+    result = run_ketchup(arm, gripper, mag, cups, seen, cfg)
+    return _score(world, arm, cfg, flow, cups, result)
+
+
+def _score(world: MujocoWorld, arm: MujocoArm, cfg: KetchupConfig, flow: _FlowLog, cups: np.ndarray,
+           result: KetchupResult) -> KetchupTrial:
+    """The grams of each squeeze and cup from the flow model, and where the bottle ended."""
+    per = [flow.grams(s.t_start, s.t_end) for s in result.squeezes]
+    pad_z = arm.pose().position[2]
+    bottle_pos = world.object_pose("ketchup").position
+    dropped = bool(bottle_pos[2] < 0.5 * cfg.lift)  # back on the table or below
+    total = flow.bottle.dispensed / GRAM
+    spilled = flow.grams(0.0, result.squeezes[0].t_start) if result.squeezes else total
+    cup_g = [sum(g for g, s in zip(per, result.squeezes) if s.cup == i) for i in range(len(cfg.squeezes))]
+    status, reason = result.status, result.reason
+    if status == "ok" and dropped:
+        status, reason = "failed", "dropped the bottle"
+    mean = float(np.mean(per)) if per else float("nan")
+    return KetchupTrial(
+        status=status, reason=reason, dispensed_g=per, cup_g=cup_g, grams_per_squeeze_mean_g=mean,
+        grams_per_squeeze_range_pct=float((max(per) - min(per)) / mean * 100) if per else float("nan"),
+        grams_per_squeeze_cv_pct=float(np.std(per, ddof=1) / mean * 100) if len(per) > 1 else float("nan"),
+        spilled_before_first_squeeze_g=spilled, outside_squeezes_g=float(total - sum(per)),
+        regrasps=len(result.regrasps), dropped=dropped,
+        bottle_to_pad_z_mm=float((bottle_pos[2] - pad_z) * 1e3),
+        last_cup_offset_mm=float(np.linalg.norm(bottle_pos[:2] - cups[-1]) * 1e3), result=result)
+
+
+def run_trial(trial_seed: int, recorder: VideoRecorder | None = None) -> TrialResult:
+    """One demo trial: :func:`simulate_ketchup` with the fingertip MLX90393."""
+    r = simulate_ketchup(trial_seed % (2**31), None, recorder=recorder)
+    per = r.dispensed_g
+    metrics = {
+        "dispensed_g": float(sum(per)),
+        "grams_per_squeeze_g": r.grams_per_squeeze_mean_g,
+        "grams_per_squeeze_range_pct": r.grams_per_squeeze_range_pct,
+        "grams_per_squeeze_cv_pct": r.grams_per_squeeze_cv_pct,
+        "squeezes": len(per),
+        "cup1_g": r.cup_g[0] if r.cup_g else float("nan"),
+        "cup2_g": r.cup_g[1] if len(r.cup_g) > 1 else float("nan"),
+        "cup3_g": r.cup_g[2] if len(r.cup_g) > 2 else float("nan"),
+        "spilled_before_first_squeeze_g": r.spilled_before_first_squeeze_g,
+        "outside_squeezes_g": r.outside_squeezes_g,
+        "regrasps": r.regrasps,
+        "dropped": r.dropped,
+    }
+    res = r.result
+    success = (r.status == "ok" and not r.dropped and len(per) == sum(KetchupConfig().squeezes)
+               and r.grams_per_squeeze_range_pct <= SPREAD_TARGET * 100)
+    events = [(s.t_start, f"squeeze {i + 1}") for i, s in enumerate(res.squeezes)]
+    events += [(t, "regrasp") for t, _ in res.regrasps]
+    trace = signal_figure(res.trace, "ketchup: Bx, By, Bz at the fingertip; 1, 2, 3 squeezes at 20 N", events)
+    return TrialResult(r.status, bool(success), metrics, reason=r.reason, trace=trace)
+
+
+TASK = Task("ketchup", "squeeze 1, 2 and 3 times over three cups at 20 N from minimum contact (Fig. 6)",
+            run_trial, f"all six squeezes, no dropped bottle, grams per squeeze within "
+            f"{SPREAD_TARGET * 100:.0f} % of each other ((max - min) / mean)",
+            headline=("grams_per_squeeze_g", "grams_per_squeeze_range_pct", "dispensed_g"))

@@ -1,0 +1,193 @@
+"""A demo's figures and video: the signal through a task (a PNG like the paper's Figures
+6 to 9) and a headless animated GIF of a `MujocoWorld`.
+
+MuJoCo picks its GL backend when it is first imported: :func:`use_offscreen_gl` (called
+where a video is asked for) sets ``MUJOCO_GL=egl`` unless it is set, so a video renders
+without a display; it has no effect once mujoco is imported.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ...errors import ConfigError
+from ...tasks.grip import SignalTrace
+from ...units import MM, UT
+
+if TYPE_CHECKING:
+    from ...sim.mujoco.world import MujocoWorld
+
+VIDEO_FPS = 12.0  #: frames per second of simulated time in a demo video
+VIDEO_SIZE = (240, 320)  #: height, width in pixels
+VIDEO_MAX_FRAMES = 600  #: a video stops growing here (50 s of simulated time at 12 fps)
+
+
+def use_offscreen_gl() -> None:
+    """Render MuJoCo offscreen (EGL) unless ``MUJOCO_GL`` is set; call before mujoco is imported."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+# -------------------------------------------------------------------------- figures
+@dataclass
+class Trace:
+    """The signal through one run, for the figure (human units: it is drawn).
+
+    Attributes:
+        x: (N,) abscissa, in ``x_label``'s unit (time s, push distance mm...).
+        x_label: axis label with its unit.
+        signals: label -> (N,) values, uT (the magnetometer's channels).
+        aux: label -> (N,) values on a second axis (gap mm, force N...), label with unit.
+        events: (x, label) marks: contact, stop, grasp, ...
+        title: one line.
+    """
+
+    x: np.ndarray
+    x_label: str
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    aux: dict[str, np.ndarray] = field(default_factory=dict)
+    events: list[tuple[float, str]] = field(default_factory=list)
+    title: str = ""
+
+
+def signal_figure(trace: SignalTrace, title: str, events: Sequence[tuple[float, str]] = ()) -> Trace:
+    """The demo figure's `Trace` of a task's ``trace``: Bx, By, Bz (uT) and the opening (mm)
+    against time from the first sample (s); ``events`` (t s, label) marked."""
+    t, f, w = trace.arrays()
+    t0 = t[0] if len(t) else 0.0
+    return Trace(t - t0, "time, s", {f"B{a}": f[:, k] / UT for k, a in enumerate("xyz")},
+                 {"opening, mm": w / MM}, [(float(te - t0), label) for te, label in events], title)
+
+
+def plot_trace(trace: Trace, path: str | Path, baseline: Trace | None = None) -> Path:
+    """A PNG of the signal through the task (like the paper's Figures 6 to 9), the
+    ``baseline``'s signals dotted; returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for label, y in trace.signals.items():
+        ax.plot(trace.x, y, lw=1.2, label=label)
+    if baseline is not None:
+        for label, y in baseline.signals.items():
+            ax.plot(baseline.x, y, lw=1.0, ls=":", color="k", label=f"{label}, baseline")
+    ax.set_xlabel(trace.x_label)
+    ax.set_ylabel("field, uT")
+    for x, label in trace.events:
+        ax.axvline(x, color="0.4", lw=0.8, ls="--")
+        ax.text(x, ax.get_ylim()[1], label, rotation=90, va="top", ha="right", fontsize=7)
+    if trace.aux:
+        ax2 = ax.twinx()
+        for i, (label, y) in enumerate(trace.aux.items()):
+            ax2.plot(trace.x, y, lw=1.0, color=f"C{i + 3}", label=label)
+        ax2.set_ylabel(", ".join(trace.aux))
+        ax2.legend(loc="lower right", fontsize=7)
+    ax.legend(loc="upper left", fontsize=7)
+    ax.set_title(trace.title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_signal_trace(trace: SignalTrace, path: str | Path, title: str,
+                      spans: Sequence[tuple[float, float]] = (), span_label: str = "") -> None:
+    """PNG of a task's ``trace``: the three field axes (uT) and the gripper opening (mm)
+    against time, the events as vertical lines and ``spans`` ((t0, t1) s) shaded, like the
+    paper's Figures 6 and 9."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t, f, w = trace.arrays()
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(10, 6), height_ratios=(3, 1))
+    for k, name in enumerate("xyz"):
+        a1.plot(t, f[:, k] * 1e6, lw=0.8, label=f"B{name}")
+    for i, (t0, t1) in enumerate(spans):
+        a1.axvspan(t0, t1, color="tab:red", alpha=0.15, label=span_label if i == 0 else None)
+    for te, label in trace.events:
+        if label.startswith(("minimum contact", "slip", "lifted", "filled")):
+            a1.axvline(te, color="k", lw=0.6, ls=":")
+    a1.set_ylabel("field (uT)")
+    a1.legend(loc="best", fontsize=8)
+    a1.set_title(title)
+    a2.plot(t, w * 1e3, color="k", lw=0.8)
+    a2.set_ylabel("opening (mm)")
+    a2.set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# -------------------------------------------------------------------------- video
+class VideoRecorder:
+    """Headless frames of a `MujocoWorld` at ``fps`` of simulated time, written as an
+    animated GIF on :meth:`close`.
+
+    Args:
+        path: the ``.gif`` to write.
+        fps: frames per simulated second.
+    """
+
+    def __init__(self, path: str | Path, fps: float = VIDEO_FPS):
+        self.path, self.fps = Path(path), float(fps)
+        self.frames: list[np.ndarray] = []
+        self._world: MujocoWorld | None = None
+        self._renderer: Any = None  # a mujoco.Renderer once attached
+        self._camera: Any = None
+        self._next = 0.0
+
+    def attach(self, world: MujocoWorld, lookat: Sequence[float] | np.ndarray, distance: float = 0.6,
+               azimuth: float = 150.0, elevation: float = -25.0) -> None:
+        """Start recording ``world`` (a `MujocoWorld`), a free camera aimed at ``lookat``
+        (3,) m from ``distance`` m (azimuth and elevation in degrees)."""
+        import mujoco
+
+        h, w = VIDEO_SIZE
+        self._world = world
+        try:
+            self._renderer = mujoco.Renderer(world.model, height=h, width=w)
+        except Exception as e:  # mujoco.FatalError: no GL context
+            raise ConfigError(f"demo --video: MuJoCo cannot render offscreen ({e}); set MUJOCO_GL=egl "
+                              "before mujoco is first imported") from None
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = np.asarray(lookat, float)
+        cam.distance, cam.azimuth, cam.elevation = float(distance), float(azimuth), float(elevation)
+        self._camera = cam
+        self._next = world.time
+        world.add_post_step(self._on_step)
+
+    def _on_step(self, t: float) -> None:
+        if self._renderer is None or t + 1e-9 < self._next or len(self.frames) >= VIDEO_MAX_FRAMES:
+            return
+        self._next = t + 1.0 / self.fps
+        assert self._world is not None  # attached with the renderer
+        self._renderer.update_scene(self._world.data, camera=self._camera)
+        self.frames.append(self._renderer.render().copy())
+
+    def close(self) -> Path | None:
+        """Write the GIF (if any frame was taken) and free the renderer; returns its path or None."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if not self.frames:
+            return None
+        from PIL import Image
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        imgs = [Image.fromarray(f) for f in self.frames]
+        imgs[0].save(self.path, save_all=True, append_images=imgs[1:], duration=int(math.ceil(1000 / self.fps)),
+                     loop=0, optimize=False)
+        return self.path

@@ -1,0 +1,127 @@
+"""``magsticker demo pipette``: fill a pipette and dispense five drops at each of 15, 30,
+50 uT (Fig. 9).
+
+:func:`simulate_pipette` builds the MuJoCo world with the pipette (grip friction of
+`wiring.grip_friction`, the world's bulb model and a beaker attached), sets the open hand
+around the sleeve, runs `magsticker.tasks.pipette.run_pipette` once and scores the drop
+volumes from the bulb model. The paper has no baseline for this task, so none is run.
+Success: every size's drop volumes with a CV within ``CV_TARGET`` and the sizes distinct
+(each mean above the one before by more than their two sds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...sim.fluids import ML, Beaker, PipetteBulb, attach_pipette, bulb_volume
+from ...sim.mujoco.arm import MujocoArm, MujocoGripper
+from ...sim.mujoco.world import build_world
+from ...tasks.pipette import PipetteConfig, PipetteResult, run_pipette
+from .media import VideoRecorder, signal_figure
+from .results import Task, TrialResult
+from .wiring import MagnetometerFactory, default_magnetometer, grip_friction, open_hand_around
+
+BEAKER_OFFSET = np.array([0.10, 0.0])  #: m, the beaker's centre from the pipette's axis
+DISH_OFFSET = np.array([0.10, -0.06])  #: m, the dish's centre from the pipette's axis
+CV_TARGET = 15.0  #: %, the drop volume's coefficient of variation per size
+
+
+@dataclass
+class PipetteTrial:
+    """One run, scored from the world (human units).
+
+    Attributes:
+        status, reason: the task's.
+        drop_volume_mL: per size, the volume of each of its drops.
+        drop_volume_mean_mL, drop_volume_cv_pct: per size, their mean and CV (NaN when undefined).
+        sizes_distinct: each size's mean drop exceeds the one before by more than their two sds.
+        full_squeeze_change_uT: the signal change at the first full squeeze.
+        drops_total: drops that fell from the tip, the whole run.
+        result: what the task did (for figures).
+    """
+
+    status: str
+    reason: str
+    drop_volume_mL: list[list[float]]
+    drop_volume_mean_mL: list[float]
+    drop_volume_cv_pct: list[float]
+    sizes_distinct: bool
+    full_squeeze_change_uT: float
+    drops_total: int
+    result: PipetteResult
+
+
+def simulate_pipette(seed: int, make_magnetometer: MagnetometerFactory | None = None,
+                     config: PipetteConfig | None = None, recorder: VideoRecorder | None = None) -> PipetteTrial:
+    """Build the world with the pipette, run the task once, score it.
+
+    Args:
+        seed: the trial's seed.
+        make_magnetometer: the fingertip over the world (default `wiring.default_magnetometer`).
+        config: task settings.
+        recorder: a `VideoRecorder` to attach, or None.
+    """
+    cfg = config or PipetteConfig()
+    world = build_world(objects=("pipette",), seed=seed)
+    grip_friction(world)
+    arm, gripper = MujocoArm(world), MujocoGripper(world)
+    mag = (make_magnetometer or default_magnetometer)(world, "pipette", seed)
+    spec = world.sticker_spec("pipette")
+    axis = world.object_pose("pipette").position
+    beaker_xy, dish_xy = axis[:2] + BEAKER_OFFSET, axis[:2] + DISH_OFFSET
+    bulb = attach_pipette(world, PipetteBulb(max_compression=spec.max_compression,
+                                             full_volume=bulb_volume(spec.max_compression)),
+                          Beaker(tuple(beaker_xy)))
+    site = world.sticker_poses()["pipette"].position
+    if recorder is not None:
+        recorder.attach(world, lookat=axis + [0.05, -0.03, 0.12], distance=0.5, azimuth=120, elevation=-20)
+    open_hand_around(world, arm, gripper, mag, axis[:2], site[2] - spec.thickness / 2)
+    result = run_pipette(arm, gripper, mag, beaker_xy, dish_xy, cfg)
+    return _score(cfg, bulb, result)
+
+
+def _score(cfg: PipetteConfig, bulb: PipetteBulb, result: PipetteResult) -> PipetteTrial:
+    """Each drop's volume from the bulb model, per size: mean, CV, and whether the sizes differ."""
+    vols = [[bulb.dispensed_since(d.t_start, d.t_end) / ML for d in result.drops if d.size == k]
+            for k in range(len(cfg.sizes))]
+    means = [float(np.mean(v)) if v else float("nan") for v in vols]
+    cvs = [float(np.std(v, ddof=1) / np.mean(v) * 100) if len(v) > 1 and np.mean(v) > 0 else float("nan")
+           for v in vols]
+    # distinct: each size's mean drop exceeds the one before by more than their two sds
+    sds = [float(np.std(v, ddof=1)) if len(v) > 1 else 0.0 for v in vols]
+    distinct = all(v for v in vols) and all(means[i + 1] - means[i] > sds[i] + sds[i + 1]
+                                            for i in range(len(vols) - 1))
+    return PipetteTrial(result.status, result.reason, vols, means, cvs, bool(distinct),
+                        float(result.full_change * 1e6), len(bulb.drops), result)
+
+
+def run_trial(trial_seed: int, recorder: VideoRecorder | None = None,
+              config: PipetteConfig | None = None) -> TrialResult:
+    """One demo trial: :func:`simulate_pipette` with the fingertip MLX90393."""
+    cfg = config or PipetteConfig()
+    r = simulate_pipette(trial_seed % (2**31), None, cfg, recorder=recorder)
+    metrics = {"full_squeeze_change_uT": r.full_squeeze_change_uT, "drops_total": r.drops_total,
+               "sizes_distinct": r.sizes_distinct}
+    for k, size in enumerate(cfg.sizes):
+        tag = f"{size * 1e6:.0f}uT"
+        metrics[f"drop_volume_{tag}_mL"] = r.drop_volume_mean_mL[k]
+        metrics[f"drop_volume_cv_{tag}_pct"] = r.drop_volume_cv_pct[k]
+    vols = [v for vs in r.drop_volume_mL for v in vs]
+    metrics["drop_volume_mL"] = float(np.mean(vols)) if vols else float("nan")
+    success = (r.status == "ok" and r.sizes_distinct
+               and all(np.isfinite(c) and c <= CV_TARGET for c in r.drop_volume_cv_pct))
+    res = r.result
+    events = [(d.t_start, f"drop {d.target * 1e6:+.0f} uT") for d in res.drops[:: max(int(cfg.drops), 1)]]
+    events += [(t0, "fill") for t0, _ in res.fills[:1]]
+    trace = signal_figure(res.trace, "pipette: Bx, By, Bz at the fingertip; drops of 15, 30, 50 uT from minimum "
+                                     "contact", events)
+    return TrialResult(r.status, bool(success), metrics, reason=r.reason, trace=trace)
+
+
+TASK = Task("pipette", "fill a pipette and dispense five drops at each of 15, 30, 50 uT (Fig. 9)", run_trial,
+            f"every size's drop volumes with a CV <= {CV_TARGET:.0f} % and the sizes distinct (each mean above "
+            "the one before by more than their two sds)",
+            headline=("drop_volume_15uT_mL", "drop_volume_30uT_mL", "drop_volume_50uT_mL",
+                      "drop_volume_cv_30uT_pct"))
