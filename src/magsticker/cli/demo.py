@@ -2,20 +2,30 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .console import COUNT, SEED, check_output_dir, check_output_file, progress, write_json
+
+if TYPE_CHECKING:
+    from ..repro.demos import Task
 
 NAMES = ("key", "drawer", "ketchup", "pipette", "all")
 
 
-def register(sub) -> None:
+def register(sub: Any) -> None:
+    """Add the ``demo`` command to the subparsers ``sub``."""
     p = sub.add_parser("demo", help="the paper's demonstrations in the MuJoCo world, with and without "
                                     "magnetic feedback")
     p.add_argument("name", choices=NAMES)
-    p.add_argument("--trials", type=int, default=10)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--trials", type=COUNT, default=10)
+    p.add_argument("--seed", type=SEED, default=1)
     p.add_argument("--json", metavar="FILE", help="the demo JSON (for all: {'demos': [...]})")
     p.add_argument("--video", metavar="FILE", help="an animated .gif of the first trial (for all: FILE-NAME.gif)")
-    p.add_argument("--out", metavar="DIR", default="out/demo", help="folder for the figures (NAME.png)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="folder for the figures, NAME.png (default: no figures)")
+    p.add_argument("--force", action="store_true", help="replace existing output files")
     p.set_defaults(func=cmd_demo)
 
 
@@ -26,21 +36,32 @@ def _video_for(path: str | None, name: str, many: bool) -> str | None:
     return str(p.with_name(f"{p.stem}-{name}{p.suffix}"))
 
 
-def cmd_demo(args) -> int:
-    from ..tasks import common
-    from .console import progress, write_json
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Run the demo(s), print their figures, write the JSON where asked; the exit status."""
+    from ..repro import demos
+    from ..repro.demos.media import use_offscreen_gl
 
-    names = common.available() if args.name == "all" else [args.name]
-    tasks = [common.load(n) for n in names]  # refuses an unknown or missing task before any work
+    names = list(NAMES[:-1]) if args.name == "all" else [args.name]
+    check_output_file(args.json, "--json", args.force)
+    out = check_output_dir(args.out, "--out")
+    for name in names:
+        check_output_file(_video_for(args.video, name, args.name == "all"), "--video", args.force)
+        if out is not None:
+            check_output_file(out / f"{name}.png", "--out", args.force)
+    if args.video:
+        use_offscreen_gl()  # before the demo modules import mujoco
+    names = demos.available() if args.name == "all" else [args.name]
+    tasks = [demos.load(n) for n in names]  # refuses an unknown or missing task before any work
     many = args.name == "all"
-    results, rows = [], []
+    results: list[dict] = []
+    rows: list[list[str]] = []
     for task in tasks:
         prog, cb = progress(f"demo {task.name}")
         with prog:
-            r = common.run_demo(task, trials=args.trials, seed=args.seed, progress=cb,
-                                video=_video_for(args.video, task.name, many), out=args.out)
+            r = demos.run_demo(task, trials=args.trials, seed=args.seed, progress=cb,
+                               video=_video_for(args.video, task.name, many), out=args.out)
         results.append(r)
-        rows.append(common.headline_row(task, r))
+        rows.append(demos.headline_row(task, r))
         if not many:
             _print_one(task, r)
     if many:
@@ -54,21 +75,17 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def _print_one(task, r: dict) -> None:
+def _print_one(task: Task, r: dict) -> None:
+    from ..repro.demos import format_stat
+
     print(f"demo {task.name}: {task.title}")
     print(f"  trials {r['trials']}, seed {r['seed']}, success {100 * r['success_rate']:.0f} % ({task.success_rule})")
     for part in ("metrics", "baseline"):
         for key, m in r[part].items():
-            print(f"  {part:8s} {key:32s} {common_stat(m)}")
+            print(f"  {part:8s} {key:32s} {format_stat(m)}")
     bad = [d for d in r["trials_detail"] if d["status"] != "ok"]
     for d in bad:
         print(f"  trial seed {d['seed']}: {d['status']}: {d['reason']}")
-
-
-def common_stat(m: dict) -> str:
-    from ..tasks.common import _stat
-
-    return _stat(m)
 
 
 def _print_table(rows: list[list[str]]) -> None:
