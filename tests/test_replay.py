@@ -167,3 +167,22 @@ def test_record_command_exits_non_zero_and_names_the_gap(tmp_path, capsys):
     assert code == 3
     assert "went silent or was unplugged" in err and "s into the recording" in err
     assert main(["record", "--port", port, "--out", str(out), "--duration", "1"]) == 2  # exists: no --force
+
+
+def test_log_times_are_the_hosts_wall_clock_and_no_empty_pose_channel(tmp_path):
+    import time
+
+    path = tmp_path / "wall.mcap"
+    with VirtualSensorDevice(constant_source(np.array([1e-6, 2e-6, 3e-6])), rate_hz=100) as dev, \
+            SerialMagnetometer(dev.port) as mag:
+        before = time.time()
+        record(mag, path, duration=0.3)
+        after = time.time()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        topics = {c.topic for c in reader.get_summary().channels.values()}
+        logs = [msg.log_time * 1e-9 for _, _, msg in reader.iter_messages()]
+    assert topics == {SAMPLE_TOPIC}  # no arm, no pose channel
+    assert logs and before - 0.5 <= min(logs) and max(logs) <= after + 0.5
+    got = ReplayMagnetometer(path, speed="full").read_available()
+    assert abs(got[0].t - mag.now()) < 5.0  # the samples keep their own (monotonic) clock

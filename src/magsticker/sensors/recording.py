@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,10 +76,11 @@ def _stamp(t: float) -> dict:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def sample_to_json(s: Sample) -> dict:
-    """The JSON message of a sample (NaN device time becomes null)."""
+def sample_to_json(s: Sample, wall_offset: float = 0.0) -> dict:
+    """The JSON message of a sample (NaN device time becomes null); ``timestamp`` is the
+    host's wall clock (``s.t + wall_offset``), ``t`` the sample's own clock, s."""
     return {
-        "timestamp": _stamp(s.t), "t": s.t,
+        "timestamp": _stamp(s.t + wall_offset), "t": s.t,
         "field_T": [float(v) for v in s.field], "temperature_C": None if math.isnan(s.temperature) else float(s.temperature),
         "saturated": bool(s.saturated), "seq": int(s.seq),
         "device_time_s": None if math.isnan(s.device_time) else float(s.device_time),
@@ -89,12 +91,18 @@ def sample_to_json(s: Sample) -> dict:
 class Recorder:
     """Writes an MCAP recording; use as a context manager.
 
+    Log times are the host's wall clock, so a recording opens at the hour it was made; each
+    message keeps the sample's own clock (``t``) and the device's (``device_time_s``). The
+    pose channel is created with the first pose, so a recording without an arm has none.
+
     Args:
         path: output file.
         metadata: extra strings for the ``magsticker`` metadata record (port, scene...).
+        wall_offset: s to add to the samples' clock to get the wall clock; by default
+            the offset of the host's monotonic clock, on which real magnetometers stamp.
     """
 
-    def __init__(self, path, metadata: dict | None = None):
+    def __init__(self, path, metadata: dict | None = None, wall_offset: float | None = None):
         writer_cls = _mcap_writer()
         self.path = Path(path)
         self._file = open(self.path, "wb")
@@ -105,7 +113,8 @@ class Recorder:
         meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
         self._w.add_metadata("magsticker", meta)
         self._sample_ch = self._channel(SAMPLE_TOPIC, SAMPLE_SCHEMA, SAMPLE_JSON_SCHEMA)
-        self._pose_ch = self._channel(POSE_TOPIC, POSE_SCHEMA, POSE_JSON_SCHEMA)
+        self._pose_ch: int | None = None
+        self.wall_offset = time.time() - time.monotonic() if wall_offset is None else float(wall_offset)
         self.samples = self.poses = 0
         self._closed = False
 
@@ -114,17 +123,21 @@ class Recorder:
         return self._w.register_channel(topic, "json", sid)
 
     def write_sample(self, s: Sample) -> None:
-        data = json.dumps(sample_to_json(s)).encode()
-        self._w.add_message(self._sample_ch, _ns(s.t), data, _ns(s.t), sequence=self.samples)
+        data = json.dumps(sample_to_json(s, self.wall_offset)).encode()
+        wall = _ns(s.t + self.wall_offset)
+        self._w.add_message(self._sample_ch, wall, data, wall, sequence=self.samples)
         self.samples += 1
 
     def write_pose(self, t: float, pose, frame_id: str = "base") -> None:
         """The fingertip pad pose (a :class:`~magsticker.robots.pose.Pose`) at ``t`` s."""
+        if self._pose_ch is None:
+            self._pose_ch = self._channel(POSE_TOPIC, POSE_SCHEMA, POSE_JSON_SCHEMA)
         p, q = pose.position, pose.quaternion
-        msg = {"timestamp": _stamp(t), "frame_id": frame_id, "pose": {
+        msg = {"timestamp": _stamp(t + self.wall_offset), "t": t, "frame_id": frame_id, "pose": {
             "position": dict(zip("xyz", map(float, p))),
             "orientation": dict(zip("xyzw", map(float, q)))}}
-        self._w.add_message(self._pose_ch, _ns(t), json.dumps(msg).encode(), _ns(t), sequence=self.poses)
+        wall = _ns(t + self.wall_offset)
+        self._w.add_message(self._pose_ch, wall, json.dumps(msg).encode(), wall, sequence=self.poses)
         self.poses += 1
 
     def close(self, stats: SensorStats | None = None) -> None:
@@ -184,7 +197,7 @@ def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
     gaps: list[tuple[float, float]] = []
     silent_since: float | None = None
     written = 0
-    with Recorder(path, metadata) as rec:
+    with Recorder(path, metadata, wall_offset=time.time() - mag.now()) as rec:
         try:
             while not stop.is_set() and (end is None or mag.now() < end):
                 try:

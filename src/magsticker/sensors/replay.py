@@ -54,7 +54,7 @@ def load_recording(path) -> tuple[list[Sample], PoseTrace | None, dict]:
                     samples.append(_sample_from_json(m))
                 else:
                     p, q = m["pose"]["position"], m["pose"]["orientation"]
-                    times.append(msg.log_time * 1e-9)
+                    times.append(float(m["t"]) if "t" in m else msg.log_time * 1e-9)
                     pos.append([p["x"], p["y"], p["z"]])
                     quat.append([q["x"], q["y"], q["z"], q["w"]])
     except (OSError, ValueError, KeyError, TypeError) as e:
