@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..errors import ConfigError
 from .console import COUNT, SEED, check_output_file, progress, write_json
 
 
@@ -22,16 +23,26 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="a fingertip calibration to apply (magsticker calibrate fingertip)")
     loc.add_argument("--sticker-model", metavar="FILE",
                      help="a registered sticker (magsticker register) for --method model")
+    loc.add_argument("--rigs", type=COUNT, default=None, metavar="N",
+                     help="draw N rigs (every truth imperfection of the scene, from rig seeds S..S+N-1) and "
+                          "report the population: median, 90th-percentile and worst rig (default: the scene's "
+                          "own seed is the one rig)")
+    loc.add_argument("--rig-seed", type=SEED, default=None, metavar="S",
+                     help="first rig seed with --rigs (default 1000: seeds from 1000 on are for reporting, "
+                          "below for tuning)")
+    loc.add_argument("--jobs", type=COUNT, default=None, metavar="N",
+                     help="worker processes (default: all cores; the results are the same for any N)")
     loc.set_defaults(func=cmd_localize)
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
-    from ..localize import methods
     from ..localize.report import print_summary
-    from ..sim.trials import run_trials
+    from ..sim.population import REPORT_RIG_SEED, MethodSpec, run_population
     from ..spec.scene import load_scene
 
     check_output_file(args.json, "--json", args.force)
+    if args.rig_seed is not None and args.rigs is None:
+        raise ConfigError("--rig-seed needs --rigs N")
     scene = load_scene(args.scene)
     kw = {}
     if args.fingertip:
@@ -42,11 +53,36 @@ def cmd_localize(args: argparse.Namespace) -> int:
         from ..calibrate.sticker import RegisteredSticker
 
         kw["registered"] = RegisteredSticker.load(args.sticker_model)
-    method = methods.make(args.method, **kw)
-    prog, cb = progress(f"{args.method} on {scene.name}")
+    method = MethodSpec(args.method, kw)
+    method.make()  # refuses an unknown method or a bad combination before any work
+    first = REPORT_RIG_SEED if args.rig_seed is None else args.rig_seed
+    rigs = None if args.rigs is None else list(range(first, first + args.rigs))
+    label = f"{args.method} on {scene.name}" + ("" if rigs is None else f", {len(rigs)} rigs")
+    prog, cb = progress(label)
     with prog:
-        result = run_trials(scene, method, trials=args.trials, seed=args.seed, mode=args.start, progress=cb)
+        result = run_population(scene, method, rig_seeds=rigs, trials=args.trials, seed=args.seed,
+                                mode=args.start, jobs=args.jobs, progress=cb)
     print_summary(result)
+    if "population" in result:
+        print_population(result)
     if args.json:
         write_json(args.json, result)
     return 0
+
+
+def print_population(result: dict) -> None:
+    """The population over rigs: per axis, the median, 90th-percentile and worst rig, mm."""
+    from rich.console import Console
+    from rich.table import Table
+
+    pop = result["population"]
+    rigs = result["rigs"]
+    t = Table(title=f"over {len(rigs)} rigs (seeds {rigs[0]['rig_seed']}-{rigs[-1]['rig_seed']}): "
+                    "each rig's mean error, mm")
+    t.add_column("axis")
+    for col in ("median rig", "90th-percentile rig", "worst rig"):
+        t.add_column(col, justify="right")
+    for a in pop["median_rig"]:
+        cells = (pop[k][a] for k in ("median_rig", "p90_rig", "worst_rig"))
+        t.add_row(a, *("-" if v is None else f"{v:.3f}" for v in cells))
+    Console().print(t)

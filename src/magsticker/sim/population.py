@@ -1,0 +1,118 @@
+"""Localization over a population of rigs: every accuracy figure as a distribution.
+
+A rig is one draw of a scene's truth (sticker, placement, chip mounting, sensor, arm,
+ambient), made from its rig seed: the scene with ``seed = rig_seed``. A unit is one trial
+on one rig; its randomness comes from (rig seed, trial seed) only, so a run gives the same
+rows on any number of workers. Each rig is summarized as ``run_trials`` summarizes a
+scene; the population gives, per axis, the median, 90th-percentile and worst rig's mean
+error. Rig seeds used to tune a method must be kept apart from those reported
+(docs/notes/2026-12-24-rig-populations.md says which are which).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..executor import run_units
+from ..localize import methods
+from ..spec.scene import Scene
+from .fast_world import FastWorld
+from .starts import start_offsets
+from .trials import AXES, run_trial, summarize
+
+#: rig seeds from here on are for reporting; below it, for tuning and development
+REPORT_RIG_SEED = 1000
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A localization method by name and keyword arguments, built where it runs."""
+
+    name: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def make(self) -> Any:
+        return methods.make(self.name, **self.kwargs)
+
+
+@dataclass(frozen=True)
+class _Unit:
+    scene: Scene
+    method: MethodSpec
+    rig_seed: int
+    offset: np.ndarray
+    trial_seed: int
+    sticker: str | None
+
+
+def _run_unit(u: _Unit) -> dict:
+    detail = run_trial(replace(u.scene, seed=u.rig_seed), u.method.make(), u.offset, u.trial_seed,
+                       sticker_name=u.sticker)
+    return {"rig_seed": u.rig_seed, **detail}
+
+
+def rig_draw(scene: Scene, sticker: str | None = None) -> dict:
+    """The truth one rig drew, in human units, for the record (never read by a method)."""
+    w = FastWorld(scene)
+    spec = scene.sticker(sticker)
+    truth = w.stickers[spec.name]
+    chip = w.sensor_truth.chip_in_pad
+    nominal_depth = np.array([0.0, 0.0, -scene.sensor.depth])
+    tilt = np.degrees(np.arccos(np.clip(truth.frame[:, 2] @ spec.frame[:, 2], -1.0, 1.0)))
+    return {
+        "sticker_remanence_uT": truth.remanence * 1e6,
+        "sticker_face_offset_mm": np.round(spec.frame.T @ (truth.face_center - spec.center) * 1e3, 4).tolist(),
+        "sticker_tilt_deg": float(tilt),
+        "chip_offset_mm": np.round((chip.position - nominal_depth) * 1e3, 4).tolist(),
+        "chip_gain_matrix": np.round(w.sensor_truth.gain_matrix, 5).tolist(),
+        "ambient_uT": np.round(w.ambient.field * 1e6, 3).tolist(),
+        "arm_offset_mm": np.round(w.arm_error.offset * 1e3, 4).tolist(),
+        "arm_rotation_deg": np.round(Rotation.from_matrix(w.arm_error.rotation).as_rotvec(degrees=True), 4).tolist(),
+    }
+
+
+def population_stats(rig_summaries: list[dict], axes: list[str]) -> dict:
+    """Per axis (and overall), the median, 90th-percentile and worst rig's mean error, mm."""
+    out: dict[str, dict[str, float | None]] = {"median_rig": {}, "p90_rig": {}, "worst_rig": {}}
+    for a in [*axes, "overall"]:
+        v = np.array([r["error_mm"][a]["mean"] for r in rig_summaries
+                      if r["error_mm"].get(a, {}).get("mean") is not None])
+        out["median_rig"][a] = float(np.median(v)) if len(v) else None
+        out["p90_rig"][a] = float(np.percentile(v, 90)) if len(v) else None
+        out["worst_rig"][a] = float(v.max()) if len(v) else None
+    return out
+
+
+def run_population(scene: Scene, method: MethodSpec, rig_seeds: list[int] | None = None, trials: int = 10,
+                   seed: int | None = None, mode: str | None = None, jobs: int | None = 1,
+                   progress: Any = None, sticker: str | None = None) -> dict:
+    """``trials`` localizations on each rig; the localization JSON over all trials, plus
+    ``rigs`` (each rig's summary and draw) and ``population`` when more than the scene's own
+    rig is asked. Without ``rig_seeds`` the scene's own seed is the one rig, and the result
+    is what :func:`~magsticker.sim.trials.run_trials` gives."""
+    seed = scene.seed if seed is None else seed
+    mode = mode or scene.start.mode
+    own = rig_seeds is None
+    rig_seeds = [scene.seed] if own else list(rig_seeds)
+    offsets = start_offsets(scene, trials, seed, mode)
+    units = [_Unit(scene, method, r, off, seed * 100_003 + i, sticker)
+             for r in rig_seeds for i, off in enumerate(offsets)]
+    details = run_units(_run_unit, units, jobs=jobs, progress=progress)
+    loc = method.make()
+    result = summarize(scene, loc, [{k: v for k, v in d.items() if k != "rig_seed" or not own} for d in details],
+                       seed, mode)
+    if own:
+        return result
+    rigs = []
+    for r in rig_seeds:
+        rig_scene = replace(scene, seed=r)
+        s = summarize(rig_scene, loc, [d for d in details if d["rig_seed"] == r], seed, mode)
+        rigs.append({"rig_seed": r, "error_mm": s["error_mm"], "success_rate": s["success_rate"],
+                     "status_counts": s["status_counts"], "draw": rig_draw(rig_scene, sticker)})
+    result["rigs"] = rigs
+    result["population"] = population_stats(rigs, [a for a in AXES if a in result["axes"]])
+    return result
