@@ -1,0 +1,87 @@
+"""Localization over a population of rigs, with the coverage of the reported uncertainty.
+
+    python -m benchmarks.population --scenes paper-disc ring-lock rect-drawer --rigs 100 \\
+        --trials 10 --method model [--fingertip FILE] --out DIR
+
+For each scene: the per-axis mean error of the median, 90th-percentile and worst rig;
+the success rate (ok and under 2 mm); and the coverage of the nominal 95 % interval the
+method reports (the share of ok trials whose error on an axis is within 1.96 of its
+reported sd). Writes ``population.md`` and one JSON per scene into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from magsticker.executor import default_jobs
+from magsticker.sim.population import REPORT_RIG_SEED, MethodSpec, run_population
+from magsticker.spec.scene import load_scene
+
+Z95 = 1.959964
+
+
+def coverage(result: dict) -> dict[str, float | None]:
+    """Per axis, the share of ok trials whose |error| <= 1.96 reported sd (None without sds)."""
+    out: dict[str, float | None] = {}
+    for i, a in enumerate(("u", "v", "n")):
+        if a not in result["axes"]:
+            continue
+        pairs = [(d["error_mm"][a], d["sd_mm"][i]) for d in result["trials_detail"]
+                 if d["status"] == "ok" and "sd_mm" in d and a in d["error_mm"]]
+        out[a] = float(np.mean([e <= Z95 * s for e, s in pairs])) if pairs else None
+    return out
+
+
+def report_rows(scene: str, r: dict) -> list[str]:
+    pop, cov = r["population"], coverage(r)
+    rows = []
+    for a in [x for x in ("u", "v", "n") if x in r["axes"]]:
+        c = cov.get(a)
+        rows.append(f"| {scene} | {a} | {pop['median_rig'][a]:.3f} | {pop['p90_rig'][a]:.3f} | "
+                    f"{pop['worst_rig'][a]:.3f} | {'-' if c is None else f'{100 * c:.1f} %'} |")
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.population", description=__doc__.splitlines()[0])
+    p.add_argument("--scenes", nargs="+", default=["paper-disc", "ring-lock", "rect-drawer"])
+    p.add_argument("--method", default="model")
+    p.add_argument("--rigs", type=int, default=100)
+    p.add_argument("--rig-seed", type=int, default=REPORT_RIG_SEED)
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--seed", type=int, default=1, help="trial seed (the starts)")
+    p.add_argument("--jobs", type=int, default=default_jobs())
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rigs = list(range(args.rig_seed, args.rig_seed + args.rigs))
+    lines = [f"# {args.method} over {args.rigs} rigs (seeds {rigs[0]}-{rigs[-1]}), {args.trials} random starts each",
+             "", f"Command: `python -m benchmarks.population --scenes {' '.join(args.scenes)} --method {args.method} "
+             f"--rigs {args.rigs} --rig-seed {args.rig_seed} --trials {args.trials} --seed {args.seed}`; "
+             f"{platform.machine()}, {args.jobs} workers, {time.strftime('%Y-%m-%d')}.", "",
+             "| scene | axis | median rig mm | p90 rig mm | worst rig mm | 95 % coverage |", "|---|---|---|---|---|---|"]
+    summary = []
+    for name in args.scenes:
+        t0 = time.time()
+        r = run_population(load_scene(name), MethodSpec(args.method), rig_seeds=rigs, trials=args.trials,
+                           seed=args.seed, mode="random", jobs=args.jobs)
+        wall = time.time() - t0
+        (args.out / f"{name}.json").write_text(json.dumps(r, indent=1, default=float))
+        lines += report_rows(name, r)
+        summary.append(f"- {name}: success {100 * r['success_rate']:.2f} % of {r['trials']} trials, "
+                       f"statuses {r['status_counts']}, {wall:.0f} s")
+        print("\n".join(lines[-len(r['axes']):]), flush=True)
+    text = "\n".join(lines + [""] + summary) + "\n"
+    (args.out / "population.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
