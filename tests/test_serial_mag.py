@@ -398,3 +398,18 @@ def test_record_switches_the_settings_first_from_the_command_line(tmp_path, caps
             assert words in capsys.readouterr().err
             assert not (tmp_path / "bad.mcap").exists()
         assert dev.settings.oversampling == 1
+
+
+def test_a_device_that_ran_with_no_host_sends_fresh_samples_not_a_backlog():
+    import time
+
+    from magsticker.sim.live.virtual import VirtualSensorDevice, constant_source
+
+    with VirtualSensorDevice(constant_source(FIELD), rate_hz=1000) as dev:
+        time.sleep(4.0)  # 4000 frames, more than the pty holds: a USB CDC device drops what no host takes
+        with SerialMagnetometer(dev.port) as mag:
+            time.sleep(0.5)
+            got = [mag.read(timeout=1.0)] + mag.read_available()
+    assert dev.frames_dropped > 500 and mag.stats.stale_bytes > 0  # counted on both sides
+    span = got[-1].device_time - got[0].device_time
+    assert got[0].device_time > 3.5 and span < 1.0, (got[0].device_time, span)

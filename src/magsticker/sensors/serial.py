@@ -28,8 +28,15 @@ from ..errors import SensorError, SensorTimeout
 from .base import Magnetometer, Sample, SensorStats
 from .clock_map import DeviceClockMapper
 from .mlx90393 import MLX90393Settings
-from .protocol import (FrameDecoder, Reply, TextLineDecoder, decode_settings, encode_set_settings,
-    frames_to_samples, text_record_to_sample)
+from .protocol import (
+    FrameDecoder,
+    Reply,
+    TextLineDecoder,
+    decode_settings,
+    encode_set_settings,
+    frames_to_samples,
+    text_record_to_sample,
+)
 
 FORMATS = ("auto", "binary", "text")
 
@@ -38,6 +45,23 @@ FORMATS = ("auto", "binary", "text")
 def _conversion_time(settings_raw) -> float:
     """Conversion time (s) of the settings a frame carries."""
     return decode_settings(settings_raw).conversion_time
+
+
+def _drain_backlog(port: serial.SerialBase, clock: Callable[[], float], quiet: float = 0.005,
+                   limit: float = 0.5) -> int:
+    """Read and discard what waited in a just-opened port (a device that streamed while no
+    host read it: those samples are not the field now); bytes discarded. It stops once the
+    port has been empty for ``quiet`` s, or after ``limit`` s."""
+    stale, end = 0, clock() + limit
+    while clock() < end:
+        n = port.in_waiting
+        if not n:
+            time.sleep(quiet)
+            if not port.in_waiting:
+                break
+            continue
+        stale += len(port.read(n))
+    return stale
 
 
 class SerialMagnetometer(Magnetometer):
@@ -122,6 +146,9 @@ class SerialMagnetometer(Magnetometer):
 
     def _open(self) -> serial.SerialBase:
         port = serial.serial_for_url(self.url, baudrate=self.baudrate, timeout=0.05)
+        stale = _drain_backlog(port, self._clock)
+        with self._cond:
+            self._stats.stale_bytes += stale
         self.connected_since = self._clock()
         return port
 

@@ -74,8 +74,9 @@ class VirtualSensorDevice:
         link: optional path of a symlink to the pty (like socat's ``link=``), so the port
             keeps one name across :meth:`unplug` / :meth:`plug`.
         clock: monotonic clock, s.
-        tx_buffer: bytes the device may queue when nobody reads; beyond it frames are
-            dropped (their seq numbers still advance, so the host counts them).
+        tx_buffer: bytes the device may queue beyond what the port holds when nobody reads
+            (a USB CDC endpoint's few hundred); beyond it frames are dropped (their seq
+            numbers still advance, so the host counts them), never sent late in a burst.
         commands: obey the host's commands; False plays firmware older than commands
             (it never reads the port).
 
@@ -87,7 +88,7 @@ class VirtualSensorDevice:
 
     def __init__(self, sample_source: SampleSource, rate_hz: float = 100.0,
                  settings: MLX90393Settings | None = None, link: str | None = None,
-                 clock: Callable[[], float] = time.monotonic, tx_buffer: int = 1 << 16,
+                 clock: Callable[[], float] = time.monotonic, tx_buffer: int = 1024,
                  commands: bool = True):
         if not rate_hz > 0:
             raise SensorError(f"virtual sensor rate_hz must be > 0 Hz; instead received {rate_hz!r}")
@@ -222,6 +223,7 @@ class VirtualSensorDevice:
     def queue_frame(self, frame: bytes) -> bool:
         """Queue one encoded frame (or reply) for the port (a subclass's writer loop calls
         this); False if the tx buffer is full and it was dropped (and counted)."""
+        self._flush()  # first make room: the host may have read since the last frame
         if len(self._pending) + len(frame) > self._tx_buffer:
             self.frames_dropped += 1
             return False
