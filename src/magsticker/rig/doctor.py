@@ -99,7 +99,8 @@ def check_sensor(mag: Magnetometer, duration: float = 3.0) -> tuple[list[Check],
     if settings is not None:
         model = np.asarray(settings.noise_sd, float)
         checks.append(Check("noise", bool(np.all(noise <= NOISE_FACTOR * model)),
-                            f"{np.round(noise * 1e6, 2).tolist()} uT", f"<= 1.5 x {np.round(model * 1e6, 2).tolist()} uT",
+                            f"{np.round(noise * 1e6, 2).tolist()} uT",
+                            f"<= 1.5 x {np.round(model * 1e6, 2).tolist()} uT",
                             "hold the fingertip still and away from motors; check the supply and the ground"))
         peak = np.abs(field).max(axis=0) / np.asarray(settings.field_range, float)
         checks.append(Check("saturation margin", bool(np.all(peak < SATURATION_MARGIN)),
