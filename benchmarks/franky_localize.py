@@ -111,11 +111,6 @@ def run_trial(srv, arm, mag, scene: Scene, method, offset) -> dict:
         d = spec.frame.T @ (loc.center - truth)
         detail["error_mm"] = {a: abs(float(d[i])) * 1e3 for i, a in enumerate("uvn") if a in loc.axes}
         detail["error_mm"]["overall"] = float(np.sqrt(sum(detail["error_mm"][a] ** 2 for a in loc.axes)))
-        # where the pad is once franky-sim's joint controller has caught up (0.5 s later)
-        time.sleep(0.5)
-        ds = spec.frame.T @ (arm.pose().position - truth)
-        detail["settled_error_mm"] = float(np.sqrt(sum(ds[i] ** 2 for i, a in enumerate("uvn")
-                                                       if a in loc.axes)) * 1e3)
     return detail
 
 
@@ -144,7 +139,6 @@ def run(scene_name: str = "paper-disc", method_name: str = "gauss-2d", trials: i
         "scene": scene.name, "method": method_name, "engine": engine, "trials": trials, "seed": seed,
         "ok": len(ok),
         "error_mm": _stats([d["error_mm"]["overall"] for d in ok]),
-        "settled_error_mm": _stats([d["settled_error_mm"] for d in ok]),
         "duration_s": _stats([d["duration_s"] for d in details]),
         "pairing": {k: _stats(v) for k, v in pair.items()},
         "sensor_stats": stats,
@@ -163,12 +157,29 @@ def main(argv=None) -> int:
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
     r = run(a.scene, a.method, a.trials, a.seed, a.engine, a.start)
-    text = json.dumps(r, indent=2)
-    print(text)
+    print(summary(r))
     if a.json:
         with open(a.json, "w") as f:
-            f.write(text)
+            f.write(json.dumps(r, indent=2))
+        print(f"wrote {a.json}")
     return 0
+
+
+def summary(r: dict) -> str:
+    """The run in a few lines a person reads (the JSON has every trial)."""
+    e, p = r["error_mm"], r["pairing"]
+    lines = [f"{r['method']} on {r['scene']} through franky-sim and the {r['engine']} sensor: "
+             f"{r['ok']} of {r['trials']} ok"]
+    if e.get("n"):
+        lines.append(f"  overall error: median {e['median']:.3f} mm, max {e['max_abs']:.3f} mm")
+    for key, label in (("position_mm", "mm"), ("time_ms", "ms")):
+        q = p[key]
+        if q.get("n"):
+            lines.append(f"  pairing error ({label}): median {q['median']:+.3f}, p99 {q['p99']:+.3f}, "
+                         f"max |{q['max_abs']:.3f}| over {q['n']} samples")
+    d = r["duration_s"]
+    lines.append(f"  localization time: median {d['median']:.1f} s; sensor {r['sensor_stats']}")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
