@@ -15,8 +15,8 @@ import argparse
 
 import numpy as np
 
-from magsticker.localize.field_model import StickerFieldModel
 from magsticker.localize.model import ModelLocalizer
+from magsticker.localize.model.field import StickerFieldModel
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld
 from magsticker.sim.trials import start_offsets

@@ -20,7 +20,7 @@ import argparse
 import numpy as np
 
 from magsticker.calibrate.fingertip import corner_standoff, hover_rotations, poses_in, predicted_sd_legs
-from magsticker.localize.field_model import StickerFieldModel
+from magsticker.localize.model.field import StickerFieldModel
 from magsticker.spec.scene import load_scene
 from magsticker.units import DEG, MM, UT
 

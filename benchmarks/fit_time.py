@@ -17,7 +17,8 @@ import time
 
 import numpy as np
 
-from magsticker.localize import common, methods, model
+from magsticker.localize import common, methods
+from magsticker.localize.model import procedure as model
 from magsticker.sim.trials import run_trials
 from magsticker.spec.scene import load_scene
 

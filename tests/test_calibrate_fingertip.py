@@ -47,7 +47,7 @@ def test_plan_avoids_the_axis_where_the_approach_offset_is_lost():
     constant (gains and the hand's field take it): the Cramer-Rao sd along the approach
     axis is huge there, and the plan hovers off the axis."""
     from magsticker.calibrate.fingertip import hover_rotations, plan_hover, predicted_sd
-    from magsticker.localize.field_model import StickerFieldModel
+    from magsticker.localize.model.field import StickerFieldModel
     spec = parse_scene({"sticker": [{"center_mm": [500, 0, 20]}]}).sticker()
     n, u = spec.normal, spec.frame[:, 0]
     rots = hover_rotations(spec)[:100]
@@ -72,7 +72,7 @@ def test_ring_plan_splits_between_the_rim_and_the_material():
     the outward field round the chip. The plan hovers at both, and the pair's predicted
     tilt sd is below the single point's at no great cost on the approach axis."""
     from magsticker.calibrate.fingertip import plan_hover, predicted_sd, predicted_sd_legs
-    from magsticker.localize.field_model import StickerFieldModel
+    from magsticker.localize.model.field import StickerFieldModel
     spec = load_scene("ring-lock").sticker()
     sigma = np.array([1.4, 1.45, 3.2]) * 1e-6  # the noise its localization measures
     plan = plan_hover(spec, spec.center, 2 * MM, sigma, 42.0)
@@ -209,7 +209,7 @@ def test_an_offset_the_hover_cannot_see_gets_an_infinite_sd():
     the wrist turning) loses the approach axis to the hand's field and the gains: the
     pseudo-inverse alone reported a small sd for it, so a planner could have taken it."""
     from magsticker.calibrate.fingertip import hover_rotations, predicted_sd_legs
-    from magsticker.localize.field_model import StickerFieldModel
+    from magsticker.localize.model.field import StickerFieldModel
     spec = load_scene("ring-lock").sticker()
     u, _, n = spec.frame.T
     point = spec.center + n * 6.5 * MM + u * 0.7 * spec.extent

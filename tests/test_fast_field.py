@@ -4,8 +4,16 @@ replace, to the last bit where the fit's results depend on it."""
 import numpy as np
 import pytest
 
-from magsticker.localize.fast_field import DISC, RECT, RING, difference_columns, grid_misfit, residual, sensed_sets
-from magsticker.localize.model import _project
+from magsticker.localize.model.fast_field import (
+    DISC,
+    RECT,
+    RING,
+    difference_columns,
+    grid_misfit,
+    residual,
+    sensed_sets,
+)
+from magsticker.localize.model.procedure import _project
 from magsticker.units import MM, UT
 
 SHAPES = [(DISC, 5 * MM, 1.5 * MM, 0.0), (RING, 3 * MM, 8 * MM, 1.5 * MM), (RECT, 20 * MM, 10 * MM, 1.5 * MM)]

@@ -11,8 +11,8 @@ from magsticker.calibrate import sticker as S
 from magsticker.calibrate.catalog import Catalog
 from magsticker.calibrate.sticker import RegisteredSticker, register_sticker
 from magsticker.errors import CalibrationError, ConfigError
-from magsticker.localize.field_model import FieldProfile, StickerFieldModel
 from magsticker.localize.model import ModelLocalizer
+from magsticker.localize.model.field import FieldProfile, StickerFieldModel
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld
 from magsticker.sim.trials import run_trials

@@ -54,8 +54,8 @@ from threadpoolctl import threadpool_limits
 
 from ..errors import CalibrationError, SensorError
 from ..localize.common import move_in_steps, noise_sd, pooled_noise_sd
-from ..localize.field_model import StickerFieldModel, tilted_frame
 from ..localize.model import ModelLocalizer, bin_scan
+from ..localize.model.field import StickerFieldModel, tilted_frame
 from ..localize.scan import Scan, scan_from_samples
 from ..robots.base import Arm
 from ..robots.pose import facing_rotation

@@ -46,8 +46,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..localize.common import line_scan, move_in_steps, noise_sd
-from ..localize.field_model import StickerFieldModel, tilted_frame
 from ..localize.model import GRADIENT_BASIS, GRADIENT_UNIT, ModelLocalizer, bin_scan
+from ..localize.model.field import StickerFieldModel, tilted_frame
 from ..sensors.geometry import FingertipGeometry
 from ..spec.sticker import StickerSpec
 from ..units import MM, UT

@@ -38,8 +38,8 @@ from scipy.optimize import least_squares
 
 from ..errors import CalibrationError, ConfigError
 from ..localize.common import line_scan, move_in_steps, noise_sd
-from ..localize.field_model import FieldProfile, dipole_unit, layer_unit, tilted_frame
 from ..localize.model import ModelLocalizer, bin_scan
+from ..localize.model.field import FieldProfile, dipole_unit, layer_unit, tilted_frame
 from ..sensors.geometry import FingertipGeometry
 from ..spec.sticker import StickerSpec
 from ..units import MM, UT

@@ -44,7 +44,7 @@ import numpy as np
 
 from ..errors import CalibrationError
 from ..localize.common import move_in_steps
-from ..localize.field_model import StickerFieldModel
+from ..localize.model.field import StickerFieldModel
 from ..localize.scan import Scan, record_scan
 from ..physics.compression import PressedDisc, pressed_magnets
 from ..robots.pose import facing_rotation

@@ -12,11 +12,11 @@ from dataclasses import field as dc_field
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..physics import kernels
-from ..physics.tube import tube_tiles
-from ..spec.sticker import StickerSpec
-from ..units import MU0
+from ...errors import ConfigError
+from ...physics import kernels
+from ...physics.tube import tube_tiles
+from ...spec.sticker import StickerSpec
+from ...units import MU0
 
 N_RADIAL_TILES = 18  #: coarser than the truth's 36: 2x faster, and a model mismatch of its own
 

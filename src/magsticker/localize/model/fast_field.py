@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..physics.kernels import _cuboid_point, _cylinder_point, _ring_point
+from ...physics.kernels import _cuboid_point, _cylinder_point, _ring_point
 
 DISC, RING, RECT = 0, 1, 2
 

@@ -29,14 +29,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import UnsafeMotionError
-from ..spec.sticker import StickerSpec
-from ..units import MM, UT
-from .base import Localization, Localizer
-from .common import Stopwatch, detect, line_scan, noise_sd
+from ...errors import UnsafeMotionError
+from ...spec.sticker import StickerSpec
+from ...units import MM, UT
+from ..base import Localization, Localizer
+from ..common import Stopwatch, detect, line_scan, noise_sd
+from ..scan import Scan
 from .fast_field import difference_columns, grid_misfit, residual, sensed_sets, shape_code
-from .field_model import StickerFieldModel, tilted_frame
-from .scan import Scan
+from .field import StickerFieldModel, tilted_frame
 from .solver import least_squares_lm
 
 #: lateral offsets (along v) of the search passes, in units of the pass spacing
