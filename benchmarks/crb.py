@@ -1,4 +1,4 @@
-"""The physical limit: `model`'s error beside the Cramer-Rao bound (issue 3 item 5).
+"""The physical limit: `model`'s error beside the Cramer-Rao bound.
 
 In a scene with no imperfections (ideal sticker, ideal chip, no arm error, uniform
 ambient field, no latency), the only error left is the sensor's noise. For each trial
@@ -15,13 +15,17 @@ import argparse
 
 import numpy as np
 
-from magsticker.localize.model import ModelLocalizer
-from magsticker.localize.model.field import StickerFieldModel
+from magsticker.localize.model import ModelConfig, ModelLocalizer, Parameters, StickerFieldModel, bin_pass
+from magsticker.localize.model.objective import Objective
+from magsticker.localize.model.samples import FitSamples
+from magsticker.localize.scan import Scan
 from magsticker.robots.pose import Pose, facing_rotation
+from magsticker.sensors.geometry import FingertipGeometry
 from magsticker.sim.fast_world import FastWorld
 from magsticker.sim.trials import start_offsets
 from magsticker.spec.scene import Scene, parse_scene
-from magsticker.spec.sticker import user_view
+from magsticker.spec.sticker import StickerSpec, user_view
+from magsticker.units import MM, UT
 
 
 def ideal_scene(base: str | None = None) -> Scene:
@@ -36,6 +40,31 @@ def ideal_scene(base: str | None = None) -> Scene:
         "arm": {"repeatability_mm": 0, "accuracy_mm": 0}})
 
 
+def bound(scans: list[Scan], spec: StickerSpec, center: np.ndarray, remanence: float, ambient: np.ndarray,
+          latency: float, sigma: np.ndarray, config: ModelConfig | None = None) -> np.ndarray:
+    """The Cramer-Rao bound (3,) m on the face centre along u, v, n from ``scans`` (the
+    model fit's own binned samples and weights, the latency free) at the true ``center``
+    (m), ``remanence`` (T), uniform ``ambient`` field (3,) T in the base frame and
+    ``latency`` (s), for noise ``sigma`` (3,) T per axis: the sd no unbiased estimator
+    using these samples can beat; ``config``: the fit's settings (the defaults if None)."""
+    config = config or ModelConfig()
+    geometry = FingertipGeometry()
+    samples = FitSamples.stack([bin_pass(s.valid(), config.bin_size) for s in scans], geometry, sigma,
+                               config.bin_size)
+    F = spec.frame
+    objective = Objective(samples, spec, StickerFieldModel(spec), F, fit_latency=True,
+                          fit_gradient=samples.span > config.gradient_span, prior_sd=config.remanence_prior_sd)
+    # the ambient field in the chip frame: uniform, so the same for every sample of a pass
+    chip_ambient = geometry.chip_rotation(scans[0].pad_rotation).T @ ambient
+    truth = Parameters(offset=F.T @ (center - samples.origin) / MM, tilt=np.zeros(2),
+                       log_strength=float(np.log(remanence / spec.remanence)), ambient=chip_ambient / UT,
+                       latency=latency * 1e3, gradient=np.zeros(5))
+    J = objective.jacobian(truth.vector())
+    cov = np.full((len(objective.free), len(objective.free)), np.nan)
+    cov[np.ix_(objective.free, objective.free)] = np.linalg.pinv(J.T @ J)
+    return np.sqrt(np.diag(cov)[:3]) * MM
+
+
 def run(trials: int = 30, seed: int = 1) -> dict:
     sc = ideal_scene()
     spec = sc.sticker()
@@ -47,20 +76,13 @@ def run(trials: int = 30, seed: int = 1) -> dict:
     for i, off in enumerate(start_offsets(sc, trials, seed, "random")):
         world = FastWorld(sc, trial_seed=i, start=Pose(spec.center + F @ off, facing_rotation(spec.normal)))
         world.ambient.hand_field[:] = 0.0
-        m = ModelLocalizer()
-        loc = m.localize(world.arm, world.magnetometer, user_view(spec))
+        loc = ModelLocalizer().localize(world.arm, world.magnetometer, user_view(spec))
         if not loc.ok:
             continue
         truth_c, _ = world.sticker_truth_in_arm_frame(spec.name)
-        # the ambient field in the chip frame: uniform, so the same for every sample of a pass
-        chip_rot = m.geometry.chip_rotation(m.last_scans[0].pad_rotation)
-        amb = chip_rot.T @ world.ambient.field
-        truth = {"center": truth_c, "remanence": world.stickers[spec.name].remanence, "ambient": amb,
-                 "latency": settings.conversion_time}
-        sd = m.fit(m.last_scans, user_view(spec), StickerFieldModel(user_view(spec)), F, sigma,
-                   fit_latency=True, crb_truth=truth)
         errs.append(F.T @ (loc.center - truth_c))
-        bounds.append(sd)
+        bounds.append(bound(loc.scans, user_view(spec), truth_c, world.stickers[spec.name].remanence,
+                            world.ambient.field, settings.conversion_time, sigma))
     errs, bounds = np.array(errs), np.array(bounds)
     rms = np.sqrt(np.mean(errs**2, axis=0))
     crb = np.sqrt(np.mean(bounds**2, axis=0))

@@ -13,7 +13,7 @@ from magsticker.localize.model.fast_field import (
     residual,
     sensed_sets,
 )
-from magsticker.localize.model.procedure import _project
+from magsticker.localize.model.start import project as _project
 from magsticker.units import MM, UT
 
 SHAPES = [(DISC, 5 * MM, 1.5 * MM, 0.0), (RING, 3 * MM, 8 * MM, 1.5 * MM), (RECT, 20 * MM, 10 * MM, 1.5 * MM)]
@@ -94,5 +94,6 @@ def test_fit_time_bench_times_every_fit_block_both_ways(capsys):
     assert fit_time.main(["--trials", "2"]) == 0
     out = capsys.readouterr().out
     wall, cpu = (float(out.split(" ms " + k)[0].split()[-1]) for k in ("wall clock", "CPU"))
-    assert len(fit_time.CPU) >= 4 and 0 < cpu <= wall * 1.05  # a thread's CPU time never exceeds the wall clock
+    blocks = int(out.split(" fit blocks")[0].split()[-1])
+    assert blocks >= 4 and 0 < cpu <= wall * 1.05  # a thread's CPU time never exceeds the wall clock
     assert "success 100.0 %" in out

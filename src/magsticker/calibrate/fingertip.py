@@ -668,7 +668,7 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
     loc = localizer.localize(arm, mag, sticker)
     if not loc.ok:
         raise CalibrationError(f"fingertip calibration needs the sticker localized first: {loc.status}, {loc.reason}")
-    passes = list(localizer.last_scans)
+    passes = list(loc.scans)
     dwell = hover.pop("dwell", 0.1)
     sigma = noise_sd(np.concatenate([s.field for s in passes]))
     streamed = mag.settings

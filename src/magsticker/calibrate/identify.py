@@ -138,20 +138,18 @@ def localize_for_identification(arm, mag, spec: StickerSpec, geometry: Fingertip
     start = arm.pose().position.copy()
     loc = ModelLocalizer(geometry=geometry, latency=latency)
     res = loc.localize(arm, mag, spec)
-    scans = list(loc.last_scans)
+    scans = list(res.scans)
     if res.ok or res.status == "not_found" or not scans:
         return res, scans, False
     sigma = noise_sd(np.concatenate([s.field for s in scans]))
-    fits = {}
-    for rev in (False, True):
-        sp = reversed_spec(spec) if rev else spec
-        fits[rev] = loc.fit(scans, sp, StickerFieldModel(sp), spec.frame, sigma, fit_latency=len(scans) > 1)
-    if fits[True] is None or (fits[False] is not None and fits[False]["cost"] <= fits[True]["cost"]):
+    upright, flipped = (loc.fit(scans, sp, StickerFieldModel(sp), spec.frame, sigma, fit_latency=len(scans) > 1)
+                        for sp in (spec, reversed_spec(spec)))
+    if flipped is None or (upright is not None and upright.cost <= flipped.cost):
         return res, scans, False
     move_in_steps(arm, start, 0.04)
     loc2 = ModelLocalizer(geometry=geometry, latency=latency)
     res2 = loc2.localize(arm, mag, reversed_spec(spec))
-    return (res2 if res2.ok else res), scans + list(loc2.last_scans), True
+    return (res2 if res2.ok else res), scans + list(res2.scans), True
 
 
 class _Data:
@@ -377,22 +375,21 @@ def _start(scans, spec, cands, geometry, latency):
     ok = [f for f in fits.values() if f is not None]
     if not ok:
         return [None] * len(cands), None, 1.0, fit_latency
-    lead = min(ok, key=lambda f: f["cost"])
+    lead = min(ok, key=lambda f: f.cost)
     for k in keys:
         g = loc.fit(scans, *models[k], F, sigma, fit_latency=fit_latency, init=lead)
-        if g is not None and (fits[k] is None or g["cost"] < fits[k]["cost"]):
+        if g is not None and (fits[k] is None or g.cost < fits[k].cost):
             fits[k] = g
-    tau = max(1.0, min(f["norm_rms"] for f in ok) ** 2)
-    return [fits[c.key()] for c in cands], _Data(scans, geometry, loc.bin_size, sigma), tau, fit_latency
+    tau = max(1.0, min(f.normalized_rms for f in ok) ** 2)
+    return [fits[c.key()] for c in cands], _Data(scans, geometry, loc.config.bin_size, sigma), tau, fit_latency
 
 
 def _theta0(f, cand, F, origin):
     """The candidate's starting parameters from a start fit (of it, or of a candidate of the same key)."""
-    strength = np.log(max(abs(f["remanence"]), 1e-12) / cand.reg.remanence)
-    x = np.asarray(f["x"])
-    grad = x[10:15] if len(x) >= 15 else np.zeros(5)
+    strength = np.log(max(abs(f.remanence), 1e-12) / cand.reg.remanence)
+    p = f.parameters
     # the start fit's ambient and gradient are about the mean of the same binned samples
-    return np.r_[F.T @ (f["center"] - origin) / MM, x[3:5], strength, x[6:9], f["latency"] * 1e3, 0.0, grad]
+    return np.r_[F.T @ (f.center - origin) / MM, p.tilt, strength, p.ambient, f.latency * 1e3, 0.0, p.gradient]
 
 
 def seen_strength(scans, spec: StickerSpec, reg, geometry: FingertipGeometry | None = None,
@@ -416,7 +413,7 @@ def seen_strength(scans, spec: StickerSpec, reg, geometry: FingertipGeometry | N
 def identify(scans, spec: StickerSpec, registered, geometry: FingertipGeometry | None = None,
              latency: float = 0.0, strength_floor: float = STRENGTH_FLOOR, lr_max: float = LR_MAX,
              arm_repeatability: float = ARM_REPEATABILITY) -> Identification:
-    """Identify the sticker seen in ``scans`` (a localization's, e.g. ``ModelLocalizer.last_scans``).
+    """Identify the sticker seen in ``scans`` (a localization's, e.g. ``Localization.scans``).
 
     Args:
         scans: list of `Scan`.

@@ -436,14 +436,14 @@ def register_sticker(arm, mag, name: str, spec: StickerSpec, geometry: Fingertip
     if not loc.ok:
         raise CalibrationError(f"registration needs the sticker localized first: {loc.status}, {loc.reason}")
     scans = record(arm, mag, spec, loc.center, latency=latency, progress=progress)
-    view_scans = [list(first.last_scans)]
+    view_scans = [list(loc.scans)]
     u, v, n = spec.frame.T
     height = max((start - loc.center) @ n, 5 * MM)
     for du, dv in views:
         move_in_steps(arm, loc.center + n * height + u * du + v * dv, 0.04)
-        other = ModelLocalizer(geometry=geometry, latency=latency)
-        if other.localize(arm, mag, spec).ok:
-            view_scans.append(list(other.last_scans))
+        other = ModelLocalizer(geometry=geometry, latency=latency).localize(arm, mag, spec)
+        if other.ok:
+            view_scans.append(list(other.scans))
     face = None
     if touch is None:
         touch = spec.shape == "disc"

@@ -41,18 +41,22 @@ def move_in_steps(arm: Arm, target, speed: float, max_step: float = 0.05) -> Non
 
 
 class Stopwatch:
-    """Collects compute times (s) of a method's fits."""
+    """Collects the compute times of a method's fits, one per ``with`` block: ``times``
+    by the wall clock, ``cpu_times`` the calling thread's CPU time (s each); on a shared
+    machine the wall clock also counts the time a fit waited for a core."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.times: list[float] = []
+        self.cpu_times: list[float] = []
 
-    def __enter__(self):
+    def __enter__(self) -> Stopwatch:
         self._t = time.perf_counter()
+        self._c = time.thread_time()
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
+        self.cpu_times.append(time.thread_time() - self._c)
         self.times.append(time.perf_counter() - self._t)
-        return False
 
 
 def noise_sd(field: np.ndarray, order: int = 2, floor: float = 0.05 * UT, default: float = 1 * UT):
@@ -75,8 +79,8 @@ def pooled_noise_sd(fields, order: int = 1, floor: float = 0.05 * UT, default: f
     """Per-axis white-noise sd (3,) T of one sample from many short (N_k, 3) recordings
     (still poses), as `noise_sd` but from the differences within each recording only, so
     the steps between them do not count."""
-    d = [np.diff(np.asarray(f, float), n=order, axis=0) for f in fields if len(f) > order]
-    d = np.concatenate(d) if d else np.zeros((0, 3))
+    diffs = [np.diff(np.asarray(f, float), n=order, axis=0) for f in fields if len(f) > order]
+    d = np.concatenate(diffs) if diffs else np.zeros((0, 3))
     if len(d) < 3:
         return np.full(3, default)
     return _mad_sd(d, order, floor)

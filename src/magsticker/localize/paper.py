@@ -69,7 +69,8 @@ class _PaperMethod(Localizer):
         pos = arm.pose().position
         # The pad sits over the sticker: its lateral position is the estimate. Along n the
         # 2D methods know nothing; report the pad's own n coordinate.
-        return Localization("ok", pos.copy(), axes=self.axes, compute_s=sw.times, extras=extras or {})
+        return Localization("ok", pos.copy(), axes=self.axes, compute_s=sw.times, compute_cpu_s=sw.cpu_times,
+                            extras=extras or {})
 
     def localize(self, arm, mag, sticker):
         sw = Stopwatch()
@@ -106,14 +107,16 @@ class _PaperMethod(Localizer):
 class Scan1D(_PaperMethod):
     """Go to the pose of the largest Bz (paper: 1D scan)."""
 
-    name, axes = "scan-1d", ("u",)
+    name = "scan-1d"
+    axes: tuple[str, ...] = ("u",)
 
     def peak(self, s, bz, sticker, length):
         return float(s[np.argmax(bz)]), ""
 
 
 class Scan2D(Scan1D):
-    name, axes = "scan-2d", ("u", "v")
+    name = "scan-2d"
+    axes: tuple[str, ...] = ("u", "v")
 
 
 def fit_gaussian(s, bz, sticker: StickerSpec):
@@ -136,7 +139,8 @@ def fit_gaussian(s, bz, sticker: StickerSpec):
 class Gauss1D(_PaperMethod):
     """Fit Eq. 4 and go to mu (paper: Gauss)."""
 
-    name, axes = "gauss-1d", ("u",)
+    name = "gauss-1d"
+    axes: tuple[str, ...] = ("u",)
 
     def peak(self, s, bz, sticker, length):
         try:
@@ -154,13 +158,15 @@ class Gauss1D(_PaperMethod):
 
 
 class Gauss2D(Gauss1D):
-    name, axes = "gauss-2d", ("u", "v")
+    name = "gauss-2d"
+    axes: tuple[str, ...] = ("u", "v")
 
 
 class Gauss3D(Gauss2D):
     """Gauss-2D, then approach the surface with Eq. 2 fits (paper: 3D Gauss)."""
 
-    name, axes = "gauss-3d", ("u", "v", "n")
+    name = "gauss-3d"
+    axes: tuple[str, ...] = ("u", "v", "n")
     approach_duration = 1.0  #: s per approach pass (the paper: "a short way")
     max_approach_pass = 5 * MM
     stop_step = 1 * MM
@@ -179,7 +185,7 @@ class Gauss3D(Gauss2D):
         if not loc.ok:
             return loc
         sw = Stopwatch()
-        sw.times = list(loc.compute_s)
+        sw.times, sw.cpu_times = list(loc.compute_s), list(loc.compute_cpu_s)
         n = sticker.frame[:, 2]
         R, T = (sticker.radius if sticker.shape == "disc" else sticker.extent), sticker.thickness
         if self.approach_radius is not None:
@@ -222,7 +228,7 @@ class Gauss3D(Gauss2D):
             pad_dist -= step
         pos = arm.pose().position
         center = pos - n * pad_dist
-        return Localization("ok", center, axes=self.axes, compute_s=sw.times,
+        return Localization("ok", center, axes=self.axes, compute_s=sw.times, compute_cpu_s=sw.cpu_times,
                             extras={"approach_rounds": rounds})
 
 

@@ -78,7 +78,7 @@ import dataclasses
 import numpy as np
 
 from ..errors import EstimateError, MagstickerError
-from ..localize.model import ModelLocalizer
+from ..localize.model import ModelConfig, ModelLocalizer
 from ..localize.paper import Gauss2D
 from ..robots.base import LinearMotion
 from ..robots.pose import Pose
@@ -115,7 +115,7 @@ TURN_STEPS = 4  #: the 180-degree turn in this many moves (the pad follows the a
 #: model localizations of the ring, each started on the last estimate (see the module docstring)
 RING_ROUNDS = 2
 RING_SCAN_WIDTH = 0.01  #: m, the hand's opening while it localizes the ring
-MODEL_RING = dict(close_standoff=0.05, scan_speed=0.005)  #: see the module docstring
+MODEL_RING = ModelConfig(close_standoff=0.05, scan_speed=0.005)  #: see the module docstring
 
 
 def user_disc(center) -> StickerSpec:
@@ -233,7 +233,7 @@ def locate_lock(arm, mag, seen: np.ndarray, method: str) -> np.ndarray:
             arm.move(LinearMotion(ring_scan_pose(start), 0.02))
         sticker = user_ring(start)
         if method == "model":
-            loc = ModelLocalizer(**MODEL_RING).localize(arm, mag, sticker)
+            loc = ModelLocalizer(MODEL_RING).localize(arm, mag, sticker)
         else:
             loc = Gauss2D().localize(arm, _AxialAsBz(mag), sticker)
         if not loc.ok:

@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from ...physics.kernels import _cuboid_point, _cylinder_point, _ring_point
+from ...spec.sticker import StickerSpec
 
 DISC, RING, RECT = 0, 1, 2
 
@@ -183,8 +184,9 @@ def grid_misfit(pad, off, rot_i, origin, F, sets, shape, d1, d2, d3, remanence, 
     return err
 
 
-def shape_code(spec):
-    """(code, d1, d2, d3) for the compiled path, or None for shapes it does not cover."""
+def shape_code(spec: StickerSpec) -> tuple[int, float, float, float] | None:
+    """(code, d1, d2, d3) for the compiled path (see `sensed_sets`), or None for the shapes
+    it does not cover (a ring around a tube)."""
     if spec.shape == "disc":
         return DISC, spec.radius, spec.thickness, 0.0
     if spec.shape == "rect":

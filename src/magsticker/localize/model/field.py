@@ -96,7 +96,7 @@ class StickerFieldModel:
         s = self.spec
         pts = np.ascontiguousarray(points_local, dtype=float)
         if self.profile is not None:
-            return self._profile_unit(pts)
+            return self._profile_unit(pts, self.profile)
         if not (s.shape == "ring" and s.magnetization == "radial"):
             pts = pts + np.array([0.0, 0.0, s.thickness / 2])  # to the body centre
         if s.shape == "disc":
@@ -110,9 +110,9 @@ class StickerFieldModel:
         pols[:, 2] = 1.0
         return kernels.cuboids_B_pose(pts, np.ascontiguousarray(local_c), np.ascontiguousarray(local_r), sides, pols)
 
-    def _profile_unit(self, pts: np.ndarray) -> np.ndarray:
+    def _profile_unit(self, pts: np.ndarray, pr: FieldProfile) -> np.ndarray:
         """Sum of the profile's slices and dipoles (sticker frame, mean remanence 1 T)."""
-        s, pr = self.spec, self.profile
+        s = self.spec
         out = np.zeros_like(pts)
         for k, w in enumerate(pr.layers):
             out += layer_unit(s, pts, k, len(pr.layers)) * w

@@ -1,0 +1,43 @@
+"""The model estimator's trust gate: does a fit explain the data (`explains`), and is the
+final fit good enough to return (`judge`)? A fit is refused (``failed``) when its solver
+did not converge, when it does not explain the data, or when it leaves a position sd over
+``max_sd``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...units import MM, UT
+from ..base import Localization
+from ..common import Stopwatch
+from ..scan import Scan
+from .config import ModelConfig
+from .fit import ModelFit
+
+
+def explains(fit: ModelFit | None, config: ModelConfig) -> bool:
+    """Does the fit explain the data: a residual within ``max_residual`` noise sds, or within
+    ``max_relative_residual`` of the signal (real stickers are not uniform magnets)?"""
+    return fit is not None and (fit.normalized_rms <= config.max_residual
+                                or fit.residual_rms <= config.max_relative_residual * fit.signal_rms)
+
+
+def judge(fit: ModelFit, config: ModelConfig, axes: tuple[str, ...], stopwatch: Stopwatch,
+          scans: list[Scan]) -> Localization:
+    """The localization of the final ``fit``: ``ok`` with its centre, normal, covariance
+    and residual, or ``failed`` with the reason; ``stopwatch``: the fits' times,
+    ``scans``: the passes it fitted."""
+    times, cpu_times = stopwatch.times, stopwatch.cpu_times
+    if not explains(fit, config):
+        return Localization.refuse(
+            "failed", f"the model does not explain the data (residual {fit.residual_rms / UT:.1f} uT RMS, "
+            f"{fit.normalized_rms:.1f} noise sds; wrong shape or a disturbed field?)", axes=axes, scans=scans,
+            residual_rms=fit.residual_rms, compute_s=times, compute_cpu_s=cpu_times)
+    if not np.all(fit.sd < config.max_sd):
+        return Localization.refuse("failed", f"position poorly determined (sd {np.round(fit.sd / MM, 2).tolist()} mm)",
+                                   axes=axes, scans=scans, compute_s=times, compute_cpu_s=cpu_times)
+    return Localization("ok", fit.center, axes=axes, normal=fit.normal, covariance=fit.covariance,
+                        residual_rms=fit.residual_rms, scans=scans, compute_s=times, compute_cpu_s=cpu_times,
+                        extras={"remanence_uT": fit.remanence / UT, "latency_ms": fit.latency * 1e3,
+                                "latency_sd_ms": fit.latency_sd * 1e3, "ambient_uT": (fit.ambient / UT).tolist()})
