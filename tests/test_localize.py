@@ -101,6 +101,30 @@ def test_unknown_method_is_a_clear_error(capsys):
     assert "--method must be one of" in capsys.readouterr().err
 
 
+def test_an_unknown_method_name_lists_the_allowed_ones():
+    from magsticker.errors import ConfigError
+    from magsticker.localize.methods import names
+    assert names() == ["scan-1d", "scan-2d", "gauss-1d", "gauss-2d", "gauss-3d", "gauss-3d-code", "model"]
+    with pytest.raises(ConfigError) as e:
+        make("magic")
+    assert all(n in str(e.value) for n in names()) and "'magic'" in str(e.value)
+
+
+def test_a_broken_estimator_fails_the_import_instead_of_vanishing(monkeypatch):
+    import importlib
+    import sys
+
+    from magsticker.localize import methods
+    monkeypatch.setitem(sys.modules, "magsticker.localize.model", None)  # importing it raises ImportError
+    try:
+        with pytest.raises(ImportError):
+            importlib.reload(methods)
+    finally:
+        monkeypatch.undo()
+        importlib.reload(methods)
+    assert "model" in methods.names()
+
+
 def test_table1_is_generated(tmp_path):
     from magsticker.repro import table1
     r = table1.run(trials=2, out=tmp_path)
