@@ -11,7 +11,9 @@ latency the caller believes the sensor has (``latency`` s; 0 if unknown).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -42,7 +44,7 @@ class Scan:
     saturated: np.ndarray
     duration: float = 0.0
     path_length: float = 0.0
-    meta: dict = field(default_factory=dict)
+    meta: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.t)
