@@ -264,3 +264,37 @@ def test_noise_sd_recovers_white_noise_through_steps_and_ramps():
     ramp = white + np.linspace(0, 5000 * UT, 4000)[:, None]  # a scan's steady rise
     np.testing.assert_allclose(noise_sd(ramp), 2 * UT, rtol=0.06)
     assert noise_sd(white[:3]).shape == (3,) and noise_sd(white[:2, 0], order=1, default=7.0) == 7.0
+
+
+def test_the_solver_says_when_it_did_not_converge():
+    from magsticker.localize.model.solver import least_squares_lm
+
+    def fun(x):  # Rosenbrock's valley as residuals: minimum at (1, 1)
+        return np.array([10 * (x[1] - x[0] ** 2), 1 - x[0]])
+
+    def jac(x):
+        return np.array([[-20 * x[0], 10.0], [-1.0, 0.0]])
+
+    lo, hi = np.full(2, -5.0), np.full(2, 5.0)
+    done = least_squares_lm(fun, jac, np.array([-1.2, 1.0]), lo, hi)
+    assert done.converged and 2 < done.iterations < 50
+    np.testing.assert_allclose(done.x, 1.0, atol=1e-3)
+    cut = least_squares_lm(fun, jac, np.array([-1.2, 1.0]), lo, hi, max_iter=2)
+    assert not cut.converged and cut.iterations == 2
+
+
+def test_a_fit_whose_solver_did_not_converge_is_refused():
+    from dataclasses import replace
+
+    from magsticker.localize.common import Stopwatch
+    from magsticker.localize.model import ModelConfig, ModelFit, Parameters
+    from magsticker.localize.model.gate import judge
+    fit = ModelFit(center=np.array([0.5, 0.0, 0.02]), frame=np.eye(3), remanence=0.4, ambient=np.zeros(3),
+                   latency=0.0, covariance=np.eye(3) * 1e-10, sd=np.full(3, 1e-5), latency_sd=np.inf,
+                   residual_rms=1e-6, normalized_rms=1.0, signal_rms=1e-4, cost=1.0, converged=True, iterations=7,
+                   tube=False, origin=np.zeros(3), parameters=Parameters.from_vector(np.zeros(15)))
+    ok = judge(fit, ModelConfig(), ("u", "v", "n"), Stopwatch(), [])
+    assert ok.ok and np.array_equal(ok.center, fit.center) and np.array_equal(ok.normal, [0, 0, 1])
+    refused = judge(replace(fit, converged=False, iterations=50), ModelConfig(), ("u", "v", "n"), Stopwatch(), [])
+    assert refused.status == "failed" and "did not converge in 50 iterations" in refused.reason
+    assert np.all(np.isnan(refused.center))

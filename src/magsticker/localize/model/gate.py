@@ -29,6 +29,9 @@ def judge(fit: ModelFit, config: ModelConfig, axes: tuple[str, ...], stopwatch: 
     and residual, or ``failed`` with the reason; ``stopwatch``: the fits' times,
     ``scans``: the passes it fitted."""
     times, cpu_times = stopwatch.times, stopwatch.cpu_times
+    if not fit.converged:
+        return Localization.refuse("failed", f"the fit did not converge in {fit.iterations} iterations",
+                                   axes=axes, scans=scans, compute_s=times, compute_cpu_s=cpu_times)
     if not explains(fit, config):
         return Localization.refuse(
             "failed", f"the model does not explain the data (residual {fit.residual_rms / UT:.1f} uT RMS, "

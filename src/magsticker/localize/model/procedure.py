@@ -101,10 +101,10 @@ class ModelLocalizer(Localizer):
         with run.stopwatch:
             fit = self.fit(run.scans, sticker, model, sticker.frame, sigma, fit_latency=False)
         if fit is None:
-            return run.refuse("failed", "first pass: the fit did not converge", self.axes)
+            return run.refuse("failed", "first pass: the fit failed numerically (singular or not finite)", self.axes)
         fit = self._cross(run, fit, anchor)
         if fit is None:
-            return run.refuse("failed", "joint fit did not converge", self.axes)
+            return run.refuse("failed", "joint fit: it failed numerically (singular or not finite)", self.axes)
         return judge(fit, self.config, self.axes, run.stopwatch, run.scans)
 
     def fit(self, scans: list[Scan], sticker: StickerSpec, model: StickerFieldModel, frame: np.ndarray,
