@@ -13,7 +13,7 @@ from magsticker.localize.model.fast_field import (
     residual,
     sensed_sets,
 )
-from magsticker.localize.model.start import project as _project
+from magsticker.localize.model.start import project
 from magsticker.units import MM, UT
 
 SHAPES = [(DISC, 5 * MM, 1.5 * MM, 0.0), (RING, 3 * MM, 8 * MM, 1.5 * MM), (RECT, 20 * MM, 10 * MM, 1.5 * MM)]
@@ -73,7 +73,7 @@ def test_grid_misfit_ranks_as_the_projection(code):
     w = np.array([1.0, 1.0, 2.0]) / UT
     err = grid_misfit(pad, off, rot, origin, F, sets, *code, 0.5, y, w)
     f = 0.5 * sensed_sets(pad, np.zeros_like(pad), off, rot, origin, F, sets, *code)
-    a, b, err_np = _project(f, y, w)
+    a, b, err_np = project(f, y, w)
     assert int(np.argmin(err)) == int(np.argmin(err_np)) == 17
     np.testing.assert_allclose(err, err_np, rtol=1e-9)
     np.testing.assert_allclose(a[17], 0.8, rtol=0.02)  # 0.4 T of the 0.5 T nominal

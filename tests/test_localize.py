@@ -152,7 +152,8 @@ def test_authors_code_radius_biases_the_approach_axis():
     n_code = [t["error_mm"]["n"] for t in code["trials_detail"]]
     assert min(n_code) > 0.7 and max(n_code) < 1.5, n_code
     assert abs(code["error_mm"]["u"]["mean"] - text["error_mm"]["u"]["mean"]) < 1e-9
-    with pytest.raises(ValueError, match="approach_radius"):
+    from magsticker.errors import ConfigError
+    with pytest.raises(ConfigError, match="approach_radius"):
         Gauss3D(approach_radius=0.0)
 
 
@@ -298,3 +299,33 @@ def test_a_fit_whose_solver_did_not_converge_is_refused():
     refused = judge(replace(fit, converged=False, iterations=50), ModelConfig(), ("u", "v", "n"), Stopwatch(), [])
     assert refused.status == "failed" and "did not converge in 50 iterations" in refused.reason
     assert np.all(np.isnan(refused.center))
+
+
+def test_a_model_localization_carries_its_passes_and_they_refit_to_the_same_answer():
+    from magsticker.localize.common import noise_sd
+    from magsticker.localize.model import ModelFit, ModelLocalizer, StickerFieldModel
+    from magsticker.robots.pose import Pose, facing_rotation
+    from magsticker.sim.fast_world import FastWorld
+    sc = load_scene("paper-disc")
+    spec = sc.sticker()
+    w = FastWorld(sc, trial_seed=4, start=Pose(spec.center + spec.frame @ np.array([3, -4, 10]) * MM,
+                                               facing_rotation(spec.normal)))
+    m, seen = ModelLocalizer(), user_view(spec)
+    loc = m.localize(w.arm, w.magnetometer, seen)
+    assert loc.ok and len(loc.scans) >= 2 and len(loc.compute_cpu_s) == len(loc.compute_s) >= 2
+    sigma = noise_sd(np.concatenate([s.field for s in loc.scans]))
+    fit = m.fit(loc.scans, seen, StickerFieldModel(seen), seen.frame, sigma, fit_latency=True)
+    assert isinstance(fit, ModelFit) and fit.converged
+    assert np.linalg.norm(fit.center - loc.center) < 0.05 * MM
+    again = m.fit(loc.scans, seen, StickerFieldModel(seen), seen.frame, sigma, fit_latency=True, init=fit)
+    assert again is not None and again.cost <= fit.cost * (1 + 1e-6)
+
+
+def test_impossible_model_settings_are_refused():
+    from magsticker.errors import ConfigError
+    from magsticker.localize.model import ModelConfig, ModelLocalizer
+    for bad in ({"scan_speed": 0.0}, {"bin_size": 0}, {"bin_size": 1.5}, {"approach_fraction": 1.5},
+                {"remanence_prior_sd": -0.1}, {"max_extra_passes": -1}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            ModelConfig(**bad)
+    assert ModelLocalizer(ModelConfig(remanence_prior_sd=None, scan_speed=0.005)).config.scan_speed == 0.005

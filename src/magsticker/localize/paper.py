@@ -1,36 +1,17 @@
 """The paper's localization methods (Section V.C), as its authors ran them.
 
-- ``scan-1d`` / ``scan-2d``: pass over the magnet, go to the pose of the largest Bz;
-  per axis, a 30 mm pass then a 10 mm pass around the new position.
-- ``gauss-1d`` / ``gauss-2d``: fit Eq. 4 (a Gaussian plus an offset) to Bz along the
-  pass with scipy's curve_fit from the paper's start values (Bz 400 uT, mu at the
-  largest reading, sigma = R, Be 80 uT), go to mu; each axis twice, 30 mm then 10 mm,
-  each pass a 3 s move (the authors' scripts).
-- ``gauss-3d``: after gauss-2d, scan a short way along the approach axis, fit Eq. 2
-  (Br bounded to 3500..4500 uT, plus an offset), move half the distance to the
-  surface, repeat until the step is under 1 mm.
+- ``scan-1d`` / ``scan-2d``: pass over the magnet and go to the pose of the largest Bz;
+  per axis a 30 mm pass, then a 10 mm pass around the new position.
+- ``gauss-1d`` / ``gauss-2d``: the same passes, each fitted with Eq. 4 (a Gaussian plus
+  an offset, scipy's curve_fit from the paper's start values); go to its mu.
+- ``gauss-3d``: gauss-2d, then short approach passes along n fitted with Eq. 2, each
+  followed by a move of half the distance left, until the step is under 1 mm.
+- ``gauss-3d-code``: gauss-3d with the authors' scripts' disc radius (7.5 mm) in Eq. 2.
 
-Where the paper is silent we choose what its setup implies, and say so:
-- passes are centred on the current position; moves between passes run at the scan
-  speed of the 30 mm pass (10 mm/s, the authors' 30 mm in 3 s);
-- axis order u, v, u, v (both axes coarse, then both fine);
-- no latency correction (the authors stamped samples on arrival);
-- each move's target is built from the previous commanded target, not from the pose
-  the arm reports (the authors' scripts carry ``correct_x`` / ``correct_z``), so an arm
-  that settles off its targets (ArmSpec.settle_offset) lands off by that once, not
-  once per move;
-- a fit whose mu lies more than 15 mm beyond its pass, or that does not converge, is
-  refused rather than followed (we never send the arm to an untrusted estimate);
-- gauss-3d's first approach pass is at most half the distance that Eq. 2 implies from
-  the largest Bz seen (so it never touches), 5 mm at most, in 1 s.
-
-The paper's text and the authors' scripts differ in one number that matters here: the
-scripts fit the approach axis with R = 7.5 mm whatever the sticker (PHYSICS.md, marked
-(code)), where the text's sticker has R = 10 mm. ``gauss-3d`` uses the sticker's radius
-(the text); ``gauss-3d-code`` uses the scripts' 7.5 mm. The wrong radius puts the
-fitted surface about 1 mm off along the approach axis, the size of the paper's
-approach-axis error (Table I, Y: 1.5 and 1.3 mm), which the text attributes to the
-magnets not following Eq. 3.
+The estimate is where the pad ends (lateral axes; gauss-3d also along n). A pass with no
+signal is ``not_found``; a fit that does not converge, finds a dip, or puts its centre far
+outside its pass is refused (``failed``), never followed. Where the paper is silent, what
+we chose: docs/notes/design-localize.md.
 """
 
 from __future__ import annotations
@@ -40,6 +21,7 @@ import warnings
 import numpy as np
 from scipy.optimize import curve_fit
 
+from ..errors import ConfigError
 from ..physics.equations import bz_on_axis, distance_from_bz, gaussian
 from ..spec.sticker import StickerSpec
 from ..units import MM, UT
@@ -177,7 +159,7 @@ class Gauss3D(Gauss2D):
         for the sticker's own (the paper's text)."""
         super().__init__(*a, **kw)
         if approach_radius is not None and not approach_radius > 0:
-            raise ValueError(f"approach_radius must be positive (m), got {approach_radius!r}")
+            raise ConfigError(f"approach_radius must be positive (m); instead received {approach_radius!r}")
         self.approach_radius = approach_radius
 
     def localize(self, arm, mag, sticker):

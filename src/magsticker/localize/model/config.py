@@ -1,7 +1,7 @@
 """The model estimator's settings (`ModelConfig`): its scans, its fit and its trust gate.
 
-Lengths in m, speeds in m/s, times in s; the defaults are the ones the benchmarks use.
-Why each default is what it is: docs/notes/design-localize.md.
+Lengths in m, speeds in m/s, times in s; an impossible value raises `ConfigError`. Why
+each default is what it is: docs/notes/design-localize.md.
 """
 
 from __future__ import annotations

@@ -1,14 +1,13 @@
-"""The model estimator's inner loop in compiled calls: the unit-remanence field of a
-uniform sticker, seen by the chip, for several parameter sets at once (the point and its
-finite-difference neighbours), with the observers shifted by the latency and rotated into
-each sample's chip frame. Shapes: disc, axial ring, rectangle (the tube ring stays on the
-object path of field_model.py).
+"""The model fit's inner loop in compiled calls: the unit-remanence field of a uniform
+sticker (disc, axial ring, rectangle) as the chip sees it, for several parameter sets at
+once, the observers shifted by the latency and rotated into each sample's chip frame.
 
 `sensed_sets` returns the fields; `residual` writes the fit's weighted residual,
-`difference_columns` the finite-difference columns of its Jacobian, and `grid_misfit` ranks the grid start's
-candidates, so that neither makes a (K, N, 3) array: on small fits allocating and sweeping
-those cost more than the field itself. All evaluate one sample with the same
-`_sensed_point`, so their fields agree to the last bit."""
+`difference_columns` the finite-difference columns of its Jacobian, and `grid_misfit`
+ranks the grid start's candidates, none of them making a (K, N, 3) array. All evaluate a
+sample with the same `_sensed_point`, so their fields agree to the last bit. A ring
+around a tube stays on the object path (`field.StickerFieldModel`).
+"""
 
 from __future__ import annotations
 
@@ -142,7 +141,7 @@ def difference_columns(pad, vel, off, rot_i, origin, F, s0, entry, moved, shape,
 def grid_misfit(pad, off, rot_i, origin, F, sets, shape, d1, d2, d3, remanence, y, w):
     """(G,) weighted misfit of each candidate set (latency 0, observers not shifted) after
     fitting its remanence scale a >= 0 and a constant field b (3,) linearly: the grid start's
-    variable projection (model.py `_project`), one candidate at a time, so that no (G, N, 3)
+    variable projection (`start.project`), one candidate at a time, so that no (G, N, 3)
     array is ever made. inf where a <= 0. ``y`` (N, 3) measured field T, ``w`` (3,) 1/T."""
     G, N = sets.shape[0], pad.shape[0]
     zero = np.zeros((N, 3))

@@ -1,8 +1,8 @@
-"""The ideal sticker's exact field, as an estimator evaluates it thousands of times a fit.
-
-Calls the numba kernels directly (not the object API). A sticker is described by its
-face centre (3,) m, its frame (3, 3) (columns u, v, n) and its remanence (T); shape and
-sizes come from the user's `StickerSpec`.
+"""The sticker's exact field as the model fit evaluates it, thousands of times a fit:
+`StickerFieldModel`, a uniform magnet of the user's `StickerSpec` or a registered
+sticker's own `FieldProfile` (slices and dipoles). A sticker is placed by its face centre
+(3,) m, its frame (3, 3) (columns u, v, n) and its remanence (T). The physics kernels are
+called directly, not through the object API.
 """
 
 from __future__ import annotations

@@ -33,7 +33,8 @@ class ModelFit:
         frame: (3, 3) the fitted sticker frame (columns u, v, n; n the face's outward normal).
         remanence: T.
         ambient: (3,) the ambient field in the chip frame at ``origin``, T.
-        latency: the sensor's latency, s (the believed one when not fitted).
+        latency: the fitted latency, s: each sample's pad position moved back along its
+            motion by it, beyond the scans' own pairing (0 when not fitted).
         covariance: (3, 3) of ``center``, m^2 (scaled by the residual when it exceeds the noise).
         sd: (3,) sd of ``center`` along the nominal u, v, n, m.
         latency_sd: s; inf when the latency was not fitted.
@@ -82,8 +83,8 @@ def fit_model(passes: list[BinnedPass], sticker: StickerSpec, model: StickerFiel
         sigma: (3,) noise sd of one sample per axis, T.
         config: its ``bin_size``, ``gradient_span`` and ``grid_stride`` apply.
         geometry: the fingertip's chip.
-        latency: the believed latency, s (the start when fitted, the value when not).
-        fit_latency: fit the latency. prior_sd: sd of the prior on the log remanence; None: none.
+        latency: s, where the fitted latency starts.
+        fit_latency: fit the latency (else it is 0). prior_sd: sd of the prior on the log remanence; None: none.
         init: continue from this fit; None: start from a grid (`start.grid_start`).
     Returns None when the solver fails numerically (a singular system, a non-finite step).
     """

@@ -73,7 +73,8 @@ class ModelLocalizer(Localizer):
     Args:
         config: its settings (`ModelConfig`; the defaults if None).
         geometry: the fingertip's chip (a fingertip calibration's, or the nominal).
-        latency: believed sensor latency, s: where the fitted latency starts.
+        latency: believed sensor latency, s: the scans pair samples with poses by it, and
+            the fitted latency starts from it.
         registered: a registered sticker (`RegisteredModel`) to use instead of the nominal.
     """
 
@@ -116,7 +117,7 @@ class ModelLocalizer(Localizer):
             scans: the passes. sticker: the sticker to fit (its nominal remanence).
             model: its field. frame: (3, 3) the nominal frame the tilts are about.
             sigma: (3,) noise sd of one sample per axis, T.
-            fit_latency: fit the latency (else the believed one is used).
+            fit_latency: fit the latency (else none beyond the scans' pairing).
             init: continue from this fit (None: from a grid start).
         Returns None when the solver fails numerically."""
         cfg = self.config
@@ -147,8 +148,8 @@ class ModelLocalizer(Localizer):
 
     def _search(self, run: _Run, sigma: np.ndarray, seen: list[tuple[float, Scan]]) -> list[Scan]:
         """Search lines along u at the start's height (`SEARCH_ORDER`) until one sees the
-        sticker clearly (or the pattern ends). Returns ``seen`` and every line that saw the
-        sticker at all, the clearest first."""
+        sticker clearly (or the pattern ends). Returns the scans of ``seen`` (score, scan) and
+        of every line that saw the sticker at all, the clearest first."""
         cfg = self.config
         u, v, _ = run.sticker.frame.T
         for k in SEARCH_ORDER:
