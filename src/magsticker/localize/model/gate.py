@@ -1,7 +1,7 @@
 """The model estimator's trust gate: does a fit explain the data (`explains`), and is the
 final fit good enough to return (`judge`)? A fit is refused (``failed``) when its solver
 did not converge, when it does not explain the data, or when it leaves a position sd over
-``max_sd``.
+``max_sd``; the reason names each that applies (`doubt`).
 """
 
 from __future__ import annotations
@@ -26,21 +26,27 @@ def explains(fit: ModelFit | None, config: ModelConfig) -> bool:
 def judge(fit: ModelFit, config: ModelConfig, axes: tuple[str, ...], stopwatch: Stopwatch,
           scans: list[Scan]) -> Localization:
     """The localization of the final ``fit``: ``ok`` with its centre, normal, covariance
-    and residual, or ``failed`` with the reason; ``stopwatch``: the fits' times,
+    and residual, or ``failed`` with the reasons; ``stopwatch``: the fits' times,
     ``scans``: the passes it fitted."""
     times, cpu_times = stopwatch.times, stopwatch.cpu_times
+    why = doubt(fit, config)
     if not fit.converged:
-        return Localization.refuse("failed", f"the fit did not converge in {fit.iterations} iterations",
-                                   axes=axes, scans=scans, compute_s=times, compute_cpu_s=cpu_times)
-    if not explains(fit, config):
-        return Localization.refuse(
-            "failed", f"the model does not explain the data (residual {fit.residual_rms / UT:.1f} uT RMS, "
-            f"{fit.normalized_rms:.1f} noise sds; wrong shape or a disturbed field?)", axes=axes, scans=scans,
-            residual_rms=fit.residual_rms, compute_s=times, compute_cpu_s=cpu_times)
-    if not np.all(fit.sd < config.max_sd):
-        return Localization.refuse("failed", f"position poorly determined (sd {np.round(fit.sd / MM, 2).tolist()} mm)",
-                                   axes=axes, scans=scans, compute_s=times, compute_cpu_s=cpu_times)
+        why = f"the fit did not converge in {fit.iterations} iterations" + (f"; {why}" if why else "")
+    if why:
+        return Localization.refuse("failed", why, axes=axes, scans=scans, compute_s=times, compute_cpu_s=cpu_times,
+                                   residual_rms=None if explains(fit, config) else fit.residual_rms)
     return Localization("ok", fit.center, axes=axes, normal=fit.normal, covariance=fit.covariance,
                         residual_rms=fit.residual_rms, scans=scans, compute_s=times, compute_cpu_s=cpu_times,
                         extras={"remanence_uT": fit.remanence / UT, "latency_ms": fit.latency * 1e3,
                                 "latency_sd_ms": fit.latency_sd * 1e3, "ambient_uT": (fit.ambient / UT).tolist()})
+
+
+def doubt(fit: ModelFit, config: ModelConfig) -> str:
+    """Why the fit's answer cannot be trusted, whether or not its solver converged: it does
+    not explain the data, or it leaves a position sd over ``max_sd``; "" if neither."""
+    if not explains(fit, config):
+        return (f"the model does not explain the data (residual {fit.residual_rms / UT:.1f} uT RMS, "
+                f"{fit.normalized_rms:.1f} noise sds; wrong shape or a disturbed field?)")
+    if not np.all(fit.sd < config.max_sd):
+        return f"position poorly determined (sd {np.round(fit.sd / MM, 2).tolist()} mm)"
+    return ""
