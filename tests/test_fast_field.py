@@ -4,8 +4,16 @@ replace, to the last bit where the fit's results depend on it."""
 import numpy as np
 import pytest
 
-from magsticker.localize.fast_field import DISC, RECT, RING, difference_columns, grid_misfit, residual, sensed_sets
-from magsticker.localize.model import _project
+from magsticker.localize.model.fast_field import (
+    DISC,
+    RECT,
+    RING,
+    difference_columns,
+    grid_misfit,
+    residual,
+    sensed_sets,
+)
+from magsticker.localize.model.start import project
 from magsticker.units import MM, UT
 
 SHAPES = [(DISC, 5 * MM, 1.5 * MM, 0.0), (RING, 3 * MM, 8 * MM, 1.5 * MM), (RECT, 20 * MM, 10 * MM, 1.5 * MM)]
@@ -65,7 +73,7 @@ def test_grid_misfit_ranks_as_the_projection(code):
     w = np.array([1.0, 1.0, 2.0]) / UT
     err = grid_misfit(pad, off, rot, origin, F, sets, *code, 0.5, y, w)
     f = 0.5 * sensed_sets(pad, np.zeros_like(pad), off, rot, origin, F, sets, *code)
-    a, b, err_np = _project(f, y, w)
+    a, b, err_np = project(f, y, w)
     assert int(np.argmin(err)) == int(np.argmin(err_np)) == 17
     np.testing.assert_allclose(err, err_np, rtol=1e-9)
     np.testing.assert_allclose(a[17], 0.8, rtol=0.02)  # 0.4 T of the 0.5 T nominal
@@ -86,5 +94,6 @@ def test_fit_time_bench_times_every_fit_block_both_ways(capsys):
     assert fit_time.main(["--trials", "2"]) == 0
     out = capsys.readouterr().out
     wall, cpu = (float(out.split(" ms " + k)[0].split()[-1]) for k in ("wall clock", "CPU"))
-    assert len(fit_time.CPU) >= 4 and 0 < cpu <= wall * 1.05  # a thread's CPU time never exceeds the wall clock
+    blocks = int(out.split(" fit blocks")[0].split()[-1])
+    assert blocks >= 4 and 0 < cpu <= wall * 1.05  # a thread's CPU time never exceeds the wall clock
     assert "success 100.0 %" in out

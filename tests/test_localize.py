@@ -101,6 +101,30 @@ def test_unknown_method_is_a_clear_error(capsys):
     assert "--method must be one of" in capsys.readouterr().err
 
 
+def test_an_unknown_method_name_lists_the_allowed_ones():
+    from magsticker.errors import ConfigError
+    from magsticker.localize.methods import names
+    assert names() == ["scan-1d", "scan-2d", "gauss-1d", "gauss-2d", "gauss-3d", "gauss-3d-code", "model"]
+    with pytest.raises(ConfigError) as e:
+        make("magic")
+    assert all(n in str(e.value) for n in names()) and "'magic'" in str(e.value)
+
+
+def test_a_broken_estimator_fails_the_import_instead_of_vanishing(monkeypatch):
+    import importlib
+    import sys
+
+    from magsticker.localize import methods
+    monkeypatch.setitem(sys.modules, "magsticker.localize.model", None)  # importing it raises ImportError
+    try:
+        with pytest.raises(ImportError):
+            importlib.reload(methods)
+    finally:
+        monkeypatch.undo()
+        importlib.reload(methods)
+    assert "model" in methods.names()
+
+
 def test_table1_is_generated(tmp_path):
     from magsticker.repro import table1
     r = table1.run(trials=2, out=tmp_path)
@@ -128,7 +152,8 @@ def test_authors_code_radius_biases_the_approach_axis():
     n_code = [t["error_mm"]["n"] for t in code["trials_detail"]]
     assert min(n_code) > 0.7 and max(n_code) < 1.5, n_code
     assert abs(code["error_mm"]["u"]["mean"] - text["error_mm"]["u"]["mean"]) < 1e-9
-    with pytest.raises(ValueError, match="approach_radius"):
+    from magsticker.errors import ConfigError
+    with pytest.raises(ConfigError, match="approach_radius"):
         Gauss3D(approach_radius=0.0)
 
 
@@ -240,3 +265,67 @@ def test_noise_sd_recovers_white_noise_through_steps_and_ramps():
     ramp = white + np.linspace(0, 5000 * UT, 4000)[:, None]  # a scan's steady rise
     np.testing.assert_allclose(noise_sd(ramp), 2 * UT, rtol=0.06)
     assert noise_sd(white[:3]).shape == (3,) and noise_sd(white[:2, 0], order=1, default=7.0) == 7.0
+
+
+def test_the_solver_says_when_it_did_not_converge():
+    from magsticker.localize.model.solver import least_squares_lm
+
+    def fun(x):  # Rosenbrock's valley as residuals: minimum at (1, 1)
+        return np.array([10 * (x[1] - x[0] ** 2), 1 - x[0]])
+
+    def jac(x):
+        return np.array([[-20 * x[0], 10.0], [-1.0, 0.0]])
+
+    lo, hi = np.full(2, -5.0), np.full(2, 5.0)
+    done = least_squares_lm(fun, jac, np.array([-1.2, 1.0]), lo, hi)
+    assert done.converged and 2 < done.iterations < 50
+    np.testing.assert_allclose(done.x, 1.0, atol=1e-3)
+    cut = least_squares_lm(fun, jac, np.array([-1.2, 1.0]), lo, hi, max_iter=2)
+    assert not cut.converged and cut.iterations == 2
+
+
+def test_a_fit_whose_solver_did_not_converge_is_refused():
+    from dataclasses import replace
+
+    from magsticker.localize.common import Stopwatch
+    from magsticker.localize.model import ModelConfig, ModelFit, Parameters
+    from magsticker.localize.model.gate import judge
+    fit = ModelFit(center=np.array([0.5, 0.0, 0.02]), frame=np.eye(3), remanence=0.4, ambient=np.zeros(3),
+                   latency=0.0, covariance=np.eye(3) * 1e-10, sd=np.full(3, 1e-5), latency_sd=np.inf,
+                   residual_rms=1e-6, normalized_rms=1.0, signal_rms=1e-4, cost=1.0, converged=True, iterations=7,
+                   tube=False, origin=np.zeros(3), parameters=Parameters.from_vector(np.zeros(15)))
+    ok = judge(fit, ModelConfig(), ("u", "v", "n"), Stopwatch(), [])
+    assert ok.ok and np.array_equal(ok.center, fit.center) and np.array_equal(ok.normal, [0, 0, 1])
+    refused = judge(replace(fit, converged=False, iterations=50), ModelConfig(), ("u", "v", "n"), Stopwatch(), [])
+    assert refused.status == "failed" and "did not converge in 50 iterations" in refused.reason
+    assert np.all(np.isnan(refused.center))
+
+
+def test_a_model_localization_carries_its_passes_and_they_refit_to_the_same_answer():
+    from magsticker.localize.common import noise_sd
+    from magsticker.localize.model import ModelFit, ModelLocalizer, StickerFieldModel
+    from magsticker.robots.pose import Pose, facing_rotation
+    from magsticker.sim.fast_world import FastWorld
+    sc = load_scene("paper-disc")
+    spec = sc.sticker()
+    w = FastWorld(sc, trial_seed=4, start=Pose(spec.center + spec.frame @ np.array([3, -4, 10]) * MM,
+                                               facing_rotation(spec.normal)))
+    m, seen = ModelLocalizer(), user_view(spec)
+    loc = m.localize(w.arm, w.magnetometer, seen)
+    assert loc.ok and len(loc.scans) >= 2 and len(loc.compute_cpu_s) == len(loc.compute_s) >= 2
+    sigma = noise_sd(np.concatenate([s.field for s in loc.scans]))
+    fit = m.fit(loc.scans, seen, StickerFieldModel(seen), seen.frame, sigma, fit_latency=True)
+    assert isinstance(fit, ModelFit) and fit.converged
+    assert np.linalg.norm(fit.center - loc.center) < 0.05 * MM
+    again = m.fit(loc.scans, seen, StickerFieldModel(seen), seen.frame, sigma, fit_latency=True, init=fit)
+    assert again is not None and again.cost <= fit.cost * (1 + 1e-6)
+
+
+def test_impossible_model_settings_are_refused():
+    from magsticker.errors import ConfigError
+    from magsticker.localize.model import ModelConfig, ModelLocalizer
+    for bad in ({"scan_speed": 0.0}, {"bin_size": 0}, {"bin_size": 1.5}, {"approach_fraction": 1.5},
+                {"remanence_prior_sd": -0.1}, {"max_extra_passes": -1}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            ModelConfig(**bad)
+    assert ModelLocalizer(ModelConfig(remanence_prior_sd=None, scan_speed=0.005)).config.scan_speed == 0.005

@@ -54,8 +54,8 @@ from threadpoolctl import threadpool_limits
 
 from ..errors import CalibrationError, SensorError
 from ..localize.common import move_in_steps, noise_sd, pooled_noise_sd
-from ..localize.field_model import StickerFieldModel, tilted_frame
 from ..localize.model import ModelLocalizer, bin_scan
+from ..localize.model.field import StickerFieldModel, tilted_frame
 from ..localize.scan import Scan, scan_from_samples
 from ..robots.base import Arm
 from ..robots.pose import facing_rotation
@@ -668,7 +668,7 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
     loc = localizer.localize(arm, mag, sticker)
     if not loc.ok:
         raise CalibrationError(f"fingertip calibration needs the sticker localized first: {loc.status}, {loc.reason}")
-    passes = list(localizer.last_scans)
+    passes = list(loc.scans)
     dwell = hover.pop("dwell", 0.1)
     sigma = noise_sd(np.concatenate([s.field for s in passes]))
     streamed = mag.settings

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..clock import Clock
 from ..errors import EstimateError, MagstickerError
-from ..localize.model import ModelLocalizer
+from ..localize.model import ModelConfig, ModelLocalizer
 from ..localize.paper import Gauss2D
 from ..robots.base import Arm, Gripper, LinearMotion
 from ..robots.pose import Pose
@@ -70,6 +70,7 @@ KEY_DISC = StickerSpec(name="key", shape="disc", radius=10 * MM, thickness=2 * M
 #: the lock's ring (ID 16, OD 26, T 1.5 mm) as its user knows it, facing +y
 LOCK_RING = StickerSpec(name="lock", shape="ring", inner_radius=8 * MM, outer_radius=13 * MM, thickness=1.5 * MM,
                         remanence=4000 * UT, normal=np.array([0.0, 1.0, 0.0]))
+MODEL_RING = ModelConfig(close_standoff=RING_CLOSE_STANDOFF, scan_speed=RING_SCAN_SPEED)  #: the ring's passes
 
 
 def at(sticker: StickerSpec, center: np.ndarray | list[float]) -> StickerSpec:
@@ -131,8 +132,7 @@ def locate_lock(arm: Arm, mag: Magnetometer, seen: np.ndarray, method: str,
             arm.move(LinearMotion(ring_scan_pose(start), 0.02))
         sticker = at(ring, start)
         if method == "model":
-            loc = ModelLocalizer(close_standoff=RING_CLOSE_STANDOFF, scan_speed=RING_SCAN_SPEED).localize(
-                arm, mag, sticker)
+            loc = ModelLocalizer(MODEL_RING).localize(arm, mag, sticker)
         else:
             loc = Gauss2D().localize(arm, _AxialAsBz(mag), sticker)
         if not loc.ok:

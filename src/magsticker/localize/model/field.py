@@ -1,8 +1,8 @@
-"""The ideal sticker's exact field, as an estimator evaluates it thousands of times a fit.
-
-Calls the numba kernels directly (not the object API). A sticker is described by its
-face centre (3,) m, its frame (3, 3) (columns u, v, n) and its remanence (T); shape and
-sizes come from the user's `StickerSpec`.
+"""The sticker's exact field as the model fit evaluates it, thousands of times a fit:
+`StickerFieldModel`, a uniform magnet of the user's `StickerSpec` or a registered
+sticker's own `FieldProfile` (slices and dipoles). A sticker is placed by its face centre
+(3,) m, its frame (3, 3) (columns u, v, n) and its remanence (T). The physics kernels are
+called directly, not through the object API.
 """
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ from dataclasses import field as dc_field
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..physics import kernels
-from ..physics.tube import tube_tiles
-from ..spec.sticker import StickerSpec
-from ..units import MU0
+from ...errors import ConfigError
+from ...physics import kernels
+from ...physics.tube import tube_tiles
+from ...spec.sticker import StickerSpec
+from ...units import MU0
 
 N_RADIAL_TILES = 18  #: coarser than the truth's 36: 2x faster, and a model mismatch of its own
 
@@ -96,7 +96,7 @@ class StickerFieldModel:
         s = self.spec
         pts = np.ascontiguousarray(points_local, dtype=float)
         if self.profile is not None:
-            return self._profile_unit(pts)
+            return self._profile_unit(pts, self.profile)
         if not (s.shape == "ring" and s.magnetization == "radial"):
             pts = pts + np.array([0.0, 0.0, s.thickness / 2])  # to the body centre
         if s.shape == "disc":
@@ -110,9 +110,9 @@ class StickerFieldModel:
         pols[:, 2] = 1.0
         return kernels.cuboids_B_pose(pts, np.ascontiguousarray(local_c), np.ascontiguousarray(local_r), sides, pols)
 
-    def _profile_unit(self, pts: np.ndarray) -> np.ndarray:
+    def _profile_unit(self, pts: np.ndarray, pr: FieldProfile) -> np.ndarray:
         """Sum of the profile's slices and dipoles (sticker frame, mean remanence 1 T)."""
-        s, pr = self.spec, self.profile
+        s = self.spec
         out = np.zeros_like(pts)
         for k, w in enumerate(pr.layers):
             out += layer_unit(s, pts, k, len(pr.layers)) * w
