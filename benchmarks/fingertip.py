@@ -21,9 +21,10 @@ from functools import partial
 
 import numpy as np
 
-from magsticker.calibrate.fingertip import OFFSET_TARGET, TILT_TARGET, calibrate_fingertip, true_fingertip
+from magsticker.calibrate.fingertip import OFFSET_TARGET, TILT_TARGET, calibrate_fingertip
 from magsticker.errors import CalibrationError
 from magsticker.sim.fast_world import FastWorld
+from magsticker.sim.fingertip_truth import true_fingertip
 from magsticker.spec.scene import load_scene
 from magsticker.spec.sticker import user_view
 from magsticker.units import DEG, MM

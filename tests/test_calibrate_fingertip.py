@@ -6,9 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from magsticker.calibrate.fingertip import FingertipCalibration, calibrate_fingertip, true_fingertip
+from magsticker.calibrate.fingertip import FingertipCalibration, calibrate_fingertip
 from magsticker.errors import CalibrationError, SensorError
 from magsticker.sim.fast_world import FastWorld
+from magsticker.sim.fingertip_truth import true_fingertip
 from magsticker.spec.scene import load_scene, parse_scene
 from magsticker.spec.sticker import user_view
 from magsticker.units import DEG, MM

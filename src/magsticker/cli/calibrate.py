@@ -24,8 +24,9 @@ def register(sub) -> None:
 
 
 def cmd_fingertip(args) -> int:
-    from ..calibrate.fingertip import calibrate_fingertip, true_fingertip
+    from ..calibrate.fingertip import calibrate_fingertip
     from ..sim.fast_world import FastWorld
+    from ..sim.fingertip_truth import true_fingertip
     from ..spec.scene import load_scene
     from ..spec.sticker import user_view
     from ..units import DEG, MM
