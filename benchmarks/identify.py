@@ -94,12 +94,13 @@ def trial(scene: Scene, target: str, flipped: bool, offset, trial_seed: int, cat
     if flipped:
         flip_truth(w, target)
     told = replace(user_view(spec), radius=10e-3, remanence=4000e-6)  # "a disc of about R 10 mm"
-    ident, scans, motion = identify_sticker(w.arm, w.magnetometer, told, cat.all(), geometry=geo)
+    found = identify_sticker(w.arm, w.magnetometer, told, cat.all(), geometry=geo)
+    ident = found.answer
     known = target in dict((n, 0) for n, _, _ in REGISTERED)
     correct = (ident.name == target and ident.flipped == flipped) if known else ident.name is None
     return {"target": target, "flipped": flipped, "known": known, "answer": ident.label(),
             "confidence": ident.confidence, "correct": bool(correct), "reason": ident.reason,
-            "lr": ident.lr, "motion_s": motion, "passes": len(scans)}
+            "lr": ident.lr, "motion_s": found.motion_time, "passes": len(found.scans)}
 
 
 def run(trials: int = 100, seed: int = 1, progress=None) -> dict:

@@ -43,8 +43,8 @@ def _identify(sc, cat, name, seed, flipped=False):
     if flipped:
         flip_truth(w, name)
     told = user_view(sc.sticker("A"))  # the user only knows "a disc like these"
-    _, scans, _ = localize_for_identification(w.arm, w.magnetometer, told)
-    return identify(scans, told, cat.all())
+    seen = localize_for_identification(w.arm, w.magnetometer, told)
+    return identify(seen.scans, told, cat.all())
 
 
 @pytest.mark.parametrize("name", ["A", "B"])
@@ -54,7 +54,7 @@ def test_registered_stickers_are_identified(setup, name):
         ans = _identify(sc, cat, name, seed)
         assert (ans.name, ans.flipped) == (name, False), ans.reason
         assert ans.confidence > 0.9
-        assert {(c["name"], c["flipped"]) for c in ans.candidates} == {(n, f) for n in "AB" for f in (False, True)}
+        assert {(c.name, c.flipped) for c in ans.candidates} == {(n, f) for n in "AB" for f in (False, True)}
 
 
 def test_upside_down_is_told_apart(setup):
@@ -73,7 +73,7 @@ def test_unknown_sticker_is_unknown(setup):
         ans = _identify(sc, cat, "X", seed)
         assert ans.name is None and "in strength" in ans.reason and ans.lr > LR_MAX, (ans.label(), ans.lr)
         assert ans.label() == "unknown"
-        assert ans.free["strength_ratio"] > 1.10  # the free fit sees it stronger than B
+        assert ans.free is not None and ans.free.strength_ratio > 1.10  # the free fit sees it stronger than B
 
 
 def test_empty_catalog(tmp_path):

@@ -61,7 +61,7 @@ def test_recovers_remanence_with_uncertainty(registered):
     assert abs(reg.remanence - truth) < 0.02 * truth  # nominal 4300 is off the truth by the spread
     assert abs(sc.sticker().remanence - truth) > 0.02 * truth  # the truth really differs from nominal
     assert 0 < reg.remanence_sd < 0.01 * truth
-    assert reg.model in [c[0] for c in S.CANDIDATES] and set(reg.heldout_rms) == {c[0] for c in S.CANDIDATES}
+    assert reg.model in [c.name for c in S.CANDIDATES] and set(reg.heldout_rms) == {c.name for c in S.CANDIDATES}
     assert abs(np.mean(reg.layers) - 1) < 1e-9 and np.all((reg.layers > 0.2) & (reg.layers < 1.8))
     assert 10.0 < reg.motion_time < 80.0  # raster, three ordinary localizations and the touch
     assert reg.residual_rms < 0.05 * reg.signal_rms
@@ -175,7 +175,8 @@ def test_a_sticker_that_moves_is_refused(tmp_path):
             st = w.stickers["key"]
             other = parse_scene({"seed": 5, "sticker": [{"name": "key", "center_mm": [501, 0, 20],
                                                          "remanence_uT": 4300.0}]})
-            w.stickers["key"] = make_sticker_truth(other.sticker(), other.imperfection(), np.random.default_rng([5, 0x571C, 0]))
+            w.stickers["key"] = make_sticker_truth(other.sticker(), other.imperfection(),
+                                                   np.random.default_rng([5, 0x571C, 0]))
             assert isinstance(st, StickerTruth)
 
     scans = S.record(w.arm, w.magnetometer, user_view(spec), loc.center, progress=bump)

@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 
 from ..errors import CalibrationError
-from .sticker import RegisteredSticker
+from .registered import RegisteredSticker
 
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 

@@ -101,7 +101,7 @@ def cmd_identify(args) -> int:
         for i, off in enumerate(offsets):
             start = Pose(spec.center + spec.frame @ off, facing_rotation(spec.normal))
             w = FastWorld(scene, trial_seed=seed * 100_003 + i, start=start)
-            answers.append(identify_sticker(w.arm, w.magnetometer, user_view(spec), entries, geometry=geo)[0])
+            answers.append(identify_sticker(w.arm, w.magnetometer, user_view(spec), entries, geometry=geo).answer)
             cb(i + 1, len(offsets))
     for i, a in enumerate(answers):
         extra = f" ({a.reason})" if a.reason else ""
