@@ -1,4 +1,4 @@
-"""Fingertip calibration benchmark (issue 8): the chip's offset and tilt recovered on many
+"""Fingertip calibration benchmark: the chip's offset and tilt recovered on many
 trial seeds, scored against the simulation's truth.
 
 Each run is what ``magsticker calibrate fingertip SCENE --seed N`` does: a `FastWorld` of

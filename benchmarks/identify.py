@@ -1,4 +1,4 @@
-"""Identification benchmark (issue 8): five registered stickers that differ in size or
+"""Identification benchmark: five registered stickers that differ in size or
 strength by 10 % or more, five unknown ones, and registered ones lying upside down.
 
 One scene holds every sticker (far apart: under 0.2 uT of cross-talk), so they share

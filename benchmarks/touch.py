@@ -1,4 +1,4 @@
-"""Touch benchmark (issue 8): how well pressing the pad onto a disc's face finds it.
+"""Touch benchmark: how well pressing the pad onto a disc's face finds it.
 
 Each trial seed: a `FastWorld` of the scene, the fingertip calibrated once (seed 0, as a
 user does on day one), an ordinary `model` localization with that calibration, then

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from magsticker.calibrate.fingertip import FingertipCalibration, calibrate_fingertip
-from magsticker.errors import CalibrationError, SensorError
+from magsticker.errors import CalibrationError, ConfigError, SensorError
 from magsticker.sim.fast_world import FastWorld
 from magsticker.sim.fingertip_truth import true_fingertip
 from magsticker.spec.scene import load_scene, parse_scene
@@ -225,7 +225,7 @@ def test_an_offset_the_hover_cannot_see_gets_an_infinite_sd():
     # a nuisance taken as known can only help; an unknown name is refused
     known, _ = predicted_sd_legs(model, spec, spec.center, [(point, spiral)], sigma, 10, known=("gains", "hand"))
     assert np.all(known <= sd * (1 + 1e-9)) and known[2] < sd[2]
-    with pytest.raises(ValueError, match="not nuisances"):
+    with pytest.raises(ConfigError, match="not nuisances"):
         predicted_sd_legs(model, spec, spec.center, [(point, spiral)], sigma, 10, known=("latency",))
 
 

@@ -1,6 +1,6 @@
 """A catalog of registered stickers: one versioned JSON file per sticker (``NAME.json``) in
 a folder the user chooses. A file whose recorded name is not its file name is refused
-(mismatched), as is a corrupt one (see ``files.load``)."""
+(mismatched), as is a corrupt one (`CalibrationError`, see `RegisteredSticker.load`)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
 
 def check_name(name: str) -> str:
+    """``name`` if a catalog may use it as a file name; else raises `CalibrationError`."""
     if not isinstance(name, str) or not NAME.match(name):
         raise CalibrationError(f"sticker name {name!r} is not allowed: use 1 to 64 letters, digits, '_', '-' "
                                "or '.', starting with a letter or digit")
@@ -23,7 +24,7 @@ def check_name(name: str) -> str:
 class Catalog:
     """The registered stickers in ``folder`` (created on the first ``add``)."""
 
-    def __init__(self, folder):
+    def __init__(self, folder: str | Path):
         self.folder = Path(folder)
 
     def path(self, name: str) -> Path:

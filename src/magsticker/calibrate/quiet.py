@@ -1,10 +1,10 @@
 """The chip's quietest settings for the still or slow parts of a calibration.
 
-A still hover or a slow press gains nothing from a short conversion: at the paper's 100 Hz
-the chip converts for 4.15 ms and idles for the rest of the period. Averaging twice as
-many conversions (DIG_FILT 4 OSR 1, 7.61 ms) keeps 100 Hz and cuts the noise by sqrt(2)
-(`sensors.mlx90393.quietest_at_rate`). `quiet_sensor` switches the magnetometer for the
-block it wraps and back afterwards, whatever happens in it.
+`quiet_sensor(mag)` switches the magnetometer, for the block it wraps, to the quietest
+settings its sample rate allows (`sensors.mlx90393.quietest_at_rate`: at the paper's
+100 Hz, twice the conversions and the noise divided by sqrt 2), and back afterwards,
+whatever happens in the block; it yields a `Quiet` that says what the block ran at. Why:
+docs/notes/design-calibrate.md.
 """
 
 from __future__ import annotations

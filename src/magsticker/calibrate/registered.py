@@ -135,13 +135,13 @@ class RegisteredSticker:
             payload["seen_remanence_sd_uT"] = float(self.seen_remanence_sd or 0.0) / UT
         if self.face_sd is not None:
             payload["face_touch_sd_mm"] = self.face_sd / MM
-        return files.save(path, KIND, payload, {"score": self.quality()}, force=force)
+        return files.save(path, KIND, payload, self.quality(), force=force)
 
     @classmethod
     def load(cls, path: str | Path) -> RegisteredSticker:
         """Read a file written by `save`; raises `CalibrationError` for a corrupt one or one
         whose figures are not a sticker's."""
-        reg = cls._from_payload(files.load(path, KIND)["payload"], path)
+        reg = cls._from_payload(files.load(path, KIND).payload, path)
         reg._check(path)
         return reg
 

@@ -1,43 +1,24 @@
-"""Touching a sticker's face: the geometric reference the field alone cannot give (issue 8).
+"""Touching a sticker's face: the geometric reference the field alone cannot give.
 
-A sticker's field fixes where its *magnetization* is, not where its face is: particles
-that settled while it cured (one face denser) move the effective magnetic depth by about
-a twentieth of the thickness (0.1 mm for 2 mm), and at 5 to 9 mm the field cannot tell
-that from the face standing 0.1 mm lower (docs/benchmarks/register.md). Every later
-localization then reports the face that far off along the normal. Pressing the pad onto
-the face tells it: from the first touch on, the soft sticker compresses under the pad and
-its top moves with it, so the field the chip reads grows more slowly than the free
-approach's. That kink is where the face is.
-
-How it is measured: the pad, centred over the localized sticker and facing it, moves
-slowly along the normal from ``ABOVE`` the localized face to ``BELOW`` it and back (each
-way one measurement, each move with its own arm error); the later presses are centred on
-the face the first one found. Along each, |B| is fitted as
+A sticker's field fixes where its magnetization is, not where its face is (settled
+particles move the magnetic depth by about a twentieth of the thickness). `touch_face`
+presses the pad onto the face of a localized disc, down and up, a few times: from the
+first touch on, the soft sticker compresses under the pad and |B| at the chip grows more
+slowly than on the free approach. `kink` fits each press as
 
     |B|(s) - |B_free(s)| = a + b s + d h(max(s0 - s, 0)),    h(x) = x - k x^2
 
-with s the pad's height above the localized face, |B_free| the localization's model of the
-free approach (a and b take its errors, which are smooth over a millimetre), h the shape
-of the compression's effect (its curvature k from the nominal sticker pressed as on the
-force stand: about 0.19 /mm for the paper's disc; a straight hinge put the face 0.012 mm
-high even without noise, a free curvature is lost in the noise), and the kink's height s0
-searched on a 2 um grid (least squares at each).
-The kink's sd comes from the residual-sum curve. A press whose best hinge rises, or sits
-at the end of its range, saw no contact: it is counted and left out, and the touch is
-refused if half of them or more are; so it is if fewer than half of the others show the
-fall clearly (d below zero by ``MIN_T`` of its sd: the kink is a gentle one, the
-paper's disc's slope falling from about 27 to 12 uT/mm, so a single press may not).
-
-Measured (`python -m benchmarks.touch`: paper-disc, fast world, the calibrated
-fingertip, quiet settings): four presses (eight kinks) find the true face +0.014 mm off on
-average, 0.026 mm RMS, 0.060 at most over 30 seeds; 0.017 mm RMS with a perfect arm (10
-seeds; the rest is the arm's repeatability). The reported sd (about 0.03 mm) adds the
-model's share as a shared error (``MODEL_SD``). Only discs are pressed in the simulation (world/fast.py), so only discs
-are touched here.
+(s the pad's height above the localized face, |B_free| the localization's model of the
+free approach, k from the nominal disc pressed, `compression_curvature`), the face s0 on a
+grid. `touch_face` returns a `FaceTouch` or raises `CalibrationError` (too many presses
+without contact or without a clear one, presses that disagree). Discs only (the only
+shape whose compression is modelled). Lengths m, field T. Why so, and the measured
+figures: docs/notes/design-calibrate.md.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,7 +28,9 @@ from ..localize.common import move_in_steps
 from ..localize.field_model import StickerFieldModel
 from ..localize.scan import Scan, record_scan
 from ..physics.compression import PressedDisc, pressed_magnets
+from ..robots.base import Arm
 from ..robots.pose import facing_rotation
+from ..sensors.base import Magnetometer
 from ..sensors.geometry import FingertipGeometry
 from ..spec.sticker import StickerSpec
 from ..units import MM, UT
@@ -71,8 +54,8 @@ GRID_STEP = 2e-6
 MAX_SCATTER = 0.2 * MM
 #: the arm's repeatability per axis (sd), m: the floor of one touch's sd
 ARM_SD = 0.05 * MM
-#: the free field's model error, as a shared error of all presses, m: with a perfect arm
-#: (no repeatability) four presses over paper-disc found its face 0.017 mm RMS off (10 seeds)
+#: the free field's model error, as a shared error of all presses, m (what four presses
+#: leave with a perfect arm, see the design note)
 MODEL_SD = 0.02 * MM
 
 
@@ -96,7 +79,7 @@ class FaceTouch:
     height: float
     sd: float
     normal: np.ndarray
-    kinks: list
+    kinks: list[Kink]
     missed: int = 0
 
 
@@ -118,8 +101,8 @@ def compression_curvature(spec: StickerSpec, depth: float, travel: float = 0.6 *
     return float(-b / a) if a != 0 else 0.0
 
 
-def kink(scan: Scan, center: np.ndarray, normal: np.ndarray, free_field, chip_in_pad: np.ndarray,
-         curvature: float = 0.0) -> Kink:
+def kink(scan: Scan, center: np.ndarray, normal: np.ndarray, free_field: Callable[[np.ndarray], np.ndarray],
+         chip_in_pad: np.ndarray, curvature: float = 0.0) -> Kink:
     """The contact's height in one press ``scan`` (see the module's docstring).
 
     ``free_field(chip_positions (N, 3)) -> (N, 3)`` T: a model of the free approach;
@@ -167,11 +150,14 @@ def _hinge(x: np.ndarray, curvature: float) -> np.ndarray:
     return (x - curvature * x**2) / MM
 
 
-def touch_face(arm, mag, spec: StickerSpec, center: np.ndarray, geometry: FingertipGeometry | None = None,
-               presses: int = 4, remanence: float | None = None, progress=None) -> FaceTouch:
+def touch_face(arm: Arm, mag: Magnetometer, spec: StickerSpec, center: np.ndarray,
+               geometry: FingertipGeometry | None = None, presses: int = 4, remanence: float | None = None,
+               progress: Callable[[int, int], None] | None = None) -> FaceTouch:
     """Press the pad onto the face of the sticker localized at ``center`` (face centre, m,
     arm frame) ``presses`` times, down and up; the face's height above ``center`` along the
-    sticker's normal. Ends ``ABOVE`` over the face the first press found.
+    sticker's normal. ``geometry``: the fingertip's (nominal if None); ``remanence``: the
+    free approach model's, T (None: the nominal); ``progress(done, total)`` after each
+    press. Ends ``ABOVE`` over the face the first press found.
 
     Raises :class:`CalibrationError` for a sticker that is not a disc, half the presses or
     more without contact, too few showing it clearly, or presses that disagree (the
@@ -187,7 +173,8 @@ def touch_face(arm, mag, spec: StickerSpec, center: np.ndarray, geometry: Finger
     free = lambda p: model.field(p, center, spec.frame, br)
     chip = geometry.chip_in_pad().position
     curvature = compression_curvature(spec, -chip[2])
-    kinks, missed = [], []
+    kinks: list[Kink] = []
+    missed: list[str] = []  # why each press found no face
     top, bottom = center + n * ABOVE, center - n * BELOW
     move_in_steps(arm, top + n * 2 * MM, 0.02)
     arm.move_to(top, speed=0.005, rotation=R)

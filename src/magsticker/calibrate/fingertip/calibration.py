@@ -57,13 +57,13 @@ class FingertipCalibration:
                    "residual_rms_uT": self.residual_rms / UT, "motion_time_s": self.motion_time,
                    "hover_settings": self.hover_settings}
         score = float(np.linalg.norm(self.offset_sd) / MM + np.linalg.norm(self.tilt_sd) / DEG * 0.1)
-        return files.save(path, KIND, payload, {"score": score}, force=force)
+        return files.save(path, KIND, payload, score, force=force)
 
     @classmethod
     def load(cls, path: str | Path) -> FingertipCalibration:
         """Read a file written by `save`; raises `CalibrationError` for a corrupt one, or
         one whose offset or tilt is not a fingertip's (over 5 mm or 20 deg)."""
-        p = files.load(path, KIND)["payload"]
+        p = files.load(path, KIND).payload
         try:
             depth = float(p["depth_mm"]) * MM
             off = np.array(p["offset_mm"], float) * MM

@@ -190,7 +190,7 @@ class _Problem:
         # the sticker's turn about its normal: nothing for a disc or a ring, but a rectangle's
         # pattern turned by its clumps would otherwise be explained by turning the chip
         spin = Rotation.from_rotvec([0.0, 0.0, x[SPIN]]).as_matrix()
-        frame = tilted_frame(self.F, x[3], x[4]) @ spin
+        frame = tilted_frame(self.F, *x[TILT]) @ spin
         br = self.sticker.remanence * np.exp(x[STRENGTH])
         rot = Rotation.from_rotvec(x[ROTATION]).as_matrix()
         return _Params(c, frame, br, x[OFFSET] * MM, rot, x[EARTH] * UT, x[HAND] * UT, x[LATENCY] * 1e-3,
