@@ -9,11 +9,14 @@ docs/notes/design-calibrate.md.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import cast
 
-from ..errors import CalibrationError, SensorError
-from ..sensors.mlx90393 import quietest_at_rate
+from ..errors import CalibrationError, ConfigError, SensorError
+from ..sensors.base import Magnetometer
+from ..sensors.mlx90393 import MLX90393Settings, quietest_at_rate
 
 
 @dataclass
@@ -23,11 +26,11 @@ class Quiet:
 
     description: str
     switched: bool
-    restore: object = None  #: the settings to go back to
+    restore: MLX90393Settings | None = None  #: the settings to go back to
 
 
 @contextmanager
-def quiet_sensor(mag, settings="quiet"):
+def quiet_sensor(mag: Magnetometer, settings: str | MLX90393Settings | None = "quiet") -> Iterator[Quiet]:
     """Run the block with ``mag`` at ``settings``: "quiet" (the quietest its rate allows,
     if it can switch while streaming; else as it streams, and the description says why),
     an ``MLX90393Settings`` (an error if it cannot switch), or None (as it streams).
@@ -40,14 +43,18 @@ def quiet_sensor(mag, settings="quiet"):
             mag.configure(q.restore)
 
 
-def _switch(mag, settings) -> Quiet:
-    now = mag.settings
-    if settings is None or (settings == "quiet" and now is None):
+def _switch(mag: Magnetometer, settings: str | MLX90393Settings | None) -> Quiet:
+    now: MLX90393Settings | None = mag.settings
+    if isinstance(settings, str) and settings != "quiet":
+        raise ConfigError(f"sensor settings must be 'quiet', None or MLX90393Settings; instead received {settings!r}")
+    if settings is None:
         return Quiet(f"as streamed ({now.describe() if now is not None else 'settings unknown'})", False)
-    if isinstance(settings, str):
-        if settings != "quiet":
-            raise CalibrationError(f"sensor settings must be 'quiet', None or MLX90393Settings; "
-                                   f"instead received {settings!r}")
+    if now is None:
+        if settings == "quiet":
+            return Quiet("as streamed (settings unknown)", False)
+        raise CalibrationError("sensor settings given, but the magnetometer's own settings are unknown, "
+                               "so they could not be restored afterwards")
+    if settings == "quiet":
         want = quietest_at_rate(now)
         if want == now:
             return Quiet(f"as streamed ({now.describe()}: none quieter at its rate)", False)
@@ -56,8 +63,6 @@ def _switch(mag, settings) -> Quiet:
         except SensorError as e:
             return Quiet(f"as streamed ({now.describe()}): the magnetometer could not switch ({e})", False)
     else:
-        if now is None:
-            raise CalibrationError("sensor settings given, but the magnetometer's own settings are unknown, "
-                                   "so they could not be restored afterwards")
         mag.configure(settings)
-    return Quiet(mag.settings.describe(), True, now)
+    used = cast(MLX90393Settings, mag.settings)  # just configured: known
+    return Quiet(used.describe(), True, now)

@@ -15,7 +15,7 @@ docs/notes/design-calibrate.md.
 
 from ..registered import RegisteredSticker
 from .fit import CANDIDATES, ModelCandidate, fit_registration
-from .procedure import raster, record, register_sticker
+from .procedure import Pass, raster, record, register_sticker
 
-__all__ = ["CANDIDATES", "ModelCandidate", "RegisteredSticker", "fit_registration", "raster", "record",
+__all__ = ["CANDIDATES", "ModelCandidate", "Pass", "RegisteredSticker", "fit_registration", "raster", "record",
            "register_sticker"]

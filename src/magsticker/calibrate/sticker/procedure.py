@@ -6,6 +6,7 @@ starts (the strength identification will see), for a disc a touch of its face
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -30,19 +31,25 @@ from .fit import fit_registration
 VIEW_STARTS = ((6 * MM, -6 * MM), (-6 * MM, 6 * MM))
 
 
-def raster(spec: StickerSpec, center: np.ndarray,
-           standoffs: tuple[float, float] = (5 * MM, 9 * MM)) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The registration passes over the face centred at ``center`` (3,) m: (middle (3,) m,
-    direction (3,)) in order, serpentine: five along u at the first of ``standoffs`` (m,
-    pad above the face) over +-0.7 of the sticker's half-size, three along v at the second
-    over +-0.6, then the first again (a sticker that moved shows as a shift of it)."""
+class Pass(NamedTuple):
+    """One registration pass: its ``middle`` (3,) m and ``direction`` (3,), unit."""
+
+    middle: np.ndarray
+    direction: np.ndarray
+
+
+def raster(spec: StickerSpec, center: np.ndarray, standoffs: tuple[float, float] = (5 * MM, 9 * MM)) -> list[Pass]:
+    """The registration passes over the face centred at ``center`` (3,) m, in order,
+    serpentine: five along u at the first of ``standoffs`` (m, pad above the face) over
+    +-0.7 of the sticker's half-size, three along v at the second over +-0.6, then the
+    first again (a sticker that moved shows as a shift of it)."""
     u, v, n = spec.frame.T
     E = spec.extent
     out = []
     for k, off in enumerate(np.linspace(-0.7, 0.7, 5) * E):
-        out.append((center + n * standoffs[0] + v * off, u * (1 if k % 2 == 0 else -1)))
+        out.append(Pass(center + n * standoffs[0] + v * off, u * (1 if k % 2 == 0 else -1)))
     for k, off in enumerate(np.linspace(-0.6, 0.6, 3) * E):
-        out.append((center + n * standoffs[1] + u * off, v * (1 if k % 2 == 0 else -1)))
+        out.append(Pass(center + n * standoffs[1] + u * off, v * (1 if k % 2 == 0 else -1)))
     out.append(out[0])  # the repeat: did the sticker move?
     return out
 
