@@ -40,14 +40,8 @@ import time
 
 import numpy as np
 
-from magsticker.contact.detectors import (
-    LONG_PLAN,
-    KinkDetector,
-    KinkPlan,
-    StepGradientDetector,
-    first_kink,
-    hinge_statistics,
-)
+from magsticker.contact.detectors import KinkDetector, StepGradientDetector
+from magsticker.contact.kink import LONG_PLAN, KinkPlan, first_kink, hinge_statistics
 from magsticker.contact.rules import Channel
 from magsticker.sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
 from magsticker.units import MM, UT

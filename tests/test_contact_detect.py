@@ -116,8 +116,9 @@ def test_saturated_sample_raises(soft_t2):
 
 
 # -- KinkDetector (ours): the slope-change test at a few lags from running sums ----------
-from benchmarks.detection import ApproachSim, KinkPlan, run_object  # noqa: E402
-from magsticker.contact.detectors import KinkDetector, hinge_statistics, kink_threshold  # noqa: E402
+from benchmarks.detection import ApproachSim, run_object  # noqa: E402
+from magsticker.contact.detectors import KinkDetector  # noqa: E402
+from magsticker.contact.kink import KinkPlan, hinge_statistics, kink_threshold  # noqa: E402
 
 
 def test_hinge_statistic_is_the_least_squares_t_value_of_a_hinge_over_a_quadratic():
@@ -249,7 +250,7 @@ def test_kink_detector_sign_and_stride():
 
 
 def test_hinge_fit_places_a_kink_between_coarse_lags_and_gives_the_signal_there():
-    from magsticker.contact.detectors import hinge_fit
+    from magsticker.contact.kink import hinge_fit
 
     rng = np.random.default_rng(11)
     u = np.linspace(0.0, 1.0e-3, 4800)  # 1 mm of closing at 0.05 mm/s, 240 Hz
@@ -267,7 +268,7 @@ def test_hinge_fit_places_a_kink_between_coarse_lags_and_gives_the_signal_there(
 
 def test_long_plan_cubic_detector_quiet_on_noise_alone_and_refuses_saturation_and_bad_degree():
     from benchmarks.detection import START_MARGIN, start_margin
-    from magsticker.contact.detectors import LONG_PLAN
+    from magsticker.contact.kink import LONG_PLAN
 
     window, lags = LONG_PLAN.samples(0.05 * MM, 240.0)
     rng = np.random.default_rng(9)
@@ -290,7 +291,7 @@ def test_long_plan_sees_the_glass_bottle_loading_to_its_sliding_force_the_defaul
     """Noise-free statistic 0.3 mm past first contact, sensing finger pushing (slope 12.3 -> 5.9
     uT/mm): the noncentrality against the per-approach threshold (docs/benchmarks/grasp.md)."""
     from benchmarks.detection import FALSE_ALARM
-    from magsticker.contact.detectors import LONG_PLAN
+    from magsticker.contact.kink import LONG_PLAN
 
     sim = ApproachSim("glass_bottle", seed=1, digital_filter=4, rate_hz=240.0)
     v, e = 0.05 * MM, 0.9 * MM

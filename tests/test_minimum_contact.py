@@ -8,7 +8,7 @@ import pytest
 
 from benchmarks.detection import record
 from magsticker.cli import main
-from magsticker.contact.minimum_contact import make_detector, minimum_contact_grasp
+from magsticker.contact.minimum_contact import MinimumContactConfig, Stop, make_detector, minimum_contact_grasp
 from magsticker.errors import ConfigError, SaturationError
 from magsticker.sim.grasp_world import GLASS_BOTTLE, KEY, SQUEEZE_BOTTLE, GraspWorld
 from magsticker.units import MM
@@ -19,14 +19,15 @@ UNCRUSHED = SQUEEZE_BOTTLE.crush_limit
 
 def grasp(obj, detector="step", trial=0, **kw):
     w = GraspWorld(obj, seed=1, trial_seed=trial)
-    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, detector=detector, arm=w.arm, **kw)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, MinimumContactConfig(detector, **kw),
+                              arm=w.arm)
     return w, r
 
 
 @pytest.mark.parametrize("trial", [0, 1])
 def test_squeeze_bottle_is_lifted_uncrushed_with_the_paper_step_rule(trial):
     w, r = grasp(SQUEEZE_BOTTLE, trial=trial)
-    assert r.status == "contact" and "gradient" in r.reason
+    assert r.status == "contact" and r.stop is Stop.CONTACT and "gradient" in r.event.rule
     assert -ONE_STEP <= r.width - SQUEEZE_BOTTLE.width <= 0.0
     o = w.outcome()
     assert o.lifted and o.held and not o.crushed
@@ -61,7 +62,7 @@ def test_noise_alone_never_triggers_the_step_slope_or_kink_detector():
 
 def test_missing_sticker_falls_back_to_the_force_grasp_and_says_so():
     w, r = grasp(replace(SQUEEZE_BOTTLE, sticker=False), detector="slope", speed=4 * MM)
-    assert r.used_baseline and "no sticker signal" in r.reason
+    assert r.used_baseline and r.stop is Stop.NO_STICKER and "no sticker signal" in r.reason
     assert w.outcome().grip_force > 19.0  # the hand's own 20 N grasp
 
 
@@ -69,14 +70,20 @@ def test_saturated_sensor_is_an_error_not_a_contact():
     strong = replace(GLASS_BOTTLE, remanence=0.5)  # 0.5 T: tens of mT at the chip
     w = GraspWorld(strong, seed=1)
     with pytest.raises(SaturationError, match="saturated"):
-        minimum_contact_grasp(w.gripper, w.magnetometer, strong.width, detector="slope")
+        minimum_contact_grasp(w.gripper, w.magnetometer, strong.width, MinimumContactConfig("slope"))
     assert not w.gripper.moving  # the fingers were stopped
 
 
-def test_bad_detector_name_is_refused():
+def test_bad_detector_name_and_impossible_closings_are_refused_before_anything_moves():
     w = GraspWorld(KEY, seed=1)
     with pytest.raises(ConfigError, match="allowed"):
-        minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, detector="psychic")
+        MinimumContactConfig("psychic")
+    with pytest.raises(ConfigError):
+        MinimumContactConfig("kink", speed=0.0)
+    with pytest.raises(ConfigError, match="start_width"):
+        minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, MinimumContactConfig(start_width=0.2))
+    with pytest.raises(ConfigError, match="expected_width"):
+        minimum_contact_grasp(w.gripper, w.magnetometer, -1.0)
     assert w.gripper.width() == pytest.approx(0.08)
 
 
@@ -84,9 +91,9 @@ def test_lead_needs_the_arm_and_a_continuous_detector_and_changes_nothing_when_r
     w = GraspWorld(KEY, seed=1)
     p0 = w.arm.pose().position.copy()
     with pytest.raises(ConfigError, match="needs the arm"):
-        minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, detector="pinch", lead=True)
+        minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, MinimumContactConfig("pinch", lead=True))
     with pytest.raises(ConfigError, match="continuous detector"):
-        minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, detector="step", lead=True, arm=w.arm)
+        MinimumContactConfig("step", lead=True)
     assert w.gripper.width() == pytest.approx(0.08)
     assert np.allclose(w.arm.pose().position, p0)
     assert main(["contact", "--lead", "--detector", "step"]) == 2
@@ -138,10 +145,10 @@ def test_contact_command_refuses_bad_trials(capsys):
 def test_kink_detector_through_the_world_stops_on_the_squeeze_bottle_near_contact():
     """Sample by sample through the Gripper and Magnetometer interfaces (about 30 s)."""
     w = GraspWorld(SQUEEZE_BOTTLE, seed=1, trial_seed=0)
-    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, detector="kink", speed=0.05 * MM,
-                              start_width=w.object.width + 3 * MM, min_width=w.object.width - 1 * MM,
-                              presence_rise=8e-6)
-    assert r.status == "contact" and "slope change down" in r.reason
+    cfg = MinimumContactConfig("kink", speed=0.05 * MM, start_width=w.object.width + 3 * MM,
+                               min_width=w.object.width - 1 * MM, presence_rise=8e-6)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, cfg)
+    assert r.status == "contact" and r.event.rule.startswith("slope change down")
     assert -0.5 * MM < r.contact_width - SQUEEZE_BOTTLE.width < 0.0
 
 
@@ -154,15 +161,17 @@ def test_kink_detector_through_the_world_stops_on_the_squeeze_bottle_near_contac
 def test_pinch_stop_through_the_world_holds_the_object_just_past_the_pinch(obj, offset):
     """Off centre: first contact, the push, the pinch, then a small Bz rise (20 to 60 s each)."""
     w = GraspWorld(obj, seed=1, trial_seed=0, rate_hz=240.0, offset=offset)
-    r = minimum_contact_grasp(w.gripper, w.magnetometer, obj.width, detector="pinch", speed=0.05 * MM,
-                              start_width=obj.width + 3 * MM, presence_margin=1.8 * MM,
-                              presence_rise=5e-6, arm=w.arm, detector_options={"stride": 8})
+    cfg = MinimumContactConfig("pinch", speed=0.05 * MM, start_width=obj.width + 3 * MM, presence_margin=1.8 * MM,
+                               presence_rise=5e-6, detector_options={"stride": 8})
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, obj.width, cfg, arm=w.arm)
     o = w.outcome()
     assert r.status == "contact"
     if np.isinf(obj.stiffness):
-        assert "pinch at about" in r.reason
+        assert r.stop is Stop.PINCH and "pinch at about" in r.reason
+        assert r.first_contact_width > r.pinch_width > r.width
     else:  # the soft-object stop: near-zero gradient for 2 x 1.75 + 1 mm past first contact
-        assert "near-zero gradient" in r.reason and "soft object" in r.reason
+        assert r.stop is Stop.SOFT_SQUEEZE and "near-zero gradient" in r.reason
+        assert np.isnan(r.pinch_width) and r.first_contact_width - r.width > 2 * 1.75 * MM
     assert o.held and not o.crushed
     pinch = obj.width  # the second finger touches at the object's own width
     if np.isinf(obj.stiffness):
@@ -183,14 +192,13 @@ def test_led_closing_finds_a_centred_rigid_object_and_holds_it(obj):
     w = GraspWorld(obj, seed=1, trial_seed=0, rate_hz=240.0, offset=0.0)
     margin = lead_start_margin(0.5 * MM)
     p0 = w.arm.pose().position.copy()
-    r = minimum_contact_grasp(w.gripper, w.magnetometer, obj.width, detector="pinch", speed=0.05 * MM,
-                              start_width=obj.width + margin, presence_margin=0.6 * margin,
-                              presence_rise=5e-6, arm=w.arm, detector_options={"stride": 8},
-                              placement_tolerance=0.5 * MM, lead=True)
+    cfg = MinimumContactConfig("pinch", speed=0.05 * MM, start_width=obj.width + margin,
+                               presence_margin=0.6 * margin, presence_rise=5e-6, detector_options={"stride": 8},
+                               placement_tolerance=0.5 * MM, lead=True)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, obj.width, cfg, arm=w.arm)
     o = w.outcome()
-    assert r.status == "contact" and "pinch at about" in r.reason
-    first = float(r.reason.split("first contact at about ")[1].split(" mm")[0]) * MM
-    assert abs(first - w.load.touched_width) < 0.3 * MM
+    assert r.status == "contact" and r.stop is Stop.PINCH
+    assert abs(r.first_contact_width - w.load.touched_width) < 0.3 * MM
     assert w.load.touched_width == pytest.approx(obj.width + margin / 2, abs=0.02 * MM)  # the sensing finger's
     assert o.held and not o.crushed and 1.0 < o.grip_force < 8.0
     assert 0.1 * MM < obj.width - r.width < 0.8 * MM

@@ -1,25 +1,16 @@
 """Minimum-contact detectors on the signal while the gripper closes.
 
 Each detector takes a stream of samples (gripper width m, field (3,) or scalar T, time s)
-through ``update(width, field, t) -> ContactEvent | None`` and ``run(widths, fields,
-times)`` on a recorded trace. Three detectors:
+through ``update(width, field, t) -> ContactEvent | None``, or ``run(widths, fields,
+times)`` on a recorded trace; ``reset()`` starts a new closing. A saturated or non-finite
+sample raises :class:`~magsticker.errors.SaturationError`.
 
-* :class:`ThresholdDetector` - the authors' rule (code): Bz 13 uT above its running minimum.
-  It fires on the approach itself, before contact, wherever that rise happens.
-* :class:`StepGradientDetector` - the paper's rule: close in 2 mm steps; compare the
-  signal gradient (per metre of closing) of each step with the previous one; stop on a
-  large change (a hard object compresses the sticker) or a near-zero gradient (a soft
-  object deforms instead).
-* :class:`KinkDetector` - ours, the default: the same kink test done at a few lags
-  from running sums (O(N)), threshold from the noise model for a per-approach
-  false-alarm rate; fast enough for slow closings with thousands of samples.
-* :class:`SlopeChangeDetector` - the earlier version of ours: a sequential generalized likelihood ratio (GLR)
-  test for a *kink* in signal vs width. Before contact the signal follows a smooth
-  approach curve (locally quadratic in width); contact changes its slope, up or down,
-  at some unknown width. Over a sliding window it compares a quadratic with a quadratic
-  plus a hinge at every candidate width, using the sensor noise sd; fires when the best
-  hinge explains more than ``threshold`` (chi-square, 1 dof) of variance. It works while
-  closing continuously and needs no model of the sticker.
+* :class:`ThresholdDetector`: the authors' code, Bz 13 uT above its running minimum.
+* :class:`StepGradientDetector`: the paper's rule on a closing in steps (gradient change).
+* :class:`KinkDetector`: ours, a sequential test for a slope change (:mod:`.kink`).
+* :class:`SlopeChangeDetector`: our earlier GLR test for a slope change.
+
+How each behaves and why: docs/notes/design-contact.md.
 """
 
 from __future__ import annotations
@@ -31,6 +22,7 @@ import numpy as np
 from scipy.stats import chi2, norm
 
 from ..errors import ConfigError, SaturationError
+from .kink import first_kink, hinge_statistics, kink_threshold
 from .rules import Channel, RiseAboveMin
 
 
@@ -56,10 +48,22 @@ class ContactEvent:
     confidence: float
 
 
-class _Detector:
+class Detector:
+    """What every detector shares: a sample counter and the update / run loop."""
+
     channel: Channel
+    _i: int
+
+    def _reset(self) -> None:
+        """Forget the closing (each detector's own state)."""
+        raise NotImplementedError
+
+    def _update(self, w: float, f, t: float, sat: bool) -> ContactEvent | None:
+        """One sample, counted in ``self._i``: the event if it decides."""
+        raise NotImplementedError
 
     def reset(self) -> None:
+        """Start a new closing."""
         self._i = -1
         self._reset()
 
@@ -80,7 +84,7 @@ class _Detector:
         return None
 
 
-class ThresholdDetector(_Detector):
+class ThresholdDetector(Detector):
     """The authors' rule: contact when the channel rises ``rise`` T above its running minimum."""
 
     def __init__(self, rise: float = 13e-6, noise_sd: float = 1e-6, channel: Channel | None = None):
@@ -99,7 +103,7 @@ class ThresholdDetector(_Detector):
         return None
 
 
-class StepGradientDetector(_Detector):
+class StepGradientDetector(Detector):
     """The paper's step rule on a gripper closing in steps of ``step`` m of width.
 
     Samples at one width (within ``step / 4``) form a step; its mean signal gives a
@@ -172,7 +176,7 @@ class StepGradientDetector(_Detector):
         return None
 
 
-class SlopeChangeDetector(_Detector):
+class SlopeChangeDetector(Detector):
     """GLR test for a kink in signal vs width while the gripper closes continuously.
 
     Args:
@@ -233,203 +237,32 @@ class SlopeChangeDetector(_Detector):
         return None
 
 
-def _window_sums(x, window: int) -> np.ndarray:
-    """Sum of ``x`` over the last ``window`` samples ending at each index (NaN before full)."""
-    c = np.concatenate([[0.0], np.cumsum(x)])
-    out = np.full(len(x), np.nan)
-    if len(x) >= window:
-        out[window - 1:] = c[window:] - c[:-window]
-    return out
-
-
-def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree: int = 2) -> np.ndarray:
-    """Signed z statistics of a slope change ("hinge") in signal vs closing distance.
-
-    For each sample ``i`` and each lag ``m`` in ``lags``: over the last ``window``
-    samples (ending at ``i``) the signal is modelled as a quadratic in the closing
-    distance (the free approach, its coefficients unknown) plus, from sample
-    ``k = i - m + 1`` on, a ramp ``a * (closing - closing[k])`` (a slope change at
-    ``k``). Returns ``z = a_hat / sd(a_hat)`` with the quadratic profiled out, using
-    the white-noise sd ``noise_sd``: under pure noise on a quadratic approach each z is
-    exactly N(0, 1); a slope change ``a`` gives a mean of ``a * sqrt(D) / noise_sd``
-    (``D`` = the ramp's squared norm orthogonal to the quadratic).
-
-    All windows are done at once from cumulative sums (O(N) per lag), so the same
-    function serves a recorded trace and the online detector (its buffer).
-
-    Args:
-        closing: (N,) closing distance, increasing with time (e.g. start width - width), any unit.
-        signal: (N,) channel values, same unit as ``noise_sd``.
-        window: samples per window (> max lag + 3).
-        lags: samples since the hypothesized kink (each >= 3).
-        noise_sd: sd of one sample.
-        degree: of the polynomial approach profiled out (2: the quadratic above; 1: a
-            straight line, for a short stretch known to be straight, e.g. a pushed object;
-            3: a cubic, for a window long enough that the approach's curvature changes).
-
-    Returns (N, len(lags)) z, NaN where the window is not full yet.
-    """
-    u = np.asarray(closing, float)
-    s = np.asarray(signal, float)
-    lags = [int(m) for m in lags]
-    if u.shape != s.shape or u.ndim != 1:
-        raise ConfigError("closing and signal must be equal-length 1-D arrays")
-    if min(lags) < 3 or window <= max(lags) + 3:
-        raise ConfigError(f"lags must be >= 3 and window ({window}) > max lag + 3; got lags {lags}")
-    if not noise_sd > 0:
-        raise ConfigError(f"noise_sd must be > 0; got {noise_sd}")
-    n = len(u)
-    out = np.full((n, len(lags)), np.nan)
-    if n < window:
-        return out
-    # centre and scale for conditioning (the statistic is invariant to both)
-    scale = max(np.ptp(u[-window:]), 1e-12)
-    u = (u - u.mean()) / scale
-    s = (s - s.mean()) / noise_sd
-    if degree not in (1, 2, 3):
-        raise ConfigError(f"degree must be 1, 2 or 3; got {degree}")
-    k = degree + 1
-    up = [u**p for p in range(2 * degree + 1)]
-    S = [_window_sums(x, window) for x in up]  # S_p, p = 0..2 degree
-    T = [_window_sums(s * up[p], window) for p in range(k)]
-    rows = slice(window - 1, n)
-    A = np.empty((n - window + 1, k, k))
-    for a in range(k):
-        for b in range(k):
-            A[:, a, b] = S[a + b][rows]
-    e0 = np.stack([T[p][rows] for p in range(k)], axis=1)
-    A_inv_e0 = np.linalg.solve(A, e0[..., None])[..., 0]
-    uk_all = u
-    for j, m in enumerate(lags):
-        P = [_window_sums(u**p, m) for p in range(k + 1)]  # sub-window sums, p = 0..degree + 1
-        Q = [_window_sums(s * up[p], m) for p in range(2)]
-        uk = np.full(n, np.nan)
-        uk[m - 1:] = uk_all[: n - m + 1]  # closing at the kink sample k = i - m + 1
-        uk, P = uk[rows], [p[rows] for p in P]
-        Q = [q[rows] for q in Q]
-        c = np.stack([P[p + 1] - uk * P[p] for p in range(k)], axis=1)
-        d = P[2] - 2 * uk * P[1] + uk**2 * P[0]
-        f = Q[1] - uk * Q[0]
-        A_inv_c = np.linalg.solve(A, c[..., None])[..., 0]
-        num = f - np.einsum("ij,ij->i", c, A_inv_e0)
-        den = d - np.einsum("ij,ij->i", c, A_inv_c)
-        out[rows, j] = num / np.sqrt(np.maximum(den, 1e-300))
-    return out
-
-
-def hinge_fit(closing, signal, degree: int = 2, step: int = 1, edge: int = 8) -> tuple[float, float, float]:
-    """Least-squares position of one slope change in ``signal`` against ``closing``: a
-    polynomial of ``degree`` plus a ramp ``a * (closing - c)`` from ``c`` on, with ``c``
-    tried at every ``step``-th sample (keeping ``edge`` samples on each side); the ``c``
-    with the least residual (the maximum-likelihood change point under white noise).
-
-    Used to place a kink that a hinge test has declared at one of a few coarse lags (its
-    position then known only to the lag spacing, ~0.1 mm). Returns (c, the fitted signal at
-    ``c``, the slope change ``a``), in the units of the inputs."""
-    u = np.asarray(closing, float)
-    s = np.asarray(signal, float)
-    if u.shape != s.shape or u.ndim != 1:
-        raise ConfigError("closing and signal must be equal-length 1-D arrays")
-    if degree not in (1, 2, 3) or step < 1 or edge < degree + 2:
-        raise ConfigError(f"hinge_fit needs degree 1 to 3, step >= 1, edge >= degree + 2; got "
-                          f"{degree}, {step}, {edge}")
-    if len(u) < 2 * edge + 1:
-        raise ConfigError(f"hinge_fit needs at least {2 * edge + 1} samples; got {len(u)}")
-    u0, sc = u.mean(), max(np.ptp(u), 1e-300)
-    x = (u - u0) / sc
-    base = np.column_stack([x**p for p in range(degree + 1)])
-    best = (np.inf, 0.0, 0.0, 0.0)
-    for k in range(edge, len(u) - edge, step):
-        ramp = np.maximum(x - x[k], 0.0)
-        X = np.column_stack([base, ramp])
-        b, *_ = np.linalg.lstsq(X, s, rcond=None)
-        rss = float(np.sum((s - X @ b) ** 2))
-        if rss < best[0]:
-            best = (rss, float(u[k]), float(base[k] @ b[:-1]), float(b[-1] / sc))
-    return best[1], best[2], best[3]
-
-
-@dataclass(frozen=True)
-class KinkPlan:
-    """The KinkDetector's window and lags as closing distances, m (converted to samples for a
-    closing speed m/s and sample rate Hz), and the degree of the approach polynomial: by
-    default 1.5 mm of window, a quadratic, kinks 0.1 to 0.25 mm back (:data:`LONG_PLAN`:
-    a longer window and a cubic, for more power)."""
-
-    window: float = 1.5e-3
-    lags: tuple = (0.1e-3, 0.15e-3, 0.2e-3, 0.25e-3)
-    degree: int = 2
-
-    def samples(self, speed: float, rate: float) -> tuple[int, tuple]:
-        per = speed / rate  # m of closing per sample
-        return int(round(self.window / per)), tuple(max(3, int(round(m / per))) for m in self.lags)
-
-    def leading(self) -> KinkPlan:
-        """The plan for a closing led by the sensing finger (``minimum_contact_grasp(lead=True)``):
-        that finger then travels the whole closing, not half of it, so the window is halved
-        to span the same approach of the chip to the sticker (the span over which the
-        approach polynomial was chosen); the lags stay, as closing past contact."""
-        return KinkPlan(self.window / 2, self.lags, self.degree)
-
-
-#: more power for a small slope change (the glass bottle's sticker loading to its 1.47 N
-#: sliding force: 12.3 -> 5.9 uT per mm of closing) at the price of a longer approach: a
-#: cubic approach over 4 mm (a quadratic over a window longer than ~2 mm misfits the
-#: approach's changing curvature, a bias of up to 1.7 in z before contact; the cubic's is
-#: <= 0.2) and kinks up to 0.3 mm back, the target's whole span. Noise-free z 0.3 mm past
-#: the glass bottle's first contact: 8.7 against 6.2 with the default plan (docs/benchmarks/grasp.md).
-LONG_PLAN = KinkPlan(window=4.0e-3, lags=(0.1e-3, 0.2e-3, 0.3e-3), degree=3)
-
-
-def first_kink(z: np.ndarray, threshold: float, stride: int = 1) -> int | None:
-    """Index of the first row of hinge statistics ``z`` (N, lags) whose largest |z| reaches
-    ``threshold``, testing only every ``stride``-th row (as :class:`KinkDetector` does
-    online); None if none does. NaN (a window not yet full) never fires. ``z`` is changed in
-    place where the stride skips a row."""
-    if stride > 1:
-        z[np.arange(len(z)) % stride != 0] = np.nan
-    hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= threshold)
-    return int(hit[0]) if len(hit) else None
-
-
-def kink_threshold(false_alarm: float, looks: int) -> float:
-    """|z| threshold so that ``looks`` two-sided N(0, 1) tests together false-alarm with
-    probability at most ``false_alarm`` (Bonferroni; conservative for correlated looks)."""
-    if not 0 < false_alarm < 1 or looks < 1:
-        raise ConfigError(f"false_alarm must be in (0, 1) and looks >= 1; got {false_alarm}, {looks}")
-    return float(norm.isf(false_alarm / (2.0 * looks)))
-
-
-class KinkDetector(_Detector):
+class KinkDetector(Detector):
     """Ours: a sequential test for a slope change of the signal against gripper closing.
 
-    Before contact the signal follows the free approach, smooth in the closing distance
-    (a quadratic over one window, fitted online from the approach samples themselves:
-    no sticker model needed). At contact the slope changes: a hard object only
-    compresses the sticker, a soft one deforms instead. :func:`hinge_statistics` tests,
-    at every sample, a slope change ``lags`` samples back against the quadratic fitted
-    to the whole window, both signs, with the chip's noise sd; the detector fires at
-    the first sample where any ``|z|`` reaches ``threshold``.
-
-    The threshold comes from the noise model: :func:`kink_threshold` with
-    ``false_alarm`` per approach of ``looks`` samples (Bonferroni over samples and lags).
+    At every ``stride``-th sample, :func:`~.kink.hinge_statistics` tests a slope change
+    ``lags`` samples back against the approach polynomial fitted to the whole window, both
+    signs, with the chip's noise sd; the detector fires at the first sample where any |z|
+    reaches ``threshold``. After an event, ``kink_width`` (m) and ``kink_sign`` (+1: the
+    slope against closing rose, -1: it fell) say where and which way.
 
     Args:
         noise_sd: sd of one sample's channel value, T.
         window: samples per window.
-        lags: samples since the kink to test (e.g. 0.1, 0.2, 0.25 mm of closing).
-        threshold: |z| to fire (default from ``false_alarm`` and ``looks``).
+        lags: samples since the kink to test.
+        threshold: |z| to fire (default: :func:`~.kink.kink_threshold` of ``false_alarm``
+            over ``looks`` samples times the lags).
         false_alarm: per-approach false-alarm probability the default threshold allows.
-        looks: samples per approach the default threshold is set for.
+        looks: samples per approach the default threshold is set for (may count only the
+            tested samples when ``stride`` > 1).
+        channel: the signal (default Bz).
         sign: +1 (only slope increases fire), -1 (only decreases) or 0 (both); the
-            threshold stays the two-sided one (conservative for one sign). Note that a kink
-            that has aged in the window (past the longest lag) is misfitted by the quadratic
-            and later shows as a slope change of the opposite sign: to find a second kink,
-            test only the samples after the first (as ``minimum_contact``'s pinch search does).
-        stride: test every ``stride``-th sample only (fewer looks: the false-alarm bound
-            still holds, and ``looks`` may count only the tested samples; a kink is declared
-            at most ``stride - 1`` samples later).
-        degree: of the approach polynomial (:func:`hinge_statistics`; a plan's ``degree``).
+            threshold stays the two-sided one. A kink that has aged past the longest lag
+            shows later as one of the opposite sign: to find a second kink, test only the
+            samples after the first.
+        stride: test every ``stride``-th sample only (a kink declared at most ``stride - 1``
+            samples later).
+        degree: of the approach polynomial (1, 2 or 3; a :class:`~.kink.KinkPlan`'s ``degree``).
     """
 
     def __init__(self, noise_sd: float, window: int = 600, lags=(100, 200, 300),
@@ -449,6 +282,7 @@ class KinkDetector(_Detector):
         if min(self.lags) < 3 or self.window <= max(self.lags) + 3:
             raise ConfigError(f"KinkDetector lags must be >= 3 and window > max lag + 3; got "
                               f"{self.lags}, {self.window}")
+        self.looks = int(looks)
         self.threshold = (kink_threshold(false_alarm, looks * len(self.lags)) if threshold is None
                           else float(threshold))
         self.channel = channel or Channel.bz()

@@ -1,0 +1,231 @@
+"""The closings a minimum-contact grasp is made of, on the `Gripper` and `Magnetometer` only.
+
+A :class:`Closing` holds one closing's devices, detector, limits and trace. The fingers
+close continuously (:func:`close_continuous`) or in steps (:func:`close_stepped`) until the
+detector declares contact, the sticker shows no signal on the approach, or the fingers reach
+the closing's end; each returns how it :class:`Ended`. :func:`close_until_rise` closes on
+until Bz has risen by a given amount. A saturated or non-finite sample stops the fingers and
+raises :class:`~magsticker.errors.SaturationError`. :class:`Lead` is the arm's part of a
+closing led by the sensing finger. Why: docs/notes/design-contact.md.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError, SaturationError
+from ..robots.base import Arm, Gripper, LinearMotion
+from ..robots.pose import Pose
+from ..sensors.base import Magnetometer, Sample
+from .detectors import ContactEvent, Detector, StepGradientDetector
+from .rules import Channel
+
+
+class Stop(enum.Enum):
+    """Why a minimum-contact closing ended."""
+
+    CONTACT = "contact"  #: the detector declared contact (kink, slope, step, threshold)
+    PINCH = "pinch"  #: pinch: first contact, the pinch, then the grip's rise in Bz
+    SOFT_SQUEEZE = "soft_squeeze"  #: pinch: a near-zero gradient after first contact (a soft object)
+    NO_STICKER = "no_sticker"  #: no rise of Bz on the approach: the hand's force grasp instead
+    NO_CONTACT = "no_contact"  #: no contact down to the closing's end: the force grasp instead
+    NO_PINCH = "no_pinch"  #: pinch: first contact but no pinch: the force grasp instead
+
+    @property
+    def fell_back(self) -> bool:
+        """True if the closing found no contact and the hand's force grasp is used."""
+        return self in (Stop.NO_STICKER, Stop.NO_CONTACT, Stop.NO_PINCH)
+
+
+@dataclass(frozen=True)
+class Ended:
+    """How one closing ended. Widths m.
+
+    Attributes:
+        stop: why.
+        event: the event that stopped the fingers (None when falling back).
+        reason: why it fell back, in words ("" otherwise).
+        first_contact_width: pinch only: where the first slope change was placed (NaN: none).
+        pinch_width: pinch only: where the pinch was placed (NaN: none).
+    """
+
+    stop: Stop
+    event: ContactEvent | None = None
+    reason: str = ""
+    first_contact_width: float = float("nan")
+    pinch_width: float = float("nan")
+
+
+class ClosingTrace:
+    """Every sample of a closing: gripper width m, Bz T, time s (lists, appended in order)."""
+
+    def __init__(self) -> None:
+        self.w: list[float] = []
+        self.s: list[float] = []
+        self.t: list[float] = []
+
+    def add(self, w: float, s: float, t: float) -> None:
+        self.w.append(w)
+        self.s.append(s)
+        self.t.append(t)
+
+    def rise(self, n: int = 10) -> float:
+        """Mean of the last n signals minus the mean of the first n, T."""
+        if len(self.s) < 2 * n:
+            return 0.0
+        return float(np.mean(self.s[-n:]) - np.mean(self.s[:n]))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(widths m, Bz T, times s) as arrays."""
+        return np.array(self.w), np.array(self.s), np.array(self.t)
+
+
+class Lead:
+    """The arm's part of a closing led by the sensing finger: along the sensing pad's outward
+    normal at half the closing speed (m/s), for half the closing (``start - stop_at``, m), so
+    the bare finger stands still."""
+
+    def __init__(self, arm: Arm, start: float, stop_at: float, speed: float):
+        self.arm, self.travel, self.speed = arm, 0.5 * (start - stop_at), 0.5 * speed
+        self.moving = False
+
+    def begin(self) -> None:
+        p = self.arm.pose()
+        target = Pose(p.position + p.rotation[:, 2] * self.travel, p.rotation)
+        self.arm.move(LinearMotion(target, self.speed), asynchronous=True)
+        self.moving = True
+
+    def stop(self) -> None:
+        if self.moving:
+            self.arm.stop()
+            self.arm.wait()
+            self.moving = False
+
+
+class TravelEnd:
+    """Whether the fingers reached the closing's end (``stop_at`` m) or stood still (within
+    0.1 um) for more than 20 samples: something blocks them."""
+
+    def __init__(self, stop_at: float):
+        self.stop_at, self.still = stop_at, 0
+        self.last: float | None = None
+
+    def reached(self, w: float) -> bool:
+        self.still = self.still + 1 if self.last is not None and abs(w - self.last) < 1e-7 else 0
+        self.last = w
+        return w <= self.stop_at + 1e-6 or self.still > 20
+
+
+@dataclass
+class Closing:
+    """One closing: the devices, the detector, and its limits.
+
+    Attributes:
+        gripper, mag: the hand and the fingertip magnetometer.
+        detector: a fresh detector (reset).
+        stop_at: the fingers never close past this opening, m.
+        speed: closing speed, m/s of width.
+        presence_at: by this opening, m, Bz must have risen ``presence_rise`` T, or the
+            sticker is missing.
+        leader: the arm's part of a led closing (None: the hand stands still).
+        trace: every sample read.
+    """
+
+    gripper: Gripper
+    mag: Magnetometer
+    detector: Detector
+    stop_at: float
+    speed: float
+    presence_at: float
+    presence_rise: float
+    leader: Lead | None = None
+    trace: ClosingTrace = field(default_factory=ClosingTrace)
+    channel: Channel = field(default_factory=Channel.bz)
+
+    def read(self) -> tuple[Sample, float]:
+        """One sample and the gripper width read after it, m; both added to the trace."""
+        s = self.mag.read(timeout=1.0)
+        w = self.gripper.width()
+        if s.saturated or not np.all(np.isfinite(s.field)):
+            self.gripper.stop()
+            raise SaturationError(f"the fingertip sensor saturated at gripper width {w * 1e3:.2f} mm "
+                                  f"(t = {s.t:.3f} s): a saturated reading is not the field, so no "
+                                  "contact can be judged; the fingers were stopped")
+        self.trace.add(w, self.channel(s.field), s.t)
+        return s, w
+
+    def no_sticker(self) -> Ended:
+        return Ended(Stop.NO_STICKER, reason=(
+            f"no sticker signal: Bz rose {self.trace.rise() * 1e6:.1f} uT (< "
+            f"{self.presence_rise * 1e6:.0f} uT) on the approach; used the force grasp instead"))
+
+
+def close_continuous(c: Closing, stop: bool = True) -> Ended:
+    """Close at ``c.speed`` (the arm leading, if ``c.leader``) until the detector's first
+    event; ``stop``: stop the fingers there (else they go on closing)."""
+    if c.leader is not None:
+        c.leader.begin()
+    c.gripper.move_async(c.stop_at, c.speed)
+    checked = False
+    travel_end = TravelEnd(c.stop_at)
+    while True:
+        s, w = c.read()
+        if not checked and w <= c.presence_at:
+            checked = True
+            if c.trace.rise() < c.presence_rise:
+                c.gripper.stop()
+                return c.no_sticker()
+        ev = c.detector.update(w, s.field, s.t)
+        if ev is not None:
+            if c.leader is not None:
+                c.leader.stop()
+            if stop:
+                c.gripper.stop()
+            return Ended(Stop.CONTACT, ev)
+        if travel_end.reached(w):
+            c.gripper.stop()
+            return Ended(Stop.NO_CONTACT,
+                         reason=f"no contact detected down to {w * 1e3:.2f} mm; used the force grasp instead")
+
+
+def close_stepped(c: Closing, start: float, step: float, per_step: int) -> Ended:
+    """Close from ``start`` m in steps of ``step`` m of width, reading ``per_step`` samples
+    once the fingers stand at each (the paper's protocol; ``c.detector`` the step rule)."""
+    det = c.detector
+    if not isinstance(det, StepGradientDetector):
+        raise ConfigError(f"a stepped closing needs the step detector; got {type(det).__name__}")
+    for target in np.arange(start, c.stop_at - 1e-9, -step):
+        c.gripper.move(float(target))
+        c.mag.clear()
+        for _ in range(int(per_step)):
+            s, w = c.read()
+            ev = det.update(w, s.field, s.t)
+            if ev is not None:
+                return Ended(Stop.CONTACT, ev)
+        ev = det.end_step()
+        if ev is not None:
+            return Ended(Stop.CONTACT, ev)
+        if target <= c.presence_at and c.trace.rise() < c.presence_rise:
+            return c.no_sticker()
+    return Ended(Stop.NO_CONTACT,
+                 reason=f"no contact detected down to {c.stop_at * 1e3:.2f} mm; used the force grasp instead")
+
+
+def close_until_rise(c: Closing, ref: float, rise: float, n: int) -> None:
+    """Read on while the fingers close until the mean Bz of the last ``n`` samples is ``rise``
+    T above ``ref`` T (or the closing's end), then stop them."""
+    while True:
+        _, w = c.read()
+        if np.mean(c.trace.s[-n:]) - ref >= rise or w <= c.stop_at + 1e-6:
+            c.gripper.stop()
+            return
+
+
+def hold(c: Closing, rise: float, n: int = 10) -> None:
+    """After contact, close on until Bz has risen ``rise`` T more (mean of ``n`` samples)."""
+    ref = float(np.mean(c.trace.s[-n:]))
+    c.gripper.move_async(c.stop_at, c.speed)
+    close_until_rise(c, ref, rise, n)

@@ -1,0 +1,201 @@
+"""The kink test: a slope change ("hinge") of the signal against the closing distance.
+
+:func:`hinge_statistics` gives, for every sample and lag, the z statistic of a slope change
+that many samples back over a polynomial approach fitted to the window; :func:`kink_threshold`
+sets the |z| a declaration needs from a false-alarm rate; :func:`first_kink` finds the first
+row that reaches it; :func:`hinge_fit` places one declared kink by least squares.
+:class:`KinkPlan` gives a window and lags as closing distances, m, for any speed and rate.
+Why these choices, and their numbers: docs/notes/design-contact.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import norm
+
+from ..errors import ConfigError
+
+
+def _window_sums(x, window: int) -> np.ndarray:
+    """Sum of ``x`` over the last ``window`` samples ending at each index (NaN before full)."""
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    out = np.full(len(x), np.nan)
+    if len(x) >= window:
+        out[window - 1:] = c[window:] - c[:-window]
+    return out
+
+
+def _hinge_inputs(closing, signal, window: int, lags, noise_sd: float,
+                  degree: int) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """The inputs of :func:`hinge_statistics` as float arrays and int lags; ConfigError if bad."""
+    u = np.asarray(closing, float)
+    s = np.asarray(signal, float)
+    lags = [int(m) for m in lags]
+    if u.shape != s.shape or u.ndim != 1:
+        raise ConfigError("closing and signal must be equal-length 1-D arrays")
+    if min(lags) < 3 or window <= max(lags) + 3:
+        raise ConfigError(f"lags must be >= 3 and window ({window}) > max lag + 3; got lags {lags}")
+    if not noise_sd > 0:
+        raise ConfigError(f"noise_sd must be > 0; got {noise_sd}")
+    if degree not in (1, 2, 3):
+        raise ConfigError(f"degree must be 1, 2 or 3; got {degree}")
+    return u, s, lags
+
+
+@dataclass(frozen=True)
+class _Approach:
+    """The polynomial approach fitted over every full window at once (normal equations)."""
+
+    rows: slice  #: the samples whose window is full
+    powers: list  #: u**p, p = 0..2 degree (u the centred, scaled closing)
+    normal: np.ndarray  #: (rows, k, k) normal matrices of the polynomial, k = degree + 1
+    solved: np.ndarray  #: (rows, k) the normal matrices' inverse applied to the signal's moments
+
+
+def _approach(u: np.ndarray, s: np.ndarray, window: int, degree: int) -> _Approach:
+    n, k = len(u), degree + 1
+    up = [u**p for p in range(2 * degree + 1)]
+    S = [_window_sums(x, window) for x in up]  # S_p, p = 0..2 degree
+    T = [_window_sums(s * up[p], window) for p in range(k)]
+    rows = slice(window - 1, n)
+    A = np.empty((n - window + 1, k, k))
+    for a in range(k):
+        for b in range(k):
+            A[:, a, b] = S[a + b][rows]
+    e0 = np.stack([T[p][rows] for p in range(k)], axis=1)
+    A_inv_e0 = np.linalg.solve(A, e0[..., None])[..., 0]
+    return _Approach(rows, up, A, A_inv_e0)
+
+
+def _lag_z(fit: _Approach, u: np.ndarray, s: np.ndarray, m: int) -> np.ndarray:
+    """z of a ramp starting ``m`` samples back, the approach profiled out, on ``fit.rows``."""
+    n, k, rows = len(u), fit.normal.shape[1], fit.rows
+    P = [_window_sums(u**p, m) for p in range(k + 1)]  # sub-window sums, p = 0..degree + 1
+    Q = [_window_sums(s * fit.powers[p], m) for p in range(2)]
+    uk = np.full(n, np.nan)
+    uk[m - 1:] = u[: n - m + 1]  # closing at the kink sample k = i - m + 1
+    uk, P = uk[rows], [p[rows] for p in P]
+    Q = [q[rows] for q in Q]
+    c = np.stack([P[p + 1] - uk * P[p] for p in range(k)], axis=1)
+    d = P[2] - 2 * uk * P[1] + uk**2 * P[0]
+    f = Q[1] - uk * Q[0]
+    A_inv_c = np.linalg.solve(fit.normal, c[..., None])[..., 0]
+    num = f - np.einsum("ij,ij->i", c, fit.solved)
+    den = d - np.einsum("ij,ij->i", c, A_inv_c)
+    return num / np.sqrt(np.maximum(den, 1e-300))
+
+
+def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree: int = 2) -> np.ndarray:
+    """Signed z statistics of a slope change ("hinge") in signal vs closing distance.
+
+    For each sample ``i`` and each lag ``m`` in ``lags``: over the last ``window`` samples
+    (ending at ``i``) the signal is a polynomial of ``degree`` in the closing distance (the
+    free approach, coefficients unknown) plus, from sample ``k = i - m + 1`` on, a ramp
+    ``a * (closing - closing[k])``. Returns ``z = a_hat / sd(a_hat)`` with the polynomial
+    profiled out: exactly N(0, 1) under white noise of sd ``noise_sd`` on such an approach.
+    All windows at once from cumulative sums (O(N) per lag): the same numbers for a recorded
+    trace and for an online detector's buffer.
+
+    Args:
+        closing: (N,) closing distance, increasing with time (e.g. start width - width), any unit.
+        signal: (N,) channel values, same unit as ``noise_sd``.
+        window: samples per window (> max lag + 3).
+        lags: samples since the hypothesized kink (each >= 3).
+        noise_sd: sd of one sample.
+        degree: of the approach polynomial: 1 (a straight stretch, e.g. a pushed object),
+            2 (the default) or 3 (a window long enough for the approach's curvature to change).
+
+    Returns (N, len(lags)) z, NaN where the window is not full yet.
+    """
+    u, s, lags = _hinge_inputs(closing, signal, window, lags, noise_sd, degree)
+    n = len(u)
+    out = np.full((n, len(lags)), np.nan)
+    if n < window:
+        return out
+    # centre and scale for conditioning (the statistic is invariant to both)
+    scale = max(np.ptp(u[-window:]), 1e-12)
+    u = (u - u.mean()) / scale
+    s = (s - s.mean()) / noise_sd
+    fit = _approach(u, s, window, degree)
+    for j, m in enumerate(lags):
+        out[fit.rows, j] = _lag_z(fit, u, s, m)
+    return out
+
+
+def hinge_fit(closing, signal, degree: int = 2, step: int = 1, edge: int = 8) -> tuple[float, float, float]:
+    """Least-squares position of one slope change in ``signal`` against ``closing``: a
+    polynomial of ``degree`` plus a ramp ``a * (closing - c)`` from ``c`` on, with ``c``
+    tried at every ``step``-th sample (keeping ``edge`` samples on each side); the ``c``
+    with the least residual (the maximum-likelihood change point under white noise).
+
+    Places a kink that a hinge test declared at one of a few coarse lags. Returns (c, the
+    fitted signal at ``c``, the slope change ``a``), in the units of the inputs."""
+    u = np.asarray(closing, float)
+    s = np.asarray(signal, float)
+    if u.shape != s.shape or u.ndim != 1:
+        raise ConfigError("closing and signal must be equal-length 1-D arrays")
+    if degree not in (1, 2, 3) or step < 1 or edge < degree + 2:
+        raise ConfigError(f"hinge_fit needs degree 1 to 3, step >= 1, edge >= degree + 2; got "
+                          f"{degree}, {step}, {edge}")
+    if len(u) < 2 * edge + 1:
+        raise ConfigError(f"hinge_fit needs at least {2 * edge + 1} samples; got {len(u)}")
+    u0, sc = u.mean(), max(np.ptp(u), 1e-300)
+    x = (u - u0) / sc
+    base = np.column_stack([x**p for p in range(degree + 1)])
+    best = (np.inf, 0.0, 0.0, 0.0)
+    for k in range(edge, len(u) - edge, step):
+        ramp = np.maximum(x - x[k], 0.0)
+        X = np.column_stack([base, ramp])
+        b, *_ = np.linalg.lstsq(X, s, rcond=None)
+        rss = float(np.sum((s - X @ b) ** 2))
+        if rss < best[0]:
+            best = (rss, float(u[k]), float(base[k] @ b[:-1]), float(b[-1] / sc))
+    return best[1], best[2], best[3]
+
+
+def first_kink(z: np.ndarray, threshold: float, stride: int = 1) -> int | None:
+    """Index of the first row of hinge statistics ``z`` (N, lags) whose largest |z| reaches
+    ``threshold``, testing only every ``stride``-th row (as :class:`KinkDetector` does
+    online); None if none does. NaN (a window not yet full) never fires. ``z`` is changed in
+    place where the stride skips a row."""
+    if stride > 1:
+        z[np.arange(len(z)) % stride != 0] = np.nan
+    hit = np.flatnonzero(np.nanmax(np.abs(np.nan_to_num(z)), axis=1) >= threshold)
+    return int(hit[0]) if len(hit) else None
+
+
+def kink_threshold(false_alarm: float, looks: int) -> float:
+    """|z| threshold so that ``looks`` two-sided N(0, 1) tests together false-alarm with
+    probability at most ``false_alarm`` (Bonferroni; conservative for correlated looks)."""
+    if not 0 < false_alarm < 1 or looks < 1:
+        raise ConfigError(f"false_alarm must be in (0, 1) and looks >= 1; got {false_alarm}, {looks}")
+    return float(norm.isf(false_alarm / (2.0 * looks)))
+
+
+@dataclass(frozen=True)
+class KinkPlan:
+    """A kink test's window and lags as closing distances, m, and the degree of its approach
+    polynomial: by default 1.5 mm of window, a quadratic, kinks 0.1 to 0.25 mm back
+    (:data:`LONG_PLAN`: a longer window and a cubic, for more power)."""
+
+    window: float = 1.5e-3
+    lags: tuple[float, ...] = (0.1e-3, 0.15e-3, 0.2e-3, 0.25e-3)
+    degree: int = 2
+
+    def samples(self, speed: float, rate: float) -> tuple[int, tuple[int, ...]]:
+        """(window, lags) in samples at closing ``speed`` m/s of width and ``rate`` Hz."""
+        per = speed / rate  # m of closing per sample
+        return int(round(self.window / per)), tuple(max(3, int(round(m / per))) for m in self.lags)
+
+    def leading(self) -> KinkPlan:
+        """The plan for a closing led by the sensing finger: that finger travels the whole
+        closing, not half of it, so the window is halved to span the same approach of the
+        chip; the lags stay, as closing past contact."""
+        return KinkPlan(self.window / 2, self.lags, self.degree)
+
+
+#: more power for a small slope change at the price of a longer approach: a cubic over 4 mm
+#: and kinks up to 0.3 mm back (docs/notes/design-contact.md)
+LONG_PLAN = KinkPlan(window=4.0e-3, lags=(0.1e-3, 0.2e-3, 0.3e-3), degree=3)

@@ -1,0 +1,165 @@
+"""The ``pinch`` closing: first contact, the pinch, then a small rise of Bz.
+
+:func:`close_pinch` closes continuously until the first kink (a :class:`KinkDetector`), then
+tests the samples after it for a slope change of the opposite sign (the second finger's
+touch, the pinch; :data:`PINCH_PLAN`), then closes on until the sticker's own compression has
+raised Bz by ``grip_rise`` T. After a first kink that drops the slope, a near-zero slope
+held long enough past it (``SOFT_SLOPE``, ``SOFT_SQUEEZE``) ends the closing instead: a soft
+object's wall takes the squeeze. Why these rules and their numbers: docs/notes/design-contact.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import norm
+
+from ..errors import ConfigError
+from .closing import Closing, Ended, Stop, TravelEnd, close_continuous, close_until_rise
+from .detectors import ContactEvent, KinkDetector
+from .kink import KinkPlan, hinge_fit, hinge_statistics, kink_threshold
+
+#: the pinch search's window and lags as closing distances after the first kink, m
+PINCH_PLAN = KinkPlan(window=1.0e-3, lags=(0.1e-3, 0.2e-3, 0.3e-3, 0.5e-3))
+#: Bz rise past the pinch (or first contact after a slope drop) at which the fingers stop, T:
+#: about 0.34 mm of compression of the 2 mm disc sticker, ~2.2 N
+GRIP_RISE = 4e-6
+#: the soft-object stop: a slope below this, T per m of closing, over the last window...
+SOFT_SLOPE = 4e-3
+#: ...once the fingers have closed twice the placement tolerance plus this past the first kink, m
+SOFT_SQUEEZE = 1.0e-3
+#: a declared kink is placed by least squares (``hinge_fit``) on candidates this far apart, m
+KINK_RESOLUTION = 5e-6
+#: false-alarm probability of the pinch search over its looks
+PINCH_FALSE_ALARM = 1e-4
+
+
+@dataclass(frozen=True)
+class _Search:
+    """The pinch search, planned at the first kink. Windows and lags in samples, widths m."""
+
+    rate: float  #: sample rate, Hz, from the trace
+    window: int  #: the longest window (PINCH_PLAN's)
+    min_window: int  #: the shortest window tested: the longest lag plus 0.1 mm
+    lags: tuple[int, ...]
+    stride: int  #: test every stride-th new sample (the first detector's)
+    threshold: float
+    sign: int  #: the pinch's sign: opposite the first kink's
+    degree: int  #: 1 after a slope drop, 2 after a slope rise
+    fit_step: int  #: hinge_fit's candidate spacing
+    soft_at: float  #: the soft-object stop may end the closing at or below this opening (-inf: never)
+    start: int  #: index of the first sample past the first kink
+    first_width: float  #: the first kink where the detector's test placed it
+    first_fit: tuple[float, float]  #: after a slope drop: (width, Bz) of the least-squares first kink
+
+
+@dataclass(frozen=True)
+class _Pinch:
+    """The sample at which the pinch was declared, and the window it was tested on."""
+
+    index: int
+    width: float
+    t: float
+    confidence: float
+    widths: np.ndarray
+    signals: np.ndarray
+
+
+def _plan(c: Closing, det: KinkDetector, placement_tolerance: float, expected_width: float) -> _Search:
+    """The pinch search after ``det``'s first kink (see the module docstring)."""
+    trace, speed = c.trace, c.speed
+    rate = 1.0 / max(float(np.median(np.diff(trace.t[-200:]))), 1e-6)
+    window, lags = PINCH_PLAN.samples(speed, rate)
+    min_window = max(lags) + max(3, int(round(1e-4 / speed * rate)))
+    threshold = kink_threshold(PINCH_FALSE_ALARM, det.looks * len(lags))
+    fit_step = max(1, int(round(KINK_RESOLUTION / speed * rate)))
+    k1 = det.kink_width
+    first_fit = (np.nan, np.nan)
+    if det.kink_sign < 0:  # the sensing finger pushes: the grip's rise counts from first contact
+        wb, sb = np.asarray(trace.w[-det.window:]), np.asarray(trace.s[-det.window:])
+        c1, ref1, _ = hinge_fit(wb[0] - wb, sb, degree=det.degree, step=fit_step)
+        first_fit = (float(wb[0] - c1), ref1)
+    # Symmetric: the longest closing from the first kink to the pinch is twice the placement
+    # tolerance. Led: the bare finger stood still, so the pinch comes at the object's own width
+    if det.kink_sign >= 0:
+        soft_at = -np.inf
+    elif c.leader is not None:
+        soft_at = expected_width - SOFT_SQUEEZE
+    else:
+        soft_at = k1 - (2.0 * placement_tolerance + SOFT_SQUEEZE)
+    start = int(np.searchsorted(-np.asarray(trace.w), -k1, side="right"))
+    return _Search(rate=rate, window=window, min_window=min_window, lags=lags, stride=det.stride,
+                   threshold=threshold, sign=-det.kink_sign, degree=2 if det.kink_sign > 0 else 1,
+                   fit_step=fit_step, soft_at=soft_at, start=start, first_width=k1, first_fit=first_fit)
+
+
+def _soft_stop(c: Closing, p: _Search, w: float, t: float, slope: float) -> Ended:
+    k1 = p.first_width
+    rule = (f"first contact at about {k1 * 1e3:.2f} mm (slope down), then a near-zero "
+            f"gradient ({slope * 1e3:.1f} uT/mm < {SOFT_SLOPE * 1e3:.0f} uT/mm) for "
+            f"{(k1 - w) * 1e3:.2f} mm of closing: a soft object squeezed; stopped")
+    return Ended(Stop.SOFT_SQUEEZE, ContactEvent(len(c.trace.w) - 1, w, t, rule, 1.0), first_contact_width=k1)
+
+
+def _find_pinch(c: Closing, noise_sd: float, p: _Search) -> _Pinch | Ended:
+    """Close on, testing every ``p.stride``-th new sample's window for the pinch; the pinch,
+    or how the closing ended without one (the soft-object stop, or the closing's end)."""
+    travel_end = TravelEnd(c.stop_at)
+    n_read = 0
+    while True:
+        s, w = c.read()
+        n_read += 1
+        seg = len(c.trace.w) - p.start
+        if seg >= p.min_window and n_read % p.stride == 0:
+            m = min(seg, p.window)
+            ws, ss = np.asarray(c.trace.w[-m:]), np.asarray(c.trace.s[-m:])
+            z = hinge_statistics(ws[0] - ws, ss, m, p.lags, noise_sd, degree=p.degree)[-1] * p.sign
+            if np.nanmax(z) >= p.threshold:
+                j = int(np.nanargmax(z))
+                return _Pinch(len(c.trace.w) - 1, w, s.t, float(1.0 - 2.0 * norm.sf(z[j])), ws, ss)
+            if w <= p.soft_at:
+                slope = float(np.polyfit(ws[0] - ws, ss, 1)[0])
+                if slope < SOFT_SLOPE:
+                    c.gripper.stop()
+                    return _soft_stop(c, p, w, s.t, slope)
+        if travel_end.reached(w):
+            c.gripper.stop()
+            return Ended(Stop.NO_PINCH, first_contact_width=p.first_width, reason=(
+                f"first contact at about {p.first_width * 1e3:.2f} mm but no pinch detected down to "
+                f"{w * 1e3:.2f} mm; used the force grasp instead"))
+
+
+def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expected_width: float) -> Ended:
+    """The pinch closing (module docstring) with ``c.detector`` a :class:`KinkDetector`.
+
+    Args:
+        c: the closing.
+        placement_tolerance: how far off the grasp centre the object may stand, m (sets
+            how far the soft-object stop waits past the first kink).
+        grip_rise: Bz rise at which the fingers stop, T: counted from the least-squares
+            pinch after a slope rise, from the least-squares first contact after a drop.
+        expected_width: the object's width with its sticker, m (where a led closing's
+            soft-object stop is measured from).
+    """
+    det = c.detector
+    if not isinstance(det, KinkDetector):
+        raise ConfigError(f"the pinch closing needs a KinkDetector; got {type(det).__name__}")
+    first = close_continuous(c, stop=False)
+    if first.event is None:
+        return first
+    p = _plan(c, det, placement_tolerance, expected_width)
+    found = _find_pinch(c, det.noise_sd, p)
+    if isinstance(found, Ended):
+        return found
+    c2, ref2, _ = hinge_fit(found.widths[0] - found.widths, found.signals, degree=p.degree, step=p.fit_step)
+    k2 = float(found.widths[0] - c2)
+    slope_up = det.kink_sign > 0
+    close_until_rise(c, ref2 if slope_up else p.first_fit[1], grip_rise,
+                     max(10, int(round(0.03e-3 / c.speed * p.rate))))
+    k1 = p.first_width if slope_up else p.first_fit[0]
+    rule = (f"first contact at about {k1 * 1e3:.2f} mm (slope {'up' if slope_up else 'down'}), "
+            f"pinch at about {k2 * 1e3:.2f} mm; closed until Bz rose {grip_rise * 1e6:.1f} uT past its value "
+            f"at {'the pinch' if slope_up else 'first contact'}")
+    return Ended(Stop.PINCH, ContactEvent(found.index, found.width, found.t, rule, found.confidence),
+                 first_contact_width=k1, pinch_width=k2)
