@@ -1,43 +1,12 @@
 """Soft-sticker mechanics: force from compression, hysteresis, and the deformed sticker.
 
-The model (all SI; constants below, each with its reason)
----------------------------------------------------------
-The sticker is cast Ecoflex 00-30 with 1:1 (by weight) NdFeB powder, degassed for only
-3 minutes. We treat it as a *porous* elastomer composite:
-
-* Backbone (long-time, equilibrium) nominal stress of one layer at compressive strain
-  ``eps = delta / T``::
-
-      sigma(eps) = E0 * k * eps_s * (exp(eps / eps_s) - 1)
-
-  small-strain modulus ``E0 * k``, tangent stiffness growing as ``exp(eps / eps_s)``
-  (pores closing, then the nearly incompressible solid locking), so force flattens
-  the signal above about 20 N. ``E0`` is the Gibson-Ashby modulus of a foam of solid
-  modulus 100 kPa (the paper's Ecoflex figure) and porosity 0.5: ``(1 - 0.5)**2 *
-  100 kPa = 25 kPa``. ``eps_s`` is then calibrated so a T = 2 mm, R = 10 mm disc under
-  a Franka pad gives 20 N at 1 mm (half its thickness), as on the paper's force stand.
-* Settling: particles sink while curing, so the particle volume fraction falls
-  linearly through the thickness, ``phi = phi0 * (1 + s * (1 - 2 zeta))`` (``zeta`` = 0
-  at the dense face, ``s`` = ``settling``). Each of ``n_layers`` slices has a modulus
-  scaled by the Guth-Gold factor ``1 + 2.5 phi + 14.1 phi**2`` (relative to the mean)
-  and a magnetization scaled by ``phi / phi0``. The slices act in series: one stress,
-  each slice its own strain, so the soft, particle-poor face compresses first.
-* Hysteresis: a rate-independent Dahl element multiplies the backbone,
-  ``F = F_e * (1 + h * z)``, ``dz = (sign(d delta) - z) * |d delta| / (c * T)``:
-  loading runs ``h`` above the backbone, unloading ``h`` below, and the branch
-  switches over a travel of about ``c * T``. Plus a small quasi-linear viscoelastic
-  overstress with a broad (log-spaced) relaxation spectrum, so speeds of 25 to
-  100 mm/min give nearly the same loop, as the paper saw.
-
-Geometry under compression (``deformed_disc``)
-----------------------------------------------
-The region under the pad (an equivalent-area circle) gets thinner layer by layer. A
-porous composite loses volume as its pores close; the particles stay where they are,
-so a thinner slice is denser in magnetization (moment conserved). A fraction
-``lateral_flow`` of the lost volume instead flows out and bulges at the rim, carrying
-its particles. The paper's observation (the fingertip signal *rises* with compression
-for T = 2 mm) requires ``lateral_flow`` near 0: with 10 % flow the rim bulge already
-makes the T = 2 mm signal fall (tests/test_mechanics.py shows both).
+:class:`StickerMechanics` gives the force, N, on a pad compressing a sticker by ``delta`` m:
+an exponential backbone of a porous elastomer composite (settled slices in series,
+:func:`settled_layers`), times a rate-independent hysteresis factor, plus a small viscous
+overstress with a broad relaxation spectrum. :func:`deformed_disc` gives a pressed disc
+sticker, :func:`squeezed_ring` a sticker wrapped on a squeezed tube, as uniformly magnetized
+pieces (:class:`Piece`) for the field kernels. SI units throughout.
+The model, its constants and why: docs/notes/design-contact.md.
 """
 
 from __future__ import annotations
@@ -50,7 +19,7 @@ from scipy.optimize import brentq
 from ..errors import ConfigError
 
 SOLID_MODULUS = 100e3  #: Ecoflex 00-30 Young's modulus, Pa (paper)
-POROSITY = 0.5  #: void fraction of the cast composite (inferred; see module docstring)
+POROSITY = 0.5  #: void fraction of the cast composite (inferred: docs/notes/design-contact.md)
 MODULUS = SOLID_MODULUS * (1.0 - POROSITY) ** 2  #: small-strain modulus E0, Pa (Gibson-Ashby)
 STIFFENING_STRAIN = 0.1861  #: eps_s, calibrated: 20 N at 1 mm for the T = 2, R = 10 mm disc
 PARTICLE_FRACTION = 0.123  #: NdFeB volume fraction at 1:1 by weight (7.6 vs 1.07 g/cm^3)
@@ -196,6 +165,21 @@ class StickerMechanics:
         self._q = np.zeros(len(self._tau))
         self.force = 0.0
 
+    def _branch_after(self, delta: float) -> float:
+        """The Dahl state z after moving from the present compression to ``delta`` m."""
+        dd = max(delta, 0.0) - max(self.delta, 0.0)
+        if dd == 0.0:
+            return self._z
+        travel = self.hysteresis_travel * self.thickness
+        target = np.sign(dd)
+        return target + (self._z - target) * np.exp(-abs(dd) / travel)
+
+    def trial_state(self, delta: float) -> tuple[float, float]:
+        """(hysteresis factor, viscous overstress N) if the sticker moved to ``delta`` m now,
+        without advancing its history: the force there is ``factor * F_e(delta) + overstress``
+        (the overstress of the history so far, before this move's)."""
+        return 1.0 + self.hysteresis * self._branch_after(delta), float(self._g @ self._q)
+
     def step(self, delta: float, dt: float) -> float:
         """Advance to compression ``delta`` m after ``dt`` s (linear in between); force, N.
 
@@ -204,11 +188,7 @@ class StickerMechanics:
         if dt < 0:
             raise ConfigError(f"dt must be >= 0 s; got {dt}")
         d = float(self._check(delta))
-        dd = max(d, 0.0) - max(self.delta, 0.0)
-        if dd != 0.0:
-            travel = self.hysteresis_travel * self.thickness
-            target = np.sign(dd)
-            self._z = target + (self._z - target) * np.exp(-abs(dd) / travel)
+        self._z = self._branch_after(d)
         fe = self._stress(max(d, 0.0)) * self.contact_area
         dfe = fe - self._fe
         if dt > 0:
@@ -328,42 +308,12 @@ def squeezed_ring(inner_radius: float, outer_radius: float, height: float, reman
                   lateral_flow: float = 0.0) -> DeformedSticker:
     """A flat sticker wrapped around a squeezable tube (the pipette bulb), squeezed by two pads.
 
-    The flat sticker was magnetized through its thickness, so once wrapped its
-    magnetization is radial, outward everywhere. The pads (faces at z = +-gap/2 about the
-    tube axis) flatten the tube into a stadium: two flat runs under the pads joined by
-    half-circles of outer radius gap/2. The sticker bends but does not stretch (its
-    mid-surface perimeter is kept) and its thickness is kept (the bulb is far softer).
-    The far run's magnetization points away from the chip and cancels more of the near
-    run's field as the gap closes, so the chip's signal falls with squeeze.
-
-    Frame: origin at the undeformed approached point of the outer surface, z its outward
-    normal (toward the chip's pad), undeformed tube axis along y through (0, 0, -outer_radius).
-    Where the squeezed stadium sits in that frame depends on what held the tube:
-
-    * ``far_side_fixed=False``: both pads moved in by the same amount about a fixed axis
-      (a centred two-finger squeeze); the near face is at ``z = gap/2 - outer_radius``.
-    * ``far_side_fixed=True``: the far face stays at ``z = -2 * outer_radius`` and the near
-      face moves with the pad, to ``z = gap - 2 * outer_radius``. This is the MuJoCo
-      pipette, whose far finger holds the tube's rigid far wall while the pad pushes the
-      sleeve's joint in by ``2 * outer_radius - gap`` (the object's frame does not follow
-      the squeeze). Placing that squeeze about the undeformed axis instead puts the near
-      face at only half the pad's travel: the pad, and the chip 2 mm behind it, end up
-      inside the modelled sleeve by half the travel, and the field runs to mT.
-
-    Either way ``top_face`` is the pad's face, so a chip on the pad stays ``depth`` from it.
-
-    The sleeve's own wall under the pad (``indent``): the pad is flat and the sleeve round,
-    so it presses a strip of half-width ``sqrt(2 R indent)`` whose depth falls off as
-    ``indent - x**2 / (2 R)``. This Ecoflex composite is the softest thing in the grasp
-    (a few N crush it by a millimetre, see ``world.mujoco_sensor.sleeve_indent``), and
-    unlike a disc under a pad that covers it (shape factor R / 2T = 2.5, bonded faces:
-    confined, pores close, moment kept, the signal rises) a narrow strip on a tube is
-    unconfined (shape factor about 0.6 to 1.4) and flows out sideways: a fraction
-    ``lateral_flow`` of the lost volume leaves the strip with its particles for two bulges
-    just beside it (spread over one strip half-width each side), the rest closes pores
-    (a thinner, denser wall). Material leaving the 2 mm right under the chip is why the
-    ring's signal *falls* with force, as the paper saw (it rises with bulb flattening
-    alone: tests/test_mechanics.py).
+    The wrapped sticker is magnetized radially outward, bends without stretching (its
+    mid-surface perimeter kept) and keeps its thickness. The pads (faces ``gap`` apart)
+    flatten the tube into a stadium: two flat runs joined by half-circles of outer radius
+    ``gap / 2``, as rect tiles. Frame: origin at the undeformed approached point of the
+    outer surface, z its outward normal, the undeformed tube axis along y through
+    (0, 0, -outer_radius). ``top_face`` is the pad's face.
 
     Args:
         inner_radius, outer_radius: of the wrapped sticker, m (the tube's outer radius is
@@ -374,11 +324,30 @@ def squeezed_ring(inner_radius: float, outer_radius: float, height: float, reman
             collapsed) to ``2 * outer_radius`` (just touching).
         wall: tube wall thickness, m (two walls remain when collapsed).
         tiles_per_half_turn: rect pieces per half-circle.
-        far_side_fixed: keep the far face in place (see Frame above) rather than the axis.
+        far_side_fixed: False: both pads moved in about the fixed axis (the near face at
+            ``z = gap/2 - outer_radius``); True: the far face stays at ``z = -2 *
+            outer_radius`` and the near face follows the pad (``z = gap - 2 * outer_radius``).
         indent: the pad's indentation of the sleeve's wall at the contact centre, m, in
-            [0, 0.9 * thickness].
-        lateral_flow: fraction of the indented volume that flows out to the bulges, in [0, 1].
+            [0, 0.9 * thickness]: a strip of depth ``indent - x**2 / (2 R)`` under the flat pad.
+        lateral_flow: fraction of the indented volume that flows out to two bulges beside
+            the strip, in [0, 1] (the rest closes pores: a thinner, denser wall).
     """
+    t = _check_ring(inner_radius, outer_radius, height, gap, wall, indent, lateral_flow)
+    r_mid0 = 0.5 * (inner_radius + outer_radius)
+    r_mid = min(gap / 2.0, outer_radius) - t / 2.0
+    flat = np.pi * (r_mid0 - r_mid)  # perimeter kept: 2*flat + 2*pi*r_mid = 2*pi*r_mid0
+    shift = -(outer_radius - gap / 2.0) if far_side_fixed else 0.0  # squeezed axis below the undeformed one
+    axis = np.array([0.0, 0.0, -outer_radius + shift])
+    pieces = _stadium(axis, flat, r_mid, int(tiles_per_half_turn), height, t, float(remanence))
+    near = gap / 2.0 - outer_radius + shift
+    if indent > 0:
+        pieces = _indented(pieces, near - indent, t, lateral_flow)
+    return DeformedSticker(pieces, float(near - indent), float(indent - near))
+
+
+def _check_ring(inner_radius: float, outer_radius: float, height: float, gap: float, wall: float,
+                indent: float, lateral_flow: float) -> float:
+    """The wrapped sticker's thickness, m; ConfigError for an impossible ring or squeeze."""
     t = outer_radius - inner_radius
     if t <= 0 or height <= 0 or inner_radius <= 0:
         raise ConfigError(f"ring needs 0 < inner_radius < outer_radius and height > 0 (m); got "
@@ -391,15 +360,17 @@ def squeezed_ring(inner_radius: float, outer_radius: float, height: float, reman
         raise ConfigError(f"indent {indent * 1e3:.3f} mm outside [0, {0.9e3 * t:.3f}] mm (0.9 of the wall)")
     if not 0.0 <= lateral_flow <= 1.0:
         raise ConfigError(f"lateral_flow must be in [0, 1]; got {lateral_flow}")
-    r_mid0 = 0.5 * (inner_radius + outer_radius)
-    r_mid = min(gap / 2.0, outer_radius) - t / 2.0
-    flat = np.pi * (r_mid0 - r_mid)  # perimeter kept: 2*flat + 2*pi*r_mid = 2*pi*r_mid0
-    shift = -(outer_radius - gap / 2.0) if far_side_fixed else 0.0  # squeezed axis below the undeformed one
-    axis = np.array([0.0, 0.0, -outer_radius + shift])
+    return t
+
+
+def _stadium(axis: np.ndarray, flat: float, r_mid: float, n_c: int, height: float, t: float,
+             remanence: float) -> list:
+    """Rect tiles of a stadium about ``axis``: flat runs of length ``flat`` m at mid-surface
+    radius ``r_mid`` m, each followed by a half-circle of ``n_c`` tiles; in loop order from
+    the near run's -x end, magnetized outward."""
     pieces = []
-    n_c = int(tiles_per_half_turn)
     n_f = int(np.ceil(flat / (np.pi * r_mid / n_c))) if flat > 1e-9 else 0
-    pol = np.array([0.0, 0.0, float(remanence)])
+    pol = np.array([0.0, 0.0, remanence])
     for side in (+1.0, -1.0):  # near (+z) and far (-z) runs
         for i in range(n_f):
             x = (-flat / 2 + (i + 0.5) * flat / n_f) * side
@@ -412,10 +383,7 @@ def squeezed_ring(inner_radius: float, outer_radius: float, height: float, reman
             nrm = np.array([np.cos(phi), 0.0, np.sin(phi)])
             pieces.append(_tile(axis, xc + r_mid * nrm[0], r_mid * nrm[2], np.array([-nrm[2], 0, nrm[0]]), nrm,
                                 np.pi * r_mid / n_c, height, t, pol))
-    near = gap / 2.0 - outer_radius + shift
-    if indent > 0:
-        pieces = _indented(pieces, near - indent, t, lateral_flow)
-    return DeformedSticker(pieces, float(near - indent), float(indent - near))
+    return pieces
 
 
 def _indented(tiles: list, pad_z: float, t: float, flow: float) -> list:
