@@ -1,32 +1,14 @@
 """Detection benchmark: how close to the true first contact each detector declares it.
 
-``python -m benchmarks.detection [--trials N] [--out FILE] [--quick]``
+``python -m benchmarks.detection [--trials N] [--out FILE] [--png FILE] ...`` (see ``--help``)
 
-Per object (key, glass bottle, squeeze bottle), sensor setting and closing speed, N
-noisy approaches simulated all at once with numpy (:class:`ApproachSim`) from the grasp
-world's truth (world/grasp.py: the truth sticker's field at the chip against pad
-position, deformed by ``physics.mechanics`` in contact; the series split of squeeze
-between sticker and body), not by stepping the world sample by sample. Kept from the
-world, per approach:
-
-* randomness: where the object really is against where the hand expects it (its width
-  with sticker uniform in expected +- ``CONTACT_SPREAD``, and optionally its centre off
-  the grasp centre, uniform in +- ``offset_spread``: one finger then touches first and
-  pushes it across the table, world/grasp.py), the sticker's strength (field scaled by
-  1 +- ``STRENGTH_SPREAD``), the chip's sampling phase, noise and latency jitter;
-* the sensor model: the fingertip's gain and cross-axis matrix, the MLX90393 noise of
-  the setting on each axis, quantization to its LSB, the ambient and hand field;
-* timing: the chip measures at its own instants; the host pairs each sample with the
-  gripper width read when the sample *arrives* (conversion time + USB latency +
-  jitter later), as ``contact.minimum_contact`` does; the fingers stand still
-  ``stop_latency`` after a stop.
-
-Three rules on the same approaches: ours (:class:`contact.detect.KinkDetector`, on the
-continuous closing), the authors' code (Bz 13 uT above its running minimum, same
-trace) and the paper's rule (2 mm steps of 20 samples from 12 mm before the expected
-contact, gradient rule; the same object, sticker and noise stream). Error = gripper
-width when contact is declared minus the true contact width, mm: positive = declared
-before contact (a false detection). The truth is read only here, to score.
+Per object, sensor setting and closing speed, N noisy approaches simulated at once with
+numpy (:class:`ApproachSim`) from the grasp world's truth, scored with three rules on the
+same approaches: ours (the kink test on a continuous closing), the authors' code (Bz 13 uT
+above its running minimum) and the paper's 2 mm steps. Error = gripper width when contact
+is declared minus the true contact width, mm (> 0: declared before contact, a false
+detection). The truth is read only here, to score. What the simulation keeps from the
+world, and measured figures: docs/notes/design-contact.md.
 """
 
 from __future__ import annotations
@@ -43,6 +25,7 @@ import numpy as np
 from magsticker.contact.detectors import KinkDetector, StepGradientDetector
 from magsticker.contact.kink import LONG_PLAN, KinkPlan, first_kink, hinge_statistics
 from magsticker.contact.rules import Channel
+from magsticker.errors import ConfigError
 from magsticker.sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
 from magsticker.units import MM, UT
 
@@ -56,7 +39,8 @@ FALSE_ALARM = 1e-4  #: per-approach false-alarm probability our threshold is set
 #: the closing starts at least this much of approach before the earliest possible first
 #: contact beyond the detector's window, so the window is full of approach there
 WINDOW_CLEARANCE = 0.5 * MM
-PLANS = {"default": KinkPlan(), "long": LONG_PLAN}  #: ours' window, lags and polynomial by name
+DEFAULT_PLAN = KinkPlan()  #: ours' window, lags and polynomial unless told
+PLANS = {"default": DEFAULT_PLAN, "long": LONG_PLAN}  #: ours' window, lags and polynomial by name
 #: (label, DIG_FILT, OSR, rate Hz): the paper's setting; the same filter at the chip's full rate
 SETTINGS = {"paper": ("DF4 OSR0 100 Hz (paper)", 4, 0, 100.0),
             "fast": ("DF4 OSR0 240 Hz", 4, 0, 240.0)}
@@ -80,7 +64,10 @@ class ApproachSim:
         rot = w.arm.pose().rotation
         cp = w.sensor_truth.chip_in_pad
         rc = rot @ cp.rotation
-        self.q, self.b = w._q_grid, w._b_grid @ rc  # sticker field, chip frame, vs pad position
+        table = w.field_table
+        if table is None:
+            raise ConfigError(f"the detection bench needs a sticker on the {name}")
+        self.q, self.b = table.q, table.b @ rc  # sticker field, chip frame, vs pad position
         chip = w.center + w.normal * self.width / 2 + rot @ cp.position
         self.ambient = (w.ambient.field_base(chip[None], np.zeros(1)) @ rc)[0] + w.ambient.hand_field
         self.gain = w.sensor_truth.gain_matrix
@@ -237,7 +224,7 @@ def start_margin(plan: KinkPlan, offset_spread: float, lead: bool = False) -> fl
     return max(START_MARGIN, plan.window + CONTACT_SPREAD + WINDOW_CLEARANCE) + 2 * offset_spread
 
 
-def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = KinkPlan(),
+def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = DEFAULT_PLAN,
                seed: int = 1, stepped: bool = True, offset_spread: float = 0.0, stride: int = 1,
                lead: bool = False) -> dict:
     """All three rules on ``trials`` approaches of one object at one speed. Ours tests every
@@ -316,7 +303,7 @@ def _f(x):
 
 
 def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"),
-        seed: int = 1, plan: KinkPlan = KinkPlan(), progress=None, png: str | None = None,
+        seed: int = 1, plan: KinkPlan = DEFAULT_PLAN, progress=None, png: str | None = None,
         offset_spread: float = 0.0, stride: int = 1, lead: bool = False, steps: bool = True) -> dict:
     used = plan.leading() if lead else plan
     result = {"trials": trials, "seed": seed, "date": datetime.date.today().isoformat(),
@@ -415,10 +402,10 @@ def main(argv=None) -> int:
     p.add_argument("--png", default=None, help="figure of the error distributions")
     p.add_argument("--offset-spread", type=float, default=PLACEMENT_HALF_WIDTH / MM,
                    help="objects off the grasp centre uniform in +- this, mm (default: "
-                        "world.grasp.PLACEMENT_HALF_WIDTH; 0: centred)")
+                        "sim.grasp_world.PLACEMENT_HALF_WIDTH; 0: centred)")
     p.add_argument("--seed", type=int, default=1, help="seed of the truth and the approaches")
     p.add_argument("--plan", default="default", choices=list(PLANS),
-                   help="ours' window, lags and approach polynomial (contact.detect.KinkPlan; long: LONG_PLAN)")
+                   help="ours' window, lags and approach polynomial (contact.kink.KinkPlan; long: LONG_PLAN)")
     p.add_argument("--stride", type=int, default=1, help="ours tests every N-th sample (fewer looks)")
     p.add_argument("--lead", action="store_true",
                    help="closings led by the sensing finger (minimum_contact_grasp lead=True; the "
