@@ -1,21 +1,14 @@
-"""Force from the fingertip signal: calibration on force-stand cycles, and a branch-tracking estimator.
+"""Force from the fingertip signal: calibration on force-stand cycles, and two estimators.
 
-The soft sticker is viscoelastic: at one signal change the force is higher while
-loading than while unloading. A calibration therefore holds two monotone curves,
-force (N) against signal change (T, from the value at first contact), one per branch,
-each fitted by isotonic regression (pool-adjacent-violators) and resampled on knots
-at signal quantiles, interpolated with a monotone cubic (PCHIP). The estimator follows
-the direction the signal moves, with a switching band so noise does not flip it, and
-blends from one branch to the other after a reversal.
-
-Version 2 files may also hold :class:`MotionCurves` for :class:`FusedForceEstimator`,
-which uses the known motion of the pad (a force stand's crosshead, a gripper's width
-readback) with the signal: force against the pad's travel past first contact per
-branch, and the signal against the pad's position around contact. The one unknown,
-where contact happens on the position axis, is estimated from every sample's signal
-(approach included), so noise averages over the whole press instead of hitting each
-sample's force. It assumes the pad's travel past contact goes into the sticker (a
-force stand, a rigid object); on a soft object use :class:`ForceEstimator`.
+A :class:`ForceCalibration` holds two monotone curves of force, N, against signal change, T
+(from the value at first contact): loading and unloading, since the viscoelastic sticker
+pushes harder while loading than while unloading at one signal change. It is saved and
+read as versioned JSON (:meth:`ForceCalibration.load` refuses a corrupt file, another
+version, or other hardware with :class:`~magsticker.errors.CalibrationError`).
+:class:`ForceEstimator` follows the branch the signal moves along. Version 2 files may also
+hold :class:`MotionCurves` for :class:`FusedForceEstimator`, which uses the pad's known
+motion with the signal (a force stand, a rigid object; on a soft object use
+:class:`ForceEstimator`). How the curves are fitted and why: docs/notes/design-contact.md.
 """
 
 from __future__ import annotations
@@ -38,9 +31,13 @@ def isotonic(y, w=None) -> np.ndarray:
     """Non-decreasing least-squares fit to ``y`` (in the given order), pool-adjacent-violators."""
     y = np.asarray(y, float)
     w = np.ones_like(y) if w is None else np.asarray(w, float)
-    vals, wts, cnt = [], [], []
+    vals: list[float] = []
+    wts: list[float] = []
+    cnt: list[int] = []
     for yi, wi in zip(y, w):
-        vals.append(yi), wts.append(wi), cnt.append(1)
+        vals.append(yi)
+        wts.append(wi)
+        cnt.append(1)
         while len(vals) > 1 and vals[-2] > vals[-1]:
             v1, w1, c1 = vals.pop(), wts.pop(), cnt.pop()
             vals[-1] = (vals[-1] * wts[-1] + v1 * w1) / (wts[-1] + w1)
@@ -77,12 +74,14 @@ def _fit_branch(s, f, knots: int) -> Branch:
     s, f = s[order], f[order]
     fi = isotonic(f)
     edges = np.quantile(s, np.linspace(0, 1, knots + 1))
-    ks, kf = [], []
+    knot_s: list[float] = []
+    knot_f: list[float] = []
     for a, b in zip(edges[:-1], edges[1:]):
         m = (s >= a) & (s <= b)
         if m.any():
-            ks.append(s[m].mean()), kf.append(fi[m].mean())
-    ks, kf = np.array(ks), np.maximum.accumulate(np.array(kf))
+            knot_s.append(s[m].mean())
+            knot_f.append(fi[m].mean())
+    ks, kf = np.array(knot_s), np.maximum.accumulate(np.array(knot_f))
     keep = np.r_[True, np.diff(ks) > 0]
     ks, kf = ks[keep], kf[keep]
     if len(ks) < 3:
@@ -160,7 +159,7 @@ class ForceCalibration:
                 raise CalibrationError(f"{where}: [meta.{k}] is {meta.get(k)!r}, expected {v!r}: "
                                        "this calibration is for other hardware")
         motion = None
-        if d.get("version") >= 2 and d.get("motion") is not None:
+        if d["version"] >= 2 and d.get("motion") is not None:
             motion = _motion_from(d["motion"], where)
         return cls(_branch_from(d, "loading", where), _branch_from(d, "unloading", where), meta, motion)
 
@@ -265,10 +264,11 @@ class ForceEstimator:
         self.reset()
 
     def reset(self) -> None:
-        self._s = None
+        self._s: float | None = None
+        self._v = 0.0
         self.branch = "loading"
         self._extreme = -np.inf
-        self._rev_s = None
+        self._rev_s: float | None = None
         self._rev_offset = 0.0
 
     def _curve(self, branch):
@@ -351,6 +351,15 @@ class MotionCurves:
         return float(np.interp(y, np.maximum.accumulate(self.signal), self.position))
 
 
+@dataclass
+class _Candidates:
+    """Candidate contact positions, m, and each one's residual sum of squares, T^2, and sum, T."""
+
+    grid: np.ndarray
+    sse: np.ndarray
+    sum: np.ndarray
+
+
 class FusedForceEstimator:
     """Force from the pad's known position and the signal (see module docstring).
 
@@ -390,36 +399,34 @@ class FusedForceEstimator:
         self.reset()
 
     def reset(self) -> None:
-        self._grid = None
-        self._sse = None
-        self._sum = None
+        self._cand: _Candidates | None = None
         self.ambient_fit = self.ambient
         self._pending: list[tuple[float, float]] = []
-        self._p_prev = None
+        self._p_prev: float | None = None
         self.branch = "loading"
-        self._rev = None  # (compression, force offset) at the last reversal
+        self._rev: tuple[float, float] | None = None  # (compression, force offset) at the last reversal
         self._last = (0.0, 0.0)  # (compression, force) of the previous sample
         self.contact_position = float("nan")
         self.n_used = 0
 
-    def _add(self, p, y):
-        x = p - self._grid
+    def _add(self, cand: _Candidates, p: float, y: float) -> None:
+        x = p - cand.grid
         r = y - self.m.signal_at(x)
-        self._sse += r * r
-        self._sum += r
+        cand.sse += r * r
+        cand.sum += r
         self.n_used += 1
 
-    def _objective(self) -> np.ndarray:
+    def _objective(self, cand: _Candidates) -> np.ndarray:
         if not self.fit_ambient:
-            return self._sse
-        return self._sse - self._sum**2 / (self.n_used + self._lam)
+            return cand.sse
+        return cand.sse - cand.sum**2 / (self.n_used + self._lam)
 
-    def _p0(self) -> tuple[float, float]:
-        obj = self._objective()
+    def _p0(self, cand: _Candidates) -> tuple[float, float]:
+        obj = self._objective(cand)
         i = int(np.argmin(obj))
-        p0 = float(self._grid[i])
+        p0 = float(cand.grid[i])
         if self.fit_ambient:
-            self.ambient_fit = self.ambient + float(self._sum[i] / (self.n_used + self._lam))
+            self.ambient_fit = self.ambient + float(cand.sum[i] / (self.n_used + self._lam))
         if 0 < i < len(obj) - 1:
             a, b, c = obj[i - 1: i + 2]
             den = a - 2 * b + c
@@ -444,16 +451,16 @@ class FusedForceEstimator:
                 self.branch = new
         self._p_prev = p
         if y >= self.m.signal[0]:  # inside the calibrated signal range: informative
-            if self._grid is None:
+            if self._cand is None:
                 guess = p - self.m.position_of(y)
-                self._grid = guess + np.arange(-self.search, self.search + self.step / 2, self.step)
-                self._sse = np.zeros(len(self._grid))
-                self._sum = np.zeros(len(self._grid))
-            self._add(p, y)
-        if self._grid is None:
+                grid = guess + np.arange(-self.search, self.search + self.step / 2, self.step)
+                self._cand = _Candidates(grid, np.zeros(len(grid)), np.zeros(len(grid)))
+            self._add(self._cand, p, y)
+        cand = self._cand
+        if cand is None:
             return ForceEstimate(0.0, self.branch, True, 0.0)
-        p0, sd_p0 = self._p0()
-        edge = min(abs(p0 - self._grid[0]), abs(self._grid[-1] - p0))
+        p0, sd_p0 = self._p0(cand)
+        edge = min(abs(p0 - cand.grid[0]), abs(cand.grid[-1] - p0))
         self.contact_position = p0
         d = p - p0
         if d <= 0:

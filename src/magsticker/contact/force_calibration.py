@@ -1,21 +1,14 @@
-"""Force calibration on the (simulated) force stand, and its held-out evaluation.
+"""Force calibration on a force stand, and its held-out evaluation.
 
-The routine of issue 4, item 4, as a bench operator would run it: press the sticker
-through loading / unloading cycles at several crosshead speeds; from each cycle take
-what the instruments give (crosshead position, load cell, the fingertip's Bz) and
-turn it into rows of :func:`contact.force.fit_force_calibration`:
-
-* first contact: the first loading sample whose load exceeds ``CONTACT_FORCE``;
-* compression: crosshead travel past that point;
-* signal change: Bz minus its value at first contact, which is the approach curve
-  (a quadratic in the crosshead position over the last ``APPROACH_WINDOW`` before
-  contact) evaluated at the contact point: one noisy sample would bias the whole cycle;
-* direction: the crosshead's.
-
-Then fit, write the versioned file (:meth:`ForceCalibration.save`), and score the
-estimator on held-out cycles at speeds not used for fitting: RMS force error against
-the true force over 0 to 20 N, per branch (loading, unloading) and overall. The true
-force is the simulation's, used for scoring only.
+As a bench operator would: press the sticker through loading / unloading cycles at several
+crosshead speeds; from each cycle take what the instruments give (crosshead position, load
+cell, the fingertip's Bz) and turn it into rows of :func:`~.force.fit_force_calibration`
+(:func:`cycle_rows`): first contact is the first loading sample whose load exceeds
+``CONTACT_FORCE``; compression the crosshead's travel past it; the signal change Bz minus
+the approach curve's value at the contact point (a quadratic over the last
+``APPROACH_WINDOW`` before contact: one noisy sample would bias the whole cycle). Then fit,
+and score the estimator on held-out cycles at speeds not used for fitting: RMS force error
+against the stand's force over 0 to 20 N, per branch and overall (:func:`calibrate`).
 """
 
 from __future__ import annotations
@@ -103,7 +96,7 @@ def contact_point(run, contact_force: float = CONTACT_FORCE, upto: float = 3.0) 
 
 
 def cycle_rows(run, contact_force: float = CONTACT_FORCE, window: float = APPROACH_WINDOW) -> CycleRows:
-    """Rows of one :class:`world.force_stand.StandRun` from first contact on.
+    """Rows of one force-stand run (``sim.force_stand.StandRun``'s fields) from first contact on.
 
     The approach window grows to hold at least 10 samples at slow chip rates."""
     i0, g0 = contact_point(run, contact_force)
@@ -145,7 +138,7 @@ def force_errors(cal: ForceCalibration, cycles, noise_sd: float, smoothing: floa
     Each cycle's samples run through a fresh estimator from first contact; errors count
     where the true force is inside ``force_range`` (N) and above 0.
     """
-    err = {"loading": [], "unloading": []}
+    err: dict[str, list[float]] = {"loading": [], "unloading": []}
     for c in cycles:
         est = ForceEstimator(cal, noise_sd=noise_sd, smoothing=smoothing)
         for row, f in zip(c.rows, c.force_true):
@@ -232,7 +225,7 @@ def fused_errors(cal: ForceCalibration, cycles, noise_sd: float, ambient: float,
 
     Each cycle's crosshead positions get an unknown random offset (the estimator must find
     contact from the signal); errors count where the true force is in ``force_range``."""
-    err = {"loading": [], "unloading": []}
+    err: dict[str, list[float]] = {"loading": [], "unloading": []}
     p0_err = []
     for c in cycles:
         est = FusedForceEstimator(cal, noise_sd, ambient, ambient_sd=ambient_sd)
@@ -269,7 +262,8 @@ class CalibrationReport:
 def stand_cycles(stand, speeds, cycles: int, depth: float | None, start_gap: float, seed0: int,
                  progress=None, done0: int = 0, total: int | None = None) -> list[CycleRows]:
     """``cycles`` runs at each of ``speeds`` (m/s), as rows."""
-    out, k = [], done0
+    out: list[CycleRows] = []
+    k = done0
     for v in speeds:
         for j in range(cycles):
             run = stand.run(v, start_gap=start_gap, depth=depth, seed=seed0 + 1000 * len(out) + j)
@@ -283,7 +277,7 @@ def stand_cycles(stand, speeds, cycles: int, depth: float | None, start_gap: flo
 def calibrate(stand, speeds=CAL_SPEEDS, held_out=HELD_OUT_SPEEDS, cycles: int = 3,
               held_out_cycles: int = 2, depth: float | None = None, start_gap: float = 2 * MM,
               smoothing=(0, 2, 4, 8, 16), denoise: bool = False, progress=None) -> CalibrationReport:
-    """Calibrate one sticker on ``stand`` (a :class:`world.force_stand.ForceStand`).
+    """Calibrate one sticker on ``stand`` (a ``sim.force_stand.ForceStand`` or a real one like it).
 
     Args:
         speeds: crosshead speeds used for fitting, m/s.

@@ -8,9 +8,9 @@
 Bz is the chip's z reading minus the ambient field it reads with the sticker off the
 plate (:meth:`ForceStand.baseline`), as the paper's reference sensor removes it.
 Compression and signal change count from the crosshead's zero at the sticker's
-surface (the operator's zero); the signal at contact is the approach curve's value
-there (:func:`contact.calibrate.contact_value`). Every figure printed or written is
-computed here from runs made now.
+surface (the operator's zero); the signal at contact is the approach curve's value there
+(:func:`~magsticker.contact.force_calibration.contact_value`). Every figure printed or
+written is computed here from runs made now.
 """
 
 from __future__ import annotations
