@@ -15,6 +15,7 @@ How each behaves and why: docs/notes/design-contact.md.
 
 from __future__ import annotations
 
+import abc
 from collections import deque
 from dataclasses import dataclass
 
@@ -48,19 +49,19 @@ class ContactEvent:
     confidence: float
 
 
-class Detector:
+class Detector(abc.ABC):
     """What every detector shares: a sample counter and the update / run loop."""
 
     channel: Channel
     _i: int
 
+    @abc.abstractmethod
     def _reset(self) -> None:
         """Forget the closing (each detector's own state)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def _update(self, w: float, f, t: float, sat: bool) -> ContactEvent | None:
         """One sample, counted in ``self._i``: the event if it decides."""
-        raise NotImplementedError
 
     def reset(self) -> None:
         """Start a new closing."""
