@@ -1,7 +1,7 @@
 """Localization through the real interfaces: `FrankyArm` on franky-sim (libfranka protocol)
 and `SerialMagnetometer` on the virtual sensor's pty (real firmware over the emulator).
 
-For each trial the arm starts at a start pose of the scene (``localize.trials.start_offsets``),
+For each trial the arm starts at a start pose of the scene (``sim.starts.start_offsets``),
 a method localizes the first sticker, and the error is taken against the truth in the arm's
 frame, as ``magsticker localize`` does in the fast world. Also measured, from the
 simulation's side: the pose-to-sample pairing error, i.e. the pad pose the host pairs with

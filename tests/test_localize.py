@@ -68,7 +68,8 @@ def test_no_sticker_is_not_found_and_the_arm_never_goes_to_an_estimate():
 def test_model_refuses_data_from_the_wrong_shape():
     # A 40 x 6 mm rectangle's field fitted as a disc must not come back as a confident answer
     # when the passes cross the sticker. (Known limit: from a start whose passes see only one
-    # end of the rectangle, a disc can explain the data at noise level; see BENCHMARKS.md.)
+    # end of the rectangle, a disc can explain the data at noise level: a known limit of the
+    # shape check, not yet measured as a benchmark.)
     from magsticker.robots.pose import Pose, facing_rotation
     from magsticker.sim.fast_world import FastWorld
     rect = _quiet_scene("rect", length_mm=40, width_mm=6, thickness_mm=3)

@@ -184,7 +184,7 @@ def test_pinch_stop_through_the_world_holds_the_object_just_past_the_pinch(obj, 
 @pytest.mark.parametrize("obj", [KEY, GLASS_BOTTLE])
 def test_led_closing_finds_a_centred_rigid_object_and_holds_it(obj):
     """Centred, a symmetric closing touches with both fingers at once and Bz keeps its slope
-    (the contact is invisible, docs/benchmarks/grasp.md); led by the sensing finger, the
+    (the contact is invisible, docs/notes/2026-12-17-grasp-hand-deflection-and-lead.md); led by the sensing finger, the
     first contact is that finger's, declared within 0.3 mm, then the pinch, and the object
     is held with a few newtons (2 to 5 min each)."""
     from magsticker.contact.minimum_contact import lead_start_margin

@@ -225,7 +225,7 @@ def line_scan_speed() -> dict:
 
 
 def test_a_30mm_scan_takes_its_simulated_time():
-    # Speed is a benchmark (docs/benchmarks/mujoco.md), not a test: only the simulated
+    # Speed is a benchmark (docs/notes/2026-12-14-mujoco-speed.md), not a test: only the simulated
     # duration of the scan is checked here.
     r = line_scan_speed()
     print(f"\n30 mm at 10 mm/s: {r['sim_s']:.3f} s simulated in {r['wall_s']:.3f} s wall, "

@@ -101,6 +101,6 @@ def test_gauss_2d_localizes_through_franky_and_the_pty(served, scene):
     srv, arm, mag = served
     d = run_trial(srv, arm, mag, scene, Gauss2D(), np.array([8 * MM, -6 * MM, 10 * MM]))
     assert d["status"] == "ok", d["reason"]
-    assert d["error_mm"]["overall"] < 2.0  # the success criterion of DESIGN.md
+    assert d["error_mm"]["overall"] < 2.0  # the success criterion of docs/json.md
     assert d["settled_error_mm"] < 1.0
     srv.check()

@@ -40,7 +40,7 @@ def trial():
     pytest.importorskip("franky_sim")
     from magsticker.repro.demos.ketchup import simulate_ketchup
 
-    # the fingertip MLX90393 of world/mujoco_sensor.py; in this trial of `demo ketchup --seed 1`
+    # the fingertip MLX90393 of sim/mujoco/magnetometer.py; in this trial of `demo ketchup --seed 1`
     # (trial_seed(1, 9)) the bottle slips after its first squeeze and must be regrasped
     return simulate_ketchup(SLIPPING_SEED)
 

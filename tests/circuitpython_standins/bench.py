@@ -1,4 +1,4 @@
-"""Figures for docs/benchmarks/emulator.md (informative; run by hand):
+"""Figures for docs/notes/2026-12-14-emulator.md (informative; run by hand):
 
     PYTHONPATH=src:tests python -m circuitpython_standins.bench
 """

@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     # Our pinch stop is the default: with objects off the grasp centre (they always are, by
     # millimetres) it holds all three objects on every trial, the paper's step rule none of
     # the rigid ones (it stops at the first finger's touch, before the pinch;
-    # docs/benchmarks/grasp.md).
+    # docs/notes/2026-12-16-grasp-fitted-kink-and-long-plan.md).
     p.add_argument("--detector", default="pinch", choices=("pinch", "step", "threshold", "kink", "slope"),
                    help="pinch (ours, default: first contact, then the pinch, then a small Bz rise "
                         "from the sticker's own compression), step (the paper's), threshold (the "

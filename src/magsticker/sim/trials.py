@@ -1,4 +1,4 @@
-"""Localization trials in the fast simulated world, and their report (DESIGN.md JSON).
+"""Localization trials in the fast simulated world, and their report (the localization JSON of docs/json.md).
 
 Each trial: a fresh world of the same scene (same sticker, fingertip and robot; new
 noise and repeatability), the arm placed at a start pose near the sticker as vision
@@ -97,7 +97,7 @@ def summarize(scene: Scene, method: Localizer, details: list[dict], seed: int, m
 def run_trials(scene: Scene, method: Localizer, trials: int = 10, seed: int | None = None,
                mode: str | None = None, offsets: np.ndarray | None = None, progress=None,
                sticker_name: str | None = None) -> dict:
-    """Run ``trials`` localizations; returns the DESIGN.md localization JSON as a dict."""
+    """Run ``trials`` localizations; returns the localization JSON (docs/json.md) as a dict."""
     seed = scene.seed if seed is None else seed
     mode = mode or scene.start.mode
     if offsets is None:
