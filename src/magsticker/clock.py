@@ -13,11 +13,20 @@ from typing import Protocol
 
 
 class Clock(Protocol):
+    """What a backend needs of a clock."""
+
     def now(self) -> float:
         """Current time, s."""
 
     def sleep(self, dt: float) -> None:
         """Let ``dt`` seconds pass."""
+
+
+class VirtualClock(Clock, Protocol):
+    """A clock whose time passes only when asked (:class:`SimClock`, a physics world's time)."""
+
+    def advance_to(self, t: float) -> None:
+        """Let time pass until ``t`` s; nothing if it is already later."""
 
 
 class MonotonicClock:
@@ -45,5 +54,6 @@ class SimClock:
             self._t += float(dt)
 
     def advance_to(self, t: float) -> None:
+        """Jump to ``t`` s; nothing if it is already later."""
         if t > self._t:
             self._t = float(t)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal, Self
+
 
 class Device:
     """Use as ``with device: ...``; backends without a connection keep the no-op methods."""
@@ -12,10 +14,10 @@ class Device:
     def disconnect(self) -> None:
         """Close the device."""
 
-    def __enter__(self):
+    def __enter__(self) -> Self:
         self.connect()
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> Literal[False]:
         self.disconnect()
         return False

@@ -16,6 +16,7 @@ import abc
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..device import Device
 from .pose import Pose
@@ -48,17 +49,18 @@ class PoseTrace:
     position: np.ndarray
     rotation: np.ndarray
 
-    def position_at(self, times) -> np.ndarray:
+    def position_at(self, times: ArrayLike) -> np.ndarray:
         """Linearly interpolated positions (M, 3) at ``times`` (M,), s; clamped at the ends."""
         times = np.asarray(times, float)
         if len(self.t) == 1:
             return np.repeat(self.position, len(times), axis=0)
         return np.stack([np.interp(times, self.t, self.position[:, k]) for k in range(3)], axis=1)
 
-    def rotation_at(self, times) -> np.ndarray:
-        """Nearest measured orientation (M, 3, 3) at ``times``."""
+    def rotation_at(self, times: ArrayLike) -> np.ndarray:
+        """Nearest measured orientation (M, 3, 3) at ``times`` (M,), s."""
         idx = np.clip(np.searchsorted(self.t, times), 0, len(self.t) - 1)
-        return self.rotation[idx]
+        rotations: np.ndarray = self.rotation[idx]
+        return rotations
 
 
 class Arm(Device, abc.ABC):
@@ -93,10 +95,11 @@ class Arm(Device, abc.ABC):
     def pose_trace(self, t0: float, t1: float) -> PoseTrace:
         """Measured poses between ``t0`` and ``t1`` (s), including one at or before ``t0``."""
 
-    def move_to(self, position, speed: float | None = None, rotation=None) -> None:
-        """Move the fingertip to ``position`` (3,) m, keeping or setting its orientation."""
+    def move_to(self, position: ArrayLike, speed: float | None = None, rotation: ArrayLike | None = None) -> None:
+        """Move the fingertip to ``position`` (3,) m at ``speed`` m/s (``default_speed`` if None),
+        keeping its orientation or setting ``rotation`` (3, 3)."""
         cur = self.pose()
-        target = Pose(np.asarray(position, float), cur.rotation if rotation is None else rotation)
+        target = Pose(np.asarray(position, float), cur.rotation if rotation is None else np.asarray(rotation, float))
         self.move(LinearMotion(target, self.default_speed if speed is None else speed))
 
     default_speed: float = 0.01  #: m/s
@@ -121,6 +124,7 @@ class Gripper(Device, abc.ABC):
         """Close on an object of about ``width`` m with ``force`` N; True if held."""
 
     def open(self, speed: float = 0.05) -> bool:
+        """Open to ``max_width`` at ``speed`` m/s; False if blocked."""
         return self.move(self.max_width, speed)
 
     def move_async(self, width: float, speed: float = 0.02) -> None:
@@ -131,4 +135,5 @@ class Gripper(Device, abc.ABC):
         """Stop the fingers where they are."""
 
     def is_grasped(self) -> bool:
+        """True while the fingers hold an object (default: never)."""
         return False

@@ -17,13 +17,17 @@ fire on force and time only). See docs/robots.md for set-up and the first moves.
 
 from __future__ import annotations
 
+import abc
 import contextlib
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from types import ModuleType
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._extras import require
 from ..errors import MagstickerError, RobotError
@@ -48,14 +52,14 @@ def fingertip_tool(tip: float = 0.0, side: float = 0.0) -> Pose:
     return Pose(np.array([0.0, float(side), float(tip)]), np.eye(3))
 
 
-def import_franky():
+def import_franky() -> ModuleType:
     """franky, or :class:`MissingExtraError` naming the extra that installs it."""
     franky = require("franky")
     return franky
 
 
 @contextlib.contextmanager
-def robot_errors(what: str, host: str):
+def robot_errors(what: str, host: str) -> Iterator[None]:
     """Turn any non-magsticker exception inside the block into a :class:`RobotError`."""
     try:
         yield
@@ -65,7 +69,7 @@ def robot_errors(what: str, host: str):
         raise RobotError(f"{what} on {host}: {type(e).__name__}: {e}") from e
 
 
-def axis_velocity_factor(delta, speed: float, axis_limit: float, global_factor: float) -> float:
+def axis_velocity_factor(delta: ArrayLike, speed: float, axis_limit: float, global_factor: float) -> float:
     """Relative velocity factor of one straight-line move, in (0, 1].
 
     Args:
@@ -90,6 +94,7 @@ class PoseRing:
     """Fixed-size ring of measured poses with timestamps, safe across threads."""
 
     def __init__(self, capacity: int):
+        """Room for ``capacity`` poses; the oldest are overwritten."""
         self._t = np.zeros(capacity)
         self._p = np.zeros((capacity, 3))
         self._r = np.zeros((capacity, 3, 3))
@@ -107,6 +112,7 @@ class PoseRing:
             self._cond.notify_all()
 
     def latest(self) -> tuple[float, Pose] | None:
+        """The newest ``(stamp_s, pose)``, None before the first."""
         with self._cond:
             if self._n == 0:
                 return None
@@ -181,12 +187,14 @@ class PoseStreamer:
             self._thread.join(2.0)
 
 
-def affine_to_pose(affine) -> Pose:
+def affine_to_pose(affine: Any) -> Pose:
+    """A franky ``Affine`` (its 4x4 ``matrix``, m) as a Pose."""
     m = np.asarray(affine.matrix, float)
     return Pose(m[:3, 3], m[:3, :3])
 
 
-def pose_to_affine(franky, pose: Pose):
+def pose_to_affine(franky: ModuleType, pose: Pose) -> Any:
+    """``pose`` as a franky ``Affine`` (franky ships no type information)."""
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = pose.rotation, pose.position
     return franky.Affine(m)
@@ -195,29 +203,42 @@ def pose_to_affine(franky, pose: Pose):
 class StreamedPoseArm(Arm):
     """An `Arm` whose measured poses come from a background `PoseStreamer`.
 
-    Subclasses set ``self._streamer``, ``self.host``, ``_arm_name`` (for messages) and
-    implement ``_require()`` (raise if not connected, return the robot handle).
+    Subclasses set ``self._streamer`` (None while disconnected), ``self.host``, ``_arm_name``
+    (for messages) and implement ``_require()`` (raise if not connected, return the robot handle).
     """
 
     _arm_name = "the Franka arm"
+    host: str
+    _streamer: PoseStreamer | None
+
+    @abc.abstractmethod
+    def _require(self) -> Any:
+        """The robot handle; :class:`RobotError` if not connected or the pose stream failed."""
+
+    def _stream(self) -> PoseStreamer:
+        """The running pose stream; :class:`RobotError` if not connected."""
+        self._require()
+        if self._streamer is None:
+            raise RobotError(f"{self._arm_name} at {self.host} is not connected; call connect()")
+        return self._streamer
 
     def now(self) -> float:
         return time.monotonic()
 
     def pose(self) -> Pose:
         """The first pad pose measured after this call (waits about one stream period)."""
-        self._require()
-        got = self._streamer.ring.wait_newer(time.monotonic(), 0.2)
+        streamer = self._stream()
+        got = streamer.ring.wait_newer(time.monotonic(), 0.2)
         if got is None:
-            self._streamer.check(self.host)
+            streamer.check(self.host)
             raise RobotError(f"no new pose from {self._arm_name} at {self.host} within 200 ms")
         return got[1]
 
     def pose_trace(self, t0: float, t1: float) -> PoseTrace:
-        self._require()
-        if len(self._streamer.ring) == 0:
+        streamer = self._stream()
+        if len(streamer.ring) == 0:
             raise RobotError(f"no poses recorded yet from {self.host}")
-        return self._streamer.ring.trace(t0, t1)
+        return streamer.ring.trace(t0, t1)
 
 
 class FrankyArm(StreamedPoseArm):
@@ -255,9 +276,10 @@ class FrankyArm(StreamedPoseArm):
         self.settle_tolerance = float(settle_tolerance)
         self.settle_timeout = float(settle_timeout)
         self.default_speed = min(0.01, self.limits.max_speed)
-        self._robot = None
-        self._franky = None
+        self._robot: Any | None = None  # a franky.Robot once connected (franky ships no types)
+        self._franky: ModuleType | None = None
         self._streamer: PoseStreamer | None = None
+        self._axis_limit = math.nan  #: the robot's velocity limit per translational axis, m/s
 
     # -- connection -------------------------------------------------------------------
     def connect(self) -> None:
@@ -266,9 +288,9 @@ class FrankyArm(StreamedPoseArm):
         franky = self._franky = import_franky()
         cfg = franky.RealtimeConfig.Enforce if self.realtime else franky.RealtimeConfig.Ignore
         with robot_errors("could not connect to the Franka arm (FCI)", self.host):
-            self._robot = franky.Robot(self.host, relative_dynamics_factor=self.relative_dynamics,
-                                       realtime_config=cfg)
-            self._axis_limit = float(self._robot.translation_velocity_limit.max)
+            self._robot = robot = franky.Robot(self.host, relative_dynamics_factor=self.relative_dynamics,
+                                               realtime_config=cfg)
+            self._axis_limit = float(robot.translation_velocity_limit.max)
         self._streamer = PoseStreamer(self._read_state, self.stream_period, self.history,
                                       f"franky pose stream {self.host}")
         self._streamer.start()
@@ -285,7 +307,8 @@ class FrankyArm(StreamedPoseArm):
         except RobotError:
             pass
         finally:
-            self._streamer.stop()
+            if self._streamer is not None:
+                self._streamer.stop()
             self._robot = None
 
     @property
@@ -301,16 +324,25 @@ class FrankyArm(StreamedPoseArm):
         self._tool = tool
 
     def _read_state(self) -> tuple[float, Pose]:
-        state = self._robot.state
+        robot = self._robot
+        if robot is None:
+            raise RobotError(f"FrankyArm({self.host!r}) is not connected")
+        state = robot.state
         ee = affine_to_pose(state.O_T_EE)
         return state.time.to_sec(), ee @ self._tool
 
-    def _require(self):
-        if self._robot is None:
+    def _require(self) -> Any:
+        if self._robot is None or self._streamer is None:
             raise RobotError(f"FrankyArm({self.host!r}) is not connected; call connect() or use "
                              "it as a context manager")
         self._streamer.check(self.host)
         return self._robot
+
+    def _franky_module(self) -> ModuleType:
+        """franky as imported by :meth:`connect`; :class:`RobotError` before."""
+        if self._franky is None:
+            raise RobotError(f"FrankyArm({self.host!r}) is not connected; call connect()")
+        return self._franky
 
     # -- state: now(), pose(), pose_trace() from StreamedPoseArm ---------------------
 
@@ -323,9 +355,9 @@ class FrankyArm(StreamedPoseArm):
             return not robot.poll_motion()
 
     # -- motion -----------------------------------------------------------------------
-    def franky_motion(self, current: Pose, motion: LinearMotion):
+    def franky_motion(self, current: Pose, motion: LinearMotion) -> Any:
         """The franky ``CartesianMotion`` that executes an already checked ``motion``."""
-        franky = self._franky
+        franky = self._franky_module()
         factor = axis_velocity_factor(motion.target.position - current.position, motion.speed,
                                       self._axis_limit, self.relative_dynamics)
         return franky.CartesianMotion(pose_to_affine(franky, motion.target),
@@ -350,13 +382,16 @@ class FrankyArm(StreamedPoseArm):
         Reads the newest streamed pose (no wait for a fresh one: a slow stream must not turn
         a settled arm into an error)."""
         deadline = time.monotonic() + self.settle_timeout
-        got = self._streamer.ring.latest()
+        ring = self._stream().ring
+        got = ring.latest()
         if got is None:
             return False
         last = got[1].position
         while time.monotonic() < deadline:
             time.sleep(0.01)
-            got = self._streamer.ring.latest()
+            got = ring.latest()
+            if got is None:  # the ring never empties once written
+                return False
             now = got[1].position
             if np.linalg.norm(now - last) < self.settle_tolerance:
                 return True
@@ -374,7 +409,7 @@ class FrankyArm(StreamedPoseArm):
         with robot_errors("stop failed", self.host):
             if robot.poll_motion():
                 return
-            robot.move(self._franky.CartesianStopMotion(), asynchronous=True)
+            robot.move(self._franky_module().CartesianStopMotion(), asynchronous=True)
             if not robot.join_motion(5.0):
                 raise RobotError(f"the Franka arm at {self.host} did not stop within 5 s")
 
@@ -427,21 +462,21 @@ class FrankyGripper(Gripper):
     def __init__(self, host: str, limits: MotionLimits | None = None):
         self.host = str(host)
         self.limits = MotionLimits() if limits is None else limits
-        self._gripper = None
-        self._future = None
+        self._gripper: Any | None = None  # a franky.Gripper once connected (franky ships no types)
+        self._future: Any = None  # franky's future of the last move_async
 
     def connect(self) -> None:
         if self._gripper is not None:
             return
         franky = import_franky()
         with robot_errors("could not connect to the Franka hand", self.host):
-            self._gripper = franky.Gripper(self.host)
-            self.max_width = float(self._gripper.max_width)
+            self._gripper = gripper = franky.Gripper(self.host)
+            self.max_width = float(gripper.max_width)
 
     def disconnect(self) -> None:
         self._gripper = None
 
-    def _require(self):
+    def _require(self) -> Any:
         if self._gripper is None:
             raise RobotError(f"FrankyGripper({self.host!r}) is not connected; call connect()")
         return self._gripper

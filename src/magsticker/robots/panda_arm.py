@@ -23,8 +23,11 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._extras import require
 from ..errors import RobotError
@@ -36,17 +39,27 @@ from .safety import MotionLimits
 _REFERENCE_FACTOR = 0.01  #: speed factor of the reference plan; peak speed scales with it
 
 
-def import_panda_py():
+def import_panda_py() -> ModuleType:
     """panda_py, or :class:`MissingExtraError` naming the extra that installs it."""
     panda_py = require("panda_py")
     require("panda_py.controllers")
     return panda_py
 
 
-def column_major_to_pose(flat) -> Pose:
+def column_major_to_pose(flat: ArrayLike) -> Pose:
     """libfranka's 16 column-major numbers (O_T_EE) to a Pose."""
     m = np.asarray(flat, float).reshape(4, 4, order="F")
     return Pose(m[:3, 3], m[:3, :3])
+
+
+class CartesianTrajectory(Protocol):
+    """What `PandaArm` uses of a panda-python ``CartesianTrajectory`` (hand-TCP poses)."""
+
+    def get_pose(self, t: float) -> ArrayLike:
+        """The (4, 4) homogeneous TCP pose at ``t`` s after the start, m."""
+
+    def get_duration(self) -> float:
+        """Duration of the trajectory, s."""
 
 
 @dataclass
@@ -61,7 +74,7 @@ class PandaPlan:
         tool: pad pose in the hand-TCP frame, m.
     """
 
-    trajectory: object
+    trajectory: CartesianTrajectory
     speed_factor: float
     duration: float
     peak_speed: float
@@ -77,7 +90,7 @@ class PandaPlan:
         return self.ee_pose_at(t) @ self.tool
 
 
-def _pad_peak_speed(traj, tool: Pose, duration: float, n: int = 400) -> float:
+def _pad_peak_speed(traj: CartesianTrajectory, tool: Pose, duration: float, n: int = 400) -> float:
     ts = np.linspace(0.0, duration, n)
     p = np.array([(Pose(m[:3, 3], m[:3, :3]) @ tool).position
                   for m in (np.asarray(traj.get_pose(t)) for t in ts)])
@@ -103,7 +116,7 @@ def plan_linear(current: Pose, motion: LinearMotion, tool: Pose, max_factor: flo
     if np.linalg.norm(b.position - a.position) < 1e-6 and a.angle_to(b) < 1e-6:
         raise RobotError("zero-length move: the target is the current pose")
 
-    def make(f):
+    def make(f: float) -> CartesianTrajectory:
         return panda_py._core.CartesianTrajectory(pos, quat, speed_factor=f)
 
     ref = make(_REFERENCE_FACTOR)
@@ -138,7 +151,7 @@ class PandaArm(StreamedPoseArm):
         self.control_rate = float(control_rate)
         self.history = float(history)
         self.default_speed = min(0.01, self.limits.max_speed)
-        self._panda = None
+        self._panda: Any | None = None  # a panda_py.Panda once connected (panda-python ships no types)
         self._streamer: PoseStreamer | None = None
         self._motion: threading.Thread | None = None
         self._stop = threading.Event()
@@ -161,15 +174,19 @@ class PandaArm(StreamedPoseArm):
             return
         with contextlib.suppress(RobotError):
             self.stop()
-        self._streamer.stop()
+        if self._streamer is not None:
+            self._streamer.stop()
         self._panda = None
 
     def _read_state(self) -> tuple[float, Pose]:
-        state = self._panda.get_state()
+        panda = self._panda
+        if panda is None:
+            raise RobotError(f"PandaArm({self.host!r}) is not connected")
+        state = panda.get_state()
         return state.time.to_sec(), column_major_to_pose(state.O_T_EE) @ self.tool
 
-    def _require(self):
-        if self._panda is None:
+    def _require(self) -> Any:
+        if self._panda is None or self._streamer is None:
             raise RobotError(f"PandaArm({self.host!r}) is not connected; call connect()")
         self._streamer.check(self.host)
         return self._panda
@@ -196,7 +213,7 @@ class PandaArm(StreamedPoseArm):
         if not asynchronous:
             self.wait()
 
-    def _track(self, panda, plan: PandaPlan) -> None:
+    def _track(self, panda: Any, plan: PandaPlan) -> None:
         """Feed the planned TCP pose to the impedance controller until done or stopped."""
         import panda_py.controllers as ctl
         try:

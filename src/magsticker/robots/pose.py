@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 
@@ -20,7 +21,7 @@ class Pose:
     position: np.ndarray
     rotation: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         p = np.asarray(self.position, dtype=float).reshape(3)
         r = np.asarray(self.rotation, dtype=float).reshape(3, 3)
         object.__setattr__(self, "position", p)
@@ -28,24 +29,29 @@ class Pose:
 
     @classmethod
     def identity(cls) -> Pose:
+        """No translation, no rotation."""
         return cls(np.zeros(3), np.eye(3))
 
     @classmethod
-    def from_xyz(cls, xyz, rotation=None) -> Pose:
-        return cls(np.asarray(xyz, float), np.eye(3) if rotation is None else rotation)
+    def from_xyz(cls, xyz: ArrayLike, rotation: ArrayLike | None = None) -> Pose:
+        """At ``xyz`` (3,) m with ``rotation`` (3, 3); None keeps the base orientation."""
+        return cls(np.asarray(xyz, float), np.eye(3) if rotation is None else np.asarray(rotation, float))
 
     @classmethod
-    def from_quaternion(cls, xyz, quat_xyzw) -> Pose:
+    def from_quaternion(cls, xyz: ArrayLike, quat_xyzw: ArrayLike) -> Pose:
+        """At ``xyz`` (3,) m, oriented by the quaternion (x, y, z, w)."""
         return cls(np.asarray(xyz, float), Rotation.from_quat(quat_xyzw).as_matrix())
 
     @classmethod
-    def from_rotvec(cls, xyz, rotvec) -> Pose:
+    def from_rotvec(cls, xyz: ArrayLike, rotvec: ArrayLike) -> Pose:
+        """At ``xyz`` (3,) m, oriented by the rotation vector ``rotvec`` (3,) rad."""
         return cls(np.asarray(xyz, float), Rotation.from_rotvec(rotvec).as_matrix())
 
     @property
     def quaternion(self) -> np.ndarray:
         """(x, y, z, w)."""
-        return Rotation.from_matrix(self.rotation).as_quat()
+        quat: np.ndarray = Rotation.from_matrix(self.rotation).as_quat()
+        return quat
 
     def __matmul__(self, other: Pose) -> Pose:
         return Pose(self.rotation @ other.position + self.position, self.rotation @ other.rotation)
@@ -54,15 +60,17 @@ class Pose:
         rt = self.rotation.T
         return Pose(-rt @ self.position, rt)
 
-    def apply(self, points) -> np.ndarray:
+    def apply(self, points: ArrayLike) -> np.ndarray:
         """Local points (..., 3) to base coordinates."""
-        return np.asarray(points, float) @ self.rotation.T + self.position
+        out: np.ndarray = np.asarray(points, float) @ self.rotation.T + self.position
+        return out
 
-    def translated(self, delta) -> Pose:
+    def translated(self, delta: ArrayLike) -> Pose:
         """The same orientation, moved by ``delta`` (3,) m in the base frame."""
         return Pose(self.position + np.asarray(delta, float), self.rotation)
 
-    def with_position(self, xyz) -> Pose:
+    def with_position(self, xyz: ArrayLike) -> Pose:
+        """The same orientation at ``xyz`` (3,) m."""
         return Pose(np.asarray(xyz, float), self.rotation)
 
     def angle_to(self, other: Pose) -> float:
@@ -75,7 +83,7 @@ class Pose:
         return f"Pose(mm=[{p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}], rotvec_deg=[{rv[0]:.2f}, {rv[1]:.2f}, {rv[2]:.2f}])"
 
 
-def facing_rotation(normal) -> np.ndarray:
+def facing_rotation(normal: ArrayLike) -> np.ndarray:
     """Orientation of a fingertip pad whose outward normal (its z axis) points along ``-normal``.
 
     That is the pad facing a sticker face whose outward normal is ``normal``. The pad's
@@ -91,11 +99,12 @@ def facing_rotation(normal) -> np.ndarray:
     return np.column_stack([x, y, z])
 
 
-def face_u_axis(n) -> np.ndarray:
+def face_u_axis(n: ArrayLike) -> np.ndarray:
     """The u axis of a face with unit normal ``n``: base x projected on the face, or base y."""
     n = np.asarray(n, float)
     for ref in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
         u = ref - n * (ref @ n)
         if np.linalg.norm(u) > 1e-6:
-            return u / np.linalg.norm(u)
+            unit: np.ndarray = u / np.linalg.norm(u)
+            return unit
     raise ValueError("normal is zero")

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError, UnsafeMotionError
 from .base import LinearMotion
@@ -31,14 +32,14 @@ def _mm(x: float) -> str:
     return f"{x * 1e3:.1f} mm"
 
 
-def _vec3(name: str, value) -> np.ndarray:
+def _vec3(name: str, value: ArrayLike) -> np.ndarray:
     v = np.asarray(value, dtype=float)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ConfigError(f"MotionLimits.{name} must be 3 finite numbers (m); got {value!r}")
     return v
 
 
-def _positive(name: str, value, unit: str) -> float:
+def _positive(name: str, value: float, unit: str) -> float:
     v = float(value)
     if not (math.isfinite(v) and v > 0):
         raise ConfigError(f"MotionLimits.{name} must be a positive number ({unit}); got {value!r}")
@@ -67,7 +68,7 @@ class MotionLimits:
     table_height: float = 0.0
     max_rotation: float = math.radians(30.0)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         lo, hi = _vec3("workspace_min", self.workspace_min), _vec3("workspace_max", self.workspace_max)
         object.__setattr__(self, "workspace_min", lo)
         object.__setattr__(self, "workspace_max", hi)

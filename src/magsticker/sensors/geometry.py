@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..robots.pose import Pose
 
@@ -38,14 +39,15 @@ class FingertipGeometry:
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
 
     def chip_in_pad(self) -> Pose:
+        """The chip's pose in the pad frame (m), corrections included."""
         p = np.array([0.0, 0.0, -self.depth]) + np.asarray(self.offset, float)
         return Pose(p, CHIP_IN_PAD_ROTATION @ np.asarray(self.rotation, float))
 
-    def chip_positions(self, pad_positions, pad_rotation) -> np.ndarray:
+    def chip_positions(self, pad_positions: ArrayLike, pad_rotation: np.ndarray) -> np.ndarray:
         """Chip positions (N, 3) m in the base frame for pad positions (N, 3) and one rotation."""
         c = self.chip_in_pad()
         return np.asarray(pad_positions, float) + pad_rotation @ c.position
 
-    def chip_rotation(self, pad_rotation) -> np.ndarray:
+    def chip_rotation(self, pad_rotation: ArrayLike) -> np.ndarray:
         """Chip orientation (3, 3) in the base frame for a pad orientation."""
         return np.asarray(pad_rotation, float) @ self.chip_in_pad().rotation
