@@ -17,10 +17,12 @@ Bad input raises :class:`magsticker.errors.ConfigError` with one message shape:
 from __future__ import annotations
 
 import numbers
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from dataclasses import field as dc_field
+from typing import NoReturn
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
 from ..units import MU0
@@ -30,7 +32,7 @@ _ROTATION_TOL = 1e-9
 
 
 # ------------------------------------------------------------------------ validation
-def _fail(where: str, allowed: str, value) -> None:
+def _fail(where: str, allowed: str, value: object) -> NoReturn:
     """Raise the one validation message of this module."""
     if isinstance(value, np.ndarray) and value.size > 9:
         shown = f"an array of shape {value.shape}"
@@ -41,13 +43,13 @@ def _fail(where: str, allowed: str, value) -> None:
     raise ConfigError(f"{where} must be {allowed}; instead received {shown}")
 
 
-def _real(where: str, value, allowed: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value):
+def _real(where: str, value: object, allowed: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(np.asarray(value)):
         _fail(where, allowed, value)
     return float(value)
 
 
-def _positive(where: str, value) -> float:
+def _positive(where: str, value: object) -> float:
     """A positive length in metres."""
     x = _real(where, value, "a positive number of metres")
     if x <= 0.0:
@@ -55,7 +57,7 @@ def _positive(where: str, value) -> float:
     return x
 
 
-def _vector(where: str, value, unit: str) -> np.ndarray:
+def _vector(where: str, value: ArrayLike, unit: str) -> np.ndarray:
     """A finite 3-vector in ``unit``."""
     allowed = f"a sequence of 3 finite numbers in {unit}"
     try:
@@ -67,7 +69,7 @@ def _vector(where: str, value, unit: str) -> np.ndarray:
     return np.ascontiguousarray(v)
 
 
-def _rotation(where: str, value) -> np.ndarray:
+def _rotation(where: str, value: ArrayLike | None) -> np.ndarray:
     """A proper rotation matrix (3, 3); None means identity."""
     if value is None:
         return np.eye(3)
@@ -83,7 +85,7 @@ def _rotation(where: str, value) -> np.ndarray:
     return np.ascontiguousarray(r)
 
 
-def _points(where: str, points) -> tuple[np.ndarray, bool]:
+def _points(where: str, points: ArrayLike) -> tuple[np.ndarray, bool]:
     """Observers as a C-contiguous (N, 3) float array, and whether one (3,) point was given."""
     allowed = "an array of shape (3,) or (N, 3) of finite positions in metres"
     try:
@@ -104,7 +106,7 @@ def _out(b: np.ndarray, single: bool) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- magnets
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Disc:
     """A uniformly, axially magnetized cylinder (the paper's disc sticker).
 
@@ -119,15 +121,16 @@ class Disc:
     radius: float
     thickness: float
     polarization: float
-    position: np.ndarray = dc_field(default=(0.0, 0.0, 0.0))
-    rotation: np.ndarray | None = None
+    position: np.ndarray
+    rotation: np.ndarray
 
-    def __post_init__(self):
-        _set(self, "radius", _positive("Disc.radius", self.radius))
-        _set(self, "thickness", _positive("Disc.thickness", self.thickness))
-        _set(self, "polarization", _real("Disc.polarization", self.polarization, "a finite number of tesla"))
-        _set(self, "position", _vector("Disc.position", self.position, "metres"))
-        _set(self, "rotation", _rotation("Disc.rotation", self.rotation))
+    def __init__(self, radius: float, thickness: float, polarization: float,
+                 position: ArrayLike = (0.0, 0.0, 0.0), rotation: ArrayLike | None = None):
+        _set(self, "radius", _positive("Disc.radius", radius))
+        _set(self, "thickness", _positive("Disc.thickness", thickness))
+        _set(self, "polarization", _real("Disc.polarization", polarization, "a finite number of tesla"))
+        _set(self, "position", _vector("Disc.position", position, "metres"))
+        _set(self, "rotation", _rotation("Disc.rotation", rotation))
 
     @property
     def volume(self) -> float:
@@ -146,7 +149,7 @@ class Disc:
         return _out(b, single)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Ring:
     """A uniformly, axially magnetized ring (a disc with a coaxial hole).
 
@@ -163,21 +166,22 @@ class Ring:
     outer_radius: float
     thickness: float
     polarization: float
-    position: np.ndarray = dc_field(default=(0.0, 0.0, 0.0))
-    rotation: np.ndarray | None = None
+    position: np.ndarray
+    rotation: np.ndarray
 
-    def __post_init__(self):
-        outer = _positive("Ring.outer_radius", self.outer_radius)
+    def __init__(self, inner_radius: float, outer_radius: float, thickness: float, polarization: float,
+                 position: ArrayLike = (0.0, 0.0, 0.0), rotation: ArrayLike | None = None):
+        outer = _positive("Ring.outer_radius", outer_radius)
         allowed = f"a number of metres, at least 0 and below Ring.outer_radius ({outer!r})"
-        inner = _real("Ring.inner_radius", self.inner_radius, allowed)
+        inner = _real("Ring.inner_radius", inner_radius, allowed)
         if not 0.0 <= inner < outer:
-            _fail("Ring.inner_radius", allowed, self.inner_radius)
+            _fail("Ring.inner_radius", allowed, inner_radius)
         _set(self, "inner_radius", inner)
         _set(self, "outer_radius", outer)
-        _set(self, "thickness", _positive("Ring.thickness", self.thickness))
-        _set(self, "polarization", _real("Ring.polarization", self.polarization, "a finite number of tesla"))
-        _set(self, "position", _vector("Ring.position", self.position, "metres"))
-        _set(self, "rotation", _rotation("Ring.rotation", self.rotation))
+        _set(self, "thickness", _positive("Ring.thickness", thickness))
+        _set(self, "polarization", _real("Ring.polarization", polarization, "a finite number of tesla"))
+        _set(self, "position", _vector("Ring.position", position, "metres"))
+        _set(self, "rotation", _rotation("Ring.rotation", rotation))
 
     @property
     def volume(self) -> float:
@@ -198,7 +202,7 @@ class Ring:
         return _out(b, single)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Rect:
     """A uniformly magnetized rectangular block (the drawer's sticker).
 
@@ -206,8 +210,8 @@ class Rect:
         length: side along local x, m.
         width: side along local y, m.
         thickness: side along local z, m.
-        polarization: J, T: a number (along local +z, through the thickness) or a
-            (3,) vector in the local frame.
+        polarization: (3,) J in the local frame, T; given as a number, it is along local +z
+            (through the thickness).
         position: (3,) body centre in the base frame, m.
         rotation: (3, 3) local-to-base rotation; None for identity.
     """
@@ -215,20 +219,21 @@ class Rect:
     length: float
     width: float
     thickness: float
-    polarization: np.ndarray | float
-    position: np.ndarray = dc_field(default=(0.0, 0.0, 0.0))
-    rotation: np.ndarray | None = None
+    polarization: np.ndarray
+    position: np.ndarray
+    rotation: np.ndarray
 
-    def __post_init__(self):
-        _set(self, "length", _positive("Rect.length", self.length))
-        _set(self, "width", _positive("Rect.width", self.width))
-        _set(self, "thickness", _positive("Rect.thickness", self.thickness))
-        j = self.polarization
+    def __init__(self, length: float, width: float, thickness: float, polarization: ArrayLike,
+                 position: ArrayLike = (0.0, 0.0, 0.0), rotation: ArrayLike | None = None):
+        _set(self, "length", _positive("Rect.length", length))
+        _set(self, "width", _positive("Rect.width", width))
+        _set(self, "thickness", _positive("Rect.thickness", thickness))
+        j = polarization
         if np.ndim(j) == 0:
             j = (0.0, 0.0, _real("Rect.polarization", j, "a finite number of tesla or 3 of them"))
         _set(self, "polarization", _vector("Rect.polarization", j, "tesla"))
-        _set(self, "position", _vector("Rect.position", self.position, "metres"))
-        _set(self, "rotation", _rotation("Rect.rotation", self.rotation))
+        _set(self, "position", _vector("Rect.position", position, "metres"))
+        _set(self, "rotation", _rotation("Rect.rotation", rotation))
 
     @property
     def volume(self) -> float:
@@ -249,7 +254,7 @@ class Rect:
         return _out(b, single)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Dipole:
     """A point dipole.
 
@@ -259,11 +264,11 @@ class Dipole:
     """
 
     moment: np.ndarray
-    position: np.ndarray = dc_field(default=(0.0, 0.0, 0.0))
+    position: np.ndarray
 
-    def __post_init__(self):
-        _set(self, "moment", _vector("Dipole.moment", self.moment, "A m^2"))
-        _set(self, "position", _vector("Dipole.position", self.position, "metres"))
+    def __init__(self, moment: ArrayLike, position: ArrayLike = (0.0, 0.0, 0.0)):
+        _set(self, "moment", _vector("Dipole.moment", moment, "A m^2"))
+        _set(self, "position", _vector("Dipole.position", position, "metres"))
 
     volume = 0.0  #: m^3
 
@@ -284,7 +289,7 @@ class MagnetGroup:
     at most three compiled calls however many members there are.
     """
 
-    def __init__(self, magnets):
+    def __init__(self, magnets: Iterable[Magnet | MagnetGroup]):
         items = list(magnets)
         for i, m in enumerate(items):
             if not isinstance(m, (Disc, Ring, Rect, Dipole, MagnetGroup)):
@@ -293,13 +298,14 @@ class MagnetGroup:
         self._packed = _pack(_flatten(self._magnets))
 
     @property
-    def magnets(self) -> tuple:
+    def magnets(self) -> tuple[Magnet | MagnetGroup, ...]:
+        """The members, as given."""
         return self._magnets
 
     def __len__(self) -> int:
         return len(self._magnets)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Magnet | MagnetGroup]:
         return iter(self._magnets)
 
     def __repr__(self) -> str:
@@ -332,7 +338,7 @@ class MagnetGroup:
         return _out(total, single)
 
 
-def _flatten(magnets):
+def _flatten(magnets: Iterable[Magnet | MagnetGroup]) -> Iterator[Magnet]:
     for m in magnets:
         if isinstance(m, MagnetGroup):
             yield from _flatten(m.magnets)
@@ -340,9 +346,14 @@ def _flatten(magnets):
             yield m
 
 
-def _pack(magnets):
+_Columns = tuple[np.ndarray, ...] | None  #: kernel arguments of one kind, None if there is none
+
+
+def _pack(magnets: Iterable[Magnet]) -> tuple[_Columns, _Columns, _Columns]:
     """Kernel arguments (or None) for the discs, cuboids and dipoles among ``magnets``."""
-    discs, cuboids, dipoles = [], [], []
+    discs: list[tuple[object, ...]] = []
+    cuboids: list[tuple[object, ...]] = []
+    dipoles: list[tuple[object, ...]] = []
     for m in magnets:
         if isinstance(m, Disc):
             discs.append((m.position, m.rotation, m.radius, m.thickness, m.polarization))
@@ -355,7 +366,7 @@ def _pack(magnets):
         else:
             dipoles.append((m.position, m.moment))
 
-    def columns(rows):
+    def columns(rows: list[tuple[object, ...]]) -> _Columns:
         if not rows:
             return None
         return tuple(np.ascontiguousarray(np.array(col, dtype=float)) for col in zip(*rows))
@@ -363,5 +374,5 @@ def _pack(magnets):
     return columns(discs), columns(cuboids), columns(dipoles)
 
 
-def _set(obj, name: str, value) -> None:
+def _set(obj: object, name: str, value: object) -> None:
     object.__setattr__(obj, name, value)
