@@ -33,6 +33,8 @@ def test_lsb_table_and_resolution_doubling():
     (dict(digital_filter=1, oversampling=1), "not allowed"),
     (dict(gain_sel=8), "GAIN_SEL"),
     (dict(resolution=4), "RES_XYZ"),
+    (dict(resolution=(1, 2)), "RES_XYZ"),
+    (dict(resolution=(1, 1, 1, 1)), "RES_XYZ"),
     (dict(hallconf=0x0), "HALLCONF"),
     (dict(digital_filter=7, oversampling=3, rate_hz=10), "faster than one conversion"),
 ])

@@ -79,6 +79,9 @@ class MLX90393Settings:
         if isinstance(res, (int, np.integer)):
             res = (int(res),) * 3
         res = tuple(int(r) for r in res)
+        if len(res) != 3:
+            raise ConfigError("MLX90393 resolution (RES_XYZ) must be an integer 0..3 (or three of them); "
+                              f"instead received {self.resolution!r}")
         object.__setattr__(self, "resolution", res if len(set(res)) > 1 else res[0])
         validate(self)
 
