@@ -18,14 +18,18 @@ through many orientations for about 45 s, far from any sticker):
 from __future__ import annotations
 
 import json
+import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any, NoReturn
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import CalibrationError, SensorError
-from .base import Magnetometer, Sample
+from .base import Magnetometer, Sample, SensorStats
 
 FORMAT = "magsticker.ambient_calibration"
 VERSION = 1
@@ -59,7 +63,7 @@ class AmbientCalibration:
     residual_rms: float = float("nan")
     samples: int = 0
 
-    def signal(self, fingertip, reference) -> np.ndarray:
+    def signal(self, fingertip: ArrayLike, reference: ArrayLike) -> np.ndarray:
         """Signal (N, 3) T from raw fingertip and reference fields (N, 3) T."""
         f = (np.atleast_2d(fingertip) - self.fingertip_offset) * self.fingertip_scale
         r = (np.atleast_2d(reference) - self.reference_offset) * self.reference_scale
@@ -73,7 +77,8 @@ class AmbientCalibration:
         return self.signal(sample.field, sample.reference)[0]
 
     # ------------------------------------------------------------ files
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
+        """The calibration file's contents (uT at the edge), a JSON object."""
         uT = 1e6
         return {
             "format": FORMAT, "version": VERSION, "units": "uT",
@@ -87,11 +92,12 @@ class AmbientCalibration:
                     "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")},
         }
 
-    def save(self, path) -> None:
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the calibration file (:meth:`to_json`) to ``path``."""
         Path(path).write_text(json.dumps(self.to_json(), indent=2) + "\n")
 
     @classmethod
-    def load(cls, path) -> AmbientCalibration:
+    def load(cls, path: str | os.PathLike[str]) -> AmbientCalibration:
         """Read a calibration file; :class:`CalibrationError` names the file and the bad key."""
         path = str(path)
         try:
@@ -101,8 +107,9 @@ class AmbientCalibration:
         return cls.from_json(doc, path)
 
     @classmethod
-    def from_json(cls, doc, path: str = "<json>") -> AmbientCalibration:
-        def bad(key, msg):
+    def from_json(cls, doc: object, path: str = "<json>") -> AmbientCalibration:
+        """A calibration from a parsed file; :class:`CalibrationError` names ``path`` and the bad key."""
+        def bad(key: str, msg: str) -> NoReturn:
             raise CalibrationError(f"{path}: [{key}] {msg}")
 
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
@@ -110,8 +117,8 @@ class AmbientCalibration:
         if doc.get("version") != VERSION:
             bad("version", f"must be {VERSION}; instead received {doc.get('version')!r}")
 
-        def arr(keys, shape):
-            v = doc
+        def arr(keys: Sequence[str], shape: tuple[int, ...]) -> np.ndarray:
+            v: Any = doc
             try:
                 for k in keys:
                     v = v[k]
@@ -136,7 +143,7 @@ class AmbientCalibration:
                    float(fit.get("residual_rms_uT", float("nan"))) * 1e-6, int(fit.get("samples", 0)))
 
 
-def hard_iron(field) -> tuple[np.ndarray, np.ndarray]:
+def hard_iron(field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Offset (3,) T and scale (3,) of one chip's sweep (N, 3) T: (max + min) / 2 and
     mean(half range) / half range per axis."""
     lo, hi = field.min(axis=0), field.max(axis=0)
@@ -159,7 +166,7 @@ def _check_coverage(name: str, x: np.ndarray) -> None:
             "turn the fingertip through every orientation, far from stickers")
 
 
-def fit_ambient(fingertip, reference) -> AmbientCalibration:
+def fit_ambient(fingertip: ArrayLike, reference: ArrayLike) -> AmbientCalibration:
     """Fit the calibration on a free-motion sweep: fingertip and reference fields (N, 3) T,
     paired sample by sample, taken far from any sticker."""
     f = np.asarray(fingertip, float)
@@ -183,11 +190,11 @@ def fit_ambient(fingertip, reference) -> AmbientCalibration:
 
 def fit_from_samples(samples: list[Sample]) -> AmbientCalibration:
     """:func:`fit_ambient` on samples with a reference reading; saturated ones are skipped."""
-    good = [s for s in samples if s.reference is not None and not s.saturated]
+    good = [(s.field, s.reference) for s in samples if s.reference is not None and not s.saturated]
     if len(good) < len(samples) // 2 or not good:
         raise CalibrationError(f"only {len(good)} of {len(samples)} sweep samples have an "
                                "unsaturated reference reading; is the reference chip connected?")
-    return fit_ambient(np.stack([s.field for s in good]), np.stack([s.reference for s in good]))
+    return fit_ambient(np.stack([f for f, _ in good]), np.stack([r for _, r in good]))
 
 
 def record_sweep(mag: Magnetometer, duration: float = 45.0) -> list[Sample]:
@@ -216,8 +223,8 @@ class CalibratedMagnetometer(Magnetometer):
     def disconnect(self) -> None:
         self.inner.disconnect()
 
-    def _fix(self, s: Sample | None) -> Sample | None:
-        return None if s is None else replace(s, field=self.calibration.apply(s))
+    def _fix(self, s: Sample) -> Sample:
+        return replace(s, field=self.calibration.apply(s))
 
     def read(self, timeout: float = 1.0) -> Sample:
         return self._fix(self.inner.read(timeout))
@@ -226,10 +233,12 @@ class CalibratedMagnetometer(Magnetometer):
         return [self._fix(s) for s in self.inner.read_available()]
 
     def latest(self) -> Sample | None:
-        return self._fix(self.inner.latest())
+        s = self.inner.latest()
+        return None if s is None else self._fix(s)
 
     @property
-    def stats(self):
+    def stats(self) -> SensorStats:
+        """The wrapped magnetometer's counts."""
         return self.inner.stats
 
     def now(self) -> float:

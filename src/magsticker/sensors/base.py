@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..device import Device
 from ..errors import SensorError, StaleDataError
+
+if TYPE_CHECKING:
+    from .mlx90393 import MLX90393Settings
 
 
 @dataclass(frozen=True)
@@ -59,7 +63,8 @@ class SensorStats:
     reconnects: int = 0
     stale_bytes: int = 0  #: bytes that waited in the port from before it was opened: discarded
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, int]:
+        """The counts by name."""
         return dict(self.__dict__)
 
 
@@ -70,9 +75,13 @@ class Magnetometer(Device, abc.ABC):
     """
 
     rate_hz: float = 100.0
-    stats: SensorStats
-    #: the chip settings of the samples being read now (an ``MLX90393Settings``), None if unknown
-    settings = None
+    #: the chip settings of the samples being read now, None if unknown
+    settings: MLX90393Settings | None = None
+
+    if TYPE_CHECKING:  # for type checkers only: a backend keeps a plain attribute or a snapshot property
+        @property
+        def stats(self) -> SensorStats:
+            """Counts of what happened to the samples so far."""
 
     @abc.abstractmethod
     def read(self, timeout: float = 1.0) -> Sample:
@@ -86,7 +95,7 @@ class Magnetometer(Device, abc.ABC):
     def latest(self) -> Sample | None:
         """The newest sample that has arrived, or None."""
 
-    def configure(self, settings, timeout: float = 1.0) -> None:
+    def configure(self, settings: MLX90393Settings, timeout: float = 1.0) -> None:
         """Switch the chip to ``settings`` (an ``MLX90393Settings``: gain, resolution,
         filters, rate) while it streams, e.g. a quieter filter for a still hover.
 

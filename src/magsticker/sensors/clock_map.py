@@ -25,10 +25,11 @@ class DeviceClockMapper:
     """
 
     def __init__(self, window: int = 200):
-        self._delays: collections.deque = collections.deque(maxlen=window)
-        self._min_q: collections.deque = collections.deque()  # (index, delay), increasing delays
+        self._window = window
+        self._delays: collections.deque[float] = collections.deque(maxlen=window)
+        self._min_q: collections.deque[tuple[int, float]] = collections.deque()  # (index, delay), increasing
         self._n = 0
-        self._last_device = None
+        self._last_device: float | None = None
 
     def update(self, device_time: float, arrival: float) -> float:
         """Record one frame; returns the current offset (host minus device), s."""
@@ -42,13 +43,14 @@ class DeviceClockMapper:
         while q and q[-1][1] >= d:
             q.pop()
         q.append((i, d))
-        while q[0][0] <= i - self._delays.maxlen:
+        while q[0][0] <= i - self._window:
             q.popleft()
         self._delays.append(d)
         return q[0][1]
 
     @property
     def offset(self) -> float | None:
+        """Host minus device time, s, None before the first frame."""
         return self._min_q[0][1] if self._min_q else None
 
     def measured_at(self, device_time: float, conversion_time: float) -> float:
@@ -56,6 +58,7 @@ class DeviceClockMapper:
         return device_time + self._min_q[0][1] - 0.5 * conversion_time
 
     def reset(self) -> None:
+        """Forget every arrival (the device restarted)."""
         self._delays.clear()
         self._min_q.clear()
         self._last_device = None

@@ -9,9 +9,12 @@ tesla.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
+from typing import Any, NoReturn
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
 
@@ -67,15 +70,15 @@ class MLX90393Settings:
     """
 
     gain_sel: int = 7
-    resolution: int | tuple = 0
+    resolution: int | tuple[int, int, int] = 0
     oversampling: int = 0
     digital_filter: int = 4
     hallconf: int = 0xC
     rate_hz: float = 100.0
     temperature_compensation: bool = False
 
-    def __post_init__(self):
-        res = self.resolution
+    def __post_init__(self) -> None:
+        res: int | tuple[int, ...] = self.resolution
         if isinstance(res, (int, np.integer)):
             res = (int(res),) * 3
         res = tuple(int(r) for r in res)
@@ -88,7 +91,7 @@ class MLX90393Settings:
     @property
     def res_xyz(self) -> tuple[int, int, int]:
         r = self.resolution
-        return tuple(r) if isinstance(r, tuple) else (r, r, r)
+        return r if isinstance(r, tuple) else (r, r, r)
 
     @property
     def lsb(self) -> np.ndarray:
@@ -114,15 +117,15 @@ class MLX90393Settings:
     @property
     def count_range(self) -> tuple[np.ndarray, np.ndarray]:
         """(min, max) signed counts per axis before the output word saturates."""
-        lo, hi = [], []
+        limits = []
         for r in self.res_xyz:
             if r in (0, 1):
-                lo.append(-32768), hi.append(32767)
+                limits.append((-32768, 32767))
             elif r == 2:  # unsigned with offset 32768, the datasheet limits it to +-22000
-                lo.append(-22000), hi.append(22000)
+                limits.append((-22000, 22000))
             else:  # r == 3: offset 16384, limited to +-11000
-                lo.append(-11000), hi.append(11000)
-        return np.array(lo), np.array(hi)
+                limits.append((-11000, 11000))
+        return np.array([lo for lo, _ in limits]), np.array([hi for _, hi in limits])
 
     @property
     def field_range(self) -> np.ndarray:
@@ -131,6 +134,7 @@ class MLX90393Settings:
         return np.minimum(-lo, hi) * self.lsb
 
     def describe(self) -> str:
+        """The settings in one line, register names as in the datasheet."""
         return (f"GAIN_SEL={self.gain_sel} RES={self.resolution} OSR={self.oversampling} "
                 f"DIG_FILT={self.digital_filter} HALLCONF=0x{self.hallconf:X} "
                 f"at {self.rate_hz:g} Hz (conversion {self.conversion_time * 1e3:.2f} ms)")
@@ -138,7 +142,7 @@ class MLX90393Settings:
 
 def validate(s: MLX90393Settings) -> None:
     """Raise :class:`ConfigError` for settings the chip forbids or cannot keep up with."""
-    def bad(name, value, allowed):
+    def bad(name: str, value: object, allowed: str) -> NoReturn:
         raise ConfigError(f"MLX90393 {name} must be {allowed}; instead received {value!r}")
 
     if not (isinstance(s.gain_sel, (int, np.integer)) and 0 <= s.gain_sel <= 7):
@@ -188,11 +192,11 @@ SETTING_KEYS = {"gain_sel": "gain_sel", "res": "resolution", "osr": "oversamplin
                 "dig_filt": "digital_filter", "rate_hz": "rate_hz"}
 
 
-def settings_with(base: MLX90393Settings, pairs) -> MLX90393Settings:
+def settings_with(base: MLX90393Settings, pairs: Iterable[str]) -> MLX90393Settings:
     """``base`` with ``pairs`` ("key=value" strings, as on a command line: gain_sel, res
     (one value or x,y,z), osr, dig_filt, rate_hz) changed; :class:`ConfigError` naming the
     pair for an unknown key, a value that is not a number, or settings the chip forbids."""
-    change = {}
+    change: dict[str, Any] = {}  # field -> parsed value; MLX90393Settings validates each
     for pair in pairs:
         key, eq, value = str(pair).partition("=")
         key = key.strip().lower()
@@ -200,6 +204,7 @@ def settings_with(base: MLX90393Settings, pairs) -> MLX90393Settings:
             raise ConfigError(f"chip setting {pair!r} must be KEY=VALUE with KEY one of "
                               f"{', '.join(SETTING_KEYS)}")
         try:
+            v: float | tuple[int, ...]
             if key == "rate_hz":
                 v = float(value)
             elif key == "res" and "," in value:
@@ -225,12 +230,12 @@ def quantize(field: np.ndarray, settings: MLX90393Settings) -> tuple[np.ndarray,
     return np.clip(raw, lo, hi).astype(np.int32), sat
 
 
-def counts_to_tesla(counts, settings: MLX90393Settings) -> np.ndarray:
+def counts_to_tesla(counts: ArrayLike, settings: MLX90393Settings) -> np.ndarray:
     """Signed counts (..., 3) -> T, through the LSB table, once."""
     return np.asarray(counts, float) * settings.lsb
 
 
-def raw_word_to_counts(words, settings: MLX90393Settings) -> np.ndarray:
+def raw_word_to_counts(words: ArrayLike, settings: MLX90393Settings) -> np.ndarray:
     """16-bit words as the chip sends them (..., 3) -> signed counts (RES 0/1 two's complement,
     RES 2/3 unsigned with offsets 32768 / 16384)."""
     w = np.asarray(words, dtype=np.int64) & 0xFFFF
@@ -246,7 +251,7 @@ def raw_word_to_counts(words, settings: MLX90393Settings) -> np.ndarray:
     return out
 
 
-def counts_to_raw_word(counts, settings: MLX90393Settings) -> np.ndarray:
+def counts_to_raw_word(counts: ArrayLike, settings: MLX90393Settings) -> np.ndarray:
     """Inverse of :func:`raw_word_to_counts`."""
     c = np.asarray(counts, dtype=np.int64)
     out = np.empty(c.shape, dtype=np.int64)
@@ -266,9 +271,11 @@ T_REF_COUNTS = 46244
 T_COUNTS_PER_DEGC = 45.2
 
 
-def temperature_to_counts(celsius) -> np.ndarray:
+def temperature_to_counts(celsius: ArrayLike) -> np.ndarray:
+    """Chip temperature, degC, to the counts of its temperature channel."""
     return np.round(T_REF_COUNTS + (np.asarray(celsius, float) - 25.0) * T_COUNTS_PER_DEGC).astype(np.int64)
 
 
-def counts_to_temperature(counts) -> np.ndarray:
+def counts_to_temperature(counts: ArrayLike) -> np.ndarray:
+    """Counts of the temperature channel to degC."""
     return 25.0 + (np.asarray(counts, float) - T_REF_COUNTS) / T_COUNTS_PER_DEGC

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import bisect
 import json
+import os
 import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import IO, Any
 
 import numpy as np
 
@@ -25,12 +27,13 @@ from .base import Magnetometer, Sample, SensorStats
 from .recording import POSE_TOPIC, SAMPLE_TOPIC
 
 
-def _reader(f):
+def _reader(f: IO[bytes]) -> Any:
+    """An MCAP reader of ``f`` (the mcap package ships no type information)."""
     make_reader = require("mcap.reader").make_reader
     return make_reader(f)
 
 
-def _sample_from_json(m: dict) -> Sample:
+def _sample_from_json(m: dict[str, Any]) -> Sample:
     ref = m.get("reference_T")
     dev = m.get("device_time_s")
     return Sample(t=float(m["t"]), field=np.asarray(m["field_T"], float),
@@ -40,10 +43,13 @@ def _sample_from_json(m: dict) -> Sample:
                   reference=None if ref is None else np.asarray(ref, float))
 
 
-def load_recording(path) -> tuple[list[Sample], PoseTrace | None, dict]:
+def load_recording(path: str | os.PathLike[str]) -> tuple[list[Sample], PoseTrace | None, dict[str, dict[str, str]]]:
     """Samples (oldest first), the pose trace (None if no poses) and the metadata of a file."""
     path = Path(path)
-    samples, times, pos, quat = [], [], [], []
+    samples: list[Sample] = []
+    times: list[float] = []
+    pos: list[list[float]] = []
+    quat: list[list[float]] = []
     try:
         with open(path, "rb") as f:
             reader = _reader(f)
@@ -80,7 +86,9 @@ class ReplayMagnetometer(Magnetometer):
         clock: monotonic clock, s (used at recorded speed).
     """
 
-    def __init__(self, path, speed: str | float = "recorded",
+    stats: SensorStats
+
+    def __init__(self, path: str | os.PathLike[str], speed: str | float = "recorded",
                  clock: Callable[[], float] = time.monotonic):
         if speed == "recorded":
             factor = 1.0
@@ -107,13 +115,16 @@ class ReplayMagnetometer(Magnetometer):
         return self.factor == float("inf")
 
     def connect(self) -> None:
-        self._t0 = self._clock()
+        self._restart()
+
+    def _restart(self) -> float:
+        """Start playing from the first sample now; the start time, s."""
+        t0 = self._t0 = self._clock()
         self._next = 0
+        return t0
 
     def _start(self) -> float:
-        if self._t0 is None:
-            self.connect()
-        return self._t0
+        return self._restart() if self._t0 is None else self._t0
 
     def _due(self, k: int) -> float:
         return self._start() + self._offsets[k] / self.factor

@@ -29,9 +29,11 @@ from .base import Magnetometer, Sample, SensorStats
 from .clock_map import DeviceClockMapper
 from .mlx90393 import MLX90393Settings
 from .protocol import (
+    Frame,
     FrameDecoder,
     Reply,
     TextLineDecoder,
+    TextRecord,
     decode_settings,
     encode_set_settings,
     frames_to_samples,
@@ -42,7 +44,7 @@ FORMATS = ("auto", "binary", "text")
 
 
 @functools.lru_cache(maxsize=64)
-def _conversion_time(settings_raw) -> float:
+def _conversion_time(settings_raw: bytes) -> float:
     """Conversion time (s) of the settings a frame carries."""
     return decode_settings(settings_raw).conversion_time
 
@@ -166,8 +168,11 @@ class SerialMagnetometer(Magnetometer):
             while not self._stop.is_set():
                 if self._port is None and not self._try_reopen():
                     continue
+                port = self._port
+                if port is None:  # closed from another thread meanwhile
+                    continue
                 try:
-                    data = self._port.read(self._port.in_waiting or 1)
+                    data = port.read(port.in_waiting or 1)
                 except (serial.SerialException, OSError, TypeError) as e:
                     # TypeError: pyserial's posix read after a close from another thread
                     self._lost(e)
@@ -200,9 +205,9 @@ class SerialMagnetometer(Magnetometer):
     def _ingest(self, data: bytes, t: float) -> None:
         fmt = self.format
         if fmt in ("auto", "binary"):
-            frames: list = []
+            frames: list[Frame] = []
             for item in self._binary.feed_all(data):
-                if type(item) is Reply:  # the frames before it were measured with the old settings
+                if isinstance(item, Reply):  # the frames before it were measured with the old settings
                     self._ingest_frames(frames, t)
                     self._on_reply(item)
                     frames = []
@@ -217,11 +222,11 @@ class SerialMagnetometer(Magnetometer):
                 self.format = "text"
             self._ingest_samples([self._text_sample(r, t) for r in recs])
 
-    def _text_sample(self, rec, t: float) -> Sample:
+    def _text_sample(self, rec: TextRecord, t: float) -> Sample:
         self._text_seq += 1
         return text_record_to_sample(rec, t, self._text.is_saturated(rec), self._text_seq - 1)
 
-    def _ingest_frames(self, frames, t: float) -> None:
+    def _ingest_frames(self, frames: list[Frame], t: float) -> None:
         if frames:
             samples = frames_to_samples(frames, t)
             out = []

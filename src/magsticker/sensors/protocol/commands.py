@@ -109,7 +109,7 @@ def decode_reply(buf: bytes) -> Reply:
     return reply
 
 
-def _parse_reply(buf, pos: int) -> Reply | None:
+def _parse_reply(buf: bytes | bytearray, pos: int) -> Reply | None:
     """The reply at ``pos`` (sync already checked, REPLY_SIZE bytes there), None if bad."""
     end = pos + REPLY_SIZE - CRC_SIZE
     if buf[pos + 2] != CMD_VERSION or crc16(bytes(buf[pos + 2:end])) != _CRC.unpack_from(buf, end)[0]:
@@ -151,7 +151,7 @@ class CommandDecoder:
     command.py) parses the same way.
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._buf = bytearray()
         self.garbage_bytes = 0
 

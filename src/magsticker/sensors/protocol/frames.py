@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import binascii
 import struct
+from collections.abc import Sequence
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -63,7 +64,7 @@ def frame_length(n_sensors: int) -> int:
     return HEADER_SIZE + READING_SIZE * n_sensors + CRC_SIZE
 
 
-def crc16(data: bytes) -> int:
+def crc16(data: bytes | bytearray) -> int:
     """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout)."""
     return binascii.crc_hqx(data, 0xFFFF)
 
@@ -92,7 +93,7 @@ class Frame(NamedTuple):
     seq: int
     device_time_us: int
     settings_raw: bytes
-    readings: tuple
+    readings: tuple[Reading, ...]
 
     @property
     def settings(self) -> MLX90393Settings:
@@ -133,7 +134,8 @@ def decode_settings(raw: bytes) -> MLX90393Settings:
 
 # ---------------------------------------------------------------- one frame
 
-def encode_frame(seq: int, device_time_us: int, settings, readings) -> bytes:
+def encode_frame(seq: int, device_time_us: int, settings: MLX90393Settings | bytes,
+                 readings: Sequence[Sequence[int]]) -> bytes:
     """One binary frame.
 
     Args:
@@ -175,12 +177,13 @@ def decode_frame(buf: bytes) -> Frame:
     return frame
 
 
-def _parse(buf, pos: int, n: int) -> Frame | None:
+def _parse(buf: bytes | bytearray, pos: int, n: int) -> Frame | None:
     """The frame of ``n`` sensors at ``pos`` (sync already checked), None if its CRC fails."""
     end = pos + frame_length(n) - CRC_SIZE
     if crc16(buf[pos + 2:end]) != _CRC.unpack_from(buf, end)[0]:
         return None
     v = _BODY[n].unpack_from(buf, pos + 2)
+    readings: tuple[Reading, ...]
     if n == 1:
         readings = (Reading(v[5], v[6], v[7], v[8], v[9]),)
     else:

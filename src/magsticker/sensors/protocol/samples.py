@@ -5,6 +5,7 @@ model (:mod:`magsticker.sensors.mlx90393`); and the readings a device sends for 
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import mlx90393
 from ..base import Sample
@@ -44,8 +45,8 @@ def frame_to_sample(frame: Frame, host_time: float) -> Sample:
 def frames_to_samples(frames: list[Frame], host_time: float) -> list[Sample]:
     """:func:`frame_to_sample` for many frames at once (vectorized per settings and layout),
     all stamped ``host_time`` s (they arrived together)."""
-    out: list[Sample | None] = [None] * len(frames)
-    groups: dict = {}
+    out: dict[int, Sample] = {}  # by index in ``frames``
+    groups: dict[tuple[bytes, int], list[int]] = {}
     for i, f in enumerate(frames):
         groups.setdefault((f.settings_raw, len(f.readings)), []).append(i)
     for (raw, n), idx in groups.items():
@@ -63,11 +64,12 @@ def frames_to_samples(frames: list[Frame], host_time: float) -> list[Sample]:
             out[i] = Sample(t=host_time, field=field[j, 0], temperature=float(temp[j]),
                             saturated=bool(sat[j]), seq=f.seq, device_time=f.device_time_us * 1e-6,
                             reference=field[j, 1] if n > 1 else None)
-    return out
+    return [out[i] for i in range(len(frames))]
 
 
-def sample_readings(field, temperature, settings: MLX90393Settings, reference=None,
-                    ref_temperature=None, status: int = 0) -> list[Reading]:
+def sample_readings(field: ArrayLike, temperature: float, settings: MLX90393Settings,
+                    reference: ArrayLike | None = None, ref_temperature: float | None = None,
+                    status: int = 0) -> list[Reading]:
     """Quantize fields (T) and temperatures (degC) into the readings a frame carries.
 
     Args:

@@ -72,7 +72,7 @@ class TextLineDecoder:
                 out.append(rec)
         if len(rest) > self._max_line:
             self._garbage(len(rest))
-            rest = b""
+            rest = bytearray()
         self._buf = bytearray(rest)
         return out
 
@@ -80,7 +80,7 @@ class TextLineDecoder:
         self.stats.garbage_lines += 1
         self.stats.garbage_bytes += nbytes
 
-    def _parse(self, line: bytes) -> TextRecord | None:
+    def _parse(self, line: bytes | bytearray) -> TextRecord | None:
         text = line.strip(b"\r \t")
         if not text:
             return None
