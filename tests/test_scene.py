@@ -6,6 +6,7 @@ import pytest
 from magsticker.cli import main
 from magsticker.errors import ConfigError, SceneError
 from magsticker.spec.scene import load_scene, parse_scene, shipped_scenes
+from magsticker.spec.sticker import StickerSpec
 from magsticker.units import MM, UT
 
 
@@ -38,6 +39,12 @@ def test_frames_are_right_handed_and_follow_design():
     # u is base x projected on the face; for a face normal to x it is base y
     F = parse_scene({"sticker": [{"normal": [-1, 0, 0]}]}).sticker().frame
     np.testing.assert_allclose(F[:, 0], [0, 1, 0], atol=1e-12)
+
+
+def test_a_radial_ring_without_its_axis_is_refused():
+    ring = StickerSpec(shape="ring", magnetization="radial")
+    with pytest.raises(ConfigError, match="radially magnetized ring needs axis"):
+        ring.frame  # noqa: B018 - the property raises
 
 
 @pytest.mark.parametrize("data, key, words", [

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..robots.pose import face_u_axis
 from ..units import KPA, MM, UT
 
@@ -46,9 +47,13 @@ class StickerSpec:
 
     @property
     def frame(self) -> np.ndarray:
-        """(3, 3) columns u, v, n of the sticker frame in the base frame ."""
+        """(3, 3) columns u, v, n of the sticker frame in the base frame; :class:`ConfigError`
+        for a radially magnetized ring without its tube ``axis``."""
         n = self.normal / np.linalg.norm(self.normal)
         if self.shape == "ring" and self.magnetization == "radial":
+            if self.axis is None:
+                raise ConfigError(f"sticker {self.name!r}: a radially magnetized ring needs axis, the (3,) "
+                                  "direction of its tube; instead received None")
             u = np.asarray(self.axis, float) / np.linalg.norm(self.axis)
         else:
             u = face_u_axis(n)
