@@ -61,6 +61,7 @@ def test_a_radial_ring_without_its_axis_is_refused():
     ({"start": {"mode": "sometimes"}}, "start.mode", "must be one of"),
     ({"seed": 1.5}, "seed", "must be an integer"),
     ({"ambient": {"field_uT": [1, 2]}}, "ambient.field_uT", "list of 3 numbers"),
+    ({"sticker": [{"center_mm": None}]}, "sticker[0].center_mm", "list of 3 numbers"),
     ({"flavour": 1}, "scene", "unknown key(s): flavour"),
 ])
 def test_bad_scenes_say_file_key_and_what_is_allowed(data, key, words):

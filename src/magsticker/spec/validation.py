@@ -40,8 +40,6 @@ class TableReader:
 
     def vector(self, key, default, *, unit="", nonzero=False):
         v = self.table.pop(key, default)
-        if v is None:
-            return None
         if (not isinstance(v, (list, tuple)) or len(v) != 3
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
             raise self.err(key, f"must be a list of 3 numbers{' in ' + unit if unit else ''}; instead received {v!r}")
