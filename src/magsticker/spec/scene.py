@@ -9,9 +9,11 @@ Every key with its unit, default and allowed range: docs/scenes.md.
 
 from __future__ import annotations
 
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -139,28 +141,34 @@ class Scene:
 def _sticker(r: TableReader, index: int) -> tuple[StickerSpec, StickerImperfection]:
     name = r.string("name", f"sticker{index}")
     shape = r.string("shape", "disc", SHAPES)
-    pos = dict(minimum=0.0, strict_min=True, unit="mm")
-    kw = {}
+
+    def positive_mm(key: str, default: float) -> float:
+        return r.number(key, default, minimum=0.0, strict_min=True, unit="mm")
+
+    d = StickerSpec()  # the sizes the shape does not use keep their defaults
+    radius, inner_radius, outer_radius, length, width = d.radius, d.inner_radius, d.outer_radius, d.length, d.width
+    magnetization = d.magnetization
     if shape == "disc":
-        kw["radius"] = r.number("radius_mm", 10.0, **pos) * MM
+        radius = positive_mm("radius_mm", 10.0) * MM
     elif shape == "ring":
-        ri = r.number("inner_radius_mm", 8.0, **pos)
-        ro = r.number("outer_radius_mm", 13.0, **pos)
-        if ri >= ro:
-            raise r.err("inner_radius_mm", f"must be smaller than outer_radius_mm ({ro:g}); instead received {ri:g}")
-        kw.update(inner_radius=ri * MM, outer_radius=ro * MM)
-        kw["magnetization"] = r.string("magnetization", "axial", ("axial", "radial"))
+        inner_mm = positive_mm("inner_radius_mm", 8.0)
+        outer_mm = positive_mm("outer_radius_mm", 13.0)
+        if inner_mm >= outer_mm:
+            raise r.err("inner_radius_mm", f"must be smaller than outer_radius_mm ({outer_mm:g}); "
+                        f"instead received {inner_mm:g}")
+        inner_radius, outer_radius = inner_mm * MM, outer_mm * MM
+        magnetization = r.string("magnetization", "axial", ("axial", "radial"))
     else:
-        kw["length"] = r.number("length_mm", 25.0, **pos) * MM
-        kw["width"] = r.number("width_mm", 8.0, **pos) * MM
-    thickness = r.number("thickness_mm", 2.0, **pos) * MM
+        length = positive_mm("length_mm", 25.0) * MM
+        width = positive_mm("width_mm", 8.0) * MM
+    thickness = positive_mm("thickness_mm", 2.0) * MM
     rem = r.number("remanence_uT", 4000.0, minimum=0.0, strict_min=True, unit="uT") * UT
     center = r.vector("center_mm", [500.0, 0.0, 0.0], unit="mm") * MM
     normal = r.vector("normal", [0.0, 0.0, 1.0], nonzero=True)
     normal = normal / np.linalg.norm(normal)
     yaw = r.number("yaw_deg", 0.0, unit="deg") * DEG
     axis = None
-    if kw.get("magnetization") == "radial":
+    if magnetization == "radial":
         axis = r.vector("axis", [0.0, 0.0, 1.0], nonzero=True)
         axis = axis / np.linalg.norm(axis)
         if abs(axis @ normal) > 1e-6:
@@ -179,23 +187,23 @@ def _sticker(r: TableReader, index: int) -> tuple[StickerSpec, StickerImperfecti
     )
     ri.done()
     r.done()
-    spec = StickerSpec(name=name, shape=shape, thickness=thickness, remanence=rem, center=center,
-                       normal=normal, yaw=yaw, axis=axis, youngs_modulus=E, **kw)
+    spec = StickerSpec(name=name, shape=shape, radius=radius, inner_radius=inner_radius, outer_radius=outer_radius,
+                       length=length, width=width, thickness=thickness, remanence=rem, center=center,
+                       normal=normal, yaw=yaw, magnetization=magnetization, axis=axis, youngs_modulus=E)
     return spec, imp
 
 
 def _sensor(r: TableReader) -> SensorSpec:
     chip = r.string("chip", "mlx90393", ("mlx90393",))
-    args = dict(
-        gain_sel=r.number("gain_sel", 7, minimum=0, maximum=7, integer=True),
-        resolution=r.number("resolution", 0, minimum=0, maximum=3, integer=True),
-        oversampling=r.number("oversampling", 0, minimum=0, maximum=3, integer=True),
-        digital_filter=r.number("digital_filter", 4, minimum=0, maximum=7, integer=True),
-        hallconf=r.number("hallconf", 0xC, integer=True),
-        rate_hz=r.number("rate_hz", 100.0, minimum=0.0, strict_min=True, unit="Hz"),
-    )
+    gain_sel = r.number("gain_sel", 7, minimum=0, maximum=7, integer=True)
+    resolution = r.number("resolution", 0, minimum=0, maximum=3, integer=True)
+    oversampling = r.number("oversampling", 0, minimum=0, maximum=3, integer=True)
+    digital_filter = r.number("digital_filter", 4, minimum=0, maximum=7, integer=True)
+    hallconf = r.number("hallconf", 0xC, integer=True)
+    rate_hz = r.number("rate_hz", 100.0, minimum=0.0, strict_min=True, unit="Hz")
     try:
-        settings = MLX90393Settings(**args)
+        settings = MLX90393Settings(gain_sel=gain_sel, resolution=resolution, oversampling=oversampling,
+                                    digital_filter=digital_filter, hallconf=hallconf, rate_hz=rate_hz)
     except ConfigError as e:
         raise SceneError(r.file, r.path, str(e)) from None
     depth = r.number("depth_mm", 2.0, minimum=0.0, unit="mm") * MM
@@ -250,7 +258,7 @@ def _start(r: TableReader) -> StartSpec:
     return s
 
 
-def parse_scene(data: dict, source: str = "<memory>") -> Scene:
+def parse_scene(data: dict[str, Any], source: str = "<memory>") -> Scene:
     """Build a :class:`Scene` from parsed TOML; raises :class:`SceneError`."""
     r = TableReader(source, "", data)
     name = r.string("name", Path(source).stem if source != "<memory>" else "scene")
@@ -275,7 +283,7 @@ def parse_scene(data: dict, source: str = "<memory>") -> Scene:
                  arm=arm, start=start, source=str(source))
 
 
-def load_scene(path) -> Scene:
+def load_scene(path: str | os.PathLike[str]) -> Scene:
     """Load a scene file, or a scene shipped with magsticker by name (``paper-disc``)."""
     p = resolve_scene_path(path)
     try:
@@ -290,11 +298,13 @@ def load_scene(path) -> Scene:
 
 
 def shipped_scenes() -> dict[str, Path]:
+    """The scene files shipped with magsticker, by name."""
     d = Path(__file__).resolve().parent.parent / "scenes"
     return {p.stem: p for p in sorted(d.glob("*.toml"))}
 
 
-def resolve_scene_path(path) -> Path:
+def resolve_scene_path(path: str | os.PathLike[str]) -> Path:
+    """``path`` itself if it is a file (or looks like one), else the shipped scene of that name."""
     p = Path(path)
     if p.exists() or p.suffix == ".toml" or "/" in str(path):
         return p
@@ -335,7 +345,7 @@ def describe(scene: Scene) -> str:
     lines.append(f"  arm: repeatability {scene.arm.repeatability / MM:g} mm, accuracy "
                  f"{scene.arm.accuracy / MM:g} mm, speed {scene.arm.speed / MM:g} mm/s, settles "
                  f"{np.round(scene.arm.settle_offset / MM, 3).tolist()} mm off each target")
-    st = scene.start
-    lines.append(f"  start: {st.mode}, offset {np.round(st.offset / MM, 2).tolist()} mm, box "
-                 f"+-{st.box / MM:g} mm, standoff {st.standoff / MM:g} mm")
+    start = scene.start
+    lines.append(f"  start: {start.mode}, offset {np.round(start.offset / MM, 2).tolist()} mm, box "
+                 f"+-{start.box / MM:g} mm, standoff {start.standoff / MM:g} mm")
     return "\n".join(lines)
