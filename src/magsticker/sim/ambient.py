@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..spec.scene import AmbientSpec
 from ..units import UT
@@ -30,7 +31,7 @@ class AmbientTruth:
     wander_period: float  #: s
     hand_field: np.ndarray  #: (3,) T in the chip frame
 
-    def field_base(self, points, t) -> np.ndarray:
+    def field_base(self, points: ArrayLike, t: ArrayLike) -> np.ndarray:
         """Ambient field (N, 3) T in the base frame at points (N, 3) m and times (N,) s."""
         points = np.atleast_2d(points)
         t = np.broadcast_to(np.asarray(t, float), (len(points),))
@@ -40,11 +41,12 @@ class AmbientTruth:
         return self.field[None, :] + d @ self.gradient.T + drift
 
 
-def make_ambient_truth(spec: AmbientSpec, rng: np.random.Generator, origin) -> AmbientTruth:
+def make_ambient_truth(spec: AmbientSpec, rng: np.random.Generator, origin: ArrayLike) -> AmbientTruth:
+    """Draw the ambient field of a world from ``spec``, its gradient centred at ``origin`` (3,) m."""
     a = rng.normal(size=(3, 3))
     g = a + a.T
     g -= np.eye(3) * np.trace(g) / 3
-    g *= spec.gradient / max(np.linalg.norm(g), 1e-30)
+    g *= spec.gradient / max(float(np.linalg.norm(g)), 1e-30)
     d = rng.normal(size=3)
     d /= np.linalg.norm(d)
     return AmbientTruth(

@@ -15,9 +15,12 @@ docs/notes/2026-12-17-registration-touch.md.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from ..clock import SimClock
@@ -31,6 +34,11 @@ from .ambient import AmbientTruth, make_ambient_truth
 from .kinematic_arm import KinematicArm
 from .magnetometer import SimulatedMagnetometer
 from .truth import StickerTruth, make_sticker_truth
+
+if TYPE_CHECKING:
+    from ..physics.compression import PressedDisc
+    from ..physics.magnets import MagnetGroup
+    from ..physics.mechanics import StickerMechanics
 
 
 @dataclass
@@ -56,9 +64,11 @@ class ArmErrorTruth:
     repeat_sd: float
 
     def to_true(self, p: np.ndarray) -> np.ndarray:
-        return self.offset + p + p @ self.distortion.T
+        """True positions (N, 3) m of reported positions ``p`` (N, 3) m (no repeatability)."""
+        true: np.ndarray = self.offset + p + p @ self.distortion.T
+        return true
 
-    def to_reported(self, p_true: np.ndarray) -> np.ndarray:
+    def to_reported(self, p_true: ArrayLike) -> np.ndarray:
         """Inverse of the systematic map: where the arm believes a true point is."""
         return np.linalg.solve(np.eye(3) + self.distortion, (np.asarray(p_true) - self.offset).T).T
 
@@ -111,11 +121,13 @@ class FastWorld:
             gain_matrix=self.sensor_truth.gain_matrix, latency=si.latency,
             latency_jitter=si.latency_jitter, t0=float(self.rng.uniform(0, 1 / scene.sensor.settings.rate_hz)))
         self.temperature0 = 25.0 + truth_rng.normal(0, 2.0)
-        self.extra_field = None  #: optional callable(points, t) -> (N, 3) T added to the field
-        self._stand: dict = {}  # per disc sticker: its stand model, mechanics and compressed magnets
+        #: optional ``extra_field(points (N, 3) m, times (N,) s) -> (N, 3) T`` added to the field
+        self.extra_field: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+        # per disc sticker: its stand model, mechanics and compressed magnets by 0.1 um step
+        self._stand: dict[str, tuple[PressedDisc, StickerMechanics, dict[int, MagnetGroup]]] = {}
 
     # -- truth draws ------------------------------------------------------------------
-    def _draw_sensor(self, rng) -> SensorTruth:
+    def _draw_sensor(self, rng: np.random.Generator) -> SensorTruth:
         si = self.scene.sensor.imperfection
         offset = rng.normal(0, si.mount_offset, 3)
         tilt = Rotation.from_rotvec(rng.normal(0, si.tilt, 3)).as_matrix()
@@ -125,7 +137,7 @@ class FastWorld:
         np.fill_diagonal(cross, 0.0)
         return SensorTruth(Pose(p, CHIP_IN_PAD_ROTATION @ tilt), gain + cross)
 
-    def _draw_arm(self, rng) -> ArmErrorTruth:
+    def _draw_arm(self, rng: np.random.Generator) -> ArmErrorTruth:
         a = self.scene.arm
         offset = rng.normal(0, a.accuracy, 3)
         distortion = rng.normal(0, a.accuracy / 0.5, (3, 3))  # 0.3 mm over half a metre
@@ -151,7 +163,7 @@ class FastWorld:
             out[m] = a + f * (b - a)
         return out
 
-    def true_pad_poses(self, times) -> tuple[np.ndarray, np.ndarray]:
+    def true_pad_poses(self, times: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """True pad positions (N, 3) m and rotations (N, 3, 3) at times (N,) s."""
         times = np.atleast_1d(np.asarray(times, float))
         pos, rot = self.arm.poses_at(times)
@@ -159,7 +171,8 @@ class FastWorld:
         rot = self.arm_error.rotation @ rot
         return pos, rot
 
-    def true_chip_poses(self, times) -> tuple[np.ndarray, np.ndarray]:
+    def true_chip_poses(self, times: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """True chip positions (N, 3) m and rotations (N, 3, 3) at times (N,) s."""
         return self._chip_of(*self.true_pad_poses(times))
 
     def _chip_of(self, pad: np.ndarray, pad_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -167,7 +180,7 @@ class FastWorld:
         c = self.sensor_truth.chip_in_pad
         return pad + pad_rot @ c.position, pad_rot @ c.rotation
 
-    def field_base(self, points, times) -> np.ndarray:
+    def field_base(self, points: np.ndarray, times: np.ndarray) -> np.ndarray:
         """True field (N, 3) T in the base frame at points (N, 3) and times (N,)."""
         b = self.ambient.field_base(points, times)
         for st in self.stickers.values():
@@ -176,7 +189,7 @@ class FastWorld:
             b = b + self.extra_field(points, times)
         return b
 
-    def compression(self, times, pad: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def compression(self, times: ArrayLike, pad: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """How far (m, >= 0) the pad's true surface is pressed into each disc sticker's
         true face at times (N,) s, for the discs it presses at some of them (``pad``: the
         true pad positions (N, 3) at those times, if known)."""
@@ -221,7 +234,8 @@ class FastWorld:
         out[pressed] -= st.field(points[pressed])
         return out
 
-    def _measure(self, times: np.ndarray):
+    def _measure(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The true field (N, 3) T in the true chip frame and the chip temperature (N,) degC at times (N,) s."""
         pad, pad_rot = self.true_pad_poses(times)
         pos, rot = self._chip_of(pad, pad_rot)
         b = self.field_base(pos, times)
@@ -239,6 +253,7 @@ class FastWorld:
         return c, n / np.linalg.norm(n)
 
     def chip_truth(self) -> SensorTruth:
+        """The fingertip chip as built."""
         return self.sensor_truth
 
 

@@ -13,8 +13,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ..clock import SimClock
+from ..clock import VirtualClock
 from ..errors import SensorError, SensorTimeout
 from ..sensors.base import Magnetometer, Sample, SensorStats
 from ..sensors.mlx90393 import MLX90393Settings, counts_to_tesla, quantize
@@ -38,9 +39,12 @@ class SimulatedMagnetometer(Magnetometer):
         buffer: samples kept before the oldest unread ones are dropped (and counted).
     """
 
-    def __init__(self, clock: SimClock, settings: MLX90393Settings,
+    settings: MLX90393Settings  # always known here
+    stats: SensorStats
+
+    def __init__(self, clock: VirtualClock, settings: MLX90393Settings,
                  measure: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-                 rng: np.random.Generator, gain_matrix=None, latency: float = 0.0,
+                 rng: np.random.Generator, gain_matrix: ArrayLike | None = None, latency: float = 0.0,
                  latency_jitter: float = 0.0, buffer: int = 100_000, t0: float = 0.0):
         self.clock = clock
         self.settings = settings

@@ -14,11 +14,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError
 from ..physics.compression import PressedDisc
-from ..physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
+from ..physics.magnets import Dipole, Disc, Magnet, MagnetGroup, Rect, Ring
 from ..physics.tube import tube_tiles
 from ..spec.scene import StickerImperfection
 from ..spec.sticker import StickerSpec
@@ -32,7 +33,7 @@ N_RADIAL_TILES = 36
 
 def sticker_elements(spec: StickerSpec, frame: np.ndarray, face_center: np.ndarray,
                      remanence: float, settling: float = 0.0, dense_face: int = -1,
-                     layers: int = N_LAYERS):
+                     layers: int = N_LAYERS) -> list[Magnet]:
     """Magnets that make up a sticker with a linear magnetization gradient.
 
     Args:
@@ -52,7 +53,7 @@ def sticker_elements(spec: StickerSpec, frame: np.ndarray, face_center: np.ndarr
     if spec.shape == "ring" and spec.magnetization == "radial":
         return _radial_ring_elements(spec, frame, face_center, remanence, settling, dense_face, layers)
     layers = layers if settling > 0 else 1
-    out = []
+    out: list[Magnet] = []
     for k in range(layers):
         # layer centre, measured from the approached face inward: 0 .. T
         depth = (k + 0.5) * T / layers
@@ -70,7 +71,8 @@ def sticker_elements(spec: StickerSpec, frame: np.ndarray, face_center: np.ndarr
     return out
 
 
-def _radial_ring_elements(spec, frame, face_center, remanence, settling, dense_face, layers):
+def _radial_ring_elements(spec: StickerSpec, frame: np.ndarray, face_center: np.ndarray, remanence: float,
+                          settling: float, dense_face: int, layers: int) -> list[Magnet]:
     """A sticker rolled around a tube: magnetized through its thickness, i.e. radially.
 
     Built of thin cuboid tiles around the circumference, each magnetized along its own
@@ -84,7 +86,7 @@ def _radial_ring_elements(spec, frame, face_center, remanence, settling, dense_f
     radial_layers = 2 if settling > 0 else 1
     local_radials, local_rots = tube_tiles(N_RADIAL_TILES)
     radials, rots = local_radials @ frame.T, frame @ local_rots
-    out = []
+    out: list[Magnet] = []
     for j in range(radial_layers):
         t = (ro - ri) / radial_layers
         r_mid = ro - (j + 0.5) * t
@@ -121,7 +123,7 @@ class StickerTruth:
     magnets: MagnetGroup
     imperfection: StickerImperfection = field(default_factory=StickerImperfection)
 
-    def field(self, points) -> np.ndarray:
+    def field(self, points: ArrayLike) -> np.ndarray:
         """B (N, 3), T, at base-frame points (N, 3), m."""
         return self.magnets.field(points)
 
@@ -148,7 +150,8 @@ def make_sticker_truth(spec: StickerSpec, imp: StickerImperfection, rng: np.rand
     return StickerTruth(spec, frame, face_center, remanence, MagnetGroup(magnets), imp)
 
 
-def _random_point_inside(spec, frame, face_center, rng) -> np.ndarray:
+def _random_point_inside(spec: StickerSpec, frame: np.ndarray, face_center: np.ndarray,
+                         rng: np.random.Generator) -> np.ndarray:
     """A point inside the sticker, kept 0.5 mm from its faces (clumps are inside)."""
     u, v, n = frame.T
     margin = min(0.5e-3, 0.25 * spec.thickness)
@@ -171,7 +174,7 @@ def _random_point_inside(spec, frame, face_center, rng) -> np.ndarray:
     return face_center + u * a + v * b - n * depth
 
 
-def _radial_direction(spec, frame, face_center, p) -> np.ndarray:
+def _radial_direction(spec: StickerSpec, frame: np.ndarray, face_center: np.ndarray, p: np.ndarray) -> np.ndarray:
     axis, n = frame[:, 0], frame[:, 2]
     center = face_center - n * spec.outer_radius
     d = p - center

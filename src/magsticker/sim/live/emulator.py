@@ -166,7 +166,7 @@ class MLX90393Emulator:
     def power_on(self) -> None:
         """Power cycle: registers from the non-volatile memory, idle, RS set."""
         self.registers = list(self._nv)
-        self._mode = None  # None | "single" | "burst" | "woc"
+        self._mode: str | None = None  # None | "single" | "burst" | "woc"
         self._sel = 0
         self._fresh = False
         self._words = {"t": 0, "x": 0, "y": 0, "z": 0}
@@ -271,7 +271,7 @@ class MLX90393Emulator:
             bdr = decode_conf(self.registers)["burst_data_rate"]
             self._period = max(self._tconv, bdr * BURST_RATE_STEP)
             self._last_index = -1
-            self._woc_reference = None
+            self._woc_reference: np.ndarray | None = None  # counts and T word at the last change
         return bytes([self._status()])
 
     def _burst_sel(self, sel: int) -> int:

@@ -40,6 +40,8 @@ def load_firmware(firmware_dir: Path | None = None):
         raise ConfigError(f"firmware not found: {init} does not exist (a source checkout has it); "
                           "use the chip-model sensor (--engine model) instead")
     spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(init.parent)])
+    if spec is None or spec.loader is None:
+        raise ConfigError(f"firmware at {init} cannot be imported as a Python package")
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
@@ -148,7 +150,7 @@ def model_device(world: LiveWorld, rate_hz: float | None = None, seed: int | Non
     :class:`VirtualSensorDevice`."""
     s = world.settings
     rng = np.random.default_rng([world.scene.seed if seed is None else seed, 0x11FE])
-    holder = {}
+    holder: dict[str, VirtualSensorDevice] = {}  # the device, once made: its source reads its clock
 
     def source(t_device: float):
         dev = holder["device"]

@@ -19,7 +19,7 @@ import logging
 import threading
 import time
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 from ..._extras import require
 from ...errors import RobotError
@@ -115,7 +115,7 @@ def _measured_pose_fix(robot) -> None:
 def start_franky_sim(extend_worldbody: Callable[[ET.Element], None] | None = None,
                      pre_step: Callable[[object], None] | None = None,
                      realtime: bool | float = True,
-                     initial_q=None, initial_hand_width: float | None = None,
+                     initial_q: Iterable[float] | None = None, initial_hand_width: float | None = None,
                      measured_pose: bool = False) -> FrankySim:
     """Start a franky-sim FR3 (with hand) in a background thread.
 
@@ -138,7 +138,7 @@ def start_franky_sim(extend_worldbody: Callable[[ET.Element], None] | None = Non
     franky_sim, MujocoSimulator = _import_franky_sim()
     sim = MujocoSimulator()
     sim.init()
-    kw = {}
+    kw: dict[str, float | tuple[float, ...]] = {}
     if initial_q is not None:
         kw["initial_q"] = tuple(float(q) for q in initial_q)
     if initial_hand_width is not None:

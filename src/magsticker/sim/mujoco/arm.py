@@ -17,6 +17,7 @@ ends; an asynchronous one returns at once and time advances in :meth:`wait` or
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import mujoco
 import numpy as np
@@ -89,7 +90,7 @@ class _Plan:
     def __init__(self, t0: float, q: np.ndarray, qd: np.ndarray, target: Pose):
         self.t0, self.q, self.qd, self.target = t0, q, qd, target
         self.t_end = t0 + PLAN_DT * (len(q) - 1)
-        self._cmd = None
+        self._cmd: tuple[np.ndarray, np.ndarray] | None = None  # (gain, command table) made for it
 
     def command_at(self, t: float, gain: np.ndarray) -> np.ndarray:
         """``q + gain * qd`` at ``t`` (the servo's position command with velocity feed-forward),
@@ -100,7 +101,8 @@ class _Plan:
             c = self.q + gain * self.qd
             c[-1] = self.q[-1]  # past the end: hold, no feed-forward
             self._cmd = (gain, c)
-        c = self._cmd[1]
+        else:
+            c = self._cmd[1]
         x = (t - self.t0) / PLAN_DT
         if x >= len(c) - 1:
             return c[-1]
@@ -185,7 +187,7 @@ class MujocoArm(Arm):
 
     def wait(self, timeout: float | None = None) -> bool:
         """Step the physics until the motion ends, or ``timeout`` s of simulated time pass."""
-        if not self._moving:
+        if not self._moving or self._plan is None:
             return True
         limit = (self._plan.t_end - self.world.time + 5.0) if timeout is None else timeout
         return self.world.run_until(lambda: not self._moving, limit)
@@ -364,7 +366,7 @@ class MujocoArm(Arm):
             except RobotError as e:
                 raise RobotError(f"the line to {target!r} leaves the arm's reach: {e}") from None
             q[k] = qk
-        qd = np.gradient(q, PLAN_DT, axis=0) if n > 2 else np.zeros_like(q)
+        qd = cast(np.ndarray, np.gradient(q, PLAN_DT, axis=0)) if n > 2 else np.zeros_like(q)  # one axis: one array
         qd[-1] = 0.0
         return _Plan(self.world.time, q, qd, target)
 

@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from ...errors import ConfigError
 from ...physics.magnets import Disc, MagnetGroup, Rect, Ring
-from ...physics.mechanics import StickerMechanics, deformed_disc, squeezed_ring
+from ...physics.mechanics import Piece, StickerMechanics, deformed_disc, squeezed_ring
 from ...robots.pose import Pose
 from ...sensors.geometry import CHIP_IN_PAD_ROTATION
 from ...spec.scene import Scene, StickerImperfection, load_scene
@@ -94,19 +94,19 @@ def local_spec(s: MjcfSticker, user: StickerSpec | None) -> StickerSpec:
     origin, z its outward normal, x its length axis), with the scene's remanence when the
     scene names it (defaults otherwise)."""
     base = user if user is not None else StickerSpec()
-    kw = dict(name=s.name, shape=s.shape, thickness=s.thickness, center=np.zeros(3),
-              normal=np.array([0.0, 0.0, 1.0]), yaw=0.0, magnetization="axial", axis=None)
+    spec = replace(base, name=s.name, shape=s.shape, thickness=s.thickness, center=np.zeros(3),
+                   normal=np.array([0.0, 0.0, 1.0]), yaw=0.0, magnetization="axial", axis=None)
     if s.shape == "disc":
-        kw.update(radius=s.radius)
+        spec = replace(spec, radius=s.radius)
     elif s.shape == "rect":
-        kw.update(length=s.length, width=s.width)
+        spec = replace(spec, length=s.length, width=s.width)
     else:
-        kw.update(inner_radius=s.inner_radius, outer_radius=s.outer_radius)
+        spec = replace(spec, inner_radius=s.inner_radius, outer_radius=s.outer_radius)
     if is_sleeve(s):
         # site: top face centre on the tube axis, z up the tube, x toward the chip's finger
-        kw.update(magnetization="radial", axis=np.array([0.0, 0.0, 1.0]), normal=np.array([1.0, 0.0, 0.0]),
-                  center=np.array([s.outer_radius, 0.0, -s.thickness / 2]))
-    return replace(base, **kw)
+        spec = replace(spec, magnetization="radial", axis=np.array([0.0, 0.0, 1.0]),
+                       normal=np.array([1.0, 0.0, 0.0]), center=np.array([s.outer_radius, 0.0, -s.thickness / 2]))
+    return spec
 
 
 class _StickerModel:
@@ -117,7 +117,7 @@ class _StickerModel:
         self._delta_key = 0
         self._delta_group: MagnetGroup | None = None
         spec = truth.spec
-        self._mech = None
+        self._mech: StickerMechanics | None = None
         if spec.shape == "disc":
             settling = truth.imperfection.settling
             self._mech = StickerMechanics(spec.thickness, np.pi * spec.radius**2, settling=settling,
@@ -140,15 +140,17 @@ class _StickerModel:
         key = int(round(compression / COMPRESSION_STEP))
         if key <= 0:
             return self.truth.field(p)
-        if key != self._delta_key:
-            self._delta_key, self._delta_group = key, self._delta(key * COMPRESSION_STEP)
+        group = self._delta_group
+        if key != self._delta_key or group is None:
+            group = self._delta(key * COMPRESSION_STEP)
+            self._delta_key, self._delta_group = key, group
         if not self._sleeve:
-            return self.truth.field(p) + self._delta_group.field(p)
+            return self.truth.field(p) + group.field(p)
         delta = key * COMPRESSION_STEP
         # the chip is ``indent`` deeper than the MuJoCo pad (see _delta); the truth carried in
         # by delta + indent is evaluated at p + delta x
         inward = np.array([self._indent, 0.0, 0.0])
-        return self.truth.field(p + np.array([delta, 0.0, 0.0])) + self._delta_group.field(p - inward)
+        return self.truth.field(p + np.array([delta, 0.0, 0.0])) + group.field(p - inward)
 
     def _delta(self, delta: float) -> MagnetGroup:
         """Magnets whose field is the compressed sticker's minus the uncompressed one's."""
@@ -167,7 +169,9 @@ class _StickerModel:
         b = _flat(spec, t - delta, r * t / (t - delta), -delta)
         return MagnetGroup([b, _negated(a)])
 
-    def _deformed(self, delta: float, origin_shift: float = 0.0) -> list:
+    def _deformed(self, delta: float, origin_shift: float = 0.0) -> list[Disc | Ring | Rect]:
+        """The pieces of the sticker compressed by ``delta`` m, its origin moved ``origin_shift`` m
+        against site x (a sleeve carried in with the pad)."""
         spec, r = self.truth.spec, self.truth.remanence
         if spec.shape == "disc":
             d = deformed_disc(spec.radius, spec.thickness, r, min(delta, 0.9 * spec.thickness), self._mech)
@@ -217,8 +221,8 @@ def sleeve_indent(force: float, outer_radius: float, wall: float, height: float,
 
 
 def _dense_is_top(truth: StickerTruth) -> bool:
-    """Whether the approached face of the truth's layers is the dense one."""
-    mags = [m for m in truth.magnets if isinstance(m, (Disc, Ring, Rect))]
+    """Whether the approached face of the truth's axial layers (discs, rings) is the dense one."""
+    mags = [m for m in truth.magnets if isinstance(m, (Disc, Ring))]
     if len(mags) < 2:
         return False
     n = truth.frame[:, 2]
@@ -227,7 +231,7 @@ def _dense_is_top(truth: StickerTruth) -> bool:
     return top.polarization > bottom.polarization
 
 
-def _flat(spec: StickerSpec, thickness: float, polarization: float, face: float):
+def _flat(spec: StickerSpec, thickness: float, polarization: float, face: float) -> Rect | Ring:
     """A uniform flat sticker (rect or flat ring) of ``thickness`` m whose top face is at z = ``face`` m."""
     pos = np.array([0.0, 0.0, face - thickness / 2])
     if spec.shape == "rect":
@@ -235,14 +239,16 @@ def _flat(spec: StickerSpec, thickness: float, polarization: float, face: float)
     return Ring(spec.inner_radius, spec.outer_radius, thickness, polarization, pos, np.eye(3))
 
 
-def _piece_magnet(p, rot: np.ndarray, origin: np.ndarray):
+def _piece_magnet(p: Piece, rot: np.ndarray, origin: np.ndarray) -> Disc | Ring | Rect:
+    """A piece of a deformed sticker as a magnet, rotated by ``rot`` and moved to ``origin`` (3,) m."""
     kw = p.kwargs()
     kw["position"] = rot @ np.asarray(kw["position"], float) + origin
     kw["rotation"] = rot @ np.asarray(kw["rotation"], float)
     return {"disc": Disc, "ring": Ring, "rect": Rect}[p.shape](**kw)
 
 
-def _negated(m):
+def _negated(m: Disc | Ring | Rect) -> Disc | Ring | Rect:
+    """``m`` with its polarization reversed."""
     if isinstance(m, Disc):
         return Disc(m.radius, m.thickness, -m.polarization, m.position, m.rotation)
     if isinstance(m, Ring):

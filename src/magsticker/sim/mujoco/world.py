@@ -72,7 +72,7 @@ class MujocoWorld:
         self._force6 = np.zeros(6)
         # a sleeve keeps its site's x (the side it is pressed from): its squeeze is not round
         self._round = np.array([s.shape != "rect" and not is_sleeve(s) for s in self._stickers], bool)
-        self._pose_cache = None
+        self._pose_cache: tuple[np.ndarray, dict[str, Pose]] | None = None  # (raw site poses, poses)
 
     # -- construction helpers -------------------------------------------------------
     def _id(self, kind, name: str) -> int:

@@ -14,6 +14,7 @@ Two ways in, one scene:
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,10 +49,21 @@ class SceneSpec:
 def fr3_assets() -> Path:
     """franky-sim's asset folder (fr3.xml and meshes)."""
     franky_sim = require("franky_sim")
+    if franky_sim.__file__ is None:
+        raise ConfigError("franky_sim is installed without its files (a namespace package): cannot find "
+                          "its assets; reinstall franky-sim")
     return Path(franky_sim.__file__).parent / "assets"
 
 
-def check_objects(objects) -> tuple[str, ...]:
+def _find(parent: ET.Element, path: str) -> ET.Element:
+    """The element at ``path`` under ``parent``; :class:`ConfigError` if the scene has none."""
+    found = parent.find(path)
+    if found is None:
+        raise ConfigError(f"the FR3 scene has no <{path}> under <{parent.tag}>: it is not franky-sim's fr3.xml")
+    return found
+
+
+def check_objects(objects: Iterable[str]) -> tuple[str, ...]:
     """The object names, validated."""
     objs = tuple(objects)
     unknown = [o for o in objs if o not in BUILDERS]
@@ -62,7 +74,7 @@ def check_objects(objects) -> tuple[str, ...]:
     return objs
 
 
-def extend_scene(root: ET.Element, objects=ALL_OBJECTS, seed: int = 0, prefix: str = "") -> SceneSpec:
+def extend_scene(root: ET.Element, objects: Iterable[str] = ALL_OBJECTS, seed: int = 0, prefix: str = "") -> SceneSpec:
     """Add the fingertip, the table and ``objects`` to the FR3 scene ``root`` (in place).
 
     Args:
@@ -73,7 +85,7 @@ def extend_scene(root: ET.Element, objects=ALL_OBJECTS, seed: int = 0, prefix: s
     """
     objs = check_objects(objects)
     rng = np.random.default_rng(seed)
-    wb = root.find("worldbody")
+    wb = _find(root, "worldbody")
     for g in wb.findall("geom"):
         if g.get("name") == "ground":  # franky-sim's floor at z = 0 would fill the space under the table
             g.set("pos", f"0 0 {FLOOR_Z}")
@@ -82,7 +94,7 @@ def extend_scene(root: ET.Element, objects=ALL_OBJECTS, seed: int = 0, prefix: s
     spec = SceneSpec(objs, seed=seed)
     add_table(wb, rng, spec.initial)
     if root.find("worldbody/geom[@name='ground']") is not None:
-        wb.remove(wb.find("geom[@name='floor']"))
+        wb.remove(_find(wb, "geom[@name='floor']"))
     for name in objs:
         for s in BUILDERS[name](wb, rng, spec.initial):
             spec.stickers[s.name] = s
@@ -125,22 +137,22 @@ def _exclude_parent_contacts(root: ET.Element, wb: ET.Element) -> None:
             sub(contact, "exclude", body1=name, body2=child.get("name"))
 
 
-def build_inprocess_scene(objects=ALL_OBJECTS, seed: int = 0) -> tuple[str, SceneSpec]:
+def build_inprocess_scene(objects: Iterable[str] = ALL_OBJECTS, seed: int = 0) -> tuple[str, SceneSpec]:
     """The MJCF string of the whole scene with in-process actuators, and its spec."""
     assets = fr3_assets()
     root = ET.parse(assets / "fr3.xml").getroot()
-    root.find("compiler").set("meshdir", str(assets / "meshes"))
-    opt = root.find("option")
+    _find(root, "compiler").set("meshdir", str(assets / "meshes"))
+    opt = _find(root, "option")
     opt.set("timestep", str(TIMESTEP))
     sub(root, "size", memory="20M")
-    for b in root.find("worldbody").iter("body"):
+    for b in _find(root, "worldbody").iter("body"):
         b.set("gravcomp", "1")  # the FR3 controller compensates gravity ...
-    for j in root.find("worldbody").iter("joint"):
+    for j in _find(root, "worldbody").iter("joint"):
         if j.get("name") in ARM_JOINTS:
             j.set("frictionloss", "0")  # ... and its joint friction
     spec = extend_scene(root, objects, seed)
-    opt.find("flag").set("sleep", "enable")  # resting objects sleep until touched: 4x faster
-    _no_self_collision(root.find("worldbody/body"))
+    _find(opt, "flag").set("sleep", "enable")  # resting objects sleep until touched: 4x faster
+    _no_self_collision(_find(root, "worldbody/body"))
     _replace_actuators(root)
     for key in root.findall("keyframe"):
         root.remove(key)
@@ -162,7 +174,7 @@ def _no_self_collision(robot: ET.Element) -> None:
 
 def _replace_actuators(root: ET.Element) -> None:
     """Joint position servos for the arm (gains of fr3.xml) and one per finger."""
-    old = root.find("actuator")
+    old = _find(root, "actuator")
     gains = {a.get("joint"): (a.get("kp"), a.get("kv")) for a in old if a.get("joint")}
     root.remove(old)
     act = sub(root, "actuator")
