@@ -142,7 +142,7 @@ class Disc:
         """(3,) magnetic moment in the base frame, A m^2."""
         return self.rotation[:, 2] * (self.polarization / MU0 * self.volume)
 
-    def field(self, points) -> np.ndarray:
+    def field(self, points: ArrayLike) -> np.ndarray:
         """B (T) at base-frame points (3,) or (N, 3), m; same leading shape back."""
         p, single = _points("Disc.field points", points)
         b = kernels.disc_B_pose(p, self.position, self.rotation, self.radius, self.thickness, self.polarization)
@@ -193,7 +193,7 @@ class Ring:
         """(3,) magnetic moment in the base frame, A m^2."""
         return self.rotation[:, 2] * (self.polarization / MU0 * self.volume)
 
-    def field(self, points) -> np.ndarray:
+    def field(self, points: ArrayLike) -> np.ndarray:
         """B (T) at base-frame points (3,) or (N, 3), m; same leading shape back."""
         p, single = _points("Ring.field points", points)
         b = kernels.ring_B_pose(
@@ -245,7 +245,7 @@ class Rect:
         """(3,) magnetic moment in the base frame, A m^2."""
         return self.rotation @ self.polarization * (self.volume / MU0)
 
-    def field(self, points) -> np.ndarray:
+    def field(self, points: ArrayLike) -> np.ndarray:
         """B (T) at base-frame points (3,) or (N, 3), m; same leading shape back."""
         p, single = _points("Rect.field points", points)
         b = kernels.cuboid_B_pose(
@@ -272,7 +272,7 @@ class Dipole:
 
     volume = 0.0  #: m^3
 
-    def field(self, points) -> np.ndarray:
+    def field(self, points: ArrayLike) -> np.ndarray:
         """B (T) at base-frame points (3,) or (N, 3), m; infinite at the dipole."""
         p, single = _points("Dipole.field points", points)
         return _out(kernels.dipole_B(p - self.position, self.moment), single)
@@ -324,7 +324,7 @@ class MagnetGroup:
             total += m.moment
         return total
 
-    def field(self, points) -> np.ndarray:
+    def field(self, points: ArrayLike) -> np.ndarray:
         """Summed B (T) at base-frame points (3,) or (N, 3), m."""
         p, single = _points("MagnetGroup.field points", points)
         discs, cuboids, dipoles = self._packed

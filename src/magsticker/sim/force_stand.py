@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..clock import SimClock
 from ..errors import ConfigError
@@ -115,7 +116,7 @@ class ForceStand:
         self._undeformed = pressed_magnets(self.sticker, self._mech, 0.0)
 
     # -- field ------------------------------------------------------------------------
-    def chip_field(self, gap, times) -> np.ndarray:
+    def chip_field(self, gap: ArrayLike, times: ArrayLike) -> np.ndarray:
         """True field (N, 3) T in the chip frame with the pad at ``gap`` (N,) m at ``times`` (N,) s."""
         gap = np.atleast_1d(np.asarray(gap, float))
         pts = np.zeros((len(gap), 3))
@@ -131,7 +132,8 @@ class ForceStand:
         return b @ self._chip_rot  # rows: R^T b
 
     # -- runs -------------------------------------------------------------------------
-    def _check_motion(self, speed, start_gap, depth):
+    def _check_motion(self, speed: float, start_gap: float, depth: float) -> None:
+        """ConfigError for a crosshead speed (m/s), start gap or depth (m) the stand cannot run."""
         lo, hi = SPEED_RANGE
         if not lo <= speed <= hi:
             raise ConfigError(f"crosshead speed {speed / MM_PER_MIN:g} mm/min outside "
@@ -157,7 +159,7 @@ class ForceStand:
         t_turn = (start_gap + depth) / speed
         rng = np.random.default_rng([self.scene.seed, 0x57A4D, int(seed)])
 
-        def gap_at(t):
+        def gap_at(t: np.ndarray) -> np.ndarray:
             return start_gap - speed * np.minimum(t, 2 * t_turn - t)
 
         si = self.scene.sensor.imperfection
@@ -188,7 +190,7 @@ class ForceStand:
         clock = SimClock()
         pts = self._chip_offset + np.array([0.0, 0.0, gap]) + self._origin
 
-        def ambient(t):
+        def ambient(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             return self.ambient.field_base(np.repeat(pts[None], len(t), 0), t) @ self._chip_rot, np.full(len(t), 25.0)
 
         mag = SimulatedMagnetometer(clock, self.settings, ambient, rng, gain_matrix=self.sensor_truth.gain_matrix)

@@ -20,10 +20,12 @@ from bisect import bisect_left
 from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..clock import SimClock
 from ..errors import ConfigError, UnsafeMotionError
 from ..robots.base import Gripper
+from ..robots.safety import MotionLimits
 
 #: N/m, the two fingers of the hand together, from the motor (whose position is the width
 #: the hand reports) to the pads: finger bending, the 3D-printed sensing fingertip, the
@@ -41,7 +43,7 @@ from ..robots.base import Gripper
 HAND_STIFFNESS = 43e3
 
 
-def interp_history(times, t_hist: list, v_hist: list) -> np.ndarray:
+def interp_history(times: ArrayLike, t_hist: list[float], v_hist: list[float]) -> np.ndarray:
     """``np.interp(times, t_hist, v_hist)`` for a growing history (increasing ``t_hist``),
     reading only its part from the earliest of ``times`` on: the same numbers, in time
     independent of the history's length (a closing read sample by sample would otherwise
@@ -83,7 +85,7 @@ class SimGripper(Gripper):
     max_force = 70.0  #: N, the hand's continuous force: a plain move is blocked here
 
     def __init__(self, clock: SimClock, load: FingerLoad | None = None, width: float = 0.08,
-                 limits=None, max_step: float = 2e-5, force_floor: float = 20.0,
+                 limits: MotionLimits | None = None, max_step: float = 2e-5, force_floor: float = 20.0,
                  stop_latency: float = 0.01):
         if not 0.0 <= width <= self.max_width:
             raise ConfigError(f"SimGripper width must be in [0, {self.max_width * 1e3:.0f}] mm; "
@@ -205,7 +207,7 @@ class SimGripper(Gripper):
         self.advance(self.clock.now())
         return self._grasped and self._window[0] <= self._w <= self._window[1]
 
-    def width_at(self, times) -> np.ndarray:
+    def width_at(self, times: ArrayLike) -> np.ndarray:
         """Finger opening (N,) m at past ``times`` (N,) s, from the integration history."""
         self.advance(float(np.max(times)))
         return interp_history(times, self.history_t, self.history_w)

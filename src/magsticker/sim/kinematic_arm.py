@@ -13,11 +13,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation, Slerp
 
 from ..clock import SimClock
 from ..robots.base import Arm, LinearMotion, PoseTrace
 from ..robots.pose import Pose
+from ..robots.safety import MotionLimits
 
 #: Cartesian acceleration of the profile, m/s^2 (conservative, as a low dynamics factor)
 ACCELERATION = 0.5
@@ -36,7 +38,7 @@ class _Segment:
     s_stop: float = 0.0
     v_stop: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.length = float(np.linalg.norm(self.end.position - self.start.position))
         self.angle = self.start.angle_to(self.end)
         # rotation moves at up to 0.5 rad/s; its profile is scaled onto the linear one
@@ -60,7 +62,7 @@ class _Segment:
             return self.t_stop + self.v_stop / self.accel
         return self.t0 + self.duration
 
-    def _s_nominal(self, t):
+    def _s_nominal(self, t: np.ndarray | float) -> np.ndarray:
         """Distance along the (effective) path at times t."""
         a, ta, tc, v = self.accel, self.ta, self.tc, self.v_top
         tau = np.clip(t - self.t0 - START_DELAY, 0.0, 2 * ta + tc)
@@ -69,7 +71,8 @@ class _Segment:
                               self.eff - 0.5 * a * np.clip(2 * ta + tc - tau, 0, None) ** 2))
         return s
 
-    def _v_nominal(self, t) -> float:
+    def _v_nominal(self, t: float) -> float:
+        """Speed along the (effective) path at time ``t`` s, m/s."""
         a, ta, tc, v = self.accel, self.ta, self.tc, self.v_top
         tau = t - self.t0 - START_DELAY
         if tau <= 0 or tau >= 2 * ta + tc:
@@ -80,7 +83,8 @@ class _Segment:
             return v
         return a * (2 * ta + tc - tau)
 
-    def s_at(self, t):
+    def s_at(self, t: ArrayLike) -> np.ndarray:
+        """Distance along the (effective) path at times ``t`` s, stop included, m."""
         t = np.asarray(t, float)
         s = self._s_nominal(np.minimum(t, self.t_stop))
         if np.isfinite(self.t_stop):
@@ -89,14 +93,15 @@ class _Segment:
         return s
 
     def request_stop(self, t: float) -> None:
+        """Decelerate from ``t`` s on (no-op after the end or a second time)."""
         if t >= self.t_end or np.isfinite(self.t_stop):
             return
         self.s_stop = float(self._s_nominal(t))
         self.v_stop = self._v_nominal(t)
         self.t_stop = t
 
-    def poses_at(self, t):
-        """(positions (N, 3), rotations (N, 3, 3)) at times t (N,)."""
+    def poses_at(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (N, 3) m, rotations (N, 3, 3)) at times t (N,) s."""
         frac = np.clip(self.s_at(t) / self.eff, 0.0, 1.0) if self.eff > 0 else np.zeros(np.shape(t))
         frac = np.atleast_1d(frac)
         pos = self.start.position + frac[:, None] * (self.end.position - self.start.position)
@@ -119,8 +124,9 @@ class KinematicArm(Arm):
             steady-state error under an unmodelled load; ArmSpec). None for none.
     """
 
-    def __init__(self, clock: SimClock, start: Pose, limits=None, default_speed: float = 0.01,
-                 on_move: Callable[[float, float], None] | None = None, settle_offset=None):
+    def __init__(self, clock: SimClock, start: Pose, limits: MotionLimits | None = None,
+                 default_speed: float = 0.01, on_move: Callable[[float, float], None] | None = None,
+                 settle_offset: ArrayLike | None = None):
         self.clock = clock
         self.settle_offset = np.zeros(3) if settle_offset is None else np.asarray(settle_offset, float)
         self.limits = limits
@@ -148,7 +154,7 @@ class KinematicArm(Arm):
         pos, rot = self.poses_at(np.array([t]))
         return Pose(pos[0], rot[0])
 
-    def poses_at(self, times) -> tuple[np.ndarray, np.ndarray]:
+    def poses_at(self, times: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Reported positions (N, 3) and rotations (N, 3, 3) at times (N,) s (past or now)."""
         times = np.atleast_1d(np.asarray(times, float))
         pos = np.repeat(self._initial().position[None], len(times), 0)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ...errors import ConfigError, SensorError
 from ...robots.franky_arm import PoseRing
@@ -56,7 +57,7 @@ class ScriptedPath:
         t0: monotonic time, s, at which the pad is at the first waypoint.
     """
 
-    def __init__(self, positions, rotation, speed: float, t0: float | None = None):
+    def __init__(self, positions: ArrayLike, rotation: ArrayLike, speed: float, t0: float | None = None):
         p = np.atleast_2d(np.asarray(positions, float))
         if p.ndim != 2 or p.shape[1] != 3 or len(p) < 1 or not np.all(np.isfinite(p)):
             raise ConfigError(f"ScriptedPath positions must be (N, 3) finite metres; got shape {p.shape}")
@@ -172,7 +173,7 @@ class LiveWorld:
             i = k - (self.evaluations - len(self.log))
             return self.log[i] if 0 <= i < len(self.log) else None
 
-    def start_pose(self, offset=None, sticker: str | None = None) -> Pose:
+    def start_pose(self, offset: np.ndarray | None = None, sticker: str | None = None) -> Pose:
         """Pad pose facing a sticker (the first by default) at ``offset`` (u, v, n) m from its
         nominal face centre; the scene's ``[start] offset_mm`` if None."""
         return start_pose(self.scene, offset, sticker)

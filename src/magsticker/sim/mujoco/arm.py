@@ -17,6 +17,7 @@ ends; an asynchronous one returns at once and time advances in :meth:`wait` or
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import cast
 
 import mujoco
@@ -61,7 +62,10 @@ def rotate_by(rotvec: np.ndarray, r: np.ndarray) -> np.ndarray:
     return m.reshape(3, 3) @ r
 
 
-def trapezoid(length: float, v_max: float, a_max: float):
+Profile = Callable[[float], tuple[float, float]]  #: t s -> (distance m, speed m/s)
+
+
+def trapezoid(length: float, v_max: float, a_max: float) -> tuple[float, Profile]:
     """Duration (s) and profile s(t) -> (s m, ds/dt m/s) of a rest-to-rest trapezoid."""
     if length <= 0:
         return 0.0, lambda t: (0.0, 0.0)
@@ -72,7 +76,7 @@ def trapezoid(length: float, v_max: float, a_max: float):
     t_flat = (length - a_max * t_acc**2) / v_max
     total = 2 * t_acc + t_flat
 
-    def profile(t: float):
+    def profile(t: float) -> tuple[float, float]:
         t = min(max(t, 0.0), total)
         if t < t_acc:
             return 0.5 * a_max * t * t, a_max * t
@@ -128,7 +132,7 @@ class MujocoArm(Arm):
             None: the default ``MotionLimits()`` if that module exists, else none.
     """
 
-    def __init__(self, world: MujocoWorld, limits=None):
+    def __init__(self, world: MujocoWorld, limits: MotionLimits | None = None):
         self.world = world
         self.limits = _default_limits() if limits is None else limits
         m = world.model
@@ -300,7 +304,7 @@ class MujocoArm(Arm):
                 return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(other))
         return None
 
-    def _fk_jac(self, q: np.ndarray):
+    def _fk_jac(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pad position (3,), rotation (3, 3) and (6, 7) Jacobian at ``q`` (one kinematics pass)."""
         s, w = self._scratch, self.world
         s.qpos[w.arm_qpos] = q
@@ -348,7 +352,8 @@ class MujocoArm(Arm):
         total, profile = trapezoid(1.0, v_s, a_s)
         return self._sample(start, target, lambda t: profile(t)[0], total, q0)
 
-    def _sample(self, start: Pose, target: Pose, fraction, total: float, q0: np.ndarray) -> _Plan:
+    def _sample(self, start: Pose, target: Pose, fraction: Callable[[float], float], total: float,
+                q0: np.ndarray) -> _Plan:
         """Joint waypoints every ``PLAN_DT`` for the pose ``fraction(t)`` of the way (0..1)."""
         rotvec = rotvec_between(start.rotation, target.rotation)
         n = max(int(math.ceil(total / PLAN_DT)), 1) + 1
@@ -377,7 +382,7 @@ PLACE_SEEDS = ((0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785), (0.0, 0.3, 0.0, -2.0, 1.5
                (0.8, 0.3, 0.0, -2.0, -1.57, 1.57, 0.0), (-0.8, 0.3, 0.0, -2.0, 1.57, 1.57, 0.0))
 
 
-def _default_limits():
+def _default_limits() -> MotionLimits:
     return MotionLimits()
 
 
@@ -393,7 +398,7 @@ class MujocoGripper(Gripper):
     max_force = 70.0  #: N, the hand's continuous force
     settle_speed = 1e-4  #: m/s: below this the fingers have stopped
 
-    def __init__(self, world: MujocoWorld, limits=None):
+    def __init__(self, world: MujocoWorld, limits: MotionLimits | None = None):
         self.world = world
         self.limits = _default_limits() if limits is None else limits
         self._act = np.array([len(ARM_JOINTS), len(ARM_JOINTS) + 1])

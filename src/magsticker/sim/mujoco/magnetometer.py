@@ -202,7 +202,7 @@ def sleeve_indent(force: float, outer_radius: float, wall: float, height: float,
     the bulb's travel."""
     from ...physics.mechanics import MODULUS, STIFFENING_STRAIN
 
-    def f(s):
+    def f(s: float) -> float:
         a = math.sqrt(2 * outer_radius * s)
         x = np.linspace(-a, a, 81)
         eps = np.clip((s - x**2 / (2 * outer_radius)) / wall, 0.0, None)
@@ -363,7 +363,7 @@ class MujocoMagnetometer(SimulatedMagnetometer):
             del self._record_t[:drop], self._record_b[:drop]
             self._k_first += drop
 
-    def _measure(self, times: np.ndarray):
+    def _measure(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ks = np.rint((np.asarray(times) - self._t0) / self._period).astype(int) - self._k_first
         if len(ks) and (ks.min() < 0 or ks.max() >= len(self._record_b)):
             raise ConfigError(f"MujocoMagnetometer: measurement {ks.max() + self._k_first} was not recorded "

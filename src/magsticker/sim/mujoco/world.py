@@ -17,7 +17,7 @@ is reported beside it (see ``sim/mujoco/mjcf/builder.py`` for the sticker model)
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 
 import mujoco
 import numpy as np
@@ -75,13 +75,13 @@ class MujocoWorld:
         self._pose_cache: tuple[np.ndarray, dict[str, Pose]] | None = None  # (raw site poses, poses)
 
     # -- construction helpers -------------------------------------------------------
-    def _id(self, kind, name: str) -> int:
+    def _id(self, kind: mujoco.mjtObj, name: str) -> int:
         i = mujoco.mj_name2id(self.model, kind, name)
         if i < 0:
             raise ConfigError(f"MuJoCo world: no {kind.name[6:].lower()} named {name!r} in the model")
         return i
 
-    def apply_initial_state(self, arm_q=HOME_Q, hand_width: float = 0.08) -> None:
+    def apply_initial_state(self, arm_q: Sequence[float] = HOME_Q, hand_width: float = 0.08) -> None:
         """Put the arm at ``arm_q`` (7,) rad, the hand at ``hand_width`` m and the objects'
         joints at their initial values; zero all velocities."""
         m, d = self.model, self.data
@@ -276,7 +276,8 @@ class MujocoWorld:
         return self.compressions()[sticker_name]
 
 
-def build_world(objects=ALL_OBJECTS, seed: int = 0, arm_q=HOME_Q, hand_width: float = 0.08) -> MujocoWorld:
+def build_world(objects: Iterable[str] = ALL_OBJECTS, seed: int = 0, arm_q: Sequence[float] = HOME_Q,
+                hand_width: float = 0.08) -> MujocoWorld:
     """Build the in-process MuJoCo world.
 
     Args:
