@@ -97,7 +97,7 @@ def run_population(scene: Scene, method: MethodSpec, rig_seeds: list[int] | None
     seed = scene.seed if seed is None else seed
     mode = mode or scene.start.mode
     own = rig_seeds is None
-    rig_seeds = [scene.seed] if own else list(rig_seeds)
+    rig_seeds = [scene.seed] if rig_seeds is None else list(rig_seeds)
     offsets = start_offsets(scene, trials, seed, mode)
     units = [_Unit(scene, method, r, off, seed * 100_003 + i, sticker)
              for r in rig_seeds for i, off in enumerate(offsets)]
