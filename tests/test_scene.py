@@ -6,6 +6,7 @@ import pytest
 from magsticker.cli import main
 from magsticker.errors import ConfigError, SceneError
 from magsticker.spec.scene import load_scene, parse_scene, shipped_scenes
+from magsticker.spec.sticker import StickerSpec
 from magsticker.units import MM, UT
 
 
@@ -40,6 +41,12 @@ def test_frames_are_right_handed_and_follow_design():
     np.testing.assert_allclose(F[:, 0], [0, 1, 0], atol=1e-12)
 
 
+def test_a_radial_ring_without_its_axis_is_refused():
+    ring = StickerSpec(shape="ring", magnetization="radial")
+    with pytest.raises(ConfigError, match="radially magnetized ring needs axis"):
+        ring.frame  # noqa: B018 - the property raises
+
+
 @pytest.mark.parametrize("data, key, words", [
     ({"sticker": [{"shape": "triangle"}]}, "sticker[0].shape", "must be one of"),
     ({"sticker": [{"radius_mm": -1.0}]}, "sticker[0].radius_mm", "must be > 0"),
@@ -54,6 +61,7 @@ def test_frames_are_right_handed_and_follow_design():
     ({"start": {"mode": "sometimes"}}, "start.mode", "must be one of"),
     ({"seed": 1.5}, "seed", "must be an integer"),
     ({"ambient": {"field_uT": [1, 2]}}, "ambient.field_uT", "list of 3 numbers"),
+    ({"sticker": [{"center_mm": None}]}, "sticker[0].center_mm", "list of 3 numbers"),
     ({"flavour": 1}, "scene", "unknown key(s): flavour"),
 ])
 def test_bad_scenes_say_file_key_and_what_is_allowed(data, key, words):

@@ -17,6 +17,8 @@ ends; an asynchronous one returns at once and time advances in :meth:`wait` or
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import cast
 
 import mujoco
 import numpy as np
@@ -60,7 +62,10 @@ def rotate_by(rotvec: np.ndarray, r: np.ndarray) -> np.ndarray:
     return m.reshape(3, 3) @ r
 
 
-def trapezoid(length: float, v_max: float, a_max: float):
+Profile = Callable[[float], tuple[float, float]]  #: t s -> (distance m, speed m/s)
+
+
+def trapezoid(length: float, v_max: float, a_max: float) -> tuple[float, Profile]:
     """Duration (s) and profile s(t) -> (s m, ds/dt m/s) of a rest-to-rest trapezoid."""
     if length <= 0:
         return 0.0, lambda t: (0.0, 0.0)
@@ -71,7 +76,7 @@ def trapezoid(length: float, v_max: float, a_max: float):
     t_flat = (length - a_max * t_acc**2) / v_max
     total = 2 * t_acc + t_flat
 
-    def profile(t: float):
+    def profile(t: float) -> tuple[float, float]:
         t = min(max(t, 0.0), total)
         if t < t_acc:
             return 0.5 * a_max * t * t, a_max * t
@@ -89,7 +94,7 @@ class _Plan:
     def __init__(self, t0: float, q: np.ndarray, qd: np.ndarray, target: Pose):
         self.t0, self.q, self.qd, self.target = t0, q, qd, target
         self.t_end = t0 + PLAN_DT * (len(q) - 1)
-        self._cmd = None
+        self._cmd: tuple[np.ndarray, np.ndarray] | None = None  # (gain, command table) made for it
 
     def command_at(self, t: float, gain: np.ndarray) -> np.ndarray:
         """``q + gain * qd`` at ``t`` (the servo's position command with velocity feed-forward),
@@ -100,7 +105,8 @@ class _Plan:
             c = self.q + gain * self.qd
             c[-1] = self.q[-1]  # past the end: hold, no feed-forward
             self._cmd = (gain, c)
-        c = self._cmd[1]
+        else:
+            c = self._cmd[1]
         x = (t - self.t0) / PLAN_DT
         if x >= len(c) - 1:
             return c[-1]
@@ -126,7 +132,7 @@ class MujocoArm(Arm):
             None: the default ``MotionLimits()`` if that module exists, else none.
     """
 
-    def __init__(self, world: MujocoWorld, limits=None):
+    def __init__(self, world: MujocoWorld, limits: MotionLimits | None = None):
         self.world = world
         self.limits = _default_limits() if limits is None else limits
         m = world.model
@@ -185,7 +191,7 @@ class MujocoArm(Arm):
 
     def wait(self, timeout: float | None = None) -> bool:
         """Step the physics until the motion ends, or ``timeout`` s of simulated time pass."""
-        if not self._moving:
+        if not self._moving or self._plan is None:
             return True
         limit = (self._plan.t_end - self.world.time + 5.0) if timeout is None else timeout
         return self.world.run_until(lambda: not self._moving, limit)
@@ -298,7 +304,7 @@ class MujocoArm(Arm):
                 return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(other))
         return None
 
-    def _fk_jac(self, q: np.ndarray):
+    def _fk_jac(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pad position (3,), rotation (3, 3) and (6, 7) Jacobian at ``q`` (one kinematics pass)."""
         s, w = self._scratch, self.world
         s.qpos[w.arm_qpos] = q
@@ -346,7 +352,8 @@ class MujocoArm(Arm):
         total, profile = trapezoid(1.0, v_s, a_s)
         return self._sample(start, target, lambda t: profile(t)[0], total, q0)
 
-    def _sample(self, start: Pose, target: Pose, fraction, total: float, q0: np.ndarray) -> _Plan:
+    def _sample(self, start: Pose, target: Pose, fraction: Callable[[float], float], total: float,
+                q0: np.ndarray) -> _Plan:
         """Joint waypoints every ``PLAN_DT`` for the pose ``fraction(t)`` of the way (0..1)."""
         rotvec = rotvec_between(start.rotation, target.rotation)
         n = max(int(math.ceil(total / PLAN_DT)), 1) + 1
@@ -364,7 +371,7 @@ class MujocoArm(Arm):
             except RobotError as e:
                 raise RobotError(f"the line to {target!r} leaves the arm's reach: {e}") from None
             q[k] = qk
-        qd = np.gradient(q, PLAN_DT, axis=0) if n > 2 else np.zeros_like(q)
+        qd = cast(np.ndarray, np.gradient(q, PLAN_DT, axis=0)) if n > 2 else np.zeros_like(q)  # one axis: one array
         qd[-1] = 0.0
         return _Plan(self.world.time, q, qd, target)
 
@@ -375,7 +382,7 @@ PLACE_SEEDS = ((0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785), (0.0, 0.3, 0.0, -2.0, 1.5
                (0.8, 0.3, 0.0, -2.0, -1.57, 1.57, 0.0), (-0.8, 0.3, 0.0, -2.0, 1.57, 1.57, 0.0))
 
 
-def _default_limits():
+def _default_limits() -> MotionLimits:
     return MotionLimits()
 
 
@@ -391,7 +398,7 @@ class MujocoGripper(Gripper):
     max_force = 70.0  #: N, the hand's continuous force
     settle_speed = 1e-4  #: m/s: below this the fingers have stopped
 
-    def __init__(self, world: MujocoWorld, limits=None):
+    def __init__(self, world: MujocoWorld, limits: MotionLimits | None = None):
         self.world = world
         self.limits = _default_limits() if limits is None else limits
         self._act = np.array([len(ARM_JOINTS), len(ARM_JOINTS) + 1])
