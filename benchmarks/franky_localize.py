@@ -111,6 +111,11 @@ def run_trial(srv, arm, mag, scene: Scene, method, offset) -> dict:
         d = spec.frame.T @ (loc.center - truth)
         detail["error_mm"] = {a: abs(float(d[i])) * 1e3 for i, a in enumerate("uvn") if a in loc.axes}
         detail["error_mm"]["overall"] = float(np.sqrt(sum(detail["error_mm"][a] ** 2 for a in loc.axes)))
+        # where the pad came to rest, in the face plane, once franky-sim's controller caught up
+        # (a method that ends over its estimate, as the paper's do, ends over the sticker)
+        time.sleep(0.5)
+        ds = spec.frame.T @ (arm.pose().position - truth)
+        detail["final_pad_lateral_mm"] = float(np.hypot(ds[0], ds[1]) * 1e3)
     return detail
 
 
@@ -139,6 +144,7 @@ def run(scene_name: str = "paper-disc", method_name: str = "gauss-2d", trials: i
         "scene": scene.name, "method": method_name, "engine": engine, "trials": trials, "seed": seed,
         "ok": len(ok),
         "error_mm": _stats([d["error_mm"]["overall"] for d in ok]),
+        "final_pad_lateral_mm": _stats([d["final_pad_lateral_mm"] for d in ok]),
         "duration_s": _stats([d["duration_s"] for d in details]),
         "pairing": {k: _stats(v) for k, v in pair.items()},
         "sensor_stats": stats,

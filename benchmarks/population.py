@@ -65,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
              "", f"Command: `python -m benchmarks.population --scenes {' '.join(args.scenes)} --method {args.method} "
              f"--rigs {args.rigs} --rig-seed {args.rig_seed} --trials {args.trials} --seed {args.seed}`; "
              f"{platform.machine()}, {args.jobs} workers, {time.strftime('%Y-%m-%d')}.", "",
-             "| scene | axis | median rig mm | p90 rig mm | worst rig mm | 95 % coverage |", "|---|---|---|---|---|---|"]
+             "| scene | axis | median rig mm | p90 rig mm | worst rig mm | 95 % coverage |",
+             "|---|---|---|---|---|---|"]
     summary = []
     for name in args.scenes:
         t0 = time.time()

@@ -20,8 +20,16 @@ import numpy as np
 
 from magsticker.errors import SensorError
 from magsticker.sensors.mlx90393 import MLX90393Settings
-from magsticker.sensors.protocol import (SYNC, FrameDecoder, Reading, decode_frame, encode_frame, frame_length,
-    frame_to_sample, frames_to_samples)
+from magsticker.sensors.protocol import (
+    SYNC,
+    FrameDecoder,
+    Reading,
+    decode_frame,
+    encode_frame,
+    frame_length,
+    frame_to_sample,
+    frames_to_samples,
+)
 
 PAPER = MLX90393Settings()
 

@@ -9,8 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from magsticker.errors import CalibrationError, SensorError
-from magsticker.sensors.ambient_cal import (AmbientCalibration, CalibratedMagnetometer, fit_ambient,
-    fit_from_samples)
+from magsticker.sensors.ambient_cal import AmbientCalibration, CalibratedMagnetometer, fit_ambient, fit_from_samples
 from magsticker.sensors.base import Sample
 
 UT = 1e-6

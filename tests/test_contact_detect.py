@@ -289,7 +289,8 @@ def test_long_plan_cubic_detector_quiet_on_noise_alone_and_refuses_saturation_an
 
 def test_long_plan_sees_the_glass_bottle_loading_to_its_sliding_force_the_default_barely():
     """Noise-free statistic 0.3 mm past first contact, sensing finger pushing (slope 12.3 -> 5.9
-    uT/mm): the noncentrality against the per-approach threshold (docs/notes/2026-12-16-grasp-fitted-kink-and-long-plan.md)."""
+    uT/mm): the noncentrality against the per-approach threshold
+    (docs/notes/2026-12-16-grasp-fitted-kink-and-long-plan.md)."""
     from benchmarks.detection import FALSE_ALARM
     from magsticker.contact.kink import LONG_PLAN
 

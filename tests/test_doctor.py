@@ -54,5 +54,6 @@ def test_doctor_command_against_sim_serve_passes_its_sensor_checks(capsys):
     with start_serve(scene) as srv:
         code = main(["doctor", "--port", srv.port, "--duration", "1"])
     out = capsys.readouterr().out
+    print(out)
     assert "ok   rate" in out and "ok   drops" in out and "ok   noise" in out
     assert code == (0 if "FAIL" not in out else 1)

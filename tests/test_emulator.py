@@ -12,10 +12,27 @@ import pytest
 
 from magsticker.clock import SimClock
 from magsticker.errors import ConfigError
-from magsticker.sensors.mlx90393 import (MLX90393Settings, conversion_time_ms, counts_to_temperature,
-    raw_word_to_counts)
-from magsticker.sim.live.emulator import (CMD_EX, CMD_HR, CMD_HS, CMD_RM, CMD_RR, CMD_RT, CMD_SB, CMD_SM, CMD_WR,
-    D_NO_DATA, ST_BURST, ST_ERROR, ST_RS, ST_SM, EmulatedI2CBus, MLX90393Emulator, decode_conf, encode_conf3)
+from magsticker.sensors.mlx90393 import MLX90393Settings, conversion_time_ms, counts_to_temperature, raw_word_to_counts
+from magsticker.sim.live.emulator import (
+    CMD_EX,
+    CMD_HR,
+    CMD_HS,
+    CMD_RM,
+    CMD_RR,
+    CMD_RT,
+    CMD_SB,
+    CMD_SM,
+    CMD_WR,
+    D_NO_DATA,
+    ST_BURST,
+    ST_ERROR,
+    ST_RS,
+    ST_SM,
+    EmulatedI2CBus,
+    MLX90393Emulator,
+    decode_conf,
+    encode_conf3,
+)
 
 ALL = 0xF  # zyxt: T, X, Y, Z
 XYZ = 0xE

@@ -12,8 +12,13 @@ import pytest
 from circuitpython_standins.harness import FIRMWARE, circuitpython, run_firmware, sim_time
 
 from magsticker.clock import SimClock
-from magsticker.sensors.mlx90393 import (MLX90393Settings, conversion_time_ms, counts_to_temperature,
-    counts_to_tesla, raw_word_to_counts)
+from magsticker.sensors.mlx90393 import (
+    MLX90393Settings,
+    conversion_time_ms,
+    counts_to_temperature,
+    counts_to_tesla,
+    raw_word_to_counts,
+)
 from magsticker.sim.live.emulator import EmulatedI2CBus, MLX90393Emulator, decode_conf
 
 MAIN_PINS = ("D2", "D0")  # Trinket M0: SCL, SDA
@@ -161,7 +166,7 @@ def test_reference_chip_and_custom_settings_from_config(tmp_path, where):
         assert chip.settings() == settings_of(frames[0])
     check_against_truth(frames, tip, 0)  # fingertip first
     check_against_truth(frames, ref, 1)
-    assert "reference 0x%02X" % ref.address in run.printed
+    assert f"reference 0x{ref.address:02X}" in run.printed
 
 
 @pytest.mark.parametrize("stall", [0.004, 0.035])

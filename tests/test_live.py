@@ -22,10 +22,10 @@ from magsticker.sensors.mlx90393 import MLX90393Settings
 from magsticker.sensors.replay import ReplayMagnetometer
 from magsticker.sensors.serial import SerialMagnetometer
 from magsticker.sim.fast_world import FastWorld
-from magsticker.sim.live.world import FixedPose, LiveWorld, ScriptedPath
-from magsticker.sim.live.firmware_device import make_device
-from magsticker.sim.starts import start_pose
 from magsticker.sim.live.emulator import decode_conf
+from magsticker.sim.live.firmware_device import make_device
+from magsticker.sim.live.world import FixedPose, LiveWorld, ScriptedPath
+from magsticker.sim.starts import start_pose
 from magsticker.spec.scene import load_scene
 from magsticker.units import MM, UT
 

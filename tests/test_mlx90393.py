@@ -5,8 +5,15 @@ import numpy as np
 import pytest
 
 from magsticker.errors import ConfigError
-from magsticker.sensors.mlx90393 import (MLX90393Settings, conversion_time_ms, counts_to_raw_word,
-    counts_to_temperature, quantize, raw_word_to_counts, temperature_to_counts)
+from magsticker.sensors.mlx90393 import (
+    MLX90393Settings,
+    conversion_time_ms,
+    counts_to_raw_word,
+    counts_to_temperature,
+    quantize,
+    raw_word_to_counts,
+    temperature_to_counts,
+)
 from magsticker.units import UT
 
 DATASHEET_TCONV = {0: [1.27, 1.84, 3.00, 5.30], 2: [1.84, 3.00, 5.30, 9.91],

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 panda_py = pytest.importorskip("panda_py")
-import panda_py.constants  # noqa: E402
+pytest.importorskip("panda_py.constants")
 
 from magsticker.errors import RobotError, UnsafeMotionError  # noqa: E402
 from magsticker.robots.base import LinearMotion  # noqa: E402

@@ -5,8 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from magsticker.physics import (Disc, bz_on_axis, dipole_moment_disc, distance_from_bz, gaussian,
-    gaussian_jacobian, kernels, remanence_from_surface)
+from magsticker.physics import (
+    Disc,
+    bz_on_axis,
+    dipole_moment_disc,
+    distance_from_bz,
+    gaussian,
+    gaussian_jacobian,
+    kernels,
+    remanence_from_surface,
+)
 from magsticker.units import MU0
 
 STICKERS = [(0.010, 0.001), (0.010, 0.002), (0.010, 0.004), (0.0075, 0.002)]  # (R, T) m

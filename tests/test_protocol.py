@@ -10,8 +10,19 @@ from benchmarks import serial as serial_bench
 from magsticker.errors import ConfigError
 from magsticker.sensors import protocol
 from magsticker.sensors.mlx90393 import MLX90393Settings
-from magsticker.sensors.protocol import (STATUS_ERROR, FrameDecoder, FrameError, Reading, TextLineDecoder,
-    decode_frame, decode_settings, encode_frame, encode_settings, frame_to_sample, sample_readings)
+from magsticker.sensors.protocol import (
+    STATUS_ERROR,
+    FrameDecoder,
+    FrameError,
+    Reading,
+    TextLineDecoder,
+    decode_frame,
+    decode_settings,
+    encode_frame,
+    encode_settings,
+    frame_to_sample,
+    sample_readings,
+)
 
 PAPER = MLX90393Settings()  # GAIN_SEL 7, RES 0, OSR 0, DIG_FILT 4, HALLCONF 0xC
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from magsticker.sim.live.world import FixedPose, LiveWorld
 from magsticker.sim.live.firmware_device import make_device
+from magsticker.sim.live.world import FixedPose, LiveWorld
 from magsticker.sim.starts import start_pose
 from magsticker.spec.scene import load_scene
 

@@ -102,5 +102,5 @@ def test_gauss_2d_localizes_through_franky_and_the_pty(served, scene):
     d = run_trial(srv, arm, mag, scene, Gauss2D(), np.array([8 * MM, -6 * MM, 10 * MM]))
     assert d["status"] == "ok", d["reason"]
     assert d["error_mm"]["overall"] < 2.0  # the success criterion of docs/json.md
-    assert d["settled_error_mm"] < 1.0
+    assert d["final_pad_lateral_mm"] < 1.0  # gauss-2d ends over its estimate
     srv.check()

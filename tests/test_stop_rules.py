@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from magsticker.contact.rules import (AllOf, AnyOf, ChangeFrom, Channel, FallBelowMax, Gradient, RiseAboveMin,
-    Settled)
+from magsticker.contact.rules import AllOf, AnyOf, ChangeFrom, Channel, FallBelowMax, Gradient, RiseAboveMin, Settled
 from magsticker.errors import ConfigError, SaturationError
 from magsticker.units import UT
 

@@ -14,8 +14,15 @@ import numpy as np
 
 from circuitpython_standins.harness import real_time, run_firmware
 from magsticker.clock import MonotonicClock, SimClock
-from magsticker.sim.live.emulator import (CMD_EX, CMD_RM, CMD_SM, ST_ERROR, EmulatedI2CBus, MLX90393Emulator,
-    encode_conf3)
+from magsticker.sim.live.emulator import (
+    CMD_EX,
+    CMD_RM,
+    CMD_SM,
+    ST_ERROR,
+    EmulatedI2CBus,
+    MLX90393Emulator,
+    encode_conf3,
+)
 
 FIELD = np.array([50e-6, -30e-6, 400e-6])
 

@@ -39,7 +39,7 @@ def quiet_sensor(mag: Magnetometer, settings: str | MLX90393Settings | None = "q
     try:
         yield q
     finally:
-        if q.switched:
+        if q.switched and q.restore is not None:
             mag.configure(q.restore)
 
 
@@ -62,7 +62,7 @@ def _switch(mag: Magnetometer, settings: str | MLX90393Settings | None) -> Quiet
             mag.configure(want)
         except SensorError as e:
             return Quiet(f"as streamed ({now.describe()}): the magnetometer could not switch ({e})", False)
-    else:
+    elif isinstance(settings, MLX90393Settings):
         mag.configure(settings)
     used = cast(MLX90393Settings, mag.settings)  # just configured: known
     return Quiet(used.describe(), True, now)

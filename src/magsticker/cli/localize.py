@@ -44,7 +44,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     if args.rig_seed is not None and args.rigs is None:
         raise ConfigError("--rig-seed needs --rigs N")
     scene = load_scene(args.scene)
-    kw = {}
+    kw: dict[str, object] = {}
     if args.fingertip:
         from ..calibrate.fingertip import FingertipCalibration
 

@@ -52,8 +52,9 @@ def cmd_register(args: argparse.Namespace) -> int:
     print(f"residual {reg.residual_rms * 1e6:.2f} uT RMS of {reg.signal_rms * 1e6:.1f} uT signal; "
           f"{reg.motion_time:.1f} s of arm motion")
     if reg.seen_remanence is not None:
-        print(f"strength an ordinary localization sees: {reg.seen_remanence * 1e6:.0f} +- "
-              f"{reg.seen_remanence_sd * 1e6:.0f} uT (identification's prior)")
+        sd = "?" if reg.seen_remanence_sd is None else f"{reg.seen_remanence_sd * 1e6:.0f}"
+        print(f"strength an ordinary localization sees: {reg.seen_remanence * 1e6:.0f} +- {sd} uT "
+              "(identification's prior)")
     print("face: " + (f"touched, its height held within {reg.face_sd / MM:.3f} mm (sd)" if reg.face_sd is not None
                       else "not touched (the field's guess of it)"))
     truth = world.stickers[spec.name]

@@ -19,8 +19,14 @@ import numpy as np
 
 from ..errors import CalibrationError, ConfigError
 from ..units import MM, MM_PER_MIN
-from .force import (ForceCalibration, ForceEstimator, FusedForceEstimator, MotionCurves, _fit_branch,
-    fit_force_calibration)
+from .force import (
+    ForceCalibration,
+    ForceEstimator,
+    FusedForceEstimator,
+    MotionCurves,
+    _fit_branch,
+    fit_force_calibration,
+)
 
 #: load, N, that marks first contact on the stand
 CONTACT_FORCE = 0.05

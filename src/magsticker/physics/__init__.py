@@ -6,8 +6,14 @@ hysteresis and deformed geometry; ``compression`` a disc pressed under the pad; 
 a sticker rolled round a tube. Nothing here knows a simulated rig's truth.
 """
 
-from .equations import (bz_on_axis, dipole_moment_disc, distance_from_bz, gaussian, gaussian_jacobian,
-    remanence_from_surface)
+from .equations import (
+    bz_on_axis,
+    dipole_moment_disc,
+    distance_from_bz,
+    gaussian,
+    gaussian_jacobian,
+    remanence_from_surface,
+)
 from .magnets import Dipole, Disc, MagnetGroup, Rect, Ring
 
 __all__ = [

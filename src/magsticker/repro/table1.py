@@ -78,9 +78,10 @@ def _markdown(results: dict, scene: str, trials: int, elapsed: float, model_tria
              + (f" --model-trials {model_trials}" if model_trials else "") + "` on "
              f"{datetime.now(UTC):%Y-%m-%d} ({platform.machine()}, Python {platform.python_version()}), "
              f"{elapsed:.0f} s. Paper axes X, Y (approach), Z are our u, n, v.", "",
-             "| method | start | paper X | ours u | paper Y | ours n | paper Z | ours v | paper overall | ours overall | ratio | ours, mean of axes | ratio | success | motion (s) |",
+             "| method | start | paper X | ours u | paper Y | ours n | paper Z | ours v | paper overall "
+             "| ours overall | ratio | ours, mean of axes | ratio | success | motion (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    verdict = {"met": [], "not met": []}
+    verdict: dict[str, list[str]] = {"met": [], "not met": []}
     for key, r in results.items():
         m, mode = key.split()
         p = PAPER.get((AS_PAPER_ROW.get(m, m), mode))
@@ -115,7 +116,8 @@ def _markdown(results: dict, scene: str, trials: int, elapsed: float, model_tria
                   "(an arm sent to that estimate would land off by it too). The analysis:",
                   "docs/notes/2026-12-16-table1-realism.md."]
     lines += ["", "Realism against the paper's own definition (mean of axes, ratio within 0.5 to 2): met for "
-              + (", ".join(verdict["met"]) or "none") + "; not met for " + (", ".join(verdict["not met"]) or "none") + "."]
+              + (", ".join(verdict["met"]) or "none") + "; not met for "
+              + (", ".join(verdict["not met"]) or "none") + "."]
     return "\n".join(lines) + "\n"
 
 

@@ -177,4 +177,5 @@ def run_doctor(mag: Magnetometer, arm: Arm | None = None, limits: MotionLimits |
                                 f"{latency * 1e3:+.1f} ms (passes differ by {mismatch * 1e6:.2f} uT RMS)",
                                 "within +-50 ms", "the samples reach the host late: check for a USB hub, a "
                                 "loaded host, or a firmware older than 1.0 (no device clock in its frames)"))
-    return DoctorReport(tuple(checks), rate, tuple(float(v) for v in noise), latency)
+    sd = (float(noise[0]), float(noise[1]), float(noise[2]))
+    return DoctorReport(tuple(checks), rate, sd, latency)

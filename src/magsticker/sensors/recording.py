@@ -81,7 +81,8 @@ def sample_to_json(s: Sample, wall_offset: float = 0.0) -> dict:
     host's wall clock (``s.t + wall_offset``), ``t`` the sample's own clock, s."""
     return {
         "timestamp": _stamp(s.t + wall_offset), "t": s.t,
-        "field_T": [float(v) for v in s.field], "temperature_C": None if math.isnan(s.temperature) else float(s.temperature),
+        "field_T": [float(v) for v in s.field],
+        "temperature_C": None if math.isnan(s.temperature) else float(s.temperature),
         "saturated": bool(s.saturated), "seq": int(s.seq),
         "device_time_s": None if math.isnan(s.device_time) else float(s.device_time),
         "reference_T": None if s.reference is None else [float(v) for v in s.reference],
@@ -105,7 +106,7 @@ class Recorder:
     def __init__(self, path, metadata: dict | None = None, wall_offset: float | None = None):
         writer_cls = _mcap_writer()
         self.path = Path(path)
-        self._file = open(self.path, "wb")
+        self._file = open(self.path, "wb")  # noqa: SIM115 - held open until close()
         self._w = writer_cls(self._file)
         self._w.start(profile="", library=f"magsticker {__version__}")
         meta = {"version": __version__, "units": "SI: s, T, m; temperature degC",

@@ -16,6 +16,7 @@ measured with the new ones. ``settings`` also follows the settings the frames ca
 from __future__ import annotations
 
 import collections
+import contextlib
 import functools
 import threading
 import time
@@ -157,10 +158,8 @@ class SerialMagnetometer(Magnetometer):
     def _close_port(self) -> None:
         port, self._port = self._port, None
         if port is not None:
-            try:
+            with contextlib.suppress(serial.SerialException, OSError):
                 port.close()
-            except (serial.SerialException, OSError):
-                pass
 
     # ------------------------------------------------------------ reader thread
     def _run(self) -> None:

@@ -29,10 +29,10 @@ from ..robots.pose import Pose, facing_rotation
 from ..robots.safety import MotionLimits
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION
 from ..spec.scene import Scene
-from .starts import start_offsets, start_pose
 from .ambient import AmbientTruth, make_ambient_truth
 from .kinematic_arm import KinematicArm
 from .magnetometer import SimulatedMagnetometer
+from .starts import start_offsets, start_pose
 from .truth import StickerTruth, make_sticker_truth
 
 if TYPE_CHECKING:
@@ -268,7 +268,8 @@ def scene_limits(scene: Scene) -> MotionLimits:
     return MotionLimits(table_height=table, max_step=0.12)
 
 
-def scene_world(scene: Scene, trial_seed: int | None = None, start: Pose | None = None) -> tuple[FastWorld, Arm, SimulatedMagnetometer]:
+def scene_world(scene: Scene, trial_seed: int | None = None,
+                start: Pose | None = None) -> tuple[FastWorld, Arm, SimulatedMagnetometer]:
     """Convenience: ``world, arm, mag = scene_world(scene)``."""
     w = FastWorld(scene, trial_seed, start)
     return w, w.arm, w.magnetometer

@@ -28,7 +28,8 @@ The ring sticker's sleeve sits on the pipette's soft bulb. Its compression joint
 field model adds from the joint's force, displaces nothing inside); we take the volume
 the bulb displaces as linear in it, ``V = V_full * delta / delta_max``, with
 ``V_full = bulb_volume(delta_max)``: the bulb's diameter times the squeezed height times
-the squeeze, 0.24 mL per mm, 0.31 mL at the MuJoCo sleeve's 1.3 mm travel. Closing fully with the tip in the liquid expels air;
+the squeeze, 0.24 mL per mm, 0.31 mL at the MuJoCo sleeve's 1.3 mm travel. Closing fully with the tip in
+the liquid expels air;
 opening back to minimum contact draws in what the bulb re-expands by. Dispensing:
 squeezing further from where it was filled pushes liquid out of the tip, where it
 hangs as a pendant drop; a drop detaches when it reaches Tate's volume

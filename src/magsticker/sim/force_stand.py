@@ -103,7 +103,8 @@ class ForceStand:
         world = FastWorld(scene)  # the same fingertip and ambient as the fast world
         self.sensor_truth, self.ambient = world.sensor_truth, world.ambient
         # the same draws as FastWorld's sticker (its rng stream), on this thickness
-        truth = make_sticker_truth(spec, scene.imperfection(spec.name), np.random.default_rng([scene.seed, 0x571C, index]))
+        rng = np.random.default_rng([scene.seed, 0x571C, index])
+        truth = make_sticker_truth(spec, scene.imperfection(spec.name), rng)
         self.sticker = pressed_disc(truth)
         self._origin = truth.face_center  # ambient field sampled around the sticker's place
         self.settings = settings or scene.sensor.settings

@@ -333,7 +333,8 @@ def describe(scene: Scene) -> str:
                      f"Br {st.remanence / UT:g} uT, face centre {c} mm, normal {n}; truth: settling "
                      f"{im.settling:g}, spread {im.remanence_spread:g}, {im.clumps} clumps")
     lines.append(f"  sensor: {s.chip} {s.settings.describe()}, depth {s.depth / MM:g} mm, LSB "
-                 f"{np.round(s.settings.lsb / UT, 3).tolist()} uT, range +-{np.round(s.settings.field_range / UT, 0).tolist()} uT, "
+                 f"{np.round(s.settings.lsb / UT, 3).tolist()} uT, "
+                 f"range +-{np.round(s.settings.field_range / UT, 0).tolist()} uT, "
                  f"noise {np.round(s.settings.noise_sd / UT, 2).tolist()} uT RMS")
     si = s.imperfection
     lines.append(f"  sensor truth: mount {si.mount_offset / MM:g} mm sd, tilt {si.tilt / DEG:g} deg sd, gain "

@@ -244,7 +244,8 @@ def start_fits(scans: list[Scan], spec: StickerSpec, cands: list[Candidate], geo
         if g is not None and (old is None or g.cost < old.cost):
             fits[k] = g
     tau = max(1.0, min(f.norm_rms for f in ok) ** 2)
-    return StartFits([fits[c.key()] for c in cands], Rows(scans, geometry, loc.config.bin_size, sigma), tau, fit_latency)
+    rows = Rows(scans, geometry, loc.config.bin_size, sigma)
+    return StartFits([fits[c.key()] for c in cands], rows, tau, fit_latency)
 
 
 def theta0(f: ModelFit, cand: Candidate, F: np.ndarray, origin: np.ndarray) -> np.ndarray:

@@ -10,9 +10,30 @@ from typing import NamedTuple
 
 from ...errors import ConfigError
 from ..mlx90393 import MLX90393Settings
-from .frames import (_COMMAND, _CRC, _REPLY, _U32, APPLIED, BAD_COMMAND, BAD_CRC, BAD_FILTER, BAD_RATE,
-    BAD_SETTINGS, CMD_SET_SETTINGS, CMD_SYNC, CMD_VERSION, COMMAND_SIZE, CRC_SIZE, REPLY_SIZE, REPLY_STATUS,
-    REPLY_SYNC, FrameError, crc16, decode_settings, encode_settings)
+from .frames import (
+    _COMMAND,
+    _CRC,
+    _REPLY,
+    _U32,
+    APPLIED,
+    BAD_COMMAND,
+    BAD_CRC,
+    BAD_FILTER,
+    BAD_RATE,
+    BAD_SETTINGS,
+    CMD_SET_SETTINGS,
+    CMD_SYNC,
+    CMD_VERSION,
+    COMMAND_SIZE,
+    CRC_SIZE,
+    REPLY_SIZE,
+    REPLY_STATUS,
+    REPLY_SYNC,
+    FrameError,
+    crc16,
+    decode_settings,
+    encode_settings,
+)
 
 
 class Command(NamedTuple):

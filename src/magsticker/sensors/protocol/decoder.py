@@ -10,8 +10,22 @@ from functools import lru_cache
 
 from ...errors import ConfigError
 from .commands import Reply, _parse_reply
-from .frames import (_HALF_U32, _U32, _VERSION_BYTE, CRC_SIZE, HEADER_SIZE, MAX_SENSORS, READING_SIZE, REPLY_SIZE,
-    REPLY_SYNC, RESTART_JUMP, SYNC, Frame, _parse, decode_settings)
+from .frames import (
+    _HALF_U32,
+    _U32,
+    _VERSION_BYTE,
+    CRC_SIZE,
+    HEADER_SIZE,
+    MAX_SENSORS,
+    READING_SIZE,
+    REPLY_SIZE,
+    REPLY_SYNC,
+    RESTART_JUMP,
+    SYNC,
+    Frame,
+    _parse,
+    decode_settings,
+)
 
 
 @dataclass

@@ -14,6 +14,7 @@ on, announced by a reply just before it.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pty
 import select
@@ -246,10 +247,8 @@ def serve(device: VirtualSensorDevice, duration: float | None = None, out=None) 
     with device:
         print(f"port: {device.port}", file=out, flush=True)
         stop = threading.Event()
-        try:
+        with contextlib.suppress(KeyboardInterrupt):
             stop.wait(duration)
-        except KeyboardInterrupt:
-            pass
         if device.error is not None:
             raise SensorError(f"virtual sensor failed: {device.error}") from device.error
 

@@ -34,7 +34,8 @@ KEYWAY_CLEARANCE = 0.0005  #: m per side between the key blade and the keyway
 #: pointing at the door (its housing reaches 104 mm each side of the fingers' centre line along
 #: the closing axis, here vertical) clears the table and the key while it localizes the ring
 LOCK_CENTRE = np.array([0.45, 0.13, 0.25])
-LOCK_PANEL = (0.065, 0.025)  #: half width (x) and height (z) of the slotted panel round the keyhole, m (clears the pipette and ketchup)
+#: half width (x) and height (z) of the slotted panel round the keyhole, m (clears the pipette and ketchup)
+LOCK_PANEL = (0.065, 0.025)
 DOOR_THICKNESS = 0.02  #: m
 PLUG_HALF = 0.0065  #: m, half side of the door's square bore that holds the turning plug
 PLUG_BEHIND = 0.025  #: m, how far the plug (and its keyway) reaches behind the door
@@ -196,7 +197,8 @@ def add_toolbox(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
         **{**shell, "mass": "0.5"})
     sub(body, "geom", name="toolbox_top", type="box", size=(hx, hy, wall / 2), pos=(0, 0, top - wall / 2), **shell)
     for side, y in (("left", hy - wall / 2), ("right", -hy + wall / 2)):
-        sub(body, "geom", name=f"toolbox_{side}", type="box", size=(hx, wall / 2, top / 2), pos=(0, y, top / 2), **shell)
+        sub(body, "geom", name=f"toolbox_{side}", type="box", size=(hx, wall / 2, top / 2), pos=(0, y, top / 2),
+            **shell)
     sub(body, "geom", name="toolbox_back", type="box", size=(wall / 2, hy, top / 2), pos=(hx - wall / 2, 0, top / 2),
         **shell)
     specs = []
@@ -220,9 +222,11 @@ def _drawer(box, i, hx, inner_hy, z0, rng, shell, init) -> StickerSpec:
     frictionloss = DRAWER_FRICTION * mass * 9.81 + 0.3
     sub(drawer, "joint", name=f"toolbox_drawer{i}_slide", type="slide", axis="-1 0 0", range=(0.0, 0.10),
         frictionloss=frictionloss, damping="2", armature="0.05", ref="0")
-    sub(drawer, "geom", name=f"toolbox_drawer{i}_tray", type="box", size=(hx - 0.012, inner_hy - 0.002, opening / 2 - 0.003),
+    sub(drawer, "geom", name=f"toolbox_drawer{i}_tray", type="box",
+        size=(hx - 0.012, inner_hy - 0.002, opening / 2 - 0.003),
         pos=(-0.004, 0, 0), mass=mass, rgba="0.9 0.9 0.9 1")
-    sub(drawer, "geom", name=f"toolbox_drawer{i}_front", type="box", size=(0.003, inner_hy + 0.004, opening / 2 - 0.001),
+    sub(drawer, "geom", name=f"toolbox_drawer{i}_front", type="box",
+        size=(0.003, inner_hy + 0.004, opening / 2 - 0.001),
         pos=(-hx - 0.003, 0, 0), mass="0.02", rgba="0.95 0.6 0.1 1", friction="0.8 0.005 0.0001")
     init[f"toolbox_drawer{i}_slide"] = open_by
     face = (-hx - 0.003, 0, z0 + opening + rail / 2)
