@@ -330,3 +330,28 @@ def test_impossible_model_settings_are_refused():
         with pytest.raises(ConfigError, match=next(iter(bad))):
             ModelConfig(**bad)
     assert ModelLocalizer(ModelConfig(remanence_prior_sd=None, scan_speed=0.005)).config.scan_speed == 0.005
+
+
+def test_the_reported_covariance_includes_the_chips_mounting_and_shrinks_with_a_calibration():
+    from dataclasses import replace as _replace
+
+    from magsticker.localize.model.uncertainty import mounting_covariance
+    from magsticker.localize.scan import Scan
+    from magsticker.sensors.geometry import MOUNT_OFFSET_SD, MOUNT_TILT_SD, FingertipGeometry
+
+    pads = np.c_[np.linspace(-0.01, 0.01, 5), np.zeros(5), np.full(5, 0.010)]  # 10 mm over the face
+    rot = np.diag([1.0, -1.0, -1.0])  # the pad facing down
+    scan = Scan(np.zeros(5), pads, rot, np.zeros((5, 3)), np.zeros(5, bool))
+    geo = FingertipGeometry()
+    cov = mounting_covariance(geo, [scan], np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    h = 0.010 + geo.depth
+    np.testing.assert_allclose(np.diag(cov), [MOUNT_OFFSET_SD**2 + (h * MOUNT_TILT_SD) ** 2] * 2 + [MOUNT_OFFSET_SD**2])
+    calibrated = _replace(geo, offset_sd=np.full(3, 0.01e-3), tilt_sd=np.full(3, np.radians(0.1)))
+    assert np.all(np.diag(mounting_covariance(calibrated, [scan], np.zeros(3), np.array([0.0, 0.0, 1.0])))
+                  < np.diag(cov) / 50)
+
+
+def test_model_reports_an_sd_that_covers_the_mounting_it_cannot_see():
+    r = run_trials(load_scene("paper-disc"), make("model"), trials=4)
+    sds = np.array([d["sd_mm"] for d in r["trials_detail"]])
+    assert np.all(sds[:, :2] > 0.2) and np.all(sds[:, 2] > 0.25)  # mounting 0.2 mm + tilt, n floor 0.18 mm

@@ -138,8 +138,9 @@ def test_a_device_unplugged_mid_recording_is_reported_as_a_gap_and_the_file_keep
     import threading
 
     path = tmp_path / "unplugged.mcap"
-    with VirtualSensorDevice(constant_source(np.array([1e-6, 2e-6, 3e-6])), rate_hz=100) as dev, \
-            SerialMagnetometer(dev.port, reconnect_interval=0.05) as mag:
+    link = str(tmp_path / "port")  # a stable name: the freed pty may soon be another's
+    with VirtualSensorDevice(constant_source(np.array([1e-6, 2e-6, 3e-6])), rate_hz=100, link=link) as dev, \
+            SerialMagnetometer(link, reconnect_interval=0.05) as mag:
         timer = threading.Timer(0.6, dev.unplug)
         timer.start()
         summary = record(mag, path, duration=2.0, timeout=0.5)
@@ -157,8 +158,8 @@ def test_record_command_exits_non_zero_and_names_the_gap(tmp_path, capsys):
     from magsticker.cli import main
 
     out = tmp_path / "cli.mcap"
-    with VirtualSensorDevice(constant_source(np.array([1e-6, 2e-6, 3e-6])), rate_hz=100) as dev:
-        port = dev.port
+    port = str(tmp_path / "port")  # a stable name: the freed pty may soon be another's
+    with VirtualSensorDevice(constant_source(np.array([1e-6, 2e-6, 3e-6])), rate_hz=100, link=port) as dev:
         timer = threading.Timer(1.0, dev.unplug)
         timer.start()
         code = main(["record", "--port", port, "--out", str(out), "--duration", "2.5"])

@@ -61,7 +61,7 @@ class SensorStats:
     overflowed: int = 0  #: samples discarded because the caller did not read them in time
     garbage_bytes: int = 0
     reconnects: int = 0
-    stale_bytes: int = 0  #: bytes that waited in the port from before it was opened: discarded
+    stale: int = 0  #: samples that waited in the port from before it was opened: discarded
 
     def as_dict(self) -> dict[str, int]:
         """The counts by name."""

@@ -22,6 +22,11 @@ from ..robots.pose import Pose
 
 #: chip axes in pad coordinates: x_chip = x_pad, y_chip = -y_pad, z_chip = -z_pad
 CHIP_IN_PAD_ROTATION = np.diag([1.0, -1.0, -1.0])
+#: how far an uncalibrated chip may sit from its nominal place: sd per axis, m (printing and
+#: soldering tolerances of a 3D-printed fingertip: a few tenths of a millimetre)
+MOUNT_OFFSET_SD = 0.2e-3
+#: and its tilt: sd per axis, rad (a degree or two)
+MOUNT_TILT_SD = np.radians(1.0)
 
 
 @dataclass(frozen=True)
@@ -32,11 +37,16 @@ class FingertipGeometry:
         depth: chip centre below the pad surface, m (the paper: 2 mm).
         offset: (3,) correction of the chip position in pad coordinates, m.
         rotation: (3, 3) correction of the chip orientation (applied in the chip frame).
+        offset_sd: (3,) how uncertain ``offset`` is, m, pad axes (the nominal mounting
+            tolerance without a calibration; a calibration's own sd with one).
+        tilt_sd: (3,) how uncertain ``rotation`` is, rad, as a rotation vector.
     """
 
     depth: float = 0.002
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    offset_sd: np.ndarray = field(default_factory=lambda: np.full(3, MOUNT_OFFSET_SD))
+    tilt_sd: np.ndarray = field(default_factory=lambda: np.full(3, MOUNT_TILT_SD))
 
     def chip_in_pad(self) -> Pose:
         """The chip's pose in the pad frame (m), corrections included."""

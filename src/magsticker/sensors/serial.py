@@ -51,11 +51,11 @@ def _conversion_time(settings_raw: bytes) -> float:
 
 
 def _drain_backlog(port: serial.SerialBase, clock: Callable[[], float], quiet: float = 0.005,
-                   limit: float = 0.5) -> int:
-    """Read and discard what waited in a just-opened port (a device that streamed while no
-    host read it: those samples are not the field now); bytes discarded. It stops once the
-    port has been empty for ``quiet`` s, or after ``limit`` s."""
-    stale, end = 0, clock() + limit
+                   limit: float = 0.5) -> bytes:
+    """What waited in a just-opened port (a device that streamed while no host read it:
+    those samples are not the field now). It stops once the port has been empty for
+    ``quiet`` s, or after ``limit`` s."""
+    stale, end = bytearray(), clock() + limit
     while clock() < end:
         n = port.in_waiting
         if not n:
@@ -63,8 +63,8 @@ def _drain_backlog(port: serial.SerialBase, clock: Callable[[], float], quiet: f
             if not port.in_waiting:
                 break
             continue
-        stale += len(port.read(n))
-    return stale
+        stale += port.read(n)
+    return bytes(stale)
 
 
 class SerialMagnetometer(Magnetometer):
@@ -149,9 +149,7 @@ class SerialMagnetometer(Magnetometer):
 
     def _open(self) -> serial.SerialBase:
         port = serial.serial_for_url(self.url, baudrate=self.baudrate, timeout=0.05)
-        stale = _drain_backlog(port, self._clock)
-        with self._cond:
-            self._stats.stale_bytes += stale
+        self._discard(_drain_backlog(port, self._clock))
         self.connected_since = self._clock()
         return port
 
@@ -220,6 +218,17 @@ class SerialMagnetometer(Magnetometer):
             if recs and fmt == "auto":
                 self.format = "text"
             self._ingest_samples([self._text_sample(r, t) for r in recs])
+
+    def _discard(self, backlog: bytes) -> None:
+        """Decode what waited in the port and count it as stale, delivering none of it; a
+        frame cut at the end of the backlog completes with the next read."""
+        n = 0
+        if self.format in ("auto", "binary"):
+            n += sum(1 for item in self._binary.feed_all(backlog) if not isinstance(item, Reply))
+        if self.format in ("auto", "text"):
+            n += len(self._text.feed(backlog))
+        with self._cond:
+            self._stats.stale += n
 
     def _text_sample(self, rec: TextRecord, t: float) -> Sample:
         self._text_seq += 1

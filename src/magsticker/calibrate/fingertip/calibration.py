@@ -42,7 +42,8 @@ class FingertipCalibration:
 
     def geometry(self) -> FingertipGeometry:
         """The fingertip's geometry with this correction, for the estimators."""
-        return FingertipGeometry(self.depth, np.asarray(self.offset), np.asarray(self.rotation))
+        return FingertipGeometry(self.depth, np.asarray(self.offset), np.asarray(self.rotation),
+                                 offset_sd=np.asarray(self.offset_sd), tilt_sd=np.asarray(self.tilt_sd))
 
     @property
     def tilt(self) -> np.ndarray:

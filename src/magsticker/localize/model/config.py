@@ -44,7 +44,11 @@ class ModelConfig:
     The trust gate:
         max_residual: residual RMS always accepted, in noise sds.
         max_relative_residual: residual RMS accepted as a fraction of the signal RMS.
-        max_sd: m; largest accepted position sd along each axis.
+        max_sd: m; largest accepted position sd of the fit along each axis.
+    The reported uncertainty:
+        model_floor: (u, v, n) sd, m, added for the model's own error (the truth is no
+            uniform magnet): the reported covariance is the fit's, the chip mounting's
+            (`uncertainty`) and this.
     """
 
     scan_speed: float = 0.02
@@ -67,6 +71,7 @@ class ModelConfig:
     max_residual: float = 4.0
     max_relative_residual: float = 0.06
     max_sd: float = 1 * MM
+    model_floor: tuple[float, float, float] = (0.0, 0.0, 0.18 * MM)  #: tuned on rig seeds 0-39
 
     def __post_init__(self) -> None:
         positive = ("scan_speed", "pass_length", "search_spacing", "search_length", "clear_detect",

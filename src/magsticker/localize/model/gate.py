@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...sensors.geometry import FingertipGeometry
 from ...units import MM, UT
 from ..base import Localization
 from ..common import Stopwatch
 from ..scan import Scan
 from .config import ModelConfig
 from .fit import ModelFit
+from .uncertainty import reported_covariance
 
 
 def explains(fit: ModelFit | None, config: ModelConfig) -> bool:
@@ -24,10 +26,11 @@ def explains(fit: ModelFit | None, config: ModelConfig) -> bool:
 
 
 def judge(fit: ModelFit, config: ModelConfig, axes: tuple[str, ...], stopwatch: Stopwatch,
-          scans: list[Scan]) -> Localization:
+          scans: list[Scan], geometry: FingertipGeometry | None = None) -> Localization:
     """The localization of the final ``fit``: ``ok`` with its centre, normal, covariance
     and residual, or ``failed`` with the reasons; ``stopwatch``: the fits' times,
-    ``scans``: the passes it fitted."""
+    ``scans``: the passes it fitted. The covariance is the fit's plus what it cannot see:
+    the chip's mounting (``geometry``'s sds) and ``config.model_floor`` (`uncertainty`)."""
     times, cpu_times = stopwatch.times, stopwatch.cpu_times
     why = doubt(fit, config)
     if not fit.converged:
@@ -35,7 +38,10 @@ def judge(fit: ModelFit, config: ModelConfig, axes: tuple[str, ...], stopwatch: 
     if why:
         return Localization.refuse("failed", why, axes=axes, scans=scans, compute_s=times, compute_cpu_s=cpu_times,
                                    residual_rms=None if explains(fit, config) else fit.residual_rms)
-    return Localization("ok", fit.center, axes=axes, normal=fit.normal, covariance=fit.covariance,
+    normal = fit.normal if fit.normal is not None else fit.frame[:, 2]
+    cov = reported_covariance(fit.covariance, geometry or FingertipGeometry(), scans, fit.center, normal,
+                              fit.frame, np.asarray(config.model_floor))
+    return Localization("ok", fit.center, axes=axes, normal=fit.normal, covariance=cov,
                         residual_rms=fit.residual_rms, scans=scans, compute_s=times, compute_cpu_s=cpu_times,
                         extras={"remanence_uT": fit.remanence / UT, "latency_ms": fit.latency * 1e3,
                                 "latency_sd_ms": fit.latency_sd * 1e3, "ambient_uT": (fit.ambient / UT).tolist()})

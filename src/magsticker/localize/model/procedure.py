@@ -106,7 +106,7 @@ class ModelLocalizer(Localizer):
         fit = self._cross(run, fit, anchor)
         if fit is None:
             return run.refuse("failed", "joint fit: it failed numerically (singular or not finite)", self.axes)
-        return judge(fit, self.config, self.axes, run.stopwatch, run.scans)
+        return judge(fit, self.config, self.axes, run.stopwatch, run.scans, self.geometry)
 
     def fit(self, scans: list[Scan], sticker: StickerSpec, model: StickerFieldModel, frame: np.ndarray,
             sigma: np.ndarray, fit_latency: bool, init: ModelFit | None = None) -> ModelFit | None:
