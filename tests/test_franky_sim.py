@@ -14,7 +14,8 @@ pytest.importorskip("franky_sim")
 
 from magsticker.errors import RobotError, UnsafeMotionError
 from magsticker.robots.base import LinearMotion
-from magsticker.robots.franky_arm import FrankyArm, FrankyGripper, affine_to_pose, fingertip_tool
+from magsticker.robots.franky_arm import FrankyArm, FrankyGripper, affine_to_pose
+from magsticker.robots.streamed import fingertip_tool
 from magsticker.sim.live.franky_server import start_franky_sim
 
 MM = 1e-3

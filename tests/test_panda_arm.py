@@ -8,10 +8,10 @@ pytest.importorskip("panda_py.constants")
 
 from magsticker.errors import RobotError, UnsafeMotionError  # noqa: E402
 from magsticker.robots.base import LinearMotion  # noqa: E402
-from magsticker.robots.franky_arm import fingertip_tool  # noqa: E402
 from magsticker.robots.panda_arm import PandaArm, column_major_to_pose, plan_linear  # noqa: E402
 from magsticker.robots.pose import Pose, facing_rotation  # noqa: E402
 from magsticker.robots.safety import MotionLimits  # noqa: E402
+from magsticker.robots.streamed import fingertip_tool  # noqa: E402
 
 MM = 1e-3
 Q_START = np.array(panda_py.constants.JOINT_POSITION_START)

@@ -56,7 +56,7 @@ def test_ik_reaches_every_shipped_scenes_start_pose(name):
     # home pose: the damped least squares must be given the iterations to get there
     from franky_sim.mujoco_simulator import DEFAULT_INITIAL_JOINT_POS
 
-    from magsticker.robots.franky_arm import fingertip_tool
+    from magsticker.robots.streamed import fingertip_tool
 
     kin, tool = FR3Kinematics(), fingertip_tool()
     target = start_pose(load_scene(name)) @ tool.inverse()

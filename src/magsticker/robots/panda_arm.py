@@ -32,9 +32,9 @@ from numpy.typing import ArrayLike
 from .._extras import require
 from ..errors import RobotError
 from .base import LinearMotion
-from .franky_arm import PoseStreamer, StreamedPoseArm, fingertip_tool, robot_errors
 from .pose import Pose
 from .safety import MotionLimits
+from .streamed import PoseStreamer, StreamedPoseArm, fingertip_tool, robot_errors
 
 _REFERENCE_FACTOR = 0.01  #: speed factor of the reference plan; peak speed scales with it
 

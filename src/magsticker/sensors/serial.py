@@ -330,7 +330,7 @@ class SerialMagnetometer(Magnetometer):
             self._check()
             return self._latest
 
-    def configure(self, settings: MLX90393Settings, timeout: float = 1.0) -> None:
+    def configure(self, settings: MLX90393Settings, timeout: float = 1.0) -> None:  # one handshake, one deadline
         """Switch the chip to ``settings`` (and ``settings.rate_hz``) while it streams.
 
         Sends SET-SETTINGS (docs/protocol.md "Commands"; the device's temperature

@@ -27,15 +27,7 @@ from ..robots.base import Arm, Gripper, LinearMotion
 from ..robots.pose import Pose
 from ..sensors.base import Magnetometer
 from ..spec.sticker import StickerSpec
-from .grip import (
-    MinimumContact,
-    SignalTrace,
-    close_to_minimum_contact,
-    mean_of,
-    move_in_segments,
-    read_for,
-    read_n,
-)
+from .grip import MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for, read_n
 
 
 @dataclass(frozen=True)

@@ -23,15 +23,7 @@ from ..contact.rules import Channel
 from ..errors import ConfigError, EstimateError, MagstickerError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
-from .grip import (
-    MinimumContact,
-    SignalTrace,
-    close_to_minimum_contact,
-    mean_of,
-    move_in_segments,
-    read_for,
-    read_n,
-)
+from .grip import MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for, read_n
 
 
 @dataclass(frozen=True)

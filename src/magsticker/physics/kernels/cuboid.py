@@ -11,7 +11,7 @@ from .compile import _EDGE_RTOL, _jit
 
 
 @_jit
-def _cuboid_octant(x, y, z, a, b, c, px, py, pz):
+def _cuboid_octant(x, y, z, a, b, c, px, py, pz):  # 61 lines: one closed form, kept whole as published
     """B of a cuboid for an observer with x >= 0, y <= 0, z <= 0 (half sides a, b, c)."""
     xma, xpa = x - a, x + a
     ymb, ypb = y - b, y + b

@@ -153,7 +153,7 @@ def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = Non
         realtime: franky-sim's pacing (see :func:`start_franky_sim`).
         show_stickers: add the stickers to the MuJoCo scene as visual geoms.
     """
-    from ...robots.franky_arm import fingertip_tool
+    from ...robots.streamed import fingertip_tool
     from .franky_server import _import_franky_sim, start_franky_sim
 
     _import_franky_sim()

@@ -21,8 +21,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ...errors import ConfigError, SensorError
-from ...robots.franky_arm import PoseRing
 from ...robots.pose import Pose
+from ...robots.streamed import PoseRing
 from ...sensors.mlx90393 import MLX90393Settings
 from ...spec.scene import Scene
 from ..fast_world import FastWorld

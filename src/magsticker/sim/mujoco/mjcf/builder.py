@@ -152,6 +152,16 @@ def add_sticker(parent: ET.Element, object_name: str, name: str, shape: str, fac
         limited="true", stiffness=k, damping=k * STICKER_DAMPING_TIME, armature=STICKER_ARMATURE,
         frictionloss="0", solreflimit="0.004 1")
     gkw = dict(rgba=rgba, friction="1.0 0.01 0.0005", condim="4", mass="0", contype="1", conaffinity="1")
+    _sticker_geoms(body, body_name, shape, thickness, radius, inner_radius, outer_radius, length, width,
+                   contact_area, half_sleeve, rgba, gkw)
+    return StickerSpec(name, shape, thickness, k, site, body_name, joint, object_name, radius,
+                       inner_radius, outer_radius, length, width, limit)
+
+
+def _sticker_geoms(body: ET.Element, body_name: str, shape: str, thickness: float, radius: float,
+                   inner_radius: float, outer_radius: float, length: float, width: float,
+                   contact_area: float | None, half_sleeve: bool, rgba: str, gkw: dict) -> None:
+    """The sticker body's collision (and, for a half sleeve, its look-only) geoms."""
     if shape == "disc":
         sub(body, "geom", name=f"{body_name}_g0", type="cylinder", size=(radius, thickness / 2),
             pos=(0, 0, -thickness / 2), **gkw)
@@ -170,8 +180,6 @@ def add_sticker(parent: ET.Element, object_name: str, name: str, shape: str, fac
             pos=(0, 0, -thickness / 2), **gkw)
     else:
         _ring_segments(body, body_name, inner_radius, outer_radius, thickness, gkw)
-    return StickerSpec(name, shape, thickness, k, site, body_name, joint, object_name, radius,
-                       inner_radius, outer_radius, length, width, limit)
 
 
 def _ring_segments(body, body_name, r_in, r_out, thickness, gkw, n=12) -> None:

@@ -1,0 +1,181 @@
+"""What the Franka backends share: the fingertip tool, franky's and libfranka's errors as
+``RobotError``, and an arm whose poses a reader thread streams into a ring with their host
+times, so any past pose can be looked up (``pose_trace``) to pair with a sample.
+"""
+
+from __future__ import annotations
+
+import abc
+import contextlib
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+
+from ..errors import MagstickerError, RobotError
+from .base import Arm, PoseTrace
+from .pose import Pose
+
+
+def fingertip_tool(tip: float = 0.0, side: float = 0.0) -> Pose:
+    """Pose of the fingertip pad in franky's end-effector frame (the Franka hand TCP).
+
+    The hand TCP lies between the fingertips, 103.4 mm from the flange along its z
+    axis, z pointing out of the hand. The default pad (``tip = side = 0``) is the TCP
+    itself, its z axis the approach direction: the end face of closed fingers, as the
+    paper approaches stickers from above. Measure your printed fingertip and set
+    ``tip`` (further along z, m) and ``side`` (along the TCP's y axis, toward one
+    finger, m; half the opening plus half the finger for an open hand).
+    """
+    return Pose(np.array([0.0, float(side), float(tip)]), np.eye(3))
+
+
+@contextlib.contextmanager
+def robot_errors(what: str, host: str) -> Iterator[None]:
+    """Turn any non-magsticker exception inside the block into a :class:`RobotError`."""
+    try:
+        yield
+    except MagstickerError:
+        raise
+    except Exception as e:
+        raise RobotError(f"{what} on {host}: {type(e).__name__}: {e}") from e
+
+
+class PoseRing:
+    """Fixed-size ring of measured poses with timestamps, safe across threads."""
+
+    def __init__(self, capacity: int):
+        """Room for ``capacity`` poses; the oldest are overwritten."""
+        self._t = np.zeros(capacity)
+        self._p = np.zeros((capacity, 3))
+        self._r = np.zeros((capacity, 3, 3))
+        self._n = 0  # samples written in total
+        self._cond = threading.Condition()
+
+    def __len__(self) -> int:
+        return min(self._n, len(self._t))
+
+    def append(self, t: float, pose: Pose) -> None:
+        with self._cond:
+            i = self._n % len(self._t)
+            self._t[i], self._p[i], self._r[i] = t, pose.position, pose.rotation
+            self._n += 1
+            self._cond.notify_all()
+
+    def latest(self) -> tuple[float, Pose] | None:
+        """The newest ``(stamp_s, pose)``, None before the first."""
+        with self._cond:
+            if self._n == 0:
+                return None
+            i = (self._n - 1) % len(self._t)
+            return float(self._t[i]), Pose(self._p[i].copy(), self._r[i].copy())
+
+    def wait_newer(self, t: float, timeout: float) -> tuple[float, Pose] | None:
+        """The first sample stamped after ``t`` (s), waiting up to ``timeout`` s."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._n and self._t[(self._n - 1) % len(self._t)] > t,
+                                timeout)
+        last = self.latest()
+        return last if last is not None and last[0] > t else None
+
+    def trace(self, t0: float, t1: float) -> PoseTrace:
+        """Samples in ``[t0, t1]`` s plus the last one at or before ``t0``."""
+        with self._cond:
+            n, cap = self._n, len(self._t)
+            order = (np.arange(max(0, n - cap), n)) % cap
+            t, p, r = self._t[order].copy(), self._p[order].copy(), self._r[order].copy()
+        first = max(int(np.searchsorted(t, t0, side="right")) - 1, 0)
+        last = int(np.searchsorted(t, t1, side="right"))
+        sel = slice(first, max(last, first + 1))
+        return PoseTrace(t[sel], p[sel], r[sel])
+
+
+class PoseStreamer:
+    """Background thread that reads the pad pose and stamps it with ``time.monotonic()``.
+
+    ``read()`` returns ``(robot_time_s, pose)``; a sample is stored only when the
+    robot's own time has advanced, so a repeated state is not counted twice. An
+    exception in the thread ends it and is re-raised by :meth:`check`.
+    """
+
+    def __init__(self, read: Callable[[], tuple[float, Pose]], period: float, history: float,
+                 name: str):
+        self.ring = PoseRing(max(int(history / period), 16))
+        self.period = period
+        self._read = read
+        self._stop = threading.Event()
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _run(self) -> None:
+        last = None
+        try:
+            while not self._stop.is_set():
+                robot_t, pose = self._read()
+                stamp = time.monotonic()
+                if robot_t != last:
+                    self.ring.append(stamp, pose)
+                    last = robot_t
+                self._stop.wait(self.period)
+        except BaseException as e:
+            self.error = e
+        with self.ring._cond:
+            self.ring._cond.notify_all()
+
+    def check(self, where: str) -> None:
+        if self.error is not None:
+            raise RobotError(f"pose stream of {where} failed: {type(self.error).__name__}: "
+                             f"{self.error}") from self.error
+        if not self._thread.is_alive() and not self._stop.is_set():
+            raise RobotError(f"pose stream of {where} is not running")
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(2.0)
+
+
+class StreamedPoseArm(Arm):
+    """An `Arm` whose measured poses come from a background `PoseStreamer`.
+
+    Subclasses set ``self._streamer`` (None while disconnected), ``self.host``, ``_arm_name``
+    (for messages) and implement ``_require()`` (raise if not connected, return the robot handle).
+    """
+
+    _arm_name = "the Franka arm"
+    host: str
+    _streamer: PoseStreamer | None
+
+    @abc.abstractmethod
+    def _require(self) -> Any:
+        """The robot handle; :class:`RobotError` if not connected or the pose stream failed."""
+
+    def _stream(self) -> PoseStreamer:
+        """The running pose stream; :class:`RobotError` if not connected."""
+        self._require()
+        if self._streamer is None:
+            raise RobotError(f"{self._arm_name} at {self.host} is not connected; call connect()")
+        return self._streamer
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def pose(self) -> Pose:
+        """The first pad pose measured after this call (waits about one stream period)."""
+        streamer = self._stream()
+        got = streamer.ring.wait_newer(time.monotonic(), 0.2)
+        if got is None:
+            streamer.check(self.host)
+            raise RobotError(f"no new pose from {self._arm_name} at {self.host} within 200 ms")
+        return got[1]
+
+    def pose_trace(self, t0: float, t1: float) -> PoseTrace:
+        streamer = self._stream()
+        if len(streamer.ring) == 0:
+            raise RobotError(f"no poses recorded yet from {self.host}")
+        return streamer.ring.trace(t0, t1)
