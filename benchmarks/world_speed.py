@@ -1,4 +1,4 @@
-"""How much faster than real time the fast simulated world runs (issue 2: at least 100x).
+"""How much faster than real time the fast simulated world runs (the target: at least 100x).
 
 Scans of the paper's setup (30 mm at 10 mm/s, 100 Hz, the imperfect sticker's truth
 field and every error source) through the `Arm` and `Magnetometer` interfaces; reports

@@ -1,4 +1,4 @@
-"""Figure 2 on the simulated force stand has the paper's shapes (issue 2, item 4)."""
+"""Figure 2 on the simulated force stand has the paper's shapes."""
 
 import numpy as np
 import pytest

@@ -10,7 +10,7 @@ from magsticker.sim.fluids import GRAM, KetchupBottle
 
 GRAMS_PER_SQUEEZE = 4.0  #: g, the paper's figure
 GRAMS_TOL = 1.0  #: g, how near one squeeze must come to it
-SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze (issue 7)
+SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze (the task's target)
 SLIPPING_SEED = 408484264  #: a trial whose bottle slips (the signal fell 385 uT before the regrasp existed)
 OUTSIDE_TOL_G = 0.1  #: g, ketchup allowed out of the bottle outside the squeezes (the regrasp too)
 

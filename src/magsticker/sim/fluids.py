@@ -1,45 +1,12 @@
-"""Simple flow models for the ketchup and pipette tasks, driven by the physics world.
+"""Flow models for the ketchup and pipette tasks, driven by the physics world.
 
-These are the *world's* side of the two tasks (simulation truth): they read how far
-the grasp has deformed an object in the MuJoCo world and say how much fluid left it.
-Task logic never reads them; only the scoring does.
-
-Ketchup squeeze bottle (:class:`KetchupBottle`)
------------------------------------------------
-The MuJoCo bottle is a core with two walls on springs of stiffness ``k`` (N/m) along
-the squeeze axis. We take the spring force as the load the contents carry, spread
-over the wall's area: the contents' gauge pressure is ``p = k * (x1 + x2) / 2 / A``
-(x the walls' deflections, m; A the wall area, m^2). Ketchup is a Bingham plastic:
-nothing flows until the pressure beats the bottle's slit valve plus the yield stress
-in the nozzle, ``p_open = p_valve + 2 * tau_y * L / r`` (a plug in a tube of radius r,
-length L); above it the flow is the Bingham-Buckingham pipe flow linearised in the
-excess pressure, ``Q = pi r^4 / (8 mu_p L) * (p - p_open)`` (m^3/s), mass flow
-``rho * Q``. Numbers: tau_y = 25 Pa and mu_p = 0.5 Pa s (measured ketchup yield
-stresses are 15 to 35 Pa, plastic viscosities about 0.1 to 1 Pa s), a nozzle of r =
-2.5 mm and L = 10 mm, a 1.5 kPa valve (the opening pressures of silicone slit valves
-are a few kPa). So a minimum-contact hold (a few N) dispenses nothing, and a 20 N
-grasp held 1 s dispenses about 4 g (the paper's figure); the closing and opening
-ramps add a little. The bottle's MuJoCo mass falls by what it dispenses.
-
-10 mL pipette (:class:`PipetteBulb`)
-------------------------------------
-The ring sticker's sleeve sits on the pipette's soft bulb. Its compression joint
-(delta, m) stands for the bulb's squeeze (the sleeve's own wall indentation, which the
-field model adds from the joint's force, displaces nothing inside); we take the volume
-the bulb displaces as linear in it, ``V = V_full * delta / delta_max``, with
-``V_full = bulb_volume(delta_max)``: the bulb's diameter times the squeezed height times
-the squeeze, 0.24 mL per mm, 0.31 mL at the MuJoCo sleeve's 1.3 mm travel. Closing fully with the tip in
-the liquid expels air;
-opening back to minimum contact draws in what the bulb re-expands by. Dispensing:
-squeezing further from where it was filled pushes liquid out of the tip, where it
-hangs as a pendant drop; a drop detaches when it reaches Tate's volume
-``V_d = 2 pi r_tip gamma f / (rho g)`` (water, gamma = 0.072 N/m; tip outer radius
-1.8 mm; Harkins-Brown factor f = 0.6: about 0.05 mL). After a detachment a residual of
-``residual`` of V_d stays at the tip, and the last drop of a step is held back by
-surface tension when what hangs is short of V_d: it joins the next step's drops,
-which is the paper's observation that a held-back small drop makes the next one
-larger. Drops fall only while the bulb is being squeezed (liquid pushed out); a
-pendant short of V_d stays. Volumes in m^3 inside; mL only in reports.
+The world's side of the two tasks (simulation truth): from how far the grasp deforms an
+object in the MuJoCo world, how much fluid left it. Task logic never reads them; only the
+scoring does. :class:`KetchupBottle` is a Bingham plastic behind a slit valve, pressed by
+the bottle's sprung walls; :class:`PipetteBulb` displaces volume linearly in its
+squeeze and sheds Tate's-law drops from its tip, a held-back drop joining the next.
+:class:`Beaker` catches them. Volumes in m^3 inside; mL only in reports. The models, their
+numbers and where they come from: docs/notes/2026-12-14-simulated-fluids.md.
 """
 
 from __future__ import annotations

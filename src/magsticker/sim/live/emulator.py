@@ -13,20 +13,8 @@ counts with :func:`magsticker.sensors.mlx90393.quantize`.
 transaction to the emulator at its address, so the unmodified Adafruit driver and our
 CircuitPython firmware run against it.
 
-Where the public datasheet quotes leave a detail open, the choice made here is written
-at the constant or method that makes it (search for "Choice:"). In short:
-
-- Replies without data words carry D1:D0 = 0b11; data replies carry D = words - 1.
-- RS is set in the reply to RT (and after power-on) and cleared by the next command
-  other than NOP; this is what the Adafruit C++ driver checks (RT -> status >> 2 == 1).
-- SM mode lasts from SM until RM has read the result. RM before the conversion is done,
-  or with nothing new to read, sets ERROR and returns the previous result words.
-- A mode command (SB, SW, SM) while another mode runs, a forbidden DIG_FILT/OSR pair,
-  a HALLCONF other than 0xC, a write to 0x20..0x3F, a wrong length or an unknown
-  command each set ERROR and change nothing; :attr:`MLX90393Emulator.last_error` says why.
-- Saturation clips the counts at the end of their range (``quantize``) without ERROR.
-- The field is sampled at the middle of the conversion; TCMP_EN offsets RES 0/1 words by
-  0x8000 (what the Adafruit driver expects); offset registers 4..6 are stored, not applied.
+Where the datasheet quotes leave a detail open, the choice is written at the constant or
+method that makes it ("Choice:"); the list: docs/notes/2026-12-14-emulator.md.
 """
 
 from __future__ import annotations
