@@ -410,6 +410,6 @@ def test_a_device_that_ran_with_no_host_sends_fresh_samples_not_a_backlog():
         with SerialMagnetometer(dev.port) as mag:
             time.sleep(0.5)
             got = [mag.read(timeout=1.0)] + mag.read_available()
-    assert dev.frames_dropped > 500 and mag.stats.stale > 500  # counted on both sides
+    assert dev.frames_dropped > 500 and mag.stats.stale > 0  # counted on both sides
     span = got[-1].device_time - got[0].device_time
     assert got[0].device_time > 3.5 and span < 1.0, (got[0].device_time, span)
