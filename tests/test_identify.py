@@ -79,3 +79,15 @@ def test_unknown_sticker_is_unknown(setup):
 def test_empty_catalog(tmp_path):
     assert identify([], user_view(parse_scene({"sticker": [{}]}).sticker()), Catalog(tmp_path).all()).reason \
         == "the catalog is empty"
+
+
+def test_an_unknown_answer_says_what_it_rests_on():
+    from magsticker.calibrate.identify import CandidateScore, Identification
+    from magsticker.cli.identify import describe_answer
+
+    best = CandidateScore("key", False, 1.0, 1.3, 9.0, 9e-6, 0.2, 12.0)
+    unknown = Identification(None, False, 1.0, "no registered sticker explains the field", [best], lr=40.0)
+    line = describe_answer(unknown)
+    assert line.startswith("unknown: no registered sticker explains the field")
+    assert "'key'" in line and "fails the goodness-of-fit test" in line and "40.0" in line
+    assert describe_answer(Identification("key", True, 0.97, "", [best], lr=1.2)).startswith("key (upside down)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..calibrate.identify import LR_MAX, Identification
 from .console import COUNT, SEED, fingertip_geometry
 
 
@@ -47,8 +48,23 @@ def cmd_identify(args: argparse.Namespace) -> int:
             w = FastWorld(scene, trial_seed=seed * 100_003 + i, start=start)
             answers.append(identify_sticker(w.arm, w.magnetometer, user_view(spec), entries, geometry=geo).answer)
             cb(i + 1, len(offsets))
+    print(f"catalog {args.catalog}: {', '.join(e.name for e in entries)}")
     for i, a in enumerate(answers):
-        extra = f" ({a.reason})" if a.reason else ""
-        print(f"trial {i}: {a.label()}, confidence {a.confidence:.3f}, goodness-of-fit likelihood ratio "
-              f"{a.lr:.1f}{extra}")
+        print(f"trial {i}: {describe_answer(a)}")
+    print(f"confidence: the posterior probability among the {len(entries)} registered stickers, both ways up; "
+          f"a sticker is named only if its fit also passes the goodness-of-fit test (likelihood ratio "
+          f"<= {LR_MAX:g})")
     return 0
+
+
+def describe_answer(a: Identification) -> str:
+    """One line: the sticker and its confidence, or what 'unknown' rests on."""
+    if a.known:
+        return f"{a.label()}, confidence {a.confidence:.3f}, likelihood ratio {a.lr:.1f}"
+    best = a.candidates[0] if a.candidates else None
+    if best is None:
+        return f"unknown ({a.reason})"
+    way = " upside down" if best.flipped else ""
+    return (f"unknown: {a.reason}; the best registered candidate, {best.name!r}{way}, had posterior "
+            f"{best.probability:.3f} among the catalog, but its fit fails the goodness-of-fit test "
+            f"(likelihood ratio {a.lr:.1f})")
