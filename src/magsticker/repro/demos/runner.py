@@ -122,4 +122,10 @@ def format_stat(m: dict[str, float] | None) -> str:
         return "-"
     if "rate" in m:
         return f"{100 * m['rate']:.0f} %"
-    return f"{m['mean']:.3g} +- {m['sd']:.2g} (max {m['max']:.3g})"
+    mean, sd, top = (_clean(m[k]) for k in ("mean", "sd", "max"))
+    return f"{mean:.3g} +- {sd:.2g} (max {top:.3g})"
+
+
+def _clean(v: float) -> float:
+    """Round-off (|v| < 1e-9 in the figure's unit) shows as 0, not 1.39e-16."""
+    return 0.0 if abs(v) < 1e-9 else v
