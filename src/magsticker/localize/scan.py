@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SaturationError
+from ..errors import SaturationError, SensorError, SensorTimeout
 from ..robots.base import Arm, LinearMotion
 from ..robots.pose import Pose
 from ..sensors.base import Magnetometer, Sample
@@ -106,10 +106,13 @@ def record_scan(arm: Arm, mag: Magnetometer, target: Pose | np.ndarray, speed: f
     while arm.now() < deadline:
         try:
             samples.append(mag.read(timeout=max(deadline - arm.now(), 1e-3)))
-        except Exception:
+        except SensorTimeout:  # the last samples are in: a stream only pauses
             break
     samples = [s for s in samples
                if t0 <= (s.t_measured if np.isfinite(s.t_measured) else s.t - latency) <= t1]
+    if not samples and t1 - t0 > 2.0 / max(mag.rate_hz, 1.0):
+        raise SensorError(f"the sensor sent no sample during a {t1 - t0:.2f} s scan (silent, or gone?); "
+                          f"stats {mag.stats}")
     scan = scan_from_samples(samples, arm, t0, t1, start.rotation, latency)
     scan.duration = t1 - t0
     scan.path_length = float(np.linalg.norm(target.position - start.position))
