@@ -17,6 +17,8 @@ EXTRAS: dict[str, tuple[str, str]] = {
     "magpylib": ("magpylib", "reference"),
     "adafruit_mlx90393": ("adafruit-circuitpython-mlx90393", "adafruit"),
     "adafruit_bus_device": ("adafruit-circuitpython-busdevice", "adafruit"),
+    "ray": ("ray", "cluster"),
+    "pyarrow": ("pyarrow", "cluster"),
 }
 
 

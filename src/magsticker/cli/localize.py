@@ -32,6 +32,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                           "below for tuning)")
     loc.add_argument("--jobs", type=COUNT, default=None, metavar="N",
                      help="worker processes (default: all cores; the results are the same for any N)")
+    loc.add_argument("--ray", metavar="ADDRESS", default=None,
+                     help="run the trials on Ray: 'auto' starts a local one, else a running cluster's "
+                          "address (pip install 'magsticker[cluster]'); the same results as the local pool")
+    where = loc.add_mutually_exclusive_group()
+    where.add_argument("--out", metavar="DIR", default=None,
+                       help="keep one row per trial in DIR/results.parquet as trials land (and run.json)")
+    where.add_argument("--resume", metavar="DIR", default=None,
+                       help="finish the run in DIR: the trials already there are not run again")
     loc.set_defaults(func=cmd_localize)
 
 
@@ -57,14 +65,25 @@ def cmd_localize(args: argparse.Namespace) -> int:
     method.make()  # refuses an unknown method or a bad combination before any work
     first = REPORT_RIG_SEED if args.rig_seed is None else args.rig_seed
     rigs = None if args.rigs is None else list(range(first, first + args.rigs))
+    store = None
+    if args.out or args.resume:
+        from ..rundata import RunStore
+        from ..sim.population import UNIT_KEY
+
+        meta = {"scene": scene.name, "source": scene.source, "method": args.method, "fingertip": args.fingertip,
+                "sticker_model": args.sticker_model, "trials": args.trials, "seed": args.seed, "start": args.start,
+                "rigs": rigs}
+        store = RunStore(args.out or args.resume, UNIT_KEY, resume=bool(args.resume), meta=meta)
     label = f"{args.method} on {scene.name}" + ("" if rigs is None else f", {len(rigs)} rigs")
     prog, cb = progress(label)
     with prog:
         result = run_population(scene, method, rig_seeds=rigs, trials=args.trials, seed=args.seed,
-                                mode=args.start, jobs=args.jobs, progress=cb)
+                                mode=args.start, jobs=args.jobs, progress=cb, ray=args.ray, store=store)
     print_summary(result)
     if "population" in result:
         print_population(result)
+    if store is not None:
+        print(f"rows: {store.folder / 'results.parquet'}")
     if args.json:
         write_json(args.json, result)
     return 0

@@ -11,6 +11,7 @@ error. Rig seeds used to tune a method must be kept apart from those reported
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -19,6 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from ..executor import run_units
 from ..localize import methods
+from ..rundata import RunStore
 from ..spec.scene import Scene
 from .fast_world import FastWorld
 from .starts import start_offsets
@@ -87,13 +89,34 @@ def population_stats(rig_summaries: list[dict], axes: list[str]) -> dict:
     return out
 
 
+#: the columns that name a unit in a run's rows
+UNIT_KEY = ("rig_seed", "trial_index")
+
+
+def unit_row(detail: dict, trial_index: int, trial_seed: int) -> dict:
+    """One trial as a flat row of a run's results (the full detail kept as JSON)."""
+    err, sd = detail.get("error_mm", {}), detail.get("sd_mm") or [None] * 3
+    row = {"rig_seed": int(detail["rig_seed"]), "trial_index": trial_index, "trial_seed": trial_seed,
+           "status": detail["status"], "reason": detail["reason"],
+           "motion_time_s": float(detail["motion"]["time_s"]), "wall_s": float(detail["wall_s"]),
+           "compute_ms": float(sum(detail["compute_ms"])), "detail": json.dumps(detail)}
+    for i, a in enumerate(AXES):
+        row[f"error_{a}_mm"] = err.get(a)
+        row[f"sd_{a}_mm"] = sd[i]
+    row["error_overall_mm"] = err.get("overall")
+    return row
+
+
 def run_population(scene: Scene, method: MethodSpec, rig_seeds: list[int] | None = None, trials: int = 10,
                    seed: int | None = None, mode: str | None = None, jobs: int | None = 1,
-                   progress: Any = None, sticker: str | None = None) -> dict:
+                   progress: Any = None, sticker: str | None = None, ray: str | None = None,
+                   store: RunStore | None = None) -> dict:
     """``trials`` localizations on each rig; the localization JSON over all trials, plus
     ``rigs`` (each rig's summary and draw) and ``population`` when more than the scene's own
     rig is asked. Without ``rig_seeds`` the scene's own seed is the one rig, and the result
-    is what :func:`~magsticker.sim.trials.run_trials` gives."""
+    is what :func:`~magsticker.sim.trials.run_trials` gives. Units run on ``jobs`` local
+    processes or on Ray (``ray``); with a ``store`` every unit is a row of it as it lands,
+    and the units already there are not run again."""
     seed = scene.seed if seed is None else seed
     mode = mode or scene.start.mode
     own = rig_seeds is None
@@ -101,7 +124,7 @@ def run_population(scene: Scene, method: MethodSpec, rig_seeds: list[int] | None
     offsets = start_offsets(scene, trials, seed, mode)
     units = [_Unit(scene, method, r, off, seed * 100_003 + i, sticker)
              for r in rig_seeds for i, off in enumerate(offsets)]
-    details = run_units(_run_unit, units, jobs=jobs, progress=progress)
+    details = _run(units, trials, jobs, progress, ray, store)
     loc = method.make()
     result = summarize(scene, loc, [{k: v for k, v in d.items() if k != "rig_seed" or not own} for d in details],
                        seed, mode)
@@ -116,3 +139,27 @@ def run_population(scene: Scene, method: MethodSpec, rig_seeds: list[int] | None
     result["rigs"] = rigs
     result["population"] = population_stats(rigs, [a for a in AXES if a in result["axes"]])
     return result
+
+
+def _run(units: list[_Unit], trials: int, jobs: int | None, progress: Any, ray: str | None,
+         store: RunStore | None) -> list[dict]:
+    """Each unit's detail, in the order of ``units``: from the store where it is there, else run."""
+    def key(k: int) -> tuple[int, int]:
+        return (units[k].rig_seed, k % trials)
+
+    have: dict[tuple[int, int], dict] = {}
+    if store is not None:
+        have = {(r["rig_seed"], r["trial_index"]): json.loads(r["detail"]) for r in store.rows()}
+    todo = [k for k in range(len(units)) if key(k) not in have]
+
+    def landed(j: int, detail: dict) -> None:
+        k = todo[j]
+        if store is not None:
+            store.append(unit_row(detail, k % trials, units[k].trial_seed))
+
+    fresh = run_units(_run_unit, [units[k] for k in todo], jobs=jobs, progress=progress, ray=ray,
+                      on_result=landed)
+    have.update({key(k): d for k, d in zip(todo, fresh, strict=True)})
+    if store is not None:
+        store.finish()
+    return [have[key(k)] for k in range(len(units))]
