@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     srv.add_argument("--offset-mm", type=number(), nargs=3, metavar=("U", "V", "N"),
                      help="start pad offset from the first sticker's face, mm (default: the "
                           "scene's [start] offset_mm)")
+    srv.add_argument("--rig-file", metavar="PATH",
+                     help="write a rig file for the served robot and sensor here (for --rig on the live commands)")
+    srv.add_argument("--force", action="store_true", help="replace an existing --rig-file")
     srv.set_defaults(func=cmd_sim_serve)
 
 
@@ -126,14 +129,30 @@ def cmd_sim_serve(args) -> int:
     from ..sim.starts import start_pose
     from ..spec.scene import load_scene
     from ..units import MM
+    from .console import check_output_file
 
+    rig_file = check_output_file(args.rig_file, "--rig-file", args.force)
     scene = load_scene(args.scene)
     off = None if args.offset_mm is None else np.asarray(args.offset_mm, float) * MM
     with start_serve(scene, engine=args.engine, start=start_pose(scene, off), link=args.link,
                      arm_error=not args.perfect_arm) as srv:
         print(f"robot: {srv.host}", flush=True)
         print(f"port: {srv.port}", flush=True)
+        if rig_file is not None:
+            write_served_rig(rig_file, scene, srv.host, args.link or srv.port)
+            print(f"rig: {rig_file}", flush=True)
         print(f"# {scene.name}: franky-sim FR3 on {srv.host}, pad at {srv.history.pad_pose(0.0)!r}; "
               "Ctrl-C stops", file=sys.stderr, flush=True)
         _wait(args.duration, srv.check)
     return 0
+
+
+def write_served_rig(path, scene, host: str, port: str) -> None:
+    """A rig file for a served simulation: franky at ``host``, the sensor at ``port``, the
+    scene's motion limits (the same the fast world applies)."""
+    from ..sim.fast_world import scene_limits
+    from ..spec.rig import RigSpec, rig_toml
+
+    rig = RigSpec(f"sim-serve-{scene.name}", "franky", host, True, port, 115200, None, scene_limits(scene))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(rig_toml(rig))

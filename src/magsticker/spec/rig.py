@@ -1,0 +1,139 @@
+"""Rig files (TOML): a real setup described once: the robot, the fingertip sensor, the
+fingertip calibration, and the motion limits of the cell.
+
+Human units at the edge (mm, mm/s, N), SI inside. Unknown keys, wrong types and
+impossible values are refused with the file, the key and what is allowed; every command
+that moves the arm or reads the sensor takes ``--rig FILE``. The format: docs/rigs.md.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError, SceneError
+from ..robots.safety import MotionLimits
+from ..units import MM
+from .validation import TableReader
+
+BACKENDS = ("franky", "panda")
+
+
+@dataclass(frozen=True)
+class RigSpec:
+    """A rig as its user describes it.
+
+    Attributes:
+        name: a label.
+        backend: "franky" (a Franka Research 3 through franky-control) or "panda"
+            (a Franka Panda through panda-python).
+        host: the robot's address.
+        gripper: the rig has a Franka Hand.
+        port: the fingertip sensor's pyserial URL.
+        baud: its baud rate.
+        fingertip: a fingertip calibration file, or None (the nominal geometry).
+        limits: the cell's motion limits (SI).
+        source: the file it came from.
+    """
+
+    name: str
+    backend: str
+    host: str
+    gripper: bool
+    port: str
+    baud: int
+    fingertip: Path | None
+    limits: MotionLimits
+    source: str = "<memory>"
+
+
+def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
+    """Build a :class:`RigSpec` from parsed TOML; raises :class:`SceneError` naming the key."""
+    r = TableReader(source, "", data)
+    name = r.string("name", Path(source).stem if source != "<memory>" else "rig")
+    robot = r.sub("robot")
+    backend = robot.string("backend", "franky", BACKENDS)
+    host = robot.string("host", "")
+    gripper = robot.table.pop("gripper", True)
+    robot.done()  # a typo first: it is the likelier cause of a missing key
+    if not host:
+        raise robot.err("host", "is required: the robot's address")
+    if not isinstance(gripper, bool):
+        raise robot.err("gripper", f"must be true or false; instead received {gripper!r}")
+    sensor = r.sub("sensor")
+    port = sensor.string("port", "")
+    baud = sensor.number("baud", 115200, minimum=1, integer=True)
+    sensor.done()
+    if not port:
+        raise sensor.err("port", "is required: the sensor's pyserial URL (/dev/ttyACM0, ...)")
+    tip = r.sub("fingertip")
+    cal = tip.string("calibration", "")
+    tip.done()
+    fingertip = None
+    if cal:
+        fingertip = Path(cal) if Path(cal).is_absolute() or source == "<memory>" else Path(source).parent / cal
+        if not fingertip.exists():
+            raise tip.err("calibration", f"{fingertip} does not exist (magsticker calibrate fingertip ... --out FILE)")
+    lim = r.sub("limits")
+    d = MotionLimits()
+    try:
+        limits = MotionLimits(
+            workspace_min=lim.vector("workspace_min_mm", (d.workspace_min / MM).tolist(), unit="mm") * MM,
+            workspace_max=lim.vector("workspace_max_mm", (d.workspace_max / MM).tolist(), unit="mm") * MM,
+            table_height=lim.number("table_height_mm", d.table_height / MM, unit="mm") * MM,
+            max_speed=lim.number("max_speed_mm_s", d.max_speed / MM, minimum=0.0, strict_min=True, maximum=250.0,
+                                 unit="mm/s") * MM,
+            max_step=lim.number("max_step_mm", 120.0, minimum=0.0, strict_min=True, unit="mm") * MM,
+            max_gripper_force=lim.number("max_gripper_force_N", d.max_gripper_force, minimum=0.0, strict_min=True,
+                                         maximum=70.0, unit="N"))
+    except ConfigError as e:
+        raise SceneError(source, "limits", str(e)) from None
+    lim.done()
+    r.done()
+    return RigSpec(name, backend, host, bool(gripper), port, int(baud), fingertip, limits, str(source))
+
+
+def load_rig(path: str | os.PathLike[str]) -> RigSpec:
+    """Load a rig file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise SceneError(str(p), "file", f"cannot be read: {e.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: not valid TOML: {e}") from None
+    return parse_rig(data, str(p))
+
+
+def rig_toml(rig: RigSpec) -> str:
+    """The rig file of ``rig`` (what ``sim serve --rig-file`` writes)."""
+    lim = rig.limits
+
+    def mm3(v: Any) -> str:
+        return "[" + ", ".join(f"{x / MM:g}" for x in v) + "]"
+
+    tip = f'calibration = "{rig.fingertip}"\n' if rig.fingertip else ""
+    return (f'name = "{rig.name}"\n\n[robot]\nbackend = "{rig.backend}"\nhost = "{rig.host}"\n'
+            f"gripper = {'true' if rig.gripper else 'false'}\n\n[sensor]\nport = \"{rig.port}\"\nbaud = {rig.baud}\n\n"
+            f"[fingertip]\n{tip}\n[limits]\nworkspace_min_mm = {mm3(lim.workspace_min)}\n"
+            f"workspace_max_mm = {mm3(lim.workspace_max)}\ntable_height_mm = {lim.table_height / MM:g}\n"
+            f"max_speed_mm_s = {lim.max_speed / MM:g}\nmax_step_mm = {lim.max_step / MM:g}\n"
+            f"max_gripper_force_N = {lim.max_gripper_force:g}\n")
+
+
+def describe_rig(rig: RigSpec) -> str:
+    """A human summary of a rig, in human units."""
+    lim = rig.limits
+    lo, hi = (lim.workspace_min / MM).round(1).tolist(), (lim.workspace_max / MM).round(1).tolist()
+    return "\n".join([
+        f"rig {rig.name!r} from {rig.source}",
+        f"  robot: {rig.backend} at {rig.host}" + (", Franka Hand" if rig.gripper else ", no gripper"),
+        f"  sensor: {rig.port} at {rig.baud} baud",
+        f"  fingertip: {rig.fingertip or 'nominal (no calibration: magsticker calibrate fingertip)'}",
+        f"  limits: pad inside {lo} .. {hi} mm, above the table at {lim.table_height / MM:g} mm, "
+        f"at most {lim.max_speed / MM:g} mm/s, {lim.max_step / MM:g} mm a move, {lim.max_gripper_force:g} N"])

@@ -1,0 +1,76 @@
+"""The live path: a rig file, and localize --rig driving sim serve through franky-control
+and the firmware's frames on a pty, with the code a real rig runs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from magsticker.cli import main
+from magsticker.errors import SceneError
+from magsticker.spec.rig import load_rig, parse_rig
+
+pytest.importorskip("franky")
+pytest.importorskip("franky_sim")
+
+
+def _rig_file(tmp_path, **over):
+    text = ('[robot]\nhost = "127.0.0.1"\n[sensor]\nport = "/dev/null-magsticker"\n'
+            '[limits]\ntable_height_mm = 5\n')
+    p = tmp_path / "rig.toml"
+    p.write_text(text)
+    return p
+
+
+def test_a_rig_file_with_a_typo_or_an_impossible_limit_is_refused_naming_the_key():
+    with pytest.raises(SceneError, match=r"\[robot\] unknown key\(s\): hots"):
+        parse_rig({"robot": {"hots": "x"}, "sensor": {"port": "p"}}, "rig.toml")
+    with pytest.raises(SceneError, match=r"\[robot.host\] is required"):
+        parse_rig({"robot": {}, "sensor": {"port": "p"}}, "rig.toml")
+    with pytest.raises(SceneError, match=r"max_speed_mm_s\] must be <= 250"):
+        parse_rig({"robot": {"host": "h"}, "sensor": {"port": "p"}, "limits": {"max_speed_mm_s": 900}}, "rig.toml")
+    with pytest.raises(SceneError, match=r"\[fingertip.calibration\] .* does not exist"):
+        parse_rig({"robot": {"host": "h"}, "sensor": {"port": "p"}, "fingertip": {"calibration": "/no/such.json"}},
+                  "rig.toml")
+
+
+def test_live_bad_input_is_refused_in_one_line_before_any_motion(tmp_path, capsys):
+    rig = _rig_file(tmp_path)
+    base = ["localize", "paper-disc", "--rig", str(rig), "--method", "model"]
+    assert main(base) == 2 and "--rig needs --near" in capsys.readouterr().err
+    assert main([*base, "--near", "500,0"]) == 2 and "three numbers in mm" in capsys.readouterr().err
+    assert main([*base, "--near", "500,0,-8"]) == 2 and "below the table plane" in capsys.readouterr().err
+    assert main([*base, "--near", "2000,0,20"]) == 2 and "outside the workspace" in capsys.readouterr().err
+    assert main([*base, "--near", "500,0,20", "--rigs", "3"]) == 2
+    assert "not with --rig" in capsys.readouterr().err
+    # no one to confirm, no --yes: refused before connecting
+    assert main([*base, "--near", "500,0,20"]) == 2 and "pass --yes" in capsys.readouterr().err
+    # a sensor port that is not there: refused before anything moves
+    assert main([*base, "--near", "500,0,20", "--yes"]) == 2
+    assert "cannot open magnetometer port" in capsys.readouterr().err
+    assert main([*base, "--near", "500,0,20", "--dry-run"]) == 0
+    assert "dry run: nothing moved" in capsys.readouterr().out
+
+
+def test_localize_on_sim_serve_through_the_rig_file(tmp_path):
+    from magsticker.cli.sim import write_served_rig
+    from magsticker.sim.live.serve import start_serve
+    from magsticker.spec.scene import load_scene
+
+    scene = load_scene("paper-disc")
+    out = tmp_path / "live.json"
+    with start_serve(scene) as srv:
+        rig = tmp_path / "served.toml"
+        write_served_rig(rig, scene, srv.host, srv.port)
+        assert load_rig(rig).host == srv.host
+        assert main(["rig", "check", str(rig)]) == 0
+        code = main(["localize", "paper-disc", "--rig", str(rig), "--near", "505,3,20", "--yes",
+                     "--method", "model", "--json", str(out)])
+        truth, _ = srv.world.truth.sticker_truth_in_arm_frame("key")
+    r = json.loads(out.read_text())
+    assert code == 0 and r["status"] == "ok"
+    err = np.abs(np.array(r["estimate_mm"]) - truth * 1e3)
+    assert np.all(err < 3 * np.array(r["sd_mm"])) and np.all(err < 0.8), err  # a fast-world figure, live
+    assert "truth" not in json.dumps(r)
