@@ -74,3 +74,44 @@ def test_localize_on_sim_serve_through_the_rig_file(tmp_path):
     err = np.abs(np.array(r["estimate_mm"]) - truth * 1e3)
     assert np.all(err < 3 * np.array(r["sd_mm"])) and np.all(err < 0.8), err  # a fast-world figure, live
     assert "truth" not in json.dumps(r)
+
+
+def test_ctrl_c_during_a_served_localization_stops_the_arm_within_100_ms(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from magsticker.cli.sim import write_served_rig
+    from magsticker.sim.live.serve import start_serve
+    from magsticker.spec.scene import load_scene
+
+    scene = load_scene("paper-disc")
+    with start_serve(scene) as srv:
+        rig = tmp_path / "served.toml"
+        write_served_rig(rig, scene, srv.host, srv.port)
+        proc = subprocess.Popen([sys.executable, "-m", "magsticker", "localize", "paper-disc", "--rig", str(rig),
+                                 "--near", "505,3,20", "--yes", "--method", "model"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            def speed() -> float:  # the served pad's speed now, m/s, from its own pose history
+                t = time.monotonic()
+                a, b = srv.history.pad_pose(t - 0.02).position, srv.history.pad_pose(t).position
+                return float(np.linalg.norm(b - a) / 0.02)
+
+            deadline = time.monotonic() + 60
+            while speed() < 5e-3:  # wait until the arm is moving at 5 mm/s or more
+                assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read()
+                time.sleep(0.005)
+            t_int = time.monotonic()
+            proc.send_signal(signal.SIGINT)
+            while speed() > 1e-3 and time.monotonic() < t_int + 2.0:
+                time.sleep(0.002)
+            stopped_after = time.monotonic() - t_int
+            out, err = proc.communicate(timeout=30)
+        finally:
+            proc.kill()
+    assert stopped_after < 0.1, stopped_after
+    # during a motion franky takes the SIGINT itself and stops the robot (the motion is then
+    # reported as preempted); between motions our handler stops the arm: non-zero either way
+    assert proc.returncode in (2, 130) and ("stopped where it was" in err or "preempted" in err), err

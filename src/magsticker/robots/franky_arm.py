@@ -18,6 +18,7 @@ fire on force and time only). See docs/robots.md for set-up and the first moves.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -76,6 +77,12 @@ def pose_to_affine(franky: ModuleType, pose: Pose) -> Any:
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = pose.rotation, pose.position
     return franky.Affine(m)
+
+
+logger = logging.getLogger(__name__)
+
+#: s; a blocking wait checks for Ctrl-C this often
+WAIT_SLICE = 0.02
 
 
 class FrankyArm(StreamedPoseArm):
@@ -236,9 +243,17 @@ class FrankyArm(StreamedPoseArm):
         return False
 
     def wait(self, timeout: float | None = None) -> bool:
+        """Wait for the motion to end (True) or ``timeout`` s (False), in short slices, so
+        that Ctrl-C reaches Python at once and can stop the arm."""
         robot = self._require()
+        end = None if timeout is None else time.monotonic() + timeout
         with robot_errors("motion failed", self.host):
-            return bool(robot.join_motion(timeout))
+            while True:
+                slice_s = WAIT_SLICE if end is None else max(0.0, min(WAIT_SLICE, end - time.monotonic()))
+                if robot.join_motion(slice_s):
+                    return True
+                if end is not None and time.monotonic() >= end:
+                    return False
 
     def stop(self) -> None:
         """Replace the running motion by a jerk-limited stop and wait for it (at most 5 s)."""
@@ -247,8 +262,12 @@ class FrankyArm(StreamedPoseArm):
             if robot.poll_motion():
                 return
             robot.move(self._franky_module().CartesianStopMotion(), asynchronous=True)
-            if not robot.join_motion(5.0):
-                raise RobotError(f"the Franka arm at {self.host} did not stop within 5 s")
+        try:
+            robot.join_motion(5.0)
+        except Exception as e:  # the preempted motion reports here; the arm's state says whether it stopped
+            logger.info("stopping the arm at %s: %s", self.host, e)
+        if not self.settle():
+            raise RobotError(f"the Franka arm at {self.host} did not stop within 5 s")
 
     def move_until(self, motion: LinearMotion, condition: Callable[[], bool],
                    poll: float = 0.002, timeout: float | None = None) -> bool:
