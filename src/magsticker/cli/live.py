@@ -40,6 +40,7 @@ def connected_rig(rig: RigSpec) -> Iterator[tuple[Any, Any]]:
         from ..robots.panda_arm import PandaArm
 
         arm = PandaArm(rig.host, limits=rig.limits)
+    arm.pose_timeout = rig.pose_timeout
     with SerialMagnetometer(rig.port, baudrate=rig.baud) as mag, arm:
         mag.read(timeout=2.0)  # the sensor streams before anything moves
         yield arm, mag

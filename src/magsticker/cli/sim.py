@@ -153,6 +153,8 @@ def write_served_rig(path, scene, host: str, port: str) -> None:
     from ..sim.fast_world import scene_limits
     from ..spec.rig import RigSpec, rig_toml
 
-    rig = RigSpec(f"sim-serve-{scene.name}", "franky", host, True, port, 115200, None, scene_limits(scene))
+    # the simulator shares the host's cores: its pose stream may pause where a real arm's would not
+    rig = RigSpec(f"sim-serve-{scene.name}", "franky", host, True, port, 115200, None, scene_limits(scene),
+                  pose_timeout=1.0)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(rig_toml(rig))

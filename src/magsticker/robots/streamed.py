@@ -147,6 +147,9 @@ class StreamedPoseArm(Arm):
     (for messages) and implement ``_require()`` (raise if not connected, return the robot handle).
     """
 
+    #: s a pose stream may be silent before pose() is an error (a real arm streams at 1 kHz)
+    pose_timeout: float = 0.2
+
     _arm_name = "the Franka arm"
     host: str
     _streamer: PoseStreamer | None
@@ -166,12 +169,14 @@ class StreamedPoseArm(Arm):
         return time.monotonic()
 
     def pose(self) -> Pose:
-        """The first pad pose measured after this call (waits about one stream period)."""
+        """The first pad pose measured after this call (waits about one stream period; a
+        stream silent for ``pose_timeout`` s is an error)."""
         streamer = self._stream()
-        got = streamer.ring.wait_newer(time.monotonic(), 0.2)
+        got = streamer.ring.wait_newer(time.monotonic(), self.pose_timeout)
         if got is None:
             streamer.check(self.host)
-            raise RobotError(f"no new pose from {self._arm_name} at {self.host} within 200 ms")
+            raise RobotError(f"no new pose from {self._arm_name} at {self.host} within "
+                             f"{self.pose_timeout * 1e3:.0f} ms")
         return got[1]
 
     def pose_trace(self, t0: float, t1: float) -> PoseTrace:

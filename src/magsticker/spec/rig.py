@@ -32,6 +32,7 @@ class RigSpec:
             (a Franka Panda through panda-python).
         host: the robot's address.
         gripper: the rig has a Franka Hand.
+        pose_timeout: s the arm's pose stream may be silent before it is an error.
         port: the fingertip sensor's pyserial URL.
         baud: its baud rate.
         fingertip: a fingertip calibration file, or None (the nominal geometry).
@@ -48,6 +49,7 @@ class RigSpec:
     fingertip: Path | None
     limits: MotionLimits
     source: str = "<memory>"
+    pose_timeout: float = 0.2
 
 
 def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
@@ -58,6 +60,7 @@ def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
     backend = robot.string("backend", "franky", BACKENDS)
     host = robot.string("host", "")
     gripper = robot.table.pop("gripper", True)
+    pose_timeout = robot.number("pose_timeout_ms", 200.0, minimum=1.0, maximum=5000.0, unit="ms") * 1e-3
     robot.done()  # a typo first: it is the likelier cause of a missing key
     if not host:
         raise robot.err("host", "is required: the robot's address")
@@ -93,7 +96,8 @@ def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
         raise SceneError(source, "limits", str(e)) from None
     lim.done()
     r.done()
-    return RigSpec(name, backend, host, bool(gripper), port, int(baud), fingertip, limits, str(source))
+    return RigSpec(name, backend, host, bool(gripper), port, int(baud), fingertip, limits, str(source),
+                   pose_timeout)
 
 
 def load_rig(path: str | os.PathLike[str]) -> RigSpec:
@@ -119,7 +123,8 @@ def rig_toml(rig: RigSpec) -> str:
 
     tip = f'calibration = "{rig.fingertip}"\n' if rig.fingertip else ""
     return (f'name = "{rig.name}"\n\n[robot]\nbackend = "{rig.backend}"\nhost = "{rig.host}"\n'
-            f"gripper = {'true' if rig.gripper else 'false'}\n\n[sensor]\nport = \"{rig.port}\"\nbaud = {rig.baud}\n\n"
+            f"gripper = {'true' if rig.gripper else 'false'}\npose_timeout_ms = {rig.pose_timeout * 1e3:g}\n\n"
+            f"[sensor]\nport = \"{rig.port}\"\nbaud = {rig.baud}\n\n"
             f"[fingertip]\n{tip}\n[limits]\nworkspace_min_mm = {mm3(lim.workspace_min)}\n"
             f"workspace_max_mm = {mm3(lim.workspace_max)}\ntable_height_mm = {lim.table_height / MM:g}\n"
             f"max_speed_mm_s = {lim.max_speed / MM:g}\nmax_step_mm = {lim.max_step / MM:g}\n"
