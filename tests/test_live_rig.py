@@ -115,3 +115,23 @@ def test_ctrl_c_during_a_served_localization_stops_the_arm_within_100_ms(tmp_pat
     # during a motion franky takes the SIGINT itself and stops the robot (the motion is then
     # reported as preempted); between motions our handler stops the arm: non-zero either way
     assert proc.returncode in (2, 130) and ("stopped where it was" in err or "preempted" in err), err
+
+
+@pytest.mark.slow
+def test_calibrate_fingertip_register_and_identify_on_sim_serve(tmp_path):
+    from magsticker.calibrate.fingertip import FingertipCalibration
+    from magsticker.cli.sim import write_served_rig
+    from magsticker.sim.live.serve import start_serve
+    from magsticker.spec.scene import load_scene
+
+    scene = load_scene("paper-disc")
+    ft, cat = tmp_path / "ft.json", tmp_path / "cat"
+    with start_serve(scene) as srv:
+        rig = tmp_path / "served.toml"
+        write_served_rig(rig, scene, srv.host, srv.port)
+        live = ["--rig", str(rig), "--near", "505,3,20", "--yes"]
+        assert main(["calibrate", "fingertip", "paper-disc", "--out", str(ft), *live]) == 0
+        assert main(["register", "key", "paper-disc", "--catalog", str(cat), "--no-touch", *live]) == 0
+        assert main(["identify", "paper-disc", "--catalog", str(cat), *live]) == 0
+    cal = FingertipCalibration.load(ft)
+    assert np.all(cal.offset_sd < 0.05e-3) and (cat / "key.json").exists()

@@ -234,6 +234,7 @@ def test_unread_device_drops_whole_frames_and_counts_them():
     dev = VirtualSensorDevice(constant_source(FIELD), rate_hz=1000, tx_buffer=27 * 10).start()
     try:
         assert wait_until(lambda: dev.frames_dropped > 0, timeout=10.0)
+        dev.stop_writing()  # the counts are read once the writer has stopped, not while it counts
         assert dev.seq == dev.frames_written + dev.frames_dropped
     finally:
         dev.unplug()

@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 
 from .console import COUNT, SEED, check_output_file, number, progress, whole
+from .live import add_live_options, on_rig, plan_live, refuse_live_options_without_rig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     cal = sub.add_parser("calibrate", help="calibrations a user does once (fingertip)")
     csub = cal.add_subparsers(dest="calibrate_command", required=True)
     ft = csub.add_parser("fingertip", help="measure the chip's offset and tilt in the fingertip")
-    ft.add_argument("scene", help="scene file or shipped scene (simulated here)")
+    ft.add_argument("scene", help="scene file or shipped scene (simulated); with --rig, the sticker's description")
     ft.add_argument("--out", metavar="FILE", required=True, help="calibration file to write")
     ft.add_argument("--force", action="store_true", help="replace an existing calibration file")
     ft.add_argument("--seed", type=SEED, default=0, help="trial seed of the simulated run")
@@ -26,6 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     ft.add_argument("--hover-settings", choices=("quiet", "streamed"), default="quiet",
                     help="chip settings of the still hover: the quietest its rate allows, switched "
                          "back afterwards (default), or as it streams")
+    add_live_options(ft)
     ft.set_defaults(func=cmd_fingertip)
 
     cf = sub.add_parser("calibrate-force", help="force calibration on the simulated force stand")
@@ -56,26 +58,46 @@ def cmd_fingertip(args: argparse.Namespace) -> int:
     from ..units import DEG, MM
 
     check_output_file(args.out, "--out", args.force)
+    budget = {} if args.time is None else {"time_budget": args.time}
+    hover = None if args.hover_settings == "streamed" else "quiet"
+    if args.rig:
+        plan = plan_live(args, ["then a localization, and some 140 still poses of the pad tilted up to 30 deg "
+                                "about 6 mm off the face: keep 3 cm round the sticker clear"])
+        if plan is None:
+            return 0
+        prog, cb = progress("fingertip calibration")
+        with on_rig(plan) as (arm, mag), prog:
+            cal = calibrate_fingertip(arm, mag, user_view(plan.sticker), progress=cb, hover_settings=hover,
+                                      **budget)
+        _print_fingertip(cal)
+        print(f"wrote {cal.save(args.out, force=args.force)}")
+        return 0
+    refuse_live_options_without_rig(args)
     scene = load_scene(args.scene)
     world = FastWorld(scene, trial_seed=args.seed)
     spec = scene.sticker()
     world.arm.move_to(spec.center + spec.normal * 0.01)
     prog, cb = progress("fingertip calibration")
     with prog:
-        budget = {} if args.time is None else {"time_budget": args.time}
         cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec), progress=cb,
-                                  hover_settings=None if args.hover_settings == "streamed" else "quiet", **budget)
+                                  hover_settings=hover, **budget)
+    _print_fingertip(cal)
+    off, tilt = true_fingertip(world)
+    print(f"simulation truth: offset {np.round(off / MM, 3).tolist()} mm, tilt {np.round(tilt / DEG, 2).tolist()} deg")
+    p = cal.save(args.out, force=args.force)
+    print(f"wrote {p}")
+    return 0
+
+
+def _print_fingertip(cal) -> None:
+    from ..units import DEG, MM
+
     print(f"chip offset in the pad frame: {np.round(cal.offset / MM, 3).tolist()} mm "
           f"(sd {np.round(cal.offset_sd / MM, 3).tolist()})")
     print(f"chip tilt (rotation vector): {np.round(cal.tilt / DEG, 2).tolist()} deg "
           f"(sd {np.round(cal.tilt_sd / DEG, 2).tolist()})")
     print(f"residual {cal.residual_rms * 1e6:.2f} uT RMS; {cal.motion_time:.1f} s of arm motion; "
           f"hover at {cal.hover_settings}")
-    off, tilt = true_fingertip(world)
-    print(f"simulation truth: offset {np.round(off / MM, 3).tolist()} mm, tilt {np.round(tilt / DEG, 2).tolist()} deg")
-    p = cal.save(args.out, force=args.force)
-    print(f"wrote {p}")
-    return 0
 
 
 def _describe(cal) -> str:

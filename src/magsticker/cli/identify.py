@@ -7,16 +7,19 @@ import argparse
 
 from ..calibrate.identify import LR_MAX, Identification
 from .console import COUNT, SEED, fingertip_geometry
+from .live import add_live_options, on_rig, plan_live, refuse_live_options_without_rig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     idf = sub.add_parser("identify", help="which registered sticker is this, from ordinary model localizations")
-    idf.add_argument("scene")
+    idf.add_argument("scene", help="scene file or shipped scene (simulated); with --rig, the sticker's "
+                                    "description (shape, size, face direction)")
     idf.add_argument("--catalog", default="stickers", help="catalog folder")
     idf.add_argument("--sticker", default=None, help="which sticker of the scene (default: the first)")
     idf.add_argument("--fingertip", metavar="FILE", help="a fingertip calibration to apply")
     idf.add_argument("--trials", type=COUNT, default=5, help="localizations from random starts, each identified")
     idf.add_argument("--seed", type=SEED, default=None, help="trial seed (default: the scene's seed)")
+    add_live_options(idf)
     idf.set_defaults(func=cmd_identify)
 
 
@@ -31,12 +34,23 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from ..spec.sticker import user_view
     from .console import progress
 
-    scene = load_scene(args.scene)
-    spec = scene.sticker(args.sticker)
     entries = Catalog(args.catalog).all()
     if not entries:
         raise CalibrationError(f"{args.catalog}: no registered stickers (magsticker register NAME SCENE "
                                f"--catalog {args.catalog})")
+    if args.rig:
+        plan = plan_live(args, ["then an ordinary model localization (twice, if the sticker may lie upside down)"])
+        if plan is None:
+            return 0
+        geometry = fingertip_geometry(str(plan.rig.fingertip) if plan.rig.fingertip else args.fingertip)
+        with on_rig(plan) as (arm, mag):
+            answer = identify_sticker(arm, mag, user_view(plan.sticker), entries, geometry=geometry).answer
+        print(f"catalog {args.catalog}: {', '.join(e.name for e in entries)}")
+        print(describe_answer(answer))
+        return 0 if answer.known else 1
+    refuse_live_options_without_rig(args)
+    scene = load_scene(args.scene)
+    spec = scene.sticker(args.sticker)
     geo = fingertip_geometry(args.fingertip)
     seed = scene.seed if args.seed is None else args.seed
     offsets = start_offsets(scene, args.trials, seed, "random")

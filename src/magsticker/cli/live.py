@@ -4,15 +4,19 @@ a confirmation unless ``--yes``). Ctrl-C stops the arm at once."""
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import sys
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError
+from ..robots.pose import Pose
 from ..spec.rig import RigSpec
+from ..spec.sticker import StickerSpec
 from ..units import MM
 
 
@@ -70,3 +74,67 @@ def stop_on_interrupt(arm: Any) -> Iterator[None]:
         arm.stop()
         print("magsticker: interrupted; the arm was stopped where it was", file=sys.stderr)
         raise
+
+
+def add_live_options(p: argparse.ArgumentParser) -> None:
+    """``--rig``, ``--near``, ``--standoff``, ``--dry-run``, ``--yes`` on a command that can drive a rig."""
+    live = p.add_argument_group("on a real rig")
+    live.add_argument("--rig", metavar="FILE", help="run on this rig (a rig file; docs/rigs.md) instead of "
+                      "in simulation")
+    live.add_argument("--near", metavar="X,Y,Z", help="with --rig: where the sticker's face roughly is, mm, "
+                      "base frame (what a camera or the user gives)")
+    live.add_argument("--standoff", type=float, default=10.0, metavar="MM",
+                      help="with --rig: start this far off the face, mm (default 10)")
+    live.add_argument("--dry-run", action="store_true", help="with --rig: print the plan and move nothing")
+    live.add_argument("--yes", action="store_true", help="with --rig: move without asking")
+
+
+def refuse_live_options_without_rig(args: argparse.Namespace) -> None:
+    if args.near or args.dry_run or args.yes:
+        raise ConfigError("--near, --dry-run and --yes go with --rig")
+
+
+@dataclass(frozen=True)
+class LivePlan:
+    """Where a live command starts: the rig, the sticker as its user describes it, and the
+    pad's start pose (checked against the rig's limits)."""
+
+    rig: RigSpec
+    sticker: StickerSpec
+    start: Pose
+
+
+def plan_live(args: argparse.Namespace, what: list[str]) -> LivePlan | None:
+    """The live plan of a command, printed and confirmed; None on ``--dry-run`` (or no).
+    ``what``: what the command then does, a line each. Everything is checked before any
+    motion: the rig file, the sticker file, ``--near`` and the start inside the limits."""
+    from ..robots.pose import facing_rotation
+    from ..spec.rig import load_rig
+    from ..spec.scene import load_scene
+
+    if args.near is None:
+        raise ConfigError("--rig needs --near X,Y,Z: where the sticker's face roughly is, mm")
+    if not args.standoff > 0:
+        raise ConfigError(f"--standoff must be > 0 mm; instead received {args.standoff:g}")
+    rig = load_rig(args.rig)
+    spec = load_scene(args.scene).sticker()  # the user's description; no truth is read
+    near = parse_mm3(args.near, "--near")
+    start = Pose(near + spec.normal * args.standoff * MM, facing_rotation(spec.normal))
+    rig.limits.check_target(start)  # refused here, before anything moves
+    plan = [f"rig {rig.name}: {rig.backend} at {rig.host}, sensor {rig.port}",
+            f"move the pad to {np.round(start.position / MM, 1).tolist()} mm, facing the {spec.shape} sticker "
+            f"(normal {np.round(spec.normal, 3).tolist()}), {args.standoff:g} mm off its face",
+            *what,
+            f"every move at most {rig.limits.max_speed / MM:g} mm/s and {rig.limits.max_step / MM:g} mm, "
+            "inside the rig's workspace; never to an estimate the method does not trust"]
+    return LivePlan(rig, spec, start) if confirm(plan, args.yes, args.dry_run) else None
+
+
+@contextlib.contextmanager
+def on_rig(plan: LivePlan) -> Iterator[tuple[Any, Any]]:
+    """The rig connected, the pad moved to the plan's start; Ctrl-C stops the arm."""
+    from ..localize.common import move_in_steps
+
+    with connected_rig(plan.rig) as (arm, mag), stop_on_interrupt(arm):
+        move_in_steps(arm, plan.start.position, speed=min(0.02, plan.rig.limits.max_speed))
+        yield arm, mag

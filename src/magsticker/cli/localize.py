@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 
 from ..errors import ConfigError
-from .console import COUNT, SEED, check_output_file, number, progress, write_json
+from .console import COUNT, SEED, check_output_file, progress, write_json
+from .live import add_live_options, on_rig, plan_live, refuse_live_options_without_rig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,23 +43,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="keep one row per trial in DIR/results.parquet as trials land (and run.json)")
     where.add_argument("--resume", metavar="DIR", default=None,
                        help="finish the run in DIR: the trials already there are not run again")
-    live = loc.add_argument_group("on a real rig")
-    live.add_argument("--rig", metavar="FILE", help="localize on this rig (a rig file; docs/rigs.md) instead of "
-                      "in simulation")
-    live.add_argument("--near", metavar="X,Y,Z", help="with --rig: where the sticker's face roughly is, mm, "
-                      "base frame (what a camera or the user gives)")
-    live.add_argument("--standoff", type=number(above=0.0), default=10.0, metavar="MM",
-                      help="with --rig: start this far off the face, mm (default 10)")
-    live.add_argument("--dry-run", action="store_true", help="with --rig: print the plan and move nothing")
-    live.add_argument("--yes", action="store_true", help="with --rig: move without asking")
+    add_live_options(loc)
     loc.set_defaults(func=cmd_localize)
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
     if args.rig:
         return cmd_localize_live(args)
-    if args.near or args.dry_run or args.yes:
-        raise ConfigError("--near, --dry-run and --yes go with --rig")
+    refuse_live_options_without_rig(args)
     from ..localize.report import print_summary
     from ..sim.population import REPORT_RIG_SEED, MethodSpec, run_population
     from ..spec.scene import load_scene
@@ -127,51 +119,33 @@ def cmd_localize_live(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..localize import methods
-    from ..localize.common import move_in_steps
-    from ..robots.pose import Pose, facing_rotation
-    from ..spec.rig import load_rig
-    from ..spec.scene import load_scene
     from ..spec.sticker import user_view
     from ..units import MM
-    from .live import confirm, connected_rig, parse_mm3, stop_on_interrupt
 
     check_output_file(args.json, "--json", args.force)
     for option in ("rigs", "rig_seed", "ray", "out", "resume"):
         if getattr(args, option) is not None:
             raise ConfigError(f"--{option.replace('_', '-')} is for simulated runs, not with --rig")
-    if args.near is None:
-        raise ConfigError("--rig needs --near X,Y,Z: where the sticker's face roughly is, mm")
-    rig = load_rig(args.rig)
-    spec = load_scene(args.scene).sticker()  # the user's description; no truth is read
-    near = parse_mm3(args.near, "--near")
-    start = Pose(near + spec.normal * args.standoff * MM, facing_rotation(spec.normal))
-    rig.limits.check_target(start)  # refused here, before anything moves
+    plan = plan_live(args, [f"then {args.method} scans around it"])
+    if plan is None:
+        return 0
     kw = {}
-    if rig.fingertip:
+    if plan.rig.fingertip:
         from ..calibrate.fingertip import FingertipCalibration
 
-        kw["geometry"] = FingertipCalibration.load(rig.fingertip).geometry()
+        kw["geometry"] = FingertipCalibration.load(plan.rig.fingertip).geometry()
     method = methods.make(args.method, **kw)
-    plan = [f"rig {rig.name}: {rig.backend} at {rig.host}, sensor {rig.port}",
-            f"move the pad to {np.round(start.position / MM, 1).tolist()} mm, facing the {spec.shape} sticker "
-            f"(normal {np.round(spec.normal, 3).tolist()}), {args.standoff:g} mm off its face",
-            f"then {args.method} scans around it at most {rig.limits.max_speed / MM:g} mm/s, "
-            f"in moves of at most {rig.limits.max_step / MM:g} mm, inside the rig's workspace",
-            "the arm is never sent to an estimate the method does not trust"]
-    if not confirm(plan, args.yes, args.dry_run):
-        return 0
-    with connected_rig(rig) as (arm, mag), stop_on_interrupt(arm):
-        move_in_steps(arm, start.position, speed=min(0.02, rig.limits.max_speed))
-        loc = method.localize(arm, mag, user_view(spec))
-        motion = {"time_s": arm.motion_time() if hasattr(arm, "motion_time") else None}
+    with on_rig(plan) as (arm, mag):
+        loc = method.localize(arm, mag, user_view(plan.sticker))
+    spec = plan.sticker
     F = spec.frame
     sd = None if loc.covariance is None else (np.sqrt(np.clip(np.diag(F.T @ loc.covariance @ F), 0, None)) / MM)
     print(f"{loc.status}: " + (f"face centre {np.round(loc.center / MM, 2).tolist()} mm" if loc.ok else loc.reason))
     if sd is not None:
         print(f"  sd along the sticker's u, v, n: {np.round(sd, 3).tolist()} mm")
     if args.json:
-        write_json(args.json, {"rig": rig.name, "sticker": spec.name, "method": args.method, "status": loc.status,
-                               "reason": loc.reason, "axes": list(loc.axes),
+        write_json(args.json, {"rig": plan.rig.name, "sticker": spec.name, "method": args.method,
+                               "status": loc.status, "reason": loc.reason, "axes": list(loc.axes),
                                "estimate_mm": None if not loc.ok else (loc.center / MM).tolist(),
-                               "sd_mm": None if sd is None else sd.tolist(), "motion": motion})
+                               "sd_mm": None if sd is None else sd.tolist()})
     return 0 if loc.ok else 1

@@ -8,6 +8,7 @@ import argparse
 import numpy as np
 
 from .console import SEED, check_output_file, fingertip_geometry
+from .live import add_live_options, on_rig, plan_live, refuse_live_options_without_rig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,6 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     reg.add_argument("--seed", type=SEED, default=0, help="trial seed of the simulated run")
     reg.add_argument("--no-touch", action="store_true",
                      help="do not press the pad onto a disc's face (its height then is the field's guess)")
+    add_live_options(reg)
     reg.set_defaults(func=cmd_register)
 
 
@@ -36,6 +38,21 @@ def cmd_register(args: argparse.Namespace) -> int:
 
     check_name(args.name)
     check_output_file(Catalog(args.catalog).path(args.name), f"catalog entry {args.name!r}:", args.force)
+    touch = False if args.no_touch else None
+    if args.rig:
+        plan = plan_live(args, ["then a localization and a denser raster over the sticker"
+                                + ("" if args.no_touch else "; a disc's face is pressed four times, under 5 N")])
+        if plan is None:
+            return 0
+        geometry = fingertip_geometry(str(plan.rig.fingertip) if plan.rig.fingertip else args.fingertip)
+        prog, cb = progress(f"registering {args.name}")
+        with on_rig(plan) as (arm, mag), prog:
+            reg = register_sticker(arm, mag, args.name, user_view(plan.sticker), geometry=geometry, progress=cb,
+                                   touch=touch)
+        _print_registration(reg)
+        print(f"wrote {Catalog(args.catalog).add(reg, force=args.force)}")
+        return 0
+    refuse_live_options_without_rig(args)
     scene = load_scene(args.scene)
     spec = scene.sticker(args.sticker)
     start = Pose(spec.center + spec.frame @ np.array([3.0, -2.0, 10.0]) * MM, facing_rotation(spec.normal))
@@ -43,8 +60,19 @@ def cmd_register(args: argparse.Namespace) -> int:
     prog, cb = progress(f"registering {args.name}")
     with prog:
         reg = register_sticker(world.arm, world.magnetometer, args.name, user_view(spec),
-                               geometry=fingertip_geometry(args.fingertip), progress=cb,
-                               touch=False if args.no_touch else None)
+                               geometry=fingertip_geometry(args.fingertip), progress=cb, touch=touch)
+    _print_registration(reg)
+    truth = world.stickers[spec.name]
+    slices = [m.polarization / truth.remanence for m in truth.magnets.magnets if hasattr(m, "polarization")]
+    print(f"simulation truth: remanence {truth.remanence * 1e6:.0f} uT, slices from the face inward "
+          f"{np.round(slices, 3).tolist()} and {len(truth.magnets.magnets) - len(slices)} clumps")
+    print(f"wrote {Catalog(args.catalog).add(reg, force=args.force)}")
+    return 0
+
+
+def _print_registration(reg) -> None:
+    from ..units import MM
+
     print(f"sticker {reg.name!r}: {reg.describe()}, model {reg.model!r}")
     print(f"remanence {reg.remanence * 1e6:.0f} +- {reg.remanence_sd * 1e6:.1f} uT; slices from the face inward "
           f"{np.round(reg.layers, 3).tolist()} (sd {np.round(reg.layers_sd, 3).tolist()})")
@@ -57,9 +85,3 @@ def cmd_register(args: argparse.Namespace) -> int:
               "(identification's prior)")
     print("face: " + (f"touched, its height held within {reg.face_sd / MM:.3f} mm (sd)" if reg.face_sd is not None
                       else "not touched (the field's guess of it)"))
-    truth = world.stickers[spec.name]
-    slices = [m.polarization / truth.remanence for m in truth.magnets.magnets if hasattr(m, "polarization")]
-    print(f"simulation truth: remanence {truth.remanence * 1e6:.0f} uT, slices from the face inward "
-          f"{np.round(slices, 3).tolist()} and {len(truth.magnets.magnets) - len(slices)} clumps")
-    print(f"wrote {Catalog(args.catalog).add(reg, force=args.force)}")
-    return 0
