@@ -130,7 +130,8 @@ def test_calibrate_fingertip_register_and_identify_on_sim_serve(tmp_path):
         rig = tmp_path / "served.toml"
         write_served_rig(rig, scene, srv.host, srv.port)
         live = ["--rig", str(rig), "--near", "505,3,20", "--yes"]
-        assert main(["calibrate", "fingertip", "paper-disc", "--out", str(ft), *live]) == 0
+        # real-time moves and settling take longer than the fast world counts: give the hover its time
+        assert main(["calibrate", "fingertip", "paper-disc", "--out", str(ft), "--time", "240", *live]) == 0
         assert main(["register", "key", "paper-disc", "--catalog", str(cat), "--no-touch", *live]) == 0
         assert main(["identify", "paper-disc", "--catalog", str(cat), *live]) == 0
     cal = FingertipCalibration.load(ft)
