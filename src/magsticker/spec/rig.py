@@ -9,7 +9,6 @@ that moves the arm or reads the sensor takes ``--rig FILE``. The format: docs/ri
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,7 +16,7 @@ from typing import Any
 from ..errors import ConfigError, SceneError
 from ..robots.safety import MotionLimits
 from ..units import MM
-from .validation import TableReader
+from .validation import TableReader, read_toml
 
 BACKENDS = ("franky", "panda")
 
@@ -102,16 +101,7 @@ def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
 
 def load_rig(path: str | os.PathLike[str]) -> RigSpec:
     """Load a rig file."""
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise SceneError(str(p), "file", f"cannot be read: {e.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: not valid TOML: {e}") from None
-    return parse_rig(data, str(p))
+    return parse_rig(read_toml(path), str(path))
 
 
 def rig_toml(rig: RigSpec) -> str:

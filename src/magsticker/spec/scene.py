@@ -10,7 +10,6 @@ Every key with its unit, default and allowed range: docs/scenes.md.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,7 @@ from ..errors import ConfigError, SceneError
 from ..sensors.mlx90393 import MLX90393Settings
 from ..units import DEG, KPA, MM, UT
 from .sticker import SHAPES, StickerSpec
-from .validation import TableReader
+from .validation import TableReader, read_toml
 
 
 @dataclass(frozen=True)
@@ -286,15 +285,7 @@ def parse_scene(data: dict[str, Any], source: str = "<memory>") -> Scene:
 def load_scene(path: str | os.PathLike[str]) -> Scene:
     """Load a scene file, or a scene shipped with magsticker by name (``paper-disc``)."""
     p = resolve_scene_path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise SceneError(str(p), "file", f"cannot be read: {e.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: not valid TOML: {e}") from None
-    return parse_scene(data, str(p))
+    return parse_scene(read_toml(p), str(p))
 
 
 def shipped_scenes() -> dict[str, Path]:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import tomllib
 from collections.abc import Collection, Sequence
+from pathlib import Path
 from typing import Any, Literal, overload
 
 import numpy as np
 
-from ..errors import SceneError
+from ..errors import ConfigError, SceneError
 
 
 class TableReader:
@@ -85,3 +88,17 @@ class TableReader:
         if self.table:
             keys = ", ".join(sorted(self.table))
             raise SceneError(self.file, self.path or "scene", f"unknown key(s): {keys}")
+
+
+def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """A TOML file's tables; SceneError if it cannot be read, ConfigError (with the line) if
+    it is not valid TOML."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise SceneError(str(p), "file", f"cannot be read: {e.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: not valid TOML: {e}") from None
