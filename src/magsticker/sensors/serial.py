@@ -50,11 +50,12 @@ def _conversion_time(settings_raw: bytes) -> float:
     return decode_settings(settings_raw).conversion_time
 
 
-def _drain_backlog(port: serial.SerialBase, clock: Callable[[], float], quiet: float = 0.005,
-                   limit: float = 0.5) -> bytes:
+def _drain_backlog(port: serial.SerialBase, clock: Callable[[], float], quiet: float = 0.002,
+                   limit: float = 0.1) -> bytes:
     """What waited in a just-opened port (a device that streamed while no host read it:
     those samples are not the field now). It stops once the port has been empty for
-    ``quiet`` s, or after ``limit`` s."""
+    ``quiet`` s, or after ``limit`` s: a backlog drains at memory speed, a live stream at
+    its rate, so at most ``limit`` s of fresh samples can be lost with it."""
     stale, end = bytearray(), clock() + limit
     while clock() < end:
         n = port.in_waiting
@@ -129,6 +130,7 @@ class SerialMagnetometer(Magnetometer):
             return
         try:
             self._port = self._open()
+            self._discard(_drain_backlog(self._port, self._clock))
         except (serial.SerialException, OSError, ValueError) as e:
             raise SensorError(f"cannot open magnetometer port {self.url!r}: {e}") from e
         self._stop.clear()
@@ -149,7 +151,6 @@ class SerialMagnetometer(Magnetometer):
 
     def _open(self) -> serial.SerialBase:
         port = serial.serial_for_url(self.url, baudrate=self.baudrate, timeout=0.05)
-        self._discard(_drain_backlog(port, self._clock))
         self.connected_since = self._clock()
         return port
 
@@ -192,9 +193,11 @@ class SerialMagnetometer(Magnetometer):
             return False
         try:
             self._port = self._open()
+            self._binary.reset_sequence()  # a replugged device counts from 0: no gap; what waited is stale
+            self._discard(_drain_backlog(self._port, self._clock))
         except (serial.SerialException, OSError):
+            self._close_port()
             return False
-        self._binary.reset_sequence()
         with self._cond:
             self._stats.reconnects += 1
         return True
