@@ -54,6 +54,7 @@ def test_live_bad_input_is_refused_in_one_line_before_any_motion(tmp_path, capsy
     assert "dry run: nothing moved" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # franky-sim in real time beside CI's other test worker starves (a failed first fit, once)
 def test_localize_on_sim_serve_through_the_rig_file(tmp_path):
     from magsticker.cli.sim import write_served_rig
     from magsticker.sim.live.serve import start_serve
