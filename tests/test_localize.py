@@ -355,3 +355,16 @@ def test_model_reports_an_sd_that_covers_the_mounting_it_cannot_see():
     r = run_trials(load_scene("paper-disc"), make("model"), trials=4)
     sds = np.array([d["sd_mm"] for d in r["trials_detail"]])
     assert np.all(sds[:, :2] > 0.2) and np.all(sds[:, 2] > 0.25)  # mounting 0.2 mm + tilt, n floor 0.18 mm
+
+
+def test_frames_that_arrive_in_a_burst_give_a_finite_pad_velocity():
+    from magsticker.localize.model.samples import bin_pass
+    from magsticker.localize.scan import Scan
+
+    n = 12
+    t_arrival = np.repeat([1.0, 1.03, 1.06], 4)  # USB delivered four frames at a time
+    t_measured = 1.0 + np.arange(n) * 0.01  # the device clock: 100 Hz
+    pos = np.c_[t_measured * 0.01, np.zeros(n), np.full(n, 0.02)]  # 10 mm/s along x
+    scan = Scan(t_arrival, pos, np.eye(3), np.zeros((n, 3)), np.zeros(n, bool), t_measured=t_measured)
+    vel = bin_pass(scan, 2).vel
+    assert np.all(np.isfinite(vel)) and np.allclose(vel[:, 0], 0.01)

@@ -45,6 +45,10 @@ class Scan:
     duration: float = 0.0
     path_length: float = 0.0
     meta: dict[str, Any] = dataclasses.field(default_factory=dict)
+    #: (N,) the chip's measurement times the poses were paired at, s, where the sensor gave
+    #: them (a device clock); None otherwise. Arrival stamps repeat when USB delivers frames
+    #: in a burst; these do not.
+    t_measured: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -57,7 +61,8 @@ class Scan:
         """The same scan without saturated samples."""
         ok = ~self.saturated
         return Scan(self.t[ok], self.pad_position[ok], self.pad_rotation, self.field[ok],
-                    self.saturated[ok], self.duration, self.path_length, dict(self.meta))
+                    self.saturated[ok], self.duration, self.path_length, dict(self.meta),
+                    None if self.t_measured is None else self.t_measured[ok])
 
 
 def scan_from_samples(samples: list[Sample], arm: Arm, t0: float, t1: float,
@@ -74,7 +79,7 @@ def scan_from_samples(samples: list[Sample], arm: Arm, t0: float, t1: float,
     pos = trace.position_at(t_pair)
     fld = np.stack([s.field for s in samples])
     sat = np.array([s.saturated for s in samples])
-    return Scan(t, pos, rotation, fld, sat)
+    return Scan(t, pos, rotation, fld, sat, t_measured=t_pair if np.all(np.isfinite(t_meas)) else None)
 
 
 def record_scan(arm: Arm, mag: Magnetometer, target: Pose | np.ndarray, speed: float | None = None,

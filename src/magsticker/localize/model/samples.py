@@ -38,7 +38,10 @@ def bin_pass(scan: Scan, k: int) -> BinnedPass:
 
     pos = b(scan.pad_position)
     t = b(scan.t)
-    vel = np.gradient(pos, t, axis=0) if len(t) > 1 else np.zeros_like(pos)
+    # the pad's velocity over the measurement times where the sensor gave them: arrival
+    # stamps repeat when frames come in a burst, and a zero time step is an infinite speed
+    t_vel = t if scan.t_measured is None else b(scan.t_measured)
+    vel = np.gradient(pos, t_vel, axis=0) if len(t) > 1 else np.zeros_like(pos)
     return BinnedPass(t, pos, vel, b(scan.field), scan.pad_rotation)
 
 
