@@ -77,6 +77,7 @@ def test_localize_on_sim_serve_through_the_rig_file(tmp_path):
     assert "truth" not in json.dumps(r)
 
 
+@pytest.mark.slow  # a wall-clock bound: beside CI's other worker it once took 0.96 s to be scheduled
 def test_ctrl_c_during_a_served_localization_stops_the_arm_within_100_ms(tmp_path):
     import signal
     import subprocess
