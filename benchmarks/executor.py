@@ -66,8 +66,7 @@ def _pool(base: dict, jobs: int) -> tuple[float, list]:
     def on_pool(fn, units, jobs=None, progress=None, chunksize=None, ray=None, on_result=None, retries=2):
         j = jobs or 1
         n = len(units)
-        chunk = chunksize or max(1, n // (4 * j))
-        batches = [list(range(i, min(i + chunk, n))) for i in range(0, n, chunk)]
+        batches = executor.plan_batches(n, j, chunksize)
         res = executor._Results(n, on_result, progress)
         executor._on_pool(fn, units, batches, res, j, retries)
         return list(res.values)

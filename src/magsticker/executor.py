@@ -58,6 +58,13 @@ class _Results(Generic[R]):
             self.progress(self.count, self.n)
 
 
+def plan_batches(n: int, jobs: int, chunksize: int | None = None) -> list[list[int]]:
+    """The unit indices 0..n-1 in consecutive batches of ``chunksize`` (default: about four
+    batches per worker)."""
+    chunk = chunksize or max(1, n // (4 * jobs))
+    return [list(range(i, min(i + chunk, n))) for i in range(0, n, chunk)]
+
+
 def run_units(fn: Callable[[U], R], units: Sequence[U], jobs: int | None = None,
               progress: Callable[[int, int], Any] | None = None, chunksize: int | None = None,
               ray: str | None = None, on_result: Callable[[int, R], Any] | None = None,
@@ -74,8 +81,7 @@ def run_units(fn: Callable[[U], R], units: Sequence[U], jobs: int | None = None,
         raise ConfigError(f"jobs must be >= 1; instead received {jobs}")
     n = len(units)
     results: _Results[R] = _Results(n, on_result, progress)
-    chunk = chunksize or max(1, n // (4 * jobs))
-    batches = [list(range(i, min(i + chunk, n))) for i in range(0, n, chunk)]
+    batches = plan_batches(n, jobs, chunksize)
     if ray is not None:
         _on_ray(fn, units, batches, results, jobs, ray, retries)
     elif jobs == 1 or n <= 1:

@@ -36,11 +36,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 
             arm = stack.enter_context(FrankyArm(args.robot))
         report = run_doctor(mag, arm, duration=args.duration, move=not args.no_move)
-    width = max(len(c.name) for c in report.checks)
-    for c in report.checks:
-        line = f"{'ok  ' if c.ok else 'FAIL'} {c.name:<{width}}  {c.measured}  (allowed: {c.allowed})"
-        print(line if c.ok else f"{line}\n     fix: {c.fix}")
-    print("the rig is fit to use" if report.ok else "the rig is not fit to use: fix what failed and run it again")
+    print("\n".join(report.lines()))
     if args.json:
         write_json(args.json, report.as_dict())
     return 0 if report.ok else 1

@@ -42,7 +42,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         plan = plan_live(args, ["then an ordinary model localization (twice, if the sticker may lie upside down)"])
         if plan is None:
             return 0
-        geometry = fingertip_geometry(str(plan.rig.fingertip) if plan.rig.fingertip else args.fingertip)
+        geometry = plan.geometry(args.fingertip)
         with on_rig(plan) as (arm, mag):
             answer = identify_sticker(arm, mag, user_view(plan.sticker), entries, geometry=geometry).answer
         print(f"catalog {args.catalog}: {', '.join(e.name for e in entries)}")

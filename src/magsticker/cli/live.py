@@ -103,6 +103,13 @@ class LivePlan:
     sticker: StickerSpec
     start: Pose
 
+    def geometry(self, fallback: str | None = None) -> Any:
+        """The fingertip geometry of the rig's calibration file, else of ``fallback`` (a
+        ``--fingertip`` file), else None (the nominal one)."""
+        from .console import fingertip_geometry
+
+        return fingertip_geometry(str(self.rig.fingertip) if self.rig.fingertip else fallback)
+
 
 def plan_live(args: argparse.Namespace, what: list[str]) -> LivePlan | None:
     """The live plan of a command, printed and confirmed; None on ``--dry-run`` (or no).

@@ -129,12 +129,7 @@ def cmd_localize_live(args: argparse.Namespace) -> int:
     plan = plan_live(args, [f"then {args.method} scans around it"])
     if plan is None:
         return 0
-    kw = {}
-    if plan.rig.fingertip:
-        from ..calibrate.fingertip import FingertipCalibration
-
-        kw["geometry"] = FingertipCalibration.load(plan.rig.fingertip).geometry()
-    method = methods.make(args.method, **kw)
+    method = methods.make(args.method, geometry=plan.geometry())
     with on_rig(plan) as (arm, mag):
         loc = method.localize(arm, mag, user_view(plan.sticker))
     spec = plan.sticker

@@ -44,7 +44,7 @@ def cmd_register(args: argparse.Namespace) -> int:
                                 + ("" if args.no_touch else "; a disc's face is pressed four times, under 5 N")])
         if plan is None:
             return 0
-        geometry = fingertip_geometry(str(plan.rig.fingertip) if plan.rig.fingertip else args.fingertip)
+        geometry = plan.geometry(args.fingertip)
         prog, cb = progress(f"registering {args.name}")
         with on_rig(plan) as (arm, mag), prog:
             reg = register_sticker(arm, mag, args.name, user_view(plan.sticker), geometry=geometry, progress=cb,

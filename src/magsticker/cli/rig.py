@@ -30,8 +30,5 @@ def cmd_rig_check(args: argparse.Namespace) -> int:
 
     with connected_rig(rig) as (arm, mag):
         report = run_doctor(mag, arm, rig.limits, duration=2.0, move=args.move)
-    for c in report.checks:
-        print(f"{'ok  ' if c.ok else 'FAIL'} {c.name}: {c.measured} (allowed: {c.allowed})"
-              + ("" if c.ok else f"\n     fix: {c.fix}"))
-    print("the rig is fit to use" if report.ok else "the rig is not fit to use")
+    print("\n".join(report.lines()))
     return 0 if report.ok else 1

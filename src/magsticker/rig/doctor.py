@@ -53,6 +53,19 @@ class DoctorReport:
     def ok(self) -> bool:
         return all(c.ok for c in self.checks)
 
+    def lines(self) -> list[str]:
+        """Each check on a line ('ok' or 'FAIL', what was measured, what is allowed), the fix
+        under a failed one, and the verdict last."""
+        width = max((len(c.name) for c in self.checks), default=0)
+        out = []
+        for c in self.checks:
+            out.append(f"{'ok  ' if c.ok else 'FAIL'} {c.name:<{width}}  {c.measured}  (allowed: {c.allowed})")
+            if not c.ok:
+                out.append(f"     fix: {c.fix}")
+        out.append("the rig is fit to use" if self.ok else
+                   "the rig is not fit to use: fix what failed and run it again")
+        return out
+
     def as_dict(self) -> dict:
         return {"ok": self.ok, "checks": [asdict(c) for c in self.checks], "rate_hz": self.rate_hz,
                 "noise_sd_uT": None if self.noise_sd is None else [v * 1e6 for v in self.noise_sd],
