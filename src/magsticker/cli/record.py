@@ -10,6 +10,8 @@ from .port import add_settings_option, apply_settings
 
 #: exit status of a recording that was written but missed samples (the device went silent)
 EXIT_GAPS = 3
+#: exit status of a recording stopped by a failed write (disk full): the file holds what was saved
+EXIT_WRITE_FAILED = 4
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,15 +26,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    """Exit 0 on a complete recording, 3 when the device went silent (the gaps are named)."""
-    from ..sensors.recording import record
+    """Exit 0 on a complete recording, 3 when the device went silent (the gaps are named), 4
+    when writing failed (disk full; the samples saved and lost are counted)."""
+    from ..sensors.recording import RecordingError, record
     from ..sensors.serial import SerialMagnetometer
 
     check_output_file(args.out, "--out", args.force)
     with SerialMagnetometer(args.port, baudrate=args.baud) as mag:
         apply_settings(mag, args.set)
         t0 = mag.now()
-        summary = record(mag, args.out, duration=args.duration, metadata={"port": args.port})
+        try:
+            summary = record(mag, args.out, duration=args.duration, metadata={"port": args.port})
+        except RecordingError as e:
+            print(f"magsticker: error: {e}", file=sys.stderr)
+            return EXIT_WRITE_FAILED
     st = summary.stats
     print(f"wrote {args.out}: {summary.samples} samples, dropped {st.dropped}, corrupt {st.corrupt}, "
           f"reconnects {st.reconnects}")

@@ -11,11 +11,17 @@ host time in ns on the monotonic clock shared with the arm):
 - metadata ``magsticker``: library version, units, source; ``magsticker.stats`` at the
   end: the magnetometer's :class:`SensorStats`.
 
+The recorder hands a finished chunk to the operating system at least every
+:data:`FLUSH_PERIOD` s, so a recorder killed outright leaves a file whose chunks a streaming
+MCAP reader reads up to the last one. A write that fails (disk full) stops the recording
+with a :class:`RecordingError` that counts the samples saved and lost.
+
 Needs the ``mcap`` package (``pip install 'magsticker[record]'``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import threading
@@ -25,7 +31,7 @@ from pathlib import Path
 
 from .._extras import require
 from .._version import __version__
-from ..errors import SensorTimeout
+from ..errors import MagstickerError, SensorTimeout
 from .base import Magnetometer, Sample, SensorStats
 
 SAMPLE_TOPIC = "/magsticker/sample"
@@ -60,6 +66,29 @@ POSE_JSON_SCHEMA = {
         }},
     },
 }
+
+
+#: s; the recorder finishes its chunk and writes it to the file at least this often
+FLUSH_PERIOD = 1.0
+
+
+class RecordingError(MagstickerError):
+    """The recording file could not be written (the disk full, the file gone).
+
+    Attributes:
+        path: the recording file.
+        saved: samples in the file's complete chunks (a streaming reader reads them).
+        lost: samples read from the sensor that are not in the file.
+    """
+
+    def __init__(self, path: Path, saved: int, lost: int, cause: OSError):
+        self.path, self.saved, self.lost, self.cause = path, saved, lost, cause
+        super().__init__(f"writing the recording {path} failed ({cause.strerror or cause}): {saved} samples "
+                         f"saved, {lost} lost; the recording was stopped")
+
+    def losing(self, more: int) -> RecordingError:
+        """The same failure with ``more`` samples lost (read but never handed to the file)."""
+        return RecordingError(self.path, self.saved, self.lost + more, self.cause)
 
 
 def _mcap_writer():
@@ -101,33 +130,73 @@ class Recorder:
         metadata: extra strings for the ``magsticker`` metadata record (port, scene...).
         wall_offset: s to add to the samples' clock to get the wall clock; by default
             the offset of the host's monotonic clock, on which real magnetometers stamp.
+        flush_period: s between chunks written to the file (host clock); at most this
+            much (plus one batch) is lost if the process is killed.
+
+    A write that fails raises :class:`RecordingError` (the file is closed as it is; every
+    later write is refused). The header is written at once, so a full disk fails here.
     """
 
-    def __init__(self, path, metadata: dict | None = None, wall_offset: float | None = None):
+    def __init__(self, path, metadata: dict | None = None, wall_offset: float | None = None,
+                 flush_period: float = FLUSH_PERIOD):
         writer_cls = _mcap_writer()
         self.path = Path(path)
+        self.flush_period = float(flush_period)
+        self.samples = self.poses = 0
+        self.saved = 0  #: samples in chunks handed to the file
+        self._closed = self._failed = False
+        self._flushed_at = time.monotonic()
         self._file = open(self.path, "wb")  # noqa: SIM115 - held open until close()
         self._w = writer_cls(self._file)
-        self._w.start(profile="", library=f"magsticker {__version__}")
-        meta = {"version": __version__, "units": "SI: s, T, m; temperature degC",
-                "sample_topic": SAMPLE_TOPIC, "pose_topic": POSE_TOPIC}
-        meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
-        self._w.add_metadata("magsticker", meta)
-        self._sample_ch = self._channel(SAMPLE_TOPIC, SAMPLE_SCHEMA, SAMPLE_JSON_SCHEMA)
-        self._pose_ch: int | None = None
+        with self._guard():
+            self._w.start(profile="", library=f"magsticker {__version__}")
+            meta = {"version": __version__, "units": "SI: s, T, m; temperature degC",
+                    "sample_topic": SAMPLE_TOPIC, "pose_topic": POSE_TOPIC}
+            meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
+            self._w.add_metadata("magsticker", meta)
+            self._sample_ch = self._channel(SAMPLE_TOPIC, SAMPLE_SCHEMA, SAMPLE_JSON_SCHEMA)
+            self._pose_ch: int | None = None
+            self.flush()
         self.wall_offset = time.time() - time.monotonic() if wall_offset is None else float(wall_offset)
-        self.samples = self.poses = 0
-        self._closed = False
+
+    @contextlib.contextmanager
+    def _guard(self):
+        """Turn a failed write into :class:`RecordingError` and close the file as it is."""
+        if self._failed:
+            raise RecordingError(self.path, self.saved, self.samples - self.saved,
+                                 OSError("the recording already failed"))
+        try:
+            yield
+        except OSError as e:
+            self._failed = self._closed = True
+            with contextlib.suppress(OSError):
+                self._file.close()  # may try (and fail) to write its buffer once more
+            raise RecordingError(self.path, self.saved, self.samples - self.saved, e) from e
+
+    def flush(self) -> None:
+        """Finish the current chunk and write it to the file (not fsynced: a killed process
+        keeps it, a power cut may not)."""
+        with self._guard():
+            self._w.flush()
+        self.saved = self.samples
+        self._flushed_at = time.monotonic()
+
+    def _maybe_flush(self) -> None:
+        if time.monotonic() - self._flushed_at >= self.flush_period:
+            self.flush()
 
     def _channel(self, topic, name, schema) -> int:
         sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
         return self._w.register_channel(topic, "json", sid)
 
     def write_sample(self, s: Sample) -> None:
+        """Add ``s``; a chunk goes to the file once ``flush_period`` s have passed."""
         data = json.dumps(sample_to_json(s, self.wall_offset)).encode()
         wall = _ns(s.t + self.wall_offset)
-        self._w.add_message(self._sample_ch, wall, data, wall, sequence=self.samples)
+        with self._guard():
+            self._w.add_message(self._sample_ch, wall, data, wall, sequence=self.samples)
         self.samples += 1
+        self._maybe_flush()
 
     def write_pose(self, t: float, pose, frame_id: str = "base") -> None:
         """The fingertip pad pose (a :class:`~magsticker.robots.pose.Pose`) at ``t`` s."""
@@ -138,16 +207,20 @@ class Recorder:
             "position": dict(zip("xyz", map(float, p))),
             "orientation": dict(zip("xyzw", map(float, q)))}}
         wall = _ns(t + self.wall_offset)
-        self._w.add_message(self._pose_ch, wall, json.dumps(msg).encode(), wall, sequence=self.poses)
+        with self._guard():
+            self._w.add_message(self._pose_ch, wall, json.dumps(msg).encode(), wall, sequence=self.poses)
         self.poses += 1
 
     def close(self, stats: SensorStats | None = None) -> None:
+        """Write ``stats`` and the summary, close the file; nothing after a failed write."""
         if self._closed:
             return
-        if stats is not None:
-            self._w.add_metadata("magsticker.stats", {k: str(v) for k, v in stats.as_dict().items()})
-        self._w.finish()
-        self._file.close()
+        with self._guard():
+            if stats is not None:
+                self._w.add_metadata("magsticker.stats", {k: str(v) for k, v in stats.as_dict().items()})
+            self._w.finish()
+            self._file.close()
+        self.saved = self.samples
         self._closed = True
 
     def __enter__(self):
@@ -192,6 +265,7 @@ def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
             gap (the device may come back) and reports it.
 
     A sensor error other than silence ends the recording; what was written stays readable.
+    A failed write (disk full) raises :class:`RecordingError` with the samples saved and lost.
     """
     stop = stop or threading.Event()
     end = None if duration is None else mag.now() + duration
@@ -210,8 +284,11 @@ def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
                 if silent_since is not None:
                     gaps.append((silent_since, batch[0].t))
                     silent_since = None
-                for s in batch:
-                    rec.write_sample(s)
+                for k, s in enumerate(batch):
+                    try:
+                        rec.write_sample(s)
+                    except RecordingError as e:
+                        raise e.losing(len(batch) - k - 1) from e.cause
                 written += len(batch)
                 if arm is not None:
                     rec.write_pose(arm.now(), arm.pose())
@@ -226,4 +303,5 @@ def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
     return RecordingSummary(stats, written, tuple(gaps))
 
 
-__all__ = ["Recorder", "RecordingSummary", "record", "sample_to_json", "SAMPLE_TOPIC", "POSE_TOPIC"]
+__all__ = ["Recorder", "RecordingError", "RecordingSummary", "FLUSH_PERIOD", "record", "sample_to_json",
+           "SAMPLE_TOPIC", "POSE_TOPIC"]
