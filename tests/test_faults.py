@@ -6,6 +6,9 @@ failure is reported with its reason and that nothing moves toward an estimate.
 
 from __future__ import annotations
 
+import contextlib
+import time
+
 import numpy as np
 import pytest
 
@@ -14,7 +17,10 @@ from magsticker.localize.methods import make
 from magsticker.localize.scan import record_scan
 from magsticker.robots.base import LinearMotion
 from magsticker.sensors.base import Magnetometer, Sample, SensorStats
+from magsticker.sensors.recording import FLUSH_PERIOD, SAMPLE_TOPIC, RecordingError, record
+from magsticker.sensors.serial import SerialMagnetometer
 from magsticker.sim.fast_world import FastWorld
+from magsticker.sim.live.virtual import VirtualSensorDevice, constant_source
 from magsticker.sim.trials import run_trial
 from magsticker.spec.scene import load_scene
 from magsticker.spec.sticker import user_view
@@ -129,3 +135,149 @@ def test_a_silent_sensor_makes_a_scan_fail_not_come_back_empty():
     target = w.arm.pose().position + np.array([0.02, 0.0, 0.0])
     with pytest.raises(SensorError, match="no sample during a"):
         record_scan(w.arm, Silent(w.magnetometer, samples=0), target, speed=0.02)
+
+
+# -- the recorder: a full disk, a kill --------------------------------------------------
+
+RECORD_FIELD = np.array([1e-6, 2e-6, 3e-6])
+
+
+def _recorded_so_far(path) -> list[int]:
+    """The seq of every sample a streaming MCAP reader gets from a file cut short (no
+    summary, perhaps a partial chunk at its end), up to where the file stops making sense."""
+    import json
+
+    from mcap.reader import NonSeekingReader
+
+    seqs: list[int] = []
+    with open(path, "rb") as f:
+        try:
+            for _, channel, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+                if channel.topic == SAMPLE_TOPIC:
+                    seqs.append(json.loads(msg.data)["seq"])
+        except Exception:  # the file ends inside a record: everything before it was read
+            pass
+    return seqs
+
+
+def _record_command(port: str, out, duration: float, preexec=None):
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-m", "magsticker", "record", "--port", port, "--out", str(out),
+                             "--duration", f"{duration:g}"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=preexec)
+
+
+def test_a_full_disk_refuses_the_recording_before_it_reads_a_sample():
+    with VirtualSensorDevice(constant_source(RECORD_FIELD), rate_hz=100) as dev, \
+            SerialMagnetometer(dev.port) as mag:
+        with pytest.raises(RecordingError, match="No space left on device") as got:
+            record(mag, "/dev/full", duration=1.0)
+        assert got.value.saved == 0 and got.value.lost == 0 and "/dev/full" in str(got.value)
+
+
+def test_the_record_command_exits_4_on_a_full_disk(capsys):
+    from magsticker.cli import main
+
+    with VirtualSensorDevice(constant_source(RECORD_FIELD), rate_hz=100) as dev:
+        code = main(["record", "--port", dev.port, "--out", "/dev/full", "--force", "--duration", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 4 and len(err) == 1 and "No space left on device" in err[0] and "0 lost" in err[0]
+
+
+@pytest.mark.slow
+def test_a_file_that_stops_growing_mid_recording_keeps_every_sample_it_counts_as_saved(tmp_path):
+    import re
+    import resource
+    import signal
+
+    limit = 24_000  # bytes: the file cannot grow past this, as on a full disk
+
+    def small_disk():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails (EFBIG) instead of killing
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    out, link = tmp_path / "full.mcap", str(tmp_path / "port")
+    with VirtualSensorDevice(constant_source(RECORD_FIELD), rate_hz=200, link=link):
+        proc = _record_command(link, out, 60.0, preexec=small_disk)
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 4, err
+    m = re.search(r"(\d+) samples saved, (\d+) lost", err)
+    assert m and "File too large" in err, err
+    saved, lost = int(m[1]), int(m[2])
+    seqs = _recorded_so_far(out)
+    assert saved > 100 and lost > 0
+    assert len(seqs) == saved and seqs == list(range(seqs[0], seqs[0] + saved))
+
+
+@pytest.mark.slow
+def test_a_recorder_killed_outright_leaves_every_sample_up_to_its_last_chunk(tmp_path):
+    import json
+    import signal
+    import time
+
+    out, link = tmp_path / "killed.mcap", str(tmp_path / "port")
+    with VirtualSensorDevice(constant_source(RECORD_FIELD), rate_hz=100, link=link):
+        proc = _record_command(link, out, 60.0)
+        deadline = time.monotonic() + 30
+        while not (out.exists() and _recorded_so_far(out)) and time.monotonic() < deadline:  # a chunk is out
+            time.sleep(0.1)
+        time.sleep(2.5)
+        killed_at = time.monotonic()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    seqs = _recorded_so_far(out)
+    assert len(seqs) > 200 and seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    from mcap.reader import NonSeekingReader
+
+    with open(out, "rb") as f:
+        last_t = 0.0
+        with contextlib.suppress(Exception):
+            for _, channel, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+                if channel.topic == SAMPLE_TOPIC:
+                    last_t = json.loads(msg.data)["t"]
+    # the samples' clock is the host's monotonic clock: at most FLUSH_PERIOD (and one batch,
+    # and the loaded machine's scheduling) before the kill is lost
+    print(f"lost before the kill: {killed_at - last_t:.2f} s")
+    assert killed_at - last_t < FLUSH_PERIOD + 1.0
+
+
+# -- a sensor that stalls while the hand closes -------------------------------------------
+
+class WallClock:
+    """The host's monotonic clock, for a simulated hand that closes in real time."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def advance_to(self, t: float) -> None:
+        time.sleep(max(0.0, t - time.monotonic()))
+
+
+def test_a_sensor_that_stalls_while_the_hand_closes_stops_the_fingers_and_says_so():
+    import threading
+
+    from magsticker.contact.closing import STALL_TIMEOUT
+    from magsticker.contact.minimum_contact import MinimumContactConfig, minimum_contact_grasp
+    from magsticker.errors import SensorTimeout
+    from magsticker.sim.gripper import SimGripper
+
+    hand = SimGripper(WallClock(), width=0.05)
+    cfg = MinimumContactConfig(start_width=0.05, min_width=0.01, noise_sd=0.5e-6)
+    with VirtualSensorDevice(constant_source(RECORD_FIELD), rate_hz=100) as dev, \
+            SerialMagnetometer(dev.port) as mag:
+        stall = threading.Timer(0.3, dev.stop_writing)  # the firmware stops sending; the port stays
+        stall.start()
+        t0 = time.monotonic()
+        with pytest.raises(SensorTimeout, match="the fingers were stopped at") as got:
+            minimum_contact_grasp(hand, mag, expected_width=0.02, config=cfg)
+        stall.join()
+    waited = time.monotonic() - t0
+    stopped = hand.width()
+    time.sleep(0.3)
+    assert hand.width() == pytest.approx(stopped, abs=1e-7)  # not closed further
+    assert not hand.is_grasped()  # no fallback force grasp on a blind sensor
+    # closed at most the stall timeout (and the stop's latency) past the last sample
+    assert 0.05 - stopped < cfg.speed * (0.3 + STALL_TIMEOUT + 0.5) and waited < 3.0
+    assert f"{stopped * 1e3:.2f} mm" in str(got.value)

@@ -5,7 +5,8 @@ close continuously (:func:`close_continuous`) or in steps (:func:`close_stepped`
 detector declares contact, the sticker shows no signal on the approach, or the fingers reach
 the closing's end; each returns how it :class:`Ended`. :func:`close_until_rise` closes on
 until Bz has risen by a given amount. A saturated or non-finite sample stops the fingers and
-raises :class:`~magsticker.errors.SaturationError`. :class:`Lead` is the arm's part of a
+raises :class:`~magsticker.errors.SaturationError`; a sensor that stalls or fails stops them
+and raises its :class:`~magsticker.errors.SensorError`. :class:`Lead` is the arm's part of a
 closing led by the sensing finger. Why: docs/notes/design-contact.md.
 """
 
@@ -16,12 +17,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ConfigError, SaturationError
+from ..errors import ConfigError, SaturationError, SensorError
 from ..robots.base import Arm, Gripper, LinearMotion
 from ..robots.pose import Pose
 from ..sensors.base import Magnetometer, Sample
 from .detectors import ContactEvent, Detector, StepGradientDetector
 from .rules import Channel
+
+#: s without a sample (or 5 sample periods, if longer) that is a stalled sensor while the
+#: fingers close: they close at most ``speed * STALL_TIMEOUT`` past the last sample
+STALL_TIMEOUT = 0.5
 
 
 class Stop(enum.Enum):
@@ -145,12 +150,25 @@ class Closing:
     trace: ClosingTrace = field(default_factory=ClosingTrace)
     channel: Channel = field(default_factory=Channel.bz)
 
+    def halt(self) -> None:
+        """Stop the fingers (and the arm leading them) where they are."""
+        self.gripper.stop()
+        if self.leader is not None:
+            self.leader.stop()
+
     def read(self) -> tuple[Sample, float]:
-        """One sample and the gripper width read after it, m; both added to the trace."""
-        s = self.mag.read(timeout=1.0)
+        """One sample and the gripper width read after it, m; both added to the trace. A sensor
+        that fails or stalls (no sample within STALL_TIMEOUT s) stops the fingers and raises it."""
+        try:
+            s = self.mag.read(timeout=max(STALL_TIMEOUT, 5.0 / self.mag.rate_hz))
+        except SensorError as e:
+            self.halt()
+            w = self.gripper.width()
+            raise type(e)(f"the fingertip sensor failed while the fingers closed ({e}); the fingers were "
+                          f"stopped at {w * 1e3:.2f} mm, no contact was judged") from e
         w = self.gripper.width()
         if s.saturated or not np.all(np.isfinite(s.field)):
-            self.gripper.stop()
+            self.halt()
             raise SaturationError(f"the fingertip sensor saturated at gripper width {w * 1e3:.2f} mm "
                                   f"(t = {s.t:.3f} s): a saturated reading is not the field, so no "
                                   "contact can be judged; the fingers were stopped")
