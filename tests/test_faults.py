@@ -239,7 +239,6 @@ def test_a_recorder_killed_outright_leaves_every_sample_up_to_its_last_chunk(tmp
                     last_t = json.loads(msg.data)["t"]
     # the samples' clock is the host's monotonic clock: at most FLUSH_PERIOD (and one batch,
     # and the loaded machine's scheduling) before the kill is lost
-    print(f"lost before the kill: {killed_at - last_t:.2f} s")
     assert killed_at - last_t < FLUSH_PERIOD + 1.0
 
 
@@ -281,3 +280,138 @@ def test_a_sensor_that_stalls_while_the_hand_closes_stops_the_fingers_and_says_s
     # closed at most the stall timeout (and the stop's latency) past the last sample
     assert 0.05 - stopped < cfg.speed * (0.3 + STALL_TIMEOUT + 0.5) and waited < 3.0
     assert f"{stopped * 1e3:.2f} mm" in str(got.value)
+
+
+# -- franky raises in the middle of a move (franky-sim) -------------------------------------
+
+CARTESIAN_REFLEX = 7  # its place among libfranka's 41 error flags
+
+
+class RobotSide:
+    """Makes franky-sim's robot server fail the running motion as a real controller does
+    (franky-sim simulates no errors of its own): ``reflex`` answers the Move command with
+    ``ReflexAborted`` and reports the Reflex mode and the error flag in the state it streams;
+    ``drop`` closes the connection. Either fires ``after`` simulated seconds into a motion."""
+
+    def __init__(self, sim, fault: str, after: float = 0.3):
+        self.rs, self.fault, self.after_steps = sim._server.robot_servers[0], fault, int(after * 1e3)
+        self.steps, self.fired = 0, False
+        sim.simulator.register_pre_step_callback(self._step)
+
+    def _step(self, _sim) -> None:
+        rs = self.rs
+        if self.fired or not rs.current_motion_id:
+            return
+        self.steps += 1
+        if self.steps < self.after_steps:
+            return
+        self.fired = True
+        if self.fault == "drop":
+            rs.reset_state()
+            return
+        from franky_sim.franka_robot_protocol import MoveStatus, RobotCommand, RobotMode
+        from franky_sim.franka_server import BaseCommand
+
+        flags = tuple(k == CARTESIAN_REFLEX for k in range(41))
+        rs._get_state_bytes = lambda: rs.robot_state.replace(
+            errors=flags, reflex_reason=flags, robot_mode=RobotMode.kReflex).pack_state()
+        BaseCommand.send_response(rs._tcp_socket, RobotCommand.kMove, rs.current_motion_id,
+                                  MoveStatus.kReflexAborted)
+        rs.stop_motion(send_preemption_signal=False)
+        rs.reset_current_motion_id()
+
+    def clear(self) -> None:
+        """The controller's error recovery: the flags and the mode are cleared."""
+        self.rs.__dict__.pop("_get_state_bytes", None)
+
+
+def _still(arm, seconds: float = 0.3) -> float:
+    """How far the pad moved over ``seconds`` s, m."""
+    p = arm.pose().position
+    time.sleep(seconds)
+    return float(np.linalg.norm(arm.pose().position - p))
+
+
+@pytest.mark.slow
+def test_a_reflex_mid_move_surfaces_the_arm_state_and_nothing_moves_after_it():
+    pytest.importorskip("franky_sim")
+    from magsticker.robots.base import ArmFault
+    from magsticker.robots.franky_arm import FrankyArm, FrankyGripper
+    from magsticker.sim.live.franky_server import start_franky_sim
+    from magsticker.tasks.grip import move_in_segments
+
+    with start_franky_sim() as sim:
+        side = RobotSide(sim, "reflex")
+        with FrankyArm(sim.host) as arm, FrankyGripper(sim.host, arm=arm) as hand:
+            hand.move(0.03, 0.05)
+            time.sleep(1.0)  # franky-sim's fingers settle after the move returns
+            width, start = hand.width(), arm.pose().position
+            with pytest.raises(ArmFault, match="cartesian_reflex") as got:
+                move_in_segments(arm, start + [0.0, 0.0, -0.04], speed=0.02)
+            state = got.value.state
+            assert state.mode == "Reflex" and "cartesian_reflex" in state.errors
+            here = arm.pose().position
+            assert 2 * MM < start[2] - here[2] < 30 * MM  # it stopped part way
+            assert np.linalg.norm(state.pose.position - here) < 1 * MM and _still(arm) < 0.05 * MM
+            with pytest.raises(ArmFault, match="no motion until recover"):
+                arm.move_to(start)
+            with pytest.raises(ArmFault, match="stays as it is"):
+                hand.grasp(0.01, 0.02, 20.0)
+            # (franky-sim's fingers creep toward their last target by about 0.1 mm; a grasp would be 20 mm)
+            assert _still(arm) < 0.05 * MM and hand.width() == pytest.approx(width, abs=0.5 * MM)
+            side.clear()
+            assert arm.recover() and arm.fault is None
+            arm.move_to(start)  # recovered: it moves again
+            assert np.linalg.norm(arm.pose().position - start) < 1 * MM
+
+
+@pytest.mark.slow
+def test_a_connection_lost_mid_move_surfaces_the_last_pose_and_refuses_motion():
+    pytest.importorskip("franky_sim")
+    from magsticker.robots.base import ArmFault
+    from magsticker.robots.franky_arm import FrankyArm
+    from magsticker.sim.live.franky_server import start_franky_sim
+
+    with start_franky_sim() as sim:
+        RobotSide(sim, "drop")
+        arm = FrankyArm(sim.host)
+        arm.connect()
+        start = arm.pose().position
+        try:
+            with pytest.raises(ArmFault, match="NetworkException") as got:
+                arm.move_to(start + [0.0, 0.0, -0.04], speed=0.02)
+            state = got.value.state
+            assert state.mode == "unknown" and state.pose is not None
+            assert 2 * MM < start[2] - state.pose.position[2] < 30 * MM
+            with pytest.raises(ArmFault, match="no motion until recover"):
+                arm.move_to(start)
+        finally:
+            arm.disconnect()
+
+
+@pytest.mark.slow
+def test_a_reflex_while_the_arm_leads_a_closing_stops_the_fingers_there():
+    """franky-sim's arm; the hand is the simulated one on the wall clock (franky-sim's hand
+    closes at its own pace whatever the speed asked, and leaves a stopped move unanswered)."""
+    pytest.importorskip("franky_sim")
+    from magsticker.contact.minimum_contact import MinimumContactConfig, minimum_contact_grasp
+    from magsticker.robots.base import ArmFault
+    from magsticker.robots.franky_arm import FrankyArm
+    from magsticker.sim.gripper import SimGripper
+    from magsticker.sim.live.franky_server import start_franky_sim
+
+    cfg = MinimumContactConfig(start_width=0.05, min_width=0.01, noise_sd=0.5e-6, lead=True)
+    hand = SimGripper(WallClock(), width=0.05)
+    with start_franky_sim() as sim, \
+            VirtualSensorDevice(constant_source(RECORD_FIELD), rate_hz=100) as dev, \
+            SerialMagnetometer(dev.port) as mag, FrankyArm(sim.host) as arm:
+        arm.move_to(arm.pose().position + [0.0, 0.0, 0.03], speed=0.03)  # room below for the lead
+        RobotSide(sim, "reflex", after=0.3)
+        t0 = time.monotonic()
+        with pytest.raises(ArmFault, match="the arm leading the closing failed") as got:
+            minimum_contact_grasp(hand, mag, expected_width=0.02, config=cfg, arm=arm)
+        waited = time.monotonic() - t0
+        assert "cartesian_reflex" in got.value.state.errors and "fingers were stopped at" in str(got.value)
+        stopped = hand.width()
+        assert _still(arm) < 0.05 * MM and hand.width() == pytest.approx(stopped, abs=1e-7)
+        assert 0.05 - stopped <= cfg.speed * waited + 1e-6 and stopped > 0.03  # not closed on

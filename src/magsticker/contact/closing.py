@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ConfigError, SaturationError, SensorError
-from ..robots.base import Arm, Gripper, LinearMotion
+from ..errors import ConfigError, MagstickerError, RobotError, SaturationError, SensorError
+from ..robots.base import Arm, ArmFault, Gripper, LinearMotion
 from ..robots.pose import Pose
 from ..sensors.base import Magnetometer, Sample
 from .detectors import ContactEvent, Detector, StepGradientDetector
@@ -105,9 +105,15 @@ class Lead:
 
     def stop(self) -> None:
         if self.moving:
+            self.moving = False
             self.arm.stop()
             self.arm.wait()
-            self.moving = False
+
+    def check(self) -> None:
+        """Raise the arm's error if its motion failed (a reflex: the backend raises it when
+        asked whether the arm still moves)."""
+        if self.moving:
+            _ = self.arm.is_moving
 
 
 class TravelEnd:
@@ -161,11 +167,12 @@ class Closing:
         that fails or stalls (no sample within STALL_TIMEOUT s) stops the fingers and raises it."""
         try:
             s = self.mag.read(timeout=max(STALL_TIMEOUT, 5.0 / self.mag.rate_hz))
-        except SensorError as e:
-            self.halt()
+            if self.leader is not None:
+                self.leader.check()
+        except (SensorError, RobotError) as e:
+            self.gripper.stop()
             w = self.gripper.width()
-            raise type(e)(f"the fingertip sensor failed while the fingers closed ({e}); the fingers were "
-                          f"stopped at {w * 1e3:.2f} mm, no contact was judged") from e
+            raise self._stopped(e, w) from e
         w = self.gripper.width()
         if s.saturated or not np.all(np.isfinite(s.field)):
             self.halt()
@@ -174,6 +181,19 @@ class Closing:
                                   "contact can be judged; the fingers were stopped")
         self.trace.add(w, self.channel(s.field), s.t)
         return s, w
+
+    def _stopped(self, e: SensorError | RobotError, w: float) -> MagstickerError:
+        """``e`` again, saying where the fingers were stopped (``w`` m); the arm leading them
+        is stopped too, unless it failed itself."""
+        if self.leader is not None and isinstance(e, SensorError):
+            self.leader.stop()
+        elif self.leader is not None:
+            self.leader.moving = False  # its motion failed: nothing left to stop
+        where = f"the fingers were stopped at {w * 1e3:.2f} mm, no contact was judged"
+        if isinstance(e, ArmFault):
+            return ArmFault(f"the arm leading the closing failed ({e}); {where}", e.state)
+        return type(e)(f"the {'fingertip sensor' if isinstance(e, SensorError) else 'arm'} failed while "
+                       f"the fingers closed ({e}); {where}")
 
     def no_sticker(self) -> Ended:
         return Ended(Stop.NO_STICKER, reason=(

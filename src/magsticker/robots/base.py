@@ -2,7 +2,8 @@
 
 Motions are values in SI (franky's shape); one verb moves them. Every backend
 checks a motion against the `MotionLimits` before it moves (robots/safety.py), so a
-refused move raises and leaves the arm where it was.
+refused move raises and leaves the arm where it was. An arm that stops itself mid-move
+(a reflex, a lost connection) raises :class:`ArmFault` with its last :class:`ArmState`.
 
 The arm's pose is the pose of the fingertip pad frame: origin at the centre of
 the finger's outer surface, z axis the pad's outward normal (pointing at what
@@ -19,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..device import Device
+from ..errors import RobotError
 from .pose import Pose
 
 
@@ -61,6 +63,44 @@ class PoseTrace:
         idx = np.clip(np.searchsorted(self.t, times), 0, len(self.t) - 1)
         rotations: np.ndarray = self.rotation[idx]
         return rotations
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """What an arm last reported when a motion failed.
+
+    Attributes:
+        pose: the last measured fingertip pad pose (None if none was measured).
+        t: s, host monotonic time of that pose (NaN if none).
+        mode: the robot's own mode ("Reflex", "Idle", "Move", ...; "unknown" if it could
+            not be read, as when the connection is lost).
+        errors: the robot's active error flags, by their libfranka names
+            ("cartesian_reflex", ...).
+    """
+
+    pose: Pose | None
+    t: float
+    mode: str
+    errors: tuple[str, ...] = ()
+
+    def describe(self) -> str:
+        """One phrase for a message: where the pad stood, the mode and the errors."""
+        where = "at an unknown pose" if self.pose is None else \
+            "with its pad at ({:.1f}, {:.1f}, {:.1f}) mm".format(*(self.pose.position * 1e3))
+        errs = ", ".join(self.errors) if self.errors else "none reported"
+        return f"the arm stopped {where}, mode {self.mode}, errors: {errs}"
+
+
+class ArmFault(RobotError):
+    """The arm stopped itself in the middle of a motion (a reflex, the connection lost).
+
+    ``state`` is its last :class:`ArmState`. The backend commands no further motion until
+    the fault is cleared (``recover()``), and a hand tied to the arm does not move either.
+    """
+
+    def __init__(self, message: str, state: ArmState):
+        self.state = state
+        super().__init__(message)
 
 
 class Arm(Device, abc.ABC):

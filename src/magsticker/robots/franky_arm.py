@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike
 
 from .._extras import require
 from ..errors import RobotError
-from .base import Gripper, LinearMotion
+from .base import ArmFault, Gripper, LinearMotion
 from .pose import Pose
 from .safety import MotionLimits
 from .streamed import PoseStreamer, StreamedPoseArm, fingertip_tool, robot_errors
@@ -193,7 +193,9 @@ class FrankyArm(StreamedPoseArm):
     @property
     def is_moving(self) -> bool:
         robot = self._require()
-        with robot_errors("motion failed", self.host):
+        if self.fault is not None:  # the failed motion is over (and franky must not be polled again)
+            return False
+        with self.motion_errors("motion failed"):
             # franky's poll_motion returns True once no motion is running (and raises
             # the motion's exception, if any)
             return not robot.poll_motion()
@@ -210,11 +212,14 @@ class FrankyArm(StreamedPoseArm):
                                       ee_frame=pose_to_affine(franky, self._tool))
 
     def move(self, motion: LinearMotion, asynchronous: bool = False) -> None:
+        """Check ``motion`` against the limits and start it; ArmFault (nothing moves) while
+        an earlier motion's fault stands, or if the robot aborts this one."""
+        self.refuse_if_faulted()
         robot = self._require()
         current = self.pose()
         motion = self.limits.check(current, motion)
         fm = self.franky_motion(current, motion)
-        with robot_errors("move failed", self.host):
+        with self.motion_errors("move failed"):
             robot.move(fm, asynchronous=True)
         if not asynchronous:
             self.wait()
@@ -246,8 +251,10 @@ class FrankyArm(StreamedPoseArm):
         """Wait for the motion to end (True) or ``timeout`` s (False), in short slices, so
         that Ctrl-C reaches Python at once and can stop the arm."""
         robot = self._require()
+        if self.fault is not None:
+            return True
         end = None if timeout is None else time.monotonic() + timeout
-        with robot_errors("motion failed", self.host):
+        with self.motion_errors("motion failed"):
             while True:
                 slice_s = WAIT_SLICE if end is None else max(0.0, min(WAIT_SLICE, end - time.monotonic()))
                 if robot.join_motion(slice_s):
@@ -258,6 +265,8 @@ class FrankyArm(StreamedPoseArm):
     def stop(self) -> None:
         """Replace the running motion by a jerk-limited stop and wait for it (at most 5 s)."""
         robot = self._require()
+        if self.fault is not None:  # the arm stopped itself
+            return
         with robot_errors("stop failed", self.host):
             if robot.poll_motion():
                 return
@@ -301,10 +310,22 @@ class FrankyArm(StreamedPoseArm):
         return False
 
     def recover(self) -> bool:
-        """Run the robot's automatic error recovery (after a reflex); True on success."""
+        """Run the robot's automatic error recovery (after a reflex); True on success, which
+        also clears the fault that refused motions (:attr:`fault`)."""
         robot = self._require()
         with robot_errors("error recovery failed", self.host):
-            return bool(robot.recover_from_errors())
+            ok = bool(robot.recover_from_errors())
+        if ok:
+            self.fault = None
+        return ok
+
+    def _reported(self) -> tuple[str, tuple[str, ...]]:
+        """franky's robot mode and the names of the active and last motion's error flags."""
+        state = self._require().state
+        errors = []
+        for flags in (state.current_errors, state.last_motion_errors):
+            errors += [n for n in dir(flags) if not n.startswith("_") and getattr(flags, n) is True]
+        return str(state.robot_mode).removeprefix("RobotMode."), tuple(dict.fromkeys(errors))
 
 
 class FrankyGripper(Gripper):
@@ -313,11 +334,15 @@ class FrankyGripper(Gripper):
     Args:
         host: FCI address of the robot the hand is mounted on.
         limits: the grasp force is checked against ``limits.max_gripper_force``.
+        arm: the arm the hand is mounted on; while that arm's fault stands (a reflex, a lost
+            connection: :class:`~.base.ArmFault`) the hand refuses to move or grasp, so
+            what it holds is neither squeezed further nor dropped. ``stop`` still works.
     """
 
-    def __init__(self, host: str, limits: MotionLimits | None = None):
+    def __init__(self, host: str, limits: MotionLimits | None = None, arm: FrankyArm | None = None):
         self.host = str(host)
         self.limits = MotionLimits() if limits is None else limits
+        self.arm = arm
         self._gripper: Any | None = None  # a franky.Gripper once connected (franky ships no types)
         self._future: Any = None  # franky's future of the last move_async
 
@@ -337,6 +362,14 @@ class FrankyGripper(Gripper):
             raise RobotError(f"FrankyGripper({self.host!r}) is not connected; call connect()")
         return self._gripper
 
+    def _require_for_motion(self) -> Any:
+        """The hand, once the arm it is tied to has no standing fault."""
+        g = self._require()
+        if self.arm is not None and self.arm.fault is not None:
+            raise ArmFault(f"the Franka hand at {self.host} stays as it is: its arm stopped itself "
+                           f"({self.arm.fault.describe()}); recover the arm first", self.arm.fault)
+        return g
+
     @staticmethod
     def _check_speed(speed: float) -> float:
         s = float(speed)
@@ -350,14 +383,14 @@ class FrankyGripper(Gripper):
             return float(g.width)
 
     def move(self, width: float, speed: float = 0.02) -> bool:
-        g = self._require()
+        g = self._require_for_motion()
         width = self.limits.check_width(width, self.max_width)
         speed = self._check_speed(speed)
         with robot_errors("hand move failed", self.host):
             return bool(g.move(width, speed))
 
     def move_async(self, width: float, speed: float = 0.02) -> None:
-        g = self._require()
+        g = self._require_for_motion()
         width = self.limits.check_width(width, self.max_width)
         speed = self._check_speed(speed)
         with robot_errors("hand move failed", self.host):
@@ -365,7 +398,7 @@ class FrankyGripper(Gripper):
 
     def grasp(self, width: float, speed: float = 0.02, force: float = 20.0,
               epsilon_inner: float = 0.005, epsilon_outer: float = 0.005) -> bool:
-        g = self._require()
+        g = self._require_for_motion()
         width = self.limits.check_width(width, self.max_width)
         force = self.limits.check_grasp(force)
         speed = self._check_speed(speed)

@@ -1,6 +1,8 @@
 """What the Franka backends share: the fingertip tool, franky's and libfranka's errors as
 ``RobotError``, and an arm whose poses a reader thread streams into a ring with their host
-times, so any past pose can be looked up (``pose_trace``) to pair with a sample.
+times, so any past pose can be looked up (``pose_trace``) to pair with a sample. A motion
+that fails inside the robot becomes an :class:`~.base.ArmFault` carrying the arm's last
+state, and the arm then refuses every motion until the fault is cleared.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import MagstickerError, RobotError
-from .base import Arm, PoseTrace
+from .base import Arm, ArmFault, ArmState, PoseTrace
 from .pose import Pose
 
 
@@ -153,10 +155,51 @@ class StreamedPoseArm(Arm):
     _arm_name = "the Franka arm"
     host: str
     _streamer: PoseStreamer | None
+    #: the state of the arm when a motion failed inside it; None while no fault stands
+    fault: ArmState | None = None
 
     @abc.abstractmethod
     def _require(self) -> Any:
         """The robot handle; :class:`RobotError` if not connected or the pose stream failed."""
+
+    def _reported(self) -> tuple[str, tuple[str, ...]]:
+        """The robot's own mode and active error names (default: unknown, none)."""
+        return "unknown", ()
+
+    def _state_now(self) -> ArmState:
+        """The last streamed pose with the robot's mode and errors; reading them may fail
+        (the connection lost): then "unknown"."""
+        got = None if self._streamer is None else self._streamer.ring.latest()
+        try:
+            mode, errors = self._reported()
+        except Exception:  # the robot cannot say: the state is what the stream last saw
+            mode, errors = "unknown", ()
+        return ArmState(None if got is None else got[1], float("nan") if got is None else got[0], mode, errors)
+
+    @contextlib.contextmanager
+    def motion_errors(self, what: str) -> Iterator[None]:
+        """Turn an error of the robot inside the block into :class:`ArmFault` with the arm's
+        state, and remember the fault (see :meth:`refuse_if_faulted`)."""
+        try:
+            yield
+        except MagstickerError:
+            raise
+        except Exception as e:
+            self.fault = state = self._state_now()
+            said = " ".join(str(e).split())  # libfranka appends state lines: one line here
+            raise ArmFault(f"{what} on {self.host}: {type(e).__name__}: {said}; {state.describe()}; no "
+                           "further motion until recover()", state) from e
+
+    def move_to(self, position, speed: float | None = None, rotation=None) -> None:
+        """:meth:`Arm.move_to`, refused first (before reading the pose) while a fault stands."""
+        self.refuse_if_faulted()
+        super().move_to(position, speed, rotation)
+
+    def refuse_if_faulted(self) -> None:
+        """:class:`ArmFault` if a motion failed inside the arm and was not recovered from."""
+        if self.fault is not None:
+            raise ArmFault(f"{self._arm_name} at {self.host} stopped itself during an earlier motion "
+                           f"({self.fault.describe()}); no motion until recover() clears it", self.fault)
 
     def _stream(self) -> PoseStreamer:
         """The running pose stream; :class:`RobotError` if not connected."""
