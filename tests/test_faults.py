@@ -17,7 +17,8 @@ from magsticker.localize.methods import make
 from magsticker.localize.scan import record_scan
 from magsticker.robots.base import LinearMotion
 from magsticker.sensors.base import Magnetometer, Sample, SensorStats
-from magsticker.sensors.recording import FLUSH_PERIOD, SAMPLE_TOPIC, RecordingError, record
+from magsticker.sensors.recording import FLUSH_PERIOD, SAMPLE_TOPIC, Recorder, RecordingError, record
+from magsticker.sensors.replay import ReplayMagnetometer
 from magsticker.sensors.serial import SerialMagnetometer
 from magsticker.sim.fast_world import FastWorld
 from magsticker.sim.live.virtual import VirtualSensorDevice, constant_source
@@ -240,6 +241,27 @@ def test_a_recorder_killed_outright_leaves_every_sample_up_to_its_last_chunk(tmp
     # the samples' clock is the host's monotonic clock: at most FLUSH_PERIOD (and one batch,
     # and the loaded machine's scheduling) before the kill is lost
     assert killed_at - last_t < FLUSH_PERIOD + 1.0
+    assert [s.seq for s in ReplayMagnetometer(out, speed="full").read_available()] == seqs
+
+
+def test_a_recording_cut_short_replays_up_to_its_last_complete_chunk(tmp_path):
+    import shutil
+
+    path, cut, torn = tmp_path / "whole.mcap", tmp_path / "cut.mcap", tmp_path / "torn.mcap"
+    rec = Recorder(path, flush_period=0.0)  # a chunk per sample
+    for k in range(40):
+        rec.write_sample(Sample(t=1.0 + 0.01 * k, field=RECORD_FIELD, seq=k))
+    shutil.copy(path, cut)  # what a kill leaves: no summary, no footer
+    rec.close()
+    assert [s.seq for s in ReplayMagnetometer(cut, speed="full").read_available()] == list(range(40))
+    data = cut.read_bytes()
+    counts = set()
+    for end in range(len(data) - 600, len(data), 7):  # the last chunks torn anywhere
+        torn.write_bytes(data[:end])
+        seqs = [s.seq for s in ReplayMagnetometer(torn, speed="full").read_available()]
+        assert seqs == list(range(len(seqs))) and len(seqs) >= 36
+        counts.add(len(seqs))
+    assert max(counts) == 40 and min(counts) < 40
 
 
 # -- a sensor that stalls while the hand closes -------------------------------------------

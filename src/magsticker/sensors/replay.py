@@ -20,17 +20,17 @@ from typing import IO, Any
 
 import numpy as np
 
-from .._extras import require
 from ..errors import SensorError, SensorTimeout
 from ..robots.base import PoseTrace
 from .base import Magnetometer, Sample, SensorStats
+from .cut_short import open_reader
 from .recording import POSE_TOPIC, SAMPLE_TOPIC
 
 
 def _reader(f: IO[bytes]) -> Any:
-    """An MCAP reader of ``f`` (the mcap package ships no type information)."""
-    make_reader = require("mcap.reader").make_reader
-    return make_reader(f)
+    """An MCAP reader of ``f`` (the mcap package ships no type information); a file whose
+    recorder was killed is read up to its last complete chunk."""
+    return open_reader(f)
 
 
 def _sample_from_json(m: dict[str, Any]) -> Sample:
