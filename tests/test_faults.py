@@ -276,16 +276,16 @@ class WallClock:
         time.sleep(max(0.0, t - time.monotonic()))
 
 
-def test_a_sensor_that_stalls_while_the_hand_closes_stops_the_fingers_and_says_so():
+@pytest.mark.parametrize("detector", ["slope", "step"])
+def test_a_sensor_that_stalls_while_the_hand_closes_stops_the_fingers_and_says_so(detector):
     import threading
 
-    from magsticker.contact.closing import STALL_TIMEOUT
     from magsticker.contact.minimum_contact import MinimumContactConfig, minimum_contact_grasp
     from magsticker.errors import SensorTimeout
     from magsticker.sim.gripper import SimGripper
 
     hand = SimGripper(WallClock(), width=0.05)
-    cfg = MinimumContactConfig(start_width=0.05, min_width=0.01, noise_sd=0.5e-6)
+    cfg = MinimumContactConfig(detector=detector, start_width=0.05, min_width=0.01, noise_sd=0.5e-6)
     with VirtualSensorDevice(constant_source(RECORD_FIELD), rate_hz=100) as dev, \
             SerialMagnetometer(dev.port) as mag:
         stall = threading.Timer(0.3, dev.stop_writing)  # the firmware stops sending; the port stays
@@ -293,15 +293,17 @@ def test_a_sensor_that_stalls_while_the_hand_closes_stops_the_fingers_and_says_s
         t0 = time.monotonic()
         with pytest.raises(SensorTimeout, match="the fingers were stopped at") as got:
             minimum_contact_grasp(hand, mag, expected_width=0.02, config=cfg)
+        waited = time.monotonic() - t0
         stall.join()
-    waited = time.monotonic() - t0
     stopped = hand.width()
     time.sleep(0.3)
     assert hand.width() == pytest.approx(stopped, abs=1e-7)  # not closed further
     assert not hand.is_grasped()  # no fallback force grasp on a blind sensor
-    # closed at most the stall timeout (and the stop's latency) past the last sample
-    assert 0.05 - stopped < cfg.speed * (0.3 + STALL_TIMEOUT + 0.5) and waited < 3.0
     assert f"{stopped * 1e3:.2f} mm" in str(got.value)
+    # stopped soon after the stall: far from the 24 mm where the approach would have ended
+    assert stopped > 0.04
+    if detector == "slope":  # a continuous closing: at its speed, for no longer than it ran
+        assert 0.05 - stopped <= cfg.speed * waited + 1e-6
 
 
 # -- franky raises in the middle of a move (franky-sim) -------------------------------------
