@@ -11,12 +11,9 @@ host time in ns on the monotonic clock shared with the arm):
 - metadata ``magsticker``: library version, units, source; ``magsticker.stats`` at the
   end: the magnetometer's :class:`SensorStats`.
 
-The recorder hands a finished chunk to the operating system at least every
-:data:`FLUSH_PERIOD` s, so a recorder killed outright leaves a file whose chunks a streaming
-MCAP reader reads up to the last one. A write that fails (disk full) stops the recording
-with a :class:`RecordingError` that counts the samples saved and lost.
-
-Needs the ``mcap`` package (``pip install 'magsticker[record]'``).
+A chunk reaches the file at least every :data:`FLUSH_PERIOD` s (a killed recorder loses
+no more; sensors/cut_short.py reads what it left); a failed write (disk full) raises
+:class:`RecordingError`. Needs ``mcap`` (``pip install 'magsticker[record]'``).
 """
 
 from __future__ import annotations
