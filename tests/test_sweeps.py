@@ -7,10 +7,12 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from magsticker.cli import main
 from magsticker.errors import ConfigError, MagstickerError
+from magsticker.sensors.geometry import FingertipGeometry
 from magsticker.spec.scene import load_scene, parse_scene, shipped_scenes
 from magsticker.spec.validation import read_toml
 from magsticker.sweeps.build import build
@@ -167,3 +169,25 @@ def test_design_writes_a_scene_that_loads_and_localizes(tmp_path, capsys):
 def test_load_sweep_reads_the_shipped_example():
     spec = load_sweep(Path(__file__).parents[1] / "docs" / "sweeps" / "disc-size.toml")
     assert len(designs(spec)) == 200 and spec.rigs == 10
+
+
+def test_each_rig_localizes_with_its_own_fingertip_and_a_failed_calibration_is_said():
+    spec = parse_sweep({**SMALL, "fingertip": "calibrated"})
+    built = [build(spec, d) for d in designs(spec)]
+    tip = FingertipGeometry(offset=np.array([0.1, -0.1, 0.0]) * MM)
+    units = plan_units(spec, built, {1000: tip, 1001: "no sticker found"})
+    assert [(u.rig_seed, u.fingertip) for u in units[:2]] == [(1000, "calibrated"),
+                                                             (1001, "nominal (calibration failed: no sticker found)")]
+    assert units[0].method.kwargs["geometry"] is tip and "geometry" not in units[1].method.kwargs
+    assert run_unit(units[0])["error_u_mm"] != run_unit(replace(units[0], method=built[0].method))["error_u_mm"]
+
+
+@pytest.mark.slow
+def test_a_calibrated_sweep_calibrates_each_rig_once_and_resumes_with_its_files(tmp_path):
+    spec = parse_sweep({**SMALL, "rigs": 1, "fingertip": "calibrated", "grid": {"sticker.radius_mm": [10.0]}})
+    rows = run_sweep(spec, open_store(spec, tmp_path / "o"), jobs=1)
+    cal = tmp_path / "o" / "fingertips" / "rig-1000.json"
+    assert rows[0]["fingertip"] == "calibrated" and cal.exists()
+    stamp = cal.stat().st_mtime_ns
+    again = run_sweep(spec, open_store(spec, tmp_path / "o", resume=True), jobs=1)
+    assert cal.stat().st_mtime_ns == stamp and _same(again) == _same(rows)

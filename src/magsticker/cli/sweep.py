@@ -79,4 +79,5 @@ def print_best(metrics: list[Any], n: int = 10) -> None:
         force = m.limits.force_range
         t.add_row(str(m.design), m.label, *("-" if v is None else f"{v:.3f}" for v in cells), f"{m.success:.0%}",
                   f"{m.arm_time:.1f}", "-" if force is None else f"{force:.1f}")
-    Console().print(t)
+    console = Console()
+    Console(width=max(console.width, 140) if not console.is_terminal else None).print(t)

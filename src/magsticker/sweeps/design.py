@@ -2,9 +2,10 @@
 
 Candidates: disc radii from half the largest radius up to it, thicknesses up to the
 largest, the base scene's material. Those whose force range (physics, no simulation)
-falls short of the need are dropped; the rest are swept over rigs from the gripper's
-standoff, and the design with the best 90th-percentile rig that succeeds and keeps to
-the time budget is recommended, as a scene file ready for ``localize`` and ``register``.
+falls short of the need, or whose press the chip cannot feel, are dropped; the rest are
+swept over rigs from the gripper's standoff, and the design with the best
+90th-percentile rig that succeeds and keeps to the time budget is recommended, as a
+scene file ready for ``localize`` and ``register``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..units import MM
 from .build import BuiltDesign
-from .limits import describe_limits
+from .limits import describe_limits, sticker_limits
 from .metrics import DesignMetrics
 from .run import build_all
 from .scene_file import scene_toml
@@ -82,10 +83,14 @@ def candidate_spec(base: str, needs: DesignNeeds, method: str = "model", rigs: i
 
 
 def feasible(spec: SweepSpec, needs: DesignNeeds) -> list[BuiltDesign]:
-    """The candidates whose force range reaches the need (physics only, no simulation)."""
-    from .limits import sticker_limits
-
-    return [b for b in build_all(spec) if (sticker_limits(b.scene).force_range or 0.0) >= needs.force_range]
+    """The candidates whose force range reaches the need and whose press is felt at all (its
+    signal change reaches the contact threshold): physics only, no simulation."""
+    out = []
+    for b in build_all(spec):
+        lim = sticker_limits(b.scene)
+        if (lim.force_range or 0.0) >= needs.force_range and lim.contact_resolution is not None:
+            out.append(b)
+    return out
 
 
 def recommend(metrics: list[DesignMetrics], built: list[BuiltDesign], needs: DesignNeeds) -> Recommendation:

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..executor import run_units
 from ..rundata import RunStore
+from ..sensors.geometry import FingertipGeometry
 from ..sim.population import MethodSpec, unit_row
 from ..sim.starts import start_offsets
 from ..sim.trials import run_trial
@@ -27,6 +28,7 @@ from ..spec.scene import Scene
 from .axes import Value
 from .build import BuiltDesign, build
 from .designs import designs
+from .fingertips import rig_geometries
 from .spec import SweepSpec
 
 #: the columns that name a unit in a sweep's rows
@@ -47,6 +49,7 @@ class SweepUnit:
     trial_seed: int
     offset: np.ndarray
     sticker: str | None
+    fingertip: str = "nominal"
 
 
 def run_unit(u: SweepUnit) -> dict[str, Any]:
@@ -54,7 +57,7 @@ def run_unit(u: SweepUnit) -> dict[str, Any]:
     detail = run_trial(replace(u.scene, seed=u.rig_seed), u.method.make(), u.offset, u.trial_seed,
                        sticker_name=u.sticker)
     detail["rig_seed"] = u.rig_seed
-    row = {"run_id": u.run_id, "design": u.design, "method": u.method.name}
+    row = {"run_id": u.run_id, "design": u.design, "method": u.method.name, "fingertip": u.fingertip}
     row.update(unit_row(detail, u.trial_index, u.trial_seed))
     row.update(dict(u.values))
     return row
@@ -70,17 +73,30 @@ def build_all(spec: SweepSpec) -> list[BuiltDesign]:
     return [build(spec, d) for d in designs(spec)]
 
 
-def plan_units(spec: SweepSpec, built: list[BuiltDesign]) -> list[SweepUnit]:
-    """Every unit of the sweep, design by design, rig by rig, trial by trial."""
+def rig_seeds(spec: SweepSpec) -> list[int]:
+    return list(range(spec.rig_seed, spec.rig_seed + spec.rigs))
+
+
+def plan_units(spec: SweepSpec, built: list[BuiltDesign],
+               fingertips: dict[int, FingertipGeometry | str] | None = None) -> list[SweepUnit]:
+    """Every unit of the sweep, design by design, rig by rig, trial by trial; with
+    ``fingertips`` (each rig's calibrated geometry, or why its calibration failed) every
+    unit localizes with its rig's geometry (the nominal one where it failed)."""
     rid = run_id(spec)
     seed = spec.base_scene().seed if spec.seed is None else spec.seed
     out = []
     for b in built:
         offsets = start_offsets(b.scene, spec.trials, seed, spec.start)
-        for r in range(spec.rig_seed, spec.rig_seed + spec.rigs):
+        for r in rig_seeds(spec):
+            method, tip = b.method, "nominal"
+            geometry = None if fingertips is None else fingertips[r]
+            if isinstance(geometry, FingertipGeometry):
+                method, tip = MethodSpec(method.name, {**method.kwargs, "geometry": geometry}), "calibrated"
+            elif geometry is not None:
+                tip = f"nominal (calibration failed: {geometry})"
             for i, off in enumerate(offsets):
-                out.append(SweepUnit(rid, b.design.index, b.design.values, b.scene, b.method, r, i,
-                                     seed * 100_003 + i, off, spec.sticker))
+                out.append(SweepUnit(rid, b.design.index, b.design.values, b.scene, method, r, i,
+                                     seed * 100_003 + i, off, spec.sticker, tip))
     return out
 
 
@@ -95,7 +111,10 @@ def run_sweep(spec: SweepSpec, store: RunStore, jobs: int | None = None, ray: st
     """Run the units not yet in ``store`` (on ``jobs`` processes or on Ray), gather the rows
     into its ``results.parquet``, and return every row, sorted by design, rig and trial."""
     built = build_all(spec) if built is None else built
-    units = plan_units(spec, built)
+    tips = None
+    if spec.fingertip == "calibrated":
+        tips = rig_geometries(spec.base_scene(), rig_seeds(spec), store.folder, jobs=jobs, ray=ray, progress=progress)
+    units = plan_units(spec, built, tips)
     done = store.done()
     todo = [u for u in units if (u.design, u.rig_seed, u.trial_index) not in done]
     run_units(run_unit, todo, jobs=jobs, ray=ray, progress=progress,

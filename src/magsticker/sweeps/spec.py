@@ -43,6 +43,8 @@ class SweepSpec:
         rigs, rig_seed: rigs ``rig_seed .. rig_seed + rigs - 1`` per design.
         trials: trials per rig; seed: trial seed (None: the base scene's); start: start mode.
         sticker: the sticker localized (None: the first).
+        fingertip: "nominal" (the fingertip as designed) or "calibrated" (each rig's
+            fingertip calibrated once on the base scene, as a user would).
         grid: ((key, values), ...); random: the random part, or None.
     """
 
@@ -56,6 +58,7 @@ class SweepSpec:
     seed: int | None
     start: str | None
     sticker: str | None
+    fingertip: str
     grid: tuple[tuple[str, tuple[Value, ...]], ...]
     random: RandomPart | None
 
@@ -71,7 +74,7 @@ class SweepSpec:
         """The spec as JSON-able data (what a resumed run must match)."""
         return {"base": self.base, "method": self.method, "rigs": self.rigs, "rig_seed": self.rig_seed,
                 "trials": self.trials, "seed": self.seed, "start": self.start, "sticker": self.sticker,
-                "grid": [[k, list(v)] for k, v in self.grid],
+                "fingertip": self.fingertip, "grid": [[k, list(v)] for k, v in self.grid],
                 "random": None if self.random is None else {
                     "designs": self.random.designs, "seed": self.random.seed,
                     "ranges": [[k, list(v)] for k, v in self.random.ranges]}}
@@ -106,6 +109,7 @@ def parse_sweep(data: dict[str, Any], source: str = "<memory>") -> SweepSpec:
     seed = r.number("seed", -1, minimum=-1, integer=True)
     start = r.string("start", "", ("", "constant", "random"))
     sticker = r.string("sticker", "")
+    fingertip = r.string("fingertip", "nominal", ("nominal", "calibrated"))
     grid = _grid(r.sub("grid")) if "grid" in r.table else ()
     random = _random(r.sub("random")) if "random" in r.table else None
     r.done()
@@ -115,7 +119,7 @@ def parse_sweep(data: dict[str, Any], source: str = "<memory>") -> SweepSpec:
     if both:
         raise r.err("random", f"{', '.join(sorted(both))} also in [grid]; an axis is varied in one table")
     spec = SweepSpec(source, str(base), base_data, method, rigs, rig_seed, trials, None if seed < 0 else seed,
-                     start or None, sticker or None, grid, random)
+                     start or None, sticker or None, fingertip, grid, random)
     _check_plan(spec)
     return spec
 
