@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from magsticker.sim.population import MethodSpec, run_population
-from magsticker.spec.scene import load_scene, resolve_scene_path
+from magsticker.spec.scene import load_scene
 from magsticker.sweeps.design import DesignNeeds, candidate_spec, feasible, recommend, write_recommendation
 from magsticker.sweeps.limits import describe_limits
 from magsticker.sweeps.spec import load_sweep
@@ -42,8 +42,7 @@ def grid_sweep(out: Path, jobs: int | None) -> None:
 def design_check(out: Path, jobs: int | None, trials: int, rigs: int) -> None:
     needs = DesignNeeds(max_radius=10 * MM, max_thickness=4 * MM, force_range=20.0, standoff=10 * MM,
                         time_budget=10.0)
-    base = str(resolve_scene_path("paper-disc").resolve())
-    spec = candidate_spec(base, needs, rigs=rigs, rig_seed=1000, trials=trials)
+    spec = candidate_spec("paper-disc", needs, rigs=rigs, rig_seed=1000, trials=trials)
     built = feasible(spec, needs)
     result = sweep(spec, out / "design", jobs=jobs, built=built)
     rec = recommend(result.metrics, built, needs)

@@ -191,3 +191,25 @@ def test_a_calibrated_sweep_calibrates_each_rig_once_and_resumes_with_its_files(
     stamp = cal.stat().st_mtime_ns
     again = run_sweep(spec, open_store(spec, tmp_path / "o", resume=True), jobs=1)
     assert cal.stat().st_mtime_ns == stamp and _same(again) == _same(rows)
+
+
+@pytest.mark.slow
+def test_the_same_rows_on_a_local_ray(tmp_path):
+    ray = pytest.importorskip("ray")
+    spec = parse_sweep(SMALL)
+    one = run_sweep(spec, open_store(spec, tmp_path / "one"), jobs=1)
+    try:
+        on_ray = run_sweep(spec, open_store(spec, tmp_path / "ray"), jobs=2, ray="auto")
+    finally:
+        ray.shutdown()
+    assert _same(on_ray) == _same(one)
+
+
+def test_plan_axes_become_the_models_settings_and_scene_axes_the_scenes():
+    spec = parse_sweep({**SMALL, "grid": {"plan.pass_length_mm": [20.0], "plan.max_extra_passes": [2],
+                                          "sensor.gain_sel": [5], "start.standoff_mm": [15.0]}})
+    b = build(spec, designs(spec)[0])
+    cfg = b.method.kwargs["config"]
+    assert cfg.pass_length == pytest.approx(20 * MM) and cfg.max_extra_passes == 2
+    assert b.scene.sensor.settings.gain_sel == 5 and b.scene.start.standoff == pytest.approx(15 * MM)
+    assert b.scene.sticker().radius == load_scene("paper-disc").sticker().radius  # the rest is the base's

@@ -37,10 +37,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--resume", metavar="DIR", help="finish an interrupted design run in DIR")
     add_run_options(p)
     p.set_defaults(func=cmd_design)
+    p.epilog = "Default: 20 rigs per candidate (rig seeds 1000-1019)."
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    from ..spec.scene import resolve_scene_path
     from ..sweeps.design import DesignNeeds, candidate_spec, feasible, recommend, write_recommendation
     from ..sweeps.limits import describe_limits
     from ..sweeps.sweep import sweep
@@ -54,8 +54,7 @@ def cmd_design(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {folder}: holds a design.toml already; choose another folder")
     radius = args.max_radius_mm if args.max_radius_mm is not None else args.face_mm / 2
     needs = DesignNeeds(radius * MM, args.max_thickness_mm * MM, args.force_n, args.standoff_mm * MM, args.time_s)
-    base = str(resolve_scene_path(args.base).resolve())
-    spec = candidate_spec(base, needs, method=args.method, rigs=args.rigs or 10,
+    spec = candidate_spec(args.base, needs, method=args.method, rigs=args.rigs or 20,
                           rig_seed=1000 if args.rig_seed is None else args.rig_seed, trials=args.trials)
     built = feasible(spec, needs)
     if not built:

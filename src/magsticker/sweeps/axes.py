@@ -60,6 +60,7 @@ AXES: dict[str, Axis] = {a.key: a for a in (
     _plan("plan.search_spacing_mm", "search_spacing", MM),
     _plan("plan.close_standoff_mm", "close_standoff", MM),
     _plan("plan.strong_standoff_mm", "strong_standoff", MM),
+    _plan("plan.approach_fraction", "approach_fraction", 1.0),
     _plan("plan.max_extra_passes", "max_extra_passes", 1.0, "integer"),
 )}
 

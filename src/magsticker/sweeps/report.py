@@ -7,6 +7,7 @@ designs no other design beats on both figures.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from ..units import MM
@@ -68,16 +69,22 @@ def write_plots(folder: Path, metrics: list[DesignMetrics], base_sizes: tuple[fl
     thick = [_value(m, "sticker.thickness_mm", base_sizes[1]) for m in metrics]
     plots = [
         ("pareto_accuracy_time.png", [m.arm_time for m in metrics], [m.p90() for m in metrics],
-         "arm motion per trial (s)", "90th-percentile rig, overall error (mm)", (1, 1)),
+         "arm motion per trial (s)", "90th-percentile rig, overall error (mm)", (1, 1), None, ""),
         ("pareto_force_thickness.png", thick, [m.limits.force_range or 0.0 for m in metrics],
-         "thickness (mm)", "force range (N)", (1, -1)),
+         "thickness (mm)", "force range (N)", (1, -1), radius, "radius (mm)"),
         ("pareto_detection_radius.png", radius, [m.limits.detection_range / MM for m in metrics],
-         "radius (mm)", "detection range, lateral (mm)", (1, -1)),
+         "radius (mm)", "detection range, lateral (mm)", (1, -1), thick, "thickness (mm)"),
     ]
     out = []
-    for name, xs, ys, xl, yl, sign in plots:
+    for name, x_all, y_all, xl, yl, sign, c_all, cl in plots:
+        keep = [i for i, y in enumerate(y_all) if math.isfinite(y)]  # a design with no ok trial has no error
+        xs, ys = [x_all[i] for i in keep], [y_all[i] for i in keep]
         fig, ax = plt.subplots(figsize=(5, 4))
-        ax.scatter(xs, ys, s=14, c="0.6", label="design")
+        if c_all is None:
+            ax.scatter(xs, ys, s=14, c="0.6", label="design")
+        else:
+            dots = ax.scatter(xs, ys, s=14, c=[c_all[i] for i in keep], cmap="viridis", label="design")
+            fig.colorbar(dots, ax=ax, label=cl)
         front = sorted(pareto([(sign[0] * x, sign[1] * y) for x, y in zip(xs, ys, strict=True)]), key=lambda i: xs[i])
         ax.plot([xs[i] for i in front], [ys[i] for i in front], "o-", c="C3", ms=4, label="Pareto")
         ax.set_xlabel(xl)

@@ -8,6 +8,8 @@ with its own ``designs`` draws. Every error names the file and the key (docs/swe
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +39,7 @@ class SweepSpec:
 
     Attributes:
         source: the spec file.
-        base: the base scene file (resolved path).
+        base: the base scene file (resolved path); base_name: as the spec names it.
         base_data: the base scene's parsed TOML (human units), which designs edit.
         method: the localization method (a ``plan.method`` axis overrides it).
         rigs, rig_seed: rigs ``rig_seed .. rig_seed + rigs - 1`` per design.
@@ -50,6 +52,7 @@ class SweepSpec:
 
     source: str
     base: str
+    base_name: str
     base_data: dict[str, Any]
     method: str
     rigs: int
@@ -71,10 +74,13 @@ class SweepSpec:
         return parse_scene(copy_tables(self.base_data), self.base)
 
     def as_record(self) -> dict[str, Any]:
-        """The spec as JSON-able data (what a resumed run must match)."""
-        return {"base": self.base, "method": self.method, "rigs": self.rigs, "rig_seed": self.rig_seed,
-                "trials": self.trials, "seed": self.seed, "start": self.start, "sticker": self.sticker,
-                "fingertip": self.fingertip, "grid": [[k, list(v)] for k, v in self.grid],
+        """The spec as JSON-able data (what a resumed run must match; the base scene by its
+        name and a hash of its contents, so a changed base scene is a different run)."""
+        text = json.dumps(self.base_data, sort_keys=True, default=str)
+        scene = hashlib.sha256(text.encode()).hexdigest()[:12]
+        return {"base": self.base_name, "base_scene": scene, "method": self.method, "rigs": self.rigs,
+                "rig_seed": self.rig_seed, "trials": self.trials, "seed": self.seed, "start": self.start,
+                "sticker": self.sticker, "fingertip": self.fingertip, "grid": [[k, list(v)] for k, v in self.grid],
                 "random": None if self.random is None else {
                     "designs": self.random.designs, "seed": self.random.seed,
                     "ranges": [[k, list(v)] for k, v in self.random.ranges]}}
@@ -106,9 +112,9 @@ def parse_sweep(data: dict[str, Any], source: str = "<memory>") -> SweepSpec:
     rigs = r.number("rigs", 10, minimum=1, integer=True)
     rig_seed = r.number("rig_seed", REPORT_RIG_SEED, minimum=0, integer=True)
     trials = r.number("trials", 10, minimum=1, integer=True)
-    seed = r.number("seed", -1, minimum=-1, integer=True)
-    start = r.string("start", "", ("", "constant", "random"))
-    sticker = r.string("sticker", "")
+    seed = r.number("seed", 0, minimum=0, integer=True) if "seed" in r.table else None
+    start = r.string("start", "random", ("constant", "random")) if "start" in r.table else None
+    sticker = r.string("sticker", "") or None
     fingertip = r.string("fingertip", "nominal", ("nominal", "calibrated"))
     grid = _grid(r.sub("grid")) if "grid" in r.table else ()
     random = _random(r.sub("random")) if "random" in r.table else None
@@ -118,8 +124,8 @@ def parse_sweep(data: dict[str, Any], source: str = "<memory>") -> SweepSpec:
     both = {k for k, _ in grid} & {k for k, _ in (random.ranges if random else ())}
     if both:
         raise r.err("random", f"{', '.join(sorted(both))} also in [grid]; an axis is varied in one table")
-    spec = SweepSpec(source, str(base), base_data, method, rigs, rig_seed, trials, None if seed < 0 else seed,
-                     start or None, sticker or None, fingertip, grid, random)
+    spec = SweepSpec(source, str(base), base_name, base_data, method, rigs, rig_seed, trials, seed, start, sticker,
+                     fingertip, grid, random)
     _check_plan(spec)
     return spec
 
