@@ -213,3 +213,12 @@ def test_plan_axes_become_the_models_settings_and_scene_axes_the_scenes():
     assert cfg.pass_length == pytest.approx(20 * MM) and cfg.max_extra_passes == 2
     assert b.scene.sensor.settings.gain_sel == 5 and b.scene.start.standoff == pytest.approx(15 * MM)
     assert b.scene.sticker().radius == load_scene("paper-disc").sticker().radius  # the rest is the base's
+
+
+def test_a_written_scene_keeps_awkward_strings_and_refuses_what_toml_cannot_hold(tmp_path):
+    data = {"name": 'a "quoted"\\ name', "sticker": [{"name": "key", "radius_mm": 7.5}]}
+    p = tmp_path / "s.toml"
+    p.write_text(scene_toml(data))
+    assert read_toml(p) == data
+    with pytest.raises(TypeError, match="finite"):
+        scene_toml({"seed": float("nan")})

@@ -74,5 +74,6 @@ def cmd_design(args: argparse.Namespace) -> int:
         print(f"  predicted {which} rig error: {errs} mm")
     print(f"  success {m.success:.0%}, arm motion {m.arm_time:.1f} s; {describe_limits(m.limits)}")
     print(f"scene: {scene_path}")
-    print(f"check it: magsticker localize {scene_path} --method {args.method} --rigs 20 --rig-seed 2000")
+    print(f"check it on rigs it has not seen: magsticker localize {scene_path} --method {args.method} "
+          f"--trials {spec.trials} --rigs 20 --rig-seed 2000")
     return 0 if rec.met else 1
