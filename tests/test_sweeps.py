@@ -18,7 +18,7 @@ from magsticker.spec.validation import read_toml
 from magsticker.sweeps.build import build
 from magsticker.sweeps.designs import designs
 from magsticker.sweeps.limits import sticker_limits
-from magsticker.sweeps.metrics import pareto
+from magsticker.sweeps.metrics import design_metrics, pareto
 from magsticker.sweeps.run import SWEEP_KEY, open_store, plan_units, run_sweep, run_unit
 from magsticker.sweeps.scene_file import scene_toml
 from magsticker.sweeps.spec import load_sweep, parse_sweep
@@ -222,3 +222,23 @@ def test_a_written_scene_keeps_awkward_strings_and_refuses_what_toml_cannot_hold
     assert read_toml(p) == data
     with pytest.raises(TypeError, match="finite"):
         scene_toml({"seed": float("nan")})
+
+
+def test_design_figures_are_each_rigs_mean_then_the_median_and_p90_rig():
+    spec = parse_sweep(SMALL)
+    b = build(spec, designs(spec)[0])
+
+    def row(rig, err, status="ok", t=4.0):
+        e = None if status != "ok" else err
+        return {"design": 0, "rig_seed": rig, "status": status, "error_u_mm": e, "error_v_mm": e, "error_n_mm": e,
+                "error_overall_mm": e, "sd_u_mm": 0.1, "sd_v_mm": 0.1, "sd_n_mm": 0.2, "motion_time_s": t,
+                "compute_ms": 10.0}
+
+    rows = [row(r, 0.1 * (r - 999)) for r in range(1000, 1010)] + [row(1000, 0.3), row(1001, 9.0, "failed")]
+    m = design_metrics(b, rows)
+    means = [0.2] + [0.1 * k for k in range(2, 11)]  # rig 1000: (0.1 + 0.3) / 2; the failed trial has no error
+    assert m.error.at("median", "u") == pytest.approx(float(np.median(means)))
+    assert m.error.at("p90", "overall") == pytest.approx(float(np.percentile(means, 90)))
+    assert m.error.at("worst", "n") == pytest.approx(1.0)
+    assert m.success == pytest.approx(11 / 12)  # ok and under 2 mm, over all trials
+    assert dict(m.statuses) == {"ok": 11, "not_found": 0, "failed": 1} and m.rigs == 10

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING
 
 from .console import COUNT, SEED, check_output_dir, progress
+
+if TYPE_CHECKING:
+    from ..sweeps.metrics import DesignMetrics
+    from ..sweeps.spec import SweepSpec
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -37,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_sweep)
 
 
-def with_overrides(spec: Any, args: argparse.Namespace) -> Any:
+def with_overrides(spec: SweepSpec, args: argparse.Namespace) -> SweepSpec:
     """The spec with --rigs, --rig-seed and --trials given on the command line."""
     changes = {k: getattr(args, k) for k in ("rigs", "rig_seed", "trials")
                if getattr(args, k, None) is not None}
@@ -66,7 +70,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def print_best(metrics: list[Any], n: int = 10) -> None:
+def print_best(metrics: list[DesignMetrics], n: int = 10) -> None:
     """The ``n`` designs with the best 90th-percentile rig, as a table."""
     from rich.console import Console
     from rich.table import Table

@@ -87,7 +87,7 @@ def feasible(spec: SweepSpec, needs: DesignNeeds) -> list[BuiltDesign]:
     signal change reaches the contact threshold): physics only, no simulation."""
     out = []
     for b in build_all(spec):
-        lim = sticker_limits(b.scene)
+        lim = sticker_limits(b.scene, spec.sticker)
         if (lim.force_range or 0.0) >= needs.force_range and lim.contact_resolution is not None:
             out.append(b)
     return out

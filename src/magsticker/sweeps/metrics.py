@@ -91,7 +91,8 @@ def _median(values: list[Any]) -> float | None:
 def design_metrics(built: BuiltDesign, rows: list[dict[str, Any]], sticker: str | None = None) -> DesignMetrics:
     """The figures of ``built`` from its ``rows`` (the sweep's rows of this design)."""
     ok = [r for r in rows if r["status"] == "ok"]
-    success = sum(1 for r in ok if (r["error_overall_mm"] or np.inf) < SUCCESS_MM) / max(len(rows), 1)
+    hits = sum(1 for r in ok if r["error_overall_mm"] is not None and r["error_overall_mm"] < SUCCESS_MM)
+    success = hits / max(len(rows), 1)
     statuses = tuple((s, sum(1 for r in rows if r["status"] == s)) for s in ("ok", "not_found", "failed"))
     return DesignMetrics(
         design=built.design.index, values=built.design.values, label=built.design.label(), units=len(rows),
