@@ -124,8 +124,8 @@ def _on_ray(fn: Callable[[U], R], units: Sequence[U], batches: list[list[int]], 
     """The batches as Ray tasks (Ray itself reruns a task whose worker died)."""
     ray = require("ray")
     if not ray.is_initialized():
-        if address == "auto":
-            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+        if address == "auto":  # "local": a new instance even where another left its address file
+            ray.init(address="local", num_cpus=jobs, include_dashboard=False, log_to_driver=False)
         else:
             ray.init(address=address, log_to_driver=False)
     remote = ray.remote(max_retries=retries)(_run_batch)
