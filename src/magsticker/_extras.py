@@ -14,6 +14,8 @@ EXTRAS: dict[str, tuple[str, str]] = {
     "franky": ("franky-control", "franky"),
     "panda_py": ("panda-python", "panda"),
     "mcap": ("mcap", "record"),
+    "mcap_ros2": ("mcap-ros2-support", "record"),
+    "rerun": ("rerun-sdk", "view"),
     "magpylib": ("magpylib", "reference"),
     "adafruit_mlx90393": ("adafruit-circuitpython-mlx90393", "adafruit"),
     "adafruit_bus_device": ("adafruit-circuitpython-busdevice", "adafruit"),

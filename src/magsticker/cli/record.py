@@ -18,6 +18,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     rec.add_argument("--out", metavar="FILE", required=True, help="output .mcap file")
     rec.add_argument("--force", action="store_true", help="replace an existing --out file")
     rec.add_argument("--baud", type=COUNT, default=115200)
+    rec.add_argument("--format", choices=("foxglove", "ros2"), default="foxglove",
+                     help="foxglove: JSON channels with their schemas (default); ros2: ROS 2 messages (CDR) that "
+                          "ros2 bag, rosbags and Foxglove read: sensor_msgs/MagneticField, geometry_msgs/PoseStamped, "
+                          "diagnostic_msgs/DiagnosticArray")
     rec.add_argument("--duration", type=SECONDS, default=None, help="seconds (default: until Ctrl-C)")
     add_settings_option(rec)
     rec.set_defaults(func=cmd_record)
@@ -32,7 +36,8 @@ def cmd_record(args: argparse.Namespace) -> int:
     with SerialMagnetometer(args.port, baudrate=args.baud) as mag:
         apply_settings(mag, args.set)
         t0 = mag.now()
-        summary = record(mag, args.out, duration=args.duration, metadata={"port": args.port})
+        summary = record(mag, args.out, duration=args.duration, metadata={"port": args.port},
+                         format=args.format)
     st = summary.stats
     print(f"wrote {args.out}: {summary.samples} samples, dropped {st.dropped}, corrupt {st.corrupt}, "
           f"reconnects {st.reconnects}")

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from .._extras import require
 from .._version import __version__
-from ..errors import SensorTimeout
+from ..errors import ConfigError, SensorTimeout
 from .base import Magnetometer, Sample, SensorStats
 
 SAMPLE_TOPIC = "/magsticker/sample"
@@ -174,9 +174,19 @@ class RecordingSummary:
     gaps: tuple[tuple[float, float], ...] = ()
 
 
+def _recorder(format: str, path, metadata: dict | None, wall_offset: float, mag: Magnetometer):
+    if format == "ros2":
+        from .ros2_recording import Ros2Recorder
+
+        return Ros2Recorder(path, metadata, wall_offset=wall_offset, mag=mag)
+    if format != "foxglove":
+        raise ConfigError(f"format must be 'foxglove' or 'ros2'; instead received {format!r}")
+    return Recorder(path, metadata, wall_offset=wall_offset)
+
+
 def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
            stop: threading.Event | None = None, metadata: dict | None = None,
-           on_samples=None, timeout: float = 1.0) -> RecordingSummary:
+           on_samples=None, timeout: float = 1.0, format: str = "foxglove") -> RecordingSummary:
     """Record ``mag`` (connected) into ``path`` for ``duration`` s, or until ``stop`` is set.
 
     Args:
@@ -190,6 +200,8 @@ def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
         on_samples: called with each batch of samples (for a live view).
         timeout: s without a sample that counts as a gap; the recording goes on through a
             gap (the device may come back) and reports it.
+        format: 'foxglove' (JSON channels, this module's layout) or 'ros2' (ROS 2 messages,
+            :mod:`~magsticker.sensors.ros2_recording`).
 
     A sensor error other than silence ends the recording; what was written stays readable.
     """
@@ -198,7 +210,7 @@ def record(mag: Magnetometer, path, duration: float | None = None, arm=None,
     gaps: list[tuple[float, float]] = []
     silent_since: float | None = None
     written = 0
-    with Recorder(path, metadata, wall_offset=time.time() - mag.now()) as rec:
+    with _recorder(format, path, metadata, time.time() - mag.now(), mag) as rec:
         try:
             while not stop.is_set() and (end is None or mag.now() < end):
                 try:
