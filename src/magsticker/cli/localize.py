@@ -7,6 +7,7 @@ import argparse
 from ..errors import ConfigError
 from .console import COUNT, SEED, check_output_file, progress, write_json
 from .live import add_live_options, on_rig, plan_live, refuse_live_options_without_rig
+from .view_options import add_view_options, check_view_options, close_view, open_view
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,6 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--resume", metavar="DIR", default=None,
                        help="finish the run in DIR: the trials already there are not run again")
     add_live_options(loc)
+    add_view_options(loc)
     loc.set_defaults(func=cmd_localize)
 
 
@@ -56,6 +58,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     from ..spec.scene import load_scene
 
     check_output_file(args.json, "--json", args.force)
+    check_view_options(args)
     if args.rig_seed is not None and args.rigs is None:
         raise ConfigError("--rig-seed needs --rigs N")
     scene = load_scene(args.scene)
@@ -81,6 +84,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
                 "sticker_model": args.sticker_model, "trials": args.trials, "seed": args.seed, "start": args.start,
                 "rigs": rigs}
         store = RunStore(args.out or args.resume, UNIT_KEY, resume=bool(args.resume), meta=meta)
+    view_first_trial(args, scene, method, rigs)
     label = f"{args.method} on {scene.name}" + ("" if rigs is None else f", {len(rigs)} rigs")
     prog, cb = progress(label)
     with prog:
@@ -94,6 +98,22 @@ def cmd_localize(args: argparse.Namespace) -> int:
     if args.json:
         write_json(args.json, result)
     return 0
+
+
+def view_first_trial(args: argparse.Namespace, scene, method, rigs: list[int] | None) -> None:
+    """With --view / --rrd: the run's first trial (first rig) drawn, the truth beside it."""
+    from dataclasses import replace
+
+    view = open_view(args, "localize")
+    if view is None:
+        return
+    from ..sim.viewed import view_trial
+
+    try:
+        view_trial(scene if rigs is None else replace(scene, seed=rigs[0]), method.make(), view,
+                   seed=args.seed, mode=args.start, trials=args.trials)
+    finally:
+        close_view(view, args)
 
 
 def print_population(result: dict) -> None:
@@ -123,6 +143,7 @@ def cmd_localize_live(args: argparse.Namespace) -> int:
     from ..units import MM
 
     check_output_file(args.json, "--json", args.force)
+    check_view_options(args)
     for option in ("rigs", "rig_seed", "ray", "out", "resume"):
         if getattr(args, option) is not None:
             raise ConfigError(f"--{option.replace('_', '-')} is for simulated runs, not with --rig")
@@ -130,8 +151,19 @@ def cmd_localize_live(args: argparse.Namespace) -> int:
     if plan is None:
         return 0
     method = methods.make(args.method, geometry=plan.geometry())
-    with on_rig(plan) as (arm, mag):
-        loc = method.localize(arm, mag, user_view(plan.sticker))
+    view = open_view(args, "localize", sticker=user_view(plan.sticker))
+    try:
+        with on_rig(plan) as (arm, mag):
+            if view is not None:
+                from ..views import log_localization, observe
+
+                arm, mag = observe(arm, mag, view)
+                method.observer = view
+            loc = method.localize(arm, mag, user_view(plan.sticker))
+        if view is not None:
+            log_localization(view, loc)
+    finally:
+        close_view(view, args)
     spec = plan.sticker
     F = spec.frame
     sd = None if loc.covariance is None else (np.sqrt(np.clip(np.diag(F.T @ loc.covariance @ F), 0, None)) / MM)

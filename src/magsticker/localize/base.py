@@ -18,6 +18,7 @@ from ..robots.base import Arm
 from ..sensors.base import Magnetometer
 from ..sensors.geometry import FingertipGeometry
 from ..spec.sticker import StickerSpec
+from .observer import FitObserver
 from .scan import Scan
 
 STATUSES = ("ok", "not_found", "failed")
@@ -74,6 +75,8 @@ class Localizer(abc.ABC):
 
     name: str = "?"
     axes: tuple[str, ...] = ("u", "v")
+    #: told of every fit as it is made (a live view); None: nobody watches
+    observer: FitObserver | None = None
 
     def __init__(self, geometry: FingertipGeometry | None = None, latency: float = 0.0):
         self.geometry = geometry or FingertipGeometry()

@@ -122,9 +122,12 @@ class ModelLocalizer(Localizer):
         Returns None when the solver fails numerically."""
         cfg = self.config
         prior_sd = self.registered.strength_sd() if self.registered is not None else cfg.remanence_prior_sd
-        return fit_model([self._bins(s) for s in scans], sticker, model, frame, sigma, config=cfg,
-                         geometry=self.geometry, latency=self.latency, fit_latency=fit_latency, prior_sd=prior_sd,
-                         init=init)
+        fit = fit_model([self._bins(s) for s in scans], sticker, model, frame, sigma, config=cfg,
+                        geometry=self.geometry, latency=self.latency, fit_latency=fit_latency, prior_sd=prior_sd,
+                        init=init)
+        if fit is not None and self.observer is not None:
+            self.observer.on_fit(fit.center, fit.covariance, fit.frame, len(scans))
+        return fit
 
     # ------------------------------------------------------------------ finding the sticker
     def _find(self, run: _Run) -> tuple[np.ndarray, np.ndarray | None]:

@@ -1,0 +1,42 @@
+"""``--view`` / ``--rrd FILE``: the 3-D view of a run, for every command that moves or senses."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from .console import check_output_file
+
+
+def add_view_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--view", action="store_true",
+                   help="open a 3D viewer (rerun) and draw the run as it happens: the pad's path, each sample "
+                        "coloured by |B|, the estimate with its 95%% ellipsoid, the field series "
+                        "(pip install 'magsticker[view]')")
+    g.add_argument("--rrd", metavar="FILE", default=None,
+                   help="save that view to FILE, a rerun recording (open it with: rerun FILE), without a viewer; "
+                        "refused if FILE exists, unless --force")
+
+
+def check_view_options(args: argparse.Namespace) -> None:
+    """Refuse an existing ``--rrd`` file (without ``--force``) before any work."""
+    check_output_file(args.rrd, "--rrd", getattr(args, "force", False))
+
+
+def open_view(args: argparse.Namespace, name: str, sticker: Any = None) -> Any:
+    """The `RerunView` the options ask for, or None without ``--view`` / ``--rrd``."""
+    if not (args.view or args.rrd):
+        return None
+    from ..views import RerunView
+
+    return RerunView(f"magsticker {name}", rrd=args.rrd, spawn=args.view, sticker=sticker)
+
+
+def close_view(view: Any, args: argparse.Namespace) -> None:
+    """End ``view`` (if any) and say where it went."""
+    if view is None:
+        return
+    view.close()
+    where = f"wrote {args.rrd}" if args.rrd else "sent to the viewer"
+    print(f"view: {view.samples} samples, {view.passes} motions; {where}")

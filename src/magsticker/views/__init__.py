@@ -1,0 +1,11 @@
+"""Live 3-D views of a run (rerun): scans, fields, estimates, series and phases.
+
+`RerunView` logs one run; `observe` wraps an arm and a magnetometer so everything a
+procedure reads is drawn; a `Localizer`'s ``observer`` set to the view draws each fit.
+"""
+
+from .observed import ObservedArm, ObservedMagnetometer, observe
+from .rerun_view import RerunView
+from .results import frame_with_normal, log_localization
+
+__all__ = ["ObservedArm", "ObservedMagnetometer", "RerunView", "frame_with_normal", "log_localization", "observe"]

@@ -1,0 +1,187 @@
+"""A run drawn with rerun: the pad's path, each sample, the estimate, the truth, the series.
+
+One `RerunView` is one rerun recording (one run) with two timelines: ``device_time``, the
+clock the arm and the magnetometer share, s, and ``wall_time``, the host's wall clock. It
+is written to an ``.rrd`` file or streamed to a viewer it spawns. 3-D positions are drawn
+in mm and fields in uT; every method takes SI. Entities: docs/views.md. Needs
+``rerun-sdk`` (``pip install 'magsticker[view]'``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._extras import require
+from ..robots.base import PoseTrace
+from ..robots.pose import Pose
+from ..sensors.base import Sample
+from ..spec.sticker import StickerSpec
+from ..units import MM, UT
+from .geometry import ellipsoid_95, field_colors, quaternion
+
+#: |B| at the top of the sample colour scale, T
+FULL_SCALE = 2000 * UT
+#: length of a field arrow per tesla, m (100 uT draws 1 mm)
+ARROW_PER_T = 1 * MM / (100 * UT)
+ESTIMATE_COLOR = (255, 140, 0)
+TRUTH_COLOR = (160, 160, 160)
+TRUTH_LABEL = "truth (simulation)"
+SERIES = ("bx", "by", "bz")
+
+
+class RerunView:
+    """One run, logged as it happens (also a `localize.observer.FitObserver`).
+
+    Args:
+        name: the run's name (the recording's application id), e.g. 'magsticker localize'.
+        rrd: write the recording to this file (headless); None with ``spawn``.
+        spawn: open a viewer and stream to it.
+        wall_offset: s to add to the devices' clock for the wall clock (default: the
+            host's wall clock minus its monotonic clock, on which real devices stamp).
+        sticker: the sticker as its user describes it, for the estimate's shape.
+    """
+
+    def __init__(self, name: str, rrd: str | Path | None = None, spawn: bool = False,
+                 wall_offset: float | None = None, sticker: StickerSpec | None = None):
+        rr = require("rerun")
+        self._rr = rr
+        self.rec = rr.RecordingStream(name.replace(" ", "_"))
+        if rrd is not None:
+            self.rec.save(str(rrd))
+        elif spawn:
+            self.rec.spawn()
+        self.wall_offset = time.time() - time.monotonic() if wall_offset is None else float(wall_offset)
+        self.sticker = sticker
+        self.now: float = 0.0  #: the newest time logged on the devices' clock, s
+        self.passes = 0  #: motions so far; samples are grouped by the motion they came in
+        self.samples = 0  #: samples logged
+        self._pass_points: dict[int, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for axis, color in zip(SERIES, ((220, 50, 50), (50, 170, 50), (50, 90, 220))):
+            self.rec.log(f"field/{axis}", rr.SeriesLines(colors=[color], names=[f"B{axis[1]} (uT)"]), static=True)
+
+    # ------------------------------------------------------------------ time
+    def at(self, t: float) -> None:
+        """Log what follows at ``t`` s on the devices' clock."""
+        self.now = max(self.now, t)
+        self.rec.set_time("device_time", duration=t)
+        self.rec.set_time("wall_time", timestamp=t + self.wall_offset)
+
+    def _columns(self, t: np.ndarray) -> list[Any]:
+        rr = self._rr
+        return [rr.TimeColumn("device_time", duration=t), rr.TimeColumn("wall_time", timestamp=t + self.wall_offset)]
+
+    # ------------------------------------------------------------------ what the devices say
+    def log_samples(self, samples: Sequence[Sample], positions: np.ndarray | None) -> None:
+        """A batch of samples: Bx, By, Bz series (uT), and where the pad was at each
+        (``positions`` (N, 3) m, None without an arm) a point coloured by |B| with its field."""
+        if not samples:
+            return
+        rr = self._rr
+        t = np.array([s.t for s in samples])
+        field = np.stack([s.field for s in samples])
+        for i, axis in enumerate(SERIES):
+            self.rec.send_columns(f"field/{axis}", indexes=self._columns(t),
+                                  columns=rr.Scalars.columns(scalars=field[:, i] / UT))
+        self.samples += len(samples)
+        self.now = max(self.now, float(t.max()))
+        if positions is None:
+            return
+        pts, vecs = self._pass_points.setdefault(self.passes, ([], []))
+        pts.append(np.asarray(positions, float))
+        vecs.append(field)
+        p, b = np.concatenate(pts), np.concatenate(vecs)
+        self.at(float(t.max()))
+        colors = field_colors(np.linalg.norm(b, axis=1), FULL_SCALE)
+        self.rec.log(f"world/samples/pass_{self.passes}", rr.Points3D(p / MM, colors=colors, radii=0.15))
+        self.rec.log(f"world/field/pass_{self.passes}", rr.Arrows3D(origins=p / MM, vectors=b * ARROW_PER_T / MM,
+                                                                   colors=colors))
+
+    def log_pad(self, t: float, pose: Pose, trace: PoseTrace | None = None) -> None:
+        """The arm's reported pad ``pose`` at ``t`` s, and the ``trace`` of the motion that
+        led there (drawn as this pass's path)."""
+        rr = self._rr
+        self.at(t)
+        self.rec.log("world/pad", rr.Transform3D(translation=pose.position / MM,
+                                                 quaternion=rr.Quaternion(xyzw=pose.quaternion)))
+        self.rec.log("world/pad/axes", rr.Arrows3D(origins=np.zeros((3, 3)), vectors=np.eye(3) * 5.0,
+                                                   colors=[(255, 0, 0), (0, 255, 0), (0, 0, 255)]))
+        if trace is not None and len(trace.t) > 1:
+            self.rec.log(f"world/path/pass_{self.passes}", rr.LineStrips3D([trace.position / MM],
+                                                                           colors=[(90, 90, 255)], radii=0.1))
+
+    def begin_pass(self) -> None:
+        """A new motion starts: its samples and path are drawn apart from the last's."""
+        self.passes += 1
+
+    # ------------------------------------------------------------------ estimates
+    def on_fit(self, center: np.ndarray, covariance: np.ndarray | None, frame: np.ndarray, passes: int) -> None:
+        """A fit as it lands (the `FitObserver` call): the estimate, at the newest time."""
+        self.at(self.now)
+        self.log_estimate(center, covariance, frame, f"fit of {passes} passes")
+
+    def log_estimate(self, center: np.ndarray, covariance: np.ndarray | None, frame: np.ndarray | None,
+                     label: str = "estimate") -> None:
+        """The sticker's estimate: its shape at ``center`` (3,) m oriented by ``frame`` (3, 3)
+        (the user's own if None), with the 95 % ellipsoid of ``covariance`` (3, 3) m^2."""
+        rr = self._rr
+        frame = self._frame(frame)
+        self.rec.log("world/sticker/estimate", self._shape(center, frame, ESTIMATE_COLOR, label))
+        if covariance is not None and np.all(np.isfinite(covariance)):
+            e = ellipsoid_95(center, covariance)
+            self.rec.log("world/sticker/estimate_95", rr.Ellipsoids3D(
+                centers=[e.center / MM], half_sizes=[np.maximum(e.half_sizes / MM, 1e-3)],
+                quaternions=[rr.Quaternion(xyzw=e.quaternion)], colors=[(*ESTIMATE_COLOR, 90)],
+                labels=["95 %"]))
+
+    def log_truth(self, center: np.ndarray, frame: np.ndarray) -> None:
+        """Where the sticker truly is (simulation only), labelled as such."""
+        self.rec.log("world/sticker/truth", self._shape(center, frame, TRUTH_COLOR, TRUTH_LABEL), static=True)
+
+    def _frame(self, frame: np.ndarray | None) -> np.ndarray:
+        if frame is not None:
+            return frame
+        return self.sticker.frame if self.sticker is not None else np.eye(3)
+
+    def _shape(self, center: np.ndarray, frame: np.ndarray, color: tuple[int, int, int], label: str) -> Any:
+        rr = self._rr
+        s = self.sticker
+        q = [rr.Quaternion(xyzw=quaternion(frame))]
+        thickness = (s.thickness if s is not None else 2 * MM) / MM
+        # the face centre is on the outer face: the body lies behind it, along -n
+        body = (np.asarray(center, float) - frame[:, 2] * thickness * MM / 2) / MM
+        if s is not None and s.shape == "rect":
+            return rr.Boxes3D(centers=[body], half_sizes=[[s.length / MM / 2, s.width / MM / 2, thickness / 2]],
+                              quaternions=q, colors=[color], labels=[label])
+        radius = (s.outer_radius if s is not None and s.shape == "ring" else s.radius if s is not None else 10 * MM)
+        return rr.Cylinders3D(centers=[body], lengths=[thickness], radii=[radius / MM], quaternions=q,
+                              colors=[color], labels=[label])
+
+    # ------------------------------------------------------------------ words and numbers
+    def log_phase(self, text: str, t: float | None = None) -> None:
+        """A line of the run's log (a task's phase), at ``t`` s (the newest time if None)."""
+        self.at(self.now if t is None else t)
+        self.rec.log("log", self._rr.TextLog(text))
+
+    def log_statistic(self, name: str, t: np.ndarray, value: np.ndarray) -> None:
+        """A detector's statistic ``value`` (N,) at ``t`` (N,) s, as the series ``detector/<name>``."""
+        t = np.atleast_1d(np.asarray(t, float))
+        self.rec.send_columns(f"detector/{name}", indexes=self._columns(t),
+                              columns=self._rr.Scalars.columns(scalars=np.atleast_1d(value)))
+        self.now = max(self.now, float(t.max())) if len(t) else self.now
+
+    def close(self) -> None:
+        """Flush and end the recording (the .rrd file is complete after this)."""
+        self.rec.flush()
+        self.rec.disconnect()
+
+    def __enter__(self) -> RerunView:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
