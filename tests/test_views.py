@@ -63,8 +63,7 @@ def viewed_localization(tmp_path_factory):
         method = ModelLocalizer()
         method.observer = view
         loc = method.localize(arm, mag, user_view(spec))
-        truth_c, _ = world.sticker_truth_in_arm_frame()
-        view.log_truth(truth_c, spec.frame)
+        view.log_truth(*world.sticker_truth_in_arm_frame())
         unread = len(world.magnetometer.read_available())  # arrived, never read by the method
     st = world.magnetometer.stats
     plain = FastWorld.at_start(scene, trial_seed=7)
@@ -123,3 +122,64 @@ def test_localize_command_writes_a_view_of_its_first_trial(tmp_path, capsys):
     before = rrd.read_bytes()
     assert main(["localize", "paper-disc", "--method", "scan-2d", "--trials", "1", "--rrd", str(rrd)]) == 2
     assert "exists; pass --force" in capsys.readouterr().err and rrd.read_bytes() == before
+
+
+def samples_in(rows):
+    return len([r for r in rows["/field/bx"] if r.get("device_time") is not None])
+
+
+@pytest.mark.slow  # a registration's dense raster: some 15 s on a shared core
+def test_register_command_draws_its_scan_and_says_how_many_samples(tmp_path, capsys):
+    from magsticker.cli import main
+
+    rrd = tmp_path / "reg.rrd"
+    assert main(["register", "key", "paper-disc", "--catalog", str(tmp_path / "cat"), "--no-touch",
+                 "--rrd", str(rrd)]) == 0
+    out = capsys.readouterr().out
+    n = int(out.split("view: ")[1].split(" samples")[0])
+    rows = read_rrd(rrd)
+    assert samples_in(rows) == n > 1000
+    assert rows["/world/sticker/truth"][0]["Cylinders3D:labels"] == [TRUTH_LABEL]
+    texts = [r["TextLog:text"][0] for r in rows["/log"]]
+    assert texts[0] == "register: start" and texts[-1].startswith("registered 'key'")
+
+
+@pytest.mark.slow  # a 60 s fingertip calibration and two identifications in the fast world
+def test_calibrate_fingertip_and_identify_commands_draw_their_runs(tmp_path, capsys):
+    from magsticker.cli import main
+
+    assert main(["calibrate", "fingertip", "paper-disc", "--out", str(tmp_path / "ft.json"),
+                 "--rrd", str(tmp_path / "ft.rrd")]) == 0
+    assert main(["register", "key", "paper-disc", "--catalog", str(tmp_path / "cat"), "--no-touch"]) == 0
+    assert main(["identify", "paper-disc", "--catalog", str(tmp_path / "cat"), "--trials", "2",
+                 "--rrd", str(tmp_path / "id.rrd")]) == 0
+    views = [int(part.split(" samples")[0]) for part in capsys.readouterr().out.split("view: ")[1:]]
+    for name, n in zip(("ft", "id"), views, strict=True):
+        rows = read_rrd(tmp_path / f"{name}.rrd")
+        assert samples_in(rows) == n > 100
+        assert [e for e in rows if e.startswith("/world/path/")]
+
+
+@pytest.mark.slow  # franky-sim in real time
+def test_sim_serve_and_a_localization_on_it_draw_their_views(tmp_path, capsys):
+    from magsticker.cli import main
+    from magsticker.cli.sim import write_served_rig
+    from magsticker.sim.live.serve import start_serve
+    from magsticker.sim.live.view import ServeView
+
+    scene = load_scene("paper-disc")
+    with start_serve(scene) as srv:
+        rig = tmp_path / "served.toml"
+        write_served_rig(rig, scene, srv.host, srv.port)
+        with RerunView("magsticker sim serve", rrd=tmp_path / "serve.rrd") as served:
+            shown = ServeView(srv, served)
+            code = main(["localize", "paper-disc", "--rig", str(rig), "--near", "505,3,20", "--yes",
+                         "--method", "model", "--rrd", str(tmp_path / "loc.rrd")])
+            shown.update()
+    assert code == 0
+    n = int(capsys.readouterr().out.split("view: ")[1].split(" samples")[0])
+    loc = read_rrd(tmp_path / "loc.rrd")
+    assert samples_in(loc) == n > 100
+    assert len(loc["/world/sticker/estimate"]) >= 2 and "/world/sticker/truth" not in loc  # a rig has no truth
+    serve = read_rrd(tmp_path / "serve.rrd")
+    assert samples_in(serve) >= n and serve["/world/sticker/truth"][0]["Cylinders3D:labels"] == [TRUTH_LABEL]

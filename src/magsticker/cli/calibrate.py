@@ -10,6 +10,7 @@ import numpy as np
 
 from .console import COUNT, SEED, check_output_file, number, progress, whole
 from .live import add_live_options, on_rig, plan_live, refuse_live_options_without_rig
+from .view_options import add_view_options, check_view_options, viewed
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="chip settings of the still hover: the quietest its rate allows, switched "
                          "back afterwards (default), or as it streams")
     add_live_options(ft)
+    add_view_options(ft)
     ft.set_defaults(func=cmd_fingertip)
 
     cf = sub.add_parser("calibrate-force", help="force calibration on the simulated force stand")
@@ -58,6 +60,7 @@ def cmd_fingertip(args: argparse.Namespace) -> int:
     from ..units import DEG, MM
 
     check_output_file(args.out, "--out", args.force)
+    check_view_options(args)
     budget = {} if args.time is None else {"time_budget": args.time}
     hover = None if args.hover_settings == "streamed" else "quiet"
     if args.rig:
@@ -66,9 +69,11 @@ def cmd_fingertip(args: argparse.Namespace) -> int:
         if plan is None:
             return 0
         prog, cb = progress("fingertip calibration")
-        with on_rig(plan) as (arm, mag), prog:
-            cal = calibrate_fingertip(arm, mag, user_view(plan.sticker), progress=cb, hover_settings=hover,
-                                      **budget)
+        sticker = user_view(plan.sticker)
+        with on_rig(plan) as (arm, mag), viewed(args, "calibrate fingertip", arm, mag, sticker) as (arm, mag, view), \
+                prog:
+            cal = calibrate_fingertip(arm, mag, sticker, progress=cb, hover_settings=hover, **budget)
+            _view_fingertip(view, cal)
         _print_fingertip(cal)
         print(f"wrote {cal.save(args.out, force=args.force)}")
         return 0
@@ -78,15 +83,25 @@ def cmd_fingertip(args: argparse.Namespace) -> int:
     spec = scene.sticker()
     world.arm.move_to(spec.center + spec.normal * 0.01)
     prog, cb = progress("fingertip calibration")
-    with prog:
-        cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec), progress=cb,
-                                  hover_settings=hover, **budget)
+    with viewed(args, "calibrate fingertip", world.arm, world.magnetometer, user_view(spec),
+                world.sticker_truth_in_arm_frame(spec.name)) as (arm, mag, view), prog:
+        cal = calibrate_fingertip(arm, mag, user_view(spec), progress=cb, hover_settings=hover, **budget)
+        _view_fingertip(view, cal)
     _print_fingertip(cal)
     off, tilt = true_fingertip(world)
     print(f"simulation truth: offset {np.round(off / MM, 3).tolist()} mm, tilt {np.round(tilt / DEG, 2).tolist()} deg")
     p = cal.save(args.out, force=args.force)
     print(f"wrote {p}")
     return 0
+
+
+def _view_fingertip(view, cal) -> None:
+    """The calibration's outcome as a line of the view's log (if there is a view)."""
+    from ..units import MM
+
+    if view is not None:
+        view.log_phase(f"fingertip calibration: chip offset {np.round(cal.offset / MM, 3).tolist()} mm "
+                       f"(sd {np.round(cal.offset_sd / MM, 3).tolist()})")
 
 
 def _print_fingertip(cal) -> None:

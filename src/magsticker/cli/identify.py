@@ -8,6 +8,7 @@ import argparse
 from ..calibrate.identify import LR_MAX, Identification
 from .console import COUNT, SEED, fingertip_geometry
 from .live import add_live_options, on_rig, plan_live, refuse_live_options_without_rig
+from .view_options import add_view_options, check_view_options, viewed
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,6 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     idf.add_argument("--trials", type=COUNT, default=5, help="localizations from random starts, each identified")
     idf.add_argument("--seed", type=SEED, default=None, help="trial seed (default: the scene's seed)")
     add_live_options(idf)
+    add_view_options(idf)
     idf.set_defaults(func=cmd_identify)
 
 
@@ -34,6 +36,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from ..spec.sticker import user_view
     from .console import progress
 
+    check_view_options(args)
     entries = Catalog(args.catalog).all()
     if not entries:
         raise CalibrationError(f"{args.catalog}: no registered stickers (magsticker register NAME SCENE "
@@ -43,8 +46,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
         if plan is None:
             return 0
         geometry = plan.geometry(args.fingertip)
-        with on_rig(plan) as (arm, mag):
-            answer = identify_sticker(arm, mag, user_view(plan.sticker), entries, geometry=geometry).answer
+        sticker = user_view(plan.sticker)
+        with on_rig(plan) as (arm, mag), viewed(args, "identify", arm, mag, sticker) as (arm, mag, view):
+            answer = identify_sticker(arm, mag, sticker, entries, geometry=geometry).answer
+            if view is not None:
+                view.log_phase(f"identify: {describe_answer(answer)}")
         print(f"catalog {args.catalog}: {', '.join(e.name for e in entries)}")
         print(describe_answer(answer))
         return 0 if answer.known else 1
@@ -60,7 +66,13 @@ def cmd_identify(args: argparse.Namespace) -> int:
         for i, off in enumerate(offsets):
             start = Pose(spec.center + spec.frame @ off, facing_rotation(spec.normal))
             w = FastWorld(scene, trial_seed=seed * 100_003 + i, start=start)
-            answers.append(identify_sticker(w.arm, w.magnetometer, user_view(spec), entries, geometry=geo).answer)
+            # with --view / --rrd the first trial is drawn (each trial is a new world, its clock from 0)
+            shown = args if i == 0 else None
+            with viewed(shown, "identify", w.arm, w.magnetometer, user_view(spec),
+                        w.sticker_truth_in_arm_frame(spec.name)) as (arm, mag, view):
+                answers.append(identify_sticker(arm, mag, user_view(spec), entries, geometry=geo).answer)
+                if view is not None:
+                    view.log_phase(f"identify: {describe_answer(answers[-1])}")
             cb(i + 1, len(offsets))
     print(f"catalog {args.catalog}: {', '.join(e.name for e in entries)}")
     for i, a in enumerate(answers):

@@ -9,6 +9,7 @@ import numpy as np
 
 from .console import SEED, check_output_file, fingertip_geometry
 from .live import add_live_options, on_rig, plan_live, refuse_live_options_without_rig
+from .view_options import add_view_options, check_view_options, viewed
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     reg.add_argument("--no-touch", action="store_true",
                      help="do not press the pad onto a disc's face (its height then is the field's guess)")
     add_live_options(reg)
+    add_view_options(reg)
     reg.set_defaults(func=cmd_register)
 
 
@@ -38,6 +40,7 @@ def cmd_register(args: argparse.Namespace) -> int:
 
     check_name(args.name)
     check_output_file(Catalog(args.catalog).path(args.name), f"catalog entry {args.name!r}:", args.force)
+    check_view_options(args)
     touch = False if args.no_touch else None
     if args.rig:
         plan = plan_live(args, ["then a localization and a denser raster over the sticker"
@@ -46,9 +49,10 @@ def cmd_register(args: argparse.Namespace) -> int:
             return 0
         geometry = plan.geometry(args.fingertip)
         prog, cb = progress(f"registering {args.name}")
-        with on_rig(plan) as (arm, mag), prog:
-            reg = register_sticker(arm, mag, args.name, user_view(plan.sticker), geometry=geometry, progress=cb,
-                                   touch=touch)
+        sticker = user_view(plan.sticker)
+        with on_rig(plan) as (arm, mag), viewed(args, "register", arm, mag, sticker) as (arm, mag, view), prog:
+            reg = register_sticker(arm, mag, args.name, sticker, geometry=geometry, progress=cb, touch=touch)
+            _view_registration(view, reg)
         _print_registration(reg)
         print(f"wrote {Catalog(args.catalog).add(reg, force=args.force)}")
         return 0
@@ -58,9 +62,11 @@ def cmd_register(args: argparse.Namespace) -> int:
     start = Pose(spec.center + spec.frame @ np.array([3.0, -2.0, 10.0]) * MM, facing_rotation(spec.normal))
     world = FastWorld(scene, trial_seed=args.seed, start=start)
     prog, cb = progress(f"registering {args.name}")
-    with prog:
-        reg = register_sticker(world.arm, world.magnetometer, args.name, user_view(spec),
-                               geometry=fingertip_geometry(args.fingertip), progress=cb, touch=touch)
+    with viewed(args, "register", world.arm, world.magnetometer, user_view(spec),
+                world.sticker_truth_in_arm_frame(spec.name)) as (arm, mag, view), prog:
+        reg = register_sticker(arm, mag, args.name, user_view(spec), geometry=fingertip_geometry(args.fingertip),
+                               progress=cb, touch=touch)
+        _view_registration(view, reg)
     _print_registration(reg)
     truth = world.stickers[spec.name]
     slices = [m.polarization / truth.remanence for m in truth.magnets.magnets if hasattr(m, "polarization")]
@@ -68,6 +74,12 @@ def cmd_register(args: argparse.Namespace) -> int:
           f"{np.round(slices, 3).tolist()} and {len(truth.magnets.magnets) - len(slices)} clumps")
     print(f"wrote {Catalog(args.catalog).add(reg, force=args.force)}")
     return 0
+
+
+def _view_registration(view, reg) -> None:
+    if view is not None:
+        view.log_phase(f"registered {reg.name!r}: remanence {reg.remanence * 1e6:.0f} uT, residual "
+                       f"{reg.residual_rms * 1e6:.2f} uT RMS")
 
 
 def _print_registration(reg) -> None:

@@ -10,6 +10,7 @@ import threading
 import numpy as np
 
 from .console import SECONDS, number
+from .view_options import add_view_options, check_view_options, close_view, open_view
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,7 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                           "scene's [start] offset_mm)")
     srv.add_argument("--rig-file", metavar="PATH",
                      help="write a rig file for the served robot and sensor here (for --rig on the live commands)")
-    srv.add_argument("--force", action="store_true", help="replace an existing --rig-file")
+    srv.add_argument("--force", action="store_true", help="replace an existing --rig-file or --rrd file")
+    add_view_options(srv)
     srv.set_defaults(func=cmd_sim_serve)
 
 
@@ -132,6 +134,7 @@ def cmd_sim_serve(args) -> int:
     from .console import check_output_file
 
     rig_file = check_output_file(args.rig_file, "--rig-file", args.force)
+    check_view_options(args)
     scene = load_scene(args.scene)
     off = None if args.offset_mm is None else np.asarray(args.offset_mm, float) * MM
     with start_serve(scene, engine=args.engine, start=start_pose(scene, off), link=args.link,
@@ -143,8 +146,28 @@ def cmd_sim_serve(args) -> int:
             print(f"rig: {rig_file}", flush=True)
         print(f"# {scene.name}: franky-sim FR3 on {srv.host}, pad at {srv.history.pad_pose(0.0)!r}; "
               "Ctrl-C stops", file=sys.stderr, flush=True)
-        _wait(args.duration, srv.check)
+        _serve_until_done(args, srv)
     return 0
+
+
+def _serve_until_done(args, srv) -> None:
+    """Wait out ``--duration`` (or Ctrl-C), checking the simulation; with --view / --rrd, draw it."""
+    view = open_view(args, "sim serve")
+    if view is None:
+        _wait(args.duration, srv.check)
+        return
+    from ..sim.live.view import ServeView
+
+    shown = ServeView(srv, view)
+
+    def check() -> None:
+        srv.check()
+        shown.update()
+
+    try:
+        _wait(args.duration, check)
+    finally:
+        close_view(view, args)
 
 
 def write_served_rig(path, scene, host: str, port: str) -> None:

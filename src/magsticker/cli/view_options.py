@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+from collections.abc import Iterator
 from typing import Any
 
 from .console import check_output_file
@@ -24,9 +26,9 @@ def check_view_options(args: argparse.Namespace) -> None:
     check_output_file(args.rrd, "--rrd", getattr(args, "force", False))
 
 
-def open_view(args: argparse.Namespace, name: str, sticker: Any = None) -> Any:
-    """The `RerunView` the options ask for, or None without ``--view`` / ``--rrd``."""
-    if not (args.view or args.rrd):
+def open_view(args: argparse.Namespace | None, name: str, sticker: Any = None) -> Any:
+    """The `RerunView` the options ask for, or None without ``--view`` / ``--rrd`` (or args)."""
+    if args is None or not (args.view or args.rrd):
         return None
     from ..views import RerunView
 
@@ -40,3 +42,26 @@ def close_view(view: Any, args: argparse.Namespace) -> None:
     view.close()
     where = f"wrote {args.rrd}" if args.rrd else "sent to the viewer"
     print(f"view: {view.samples} samples, {view.passes} motions; {where}")
+
+
+@contextlib.contextmanager
+def viewed(args: argparse.Namespace | None, name: str, arm: Any, mag: Any, sticker: Any = None,
+           truth: tuple[Any, Any] | None = None) -> Iterator[tuple[Any, Any, Any]]:
+    """``(arm, mag, view)``: with ``--view`` / ``--rrd`` the devices drawn on a new view
+    (and the simulation's ``truth`` (centre, normal) of the sticker beside them), else as
+    given with view None. The view is closed on the way out."""
+    view = open_view(args, name, sticker)
+    if args is None or view is None:
+        yield arm, mag, None
+        return
+    from ..views import observe
+
+    try:
+        if truth is not None:
+            view.log_truth(*truth)
+        oarm, omag = observe(arm, mag, view)
+        view.log_pad(oarm.now(), oarm.pose())
+        view.log_phase(f"{name}: start")
+        yield oarm, omag, view
+    finally:
+        close_view(view, args)

@@ -8,7 +8,7 @@ from ..localize.base import Localization, Localizer
 from ..robots.pose import Pose, facing_rotation
 from ..spec.scene import Scene
 from ..spec.sticker import user_view
-from ..views import RerunView, frame_with_normal, log_localization, observe
+from ..views import RerunView, log_localization, observe
 from .fast_world import FastWorld
 from .starts import start_offsets
 
@@ -24,7 +24,7 @@ def view_trial(scene: Scene, method: Localizer, view: RerunView, seed: int | Non
     world = FastWorld(scene, trial_seed=seed * 100_003, start=start)
     view.sticker = user_view(spec)
     truth_c, truth_n = world.sticker_truth_in_arm_frame(spec.name)
-    view.log_truth(truth_c, frame_with_normal(spec.frame, truth_n))
+    view.log_truth(truth_c, truth_n)
     arm, mag = observe(world.arm, world.magnetometer, view)
     view.log_pad(arm.now(), arm.pose())
     view.log_phase(f"{method.name}: start {np.round(offset * 1e3, 2).tolist()} mm from the sticker")

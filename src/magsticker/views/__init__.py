@@ -4,8 +4,9 @@
 procedure reads is drawn; a `Localizer`'s ``observer`` set to the view draws each fit.
 """
 
+from .geometry import frame_with_normal
 from .observed import ObservedArm, ObservedMagnetometer, observe
 from .rerun_view import RerunView
-from .results import frame_with_normal, log_localization
+from .results import log_localization
 
 __all__ = ["ObservedArm", "ObservedMagnetometer", "RerunView", "frame_with_normal", "log_localization", "observe"]

@@ -50,3 +50,12 @@ def field_colors(norm_T: np.ndarray, full_scale_T: float) -> np.ndarray:
     x = np.clip(np.asarray(norm_T, float) / full_scale_T, 0.0, 1.0)
     rgb: np.ndarray = (colormaps["viridis"](x)[:, :3] * 255).astype(np.uint8)
     return rgb
+
+
+def frame_with_normal(frame: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """``frame`` turned so its third column is ``normal`` (the smallest turn)."""
+    n = normal / np.linalg.norm(normal)
+    u = frame[:, 0] - (frame[:, 0] @ n) * n
+    u /= np.linalg.norm(u)
+    return np.column_stack([u, np.cross(n, u), n])
+

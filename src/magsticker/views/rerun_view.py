@@ -22,7 +22,7 @@ from ..robots.pose import Pose
 from ..sensors.base import Sample
 from ..spec.sticker import StickerSpec
 from ..units import MM, UT
-from .geometry import ellipsoid_95, field_colors, quaternion
+from .geometry import ellipsoid_95, field_colors, frame_with_normal, quaternion
 
 #: |B| at the top of the sample colour scale, T
 FULL_SCALE = 2000 * UT
@@ -32,6 +32,8 @@ ESTIMATE_COLOR = (255, 140, 0)
 TRUTH_COLOR = (160, 160, 160)
 TRUTH_LABEL = "truth (simulation)"
 SERIES = ("bx", "by", "bz")
+#: a pass's points are redrawn after this many new samples, or a quarter more (and when it ends)
+REDRAW_EVERY = 50
 
 
 class RerunView:
@@ -61,6 +63,7 @@ class RerunView:
         self.passes = 0  #: motions so far; samples are grouped by the motion they came in
         self.samples = 0  #: samples logged
         self._pass_points: dict[int, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+        self._unlogged = 0  # samples of the current pass not drawn yet
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for axis, color in zip(SERIES, ((220, 50, 50), (50, 170, 50), (50, 90, 220))):
             self.rec.log(f"field/{axis}", rr.SeriesLines(colors=[color], names=[f"B{axis[1]} (uT)"]), static=True)
@@ -95,17 +98,29 @@ class RerunView:
         pts, vecs = self._pass_points.setdefault(self.passes, ([], []))
         pts.append(np.asarray(positions, float))
         vecs.append(field)
+        self._unlogged += len(samples)
+        if self._unlogged >= max(REDRAW_EVERY, sum(map(len, pts)) // 4):  # a long pass: O(n log n) drawn
+            self._draw_pass()
+
+    def _draw_pass(self) -> None:
+        """Draw the current pass's points and field arrows so far (one row for all of them)."""
+        if not self._unlogged:
+            return
+        rr = self._rr
+        pts, vecs = self._pass_points[self.passes]
         p, b = np.concatenate(pts), np.concatenate(vecs)
-        self.at(float(t.max()))
+        self.at(self.now)
         colors = field_colors(np.linalg.norm(b, axis=1), FULL_SCALE)
         self.rec.log(f"world/samples/pass_{self.passes}", rr.Points3D(p / MM, colors=colors, radii=0.15))
         self.rec.log(f"world/field/pass_{self.passes}", rr.Arrows3D(origins=p / MM, vectors=b * ARROW_PER_T / MM,
                                                                    colors=colors))
+        self._unlogged = 0
 
     def log_pad(self, t: float, pose: Pose, trace: PoseTrace | None = None) -> None:
         """The arm's reported pad ``pose`` at ``t`` s, and the ``trace`` of the motion that
         led there (drawn as this pass's path)."""
         rr = self._rr
+        self._draw_pass()
         self.at(t)
         self.rec.log("world/pad", rr.Transform3D(translation=pose.position / MM,
                                                  quaternion=rr.Quaternion(xyzw=pose.quaternion)))
@@ -117,6 +132,7 @@ class RerunView:
 
     def begin_pass(self) -> None:
         """A new motion starts: its samples and path are drawn apart from the last's."""
+        self._draw_pass()
         self.passes += 1
 
     # ------------------------------------------------------------------ estimates
@@ -139,8 +155,10 @@ class RerunView:
                 quaternions=[rr.Quaternion(xyzw=e.quaternion)], colors=[(*ESTIMATE_COLOR, 90)],
                 labels=["95 %"]))
 
-    def log_truth(self, center: np.ndarray, frame: np.ndarray) -> None:
-        """Where the sticker truly is (simulation only), labelled as such."""
+    def log_truth(self, center: np.ndarray, normal: np.ndarray) -> None:
+        """Where the sticker truly is (simulation only), labelled as such: face centre
+        ``center`` (3,) m, outward ``normal`` (3,)."""
+        frame = frame_with_normal(self._frame(None), normal)
         self.rec.log("world/sticker/truth", self._shape(center, frame, TRUTH_COLOR, TRUTH_LABEL), static=True)
 
     def _frame(self, frame: np.ndarray | None) -> np.ndarray:
@@ -177,6 +195,7 @@ class RerunView:
 
     def close(self) -> None:
         """Flush and end the recording (the .rrd file is complete after this)."""
+        self._draw_pass()
         self.rec.flush()
         self.rec.disconnect()
 

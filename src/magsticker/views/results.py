@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..localize.base import Localization
+from .geometry import frame_with_normal
 from .rerun_view import RerunView
 
 
@@ -16,12 +15,3 @@ def log_localization(view: RerunView, loc: Localization) -> None:
             frame = frame_with_normal(view.sticker.frame, loc.normal)
         view.log_estimate(loc.center, loc.covariance, frame, f"estimate ({loc.status})")
     view.log_phase(f"result: {loc.status}" + (f" ({loc.reason})" if loc.reason else ""))
-
-
-def frame_with_normal(frame: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """``frame`` turned so its third column is ``normal`` (the smallest turn)."""
-    n = normal / np.linalg.norm(normal)
-    u = frame[:, 0] - (frame[:, 0] @ n) * n
-    u /= np.linalg.norm(u)
-    return np.column_stack([u, np.cross(n, u), n])
-
