@@ -166,3 +166,69 @@ def test_an_unknown_format_is_refused_before_the_file_is_made(tmp_path):
             pytest.raises(ConfigError, match="format must be"):
         record(mag, tmp_path / "x.mcap", duration=0.1, format="ros1")
     assert not (tmp_path / "x.mcap").exists()
+
+
+STANDINS = Path(__file__).parent / "ros2_standins"
+
+
+@pytest.fixture
+def rclpy_standin(monkeypatch):
+    """ROS 2's Python side as the bridge calls it (this machine has no ROS 2 install)."""
+    import sys
+
+    monkeypatch.syspath_prepend(str(STANDINS))
+    yield __import__("rclpy")
+    for name in [n for n in sys.modules if n.split(".")[0] in
+                 ("rclpy", "sensor_msgs", "geometry_msgs", "diagnostic_msgs", "_message")]:
+        del sys.modules[name]
+
+
+def test_ros2_sensor_publishes_what_the_device_streamed(rclpy_standin, capsys):
+    from magsticker.cli import main
+
+    field = np.array([12e-6, -22e-6, 32e-6])
+    before = time.time()
+    with VirtualSensorDevice(constant_source(field), rate_hz=100) as dev:
+        assert main(["ros2", "sensor", "--port", dev.port, "--duration", "0.5"]) == 0
+    out = capsys.readouterr().out
+    got = [msg for topic, msg in rclpy_standin.PUBLISHED if topic == m.FIELD_TOPIC]
+    assert len(got) >= 20 and f"'{m.FIELD_TOPIC}': {len(got)}" in out
+    for msg in got:
+        v = msg.magnetic_field
+        np.testing.assert_allclose([v.x, v.y, v.z], field, atol=0.25e-6)
+        assert msg.header.frame_id == m.CHIP_FRAME and msg.header.stamp.sec >= int(before)
+        assert len(msg.magnetic_field_covariance) == 9 and msg.magnetic_field_covariance[0] > 0
+    status = [msg for topic, msg in rclpy_standin.PUBLISHED if topic == m.STATUS_TOPIC]
+    kv = {k.key: k.value for k in status[-1].status[0].values}
+    assert int(kv["received"]) >= len(got) and kv["dropped"] == "0"
+    assert not rclpy_standin.ok()  # the node shut down
+
+
+def test_ros2_localize_publishes_samples_poses_and_the_trusted_estimate(rclpy_standin, capsys):
+    from magsticker.cli import main
+
+    assert main(["ros2", "localize", "paper-disc", "--seed", "3"]) == 0
+    assert capsys.readouterr().out.startswith("ok")
+    topics = [t for t, _ in rclpy_standin.PUBLISHED]
+    assert topics.count(m.FIELD_TOPIC) > 100 and topics.count(m.PAD_POSE_TOPIC) >= 3
+    (est,) = [msg for t, msg in rclpy_standin.PUBLISHED if t == m.STICKER_TOPIC]
+    p = est.pose.pose.position
+    truth = truth_center("paper-disc", 3)
+    assert np.linalg.norm(np.array([p.x, p.y, p.z]) - truth) < 1e-3  # the fast world's sub-mm estimate
+    cov = np.array(est.pose.covariance).reshape(6, 6)
+    assert 0 < cov[0, 0] < (0.5e-3) ** 2
+
+
+def test_ros2_without_a_ros_install_is_one_line_saying_so(capsys):
+    from magsticker.cli import main
+
+    assert main(["ros2", "localize", "paper-disc"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "source a ROS 2 install" in err[0]
+
+
+def truth_center(scene_name, seed):
+    from magsticker.sim.fast_world import FastWorld
+    from magsticker.spec.scene import load_scene
+
+    return FastWorld.at_start(load_scene(scene_name), trial_seed=seed).sticker_truth_in_arm_frame()[0]

@@ -20,7 +20,7 @@ from ..errors import MagstickerError
 
 #: command modules, in the order ``--help`` lists them
 COMMANDS = ("scene", "localize", "bench", "calibrate", "register", "identify", "characterize", "contact",
-            "demo", "sim", "stream", "record", "doctor", "rig")
+            "demo", "sim", "stream", "record", "ros2", "doctor", "rig")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,3 @@
+from _message import message_types
+
+message_types(globals(), "DiagnosticArray", "DiagnosticStatus", "KeyValue")
