@@ -95,7 +95,7 @@ def test_the_recording_holds_every_sample_taken_the_path_the_fits_and_the_truth(
     # the estimate as each pass's fit landed, with its 95 % ellipsoid, in mm
     fits = rows["/world/sticker/estimate"]
     assert len(fits) >= 2 and len(rows["/world/sticker/estimate_95"]) == len(fits)
-    assert [r["Cylinders3D:labels"][0] for r in fits][-1].startswith("fit of")
+    assert [r["Cylinders3D:labels"][0] for r in fits][-1].startswith("fit, ")
     (truth,) = rows["/world/sticker/truth"]
     assert truth["Cylinders3D:labels"] == [TRUTH_LABEL]
     # both timelines: the devices' clock and the host's wall clock (ns)

@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     idf.add_argument("--trials", type=COUNT, default=5, help="localizations from random starts, each identified")
     idf.add_argument("--seed", type=SEED, default=None, help="trial seed (default: the scene's seed)")
     add_live_options(idf)
-    add_view_options(idf)
+    add_view_options(idf, force=True)
     idf.set_defaults(func=cmd_identify)
 
 

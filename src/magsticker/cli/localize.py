@@ -158,6 +158,7 @@ def cmd_localize_live(args: argparse.Namespace) -> int:
                 from ..views import log_localization, observe
 
                 arm, mag = observe(arm, mag, view)
+                view.look_at(arm.pose().position)
                 method.observer = view
             loc = method.localize(arm, mag, user_view(plan.sticker))
         if view is not None:

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import time
 from collections.abc import Iterator
 from typing import Any
 
 from .console import check_output_file
 
 
-def add_view_options(p: argparse.ArgumentParser) -> None:
+def add_view_options(p: argparse.ArgumentParser, force: bool = False) -> None:
+    """``--view`` and ``--rrd FILE`` (and ``--force``, for a command that has none yet)."""
+    if force:
+        p.add_argument("--force", action="store_true", help="replace an existing --rrd file")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--view", action="store_true",
                    help="open a 3D viewer (rerun) and draw the run as it happens: the pad's path, each sample "
@@ -57,9 +61,11 @@ def viewed(args: argparse.Namespace | None, name: str, arm: Any, mag: Any, stick
     from ..views import observe
 
     try:
+        view.wall_offset = time.time() - arm.now()  # a simulated arm's clock is not the host's
         if truth is not None:
             view.log_truth(*truth)
         oarm, omag = observe(arm, mag, view)
+        view.look_at(oarm.pose().position)
         view.log_pad(oarm.now(), oarm.pose())
         view.log_phase(f"{name}: start")
         yield oarm, omag, view

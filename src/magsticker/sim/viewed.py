@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..localize.base import Localization, Localizer
@@ -23,9 +25,11 @@ def view_trial(scene: Scene, method: Localizer, view: RerunView, seed: int | Non
     start = Pose(spec.center + spec.frame @ offset, facing_rotation(spec.normal))
     world = FastWorld(scene, trial_seed=seed * 100_003, start=start)
     view.sticker = user_view(spec)
+    view.wall_offset = time.time() - world.arm.now()  # the host's clock at the simulation's start
     truth_c, truth_n = world.sticker_truth_in_arm_frame(spec.name)
     view.log_truth(truth_c, truth_n)
     arm, mag = observe(world.arm, world.magnetometer, view)
+    view.look_at(arm.pose().position)
     view.log_pad(arm.now(), arm.pose())
     view.log_phase(f"{method.name}: start {np.round(offset * 1e3, 2).tolist()} mm from the sticker")
     method.observer = view

@@ -25,13 +25,15 @@ from ..units import MM, UT
 from .geometry import ellipsoid_95, field_colors, frame_with_normal, quaternion
 
 #: |B| at the top of the sample colour scale, T
-FULL_SCALE = 2000 * UT
+FULL_SCALE = 500 * UT
 #: length of a field arrow per tesla, m (100 uT draws 1 mm)
 ARROW_PER_T = 1 * MM / (100 * UT)
 ESTIMATE_COLOR = (255, 140, 0)
 TRUTH_COLOR = (160, 160, 160)
 TRUTH_LABEL = "truth (simulation)"
 SERIES = ("bx", "by", "bz")
+#: where the camera looks from, relative to what it looks at, mm
+EYE_OFFSET_MM = np.array([-45.0, -70.0, 40.0])
 #: a pass's points are redrawn after this many new samples, or a quarter more (and when it ends)
 REDRAW_EVERY = 50
 
@@ -54,9 +56,9 @@ class RerunView:
         self._rr = rr
         self.rec = rr.RecordingStream(name.replace(" ", "_"))
         if rrd is not None:
-            self.rec.save(str(rrd))
+            self.rec.save(str(rrd), default_blueprint=self._blueprint())
         elif spawn:
-            self.rec.spawn()
+            self.rec.spawn(default_blueprint=self._blueprint())
         self.wall_offset = time.time() - time.monotonic() if wall_offset is None else float(wall_offset)
         self.sticker = sticker
         self.now: float = 0.0  #: the newest time logged on the devices' clock, s
@@ -67,6 +69,27 @@ class RerunView:
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for axis, color in zip(SERIES, ((220, 50, 50), (50, 170, 50), (50, 90, 220))):
             self.rec.log(f"field/{axis}", rr.SeriesLines(colors=[color], names=[f"B{axis[1]} (uT)"]), static=True)
+
+    # ------------------------------------------------------------------ layout
+    def _blueprint(self, target: np.ndarray | None = None) -> Any:
+        """The viewer's layout: the 3D scene large, the field series and the log beside it;
+        the camera on ``target`` (3,) m if given."""
+        rrb = require("rerun.blueprint")
+        eye = None
+        if target is not None and np.all(np.isfinite(target)):
+            t = np.asarray(target, float) / MM
+            eye = rrb.EyeControls3D(position=t + EYE_OFFSET_MM, look_target=t, eye_up=[0, 0, 1])
+        return rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="world", name="pad, samples and sticker (mm)", eye_controls=eye),
+                rrb.Vertical(rrb.TimeSeriesView(origin="field", name="field, chip frame (uT)"),
+                             rrb.TextLogView(origin="log", name="log"), row_shares=[3, 2]),
+                column_shares=[3, 2]),
+            collapse_panels=True)
+
+    def look_at(self, target: np.ndarray) -> None:
+        """Point the viewer's camera at ``target`` (3,) m, e.g. where the pad starts."""
+        self.rec.send_blueprint(self._blueprint(target))
 
     # ------------------------------------------------------------------ time
     def at(self, t: float) -> None:
@@ -139,7 +162,7 @@ class RerunView:
     def on_fit(self, center: np.ndarray, covariance: np.ndarray | None, frame: np.ndarray, passes: int) -> None:
         """A fit as it lands (the `FitObserver` call): the estimate, at the newest time."""
         self.at(self.now)
-        self.log_estimate(center, covariance, frame, f"fit of {passes} passes")
+        self.log_estimate(center, covariance, frame, f"fit, {passes} pass" + ("es" if passes != 1 else ""))
 
     def log_estimate(self, center: np.ndarray, covariance: np.ndarray | None, frame: np.ndarray | None,
                      label: str = "estimate") -> None:
@@ -185,13 +208,6 @@ class RerunView:
         """A line of the run's log (a task's phase), at ``t`` s (the newest time if None)."""
         self.at(self.now if t is None else t)
         self.rec.log("log", self._rr.TextLog(text))
-
-    def log_statistic(self, name: str, t: np.ndarray, value: np.ndarray) -> None:
-        """A detector's statistic ``value`` (N,) at ``t`` (N,) s, as the series ``detector/<name>``."""
-        t = np.atleast_1d(np.asarray(t, float))
-        self.rec.send_columns(f"detector/{name}", indexes=self._columns(t),
-                              columns=self._rr.Scalars.columns(scalars=np.atleast_1d(value)))
-        self.now = max(self.now, float(t.max())) if len(t) else self.now
 
     def close(self) -> None:
         """Flush and end the recording (the .rrd file is complete after this)."""

@@ -24,6 +24,7 @@ class ServeView:
         spec = srv.world.scene.stickers[0]
         view.sticker = user_view(spec)
         view.log_truth(*srv.world.truth.sticker_truth_in_arm_frame(spec.name))
+        view.look_at(srv.history.pad_pose(time.monotonic()).position)
         view.log_phase("sim serve: the field drawn is the simulation's noise-free truth at the chip",
                        time.monotonic())
         self._k = srv.world.evaluations  #: the next evaluation to draw
