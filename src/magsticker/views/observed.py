@@ -36,6 +36,8 @@ class ObservedArm(Arm):
         self._t_start: float | None = None
 
     def __getattr__(self, name: str) -> Any:  # a backend's own extras (limits, counters...)
+        if name == "inner":  # not set yet (a copy being made): no recursion
+            raise AttributeError(name)
         return getattr(self.inner, name)
 
     def now(self) -> float:
@@ -87,6 +89,8 @@ class ObservedMagnetometer(Magnetometer):
         self.inner, self.view, self.arm = mag, view, arm
 
     def __getattr__(self, name: str) -> Any:
+        if name == "inner":  # not set yet (a copy being made): no recursion
+            raise AttributeError(name)
         return getattr(self.inner, name)
 
     @property
