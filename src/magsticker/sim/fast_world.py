@@ -4,7 +4,10 @@ stickers and an ambient field, all on one simulated clock.
 Truth (sticker imperfections, the chip's mounting offset and tilt, gain errors, the
 ambient field, the arm's systematic and random errors, latency, noise) is drawn once
 from the scene's seed and lives here; the estimators only see the `Arm` and
-`Magnetometer` interfaces and the scene's nominal description.
+`Magnetometer` interfaces and the scene's nominal description. The scene's truth
+profile (``spec.truth_profile``) adds, from a stream of its own: the stickers as made
+and glued, the chip's drift and 1/f noise, conversion averaging, mains and motor
+transients, a neighbour sticker.
 
 The pad touches too: where its true surface goes below a disc sticker's true face, the
 sticker is compressed by that much and its field is the pressed disc of
@@ -16,7 +19,7 @@ docs/notes/2026-12-17-registration-touch.md.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,11 +32,17 @@ from ..robots.pose import Pose, facing_rotation
 from ..robots.safety import MotionLimits
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION
 from ..spec.scene import Scene
-from .ambient import AmbientTruth, make_ambient_truth
+from ..spec.truth_profile import is_none
+from .ambient import AmbientTruth, Interference, draw_interference, make_ambient_truth
+from .chip_drift import ChipDrift, draw_chip_drift
 from .kinematic_arm import KinematicArm
 from .magnetometer import SimulatedMagnetometer
 from .starts import start_offsets, start_pose
+from .sticker_sources import StickerBuild, draw_build
 from .truth import StickerTruth, make_sticker_truth
+
+#: stream of the truth profile's draws (apart from the scene's own, which stay as they are)
+PROFILE_STREAM = 0x9F0F1E
 
 if TYPE_CHECKING:
     from ..physics.compression import PressedDisc
@@ -97,9 +106,16 @@ class FastWorld:
         self.scene = scene
         truth_rng = np.random.default_rng([scene.seed, 0x5EED])
         self.rng = np.random.default_rng([scene.seed, 0x7121A1, trial_seed if trial_seed is not None else 0])
+        profile, active = scene.profile, not is_none(scene.profile)
+        builds: dict[str, StickerBuild] = {
+            s.name: draw_build(s, profile, self._profile_rng(1, i)) for i, s in enumerate(scene.stickers)} \
+            if active else {}
         self.stickers: dict[str, StickerTruth] = {
-            s.name: make_sticker_truth(s, scene.imperfection(s.name), np.random.default_rng([scene.seed, 0x571C, i]))
+            s.name: make_sticker_truth(s, scene.imperfection(s.name), np.random.default_rng([scene.seed, 0x571C, i]),
+                                       builds.get(s.name), profile.density_length)
             for i, s in enumerate(scene.stickers)}
+        #: stickers on nearby objects that the scene does not describe
+        self.neighbours: list[StickerTruth] = self._draw_neighbours(self._profile_rng(4)) if active else []
         origin = scene.stickers[0].center if scene.stickers else np.array([0.5, 0.0, 0.0])
         self.ambient: AmbientTruth = make_ambient_truth(scene.ambient, truth_rng, origin)
         self.sensor_truth = self._draw_sensor(truth_rng)
@@ -121,12 +137,33 @@ class FastWorld:
             gain_matrix=self.sensor_truth.gain_matrix, latency=si.latency,
             latency_jitter=si.latency_jitter, t0=float(self.rng.uniform(0, 1 / scene.sensor.settings.rate_hz)))
         self.temperature0 = 25.0 + truth_rng.normal(0, 2.0)
+        self.drift: ChipDrift | None = draw_chip_drift(profile, self.temperature0, self._profile_rng(2)) \
+            if active else None
+        self.interference: Interference | None = None
+        if active and (profile.mains or profile.transient_rate):
+            self.interference = draw_interference(
+                profile.mains, profile.transient_rate, profile.transient, self._profile_rng(3),
+                self._profile_rng(5, -1 if trial_seed is None else trial_seed))
         #: optional ``extra_field(points (N, 3) m, times (N,) s) -> (N, 3) T`` added to the field
         self.extra_field: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
         # per disc sticker: its stand model, mechanics and compressed magnets by 0.1 um step
         self._stand: dict[str, tuple[PressedDisc, StickerMechanics, dict[int, MagnetGroup]]] = {}
 
     # -- truth draws ------------------------------------------------------------------
+    def _profile_rng(self, *key: int) -> np.random.Generator:
+        return np.random.default_rng([self.scene.seed, PROFILE_STREAM, *[k % 2**32 for k in key]])
+
+    def _draw_neighbours(self, rng: np.random.Generator) -> list[StickerTruth]:
+        """With the profile's probability, a copy of the first sticker beside it, in its face plane."""
+        p = self.scene.profile
+        here, d, phi = rng.random(), rng.uniform(*p.neighbour_distance), rng.uniform(0, 2 * np.pi)
+        if not self.scene.stickers or here >= p.neighbour:
+            return []
+        s = self.scene.stickers[0]
+        shift = s.frame[:, :2] @ (d * np.array([np.cos(phi), np.sin(phi)]))
+        spec = replace(s, name="neighbour", center=s.center + shift)
+        return [make_sticker_truth(spec, self.scene.imperfection(s.name), rng)]
+
     def _draw_sensor(self, rng: np.random.Generator) -> SensorTruth:
         si = self.scene.sensor.imperfection
         offset = rng.normal(0, si.mount_offset, 3)
@@ -183,8 +220,10 @@ class FastWorld:
     def field_base(self, points: np.ndarray, times: np.ndarray) -> np.ndarray:
         """True field (N, 3) T in the base frame at points (N, 3) and times (N,)."""
         b = self.ambient.field_base(points, times)
-        for st in self.stickers.values():
+        for st in [*self.stickers.values(), *self.neighbours]:
             b = b + st.field(points)
+        if self.interference is not None:
+            b = b + self.interference.field(times)
         if self.extra_field is not None:
             b = b + self.extra_field(points, times)
         return b
@@ -203,8 +242,8 @@ class FastWorld:
             n = st.frame[:, 2]
             delta = rel @ n
             lateral = np.linalg.norm(rel - np.outer(delta, n), axis=1)
-            touching = (lateral < st.spec.radius) & (delta > 1e-12)
-            delta = np.where(touching, np.minimum(delta, 0.9 * st.spec.thickness), 0.0)
+            touching = (lateral < st.built.radius) & (delta > 1e-12)
+            delta = np.where(touching, np.minimum(delta, 0.9 * st.built.thickness), 0.0)
             if np.any(delta > 0):
                 out[name] = delta
         return out
@@ -231,19 +270,33 @@ class FastWorld:
                 cache[k] = pressed_magnets(stand, mech, k * 1e-7)
             m = key == k
             out[pressed[m]] = cache[k].field(local[m]) @ st.frame.T
-        out[pressed] -= st.field(points[pressed])
+        out[pressed] -= st.magnets.field(points[pressed])  # the profile's extras stay
         return out
 
     def _measure(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The true field (N, 3) T in the true chip frame and the chip temperature (N,) degC at times (N,) s."""
+        """What the chip converts (N, 3) T in its true frame and its temperature (N,) degC, for
+        conversions starting at times (N,) s: with the profile's conversion averaging each axis
+        is the field in the middle of its third of the conversion (X, Y, Z in turn)."""
+        if self.scene.profile.conversion_averaging:
+            conv = self.magnetometer.settings.conversion_time
+            b_chip = np.empty((len(times), 3))
+            for j in range(3):
+                b_chip[:, j] = self._chip_field(times + (j + 0.5) * conv / 3)[:, j]
+        else:
+            b_chip = self._chip_field(times)
+        if self.drift is not None:
+            return self.drift.apply(b_chip, times)
+        return b_chip, np.full(len(times), self.temperature0)
+
+    def _chip_field(self, times: np.ndarray) -> np.ndarray:
+        """The true field (N, 3) T in the true chip frame at times (N,) s."""
         pad, pad_rot = self.true_pad_poses(times)
         pos, rot = self._chip_of(pad, pad_rot)
         b = self.field_base(pos, times)
         for name, delta in self.compression(times, pad).items():
             b = b + self._pressed_field(name, pos, delta)
-        b_chip = np.einsum("nji,nj->ni", rot, b) + self.ambient.hand_field
-        temp = np.full(len(times), self.temperature0)
-        return b_chip, temp
+        b_chip: np.ndarray = np.einsum("nji,nj->ni", rot, b) + self.ambient.hand_field
+        return b_chip
 
     def sticker_truth_in_arm_frame(self, name: str | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The true face centre (3,) m and normal (3,) expressed in the arm's own frame."""

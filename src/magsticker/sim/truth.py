@@ -6,7 +6,9 @@ object a little tilted and off the spot its user measured (the scene's
 ``[sticker.imperfection]``, docs/scenes.md). Its truth field here is a superposition of
 thin layers (with a magnetization gradient through the thickness) and small clumps (point
 dipoles), so an estimator that assumes the ideal uniform magnet sees a realistic model
-mismatch. No estimator may import this module.
+mismatch. A truth profile adds how it was made and glued (``sim.sticker_sources``): its
+as-moulded sizes, a domed face, an in-plane density field. No estimator may import this
+module.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from ..physics.tube import tube_tiles
 from ..spec.scene import StickerImperfection
 from ..spec.sticker import StickerSpec
 from ..units import MU0
+from .sticker_sources import StickerBuild, density_dipoles, dome_magnets, placed
 
 #: layers through the thickness used to represent the settling gradient
 N_LAYERS = 6
@@ -114,6 +117,8 @@ class StickerTruth:
         remanence: true mean remanence, T.
         magnets: the superposition that produces its field.
         imperfection: the scene's imperfection ranges it was drawn from.
+        build: its truth profile's draw (as-moulded sizes, dome, density field, gluing).
+        extra: the profile's magnets beside the layers and clumps (dome, density field).
     """
 
     spec: StickerSpec
@@ -122,32 +127,59 @@ class StickerTruth:
     remanence: float
     magnets: MagnetGroup
     imperfection: StickerImperfection = field(default_factory=StickerImperfection)
+    build: StickerBuild | None = None
+    extra: MagnetGroup | None = None
+
+    @property
+    def built(self) -> StickerSpec:
+        """The sticker with its as-moulded sizes (the nominal ones without a profile)."""
+        return self.spec if self.build is None else self.build.built
+
+    @property
+    def body_top(self) -> np.ndarray:
+        """(3,) centre of the flat body's top face, m: the face centre below a dome."""
+        dome = 0.0 if self.build is None else self.build.dome
+        return self.face_center - self.frame[:, 2] * dome
 
     def field(self, points: ArrayLike) -> np.ndarray:
         """B (N, 3), T, at base-frame points (N, 3), m."""
-        return self.magnets.field(points)
+        b = self.magnets.field(points)
+        return b if self.extra is None else b + self.extra.field(points)
 
 
-def make_sticker_truth(spec: StickerSpec, imp: StickerImperfection, rng: np.random.Generator) -> StickerTruth:
-    """Draw one imperfect sticker: the nominal ``spec`` with the scene's ``[sticker.imperfection]``."""
+def make_sticker_truth(spec: StickerSpec, imp: StickerImperfection, rng: np.random.Generator,
+                       build: StickerBuild | None = None, density_length: float = 6e-3) -> StickerTruth:
+    """Draw one imperfect sticker: the nominal ``spec`` with the scene's ``[sticker.imperfection]``,
+    made and glued as ``build`` says (a truth profile's draw; None: as nominal).
+    ``density_length``: correlation length of the build's density field, m."""
     tilt = Rotation.from_rotvec(np.r_[rng.normal(0, imp.tilt, 2), 0.0] @ spec.frame.T) if imp.tilt else None
     frame = spec.frame if tilt is None else tilt.as_matrix() @ spec.frame
     shift = rng.normal(0, imp.center_offset, 2) if imp.center_offset else np.zeros(2)
     face_center = spec.center + frame[:, :2] @ shift
+    built = spec
+    if build is not None:
+        frame, face_center = placed(spec, build, frame, face_center)
+        built = build.built
+    body_top = face_center if build is None else face_center - frame[:, 2] * build.dome
     remanence = spec.remanence * max(0.2, 1.0 + imp.remanence_spread * rng.standard_normal())
     dense_face = 1 if rng.random() < 0.5 else -1
-    moment_total = remanence / MU0 * spec.volume
+    moment_total = remanence / MU0 * built.volume
     clump_fracs = imp.clump_strength * rng.uniform(0.5, 1.5, imp.clumps)
     # Clumps take their particles from the rest: the layers carry what is left.
     layer_scale = max(0.0, 1.0 - clump_fracs.sum())
-    magnets = sticker_elements(spec, frame, face_center, remanence * layer_scale,
+    magnets = sticker_elements(built, frame, body_top, remanence * layer_scale,
                                imp.settling, dense_face)
     for frac in clump_fracs:
-        p = _random_point_inside(spec, frame, face_center, rng)
+        p = _random_point_inside(built, frame, body_top, rng)
         direction = frame[:, 2] if not (spec.shape == "ring" and spec.magnetization == "radial") \
-            else _radial_direction(spec, frame, face_center, p)
+            else _radial_direction(built, frame, body_top, p)
         magnets.append(Dipole(direction * frac * moment_total, p))
-    return StickerTruth(spec, frame, face_center, remanence, MagnetGroup(magnets), imp)
+    extra = None
+    if build is not None:
+        extra_magnets = (dome_magnets(build, frame, body_top, remanence)
+                         + density_dipoles(build, frame, body_top, remanence, density_length))
+        extra = MagnetGroup(extra_magnets) if extra_magnets else None
+    return StickerTruth(spec, frame, face_center, remanence, MagnetGroup(magnets), imp, build, extra)
 
 
 def _random_point_inside(spec: StickerSpec, frame: np.ndarray, face_center: np.ndarray,
@@ -188,11 +220,11 @@ def pressed_disc(truth: StickerTruth) -> PressedDisc:
     Raises ConfigError for shapes other than a disc (the paper's stand used discs; the
     deformed model exists for discs only).
     """
-    spec = truth.spec
+    spec = truth.built
     if spec.shape != "disc":
         raise ConfigError(f"the force stand models disc stickers; sticker {spec.name!r} is a "
                           f"{spec.shape}: allowed shape: disc")
-    frame, c = truth.frame, truth.face_center
+    frame, c = truth.frame, truth.body_top
     layers = [m for m in truth.magnets if isinstance(m, Disc)]
     dipoles = [m for m in truth.magnets if isinstance(m, Dipole)]
     pol = np.array([m.polarization for m in layers])  # approached face first

@@ -20,6 +20,7 @@ from ..errors import ConfigError, SceneError
 from ..sensors.mlx90393 import MLX90393Settings
 from ..units import DEG, KPA, MM, UT
 from .sticker import SHAPES, StickerSpec
+from .truth_profile import PROFILES, TruthProfile, is_none
 from .validation import TableReader, read_toml
 
 
@@ -114,6 +115,8 @@ class Scene:
     arm: ArmSpec = field(default_factory=ArmSpec)
     start: StartSpec = field(default_factory=StartSpec)
     source: str = "<memory>"
+    #: the truth sources no model has (``spec.truth_profile``); the default adds none
+    profile: TruthProfile = field(default_factory=TruthProfile)
 
     def sticker(self, name: str | None = None) -> StickerSpec:
         if not self.stickers:
@@ -262,6 +265,7 @@ def parse_scene(data: dict[str, Any], source: str = "<memory>") -> Scene:
     r = TableReader(source, "", data)
     name = r.string("name", Path(source).stem if source != "<memory>" else "scene")
     seed = r.number("seed", 1, minimum=0, integer=True)
+    profile = PROFILES[r.string("profile", "none", tuple(PROFILES))]
     raw = r.table.pop("sticker", [])
     if isinstance(raw, dict):
         raw = [raw]
@@ -279,7 +283,7 @@ def parse_scene(data: dict[str, Any], source: str = "<memory>") -> Scene:
     start = _start(r.sub("start"))
     r.done()
     return Scene(name=name, seed=seed, stickers=stickers, imperfections=imperfections, sensor=sensor, ambient=ambient,
-                 arm=arm, start=start, source=str(source))
+                 arm=arm, start=start, source=str(source), profile=profile)
 
 
 def load_scene(path: str | os.PathLike[str]) -> Scene:
@@ -337,6 +341,8 @@ def describe(scene: Scene) -> str:
     lines.append(f"  arm: repeatability {scene.arm.repeatability / MM:g} mm, accuracy "
                  f"{scene.arm.accuracy / MM:g} mm, speed {scene.arm.speed / MM:g} mm/s, settles "
                  f"{np.round(scene.arm.settle_offset / MM, 3).tolist()} mm off each target")
+    if not is_none(scene.profile):
+        lines.append(f"  truth profile: {scene.profile.name}")
     start = scene.start
     lines.append(f"  start: {start.mode}, offset {np.round(start.offset / MM, 2).tolist()} mm, box "
                  f"+-{start.box / MM:g} mm, standoff {start.standoff / MM:g} mm")
