@@ -1,12 +1,14 @@
 """Localization over a population of rigs, with the coverage of the reported uncertainty.
 
     python -m benchmarks.population --scenes paper-disc ring-lock rect-drawer --rigs 100 \\
-        --trials 10 --method model [--fingertip FILE] --out DIR
+        --trials 10 --method model --profile typical [--neighbour] --out DIR
 
 For each scene: the per-axis mean error of the median, 90th-percentile and worst rig;
 the success rate (ok and under 2 mm); and the coverage of the nominal 95 % interval the
 method reports (the share of ok trials whose error on an axis is within 1.96 of its
-reported sd). Writes ``population.md`` and one JSON per scene into ``--out``.
+reported sd). ``--profile`` names the truth sources beyond the scene's own (default
+typical); ``--neighbour`` puts a second sticker 30 to 60 mm from the target on every rig.
+Writes ``population.md`` and one JSON per scene into ``--out``.
 """
 
 from __future__ import annotations
@@ -15,12 +17,13 @@ import argparse
 import json
 import platform
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from magsticker.executor import default_jobs
-from magsticker.sim.population import REPORT_RIG_SEED, MethodSpec, run_population
+from magsticker.sim.population import REPORT_RIG_SEED, MethodSpec, profiled, run_population
 from magsticker.spec.scene import load_scene
 
 Z95 = 1.959964
@@ -56,21 +59,29 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rig-seed", type=int, default=REPORT_RIG_SEED)
     p.add_argument("--trials", type=int, default=10)
     p.add_argument("--seed", type=int, default=1, help="trial seed (the starts)")
+    p.add_argument("--profile", choices=("none", "typical", "hostile"), default="typical")
+    p.add_argument("--neighbour", action="store_true", help="a second sticker beside the target on every rig")
     p.add_argument("--jobs", type=int, default=default_jobs())
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rigs = list(range(args.rig_seed, args.rig_seed + args.rigs))
-    lines = [f"# {args.method} over {args.rigs} rigs (seeds {rigs[0]}-{rigs[-1]}), {args.trials} random starts each",
+    extra = " --neighbour" if args.neighbour else ""
+    lines = [f"# {args.method} over {args.rigs} rigs (seeds {rigs[0]}-{rigs[-1]}), {args.trials} random starts each, "
+             f"truth profile {args.profile}{extra}",
              "", f"Command: `python -m benchmarks.population --scenes {' '.join(args.scenes)} --method {args.method} "
-             f"--rigs {args.rigs} --rig-seed {args.rig_seed} --trials {args.trials} --seed {args.seed}`; "
+             f"--rigs {args.rigs} --rig-seed {args.rig_seed} --trials {args.trials} --seed {args.seed} "
+             f"--profile {args.profile}{extra}`; "
              f"{platform.machine()}, {args.jobs} workers, {time.strftime('%Y-%m-%d')}.", "",
              "| scene | axis | median rig mm | p90 rig mm | worst rig mm | 95 % coverage |",
              "|---|---|---|---|---|---|"]
     summary = []
     for name in args.scenes:
         t0 = time.time()
-        r = run_population(load_scene(name), MethodSpec(args.method), rig_seeds=rigs, trials=args.trials,
+        scene = profiled(load_scene(name), args.profile, population=True)
+        if args.neighbour:
+            scene = replace(scene, profile=replace(scene.profile, name="custom", neighbour=1.0))
+        r = run_population(scene, MethodSpec(args.method), rig_seeds=rigs, trials=args.trials,
                            seed=args.seed, mode="random", jobs=args.jobs)
         wall = time.time() - t0
         (args.out / f"{name}.json").write_text(json.dumps(r, indent=1, default=float))

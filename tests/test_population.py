@@ -59,3 +59,27 @@ def test_localize_rigs_command_writes_rigs_and_population(tmp_path):
     assert set(r["population"]) == {"median_rig", "p90_rig", "worst_rig"}
     assert all("draw" in g and "chip_offset_mm" in g["draw"] for g in r["rigs"])
     assert main(["localize", "paper-disc", "--method", "gauss-2d", "--rig-seed", "3"]) == 2
+
+
+def test_a_population_is_typical_unless_told_and_a_single_rig_keeps_the_scene_truth():
+    from magsticker.sim.population import profiled
+    from magsticker.spec.truth_profile import truth_profile
+
+    assert profiled(SCENE, None, population=True).profile == truth_profile("typical")
+    assert profiled(SCENE, None, population=False) is SCENE
+    assert profiled(SCENE, "hostile", population=False).profile == truth_profile("hostile")
+    hostile = replace(SCENE, profile=truth_profile("hostile"))
+    assert profiled(hostile, None, population=True) is hostile  # the scene's own profile stays
+    draw = rig_draw(replace(SCENE, seed=1000, profile=truth_profile("typical")))
+    assert draw["profile"] == "typical" and draw["sticker_size_mm"]["radius"] != 10.0
+    assert "profile" not in rig_draw(replace(SCENE, seed=1000))
+
+
+def test_localize_profile_option_is_recorded_and_an_unknown_one_refused(tmp_path):
+    import json
+
+    out = tmp_path / "pop.json"
+    assert main(["localize", "paper-disc", "--method", "gauss-2d", "--trials", "1", "--rigs", "1",
+                 "--profile", "hostile", "--jobs", "1", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["rigs"][0]["draw"]["profile"] == "hostile"
+    assert main(["localize", "paper-disc", "--method", "gauss-2d", "--profile", "gentle"]) == 2

@@ -162,3 +162,17 @@ def test_profiles_by_name_in_a_scene_file_and_unknown_ones_refused():
         truth_profile("gentle")
     with pytest.raises(ConfigError):
         TYPICAL.without("gravity")
+
+
+def test_the_truth_is_not_the_model_the_fit_residual_rises_above_the_noise():
+    """On an ideal world the model's residual is the noise; on typical rigs it is visibly above."""
+    from benchmarks.truth_sources import ideal
+    from magsticker.sim.population import MethodSpec, run_population
+
+    def residual(scene):
+        r = run_population(scene, MethodSpec("model"), rig_seeds=[1000, 1001, 1002], trials=1, seed=1, jobs=1)
+        assert r["status_counts"]["ok"] == 3
+        return np.mean([d["residual_rms_uT"] for d in r["trials_detail"]])
+
+    noise, typical = residual(ideal(SCENE)), residual(replace(SCENE, profile=TYPICAL))
+    assert typical > 1.2 * noise, (noise, typical)  # 1.53 and 2.11 uT when written

@@ -33,6 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     loc.add_argument("--rig-seed", type=SEED, default=None, metavar="S",
                      help="first rig seed with --rigs (default 1000: seeds from 1000 on are for reporting, "
                           "below for tuning)")
+    loc.add_argument("--profile", choices=("none", "typical", "hostile"), default=None,
+                     help="the truth sources beyond the scene's own (sizes, dome, density field, gluing, chip "
+                          "drift, 1/f noise, mains, transients; docs/scenes.md): default typical with --rigs, "
+                          "else the scene's own (none in the shipped scenes)")
     loc.add_argument("--jobs", type=COUNT, default=None, metavar="N",
                      help="worker processes (default: all cores; the results are the same for any N)")
     loc.add_argument("--ray", metavar="ADDRESS", default=None,
@@ -52,7 +56,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
         return cmd_localize_live(args)
     refuse_live_options_without_rig(args)
     from ..localize.report import print_summary
-    from ..sim.population import REPORT_RIG_SEED, MethodSpec, run_population
+    from ..sim.population import REPORT_RIG_SEED, MethodSpec, profiled, run_population
     from ..spec.scene import load_scene
 
     check_output_file(args.json, "--json", args.force)
@@ -72,6 +76,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     method.make()  # refuses an unknown method or a bad combination before any work
     first = REPORT_RIG_SEED if args.rig_seed is None else args.rig_seed
     rigs = None if args.rigs is None else list(range(first, first + args.rigs))
+    scene = profiled(scene, args.profile, population=rigs is not None)
     store = None
     if args.out or args.resume:
         from ..rundata import RunStore
@@ -79,7 +84,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
 
         meta = {"scene": scene.name, "source": scene.source, "method": args.method, "fingertip": args.fingertip,
                 "sticker_model": args.sticker_model, "trials": args.trials, "seed": args.seed, "start": args.start,
-                "rigs": rigs}
+                "rigs": rigs, "profile": scene.profile.name}
         store = RunStore(args.out or args.resume, UNIT_KEY, resume=bool(args.resume), meta=meta)
     label = f"{args.method} on {scene.name}" + ("" if rigs is None else f", {len(rigs)} rigs")
     prog, cb = progress(label)
@@ -123,7 +128,7 @@ def cmd_localize_live(args: argparse.Namespace) -> int:
     from ..units import MM
 
     check_output_file(args.json, "--json", args.force)
-    for option in ("rigs", "rig_seed", "ray", "out", "resume"):
+    for option in ("rigs", "rig_seed", "ray", "out", "resume", "profile"):
         if getattr(args, option) is not None:
             raise ConfigError(f"--{option.replace('_', '-')} is for simulated runs, not with --rig")
     plan = plan_live(args, [f"then {args.method} scans around it"])

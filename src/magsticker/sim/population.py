@@ -22,12 +22,25 @@ from ..executor import run_units
 from ..localize import methods
 from ..rundata import RunStore
 from ..spec.scene import Scene
+from ..spec.truth_profile import is_none, truth_profile
 from .fast_world import FastWorld
 from .starts import start_offsets
 from .trials import AXES, run_trial, summarize
 
 #: rig seeds from here on are for reporting; below it, for tuning and development
 REPORT_RIG_SEED = 1000
+#: the truth profile of a population when neither the command nor the scene names one
+POPULATION_PROFILE = "typical"
+
+
+def profiled(scene: Scene, name: str | None, population: bool) -> Scene:
+    """``scene`` with the truth profile ``name``; None: the scene's own, or for a
+    ``population`` of rigs the typical one if the scene names none."""
+    if name is None:
+        if not population or not is_none(scene.profile):
+            return scene
+        name = POPULATION_PROFILE
+    return replace(scene, profile=truth_profile(name))
 
 
 @dataclass(frozen=True)
@@ -74,7 +87,34 @@ def rig_draw(scene: Scene, sticker: str | None = None) -> dict:
         "ambient_uT": np.round(w.ambient.field * 1e6, 3).tolist(),
         "arm_offset_mm": np.round(w.arm_error.offset * 1e3, 4).tolist(),
         "arm_rotation_deg": np.round(Rotation.from_matrix(w.arm_error.rotation).as_rotvec(degrees=True), 4).tolist(),
+        **profile_draw(w, spec.name),
     }
+
+
+def profile_draw(w: FastWorld, name: str) -> dict:
+    """What the world's truth profile drew, in human units (empty without a profile)."""
+    truth = w.stickers[name]
+    if truth.build is None:
+        return {}
+    b, s = truth.build, truth.spec
+    out: dict[str, Any] = {
+        "profile": w.scene.profile.name,
+        "sticker_size_mm": {k: round(getattr(b.built, k) * 1e3, 4) for k in _SIZES[s.shape]},
+        "sticker_dome_mm": round(b.dome * 1e3, 4),
+        "neighbour_offset_mm": [np.round(s.frame.T @ (n.face_center - s.center) * 1e3, 3).tolist()
+                                for n in w.neighbours],
+    }
+    if w.drift is not None:
+        t = w.drift.temperature(np.array([0.0]))[0]
+        out["chip_temperature_degC"] = round(float(t), 3)
+    if w.interference is not None:
+        out["mains_uT"] = round(float(np.linalg.norm(w.interference.mains)) * 1e6, 4)
+        out["mains_hz"] = round(w.interference.mains_hz, 4)
+    return out
+
+
+_SIZES = {"disc": ("radius", "thickness"), "ring": ("inner_radius", "outer_radius", "thickness"),
+          "rect": ("length", "width", "thickness")}
 
 
 def population_stats(rig_summaries: list[dict], axes: list[str]) -> dict:
