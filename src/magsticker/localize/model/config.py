@@ -71,7 +71,7 @@ class ModelConfig:
     max_residual: float = 4.0
     max_relative_residual: float = 0.06
     max_sd: float = 1 * MM
-    model_floor: tuple[float, float, float] = (0.0, 0.0, 0.18 * MM)  #: tuned on rig seeds 0-39
+    model_floor: tuple[float, float, float] = (0.0, 0.0, 0.24 * MM)  #: tuned on rig seeds 0-39, typical truth
 
     def __post_init__(self) -> None:
         positive = ("scan_speed", "pass_length", "search_spacing", "search_length", "clear_detect",
