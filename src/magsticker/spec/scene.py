@@ -19,6 +19,7 @@ import numpy as np
 from ..errors import ConfigError, SceneError
 from ..sensors.mlx90393 import MLX90393Settings
 from ..units import DEG, KPA, MM, UT
+from .perception import Perception, parse_perception
 from .sticker import SHAPES, StickerSpec
 from .validation import TableReader, read_toml
 
@@ -113,6 +114,7 @@ class Scene:
     ambient: AmbientSpec = field(default_factory=AmbientSpec)
     arm: ArmSpec = field(default_factory=ArmSpec)
     start: StartSpec = field(default_factory=StartSpec)
+    perception: Perception = field(default_factory=Perception)
     source: str = "<memory>"
 
     def sticker(self, name: str | None = None) -> StickerSpec:
@@ -277,9 +279,10 @@ def parse_scene(data: dict[str, Any], source: str = "<memory>") -> Scene:
     ambient = _ambient(r.sub("ambient"))
     arm = _arm(r.sub("arm"))
     start = _start(r.sub("start"))
+    perception = parse_perception(r.sub("perception"))
     r.done()
     return Scene(name=name, seed=seed, stickers=stickers, imperfections=imperfections, sensor=sensor, ambient=ambient,
-                 arm=arm, start=start, source=str(source))
+                 arm=arm, start=start, perception=perception, source=str(source))
 
 
 def load_scene(path: str | os.PathLike[str]) -> Scene:
