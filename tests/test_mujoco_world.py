@@ -237,3 +237,32 @@ def test_a_30mm_scan_takes_its_simulated_time():
 if __name__ == "__main__":
     for _ in range(3):
         print(line_scan_speed())
+
+
+def test_the_arm_reports_its_controllers_belief_and_the_hand_its_width_reading():
+    """With a rig's arm errors the reported pose is not the truth: a move ends where the arm
+    believes it commanded, the true pad off by the rig's systematic and repeatability error
+    (sub-millimetre to a millimetre); the pose trace is in the same belief; the hand's width
+    reading is off by its offset."""
+    import dataclasses
+
+    from magsticker.sim.mujoco.belief import ArmBelief, rig_arm_error
+    from magsticker.spec.scene import load_scene
+
+    w = build_world(objects=(), seed=1)
+    error = rig_arm_error(dataclasses.replace(load_scene("paper-disc"), seed=1000))
+    arm = MujocoArm(w, belief=ArmBelief(error, np.random.default_rng(1)))
+    gripper = MujocoGripper(w, width_offset=0.5 * MM)
+    start = arm.pose()
+    target = Pose(start.position + [0.02, 0.0, -0.02], start.rotation)
+    arm.move(LinearMotion(target, 0.05))
+    w.step(200)
+    here, true = arm.pose(), w.pad_pose()
+    assert np.linalg.norm(here.position - target.position) < 0.05 * MM  # it believes it arrived
+    off = np.linalg.norm(true.position - target.position)
+    assert 0.01 * MM < off < 2 * MM  # the truth is off by the rig's errors
+    tr = arm.pose_trace(w.time - 0.01, w.time)
+    assert np.allclose(tr.position[-1], here.position, atol=1e-6)
+    gripper.move(0.04)
+    assert gripper.width() == pytest.approx(0.04, abs=0.2 * MM)
+    assert w.hand_width() == pytest.approx(0.04 - 0.5 * MM, abs=0.2 * MM)

@@ -27,6 +27,7 @@ from ...errors import RobotError, UnsafeMotionError
 from ...robots.base import Arm, Gripper, LinearMotion, PoseTrace
 from ...robots.pose import Pose
 from ...robots.safety import MotionLimits
+from .belief import ArmBelief
 from .mjcf.scene import ARM_JOINTS, HOME_Q
 from .world import MujocoWorld
 
@@ -130,10 +131,13 @@ class MujocoArm(Arm):
         world: the world (its ``magsticker_pad`` site is the arm's pose).
         limits: a ``MotionLimits`` (robots/safety.py) every motion is checked against;
             None: the default ``MotionLimits()`` if that module exists, else none.
+        belief: the rig's arm errors (`belief.ArmBelief`): poses are reported, and targets
+            taken, in the controller's belief; None: a perfect arm (reported = true).
     """
 
-    def __init__(self, world: MujocoWorld, limits: MotionLimits | None = None):
+    def __init__(self, world: MujocoWorld, limits: MotionLimits | None = None, belief: ArmBelief | None = None):
         self.world = world
+        self.belief = belief
         self.limits = _default_limits() if limits is None else limits
         m = world.model
         self._scratch = mujoco.MjData(m)
@@ -160,7 +164,8 @@ class MujocoArm(Arm):
         return self.world.time
 
     def pose(self) -> Pose:
-        return self.world.pad_pose()
+        true = self.world.pad_pose()
+        return true if self.belief is None else self.belief.reported_pose(self.world.time, true)
 
     @property
     def is_moving(self) -> bool:
@@ -184,7 +189,11 @@ class MujocoArm(Arm):
             motion = self.limits.check(self.pose(), motion)
         elif not (np.all(np.isfinite(motion.target.position)) and motion.speed > 0):
             raise UnsafeMotionError(f"motion {motion!r} has a non-finite target or no speed")
-        self._plan = self._plan_line(start, motion.target, motion.speed, q0)
+        if self.belief is None:
+            self._plan = self._plan_line(start, motion.target, motion.speed, q0)
+        else:
+            self._plan = self._plan_line(start, self.belief.command(self.world.time, motion.target), motion.speed, q0)
+            self.belief.ends(self._plan.t_end)
         self._moving = True
         if not asynchronous:
             self.wait()
@@ -218,7 +227,10 @@ class MujocoArm(Arm):
         Raises:
             RobotError: no joint configuration reaches ``pose``.
         """
-        q, err = None, RobotError(f"no joint configuration puts the pad at {pose!r}")
+        asked = pose
+        if self.belief is not None:  # the pose is where the arm will report the pad
+            pose = self.belief.true_pose(self.world.time, pose)
+        q, err = None, RobotError(f"no joint configuration puts the pad at {asked!r}")
         for seed in (self.joint_positions(), HOME, *PLACE_SEEDS):
             try:
                 q = self._solve_ik(pose, np.asarray(seed, float), iterations=300, rest_gain=0.05)
@@ -245,7 +257,10 @@ class MujocoArm(Arm):
         i0 = max(int(np.searchsorted(t, t0, side="right")) - 1, 0)
         i1 = int(np.searchsorted(t, t1, side="right"))
         sl = slice(i0, max(i1, i0 + 1))
-        return PoseTrace(t[sl].copy(), self._trace_p[sl].copy(), self._trace_r[sl].reshape(-1, 3, 3).copy())
+        ts, p, r = t[sl].copy(), self._trace_p[sl].copy(), self._trace_r[sl].reshape(-1, 3, 3).copy()
+        if self.belief is not None:
+            p, r = self.belief.reported(ts, p, r)
+        return PoseTrace(ts, p, r)
 
     def _record(self, t: float) -> None:
         if self._n == len(self._trace_t):
@@ -392,15 +407,18 @@ class MujocoGripper(Gripper):
     Args:
         world: the world.
         limits: a ``MotionLimits``; grasp forces pass its ``check_grasp`` if it has one.
+        width_offset: m, the width reading's error: it reads the true opening plus this,
+            and widths asked for are in the reading (a hand's calibration error).
     """
 
     max_width = 0.08
     max_force = 70.0  #: N, the hand's continuous force
     settle_speed = 1e-4  #: m/s: below this the fingers have stopped
 
-    def __init__(self, world: MujocoWorld, limits: MotionLimits | None = None):
+    def __init__(self, world: MujocoWorld, limits: MotionLimits | None = None, width_offset: float = 0.0):
         self.world = world
         self.limits = _default_limits() if limits is None else limits
+        self.width_offset = float(width_offset)
         self._act = np.array([len(ARM_JOINTS), len(ARM_JOINTS) + 1])
         m = world.model
         self._kp = float(m.actuator_gainprm[self._act[0], 0])
@@ -414,21 +432,21 @@ class MujocoGripper(Gripper):
         world.add_controller(self._control)
 
     def width(self) -> float:
-        return self.world.hand_width()
+        return self.world.hand_width() + self.width_offset
 
     def move(self, width: float, speed: float = 0.02) -> bool:
         """Move to ``width`` m at ``speed`` m/s; False if blocked more than 1 mm short."""
-        width = float(np.clip(width, 0.0, self.max_width))
+        width = float(np.clip(width - self.width_offset, 0.0, self.max_width))
         self._grasped = False
         self._set_force(self.max_force)
         self._start(width / 2, speed)
-        self._wait_stopped(abs(width - self.width()) / max(speed, 1e-6) + 2.0)
-        return abs(self.width() - width) < 1e-3
+        self._wait_stopped(abs(width - self.world.hand_width()) / max(speed, 1e-6) + 2.0)
+        return abs(self.world.hand_width() - width) < 1e-3
 
     def move_async(self, width: float, speed: float = 0.02) -> None:
         self._grasped = False
         self._set_force(self.max_force)
-        self._start(float(np.clip(width, 0.0, self.max_width)) / 2, speed)
+        self._start(float(np.clip(width - self.width_offset, 0.0, self.max_width)) / 2, speed)
 
     def grasp(self, width: float, speed: float = 0.02, force: float = 20.0,
               epsilon_inner: float = 0.005, epsilon_outer: float = 0.005) -> bool:
@@ -437,18 +455,19 @@ class MujocoGripper(Gripper):
             self.limits.check_grasp(force)
         force = float(min(force, self.max_force))
         self._set_force(force)
+        width -= self.width_offset
         # aim inside the object far enough that the servo saturates at the force cap
         self._start(max(width / 2 - epsilon_inner - force / self._kp - 0.005, -0.01), speed)
-        self._wait_stopped((self.width() - width + epsilon_inner) / max(speed, 1e-6) + 2.0)
+        self._wait_stopped((self.world.hand_width() - width + epsilon_inner) / max(speed, 1e-6) + 2.0)
         self._window = (width - epsilon_inner, width + epsilon_outer)
-        self._grasped = self._window[0] <= self.width() <= self._window[1]
+        self._grasped = self._window[0] <= self.world.hand_width() <= self._window[1]
         return self._grasped
 
     def stop(self) -> None:
-        self._goal = self._target = self.width() / 2
+        self._goal = self._target = self.world.hand_width() / 2
 
     def is_grasped(self) -> bool:
-        return self._grasped and self._window[0] <= self.width() <= self._window[1]
+        return self._grasped and self._window[0] <= self.world.hand_width() <= self._window[1]
 
     def finger_force(self) -> float:
         """Force each finger's servo pushes with now, N (positive closing)."""
@@ -458,7 +477,7 @@ class MujocoGripper(Gripper):
         self.world.model.actuator_forcerange[self._act] = (-force, force)
 
     def _start(self, goal: float, speed: float) -> None:
-        self._target = self.width() / 2
+        self._target = self.world.hand_width() / 2
         self._goal, self._rate = goal, max(float(speed), 1e-4) / 2
         self.world.wake()
 
