@@ -74,13 +74,16 @@ def test_demo_command_writes_the_demo_json_figure_and_video(tmp_path):
     js, gif = tmp_path / "d.json", tmp_path / "d.gif"
     # a fresh process: MuJoCo picks its GL backend at its first import (egl renders headless)
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
-    subprocess.run([sys.executable, "-m", "magsticker.cli", "demo", "drawer", "--trials", "1", "--seed", "3",
-                    "--json", str(js), "--video", str(gif), "--out", str(tmp_path)], env=env, check=True,
-                   timeout=600)
+    subprocess.run([sys.executable, "-m", "magsticker.cli", "demo", "drawer", "--trials", "1", "--rigs", "2",
+                    "--jobs", "2", "--seed", "3", "--json", str(js), "--video", str(gif), "--out", str(tmp_path)],
+                   env=env, check=True, timeout=600)
     d = json.loads(js.read_text())
-    for key in ("demo", "trials", "seed", "success_rate", "metrics", "baseline", "trials_detail"):
+    for key in ("demo", "trials", "seed", "success_rate", "metrics", "baseline", "per_rig", "population",
+                "trials_detail"):
         assert key in d
-    assert d["demo"] == "drawer" and d["trials"] == 1 and "box_displacement_mm" in d["metrics"]
+    assert d["demo"] == "drawer" and d["trials"] == 2 and d["rigs"] == [1000, 1001]
+    assert "box_displacement_mm" in d["metrics"] and [t["rig"] for t in d["trials_detail"]] == [1000, 1001]
+    assert d["population"]["rigs"] == 2 and "box_displacement_mm" in d["population"]["metrics"]
     assert (tmp_path / "drawer.png").stat().st_size > 10_000 and gif.stat().st_size > 10_000
 
 
@@ -93,6 +96,8 @@ def test_demo_refuses_bad_input_before_any_work(capsys):
         demos.run_demo(demos.load("drawer"), trials=1, video="x.avi")
     assert main(["demo", "drawer", "--trials", "0"]) == 2
     assert "trials" in capsys.readouterr().err
+    assert main(["demo", "drawer", "--rigs", "0"]) == 2
+    assert "rigs" in capsys.readouterr().err
 
 
 def test_runner_summary_and_seeds():

@@ -96,3 +96,26 @@ def test_demo_trial_reports_the_demo_metrics_with_units():
     assert r.metrics["grams_per_squeeze_range_pct"] <= SPREAD_TARGET * 100
     assert r.metrics["outside_squeezes_g"] < OUTSIDE_TOL_G and not r.metrics["dropped"]
     assert set(r.trace.signals) == {"Bx", "By", "Bz"} and len(r.trace.x) > 1000
+
+
+def test_a_bottle_not_where_the_camera_says_is_reported_and_nothing_is_grasped():
+    """The camera's bottle 80 mm from the real one: the sticker's localization before the
+    grasp finds nothing, the task fails saying so, and the hand neither closes nor carries."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("franky_sim")
+    from magsticker.repro.demos import wiring
+    from magsticker.repro.demos.ketchup import STICKER_HEIGHT
+    from magsticker.sim.mujoco.world import build_world
+    from magsticker.tasks.ketchup import run_ketchup
+
+    world = build_world(objects=("ketchup",), seed=5)
+    wiring.grip_friction(world)
+    arm, gripper, mag = wiring.robot(world, wiring.rig(), 5)
+    axis = world.object_pose("ketchup").position.copy()
+    seen = axis[:2] + [0.08, 0.0]
+    wiring.open_hand_around(world, arm, gripper, mag, seen, STICKER_HEIGHT)
+    width0, z0 = gripper.width(), arm.pose().position[2]
+    res = run_ketchup(arm, gripper, mag, seen + np.array([[0.0, -0.12], [0.1, -0.12], [0.1, 0.0]]), seen)
+    assert res.status == "failed" and res.reason.startswith("localize") and not res.squeezes
+    assert abs(gripper.width() - width0) < 1e-3 and abs(arm.pose().position[2] - z0) < 2e-3
+    assert np.linalg.norm(world.object_pose("ketchup").position - axis) < 1e-3

@@ -11,6 +11,8 @@ pytest.importorskip("franky_sim")
 from magsticker.errors import EstimateError
 from magsticker.repro import demos
 from magsticker.repro.demos import key as key_demo
+from magsticker.sim.mujoco.magnetometer import WorldClock
+from magsticker.spec.perception import Perception
 from magsticker.tasks import key
 
 RING_TOL_MM = 0.5  #: the ring's centre in the door plane (the keyway's clearance per side)
@@ -18,14 +20,17 @@ GRASP_X_TOL_MM = 0.5  #: the chip across the blade's axis at the grasp (the same
 INSERTION_TOL_MM = 0.5  #: the blade against the keyway's axis before the insertion, x and z
 ENTERED_MM = 22.0  #: the tip past the ring's face after the 25 mm insertion
 UNLOCKED_DEG = 170.0  #: the plug's turn (the key turns 180 degrees; the slot's play takes a few)
+TWO_CM_OFF = Perception(lateral_min=0.020, lateral_max=0.020)  #: the camera 20 mm off in a random direction
 
 
-def test_one_trial_localizes_inserts_and_unlocks_in_the_physics_world():
-    """One magnetic run (model on the ring and the disc) of the demo's first trial, scored
-    from the simulation's truth."""
-    r = key_demo.run_trial(demos.trial_seed(1, 0), baseline=False)
+def test_a_camera_20_mm_off_still_localizes_inserts_and_unlocks_in_the_physics_world():
+    """One magnetic run (model on the ring and the disc) of the demo's first trial, the
+    camera 20 mm off on both the key and the lock, the arm reporting its belief; scored from
+    the simulation's truth."""
+    r = key_demo.run_trial(demos.trial_seed(1, 0), baseline=False, perception=TWO_CM_OFF)
     assert r.status == "ok", r.reason
     m = r.metrics
+    assert m["vision_error_mm"] == pytest.approx(20.0) and m["lock_vision_error_mm"] == pytest.approx(20.0, abs=0.1)
     assert m["ring_error_mm"] < RING_TOL_MM
     assert m["held"] and m["grasp_error_x_mm"] < GRASP_X_TOL_MM
     assert m["insertion_error_x_mm"] < INSERTION_TOL_MM and m["insertion_error_z_mm"] < INSERTION_TOL_MM
@@ -51,14 +56,36 @@ def test_no_ring_in_sight_refuses_and_the_arm_stays_at_the_scan():
     assert abs(here[1] - start[1]) < 1e-3 and np.all(np.abs((here - start)[[0, 2]]) <= 0.05 + 1e-3)
 
 
-def test_vision_errors_are_within_their_stated_ranges_and_seeded():
-    for fn, rng_range in ((key_demo.vision_error, key_demo.VISION_ERROR),
-                          (key_demo.lock_vision_error, key_demo.LOCK_VISION_ERROR)):
-        errs = [np.linalg.norm(fn(np.random.default_rng(s))) for s in range(200)]
-        assert min(errs) >= rng_range[0] and max(errs) <= rng_range[1]
-        a, b = (fn(np.random.default_rng(7)) for _ in range(2))
-        assert np.allclose(a, b)
-    assert key_demo.lock_vision_error(np.random.default_rng(3))[1] == 0.0  # in the door plane
+def test_the_camera_gives_the_ring_on_the_fitted_door_plane_and_the_disc_in_the_table_plane():
+    disc, ring = np.array([0.45, 0.27, 0.0043]), np.array([0.45, 0.1315, 0.25])
+    for s in range(50):
+        seen = key_demo.see_key_and_lock(Perception(), disc, ring, np.random.default_rng(s))
+        assert 5e-3 - 1e-9 <= np.linalg.norm((seen.disc - disc)[:2]) <= 20e-3 + 1e-9 and seen.disc[2] == disc[2]
+        assert 5e-3 - 1e-3 <= np.linalg.norm((seen.ring - ring)[[0, 2]]) <= 20e-3 + 1e-3
+        assert abs(seen.ring[1] - ring[1]) < 4e-3  # the door's depth from the plane fit, not the truth
+    a, b = (key_demo.see_key_and_lock(Perception(), disc, ring, np.random.default_rng(7)) for _ in range(2))
+    assert np.allclose(a.ring, b.ring) and np.allclose(a.disc, b.disc)
+    depths = [key_demo.see_key_and_lock(Perception(), disc, ring, np.random.default_rng(s)).ring[1] for s in range(50)]
+    assert np.std(depths) > 1e-5
+
+
+def test_no_disc_in_sight_refuses_before_any_grasp_and_moves_nothing_toward_a_guess():
+    """The key 'seen' 100 mm along the table edge from where it is: the disc's localization
+    finds nothing, the task refuses (not_found) and neither closes the hand nor goes down
+    toward the key; the key has not moved."""
+    w, arm, gripper, mag = key_demo.make_world(demos.trial_seed(1, 0))
+    disc = w.sticker_poses()["key"].position.copy()
+    key0 = w.object_pose("key").position.copy()
+    seen = key.disc_scan_start(disc + np.array([-0.10, 0.0, 0.0]))
+    gripper.move(0.08, 0.1)
+    arm.place(key.disc_scan_pose(seen))
+    width0, scan = gripper.width(), key.disc_scan_pose(seen).position
+    with pytest.raises(EstimateError) as e:
+        key.pick(arm, gripper, mag, WorldClock(w), seen, "model")
+    assert e.value.status == "not_found"
+    here = arm.pose().position
+    assert abs(gripper.width() - width0) < 1e-3 and here[2] >= scan[2] - 1e-3
+    assert np.linalg.norm(w.object_pose("key").position - key0) < 1e-4
 
 
 def test_the_axial_view_is_a_rotation_that_hands_the_chips_y_to_the_paper_method_as_bz():

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .console import COUNT, SEED, check_output_dir, check_output_file, progress, write_json
+from .console import COUNT, SEED, check_output_dir, check_output_file, whole, write_json
 
 if TYPE_CHECKING:
     from ..repro.demos import Task
@@ -19,7 +20,13 @@ def register(sub: Any) -> None:
     p = sub.add_parser("demo", help="the paper's demonstrations in the MuJoCo world, with and without "
                                     "magnetic feedback")
     p.add_argument("name", choices=NAMES)
-    p.add_argument("--trials", type=COUNT, default=10)
+    p.add_argument("--trials", type=COUNT, default=10, help="trials per rig (default 10)")
+    p.add_argument("--rigs", type=COUNT, default=1,
+                   help="rigs to run on: each its own sensor, arm errors and camera (default 1)")
+    p.add_argument("--first-rig", type=whole(0), default=1000, metavar="SEED",
+                   help="the first rig's seed; rigs SEED, SEED+1, ... (default 1000)")
+    p.add_argument("--jobs", type=COUNT, default=None, metavar="N",
+                   help="worker processes (default: all cores)")
     p.add_argument("--seed", type=SEED, default=1)
     p.add_argument("--json", metavar="FILE", help="the demo JSON (for all: {'demos': [...]})")
     p.add_argument("--video", metavar="FILE", help="an animated .gif of the first trial (for all: FILE-NAME.gif)")
@@ -56,10 +63,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     results: list[dict] = []
     rows: list[list[str]] = []
     for task in tasks:
-        prog, cb = progress(f"demo {task.name}")
+        prog, cb = _progress(task, args.trials * args.rigs, args.jobs)
         with prog:
             r = demos.run_demo(task, trials=args.trials, seed=args.seed, progress=cb,
-                               video=_video_for(args.video, task.name, many), out=args.out)
+                               video=_video_for(args.video, task.name, many), out=args.out, rigs=args.rigs,
+                               first_rig=args.first_rig, jobs=args.jobs)
         results.append(r)
         rows.append(demos.headline_row(task, r))
         if not many:
@@ -75,17 +83,47 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(task: Task, units: int, jobs: int | None) -> tuple[Any, Callable[[int, int], None]]:
+    """A progress bar for ``units`` trials of ``task``: the phase (trials done of how many),
+    elapsed time and, until the first trial ends, an estimate from the task's typical trial."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from ..executor import default_jobs
+
+    workers = min(jobs or default_jobs(), units)
+    guess = task.seconds_per_trial * -(-units // workers)
+    prog = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    TimeRemainingColumn(), transient=True)
+    bar = prog.add_task(f"demo {task.name}: running {units} trials (about {guess / 60:.0f} min)", total=units)
+
+    def cb(done: int, total: int) -> None:
+        prog.update(bar, completed=done, total=total,
+                    description=f"demo {task.name}: {done} of {total} trials done")
+
+    return prog, cb
+
+
 def _print_one(task: Task, r: dict) -> None:
     from ..repro.demos import format_stat
 
     print(f"demo {task.name}: {task.title}")
-    print(f"  trials {r['trials']}, seed {r['seed']}, success {100 * r['success_rate']:.0f} % ({task.success_rule})")
+    print(f"  trials {r['trials']} ({r['trials_per_rig']} on each of {len(r['rigs'])} rigs), seed {r['seed']}, "
+          f"success {100 * r['success_rate']:.0f} % ({task.success_rule})")
+    pop = r["population"]["success_rate"]
+    print(f"  success over rigs: median {100 * pop['median']:.0f} %, worst rig {100 * pop['min']:.0f} %")
     for part in ("metrics", "baseline"):
         for key, m in r[part].items():
             print(f"  {part:8s} {key:32s} {format_stat(m)}")
     bad = [d for d in r["trials_detail"] if d["status"] != "ok"]
     for d in bad:
-        print(f"  trial seed {d['seed']}: {d['status']}: {d['reason']}")
+        print(f"  rig {d['rig']}, trial seed {d['seed']}: {d['status']}: {d['reason']}")
 
 
 def _print_table(rows: list[list[str]]) -> None:

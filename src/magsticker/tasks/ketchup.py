@@ -55,6 +55,8 @@ class KetchupConfig:
             presses the contents past the valve at the hold).
         max_regrasps: then fail.
         relocalize: on a regrasp, localize the sticker and centre the pad on it first.
+        localize_first: before the first grasp too: the camera's place and height of the
+            bottle are a few millimetres off (the demo's depth camera: up to 6 mm in height).
         sticker_radius, sticker_thickness, sticker_remanence: the bottle's disc sticker
             as its user knows it (m, m, T).
     """
@@ -77,6 +79,7 @@ class KetchupConfig:
     tighten: float = 1e-3
     max_regrasps: int = 3
     relocalize: bool = True
+    localize_first: bool = True
     sticker_radius: float = 0.010
     sticker_thickness: float = 0.002
     sticker_remanence: float = 4000e-6
@@ -153,6 +156,15 @@ def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups: np.ndarray,
     tr = res.trace
     res.open_width = gripper.width()
     try:
+        if cfg.localize_first:
+            _recentre(res, arm, mag, cfg, cfg.bottle_width)
+    except EstimateError as e:  # no move was made toward the estimate
+        res.status, res.reason = "failed", f"localize: {e.reason}"
+        return res
+    except MagstickerError as e:  # the search's move was refused: nothing was grasped
+        res.status, res.reason = "failed", f"localize: {e}"
+        return res
+    try:
         _grasp(res, gripper, mag, cfg, ch)
     except EstimateError as e:
         res.status, res.reason = "failed", f"grasp: {e.reason}"
@@ -209,22 +221,23 @@ def _check_slip(res: KetchupResult, arm: Arm, gripper: Gripper, mag: Magnetomete
     gripper.move(res.open_width, cfg.speed * 2)
     tr.mark(arm.now(), "set down and opened")
     if cfg.relocalize:
-        _recentre(res, arm, mag, cfg)
+        _recentre(res, arm, mag, cfg, res.contact_width())
     _grasp(res, gripper, mag, cfg, ch)
     move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
     tr.mark(arm.now(), "lifted again")
     return mean_of(read_n(mag, gripper, tr, 20), ch)
 
 
-def _recentre(res: KetchupResult, arm: Arm, mag: Magnetometer, cfg: KetchupConfig) -> None:
-    """Localize the sticker (``model``) from the open hand and centre the pad on it across
-    its face, at the same standoff: a bottle that slid in the grasp stands off the hand's
-    axis once set down, and closing on it there grasps it off its axis (measured: it then
-    hangs tilted 5 to 6.5 degrees). Raises EstimateError when the localization is not ok
-    (no move is made on it)."""
+def _recentre(res: KetchupResult, arm: Arm, mag: Magnetometer, cfg: KetchupConfig, width: float) -> None:
+    """Localize the sticker (``model``) from the open hand, believed on a bottle ``width`` m
+    wide, and centre the pad on it across its face, at the same standoff: before the first
+    grasp (the camera's estimate is millimetres off) and after a slip (a bottle that slid in
+    the grasp stands off the hand's axis once set down, and closing on it there grasps it
+    off its axis: it then hangs tilted 5 to 6.5 degrees). Raises EstimateError when the
+    localization is not ok (no move is made on it)."""
     pose = arm.pose()
     n = pose.rotation[:, 2]  # the pad's outward normal, toward the sticker
-    guess = pose.position + n * (res.open_width - res.contact_width()) / 2
+    guess = pose.position + n * (res.open_width - width) / 2
     spec = StickerSpec(name="ketchup", shape="disc", radius=cfg.sticker_radius, thickness=cfg.sticker_thickness,
                        remanence=cfg.sticker_remanence, center=guess, normal=-n)
     loc = ModelLocalizer().localize(arm, mag, spec)

@@ -2,7 +2,8 @@
 
 A light toolbox with three drawers of random, unknown loads and a rect sticker (25 x 8 x
 3 mm) on the box above each. Each trial picks a drawer, gives the task the box's position
-with a vision error (``VISION_SD`` per axis, clipped at 2 sd), and runs
+as the rig's camera fits it (`magsticker.sim.perception.see_box`: planes fitted to noisy
+depth points on three of its faces), and runs
 `magsticker.tasks.drawer.push` with the magnetic stop and as the full-push baseline on
 the same world. Scored from the truth ``SETTLE`` s after the push: the drawer's gap and
 how far the box moved on the table. Success: stopped on the signal, gap within
@@ -20,23 +21,26 @@ from ...sensors.base import Magnetometer
 from ...sim.mujoco.arm import MujocoArm, MujocoGripper
 from ...sim.mujoco.magnetometer import MujocoMagnetometer
 from ...sim.mujoco.world import MujocoWorld, build_world
+from ...sim.perception import see_box
+from ...spec.perception import Perception
 from ...tasks import drawer
 from ...tasks.drawer import PUSH, SPEED, PushLog
 from ...units import MM, UT
 from .media import Trace, VideoRecorder
 from .results import Metrics, Task, TrialResult
+from .wiring import DEFAULT_RIG, rig, robot
 
-VISION_SD = 3 * MM  #: sd per axis of the vision stand-in's box position
 SETTLE = 0.5  #: s after the push before scoring
 CLOSED_TOL = 1 * MM  #: success: drawer gap within it ...
 BOX_TOL = 1 * MM  #: ... and box displacement under it
 
 
-def make_world(trial_seed: int) -> tuple[MujocoWorld, MujocoArm, MujocoGripper, MujocoMagnetometer]:
-    """The toolbox world of one trial, with arm, gripper and fingertip sensor."""
+def make_world(trial_seed: int, rig_seed: int = DEFAULT_RIG
+               ) -> tuple[MujocoWorld, MujocoArm, MujocoGripper, MujocoMagnetometer]:
+    """The toolbox world of one trial on rig ``rig_seed``, with arm, gripper and fingertip sensor."""
     w = build_world(objects=("toolbox",), seed=trial_seed % (2**31))
-    arm = MujocoArm(w, MotionLimits(max_step=PUSH + 0.01))
-    return w, arm, MujocoGripper(w), MujocoMagnetometer(w, trial_seed=trial_seed)
+    arm, gripper, mag = robot(w, rig(rig_seed), trial_seed, MotionLimits(max_step=PUSH + 0.01))
+    return w, arm, gripper, mag
 
 
 def push_from_vision(world: MujocoWorld, arm: MujocoArm, gripper: Gripper, mag: Magnetometer, drawer_index: int,
@@ -60,25 +64,32 @@ def score(world: MujocoWorld, drawer_index: int, box0: np.ndarray) -> Metrics:
     return {"drawer_gap_mm": gap / MM, "box_displacement_mm": moved / MM}
 
 
-def run_trial(trial_seed: int, recorder: VideoRecorder | None = None) -> TrialResult:
-    """One trial: the magnetic stop and the full-push baseline on the same random toolbox."""
+def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: int = DEFAULT_RIG,
+              perception: Perception | None = None) -> TrialResult:
+    """One trial on rig ``rig_seed``: the magnetic stop and the full-push baseline on the same
+    random toolbox, seen by the camera ``perception`` (default the rig's)."""
     rng = np.random.default_rng([trial_seed, 0xD2A])
     drawer_index = int(rng.integers(1, 4))
-    seen_error = np.clip(rng.normal(0, VISION_SD, 3), -2 * VISION_SD, 2 * VISION_SD) * [1, 1, 0]
+    camera = perception or rig(rig_seed).perception
     runs = {}
-    for feedback in (True, False):  # the same world and the same vision error for both
-        w, arm, gripper, mag = make_world(trial_seed)
-        box0 = w.object_pose("toolbox").position.copy()  # scoring only (and the vision stand-in's truth)
+    seen = None
+    for feedback in (True, False):  # the same world and the same camera view for both
+        w, arm, gripper, mag = make_world(trial_seed, rig_seed)
+        box0 = w.object_pose("toolbox").position.copy()  # scoring only (and what the camera looks at)
         opened = w.joint_value(f"toolbox_drawer{drawer_index}_slide")  # scoring only
+        seen = see_box(camera, box0, rng) if seen is None else seen
         try:
-            log = push_from_vision(w, arm, gripper, mag, drawer_index, box0 + seen_error, feedback,
+            log = push_from_vision(w, arm, gripper, mag, drawer_index, seen, feedback,
                                    recorder if feedback else None)
         except MagstickerError as e:
             return TrialResult("failed", False, {"drawer": drawer_index}, reason=str(e))
         runs[feedback] = (log, score(w, drawer_index, box0), opened)
+    assert seen is not None  # drawn in the first run
     (log, mag_score, opened), (base_log, base_score, _) = runs[True], runs[False]
     stopped = log.stop is not None
     metrics = {"drawer": drawer_index, "opened_mm": opened / MM, **mag_score, "pushed_mm": log.pushed / MM,
+               "vision_error_mm": float(np.linalg.norm((seen - box0)[:2])) / MM,
+               "height_error_mm": float(abs(seen[2] - box0[2])) / MM,
                "stopped_on_signal": stopped,
                "authors_rule_fired_mm": (float(log.x[log.authors]) / MM if log.authors is not None
                                          else float("nan"))}
@@ -100,4 +111,4 @@ def _trace(log: PushLog, drawer_index: int, what: str) -> Trace:
 
 TASK = Task("drawer", "close a drawer without pushing the toolbox (Fig. 7)", run_trial,
             f"stopped on the signal with the drawer gap <= {CLOSED_TOL / MM:.0f} mm and the box moved "
-            f"< {BOX_TOL / MM:.0f} mm", headline=("box_displacement_mm", "drawer_gap_mm"))
+            f"< {BOX_TOL / MM:.0f} mm", headline=("box_displacement_mm", "drawer_gap_mm"), seconds_per_trial=8.0)

@@ -2,7 +2,9 @@
 
 :func:`simulate_ketchup` builds the MuJoCo world with the ketchup bottle (grip friction of
 `wiring.grip_friction`, the world's flow model attached), sets the open hand around the
-bottle where vision sees it (``VISION_SD`` per axis), runs
+bottle where the rig's camera fits it (`magsticker.sim.perception.see_cylinder`: its
+axis from noisy depth points on its side; the sticker's height from the camera's depth of
+the table plus the bottle's catalogue), on the rig's arm, runs
 `magsticker.tasks.ketchup.run_ketchup` once and scores the grams dispensed from the flow
 model. The paper has no baseline without magnetic feedback for this task, so none is run.
 Success: all six squeezes, no dropped bottle, grams per squeeze within ``SPREAD_TARGET``
@@ -15,15 +17,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...sensors.base import Magnetometer
 from ...sim.fluids import GRAM, KetchupBottle, attach_ketchup
-from ...sim.mujoco.arm import MujocoArm, MujocoGripper
+from ...sim.mujoco.arm import MujocoArm
 from ...sim.mujoco.world import MujocoWorld, build_world
+from ...sim.perception import depth_error, see_cylinder
+from ...spec.perception import Perception
 from ...tasks.ketchup import KetchupConfig, KetchupResult, run_ketchup
 from .media import VideoRecorder, signal_figure
 from .results import Task, TrialResult
-from .wiring import MagnetometerFactory, default_magnetometer, grip_friction, open_hand_around
+from .wiring import DEFAULT_RIG, MagnetometerFactory, grip_friction, open_hand_around, rig, robot
 
-VISION_SD = 0.002  #: m, error of the bottle position given to the task
+TOWARD_CAMERA = np.array([0.0, -1.0])  #: the camera looks at the object from the robot's side
+BOTTLE_RADIUS = 0.030  #: m, the bottle's catalogue radius
+STICKER_HEIGHT = 0.149  #: m, the sticker's centre above the bottle's base (its catalogue)
 CUP_OFFSETS = np.array([[0.0, -0.12], [0.10, -0.12], [0.10, 0.0]])  #: m, the cups' centres from the bottle's axis
 SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze of a trial
 
@@ -80,32 +87,38 @@ class _FlowLog:
 
 
 def simulate_ketchup(seed: int, make_magnetometer: MagnetometerFactory | None = None,
-                     config: KetchupConfig | None = None, recorder: VideoRecorder | None = None) -> KetchupTrial:
-    """Build the world with the ketchup bottle, run the task once, score it.
+                     config: KetchupConfig | None = None, recorder: VideoRecorder | None = None,
+                     rig_seed: int = DEFAULT_RIG, perception: Perception | None = None) -> KetchupTrial:
+    """Build the world with the ketchup bottle, run the task once on rig ``rig_seed``, score it.
 
     Args:
-        seed: the trial's seed (world, vision error, sensor noise).
-        make_magnetometer: the fingertip over the world (default `wiring.default_magnetometer`).
+        seed: the trial's seed (world, camera view, sensor noise).
+        make_magnetometer: the fingertip over the world (default: the rig's MLX90393).
         config: task settings.
         recorder: a `VideoRecorder` to attach, or None.
+        rig_seed: the rig (arm errors, sensor, camera).
+        perception: the camera (default the rig's).
     """
     cfg = config or KetchupConfig()
     rng = np.random.default_rng([seed, 0xCA7])
     world = build_world(objects=("ketchup",), seed=seed)
     grip_friction(world)
-    arm, gripper = MujocoArm(world), MujocoGripper(world)
-    mag = (make_magnetometer or default_magnetometer)(world, "ketchup", seed)
+    r = rig(rig_seed)
+    arm, gripper, rig_mag = robot(world, r, seed)
+    mag: Magnetometer = rig_mag if make_magnetometer is None else make_magnetometer(world, "ketchup", seed)
     bottle = attach_ketchup(world, KetchupBottle())
     flow = _FlowLog(bottle)
     world.add_post_step(flow)
     axis = world.object_pose("ketchup").position
-    face = world.sticker_poses()["ketchup"].position
-    seen = axis[:2] + rng.normal(0.0, VISION_SD, 2)
+    camera = perception or r.perception
+    seen = see_cylinder(camera, axis[:2], BOTTLE_RADIUS, TOWARD_CAMERA, rng)
+    pad_z = axis[2] + depth_error(camera, rng) + STICKER_HEIGHT  # the table seen by depth, plus the catalogue
     if recorder is not None:
         recorder.attach(world, lookat=axis + [0.05, -0.06, 0.08], distance=0.6, azimuth=120, elevation=-20)
-    open_hand_around(world, arm, gripper, mag, seen, face[2])
-    cups = axis[:2] + CUP_OFFSETS[: len(cfg.squeezes)]
-    result = run_ketchup(arm, gripper, mag, cups, seen, cfg)
+    open_hand_around(world, arm, gripper, mag, seen, pad_z)
+    cups = axis[:2] + CUP_OFFSETS[: len(cfg.squeezes)]  # scoring only
+    # the camera sees the cups with the same error as the bottle: the carries are right
+    result = run_ketchup(arm, gripper, mag, seen + CUP_OFFSETS[: len(cfg.squeezes)], seen, cfg)
     return _score(world, arm, cfg, flow, cups, result)
 
 
@@ -113,7 +126,7 @@ def _score(world: MujocoWorld, arm: MujocoArm, cfg: KetchupConfig, flow: _FlowLo
            result: KetchupResult) -> KetchupTrial:
     """The grams of each squeeze and cup from the flow model, and where the bottle ended."""
     per = [flow.grams(s.t_start, s.t_end) for s in result.squeezes]
-    pad_z = arm.pose().position[2]
+    pad_z = world.pad_pose().position[2]
     bottle_pos = world.object_pose("ketchup").position
     dropped = bool(bottle_pos[2] < 0.5 * cfg.lift)  # back on the table or below
     total = flow.bottle.dispensed / GRAM
@@ -133,9 +146,10 @@ def _score(world: MujocoWorld, arm: MujocoArm, cfg: KetchupConfig, flow: _FlowLo
         last_cup_offset_mm=float(np.linalg.norm(bottle_pos[:2] - cups[-1]) * 1e3), result=result)
 
 
-def run_trial(trial_seed: int, recorder: VideoRecorder | None = None) -> TrialResult:
-    """One demo trial: :func:`simulate_ketchup` with the fingertip MLX90393."""
-    r = simulate_ketchup(trial_seed % (2**31), None, recorder=recorder)
+def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: int = DEFAULT_RIG,
+              perception: Perception | None = None) -> TrialResult:
+    """One demo trial on rig ``rig_seed``: :func:`simulate_ketchup` with the fingertip MLX90393."""
+    r = simulate_ketchup(trial_seed % (2**31), None, recorder=recorder, rig_seed=rig_seed, perception=perception)
     per = r.dispensed_g
     metrics = {
         "dispensed_g": float(sum(per)),
@@ -163,4 +177,4 @@ def run_trial(trial_seed: int, recorder: VideoRecorder | None = None) -> TrialRe
 TASK = Task("ketchup", "squeeze 1, 2 and 3 times over three cups at 20 N from minimum contact (Fig. 6)",
             run_trial, f"all six squeezes, no dropped bottle, grams per squeeze within "
             f"{SPREAD_TARGET * 100:.0f} % of each other ((max - min) / mean)",
-            headline=("grams_per_squeeze_g", "grams_per_squeeze_range_pct", "dispensed_g"))
+            headline=("grams_per_squeeze_g", "grams_per_squeeze_range_pct", "dispensed_g"), seconds_per_trial=10.0)

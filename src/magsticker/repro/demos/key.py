@@ -1,13 +1,15 @@
 """``magsticker demo key``: localize the lock's ring and the key's disc, grasp, insert, turn (Fig. 8).
 
-Each trial draws vision errors of 5 to 20 mm for the key (table plane) and the lock (door
-plane) and runs `magsticker.tasks.key` twice on the same world: with magnetic
-localization (``model`` on the ring and the disc by default) and with vision alone (the
-baseline). Scored from the truth, which the task never reads: success is the blade
-*entering* the keyway (clearance ``KEYWAY_CLEARANCE`` per side): its tip at least
-``ENTERED_DEPTH`` past the ring's face after the 25 mm insertion. Reported beside it: the
-blade's lateral error against the keyway's axis at the pre-insertion pose, whether the
-plug turned (``UNLOCKED_DEG``), the ring and grasp errors.
+Each trial draws what the rig's camera (`magsticker.sim.perception`) sees: the disc with a
+lateral error in the table plane, the lock with one in the door's plane, and the door's
+plane fitted to noisy depth points (the ring's face: that plane plus its catalogue
+thickness). It runs `magsticker.tasks.key` twice on the same world and rig (the arm reports
+its controller's belief): with magnetic localization (``model`` on the ring and the disc)
+and with vision alone (the baseline). Scored from the truth, which the task never reads:
+success is the blade *entering* the keyway (clearance ``KEYWAY_CLEARANCE`` per side): its
+tip at least ``ENTERED_DEPTH`` past the ring's face after the 25 mm insertion. Reported
+beside it: the blade's error against the keyway's axis before the insertion, whether the
+plug turned (``UNLOCKED_DEG``), the ring and grasp errors, the camera's errors.
 """
 
 from __future__ import annotations
@@ -25,37 +27,47 @@ from ...sensors.base import Magnetometer, Sample
 from ...sim.mujoco.arm import MujocoArm, MujocoGripper
 from ...sim.mujoco.magnetometer import MujocoMagnetometer, WorldClock
 from ...sim.mujoco.world import MujocoWorld, build_world
+from ...sim.perception import see_plane, see_point
+from ...spec.perception import Perception
 from ...tasks import key
-from ...tasks.key import INSERT_DEPTH, LIFT, PAD_DOWN, KeyGrasp
+from ...tasks.key import INSERT_DEPTH, LIFT, LOCK_RING, PAD_DOWN, KeyGrasp
 from ...units import MM, UT
 from .media import Trace, VideoRecorder
 from .results import Metrics, Task, TrialResult
+from .wiring import DEFAULT_RIG, Rig, rig, robot
 
-VISION_ERROR = (5 * MM, 20 * MM)  #: range of the vision stand-in's error magnitude in the table plane, m
-LOCK_VISION_ERROR = (5 * MM, 20 * MM)  #: the vision stand-in's error on the keyhole, in the door plane, m
+UP = np.array([0.0, 0.0, 1.0])  #: the table's normal
+DOOR_NORMAL = np.array([0.0, 1.0, 0.0])  #: the door faces the robot
 KEYWAY_CLEARANCE = 0.5 * MM  #: the MuJoCo keyway's clearance per side (sim/mujoco/mjcf/objects.py)
 ENTERED_DEPTH = 22 * MM  #: the tip at least this far past the ring's face after the insertion: the key went in
 UNLOCKED_DEG = 170.0  #: the plug turned at least this far: unlocked
 
 
-def make_world(trial_seed: int) -> tuple[MujocoWorld, MujocoArm, MujocoGripper, MujocoMagnetometer]:
-    """The key-and-lock world of one trial, with arm, gripper and fingertip sensor."""
+def make_world(trial_seed: int, rig_seed: int = DEFAULT_RIG
+               ) -> tuple[MujocoWorld, MujocoArm, MujocoGripper, MujocoMagnetometer]:
+    """The key-and-lock world of one trial on rig ``rig_seed``, with arm, gripper and fingertip sensor."""
     w = build_world(objects=("key", "lock"), seed=trial_seed % (2**31))
     # the key turns in the lock in moves of 45 degrees
-    arm = MujocoArm(w, MotionLimits(max_step=0.12, max_rotation=np.radians(91.0)))
-    return w, arm, MujocoGripper(w), MujocoMagnetometer(w, trial_seed=trial_seed)
+    arm, gripper, mag = robot(w, rig(rig_seed), trial_seed, MotionLimits(max_step=0.12, max_rotation=np.radians(91.0)))
+    return w, arm, gripper, mag
 
 
-def vision_error(rng: np.random.Generator) -> np.ndarray:
-    """(3,) m: a random direction in the table plane, magnitude uniform in ``VISION_ERROR``."""
-    a, r = rng.uniform(0, 2 * np.pi), rng.uniform(*VISION_ERROR)
-    return np.array([r * np.cos(a), r * np.sin(a), 0.0])
+@dataclass(frozen=True)
+class KeySeen:
+    """What the camera gives the key task: the disc's centre (3,) m (its height is the key's
+    catalogue: the task does not use it) and the ring's face centre (3,) m (the door plane's
+    depth there plus the ring's thickness)."""
+
+    disc: np.ndarray
+    ring: np.ndarray
 
 
-def lock_vision_error(rng: np.random.Generator) -> np.ndarray:
-    """(3,) m: a random direction in the door plane (x, z), magnitude uniform in ``LOCK_VISION_ERROR``."""
-    a, r = rng.uniform(0, 2 * np.pi), rng.uniform(*LOCK_VISION_ERROR)
-    return np.array([r * np.cos(a), 0.0, r * np.sin(a)])
+def see_key_and_lock(p: Perception, disc: np.ndarray, ring: np.ndarray, rng: np.random.Generator) -> KeySeen:
+    """The camera's view of the disc at ``disc`` and the ring's face at ``ring`` (3,) m (truth)."""
+    seen_disc = see_point(p, disc, UP, rng, depth=False)
+    door = see_plane(p, ring - LOCK_RING.thickness * DOOR_NORMAL, DOOR_NORMAL, rng)
+    lateral = see_point(p, ring, DOOR_NORMAL, rng, depth=False)
+    return KeySeen(seen_disc, door.project(lateral) + LOCK_RING.thickness * door.normal)
 
 
 @dataclass
@@ -112,11 +124,18 @@ def tip_depth(world: MujocoWorld) -> float:
 
 
 def grasp_score(world: MujocoWorld, grasp: KeyGrasp, disc: np.ndarray, key_z0: float) -> Metrics:
-    """Grasp error (chip to the disc's true centre, table plane) and whether the key was lifted."""
-    err = float(np.linalg.norm(grasp.chip_xy - disc[:2]))
+    """Grasp error (the chip's true place after the vertical lift to the disc's true centre,
+    table plane) and whether the key was lifted."""
+    chip = world.chip_pose().position[:2]
+    err = float(np.linalg.norm(chip - disc[:2]))
     lifted = world.object_pose("key").position[2] - key_z0 > 0.5 * LIFT
-    return {"grasp_error_mm": err / MM, "grasp_error_x_mm": float(abs(grasp.chip_xy[0] - disc[0])) / MM,
+    return {"grasp_error_mm": err / MM, "grasp_error_x_mm": float(abs(chip[0] - disc[0])) / MM,
             "held": bool(lifted and grasp.held), "grasp_width_mm": grasp.width / MM}
+
+
+def _true(arm: MujocoArm, p: np.ndarray) -> np.ndarray:
+    """(3,) m: where the point the arm believes at ``p`` truly is (its systematic error)."""
+    return p if arm.belief is None else arm.belief.error.to_true(np.asarray(p, float)[None])[0]
 
 
 # ---------------------------------------------------------------------------- one run
@@ -135,11 +154,12 @@ def _ring_first(w: MujocoWorld, arm: MujocoArm, gripper: MujocoGripper, mag: Mag
     return centre
 
 
-def run_once(trial_seed: int, key_err: np.ndarray, lock_err: np.ndarray, disc_method: str | None,
-             ring_method: str | None, recorder: VideoRecorder | None = None) -> tuple[Metrics, _Log]:
-    """One run in a fresh world: magnetic when the methods are given, vision alone when
-    they are None. Returns (figures, log). Raises MagstickerError when the task refuses."""
-    w, arm, gripper, mag = make_world(trial_seed)
+def run_once(trial_seed: int, r: Rig, disc_method: str | None, ring_method: str | None,
+             recorder: VideoRecorder | None = None, perception: Perception | None = None) -> tuple[Metrics, _Log]:
+    """One run in a fresh world on rig ``r``: magnetic when the methods are given, vision
+    alone when they are None; the camera is ``perception`` (default the rig's), drawn from
+    the trial's seed. Returns (figures, log). Raises MagstickerError when the task refuses."""
+    w, arm, gripper, mag = make_world(trial_seed, r.seed)
     if recorder is not None:
         recorder.attach(w, lookat=[0.43, 0.2, 0.07], distance=0.55, azimuth=60, elevation=-20)
     disc = w.sticker_poses()["key"].position.copy()  # scoring only
@@ -147,11 +167,14 @@ def run_once(trial_seed: int, key_err: np.ndarray, lock_err: np.ndarray, disc_me
     key_z0 = w.object_pose("key").position[2]
     log = _Log()
     lm = cast(Magnetometer, _Logged(mag, log))  # a pass-through view of the magnetometer
-    seen_disc, seen_ring = key.disc_scan_start(disc + key_err), ring + lock_err
-    out: Metrics = {}
+    seen = see_key_and_lock(perception or r.perception, disc, ring, np.random.default_rng([trial_seed, 0x4E7]))
+    seen_disc, seen_ring = key.disc_scan_start(seen.disc), seen.ring
+    out: Metrics = {"vision_error_mm": float(np.linalg.norm((seen.disc - disc)[:2])) / MM,
+                    "lock_vision_error_mm": float(np.linalg.norm((seen.ring - ring)[[0, 2]])) / MM,
+                    "door_depth_error_mm": float(abs(seen.ring[1] - ring[1])) / MM}
     if ring_method is not None:
         centre = _ring_first(w, arm, gripper, lm, log, seen_ring, seen_disc, ring_method)
-        out["ring_error_mm"] = float(np.linalg.norm((centre - ring)[[0, 2]])) / MM
+        out["ring_error_mm"] = float(np.linalg.norm((_true(arm, centre) - ring)[[0, 2]])) / MM
     else:
         centre = seen_ring
         gripper.move(0.08, 0.1)
@@ -177,28 +200,26 @@ def run_once(trial_seed: int, key_err: np.ndarray, lock_err: np.ndarray, disc_me
     return out, log
 
 
-def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, disc_method: str = "model",
-              ring_method: str = "model", baseline: bool = True) -> TrialResult:
-    """One trial: magnetic localization (the ring with the empty hand, then the disc) and
-    vision alone, on the same key, lock and vision errors."""
-    rng = np.random.default_rng([trial_seed, 0x4E7])
-    err = vision_error(rng)
-    lerr = lock_vision_error(rng)
-    head = {"vision_error_mm": float(np.linalg.norm(err)) / MM,
-            "lock_vision_error_mm": float(np.linalg.norm(lerr)) / MM}
+def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: int = DEFAULT_RIG,
+              disc_method: str = "model", ring_method: str = "model", baseline: bool = True,
+              perception: Perception | None = None) -> TrialResult:
+    """One trial on rig ``rig_seed``: magnetic localization (the ring with the empty hand,
+    then the disc) and vision alone, on the same key, lock and camera view (``perception``,
+    default the rig's)."""
+    r = rig(rig_seed)
     try:
-        m, log = run_once(trial_seed, err, lerr, disc_method, ring_method, recorder)
+        m, log = run_once(trial_seed, r, disc_method, ring_method, recorder, perception)
     except MagstickerError as e:
-        return TrialResult("failed", False, head, reason=str(e))
+        return TrialResult("failed", False, {}, reason=str(e))
     b = None
     if baseline:
         try:
-            b, _ = run_once(trial_seed, err, lerr, None, None)
+            b, _ = run_once(trial_seed, r, None, None, perception=perception)
         except MagstickerError as e:  # the baseline broke off (e.g. the arm stopped): not entered
             b = {"entered": False, "unlocked": False, "reason": str(e)}
         b = {k: v for k, v in b.items() if k != "reason"}
         b["success"] = bool(b.get("entered", False))
-    metrics = {**head, **{k: v for k, v in m.items() if k != "reason"}, "disc_method": disc_method,
+    metrics = {**{k: v for k, v in m.items() if k != "reason"}, "disc_method": disc_method,
                "ring_method": ring_method}
     return TrialResult("ok", bool(m.get("entered", False)), metrics, reason=m.get("reason", ""), baseline=b,
                        trace=_trace(log, disc_method, ring_method))
@@ -216,4 +237,4 @@ def _trace(log: _Log, disc_method: str, ring_method: str) -> Trace:
 TASK = Task("key", "localize the lock's ring and the key's disc, grasp at 20 N, insert and turn (Fig. 8)",
             run_trial, f"the blade enters the keyway (clearance {KEYWAY_CLEARANCE / MM:.1f} mm per side): its tip "
             f"at least {ENTERED_DEPTH / MM:.0f} mm past the ring's face after the {INSERT_DEPTH / MM:.0f} mm insertion",
-            headline=("insertion_error_mm", "ring_error_mm", "grasp_error_mm", "unlocked"))
+            headline=("insertion_error_mm", "ring_error_mm", "grasp_error_mm", "unlocked"), seconds_per_trial=50.0)

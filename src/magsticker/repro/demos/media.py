@@ -83,21 +83,35 @@ def plot_trace(trace: Trace, path: str | Path, baseline: Trace | None = None) ->
             ax.plot(baseline.x, y, lw=1.0, ls=":", color="k", label=f"{label}, baseline")
     ax.set_xlabel(trace.x_label)
     ax.set_ylabel("field, uT")
-    for x, label in trace.events:
-        ax.axvline(x, color="0.4", lw=0.8, ls="--")
-        ax.text(x, ax.get_ylim()[1], label, rotation=90, va="top", ha="right", fontsize=7)
+    _mark_events(ax, trace)
     if trace.aux:
         ax2 = ax.twinx()
         for i, (label, y) in enumerate(trace.aux.items()):
             ax2.plot(trace.x, y, lw=1.0, color=f"C{i + 3}", label=label)
         ax2.set_ylabel(", ".join(trace.aux))
         ax2.legend(loc="lower right", fontsize=7)
-    ax.legend(loc="upper left", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01 if not trace.aux else 1.08, 1.0), fontsize=7)
     ax.set_title(trace.title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _mark_events(ax: Any, trace: Trace) -> None:
+    """Dashed lines at the events, each labelled inside the axes below its top edge: to the
+    right of its line, or to the left when the next event follows within 3 % of the span
+    (so neighbours do not overlap); the x range widened to show every event."""
+    xs = [float(x) for x, _ in trace.events]
+    lo, hi = min([*xs, float(np.min(trace.x))]), max([*xs, float(np.max(trace.x))])
+    pad = 0.02 * max(hi - lo, 1e-9)
+    ax.set_xlim(lo - pad, hi + 2 * pad)  # room for the last label, right of its line
+    for i, (x, label) in enumerate(trace.events):
+        ax.axvline(x, color="0.4", lw=0.8, ls="--")
+        crowded = i + 1 < len(xs) and xs[i + 1] - x < 0.03 * (hi - lo)
+        ax.annotate(label, xy=(x, 1.0), xycoords=("data", "axes fraction"), xytext=(-2 if crowded else 2, -3),
+                    textcoords="offset points", rotation=90, va="top", ha="right" if crowded else "left",
+                    fontsize=7, bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.8})
 
 
 def plot_signal_trace(trace: SignalTrace, path: str | Path, title: str,

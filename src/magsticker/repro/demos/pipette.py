@@ -3,10 +3,13 @@
 
 :func:`simulate_pipette` builds the MuJoCo world with the pipette (grip friction of
 `wiring.grip_friction`, the world's bulb model and a beaker attached), sets the open hand
-around the sleeve, runs `magsticker.tasks.pipette.run_pipette` once and scores the drop
-volumes from the bulb model. The paper has no baseline for this task, so none is run.
-Success: every size's drop volumes with a CV within ``CV_TARGET`` and the sizes distinct
-(each mean above the one before by more than their two sds).
+around the sleeve where the rig's camera fits it (`magsticker.sim.perception.see_cylinder`:
+its axis from noisy depth points on the sleeve; the sleeve's height from the depth of the
+table plus the pipette's catalogue), on the rig's arm, runs
+`magsticker.tasks.pipette.run_pipette` once and scores the drop volumes from the bulb
+model. The paper has no baseline for this task, so none is run. Success: every size's drop
+volumes with a CV within ``CV_TARGET`` and the sizes distinct (each mean above the one
+before by more than their two sds).
 """
 
 from __future__ import annotations
@@ -15,17 +18,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...sensors.base import Magnetometer
 from ...sim.fluids import ML, Beaker, PipetteBulb, attach_pipette, bulb_volume
-from ...sim.mujoco.arm import MujocoArm, MujocoGripper
 from ...sim.mujoco.world import build_world
+from ...sim.perception import depth_error, see_cylinder
+from ...spec.perception import Perception
 from ...tasks.pipette import PipetteConfig, PipetteResult, run_pipette
 from .media import VideoRecorder, signal_figure
 from .results import Task, TrialResult
-from .wiring import MagnetometerFactory, default_magnetometer, grip_friction, open_hand_around
+from .wiring import DEFAULT_RIG, MagnetometerFactory, grip_friction, open_hand_around, rig, robot
 
 BEAKER_OFFSET = np.array([0.10, 0.0])  #: m, the beaker's centre from the pipette's axis
 DISH_OFFSET = np.array([0.10, -0.06])  #: m, the dish's centre from the pipette's axis
 CV_TARGET = 15.0  #: %, the drop volume's coefficient of variation per size
+TOWARD_CAMERA = np.array([0.0, -1.0])  #: the camera looks at the object from the robot's side
+SLEEVE_RADIUS = 0.0085  #: m, the sleeve's catalogue radius
+SLEEVE_MID_HEIGHT = 0.001 + 0.155 - 0.007  #: m, the sleeve's middle above the table (rack and pipette catalogue)
 
 
 @dataclass
@@ -54,31 +62,39 @@ class PipetteTrial:
 
 
 def simulate_pipette(seed: int, make_magnetometer: MagnetometerFactory | None = None,
-                     config: PipetteConfig | None = None, recorder: VideoRecorder | None = None) -> PipetteTrial:
-    """Build the world with the pipette, run the task once, score it.
+                     config: PipetteConfig | None = None, recorder: VideoRecorder | None = None,
+                     rig_seed: int = DEFAULT_RIG, perception: Perception | None = None) -> PipetteTrial:
+    """Build the world with the pipette, run the task once on rig ``rig_seed``, score it.
 
     Args:
-        seed: the trial's seed.
-        make_magnetometer: the fingertip over the world (default `wiring.default_magnetometer`).
+        seed: the trial's seed (world, camera view, sensor noise).
+        make_magnetometer: the fingertip over the world (default: the rig's MLX90393).
         config: task settings.
         recorder: a `VideoRecorder` to attach, or None.
+        rig_seed: the rig (arm errors, sensor, camera).
+        perception: the camera (default the rig's).
     """
     cfg = config or PipetteConfig()
+    rng = np.random.default_rng([seed, 0x919])
     world = build_world(objects=("pipette",), seed=seed)
     grip_friction(world)
-    arm, gripper = MujocoArm(world), MujocoGripper(world)
-    mag = (make_magnetometer or default_magnetometer)(world, "pipette", seed)
+    r = rig(rig_seed)
+    arm, gripper, rig_mag = robot(world, r, seed)
+    mag: Magnetometer = rig_mag if make_magnetometer is None else make_magnetometer(world, "pipette", seed)
     spec = world.sticker_spec("pipette")
     axis = world.object_pose("pipette").position
+    camera = perception or r.perception
+    seen = see_cylinder(camera, axis[:2], SLEEVE_RADIUS, TOWARD_CAMERA, rng)
+    pad_z = axis[2] - 0.001 + depth_error(camera, rng) + SLEEVE_MID_HEIGHT  # the table by depth, plus the catalogue
     beaker_xy, dish_xy = axis[:2] + BEAKER_OFFSET, axis[:2] + DISH_OFFSET
     bulb = attach_pipette(world, PipetteBulb(max_compression=spec.max_compression,
                                              full_volume=bulb_volume(spec.max_compression)),
                           Beaker(tuple(beaker_xy)))
-    site = world.sticker_poses()["pipette"].position
     if recorder is not None:
         recorder.attach(world, lookat=axis + [0.05, -0.03, 0.12], distance=0.5, azimuth=120, elevation=-20)
-    open_hand_around(world, arm, gripper, mag, axis[:2], site[2] - spec.thickness / 2)
-    result = run_pipette(arm, gripper, mag, beaker_xy, dish_xy, cfg)
+    open_hand_around(world, arm, gripper, mag, seen, pad_z)
+    # the camera sees the beaker and the dish with the same error as the pipette
+    result = run_pipette(arm, gripper, mag, beaker_xy + seen - axis[:2], dish_xy + seen - axis[:2], cfg)
     return _score(cfg, bulb, result)
 
 
@@ -97,11 +113,11 @@ def _score(cfg: PipetteConfig, bulb: PipetteBulb, result: PipetteResult) -> Pipe
                         float(result.full_change * 1e6), len(bulb.drops), result)
 
 
-def run_trial(trial_seed: int, recorder: VideoRecorder | None = None,
-              config: PipetteConfig | None = None) -> TrialResult:
-    """One demo trial: :func:`simulate_pipette` with the fingertip MLX90393."""
+def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: int = DEFAULT_RIG,
+              config: PipetteConfig | None = None, perception: Perception | None = None) -> TrialResult:
+    """One demo trial on rig ``rig_seed``: :func:`simulate_pipette` with the fingertip MLX90393."""
     cfg = config or PipetteConfig()
-    r = simulate_pipette(trial_seed % (2**31), None, cfg, recorder=recorder)
+    r = simulate_pipette(trial_seed % (2**31), None, cfg, recorder=recorder, rig_seed=rig_seed, perception=perception)
     metrics = {"full_squeeze_change_uT": r.full_squeeze_change_uT, "drops_total": r.drops_total,
                "sizes_distinct": r.sizes_distinct}
     for k, size in enumerate(cfg.sizes):
@@ -124,4 +140,4 @@ TASK = Task("pipette", "fill a pipette and dispense five drops at each of 15, 30
             f"every size's drop volumes with a CV <= {CV_TARGET:.0f} % and the sizes distinct (each mean above "
             "the one before by more than their two sds)",
             headline=("drop_volume_15uT_mL", "drop_volume_30uT_mL", "drop_volume_50uT_mL",
-                      "drop_volume_cv_30uT_pct"))
+                      "drop_volume_cv_30uT_pct"), seconds_per_trial=25.0)

@@ -3,9 +3,8 @@ for the figure) and the `Task` that produces it."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 from .media import Trace, VideoRecorder
 
@@ -37,6 +36,14 @@ class TrialResult:
     baseline_trace: Trace | None = None
 
 
+class TrialFn(Protocol):
+    """``run_trial(trial_seed, recorder, rig_seed=...)``: one trial on one rig; ``recorder``
+    a `VideoRecorder` to attach to the world, or None."""
+
+    def __call__(self, trial_seed: int, recorder: VideoRecorder | None = ..., *,
+                 rig_seed: int = ...) -> TrialResult: ...
+
+
 @dataclass
 class Task:
     """A demonstration.
@@ -44,14 +51,16 @@ class Task:
     Attributes:
         name: the ``magsticker demo`` name.
         title: one line for tables and figures.
-        run_trial: ``run_trial(trial_seed, recorder) -> TrialResult``; ``recorder`` is a
-            `VideoRecorder` to attach to the world, or None.
+        run_trial: a `TrialFn`.
         success_rule: the success criterion in words (goes into the JSON).
         headline: metric keys shown in the ``demo all`` table.
+        seconds_per_trial: a trial's typical wall time on one core, s (the progress
+            bar's first estimate).
     """
 
     name: str
     title: str
-    run_trial: Callable[[int, VideoRecorder | None], TrialResult]
+    run_trial: TrialFn
     success_rule: str
     headline: tuple[str, ...] = ()
+    seconds_per_trial: float = 30.0

@@ -6,13 +6,17 @@ from __future__ import annotations
 import importlib
 import importlib.util
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ...errors import ConfigError
+from ...executor import run_units
 from .media import VideoRecorder, plot_trace, use_offscreen_gl
+from .population import over_rigs, rig_summary
 from .results import Metrics, Task, TrialResult
+from .wiring import DEFAULT_RIG
 
 #: the paper's four demonstrations, in its order; a task exists once its module does
 TASK_NAMES = ("key", "drawer", "ketchup", "pipette")
@@ -41,44 +45,80 @@ def trial_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
 
 
+@dataclass(frozen=True)
+class DemoUnit:
+    """One trial of a demo run: the task's name, the rig's seed and the trial's seed."""
+
+    task: str
+    rig_seed: int
+    trial_seed: int
+
+
+def run_unit(u: DemoUnit) -> TrialResult:
+    """Run one `DemoUnit` (module level, so a worker process can run it)."""
+    return load(u.task).run_trial(u.trial_seed, None, rig_seed=u.rig_seed)
+
+
+def demo_units(task: Task, trials: int, seed: int, rigs: int, first_rig: int) -> list[DemoUnit]:
+    """``trials`` trials on each of the rigs ``first_rig .. first_rig + rigs - 1``; trial
+    ``k`` of the run (rig by rig) has the seed ``trial_seed(seed, k)``."""
+    return [DemoUnit(task.name, first_rig + r, trial_seed(seed, r * trials + k))
+            for r in range(rigs) for k in range(trials)]
+
+
 def run_demo(task: Task, trials: int = 10, seed: int = 1, progress: Callable[[int, int], None] | None = None,
-             video: str | None = None, out: str | None = None) -> dict:
-    """Run ``trials`` trials of ``task``; the demo JSON (see the package docstring).
+             video: str | None = None, out: str | None = None, rigs: int = 1, first_rig: int = DEFAULT_RIG,
+             jobs: int | None = 1) -> dict:
+    """Run ``trials`` trials of ``task`` on each of ``rigs`` rigs; the demo JSON (see the
+    package docstring) with ``per_rig`` and ``population`` (`population.over_rigs`).
 
     Args:
         task: the task.
-        trials: number of trials (>= 1).
-        seed: run seed; trial k runs with ``trial_seed(seed, k)``.
+        trials: trials per rig (>= 1).
+        seed: run seed (see `demo_units`).
         progress: ``progress(done, total)`` or None.
-        video: a ``.gif`` path: the first trial is rendered headless into it.
+        video: a ``.gif`` path: the first trial is rendered headless into it (in this process).
         out: a folder for ``<name>.png`` (the first trial's signal), or None.
+        rigs, first_rig: how many rigs, from which rig seed (>= 1000 for reported figures).
+        jobs: worker processes (`magsticker.executor.run_units`); 1 runs here, None all cores.
     """
-    if int(trials) < 1:
-        raise ConfigError(f"demo: --trials must be >= 1; got {trials}")
+    if int(trials) < 1 or int(rigs) < 1:
+        raise ConfigError(f"demo: --trials and --rigs must be >= 1; got {trials} and {rigs}")
     if video is not None and Path(video).suffix.lower() not in (".gif",):
         raise ConfigError(f"demo: --video must be a .gif file (an animated GIF needs no system "
                           f"binary); got {video!r}")
+    units = demo_units(task, int(trials), int(seed), int(rigs), int(first_rig))
+    first: list[TrialResult] = []
     if video is not None:
         use_offscreen_gl()
-    results: list[TrialResult] = []
-    details = []
-    for k in range(int(trials)):
-        s = trial_seed(seed, k)
-        rec = VideoRecorder(video) if (video is not None and k == 0) else None
-        r = task.run_trial(s, rec)
-        if rec is not None:
-            rec.close()
-        results.append(r)
-        details.append({"status": r.status, "reason": r.reason, "seed": s, "success": bool(r.success),
-                        **r.metrics, **({"baseline": r.baseline} if r.baseline is not None else {})})
+        rec = VideoRecorder(video)
+        first.append(task.run_trial(units[0].trial_seed, rec, rig_seed=units[0].rig_seed))
+        rec.close()
         if progress:
-            progress(k + 1, int(trials))
+            progress(1, len(units))
+    rest = units[len(first):]
+    done = len(first)
+    results = first + run_units(run_unit, rest, jobs=jobs, chunksize=1,
+                                progress=(lambda d, n: progress(done + d, len(units))) if progress else None)
+    return _assemble(task, units, results, int(trials), int(seed), out, video)
+
+
+def _assemble(task: Task, units: list[DemoUnit], results: list[TrialResult], trials: int, seed: int,
+              out: str | None, video: str | None) -> dict:
+    """The demo JSON of ``results`` (one per unit, in order)."""
+    details = [{"status": r.status, "reason": r.reason, "seed": u.trial_seed, "rig": u.rig_seed,
+                "success": bool(r.success), **r.metrics, **({"baseline": r.baseline} if r.baseline is not None else {})}
+               for u, r in zip(units, results, strict=True)]
+    rig_seeds = sorted({u.rig_seed for u in units})
+    per_rig = [rig_summary(s, [r for u, r in zip(units, results, strict=True) if u.rig_seed == s]) for s in rig_seeds]
     result = {
-        "demo": task.name, "trials": int(trials), "seed": int(seed),
+        "demo": task.name, "trials": len(units), "trials_per_rig": trials, "rigs": rig_seeds, "seed": seed,
         "success_rate": float(np.mean([r.success for r in results])),
         "success_rule": task.success_rule,
         "metrics": summarize([r.metrics for r in results if r.status == "ok"]),
         "baseline": summarize([r.baseline for r in results if r.baseline is not None]),
+        "per_rig": per_rig,
+        "population": over_rigs(per_rig),
         "trials_detail": details,
     }
     if out is not None:

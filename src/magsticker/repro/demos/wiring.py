@@ -1,25 +1,71 @@
-"""What the grasping demos (ketchup, pipette) share when they wire a MuJoCo world: grip
-friction, the fingertip magnetometer, and the open hand set around an upright object."""
+"""What the demos share when they wire a MuJoCo world: the rig (its scene, arm errors and
+camera), grip friction, the fingertip magnetometer, and the open hand set around an
+upright object."""
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from ...robots.pose import Pose
+from ...robots.safety import MotionLimits
 from ...sensors.base import Magnetometer
+from ...sim.fast_world import ArmErrorTruth
 from ...sim.mujoco.arm import MujocoArm, MujocoGripper
+from ...sim.mujoco.belief import ArmBelief, rig_arm_error
 from ...sim.mujoco.magnetometer import MujocoMagnetometer
 from ...sim.mujoco.world import MujocoWorld
+from ...spec.perception import Perception
+from ...spec.scene import Scene, load_scene
 
 PAD_PLUS_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  #: hand down, pad facing +y
 IMPRATIO = 10.0  #: MuJoCo friction-to-normal impedance ratio for these trials (see `grip_friction`)
 SETTLE_STEPS = 100  #: physics steps the hand settles where it was set before the task starts
 
+RIG_SCENE = "paper-disc"  #: the scene a demo rig is drawn from (its seed is the rig seed)
+DEFAULT_RIG = 1  #: the rig seed of a single demo run
+WIDTH_OFFSET_SD = 0.3e-3  #: m, sd over rigs of the hand's width-reading error (a hand's calibration)
+
 #: ``f(world, sticker_name, seed) -> Magnetometer`` over the world
 MagnetometerFactory = Callable[[MujocoWorld, str, int], Magnetometer]
+
+
+@dataclass(frozen=True)
+class Rig:
+    """One rig of a demo population: the scene drawn with ``seed`` (sensor, ambient, arm and
+    camera), its arm's systematic error and its hand's width-reading error (m)."""
+
+    seed: int
+    scene: Scene
+    arm_error: ArmErrorTruth
+    width_offset: float
+
+    @property
+    def perception(self) -> Perception:
+        """The rig's camera (the scene's ``[perception]`` table)."""
+        return self.scene.perception
+
+
+@functools.lru_cache(maxsize=64)
+def rig(seed: int = DEFAULT_RIG) -> Rig:
+    """The rig of ``seed``: the ``RIG_SCENE`` scene with ``seed = seed``, its draws."""
+    scene = dataclasses.replace(load_scene(RIG_SCENE), seed=int(seed))
+    width = float(np.random.default_rng([int(seed), 0x91D7]).normal(0.0, WIDTH_OFFSET_SD))
+    return Rig(int(seed), scene, rig_arm_error(scene), width)
+
+
+def robot(world: MujocoWorld, r: Rig, trial_seed: int,
+          limits: MotionLimits | None = None) -> tuple[MujocoArm, MujocoGripper, MujocoMagnetometer]:
+    """The arm (reporting the controller's belief), hand and fingertip of rig ``r`` over
+    ``world``; the trial's repeatability and sensor noise seeded by ``trial_seed``."""
+    belief = ArmBelief(r.arm_error, np.random.default_rng([r.seed, 0xA2E, trial_seed]), r.scene.arm.settle_offset)
+    return (MujocoArm(world, limits, belief=belief), MujocoGripper(world, width_offset=r.width_offset),
+            MujocoMagnetometer(world, scene=r.scene, trial_seed=trial_seed))
 
 
 def default_magnetometer(world: MujocoWorld, sticker: str, seed: int) -> Magnetometer:
