@@ -11,7 +11,7 @@ from magsticker.sim.fluids import GRAM, KetchupBottle
 GRAMS_PER_SQUEEZE = 4.0  #: g, the paper's figure
 GRAMS_TOL = 1.0  #: g, how near one squeeze must come to it
 SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze (the task's target)
-SLIPPING_SEED = 408484264  #: a trial whose bottle slips (the signal fell 385 uT before the regrasp existed)
+SLIPPING_SEED, SLIPPING_RIG = 4245214700, 1007  #: a trial of `demo ketchup --rigs 10` whose bottle slips
 OUTSIDE_TOL_G = 0.1  #: g, ketchup allowed out of the bottle outside the squeezes (the regrasp too)
 
 
@@ -40,9 +40,9 @@ def trial():
     pytest.importorskip("franky_sim")
     from magsticker.repro.demos.ketchup import simulate_ketchup
 
-    # the fingertip MLX90393 of sim/mujoco/magnetometer.py; in this trial of `demo ketchup --seed 1`
-    # (trial_seed(1, 9)) the bottle slips after its first squeeze and must be regrasped
-    return simulate_ketchup(SLIPPING_SEED)
+    # the fingertip MLX90393 of sim/mujoco/magnetometer.py; in this trial of `demo ketchup --seed 1
+    # --rigs 10` (trial_seed(1, 7) on rig 1007) the bottle slips and must be regrasped
+    return simulate_ketchup(SLIPPING_SEED, rig_seed=SLIPPING_RIG)
 
 
 def test_a_slipping_bottle_is_regrasped_and_never_dropped(trial, tmp_path):

@@ -101,7 +101,7 @@ def _progress(task: Task, units: int, jobs: int | None) -> tuple[Any, Callable[[
     guess = task.seconds_per_trial * -(-units // workers)
     prog = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                     TimeRemainingColumn(), transient=True)
-    bar = prog.add_task(f"demo {task.name}: running {units} trials (about {guess / 60:.0f} min)", total=units)
+    bar = prog.add_task(f"demo {task.name}: running {units} trials (about {max(guess / 60, 1):.0f} min)", total=units)
 
     def cb(done: int, total: int) -> None:
         prog.update(bar, completed=done, total=total,

@@ -45,12 +45,15 @@ class KetchupConfig:
         settle_time: time at minimum contact after a squeeze before the next, s.
         step: closing step to find minimum contact, m. speed: finger speed, m/s.
         min_width: no contact above this opening means no bottle, m.
-        bottle_width: the bottle's width across the grasp (vision's size), m; contact is
-            believed only within ``width_margin`` of it.
+        bottle_width: the bottle's width across the grasp (its catalogue), m; contact is
+            believed only within ``width_margin`` of it (at 2 mm, a contact read at 64 mm
+            on the 62 mm bottle left a 1 mm hold that did not lift it).
         extra_close: how far past minimum contact the hold closes, m (the paper's advice
             for a heavy bottle: minimum contact alone lets it slide out).
         lift: how high the bottle is lifted, m. carry_speed: arm speed, m/s.
         slip_drop: fall of the baseline (Bz at the hold) that means slip, T.
+        lost_drop: fall from the signal at the grasp to the one after the lift that means
+            the bottle stayed behind or fell, T (then it is regrasped as after a slip).
         tighten: how much further than ``extra_close`` a regrasp closes, m (once: more
             presses the contents past the valve at the hold).
         max_regrasps: then fail.
@@ -71,11 +74,12 @@ class KetchupConfig:
     speed: float = 0.01
     min_width: float = 0.02
     bottle_width: float = 0.062
-    width_margin: float = 0.002
+    width_margin: float = 0.001
     extra_close: float = 3e-3
     lift: float = 0.05
     carry_speed: float = 0.03
     slip_drop: float = 8e-6
+    lost_drop: float = 100e-6
     tighten: float = 1e-3
     max_regrasps: int = 3
     relocalize: bool = True
@@ -165,7 +169,7 @@ def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups: np.ndarray,
         res.status, res.reason = "failed", f"localize: {e}"
         return res
     try:
-        _grasp(res, gripper, mag, cfg, ch)
+        at_grasp = _grasp(res, gripper, mag, cfg, ch)
     except EstimateError as e:
         res.status, res.reason = "failed", f"grasp: {e.reason}"
         return res
@@ -173,7 +177,7 @@ def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups: np.ndarray,
     try:
         move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
         tr.mark(arm.now(), "lifted")
-        baseline = mean_of(read_n(mag, gripper, tr, 20), ch)
+        baseline = _lifted(res, arm, gripper, mag, cfg, ch, at_grasp)
         for cup_i, (cup, n) in enumerate(zip(cups, cfg.squeezes)):
             move_in_segments(arm, arm.pose().position + np.r_[cup - bottle, 0.0], cfg.carry_speed)
             bottle = cup.copy()
@@ -210,12 +214,32 @@ def _check_slip(res: KetchupResult, arm: Arm, gripper: Gripper, mag: Magnetomete
     slipped = ChangeFrom(cfg.slip_drop, baseline=baseline, direction=-1, channel=ch)
     if not slipped.update(samples[-1].t, np.mean([s.field for s in samples], axis=0)):
         return baseline
-    now = mean_of(samples, ch)
+    return _regrasp(res, arm, gripper, mag, cfg, ch, samples[-1].t, mean_of(samples, ch) - baseline, "slip")
+
+
+def _lifted(res: KetchupResult, arm: Arm, gripper: Gripper, mag: Magnetometer, cfg: KetchupConfig,
+            ch: Channel, at_grasp: float) -> float:
+    """Right after the lift: a fall of more than ``lost_drop`` from the signal at the grasp,
+    ``at_grasp`` T, means the bottle stayed behind or fell: regrasp. Returns the baseline
+    to use next, T (the signal after the lift, or after the regrasp)."""
+    samples = read_n(mag, gripper, res.trace, 20)
+    lost = ChangeFrom(cfg.lost_drop, baseline=at_grasp, direction=-1, channel=ch)
+    if lost.update(samples[-1].t, np.mean([s.field for s in samples], axis=0)):
+        return _regrasp(res, arm, gripper, mag, cfg, ch, samples[-1].t, mean_of(samples, ch) - at_grasp,
+                        "bottle not lifted")
+    return mean_of(samples, ch)
+
+
+def _regrasp(res: KetchupResult, arm: Arm, gripper: Gripper, mag: Magnetometer, cfg: KetchupConfig,
+             ch: Channel, t: float, change: float, why: str) -> float:
+    """Set the bottle down, open, re-centre on the sticker and grasp it again as the first
+    time, after ``why`` (a change of ``change`` T at ``t`` s). Returns the new baseline, T."""
+    tr = res.trace
     if len(res.regrasps) >= cfg.max_regrasps:
         raise MagstickerError(f"the bottle keeps slipping after {len(res.regrasps)} regrasps "
-                              f"(signal {(now - baseline) * 1e6:+.0f} uT from its baseline)")
-    res.regrasps.append((samples[-1].t, now - baseline))
-    tr.mark(samples[-1].t, f"slip ({(now - baseline) * 1e6:+.1f} uT): regrasp")
+                              f"(signal {change * 1e6:+.0f} uT from its baseline)")
+    res.regrasps.append((t, change))
+    tr.mark(t, f"{why} ({change * 1e6:+.1f} uT): regrasp")
     # set the bottle down, let go, and grasp it again as the first time
     move_in_segments(arm, arm.pose().position - [0, 0, cfg.lift], cfg.carry_speed)
     gripper.move(res.open_width, cfg.speed * 2)

@@ -138,8 +138,9 @@ def _score(world: MujocoWorld, arm: MujocoArm, cfg: KetchupConfig, flow: _FlowLo
     mean = float(np.mean(per)) if per else float("nan")
     return KetchupTrial(
         status=status, reason=reason, dispensed_g=per, cup_g=cup_g, grams_per_squeeze_mean_g=mean,
-        grams_per_squeeze_range_pct=float((max(per) - min(per)) / mean * 100) if per else float("nan"),
-        grams_per_squeeze_cv_pct=float(np.std(per, ddof=1) / mean * 100) if len(per) > 1 else float("nan"),
+        grams_per_squeeze_range_pct=float((max(per) - min(per)) / mean * 100) if per and mean > 0 else float("nan"),
+        grams_per_squeeze_cv_pct=(float(np.std(per, ddof=1) / mean * 100) if len(per) > 1 and mean > 0
+                                  else float("nan")),
         spilled_before_first_squeeze_g=spilled, outside_squeezes_g=float(total - sum(per)),
         regrasps=len(result.regrasps), dropped=dropped,
         bottle_to_pad_z_mm=float((bottle_pos[2] - pad_z) * 1e3),
