@@ -11,7 +11,7 @@ from magsticker.sim.fluids import GRAM, KetchupBottle
 GRAMS_PER_SQUEEZE = 4.0  #: g, the paper's figure
 GRAMS_TOL = 1.0  #: g, how near one squeeze must come to it
 SPREAD_TARGET = 0.15  #: (max - min) / mean of the grams per squeeze (the task's target)
-SLIPPING_SEED = 408484264  #: a trial whose bottle slips (the signal fell 385 uT before the regrasp existed)
+SLIPPING_SEED, SLIPPING_RIG = 4245214700, 1007  #: a trial of `demo ketchup --rigs 10` whose bottle slips
 OUTSIDE_TOL_G = 0.1  #: g, ketchup allowed out of the bottle outside the squeezes (the regrasp too)
 
 
@@ -40,9 +40,9 @@ def trial():
     pytest.importorskip("franky_sim")
     from magsticker.repro.demos.ketchup import simulate_ketchup
 
-    # the fingertip MLX90393 of sim/mujoco/magnetometer.py; in this trial of `demo ketchup --seed 1`
-    # (trial_seed(1, 9)) the bottle slips after its first squeeze and must be regrasped
-    return simulate_ketchup(SLIPPING_SEED)
+    # the fingertip MLX90393 of sim/mujoco/magnetometer.py; in this trial of `demo ketchup --seed 1
+    # --rigs 10` (trial_seed(1, 7) on rig 1007) the bottle slips and must be regrasped
+    return simulate_ketchup(SLIPPING_SEED, rig_seed=SLIPPING_RIG)
 
 
 def test_a_slipping_bottle_is_regrasped_and_never_dropped(trial, tmp_path):
@@ -96,3 +96,26 @@ def test_demo_trial_reports_the_demo_metrics_with_units():
     assert r.metrics["grams_per_squeeze_range_pct"] <= SPREAD_TARGET * 100
     assert r.metrics["outside_squeezes_g"] < OUTSIDE_TOL_G and not r.metrics["dropped"]
     assert set(r.trace.signals) == {"Bx", "By", "Bz"} and len(r.trace.x) > 1000
+
+
+def test_a_bottle_not_where_the_camera_says_is_reported_and_nothing_is_grasped():
+    """The camera's bottle 80 mm from the real one: the sticker's localization before the
+    grasp finds nothing, the task fails saying so, and the hand neither closes nor carries."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("franky_sim")
+    from magsticker.repro.demos import wiring
+    from magsticker.repro.demos.ketchup import STICKER_HEIGHT
+    from magsticker.sim.mujoco.world import build_world
+    from magsticker.tasks.ketchup import run_ketchup
+
+    world = build_world(objects=("ketchup",), seed=5)
+    wiring.grip_friction(world)
+    arm, gripper, mag = wiring.robot(world, wiring.rig(), 5)
+    axis = world.object_pose("ketchup").position.copy()
+    seen = axis[:2] + [0.08, 0.0]
+    wiring.open_hand_around(world, arm, gripper, mag, seen, STICKER_HEIGHT)
+    width0, z0 = gripper.width(), arm.pose().position[2]
+    res = run_ketchup(arm, gripper, mag, seen + np.array([[0.0, -0.12], [0.1, -0.12], [0.1, 0.0]]), seen)
+    assert res.status == "failed" and res.reason.startswith("localize") and not res.squeezes
+    assert abs(gripper.width() - width0) < 1e-3 and abs(arm.pose().position[2] - z0) < 2e-3
+    assert np.linalg.norm(world.object_pose("ketchup").position - axis) < 1e-3

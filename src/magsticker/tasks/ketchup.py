@@ -45,16 +45,21 @@ class KetchupConfig:
         settle_time: time at minimum contact after a squeeze before the next, s.
         step: closing step to find minimum contact, m. speed: finger speed, m/s.
         min_width: no contact above this opening means no bottle, m.
-        bottle_width: the bottle's width across the grasp (vision's size), m; contact is
-            believed only within ``width_margin`` of it.
+        bottle_width: the bottle's width across the grasp (its catalogue), m; contact is
+            believed only within ``width_margin`` of it (at 2 mm, a contact read at 64 mm
+            on the 62 mm bottle left a 1 mm hold that did not lift it).
         extra_close: how far past minimum contact the hold closes, m (the paper's advice
             for a heavy bottle: minimum contact alone lets it slide out).
         lift: how high the bottle is lifted, m. carry_speed: arm speed, m/s.
         slip_drop: fall of the baseline (Bz at the hold) that means slip, T.
+        lost_drop: fall from the signal at the grasp to the one after the lift that means
+            the bottle stayed behind or fell, T (then it is regrasped as after a slip).
         tighten: how much further than ``extra_close`` a regrasp closes, m (once: more
             presses the contents past the valve at the hold).
         max_regrasps: then fail.
         relocalize: on a regrasp, localize the sticker and centre the pad on it first.
+        localize_first: before the first grasp too: the camera's place and height of the
+            bottle are a few millimetres off (the demo's depth camera: up to 6 mm in height).
         sticker_radius, sticker_thickness, sticker_remanence: the bottle's disc sticker
             as its user knows it (m, m, T).
     """
@@ -69,14 +74,16 @@ class KetchupConfig:
     speed: float = 0.01
     min_width: float = 0.02
     bottle_width: float = 0.062
-    width_margin: float = 0.002
+    width_margin: float = 0.001
     extra_close: float = 3e-3
     lift: float = 0.05
     carry_speed: float = 0.03
     slip_drop: float = 8e-6
+    lost_drop: float = 100e-6
     tighten: float = 1e-3
     max_regrasps: int = 3
     relocalize: bool = True
+    localize_first: bool = True
     sticker_radius: float = 0.010
     sticker_thickness: float = 0.002
     sticker_remanence: float = 4000e-6
@@ -153,7 +160,16 @@ def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups: np.ndarray,
     tr = res.trace
     res.open_width = gripper.width()
     try:
-        _grasp(res, gripper, mag, cfg, ch)
+        if cfg.localize_first:
+            _recentre(res, arm, mag, cfg, cfg.bottle_width)
+    except EstimateError as e:  # no move was made toward the estimate
+        res.status, res.reason = "failed", f"localize: {e.reason}"
+        return res
+    except MagstickerError as e:  # the search's move was refused: nothing was grasped
+        res.status, res.reason = "failed", f"localize: {e}"
+        return res
+    try:
+        at_grasp = _grasp(res, gripper, mag, cfg, ch)
     except EstimateError as e:
         res.status, res.reason = "failed", f"grasp: {e.reason}"
         return res
@@ -161,7 +177,7 @@ def run_ketchup(arm: Arm, gripper: Gripper, mag: Magnetometer, cups: np.ndarray,
     try:
         move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
         tr.mark(arm.now(), "lifted")
-        baseline = mean_of(read_n(mag, gripper, tr, 20), ch)
+        baseline = _lifted(res, arm, gripper, mag, cfg, ch, at_grasp)
         for cup_i, (cup, n) in enumerate(zip(cups, cfg.squeezes)):
             move_in_segments(arm, arm.pose().position + np.r_[cup - bottle, 0.0], cfg.carry_speed)
             bottle = cup.copy()
@@ -198,33 +214,54 @@ def _check_slip(res: KetchupResult, arm: Arm, gripper: Gripper, mag: Magnetomete
     slipped = ChangeFrom(cfg.slip_drop, baseline=baseline, direction=-1, channel=ch)
     if not slipped.update(samples[-1].t, np.mean([s.field for s in samples], axis=0)):
         return baseline
-    now = mean_of(samples, ch)
+    return _regrasp(res, arm, gripper, mag, cfg, ch, samples[-1].t, mean_of(samples, ch) - baseline, "slip")
+
+
+def _lifted(res: KetchupResult, arm: Arm, gripper: Gripper, mag: Magnetometer, cfg: KetchupConfig,
+            ch: Channel, at_grasp: float) -> float:
+    """Right after the lift: a fall of more than ``lost_drop`` from the signal at the grasp,
+    ``at_grasp`` T, means the bottle stayed behind or fell: regrasp. Returns the baseline
+    to use next, T (the signal after the lift, or after the regrasp)."""
+    samples = read_n(mag, gripper, res.trace, 20)
+    lost = ChangeFrom(cfg.lost_drop, baseline=at_grasp, direction=-1, channel=ch)
+    if lost.update(samples[-1].t, np.mean([s.field for s in samples], axis=0)):
+        return _regrasp(res, arm, gripper, mag, cfg, ch, samples[-1].t, mean_of(samples, ch) - at_grasp,
+                        "bottle not lifted")
+    return mean_of(samples, ch)
+
+
+def _regrasp(res: KetchupResult, arm: Arm, gripper: Gripper, mag: Magnetometer, cfg: KetchupConfig,
+             ch: Channel, t: float, change: float, why: str) -> float:
+    """Set the bottle down, open, re-centre on the sticker and grasp it again as the first
+    time, after ``why`` (a change of ``change`` T at ``t`` s). Returns the new baseline, T."""
+    tr = res.trace
     if len(res.regrasps) >= cfg.max_regrasps:
         raise MagstickerError(f"the bottle keeps slipping after {len(res.regrasps)} regrasps "
-                              f"(signal {(now - baseline) * 1e6:+.0f} uT from its baseline)")
-    res.regrasps.append((samples[-1].t, now - baseline))
-    tr.mark(samples[-1].t, f"slip ({(now - baseline) * 1e6:+.1f} uT): regrasp")
+                              f"(signal {change * 1e6:+.0f} uT from its baseline)")
+    res.regrasps.append((t, change))
+    tr.mark(t, f"{why} ({change * 1e6:+.1f} uT): regrasp")
     # set the bottle down, let go, and grasp it again as the first time
     move_in_segments(arm, arm.pose().position - [0, 0, cfg.lift], cfg.carry_speed)
     gripper.move(res.open_width, cfg.speed * 2)
     tr.mark(arm.now(), "set down and opened")
     if cfg.relocalize:
-        _recentre(res, arm, mag, cfg)
+        _recentre(res, arm, mag, cfg, res.contact_width())
     _grasp(res, gripper, mag, cfg, ch)
     move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
     tr.mark(arm.now(), "lifted again")
     return mean_of(read_n(mag, gripper, tr, 20), ch)
 
 
-def _recentre(res: KetchupResult, arm: Arm, mag: Magnetometer, cfg: KetchupConfig) -> None:
-    """Localize the sticker (``model``) from the open hand and centre the pad on it across
-    its face, at the same standoff: a bottle that slid in the grasp stands off the hand's
-    axis once set down, and closing on it there grasps it off its axis (measured: it then
-    hangs tilted 5 to 6.5 degrees). Raises EstimateError when the localization is not ok
-    (no move is made on it)."""
+def _recentre(res: KetchupResult, arm: Arm, mag: Magnetometer, cfg: KetchupConfig, width: float) -> None:
+    """Localize the sticker (``model``) from the open hand, believed on a bottle ``width`` m
+    wide, and centre the pad on it across its face, at the same standoff: before the first
+    grasp (the camera's estimate is millimetres off) and after a slip (a bottle that slid in
+    the grasp stands off the hand's axis once set down, and closing on it there grasps it
+    off its axis: it then hangs tilted 5 to 6.5 degrees). Raises EstimateError when the
+    localization is not ok (no move is made on it)."""
     pose = arm.pose()
     n = pose.rotation[:, 2]  # the pad's outward normal, toward the sticker
-    guess = pose.position + n * (res.open_width - res.contact_width()) / 2
+    guess = pose.position + n * (res.open_width - width) / 2
     spec = StickerSpec(name="ketchup", shape="disc", radius=cfg.sticker_radius, thickness=cfg.sticker_thickness,
                        remanence=cfg.sticker_remanence, center=guess, normal=-n)
     loc = ModelLocalizer().localize(arm, mag, spec)
