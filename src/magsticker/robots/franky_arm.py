@@ -45,25 +45,23 @@ def import_franky() -> ModuleType:
     return franky
 
 
-def axis_velocity_factor(delta: ArrayLike, speed: float, axis_limit: float, global_factor: float) -> float:
-    """Relative velocity factor of one straight-line move, in (0, 1].
+def motion_velocity_factor(delta: ArrayLike, angle: float, speed: float, turn_rate: float, axis_limit: float,
+                           rotation_limit: float, global_factor: float) -> float:
+    """Relative velocity factor of a move that also turns, in (0, 1]: as fast as the
+    slower of ``speed`` m/s along the line (``delta`` (3,) m) and ``turn_rate`` rad/s
+    through ``angle`` rad allows, never faster than either. ``axis_limit`` m/s and
+    ``rotation_limit`` rad/s: the robot's limits, scaled by ``global_factor``.
 
-    Args:
-        delta: (3,) translation of the move, m.
-        speed: top speed wanted along the line, m/s.
-        axis_limit: the robot's velocity limit per translational axis, m/s.
-        global_factor: the robot's global relative dynamics factor already applied.
-
-    franky limits every axis to ``axis_limit * global_factor * factor`` and keeps the
-    axes in phase, so the fastest axis carries ``max|delta_i| / |delta|`` of the speed.
-    A pure rotation keeps the global factor (returns 1).
-    """
-    delta = np.asarray(delta, float)
+    franky scales its translational and rotational limits by one factor and keeps them in
+    phase: a turn given the factor of its (small) translation alone crawls (a 5 deg turn
+    about the chip 2 mm behind the pad took 7 s at 10 mm/s)."""
     length = float(np.linalg.norm(delta))
-    if length < 1e-9:
+    duration = max(length / speed, angle / turn_rate)
+    if duration <= 0.0:
         return 1.0
-    axis_speed = speed * float(np.max(np.abs(delta))) / length
-    return float(min(1.0, max(axis_speed / (axis_limit * global_factor), 1e-6)))
+    need_t = float(np.max(np.abs(np.asarray(delta, float)))) / (duration * axis_limit * global_factor)
+    need_r = angle / (duration * rotation_limit * global_factor)
+    return float(min(1.0, max(need_t, need_r, 1e-6)))
 
 
 def affine_to_pose(affine: Any) -> Pose:
@@ -124,6 +122,9 @@ class FrankyArm(StreamedPoseArm):
         self._franky: ModuleType | None = None
         self._streamer: PoseStreamer | None = None
         self._axis_limit = math.nan  #: the robot's velocity limit per translational axis, m/s
+        self._rotation_limit = math.nan  #: the robot's rotational velocity limit, rad/s
+        #: the fastest a move turns the pad, rad/s (the kinematic arm's rate), within franky's limits
+        self.turn_rate = 0.5
 
     # -- connection -------------------------------------------------------------------
     def connect(self) -> None:
@@ -135,6 +136,7 @@ class FrankyArm(StreamedPoseArm):
             self._robot = robot = franky.Robot(self.host, relative_dynamics_factor=self.relative_dynamics,
                                                realtime_config=cfg)
             self._axis_limit = float(robot.translation_velocity_limit.max)
+            self._rotation_limit = float(robot.rotation_velocity_limit.max)
         self._streamer = PoseStreamer(self._read_state, self.stream_period, self.history,
                                       f"franky pose stream {self.host}")
         self._streamer.start()
@@ -202,8 +204,9 @@ class FrankyArm(StreamedPoseArm):
     def franky_motion(self, current: Pose, motion: LinearMotion) -> Any:
         """The franky ``CartesianMotion`` that executes an already checked ``motion``."""
         franky = self._franky_module()
-        factor = axis_velocity_factor(motion.target.position - current.position, motion.speed,
-                                      self._axis_limit, self.relative_dynamics)
+        factor = motion_velocity_factor(motion.target.position - current.position, current.angle_to(motion.target),
+                                        motion.speed, self.turn_rate, self._axis_limit, self._rotation_limit,
+                                        self.relative_dynamics)
         return franky.CartesianMotion(pose_to_affine(franky, motion.target),
                                       franky.ReferenceType.Absolute,
                                       franky.RelativeDynamicsFactor(factor, 1.0, 1.0),
