@@ -66,32 +66,60 @@ def confirm(plan: list[str], yes: bool, dry_run: bool) -> bool:
 
 
 @contextlib.contextmanager
-def stop_on_interrupt(arm: Any) -> Iterator[None]:
-    """Ctrl-C stops the arm's motion at once (the gripper is left as it is), then ends the command."""
+def connected_hand(rig: RigSpec) -> Iterator[Any]:
+    """The rig's Franka Hand (with the rig's limits), connected; closed after. Check
+    `check_hand` first: this connects."""
+    from ..robots.franky_arm import FrankyGripper
+
+    with FrankyGripper(rig.host, limits=rig.limits) as hand:
+        yield hand
+
+
+def check_hand(rig: RigSpec) -> None:
+    """ConfigError, before anything connects, if the rig has no hand a command can drive."""
+    if not rig.gripper:
+        raise ConfigError(f"{rig.source}: [robot] gripper = false: this rig has no hand to grasp with")
+    if rig.backend != "franky":
+        raise ConfigError(f"{rig.source}: the hand of a {rig.backend!r} rig has no driver here: grasping "
+                          "needs backend = \"franky\" (a Franka Research 3 with its hand)")
+
+
+@contextlib.contextmanager
+def stop_on_interrupt(arm: Any, hand: Any = None) -> Iterator[None]:
+    """Ctrl-C stops the arm's motion (and the hand's, if given) at once, then ends the command."""
     try:
         yield
     except KeyboardInterrupt:
+        if hand is not None:
+            hand.stop()
         arm.stop()
-        print("magsticker: interrupted; the arm was stopped where it was", file=sys.stderr)
+        print("magsticker: interrupted; the arm was stopped where it was"
+              + (", the hand holds its opening" if hand is not None else ""), file=sys.stderr)
         raise
+
+
+def add_rig_options(p: argparse.ArgumentParser) -> argparse._ArgumentGroup:
+    """``--rig``, ``--dry-run``, ``--yes`` on a command that can drive a rig; returns their group."""
+    live = p.add_argument_group("on a real rig")
+    live.add_argument("--rig", metavar="FILE", help="run on this rig (a rig file; docs/rigs.md) instead of "
+                      "in simulation")
+    live.add_argument("--dry-run", action="store_true", help="with --rig: print the plan and move nothing")
+    live.add_argument("--yes", action="store_true", help="with --rig: move without asking")
+    return live
 
 
 def add_live_options(p: argparse.ArgumentParser) -> None:
     """``--rig``, ``--near``, ``--standoff``, ``--dry-run``, ``--yes`` on a command that can drive a rig."""
-    live = p.add_argument_group("on a real rig")
-    live.add_argument("--rig", metavar="FILE", help="run on this rig (a rig file; docs/rigs.md) instead of "
-                      "in simulation")
+    live = add_rig_options(p)
     live.add_argument("--near", metavar="X,Y,Z", help="with --rig: where the sticker's face roughly is, mm, "
                       "base frame (what a camera or the user gives)")
     live.add_argument("--standoff", type=float, default=10.0, metavar="MM",
                       help="with --rig: start this far off the face, mm (default 10)")
-    live.add_argument("--dry-run", action="store_true", help="with --rig: print the plan and move nothing")
-    live.add_argument("--yes", action="store_true", help="with --rig: move without asking")
 
 
 def refuse_live_options_without_rig(args: argparse.Namespace) -> None:
-    if args.near or args.dry_run or args.yes:
-        raise ConfigError("--near, --dry-run and --yes go with --rig")
+    if getattr(args, "near", None) or args.dry_run or args.yes:
+        raise ConfigError(("--near, " if hasattr(args, "near") else "") + "--dry-run and --yes go with --rig")
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from .._version import __version__
 from ..errors import MagstickerError
 
 #: command modules, in the order ``--help`` lists them
-COMMANDS = ("scene", "localize", "bench", "calibrate", "register", "identify", "characterize", "contact",
+COMMANDS = ("scene", "localize", "bench", "calibrate", "register", "identify", "characterize", "contact", "grasp",
             "demo", "sim", "stream", "record", "doctor", "rig")
 
 

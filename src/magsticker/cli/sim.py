@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     srv.add_argument("--offset-mm", type=number(), nargs=3, metavar=("U", "V", "N"),
                      help="start pad offset from the first sticker's face, mm (default: the "
                           "scene's [start] offset_mm)")
+    srv.add_argument("--hold", choices=("key", "glass_bottle", "squeeze_bottle"), default=None,
+                     help="hold this object between the fingers, its sticker facing the sensing finger "
+                          "(for grasp --rig); the pad starts 150 mm off the scene's sticker unless --offset-mm")
     srv.add_argument("--rig-file", metavar="PATH",
                      help="write a rig file for the served robot and sensor here (for --rig on the live commands)")
     srv.add_argument("--force", action="store_true", help="replace an existing --rig-file")
@@ -134,8 +137,10 @@ def cmd_sim_serve(args) -> int:
     rig_file = check_output_file(args.rig_file, "--rig-file", args.force)
     scene = load_scene(args.scene)
     off = None if args.offset_mm is None else np.asarray(args.offset_mm, float) * MM
+    if args.hold and off is None:
+        off = np.array([0.0, 0.0, 0.15])  # the held object's sticker alone near the chip
     with start_serve(scene, engine=args.engine, start=start_pose(scene, off), link=args.link,
-                     arm_error=not args.perfect_arm) as srv:
+                     arm_error=not args.perfect_arm, hold=args.hold) as srv:
         print(f"robot: {srv.host}", flush=True)
         print(f"port: {srv.port}", flush=True)
         if rig_file is not None:

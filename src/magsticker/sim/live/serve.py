@@ -16,6 +16,7 @@ from ...spec.scene import Scene
 from ..fast_world import FastWorld
 from ..starts import start_pose
 from .firmware_device import make_device
+from .hand import HandWorld
 from .virtual import VirtualSensorDevice
 from .world import LiveWorld, PoseHistory
 
@@ -135,7 +136,8 @@ class LiveServe:
 
 def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = None,
                 tool: Pose | None = None, link: str | None = None, arm_error: bool = True,
-                realtime: bool | float = True, show_stickers: bool = True) -> LiveServe:
+                realtime: bool | float = True, show_stickers: bool = True,
+                hold: str | None = None) -> LiveServe:
     """Start franky-sim with its FR3 holding the pad at ``start`` (the scene's start pose
     above the first sticker by default), and the virtual sensor following the pad.
 
@@ -152,6 +154,9 @@ def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = Non
         arm_error: apply the scene's systematic arm error (see :class:`LiveWorld`).
         realtime: franky-sim's pacing (see :func:`start_franky_sim`).
         show_stickers: add the stickers to the MuJoCo scene as visual geoms.
+        hold: a grasp object's name (key, glass_bottle, squeeze_bottle) held between the
+            fingers, its sticker facing the sensing finger (:class:`~.hand.HandWorld`);
+            the hand starts 15 mm wider than it.
     """
     from ...robots.streamed import fingertip_tool
     from .franky_server import _import_franky_sim, start_franky_sim
@@ -165,10 +170,14 @@ def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = Non
     q0 = kin.inverse(start @ tool.inverse(), DEFAULT_INITIAL_JOINT_POS)
     history = PoseHistory()
     history.append(time.monotonic(), kin.ee_pose(q0) @ tool)
-    world = LiveWorld(scene, history, arm_error=arm_error)
+    world = LiveWorld(scene, history, arm_error=arm_error) if hold is None else \
+        HandWorld(scene, history, hold, arm_error=arm_error)
+    opening = None if not isinstance(world, HandWorld) else min(0.08, world.held.object.width + 0.015)
     sim = start_franky_sim(sticker_geoms(scene, world.truth) if show_stickers else None,
-                           initial_q=q0, realtime=realtime, measured_pose=True)
+                           initial_q=q0, realtime=realtime, measured_pose=True, initial_hand_width=opening)
     robot = sim.robot
+    if isinstance(world, HandWorld):
+        world.attach(sim)
 
     def after_step(_simulator) -> None:
         history.append(time.monotonic(), kin.ee_pose(robot.inner_state.q) @ tool)

@@ -1,0 +1,174 @@
+"""``magsticker grasp OBJECT``: one minimum-contact grasp of the object between the fingers,
+in the simulated grasp world, or with ``--rig`` through a real rig's hand (the plan printed
+and checked before anything moves; ``--dry-run``, ``--yes``; Ctrl-C stops hand and arm).
+Its JSON is the contact command's, one object, without simulation truth on a rig."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from .console import SEED, check_output_file, number, write_json
+from .live import (
+    add_rig_options,
+    check_hand,
+    confirm,
+    connected_hand,
+    connected_rig,
+    refuse_live_options_without_rig,
+    stop_on_interrupt,
+)
+
+#: the hand's own force grasp of the comparison (``--baseline``) and of the fallback, N
+BASELINE_FORCE = 20.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from ..contact.minimum_contact import DETECTORS
+
+    p = sub.add_parser("grasp", help="one minimum-contact grasp of the object between the fingers "
+                       "(simulated, or on a real rig with --rig)")
+    p.add_argument("object", help="simulated: key, glass_bottle or squeeze_bottle; with --rig, a name for "
+                   "the object in the hand (for the JSON)")
+    p.add_argument("--width", type=number(above=0.0), default=None, metavar="MM",
+                   help="the object's width with its sticker, mm (what vision or a catalogue gives); "
+                        "needed with --rig, the catalogue's in simulation")
+    p.add_argument("--detector", choices=DETECTORS, default="pinch",
+                   help="what stops the fingers (default pinch; see `magsticker contact --help`)")
+    p.add_argument("--lift", type=number(minimum=0.0), default=50.0, metavar="MM",
+                   help="lift the hand this far straight up after the grasp, mm (0: stay; default 50)")
+    p.add_argument("--baseline", action="store_true",
+                   help=f"then re-open and grasp with the hand's own {BASELINE_FORCE:g} N force control, "
+                        "for the width difference (with --rig: only with --lift 0)")
+    p.add_argument("--json", metavar="FILE", help="write the result here (refused if it exists, unless --force)")
+    p.add_argument("--force", action="store_true", help="replace an existing --json file")
+    p.add_argument("--seed", type=SEED, default=1, help="simulated: the truth and noise seed")
+    add_rig_options(p)
+    p.set_defaults(func=cmd_grasp)
+
+
+def _closing(detector: str, width: float, rate_hz: float | None = None) -> Any:
+    """The contact command's closing for ``detector`` and an object ``width`` m wide."""
+    from ..contact.minimum_contact import PLACEMENT_TOLERANCE
+    from ..repro.fig3 import default_closing
+
+    closing = default_closing(detector, PLACEMENT_TOLERANCE)
+    return closing.for_width(width), (closing.rate_hz if rate_hz is None else rate_hz)
+
+
+def cmd_grasp(args: argparse.Namespace) -> int:
+    check_output_file(args.json, "--json", args.force)
+    if args.rig:
+        return cmd_grasp_live(args)
+    refuse_live_options_without_rig(args)
+    return cmd_grasp_sim(args)
+
+
+def _row(r: Any, baseline: float | None) -> dict:
+    """One object's entry of the contact JSON from a ``MinimumContactResult``, mm."""
+    from ..units import MM
+
+    w = r.width / MM
+    return {"width_magnetic_mm": float(w),
+            "width_baseline_mm": None if baseline is None else float(baseline / MM),
+            "difference_mm": None if baseline is None else float(w - baseline / MM),
+            "status": r.status, "stop": r.stop.name.lower(), "reason": r.reason,
+            "contact_width_mm": float(r.contact_width / MM) if np.isfinite(r.contact_width) else None,
+            "lifted": bool(r.lifted)}
+
+
+def _print(name: str, row: dict) -> None:
+    print(f"{name}: {row['status']} ({row['reason']}); fingers stopped at {row['width_magnetic_mm']:.2f} mm"
+          + ("" if row["width_baseline_mm"] is None else
+             f"; the {BASELINE_FORCE:g} N grasp at {row['width_baseline_mm']:.2f} mm, "
+             f"{row['difference_mm']:+.2f} mm"))
+
+
+def cmd_grasp_sim(args: argparse.Namespace) -> int:
+    """One grasp pair in the simulated grasp world (the contact command's, one trial)."""
+    from ..repro.fig3 import grasp_pair
+    from ..sim.grasp_objects import get_object
+
+    obj = get_object(args.object)  # ConfigError names the catalogue
+    if args.width is not None:
+        raise ConfigError("--width goes with --rig: in simulation the catalogue gives the object's width")
+    cfg, rate = _closing(args.detector, obj.width)
+    from dataclasses import replace
+
+    from ..repro.fig3 import Closing
+
+    pair = grasp_pair(obj.name, args.seed, 0, Closing(replace(cfg, lift_height=args.lift * 1e-3), rate))
+    row = _row(pair.magnetic, pair.width_baseline if args.baseline else None)
+    row.update(held=bool(pair.outcome_magnetic.held), crushed=bool(pair.outcome_magnetic.crushed))
+    _print(obj.name, row)
+    print(f"simulation truth: held {row['held']}, crushed {row['crushed']}")
+    if args.json:
+        write_json(args.json, {"objects": {obj.name: row}, "trials": 1, "seed": args.seed,
+                               "detector": args.detector})
+    return 0
+
+
+def _live_plan(args: argparse.Namespace) -> tuple[Any, Any, list[str]]:
+    """The rig, the closing and the plan's lines, everything checked that can be without
+    connecting (ConfigError otherwise)."""
+    from ..spec.rig import load_rig
+    from ..units import MM
+
+    if args.width is None:
+        raise ConfigError("--rig needs --width MM: the object's width with its sticker")
+    if args.baseline and args.lift > 0:
+        raise ConfigError("--baseline re-opens the hand after the grasp: with a lift it would drop the object; "
+                          "pass --lift 0")
+    rig = load_rig(args.rig)
+    check_hand(rig)
+    width = args.width * MM
+    cfg, _ = _closing(args.detector, width)
+    start = cfg.start_width if cfg.start_width is not None else width + 0.012
+    if start > 0.08:
+        raise ConfigError(f"--width {args.width:g} mm: the closing would start at {start / MM:.1f} mm, wider "
+                          "than the Franka Hand opens (80 mm)")
+    rig.limits.check_grasp(BASELINE_FORCE)
+    stop_at = max(width - 0.005, 0.0) if cfg.min_width is None else cfg.min_width
+    plan = [f"rig {rig.name}: {rig.backend} at {rig.host}, sensor {rig.port}, Franka Hand",
+            f"open the hand to {start / MM:.1f} mm, then close at {cfg.speed / MM:g} mm/s watching the "
+            f"fingertip ({args.detector}), never past {stop_at / MM:.1f} mm; stop at minimum contact (no "
+            f"sticker signal or no contact: the hand's own {BASELINE_FORCE:g} N grasp instead)"]
+    if args.lift > 0:
+        plan.append(f"lift the hand {args.lift:g} mm straight up, at most {rig.limits.max_speed / MM:g} mm/s, "
+                    "inside the rig's workspace (checked before the hand moves)")
+    if args.baseline:
+        plan.append(f"then re-open to {start / MM:.1f} mm and grasp at {BASELINE_FORCE:g} N (the comparison)")
+    return rig, cfg, plan
+
+
+def cmd_grasp_live(args: argparse.Namespace) -> int:
+    """The grasp on the rig's hand: the plan checked and shown before the first motion."""
+    from dataclasses import replace
+
+    from ..contact.minimum_contact import minimum_contact_grasp
+    from ..robots.pose import Pose
+    from ..units import MM
+
+    rig, cfg, plan = _live_plan(args)
+    if not confirm(plan, args.yes, args.dry_run):
+        return 0
+    cfg = replace(cfg, lift_height=args.lift * MM)
+    with connected_rig(rig) as (arm, mag), connected_hand(rig) as hand, stop_on_interrupt(arm, hand):
+        if args.lift > 0:  # refused here, before the hand moves
+            p = arm.pose()
+            rig.limits.check_target(Pose(p.position + np.array([0.0, 0.0, cfg.lift_height]), p.rotation))
+        r = minimum_contact_grasp(hand, mag, args.width * MM, cfg, arm=arm if args.lift > 0 else None)
+        baseline = None
+        if args.baseline:
+            hand.move(cfg.start_width, speed=0.02)
+            hand.grasp(args.width * MM, speed=0.02, force=BASELINE_FORCE, epsilon_inner=0.05, epsilon_outer=0.05)
+            baseline = hand.width()
+    row = _row(r, baseline)
+    _print(args.object, row)
+    if args.json:
+        write_json(args.json, {"rig": rig.name, "objects": {args.object: row}, "trials": 1,
+                               "detector": args.detector})
+    return 0
