@@ -16,12 +16,126 @@ pytest.importorskip("franky")
 pytest.importorskip("franky_sim")
 
 
-def _rig_file(tmp_path, **over):
-    text = ('[robot]\nhost = "127.0.0.1"\n[sensor]\nport = "/dev/null-magsticker"\n'
+def _rig_file(tmp_path, host="127.0.0.1", port="/dev/null-magsticker", robot="", name="rig.toml"):
+    text = (f'[robot]\nhost = "{host}"\n{robot}[sensor]\nport = "{port}"\n'
             '[limits]\ntable_height_mm = 5\n')
-    p = tmp_path / "rig.toml"
+    p = tmp_path / name
     p.write_text(text)
     return p
+
+
+#: every live command, as a user types it, less --rig FILE (a sticker near 505, 3, 20 mm)
+LIVE = {
+    "localize": ["localize", "paper-disc", "--method", "model", "--near", "505,3,20"],
+    "calibrate fingertip": ["calibrate", "fingertip", "paper-disc", "--out", "{tmp}/ft.json", "--near", "505,3,20"],
+    "register": ["register", "key", "paper-disc", "--catalog", "{tmp}/cat", "--no-touch", "--near", "505,3,20"],
+    "grasp": ["grasp", "key", "--width", "10", "--lift", "20"],
+}
+
+
+def _live(name, tmp_path, rig, *more):
+    return [a.format(tmp=tmp_path) for a in LIVE[name]] + ["--rig", str(rig), *more]
+
+
+def _one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("magsticker: error: "), err
+    return lines[0]
+
+
+@pytest.fixture
+def sensor_port():
+    """A virtual fingertip sensor streaming on a pty (the firmware's frames), no robot."""
+    from magsticker.sim.live.firmware_device import model_device
+    from magsticker.sim.live.world import FixedPose, LiveWorld
+    from magsticker.sim.starts import start_pose
+    from magsticker.spec.scene import load_scene
+
+    scene = load_scene("paper-disc")
+    world = LiveWorld(scene, FixedPose(start_pose(scene)))
+    dev = model_device(world).start()
+    try:
+        yield dev.port
+    finally:
+        dev.unplug()
+
+
+@pytest.mark.parametrize("command", sorted(LIVE))
+def test_every_live_command_refuses_bad_input_in_one_line_before_any_motion(command, tmp_path, capsys,
+                                                                             sensor_port):
+    typo = tmp_path / "typo.toml"
+    typo.write_text('[robot]\nhots = "127.0.0.1"\n[sensor]\nport = "/dev/null"\n')
+    assert main(_live(command, tmp_path, typo, "--yes")) == 2
+    assert "unknown key(s): hots" in _one_line(capsys.readouterr().err)
+    # the sensor is not there: refused before the arm is connected
+    assert main(_live(command, tmp_path, _rig_file(tmp_path), "--yes")) == 2
+    assert "cannot open magnetometer port" in _one_line(capsys.readouterr().err)
+    # a sensor that streams, a robot address where no robot answers (nothing listens on it)
+    unreachable = _rig_file(tmp_path, host="127.0.0.254", port=sensor_port, name="far.toml")
+    assert main(_live(command, tmp_path, unreachable, "--yes")) == 2
+    assert "could not connect to the Franka arm" in _one_line(capsys.readouterr().err)
+    # no one to confirm and no --yes: refused before connecting
+    assert main(_live(command, tmp_path, unreachable)) == 2
+    assert "pass --yes" in _one_line(capsys.readouterr().err)
+    assert main(_live(command, tmp_path, unreachable, "--dry-run")) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("plan:") and "dry run: nothing moved" in out
+    assert not (tmp_path / "ft.json").exists() and not (tmp_path / "cat").exists()
+
+
+def test_a_port_that_opens_but_does_not_stream_is_refused_before_the_arm_connects(tmp_path, capsys):
+    import os
+    import pty
+
+    master, slave = pty.openpty()  # a tty nobody writes to: the console port, or a stopped board
+    try:
+        rig = _rig_file(tmp_path, host="127.0.0.254", port=os.ttyname(slave))
+        assert main(_live("localize", tmp_path, rig, "--yes")) == 2
+        assert "within 2 s" in _one_line(capsys.readouterr().err)
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+@pytest.mark.parametrize("command", sorted(set(LIVE) - {"grasp"}))
+def test_a_sticker_outside_the_workspace_is_refused_before_connecting(command, tmp_path, capsys):
+    rig = _rig_file(tmp_path)
+    args = _live(command, tmp_path, rig, "--yes")
+    args[args.index("--near") + 1] = "2000,0,20"
+    assert main(args) == 2 and "outside the workspace" in _one_line(capsys.readouterr().err)
+    args[args.index("--near") + 1] = "500,0,-8"
+    assert main(args) == 2 and "below the table plane" in _one_line(capsys.readouterr().err)
+
+
+def test_grasp_on_a_rig_refuses_what_it_cannot_do_before_connecting(tmp_path, capsys):
+    rig = _rig_file(tmp_path)
+    for more, what in (([], "--rig needs --width"), (["--width", "90"], "wider than the Franka Hand opens"),
+                       (["--width", "10", "--baseline"], "pass --lift 0")):
+        assert main(["grasp", "key", "--rig", str(rig), "--yes", *more]) == 2
+        assert what in _one_line(capsys.readouterr().err)
+    no_hand = _rig_file(tmp_path, robot="gripper = false\n", name="nohand.toml")
+    assert main(["grasp", "key", "--rig", str(no_hand), "--width", "10", "--yes"]) == 2
+    assert "no hand to grasp with" in _one_line(capsys.readouterr().err)
+    panda = _rig_file(tmp_path, robot='backend = "panda"\n', name="panda.toml")
+    assert main(["grasp", "key", "--rig", str(panda), "--width", "10", "--yes"]) == 2
+    assert "needs backend" in _one_line(capsys.readouterr().err)
+    assert main(["grasp", "key", "--dry-run"]) == 2
+    assert "go with --rig" in _one_line(capsys.readouterr().err)
+
+
+def test_a_turn_is_given_the_speed_of_its_rotation_not_of_its_small_translation():
+    from magsticker.robots.franky_arm import motion_velocity_factor
+
+    # FR3 limits (1.7 m/s per axis, 2.5 rad/s) under franky's global 0.05: a 5 deg turn of
+    # the pad about the chip 2 mm behind it moves the pad 0.17 mm
+    angle, delta = np.radians(5.0), np.array([1.7e-4, 0.0, 0.0])
+    f = motion_velocity_factor(delta, angle, 0.01, 0.5, 1.7, 2.5, 0.05)
+    assert f == 1.0  # as fast as the robot may turn under the global factor (0.125 rad/s)
+    # a plain translation keeps its speed: 10 mm/s along x is 0.118 of 85 mm/s
+    assert motion_velocity_factor([0.02, 0, 0], 0.0, 0.01, 0.5, 1.7, 2.5, 0.05) == pytest.approx(0.01 / 0.085)
+    # a slow turn within a long move: the translation's factor rules
+    assert motion_velocity_factor([0.02, 0, 0], np.radians(1.0), 0.01, 0.5, 1.7, 2.5, 0.05) == \
+        pytest.approx(0.01 / 0.085)
 
 
 def test_a_rig_file_with_a_typo_or_an_impossible_limit_is_refused_naming_the_key():
@@ -136,13 +250,11 @@ def test_register_and_identify_on_sim_serve(tmp_path):
     assert (cat / "key.json").exists()
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="on sim serve the fingertip hover does not pin the chip: after 240 s of "
-                   "real-time hover the sd is 0.28 mm and 1.5 deg (0.008 mm in the fast world); a known defect "
-                   "of the live calibration, not yet understood")
+@pytest.mark.slow  # 200 hover poses in real time: 4 min on an idle machine, 15 beside other work
 def test_calibrate_fingertip_on_sim_serve(tmp_path):
     from magsticker.calibrate.fingertip import FingertipCalibration
     from magsticker.cli.sim import write_served_rig
+    from magsticker.sim.fingertip_truth import true_fingertip
     from magsticker.sim.live.serve import start_serve
     from magsticker.spec.scene import load_scene
 
@@ -151,7 +263,38 @@ def test_calibrate_fingertip_on_sim_serve(tmp_path):
     with start_serve(scene) as srv:
         rig = tmp_path / "served.toml"
         write_served_rig(rig, scene, srv.host, srv.port)
-        # real-time moves and settling take longer than the fast world counts: give the hover its time
-        assert main(["calibrate", "fingertip", "paper-disc", "--out", str(ft), "--time", "240", "--rig", str(rig),
+        # a served (or real) arm's pose takes about 1 s of arm time, the fast world's 0.4 s, and
+        # franky-sim beside other work runs slower than the wall clock the budget counts: a
+        # budget that the hover's whole plan (200 poses) fits in, however loaded the machine
+        assert main(["calibrate", "fingertip", "paper-disc", "--out", str(ft), "--time", "1500", "--rig", str(rig),
                      "--near", "505,3,20", "--yes"]) == 0
-    assert np.all(FingertipCalibration.load(ft).offset_sd < 0.05e-3)
+        truth = true_fingertip(srv.world.truth)
+    cal = FingertipCalibration.load(ft)
+    assert np.all(cal.offset_sd < 0.05e-3)  # the calibration's own target, met live
+    assert np.all(np.abs(cal.offset - truth.offset) < 4 * cal.offset_sd + 0.02e-3), (cal.offset, truth.offset)
+
+
+@pytest.mark.slow  # two minutes of real-time closing on the served hand
+def test_grasp_on_sim_serve_closes_the_rigs_hand_to_minimum_contact(tmp_path):
+    from magsticker.cli.sim import write_served_rig
+    from magsticker.sim.grasp_objects import get_object
+    from magsticker.sim.live.serve import start_serve
+    from magsticker.sim.starts import start_pose
+    from magsticker.spec.scene import load_scene
+
+    scene = load_scene("paper-disc")
+    key = get_object("key")
+    out = tmp_path / "grasp.json"
+    # the hand 15 cm above the scene's sticker, the key between its fingers
+    with start_serve(scene, start=start_pose(scene, np.array([0.0, 0.0, 0.15])), hold="key") as srv:
+        rig = tmp_path / "served.toml"
+        write_served_rig(rig, scene, srv.host, srv.port)
+        code = main(["grasp", "key", "--rig", str(rig), "--width", f"{key.width * 1e3:.2f}", "--detector", "step",
+                     "--lift", "20", "--yes", "--json", str(out)])
+        touched, force = srv.world.load.touched_width, srv.world.load.force
+    r = json.loads(out.read_text())
+    row = r["objects"]["key"]
+    assert code == 0 and row["status"] == "contact" and row["lifted"], row
+    # stopped within the step after the first touch, holding the key with a light squeeze
+    assert touched - 2.5e-3 < row["width_magnetic_mm"] * 1e-3 < touched and 0 < force < 20.0, (row, touched, force)
+    assert "held" not in row and "crushed" not in row and "truth" not in json.dumps(r)

@@ -45,9 +45,10 @@ def connected_rig(rig: RigSpec) -> Iterator[tuple[Any, Any]]:
 
         arm = PandaArm(rig.host, limits=rig.limits)
     arm.pose_timeout = rig.pose_timeout
-    with SerialMagnetometer(rig.port, baudrate=rig.baud) as mag, arm:
-        mag.read(timeout=2.0)  # the sensor streams before anything moves
-        yield arm, mag
+    with SerialMagnetometer(rig.port, baudrate=rig.baud) as mag:
+        mag.read(timeout=2.0)  # the sensor streams before the arm is even connected
+        with arm:
+            yield arm, mag
 
 
 def confirm(plan: list[str], yes: bool, dry_run: bool) -> bool:
