@@ -11,6 +11,10 @@ import numpy as np
 from .console import COUNT, SEED, check_output_file, number, progress, whole
 from .live import add_live_options, on_rig, plan_live, refuse_live_options_without_rig
 
+#: arm time the calibration may take on a rig unless --time, s: a served or real arm's
+#: hover pose takes about 1 s (the kinematic arm's 0.4 s), so the whole plan fits
+LIVE_TIME_BUDGET = 300.0
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     cal = sub.add_parser("calibrate", help="calibrations a user does once (fingertip)")
@@ -23,7 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     ft.add_argument("--time", type=number(above=0.0), default=None, metavar="S",
                     help="arm time the calibration may take, s (default 58: the 60 s target; over a ring, "
                          "110 lets the hover's 200 poses finish, about 79 s, and takes the approach "
-                         "axis' sd from 0.024 to 0.017 mm)")
+                         f"axis' sd from 0.024 to 0.017 mm; with --rig {LIVE_TIME_BUDGET:g}: a real arm's "
+                         "pose takes about 1 s)")
     ft.add_argument("--hover-settings", choices=("quiet", "streamed"), default="quiet",
                     help="chip settings of the still hover: the quietest its rate allows, switched "
                          "back afterwards (default), or as it streams")
@@ -61,8 +66,10 @@ def cmd_fingertip(args: argparse.Namespace) -> int:
     budget = {} if args.time is None else {"time_budget": args.time}
     hover = None if args.hover_settings == "streamed" else "quiet"
     if args.rig:
-        plan = plan_live(args, ["then a localization, and some 140 still poses of the pad tilted up to 30 deg "
-                                "about 6 mm off the face: keep 3 cm round the sticker clear"])
+        budget = {"time_budget": LIVE_TIME_BUDGET if args.time is None else args.time}
+        plan = plan_live(args, [f"then a localization, and up to 200 still poses of the pad tilted up to 30 deg "
+                                f"about 6 mm off the face, in at most {budget['time_budget']:g} s: keep 3 cm "
+                                "round the sticker clear"])
         if plan is None:
             return 0
         prog, cb = progress("fingertip calibration")
