@@ -6,6 +6,7 @@ Its JSON is the contact command's, one object, without simulation truth on a rig
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -50,13 +51,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_grasp)
 
 
-def _closing(detector: str, width: float, rate_hz: float | None = None) -> Any:
-    """The contact command's closing for ``detector`` and an object ``width`` m wide."""
+def _closing(detector: str) -> Any:
+    """The contact command's closing for ``detector`` (a `repro.fig3.Closing`: its grasp's
+    configuration per object width, and the chip rate it was tuned at)."""
     from ..contact.minimum_contact import PLACEMENT_TOLERANCE
     from ..repro.fig3 import default_closing
 
-    closing = default_closing(detector, PLACEMENT_TOLERANCE)
-    return closing.for_width(width), (closing.rate_hz if rate_hz is None else rate_hz)
+    return default_closing(detector, PLACEMENT_TOLERANCE)
 
 
 def cmd_grasp(args: argparse.Namespace) -> int:
@@ -91,16 +92,14 @@ def cmd_grasp_sim(args: argparse.Namespace) -> int:
     """One grasp pair in the simulated grasp world (the contact command's, one trial)."""
     from ..repro.fig3 import grasp_pair
     from ..sim.grasp_objects import get_object
+    from ..units import MM
 
     obj = get_object(args.object)  # ConfigError names the catalogue
     if args.width is not None:
         raise ConfigError("--width goes with --rig: in simulation the catalogue gives the object's width")
-    cfg, rate = _closing(args.detector, obj.width)
-    from dataclasses import replace
-
-    from ..repro.fig3 import Closing
-
-    pair = grasp_pair(obj.name, args.seed, 0, Closing(replace(cfg, lift_height=args.lift * 1e-3), rate))
+    closing = _closing(args.detector)
+    closing = replace(closing, grasp=replace(closing.grasp, lift_height=args.lift * MM))
+    pair = grasp_pair(obj.name, args.seed, 0, closing)
     row = _row(pair.magnetic, pair.width_baseline if args.baseline else None)
     row.update(held=bool(pair.outcome_magnetic.held), crushed=bool(pair.outcome_magnetic.crushed))
     _print(obj.name, row)
@@ -111,9 +110,20 @@ def cmd_grasp_sim(args: argparse.Namespace) -> int:
     return 0
 
 
-def _live_plan(args: argparse.Namespace) -> tuple[Any, Any, list[str]]:
-    """The rig, the closing and the plan's lines, everything checked that can be without
-    connecting (ConfigError otherwise)."""
+@dataclass(frozen=True)
+class LiveGrasp:
+    """A grasp on a rig, checked: the rig, the closing's configuration, the opening it
+    starts from (m) and the plan's lines."""
+
+    rig: Any
+    config: Any
+    start: float
+    plan: list[str]
+
+
+def _live_plan(args: argparse.Namespace) -> LiveGrasp:
+    """The grasp on the rig, everything checked that can be without connecting
+    (ConfigError otherwise)."""
     from ..spec.rig import load_rig
     from ..units import MM
 
@@ -125,7 +135,7 @@ def _live_plan(args: argparse.Namespace) -> tuple[Any, Any, list[str]]:
     rig = load_rig(args.rig)
     check_hand(rig)
     width = args.width * MM
-    cfg, _ = _closing(args.detector, width)
+    cfg = _closing(args.detector).for_width(width)
     start = cfg.start_width if cfg.start_width is not None else width + 0.012
     if start > 0.08:
         raise ConfigError(f"--width {args.width:g} mm: the closing would start at {start / MM:.1f} mm, wider "
@@ -141,21 +151,19 @@ def _live_plan(args: argparse.Namespace) -> tuple[Any, Any, list[str]]:
                     "inside the rig's workspace (checked before the hand moves)")
     if args.baseline:
         plan.append(f"then re-open to {start / MM:.1f} mm and grasp at {BASELINE_FORCE:g} N (the comparison)")
-    return rig, cfg, plan
+    return LiveGrasp(rig, replace(cfg, lift_height=args.lift * MM), start, plan)
 
 
 def cmd_grasp_live(args: argparse.Namespace) -> int:
     """The grasp on the rig's hand: the plan checked and shown before the first motion."""
-    from dataclasses import replace
-
     from ..contact.minimum_contact import minimum_contact_grasp
     from ..robots.pose import Pose
     from ..units import MM
 
-    rig, cfg, plan = _live_plan(args)
-    if not confirm(plan, args.yes, args.dry_run):
+    g = _live_plan(args)
+    if not confirm(g.plan, args.yes, args.dry_run):
         return 0
-    cfg = replace(cfg, lift_height=args.lift * MM)
+    rig, cfg = g.rig, g.config
     with connected_rig(rig) as (arm, mag), connected_hand(rig) as hand, stop_on_interrupt(arm, hand):
         if args.lift > 0:  # refused here, before the hand moves
             p = arm.pose()
@@ -163,7 +171,7 @@ def cmd_grasp_live(args: argparse.Namespace) -> int:
         r = minimum_contact_grasp(hand, mag, args.width * MM, cfg, arm=arm if args.lift > 0 else None)
         baseline = None
         if args.baseline:
-            hand.move(cfg.start_width, speed=0.02)
+            hand.move(g.start, speed=0.02)
             hand.grasp(args.width * MM, speed=0.02, force=BASELINE_FORCE, epsilon_inner=0.05, epsilon_outer=0.05)
             baseline = hand.width()
     row = _row(r, baseline)
