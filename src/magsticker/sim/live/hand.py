@@ -24,8 +24,6 @@ from .world import LiveWorld, PoseSource
 
 #: the simulator's physics step, s
 STEP = 1e-3
-#: an opening that changed less than this since the last step is the same one, m
-IDLE_WIDTH = 1e-7
 
 
 class HandWorld(LiveWorld):
@@ -42,7 +40,6 @@ class HandWorld(LiveWorld):
         self._load_lock = threading.Lock()
         self._robot: Any = None
         self._fingers: list[int] = []
-        self._last_width = float("nan")
 
     def attach(self, sim: Any) -> None:
         """Push ``sim``'s fingers (a running `FrankySim`) with the object's load from now on."""
@@ -56,14 +53,10 @@ class HandWorld(LiveWorld):
         sim.simulator.register_pre_step_callback(self._push)
 
     def _push(self, simulator: Any) -> None:
-        """Before a step: the object's force at the fingers' opening now, N, on each finger.
-        An idle, unloaded hand adds nothing to the load's history (it would grow 1 kHz)."""
+        """Before a step: the object's force at the fingers' opening now, N, on each finger."""
         width = float(self._robot.hand_width)
         with self._load_lock:
-            if self.load.force == 0.0 and abs(width - self._last_width) < IDLE_WIDTH:
-                return
             force = self.load.settle(width, time.monotonic(), STEP)
-        self._last_width = width
         for dof in self._fingers:
             simulator.data.qfrc_applied[dof] += force
 
