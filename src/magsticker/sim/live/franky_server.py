@@ -116,7 +116,7 @@ def start_franky_sim(extend_worldbody: Callable[[ET.Element], None] | None = Non
                      pre_step: Callable[[object], None] | None = None,
                      realtime: bool | float = True,
                      initial_q: Iterable[float] | None = None, initial_hand_width: float | None = None,
-                     measured_pose: bool = False) -> FrankySim:
+                     measured_pose: bool = False, tracking: bool = False) -> FrankySim:
     """Start a franky-sim FR3 (with hand) in a background thread.
 
     Args:
@@ -131,6 +131,9 @@ def start_franky_sim(extend_worldbody: Callable[[ET.Element], None] | None = Non
         measured_pose: report the measured end-effector pose in ``O_T_EE`` (as a real arm
             does); franky-sim 1.0.4 sends the desired one (see :func:`_measured_pose_fix`),
             which leads franky-sim's joint controller by about 1 mm at 10 mm/s.
+        tracking: drive the arm with :class:`~magsticker.sim.live.fr3_tracking.JointTracker`
+            (ends a motion at its target, as a real FR3 does) instead of franky-sim's PD
+            law (which stops a few millimetres short and creeps in over seconds).
 
     Returns:
         A running :class:`FrankySim`; call ``.stop()`` (or use it as a context manager).
@@ -156,6 +159,10 @@ def start_franky_sim(extend_worldbody: Callable[[ET.Element], None] | None = Non
     except OSError as e:
         sim.cleanup()
         raise RobotError(f"franky-sim could not bind a loopback address: {e}") from e
+    if tracking:
+        from .fr3_tracking import install_tracking
+
+        install_tracking(robot)
     handle = FrankySim(server, sim, robot, realtime)
     handle._thread.start()
     # The first state packets go out once the loop runs; wait until it has stepped.

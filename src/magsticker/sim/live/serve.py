@@ -135,7 +135,8 @@ class LiveServe:
 
 def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = None,
                 tool: Pose | None = None, link: str | None = None, arm_error: bool = True,
-                realtime: bool | float = True, show_stickers: bool = True) -> LiveServe:
+                realtime: bool | float = True, show_stickers: bool = True,
+                tracking: bool = True) -> LiveServe:
     """Start franky-sim with its FR3 holding the pad at ``start`` (the scene's start pose
     above the first sticker by default), and the virtual sensor following the pad.
 
@@ -152,6 +153,8 @@ def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = Non
         arm_error: apply the scene's systematic arm error (see :class:`LiveWorld`).
         realtime: franky-sim's pacing (see :func:`start_franky_sim`).
         show_stickers: add the stickers to the MuJoCo scene as visual geoms.
+        tracking: the arm tracks its commands as a real FR3 does (see
+            :func:`~magsticker.sim.live.franky_server.start_franky_sim`).
     """
     from ...robots.streamed import fingertip_tool
     from .franky_server import _import_franky_sim, start_franky_sim
@@ -167,7 +170,8 @@ def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = Non
     history.append(time.monotonic(), kin.ee_pose(q0) @ tool)
     world = LiveWorld(scene, history, arm_error=arm_error)
     sim = start_franky_sim(sticker_geoms(scene, world.truth) if show_stickers else None,
-                           initial_q=q0, realtime=realtime, measured_pose=True)
+                           initial_q=q0, realtime=realtime, measured_pose=True,
+                           tracking=tracking)
     robot = sim.robot
 
     def after_step(_simulator) -> None:
