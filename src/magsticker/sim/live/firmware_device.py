@@ -10,16 +10,15 @@ from __future__ import annotations
 
 import importlib.util
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ...clock import MonotonicClock
 from ...errors import ConfigError
 from ...sensors.mlx90393 import MLX90393Settings
 from ...sensors.protocol import REPLY_SYNC, decode_reply, decode_settings
+from .device_clock import FIRMWARE_TIME, PacedClock, Stopped
 from .emulator import EmulatedI2CBus, MLX90393Emulator
 from .virtual import VirtualSensorDevice
 from .world import LiveWorld
@@ -51,8 +50,12 @@ def load_firmware(firmware_dir: Path | None = None):
 def _firmware_parts(name):
     import importlib
 
-    return (importlib.import_module(f"{name}.config"), importlib.import_module(f"{name}.chip"),
-            importlib.import_module(f"{name}.main"))
+    parts = (importlib.import_module(f"{name}.config"), importlib.import_module(f"{name}.chip"),
+             importlib.import_module(f"{name}.main"))
+    # the board's clock: a device thread's PacedClock (the firmware reads and waits on it)
+    importlib.import_module(f"{name}.ticks").time = FIRMWARE_TIME
+    parts[1].time = FIRMWARE_TIME
+    return parts
 
 
 def firmware_config(settings: MLX90393Settings, rate_hz: float | None = None) -> dict:
@@ -61,10 +64,6 @@ def firmware_config(settings: MLX90393Settings, rate_hz: float | None = None) ->
     return {"gain_sel": settings.gain_sel, "resolution": list(settings.res_xyz),
             "oversampling": settings.oversampling, "digital_filter": settings.digital_filter,
             "hallconf": settings.hallconf, "rate_hz": float(rate), "format": "binary"}
-
-
-class _Stopped(Exception):
-    """Ends the firmware's endless loop from the serial channel it writes to."""
 
 
 class _PtyChannel:
@@ -77,12 +76,16 @@ class _PtyChannel:
         self._rx = bytearray()
 
     def write(self, buf) -> int:
-        if self.device._stop.is_set():
-            raise _Stopped
+        dev = self.device
+        if dev._stop.is_set():
+            raise Stopped
         data = bytes(buf)
         if data[:2] == REPLY_SYNC:  # the firmware answered a command
-            self.device.note_reply(data)
-        self.device.queue_frame(data)
+            dev.note_reply(data)
+        elif dev.clock.lag() > dev.late_limit:  # a board would have sent it long ago
+            dev.frames_late += 1
+            return len(buf)
+        dev.queue_frame(data)
         return len(buf)
 
     @property
@@ -108,6 +111,9 @@ class FirmwareSensorDevice(VirtualSensorDevice):
 
     :attr:`chip` is the emulator (its ``history`` holds every conversion). The firmware
     itself answers the host's commands; ``settings`` and ``rate_hz`` follow its replies.
+    Firmware and chip run on :attr:`clock`, the board's own time on the host's timeline
+    (see :class:`~magsticker.sim.live.device_clock.PacedClock`): a frame its thread makes
+    more than ``late_limit`` late is dropped and counted (:attr:`frames_late`), not sent.
     """
 
     def __init__(self, world: LiveWorld, rate_hz: float | None = None, seed: int | None = None,
@@ -118,8 +124,10 @@ class FirmwareSensorDevice(VirtualSensorDevice):
         self._fw = load_firmware(firmware_dir)
         self.config = self._fw[0].validate(firmware_config(world.settings, rate), "sim sensor")
         seed = world.scene.seed if seed is None else seed
-        self.chip = MLX90393Emulator(world.chip_field, 0x0C, clock=MonotonicClock(),
+        self.clock = PacedClock(self._stop)
+        self.chip = MLX90393Emulator(world.chip_field, 0x0C, clock=self.clock,
                                      temperature_C=world.temperature, seed=seed, history=1000)
+        world.warm_up()  # before the stream: the first conversion must not be late
 
     def note_reply(self, data: bytes) -> None:
         """Keep the firmware's reply; applied settings become ``settings`` / ``rate_hz``."""
@@ -132,12 +140,12 @@ class FirmwareSensorDevice(VirtualSensorDevice):
     def _run(self) -> None:
         _config, chip_mod, main = self._fw
         try:
+            self.clock.start()
             chip = chip_mod.MLX90393(EmulatedI2CBus([self.chip]), self.config["address"], "fingertip")
             chip.configure(self.config)
-            self.world.warm_up()
-            self.t0 = time.monotonic()
+            self.t0 = self.clock.now()  # the firmware's device clock starts with its stream
             main.stream(self.config, [chip], _PtyChannel(self))
-        except _Stopped:
+        except Stopped:
             pass
         except BaseException as e:
             self.error = e

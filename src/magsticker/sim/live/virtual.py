@@ -41,6 +41,10 @@ from ...sensors.protocol import (
 
 SampleSource = Callable[[float], object]
 
+#: how late a virtual device may still send a frame, s: about the grouping a USB host's
+#: polling gives a real board's frames; a frame later than this is skipped and counted
+LATE_LIMIT = 0.025
+
 
 def constant_source(field, temperature: float = 25.0, reference=None) -> SampleSource:
     """A source that always returns ``field`` (3,) T, ``temperature`` degC, ``reference`` (3,) T."""
@@ -78,6 +82,9 @@ class VirtualSensorDevice:
         tx_buffer: bytes the device may queue beyond what the port holds when nobody reads
             (a USB CDC endpoint's few hundred); beyond it frames are dropped (their seq
             numbers still advance, so the host counts them), never sent late in a burst.
+            Frames the writer thread would send more than :data:`LATE_LIMIT` late (the
+            host starved it) are skipped the same way (:attr:`frames_late`): the device
+            keeps its own clock's rate and never makes up for a stall in a burst.
         commands: obey the host's commands; False plays firmware older than commands
             (it never reads the port).
 
@@ -106,6 +113,11 @@ class VirtualSensorDevice:
         self.seq = 0
         self.frames_written = 0  #: frames queued for the port (sent, or in the tx buffer)
         self.frames_dropped = 0  #: frames not written because the tx buffer was full
+        #: frames skipped because the device's thread ran more than ``late_limit`` late (the host
+        #: starved it): never made up in a burst; their seq numbers advance all the same
+        self.frames_late = 0
+        #: how late a frame may still go out, s; later ones are skipped (``frames_late``)
+        self.late_limit = LATE_LIMIT
         self.error: BaseException | None = None
         #: monotonic time, s, of device time 0: frame k is made at ``t0 + device_time``
         self.t0 = float("nan")
@@ -183,6 +195,10 @@ class VirtualSensorDevice:
                 wait = due - self._clock()
                 if wait > 0 and self._stop.wait(wait):
                     break
+                missed = int(-wait * self.rate_hz) if -wait > self.late_limit else 0
+                if missed > 0:  # the thread ran late: skip those slots, do not burst them out
+                    k, self.seq, self.frames_late = k + missed, self.seq + missed, self.frames_late + missed
+                    due = base + k / self.rate_hz
                 if self.commands and self.obey_commands():  # a new schedule from now
                     base, k = max(due, self._clock()), 0
                     due = base
