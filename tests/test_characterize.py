@@ -67,3 +67,24 @@ def test_characterize_command_writes_png_and_json(tmp_path, capsys):
     assert (out / "fig2.png").stat().st_size > 10_000
     assert (tmp_path / "d.json").exists() and (out / "fig2.json").exists()
     assert main(["characterize", "--trials", "0"]) == 2
+
+
+def test_figure_panels_label_the_contact_inset_and_show_every_speed(fig2):
+    import matplotlib.pyplot as plt
+
+    fig = characterize.figure(fig2)
+    try:
+        b, c, d = fig.axes[:3]
+        (b_inset,) = b.child_axes
+        assert b_inset.get_xlabel() and b_inset.get_ylabel()
+        assert "2 trials each" in b.get_title()
+        labels = [t.get_text() for t in d.get_legend().get_texts()]
+        assert labels == [f"{v} mm/min" for v in (25, 50, 75, 100)]
+        handles = d.get_legend().legend_handles
+        assert len({h.get_color() for h in handles}) == 4
+        assert len({h.get_linewidth() for h in handles}) == 4  # drawn widest first: all show
+        (d_inset,) = d.child_axes
+        assert len(d_inset.get_lines()) == 8 and d_inset.get_xlabel()  # force minus the slowest
+        assert "25" in d_inset.get_ylabel()
+    finally:
+        plt.close(fig)

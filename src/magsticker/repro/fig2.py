@@ -132,48 +132,85 @@ def summary(data: dict) -> str:
     return "\n".join(lines)
 
 
-def plot(data: dict, path) -> None:
-    """Figure 2 B, C, D as one PNG with three panels."""
+def _panel_b(ax, data: dict) -> None:
+    """Approach curves; an inset zooms into the contact (change since contact, uT)."""
+    n = data["trials"]
+    for j, a in enumerate(data["approach"].values()):
+        for i, r in enumerate(a["trials"]):
+            ax.plot(r["gap_mm"], r["bz_uT"], color=f"C{j}", lw=0.8,
+                    label=f"T = {a['thickness_mm']:g} mm" if i == 0 else None)
+    ax.set(xlabel="pad above sticker surface, mm (negative: compression)", ylabel="Bz, uT",
+           title=f"B: approach and contact ({n} trial{'s' if n != 1 else ''} each)")
+    ax.invert_xaxis()
+    ax.legend(loc="upper left", fontsize=8)
+    ins = ax.inset_axes([0.36, 0.42, 0.36, 0.4])
+    for j, a in enumerate(data["approach"].values()):
+        for r in a["trials"]:
+            g = np.asarray(r["gap_mm"])
+            m = g < 0.5
+            ins.plot(g[m], np.asarray(r["bz_uT"])[m] - r["at_contact_uT"], color=f"C{j}", lw=0.6)
+    ins.invert_xaxis()
+    ins.axvline(0.0, color="0.6", lw=0.5, ls=":")
+    ins.set_xlabel("above surface, mm", fontsize=7)
+    ins.set_ylabel("change since contact, uT", fontsize=7)
+    ins.tick_params(labelsize=7)
+    ins.set_title("contact", fontsize=8)
+
+
+def _speed_means(c: dict, sign: int, key: str, edges) -> np.ndarray:
+    """Trial mean of ``key`` in compression bins for one direction (1 loading, -1 unloading)."""
+    rows = []
+    for r in c["trials"]:
+        m = np.asarray(r["direction"]) == sign
+        rows.append(binned(np.asarray(r["compression_mm"])[m], np.asarray(r[key])[m], edges))
+    return np.nanmean(rows, axis=0)
+
+
+def _panels_cd(ax_c, ax_d, data: dict) -> None:
+    """Signal and force against compression per speed; the force curves coincide, so they
+    are drawn widest first and an inset shows each speed's force minus the slowest's."""
+    edges = np.arange(0.0, 1.0 * MM + BIN / 2, BIN) / MM
+    mid = 0.5 * (edges[1:] + edges[:-1])
+    speeds = list(data["compression"].values())
+    widths = np.linspace(3.5, 1.0, len(speeds))
+    ins = ax_d.inset_axes([0.22, 0.55, 0.4, 0.36])
+    slowest = {sign: _speed_means(speeds[0], sign, "force_N", edges) for sign in (1, -1)}
+    for j, c in enumerate(speeds):
+        for sign, ls in ((1, "-"), (-1, "--")):
+            lab = f"{c['speed_mm_min']:g} mm/min" if sign == 1 else None
+            ax_c.plot(mid, _speed_means(c, sign, "signal_uT", edges), ls, color=f"C{j}", lw=1, label=lab)
+            force = _speed_means(c, sign, "force_N", edges)
+            ax_d.plot(mid, force, ls, color=f"C{j}", lw=widths[j], label=lab)
+            ins.plot(mid, force - slowest[sign], ls, color=f"C{j}", lw=0.8)
+    ax_c.set(xlabel="compression, mm", ylabel="signal change, uT",
+             title="C: T = 2 mm signal, trial mean in 0.02 mm bins\n(solid loading, dashed unloading)")
+    ax_d.set(xlabel="compression, mm", ylabel="force, N",
+             title="D: T = 2 mm force\n(inset: difference from the slowest speed)")
+    ins.set_xlabel("compression, mm", fontsize=7)
+    ins.set_ylabel(f"minus {speeds[0]['speed_mm_min']:g}\nmm/min, N", fontsize=7)
+    ins.tick_params(labelsize=7)
+    ax_c.legend(fontsize=8)
+    ax_d.legend(fontsize=8, loc="lower right")
+
+
+def figure(data: dict):
+    """Figure 2 B, C, D as a matplotlib Figure with three panels (Agg backend)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.5))
-    for a in data["approach"].values():
-        for i, r in enumerate(a["trials"]):
-            ax[0].plot(r["gap_mm"], r["bz_uT"], color=f"C{int(a['thickness_mm']) % 9}", lw=0.8,
-                       label=f"T = {a['thickness_mm']:g} mm" if i == 0 else None)
-    ax[0].set(xlabel="pad above sticker surface, mm (negative: compression)", ylabel="Bz, uT",
-              title="B: approach and contact (5 trials each)")
-    ax[0].invert_xaxis()
-    ax[0].legend()
-    ins = ax[0].inset_axes([0.08, 0.3, 0.42, 0.38])
-    for a in data["approach"].values():
-        for r in a["trials"]:
-            g = np.asarray(r["gap_mm"])
-            m = g < 0.5
-            ins.plot(g[m], np.asarray(r["bz_uT"])[m], color=f"C{int(a['thickness_mm']) % 9}", lw=0.6)
-    ins.invert_xaxis()
-    ins.set_title("contact", fontsize=8)
-    edges = np.arange(0.0, 1.0 * MM + BIN / 2, BIN) / MM
-    mid = 0.5 * (edges[1:] + edges[:-1])
-    for j, c in enumerate(data["compression"].values()):
-        for sign, ls in ((1, "-"), (-1, "--")):
-            sig, frc = [], []
-            for r in c["trials"]:
-                m = np.asarray(r["direction"]) == sign
-                comp = np.asarray(r["compression_mm"])[m]
-                sig.append(binned(comp, np.asarray(r["signal_uT"])[m], edges))
-                frc.append(binned(comp, np.asarray(r["force_N"])[m], edges))
-            lab = f"{c['speed_mm_min']:g} mm/min" if sign == 1 else None
-            ax[1].plot(mid, np.nanmean(sig, axis=0), ls, color=f"C{j}", lw=1, label=lab)
-            ax[2].plot(mid, np.nanmean(frc, axis=0), ls, color=f"C{j}", lw=1, label=lab)
-    ax[1].set(xlabel="compression, mm", ylabel="signal change, uT",
-              title="C: T = 2 mm signal, trial mean in 0.02 mm bins\n(solid loading, dashed unloading)")
-    ax[2].set(xlabel="compression, mm", ylabel="force, N", title="D: T = 2 mm force")
-    ax[1].legend(fontsize=8)
-    ax[2].legend(fontsize=8)
+    _panel_b(ax[0], data)
+    _panels_cd(ax[1], ax[2], data)
     fig.tight_layout()
+    return fig
+
+
+def plot(data: dict, path) -> None:
+    """Figure 2 B, C, D as one PNG."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(data)
     fig.savefig(path, dpi=120)
     plt.close(fig)
