@@ -131,7 +131,7 @@ def test_table1_is_generated(tmp_path):
     r = table1.run(trials=2, out=tmp_path)
     md = (tmp_path / "table1.md").read_text()
     assert md == r["markdown"]
-    assert md.count("\n| ") == 13  # header + 12 rows
+    assert md.count("\n| ") == 2 * 13  # per axis and overall: header + 12 rows each
     assert "| gauss-3d | random | 0.3 +- 0.3 |" in md
     assert "| gauss-3d-code | random | 0.3 +- 0.3 |" in md  # compared with the paper's 3D row
     assert (tmp_path / "fig5.png").stat().st_size > 1000

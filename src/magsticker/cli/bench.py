@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from .console import COUNT, SEED, check_output_dir, progress
+from .console import COUNT, SEED, check_output_dir, check_output_file, progress
+
+#: what --out receives
+OUTPUTS = ("table1.md", "table1.json", "fig5.png")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,13 +20,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     t1.add_argument("--scene", default="paper-plate", help="default: the paper's Table I rig (paper-plate)")
     t1.add_argument("--out", metavar="DIR", default=None,
                     help="write table1.md, table1.json and fig5.png here (default: print the table only)")
+    t1.add_argument("--force", action="store_true", help="replace those files if --out has them")
     t1.set_defaults(func=cmd_bench_table1)
 
 
 def cmd_bench_table1(args: argparse.Namespace) -> int:
     from ..repro import table1
 
-    check_output_dir(args.out, "--out")
+    out = check_output_dir(args.out, "--out")
+    if out is not None:
+        for name in OUTPUTS:
+            check_output_file(out / name, "--out", args.force)
     prog, cb = progress("Table I")
     with prog:
         r = table1.run(trials=args.trials, out=args.out, scene=args.scene, seed=args.seed,
