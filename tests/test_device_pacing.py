@@ -69,11 +69,11 @@ def test_a_stalled_model_device_skips_the_missed_frames_and_counts_them():
         got = [mag.read(timeout=2.0) for _ in range(40)]
         time.sleep(0.05)
         got += mag.read_available()
-        assert 8 <= dev.frames_late <= 11  # the 100 ms the thread missed
         seq = np.array([s.seq for s in got])
         t_dev = np.array([s.device_time for s in got])
         jumps = np.diff(seq)
-        assert np.count_nonzero(jumps > 1) == 1 and jumps.max() - 1 == dev.frames_late
+        assert 8 <= jumps.max() - 1 <= 11  # the 100 ms the thread missed (a busy host adds its own)
+        assert np.sum(jumps - 1) <= dev.frames_late
         np.testing.assert_allclose(np.diff(t_dev) / jumps, 0.01, atol=1e-6)  # on its grid
         assert mag.stats.dropped >= dev.frames_late  # the host counts the gap
 
@@ -93,12 +93,16 @@ def test_a_stalled_firmware_device_drops_late_frames_and_counts_them(monkeypatch
     with dev, SerialMagnetometer(dev.port) as mag:
         got = [mag.read(timeout=2.0) for _ in range(50)]
     assert dev.error is None
-    assert 5 <= dev.frames_late <= 11  # about 0.1 s - LATE_LIMIT of frames
+    assert dev.clock.jumps >= 1
     seq = np.array([s.seq for s in got])
     t_dev = np.array([s.device_time for s in got])
-    jumps = np.diff(seq)
-    assert jumps.max() - 1 == dev.frames_late and np.count_nonzero(jumps > 1) == 1
-    np.testing.assert_allclose(np.diff(t_dev) / jumps, 0.01, atol=2e-4)  # the board's own 100 Hz
+    jumps, dt = np.diff(seq), np.diff(t_dev)
+    assert 8 <= jumps.max() - 1 <= 11  # the ticks of the 0.1 s it was held back, skipped
+    assert np.sum(jumps - 1) == dev.frames_late  # and counted on both sides
+    # the board's own 100 Hz, but for the frame the stall delayed (its seq was already due;
+    # the next frame finds the ticks missed): the time and the seq gap agree overall
+    assert np.median(dt[jumps == 1]) == pytest.approx(0.01, abs=2e-4)
+    assert abs((t_dev[-1] - t_dev[0]) - 0.01 * (seq[-1] - seq[0])) < 0.015 * (1 + np.count_nonzero(jumps > 1))
     assert LATE_LIMIT < 0.1
 
 
@@ -124,7 +128,11 @@ def test_on_a_loaded_machine_two_seconds_hold_two_seconds_of_device_time(engine)
     seq = np.array([s.seq for s in got])
     t_dev = np.array([s.device_time for s in got])
     span = seq[-1] - seq[0] + 1
-    assert 195 <= span <= 205  # the device's 100 Hz, whatever the host did
-    assert t_dev[-1] - t_dev[0] == pytest.approx((span - 1) * 0.01, abs=1e-3)
+    # the device's 100 Hz whatever the host did (each time the firmware skips ahead its grid
+    # restarts, up to a tick later), over 2 s of its own time
+    assert 190 <= span <= 205
+    arrived = got[-1].t - got[0].t  # the host's clock: the device ran neither slow nor in bursts
+    assert t_dev[-1] - t_dev[0] > 1.8 and abs((t_dev[-1] - t_dev[0]) - arrived) < 0.1
+    assert t_dev[-1] - t_dev[0] == pytest.approx((span - 1) * 0.01, abs=0.1)
     assert len(got) + dropped >= span  # every frame arrived or was counted
     assert len(got) >= 0.8 * span

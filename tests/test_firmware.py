@@ -188,7 +188,8 @@ def test_a_stalled_loop_catches_up_or_skips_but_never_bursts(tmp_path, stall):
     tm.sleep = sleep
     run = run_firmware(tmp_path, tm, clock, buses, config={"max_frames": 40})
     frames = decode(run.data)
-    assert [f["seq"] for f in frames] == list(range(40)) and stalled
+    assert stalled and len(frames) == 40
+    seq = np.array([f["seq"] for f in frames])
     t = np.array([f["t_us"] for f in frames])
     periods = np.diff(t)
     conv_us = conversion_time_ms(4, 0) * 1e3
@@ -198,8 +199,13 @@ def test_a_stalled_loop_catches_up_or_skips_but_never_bursts(tmp_path, stall):
     assert np.all(periods[:k] == 10000)
     if stall < 0.01:  # late by less than a period: the next start is back on the first grid
         assert np.all((t[k + 2:] - t[0]) % 10000 == 0)
-    else:  # late by more: one conversion at once, then a new grid from it, nothing missed re-run
+        assert np.all(np.diff(seq) == 1)
+    else:  # late by more: one conversion at once, then a new grid from it, nothing missed re-run;
+        # the ticks it skipped leave a gap in seq (the host counts them as dropped)
         assert conv_us <= periods[k + 1] < 10000 and np.all(periods[k + 2:] == 10000)
+        gaps = np.diff(seq)  # frame k + 1 went out late; frame k + 2 found the ticks it missed
+        missed = (t[k + 2] - (t[k] + 2 * 10000)) // 10000
+        assert missed >= 2 and gaps[k + 1] == 1 + missed and np.all(np.delete(gaps, k + 1) == 1)
     check_against_truth(frames, tip, 0)
 
 
@@ -551,7 +557,12 @@ def test_a_chip_refusing_the_new_registers_gets_the_old_ones_back(tmp_path):
     assert replies[0]["settings"] == bytes([7, 0, 4 << 2, 0xC])
     assert conf(tip) == conf(ref) == (7, (0, 0, 0), 0, 4, 0, 0xC)
     assert all(f["settings"]["osr"] == 0 for f in frames) and len(frames) >= 55
-    assert [f["seq"] for f in frames] == list(range(len(frames)))
+    # restoring the old registers took more than a tick: the ticks it missed are skipped,
+    # their seq numbers with them (the host counts them), right after the reply
+    seq = np.array([f["seq"] for f in frames])
+    gaps = np.diff(seq)
+    assert seq[0] == 0 and np.all(gaps >= 1)
+    assert np.all(gaps[seq[:-1] != replies[0]["seq"] - 1] == 1)
     check_against_truth(frames, tip, 0)
     check_against_truth(frames, ref, 1)
 

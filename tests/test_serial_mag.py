@@ -179,8 +179,9 @@ def test_stream_view_shows_axes_rate_and_counts():
     assert sparkline([5, 5, 5]) == "▅▅▅"
     buf = io.StringIO()
     console = Console(file=buf, width=120, force_terminal=False)
-    src = constant_source(FIELD, reference=REF)
-    with VirtualSensorDevice(src, rate_hz=100) as dev, SerialMagnetometer(dev.port) as mag:
+    dev = VirtualSensorDevice(constant_source(FIELD, reference=REF), rate_hz=100)
+    dev.late_limit = 1.0  # a view test: no frame skipped however busy the host (test_device_pacing)
+    with dev, SerialMagnetometer(dev.port) as mag:
         stats = run_stream(mag, duration=0.5, console=console, plain=False)
     out = buf.getvalue()
     assert stats.received >= 20

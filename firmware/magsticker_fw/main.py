@@ -108,7 +108,10 @@ def stream(cfg, chips, out):
         if ahead > 0:
             sleep_us(ahead)
             clock.poll()
-        elif ahead < -period_us:  # fell more than a period behind: skip, do not burst
+        elif period_us and ahead < -period_us:  # fell more than a period behind: skip, do not
+            seq_lo += -ahead // period_us  # burst; the skipped ticks' seq numbers go unused, so
+            seq_hi = (seq_hi + (seq_lo >> 16)) & 0xFFFF  # the host counts them as dropped
+            seq_lo &= 0xFFFF
             next_start = clock.now
         t_lo, t_hi = clock.lo, clock.hi  # the measurement's start
         for chip in chips:

@@ -3,9 +3,9 @@
 A microcontroller keeps its schedule whatever the host does; a virtual device is a thread
 the host's scheduler may starve. :class:`PacedClock` is the device's time on the host's
 monotonic timeline: waiting advances it exactly, then sleeps until the host clock has
-caught up, so work done late is stamped at the time it was due (never later, never in
-between) and :meth:`PacedClock.lag` says how late the thread runs. A device drops (and
-counts) what it would send more than a period late instead of sending it in a burst.
+caught up, so work done a little late is stamped at the time it was due and
+:meth:`PacedClock.lag` says how late the thread runs; past ``max_lag`` its present jumps to
+the host's, and the device skips (and counts) what it missed instead of bursting it out.
 
 :data:`FIRMWARE_TIME` is a ``time`` module for the firmware run in-process: in a thread
 that has :meth:`PacedClock.start`-ed a clock it reads and waits on that clock, elsewhere on
@@ -24,11 +24,15 @@ class PacedClock:
 
     Args:
         stop: an event that ends every wait at once (:class:`Stopped` is raised).
+        max_lag: a wait that ends more than this late, s, jumps the device's present to the
+            host's (the board was held back: what it missed is not made up); None: never.
     """
 
-    def __init__(self, stop: threading.Event | None = None):
+    def __init__(self, stop: threading.Event | None = None, max_lag: float | None = None):
         self._stop = stop or threading.Event()
         self._now = time.monotonic()
+        self.max_lag = max_lag
+        self.jumps = 0  #: how often the present jumped forward
 
     def now(self) -> float:
         """The device's present, s (host monotonic time of the work being done)."""
@@ -44,6 +48,9 @@ class PacedClock:
         if dt > 0:
             self._now += float(dt)
         wait = self._now - time.monotonic()
+        if self.max_lag is not None and -wait > self.max_lag:
+            self._now -= wait
+            self.jumps += 1
         if (self._stop.wait(wait) if wait > 0 else self._stop.is_set()):
             raise Stopped
 

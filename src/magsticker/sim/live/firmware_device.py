@@ -74,6 +74,7 @@ class _PtyChannel:
     def __init__(self, device: FirmwareSensorDevice):
         self.device = device
         self._rx = bytearray()
+        self._seq: int | None = None  # the last frame's
 
     def write(self, buf) -> int:
         dev = self.device
@@ -82,9 +83,11 @@ class _PtyChannel:
         data = bytes(buf)
         if data[:2] == REPLY_SYNC:  # the firmware answered a command
             dev.note_reply(data)
-        elif dev.clock.lag() > dev.late_limit:  # a board would have sent it long ago
-            dev.frames_late += 1
-            return len(buf)
+        else:  # a frame: the ticks the firmware skipped show as a gap in seq
+            seq = int.from_bytes(data[4:8], "little")
+            if self._seq is not None and seq > self._seq + 1:
+                dev.frames_late += seq - self._seq - 1
+            self._seq = seq
         dev.queue_frame(data)
         return len(buf)
 
@@ -112,8 +115,9 @@ class FirmwareSensorDevice(VirtualSensorDevice):
     :attr:`chip` is the emulator (its ``history`` holds every conversion). The firmware
     itself answers the host's commands; ``settings`` and ``rate_hz`` follow its replies.
     Firmware and chip run on :attr:`clock`, the board's own time on the host's timeline
-    (see :class:`~magsticker.sim.live.device_clock.PacedClock`): a frame its thread makes
-    more than ``late_limit`` late is dropped and counted (:attr:`frames_late`), not sent.
+    (see :class:`~magsticker.sim.live.device_clock.PacedClock`): when the host holds its
+    thread back more than ``late_limit``, the board's clock jumps to the present and the
+    firmware skips the ticks it missed, their seq numbers with them (:attr:`frames_late`).
     """
 
     def __init__(self, world: LiveWorld, rate_hz: float | None = None, seed: int | None = None,
@@ -124,7 +128,7 @@ class FirmwareSensorDevice(VirtualSensorDevice):
         self._fw = load_firmware(firmware_dir)
         self.config = self._fw[0].validate(firmware_config(world.settings, rate), "sim sensor")
         seed = world.scene.seed if seed is None else seed
-        self.clock = PacedClock(self._stop)
+        self.clock = PacedClock(self._stop, max_lag=self.late_limit)
         self.chip = MLX90393Emulator(world.chip_field, 0x0C, clock=self.clock,
                                      temperature_C=world.temperature, seed=seed, history=1000)
         world.warm_up()  # before the stream: the first conversion must not be late
