@@ -222,13 +222,15 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
     return result
 
 
-def plot(pairs: dict[str, list[GraspPair]], path: Path) -> Path:
+def figure(pairs: dict[str, list[GraspPair]]):
     """Bz against gripper width per object (solid: each trial's magnetic closing; dotted
-    vertical line and dot: the baseline's final width and signal there)."""
+    vertical line and dot: that trial's 20 N baseline grasp's final width and the signal
+    there; dashed grey: the first contact), as a matplotlib Figure (Agg backend)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     fig, axes = plt.subplots(1, len(pairs), figsize=(4.2 * len(pairs), 3.6))
     for ax, (name, rows) in zip(np.atleast_1d(axes), pairs.items()):
@@ -238,12 +240,23 @@ def plot(pairs: dict[str, list[GraspPair]], path: Path) -> Path:
             ax.axvline(p.width_baseline / MM, ls=":", color=f"C{k}")
             ax.plot(p.width_baseline / MM, p.bz_baseline / UT, "o", color=f"C{k}")
         ax.axvline(rows[0].contact_width / MM, ls="--", color="grey", lw=0.8, label="first contact")
+        handles, _ = ax.get_legend_handles_labels()
+        handles += [Line2D([], [], ls=":", color="0.3", label=f"{BASELINE_FORCE:g} N grasp: final width"),
+                    Line2D([], [], ls="", marker="o", color="0.3", label=f"{BASELINE_FORCE:g} N grasp: Bz there")]
         ax.set_title(name.replace("_", " "))
         ax.set_xlabel("gripper width (mm)")
         ax.set_ylabel("Bz (uT)")
         ax.invert_xaxis()
-        ax.legend(fontsize=7)
+        ax.legend(handles=handles, fontsize=7)
     fig.tight_layout()
+    return fig
+
+
+def plot(pairs: dict[str, list[GraspPair]], path: Path) -> Path:
+    """:func:`figure` as a PNG at ``path``; returns the path."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(pairs)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
