@@ -14,9 +14,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     bench = sub.add_parser("bench", help="reproductions of the paper's tables and figures")
     bsub = bench.add_subparsers(dest="bench_command", required=True)
     t1 = bsub.add_parser("table1", help="the paper's Table I beside ours, and Figure 5")
-    t1.add_argument("--trials", type=COUNT, default=10)
-    t1.add_argument("--model-trials", type=COUNT, default=None, help="trials for the model rows (default --trials)")
-    t1.add_argument("--seed", type=SEED, default=None)
+    t1.add_argument("--trials", type=COUNT, default=10, metavar="N", help="trials per row (default 10)")
+    t1.add_argument("--model-trials", type=COUNT, default=None, metavar="N",
+                    help="trials for the model rows (default --trials)")
+    t1.add_argument("--seed", type=SEED, default=None, metavar="S", help="trial seed (default: the scene's seed)")
     t1.add_argument("--scene", default="paper-plate", help="default: the paper's Table I rig (paper-plate)")
     t1.add_argument("--out", metavar="DIR", default=None,
                     help="write table1.md, table1.json and fig5.png here (default: print the table only)")

@@ -9,8 +9,10 @@ from .console import COUNT, check_output_dir, check_output_file, progress, write
 
 def register(sub: argparse._SubParsersAction) -> None:
     ch = sub.add_parser("characterize", help="the paper's Figure 2 on the simulated force stand")
-    ch.add_argument("--scene", default="paper-disc", help="scene whose sticker and fingertip are used")
-    ch.add_argument("--trials", type=COUNT, default=5)
+    ch.add_argument("--scene", default="paper-disc",
+                    help="scene whose sticker and fingertip are used (default paper-disc)")
+    ch.add_argument("--trials", type=COUNT, default=5, metavar="N",
+                    help="force-stand runs per curve (default 5)")
     ch.add_argument("--out", metavar="DIR", default=None,
                     help="write fig2.png and fig2.json here (default: print the summary only)")
     ch.add_argument("--json", metavar="FILE", help="write the data here (refused if it exists, unless --force)")

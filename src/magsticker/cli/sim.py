@@ -28,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--path-mm", metavar="X,Y,Z;X,Y,Z;...",
                        help="a scripted path: pad positions in the base frame, mm, travelled "
                             "back and forth at --speed-mm-s")
-    sen.add_argument("--speed-mm-s", type=number(above=0.0), default=10.0, help="speed along --path-mm, mm/s")
+    sen.add_argument("--speed-mm-s", type=number(above=0.0), default=10.0, metavar="MM_S",
+                     help="speed along --path-mm, mm/s (default 10)")
     sen.set_defaults(func=cmd_sim_sensor)
 
     srv = ssub.add_parser("serve", help="franky-sim (libfranka protocol) plus the virtual "
@@ -48,7 +49,7 @@ def _common(p) -> None:
     p.add_argument("--engine", choices=("firmware", "model"), default="firmware",
                    help="firmware: the real firmware over the register-level MLX90393 emulator "
                         "(default); model: the chip model alone")
-    p.add_argument("--link", help="also make this symlink to the pty (a stable port name)")
+    p.add_argument("--link", metavar="PATH", help="also make this symlink to the pty (a stable port name)")
     p.add_argument("--duration", type=SECONDS, default=None, help="seconds (default: until Ctrl-C)")
     p.add_argument("--perfect-arm", action="store_true",
                    help="no systematic arm error between reported and true poses")
