@@ -10,16 +10,15 @@ from __future__ import annotations
 
 import importlib.util
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ...clock import MonotonicClock
 from ...errors import ConfigError
 from ...sensors.mlx90393 import MLX90393Settings
 from ...sensors.protocol import REPLY_SYNC, decode_reply, decode_settings
+from .device_clock import FIRMWARE_TIME, PacedClock, Stopped
 from .emulator import EmulatedI2CBus, MLX90393Emulator
 from .virtual import VirtualSensorDevice
 from .world import LiveWorld
@@ -51,8 +50,12 @@ def load_firmware(firmware_dir: Path | None = None):
 def _firmware_parts(name):
     import importlib
 
-    return (importlib.import_module(f"{name}.config"), importlib.import_module(f"{name}.chip"),
-            importlib.import_module(f"{name}.main"))
+    parts = (importlib.import_module(f"{name}.config"), importlib.import_module(f"{name}.chip"),
+             importlib.import_module(f"{name}.main"))
+    # the board's clock: a device thread's PacedClock (the firmware reads and waits on it)
+    importlib.import_module(f"{name}.ticks").time = FIRMWARE_TIME
+    parts[1].time = FIRMWARE_TIME
+    return parts
 
 
 def firmware_config(settings: MLX90393Settings, rate_hz: float | None = None) -> dict:
@@ -63,10 +66,6 @@ def firmware_config(settings: MLX90393Settings, rate_hz: float | None = None) ->
             "hallconf": settings.hallconf, "rate_hz": float(rate), "format": "binary"}
 
 
-class _Stopped(Exception):
-    """Ends the firmware's endless loop from the serial channel it writes to."""
-
-
 class _PtyChannel:
     """The firmware's ``usb_cdc.data``: frames go into the device's pty, and what the host
     writes to the pty comes back through ``in_waiting`` and ``read`` (the firmware's
@@ -75,14 +74,21 @@ class _PtyChannel:
     def __init__(self, device: FirmwareSensorDevice):
         self.device = device
         self._rx = bytearray()
+        self._seq: int | None = None  # the last frame's
 
     def write(self, buf) -> int:
-        if self.device._stop.is_set():
-            raise _Stopped
+        dev = self.device
+        if dev._stop.is_set():
+            raise Stopped
         data = bytes(buf)
         if data[:2] == REPLY_SYNC:  # the firmware answered a command
-            self.device.note_reply(data)
-        self.device.queue_frame(data)
+            dev.note_reply(data)
+        else:  # a frame: the ticks the firmware skipped show as a gap in seq
+            seq = int.from_bytes(data[4:8], "little")
+            if self._seq is not None and seq > self._seq + 1:
+                dev.frames_late += seq - self._seq - 1
+            self._seq = seq
+        dev.queue_frame(data)
         return len(buf)
 
     @property
@@ -108,6 +114,10 @@ class FirmwareSensorDevice(VirtualSensorDevice):
 
     :attr:`chip` is the emulator (its ``history`` holds every conversion). The firmware
     itself answers the host's commands; ``settings`` and ``rate_hz`` follow its replies.
+    Firmware and chip run on :attr:`clock`, the board's own time on the host's timeline
+    (see :class:`~magsticker.sim.live.device_clock.PacedClock`): when the host holds its
+    thread back more than ``late_limit``, the board's clock jumps to the present and the
+    firmware skips the ticks it missed, their seq numbers with them (:attr:`frames_late`).
     """
 
     def __init__(self, world: LiveWorld, rate_hz: float | None = None, seed: int | None = None,
@@ -118,8 +128,10 @@ class FirmwareSensorDevice(VirtualSensorDevice):
         self._fw = load_firmware(firmware_dir)
         self.config = self._fw[0].validate(firmware_config(world.settings, rate), "sim sensor")
         seed = world.scene.seed if seed is None else seed
-        self.chip = MLX90393Emulator(world.chip_field, 0x0C, clock=MonotonicClock(),
+        self.clock = PacedClock(self._stop, max_lag=self.late_limit)
+        self.chip = MLX90393Emulator(world.chip_field, 0x0C, clock=self.clock,
                                      temperature_C=world.temperature, seed=seed, history=1000)
+        world.warm_up()  # before the stream: the first conversion must not be late
 
     def note_reply(self, data: bytes) -> None:
         """Keep the firmware's reply; applied settings become ``settings`` / ``rate_hz``."""
@@ -132,12 +144,12 @@ class FirmwareSensorDevice(VirtualSensorDevice):
     def _run(self) -> None:
         _config, chip_mod, main = self._fw
         try:
+            self.clock.start()
             chip = chip_mod.MLX90393(EmulatedI2CBus([self.chip]), self.config["address"], "fingertip")
             chip.configure(self.config)
-            self.world.warm_up()
-            self.t0 = time.monotonic()
+            self.t0 = self.clock.now()  # the firmware's device clock starts with its stream
             main.stream(self.config, [chip], _PtyChannel(self))
-        except _Stopped:
+        except Stopped:
             pass
         except BaseException as e:
             self.error = e

@@ -137,7 +137,7 @@ class LiveServe:
 def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = None,
                 tool: Pose | None = None, link: str | None = None, arm_error: bool = True,
                 realtime: bool | float = True, show_stickers: bool = True,
-                hold: str | None = None) -> LiveServe:
+                hold: str | None = None, tracking: bool = True) -> LiveServe:
     """Start franky-sim with its FR3 holding the pad at ``start`` (the scene's start pose
     above the first sticker by default), and the virtual sensor following the pad.
 
@@ -157,6 +157,8 @@ def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = Non
         hold: a grasp object's name (key, glass_bottle, squeeze_bottle) held between the
             fingers, its sticker facing the sensing finger (:class:`~.hand.HandWorld`);
             the hand starts 15 mm wider than it.
+        tracking: the arm tracks its commands as a real FR3 does (see
+            :func:`~magsticker.sim.live.franky_server.start_franky_sim`).
     """
     from ...robots.streamed import fingertip_tool
     from .franky_server import _import_franky_sim, start_franky_sim
@@ -174,7 +176,8 @@ def start_serve(scene: Scene, engine: str = "firmware", start: Pose | None = Non
         HandWorld(scene, history, hold, arm_error=arm_error)
     opening = None if not isinstance(world, HandWorld) else min(0.08, world.held.object.width + 0.015)
     sim = start_franky_sim(sticker_geoms(scene, world.truth) if show_stickers else None,
-                           initial_q=q0, realtime=realtime, measured_pose=True, initial_hand_width=opening)
+                           initial_q=q0, realtime=realtime, measured_pose=True, initial_hand_width=opening,
+                           tracking=tracking)
     robot = sim.robot
     if isinstance(world, HandWorld):
         world.attach(sim)
