@@ -290,7 +290,10 @@ class KinkDetector(Detector):
         self.reset()
 
     def _reset(self):
-        self._buf = deque(maxlen=self.window)
+        # the last ``window`` widths and values, each written twice (at j and j + window)
+        # so that the last ``window`` always form one contiguous slice
+        self._buf = np.empty((2, 2 * self.window))
+        self._n = 0
         self._w0 = None
         self.statistic = 0.0
         self.kink_width = float("nan")
@@ -310,17 +313,19 @@ class KinkDetector(Detector):
         x = _value(self.channel, t, f, sat)
         if self._w0 is None:
             self._w0 = w
-        self._buf.append((w, x))
-        if len(self._buf) < self.window or self._i % self.stride:
+        j = self._n % self.window
+        self._buf[:, j] = self._buf[:, j + self.window] = (w, x)
+        self._n += 1
+        if self._n < self.window or self._i % self.stride:
             return None
-        a = np.array(self._buf)
-        z = hinge_statistics(self._w0 - a[:, 0], a[:, 1], self.window, self.lags, self.noise_sd,
+        ws, xs = self._buf[:, j + 1: j + 1 + self.window]
+        z = hinge_statistics(self._w0 - ws, xs, self.window, self.lags, self.noise_sd,
                              degree=self.degree)[-1]
         if self.sign:
             z = np.where(np.sign(z) == self.sign, z, 0.0)
         self.statistic = float(np.max(np.abs(z)))
         if self.statistic >= self.threshold:
-            return self._event(self._i, w, t, z, a[:, 0])
+            return self._event(self._i, w, t, z, ws)
         return None
 
     def run(self, widths, fields, times, saturated=None) -> ContactEvent | None:

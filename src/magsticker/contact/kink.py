@@ -18,13 +18,23 @@ from scipy.stats import norm
 from ..errors import ConfigError
 
 
-def _window_sums(x, window: int) -> np.ndarray:
-    """Sum of ``x`` over the last ``window`` samples ending at each index (NaN before full)."""
-    c = np.concatenate([[0.0], np.cumsum(x)])
-    out = np.full(len(x), np.nan)
-    if len(x) >= window:
-        out[window - 1:] = c[window:] - c[:-window]
-    return out
+def _cumsum0(x) -> np.ndarray:
+    """``[0, cumsum(x)]``: sums over any run of samples as differences of two entries."""
+    return np.concatenate([[0.0], np.cumsum(x)])
+
+
+def _sums_at(c: np.ndarray, window: int, rows: np.ndarray) -> np.ndarray:
+    """Sum over the last ``window`` samples ending at each index in ``rows`` (each
+    >= window - 1), from ``c = _cumsum0(x)``."""
+    return c[rows + 1] - c[rows + 1 - window]
+
+
+def _powers(u: np.ndarray, top: int) -> list[np.ndarray]:
+    """``[u**0, u**1, ..., u**top]`` by repeated products (a float power is ~100x slower)."""
+    out = [np.ones_like(u), u]
+    for _ in range(top - 1):
+        out.append(out[-1] * u)
+    return out[: top + 1]
 
 
 def _hinge_inputs(closing, signal, window: int, lags, noise_sd: float,
@@ -48,36 +58,35 @@ def _hinge_inputs(closing, signal, window: int, lags, noise_sd: float,
 class _Approach:
     """The polynomial approach fitted over every full window at once (normal equations)."""
 
-    rows: slice  #: the samples whose window is full
-    powers: list  #: u**p, p = 0..2 degree (u the centred, scaled closing)
+    rows: np.ndarray  #: indices of the samples whose window is full
+    cu: list  #: ``_cumsum0(u**p)``, p = 0..2 degree (u the centred, scaled closing)
+    cs: list  #: ``_cumsum0(s * u**p)``, p = 0..degree
     normal: np.ndarray  #: (rows, k, k) normal matrices of the polynomial, k = degree + 1
     solved: np.ndarray  #: (rows, k) the normal matrices' inverse applied to the signal's moments
 
 
 def _approach(u: np.ndarray, s: np.ndarray, window: int, degree: int) -> _Approach:
     n, k = len(u), degree + 1
-    up = [u**p for p in range(2 * degree + 1)]
-    S = [_window_sums(x, window) for x in up]  # S_p, p = 0..2 degree
-    T = [_window_sums(s * up[p], window) for p in range(k)]
-    rows = slice(window - 1, n)
-    A = np.empty((n - window + 1, k, k))
+    up = _powers(u, 2 * degree)
+    cu = [_cumsum0(x) for x in up]
+    cs = [_cumsum0(s * up[p]) for p in range(k)]
+    rows = np.arange(window - 1, n)
+    S = [_sums_at(c, window, rows) for c in cu]  # S_p, p = 0..2 degree
+    A = np.empty((len(rows), k, k))
     for a in range(k):
         for b in range(k):
-            A[:, a, b] = S[a + b][rows]
-    e0 = np.stack([T[p][rows] for p in range(k)], axis=1)
+            A[:, a, b] = S[a + b]
+    e0 = np.stack([_sums_at(cs[p], window, rows) for p in range(k)], axis=1)
     A_inv_e0 = np.linalg.solve(A, e0[..., None])[..., 0]
-    return _Approach(rows, up, A, A_inv_e0)
+    return _Approach(rows, cu, cs, A, A_inv_e0)
 
 
-def _lag_z(fit: _Approach, u: np.ndarray, s: np.ndarray, m: int) -> np.ndarray:
+def _lag_z(fit: _Approach, u: np.ndarray, m: int) -> np.ndarray:
     """z of a ramp starting ``m`` samples back, the approach profiled out, on ``fit.rows``."""
-    n, k, rows = len(u), fit.normal.shape[1], fit.rows
-    P = [_window_sums(u**p, m) for p in range(k + 1)]  # sub-window sums, p = 0..degree + 1
-    Q = [_window_sums(s * fit.powers[p], m) for p in range(2)]
-    uk = np.full(n, np.nan)
-    uk[m - 1:] = u[: n - m + 1]  # closing at the kink sample k = i - m + 1
-    uk, P = uk[rows], [p[rows] for p in P]
-    Q = [q[rows] for q in Q]
+    k, rows = fit.normal.shape[1], fit.rows
+    P = [_sums_at(fit.cu[p], m, rows) for p in range(k + 1)]  # sub-window sums, p = 0..degree + 1
+    Q = [_sums_at(fit.cs[p], m, rows) for p in range(2)]
+    uk = u[rows - m + 1]  # closing at the kink sample k = i - m + 1
     c = np.stack([P[p + 1] - uk * P[p] for p in range(k)], axis=1)
     d = P[2] - 2 * uk * P[1] + uk**2 * P[0]
     f = Q[1] - uk * Q[0]
@@ -120,7 +129,7 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree
     s = (s - s.mean()) / noise_sd
     fit = _approach(u, s, window, degree)
     for j, m in enumerate(lags):
-        out[fit.rows, j] = _lag_z(fit, u, s, m)
+        out[fit.rows, j] = _lag_z(fit, u, m)
     return out
 
 

@@ -85,6 +85,8 @@ class ObjectLoad:
         self.force = 0.0
         self.t_hist: list[float] = []
         self.q_hist: list[float] = []
+        self._version = 0  #: counts the settles: a resolve depends on the state they leave
+        self._memo: tuple | None = None  #: (width, shift, version) and that resolve's result
 
     def _sticker_force(self, delta, mult, visc):
         fe = np.interp(delta, self._grid, self._fe)
@@ -180,7 +182,14 @@ class ObjectLoad:
 
     def _resolve(self, width: float):
         """(sticker compression m, body deformation m, force N, object push u m, pinched,
-        q m) at finger opening ``width`` from the present state."""
+        q m) at finger opening ``width`` from the present state (the gripper tries a width,
+        then settles there: the second resolve is the first's)."""
+        key = (width, self._c, self._version)
+        if self._memo is None or self._memo[0] != key:
+            self._memo = (key, self._resolve_now(width))
+        return self._memo[1]
+
+    def _resolve_now(self, width: float):
         s = self.obj.width - width
         e, u = self.offset - self._c, self.u  # the object's place off the grasp centre, at rest
         if self.pinched:  # held between the fingers: it moves with the hand
@@ -227,6 +236,7 @@ class ObjectLoad:
             self.mech.step(min(delta, self.delta_max * 0.999) if q < 0 else -1.0, dt)
         self.delta, self.deformation, self.force, self.u, self.pinched = delta, d, f, u, pinched
         self.max_deformation = max(self.max_deformation, d)
+        self._version += 1
         self.t_hist.append(t)
         self.q_hist.append(q)
         return f
