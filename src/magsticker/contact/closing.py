@@ -50,6 +50,7 @@ class Ended:
         reason: why it fell back, in words ("" otherwise).
         first_contact_width: pinch only: where the first slope change was placed (NaN: none).
         pinch_width: pinch only: where the pinch was placed (NaN: none).
+        grip_force: pinch with a newton stop only: the grip estimated at the stop, N (NaN: none).
     """
 
     stop: Stop
@@ -57,30 +58,54 @@ class Ended:
     reason: str = ""
     first_contact_width: float = float("nan")
     pinch_width: float = float("nan")
+    grip_force: float = float("nan")
 
 
 class ClosingTrace:
-    """Every sample of a closing: gripper width m, Bz T, time s (lists, appended in order)."""
+    """Every sample of a closing: gripper width m, Bz T, time s, appended in order.
+
+    ``w``, ``s`` and ``t`` are read-only array views of the samples so far (a closing
+    reads its recent window at every test: no copy of the whole history)."""
 
     def __init__(self) -> None:
-        self.w: list[float] = []
-        self.s: list[float] = []
-        self.t: list[float] = []
+        self._data = np.empty((3, 1024))
+        self._n = 0
 
     def add(self, w: float, s: float, t: float) -> None:
-        self.w.append(w)
-        self.s.append(s)
-        self.t.append(t)
+        if self._n == self._data.shape[1]:
+            self._data = np.concatenate([self._data, np.empty_like(self._data)], axis=1)
+        self._data[:, self._n] = (w, s, t)
+        self._n += 1
+
+    def _view(self, row: int) -> np.ndarray:
+        v = self._data[row, : self._n]
+        v.flags.writeable = False
+        return v
+
+    @property
+    def w(self) -> np.ndarray:
+        return self._view(0)
+
+    @property
+    def s(self) -> np.ndarray:
+        return self._view(1)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._view(2)
+
+    def __len__(self) -> int:
+        return self._n
 
     def rise(self, n: int = 10) -> float:
         """Mean of the last n signals minus the mean of the first n, T."""
-        if len(self.s) < 2 * n:
+        if self._n < 2 * n:
             return 0.0
         return float(np.mean(self.s[-n:]) - np.mean(self.s[:n]))
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(widths m, Bz T, times s) as arrays."""
-        return np.array(self.w), np.array(self.s), np.array(self.t)
+        """(widths m, Bz T, times s) as arrays (copies)."""
+        return self.w.copy(), self.s.copy(), self.t.copy()
 
 
 class Lead:
