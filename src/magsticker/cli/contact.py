@@ -22,12 +22,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="pinch (ours, default: first contact, then the pinch, then a small Bz rise "
                         "from the sticker's own compression), step (the paper's), threshold (the "
                         "authors' code), kink, slope")
+    p.add_argument("--grip-n", type=float, default=None,
+                   help="pinch: the grip past the pinch, N, calibrated by the grasp itself (default 3 N; "
+                        "0: stop at a fixed 4 uT rise of Bz instead, a different force on every sticker)")
     p.add_argument("--placement-mm", type=float, default=None,
                    help="objects stand off the grasp centre uniform in +- this, mm, seeded per trial "
                         "(default 1.75 mm; 0: centred)")
     p.add_argument("--jobs", type=COUNT, default=1,
                    help="grasp pairs to run at once in separate processes (the result is the same; "
-                        "Figure 3 takes 20 to 70 min on one core)")
+                        "Figure 3 takes about 2 min of one core per trial)")
     p.add_argument("--lead", action="store_true",
                    help="lead with the sensing finger: the arm carries the hand at half the closing "
                         "speed so the bare finger stands still (pinch, kink, slope, threshold; "
@@ -52,10 +55,14 @@ def cmd_contact(args: argparse.Namespace) -> int:
     placement = PLACEMENT_HALF_WIDTH if args.placement_mm is None else args.placement_mm * MM
     if not 0 <= placement < 0.02:
         raise ConfigError(f"--placement-mm must be in [0, 20); instead received {args.placement_mm}")
+    grip = contact_fig3.GRIP_FORCE if args.grip_n is None else args.grip_n
+    if not 0 <= grip <= 20:
+        raise ConfigError(f"--grip-n must be in [0, 20] N (0: the fixed Bz rise); instead received {args.grip_n}")
     prog, cb = progress("Figure 3 grasps")
     with prog:
         r = contact_fig3.run(trials=args.trials, seed=args.seed, detector=args.detector, out=args.out,
-                             progress=cb, placement=placement, jobs=args.jobs, lead=args.lead)
+                             progress=cb, placement=placement, jobs=args.jobs, lead=args.lead,
+                             grip_force=grip if grip > 0 else None)
     print(contact_fig3.markdown(r))
     if args.out:
         print(f"wrote {r['figure']}")

@@ -32,10 +32,11 @@ from .detectors import (
     StepGradientDetector,
     ThresholdDetector,
 )
+from .grip_stop import GripForce
 from .kink import LONG_PLAN, KinkPlan
 from .pinch import GRIP_RISE, PINCH_PLAN, SOFT_SLOPE, SOFT_SQUEEZE, close_pinch
 
-__all__ = ["DETECTORS", "GRIP_RISE", "LEAD_PLAN", "LEAD_START_MARGIN", "PINCH_PLAN", "PLACEMENT_TOLERANCE",
+__all__ = ["DETECTORS", "GRIP_RISE", "GripForce", "LEAD_PLAN", "LEAD_START_MARGIN", "PINCH_PLAN", "PLACEMENT_TOLERANCE",
            "PRESENCE_SPAN", "SOFT_SLOPE", "SOFT_SQUEEZE", "MinimumContactConfig", "MinimumContactResult", "Stop",
            "lead_start_margin", "make_detector", "minimum_contact_grasp"]
 
@@ -92,7 +93,11 @@ class MinimumContactConfig:
         detector_options: keyword arguments for the detector's constructor (``kink`` and
             ``pinch``: without ``window``, the window, lags, looks and degree come from the
             plan, :class:`~.kink.KinkPlan`, at this speed and the chip's rate).
-        grip_rise: for ``pinch``: Bz rise past the pinch at which the fingers stop, T.
+        grip_rise: for ``pinch`` without ``grip_force``: Bz rise past the pinch at which the
+            fingers stop, T (about 2.2 N on a sticker of 11.8 uT per mm of compression, a
+            different force on every sticker).
+        grip_force: for ``pinch``: stop at this grip, N, calibrated by the grasp itself
+            (:class:`~.grip_stop.GripForce`; None: the fixed ``grip_rise``).
         placement_tolerance: for ``pinch``: how far off the grasp centre the object may
             stand, m (sets the travel of the soft-object stop).
         lead: lead with the sensing finger (needs an arm and a continuous detector).
@@ -112,6 +117,7 @@ class MinimumContactConfig:
     lift_height: float = 0.05
     detector_options: Mapping[str, Any] = field(default_factory=dict)
     grip_rise: float = GRIP_RISE
+    grip_force: GripForce | None = None
     placement_tolerance: float = PLACEMENT_TOLERANCE
     lead: bool = False
 
@@ -138,6 +144,8 @@ class MinimumContactResult:
         contact_width: opening when contact was declared, m (NaN if never).
         first_contact_width, pinch_width: ``pinch`` only: where the first slope change and
             the pinch were placed, m (NaN if not found).
+        grip_force: ``pinch`` with ``grip_force`` only: the grip the grasp estimated at its
+            stop, N (NaN: none).
         event: the detector's event, or None.
         reason: in words.
         widths, signals, times: the trace of the closing (Bz of every sample).
@@ -157,6 +165,7 @@ class MinimumContactResult:
     signals: np.ndarray = field(default_factory=lambda: np.zeros(0))
     times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     lifted: bool = False
+    grip_force: float = float("nan")
 
     @property
     def used_baseline(self) -> bool:
@@ -207,7 +216,7 @@ def _close(c: Closing, cfg: MinimumContactConfig, start: float, expected_width: 
     """The closing of the configured detector; the arm's lead is stopped however it ends."""
     try:
         if cfg.detector == "pinch":
-            return close_pinch(c, cfg.placement_tolerance, cfg.grip_rise, expected_width)
+            return close_pinch(c, cfg.placement_tolerance, cfg.grip_rise, expected_width, cfg.grip_force)
         if cfg.detector == "step":
             return close_stepped(c, start, cfg.step, cfg.samples_per_step)
         return close_continuous(c)
@@ -230,7 +239,8 @@ def _result(cfg: MinimumContactConfig, gripper: Gripper, trace: ClosingTrace, en
     else:
         status, contact_width, reason = "contact", ev.width, f"contact: {ev.rule}"
     return MinimumContactResult(status, cfg.detector, gripper.width(), ended.stop, contact_width,
-                                ended.first_contact_width, ended.pinch_width, ev, reason, w, s, t)
+                                ended.first_contact_width, ended.pinch_width, ev, reason, w, s, t,
+                                grip_force=ended.grip_force)
 
 
 def minimum_contact_grasp(gripper: Gripper, mag: Magnetometer, expected_width: float,

@@ -18,6 +18,7 @@ from scipy.stats import norm
 from ..errors import ConfigError
 from .closing import Closing, Ended, Stop, TravelEnd, close_continuous, close_until_rise
 from .detectors import ContactEvent, KinkDetector
+from .grip_stop import GripForce, close_until_force
 from .kink import KinkPlan, hinge_fit, hinge_statistics, kink_threshold
 
 #: the pinch search's window and lags as closing distances after the first kink, m
@@ -130,7 +131,8 @@ def _find_pinch(c: Closing, noise_sd: float, p: _Search) -> _Pinch | Ended:
                 f"{w * 1e3:.2f} mm; used the force grasp instead"))
 
 
-def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expected_width: float) -> Ended:
+def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expected_width: float,
+                grip: GripForce | None = None) -> Ended:
     """The pinch closing (module docstring) with ``c.detector`` a :class:`KinkDetector`.
 
     Args:
@@ -139,8 +141,11 @@ def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expect
             how far the soft-object stop waits past the first kink).
         grip_rise: Bz rise at which the fingers stop, T: counted from the least-squares
             pinch after a slope rise, from the least-squares first contact after a drop.
+            Used only without ``grip``.
         expected_width: the object's width with its sticker, m (where a led closing's
             soft-object stop is measured from).
+        grip: stop at this grip force instead (:func:`~.grip_stop.close_until_force`, the
+            rise counted from the same reference); None: the fixed ``grip_rise``.
     """
     det = c.detector
     if not isinstance(det, KinkDetector):
@@ -155,11 +160,18 @@ def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expect
     c2, ref2, _ = hinge_fit(found.widths[0] - found.widths, found.signals, degree=p.degree, step=p.fit_step)
     k2 = float(found.widths[0] - c2)
     slope_up = det.kink_sign > 0
-    close_until_rise(c, ref2 if slope_up else p.first_fit[1], grip_rise,
-                     max(10, int(round(0.03e-3 / c.speed * p.rate))))
+    ref = ref2 if slope_up else p.first_fit[1]
+    n_mean = max(10, int(round(0.03e-3 / c.speed * p.rate)))
+    where = "the pinch" if slope_up else "first contact"
+    if grip is None:
+        close_until_rise(c, ref, grip_rise, n_mean)
+        how, grip_force = f"closed until Bz rose {grip_rise * 1e6:.1f} uT past its value at {where}", np.nan
+    else:
+        g = close_until_force(c, ref, k2, k2 if slope_up else p.first_fit[0], grip, n_mean, p.stride,
+                              det.noise_sd)
+        how, grip_force = f"closed to {grip.force:.1f} N ({g.rule}; Bz counted from {where})", g.force
     k1 = p.first_width if slope_up else p.first_fit[0]
     rule = (f"first contact at about {k1 * 1e3:.2f} mm (slope {'up' if slope_up else 'down'}), "
-            f"pinch at about {k2 * 1e3:.2f} mm; closed until Bz rose {grip_rise * 1e6:.1f} uT past its value "
-            f"at {'the pinch' if slope_up else 'first contact'}")
+            f"pinch at about {k2 * 1e3:.2f} mm; {how}")
     return Ended(Stop.PINCH, ContactEvent(found.index, found.width, found.t, rule, found.confidence),
-                 first_contact_width=k1, pinch_width=k2)
+                 first_contact_width=k1, pinch_width=k2, grip_force=grip_force)

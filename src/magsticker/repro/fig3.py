@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..contact.minimum_contact import (
+    GripForce,
     MinimumContactConfig,
     MinimumContactResult,
     lead_start_margin,
@@ -32,6 +33,9 @@ from ..units import MM, UT
 PAPER_DIFFERENCE_MM = {"key": 1.03, "glass_bottle": 1.31, "squeeze_bottle": 15.79}
 #: the default magnetic stop's closing: speed m/s of width, chip rate Hz, margin m
 PINCH_SPEED, PINCH_RATE_HZ, PINCH_MARGIN = 0.05e-3, 240.0, 3e-3
+#: the magnetic stop's grip past the pinch, N: 1.6x what the 300 g glass bottle needs
+#: (1.84 N with two pads at friction 0.8), under the 5 N target for the key and the bottle
+GRIP_FORCE = 3.0
 #: the baseline: the hand's own force grasp, N, from this far above the object's width, m
 BASELINE_FORCE, BASELINE_START = 20.0, 0.012
 
@@ -61,15 +65,17 @@ class Closing:
                        presence_margin=0.6 * self.start_margin, presence_rise=5e-6)
 
 
-def default_closing(detector: str, placement: float, lead: bool = False) -> Closing:
+def default_closing(detector: str, placement: float, lead: bool = False,
+                    grip_force: float | None = GRIP_FORCE) -> Closing:
     """Figure 3's closing for ``detector``: ``pinch`` slow and continuous at the chip's full
-    rate, from far enough out for the placement spread ``placement`` m; the others their
-    defaults. ``lead``: led by the sensing finger, from ``lead_start_margin`` above the
-    expected width."""
+    rate, from far enough out for the placement spread ``placement`` m, stopping at
+    ``grip_force`` N past the pinch (None: the fixed Bz rise); the others their defaults.
+    ``lead``: led by the sensing finger, from ``lead_start_margin`` above the expected width."""
     margin = lead_start_margin(placement) if lead else None
     if detector == "pinch":
+        grip = None if grip_force is None else GripForce(float(grip_force))
         grasp = MinimumContactConfig(detector, speed=PINCH_SPEED, detector_options={"stride": 8},
-                                     placement_tolerance=placement, lead=lead)
+                                     placement_tolerance=placement, lead=lead, grip_force=grip)
         return Closing(grasp, PINCH_RATE_HZ, PINCH_MARGIN + 2 * placement if margin is None else margin)
     return Closing(MinimumContactConfig(detector, lead=lead), start_margin=margin)
 
@@ -176,6 +182,8 @@ def _summary(name: str, rows: list[GraspPair]) -> dict:
         "pinch_width_mm": float(rows[0].pinch_width / MM),
         "held_trials": [bool(p.outcome_magnetic.held) for p in rows],
         "grip_force_trials_N": [float(p.outcome_magnetic.grip_force) for p in rows],
+        "grip_force_estimated_trials_N": [float(p.magnetic.grip_force) if np.isfinite(p.magnetic.grip_force)
+                                          else None for p in rows],
         "width_magnetic_trials_mm": [float(p.magnetic.width / MM) for p in rows],
         "statuses": [p.magnetic.status for p in rows],
         "reasons": [p.magnetic.reason for p in rows],
@@ -186,7 +194,7 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
         digital_filter: int = 4, rate_hz: float | None = None,
         progress: Callable[[int, int], None] | None = None, placement: float = PLACEMENT_HALF_WIDTH,
         objects_only: list[str] | None = None, jobs: int = 1, lead: bool = False,
-        closing: Closing | None = None) -> dict:
+        closing: Closing | None = None, grip_force: float | None = GRIP_FORCE) -> dict:
     """Figure 3 for every object (or those named in ``objects_only``): the contact JSON.
 
     Args:
@@ -199,10 +207,11 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
         jobs: grasp pairs run in that many processes (each pair is its own seeded world, so
             the result does not depend on it).
         closing: overrides the default closing (its grasp's detector and lead are reported).
+        grip_force: the pinch stop's grip, N (None: the fixed Bz rise).
     """
     if int(jobs) < 1:
         raise ConfigError(f"jobs must be >= 1; got {jobs}")
-    plan = default_closing(detector, placement, lead) if closing is None else closing
+    plan = default_closing(detector, placement, lead, grip_force) if closing is None else closing
     if rate_hz is not None:
         plan = replace(plan, rate_hz=float(rate_hz))
     names = list(objects_only or OBJECTS)
@@ -215,6 +224,7 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
               "trials": int(trials), "seed": int(seed), "detector": cfg.detector,
               "sensor": {"digital_filter": digital_filter, "rate_hz": float(plan.rate_hz)},
               "placement_half_width_mm": placement / MM, "lead": bool(cfg.lead),
+              "grip_force_N": None if cfg.grip_force is None else cfg.grip_force.force,
               "closing_speed_mm_s": cfg.speed / MM if cfg.detector != "step" else None}
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,7 @@ The objects, the load and their numbers: docs/notes/design-contact.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -151,6 +151,8 @@ class GraspWorld(FastWorld):
         offset: where the object stands off the grasp centre along the closing axis, m
             (> 0: toward the sensing finger; one finger then touches first and pushes it).
         table_friction: the object's friction coefficient with the table.
+        empty: nothing between the fingers (no object, no sticker): the fingers close freely;
+            ``object`` still names what the hand was sent for.
 
     Attributes (besides the fast world's): ``object``, ``gripper``, ``load`` (the
     :class:`~.object_load.ObjectLoad`), ``mechanics`` and ``field_table`` (None without a
@@ -160,12 +162,14 @@ class GraspWorld(FastWorld):
 
     def __init__(self, obj: GraspObject | str, seed: int = 1, trial_seed: int | None = None,
                  open_width: float = 0.08, digital_filter: int = 4, oversampling: int = 0,
-                 rate_hz: float = 100.0, offset: float = 0.0, table_friction: float = TABLE_FRICTION):
+                 rate_hz: float = 100.0, offset: float = 0.0, table_friction: float = TABLE_FRICTION,
+                 empty: bool = False):
         self.object = get_object(obj) if isinstance(obj, str) else obj
-        if open_width < self.object.width + 2 * abs(offset):
+        if not empty and open_width < self.object.width + 2 * abs(offset):
             raise ConfigError(f"open_width {open_width / MM:.1f} mm is narrower than the "
                               f"{self.object.name} ({self.object.width / MM:.1f} mm)")
-        scene = grasp_scene(self.object, seed, digital_filter, oversampling, rate_hz)
+        scene = grasp_scene(replace(self.object, sticker=False) if empty else self.object, seed,
+                            digital_filter, oversampling, rate_hz)
         self.center = np.array([0.5, 0.0, 0.15])
         self.normal = np.array([0.0, 1.0, 0.0])  # from the grasp centre toward the sensing finger
         super().__init__(scene, trial_seed, Pose(self.center, facing_rotation(self.normal)))
@@ -175,7 +179,7 @@ class GraspWorld(FastWorld):
         self.load = ObjectLoad(self.object, self.mechanics, offset, table_friction,
                                hand_shift=self._hand_shift)
         self.load.settle(open_width, self.clock.now(), 0.0)
-        self.gripper = SimGripper(self.clock, self.load, open_width, limits=self.limits)
+        self.gripper = SimGripper(self.clock, None if empty else self.load, open_width, limits=self.limits)
         self.field_table: FieldTable | None = None
         if st is not None and self.mechanics is not None:
             self.field_table = self._field_table(st, self.mechanics)
