@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default 1.75 mm; 0: centred)")
     p.add_argument("--jobs", type=COUNT, default=1,
                    help="grasp pairs to run at once in separate processes (the result is the same; "
-                        "Figure 3 takes about 2 min of one core per trial)")
+                        "each object and trial takes 10 to 20 s of one core)")
     p.add_argument("--lead", action="store_true",
                    help="lead with the sensing finger: the arm carries the hand at half the closing "
                         "speed so the bare finger stands still (pinch, kink, slope, threshold; "
