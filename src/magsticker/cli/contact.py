@@ -23,8 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "from the sticker's own compression), step (the paper's), threshold (the "
                         "authors' code), kink, slope")
     p.add_argument("--grip-n", type=float, default=None,
-                   help="pinch: the grip past the pinch, N, calibrated by the grasp itself (default 3 N; "
-                        "0: stop at a fixed 4 uT rise of Bz instead, a different force on every sticker)")
+                   help="pinch: stop at this grip past the pinch, N, calibrated by the grasp itself "
+                        "(try 3; experimental: it can leave a soft bottle under 1 N). Default: a fixed "
+                        "4 uT rise of Bz, which is a different force on every sticker")
     p.add_argument("--placement-mm", type=float, default=None,
                    help="objects stand off the grasp centre uniform in +- this, mm, seeded per trial "
                         "(default 1.75 mm; 0: centred)")
@@ -55,7 +56,7 @@ def cmd_contact(args: argparse.Namespace) -> int:
     placement = PLACEMENT_HALF_WIDTH if args.placement_mm is None else args.placement_mm * MM
     if not 0 <= placement < 0.02:
         raise ConfigError(f"--placement-mm must be in [0, 20); instead received {args.placement_mm}")
-    grip = contact_fig3.GRIP_FORCE if args.grip_n is None else args.grip_n
+    grip = 0.0 if args.grip_n is None else args.grip_n
     if not 0 <= grip <= 20:
         raise ConfigError(f"--grip-n must be in [0, 20] N (0: the fixed Bz rise); instead received {args.grip_n}")
     prog, cb = progress("Figure 3 grasps")

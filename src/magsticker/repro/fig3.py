@@ -33,8 +33,9 @@ from ..units import MM, UT
 PAPER_DIFFERENCE_MM = {"key": 1.03, "glass_bottle": 1.31, "squeeze_bottle": 15.79}
 #: the default magnetic stop's closing: speed m/s of width, chip rate Hz, margin m
 PINCH_SPEED, PINCH_RATE_HZ, PINCH_MARGIN = 0.05e-3, 240.0, 3e-3
-#: the magnetic stop's grip past the pinch, N: 1.6x what the 300 g glass bottle needs
-#: (1.84 N with two pads at friction 0.8), under the 5 N target for the key and the bottle
+#: the grip past the pinch a newton stop aims at, N: 1.6x what the 300 g glass bottle needs
+#: (1.84 N with two pads at friction 0.8), under the 5 N target for the key and the bottle.
+#: Not the default yet: a squeeze bottle stopped at a pinch can be left at under 1 N.
 GRIP_FORCE = 3.0
 #: the baseline: the hand's own force grasp, N, from this far above the object's width, m
 BASELINE_FORCE, BASELINE_START = 20.0, 0.012
@@ -66,7 +67,7 @@ class Closing:
 
 
 def default_closing(detector: str, placement: float, lead: bool = False,
-                    grip_force: float | None = GRIP_FORCE) -> Closing:
+                    grip_force: float | None = None) -> Closing:
     """Figure 3's closing for ``detector``: ``pinch`` slow and continuous at the chip's full
     rate, from far enough out for the placement spread ``placement`` m, stopping at
     ``grip_force`` N past the pinch (None: the fixed Bz rise); the others their defaults.
@@ -194,7 +195,7 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
         digital_filter: int = 4, rate_hz: float | None = None,
         progress: Callable[[int, int], None] | None = None, placement: float = PLACEMENT_HALF_WIDTH,
         objects_only: list[str] | None = None, jobs: int = 1, lead: bool = False,
-        closing: Closing | None = None, grip_force: float | None = GRIP_FORCE) -> dict:
+        closing: Closing | None = None, grip_force: float | None = None) -> dict:
     """Figure 3 for every object (or those named in ``objects_only``): the contact JSON.
 
     Args:
