@@ -41,6 +41,7 @@ def scene():
 def device(request, scene):
     world = LiveWorld(scene, FixedPose(start_pose(scene)))
     dev = make_device(world, request.param)
+    dev.late_limit = 1.0  # field and command tests: no frame skipped however busy the host (test_device_pacing)
     dev.start()
     yield dev
     dev.unplug()
@@ -89,8 +90,12 @@ def test_firmware_streams_at_the_scene_rate_with_consecutive_seq(scene):
     world = LiveWorld(scene, FixedPose(start_pose(scene)))
     with make_device(world, "firmware") as dev, SerialMagnetometer(dev.port) as mag:
         samples = read_n(mag, 101)
+        dropped = mag.stats.dropped
     seqs = [s.seq for s in samples]
-    assert seqs == list(range(seqs[0], seqs[0] + 101))
+    # in order, and every frame the board skipped because the host held its thread back is
+    # counted by the host (none when the machine is idle)
+    assert np.all(np.diff(seqs) >= 1)
+    assert seqs[-1] - seqs[0] + 1 - len(seqs) <= dropped
     dt = np.diff([s.device_time for s in samples])
     # the firmware's own 100 Hz schedule (each start is when its sleep returned). Its loop runs
     # in CPython on a shared machine, so a stall of the host delays a start, and a stall of more

@@ -120,6 +120,17 @@ class FirmwareSensorDevice(VirtualSensorDevice):
     firmware skips the ticks it missed, their seq numbers with them (:attr:`frames_late`).
     """
 
+    @property
+    def late_limit(self) -> float:
+        """How late a frame may still go out, s; the board's clock follows it."""
+        return self._late_limit
+
+    @late_limit.setter
+    def late_limit(self, value: float) -> None:
+        self._late_limit = float(value)
+        if hasattr(self, "clock"):
+            self.clock.max_lag = self._late_limit
+
     def __init__(self, world: LiveWorld, rate_hz: float | None = None, seed: int | None = None,
                  link: str | None = None, firmware_dir: Path | None = None):
         rate = world.settings.rate_hz if rate_hz is None else float(rate_hz)
