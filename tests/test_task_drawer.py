@@ -105,3 +105,25 @@ def test_runner_summary_and_seeds():
     s = demos.summarize([{"a_mm": 1.0, "ok": True}, {"a_mm": 3.0, "ok": False}])
     assert s["a_mm"]["mean"] == pytest.approx(2.0) and s["a_mm"]["max"] == 3.0 and s["ok"]["rate"] == 0.5
     assert set(demos.available()) >= {"key", "drawer"}
+
+
+def test_a_task_logs_its_phases_and_the_demo_progress_shows_the_latest(caplog):
+    """The phase log (``magsticker.tasks``, INFO) names what a task is doing; the demo's
+    progress line shows the latest phase with the trial it belongs to."""
+    import logging
+
+    from magsticker.cli.demo import _progress
+    from magsticker.repro import demos
+    from magsticker.tasks.grip import SignalTrace, phase_log
+
+    with caplog.at_level(logging.INFO, logger="magsticker.tasks"):
+        SignalTrace().mark(0.5, "lifted")
+    assert [r.getMessage() for r in caplog.records] == ["lifted"]
+
+    running, cb, prog = _progress(demos.load("drawer"), 4, 1)
+    with running:
+        cb(1, 4)
+        phase_log.info("pushing the drawer %s", "with the magnetic stop")
+        description = prog.tasks[0].description
+    assert description == "demo drawer, trial 2 of 4: pushing the drawer with the magnetic stop"
+    assert not phase_log.handlers  # the display's handler is gone with the run

@@ -63,8 +63,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     results: list[dict] = []
     rows: list[list[str]] = []
     for task in tasks:
-        prog, cb = _progress(task, args.trials * args.rigs, args.jobs)
-        with prog:
+        running, cb, _ = _progress(task, args.trials * args.rigs, args.jobs)
+        with running:
             r = demos.run_demo(task, trials=args.trials, seed=args.seed, progress=cb,
                                video=_video_for(args.video, task.name, many), out=args.out, rigs=args.rigs,
                                first_rig=args.first_rig, jobs=args.jobs)
@@ -83,9 +83,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _progress(task: Task, units: int, jobs: int | None) -> tuple[Any, Callable[[int, int], None]]:
-    """A progress bar for ``units`` trials of ``task``: the phase (trials done of how many),
-    elapsed time and, until the first trial ends, an estimate from the task's typical trial."""
+def _progress(task: Task, units: int, jobs: int | None) -> tuple[Any, Callable[[int, int], None], Any]:
+    """A progress bar for ``units`` trials of ``task``: trials done of how many, the task's
+    current phase (from its phase log, when the trials run in this process), elapsed time
+    and, until the first trial ends, an estimate from the task's typical trial. Returns
+    (context to run the trials in, ``callback(done, total)``, the rich Progress)."""
+    import contextlib
+    import logging
+
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -96,18 +101,42 @@ def _progress(task: Task, units: int, jobs: int | None) -> tuple[Any, Callable[[
     )
 
     from ..executor import default_jobs
+    from ..tasks.grip import phase_log
 
     workers = min(jobs or default_jobs(), units)
     guess = task.seconds_per_trial * -(-units // workers)
     prog = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                     TimeRemainingColumn(), transient=True)
     bar = prog.add_task(f"demo {task.name}: running {units} trials (about {max(guess / 60, 1):.0f} min)", total=units)
+    state: dict[str, Any] = {"done": 0, "phase": ""}
+
+    def show() -> None:
+        phase = f": {state['phase']}" if state["phase"] else ""
+        prog.update(bar, description=f"demo {task.name}, trial {min(state['done'] + 1, units)} of {units}{phase}")
+
+    class _Phases(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            state["phase"] = record.getMessage()[:60]
+            show()
 
     def cb(done: int, total: int) -> None:
-        prog.update(bar, completed=done, total=total,
-                    description=f"demo {task.name}: {done} of {total} trials done")
+        state["done"] = done
+        prog.update(bar, completed=done, total=total)
+        show()
 
-    return prog, cb
+    @contextlib.contextmanager
+    def running() -> Any:
+        handler, level = _Phases(), phase_log.level
+        phase_log.addHandler(handler)
+        phase_log.setLevel(logging.INFO)
+        try:
+            with prog:
+                yield
+        finally:
+            phase_log.removeHandler(handler)
+            phase_log.setLevel(level)
+
+    return running(), cb, prog
 
 
 def _print_one(task: Task, r: dict) -> None:

@@ -22,6 +22,7 @@ from ..robots.pose import Pose
 from ..sensors.base import Magnetometer
 from ..sensors.geometry import CHIP_IN_PAD_ROTATION
 from ..units import UT
+from .grip import phase_log
 
 PUSH = 0.08  #: m, the paper's push
 SPEED = 0.010  #: m/s
@@ -122,6 +123,7 @@ def push(arm: Arm, mag: Magnetometer, start: Pose, feedback: bool) -> PushLog:
     over ``PUSH`` at ``SPEED``, then back off ``RETREAT``. With ``feedback`` the push slows
     to ``FINAL_SPEED`` once :class:`DrawerStop` arms and stops when it fires; without, it
     runs to its end (the authors' rule is only recorded)."""
+    phase_log.info("pushing the drawer %s", "with the magnetic stop" if feedback else "its full length")
     channel = sticker_channel()
     rule, authors = DrawerStop(channel), authors_rule(channel)
     end = Pose(start.position + [PUSH, 0, 0], PAD_FORWARD)

@@ -8,6 +8,7 @@ simulator alike.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,6 +19,9 @@ from ..errors import EstimateError, SaturationError
 from ..localize.common import move_in_steps, noise_sd
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer, Sample
+
+#: each phase of a task as it begins, at INFO (a progress display may show the latest)
+phase_log = logging.getLogger("magsticker.tasks")
 
 MIN_NOISE_SD = 0.3e-6  #: T, floor of the noise estimate (quantization of one LSB is 0.24 uT)
 SEGMENT = 0.045  #: m, longest single arm move (the default MotionLimits allow 50 mm)
@@ -46,7 +50,9 @@ class SignalTrace:
         self.width.append(float(width))
 
     def mark(self, t: float, label: str) -> None:
+        """Label the moment ``t`` s (also logged as the task's phase)."""
         self.events.append((float(t), label))
+        phase_log.info(label)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t (N,) s, field (N, 3) T, width (N,) m)."""

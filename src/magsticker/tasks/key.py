@@ -33,6 +33,7 @@ from ..sensors.base import Magnetometer, Sample
 from ..sensors.geometry import FingertipGeometry
 from ..spec.sticker import StickerSpec
 from ..units import MM, UT
+from .grip import phase_log
 
 PAD_DOWN = np.diag([1.0, -1.0, -1.0])  #: pad facing down, hand horizontal pointing -y (at the door, off the table edge)
 DISC_FACE_Z = 0.0043  #: m, nominal height of the disc's face (bow 2.3 mm + disc 2 mm on the table)
@@ -126,6 +127,7 @@ def locate_lock(arm: Arm, mag: Magnetometer, seen: np.ndarray, method: str,
     Raises EstimateError when the localization is not ok (no move is made on it)."""
     if method not in RING_METHODS:
         raise MagstickerError(f"key: unknown ring method {method!r}; allowed: {', '.join(RING_METHODS)}")
+    phase_log.info("localizing the lock's ring (%s)", method)
     start = np.asarray(seen, float)
     for k in range(RING_ROUNDS if method == "model" else 1):
         if k > 0:  # start the next round on the (trusted) estimate, at the same standoff
@@ -161,6 +163,7 @@ def go_to_key(arm: Arm, gripper: Gripper, seen: np.ndarray) -> None:
     """From anywhere in front of the door to :func:`disc_scan_pose` of ``seen`` (3,) m: back
     off the door, come down beyond the table edge (the open hand's lower finger passes
     below the table top there), slide in under the bow."""
+    phase_log.info("going to the key")
     here = arm.pose().position
     arm.move(LinearMotion(Pose(here + [0, 0.06, 0], PAD_DOWN), 0.05))
     scan = disc_scan_pose(seen).position
@@ -197,6 +200,7 @@ def pick(arm: Arm, gripper: Gripper, mag: Magnetometer, clock: Clock, seen: np.n
     (a key of ``DISC_METHODS``; None: vision alone), go over its estimated centre (model),
     grasp at ``GRASP_FORCE`` and lift ``LIFT``. Raises EstimateError when the localization
     is not ok."""
+    phase_log.info("localizing the key's disc and picking the key (%s)", method or "vision alone")
     clock.sleep(SETTLE)
     if method is not None:
         loc = DISC_METHODS[method]().localize(arm, mag, at(disc, [seen[0], seen[1], DISC_FACE_Z]))
@@ -227,6 +231,7 @@ def insertion_pad_pose(center: np.ndarray, tip_gap: float) -> Pose:
 def approach_keyway(arm: Arm, clock: Clock, center: np.ndarray) -> None:
     """Carry the held key to ``PRE_INSERT`` in front of the ring centre ``center`` (3,) m
     (face centre, estimated or seen) plus the key-in-hand offset, and hold still there."""
+    phase_log.info("carrying the key to the keyway")
     here = arm.pose().position
     pre = insertion_pad_pose(center, PRE_INSERT)
     _segments(arm, [here[0], here[1], pre.position[2]], 0.05)
@@ -250,6 +255,7 @@ def insert_and_turn(arm: Arm, clock: Clock, center: np.ndarray) -> Insertion:
     """From :func:`approach_keyway`, insert ``INSERT_DEPTH`` past the ring face along -y (the
     door's normal) and turn the key 180 degrees about the keyway's axis through ``center``
     (3,) m in ``TURN_STEPS`` moves. A move the arm refuses ends the turn (reported)."""
+    phase_log.info("inserting and turning the key")
     t_insert = arm.now()
     p0 = insertion_pad_pose(center, -INSERT_DEPTH)
     arm.move(LinearMotion(p0, INSERT_SPEED))
