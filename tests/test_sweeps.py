@@ -242,3 +242,19 @@ def test_design_figures_are_each_rigs_mean_then_the_median_and_p90_rig():
     assert m.error.at("worst", "n") == pytest.approx(1.0)
     assert m.success == pytest.approx(11 / 12)  # ok and under 2 mm, over all trials
     assert dict(m.statuses) == {"ok": 11, "not_found": 0, "failed": 1} and m.rigs == 10
+
+
+def test_a_sweep_draws_its_rigs_from_the_typical_truth_unless_told(tmp_path):
+    """Like every population, a sweep's rigs carry the typical truth profile by default; the
+    spec's ``profile`` chooses another, and the base scene and every design carry it."""
+    from magsticker.sweeps.build import build
+    from magsticker.sweeps.designs import designs
+    from magsticker.sweeps.spec import parse_sweep
+
+    spec = parse_sweep({"base": "paper-disc", "grid": {"sticker.radius_mm": [8.0]}}, "t.toml")
+    assert spec.profile == "typical" and spec.base_scene().profile.name == "typical"
+    assert build(spec, designs(spec)[0]).scene.profile.name == "typical"
+    none = parse_sweep({"base": "paper-disc", "profile": "none", "grid": {"sticker.radius_mm": [8.0]}}, "t.toml")
+    assert build(none, designs(none)[0]).scene.profile.name == "none"
+    with pytest.raises(MagstickerError, match=r"t\.toml: \[profile\] must be one of"):
+        parse_sweep({"base": "paper-disc", "profile": "gentle", "grid": {"sticker.radius_mm": [8.0]}}, "t.toml")

@@ -46,6 +46,7 @@ def _sticker_table(data: dict[str, Any], name: str | None, source: str) -> dict[
 def scene_data(spec: SweepSpec, design: Design) -> dict[str, Any]:
     """The base scene's TOML (human units) with ``design``'s scene values written in."""
     data = copy_tables(spec.base_data)
+    data["profile"] = spec.profile
     sticker = _sticker_table(data, spec.sticker, spec.source)
     for key, value in design.values:
         table, field = key.split(".", 1)

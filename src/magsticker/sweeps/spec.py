@@ -16,7 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, SceneError
+from ..sim.population import POPULATION_PROFILE
 from ..spec.scene import Scene, parse_scene, resolve_scene_path
+from ..spec.truth_profile import PROFILES
 from ..spec.validation import TableReader, read_toml
 from .axes import AXES, METHOD_NAMES, Axis, Value
 
@@ -47,6 +49,8 @@ class SweepSpec:
         sticker: the sticker localized (None: the first).
         fingertip: "nominal" (the fingertip as designed) or "calibrated" (each rig's
             fingertip calibrated once on the base scene, as a user would).
+        profile: the rigs' truth profile (none, typical, hostile); by default the base
+            scene's own, or ``typical`` if it names none, as for every population.
         grid: ((key, values), ...); random: the random part, or None.
     """
 
@@ -62,6 +66,7 @@ class SweepSpec:
     start: str | None
     sticker: str | None
     fingertip: str
+    profile: str
     grid: tuple[tuple[str, tuple[Value, ...]], ...]
     random: RandomPart | None
 
@@ -71,7 +76,8 @@ class SweepSpec:
         return tuple(k for k, _ in self.grid) + tuple(k for k, _ in (self.random.ranges if self.random else ()))
 
     def base_scene(self) -> Scene:
-        return parse_scene(copy_tables(self.base_data), self.base)
+        """The base scene, with the sweep's truth profile."""
+        return parse_scene({**copy_tables(self.base_data), "profile": self.profile}, self.base)
 
     def as_record(self) -> dict[str, Any]:
         """The spec as JSON-able data (what a resumed run must match; the base scene by its
@@ -80,7 +86,8 @@ class SweepSpec:
         scene = hashlib.sha256(text.encode()).hexdigest()[:12]
         return {"base": self.base_name, "base_scene": scene, "method": self.method, "rigs": self.rigs,
                 "rig_seed": self.rig_seed, "trials": self.trials, "seed": self.seed, "start": self.start,
-                "sticker": self.sticker, "fingertip": self.fingertip, "grid": [[k, list(v)] for k, v in self.grid],
+                "sticker": self.sticker, "fingertip": self.fingertip, "profile": self.profile,
+                "grid": [[k, list(v)] for k, v in self.grid],
                 "random": None if self.random is None else {
                     "designs": self.random.designs, "seed": self.random.seed,
                     "ranges": [[k, list(v)] for k, v in self.random.ranges]}}
@@ -116,6 +123,8 @@ def parse_sweep(data: dict[str, Any], source: str = "<memory>") -> SweepSpec:
     start = r.string("start", "random", ("constant", "random")) if "start" in r.table else None
     sticker = r.string("sticker", "") or None
     fingertip = r.string("fingertip", "nominal", ("nominal", "calibrated"))
+    own = str(base_data.get("profile", "none"))
+    profile = r.string("profile", POPULATION_PROFILE if own == "none" else own, tuple(PROFILES))
     grid = _grid(r.sub("grid")) if "grid" in r.table else ()
     random = _random(r.sub("random")) if "random" in r.table else None
     r.done()
@@ -125,7 +134,7 @@ def parse_sweep(data: dict[str, Any], source: str = "<memory>") -> SweepSpec:
     if both:
         raise r.err("random", f"{', '.join(sorted(both))} also in [grid]; an axis is varied in one table")
     spec = SweepSpec(source, str(base), base_name, base_data, method, rigs, rig_seed, trials, seed, start, sticker,
-                     fingertip, grid, random)
+                     fingertip, profile, grid, random)
     _check_plan(spec)
     return spec
 
