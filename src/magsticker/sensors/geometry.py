@@ -38,7 +38,7 @@ class FingertipGeometry:
         offset: (3,) correction of the chip position in pad coordinates, m.
         rotation: (3, 3) correction of the chip orientation (applied in the chip frame).
         offset_sd: (3,) how uncertain ``offset`` is, m, pad axes (the nominal mounting
-            tolerance without a calibration; a calibration's own sd with one).
+            tolerance without a calibration; with one, its sd and what it cannot see).
         tilt_sd: (3,) how uncertain ``rotation`` is, rad, as a rotation vector.
     """
 

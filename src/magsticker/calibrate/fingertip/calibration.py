@@ -15,6 +15,10 @@ from ...sensors.geometry import FingertipGeometry
 from ...units import DEG, MM, UT
 from .. import files
 
+#: (3,) sd, m, pad axes, of the chip offset a calibration leaves unseen: the reference
+#: sticker's own imperfections (size, density, tilt) read as a chip offset. Tuned on rig
+#: seeds 0-19 of the typical truth (docs/notes/2026-12-24-calibrated-coverage.md)
+UNSEEN_OFFSET_SD = np.array([0.17e-3, 0.17e-3, 0.0])
 KIND = "fingertip"
 
 
@@ -41,9 +45,12 @@ class FingertipCalibration:
     hover_settings: str = ""
 
     def geometry(self) -> FingertipGeometry:
-        """The fingertip's geometry with this correction, for the estimators."""
+        """The fingertip's geometry with this correction, for the estimators. Its offset sd
+        is the calibration's own plus :data:`UNSEEN_OFFSET_SD`, what a calibration against a
+        real sticker cannot see (so the uncertainty a localization reports covers it)."""
+        offset_sd = np.hypot(np.asarray(self.offset_sd, float), UNSEEN_OFFSET_SD)
         return FingertipGeometry(self.depth, np.asarray(self.offset), np.asarray(self.rotation),
-                                 offset_sd=np.asarray(self.offset_sd), tilt_sd=np.asarray(self.tilt_sd))
+                                 offset_sd=offset_sd, tilt_sd=np.asarray(self.tilt_sd))
 
     @property
     def tilt(self) -> np.ndarray:
