@@ -52,7 +52,7 @@ def test_model_on_the_paper_scene_beats_the_paper_methods():
     # the estimate comes with its uncertainty and an estimated tilt
     d = model["trials_detail"][0]
     assert len(d["sd_mm"]) == 3 and all(0 < s < 1 for s in d["sd_mm"])
-    assert model["error_mm"]["tilt_deg"]["mean"] < 3.0
+    assert model["tilt_error_deg"]["mean"] < 3.0 and "tilt_deg" not in model["error_mm"]
 
 
 def test_no_sticker_is_not_found_and_the_arm_never_goes_to_an_estimate():

@@ -23,8 +23,8 @@ def print_summary(result: dict) -> None:
         t.add_row(f"error {c} (mm, mean ± sd)", _fmt(e.get(c)))
     p95 = e["overall"].get("p95")
     t.add_row("error overall, 95th percentile (mm)", "-" if p95 is None else f"{p95:.2f}")
-    if "tilt_deg" in e:
-        t.add_row("tilt error (deg, mean ± sd)", _fmt(e["tilt_deg"]))
+    if "tilt_error_deg" in result:
+        t.add_row("tilt error (deg, mean ± sd)", _fmt(result["tilt_error_deg"]))
     t.add_row("success (ok and under 2 mm)", f"{100 * result['success_rate']:.1f} %")
     t.add_row("arm motion per trial (s)", f"{result['motion']['time_s']:.1f}")
     t.add_row("fit time (ms, median)", f"{result['compute_ms']['median']:.1f}")

@@ -54,7 +54,7 @@ def run_trial(scene: Scene, method: Localizer, offset: np.ndarray, trial_seed: i
         err["overall"] = float(np.sqrt(sum(err[a] ** 2 for a in loc.axes)))
         if loc.normal is not None:
             cosang = np.clip(loc.normal @ truth_n / np.linalg.norm(loc.normal), -1, 1)
-            err["tilt_deg"] = float(np.degrees(np.arccos(cosang)))
+            detail["tilt_error_deg"] = float(np.degrees(np.arccos(cosang)))
         detail["error_mm"] = err
         if loc.covariance is not None:
             detail["sd_mm"] = (np.sqrt(np.clip(np.diag(F.T @ loc.covariance @ F), 0, None)) * 1e3).tolist()
@@ -69,24 +69,26 @@ def summarize(scene: Scene, method: Localizer, details: list[dict], seed: int, m
     ok = [d for d in details if d["status"] == "ok"]
     axes = ok[0]["axes"] if ok else list(method.axes)
 
-    def stat(key):
-        v = np.array([d["error_mm"][key] for d in ok if key in d["error_mm"]])
+    def mean_sd(v: np.ndarray) -> dict:
         if len(v) == 0:
             return {"mean": None, "sd": None}
         return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0}
+
+    def stat(key):
+        return mean_sd(np.array([d["error_mm"][key] for d in ok if key in d["error_mm"]]))
 
     err = {a: stat(a) for a in axes}
     ov = np.array([d["error_mm"]["overall"] for d in ok])
     err["overall"] = {**stat("overall"),
                       "p95": float(np.percentile(ov, 95)) if len(ov) else None,
                       "max": float(ov.max()) if len(ov) else None}
-    if any("tilt_deg" in d.get("error_mm", {}) for d in ok):
-        err["tilt_deg"] = stat("tilt_deg")
+    tilts = np.array([d["tilt_error_deg"] for d in ok if "tilt_error_deg" in d])
+    tilt = {"tilt_error_deg": mean_sd(tilts)} if len(tilts) else {}
     success = sum(1 for d in ok if d["error_mm"]["overall"] < 2.0) / max(len(details), 1)
     comp = [c for d in details for c in d["compute_ms"]]
     return {
         "scene": scene.name, "method": method.name, "start": mode, "trials": len(details),
-        "seed": seed, "axes": axes, "error_mm": err, "success_rate": success,
+        "seed": seed, "axes": axes, "error_mm": err, **tilt, "success_rate": success,
         "motion": {k: float(np.mean([d["motion"][k] for d in details])) for k in ("path_mm", "time_s", "moves")},
         "compute_ms": {"median": float(np.median(comp)) if comp else 0.0, "max": float(np.max(comp)) if comp else 0.0},
         "status_counts": {s: sum(1 for d in details if d["status"] == s) for s in ("ok", "not_found", "failed")},
