@@ -181,7 +181,9 @@ def test_unknown_engine_is_refused(scene):
 @pytest.fixture
 def firmware_port(scene):
     world = LiveWorld(scene, FixedPose(start_pose(scene)))
-    with make_device(world, "firmware") as dev:
+    dev = make_device(world, "firmware")
+    dev.late_limit = 1.0  # command tests: no frame skipped however busy the host (test_device_pacing)
+    with dev:
         yield dev.port
     assert dev.error is None
 
