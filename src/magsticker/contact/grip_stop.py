@@ -164,12 +164,14 @@ def _estimate(c: Closing, start: int, pinch_width: float, ref: float, n: int, gr
 
 
 def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: float, grip: GripForce,
-                      n: int, stride: int, noise_sd: float) -> GripStop:
+                      n: int, stride: int, noise_sd: float, fallback_rise: float | None = None) -> GripStop:
     """Close on from the pinch until the grip reaches ``grip.force``, then stop the fingers.
 
     An estimate counts only if the sticker's compression it implies is no more than the
     closing since ``touch_width`` (the sticker cannot be compressed more than the fingers
-    closed on it); with none that counts, the fingers stop ``2 * grip.travel()`` past the pinch.
+    closed on it); with none that counts by ``2 * grip.travel()`` past the pinch, the fingers
+    stop there, or, given ``fallback_rise``, once Bz has risen that much past ``ref`` (the
+    fixed rule, so a soft object that gives no slope is still gripped as firmly as by it).
 
     Args:
         c: the closing (the fingers still closing, past the pinch).
@@ -180,6 +182,7 @@ def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: f
         n: samples averaged for the present Bz.
         stride: test every ``stride``-th sample.
         noise_sd: Bz noise of one sample, T.
+        fallback_rise: T, the fixed rise to fall back to (None: stop at twice the travel).
     """
     start = int(np.searchsorted(-c.trace.w, -pinch_width, side="left"))
     k = 0
@@ -203,8 +206,13 @@ def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: f
                                 f"to {grip.force:.1f} N by opening {opened * 1e3:.2f} mm ({how})")
             return GripStop(e.force, e.gain, f"grip {e.force:.2f} N ({how})")
         if travel >= 2.0 * grip.travel():
-            c.gripper.stop()
-            return GripStop(np.nan, np.nan, f"no consistent rise of Bz with the closing past the pinch "
-                            f"(slope {e.slope * 1e3:.1f} +- {e.sd * 1e3:.1f} uT/mm): stopped "
-                            f"{travel * 1e3:.2f} mm past it, twice where the nominal sticker reaches "
-                            f"{grip.force:.1f} N")
+            why = (f"no consistent rise of Bz with the closing past the pinch (slope {e.slope * 1e3:.1f} "
+                   f"+- {e.sd * 1e3:.1f} uT/mm)")
+            if fallback_rise is None:
+                c.gripper.stop()
+                return GripStop(np.nan, np.nan, f"{why}: stopped {travel * 1e3:.2f} mm past it, twice where "
+                                f"the nominal sticker reaches {grip.force:.1f} N")
+            if float(np.mean(c.trace.s[-n:])) - ref >= fallback_rise:
+                c.gripper.stop()
+                return GripStop(np.nan, np.nan, f"{why}: fell back to the fixed rule, stopped once Bz rose "
+                                f"{fallback_rise * 1e6:.1f} uT, {travel * 1e3:.2f} mm past it")

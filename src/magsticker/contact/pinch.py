@@ -168,7 +168,7 @@ def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expect
         how, grip_force = f"closed until Bz rose {grip_rise * 1e6:.1f} uT past its value at {where}", np.nan
     else:
         g = close_until_force(c, ref, k2, k2 if slope_up else p.first_fit[0], grip, n_mean, p.stride,
-                              det.noise_sd)
+                              det.noise_sd, fallback_rise=grip_rise)
         how, grip_force = f"closed to {grip.force:.1f} N ({g.rule}; Bz counted from {where})", g.force
     k1 = p.first_width if slope_up else p.first_fit[0]
     rule = (f"first contact at about {k1 * 1e3:.2f} mm (slope {'up' if slope_up else 'down'}), "
