@@ -91,7 +91,7 @@ def _print(name: str, row: dict) -> None:
 def cmd_grasp_sim(args: argparse.Namespace) -> int:
     """One grasp pair in the simulated grasp world (the contact command's, one trial)."""
     from ..repro.fig3 import grasp_pair
-    from ..sim.grasp_objects import get_object
+    from ..sim.grasp_objects import get_object, placement_offset
     from ..units import MM
 
     obj = get_object(args.object)  # ConfigError names the catalogue
@@ -99,11 +99,15 @@ def cmd_grasp_sim(args: argparse.Namespace) -> int:
         raise ConfigError("--width goes with --rig: in simulation the catalogue gives the object's width")
     closing = _closing(args.detector)
     closing = replace(closing, grasp=replace(closing.grasp, lift_height=args.lift * MM))
-    pair = grasp_pair(obj.name, args.seed, 0, closing)
+    # the object stands where the contact command's first trial puts it (a real object is
+    # never exactly centred, and a centred rigid one gives the symmetric closing no kink)
+    offset = placement_offset(args.seed, 0)
+    pair = grasp_pair(obj.name, args.seed, 0, closing, offset=offset)
     row = _row(pair.magnetic, pair.width_baseline if args.baseline else None)
     row.update(held=bool(pair.outcome_magnetic.held), crushed=bool(pair.outcome_magnetic.crushed))
     _print(obj.name, row)
-    print(f"simulation truth: held {row['held']}, crushed {row['crushed']}")
+    print(f"simulation truth: standing {offset / MM:+.2f} mm off the grasp centre; held {row['held']}, "
+          f"crushed {row['crushed']}")
     if args.json:
         write_json(args.json, {"objects": {obj.name: row}, "trials": 1, "seed": args.seed,
                                "detector": args.detector})
