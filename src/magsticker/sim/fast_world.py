@@ -82,6 +82,24 @@ class ArmErrorTruth:
         return np.linalg.solve(np.eye(3) + self.distortion, (np.asarray(p_true) - self.offset).T).T
 
 
+def blended_repeat(moves: list[tuple[float, float, np.ndarray, np.ndarray]], last: np.ndarray,
+                   t: np.ndarray) -> np.ndarray:
+    """(N, 3) m: the arm's repeatability error at times ``t`` (N,) s, blended along each move.
+
+    ``moves`` holds (t0 s, t1 s, error before, error after) in time order; before the first
+    move the error is its "before", with no move at all it is ``last``."""
+    out = np.repeat((moves[0][2] if moves else last)[None], len(t), 0)
+    if not moves:
+        return out
+    idx = np.searchsorted([m[0] for m in moves], t, side="right") - 1
+    for k in np.unique(idx[idx >= 0]):
+        t0, t1, a, b = moves[k]
+        sel = idx == k
+        f = np.clip((t[sel] - t0) / max(t1 - t0, 1e-9), 0.0, 1.0)[:, None]
+        out[sel] = a + f * (b - a)
+    return out
+
+
 class FastWorld:
     """A scene come alive. ``world.arm`` and ``world.magnetometer`` are the interfaces.
 
@@ -188,17 +206,7 @@ class FastWorld:
 
     # -- truth queries ----------------------------------------------------------------
     def _repeat_at(self, t: np.ndarray) -> np.ndarray:
-        out = np.repeat(self._repeat[0][2][None] if self._repeat else self._repeat_last[None], len(t), 0)
-        if not self._repeat:
-            return out
-        starts = [r[0] for r in self._repeat]
-        idx = np.searchsorted(starts, t, side="right") - 1
-        for k in np.unique(idx[idx >= 0]):
-            t0, t1, a, b = self._repeat[k]
-            m = idx == k
-            f = np.clip((t[m] - t0) / max(t1 - t0, 1e-9), 0.0, 1.0)[:, None]
-            out[m] = a + f * (b - a)
-        return out
+        return blended_repeat(self._repeat, self._repeat_last, t)
 
     def true_pad_poses(self, times: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """True pad positions (N, 3) m and rotations (N, 3, 3) at times (N,) s."""

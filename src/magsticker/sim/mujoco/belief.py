@@ -14,7 +14,7 @@ import numpy as np
 
 from ...robots.pose import Pose
 from ...spec.scene import Scene
-from ..fast_world import ArmErrorTruth, FastWorld
+from ..fast_world import ArmErrorTruth, FastWorld, blended_repeat
 
 
 def rig_arm_error(scene: Scene) -> ArmErrorTruth:
@@ -39,17 +39,7 @@ class ArmBelief:
 
     def repeat_at(self, t: np.ndarray) -> np.ndarray:
         """(N, 3) m: the repeatability error at times ``t`` (N,) s, blended along each move."""
-        t = np.atleast_1d(np.asarray(t, float))
-        out = np.repeat((self._moves[0][2] if self._moves else self._last)[None], len(t), 0)
-        if not self._moves:
-            return out
-        idx = np.searchsorted([m[0] for m in self._moves], t, side="right") - 1
-        for k in np.unique(idx[idx >= 0]):
-            t0, t1, a, b = self._moves[k]
-            sel = idx == k
-            f = np.clip((t[sel] - t0) / max(t1 - t0, 1e-9), 0.0, 1.0)[:, None]
-            out[sel] = a + f * (b - a)
-        return out
+        return blended_repeat(self._moves, self._last, np.atleast_1d(np.asarray(t, float)))
 
     def reported(self, t: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reported positions (N, 3) m and rotations (N, 3, 3) for true ones at times ``t`` (N,) s."""
