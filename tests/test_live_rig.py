@@ -4,6 +4,7 @@ and the firmware's frames on a pty, with the code a real rig runs."""
 from __future__ import annotations
 
 import json
+import tomllib
 
 import numpy as np
 import pytest
@@ -173,6 +174,19 @@ def test_a_rig_file_with_a_typo_or_an_impossible_limit_is_refused_naming_the_key
     with pytest.raises(SceneError, match=r"\[fingertip.calibration\] .* does not exist"):
         parse_rig({"robot": {"host": "h"}, "sensor": {"port": "p"}, "fingertip": {"calibration": "/no/such.json"}},
                   "rig.toml")
+    with pytest.raises(SceneError, match=r"\[robot.dynamics\] must be <= 0.5"):
+        parse_rig({"robot": {"host": "h", "dynamics": 0.8}, "sensor": {"port": "p"}}, "rig.toml")
+    with pytest.raises(SceneError, match=r"\[robot.dynamics\] must be > 0"):
+        parse_rig({"robot": {"host": "h", "dynamics": 0}, "sensor": {"port": "p"}}, "rig.toml")
+
+
+def test_a_rig_files_dynamics_defaults_to_005_and_survives_a_round_trip():
+    from magsticker.spec.rig import rig_toml
+
+    rig = parse_rig({"robot": {"host": "h", "dynamics": 0.2}, "sensor": {"port": "p"}}, "rig.toml")
+    assert rig.dynamics == 0.2
+    assert parse_rig(tomllib.loads(rig_toml(rig)), "again.toml").dynamics == 0.2
+    assert parse_rig({"robot": {"host": "h"}, "sensor": {"port": "p"}}, "rig.toml").dynamics == 0.05
 
 
 def test_live_bad_input_is_refused_in_one_line_before_any_motion(tmp_path, capsys):
@@ -279,8 +293,9 @@ def test_register_and_identify_on_sim_serve(tmp_path):
     assert (cat / "key.json").exists()
 
 
-def _served_fingertip(tmp_path, budget_s: int):
-    """A fingertip calibration on a served rig with ``budget_s`` of arm time: (its file, the truth)."""
+def _served_fingertip(tmp_path, budget_s: int, dynamics: float = 0.05):
+    """A fingertip calibration on a served rig with ``budget_s`` of arm time and the rig
+    file's ``dynamics``: (its file, the truth)."""
     from magsticker.calibrate.fingertip import FingertipCalibration
     from magsticker.cli.sim import write_served_rig
     from magsticker.sim.fingertip_truth import true_fingertip
@@ -291,7 +306,7 @@ def _served_fingertip(tmp_path, budget_s: int):
     ft = tmp_path / "ft.json"
     with start_serve(scene) as srv:
         rig = tmp_path / "served.toml"
-        write_served_rig(rig, scene, srv.host, srv.port)
+        write_served_rig(rig, scene, srv.host, srv.port, dynamics=dynamics)
         assert main(["calibrate", "fingertip", "paper-disc", "--out", str(ft), "--time", str(budget_s),
                      "--rig", str(rig), "--near", "505,3,20", "--yes"]) == 0
         truth = true_fingertip(srv.world.truth)

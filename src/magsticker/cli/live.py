@@ -39,11 +39,11 @@ def connected_rig(rig: RigSpec) -> Iterator[tuple[Any, Any]]:
     if rig.backend == "franky":
         from ..robots.franky_arm import FrankyArm
 
-        arm: Any = FrankyArm(rig.host, limits=rig.limits)
+        arm: Any = FrankyArm(rig.host, limits=rig.limits, relative_dynamics=rig.dynamics)
     else:
         from ..robots.panda_arm import PandaArm
 
-        arm = PandaArm(rig.host, limits=rig.limits)
+        arm = PandaArm(rig.host, limits=rig.limits, speed_factor=rig.dynamics)
     arm.pose_timeout = rig.pose_timeout
     with SerialMagnetometer(rig.port, baudrate=rig.baud) as mag:
         mag.read(timeout=2.0)  # the sensor streams before the arm is even connected

@@ -184,14 +184,15 @@ def _serve_until_done(args, srv) -> None:
         close_view(view, args)
 
 
-def write_served_rig(path, scene, host: str, port: str) -> None:
+def write_served_rig(path, scene, host: str, port: str, dynamics: float = 0.05) -> None:
     """A rig file for a served simulation: franky at ``host``, the sensor at ``port``, the
-    scene's motion limits (the same the fast world applies)."""
+    scene's motion limits (the same the fast world applies), and ``dynamics`` (the rig
+    file's ``[robot] dynamics``)."""
     from ..sim.fast_world import scene_limits
     from ..spec.rig import RigSpec, rig_toml
 
     # the simulator shares the host's cores: its pose stream may pause where a real arm's would not
     rig = RigSpec(f"sim-serve-{scene.name}", "franky", host, True, port, 115200, None, scene_limits(scene),
-                  pose_timeout=1.0)
+                  pose_timeout=1.0, dynamics=dynamics)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(rig_toml(rig))

@@ -20,6 +20,9 @@ from ..units import DEG, MM
 from .validation import TableReader, read_toml
 
 BACKENDS = ("franky", "panda")
+#: the largest share of the robot's own velocity, acceleration and jerk limits a rig file may
+#: give its motions (the motion gate's speed cap applies on top)
+MAX_DYNAMICS = 0.5
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,9 @@ class RigSpec:
         host: the robot's address.
         gripper: the rig has a Franka Hand.
         pose_timeout: s the arm's pose stream may be silent before it is an error.
+        dynamics: the share of the robot's own velocity, acceleration and jerk limits its
+            motions may use (franky's ``relative_dynamics_factor``, panda-python's speed
+            factor), in (0, MAX_DYNAMICS].
         port: the fingertip sensor's pyserial URL.
         baud: its baud rate.
         fingertip: a fingertip calibration file, or None (the nominal geometry).
@@ -50,6 +56,7 @@ class RigSpec:
     limits: MotionLimits
     source: str = "<memory>"
     pose_timeout: float = 0.2
+    dynamics: float = 0.05
 
 
 def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
@@ -64,6 +71,7 @@ def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
     host = robot.string("host", "")
     gripper = robot.table.pop("gripper", True)
     pose_timeout = robot.number("pose_timeout_ms", 200.0, minimum=1.0, maximum=5000.0, unit="ms") * 1e-3
+    dynamics = robot.number("dynamics", 0.05, minimum=0.0, strict_min=True, maximum=MAX_DYNAMICS)
     robot.done()  # a typo first: it is the likelier cause of a missing key
     if not host:
         raise robot.err("host", "is required: the robot's address")
@@ -104,7 +112,7 @@ def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
     lim.done()
     r.done()
     return RigSpec(name, backend, host, bool(gripper), port, int(baud), fingertip, limits, str(source),
-                   pose_timeout)
+                   pose_timeout, dynamics)
 
 
 def load_rig(path: str | os.PathLike[str]) -> RigSpec:
@@ -121,7 +129,8 @@ def rig_toml(rig: RigSpec) -> str:
 
     tip = f'calibration = "{rig.fingertip}"\n' if rig.fingertip else ""
     return (f'name = "{rig.name}"\n\n[robot]\nbackend = "{rig.backend}"\nhost = "{rig.host}"\n'
-            f"gripper = {'true' if rig.gripper else 'false'}\npose_timeout_ms = {rig.pose_timeout * 1e3:g}\n\n"
+            f"gripper = {'true' if rig.gripper else 'false'}\npose_timeout_ms = {rig.pose_timeout * 1e3:g}\n"
+            f"dynamics = {rig.dynamics:g}\n\n"
             f"[sensor]\nport = \"{rig.port}\"\nbaud = {rig.baud}\n\n"
             f"[fingertip]\n{tip}\n[limits]\nworkspace_min_mm = {mm3(lim.workspace_min)}\n"
             f"workspace_max_mm = {mm3(lim.workspace_max)}\ntable_height_mm = {lim.table_height / MM:g}\n"
@@ -136,7 +145,8 @@ def describe_rig(rig: RigSpec) -> str:
     lo, hi = (lim.workspace_min / MM).round(1).tolist(), (lim.workspace_max / MM).round(1).tolist()
     return "\n".join([
         f"rig {rig.name!r} from {rig.source}",
-        f"  robot: {rig.backend} at {rig.host}" + (", Franka Hand" if rig.gripper else ", no gripper"),
+        f"  robot: {rig.backend} at {rig.host}" + (", Franka Hand" if rig.gripper else ", no gripper")
+        + f", {rig.dynamics:g} of its own dynamics",
         f"  sensor: {rig.port} at {rig.baud} baud",
         f"  fingertip: {rig.fingertip or 'nominal (no calibration: magsticker calibrate fingertip)'}",
         f"  limits: pad inside {lo} .. {hi} mm, above the table at {lim.table_height / MM:g} mm, "
