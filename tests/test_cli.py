@@ -28,6 +28,7 @@ BAD = [
     ["calibrate-force", "--cycles", "0", "--out", "x.json"],
     ["calibrate-force"],
     ["sim", "sensor", "paper-disc", "--duration", "-1"],
+    ["sim", "serve", "paper-disc", "--dynamics", "0.9", "--rig-file", "rig.toml"],
     ["stream", "--port", "loop://", "--duration", "0"],
 ]
 

@@ -45,6 +45,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                           "(for grasp --rig); the pad starts 150 mm off the scene's sticker unless --offset-mm")
     srv.add_argument("--rig-file", metavar="PATH",
                      help="write a rig file for the served robot and sensor here (for --rig on the live commands)")
+    srv.add_argument("--dynamics", type=number(above=0.0), default=0.05, metavar="F",
+                     help="the rig file's [robot] dynamics: the share of the robot's own limits its motions "
+                          "may use (default 0.05, at most 0.5)")
     srv.add_argument("--force", action="store_true", help="replace an existing --rig-file or --rrd file")
     add_view_options(srv)
     srv.set_defaults(func=cmd_sim_serve)
@@ -139,13 +142,17 @@ def cmd_sim_sensor(args) -> int:
 
 
 def cmd_sim_serve(args) -> int:
+    from ..errors import ConfigError
     from ..sim.live.serve import start_serve
     from ..sim.starts import start_pose
+    from ..spec.rig import MAX_DYNAMICS
     from ..spec.scene import load_scene
     from ..units import MM
     from .console import check_output_file
 
     rig_file = check_output_file(args.rig_file, "--rig-file", args.force)
+    if not args.dynamics <= MAX_DYNAMICS:
+        raise ConfigError(f"--dynamics must be in (0, {MAX_DYNAMICS:g}]; instead received {args.dynamics:g}")
     check_view_options(args)
     scene = load_scene(args.scene)
     off = None if args.offset_mm is None else np.asarray(args.offset_mm, float) * MM
@@ -156,7 +163,7 @@ def cmd_sim_serve(args) -> int:
         print(f"robot: {srv.host}", flush=True)
         print(f"port: {srv.port}", flush=True)
         if rig_file is not None:
-            write_served_rig(rig_file, scene, srv.host, args.link or srv.port)
+            write_served_rig(rig_file, scene, srv.host, args.link or srv.port, dynamics=args.dynamics)
             print(f"rig: {rig_file}", flush=True)
         print(f"# {scene.name}: franky-sim FR3 on {srv.host}, pad at {srv.history.pad_pose(0.0)!r}; "
               "Ctrl-C stops", file=sys.stderr, flush=True)
