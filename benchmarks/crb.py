@@ -15,17 +15,13 @@ import argparse
 
 import numpy as np
 
-from magsticker.localize.model import ModelConfig, ModelLocalizer, Parameters, StickerFieldModel, bin_pass
-from magsticker.localize.model.objective import Objective
-from magsticker.localize.model.samples import FitSamples
-from magsticker.localize.scan import Scan
+from magsticker.localize.model import ModelLocalizer
+from magsticker.localize.model.bound import chip_noise, cramer_rao_bound
 from magsticker.robots.pose import Pose, facing_rotation
-from magsticker.sensors.geometry import FingertipGeometry
 from magsticker.sim.fast_world import FastWorld
 from magsticker.sim.starts import start_offsets
 from magsticker.spec.scene import Scene, parse_scene
-from magsticker.spec.sticker import StickerSpec, user_view
-from magsticker.units import MM, UT
+from magsticker.spec.sticker import user_view
 
 
 def ideal_scene(base: str | None = None) -> Scene:
@@ -40,38 +36,12 @@ def ideal_scene(base: str | None = None) -> Scene:
         "arm": {"repeatability_mm": 0, "accuracy_mm": 0}})
 
 
-def bound(scans: list[Scan], spec: StickerSpec, center: np.ndarray, remanence: float, ambient: np.ndarray,
-          latency: float, sigma: np.ndarray, config: ModelConfig | None = None) -> np.ndarray:
-    """The Cramer-Rao bound (3,) m on the face centre along u, v, n from ``scans`` (the
-    model fit's own binned samples and weights, the latency free) at the true ``center``
-    (m), ``remanence`` (T), uniform ``ambient`` field (3,) T in the base frame and
-    ``latency`` (s), for noise ``sigma`` (3,) T per axis: the sd no unbiased estimator
-    using these samples can beat; ``config``: the fit's settings (the defaults if None)."""
-    config = config or ModelConfig()
-    geometry = FingertipGeometry()
-    samples = FitSamples.stack([bin_pass(s.valid(), config.bin_size) for s in scans], geometry, sigma,
-                               config.bin_size)
-    F = spec.frame
-    objective = Objective(samples, spec, StickerFieldModel(spec), F, fit_latency=True,
-                          fit_gradient=samples.span > config.gradient_span, prior_sd=config.remanence_prior_sd)
-    # the ambient field in the chip frame: uniform, so the same for every sample of a pass
-    chip_ambient = geometry.chip_rotation(scans[0].pad_rotation).T @ ambient
-    truth = Parameters(offset=F.T @ (center - samples.origin) / MM, tilt=np.zeros(2),
-                       log_strength=float(np.log(remanence / spec.remanence)), ambient=chip_ambient / UT,
-                       latency=latency * 1e3, gradient=np.zeros(5))
-    J = objective.jacobian(truth.vector())
-    cov = np.full((len(objective.free), len(objective.free)), np.nan)
-    cov[np.ix_(objective.free, objective.free)] = np.linalg.pinv(J.T @ J)
-    return np.sqrt(np.diag(cov)[:3]) * MM
-
-
 def run(trials: int = 30, seed: int = 1) -> dict:
     sc = ideal_scene()
     spec = sc.sticker()
     F = spec.frame
     settings = sc.sensor.settings
-    # white noise plus quantization, per axis, T
-    sigma = np.sqrt(settings.noise_sd**2 + settings.lsb**2 / 12)
+    sigma = chip_noise(settings)
     errs, bounds = [], []
     for i, off in enumerate(start_offsets(sc, trials, seed, "random")):
         world = FastWorld(sc, trial_seed=i, start=Pose(spec.center + F @ off, facing_rotation(spec.normal)))
@@ -81,7 +51,7 @@ def run(trials: int = 30, seed: int = 1) -> dict:
             continue
         truth_c, _ = world.sticker_truth_in_arm_frame(spec.name)
         errs.append(F.T @ (loc.center - truth_c))
-        bounds.append(bound(loc.scans, user_view(spec), truth_c, world.stickers[spec.name].remanence,
+        bounds.append(cramer_rao_bound(loc.scans, user_view(spec), truth_c, world.stickers[spec.name].remanence,
                             world.ambient.field, settings.conversion_time, sigma))
     errs, bounds = np.array(errs), np.array(bounds)
     rms = np.sqrt(np.mean(errs**2, axis=0))

@@ -94,6 +94,13 @@ def test_the_same_rows_on_one_and_two_workers(tmp_path):
     assert [tuple(r[k] for k in SWEEP_KEY) for r in one] == [(0, 1000, 0), (0, 1001, 0), (1, 1000, 0), (1, 1001, 0)]
     assert {r["sticker.radius_mm"] for r in one} == {7.5, 10.0} and len({r["run_id"] for r in one}) == 1
     assert one[0]["error_u_mm"] != one[2]["error_u_mm"]  # the designs differ
+    # every ok model trial carries its scans' Cramer-Rao bound: tens of micrometres, below the
+    # typical rig's error (the chip's noise is not what limits a rig)
+    for r in one:
+        assert r["status"] == "ok"
+        crb = [r[f"crb_{a}_mm"] for a in "uvn"]
+        assert all(0.001 < b < 0.1 for b in crb), crb
+    assert np.median([r["crb_n_mm"] for r in one]) < np.median([r["error_overall_mm"] for r in one])
 
 
 def test_an_interrupted_sweep_resumed_finishes_with_the_same_rows(tmp_path):
@@ -123,6 +130,31 @@ def test_the_sweep_command_writes_rows_summary_and_plots_only_under_out(tmp_path
     summary = (tmp_path / "out" / "summary.md").read_text()
     assert "thickness_mm=1" in summary and "thickness_mm=2" in summary
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2  # never overwritten
+
+
+def test_the_bound_tightens_with_more_scans_and_loosens_with_more_noise():
+    from magsticker.localize.model import ModelLocalizer
+    from magsticker.localize.model.bound import chip_noise, cramer_rao_bound
+    from magsticker.sim.fast_world import FastWorld
+    from magsticker.spec.scene import load_scene
+    from magsticker.spec.sticker import user_view
+
+    scene = load_scene("paper-disc")
+    spec, world = scene.sticker(), FastWorld.at_start(scene, trial_seed=1)
+    loc = ModelLocalizer().localize(world.arm, world.magnetometer, user_view(spec))
+    assert loc.ok and loc.scans
+    center, _ = world.sticker_truth_in_arm_frame(spec.name)
+    sigma = chip_noise(scene.sensor.settings)
+
+    def bound(scans, noise):
+        return cramer_rao_bound(scans, user_view(spec), center, world.stickers[spec.name].remanence,
+                                world.ambient.field, scene.sensor.settings.conversion_time, noise)
+
+    full = bound(loc.scans, sigma)
+    assert np.all(np.isfinite(full)) and np.all(full > 0)
+    assert np.all(bound([*loc.scans, loc.scans[0]], sigma) <= full * (1 + 1e-9))  # a scan more never loosens it
+    # the bound scales with the noise (all but the remanence prior, which stays as it is)
+    assert np.allclose(bound(loc.scans, 2 * sigma), 2 * full, rtol=0.01)
 
 
 def test_sticker_limits_follow_the_physics():

@@ -144,6 +144,8 @@ def unit_row(detail: dict, trial_index: int, trial_seed: int) -> dict:
         row[f"error_{a}_mm"] = err.get(a)
         row[f"sd_{a}_mm"] = sd[i]
     row["error_overall_mm"] = err.get("overall")
+    if "crb_mm" in detail:
+        row.update({f"crb_{a}_mm": float(b) for a, b in zip(AXES, detail["crb_mm"], strict=True)})
     return row
 
 

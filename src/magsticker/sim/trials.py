@@ -14,6 +14,8 @@ import time
 import numpy as np
 
 from ..localize.base import Localization, Localizer
+from ..localize.model import ModelLocalizer
+from ..localize.model.bound import chip_noise, cramer_rao_bound
 from ..robots.pose import Pose, facing_rotation
 from ..spec.scene import Scene
 from ..spec.sticker import user_view
@@ -24,7 +26,10 @@ AXES = ("u", "v", "n")
 
 
 def run_trial(scene: Scene, method: Localizer, offset: np.ndarray, trial_seed: int,
-              sticker_name: str | None = None) -> dict:
+              sticker_name: str | None = None, bound: bool = False) -> dict:
+    """One trial's detail (the localization JSON's per-trial entry). ``bound``: with a `model`
+    localization that succeeded, also ``crb_mm``, the Cramer-Rao bound of its scans at the
+    truth (`localize.model.bound`)."""
     spec = scene.sticker(sticker_name)
     F = spec.frame
     start = Pose(spec.center + F @ offset, facing_rotation(spec.normal))
@@ -60,6 +65,11 @@ def run_trial(scene: Scene, method: Localizer, offset: np.ndarray, trial_seed: i
             detail["sd_mm"] = (np.sqrt(np.clip(np.diag(F.T @ loc.covariance @ F), 0, None)) * 1e3).tolist()
         if loc.residual_rms is not None:
             detail["residual_rms_uT"] = loc.residual_rms * 1e6
+        if bound and isinstance(method, ModelLocalizer) and loc.scans:
+            crb = cramer_rao_bound(loc.scans, user_view(spec), truth_c, world.stickers[spec.name].remanence,
+                                   world.ambient.field, scene.sensor.settings.conversion_time,
+                                   chip_noise(scene.sensor.settings), method.config, method.geometry)
+            detail["crb_mm"] = (crb * 1e3).tolist()
     for k, v in loc.extras.items():
         detail.setdefault(k, v)
     return detail

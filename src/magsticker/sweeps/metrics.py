@@ -3,7 +3,8 @@
 A rig's error on an axis is its mean over the rig's trials that are ``ok``; the design's
 figure is the median, 90th-percentile and worst rig. Success counts trials ``ok`` with
 an overall error under 2 mm, over all trials. Arm time and fit time are medians over
-trials; ``sd`` is the median of the method's own reported sd (its predicted error).
+trials; ``sd`` is the median of the method's own reported sd (its predicted error), and
+``crb`` the median Cramer-Rao bound of the trials' scans (what the chip's noise alone allows).
 Lengths in mm and times in s here: these are report figures.
 """
 
@@ -44,6 +45,7 @@ class DesignMetrics:
         units: its rows; rigs: rigs with rows.
         error: per-axis error over rigs (:class:`RigStats`), mm.
         sd: ((axis, mm), ...) the method's median reported sd.
+        crb: ((axis, mm), ...) the median Cramer-Rao bound (None: no `model` trial ok).
         success: fraction of trials ok and under 2 mm.
         arm_time: median arm motion per trial, s; fit_time: median fit time per trial, ms.
         statuses: ((status, count), ...).
@@ -57,6 +59,7 @@ class DesignMetrics:
     rigs: int
     error: RigStats
     sd: tuple[tuple[str, float | None], ...]
+    crb: tuple[tuple[str, float | None], ...]
     success: float
     arm_time: float
     fit_time: float
@@ -98,6 +101,7 @@ def design_metrics(built: BuiltDesign, rows: list[dict[str, Any]], sticker: str 
         design=built.design.index, values=built.design.values, label=built.design.label(), units=len(rows),
         rigs=len({r["rig_seed"] for r in rows}), error=_rig_stats(rows),
         sd=tuple((a, _median([r[f"sd_{a}_mm"] for r in ok])) for a in ("u", "v", "n")),
+        crb=tuple((a, _median([r.get(f"crb_{a}_mm") for r in ok])) for a in ("u", "v", "n")),
         success=success, arm_time=_median([r["motion_time_s"] for r in rows]) or 0.0,
         fit_time=_median([r["compute_ms"] for r in rows]) or 0.0, statuses=statuses,
         limits=sticker_limits(built.scene, sticker))

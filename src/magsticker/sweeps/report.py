@@ -33,16 +33,18 @@ def summary_lines(spec: SweepSpec, metrics: list[DesignMetrics], run: str) -> li
     lines += [f"| {metrics[i].design} | {metrics[i].label} | {_f(metrics[i].p90())} | {metrics[i].arm_time:.2f} |"
               for i in front]
     head = ("| design | values | median u / v / n / overall | p90 u / v / n / overall | success | arm s | "
-            "fit ms | sd u / v / n | force range N | force per sd N | contact N | found to mm |")
-    lines += ["", "## Every design, best 90th-percentile rig first", "", head, "|" + "---|" * 12]
+            "fit ms | sd u / v / n | bound u / v / n | force range N | force per sd N | contact N | found to mm |")
+    lines += ["", "## Every design, best 90th-percentile rig first", "", head, "|" + "---|" * 13]
     for m in sorted(metrics, key=lambda m: m.p90()):
         med = " / ".join(_f(m.error.at("median", a), ".2f") for a in ("u", "v", "n", "overall"))
         p90 = " / ".join(_f(m.error.at("p90", a), ".2f") for a in ("u", "v", "n", "overall"))
         sd = " / ".join(_f(v, ".2f") for _, v in m.sd)
+        crb = " / ".join(_f(v, ".3f") for _, v in m.crb)
         lim = m.limits
         lines.append(f"| {m.design} | {m.label} | {med} | {p90} | {m.success:.0%} | {m.arm_time:.2f} | "
-                     f"{m.fit_time:.1f} | {sd} | {_f(lim.force_range, '.1f')} | {_f(lim.force_resolution, '.1f')} | "
-                     f"{_f(lim.contact_resolution, '.2f')} | {lim.detection_range / MM:.0f} |")
+                     f"{m.fit_time:.1f} | {sd} | {crb} | {_f(lim.force_range, '.1f')} | "
+                     f"{_f(lim.force_resolution, '.1f')} | {_f(lim.contact_resolution, '.2f')} | "
+                     f"{lim.detection_range / MM:.0f} |")
     return lines
 
 

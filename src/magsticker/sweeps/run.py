@@ -3,8 +3,9 @@
 A unit's randomness comes from its rig seed and trial seed only; the trial seeds and
 start offsets are the same for every design (common random numbers, so designs differ
 by their values, not by luck). Each unit lands as one row: the run id, the design's
-index and values, the rig and trial seeds, the method, every error and timing, status
-and reason. The same spec gives the same rows on 1 worker, many, or Ray.
+index and values, the rig and trial seeds, the method, every error and timing, the
+Cramer-Rao bound of a `model` trial's scans, status and reason. The same spec gives
+the same rows on 1 worker, many, or Ray.
 """
 
 from __future__ import annotations
@@ -55,10 +56,12 @@ class SweepUnit:
 def run_unit(u: SweepUnit) -> dict[str, Any]:
     """The unit's row: the trial's figures (``unit_row``) with the run, design and method."""
     detail = run_trial(replace(u.scene, seed=u.rig_seed), u.method.make(), u.offset, u.trial_seed,
-                       sticker_name=u.sticker)
+                       sticker_name=u.sticker, bound=True)
     detail["rig_seed"] = u.rig_seed
     row = {"run_id": u.run_id, "design": u.design, "method": u.method.name, "fingertip": u.fingertip}
     row.update(unit_row(detail, u.trial_index, u.trial_seed))
+    for a in ("u", "v", "n"):  # every row has the bound's columns (None: no bound for this trial)
+        row.setdefault(f"crb_{a}_mm", None)
     row.update(dict(u.values))
     return row
 
