@@ -357,6 +357,25 @@ def test_model_reports_an_sd_that_covers_the_mounting_it_cannot_see():
     assert np.all(sds[:, :2] > 0.2) and np.all(sds[:, 2] > 0.25)  # mounting 0.2 mm + tilt, n floor 0.18 mm
 
 
+def test_a_rects_own_floor_widens_its_sd_along_its_length_only():
+    from magsticker.errors import ConfigError
+    from magsticker.localize.model import ModelConfig, ModelLocalizer
+
+    cfg = ModelConfig()
+    assert cfg.floor_for("disc") == cfg.model_floor and cfg.floor_for("rect")[0] > cfg.model_floor[0]
+    scene = load_scene("rect-drawer")
+    with_floor = run_trials(scene, ModelLocalizer(), trials=2)["trials_detail"]
+    without = run_trials(scene, ModelLocalizer(ModelConfig(shape_floors=())), trials=2)["trials_detail"]
+    for a, b in zip(with_floor, without, strict=True):
+        assert a["estimate_mm"] == b["estimate_mm"]  # the same fit: only the reported sd differs
+        # the floor lies along the fit's own (slightly tilted) axes, the sd along the sticker's
+        assert a["sd_mm"][0] ** 2 == pytest.approx(b["sd_mm"][0] ** 2 + (cfg.floor_for("rect")[0] * 1e3) ** 2,
+                                                   rel=1e-2)
+        assert a["sd_mm"][1:] == pytest.approx(b["sd_mm"][1:], rel=1e-2)
+    with pytest.raises(ConfigError, match=r"shape_floors\['rect'\] must be three sds"):
+        ModelConfig(shape_floors=(("rect", (0.1e-3, -1.0, 0.0)),))
+
+
 def test_frames_that_arrive_in_a_burst_give_a_finite_pad_velocity():
     from magsticker.localize.model.samples import bin_pass
     from magsticker.localize.scan import Scan

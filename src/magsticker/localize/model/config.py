@@ -64,6 +64,9 @@ class ModelConfig:
         model_floor: (u, v, n) sd, m, added for the model's own error (the truth is no
             uniform magnet): the reported covariance is the fit's, the chip mounting's
             (`uncertainty`) and this.
+        shape_floors: ((shape, (u, v, n) sd m), ...): a shape's own floor in place of
+            ``model_floor`` (a long rect's error along its length varies with where the
+            passes cross it).
     """
 
     scan_speed: float = 0.02
@@ -92,6 +95,8 @@ class ModelConfig:
     neighbour_gap: float = 15 * MM
     neighbour_reach: float = 30 * MM
     model_floor: tuple[float, float, float] = (0.0, 0.0, 0.24 * MM)  #: tuned on rig seeds 0-39, typical truth
+    #: tuned on rect-drawer's rig seeds 0-39, typical truth
+    shape_floors: tuple[tuple[str, tuple[float, float, float]], ...] = (("rect", (0.19 * MM, 0.0, 0.24 * MM)),)
 
     def __post_init__(self) -> None:
         positive = ("scan_speed", "pass_length", "search_spacing", "search_length", "clear_detect",
@@ -110,6 +115,14 @@ class ModelConfig:
                                   f"instead received {getattr(self, name)!r}")
         if self.max_extra_passes < 0 or self.min_descent_snr < 0:
             raise ConfigError("ModelConfig.max_extra_passes and min_descent_snr must not be negative")
+        for shape, floor in self.shape_floors:
+            if len(floor) != 3 or min(floor) < 0:
+                raise ConfigError(f"ModelConfig.shape_floors[{shape!r}] must be three sds >= 0, m; "
+                                  f"instead received {floor!r}")
         if self.remanence_prior_sd is not None and not self.remanence_prior_sd > 0:
             raise ConfigError(f"ModelConfig.remanence_prior_sd must be positive or None; instead received "
                               f"{self.remanence_prior_sd!r}")
+
+    def floor_for(self, shape: str) -> tuple[float, float, float]:
+        """The (u, v, n) model floor, m, of a sticker of ``shape``."""
+        return dict(self.shape_floors).get(shape, self.model_floor)

@@ -114,7 +114,7 @@ class ModelLocalizer(Localizer):
         second, looked = None, None
         if fit.converged and not doubt(fit, self.config):
             second, looked = self._second_look(run, fit)
-        config = self.config
+        config = replace(self.config, model_floor=self.config.floor_for(run.sticker.shape))
         if self.registered is not None:
             config = replace(config, model_floor=self.registered.model_floor(config.model_floor))
         loc = judge(fit, config, self.axes, run.stopwatch, run.scans, self.geometry, start=run.start,
