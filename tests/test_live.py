@@ -5,10 +5,13 @@ chip-model fallback) streaming the scene's truth, read by SerialMagnetometer; th
 from __future__ import annotations
 
 import os
+import pathlib
+import select
 import signal
 import subprocess
 import sys
 import threading
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -231,6 +234,33 @@ def test_sim_sensor_command_prints_port_first_and_stops_on_ctrl_c(tmp_path):
         assert bz > 150 * UT  # 8 mm above the disc's centre (about 190 uT)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=60) == 0  # it stops; how fast is not this test's (a loaded host is slow)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_sim_sensor_stopped_during_its_start_up_exits_cleanly_even_with_sigint_ignored(sig):
+    # a background job of a non-interactive shell starts with SIGINT ignored: a stop sent
+    # while the sensor is still starting up (before it prints its port) once went unheard
+    env = dict(os.environ, PYTHONPATH=str(SRC))
+    proc = subprocess.Popen([sys.executable, "-m", "magsticker.cli", "sim", "sensor", "paper-disc"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # until the command has installed its handlers
+            status = pathlib.Path(f"/proc/{proc.pid}/status").read_text()
+            caught = int(next(ln for ln in status.splitlines() if ln.startswith("SigCgt:")).split()[1], 16)
+            if caught >> (sig - 1) & 1:
+                break
+            time.sleep(0.01)
+        # the handler is there before the start-up is done: nothing printed yet
+        assert not select.select([proc.stdout], [], [], 0)[0], "the stop handler came only after the start-up"
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=60)
+        assert proc.returncode == 0, out
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -4,9 +4,11 @@ interfaces: a pseudo-terminal that speaks the firmware's protocol, and franky-si
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
 import sys
 import threading
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -97,29 +99,44 @@ def pose_source(scene, args):
     return FixedPose(start_pose(scene, off))
 
 
-def _wait(duration, check) -> None:
-    """Block until ``duration`` s pass (forever if None) or Ctrl-C; ``check()`` every 0.5 s.
-
-    Ctrl-C sets an event the loop waits on (a handler for the call's length, the previous one
-    restored after) instead of raising KeyboardInterrupt wherever the main thread happens to
-    be: after a Ctrl-C raised that way, the process once did not exit within 60 s."""
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[threading.Event]:
+    """An event that Ctrl-C (SIGINT) or SIGTERM sets while inside; the previous handlers are
+    restored after. Entered before the slow start-up, so a signal during it is kept, not lost:
+    a background job of a non-interactive shell starts with SIGINT ignored, and a handler
+    installed only once the start-up is done would miss a stop sent during it."""
     stop = threading.Event()
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, lambda *_: stop.set()) if in_main else None
-    remaining = duration
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        while not stop.is_set() and (remaining is None or remaining > 0):
-            step = 0.5 if remaining is None else min(0.5, remaining)
-            stop.wait(step)
-            check()
-            if remaining is not None:
-                remaining -= step
+        yield stop
     finally:
-        if in_main:
-            signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _wait(duration, check, stop: threading.Event) -> None:
+    """Block until ``duration`` s pass (forever if None) or ``stop`` is set (`stop_on_signals`);
+    ``check()`` every 0.5 s. Waiting on an event, not on a KeyboardInterrupt raised wherever
+    the main thread happens to be: after a Ctrl-C raised that way, the process once did not
+    exit within 60 s."""
+    remaining = duration
+    while not stop.is_set() and (remaining is None or remaining > 0):
+        step = 0.5 if remaining is None else min(0.5, remaining)
+        stop.wait(step)
+        check()
+        if remaining is not None:
+            remaining -= step
 
 
 def cmd_sim_sensor(args) -> int:
+    with stop_on_signals() as stop:
+        return _sim_sensor(args, stop)
+
+
+def _sim_sensor(args, stop: threading.Event) -> int:
     from ..errors import SensorError
     from ..sim.live.firmware_device import make_device
     from ..sim.live.world import LiveWorld
@@ -137,11 +154,16 @@ def cmd_sim_sensor(args) -> int:
         print(f"port: {device.port}", flush=True)
         print(f"# {scene.name}: {args.engine} engine, {scene.sensor.settings.describe()}; "
               "Ctrl-C stops", file=sys.stderr, flush=True)
-        _wait(args.duration, check)
+        _wait(args.duration, check, stop)
     return 0
 
 
 def cmd_sim_serve(args) -> int:
+    with stop_on_signals() as stop:
+        return _sim_serve(args, stop)
+
+
+def _sim_serve(args, stop: threading.Event) -> int:
     from ..errors import ConfigError
     from ..sim.live.serve import start_serve
     from ..sim.starts import start_pose
@@ -167,15 +189,15 @@ def cmd_sim_serve(args) -> int:
             print(f"rig: {rig_file}", flush=True)
         print(f"# {scene.name}: franky-sim FR3 on {srv.host}, pad at {srv.history.pad_pose(0.0)!r}; "
               "Ctrl-C stops", file=sys.stderr, flush=True)
-        _serve_until_done(args, srv)
+        _serve_until_done(args, srv, stop)
     return 0
 
 
-def _serve_until_done(args, srv) -> None:
+def _serve_until_done(args, srv, stop: threading.Event) -> None:
     """Wait out ``--duration`` (or Ctrl-C), checking the simulation; with --view / --rrd, draw it."""
     view = open_view(args, "sim serve")
     if view is None:
-        _wait(args.duration, srv.check)
+        _wait(args.duration, srv.check, stop)
         return
     from ..sim.live.view import ServeView
 
@@ -186,7 +208,7 @@ def _serve_until_done(args, srv) -> None:
         shown.update()
 
     try:
-        _wait(args.duration, check)
+        _wait(args.duration, check, stop)
     finally:
         close_view(view, args)
 
