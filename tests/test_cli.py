@@ -29,6 +29,7 @@ BAD = [
     ["calibrate-force"],
     ["sim", "sensor", "paper-disc", "--duration", "-1"],
     ["sim", "serve", "paper-disc", "--dynamics", "0.9", "--rig-file", "rig.toml"],
+    ["demo", "key", "--toolbox", "light", "--json", "d.json"],
     ["stream", "--port", "loop://", "--duration", "0"],
 ]
 

@@ -131,6 +131,24 @@ def test_one_trial_closes_the_drawer_without_moving_the_box_and_the_baseline_sho
     assert r.success
 
 
+def test_the_light_toolbox_weighs_under_a_kilogram_and_reaches_each_trial_through_its_unit():
+    import mujoco
+
+    from magsticker.repro.demos.runner import DemoUnit, run_unit
+
+    def mass(toolbox):
+        w, *_ = drawer_demo.make_world(demos.trial_seed(1, 0), toolbox=toolbox)
+        return w.model.body_subtreemass[mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_BODY, "toolbox")]
+
+    assert mass("light") < 1.0 < 2.0 < mass("standard")
+    with pytest.raises(ConfigError, match="toolbox must be one of standard, light"):
+        drawer_demo.make_world(1, toolbox="paper")
+    # the unit's options reach the trial: on the light box the full push shoves it further
+    light = run_unit(DemoUnit("drawer", 1000, demos.trial_seed(1, 0), (("toolbox", "light"),)))
+    assert light.status == "ok" and light.metrics["stopped_on_signal"], light.reason
+    assert light.baseline["box_displacement_mm"] > 5.0, light.baseline
+
+
 @pytest.mark.slow
 def test_demo_command_writes_the_demo_json_figure_and_video(tmp_path):
     import subprocess

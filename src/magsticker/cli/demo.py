@@ -40,6 +40,10 @@ def register(sub: Any) -> None:
     p.add_argument("--baseline", action="store_true",
                    help="also run the task's baseline without magnetic feedback on the same rigs and trials, "
                         "and report its figures beside ours")
+    p.add_argument("--toolbox", choices=("standard", "light"), default=None,
+                   help="drawer only: the toolbox on the table: standard (2.1 to 3.6 kg with its loads, "
+                        "the default) or light (0.6 to 0.9 kg of thin plastic, which the arm's own force "
+                        "estimate can hardly feel)")
     p.add_argument("--force", action="store_true", help="replace existing output files")
     add_demo_rig_options(p)
     add_view_options(p)
@@ -62,10 +66,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ..repro import demos
 
     check_output_file(args.json, "--json", args.force)
+    if args.toolbox is not None and (args.name != "drawer" or args.rig):
+        from ..errors import ConfigError
+
+        raise ConfigError(f"demo {args.name}: --toolbox picks the simulated drawer's toolbox; not with "
+                          + ("--rig (the rig's toolbox is the real one)" if args.rig else args.name))
     if args.rig:
         return cmd_demo_live(args)
     refuse_rig_options_in_simulation(args)
     args.trials = 10 if args.trials is None else args.trials
+    options = () if args.toolbox is None else (("toolbox", args.toolbox),)
     names = list(NAMES[:-1]) if args.name == "all" else [args.name]
     check_view_options(args)
     if (args.view or args.rrd) and args.name == "all":
@@ -88,9 +98,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
             r = demos.run_demo(task, trials=args.trials, seed=args.seed, progress=cb,
                                video=_video_for(args.video, task.name, many), out=args.out, rigs=args.rigs,
                                first_rig=args.first_rig, jobs=args.jobs,
-                               view=view_target(args, f"demo {task.name}"))
+                               view=view_target(args, f"demo {task.name}"), options=options)
         if args.baseline:
-            r = _with_baseline(task, r, args)
+            r = _with_baseline(task, r, args, options)
         results.append(r)
         rows.append(demos.headline_row(task, r))
         if not many:
@@ -107,7 +117,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _with_baseline(task: Task, r: dict, args: argparse.Namespace) -> dict:
+def _with_baseline(task: Task, r: dict, args: argparse.Namespace,
+                   options: tuple[tuple[str, str], ...] = ()) -> dict:
     """``r`` with the task's baseline run on the same rigs and trial seeds beside it."""
     from ..repro import demos
     from ..repro.demos.population import with_baseline
@@ -116,7 +127,7 @@ def _with_baseline(task: Task, r: dict, args: argparse.Namespace) -> dict:
     running, cb, _ = _progress(base, args.trials * args.rigs, args.jobs)
     with running:
         b = demos.run_demo(base, trials=args.trials, seed=args.seed, progress=cb, rigs=args.rigs,
-                           first_rig=args.first_rig, jobs=args.jobs)
+                           first_rig=args.first_rig, jobs=args.jobs, options=options)
     return with_baseline(r, b, base)
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...errors import MagstickerError
+from ...errors import ConfigError, MagstickerError
 from ...robots.base import Gripper
 from ...robots.safety import MotionLimits
 from ...sensors.base import Magnetometer
@@ -36,10 +36,17 @@ CLOSED_TOL = 1 * MM  #: success: drawer gap within it ...
 BOX_TOL = 1 * MM  #: ... and box displacement under it
 
 
-def make_world(trial_seed: int, rig_seed: int = DEFAULT_RIG
+#: the toolboxes a drawer trial may stand on the table: the world object of each
+TOOLBOXES = {"standard": "toolbox", "light": "toolbox_light"}
+
+
+def make_world(trial_seed: int, rig_seed: int = DEFAULT_RIG, toolbox: str = "standard"
                ) -> tuple[MujocoWorld, MujocoArm, MujocoGripper, MujocoMagnetometer]:
-    """The toolbox world of one trial on rig ``rig_seed``, with arm, gripper and fingertip sensor."""
-    w = build_world(objects=("toolbox",), seed=trial_seed % (2**31))
+    """The toolbox world of one trial on rig ``rig_seed``, with arm, gripper and fingertip
+    sensor; ``toolbox``: a name of ``TOOLBOXES`` (``light``: 0.6 to 0.9 kg of thin plastic)."""
+    if toolbox not in TOOLBOXES:
+        raise ConfigError(f"demo drawer: toolbox must be one of {', '.join(TOOLBOXES)}; instead received {toolbox!r}")
+    w = build_world(objects=(TOOLBOXES[toolbox],), seed=trial_seed % (2**31))
     arm, gripper, mag = robot(w, rig(rig_seed), trial_seed, MotionLimits(max_step=PUSH + 0.01))
     return w, arm, gripper, mag
 
@@ -66,16 +73,16 @@ def score(world: MujocoWorld, drawer_index: int, box0: np.ndarray) -> Metrics:
 
 
 def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: int = DEFAULT_RIG,
-              perception: Perception | None = None) -> TrialResult:
+              perception: Perception | None = None, toolbox: str = "standard") -> TrialResult:
     """One trial on rig ``rig_seed``: the magnetic stop and the full-push baseline on the same
-    random toolbox, seen by the camera ``perception`` (default the rig's)."""
+    random ``toolbox`` (`make_world`), seen by the camera ``perception`` (default the rig's)."""
     rng = np.random.default_rng([trial_seed, 0xD2A])
     drawer_index = int(rng.integers(1, 4))
     camera = perception or rig(rig_seed).perception
     runs = {}
     seen = None
     for feedback in (True, False):  # the same world and the same camera view for both
-        w, arm, gripper, mag = make_world(trial_seed, rig_seed)
+        w, arm, gripper, mag = make_world(trial_seed, rig_seed, toolbox)
         box0 = w.object_pose("toolbox").position.copy()  # scoring only (and what the camera looks at)
         opened = w.joint_value(f"toolbox_drawer{drawer_index}_slide")  # scoring only
         seen = see_box(camera, box0, rng) if seen is None else seen

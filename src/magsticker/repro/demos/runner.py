@@ -55,28 +55,32 @@ def trial_seed(seed: int, index: int) -> int:
 
 @dataclass(frozen=True)
 class DemoUnit:
-    """One trial of a demo run: the task's name, the rig's seed and the trial's seed."""
+    """One trial of a demo run: the task's name, the rig's seed, the trial's seed, and the
+    task's own options (keyword arguments of its ``run_trial``, e.g. the drawer's toolbox)."""
 
     task: str
     rig_seed: int
     trial_seed: int
+    options: tuple[tuple[str, str], ...] = ()
 
 
 def run_unit(u: DemoUnit) -> TrialResult:
     """Run one `DemoUnit` (module level, so a worker process can run it)."""
-    return load(u.task).run_trial(u.trial_seed, None, rig_seed=u.rig_seed)
+    return load(u.task).run_trial(u.trial_seed, None, rig_seed=u.rig_seed, **dict(u.options))
 
 
-def demo_units(task: Task, trials: int, seed: int, rigs: int, first_rig: int) -> list[DemoUnit]:
+def demo_units(task: Task, trials: int, seed: int, rigs: int, first_rig: int,
+               options: tuple[tuple[str, str], ...] = ()) -> list[DemoUnit]:
     """``trials`` trials on each of the rigs ``first_rig .. first_rig + rigs - 1``; trial
     ``k`` of the run (rig by rig) has the seed ``trial_seed(seed, k)``."""
-    return [DemoUnit(task.name, first_rig + r, trial_seed(seed, r * trials + k))
+    return [DemoUnit(task.name, first_rig + r, trial_seed(seed, r * trials + k), options)
             for r in range(rigs) for k in range(trials)]
 
 
 def run_demo(task: Task, trials: int = 10, seed: int = 1, progress: Callable[[int, int], None] | None = None,
              video: str | None = None, out: str | None = None, rigs: int = 1, first_rig: int = DEFAULT_RIG,
-             jobs: int | None = 1, view: ViewTarget | None = None) -> dict:
+             jobs: int | None = 1, view: ViewTarget | None = None,
+             options: tuple[tuple[str, str], ...] = ()) -> dict:
     """Run ``trials`` trials of ``task`` on each of ``rigs`` rigs; the demo JSON (see the
     package docstring) with ``per_rig`` and ``population`` (`population.over_rigs`).
 
@@ -90,13 +94,14 @@ def run_demo(task: Task, trials: int = 10, seed: int = 1, progress: Callable[[in
         rigs, first_rig: how many rigs, from which rig seed (>= 1000 for reported figures).
         jobs: worker processes (`magsticker.executor.run_units`); 1 runs here, None all cores.
         view: the first trial is drawn there (in this process; `trial_view.TrialView`).
+        options: the task's own options, ((name, value), ...), passed to every trial.
     """
     if int(trials) < 1 or int(rigs) < 1:
         raise ConfigError(f"demo: --trials and --rigs must be >= 1; got {trials} and {rigs}")
     if video is not None and Path(video).suffix.lower() not in (".gif",):
         raise ConfigError(f"demo: --video must be a .gif file (an animated GIF needs no system "
                           f"binary); got {video!r}")
-    units = demo_units(task, int(trials), int(seed), int(rigs), int(first_rig))
+    units = demo_units(task, int(trials), int(seed), int(rigs), int(first_rig), options)
     first: list[TrialResult] = []
     if video is not None or view is not None:
         first.append(_first_trial(task, units[0], video, view))
@@ -121,7 +126,7 @@ def _first_trial(task: Task, unit: DemoUnit, video: str | None, view: ViewTarget
         drawn = TrialView(view)
         rec.on_attach.append(drawn.attach)
         rec.on_devices.append(drawn.observe)
-    result = task.run_trial(unit.trial_seed, rec, rig_seed=unit.rig_seed)
+    result = task.run_trial(unit.trial_seed, rec, rig_seed=unit.rig_seed, **dict(unit.options))
     rec.close()
     if drawn is not None:
         drawn.finish(result)
@@ -138,6 +143,7 @@ def _assemble(task: Task, units: list[DemoUnit], results: list[TrialResult], tri
     per_rig = [rig_summary(s, [r for u, r in zip(units, results, strict=True) if u.rig_seed == s]) for s in rig_seeds]
     result = {
         "demo": task.name, "trials": len(units), "trials_per_rig": trials, "rigs": rig_seeds, "seed": seed,
+        **({"options": dict(units[0].options)} if units and units[0].options else {}),
         "success_rate": float(np.mean([r.success for r in results])),
         "success_rule": task.success_rule,
         "metrics": summarize([r.metrics for r in results if r.status == "ok"]),

@@ -24,11 +24,12 @@ from ..wiring import DEFAULT_RIG, rig
 
 
 def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: int = DEFAULT_RIG,
-              perception: Perception | None = None, config: ForceStopConfig | None = None) -> TrialResult:
-    """One baseline trial on rig ``rig_seed`` (no video), the stop's ``config``."""
+              perception: Perception | None = None, config: ForceStopConfig | None = None,
+              toolbox: str = "standard") -> TrialResult:
+    """One baseline trial on rig ``rig_seed`` (no video), the stop's ``config``, on ``toolbox``."""
     rng = np.random.default_rng([trial_seed, 0xD2A])
     drawer_index = int(rng.integers(1, 4))
-    w, arm, gripper, _ = make_world(trial_seed, rig_seed)
+    w, arm, gripper, _ = make_world(trial_seed, rig_seed, toolbox)
     box0 = w.object_pose("toolbox").position.copy()  # scoring only (and what the camera looks at)
     opened = w.joint_value(f"toolbox_drawer{drawer_index}_slide")  # scoring only
     seen = see_box(perception or rig(rig_seed).perception, box0, rng)

@@ -42,6 +42,9 @@ PLUG_BEHIND = 0.025  #: m, how far the plug (and its keyway) reaches behind the 
 TOOLBOX_CENTRE = (0.68, -0.26)  #: x, y of the toolbox's bottom centre, m
 DRAWER_OPEN_RANGE = (0.03, 0.06)  #: m, how far each drawer starts open (uniform)
 DRAWER_MASS_RANGE = (0.1, 1.0)  #: kg, each drawer's load (uniform)
+#: the light toolbox (``toolbox_light``), a desktop organiser of thin plastic, kg: its bottom,
+#: each other panel, and each drawer's load (uniform); 0.62 to 0.93 kg in all over 20 worlds
+LIGHT_BOTTOM_MASS, LIGHT_PANEL_MASS, LIGHT_LOAD_RANGE = 0.15, 0.02, (0.02, 0.2)
 DRAWER_FRICTION = 0.3  #: runner friction coefficient (frictionloss = mu * m * g + 0.3 N)
 
 
@@ -182,19 +185,21 @@ def _soft_bottle(wb, name, xy, radius, height, mass, wall_stiffness, friction, r
     return specs
 
 
-def add_toolbox(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
-    """A light toolbox sliding on the table; three drawers opening toward the robot (-x).
+def add_toolbox(wb: ET.Element, rng, init: dict, light: bool = False) -> list[StickerSpec]:
+    """A toolbox sliding on the table; three drawers opening toward the robot (-x).
 
     Each drawer has a random load and runner friction, starts open by a random amount,
-    and has a rect sticker on the rail above it (on the box, not the drawer).
+    and has a rect sticker on the rail above it (on the box, not the drawer). ``light``:
+    the thin plastic one (``LIGHT_*_MASS``, ``LIGHT_LOAD_RANGE``; the same shape, names and draws).
     """
     hx, hy, wall = 0.08, 0.11, 0.006
     body = sub(wb, "body", name="toolbox", pos=(TOOLBOX_CENTRE[0], TOOLBOX_CENTRE[1], 0.0))
     sub(body, "freejoint", name="toolbox_free")
-    shell = dict(rgba="0.2 0.4 0.8 1", mass="0.05", friction=(TABLE_FRICTION, 0.005, 0.0001))
+    panel, bottom = (LIGHT_PANEL_MASS, LIGHT_BOTTOM_MASS) if light else (0.05, 0.5)
+    shell = dict(rgba="0.2 0.4 0.8 1", mass=f"{panel:g}", friction=(TABLE_FRICTION, 0.005, 0.0001))
     top = 0.204
     sub(body, "geom", name="toolbox_bottom", type="box", size=(hx, hy, wall / 2), pos=(0, 0, wall / 2),
-        **{**shell, "mass": "0.5"})
+        **{**shell, "mass": f"{bottom:g}"})
     sub(body, "geom", name="toolbox_top", type="box", size=(hx, hy, wall / 2), pos=(0, 0, top - wall / 2), **shell)
     for side, y in (("left", hy - wall / 2), ("right", -hy + wall / 2)):
         sub(body, "geom", name=f"toolbox_{side}", type="box", size=(hx, wall / 2, top / 2), pos=(0, y, top / 2),
@@ -204,14 +209,21 @@ def add_toolbox(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
     specs = []
     for i in range(3):
         z0 = wall + i * 0.064  # bottom of bay i
-        specs.append(_drawer(body, i + 1, hx, hy - wall, z0, rng, shell, init))
+        specs.append(_drawer(body, i + 1, hx, hy - wall, z0, rng, shell, init,
+                             LIGHT_LOAD_RANGE if light else DRAWER_MASS_RANGE))
     return specs
 
 
-def _drawer(box, i, hx, inner_hy, z0, rng, shell, init) -> StickerSpec:
-    """Drawer ``i`` in the bay from ``z0`` (50 mm opening, then a 14 mm rail with its sticker)."""
+def add_light_toolbox(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
+    """`add_toolbox` with ``light``: a box the arm's own force estimate can hardly feel."""
+    return add_toolbox(wb, rng, init, light=True)
+
+
+def _drawer(box, i, hx, inner_hy, z0, rng, shell, init, loads) -> StickerSpec:
+    """Drawer ``i`` in the bay from ``z0`` (50 mm opening, then a 14 mm rail with its sticker),
+    its load uniform in ``loads`` kg."""
     opening, rail = 0.050, 0.014
-    mass = float(rng.uniform(*DRAWER_MASS_RANGE))
+    mass = float(rng.uniform(*loads))
     open_by = float(rng.uniform(*DRAWER_OPEN_RANGE))
     zc = z0 + opening / 2
     sub(box, "geom", name=f"toolbox_rail{i}", type="box", size=(0.003, inner_hy, rail / 2),
@@ -290,6 +302,7 @@ BUILDERS = {
     "glass_bottle": add_glass_bottle,
     "squeeze_bottle": add_squeeze_bottle,
     "toolbox": add_toolbox,
+    "toolbox_light": add_light_toolbox,
     "ketchup": add_ketchup,
     "pipette": add_pipette,
 }
