@@ -199,3 +199,27 @@ def test_the_last_increments_before_a_target_are_fine():
         res = PipetteResult()
         res.trace.add(mag.read(), fingers.width())
         assert _drop(res, fingers, mag, cfg, Channel.bz(), 0, -15e-6, 0.0).reached == pytest.approx(reached)
+
+
+def test_a_jittering_squeeze_pumps_nothing_out_the_tip_is_reversible():
+    """The sleeve's joint jitters in the physics (some 0.03 mm at a held squeeze). Opening in
+    air draws the pendant back into the tip, then air, which the next squeeze pushes out
+    first: a pendant short of a drop stays short however often the squeeze wobbles. (Before,
+    each wobble pushed out fresh liquid: at a held 0.6 mm squeeze about two drops too many.)"""
+    b = PipetteBulb()
+    t = fill(b, b.max_compression, 0.0)
+    per_m = b.full_volume / b.max_compression
+    c = 0.8 * b.drop_volume / per_m
+    push(b, 0.0, c, t)
+    assert b.drops == [] and b.pendant == pytest.approx(0.8 * b.drop_volume)
+    liquid = b.liquid
+    for k in range(400):  # a tenth of a drop either way at the held squeeze
+        b.step(c + (0.1 if k % 2 else -0.1) * b.drop_volume / per_m, t + 1 + k * 1e-3)
+    b.step(c, t + 2)
+    assert b.drops == []
+    assert b.pendant == pytest.approx(0.8 * b.drop_volume) and b.liquid == pytest.approx(liquid)
+    # opening further than the pendant draws air into the tip; squeezing back pushes it out first
+    push(b, c, 0.0, t + 3)
+    assert b.pendant == 0.0 and b.air == pytest.approx(c * per_m - 0.8 * b.drop_volume)
+    push(b, 0.0, c, t + 4)
+    assert b.drops == [] and b.air == pytest.approx(0.0) and b.pendant == pytest.approx(0.8 * b.drop_volume)

@@ -5,7 +5,8 @@ object in the MuJoCo world, how much fluid left it. Task logic never reads them;
 scoring does. :class:`KetchupBottle` is a Bingham plastic behind a slit valve, pressed by
 the bottle's sprung walls; :class:`PipetteBulb` displaces volume linearly in its
 squeeze and sheds drops from its tip (`drops.DropPhysics`: Tate's law, varying), a
-held-back drop joining the next.
+held-back drop joining the next; opening in air draws the pendant back, then an air plug
+that stays in the narrow tip and goes out first (so a wobbling squeeze pumps nothing).
 :class:`Beaker` catches them. Volumes in m^3 inside; mL only in reports. The models, their
 numbers and where they come from: docs/notes/2026-12-14-simulated-fluids.md.
 """
@@ -135,6 +136,7 @@ class PipetteBulb:
     rng: np.random.Generator | None = None
     liquid: float = field(default=0.0, init=False)  #: m^3 inside (drawn up, not yet out)
     pendant: float = field(default=0.0, init=False)  #: m^3 hanging at the tip
+    air: float = field(default=0.0, init=False)  #: m^3 of air drawn into the tip (pushed out first)
     drops: list = field(default_factory=list, init=False)  #: (t s, volume m^3) of each drop
     in_liquid: bool = field(default=False, init=False)  #: tip dipped in the beaker
     _last: float | None = field(default=None, init=False)
@@ -168,14 +170,21 @@ class PipetteBulb:
         if self.in_liquid:
             if dv < 0:  # the bulb re-expands: liquid drawn in
                 self.liquid += -dv
-            else:  # squeezing in the liquid: liquid (then air) pushed back out
-                self.liquid = max(self.liquid - dv, 0.0)
-            self.pendant, self._falls_at = 0.0, None
+            else:  # squeezing in the liquid: air, then liquid, pushed back out
+                self.liquid = max(self.liquid - max(dv - self.air, 0.0), 0.0)
+            self.pendant, self.air, self._falls_at = 0.0, 0.0, None
             return
-        if dv > 0:  # re-expanding in air draws air in; the pendant stays
+        if dv > 0:  # squeezing in air: the air plug in the tip goes out first, then liquid
+            dv -= (a := min(dv, self.air))
+            self.air -= a
             out = min(dv, self.liquid)
             self.liquid -= out
             self.pendant += out
+        elif dv < 0:  # re-expanding draws the pendant back (unless it is falling), then air
+            back = 0.0 if self._falls_at is not None else min(-dv, self.pendant)
+            self.pendant -= back
+            self.liquid += back
+            self.air += -dv - back
         self._drip(float(t))
 
     def _drip(self, t: float) -> None:
