@@ -94,7 +94,8 @@ def test_pipette_run_in_the_world_draws_up_and_dispenses_without_slipping():
     from magsticker.tasks.pipette import PipetteConfig
 
     assert demos.load("pipette") is pipette.TASK
-    r = pipette.run_trial(demos.trial_seed(1, 0), config=PipetteConfig(sizes=(15e-6, 30e-6), drops=1))
+    r = pipette.run_trial(demos.trial_seed(1, 0), config=PipetteConfig(sizes=(15e-6, 30e-6), drops_per_size=(1, 3),
+                                                                            drops=1))
     assert r.status == "ok", r.reason
     m = r.metrics
     assert m["full_squeeze_change_uT"] < -FULL_SQUEEZE_MIN_UT  # it falls, as the paper's ring did
@@ -223,3 +224,74 @@ def test_a_jittering_squeeze_pumps_nothing_out_the_tip_is_reversible():
     assert b.pendant == 0.0 and b.air == pytest.approx(c * per_m - 0.8 * b.drop_volume)
     push(b, 0.0, c, t + 4)
     assert b.drops == [] and b.air == pytest.approx(0.0) and b.pendant == pytest.approx(0.8 * b.drop_volume)
+
+
+def test_aim_volume_is_the_middle_of_the_pushes_that_let_n_drops_fall():
+    """From an empty tip, n drops fall for pushes between V (1 + 0.9 (n - 1)) and V (1 + 0.9 n)
+    (a tenth stays at the tip): the bulb model agrees at the aim and 0.4 of a drop either side
+    of it, for 1, 3 and 6 drops."""
+    from magsticker.tasks.squeeze_curve import aim_volume
+
+    b0 = PipetteBulb()
+    v = b0.drop_volume
+    assert aim_volume(1, v, 0.1) == pytest.approx(1.45 * v) and aim_volume(3, v, 0.1) == pytest.approx(3.25 * v)
+    per_m = b0.full_volume / b0.max_compression
+    for n in (1, 3, 6):
+        for off in (-0.4, 0.0, 0.4):
+            b = PipetteBulb()
+            t = fill(b, b.max_compression, 0.0)
+            push(b, 0.0, (aim_volume(n, v, b.residual) + off * v) / per_m, t, n=20000)  # slow: no inflow
+            for k in range(100):
+                b.step(b._last / per_m, t + 21 + k * 1e-3)
+            assert len(b.drops) == n, (n, off)
+    with pytest.raises(ConfigError, match="aim_volume"):
+        aim_volume(0, v, 0.1)
+
+
+def test_squeeze_curve_is_measured_step_by_step_and_read_back_monotone():
+    """4.5 uT per 0.05 mm closing, 3 uT lower in flight after each move, measured in 0.1 mm
+    steps to 0.5 mm: the curve reads -9 uT at 0.1 mm and -20.25 at 0.225 (between points);
+    past its end it refuses, saying so."""
+    import numpy as np
+
+    from magsticker.contact.rules import Channel
+    from magsticker.errors import MagstickerError
+    from magsticker.tasks.grip import SignalTrace
+    from magsticker.tasks.squeeze_curve import SqueezeCurve, measure_squeeze_curve
+
+    fingers = _Fingers(0.0145)
+    mag = _SqueezedSleeve(fingers, per_m=4.5e-6 / 0.05e-3, flight=2, overshoot=3e-6)
+    mag.read(), mag.read()  # the sleeve settled before the curve
+    curve = measure_squeeze_curve(fingers, mag, SignalTrace(), Channel.bz(), 0.5e-3, 0.1e-3, 0.01)
+    assert len(curve.travel) == 6 and curve.travel[-1] == pytest.approx(0.5e-3) and curve.sign == -1.0
+    assert curve.change_at(0.1e-3) == pytest.approx(-9e-6) and curve.change_at(0.225e-3) == pytest.approx(-20.25e-6)
+    with pytest.raises(MagstickerError, match="past the measured squeeze"):
+        curve.change_at(0.6e-3)
+    # one noisy point does not fold the curve back: the read-back never turns
+    noisy = SqueezeCurve(np.array([0, 1, 2, 3, 4]) * 1e-4, np.array([0, -10, -8, -30, -40]) * 1e-6)
+    vals = [noisy.change_at(x) for x in np.linspace(0, 4e-4, 41)]
+    assert np.all(np.diff(vals) <= 0)
+    with pytest.raises(ConfigError, match="SqueezeCurve"):
+        SqueezeCurve(np.array([0.0, 1e-4]), np.array([0.0, -1e-6]))
+
+
+def test_drop_counts_become_targets_and_drops_in_sequence_refill_when_the_fill_is_short():
+    """On a linear curve (90 uT per mm to 1.4 mm) with 0.05 mL drops and 0.238 mL per mm:
+    3 drops aim at 3.25 drops' volume (0.683 mm, -61.5 uT); in sequence the 2nd drop of 3
+    aims at the middle of 6 (1.25 mm) and fits, the 3rd (9 drops) does not: a refill first."""
+    import numpy as np
+
+    from magsticker.tasks.pipette import PipetteConfig, PipetteResult, _change, _fits
+    from magsticker.tasks.squeeze_curve import SqueezeCurve
+
+    cfg = PipetteConfig(refill_each_drop=False)
+    travel = np.linspace(0, 1.4e-3, 15)
+    res = PipetteResult(curve=SqueezeCurve(travel, -90e-3 * travel))
+    tau = 3.25 * 0.05e-6 / (0.017 * 0.014)
+    assert _change(res, cfg, 1, 1) == pytest.approx(-90e-3 * tau)
+    assert _fits(res, cfg, 1, 2) and not _fits(res, cfg, 1, 3)
+    assert _fits(res, cfg, 0, 5) and not _fits(res, cfg, 2, 2)
+    with pytest.raises(ConfigError, match="drops_per_size"):
+        PipetteConfig(drops_per_size=(1, 3, 3))
+    with pytest.raises(ConfigError, match="drops_per_size"):
+        PipetteConfig(drops_per_size=(1, 3))

@@ -5,12 +5,17 @@ five drops at each of three sizes by signal changes beyond minimum contact.
 ring sticker in steps to minimum contact and holds it at a set force, lifts it, dips it
 in the beaker (at the position vision gives) and fills it by a full squeeze
 (``fill_force``) and back to the hold. The first full squeeze calibrates the signal: its
-direction (for a ring around a tube the signal falls) and its range, which scales every
-drop's target (``reference_range``). Over the dish, for each drop it closes the fingers in
-small increments until the signal has changed by the scaled ``size`` from its value at
-the hold, and holds. By default it refills before every drop, so each starts from a full
-bulb. It never sees the simulation; the measurements behind the settings:
-docs/notes/design-tasks.md.
+direction (for a ring around a tube the signal falls) and its range; then it closes in
+position steps from the hold and reads the signal at each (`squeeze_curve`). Each size
+aims at a number of whole drops (``drops_per_size``): the curve gives the signal change
+at the finger travel that pushes out the middle of that many drops' volume (the bulb's
+``volume_per_travel`` and a catalogue ``drop_volume``); without counts, the sizes' signal
+changes scaled by the range (``reference_range``). Over the dish, for each drop it closes
+the fingers in small increments until the signal has changed by the target from its value
+at the hold, and holds. By default it refills before every drop, so each starts from an
+empty tip; in sequence, each drop squeezes on from the last and a refill comes when the
+fill holds too little for the next. It never sees the simulation; the measurements behind
+the settings: docs/notes/design-tasks.md.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from ..errors import ConfigError, EstimateError, MagstickerError
 from ..robots.base import Arm, Gripper
 from ..sensors.base import Magnetometer
 from .grip import MinimumContact, SignalTrace, close_to_minimum_contact, mean_of, move_in_segments, read_for, read_n
+from .squeeze_curve import SqueezeCurve, aim_volume, measure_squeeze_curve
 
 
 @dataclass(frozen=True)
@@ -32,7 +38,19 @@ class PipetteConfig:
 
     Attributes:
         sizes: signal change per drop for each drop size, T, on a pipette whose full squeeze
-            changes the signal by ``reference_range``.
+            changes the signal by ``reference_range`` (the sizes' names, and their targets
+            when ``drops_per_size`` is None).
+        drops_per_size: whole drops each size aims at (one count per size, rising), its
+            target found on the squeeze curve; None: the scaled ``sizes``. Five, not six:
+            the curve flattens toward the full squeeze, where a few uT are a drop.
+        drop_volume: a drop of water from this tip, m^3 (Tate's law; the liquid and how far
+            it wets the tip move it by about 10 %). tip_residual: the fraction of a drop that
+            stays at the tip after one falls.
+        volume_per_travel: volume the bulb pushes out per metre of finger travel, m^3/m (the
+            bulb's 17 mm diameter times the sleeve's 14 mm height).
+        curve_step, curve_samples: finger travel per step of the squeeze curve, m, and the
+            samples averaged at each. curve_reach: the curve goes this fraction of the full
+            squeeze's finger travel.
         reference_range: the full squeeze's signal change the sizes are stated for, T. The
             first fill measures this pipette's change and every target scales by it over
             this (a rig whose full squeeze moves the signal 39 uT gets the same drops as
@@ -59,14 +77,22 @@ class PipetteConfig:
             too (else it goes on by another increment).
         base_samples: samples averaged for the signal at the hold that each drop's target
             is counted from.
-        refill_each_drop: fill before every drop and squeeze each by ``size`` from minimum
-            contact; otherwise fill once per size and squeeze by 1, 2, .. 5 times ``size``
-            (the paper's way, which needs a full-squeeze range over 5 times the largest size).
+        refill_each_drop: fill before every drop and squeeze each by its target from the
+            hold; otherwise drops in sequence (the paper's way): the j-th since a fill
+            squeezes on to the target of j times the size (j times its drops), and a refill
+            comes first when that is past what the fill drew.
         lift: height the pipette is lifted out of its rack, m. dip: how far the tip
             goes down into the beaker, m. carry_speed: m/s.
     """
 
     sizes: tuple[float, ...] = (15e-6, 30e-6, 50e-6)
+    drops_per_size: tuple[int, ...] | None = (1, 3, 5)
+    drop_volume: float = 0.05e-6
+    tip_residual: float = 0.1
+    volume_per_travel: float = 0.017 * 0.014
+    curve_step: float = 0.1e-3
+    curve_samples: int = 20
+    curve_reach: float = 0.95
     reference_range: float | None = 70e-6
     min_range: float = 10e-6
     drops: int = 5
@@ -97,7 +123,16 @@ class PipetteConfig:
                               f"{self.confirm_samples}, {self.base_samples}")
         if self.reference_range is not None and not self.reference_range > 0:
             raise ConfigError(f"PipetteConfig.reference_range must be > 0 T or None; got {self.reference_range}")
-        for name in ("increment", "fine_increment", "hold_time", "fill_force", "step", "speed", "min_range"):
+        if self.drops_per_size is not None and (
+                len(self.drops_per_size) != len(self.sizes) or any(int(n) < 1 for n in self.drops_per_size)
+                or any(b <= a for a, b in zip(self.drops_per_size, self.drops_per_size[1:]))):
+            raise ConfigError(f"PipetteConfig.drops_per_size must give one rising count >= 1 per size "
+                              f"({len(self.sizes)}); got {self.drops_per_size}")
+        if not 0 <= self.tip_residual < 1 or not 0 < self.curve_reach <= 1 or int(self.curve_samples) < 1:
+            raise ConfigError(f"PipetteConfig: tip_residual in [0, 1), curve_reach in (0, 1], curve_samples >= 1; "
+                              f"got {self.tip_residual}, {self.curve_reach}, {self.curve_samples}")
+        for name in ("increment", "fine_increment", "hold_time", "fill_force", "step", "speed", "min_range",
+                     "drop_volume", "volume_per_travel", "curve_step"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"PipetteConfig.{name} must be > 0 (SI units); got {getattr(self, name)}")
 
@@ -126,6 +161,9 @@ class PipetteResult:
         full_change: the signal change at the first full squeeze, T.
         scale: the factor every drop's target was scaled by (the measured full change over
             ``PipetteConfig.reference_range``; 1 without one).
+        full_travel: the finger travel of the first full squeeze past the hold, m.
+        curve: the squeeze curve measured at the first fill (None before it, or without
+            ``drops_per_size``).
         drops: the drops commanded, in order.
         fills: (t_start, t_end) s of each fill.
         trace: everything the task read.
@@ -137,6 +175,8 @@ class PipetteResult:
     squeeze_sign: float = -1.0
     full_change: float = float("nan")
     scale: float = 1.0
+    full_travel: float = float("nan")
+    curve: SqueezeCurve | None = None
     drops: list[Drop] = field(default_factory=list)
     fills: list[tuple[float, float]] = field(default_factory=list)
     trace: SignalTrace = field(default_factory=SignalTrace)
@@ -170,16 +210,20 @@ def run_pipette(arm: Arm, gripper: Gripper, mag: Magnetometer, beaker_xy: np.nda
         move_in_segments(arm, arm.pose().position + [0, 0, cfg.lift], cfg.carry_speed)
         tr.mark(arm.now(), "lifted")
         for k, size in enumerate(cfg.sizes):
-            for j in range(int(cfg.drops)):
-                if j == 0 or cfg.refill_each_drop:
+            j = 0  # drops since this size's last fill
+            for _ in range(int(cfg.drops)):
+                if j == 0 or cfg.refill_each_drop or not _fits(res, cfg, k, j + 1):
+                    if j > 0:
+                        _hold(gripper, cfg, contact_w)
                     _fill(res, arm, gripper, mag, cfg, ch, contact_w, beaker)
                     p = arm.pose().position
                     move_in_segments(arm, np.r_[dish, p[2]], cfg.carry_speed)
                     tr.mark(arm.now(), f"over the dish: drops of {size * 1e6:.0f} uT")
                     base = mean_of(read_n(mag, gripper, tr, cfg.base_samples), ch)
-                steps = 1 if cfg.refill_each_drop else j + 1
-                target = base + res.squeeze_sign * steps * size * res.scale
+                    j = 0
+                target = base + _change(res, cfg, k, j + 1)
                 res.drops.append(_drop(res, gripper, mag, cfg, ch, k, target, base))
+                j += 1
                 if cfg.refill_each_drop:
                     _hold(gripper, cfg, contact_w)
             _hold(gripper, cfg, contact_w)
@@ -207,11 +251,23 @@ def _fill(res: PipetteResult, arm: Arm, gripper: Gripper, mag: Magnetometer, cfg
     move_in_segments(arm, np.r_[beaker_xy, p[2] - cfg.dip], cfg.carry_speed)
     base = mean_of(read_n(mag, gripper, tr, 20), ch)
     t0 = tr.t[-1]
+    hold_w = gripper.width()
     gripper.grasp(contact_w - 0.004, cfg.speed, cfg.fill_force, epsilon_inner=0.004, epsilon_outer=0.004)
     full = mean_of(read_for(mag, gripper, tr, 1.0)[-30:], ch)  # the grasp returns before the squeeze settles
-    if not np.isfinite(res.full_change):
+    first = not np.isfinite(res.full_change)
+    if first:
+        res.full_travel = hold_w - gripper.width()
+        tr.mark(tr.t[-1], f"full squeeze: {res.full_travel * 1e3:.2f} mm past the hold")
         _calibrate(res, cfg, full - base)
     _hold(gripper, cfg, contact_w)
+    if first and cfg.drops_per_size is not None:
+        res.curve = measure_squeeze_curve(gripper, mag, tr, ch, cfg.curve_reach * res.full_travel, cfg.curve_step,
+                                          cfg.speed, cfg.curve_samples, cfg.step_discard)
+        tr.mark(tr.t[-1], f"squeeze curve: {res.curve.change[-1] * 1e6:+.0f} uT at "
+                          f"{res.curve.travel[-1] * 1e3:.2f} mm")
+        for k in range(len(cfg.sizes)):  # every size's first drop must fit one fill
+            _change(res, cfg, k, 1)
+        _hold(gripper, cfg, contact_w)
     read_for(mag, gripper, tr, 0.5)
     res.fills.append((t0, tr.t[-1]))
     tr.mark(tr.t[-1], "filled")
@@ -229,6 +285,28 @@ def _calibrate(res: PipetteResult, cfg: PipetteConfig, change: float) -> None:
     if cfg.reference_range is not None:
         res.scale = abs(change) / cfg.reference_range
     res.trace.mark(res.trace.t[-1], f"full squeeze {change * 1e6:+.0f} uT: targets x {res.scale:.2f}")
+
+
+def _travel(cfg: PipetteConfig, size: int, steps: int) -> float:
+    """Finger travel past the hold, m, that pushes out the middle of ``steps`` times size
+    ``size``'s drops from an empty tip."""
+    n = steps * int(cfg.drops_per_size[size]) if cfg.drops_per_size is not None else steps
+    return aim_volume(n, cfg.drop_volume, cfg.tip_residual) / cfg.volume_per_travel
+
+
+def _change(res: PipetteResult, cfg: PipetteConfig, size: int, steps: int) -> float:
+    """The signal change from the hold, T (signed), for ``steps`` times size ``size`` after
+    a fill: on the squeeze curve, or the scaled size. MagstickerError past the curve."""
+    if cfg.drops_per_size is None or res.curve is None:
+        return res.squeeze_sign * steps * cfg.sizes[size] * res.scale
+    return res.curve.change_at(_travel(cfg, size, steps))
+
+
+def _fits(res: PipetteResult, cfg: PipetteConfig, size: int, steps: int) -> bool:
+    """Whether ``steps`` times size ``size`` fits in what one fill drew."""
+    if cfg.drops_per_size is None or res.curve is None:
+        return steps * cfg.sizes[size] * res.scale <= cfg.curve_reach * abs(res.full_change)
+    return _travel(cfg, size, steps) <= res.curve.travel[-1]
 
 
 def _drop(res: PipetteResult, gripper: Gripper, mag: Magnetometer, cfg: PipetteConfig, ch: Channel, size: int,

@@ -168,16 +168,22 @@ def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: 
     res = r.result
     events = [(d.t_start, f"drop {d.target * 1e6:+.0f} uT") for d in res.drops[:: max(int(cfg.drops), 1)]]
     events += [(t0, "fill") for t0, _ in res.fills[:1]]
-    sizes = ", ".join(f"{v * 1e6:.0f}" for v in cfg.sizes)
-    trace = signal_figure(res.trace, f"pipette: Bx, By, Bz at the fingertip; drops of {sizes} uT (scaled by the "
-                                     "full squeeze) from minimum contact", events)
+    trace = signal_figure(res.trace, f"pipette: Bx, By, Bz at the fingertip; {_sizes_text(cfg)}", events)
     return TrialResult(r.status, bool(success), metrics, reason=r.reason, trace=trace)
 
 
-_SIZES = ", ".join(f"{v * 1e6:.0f}" for v in PipetteConfig().sizes)
+def _sizes_text(cfg: PipetteConfig) -> str:
+    """What the sizes aim at, for titles."""
+    sizes = ", ".join(f"{v * 1e6:.0f}" for v in cfg.sizes)
+    if cfg.drops_per_size is None:
+        return f"drops of {sizes} uT (scaled by the full squeeze) from the hold"
+    counts = ", ".join(str(int(n)) for n in cfg.drops_per_size)
+    return f"sizes {sizes} uT aiming at {counts} drops on the squeeze curve of the first fill"
+
+
 _TAGS = [f"{v * 1e6:.0f}uT" for v in PipetteConfig().sizes]
-TASK = Task("pipette", f"fill a pipette and dispense five drops at each of {_SIZES} uT, scaled by the full "
-            "squeeze's range (Fig. 9)", run_trial,
+TASK = Task("pipette", f"fill a pipette and dispense five drops of each size: {_sizes_text(PipetteConfig())} "
+            "(Fig. 9)", run_trial,
             f"every size's drop volumes with a CV <= {CV_TARGET:.0f} % and the sizes distinct (each mean above "
             "the one before by more than their two sds)",
             headline=(*(f"drop_volume_{t}_mL" for t in _TAGS), f"drop_volume_cv_{_TAGS[1]}_pct",

@@ -34,7 +34,7 @@ def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: 
                             drops=[Drop(d.size, float("nan"), float("nan"), d.width, d.t_start, d.t_end)
                                    for d in done.drops], fills=list(done.fills))
     sizes = PipetteConfig().sizes[: len(cfg.displacements)]
-    p = _score(PipetteConfig(sizes=sizes, drops=cfg.drops), w.bulb, as_task)
+    p = _score(PipetteConfig(sizes=sizes, drops=cfg.drops, drops_per_size=None), w.bulb, as_task)
     metrics: dict = {"drops_total": p.drops_total, "sizes_distinct": p.sizes_distinct}
     for k, size in enumerate(sizes):
         tag = f"{size * 1e6:.0f}uT"
