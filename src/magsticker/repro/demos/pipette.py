@@ -168,7 +168,9 @@ def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: 
     res = r.result
     events = [(d.t_start, f"drop {d.target * 1e6:+.0f} uT") for d in res.drops[:: max(int(cfg.drops), 1)]]
     events += [(t0, "fill") for t0, _ in res.fills[:1]]
-    trace = signal_figure(res.trace, f"pipette: Bx, By, Bz at the fingertip; {_sizes_text(cfg)}", events)
+    title = (f"pipette: {', '.join(str(int(n)) for n in cfg.drops_per_size)} drops a size on the squeeze curve"
+             if cfg.drops_per_size is not None else "pipette: drops by scaled signal changes")
+    trace = signal_figure(res.trace, f"{title}; Bx, By, Bz at the fingertip", events)
     return TrialResult(r.status, bool(success), metrics, reason=r.reason, trace=trace)
 
 
