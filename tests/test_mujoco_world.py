@@ -94,6 +94,31 @@ def test_stickers_follow_their_bodies():
     assert np.allclose(w.sticker_poses()["key"].rotation[:, 2], [0, -1, 0], atol=1e-9)
 
 
+def test_a_toolbox_slides_at_its_own_friction_and_the_contacts_stay_stiff():
+    # the contact override once made every friction 1.0: a 0.7 kg box on a 0.35 table then
+    # resisted 7.4 N, three times its Coulomb force
+    import mujoco
+
+    from magsticker.sim.mujoco.mjcf.objects import TABLE_FRICTION
+    from magsticker.sim.mujoco.mjcf.scene import STIFF_SOLREF
+
+    w = build_world(objects=("toolbox_light",), seed=0)
+    m, d = w.model, w.data
+    box = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "toolbox")
+    coulomb = TABLE_FRICTION * m.body_subtreemass[box] * 9.81
+    w.step(300)
+    w.wake()
+    assert d.ncon > 0
+    assert {round(float(d.contact[i].friction[0]), 3) for i in range(d.ncon)} == {TABLE_FRICTION}
+    assert np.allclose(d.contact[0].solref, [float(x) for x in STIFF_SOLREF.split()])
+    start, force = d.xpos[box].copy(), 0.0
+    while np.linalg.norm((d.xpos[box] - start)[:2]) < 1e-3 and force < 3 * coulomb:
+        force += 2.0 * m.opt.timestep  # 2 N/s along +x, at the box's centre of mass
+        d.xfrc_applied[box, :3] = [force, 0.0, 0.0]
+        mujoco.mj_step(m, d)
+    assert 0.8 * coulomb < force < 1.3 * coulomb, (force, coulomb)
+
+
 def test_same_seed_same_world_other_seed_other_drawers():
     a, b, c = (build_world(objects=("toolbox",), seed=s) for s in (5, 5, 6))
     ja = [a.joint_value(f"toolbox_drawer{i}_slide") for i in (1, 2, 3)]

@@ -63,6 +63,10 @@ def _find(parent: ET.Element, path: str) -> ET.Element:
     return found
 
 
+#: every contact's solver reference (time constant s, damping ratio) and impedance
+STIFF_SOLREF, STIFF_SOLIMP = "0.002 1", "0.95 0.99 0.0005 0.5 2"
+
+
 def check_objects(objects: Iterable[str]) -> tuple[str, ...]:
     """The object names, validated."""
     objs = tuple(objects)
@@ -90,7 +94,6 @@ def extend_scene(root: ET.Element, objects: Iterable[str] = ALL_OBJECTS, seed: i
         if g.get("name") == "ground":  # franky-sim's floor at z = 0 would fill the space under the table
             g.set("pos", f"0 0 {FLOOR_Z}")
     add_fingertip(root, prefix)
-    _stiff_contacts(root)
     spec = SceneSpec(objs, seed=seed)
     add_table(wb, rng, spec.initial)
     if root.find("worldbody/geom[@name='ground']") is not None:
@@ -99,22 +102,21 @@ def extend_scene(root: ET.Element, objects: Iterable[str] = ALL_OBJECTS, seed: i
         for s in BUILDERS[name](wb, rng, spec.initial):
             spec.stickers[s.name] = s
     _exclude_parent_contacts(root, wb)
+    _stiff_contacts(root)
     return spec
 
 
 def _stiff_contacts(root: ET.Element) -> None:
     """Stiff contacts everywhere (2 ms time constant, 0.5 mm impedance width), so what
     gives under a squeeze is the sticker's and the objects' own springs, not the
-    contact solver's softness (MuJoCo's default, 20 ms, lets a pad sink in by mm)."""
-    opt = root.find("option")
-    if opt is None:
-        opt = sub(root, "option")
-    opt.set("o_solref", "0.002 1")
-    opt.set("o_solimp", "0.95 0.99 0.0005 0.5 2")
-    flag = opt.find("flag")
-    if flag is None:
-        flag = sub(opt, "flag")
-    flag.set("override", "enable")
+    contact solver's softness (MuJoCo's default, 20 ms, lets a pad sink in by mm).
+
+    Set on every geom, not through MuJoCo's contact override: the override also replaces
+    every geom's friction by ``o_friction`` (1.0), and the table, the objects and the
+    drawers each have their own."""
+    for geom in root.iter("geom"):
+        geom.set("solref", STIFF_SOLREF)
+        geom.set("solimp", STIFF_SOLIMP)
 
 
 def _exclude_parent_contacts(root: ET.Element, wb: ET.Element) -> None:
@@ -151,7 +153,8 @@ def build_inprocess_scene(objects: Iterable[str] = ALL_OBJECTS, seed: int = 0) -
         if j.get("name") in ARM_JOINTS:
             j.set("frictionloss", "0")  # ... and its joint friction
     spec = extend_scene(root, objects, seed)
-    _find(opt, "flag").set("sleep", "enable")  # resting objects sleep until touched: 4x faster
+    flag = opt.find("flag")
+    (sub(opt, "flag") if flag is None else flag).set("sleep", "enable")  # resting objects sleep until touched: 4x faster
     _no_self_collision(_find(root, "worldbody/body"))
     _replace_actuators(root)
     for key in root.findall("keyframe"):
