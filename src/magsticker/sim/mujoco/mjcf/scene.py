@@ -154,7 +154,8 @@ def build_inprocess_scene(objects: Iterable[str] = ALL_OBJECTS, seed: int = 0) -
             j.set("frictionloss", "0")  # ... and its joint friction
     spec = extend_scene(root, objects, seed)
     flag = opt.find("flag")
-    (sub(opt, "flag") if flag is None else flag).set("sleep", "enable")  # resting objects sleep until touched: 4x faster
+    flag = sub(opt, "flag") if flag is None else flag
+    flag.set("sleep", "enable")  # resting objects sleep until touched: 4x faster
     _no_self_collision(_find(root, "worldbody/body"))
     _replace_actuators(root)
     for key in root.findall("keyframe"):
