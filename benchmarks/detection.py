@@ -1,24 +1,29 @@
 """Detection benchmark: how close to the true first contact each detector declares it.
 
-``python -m benchmarks.detection [--trials N] [--out FILE] [--png FILE] ...`` (see ``--help``)
+``python -m benchmarks.detection [--trials N] [--rigs R --rig-seed S] [--jobs J | --ray ADDRESS]
+--out DIR [--png FILE] ...`` (see ``--help``)
 
-Per object, sensor setting and closing speed, N noisy approaches simulated at once with
-numpy (:class:`ApproachSim`) from the grasp world's truth, scored with three rules on the
+Per rig (a grasp world's truth seed: sticker, chip, ambient; seeds S to S + R - 1, report
+on S >= 1000), object, sensor setting and closing speed, N noisy approaches simulated with
+numpy (:class:`ApproachSim`) from that truth, in batches on the shared executor, scored with three rules on the
 same approaches: ours (the kink test on a continuous closing), the authors' code (Bz 13 uT
 above its running minimum) and the paper's 2 mm steps. Error = gripper width when contact
 is declared minus the true contact width, mm (> 0: declared before contact, a false
 detection). The truth is read only here, to score. What the simulation keeps from the
-world, and measured figures: docs/notes/design-contact.md.
+world, and measured figures: docs/notes/design-contact.md. Writes DIR/detection.json (the
+summary, with every rule's figures on the median, 90th-percentile and worst rig, and every
+row) and DIR/detection.rows.jsonl (one row per approach, as units land).
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
-import json
-import platform
 import sys
 import time
+from dataclasses import dataclass
+from functools import lru_cache, partial
+from pathlib import Path
 
 import numpy as np
 
@@ -26,8 +31,13 @@ from magsticker.contact.detectors import KinkDetector, StepGradientDetector
 from magsticker.contact.kink import LONG_PLAN, KinkPlan, first_kink, hinge_statistics
 from magsticker.contact.rules import Channel
 from magsticker.errors import ConfigError
+from magsticker.executor import run_units
 from magsticker.sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
 from magsticker.units import MM, UT
+
+from .runs import RowLog, add_run_args, bad_args, by_rig, cost_line, fmt_rigs, over_rigs, refuse, run_info, write_result
+from .runs import jobs as asked_jobs
+from .runs import rigs as asked_rigs
 
 TARGET = 0.3 * MM  #: declared within this of the true first contact
 CONTACT_SPREAD = 1.0 * MM  #: true contact width within expected +- this
@@ -224,21 +234,30 @@ def start_margin(plan: KinkPlan, offset_spread: float, lead: bool = False) -> fl
     return max(START_MARGIN, plan.window + CONTACT_SPREAD + WINDOW_CLEARANCE) + 2 * offset_spread
 
 
-def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = DEFAULT_PLAN,
-               seed: int = 1, stepped: bool = True, offset_spread: float = 0.0, stride: int = 1,
-               lead: bool = False) -> dict:
-    """All three rules on ``trials`` approaches of one object at one speed. Ours tests every
-    ``stride``-th sample (its threshold counts only those looks). ``lead``: ours and the
-    authors' rule on closings led by the sensing finger (``plan`` is then the one for it,
-    e.g. ``KinkPlan.leading()``); the paper's steps stay symmetric."""
+def kink_detector(sim: ApproachSim, speed: float, plan: KinkPlan, offset_spread: float = 0.0, stride: int = 1,
+                  lead: bool = False) -> tuple[KinkDetector, float]:
+    """Ours' detector for one object at one speed, with its threshold counting the looks of
+    one closing, and that closing's start margin, m."""
     rate = sim.settings.rate_hz
     window, lags = plan.samples(speed, rate)
     margin = start_margin(plan, offset_spread, lead)
     n_looks = int((margin + CONTACT_SPREAD + OVERTRAVEL) / speed * rate) // stride
     det = KinkDetector(sim.noise_z, window=window, lags=lags, false_alarm=FALSE_ALARM, looks=n_looks,
                        stride=stride, degree=plan.degree)
-    rows = {"ours": [], "threshold": [], "step": []}
-    for k in range(trials):
+    return det, margin
+
+
+def approach_errors(sim: ApproachSim, trials: range, speed: float, plan: KinkPlan = DEFAULT_PLAN, seed: int = 1,
+                    stepped: bool = True, offset_spread: float = 0.0, stride: int = 1,
+                    lead: bool = False) -> dict[str, list[tuple[float, float]]]:
+    """Per rule, (declared error m, stop error m) of each approach ``k`` in ``trials`` (NaN:
+    not declared); approach k's randomness comes from ``seed``, the object, the setting's
+    rate, the speed, the offset spread and k alone. See `run_object`."""
+    rate = sim.settings.rate_hz
+    det, margin = kink_detector(sim, speed, plan, offset_spread, stride, lead)
+    window, lags = det.window, det.lags
+    rows: dict[str, list[tuple[float, float]]] = {"ours": [], "threshold": [], "step": []}
+    for k in trials:
         key = [seed, list(OBJECTS).index(sim.name), int(rate), int(speed * 1e7)]
         if offset_spread > 0:
             key.append(int(round(offset_spread * 1e6)))
@@ -268,19 +287,38 @@ def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = DEF
                     break
             wc_step = sim.first_contact(wp, e)  # its steps close symmetrically
             rows["step"].append((ev.width - wc_step,) * 2 if ev is not None else (np.nan, np.nan))
-    out = {"threshold_z": det.threshold, "window_samples": window, "lags_samples": list(lags),
-           "window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags],
-           "degree": plan.degree, "stride": stride, "start_margin_mm": margin / MM, "lead": lead,
-           "_errors_mm": {name: (np.array(r)[:, 0] / MM).tolist() for name, r in rows.items() if r}}
+    return rows
+
+
+def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = DEFAULT_PLAN,
+               seed: int = 1, stepped: bool = True, offset_spread: float = 0.0, stride: int = 1,
+               lead: bool = False) -> dict:
+    """All three rules on ``trials`` approaches of one object at one speed. Ours tests every
+    ``stride``-th sample (its threshold counts only those looks). ``lead``: ours and the
+    authors' rule on closings led by the sensing finger (``plan`` is then the one for it,
+    e.g. ``KinkPlan.leading()``); the paper's steps stay symmetric."""
+    det, margin = kink_detector(sim, speed, plan, offset_spread, stride, lead)
+    rows = approach_errors(sim, range(trials), speed, plan, seed, stepped, offset_spread, stride, lead)
+    out = _plan_info(det, plan, stride, margin, lead)
     for name, r in rows.items():
         if r:
             out[name] = summarize(np.array(r))
     return out
 
 
+def _plan_info(det: KinkDetector, plan: KinkPlan, stride: int, margin: float, lead: bool) -> dict:
+    return {"threshold_z": det.threshold, "window_samples": det.window, "lags_samples": list(det.lags),
+            "window_mm": plan.window / MM, "lags_mm": [m / MM for m in plan.lags],
+            "degree": plan.degree, "stride": stride, "start_margin_mm": margin / MM, "lead": lead}
+
+
 def summarize(r: np.ndarray) -> dict:
     """Rows (declared error m, stop error m) -> counts and error distribution in mm."""
-    e, stop = r[:, 0] / MM, r[:, 1] / MM
+    return summarize_mm(r[:, 0] / MM, r[:, 1] / MM)
+
+
+def summarize_mm(e: np.ndarray, stop: np.ndarray) -> dict:
+    """Declared and stop errors, mm (NaN: not declared) -> counts and error distribution."""
     found = np.isfinite(e)
     ef, sf = e[found], stop[found]
     after = ef[ef <= 0]
@@ -302,35 +340,132 @@ def _f(x):
     return None if not np.isfinite(x) else round(float(x), 4)
 
 
-def run(trials: int = 1000, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"),
-        seed: int = 1, plan: KinkPlan = DEFAULT_PLAN, progress=None, png: str | None = None,
-        offset_spread: float = 0.0, stride: int = 1, lead: bool = False, steps: bool = True) -> dict:
-    used = plan.leading() if lead else plan
-    result = {"trials": trials, "seed": seed, "date": datetime.date.today().isoformat(),
-              "machine": platform.machine(), "python": sys.version.split()[0],
+BATCH = 25  #: approaches per unit of work
+RULES = ("ours", "threshold", "step")
+
+
+@dataclass(frozen=True)
+class Options:
+    """What every unit of a run shares: ours' plan (already the leading one with ``lead``)."""
+
+    plan: KinkPlan
+    offset_spread: float = 0.0
+    stride: int = 1
+    lead: bool = False
+
+
+@dataclass(frozen=True)
+class Unit:
+    """Approaches ``first`` to ``first + count - 1`` of one object, setting, speed and rig;
+    ``stepped``: the paper's steps too."""
+
+    setting: str
+    object: str
+    rig: int
+    speed: float
+    first: int
+    count: int
+    stepped: bool
+
+
+@lru_cache(maxsize=8)
+def _sim(name: str, rig: int, setting: str) -> ApproachSim:
+    _, df, osr, rate = SETTINGS[setting]
+    return ApproachSim(name, rig, df, osr, rate)
+
+
+def run_unit(opts: Options, u: Unit) -> list[dict]:
+    """One row per approach of ``u``: each rule's declared error and ours' stop error, mm
+    (None: not declared); its randomness from the rig seed and the approach's index alone."""
+    errs = approach_errors(_sim(u.object, u.rig, u.setting), range(u.first, u.first + u.count), u.speed,
+                           opts.plan, u.rig, u.stepped, opts.offset_spread, opts.stride, opts.lead)
+    rows = []
+    for j in range(u.count):
+        row = {"setting": u.setting, "object": u.object, "rig": u.rig, "speed_mm_s": u.speed / MM,
+               "trial": u.first + j, "ours_stop_mm": errs["ours"][j][1] / MM}
+        for rule in RULES:
+            row[f"{rule}_mm"] = errs[rule][j][0] / MM if errs[rule] else None
+        rows.append(row)
+    return rows
+
+
+def plan_units(trials: int, speeds, settings, rigs, steps: bool = True, batch: int = BATCH) -> list[Unit]:
+    """Every unit of a run: per setting, object, speed (the paper's steps at the first) and
+    rig, the rig's ``trials`` approaches in batches of ``batch``."""
+    return [Unit(key, name, rig, v, first, min(batch, trials - first), j == 0 and steps)
+            for key in settings for name in OBJECTS for j, v in enumerate(speeds) for rig in rigs
+            for first in range(0, trials, batch)]
+
+
+def _mm(rows: list[dict], col: str) -> np.ndarray:
+    return np.array([np.nan if r[col] is None else r[col] for r in rows], float)
+
+
+def _rule_rigs(rows: list[dict], rule: str) -> dict:
+    """Per rig: the share within 0.3 mm, false detections and |error| p95 (mm) of ``rule``;
+    their median, 90th-percentile and worst rig."""
+    def share(rs):
+        e = _mm(rs, f"{rule}_mm")
+        return float(np.mean((e <= 0) & (e >= -TARGET / MM)))
+
+    def false(rs):
+        return float(np.sum(_mm(rs, f"{rule}_mm") > 0))
+
+    def p95(rs):
+        e = _mm(rs, f"{rule}_mm")
+        e = e[np.isfinite(e)]
+        return float(np.percentile(np.abs(e), 95)) if len(e) else np.nan
+
+    return {"within_share": over_rigs(by_rig(rows, share), worse="low"),
+            "false_detections": over_rigs(by_rig(rows, false)),
+            "p95_abs_mm": over_rigs(by_rig(rows, p95))}
+
+
+def summary(units: list[Unit], results: list[list[dict]], opts: Options) -> list[dict]:
+    """One run per setting, object and speed: each rule's trial statistics over every rig's
+    approaches, and its figures over the rigs (`_rule_rigs`)."""
+    groups: dict[tuple[str, str, float], list[dict]] = {}
+    stepped: set[tuple[str, str, float]] = set()
+    for u, rows in zip(units, results, strict=True):
+        groups.setdefault((u.setting, u.object, u.speed), []).extend(rows)
+        if u.stepped:
+            stepped.add((u.setting, u.object, u.speed))
+    runs = []
+    for (key, name, v), rows in groups.items():
+        sim = _sim(name, rows[0]["rig"], key)
+        det, margin = kink_detector(sim, v, opts.plan, opts.offset_spread, opts.stride, opts.lead)
+        r = _plan_info(det, opts.plan, opts.stride, margin, opts.lead)
+        r.update(setting=SETTINGS[key][0], object=name, speed_mm_s=v / MM, noise_z_uT=sim.noise_z / UT,
+                 rigs=len({x["rig"] for x in rows}), _errors_mm={})
+        for rule in RULES:
+            if rule == "step" and (key, name, v) not in stepped:
+                continue
+            e = _mm(rows, f"{rule}_mm")
+            r[rule] = summarize_mm(e, _mm(rows, "ours_stop_mm") if rule == "ours" else e)
+            r[rule]["over_rigs"] = _rule_rigs(rows, rule)
+            r["_errors_mm"][rule] = e.tolist()
+        runs.append(r)
+    return runs
+
+
+def run(trials: int = 100, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"), rigs=range(1000, 1010),
+        plan: KinkPlan = DEFAULT_PLAN, offset_spread: float = 0.0, stride: int = 1, lead: bool = False,
+        steps: bool = True, jobs: int | None = None, ray: str | None = None, progress=None, on_result=None,
+        png: str | None = None, batch: int = BATCH) -> dict:
+    """Every rule on ``trials`` approaches per rig, object, setting and speed, on the executor
+    (``batch`` approaches a unit); the result's ``rows`` are in unit order whatever the
+    workers and the batches."""
+    opts = Options(plan.leading() if lead else plan, offset_spread, stride, lead)
+    units = plan_units(trials, speeds, settings, list(rigs), steps, batch)
+    results = run_units(partial(run_unit, opts), units, jobs=jobs, ray=ray, progress=progress, on_result=on_result)
+    used = opts.plan
+    result = {"trials_per_rig": trials, "rigs": [min(rigs), max(rigs)], "date": datetime.date.today().isoformat(),
               "contact_spread_mm": CONTACT_SPREAD / MM, "strength_spread": STRENGTH_SPREAD,
               "start_margin_mm": start_margin(used, offset_spread, lead) / MM, "false_alarm_per_approach": FALSE_ALARM,
               "plan": {"window_mm": used.window / MM, "lags_mm": [m / MM for m in used.lags],
                        "degree": used.degree, "stride": stride},
-              "lead": lead,
-              "offset_spread_mm": offset_spread / MM,
-              "runs": []}
-    total = len(settings) * len(speeds) * len(OBJECTS)
-    done = 0
-    for key in settings:
-        label, df, osr, rate = SETTINGS[key]
-        for name in OBJECTS:
-            sim = ApproachSim(name, seed, df, osr, rate)
-            for j, v in enumerate(speeds):
-                t0 = time.perf_counter()
-                r = run_object(sim, trials, v, used, seed, stepped=(j == 0 and steps), offset_spread=offset_spread,
-                               stride=stride, lead=lead)
-                r.update(setting=label, object=name, speed_mm_s=v / MM, noise_z_uT=sim.noise_z / UT,
-                         seconds=round(time.perf_counter() - t0, 1))
-                result["runs"].append(r)
-                done += 1
-                if progress:
-                    progress(done, total)
+              "lead": lead, "offset_spread_mm": offset_spread / MM,
+              "runs": summary(units, results, opts), "rows": [r for rs in results for r in rs]}
     if png:
         plot(result, png)
         result["figure"] = str(png)
@@ -378,32 +513,35 @@ def plot(result: dict, path) -> None:
 
 
 def table(result: dict) -> str:
-    """Markdown table of a run."""
+    """Markdown table of a run: each rule's trial statistics over all rigs, then the share
+    within 0.3 mm and the false detections on the median, 90th-percentile and worst rig."""
     lines = ["| setting | object | speed mm/s | rule | declared | false | within 0.3 mm | "
-             "error mean mm | abs p95 mm | abs max mm |", "|---" * 10 + "|"]
+             "error mean mm | abs p95 mm | abs max mm | within 0.3 mm %, rig median / p90 / worst "
+             "| false, rig median / p90 / worst |", "|---" * 12 + "|"]
     for r in result["runs"]:
-        for rule in ("ours", "threshold", "step"):
+        for rule in RULES:
             if rule not in r:
                 continue
             s = r[rule]
             e = s["error_mm"] or {}
+            g = s["over_rigs"]
             lines.append(f"| {r['setting']} | {r['object']} | {r['speed_mm_s']:g} | {rule} | "
                          f"{s['declared']}/{s['approaches']} | {s['false_detections']} | "
-                         f"{s['within_0.3mm']} | {e.get('mean')} | {e.get('p95_abs')} | {e.get('max_abs')} |")
+                         f"{s['within_0.3mm']} | {e.get('mean')} | {e.get('p95_abs')} | {e.get('max_abs')} | "
+                         f"{fmt_rigs(g['within_share'], 100, 1)} | {fmt_rigs(g['false_detections'], 1, 0)} |")
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.detection", description=__doc__.splitlines()[0])
-    p.add_argument("--trials", type=int, default=1000)
+    p.add_argument("--trials", type=int, default=100, help="approaches per rig, object, setting and speed")
     p.add_argument("--speeds", type=float, nargs="+", default=[0.05, 0.02], help="closing speeds, mm/s of width")
     p.add_argument("--settings", nargs="+", default=["paper", "fast"], choices=list(SETTINGS))
-    p.add_argument("--out", default=None, help="JSON file")
+    add_run_args(p, rigs=10)
     p.add_argument("--png", default=None, help="figure of the error distributions")
     p.add_argument("--offset-spread", type=float, default=PLACEMENT_HALF_WIDTH / MM,
                    help="objects off the grasp centre uniform in +- this, mm (default: "
                         "sim.grasp_world.PLACEMENT_HALF_WIDTH; 0: centred)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the truth and the approaches")
     p.add_argument("--plan", default="default", choices=list(PLANS),
                    help="ours' window, lags and approach polynomial (contact.kink.KinkPlan; long: LONG_PLAN)")
     p.add_argument("--stride", type=int, default=1, help="ours tests every N-th sample (fewer looks)")
@@ -412,19 +550,23 @@ def main(argv=None) -> int:
                         "plan's window halved); the paper's steps stay symmetric")
     p.add_argument("--no-steps", action="store_true", help="skip the paper's stepped rule")
     a = p.parse_args(argv)
-    if a.trials < 1 or a.stride < 1:
-        p.error("--trials and --stride must be >= 1")
+    bad = bad_args("detection", a, trials=a.trials, stride=a.stride, speeds=min(a.speeds))
+    if bad is None and a.offset_spread < 0:
+        bad = f"detection: --offset-spread must be >= 0; instead received {a.offset_spread}"
+    if bad:
+        return refuse(bad)
     from magsticker.cli.console import progress
 
-    prog, cb = progress("detection runs")
-    with prog:
-        r = run(a.trials, [v * MM for v in a.speeds], a.settings, seed=a.seed, plan=PLANS[a.plan],
-                progress=cb, png=a.png, offset_spread=a.offset_spread * MM, stride=a.stride, lead=a.lead,
-                steps=not a.no_steps)
+    out, t0 = Path(a.out), time.time()
+    prog, cb = progress("detection units")
+    with RowLog(out, "detection") as log, prog:
+        r = run(a.trials, [v * MM for v in a.speeds], a.settings, asked_rigs(a), plan=PLANS[a.plan],
+                offset_spread=a.offset_spread * MM, stride=a.stride, lead=a.lead, steps=not a.no_steps,
+                jobs=asked_jobs(a), ray=a.ray, progress=cb, on_result=log, png=a.png)
+    r.update(run_info(t0, asked_jobs(a), a.ray))
+    write_result(out, "detection", r)
     print(table(r))
-    if a.out:
-        with open(a.out, "w") as fh:
-            fh.write(json.dumps(r, indent=1))
+    print(f"{a.rigs} rigs from {a.rig_seed} x {a.trials} approaches {cost_line(r)}")
     return 0
 
 
