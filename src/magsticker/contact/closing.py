@@ -230,9 +230,11 @@ class Closing:
             f"{self.presence_rise * 1e6:.0f} uT) on the approach; used the force grasp instead"))
 
 
-def close_continuous(c: Closing, stop: bool = True) -> Ended:
-    """Close at ``c.speed`` (the arm leading, if ``c.leader``) until the detector's first
-    event; ``stop``: stop the fingers there (else they go on closing)."""
+def close_continuous(c: Closing, stop: bool = True, detector: Detector | None = None) -> Ended:
+    """Close at ``c.speed`` (the arm leading, if ``c.leader``) until the first event of
+    ``detector`` (None: ``c.detector``; either freshly reset); ``stop``: stop the fingers there
+    (else they go on closing)."""
+    det = c.detector if detector is None else detector
     if c.leader is not None:
         c.leader.begin()
     c.gripper.move_async(c.stop_at, c.speed)
@@ -245,7 +247,7 @@ def close_continuous(c: Closing, stop: bool = True) -> Ended:
             if c.trace.rise() < c.presence_rise:
                 c.gripper.stop()
                 return c.no_sticker()
-        ev = c.detector.update(w, s.field, s.t)
+        ev = det.update(w, s.field, s.t)
         if ev is not None:
             if c.leader is not None:
                 c.leader.stop()

@@ -1,11 +1,16 @@
 """The ``pinch`` closing: first contact, the pinch, then a small rise of Bz.
 
 :func:`close_pinch` closes continuously until the first kink (a :class:`KinkDetector`), then
-tests the samples after it for a slope change of the opposite sign (the second finger's
-touch, the pinch; :data:`PINCH_PLAN`), then closes on until the sticker's own compression has
-raised Bz by ``grip_rise`` T. After a first kink that drops the slope, a near-zero slope
-held long enough past it (``SOFT_SLOPE``, ``SOFT_SQUEEZE``) ends the closing instead: a soft
-object's wall takes the squeeze. Why these rules and their numbers: docs/notes/design-contact.md.
+tests the samples after it for the pinch (the second finger's touch; :data:`PINCH_PLAN`): a
+slope change of the opposite sign after a slope drop (the sensing finger pushed), of either
+sign after a slope rise (the bare finger pushed: the sensing pad's full-rate approach may be
+steeper or shallower than the sticker's compression; also a gradual flattening). First
+contact is the kink test's, or a gradual flattening of the slope (:class:`FirstContact`:
+the sensing finger's touch spread over too much closing for the kink test). Then the fingers close on until the
+sticker's own compression has raised Bz by ``grip_rise`` T. After a first kink that drops
+the slope, a near-zero slope held long enough past it (``SOFT_SLOPE``, ``SOFT_SQUEEZE``) ends
+the closing instead: a soft object's wall takes the squeeze. Why these rules and their
+numbers: docs/notes/design-contact.md, docs/notes/2026-12-25-grasp-pinch.md.
 """
 
 from __future__ import annotations
@@ -16,8 +21,8 @@ import numpy as np
 from scipy.stats import norm
 
 from ..errors import ConfigError
-from .closing import Closing, Ended, Stop, TravelEnd, close_continuous, close_until_rise
-from .detectors import ContactEvent, KinkDetector
+from .closing import Closing, ClosingTrace, Ended, Stop, TravelEnd, close_continuous, close_until_rise
+from .detectors import ContactEvent, Detector, KinkDetector
 from .grip_stop import GripForce, close_until_force
 from .kink import KinkPlan, hinge_fit, hinge_statistics, kink_threshold
 
@@ -32,8 +37,78 @@ SOFT_SLOPE = 4e-3
 SOFT_SQUEEZE = 1.0e-3
 #: a declared kink is placed by least squares (``hinge_fit``) on candidates this far apart, m
 KINK_RESOLUTION = 5e-6
-#: false-alarm probability of the pinch search over its looks
+#: false-alarm probability of the pinch search over its looks (both signs, whichever it tests)
 PINCH_FALSE_ALARM = 1e-4
+#: a gradual flattening: the slope of Bz against closing over the last ``FLAT_SPAN`` fell below
+#: this fraction of the slope over the ``FLAT_SPAN`` before it (significantly: the kink threshold)...
+FLAT_RATIO = 0.5
+#: ...each stretch this long, m of closing
+FLAT_SPAN = 0.6e-3
+
+
+def _line_slope(u: np.ndarray, s: np.ndarray) -> tuple[float, float]:
+    """(slope, sum of squares of the centred ``u``) of ``s`` against ``u`` by least squares."""
+    uc = u - u.mean()
+    sxx = max(float(uc @ uc), 1e-300)
+    return float(uc @ (s - s.mean())) / sxx, sxx
+
+
+def _flattening(ws: np.ndarray, ss: np.ndarray, noise_sd: float) -> tuple[float, float, float]:
+    """(slope before, slope now, z of their difference) of the two halves of ``ws``, ``ss``:
+    Bz against closing, T per m, by least squares, with white noise ``noise_sd``."""
+    n = len(ws) // 2
+    u = ws[0] - ws
+    before, sb = _line_slope(u[:n], ss[:n])
+    now, sn = _line_slope(u[n:], ss[n:])
+    return before, now, (before - now) / (noise_sd * np.sqrt(1.0 / sb + 1.0 / sn))
+
+
+def _flattened(before: float, now: float, z: float, threshold: float) -> bool:
+    """A rising slope fell below ``FLAT_RATIO`` of itself, significantly."""
+    return before > 0 and now < FLAT_RATIO * before and z >= threshold
+
+
+class FirstContact(Detector):
+    """The pinch's first contact: ``kink``'s slope change, or a gradual flattening.
+
+    Every ``kink.stride``-th sample, the slope of Bz against closing over the last ``span``
+    samples is compared with the slope over the ``span`` before them (least-squares lines
+    on ``trace``, the closing's own record): a fall below ``FLAT_RATIO`` of a rising approach,
+    significant at ``kink.threshold``, is the sensing finger's touch spread over too much
+    closing for the kink test (declared as a slope drop, ``kink_width`` where the two
+    stretches meet). ``kink_width``, ``kink_sign``, ``window``, ``degree``, ``looks``,
+    ``stride`` and ``noise_sd`` as ``kink``'s after an event; ``flattened`` says which fired.
+    """
+
+    def __init__(self, kink: KinkDetector, trace: ClosingTrace, span: int):
+        if span < 10:
+            raise ConfigError(f"the flattening test needs a span of at least 10 samples; got {span}")
+        self.kink, self.trace, self.span = kink, trace, int(span)
+        self.channel = kink.channel
+        self.window, self.degree, self.looks = kink.window, kink.degree, kink.looks
+        self.stride, self.noise_sd = kink.stride, kink.noise_sd
+        self.reset()
+
+    def _reset(self) -> None:
+        self.kink.reset()
+        self.kink_width, self.kink_sign, self.flattened = float("nan"), 0, False
+
+    def _update(self, w, f, t, sat):
+        ev = self.kink.update(w, f, t, sat)
+        if ev is not None:
+            self.kink_width, self.kink_sign = self.kink.kink_width, self.kink.kink_sign
+            return ev
+        n = self.span
+        if len(self.trace) < 2 * n or self._i % self.stride:
+            return None
+        ws, ss = self.trace.w[-2 * n:], self.trace.s[-2 * n:]
+        before, now, z = _flattening(ws, ss, self.noise_sd)
+        if not _flattened(before, now, z, self.kink.threshold):
+            return None
+        self.kink_width, self.kink_sign, self.flattened = float(ws[n]), -1, True
+        return ContactEvent(self._i, w, t, f"slope down gradually at about {ws[n] * 1e3:.2f} mm "
+                            f"({before * 1e3:.1f} to {now * 1e3:.1f} uT/mm, z {z:.1f}, threshold "
+                            f"{self.kink.threshold:.1f})", float(1.0 - 2.0 * norm.sf(z)))
 
 
 @dataclass(frozen=True)
@@ -46,13 +121,14 @@ class _Search:
     lags: tuple[int, ...]
     stride: int  #: test every stride-th new sample (the first detector's)
     threshold: float
-    sign: int  #: the pinch's sign: opposite the first kink's
+    sign: int  #: the pinch's sign: opposite the first kink's after a drop, 0 (either) after a rise
     degree: int  #: 1 after a slope drop, 2 after a slope rise
     fit_step: int  #: hinge_fit's candidate spacing
     soft_at: float  #: the soft-object stop may end the closing at or below this opening (-inf: never)
     start: int  #: index of the first sample past the first kink
     first_width: float  #: the first kink where the detector's test placed it
     first_fit: tuple[float, float]  #: after a slope drop: (width, Bz) of the least-squares first kink
+    flat_span: int  #: after a slope rise: samples per stretch of the flattening test (0: none)
 
 
 @dataclass(frozen=True)
@@ -65,9 +141,10 @@ class _Pinch:
     confidence: float
     widths: np.ndarray
     signals: np.ndarray
+    degree: int  #: of the approach polynomial to place the pinch with
 
 
-def _plan(c: Closing, det: KinkDetector, placement_tolerance: float, expected_width: float) -> _Search:
+def _plan(c: Closing, det: FirstContact, placement_tolerance: float, expected_width: float) -> _Search:
     """The pinch search after ``det``'s first kink (see the module docstring)."""
     trace, speed = c.trace, c.speed
     rate = 1.0 / max(float(np.median(np.diff(trace.t[-200:]))), 1e-6)
@@ -91,8 +168,9 @@ def _plan(c: Closing, det: KinkDetector, placement_tolerance: float, expected_wi
         soft_at = k1 - (2.0 * placement_tolerance + SOFT_SQUEEZE)
     start = int(np.searchsorted(-np.asarray(trace.w), -k1, side="right"))
     return _Search(rate=rate, window=window, min_window=min_window, lags=lags, stride=det.stride,
-                   threshold=threshold, sign=-det.kink_sign, degree=2 if det.kink_sign > 0 else 1,
-                   fit_step=fit_step, soft_at=soft_at, start=start, first_width=k1, first_fit=first_fit)
+                   threshold=threshold, sign=0 if det.kink_sign > 0 else 1, degree=2 if det.kink_sign > 0 else 1,
+                   fit_step=fit_step, soft_at=soft_at, start=start, first_width=k1, first_fit=first_fit,
+                   flat_span=det.span if det.kink_sign > 0 else 0)
 
 
 def _soft_stop(c: Closing, p: _Search, w: float, t: float, slope: float) -> Ended:
@@ -115,10 +193,16 @@ def _find_pinch(c: Closing, noise_sd: float, p: _Search) -> _Pinch | Ended:
         if seg >= p.min_window and n_read % p.stride == 0:
             m = min(seg, p.window)
             ws, ss = np.asarray(c.trace.w[-m:]), np.asarray(c.trace.s[-m:])
-            z = hinge_statistics(ws[0] - ws, ss, m, p.lags, noise_sd, degree=p.degree)[-1] * p.sign
+            z = hinge_statistics(ws[0] - ws, ss, m, p.lags, noise_sd, degree=p.degree)[-1]
+            z = np.abs(z) if p.sign == 0 else z * p.sign
             if np.nanmax(z) >= p.threshold:
                 j = int(np.nanargmax(z))
-                return _Pinch(len(c.trace.w) - 1, w, s.t, float(1.0 - 2.0 * norm.sf(z[j])), ws, ss)
+                return _Pinch(len(c.trace.w) - 1, w, s.t, float(1.0 - 2.0 * norm.sf(z[j])), ws, ss, p.degree)
+            if p.flat_span and seg >= 2 * p.flat_span:  # a pinch spread over more closing than the lags
+                ws, ss = np.asarray(c.trace.w[-2 * p.flat_span:]), np.asarray(c.trace.s[-2 * p.flat_span:])
+                before, now, zf = _flattening(ws, ss, noise_sd)
+                if _flattened(before, now, zf, p.threshold):
+                    return _Pinch(len(c.trace.w) - 1, w, s.t, float(1.0 - 2.0 * norm.sf(zf)), ws, ss, 1)
             if w <= p.soft_at:
                 slope = float(np.polyfit(ws[0] - ws, ss, 1)[0])
                 if slope < SOFT_SLOPE:
@@ -150,28 +234,29 @@ def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expect
     det = c.detector
     if not isinstance(det, KinkDetector):
         raise ConfigError(f"the pinch closing needs a KinkDetector; got {type(det).__name__}")
-    first = close_continuous(c, stop=False)
+    det = FirstContact(det, c.trace, max(10, int(round(FLAT_SPAN / c.speed * c.mag.rate_hz))))
+    first = close_continuous(c, stop=False, detector=det)
     if first.event is None:
         return first
     p = _plan(c, det, placement_tolerance, expected_width)
     found = _find_pinch(c, det.noise_sd, p)
     if isinstance(found, Ended):
         return found
-    c2, ref2, _ = hinge_fit(found.widths[0] - found.widths, found.signals, degree=p.degree, step=p.fit_step)
+    c2, ref2, _ = hinge_fit(found.widths[0] - found.widths, found.signals, degree=found.degree, step=p.fit_step)
     k2 = float(found.widths[0] - c2)
-    slope_up = det.kink_sign > 0
-    ref = ref2 if slope_up else p.first_fit[1]
+    from_pinch = det.kink_sign > 0  # the bare finger pushed: the sticker was untouched until the pinch
+    ref = ref2 if from_pinch else p.first_fit[1]
+    k1 = p.first_width if from_pinch else p.first_fit[0]
+    first_how = "slope up" if from_pinch else ("slope down gradually" if det.flattened else "slope down")
+    touch = k2 if from_pinch else k1
     n_mean = max(10, int(round(0.03e-3 / c.speed * p.rate)))
-    where = "the pinch" if slope_up else "first contact"
+    where = "the pinch" if from_pinch else "first contact"
     if grip is None:
         close_until_rise(c, ref, grip_rise, n_mean)
         how, grip_force = f"closed until Bz rose {grip_rise * 1e6:.1f} uT past its value at {where}", np.nan
     else:
-        g = close_until_force(c, ref, k2, k2 if slope_up else p.first_fit[0], grip, n_mean, p.stride,
-                              det.noise_sd, fallback_rise=grip_rise)
+        g = close_until_force(c, ref, k2, touch, grip, n_mean, p.stride, det.noise_sd, fallback_rise=grip_rise)
         how, grip_force = f"closed to {grip.force:.1f} N ({g.rule}; Bz counted from {where})", g.force
-    k1 = p.first_width if slope_up else p.first_fit[0]
-    rule = (f"first contact at about {k1 * 1e3:.2f} mm (slope {'up' if slope_up else 'down'}), "
-            f"pinch at about {k2 * 1e3:.2f} mm; {how}")
+    rule = f"first contact at about {k1 * 1e3:.2f} mm ({first_how}), pinch at about {k2 * 1e3:.2f} mm; {how}"
     return Ended(Stop.PINCH, ContactEvent(found.index, found.width, found.t, rule, found.confidence),
                  first_contact_width=k1, pinch_width=k2, grip_force=grip_force)

@@ -1,0 +1,97 @@
+"""The pinch closing's first contact and pinch search: a gradual flattening, either sign."""
+
+import numpy as np
+import pytest
+
+from magsticker.contact.closing import ClosingTrace
+from magsticker.contact.detectors import KinkDetector
+from magsticker.contact.kink import KinkPlan
+from magsticker.contact.minimum_contact import MinimumContactConfig, Stop, minimum_contact_grasp
+from magsticker.contact.pinch import FLAT_SPAN, FirstContact
+from magsticker.repro import fig3
+from magsticker.sim.grasp_world import KEY, PLACEMENT_HALF_WIDTH, GraspWorld, placement_offset
+from magsticker.units import MM, UT
+
+SPEED, RATE, NOISE = 0.05 * MM, 240.0, 3.0 * UT  # Figure 3's closing and the chip's noise at that rate
+
+
+def _approach(u: np.ndarray) -> np.ndarray:
+    """A free approach: Bz rising ever faster as the sticker nears the chip (12 uT/mm at u = 4 mm)."""
+    return 300 * UT + 1.1e-9 / (6.5 * MM - 0.5 * u) ** 2
+
+
+def _first_contact(signal: np.ndarray, widths: np.ndarray) -> FirstContact:
+    window, lags = KinkPlan().samples(SPEED, RATE)
+    det = FirstContact(
+        KinkDetector(NOISE, window=window, lags=lags, looks=len(widths), stride=32),
+        ClosingTrace(),
+        int(round(FLAT_SPAN / SPEED * RATE)),
+    )
+    for k, (w, s) in enumerate(zip(widths, signal)):
+        det.trace.add(w, s, k / RATE)
+        if det.update(w, np.array([0.0, 0.0, s]), k / RATE) is not None:
+            break
+    return det
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_touch_spread_over_a_millimetre_is_declared_as_a_slope_drop_near_it(seed):
+    """The sensing finger's touch as the traces show it: the slope falls from the approach's
+    to 0 over 1 mm (the sticker loads to the object's sliding force), then the push."""
+    rng = np.random.default_rng(seed)
+    u = np.arange(0, 7 * MM, SPEED / RATE)
+    touch = 4 * MM
+    slope = np.gradient(_approach(u), u)
+    taper = np.clip(1 - (u - touch) / (1.0 * MM), 0, 1)  # 1 before the touch, 0 a millimetre after
+    s = _approach(u[0]) + np.concatenate(
+        [[0.0], np.cumsum(0.5 * (slope * taper)[1:] + 0.5 * (slope * taper)[:-1]) * np.diff(u)]
+    )
+    det = _first_contact(s + rng.normal(0, NOISE, len(u)), 70 * MM - u)
+    assert det.kink_sign == -1  # by the kink test or, where too gradual for it, the flattening
+    assert 70 * MM - (touch + 1.0 * MM) < det.kink_width < 70 * MM - (touch - 0.5 * MM)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_free_approach_declares_nothing(seed):
+    rng = np.random.default_rng(seed)
+    u = np.arange(0, 7 * MM, SPEED / RATE)
+    det = _first_contact(_approach(u) + rng.normal(0, NOISE, len(u)), 70 * MM - u)
+    assert det.kink_sign == 0 and not det.flattened
+
+
+@pytest.mark.slow
+def test_a_weak_sticker_pushed_by_the_bare_finger_stops_at_the_pinch():
+    """Tuning rig 12, trial 0: the key stands 1.57 mm toward the bare finger, which pushes it
+    toward the chip at the full closing rate (about 31 uT/mm); past the pinch this weak
+    sticker's compression gives about 10 uT/mm, the slope falling over 0.6 mm. It used to
+    fall back to the 20 N grasp (no pinch); now the pinch is found and the grip is a few newtons."""
+    rig, trial = 12, 0
+    offset = placement_offset(rig, trial, PLACEMENT_HALF_WIDTH)
+    assert offset < -1.5 * MM  # the bare finger touches first
+    w = GraspWorld(KEY, seed=rig, trial_seed=trial, rate_hz=fig3.PINCH_RATE_HZ, offset=offset)
+    closing = fig3.default_closing("pinch", PLACEMENT_HALF_WIDTH, grip_force=fig3.GRIP_FORCE)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, closing.for_width(KEY.width), arm=w.arm)
+    o = w.outcome()
+    assert r.stop is Stop.PINCH, r.reason
+    assert abs(r.pinch_width - KEY.width) < 0.1 * MM  # the second finger touches at the key's width
+    assert o.held and not o.crushed and o.grip_force < 5.0
+
+
+def test_a_closing_on_nothing_finds_no_contact_and_crushes_nothing():
+    """No object and the sticker's presence not asked (``presence_rise`` 0): the whole closing
+    runs; the first-contact tests see only the ambient field and declare nothing, the grasp
+    falls back to the hand's own, which closes on nothing."""
+    w = GraspWorld("key", seed=1, trial_seed=0, open_width=0.02, rate_hz=fig3.PINCH_RATE_HZ, empty=True)
+    cfg = MinimumContactConfig(
+        "pinch",
+        speed=0.5e-3,
+        start_width=0.012,
+        detector_options={"stride": 8},
+        presence_rise=0.0,
+        presence_margin=3e-3,
+    )
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, cfg, arm=w.arm)
+    assert r.stop is Stop.NO_CONTACT and r.used_baseline and "no contact detected" in r.reason
+    o = w.outcome()
+    assert not o.held and not o.crushed
+    assert w.gripper.force() == 0.0
