@@ -10,9 +10,10 @@ import pytest
 from magsticker.calibrate import sticker as S
 from magsticker.calibrate.catalog import Catalog
 from magsticker.calibrate.sticker import RegisteredSticker, register_sticker
+from magsticker.calibrate.sticker import fit as F
 from magsticker.errors import CalibrationError, ConfigError
 from magsticker.localize.model import ModelLocalizer
-from magsticker.localize.model.field import FieldProfile, StickerFieldModel
+from magsticker.localize.model.field import FieldProfile, StickerFieldModel, layer_unit
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sim.fast_world import FastWorld
 from magsticker.sim.trials import run_trials
@@ -193,3 +194,23 @@ def test_cli_register_and_localize_with_it(tmp_path, capsys):
                  "--sticker-model", str(tmp_path / "key.json")]) == 0
     assert main(["register", "bad/name", "paper-disc", "--catalog", str(tmp_path)]) == 2
     assert "is not allowed" in capsys.readouterr().err
+
+
+def test_linear_solve_matches_the_stacked_least_squares():
+    """The normal equations of the scaled system give the SVD's answer, priors included."""
+    spec = _scene().sticker()
+    rng = np.random.default_rng(0)
+    pts = np.c_[rng.uniform(-20, 20, (200, 2)) * MM, rng.choice([3.0, 7.0, 11.0], 200) * MM]
+    cells = F.density_cells(spec)
+    cols = [layer_unit(spec, pts, k, 2) for k in range(2)] + F.cell_columns(spec, pts, cells)
+    A = np.stack(cols + [np.broadcast_to(np.eye(3)[a] * UT, (200, 3)) for a in range(3)], axis=-1)
+    y = A @ np.r_[4e-3 * np.array([1.2, 0.8]), rng.normal(0, 2e-4, len(cells.positions)), 20, -5, 45] \
+        + rng.normal(0, 0.3 * UT, (200, 3))
+    w = np.array([1.0, 0.7, 1.3]) / (0.3 * UT)
+    P = F._prior_rows(A.shape[-1], 0, spec.remanence, None, cells)
+    full = np.vstack([(A * w[..., None]).reshape(-1, A.shape[-1]), P])
+    want, *_ = np.linalg.lstsq(full, np.r_[(y * w).ravel(), np.zeros(len(P))], rcond=None)
+    got = F._solve_linear(A, y, w, 0, spec.remanence, None, cells)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-9 * spec.remanence)
+    assert abs(np.sum(got[2:-3])) < 1e-3 * np.abs(got[2:-3]).sum()  # the cells' sum held at zero
+

@@ -187,14 +187,19 @@ def _prior_rows(L: int, n_dip: int, remanence: float, grid: np.ndarray | None = 
 
 def _solve_linear(A: np.ndarray, y: np.ndarray, w: np.ndarray, n_dip: int, remanence: float,
                   grid: np.ndarray | None = None, cells: DensityCells | None = None) -> np.ndarray:
-    """Weighted least squares of y ~ A @ c with the priors of `_prior_rows`."""
+    """Weighted least squares of y ~ A @ c with the priors of `_prior_rows`, by the normal
+    equations of the column-scaled system (an SVD only if they are singular)."""
     Aw = (A * w[None, :, None]).reshape(-1, A.shape[-1])
     yw = (y * w).ravel()
     P = _prior_rows(A.shape[-1], n_dip, remanence, grid, cells)
-    if len(P):
-        Aw, yw = np.vstack([Aw, P]), np.r_[yw, np.zeros(len(P))]
-    scale = np.maximum(np.linalg.norm(Aw, axis=0), 1e-30)
-    c, *_ = np.linalg.lstsq(Aw / scale, yw, rcond=None)
+    scale = np.maximum(np.sqrt(np.sum(Aw**2, axis=0) + np.sum(P**2, axis=0)), 1e-30)
+    As, Ps = Aw / scale, P / scale
+    G = As.T @ As + Ps.T @ Ps
+    try:
+        c = np.linalg.solve(G, As.T @ yw)
+    except np.linalg.LinAlgError:
+        full = np.vstack([As, Ps])
+        c, *_ = np.linalg.lstsq(full, np.r_[yw, np.zeros(len(P))], rcond=None)
     return c / scale
 
 
