@@ -206,7 +206,7 @@ def test_linear_solve_matches_the_stacked_least_squares():
     A = np.stack(cols + [np.broadcast_to(np.eye(3)[a] * UT, (200, 3)) for a in range(3)], axis=-1)
     y = A @ np.r_[4e-3 * np.array([1.2, 0.8]), rng.normal(0, 2e-4, len(cells.positions)), 20, -5, 45] \
         + rng.normal(0, 0.3 * UT, (200, 3))
-    w = np.array([1.0, 0.7, 1.3]) / (0.3 * UT)
+    w = rng.uniform(0.5, 2.0, (200, 3)) / (0.3 * UT)
     P = F._prior_rows(A.shape[-1], 0, spec.remanence, None, cells)
     full = np.vstack([(A * w[..., None]).reshape(-1, A.shape[-1]), P])
     want, *_ = np.linalg.lstsq(full, np.r_[(y * w).ravel(), np.zeros(len(P))], rcond=None)
@@ -214,3 +214,19 @@ def test_linear_solve_matches_the_stacked_least_squares():
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-9 * spec.remanence)
     assert abs(np.sum(got[2:-3])) < 1e-3 * np.abs(got[2:-3]).sum()  # the cells' sum held at zero
 
+
+def test_rows_with_more_signal_weigh_less_by_the_model_error():
+    """A row's weight is its noise's at most, and falls with the model's error, ``MODEL_REL``
+    times the field, where the field is strong (what the model misses grows with it)."""
+    sc = _scene()
+    w = _world(sc)
+    spec = user_view(sc.sticker())
+    scans = S.record(w.arm, w.magnetometer, spec, sc.sticker().center)
+    prob = F._Problem(scans[:2], spec, ModelLocalizer().geometry)
+    signal = np.linalg.norm(prob.meas - np.median(prob.meas, axis=0), axis=1)
+    weak, strong = np.argmin(signal), np.argmax(signal)
+    assert signal[strong] > 50 * np.max(prob.noise) and 0 < F.MODEL_REL < 0.2
+    assert np.all(prob.w[weak] > 2 * prob.w[strong])
+    assert np.all(prob.w[strong] * prob.noise < 0.35)  # the model's error, not the noise, sets it
+    assert np.all(1 / prob.w[strong] >= F.MODEL_REL * signal[strong])
+    assert np.all(prob.w <= 1 / prob.noise)

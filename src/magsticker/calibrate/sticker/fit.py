@@ -2,7 +2,8 @@
 
 Every candidate (`CANDIDATES`: slices through the thickness, in-plane dipoles, a smooth
 particle-density field) is fitted by variable projection (the pose and latency
-nonlinearly, the linear terms and ambient at every pose) on half of the passes and scored
+nonlinearly, the linear terms and ambient at every pose; each sample weighted by its noise
+and a model error proportional to its field) on half of the passes and scored
 on the other half; the simplest within ``SELECT_MARGIN`` of the best held-out residual
 wins, unphysical slices refused. The density field is what moves a sticker's magnetic
 centre off its face centre; its prior keeps it to what a moulded sticker has. With the
@@ -55,6 +56,9 @@ DIPOLE_PRIOR = 0.02
 #: mean, and its correlation length, m (a smooth random field)
 DENSITY_SD = 0.05
 DENSITY_LENGTH = 6 * MM
+#: relative sd of the model's own error of a sample's field (what clumps, a dome or a
+#: moulded size leave), added to the noise in each row's weight
+MODEL_REL = 0.05
 #: grid step of the cells that carry the density field, m
 DENSITY_STEP = 2.5 * MM
 #: a richer candidate is kept only if its held-out residual beats every simpler one's by this fraction
@@ -130,7 +134,10 @@ class _Problem:
         rows = stack_bins(data, geometry)
         self.pad, self.vel, self.meas, self.rot, self.off = rows.pad, rows.vel, rows.meas, rows.rot, rows.off
         sigma = noise_sd(np.concatenate([s.field for s in scans]))
-        self.w = 1.0 / (sigma / np.sqrt(bin_size))
+        self.noise = sigma / np.sqrt(bin_size)  #: (3,) sd of a row's noise, T
+        signal = np.linalg.norm(self.meas - np.median(self.meas, axis=0), axis=1, keepdims=True)
+        #: (N, 3) weight of each row: its noise and the model's error, ``MODEL_REL`` of its field
+        self.w = 1.0 / np.sqrt(self.noise**2 + (MODEL_REL * signal) ** 2)
 
     def basis(self, theta: np.ndarray, origin: np.ndarray, n_layers: int, dipoles: np.ndarray | None,
               mask: np.ndarray, cells: DensityCells | None = None) -> np.ndarray:
@@ -189,7 +196,7 @@ def _solve_linear(A: np.ndarray, y: np.ndarray, w: np.ndarray, n_dip: int, reman
                   grid: np.ndarray | None = None, cells: DensityCells | None = None) -> np.ndarray:
     """Weighted least squares of y ~ A @ c with the priors of `_prior_rows`, by the normal
     equations of the column-scaled system (an SVD only if they are singular)."""
-    Aw = (A * w[None, :, None]).reshape(-1, A.shape[-1])
+    Aw = (A * w[..., None]).reshape(-1, A.shape[-1])
     yw = (y * w).ravel()
     P = _prior_rows(A.shape[-1], n_dip, remanence, grid, cells)
     scale = np.maximum(np.sqrt(np.sum(Aw**2, axis=0) + np.sum(P**2, axis=0)), 1e-30)
@@ -255,7 +262,7 @@ def fit_candidate(prob: _Problem, cand: ModelCandidate, theta0: np.ndarray, orig
     cells = density_cells(prob.spec) if cand.density else None
     n_dip = 0 if dip is None else len(dip)
     br0 = prob.spec.remanence
-    y, w = prob.meas[train], prob.w
+    y, w = prob.meas[train], prob.w[train]
     pin = _face_row(face, FACE_HOLD)
 
     def resid(th: np.ndarray) -> np.ndarray:
@@ -284,8 +291,8 @@ def fit_candidate(prob: _Problem, cand: ModelCandidate, theta0: np.ndarray, orig
 def _uncertainty(prob: _Problem, f: CandidateFit) -> tuple[np.ndarray, float]:
     """Covariance of the linear coefficients from the full Jacobian (the pose's by finite
     differences), and the residual in noise sds."""
-    A, w = f.A, prob.w
-    Aw = (A * w[None, :, None]).reshape(-1, A.shape[-1])
+    A, w = f.A, prob.w[f.mask]
+    Aw = (A * w[..., None]).reshape(-1, A.shape[-1])
     J = np.hstack([f.jac_theta, Aw])
     n_dip = 0 if f.dipoles is None else len(f.dipoles)
     P = _prior_rows(A.shape[-1], n_dip, prob.spec.remanence, f.dipoles, f.cells)
@@ -316,7 +323,7 @@ def _pass_shift(prob: _Problem, f: CandidateFit, origin: np.ndarray, rows: np.nd
         A = prob.basis(th, origin, f.n_layers, f.dipoles, rows, f.cells)
         pred = A[..., :-3] @ f.coef[:-3]
         amb = np.median(y - pred, axis=0)
-        return ((pred + amb - y) * prob.w).ravel()
+        return ((pred + amb - y) * prob.w[rows]).ravel()
 
     return least_squares(resid, np.zeros(3), diff_step=1e-3, x_scale=0.1, max_nfev=40).x
 
@@ -341,7 +348,7 @@ def fit_registration(scans: list[Scan], name: str, spec: StickerSpec, center0: n
     n_pass = len(prob.sizes)
     main = prob.pass_id < n_pass - 1
     repeat = prob.pass_id == n_pass - 1
-    peak = np.max(np.abs(prob.meas[main] - np.median(prob.meas[main], axis=0)) * prob.w)
+    peak = np.max(np.abs(prob.meas[main] - np.median(prob.meas[main], axis=0)) / prob.noise)
     if peak < 30.0:
         raise CalibrationError(f"too little signal for a registration (peak {peak:.0f} noise sds, need 30): "
                                "is the sticker there, and strong enough?")
