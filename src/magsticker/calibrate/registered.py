@@ -24,12 +24,13 @@ STRENGTH_FLOOR = 0.005
 #: (3,) sd, m, pad axes, of what a registered model still misreads of its sticker's place
 #: in the pad's plane (its fitted density field splits the magnetic centre from the face
 #: centre only so far), in place of the fingertip calibration's larger one for a uniform
-#: model. Tuned on rig seeds 0-9 of the typical truth
-#: (docs/notes/2026-12-24-registered-population.md)
+#: model. Tuned on rig seeds 0-39 of the typical truth
+#: (docs/notes/2026-12-25-registered-rim.md)
 UNSEEN_CENTRE_SD = np.array([0.10e-3, 0.10e-3, 0.0])
 #: the model floor along n (sd, m) of a registered localization whose face was touched:
-#: the touch fixed the face's height, so the uniform model's larger floor no longer applies
-TOUCHED_NORMAL_FLOOR = 0.07e-3
+#: the touch fixed the face's height, so the uniform model's larger floor no longer applies.
+#: Tuned on rig seeds 0-39 (docs/notes/2026-12-25-registered-rim.md)
+TOUCHED_NORMAL_FLOOR = 0.10e-3
 #: each shape's sizes (the names of `StickerSpec`'s fields)
 SIZE_KEYS = {"disc": ("radius",), "ring": ("inner_radius", "outer_radius"), "rect": ("length", "width")}
 
