@@ -36,6 +36,18 @@ def die_once(args: tuple[int, str]) -> int:
     return x * x
 
 
+def blas_threads(_: int) -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [int(lib["num_threads"]) for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+
+def test_a_batch_runs_with_one_blas_thread_here_and_in_the_workers():
+    for jobs in (1, 2):
+        threads = run_units(blas_threads, list(range(4)), jobs=jobs)
+        assert all(t and set(t) == {1} for t in threads), (jobs, threads)
+
+
 def test_units_keep_their_order_and_land_once(tmp_path):
     seen = []
     out = run_units(square, list(range(20)), jobs=2, on_result=lambda i, r: seen.append(i))

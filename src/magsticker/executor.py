@@ -6,7 +6,9 @@ so the same units give the same results on 1 worker, many, or a Ray cluster. Uni
 in batches (small units would pay the pool's overhead each). A batch whose worker dies is
 run again (``retries`` times), and its results land exactly once: results are kept by the
 unit's index, and ``on_result(index, result)`` is called once per unit, as batches finish.
-``jobs=1`` without Ray runs in this process (no pool, easiest to debug).
+``jobs=1`` without Ray runs in this process (no pool, easiest to debug). A batch runs with
+one BLAS thread: the workers are the parallelism, and a threaded BLAS in each of them
+oversubscribes the cores (a registration's solve took ten times longer so).
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Generic, TypeVar
+
+from threadpoolctl import threadpool_limits
 
 from ._extras import require
 from .errors import ConfigError
@@ -33,7 +37,8 @@ def default_jobs() -> int:
 
 
 def _run_batch(fn: Callable[[U], R], batch: list[U]) -> list[R]:
-    return [fn(u) for u in batch]
+    with threadpool_limits(1, user_api="blas"):
+        return [fn(u) for u in batch]
 
 
 class _Results(Generic[R]):
