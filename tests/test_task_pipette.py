@@ -284,7 +284,7 @@ def test_drop_counts_become_targets_and_drops_in_sequence_refill_when_the_fill_i
     from magsticker.tasks.pipette import PipetteConfig, PipetteResult, _change, _fits
     from magsticker.tasks.squeeze_curve import SqueezeCurve
 
-    cfg = PipetteConfig(refill_each_drop=False)
+    cfg = PipetteConfig(refill_each_drop=False, drops_per_size=(1, 3, 5))
     travel = np.linspace(0, 1.4e-3, 15)
     res = PipetteResult(curve=SqueezeCurve(travel, -90e-3 * travel))
     tau = 3.25 * 0.05e-6 / (0.017 * 0.014)

@@ -41,8 +41,8 @@ class PipetteConfig:
             changes the signal by ``reference_range`` (the sizes' names, and their targets
             when ``drops_per_size`` is None).
         drops_per_size: whole drops each size aims at (one count per size, rising), its
-            target found on the squeeze curve; None: the scaled ``sizes``. Five, not six:
-            the curve flattens toward the full squeeze, where a few uT are a drop.
+            target found on the squeeze curve; None: the scaled ``sizes``. The paper's
+            1, 2 and 3 drops by default.
         drop_volume: a drop of water from this tip, m^3 (Tate's law; the liquid and how far
             it wets the tip move it by about 10 %). tip_residual: the fraction of a drop that
             stays at the tip after one falls.
@@ -86,7 +86,7 @@ class PipetteConfig:
     """
 
     sizes: tuple[float, ...] = (15e-6, 30e-6, 50e-6)
-    drops_per_size: tuple[int, ...] | None = (1, 3, 5)
+    drops_per_size: tuple[int, ...] | None = (1, 2, 3)
     drop_volume: float = 0.05e-6
     tip_residual: float = 0.1
     volume_per_travel: float = 0.017 * 0.014
