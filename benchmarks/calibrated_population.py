@@ -81,6 +81,22 @@ def true_geometry(scene: Scene, truth: FingertipTruth) -> FingertipGeometry:
     return ideal.geometry()
 
 
+def rig_geometry(scene: Scene, geometry: str = "calibrated", sticker: str | None = None,
+                 trial_seed: int = CALIBRATION_SEED) -> FingertipGeometry | str:
+    """The rig's fingertip, calibrated over ``sticker`` (the scene's first if None) at
+    ``trial_seed`` with the pad 10 mm above it (or the simulation's own, ``geometry="true"``);
+    a refusal's reason instead."""
+    spec = scene.sticker(sticker)
+    w = FastWorld(scene, trial_seed=trial_seed)
+    w.arm.move_to(spec.center + spec.normal * 0.01)
+    if geometry == "true":
+        return true_geometry(scene, true_fingertip(w))
+    try:
+        return calibrate_fingertip(w.arm, w.magnetometer, user_view(spec)).geometry()
+    except CalibrationError as e:
+        return f"calibration refused: {e}"
+
+
 def run_rig(u: Unit) -> dict:
     """The rig's calibration scored, and its trials' errors (signed, pad axes u, v, n; mm);
     times are CPU seconds of this process."""

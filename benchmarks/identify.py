@@ -34,7 +34,6 @@ from pathlib import Path
 import numpy as np
 
 from magsticker.calibrate.catalog import Catalog
-from magsticker.calibrate.fingertip import calibrate_fingertip
 from magsticker.calibrate.identify import identify_sticker
 from magsticker.calibrate.registered import RegisteredSticker
 from magsticker.calibrate.sticker import register_sticker
@@ -44,13 +43,12 @@ from magsticker.physics.magnets import Dipole, Disc, MagnetGroup, Rect, Ring
 from magsticker.robots.pose import Pose, facing_rotation
 from magsticker.sensors.geometry import FingertipGeometry
 from magsticker.sim.fast_world import FastWorld
-from magsticker.sim.fingertip_truth import true_fingertip
 from magsticker.sim.truth import StickerTruth
 from magsticker.spec.scene import Scene, parse_scene
 from magsticker.spec.sticker import user_view
 
 from . import runs
-from .calibrated_population import true_geometry
+from .calibrated_population import rig_geometry
 
 #: name, radius mm, remanence uT
 REGISTERED = (("A", 10.0, 4000.0), ("B", 10.0, 4500.0), ("C", 10.0, 3500.0), ("D", 9.0, 4000.0), ("E", 11.0, 4000.0))
@@ -115,20 +113,6 @@ class Trial:
     geometry: FingertipGeometry
 
 
-def rig_geometry(scene: Scene, geometry: str = "calibrated") -> FingertipGeometry | str:
-    """The rig's fingertip, calibrated on sticker A at trial seed 900 (or the simulation's own,
-    ``geometry="true"``); a refusal's reason instead."""
-    a = scene.sticker("A")
-    w = FastWorld(scene, trial_seed=900)
-    w.arm.move_to(a.center + a.normal * 0.01)
-    if geometry == "true":
-        return true_geometry(scene, true_fingertip(w))
-    try:
-        return calibrate_fingertip(w.arm, w.magnetometer, user_view(a)).geometry()
-    except CalibrationError as e:
-        return f"calibration refused: {e}"
-
-
 def register(r: Registration) -> RegisteredSticker | str:
     """One registration, read back from a catalog file as a user's catalog holds it; a
     refusal's reason instead."""
@@ -186,7 +170,9 @@ def catalogs(rig_seeds, geometry: str = "calibrated", touch: bool | None = None,
     or a registration refused."""
     names = [n for n, _, _ in REGISTERED] if names is None else list(names)
     scenes = [catalog_scene(r) for r in rig_seeds]
-    geos = run_units(partial(rig_geometry, geometry=geometry), scenes, jobs=jobs, chunksize=1, ray=ray)
+    # calibrated on sticker A at trial seed 900
+    calibrate = partial(rig_geometry, geometry=geometry, sticker="A", trial_seed=900)
+    geos = run_units(calibrate, scenes, jobs=jobs, chunksize=1, ray=ray)
     regs = [Registration(sc, i, name, g, touch) for sc, g in zip(scenes, geos, strict=True) if not isinstance(g, str)
             for i, name in enumerate(names)]
     done = iter(run_units(register, regs, jobs=jobs, chunksize=1, ray=ray))

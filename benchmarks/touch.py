@@ -26,9 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.calibrated_population import true_geometry
+from benchmarks.calibrated_population import rig_geometry
 from benchmarks.fingertip import seed_range
-from magsticker.calibrate.fingertip import calibrate_fingertip
 from magsticker.calibrate.quiet import quiet_sensor
 from magsticker.calibrate.touch import touch_face
 from magsticker.errors import CalibrationError, ConfigError
@@ -36,10 +35,8 @@ from magsticker.executor import run_units
 from magsticker.localize.model import ModelLocalizer
 from magsticker.sensors.geometry import FingertipGeometry
 from magsticker.sim.fast_world import FastWorld
-from magsticker.sim.fingertip_truth import true_fingertip
 from magsticker.spec.scene import Scene, load_scene
 from magsticker.spec.sticker import user_view
-from magsticker.sweeps.fingertips import CALIBRATION_SEED
 from magsticker.units import MM
 
 from . import runs
@@ -54,20 +51,6 @@ class Trial:
     geometry: FingertipGeometry
     presses: int
     perfect_arm: bool
-
-
-def rig_geometry(scene: Scene, geometry: str = "calibrated") -> FingertipGeometry | str:
-    """The rig's fingertip: calibrated at trial seed CALIBRATION_SEED with the pad 10 mm above
-    the sticker (or the simulation's own, ``geometry="true"``); a refusal's reason instead."""
-    spec = scene.sticker()
-    w = FastWorld(scene, trial_seed=CALIBRATION_SEED)
-    w.arm.move_to(spec.center + spec.normal * 0.01)
-    if geometry == "true":
-        return true_geometry(scene, true_fingertip(w))
-    try:
-        return calibrate_fingertip(w.arm, w.magnetometer, user_view(spec)).geometry()
-    except CalibrationError as e:
-        return f"calibration refused: {e}"
 
 
 def run_trial(t: Trial) -> dict:
