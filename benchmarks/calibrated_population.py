@@ -45,6 +45,7 @@ from magsticker.sweeps.fingertips import CALIBRATION_SEED
 from magsticker.units import DEG, MM, MU0
 
 from .fingertip import seed_range
+from .runs import add_force_arg, occupied, refuse
 
 STICKER_SOURCES = ("mould", "dome", "density", "placement")
 
@@ -201,7 +202,10 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--ray", default=None, metavar="ADDRESS", help="run on Ray: 'auto' (a local Ray) or a cluster")
     ap.add_argument("--out", default=None, help="folder for rows.json")
+    add_force_arg(ap)
     args = ap.parse_args(argv)
+    if bad := occupied("calibrated_population", args.out, ["rows.json"], args.force):
+        return refuse(bad)
     prof = truth_profile(args.profile)
     if args.centroids:
         for name in args.scenes:

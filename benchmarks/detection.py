@@ -553,6 +553,8 @@ def main(argv=None) -> int:
     bad = bad_args("detection", a, trials=a.trials, stride=a.stride, speeds=min(a.speeds))
     if bad is None and a.offset_spread < 0:
         bad = f"detection: --offset-spread must be >= 0; instead received {a.offset_spread}"
+    if bad is None and a.png and Path(a.png).exists() and not a.force:
+        bad = f"detection: --png {a.png} exists; pass --force to replace it"
     if bad:
         return refuse(bad)
     from magsticker.cli.console import progress

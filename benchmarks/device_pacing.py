@@ -22,6 +22,8 @@ from magsticker.sim.live.world import FixedPose, LiveWorld
 from magsticker.sim.starts import start_pose
 from magsticker.spec.scene import load_scene
 
+from .runs import add_force_arg, occupied, refuse
+
 
 def _device(scene, engine: str, serve: bool):
     """(device, stop) for a sensor alone or one that follows a served arm."""
@@ -70,7 +72,10 @@ def main(argv=None) -> int:
     ap.add_argument("--load", type=int, default=2, help="busy-loop processes beside it")
     ap.add_argument("--duration", type=float, default=2.0, help="seconds read")
     ap.add_argument("--out", metavar="DIR", help="write device_pacing.json here")
+    add_force_arg(ap)
     args = ap.parse_args(argv)
+    if bad := occupied("device_pacing", args.out, ["device_pacing.json"], args.force):
+        return refuse(bad)
     r = measure(args.engine, args.serve, args.load, args.duration)
     print(f"{'sim serve' if r['serve'] else 'sim sensor'} {r['engine']}, {r['load']} busy loops: "
           f"{r['samples']} samples in {r['duration_s']:g} s, seq span {r['seq_span']}, device time "

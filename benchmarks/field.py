@@ -23,6 +23,8 @@ import numpy as np
 from magsticker.errors import MissingExtraError
 from magsticker.physics import Disc, kernels
 
+from .runs import add_force_arg, refuse
+
 RADIUS, THICKNESS, POLARIZATION = 0.010, 0.002, 0.004  # m, m, T
 CENTER = np.array([0.50, -0.02, 0.01])  # m
 ROTVEC = np.array([0.2, -0.1, 0.3])  # rad
@@ -188,7 +190,10 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=5, help="rounds per measurement (best counts)")
     parser.add_argument("--min-time", type=float, default=0.2, help="least duration of one round, s")
     parser.add_argument("--out", type=Path, default=None, help="also write the Markdown report here")
+    add_force_arg(parser)
     args = parser.parse_args(argv)
+    if args.out is not None and args.out.exists() and not args.force:
+        return refuse(f"field: --out {args.out} exists; pass --force to replace it")
     report = run(repeats=args.repeats, min_time=args.min_time)
     command = "python -m benchmarks.field " + " ".join(sys.argv[1:] if argv is None else argv)
     text = format_report(report, command.strip())

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -26,6 +27,8 @@ from magsticker.sim.fast_world import scene_limits
 from magsticker.sim.starts import start_offsets
 from magsticker.spec.scene import Scene, load_scene
 from magsticker.spec.sticker import user_view
+
+from .runs import add_force_arg, refuse
 
 
 class PairingProbe:
@@ -161,7 +164,10 @@ def main(argv=None) -> int:
     p.add_argument("--engine", default="firmware", choices=("firmware", "model"))
     p.add_argument("--start", choices=("constant", "random"), default=None)
     p.add_argument("--json", default=None)
+    add_force_arg(p)
     a = p.parse_args(argv)
+    if a.json and Path(a.json).exists() and not a.force:
+        return refuse(f"franky_localize: --json {a.json} exists; pass --force to replace it")
     r = run(a.scene, a.method, a.trials, a.seed, a.engine, a.start)
     print(summary(r))
     if a.json:

@@ -27,6 +27,8 @@ from magsticker.repro import fig3
 from magsticker.repro.fig3_population import GraspRow, markdown, population, run_rigs
 from magsticker.sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH
 
+from .runs import add_force_arg, occupied, refuse
+
 GRIP_TARGET = 5.0  #: N, true grip on the key and the glass bottle on the 90th-percentile rig
 HELD_TARGET = 0.98  #: magnetic stop reached and held, over all grasps
 
@@ -48,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--ray", default=None, metavar="ADDRESS", help="run on Ray ('auto': a local one)")
     ap.add_argument("--out", required=True, metavar="DIR")
+    add_force_arg(ap)
     ap.add_argument("--rows", metavar="FILE", default=None,
                     help="summarise the rows of an earlier run (its rows.jsonl, a run cut short too) "
                          "instead of running; writes DIR/grasp_population.json")
@@ -55,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.rigs < 1 or a.trials < 1 or a.jobs < 1:
         print("--rigs, --trials and --jobs must be >= 1", file=sys.stderr)
         return 2
+    written = ["grasp_population.json"] + ([] if a.rows else ["grasp_population.rows.jsonl"])
+    if bad := occupied("grasp_population", a.out, written, a.force):
+        return refuse(bad)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     grip = a.grip_n if a.grip_n > 0 else None

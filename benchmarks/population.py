@@ -29,6 +29,8 @@ from magsticker.sim.population import REPORT_RIG_SEED, MethodSpec, profiled, run
 from magsticker.spec.scene import load_scene
 from magsticker.units import MM
 
+from .runs import add_force_arg, occupied, refuse
+
 Z95 = 1.959964
 
 
@@ -78,7 +80,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="the second sticker's distance from the target, mm (default: 30 to 60)")
     p.add_argument("--jobs", type=int, default=default_jobs())
     p.add_argument("--out", type=Path, required=True)
+    add_force_arg(p)
     args = p.parse_args(argv)
+    if bad := occupied(p.prog, args.out, [f"{n}.json" for n in args.scenes] + ["population.md"], args.force):
+        return refuse(bad)
     args.out.mkdir(parents=True, exist_ok=True)
     rigs = list(range(args.rig_seed, args.rig_seed + args.rigs))
     if args.neighbour_distance is not None and not (args.neighbour and args.neighbour_distance > 0):

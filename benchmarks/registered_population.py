@@ -41,6 +41,7 @@ from magsticker.units import MM
 
 from .calibrated_population import _f, centroid_offset, localize_trials, rig_figures, variant_profile
 from .fingertip import seed_range
+from .runs import add_force_arg, occupied, refuse
 
 #: the trial seed of every rig's registration run (the calibration's is CALIBRATION_SEED)
 REGISTRATION_SEED = 11
@@ -142,7 +143,10 @@ def main(argv=None) -> int:
                     "'sticker': all of the sticker as built)")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", default=None, help="folder for rows.json")
+    add_force_arg(ap)
     args = ap.parse_args(argv)
+    if bad := occupied("registered_population", args.out, ["rows.json"], args.force):
+        return refuse(bad)
     prof = variant_profile(truth_profile(args.profile), args.without)
     units = []
     for name in args.scenes:

@@ -4,6 +4,7 @@ A benchmark that runs its units on `magsticker.executor.run_units` takes ``--job
 (default all cores), ``--ray auto|ADDRESS``, ``--rigs N --rig-seed S`` (reported rigs from
 1000) and ``--out DIR``; it writes each unit's rows to ``DIR/NAME.rows.jsonl`` as they land
 (a run cut short keeps them) and its summary with every row, in order, to ``DIR/NAME.json``.
+Files an earlier run left there are replaced only with ``--force``.
 """
 
 from __future__ import annotations
@@ -33,11 +34,30 @@ def add_run_args(ap: argparse.ArgumentParser, rigs: int) -> None:
     ap.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
     ap.add_argument("--ray", default=None, metavar="ADDRESS", help="run on Ray: 'auto' (a local Ray) or a cluster")
     ap.add_argument("--out", required=True, metavar="DIR", help="folder for NAME.json and NAME.rows.jsonl")
+    add_force_arg(ap)
+
+
+def add_force_arg(ap: argparse.ArgumentParser) -> None:
+    """``--force``: replace what an earlier run left in ``--out``."""
+    ap.add_argument("--force", action="store_true", help="replace the files an earlier run left in --out")
+
+
+def occupied(prog: str, out: Path | str | None, names: Iterable[str], force: bool) -> str | None:
+    """A one-line complaint naming the first of ``names`` that ``out`` already holds (unless
+    ``force``), or None; checked before any work, so a refused run changes nothing."""
+    if out is None or force:
+        return None
+    for name in names:
+        path = Path(out) / name
+        if path.exists():
+            return f"{prog}: {path} exists (an earlier run's); pass --force to replace it, or choose another --out"
+    return None
 
 
 def bad_args(prog: str, a: argparse.Namespace, **positive: int | float | None) -> str | None:
     """A one-line complaint about the first of ``--rigs``, ``--rig-seed``, ``--jobs`` or the
-    named ``positive`` values that is out of range, or None."""
+    named ``positive`` values that is out of range, or about ``--out`` holding an earlier
+    run's ``PROG.json`` or ``PROG.rows.jsonl`` without ``--force``; or None."""
     if a.rigs < 1:
         return f"{prog}: --rigs must be >= 1; instead received {a.rigs}"
     if a.rig_seed < 0:
@@ -47,7 +67,7 @@ def bad_args(prog: str, a: argparse.Namespace, **positive: int | float | None) -
     for name, v in positive.items():
         if v is None or not v > 0:
             return f"{prog}: --{name.replace('_', '-')} must be > 0; instead received {v}"
-    return None
+    return occupied(prog, getattr(a, "out", None), (f"{prog}.json", f"{prog}.rows.jsonl"), getattr(a, "force", False))
 
 
 def refuse(message: str) -> int:

@@ -26,6 +26,8 @@ from magsticker.contact.slip import SlipConfig, SlipDetector, SlipEvent, chip_no
 from magsticker.executor import run_units
 from magsticker.sim.grasp_world import OBJECTS, GraspWorld
 
+from .runs import add_force_arg, occupied, refuse
+
 GRIPS = (0.5, 0.9, 1.05, 1.15, 1.5, 2.0)  #: grips, as multiples of the slip force
 WITHIN = 0.1  #: s, a slip detected this soon after its onset counts
 RELAX_SPEED = 50e-6  #: m/s, the hand's width drifting open
@@ -196,10 +198,13 @@ def main(argv=None) -> int:
     ap.add_argument("--hold-s", type=float, default=30.0, help="seconds of each still hold in the air")
     ap.add_argument("--objects", nargs="+", default=list(OBJECTS), choices=list(OBJECTS))
     ap.add_argument("--out", required=True, help="directory to write slip.json into")
+    add_force_arg(ap)
     a = ap.parse_args(argv)
     if a.rigs < 1 or a.jobs < 1 or not a.hold_s > 0:
         print("slip: --rigs, --jobs must be >= 1 and --hold-s > 0", file=sys.stderr)
         return 2
+    if bad := occupied("slip", a.out, ["slip.json"], a.force):
+        return refuse(bad)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     work = [(rig, name, a.hold_s) for rig in range(a.rig_seed, a.rig_seed + a.rigs) for name in a.objects]

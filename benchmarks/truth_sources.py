@@ -24,6 +24,8 @@ from magsticker.sim.population import MethodSpec, run_population
 from magsticker.spec.scene import AmbientSpec, Scene, SensorImperfection, StickerImperfection, load_scene
 from magsticker.spec.truth_profile import SOURCES, TruthProfile, truth_profile
 
+from .runs import add_force_arg, occupied, refuse
+
 
 def ideal(scene: Scene) -> Scene:
     """The scene with no imperfection: a uniform sticker where it is said to be, a perfect
@@ -62,7 +64,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--jobs", type=int, default=default_jobs())
     p.add_argument("--out", type=Path, required=True)
+    add_force_arg(p)
     args = p.parse_args(argv)
+    if bad := occupied(p.prog, args.out, ["truth_sources.md"], args.force):
+        return refuse(bad)
     args.out.mkdir(parents=True, exist_ok=True)
     scene = load_scene(args.scene)
     rigs = list(range(args.rig_seed, args.rig_seed + args.rigs))

@@ -82,6 +82,28 @@ def test_touch_writes_its_rows_as_they_land_and_with_the_summary(tmp_path, capsy
     assert landed == res["rows"] and len(landed) == 1 and res["rigs"] == [1000, 1000]
     assert res["jobs"] == 1 and res["wall_s"] > 0 and res["cpu_s"] > 0
     assert "median / p90 / worst" in capsys.readouterr().out
+    # run again into the same folder: refused in one line, the earlier files untouched
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert touch.main(["--rigs", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "touch.json exists" in err and "--force" in err and err.count("\n") == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    again = ["--geometry", "true", "--rigs", "1", "--seeds", "1", "--presses", "1", "--jobs", "1"]
+    assert touch.main([*again, "--out", str(out), "--force"]) == 0
+    assert json.loads((out / "touch.json").read_text())["seeds"] == [1]
+
+
+def test_detection_refuses_an_earlier_runs_files_and_png_without_force(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "detection.rows.jsonl").write_text("{}\n")
+    assert detection.main(["--out", str(out)]) == 2
+    assert "detection.rows.jsonl exists" in capsys.readouterr().err
+    png = tmp_path / "fig.png"
+    png.write_bytes(b"x")
+    assert detection.main(["--out", str(tmp_path / "new"), "--png", str(png)]) == 2
+    assert "--png" in capsys.readouterr().err and png.read_bytes() == b"x"
+    assert not (tmp_path / "new").exists()
 
 
 @pytest.mark.slow
