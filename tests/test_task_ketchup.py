@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from magsticker.errors import ConfigError
-from magsticker.sim.fluids import GRAM, KetchupBottle
+from magsticker.sim.fluids import (
+    CONTENTS_RANGE,
+    GRAM,
+    PLASTIC_VISCOSITY_RANGE,
+    YIELD_STRESS_RANGE,
+    KetchupBottle,
+    draw_ketchup,
+)
 from magsticker.tasks.ketchup import KetchupConfig
 
 GRAMS_PER_SQUEEZE = 4.0  #: g, the paper's figure
@@ -21,10 +28,37 @@ def test_nothing_flows_below_the_opening_pressure_and_flow_grows_above_it():
     light = 0.5e-3  # m: a minimum-contact hold deflects the walls about this much
     assert b.pressure([light, light]) < b.opening_pressure
     assert b.step([light, light], 1.0) == 0.0
-    rates = [b.mass_flow(b.pressure([x, x])) for x in (3e-3, 4e-3, 5e-3)]
+    rates = [b.mass_flow(b.pressure([x, x])) for x in (4e-3, 5e-3, 6e-3)]
     assert rates[0] > 0 and np.all(np.diff(rates) > 0)
     # a 20 N grasp (5 mm per 4 N/mm wall) held 1 s: about the paper's 4 g
     assert b.step([5e-3, 5e-3], 1.0) / GRAM == pytest.approx(GRAMS_PER_SQUEEZE, abs=GRAMS_TOL)
+
+
+def test_the_flow_falls_with_the_fill_and_rises_with_a_thinner_ketchup():
+    """The contents' weight presses on the valve of a bottle standing on its cap: a fuller
+    bottle gives more for the same squeeze, and one bottle a little less each squeeze."""
+    full, low = KetchupBottle(contents=0.35), KetchupBottle(contents=0.15)
+    assert full.head == pytest.approx(9.81 * 0.35 / full.bore) and full.head > low.head
+    squeezes = [full.step([5e-3, 5e-3], 1.0) for _ in range(6)]
+    assert np.all(np.diff(squeezes) < 0) and squeezes[-1] > 0.9 * squeezes[0]
+    assert low.step([5e-3, 5e-3], 1.0) < 0.6 * squeezes[0]
+    stiff = KetchupBottle(yield_stress=35.0)
+    assert stiff.opening_pressure > KetchupBottle(yield_stress=15.0).opening_pressure
+    thin = KetchupBottle(plastic_viscosity=0.35)
+    assert thin.conductance == pytest.approx(KetchupBottle(plastic_viscosity=0.7).conductance * 2)
+
+
+def test_a_trials_bottle_is_drawn_from_its_seed_within_the_ranges():
+    a, b = (draw_ketchup(np.random.default_rng([7, 0xCA75])) for _ in range(2))
+    assert (a.contents, a.yield_stress, a.plastic_viscosity) == (b.contents, b.yield_stress, b.plastic_viscosity)
+    draws = [draw_ketchup(np.random.default_rng(s)) for s in range(50)]
+    for name, (lo, hi) in (("contents", CONTENTS_RANGE), ("yield_stress", YIELD_STRESS_RANGE),
+                           ("plastic_viscosity", PLASTIC_VISCOSITY_RANGE)):
+        v = [getattr(d, name) for d in draws]
+        assert lo <= min(v) and max(v) <= hi and max(v) - min(v) > 0.5 * (hi - lo)
+    # even the fullest bottle holds at a minimum-contact grip (walls in 1.5 mm)
+    full = KetchupBottle(contents=CONTENTS_RANGE[1], yield_stress=YIELD_STRESS_RANGE[0])
+    assert full.step([1.5e-3, 1.5e-3], 5.0) == 0.0
 
 
 def test_an_empty_bottle_dispenses_nothing_and_bad_settings_are_refused():

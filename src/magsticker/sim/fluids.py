@@ -3,7 +3,8 @@
 The world's side of the two tasks (simulation truth): from how far the grasp deforms an
 object in the MuJoCo world, how much fluid left it. Task logic never reads them; only the
 scoring does. :class:`KetchupBottle` is a Bingham plastic behind a slit valve, pressed by
-the bottle's sprung walls; :class:`PipetteBulb` displaces volume linearly in its
+the bottle's sprung walls and its own weight (a bottle standing on its cap), its fill and
+rheology drawn per trial (:func:`draw_ketchup`); :class:`PipetteBulb` displaces volume linearly in its
 squeeze and sheds drops from its tip (`drops.DropPhysics`: Tate's law, varying), a
 held-back drop joining the next; opening in air draws the pendant back, then an air plug
 that stays in the narrow tip and goes out first (so a wobbling squeeze pumps nothing).
@@ -28,9 +29,14 @@ GRAM = 1e-3  #: one gram in kg
 KETCHUP_DENSITY = 1100.0  #: kg/m^3
 KETCHUP_YIELD_STRESS = 25.0  #: Pa
 KETCHUP_PLASTIC_VISCOSITY = 0.5  #: Pa s
+YIELD_STRESS_RANGE = (15.0, 35.0)  #: Pa, a trial's ketchup
+PLASTIC_VISCOSITY_RANGE = (0.35, 0.65)  #: Pa s, a trial's ketchup
+CONTENTS_RANGE = (0.15, 0.35)  #: kg in the bottle at a trial's start
 NOZZLE_RADIUS = 2.5e-3  #: m
 NOZZLE_LENGTH = 10e-3  #: m
-VALVE_PRESSURE = 1500.0  #: Pa, slit valve opening pressure
+VALVE_PRESSURE = 2750.0  #: Pa, slit valve opening pressure
+BOTTLE_BORE = math.pi * 0.028**2  #: m^2, the contents' cross-section above the valve
+GRAVITY = 9.81  #: m/s^2
 
 # -- pipette ------------------------------------------------------------------------
 BULB_FULL_VOLUME = 1.0 * ML  #: m^3 displaced at the sleeve's full travel
@@ -58,19 +64,20 @@ def _positive(name: str, value: float, unit: str) -> float:
 
 @dataclass
 class KetchupBottle:
-    """A squeeze bottle of ketchup; see the module docstring for the model.
+    """A squeeze bottle of ketchup standing on its valve; see the module docstring.
 
     Args:
         wall_stiffness: each wall's spring, N/m (the MJCF's ``ketchup`` walls: 4000).
         wall_area: area the contents push on, m^2.
-        contents: ketchup in the bottle, kg.
+        contents: ketchup in the bottle, kg; its weight presses on the valve over ``bore``, m^2.
         density: kg/m^3. yield_stress: Pa. plastic_viscosity: Pa s.
         nozzle_radius, nozzle_length: m. valve_pressure: Pa.
     """
 
     wall_stiffness: float = 4000.0
     wall_area: float = 2 * 0.7 * 0.030 * (0.17 - 0.012)
-    contents: float = 0.300
+    contents: float = 0.250
+    bore: float = BOTTLE_BORE
     density: float = KETCHUP_DENSITY
     yield_stress: float = KETCHUP_YIELD_STRESS
     plastic_viscosity: float = KETCHUP_PLASTIC_VISCOSITY
@@ -80,7 +87,7 @@ class KetchupBottle:
     dispensed: float = field(default=0.0, init=False)  #: kg since the start
 
     def __post_init__(self):
-        for name, unit in (("wall_stiffness", "N/m"), ("wall_area", "m^2"), ("density", "kg/m^3"),
+        for name, unit in (("wall_stiffness", "N/m"), ("wall_area", "m^2"), ("bore", "m^2"), ("density", "kg/m^3"),
                            ("plastic_viscosity", "Pa s"), ("nozzle_radius", "m"), ("nozzle_length", "m")):
             _positive(f"KetchupBottle.{name}", getattr(self, name), unit)
         if self.contents < 0 or self.yield_stress < 0 or self.valve_pressure < 0:
@@ -89,8 +96,13 @@ class KetchupBottle:
 
     @property
     def opening_pressure(self) -> float:
-        """Gauge pressure below which nothing flows, Pa."""
+        """Gauge pressure at the valve below which nothing flows, Pa."""
         return self.valve_pressure + 2 * self.yield_stress * self.nozzle_length / self.nozzle_radius
+
+    @property
+    def head(self) -> float:
+        """The contents' own weight on the valve, Pa (it falls as the bottle empties)."""
+        return GRAVITY * self.contents / self.bore
 
     @property
     def conductance(self) -> float:
@@ -103,8 +115,9 @@ class KetchupBottle:
         return self.wall_stiffness * sum(x) / len(x) / self.wall_area
 
     def mass_flow(self, pressure: float) -> float:
-        """Mass flow out of the nozzle, kg/s, at gauge ``pressure`` Pa."""
-        excess = pressure - self.opening_pressure
+        """Mass flow out of the nozzle, kg/s, at the squeeze's gauge ``pressure`` Pa (the
+        contents' head adds to it at the valve)."""
+        excess = pressure + self.head - self.opening_pressure
         if excess <= 0 or self.contents <= 0:
             return 0.0
         return self.density * self.conductance * excess
@@ -115,6 +128,14 @@ class KetchupBottle:
         self.contents -= dm
         self.dispensed += dm
         return dm
+
+
+def draw_ketchup(rng: np.random.Generator) -> KetchupBottle:
+    """One trial's bottle: its fill in ``CONTENTS_RANGE``, its ketchup's yield stress and
+    plastic viscosity in ``YIELD_STRESS_RANGE`` and ``PLASTIC_VISCOSITY_RANGE``."""
+    return KetchupBottle(contents=float(rng.uniform(*CONTENTS_RANGE)),
+                         yield_stress=float(rng.uniform(*YIELD_STRESS_RANGE)),
+                         plastic_viscosity=float(rng.uniform(*PLASTIC_VISCOSITY_RANGE)))
 
 
 @dataclass
@@ -210,6 +231,7 @@ class PipetteBulb:
 
 # -- hooks into the MuJoCo world (simulation truth) -------------------------------------
 KETCHUP_WALLS = ("ketchup_wall_minus_squeeze", "ketchup_wall_plus_squeeze")
+MJCF_CONTENTS = 0.300  #: kg of ketchup the MJCF's bottle core weighs with
 PIPETTE_JOINT = "sticker_pipette_compression"
 
 
@@ -234,7 +256,7 @@ class Beaker:
 
 def attach_ketchup(world, bottle: KetchupBottle, body: str = "ketchup_core") -> KetchupBottle:
     """Run ``bottle`` after every physics step of a ``MujocoWorld`` from its wall joints;
-    the bottle's core geom loses the dispensed mass. Returns ``bottle``."""
+    the bottle's core weighs what ``bottle`` holds and loses the dispensed mass. Returns ``bottle``."""
     import mujoco
 
     m = world.model
@@ -242,7 +264,10 @@ def attach_ketchup(world, bottle: KetchupBottle, body: str = "ketchup_core") -> 
     if geom < 0:
         raise ConfigError(f"attach_ketchup: no geom {body!r} in the world; build it with 'ketchup'")
     bid = int(m.geom_bodyid[geom])
-    mass0 = float(m.body_mass[bid])
+    mjcf_mass = float(m.body_mass[bid])
+    mass0 = max(mjcf_mass + bottle.contents - MJCF_CONTENTS, 0.2 * mjcf_mass)  # this bottle's fill
+    m.body_mass[bid] = mass0
+    m.body_inertia[bid] *= mass0 / mjcf_mass
     start = bottle.dispensed
     dt = world.timestep
     adr = [_qpos_adr(world, j) for j in KETCHUP_WALLS]

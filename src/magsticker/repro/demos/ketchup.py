@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...sim.fluids import GRAM, KetchupBottle, attach_ketchup
+from ...sim.fluids import GRAM, KetchupBottle, attach_ketchup, draw_ketchup
 from ...sim.mujoco.arm import MujocoArm
 from ...sim.mujoco.hand import MujocoGripper
 from ...sim.mujoco.magnetometer import MujocoMagnetometer
@@ -48,6 +48,8 @@ class KetchupTrial:
         spilled_before_first_squeeze_g: grams out before the first squeeze.
         outside_squeezes_g: grams out outside the squeezes (e.g. while regrasping).
         regrasps: how many. dropped: the bottle is back on the table or below.
+        contents_g: ketchup in the bottle at the start (the trial's draw, as its ketchup's
+            yield stress and plastic viscosity).
         bottle_to_pad_z_mm: the bottle's origin below the pad at the end.
         last_cup_offset_mm: the bottle's axis from the last cup's centre at the end.
         result: what the task did (for figures).
@@ -67,6 +69,7 @@ class KetchupTrial:
     bottle_to_pad_z_mm: float
     last_cup_offset_mm: float
     result: KetchupResult
+    contents_g: float = float("nan")
 
 
 class _FlowLog:
@@ -111,7 +114,8 @@ def set_up(seed: int, rig_seed: int = DEFAULT_RIG, perception: Perception | None
     grip_friction(world)
     r = rig(rig_seed)
     arm, gripper, mag = robot(world, r, seed)
-    flow = _FlowLog(attach_ketchup(world, KetchupBottle()))
+    bottle = draw_ketchup(np.random.default_rng([seed, 0xCA75]))  # the trial's fill and ketchup
+    flow = _FlowLog(attach_ketchup(world, bottle))
     world.add_post_step(flow)
     axis = world.object_pose("ketchup").position
     camera = perception or r.perception
@@ -165,7 +169,8 @@ def _score(world: MujocoWorld, arm: MujocoArm, cfg: KetchupConfig, flow: _FlowLo
         spilled_before_first_squeeze_g=spilled, outside_squeezes_g=float(total - sum(per)),
         regrasps=len(result.regrasps), dropped=dropped,
         bottle_to_pad_z_mm=float((bottle_pos[2] - pad_z) * 1e3),
-        last_cup_offset_mm=float(np.linalg.norm(bottle_pos[:2] - cups[-1]) * 1e3), result=result)
+        last_cup_offset_mm=float(np.linalg.norm(bottle_pos[:2] - cups[-1]) * 1e3), result=result,
+        contents_g=(flow.bottle.contents + flow.bottle.dispensed) / GRAM)
 
 
 def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: int = DEFAULT_RIG,
@@ -186,6 +191,7 @@ def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: 
         "outside_squeezes_g": r.outside_squeezes_g,
         "regrasps": r.regrasps,
         "dropped": r.dropped,
+        "bottle_contents_g": r.contents_g,
     }
     res = r.result
     success = (r.status == "ok" and not r.dropped and len(per) == sum(KetchupConfig().squeezes)
