@@ -3,9 +3,10 @@
 What a user without the fingertip would do: grasp the sleeve with the hand's own force
 grasp (``hold_force`` around its catalogue width), lift, fill as the magnetic task does (a
 ``fill_force`` squeeze in the beaker and back to the hold), and make each drop by closing a
-fixed displacement past the hold, one per size, calibrated once: the displacements are the
-magnetic task's own finger travel for its three sizes on a tuning rig
-(docs/notes/2026-12-25-pipette.md). It refills before every drop, as the magnetic task.
+fixed displacement past the hold, one per size, calibrated once as its user would: on a
+tuning rig, the middle of the displacements that let exactly one, two and three drops fall
+every time (`python -m benchmarks.pipette_baseline`; docs/notes/2026-12-25-ketchup-pipette.md).
+It refills before every drop, as the magnetic task.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ class FixedDropConfig:
             hold after a fill.
     """
 
-    displacements: tuple[float, ...] = (0.31e-3, 0.71e-3, 1.04e-3)
+    displacements: tuple[float, ...] = (0.60e-3, 1.10e-3, 1.50e-3)
     drops: int = 5
     hold_time: float = 0.5
     pipette_width: float = 0.017
