@@ -126,6 +126,27 @@ def test_same_seed_same_world_other_seed_other_drawers():
     assert ja != [c.joint_value(f"toolbox_drawer{i}_slide") for i in (1, 2, 3)]
 
 
+def test_each_pipette_draws_its_own_stiffness_and_leaves_the_other_draws_alone():
+    import mujoco
+
+    from magsticker.sim.mujoco.mjcf.objects import PIPETTE_STIFFNESS, PIPETTE_STIFFNESS_SPREAD
+
+    ks = []
+    for seed in range(8):
+        w = build_world(objects=("toolbox", "pipette"), seed=seed)
+        k = w.sticker_spec("pipette").stiffness
+        j = mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_JOINT, "sticker_pipette_compression")
+        assert w.model.jnt_stiffness[j] == pytest.approx(k, rel=1e-5)  # the joint is the spec the sensor model reads
+        ks.append(k / PIPETTE_STIFFNESS)
+        alone = build_world(objects=("toolbox",), seed=seed)
+        assert [w.joint_value(f"toolbox_drawer{i}_slide") for i in (1, 2, 3)] == \
+            [alone.joint_value(f"toolbox_drawer{i}_slide") for i in (1, 2, 3)]
+    lo, hi = PIPETTE_STIFFNESS_SPREAD
+    assert lo <= min(ks) and max(ks) <= hi and max(ks) - min(ks) > 0.15
+    assert build_world(objects=("pipette",), seed=3).sticker_spec("pipette").stiffness == \
+        build_world(objects=("pipette",), seed=3).sticker_spec("pipette").stiffness
+
+
 def test_30mm_line_reaches_its_target_straight_and_within_speed():
     w, arm, _ = make(objects=("key",))
     start = Pose([0.45, 0.0, 0.15], PAD_DOWN)

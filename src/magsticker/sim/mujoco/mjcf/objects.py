@@ -251,6 +251,9 @@ def _drawer(box, i, hx, inner_hy, z0, rng, shell, init, loads) -> StickerSpec:
 #: (a field-model bug, fixed in sim/mujoco/magnetometer.py): a 13 mm bulb gives far more.
 PIPETTE_TRAVEL = 0.003
 PIPETTE_STIFFNESS = 1500.0  #: N/m, the plastic tube's wall under the pad (about 1.5 N per mm)
+#: each pipette's stiffness is PIPETTE_STIFFNESS times a draw in this range (a moulded part's
+#: +-5 Shore A hardness tolerance is about -17 to +21 % in modulus)
+PIPETTE_STIFFNESS_SPREAD = (0.83, 1.21)
 
 
 def add_pipette(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
@@ -265,8 +268,11 @@ def add_pipette(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
     ``PIPETTE_TRAVEL`` against ``PIPETTE_STIFFNESS``, while the far finger presses the
     tube's rigid far wall. Under the sleeve the tube is a thin core (so the pressed wall
     has room to move) and that far wall; above and below it the full tube. (One rigid
-    sleeve squeezed by both fingers carried no net load on its joint.)
+    sleeve squeezed by both fingers carried no net load on its joint.) Each world's pipette
+    draws its own stiffness (``PIPETTE_STIFFNESS_SPREAD``) from a stream spawned off ``rng``,
+    so the other objects' draws stay as they were.
     """
+    stiffness = PIPETTE_STIFFNESS * float(rng.spawn(1)[0].uniform(*PIPETTE_STIFFNESS_SPREAD))
     x, y, r, length = 0.30, 0.12, 0.0065, 0.17
     rack = sub(wb, "body", name="pipette_rack", pos=(x, y, 0.0))
     for i, (sx, sy, px, py) in enumerate([(0.004, 0.012, 0.012, 0), (0.004, 0.012, -0.012, 0),
@@ -292,7 +298,7 @@ def add_pipette(wb: ET.Element, rng, init: dict) -> list[StickerSpec]:
         mass="0.003", rgba="0.9 0.9 1 0.6")
     return [add_sticker(body, "pipette", "pipette", "ring", (0, 0, top), (0, 0, 1), (0, -1, 0), h,
                         inner_radius=0.0065, outer_radius=r_out, contact_area=0.012 * h, wall=wall,
-                        compress_axis=(-1, 0, 0), travel=PIPETTE_TRAVEL, stiffness=PIPETTE_STIFFNESS,
+                        compress_axis=(-1, 0, 0), travel=PIPETTE_TRAVEL, stiffness=stiffness,
                         half_sleeve=True)]
 
 
