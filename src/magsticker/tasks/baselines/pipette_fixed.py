@@ -34,7 +34,7 @@ class FixedDropConfig:
             hold after a fill.
     """
 
-    displacements: tuple[float, ...] = (0.60e-3, 1.10e-3, 1.50e-3)
+    displacements: tuple[float, ...] = (0.60e-3, 1.10e-3, 1.55e-3)
     drops: int = 5
     hold_time: float = 0.5
     pipette_width: float = 0.017
