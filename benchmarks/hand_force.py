@@ -74,6 +74,8 @@ class Row:
     samples: int
     stand_fused_rms_N: float
     wall_s: float
+    #: share of the scored samples the estimator flagged out of range (contact at its search's edge)
+    flagged: float = float("nan")
 
 
 def _rms(x) -> float:
@@ -104,7 +106,7 @@ def run_unit(u: Unit) -> Row:
 
     def row(status: str, **kw) -> Row:
         base = dict(rms_N=nan, rms_squeeze_N=nan, rms_signal_only_N=nan, bias_N=nan, hold_error_N=nan,
-                    hold_true_N=nan, peak_true_N=nan, samples=0)
+                    hold_true_N=nan, peak_true_N=nan, samples=0, flagged=nan)
         base.update(kw)
         return Row(u.rig, u.object, u.trial, offset / MM, status, stand_fused_rms_N=rep.evaluation["fused"]["rms_N"],
                    wall_s=time.time() - t0, **base)
@@ -174,10 +176,13 @@ class Trace:
 
 def score(cal, t: Trace) -> dict:
     """The scores of one grasp's samples (Row's fields), fused and signal-only."""
+    nan = float("nan")
     ip = int(np.searchsorted(-t.width[:t.n_grasp], -t.pinch_width))
     est = HandForceEstimator(cal, t.noise, t.width[:ip], t.bz[:ip], t.first_contact_width, t.pinch_width,
                              hardware=t.hardware)
-    f_hat = est.run(t.width, t.bz)
+    out = [est.update(w, b) for w, b in zip(t.width, t.bz)]
+    f_hat = np.array([e.force_N for e in out])
+    flagged = np.array([not e.in_range for e in out])
     level = float(np.mean(t.bz[ip - PRIOR_SAMPLES:ip]))
     sig = ForceEstimator(cal, noise_sd=t.noise, smoothing=SIGNAL_SMOOTHING)
     f_sig = np.r_[np.zeros(ip), [sig.update(b - level).force_N for b in t.bz[ip:]]]
@@ -190,7 +195,8 @@ def score(cal, t: Trace) -> dict:
     return dict(rms_N=_rms(err[scored]), rms_squeeze_N=_rms(err[in_squeeze]),
                 rms_signal_only_N=_rms((f_sig - truth)[scored]), bias_N=float(np.mean(err[scored])),
                 hold_error_N=float(np.mean(err[hold])), hold_true_N=float(np.mean(truth[hold])),
-                peak_true_N=float(truth.max()), samples=int(scored.sum()))
+                peak_true_N=float(truth.max()), samples=int(scored.sum()),
+                flagged=float(np.mean(flagged[scored])) if scored.any() else nan)
 
 
 def _spread(v) -> dict:
@@ -217,7 +223,8 @@ def summary(rows: list[Row]) -> dict:
                 "rms_N": _spread(per_rig(rs, "rms_N")), "rms_squeeze_N": _spread(per_rig(rs, "rms_squeeze_N")),
                 "rms_signal_only_N": _spread(per_rig(rs, "rms_signal_only_N")),
                 "hold_abs_error_N": _spread(per_rig(rs, "hold_error_N", absolute=True)),
-                "stand_fused_rms_N": _spread(per_rig(rs, "stand_fused_rms_N"))}
+                "stand_fused_rms_N": _spread(per_rig(rs, "stand_fused_rms_N")),
+                "flagged_worst_rig": max([r.flagged for r in rs if np.isfinite(r.flagged)], default=None)}
 
     names = [n for n in RIGID if any(r.object == n for r in rows)] + \
         sorted({r.object for r in rows} - set(RIGID))
@@ -237,10 +244,11 @@ def markdown(s: dict) -> str:
         return f"{g['median_rig']:.2f} / {g['p90_rig']:.2f} / {g['worst_rig']:.2f}"
 
     lines = ["| object | grasps (no pinch) | fused RMS N, median / p90 / worst rig | squeeze only | "
-             "final hold abs error | signal-only RMS | stand fused RMS |", "|---" * 7 + "|"]
+             "final hold abs error | signal-only RMS | stand fused RMS | flagged, worst |", "|---" * 8 + "|"]
     for name, o in list(s["objects"].items()) + [("all", s["all"])]:
         lines.append(f"| {name} | {o['grasps']} ({o['no_pinch']}) | {f(o['rms_N'])} | {f(o['rms_squeeze_N'])} | "
-                     f"{f(o['hold_abs_error_N'])} | {f(o['rms_signal_only_N'])} | {f(o['stand_fused_rms_N'])} |")
+                     f"{f(o['hold_abs_error_N'])} | {f(o['rms_signal_only_N'])} | {f(o['stand_fused_rms_N'])} | "
+                     f"{'none' if o['flagged_worst_rig'] is None else format(o['flagged_worst_rig'], '.0%')} |")
     verdict = "met" if s["met"] else "NOT met"
     lines.append(f"\nrigs {s['rigs'][0]}..{s['rigs'][-1]} ({len(s['rigs'])}); target RMS <= {s['target_rms_N']:g} N "
                  f"over 0-20 N in the hand on the p90 rig (every grasp pinched): {verdict}")

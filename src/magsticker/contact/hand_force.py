@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import CalibrationError, ConfigError
-from .force import Branch, ForceCalibration, ForceEstimate, FusedForceEstimator, MotionCurves
+from .force import Branch, ForceCalibration, ForceEstimate, FusedForceEstimator, MotionCurves, _Candidates
 from .force_calibration import contact_value
 from .grip_stop import HAND_STIFFNESS
 
@@ -39,8 +39,12 @@ TOUCH_WINDOW = 0.3e-3
 APPROACH_PRIOR_SD = 10e-6
 #: samples this close to first contact or the pinch (m of width) do not tell who pushed
 PUSH_MARGIN = 0.1e-3
-#: half-width of the contact-position search about its first guess, m of closing
+#: half-width of the contact-position search, m of closing, about ``SEARCH_AHEAD`` wider than
+#: the pinch (after a sensing-finger push the unloaded sticker would be touched wider than the
+#: pinch by its compression at the sliding force; the pinch itself is placed to tenths of a mm)
 SEARCH = 0.6e-3
+#: m of width
+SEARCH_AHEAD = 0.15e-3
 #: grid spacing of the search, m
 STEP = 2e-6
 #: calibration meta that must match the hand's hardware
@@ -168,6 +172,8 @@ class HandForceEstimator:
         # after a bare-finger push the approach pins the ambient: the Bz at a misplaced pinch need not
         sd = APPROACH_PRIOR_SD if self.bare_pushed else PRIOR_SD
         self._fused = _FirstClosing(cal, float(noise_sd), ambient, search=SEARCH, step=STEP, ambient_sd=sd)
+        self._fused.search_about(-(self.pinch_width + SEARCH_AHEAD))
+        self._pinched = False
         if self.bare_pushed:  # the pad's own approach to the sticker: the slope change at contact
             for w, b in zip(ws, bz):
                 if w <= first_contact_width - PUSH_MARGIN:
@@ -188,11 +194,12 @@ class HandForceEstimator:
 
     def update(self, width: float, bz: float) -> ForceEstimate:
         """Take one sample (the hand's width m, Bz T); the grip estimate now. Samples wider
-        than the pinch are ignored (the estimate there is 0 N)."""
+        than the pinch before the first at or past it are ignored (the estimate there is 0 N)."""
         if not (np.isfinite(width) and np.isfinite(bz)):
             raise ConfigError(f"width (m) and Bz (T) must be finite; got {width}, {bz}")
-        if width > self.pinch_width and self._fused._cand is None:
+        if width > self.pinch_width and not self._pinched:
             return ForceEstimate(0.0, "loading", True, 0.0)
+        self._pinched = True
         return self._fused.update(-float(width), float(bz))
 
     def run(self, widths, bz) -> np.ndarray:
@@ -208,6 +215,11 @@ class _FirstClosing(FusedForceEstimator):
     def reset(self) -> None:
         super().reset()
         self._deepest = -np.inf
+
+    def search_about(self, position: float) -> None:
+        """Search the contact position about ``position`` m (not about a guess from the signal)."""
+        grid = position + np.arange(-self.search, self.search + self.step / 2, self.step)
+        self._cand = _Candidates(grid, np.zeros(len(grid)), np.zeros(len(grid)))
 
     def _add(self, cand, p: float, y: float) -> None:
         if p >= self._deepest:
