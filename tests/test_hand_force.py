@@ -114,6 +114,20 @@ def test_the_estimator_follows_a_model_grasp_over_0_to_20_n(bare):
     assert np.sqrt(np.mean(((f2 - truth)[past & (truth > 0)]) ** 2)) < 0.5
 
 
+def test_a_first_contact_placed_far_too_early_is_caught_by_the_bz_at_the_pinch():
+    rng = np.random.default_rng(4)
+    widths, bz, truth, first, pinch, ip, turn = _grasp(False, rng)
+    # 0.6 mm early on the half-rate approach: the Bz "at first contact" 9 uT low, more than the
+    # sticker at 5 N could rise by the pinch: the ambient's prior comes from the pinch instead
+    est = HandForceEstimator(_calibration(), NOISE, widths[:ip], bz[:ip], first + 0.6 * MM, pinch)
+    assert not est.touch_consistent
+    f = est.run(widths, bz)
+    i = np.arange(len(widths))
+    past = (i >= ip) & ((i < turn) | (widths > widths[turn] + 0.1 * MM)) & (truth > 0)
+    assert np.sqrt(np.mean((f - truth)[past] ** 2)) < 1.0  # 0.59 N; 2.7 N at 0.3 mm early (not caught)
+    assert HandForceEstimator(_calibration(), NOISE, widths[:ip], bz[:ip], first, pinch).touch_consistent
+
+
 def test_refuses_other_hardware_no_motion_curves_and_no_contact():
     rng = np.random.default_rng(1)
     widths, bz, _, first, pinch, ip, _ = _grasp(True, rng)

@@ -35,6 +35,10 @@ PRIOR_SAMPLES = 20
 PRIOR_SD = 0.5e-6
 #: m of width
 TOUCH_WINDOW = 0.3e-3
+#: the largest sliding force a sensing-finger push is taken to press the sticker with, N: Bz at
+#: the pinch more than its signal above the Bz at first contact means first contact was misplaced
+#: (the ambient's prior is then the Bz at the pinch, less half that signal, with half as its sd)
+PUSH_FORCE = 5.0
 #: ...and when the pad's own approach is fitted with the contact (a bare-finger push), T
 APPROACH_PRIOR_SD = 10e-6
 #: samples this close to first contact or the pinch (m of width) do not tell who pushed
@@ -164,13 +168,19 @@ class HandForceEstimator:
                                               self.pinch_width)
         # Bz of the unloaded sticker: at the pinch after a bare-finger push (the approach then
         # pins the ambient anyway), else at first contact from the approach just before it
-        if self.bare_pushed:
-            level = float(np.mean(bz[-PRIOR_SAMPLES:]))
+        at_pinch = float(np.mean(bz[-PRIOR_SAMPLES:]))
+        s0 = float(self.curves.signal_at(0.0))
+        self.touch_consistent = True
+        if self.bare_pushed:  # the approach pins the ambient: the Bz at a misplaced pinch need not
+            ambient, sd = at_pinch - s0, APPROACH_PRIOR_SD
         else:
-            level = contact_value(ws, bz, float(first_contact_width), TOUCH_WINDOW)
-        ambient = level - float(self.curves.signal_at(0.0))
-        # after a bare-finger push the approach pins the ambient: the Bz at a misplaced pinch need not
-        sd = APPROACH_PRIOR_SD if self.bare_pushed else PRIOR_SD
+            ambient, sd = contact_value(ws, bz, float(first_contact_width), TOUCH_WINDOW) - s0, PRIOR_SD
+            # the sticker pressed at a plausible sliding force at the pinch, or first contact misplaced
+            rise = at_pinch - (ambient + s0)
+            span = float(calibration.motion.signal_at(_compression_at(calibration.motion, PUSH_FORCE))) - s0
+            if not -PRIOR_SD * 3 <= rise <= span:
+                self.touch_consistent = False
+                ambient, sd = at_pinch - s0 - 0.5 * span, 0.5 * span
         self._fused = _FirstClosing(cal, float(noise_sd), ambient, search=SEARCH, step=STEP, ambient_sd=sd)
         self._fused.search_about(-(self.pinch_width + SEARCH_AHEAD))
         self._pinched = False
@@ -205,6 +215,12 @@ class HandForceEstimator:
     def run(self, widths, bz) -> np.ndarray:
         """Estimates, N, for a whole record of samples (a fresh estimator's view)."""
         return np.array([self.update(w, b).force_N for w, b in zip(widths, bz)])
+
+
+def _compression_at(motion: MotionCurves, force: float) -> float:
+    """Compression, m, at ``force`` N on the stand's loading branch."""
+    b = motion.loading
+    return float(np.interp(force, b.force, b.signal))
 
 
 class _FirstClosing(FusedForceEstimator):
