@@ -6,14 +6,15 @@ Past the pinch the hand's closing goes into the sticker's compression ``d`` and 
 deflection in series, ``closing = d + F(d) / k_hand``: the stand's curves are re-tabulated
 against that closing (:func:`hand_curves`, per branch), so the fused estimator's position is
 the closing itself. The unloaded sticker's contact position and the ambient are fitted from
-the samples (ambient profiled out, with the Bz at the pinch from the approach as its prior)
-while the fingers close further than ever before (the first loading); the branch follows the
-hand's motion (closing: loading). Between first contact and the pinch one finger pushes the
+the samples (the ambient profiled out, with a prior from the approach) while the fingers close
+further than ever before (the first loading); the branch follows the hand's motion (closing:
+loading). Between first contact and the pinch one finger pushes the
 object across the table: if it was the bare finger, those samples are the sensing pad's
 approach and are fitted too (the slope change at contact pins the contact and the ambient);
 if it was the sensing finger, its sticker was pressed at the sliding force and only the
-samples from the pinch on are used (:func:`bare_finger_pushed` tells which). Why, and
-how close it lands: docs/notes/2026-12-25-hand-force.md.
+samples from the pinch on are used, with the Bz at first contact as the ambient's prior
+(:func:`bare_finger_pushed` tells which). Why, and how close it lands (not yet within 0.5 N
+after a sensing-finger push of a heavy object): docs/notes/2026-12-25-hand-force.md.
 """
 
 from __future__ import annotations
@@ -137,11 +138,16 @@ class HandForceEstimator:
         noise_sd: Bz noise of one sample, T.
         approach_widths, approach_bz: the closing's samples before the pinch (width m, Bz T):
             those between first contact and the pinch may be the pad's approach (module
-            docstring); the last ``PRIOR_SAMPLES`` give the ambient's prior.
+            docstring); the ambient's prior is their Bz at first contact after a sensing-finger
+            push, at the pinch (the last ``PRIOR_SAMPLES``) after a bare-finger push or when
+            first contact was misplaced (``touch_consistent`` False).
         first_contact_width, pinch_width: where the grasp placed first contact and the pinch
             (both fingers on the object), m; NaN or None (no contact found) is refused.
         hardware: refuse a calibration made on other hardware (None: not checked).
         hand_stiffness: the hand's own, N/m, in series with the sticker.
+
+    Attributes: ``bare_pushed`` (who pushed), ``touch_consistent``, ``curves`` (the hand's
+    motion curves), ``ambient`` and ``contact_width`` (fitted so far).
     """
 
     def __init__(self, calibration: ForceCalibration, noise_sd: float, approach_widths, approach_bz,
