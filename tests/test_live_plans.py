@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from magsticker.calibrate.fingertip.hover import planned_moves
-from magsticker.calibrate.fingertip.plan import RIG_YAW_SPAN, hover_envelope, tilts_within
+from magsticker.calibrate.fingertip.plan import RIG_AZIMUTH_SPAN, RIG_YAW_SPAN, hover_envelope, tilts_within
 from magsticker.cli import main
 from magsticker.errors import ConfigError, UnsafeMotionError
 from magsticker.robots.pose import Pose, facing_rotation
@@ -32,10 +32,10 @@ def _one_line(err: str) -> str:
     return lines[0]
 
 
-def _hover(yaw_span, tilts=(30.0,)):
+def _hover(yaw_span, tilts=(30.0,), azimuth_span=None):
     spec = load_scene("paper-disc").sticker()
     start = Pose(NEAR + spec.normal * 0.01, facing_rotation(spec.normal))
-    plan = hover_envelope(spec, NEAR, 0.002, tilts, yaw_span_deg=yaw_span)[0]
+    plan = hover_envelope(spec, NEAR, 0.002, tilts, yaw_span_deg=yaw_span, azimuth_span_deg=azimuth_span)[0]
     return start, planned_moves(spec, plan, 0.002, start)
 
 
@@ -47,7 +47,10 @@ def test_the_unbounded_hover_turns_the_wrist_further_than_a_franka_can_and_is_re
     with pytest.raises(UnsafeMotionError, match=r"hover, move \d+ of \d+ \(to \[.*\] mm.*about its approach axis, "
                                                  r"more than max_twist 120.0 deg"):
         check_plan(MotionLimits(), start, moves, "hover")
-    start, moves = _hover(RIG_YAW_SPAN)  # what a rig runs: the wrist swings +-60 deg
+    start, moves = _hover(RIG_YAW_SPAN)  # the wrist swings +-60 deg
+    assert np.degrees(np.max(np.abs(twists(start, moves)))) == pytest.approx(60.0, abs=0.5)
+    check_plan(MotionLimits(), start, moves, "hover")
+    start, moves = _hover(RIG_YAW_SPAN, azimuth_span=RIG_AZIMUTH_SPAN)  # what a rig runs: tilts on the base's side
     assert np.degrees(np.max(np.abs(twists(start, moves)))) == pytest.approx(60.0, abs=0.5)
     check_plan(MotionLimits(), start, moves, "hover")
 
@@ -80,7 +83,8 @@ def test_calibrate_fingertip_on_a_rig_checks_its_whole_hover_before_any_motion(t
     out = str(tmp_path / "ft.json")
     assert main([*CALIBRATE, out, "--rig", str(_rig(tmp_path)), "--dry-run"]) == 0
     plan = capsys.readouterr().out
-    assert "tilted 30 deg, the wrist swinging at most 60 deg either way" in plan and "clipped" not in plan
+    assert "tilted 30 deg, the wrist swinging at most 60 deg either way, the tilt's direction at most 120 deg " \
+        "either way from toward the arm's base" in plan and "clipped" not in plan
     small = _rig(tmp_path, "max_rotation_deg = 12\n", name="small.toml")
     assert main([*CALIBRATE, out, "--rig", str(small), "--dry-run"]) == 0
     assert "tilted 12 deg (clipped to the rig's max_rotation 12 deg)" in capsys.readouterr().out

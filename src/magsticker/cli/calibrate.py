@@ -93,7 +93,7 @@ def _fingertip_live(args: argparse.Namespace, hover: str | None) -> int:
     """``calibrate fingertip --rig``: the whole hover checked against the rig's limits and
     printed before the first motion, then the calibration on the rig."""
     from ..calibrate.fingertip import calibrate_fingertip
-    from ..calibrate.fingertip.plan import HOVER_TILTS, RIG_YAW_SPAN
+    from ..calibrate.fingertip.plan import HOVER_TILTS, RIG_AZIMUTH_SPAN, RIG_YAW_SPAN
     from ..spec.sticker import user_view
 
     budget = LIVE_TIME_BUDGET if args.time is None else args.time
@@ -104,7 +104,8 @@ def _fingertip_live(args: argparse.Namespace, hover: str | None) -> int:
         clipped = "" if max(tilts) >= max(HOVER_TILTS) else (f" (clipped to the rig's max_rotation "
                                                  f"{np.degrees(plan.rig.limits.max_rotation):g} deg)")
         return [f"then a localization, and up to 200 still poses of the pad tilted {max(tilts):g} deg{clipped}, "
-                f"the wrist swinging at most {RIG_YAW_SPAN / 2:g} deg either way, about 6 mm off the face, in at "
+                f"the wrist swinging at most {RIG_YAW_SPAN / 2:g} deg either way, the tilt's direction at most "
+                f"{RIG_AZIMUTH_SPAN / 2:g} deg either way from toward the arm's base, about 6 mm off the face, in at "
                 f"most {budget:g} s: keep 3 cm round the sticker clear"]
 
     plan = plan_live(args, [], check)
@@ -115,7 +116,8 @@ def _fingertip_live(args: argparse.Namespace, hover: str | None) -> int:
     with on_rig(plan) as (arm, mag), viewed(args, "calibrate fingertip", arm, mag, sticker) as (arm, mag, view), \
             prog:
         cal = calibrate_fingertip(arm, mag, sticker, progress=cb, hover_settings=hover, time_budget=budget,
-                                  tilts_deg=checked["tilts"], yaw_span_deg=RIG_YAW_SPAN)
+                                  tilts_deg=checked["tilts"], yaw_span_deg=RIG_YAW_SPAN,
+                                  azimuth_span_deg=RIG_AZIMUTH_SPAN)
         _view_fingertip(view, cal)
     _print_fingertip(cal)
     print(f"wrote {cal.save(args.out, force=args.force)}")
@@ -127,7 +129,7 @@ def check_hover(plan: LivePlan) -> tuple[float, ...]:
     checked against the rig's limits (at ``--near``); UnsafeMotionError names the first
     move refused, ConfigError a rig that leaves the hover no tilt."""
     from ..calibrate.fingertip.hover import TURN_STEP, planned_moves
-    from ..calibrate.fingertip.plan import RIG_YAW_SPAN, hover_envelope, tilts_within
+    from ..calibrate.fingertip.plan import RIG_AZIMUTH_SPAN, RIG_YAW_SPAN, hover_envelope, tilts_within
     from ..robots.safety import check_plan
     from ..sensors.geometry import FingertipGeometry
 
@@ -137,7 +139,8 @@ def check_hover(plan: LivePlan) -> tuple[float, ...]:
     except ConfigError as e:
         raise ConfigError(f"{plan.rig.source}: [limits] {e}") from None
     depth = (plan.geometry() or FingertipGeometry()).depth
-    for hover in hover_envelope(plan.sticker, plan.near, depth, tilts, yaw_span_deg=RIG_YAW_SPAN):
+    for hover in hover_envelope(plan.sticker, plan.near, depth, tilts, yaw_span_deg=RIG_YAW_SPAN,
+                                azimuth_span_deg=RIG_AZIMUTH_SPAN):
         moves = planned_moves(plan.sticker, hover, depth, plan.start, min(TURN_STEP, 0.95 * lim.max_rotation))
         check_plan(lim, plan.start, moves, f"the fingertip hover ({np.degrees(hover.tilt):g} deg tilt, "
                    f"{hover.laterals[0]:g} half-sizes off the axis)")

@@ -43,6 +43,10 @@ HOVER_LATERALS = (0.7, 1.0, 1.2)
 #: start left it), and the smallest tilt the hover may be clipped to, deg
 RIG_YAW_SPAN = 120.0
 MIN_TILT = 10.0
+#: on a real arm: the range of directions the pad tilts in, deg, centred on the direction
+#: toward the robot's base (a full circle turns a Franka's wrist through its limits when the
+#: pad hovers low over a table: its forearm then points down and out, close to the pad's axis)
+RIG_AZIMUTH_SPAN = 240.0
 #: the nuisances `predicted_sd_legs` can take as known (a diagnosis of what each costs)
 KNOWN_NUISANCES = ("gains", "hand", "local")
 #: the wrist's turning rate (the kinematic arm's 0.5 rad/s), rad/s, and the fixed cost of a
@@ -93,14 +97,23 @@ class HoverPlan:
 
 def hover_rotations(sticker: StickerSpec, n_poses: int = 200, tilt_deg: float = 30.0,
                     azimuth_step_deg: float = 8.0, yaw_step_deg: float = 2.0,
-                    yaw_span_deg: float | None = None) -> list[np.ndarray]:
+                    yaw_span_deg: float | None = None, azimuth_span_deg: float | None = None,
+                    toward: np.ndarray | None = None) -> list[np.ndarray]:
     """Pad orientations of the hover: tilted by ``tilt_deg`` from facing the sticker, the
     tilt's direction stepping round by ``azimuth_step_deg`` and the wrist turning about the
     approach axis by ``yaw_step_deg`` per pose (a slow spiral: the first pose tilted half
     as far, so no move turns by more than about 15 deg). ``yaw_span_deg``: None, the wrist
     keeps turning one way (400 deg over 200 poses: more than a Franka wrist joint turns);
-    else it swings back and forth within half of it either side of facing."""
+    else it swings back and forth within half of it either side of facing.
+
+    ``azimuth_span_deg``: None, the tilt's direction goes round the full circle; else it
+    swings back and forth within half of it either side of ``toward`` (3,) (base frame, its
+    part along the sticker's normal ignored): the pad's axis then tips toward that side only,
+    starting toward it. Raises `ConfigError` for a span without a direction across the normal."""
     base = facing_rotation(sticker.normal)
+    if azimuth_span_deg is not None:
+        return _swung_rotations(sticker, base, n_poses, tilt_deg, azimuth_step_deg, yaw_step_deg, yaw_span_deg,
+                                azimuth_span_deg, toward)
     out = []
     for k in range(n_poses):
         tilt = np.radians(tilt_deg) * (0.5 if k == 0 else 1.0)
@@ -108,6 +121,28 @@ def hover_rotations(sticker: StickerSpec, n_poses: int = 200, tilt_deg: float = 
         turn = Rotation.from_euler("z", _yaw_deg(yaw_step_deg * k, yaw_span_deg), degrees=True).as_matrix()
         tip = Rotation.from_rotvec(tilt * np.array([np.cos(az), np.sin(az), 0.0])).as_matrix()
         out.append(base @ turn @ tip)
+    return out
+
+
+def _swung_rotations(sticker: StickerSpec, base: np.ndarray, n_poses: int, tilt_deg: float,
+                     azimuth_step_deg: float, yaw_step_deg: float, yaw_span_deg: float | None,
+                     azimuth_span_deg: float, toward: np.ndarray | None) -> list[np.ndarray]:
+    """`hover_rotations` with the tilt's direction swung within ``azimuth_span_deg`` round
+    ``toward`` (base frame): the pad's axis tipped about a base-frame axis across the normal."""
+    n = sticker.normal
+    e1 = np.zeros(3) if toward is None else np.asarray(toward, float) - n * (n @ np.asarray(toward, float))
+    if not np.linalg.norm(e1) > 1e-9:
+        raise ConfigError("a hover whose tilt swings within a span needs a direction across the sticker's "
+                          f"normal to centre it on; got {toward!r}")
+    e1 = e1 / np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    out = []
+    for k in range(n_poses):
+        tilt = np.radians(tilt_deg) * (0.5 if k == 0 else 1.0)
+        az = np.radians(_yaw_deg(azimuth_step_deg * k, azimuth_span_deg))
+        tip = np.cross(np.cos(az) * e1 + np.sin(az) * e2, n)  # the pad's axis (-n) tips toward e1 turned by az
+        turn = Rotation.from_euler("z", _yaw_deg(yaw_step_deg * k, yaw_span_deg), degrees=True).as_matrix()
+        out.append(Rotation.from_rotvec(tilt * tip).as_matrix() @ base @ turn)
     return out
 
 
@@ -235,7 +270,7 @@ def _observable_sd(J: np.ndarray, keep: np.ndarray) -> np.ndarray:
 def plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma: np.ndarray, duration: float,
                dwell: float = 0.1, tilts_deg: tuple[float, ...] = HOVER_TILTS,
                laterals: tuple[float, ...] = HOVER_LATERALS, two_points: bool | None = None,
-               yaw_span_deg: float | None = None) -> HoverPlan:
+               yaw_span_deg: float | None = None, azimuth_span_deg: float | None = None) -> HoverPlan:
     """The hover for the sticker localized at ``center`` (face centre, m), the nominal chip
     ``depth`` m behind the pad, noise ``sigma`` (3,) T, ``duration`` s of arm time and
     ``dwell`` s per pose: for each of ``tilts_deg`` (at the standoff its pad corner allows)
@@ -244,14 +279,16 @@ def plan_hover(sticker: StickerSpec, center: np.ndarray, depth: float, sigma: np
     if that point lies inside the sticker's rim and ``two_points`` (None: for a ring), a
     second point beyond the rim takes half the spiral (the one of ``laterals`` beyond it
     with the smallest predicted tilt sd of the pair). ``yaw_span_deg``: the wrist's swing
-    (`hover_rotations`; None: unbounded). Raises `ConfigError` for no
+    (`hover_rotations`; None: unbounded); ``azimuth_span_deg``: the tilt directions' span,
+    centred on the direction from the sticker toward the base frame's origin (the robot's
+    base; None: the full circle). Raises `ConfigError` for no
     candidates. Runs on one BLAS thread (many small pseudo-inverses, which two threads on
     a busy 2-core machine make many times slower)."""
     with threadpool_limits(1, user_api="blas"):
         model = StickerFieldModel(sticker)
         samples = max(1, int(dwell * 100))
         best = _one_point(model, sticker, center, depth, sigma, duration, dwell, samples, tilts_deg, laterals,
-                          yaw_span_deg)
+                          yaw_span_deg, azimuth_span_deg)
         if two_points is None:
             two_points = sticker.shape == "ring"
         beyond = [lat for lat in laterals if lat > 1.0]
@@ -269,13 +306,15 @@ def _hover_point(sticker: StickerSpec, center: np.ndarray, standoff: float, dept
 
 def _one_point(model: StickerFieldModel, sticker: StickerSpec, center: np.ndarray, depth: float,
                sigma: np.ndarray, duration: float, dwell: float, samples: int, tilts_deg: tuple[float, ...],
-               laterals: tuple[float, ...], yaw_span_deg: float | None = None) -> HoverPlan:
+               laterals: tuple[float, ...], yaw_span_deg: float | None = None,
+               azimuth_span_deg: float | None = None) -> HoverPlan:
     """The best single-point plan: the smallest predicted worst offset axis."""
     plans = []
     for tilt_deg in tilts_deg:
         tilt = tilt_deg * DEG
         standoff = corner_standoff(tilt, depth)
-        rots = hover_rotations(sticker, tilt_deg=tilt_deg, yaw_span_deg=yaw_span_deg)
+        rots = hover_rotations(sticker, tilt_deg=tilt_deg, yaw_span_deg=yaw_span_deg,
+                               azimuth_span_deg=azimuth_span_deg, toward=-center)
         rots = rots[:poses_in(rots, duration, dwell)]
         for lat in laterals:
             point = _hover_point(sticker, center, standoff, depth, lat)
@@ -302,14 +341,16 @@ def _with_a_point_beyond_the_rim(model: StickerFieldModel, sticker: StickerSpec,
 
 
 def hover_envelope(sticker: StickerSpec, center: np.ndarray, depth: float, tilts_deg: tuple[float, ...] = HOVER_TILTS,
-                   laterals: tuple[float, ...] = HOVER_LATERALS, yaw_span_deg: float | None = None) -> list[HoverPlan]:
+                   laterals: tuple[float, ...] = HOVER_LATERALS, yaw_span_deg: float | None = None,
+                   azimuth_span_deg: float | None = None) -> list[HoverPlan]:
     """Every hover `plan_hover` may choose for the sticker at ``center`` (m), each with its
     whole spiral (whatever the time allows) and no predicted sds (NaN): what a plan check
     walks before the first motion. ``depth`` m; the rest as `plan_hover`'s."""
     plans = []
     for tilt_deg in tilts_deg:
         standoff = corner_standoff(tilt_deg * DEG, depth)
-        rots = hover_rotations(sticker, tilt_deg=tilt_deg, yaw_span_deg=yaw_span_deg)
+        rots = hover_rotations(sticker, tilt_deg=tilt_deg, yaw_span_deg=yaw_span_deg,
+                               azimuth_span_deg=azimuth_span_deg, toward=-center)
         for lat in laterals:
             point = _hover_point(sticker, center, standoff, depth, lat)
             plans.append(HoverPlan([point], [rots], tilt_deg * DEG, (lat,), standoff, np.full(3, np.nan),

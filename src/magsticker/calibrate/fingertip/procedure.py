@@ -38,11 +38,13 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
                         progress: Callable[[int, int], None] | None = None, time_budget: float = TIME_BUDGET,
                         hover_settings: str | MLX90393Settings | None = "quiet", dwell: float = 0.1,
                         tilts_deg: tuple[float, ...] = HOVER_TILTS, laterals: tuple[float, ...] = HOVER_LATERALS,
-                        two_points: bool | None = None, yaw_span_deg: float | None = None) -> FingertipCalibration:
+                        two_points: bool | None = None, yaw_span_deg: float | None = None,
+                        azimuth_span_deg: float | None = None) -> FingertipCalibration:
     """The whole procedure in ``time_budget`` s of arm time, over the one ``sticker`` the pad
     starts near; ``geometry``: the nominal fingertip's (default `FingertipGeometry()`);
     ``progress(done, total)`` after each pose; ``dwell`` s per pose; ``tilts_deg``,
-    ``laterals``, ``two_points``: the hover's candidates, ``yaw_span_deg`` its wrist swing (`plan_hover`).
+    ``laterals``, ``two_points``: the hover's candidates, ``yaw_span_deg`` its wrist swing and
+    ``azimuth_span_deg`` the span of its tilt directions (`plan_hover`).
 
     ``hover_settings``: the chip settings of the still hover (`calibrate.quiet.quiet_sensor`):
     "quiet" (the quietest the sample rate allows, if the magnetometer can switch while
@@ -65,7 +67,8 @@ def calibrate_fingertip(arm: Arm, mag: Magnetometer, sticker: StickerSpec,
             sigma = sigma * mag.settings.noise_sd / streamed.noise_sd
         left = t0 + time_budget - arm.now() - HOVER_MARGIN
         plan = plan_hover(sticker, loc.center, geometry.depth, sigma, left, dwell=dwell, tilts_deg=tilts_deg,
-                          laterals=laterals, two_points=two_points, yaw_span_deg=yaw_span_deg)
+                          laterals=laterals, two_points=two_points, yaw_span_deg=yaw_span_deg,
+                          azimuth_span_deg=azimuth_span_deg)
         legs: list[list[Scan]] = record(arm, mag, sticker, plan, geometry.depth, deadline=t0 + time_budget,
                                         dwell=dwell, progress=progress)
     f = fit(passes, legs, sticker, geometry.depth, loc.center)
