@@ -10,7 +10,9 @@ motion.
 
 Run: ``python -m benchmarks.fingertip --seeds 0-9 --scenes paper-disc ring-lock rect-drawer``
 (``--hover-settings streamed`` keeps the scene's chip settings for the hover instead of the
-quietest at its rate; ``--jobs 2`` runs two seeds at a time).
+quietest at its rate; ``--rig-plan full|swung`` the hover a rig runs, the wrist's swing
+bounded and the tilt's direction round the full circle or swung on the base's side;
+``--time S`` the arm time; ``--jobs 2`` runs two seeds at a time).
 """
 
 from __future__ import annotations
@@ -41,15 +43,24 @@ def seed_range(text: str) -> list[int]:
     return out
 
 
-def run_one(scene, seed: int, hover_settings="quiet") -> dict:
+def run_one(scene, seed: int, hover_settings="quiet", rig_plan: str | None = None,
+            time_budget: float | None = None, azimuth_span: float | None = None) -> dict:
     """One calibration of ``scene`` with trial seed ``seed``, scored (``hover_settings``:
-    see `calibrate_fingertip`)."""
+    see `calibrate_fingertip`; ``rig_plan``: None, or the rig's hover, "full" or "swung";
+    ``time_budget``: s, None for the default; ``azimuth_span``: deg, the swung plan's span if
+    not `RIG_AZIMUTH_SPAN`)."""
+    from magsticker.calibrate.fingertip.plan import RIG_AZIMUTH_SPAN, RIG_YAW_SPAN
+
     world = FastWorld(scene, trial_seed=seed)
     spec = scene.sticker()
     world.arm.move_to(spec.center + spec.normal * 0.01)
     off, tilt = true_fingertip(world)
     try:
-        cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec), hover_settings=hover_settings)
+        kw: dict = {} if time_budget is None else {"time_budget": time_budget}
+        if rig_plan is not None:
+            span = (azimuth_span or RIG_AZIMUTH_SPAN) if rig_plan == "swung" else None
+            kw.update(yaw_span_deg=RIG_YAW_SPAN, azimuth_span_deg=span)
+        cal = calibrate_fingertip(world.arm, world.magnetometer, user_view(spec), hover_settings=hover_settings, **kw)
     except CalibrationError as e:
         return {"seed": seed, "refused": str(e)}
     return {"seed": seed, "offset_err": cal.offset - off, "tilt_err": cal.tilt - tilt, "offset_sd": cal.offset_sd,
@@ -82,6 +93,10 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", nargs="+", default=["paper-disc", "ring-lock", "rect-drawer"])
     ap.add_argument("--hover-settings", choices=("quiet", "streamed"), default="quiet",
                     help="the chip settings of the still hover: the quietest at the rate (default) or the scene's")
+    ap.add_argument("--rig-plan", choices=("full", "swung"), default=None,
+                    help="the hover a rig runs: tilt directions round the full circle, or swung on the base's side")
+    ap.add_argument("--time", type=float, default=None, help="arm time of each calibration, s")
+    ap.add_argument("--azimuth-span", type=float, default=None, help="with --rig-plan swung: the span, deg")
     ap.add_argument("--jobs", type=int, default=1, help="seeds run at a time (processes)")
     ap.add_argument("--ray", default=None, metavar="ADDRESS", help="run on Ray: 'auto' (a local Ray) or a cluster")
     args = ap.parse_args(argv)
@@ -94,7 +109,8 @@ def main(argv=None) -> int:
     for name in args.scenes:
         scene = load_scene(name)
         rows = []
-        one = partial(run_one, scene, hover_settings=hover)
+        one = partial(run_one, scene, hover_settings=hover, rig_plan=args.rig_plan, time_budget=args.time,
+                      azimuth_span=args.azimuth_span)
         for seed, r in zip(seeds, run_units(one, seeds, jobs=args.jobs, chunksize=1, ray=args.ray), strict=True):
             rows.append(r)
             if "refused" in r:
