@@ -1,7 +1,7 @@
 """The live path on a served rig (franky-sim's FR3 over the real libfranka protocol, the
 firmware's frames on a pseudo-terminal), with the code a real rig runs: ``rig check
---connect`` and one short localization sharing one served rig, ``demo drawer`` and
-``contact``. Not beside other tests (``slow``), but alone (``pytest -m live``): franky-sim
+--connect``, one short localization and a short fingertip calibration sharing one served
+rig, ``demo drawer`` and ``contact``. Not beside other tests (``slow``), but alone (``pytest -m live``): franky-sim
 paces itself by the wall clock and needs most of a core to keep it, so on a loaded machine
 it runs many times slower than real time (the short localization took 112 s at a load
 average of 20 on 2 cores)."""
@@ -20,10 +20,15 @@ pytest.importorskip("franky_sim")
 
 pytestmark = [pytest.mark.slow, pytest.mark.live]
 
+#: the served fingertip calibration's arm time, s: the localization and about 90 of the 200
+#: hover poses on an idle machine (sd about 0.03 mm; on a starved one fewer, and it refuses)
+FINGERTIP_TIME = 60.0
+
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
-    """A served rig over paper-disc: (its rig file, the served world's truth of the sticker)."""
+    """A served rig over paper-disc: (its rig file, the served world's truth of the sticker,
+    the server)."""
     from magsticker.cli.sim import write_served_rig
     from magsticker.sim.live.serve import start_serve
     from magsticker.spec.scene import load_scene
@@ -33,11 +38,11 @@ def served(tmp_path_factory):
         rig = tmp_path_factory.mktemp("served") / "served.toml"
         write_served_rig(rig, scene, srv.host, srv.port)
         truth, _ = srv.world.truth.sticker_truth_in_arm_frame("key")
-        yield rig, truth
+        yield rig, truth, srv
 
 
 def test_rig_check_connect_on_a_served_rig(served, capsys):
-    rig, _ = served
+    rig, _, _ = served
     code = main(["rig", "check", str(rig), "--connect"])
     out = capsys.readouterr().out
     # connected to both; each check reported (on a starved machine the virtual board may
@@ -48,7 +53,7 @@ def test_rig_check_connect_on_a_served_rig(served, capsys):
 
 
 def test_one_short_localization_on_a_served_rig(served, tmp_path):
-    rig, truth = served
+    rig, truth, _ = served
     out = tmp_path / "live.json"
     code = main(["localize", "paper-disc", "--rig", str(rig), "--near", "505,3,20", "--yes", "--method", "scan-1d",
                  "--json", str(out)])
@@ -57,6 +62,28 @@ def test_one_short_localization_on_a_served_rig(served, tmp_path):
     # the paper's 1D scan: the pad goes to the largest Bz of its passes, along u (x here)
     assert abs(r["estimate_mm"][0] - truth[0] * 1e3) < 3.0, (r, truth)
     assert "truth" not in json.dumps(r)
+
+
+# the localization and the hover in a minute of arm time, on a rig that lets the pad turn at
+# 0.5 rad/s (``dynamics = 0.2``; all 200 poses: offset within 0.017 mm of the truth, sd 0.019 /
+# 0.012 / 0.023 mm)
+def test_a_short_fingertip_calibration_on_a_served_rig_finds_the_chips_offset(served, tmp_path):
+    from magsticker.calibrate.fingertip import FingertipCalibration
+    from magsticker.cli.sim import write_served_rig
+    from magsticker.sim.fingertip_truth import true_fingertip
+    from magsticker.spec.scene import load_scene
+
+    _, _, srv = served
+    rig, out = tmp_path / "fast.toml", tmp_path / "fingertip.toml"
+    write_served_rig(rig, load_scene("paper-disc"), srv.host, srv.port, dynamics=0.2)
+    code = main(["calibrate", "fingertip", "paper-disc", "--rig", str(rig), "--near", "505,3,20", "--yes",
+                 "--time", f"{FINGERTIP_TIME:g}", "--out", str(out)])
+    assert code == 0  # else it refused its result: too few poses (a starved simulator's slow turns)
+    cal = FingertipCalibration.load(out)
+    offset, _ = true_fingertip(srv.world.truth)
+    assert cal.motion_time <= FINGERTIP_TIME + 2.0, cal
+    # within 3 sd (the command refuses an sd over 0.05 mm) and the arm's 0.02 mm
+    assert np.all(np.abs(cal.offset - offset) < 3 * cal.offset_sd + 0.02e-3), (cal.offset, offset, cal.offset_sd)
 
 
 # the way to the start and an 80 mm push at 10 mm/s, in real time: about a minute
