@@ -2,12 +2,14 @@
 against ``sim serve`` (franky-sim's FR3 in real time), every move of `FrankyArm` logged.
 
 Run: ``python -m benchmarks.served_hover [--time S] [--dynamics F] [--hover-only N
-[--full-circle]] [--out DIR]``. Per move:
-what it was (a localization move, the move to a hover point, a turn about the chip), its
-distance (mm) and turn (deg), the commanded speed, the time until franky's motion ended
-and the settle check's time; per hover pose, the arm time from one pose's end to the next.
-Also the calibration's result and the served rig's truth of the chip's offset. Prints a
-summary by kind; ``--out DIR`` writes ``served_hover.json`` there.
+[--full-circle]] [--out DIR]``. Per synchronous move: what it was (a localization move, the
+move to a hover point, a turn about the chip), its distance (mm) and turn (deg), the
+commanded speed, the wall and robot time until franky's motion ended and of the settle
+check, how far the arm stopped from the target, and the joints; per hover pose, the arm
+time from one pose's end to the next. Also the calibration's result and the served rig's
+truth of the chip's offset. On a loaded machine franky-sim runs slower than real time: the
+robot time is then the arm's figure. Prints a summary by kind (``--hover-only``: each move
+as it ends); ``--out DIR`` writes ``served_hover.json`` there.
 """
 
 from __future__ import annotations
@@ -22,11 +24,11 @@ import numpy as np
 
 
 def _instrumented(log: list[dict], label: list[str], verbose: bool = False):
-    """Patch `FrankyArm.move` and `settle` to log each move; undo with the returned function."""
+    """Patch `FrankyArm.move` to log each move; undo with the returned function."""
     from magsticker.robots import franky_arm
 
     cls = franky_arm.FrankyArm
-    move, settle = cls.move, cls.settle
+    move, settle = cls.move, cls.settle  # the settle check, timed apart from the motion
 
     def robot_time(self) -> float:
         return float(self._robot.state.time.to_sec())
@@ -60,7 +62,7 @@ def _instrumented(log: list[dict], label: list[str], verbose: bool = False):
     cls.move = logged_move
 
     def undo() -> None:
-        cls.move, cls.settle = move, settle
+        cls.move = move
 
     return undo
 
