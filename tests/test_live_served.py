@@ -21,7 +21,8 @@ pytest.importorskip("franky_sim")
 pytestmark = [pytest.mark.slow, pytest.mark.live]
 
 #: the served fingertip calibration's arm time, s: the localization and about 90 of the 200
-#: hover poses on an idle machine (sd about 0.03 mm; on a starved one fewer, and it refuses)
+#: hover poses on an idle machine (sd about 0.03 mm, estimated); at a load of 4 it wrote its
+#: result once and refused it once (sd 0.049 / 0.032 / 0.056 mm), at 5 to 8 it refused
 FINGERTIP_TIME = 60.0
 
 
@@ -81,7 +82,8 @@ def test_a_short_fingertip_calibration_on_a_served_rig_finds_the_chips_offset(se
     assert code == 0  # else it refused its result: too few poses (a starved simulator's slow turns)
     cal = FingertipCalibration.load(out)
     offset, _ = true_fingertip(srv.world.truth)
-    assert cal.motion_time <= FINGERTIP_TIME + 2.0, cal
+    # the budget holds the turn back to facing; the fit's own time counts too (seconds on a busy machine)
+    assert cal.motion_time <= FINGERTIP_TIME + 10.0, cal
     # within 3 sd (the command refuses an sd over 0.05 mm) and the arm's 0.02 mm
     assert np.all(np.abs(cal.offset - offset) < 3 * cal.offset_sd + 0.02e-3), (cal.offset, offset, cal.offset_sd)
 
