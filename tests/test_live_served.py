@@ -21,8 +21,8 @@ pytest.importorskip("franky_sim")
 pytestmark = [pytest.mark.slow, pytest.mark.live]
 
 #: the served fingertip calibration's arm time, s: the localization and about 90 of the 200
-#: hover poses on an idle machine (sd about 0.03 mm, estimated); at a load of 4 it wrote its
-#: result once and refused it once (sd 0.049 / 0.032 / 0.056 mm), at 5 to 8 it refused
+#: hover poses on an idle machine (sd about 0.03 mm, estimated); at loads of 3.5 to 5 it wrote
+#: its result once and refused it twice (sd 0.049 / 0.032 / 0.056 mm and more), at 5 to 8 it refused
 FINGERTIP_TIME = 60.0
 
 
