@@ -290,6 +290,40 @@ def approach_errors(sim: ApproachSim, trials: range, speed: float, plan: KinkPla
     return rows
 
 
+BOUND_OFFSET = 1.0 * MM  #: the touch bound's object, toward the sensing finger (it touches first)
+
+
+def touch_bound(sim: ApproachSim, speed: float, plan: KinkPlan, offset: float = BOUND_OFFSET,
+                after: float = TARGET) -> dict:
+    """How detectable the sensing finger's touch is, noise-free, nominal sticker strength:
+    Bz's slope against closing 0.1 mm before and after it (uT/mm), ``plan``'s largest |z|
+    ``after`` m past it, and the z of the same slope change with the approach known exactly,
+    on Bz alone and on the three axes weighted by their noise (an upper bound for any test
+    on those ``after`` m; each axis' slope change from the same 0.1 mm stretches)."""
+    rate = sim.settings.rate_hz
+    det, _ = kink_detector(sim, speed, plan, PLACEMENT_HALF_WIDTH)
+    wp = sim.width
+    wc = sim.first_contact(wp, offset)
+    n = int((plan.window + 2 * after) / speed * rate)
+    w = wc + plan.window + after / 2 - np.arange(n) * speed / rate
+    b = sim.field(w, wp, 1.0, speed, offset) @ sim.gain.T
+    x = wc - w  # closing past the touch
+    z = np.abs(hinge_statistics(w[0] - w, b[:, 2], det.window, det.lags, sim.noise_z, degree=plan.degree))
+    z_plan = float(np.nanmax(z[np.argmin(np.abs(x - after))]))
+
+    def slope(lo, hi):
+        m = (x > lo) & (x <= hi)
+        return np.array([np.polyfit(x[m], b[m, k], 1)[0] for k in range(3)])
+
+    before, past = slope(-0.1 * MM, 0.0), slope(0.0, 0.1 * MM)
+    sd = np.hypot(np.asarray(sim.settings.noise_sd, float), np.asarray(sim.settings.lsb, float) / np.sqrt(12.0))
+    ramp = float(np.sqrt(np.sum(x[(x > 0) & (x <= after)] ** 2)))
+    change = (past - before) / sd
+    return {"approach_uT_per_mm": before[2] / UT * MM, "touch_uT_per_mm": past[2] / UT * MM,
+            "threshold_z": det.threshold, "z_plan": z_plan, "z_known_bz": float(abs(change[2]) * ramp),
+            "z_known_3axes": float(np.linalg.norm(change) * ramp)}
+
+
 def run_object(sim: ApproachSim, trials: int, speed: float, plan: KinkPlan = DEFAULT_PLAN,
                seed: int = 1, stepped: bool = True, offset_spread: float = 0.0, stride: int = 1,
                lead: bool = False) -> dict:
@@ -549,6 +583,9 @@ def main(argv=None) -> int:
                    help="closings led by the sensing finger (minimum_contact_grasp lead=True; the "
                         "plan's window halved); the paper's steps stay symmetric")
     p.add_argument("--no-steps", action="store_true", help="skip the paper's stepped rule")
+    p.add_argument("--bound", action="store_true",
+                   help="instead of approaches: per rig, object, setting and speed, how detectable the "
+                        "sensing finger's touch is noise-free (touch_bound); writes DIR/detection_bound.json")
     a = p.parse_args(argv)
     bad = bad_args("detection", a, trials=a.trials, stride=a.stride, speeds=min(a.speeds))
     if bad is None and a.offset_spread < 0:
@@ -557,9 +594,11 @@ def main(argv=None) -> int:
         bad = f"detection: --png {a.png} exists; pass --force to replace it"
     if bad:
         return refuse(bad)
+    out, t0 = Path(a.out), time.time()
+    if a.bound:
+        return _bound_main(a, out)
     from magsticker.cli.console import progress
 
-    out, t0 = Path(a.out), time.time()
     prog, cb = progress("detection units")
     with RowLog(out, "detection") as log, prog:
         r = run(a.trials, [v * MM for v in a.speeds], a.settings, asked_rigs(a), plan=PLANS[a.plan],
@@ -569,6 +608,22 @@ def main(argv=None) -> int:
     write_result(out, "detection", r)
     print(table(r))
     print(f"{a.rigs} rigs from {a.rig_seed} x {a.trials} approaches {cost_line(r)}")
+    return 0
+
+
+def _bound_main(a: argparse.Namespace, out: Path) -> int:
+    plan = PLANS[a.plan]
+    rows = [dict(setting=key, object=name, rig=rig, speed_mm_s=v, **touch_bound(_sim(name, rig, key), v * MM, plan))
+            for key in a.settings for name in OBJECTS for v in a.speeds for rig in asked_rigs(a)]
+    out.mkdir(parents=True, exist_ok=True)
+    write_result(out, "detection_bound", {"plan": a.plan, "offset_mm": BOUND_OFFSET / MM, "after_mm": TARGET / MM,
+                                          "date": datetime.date.today().isoformat(), "rows": rows})
+    print("| setting | object | speed mm/s | rig | approach uT/mm | touch uT/mm | threshold | z plan | "
+          "z known approach, Bz | z known approach, 3 axes |\n" + "|---" * 10 + "|")
+    for r in rows:
+        print(f"| {r['setting']} | {r['object']} | {r['speed_mm_s']:g} | {r['rig']} | {r['approach_uT_per_mm']:.1f} | "
+              f"{r['touch_uT_per_mm']:.1f} | {r['threshold_z']:.2f} | {r['z_plan']:.1f} | {r['z_known_bz']:.1f} | "
+              f"{r['z_known_3axes']:.1f} |")
     return 0
 
 
