@@ -95,3 +95,43 @@ def test_a_closing_on_nothing_finds_no_contact_and_crushes_nothing():
     o = w.outcome()
     assert not o.held and not o.crushed
     assert w.gripper.force() == 0.0
+
+
+def test_hinge_fit_held_to_a_drop_places_a_two_stage_touch_near_it():
+    """The sensing finger's touch as a flattening leaves it: the slope halves as the sticker
+    loads (0.54 mm of closing), then falls to 0 as the object slides. One free hinge over a
+    quadratic takes the bend for a slope rise 0.5 mm or more early; held to a drop
+    (``sign=-1``) it lands between the two stages, within 0.3 mm after the touch."""
+    from magsticker.contact.kink import hinge_fit
+    from magsticker.errors import ConfigError
+
+    u = np.arange(0, 2.1 * MM, SPEED / RATE)
+    c1 = 1.2 * MM
+    clean = 300 * UT + 10e-3 * u - 5e-3 * np.maximum(u - c1, 0) - 5e-3 * np.maximum(u - c1 - 0.54 * MM, 0)
+    for seed in range(3):
+        s = clean + np.random.default_rng(seed).normal(0, NOISE, len(u))
+        c, _, a = hinge_fit(u, s, degree=2, step=24)
+        assert a > 0 and c < c1 - 0.4 * MM
+        c, _, a = hinge_fit(u, s, degree=2, step=24, sign=-1)
+        assert a < 0 and 0 <= c - c1 < 0.3 * MM
+    with pytest.raises(ConfigError, match="sign"):
+        hinge_fit(u, clean, sign=2)
+
+
+@pytest.mark.slow
+def test_a_flattening_touch_is_placed_near_it_and_the_glass_bottle_held():
+    """Tuning rig 19, trial 0: the glass bottle stands 1.32 mm toward the sensing finger; its
+    touch bends the slope too gradually for the kink test and the flattening fires about
+    0.4 mm past it. Placed on the kink window alone (a quadratic) it was 0.54 mm early, the
+    rise from there counted the approach too and the 3 N stop eased to 2.1 N."""
+    rig, trial = 19, 0
+    offset = placement_offset(rig, trial, PLACEMENT_HALF_WIDTH)
+    assert offset > 1.0 * MM
+    w = GraspWorld("glass_bottle", seed=rig, trial_seed=trial, rate_hz=fig3.PINCH_RATE_HZ, offset=offset)
+    closing = fig3.default_closing("pinch", PLACEMENT_HALF_WIDTH, grip_force=fig3.GRIP_FORCE)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, closing.for_width(w.object.width),
+                              arm=w.arm)
+    o = w.outcome()
+    assert r.stop is Stop.PINCH and "gradually" in r.reason, r.reason
+    assert abs(r.first_contact_width - w.load.contact_width) < 0.15 * MM
+    assert o.held and 2.5 < o.grip_force < 5.0

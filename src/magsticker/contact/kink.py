@@ -133,11 +133,13 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree
     return out
 
 
-def hinge_fit(closing, signal, degree: int = 2, step: int = 1, edge: int = 8) -> tuple[float, float, float]:
+def hinge_fit(closing, signal, degree: int = 2, step: int = 1, edge: int = 8,
+              sign: int = 0) -> tuple[float, float, float]:
     """Least-squares position of one slope change in ``signal`` against ``closing``: a
     polynomial of ``degree`` plus a ramp ``a * (closing - c)`` from ``c`` on, with ``c``
     tried at every ``step``-th sample (keeping ``edge`` samples on each side); the ``c``
     with the least residual (the maximum-likelihood change point under white noise).
+    ``sign`` +1 or -1: only candidates whose fitted ``a`` has that sign (all if none has).
 
     Places a kink that a hinge test declared at one of a few coarse lags. Returns (c, the
     fitted signal at ``c``, the slope change ``a``), in the units of the inputs."""
@@ -145,22 +147,28 @@ def hinge_fit(closing, signal, degree: int = 2, step: int = 1, edge: int = 8) ->
     s = np.asarray(signal, float)
     if u.shape != s.shape or u.ndim != 1:
         raise ConfigError("closing and signal must be equal-length 1-D arrays")
-    if degree not in (1, 2, 3) or step < 1 or edge < degree + 2:
-        raise ConfigError(f"hinge_fit needs degree 1 to 3, step >= 1, edge >= degree + 2; got "
-                          f"{degree}, {step}, {edge}")
+    if degree not in (1, 2, 3) or step < 1 or edge < degree + 2 or sign not in (-1, 0, 1):
+        raise ConfigError(f"hinge_fit needs degree 1 to 3, step >= 1, edge >= degree + 2, sign -1, 0 "
+                          f"or +1; got {degree}, {step}, {edge}, {sign}")
     if len(u) < 2 * edge + 1:
         raise ConfigError(f"hinge_fit needs at least {2 * edge + 1} samples; got {len(u)}")
     u0, sc = u.mean(), max(np.ptp(u), 1e-300)
     x = (u - u0) / sc
     base = np.column_stack([x**p for p in range(degree + 1)])
     best = (np.inf, 0.0, 0.0, 0.0)
+    signed = (np.inf, 0.0, 0.0, 0.0)
     for k in range(edge, len(u) - edge, step):
         ramp = np.maximum(x - x[k], 0.0)
         X = np.column_stack([base, ramp])
         b, *_ = np.linalg.lstsq(X, s, rcond=None)
         rss = float(np.sum((s - X @ b) ** 2))
+        fit = (rss, float(u[k]), float(base[k] @ b[:-1]), float(b[-1] / sc))
         if rss < best[0]:
-            best = (rss, float(u[k]), float(base[k] @ b[:-1]), float(b[-1] / sc))
+            best = fit
+        if sign and b[-1] * sign > 0 and rss < signed[0]:
+            signed = fit
+    if np.isfinite(signed[0]):
+        best = signed
     return best[1], best[2], best[3]
 
 

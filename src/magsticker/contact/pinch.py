@@ -10,7 +10,8 @@ the sensing finger's touch spread over too much closing for the kink test). Then
 sticker's own compression has raised Bz by ``grip_rise`` T. After a first kink that drops
 the slope, a near-zero slope held long enough past it (``SOFT_SLOPE``, ``SOFT_SQUEEZE``) ends
 the closing instead: a soft object's wall takes the squeeze. Why these rules and their
-numbers: docs/notes/design-contact.md, docs/notes/2026-12-25-grasp-pinch.md.
+numbers: docs/notes/design-contact.md, docs/notes/2026-12-25-grasp-pinch.md,
+docs/notes/2026-12-25-glass-contact.md.
 """
 
 from __future__ import annotations
@@ -155,8 +156,12 @@ def _plan(c: Closing, det: FirstContact, placement_tolerance: float, expected_wi
     k1 = det.kink_width
     first_fit = (np.nan, np.nan)
     if det.kink_sign < 0:  # the sensing finger pushes: the grip's rise counts from first contact
-        wb, sb = np.asarray(trace.w[-det.window:]), np.asarray(trace.s[-det.window:])
-        c1, ref1, _ = hinge_fit(wb[0] - wb, sb, degree=det.degree, step=fit_step)
+        # a flattening fires up to two stretches past the touch: fit the approach before them
+        # too, and a slope drop only (a quadratic over the kink window alone bends with the
+        # touch and may place a rise up to a millimetre early)
+        m = det.window + (det.span if det.flattened else 0)
+        wb, sb = np.asarray(trace.w[-m:]), np.asarray(trace.s[-m:])
+        c1, ref1, _ = hinge_fit(wb[0] - wb, sb, degree=det.degree, step=fit_step, sign=-1 if det.flattened else 0)
         first_fit = (float(wb[0] - c1), ref1)
     # Symmetric: the longest closing from the first kink to the pinch is twice the placement
     # tolerance. Led: the bare finger stood still, so the pinch comes at the object's own width
