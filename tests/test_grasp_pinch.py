@@ -118,6 +118,35 @@ def test_hinge_fit_held_to_a_drop_places_a_two_stage_touch_near_it():
         hinge_fit(u, clean, sign=2)
 
 
+def test_the_pads_approach_gradient_from_the_closing_before_the_touch():
+    from magsticker.contact.pinch import APPROACH_SPAN, approach_gradient
+
+    tr = ClosingTrace()
+    u = np.arange(0, 3.0 * MM, SPEED / RATE)
+    for k, x in enumerate(u):  # 20 uT per mm of closing, then flat past 2 mm
+        tr.add(70 * MM - x, 300 * UT + 20e-3 * min(x, 2.0 * MM), k / RATE)
+    touch = 68 * MM
+    assert approach_gradient(tr, touch, np.inf, 1.0) == pytest.approx(20e-3, rel=1e-6)
+    assert approach_gradient(tr, touch, np.inf, 0.5) == pytest.approx(40e-3, rel=1e-6)  # the pad's half
+    assert approach_gradient(tr, touch, touch + APPROACH_SPAN, 1.0) == pytest.approx(20e-3, rel=1e-6)
+    assert np.isnan(approach_gradient(tr, touch, touch + 0.1 * MM, 1.0))  # too little approach between the kinks
+
+
+def test_a_soft_bodys_low_slope_no_longer_reads_as_the_target_grip():
+    """Past the pinch of the squeeze bottle the wall takes about three quarters of the closing:
+    the slope alone makes the sticker's gain a quarter of what it is and the grip 3 N too
+    early; with the gain held at the floor the same rise reads as the smaller grip it is."""
+    from magsticker.contact.grip_stop import GripForce, _force_from
+
+    g = GripForce(3.0)
+    gain = 20 * UT / MM
+    delta = g.compression(0.6)  # a rise that is only 0.6 N of the sticker's compression
+    force, est = _force_from(gain * delta, 0.25 * gain, g)
+    assert force > 2.5 and est < 0.35 * gain  # over four times the grip it is
+    force, est = _force_from(gain * delta, 0.25 * gain, g, min_gain=gain)
+    assert force == pytest.approx(0.6, abs=0.05) and est == pytest.approx(gain)
+
+
 @pytest.mark.slow
 def test_a_flattening_touch_is_placed_near_it_and_the_glass_bottle_held():
     """Tuning rig 19, trial 0: the glass bottle stands 1.32 mm toward the sensing finger; its
@@ -135,3 +164,18 @@ def test_a_flattening_touch_is_placed_near_it_and_the_glass_bottle_held():
     assert r.stop is Stop.PINCH and "gradually" in r.reason, r.reason
     assert abs(r.first_contact_width - w.load.contact_width) < 0.15 * MM
     assert o.held and 2.5 < o.grip_force < 5.0
+
+
+@pytest.mark.slow
+def test_the_newton_stop_holds_the_squeeze_bottle_pushed_by_the_bare_finger():
+    """Tuning rig 7's strong sticker, the squeeze bottle 1.1 mm toward the bare finger: past
+    the pinch the wall takes most of the closing, and the slope there made the 3 N stop end
+    at 0.49 N (it needs 0.92). The gain floor from the pad's own approach keeps it closing."""
+    rig, offset = 7, -1.1 * MM
+    w = GraspWorld("squeeze_bottle", seed=rig, trial_seed=0, rate_hz=fig3.PINCH_RATE_HZ, offset=offset)
+    closing = fig3.default_closing("pinch", PLACEMENT_HALF_WIDTH, grip_force=fig3.GRIP_FORCE)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, w.object.width, closing.for_width(w.object.width),
+                              arm=w.arm)
+    o = w.outcome()
+    assert r.stop is Stop.PINCH, r.reason
+    assert o.held and not o.crushed and o.grip_force > 1.2, r.reason

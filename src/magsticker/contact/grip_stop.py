@@ -127,16 +127,17 @@ def _back_off(c: Closing, grip: GripForce, e: _Estimate, travel: float) -> float
     return opening
 
 
-def _force_from(rise: float, slope: float, grip: GripForce) -> tuple[float, float]:
+def _force_from(rise: float, slope: float, grip: GripForce, min_gain: float = 0.0) -> tuple[float, float]:
     """(force N, gain T/m) for a Bz ``rise`` T since the unloaded sticker and a slope ``slope``
     T per m of closing past the pinch: the sticker's share of the closing is
-    ``1 / (1 + k_sticker / k_hand)`` at the compression that the rise gives."""
+    ``1 / (1 + k_sticker / k_hand)`` at the compression that the rise gives; the gain at
+    least ``min_gain`` (a soft object's body takes most of the closing, so its slope is low)."""
     d, f = grip.loading()
     k = np.gradient(f, d)
     delta = grip.compression(grip.force)
     gain = slope
     for _ in range(3):  # the stiffness depends on the compression the gain gives
-        gain = slope * (1.0 + float(np.interp(delta, d, k)) / grip.hand_stiffness)
+        gain = max(slope * (1.0 + float(np.interp(delta, d, k)) / grip.hand_stiffness), min_gain)
         delta = max(rise / gain, 0.0)
     return float(np.interp(delta, d, f)), gain
 
@@ -151,7 +152,7 @@ class _Estimate:
 
 
 def _estimate(c: Closing, start: int, pinch_width: float, ref: float, n: int, grip: GripForce,
-              noise_sd: float) -> _Estimate:
+              noise_sd: float, min_gain: float = 0.0) -> _Estimate:
     """The grip now from the slope over the last ``FIT_TRAVEL`` past the pinch and the rise."""
     ws, ss = c.trace.w[start:], c.trace.s[start:]
     recent = ws <= ws[-1] + FIT_TRAVEL
@@ -159,19 +160,22 @@ def _estimate(c: Closing, start: int, pinch_width: float, ref: float, n: int, gr
     if not slope > SLOPE_SIGNIFICANCE * sd:
         return _Estimate(np.nan, np.nan, np.nan, slope, sd)
     rise = float(np.mean(ss[-n:])) - ref
-    force, gain = _force_from(rise, slope, grip)
+    force, gain = _force_from(rise, slope, grip, min_gain)
     return _Estimate(force, gain, rise / gain, slope, sd)
 
 
 def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: float, grip: GripForce,
-                      n: int, stride: int, noise_sd: float, fallback_rise: float | None = None) -> GripStop:
+                      n: int, stride: int, noise_sd: float, fallback_rise: float | None = None,
+                      min_gain: float = 0.0) -> GripStop:
     """Close on from the pinch until the grip reaches ``grip.force``, then stop the fingers.
 
     An estimate counts only if the sticker's compression it implies is no more than the
     closing since ``touch_width`` (the sticker cannot be compressed more than the fingers
-    closed on it); with none that counts by ``2 * grip.travel()`` past the pinch, the fingers
-    stop there, or, given ``fallback_rise``, once Bz has risen that much past ``ref`` (the
-    fixed rule, so a soft object that gives no slope is still gripped as firmly as by it).
+    closed on it); one that counts but is short of the target closes on (a soft object's
+    body takes most of the closing). With none that counts by ``2 * grip.travel()`` past the
+    pinch, the fingers stop there, or, given ``fallback_rise``, once Bz has risen that much
+    past ``ref`` (the fixed rule, so a soft object that gives no slope is still gripped as
+    firmly as by it).
 
     Args:
         c: the closing (the fingers still closing, past the pinch).
@@ -183,6 +187,8 @@ def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: f
         stride: test every ``stride``-th sample.
         noise_sd: Bz noise of one sample, T.
         fallback_rise: T, the fixed rise to fall back to (None: stop at twice the travel).
+        min_gain: the least Bz per metre of the sticker's compression to assume, T/m (0: none);
+            the fallback's rise is at least this gain times the nominal compression at the target.
     """
     start = int(np.searchsorted(-c.trace.w, -pinch_width, side="left"))
     k = 0
@@ -196,8 +202,9 @@ def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: f
                             f"{grip.force:.1f} N")
         if travel < grip.calibration_travel or k % stride:
             continue
-        e = _estimate(c, start, pinch_width, ref, n, grip, noise_sd)
-        if np.isfinite(e.force) and e.delta <= (touch_width - w) + CONSISTENCY and e.force >= grip.force:
+        e = _estimate(c, start, pinch_width, ref, n, grip, noise_sd, min_gain)
+        counts = bool(np.isfinite(e.force) and e.delta <= (touch_width - w) + CONSISTENCY)
+        if counts and e.force >= grip.force:
             c.gripper.stop()
             how = f"Bz {e.gain * 1e3:.1f} uT per mm of the sticker's compression, from the closing past the pinch"
             if e.force > grip.force + BACK_OFF_OVER:
@@ -205,14 +212,15 @@ def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: f
                 return GripStop(grip.force, e.gain, f"grip {e.force:.2f} N when the pinch was found, eased "
                                 f"to {grip.force:.1f} N by opening {opened * 1e3:.2f} mm ({how})")
             return GripStop(e.force, e.gain, f"grip {e.force:.2f} N ({how})")
-        if travel >= 2.0 * grip.travel():
+        if travel >= 2.0 * grip.travel() and not counts:  # a soft object's body may take more closing
             why = (f"no consistent rise of Bz with the closing past the pinch (slope {e.slope * 1e3:.1f} "
                    f"+- {e.sd * 1e3:.1f} uT/mm)")
             if fallback_rise is None:
                 c.gripper.stop()
                 return GripStop(np.nan, np.nan, f"{why}: stopped {travel * 1e3:.2f} mm past it, twice where "
                                 f"the nominal sticker reaches {grip.force:.1f} N")
-            if float(np.mean(c.trace.s[-n:])) - ref >= fallback_rise:
+            rise = max(fallback_rise, min_gain * grip.compression(grip.force))  # at least the floor's target
+            if float(np.mean(c.trace.s[-n:])) - ref >= rise:
                 c.gripper.stop()
                 return GripStop(np.nan, np.nan, f"{why}: fell back to the fixed rule, stopped once Bz rose "
-                                f"{fallback_rise * 1e6:.1f} uT, {travel * 1e3:.2f} mm past it")
+                                f"{rise * 1e6:.1f} uT, {travel * 1e3:.2f} mm past it")

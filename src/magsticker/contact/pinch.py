@@ -7,7 +7,9 @@ sign after a slope rise (the bare finger pushed: the sensing pad's full-rate app
 steeper or shallower than the sticker's compression; also a gradual flattening). First
 contact is the kink test's, or a gradual flattening of the slope (:class:`FirstContact`:
 the sensing finger's touch spread over too much closing for the kink test). Then the fingers close on until the
-sticker's own compression has raised Bz by ``grip_rise`` T. After a first kink that drops
+sticker's own compression has raised Bz by ``grip_rise`` T (or, with a grip in newtons, until
+:func:`~.grip_stop.close_until_force` says so, its gain held at least ``GAIN_FLOOR`` of the
+pad's own approach gradient, :func:`approach_gradient`). After a first kink that drops
 the slope, a near-zero slope held long enough past it (``SOFT_SLOPE``, ``SOFT_SQUEEZE``) ends
 the closing instead: a soft object's wall takes the squeeze. Why these rules and their
 numbers: docs/notes/design-contact.md, docs/notes/2026-12-25-grasp-pinch.md,
@@ -45,6 +47,17 @@ PINCH_FALSE_ALARM = 1e-4
 FLAT_RATIO = 0.5
 #: ...each stretch this long, m of closing
 FLAT_SPAN = 0.6e-3
+#: the newton stop assumes at least this fraction of the sensing pad's own approach gradient
+#: (Bz per m of its gap, just before it touched the sticker) as Bz per m of the sticker's
+#: compression: a soft object's body takes most of the closing past the pinch, so the slope
+#: there understates the sticker's gain (at least 0.30 on 99 of tuning rigs 0 to 99)
+GAIN_FLOOR = 0.3
+#: that gradient is fitted over up to this much closing before the touch, m...
+APPROACH_SPAN = 0.5e-3
+#: ...at least this much...
+APPROACH_MIN_SPAN = 0.15e-3
+#: ...leaving out this much next to either kink, m
+APPROACH_GUARD = 0.05e-3
 
 
 def _line_slope(u: np.ndarray, s: np.ndarray) -> tuple[float, float]:
@@ -178,6 +191,24 @@ def _plan(c: Closing, det: FirstContact, placement_tolerance: float, expected_wi
                    flat_span=det.span if det.kink_sign > 0 else 0)
 
 
+def approach_gradient(trace: ClosingTrace, near: float, far: float, share: float) -> float:
+    """Bz per m of the sensing pad's own approach, T/m: the least-squares slope of Bz against
+    closing over the samples from ``near`` (the touch, m of opening) up to ``APPROACH_SPAN``
+    before it (not beyond ``far``, the kink before; ``APPROACH_GUARD`` kept off both), divided
+    by ``share``, the pad's part of the closing (1: it closes at the full rate, 0.5: the
+    symmetric half). NaN if under ``APPROACH_MIN_SPAN`` of closing is left."""
+    lo = near + APPROACH_GUARD
+    hi = min(far - APPROACH_GUARD, lo + APPROACH_SPAN)
+    if not hi - lo >= APPROACH_MIN_SPAN:
+        return float("nan")
+    w, s = trace.w, trace.s
+    keep = (w >= lo) & (w <= hi)
+    if keep.sum() < 10:
+        return float("nan")
+    slope, _ = _line_slope(-w[keep], s[keep])
+    return slope / share
+
+
 def _soft_stop(c: Closing, p: _Search, w: float, t: float, slope: float) -> Ended:
     k1 = p.first_width
     rule = (f"first contact at about {k1 * 1e3:.2f} mm (slope down), then a near-zero "
@@ -260,7 +291,16 @@ def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expect
         close_until_rise(c, ref, grip_rise, n_mean)
         how, grip_force = f"closed until Bz rose {grip_rise * 1e6:.1f} uT past its value at {where}", np.nan
     else:
-        g = close_until_force(c, ref, k2, touch, grip, n_mean, p.stride, det.noise_sd, fallback_rise=grip_rise)
+        # the sensing pad's own approach before it touched the sticker: after a slope rise
+        # the full-rate stretch from the first kink to the pinch; after a drop the approach
+        # before first contact, at half the closing rate unless led
+        if from_pinch:
+            pad = approach_gradient(c.trace, k2, p.first_width, 1.0)
+        else:
+            pad = approach_gradient(c.trace, k1, np.inf, 1.0 if c.leader is not None else 0.5)
+        floor = GAIN_FLOOR * pad if np.isfinite(pad) and pad > 0 else 0.0
+        g = close_until_force(c, ref, k2, touch, grip, n_mean, p.stride, det.noise_sd, fallback_rise=grip_rise,
+                              min_gain=floor)
         how, grip_force = f"closed to {grip.force:.1f} N ({g.rule}; Bz counted from {where})", g.force
     rule = f"first contact at about {k1 * 1e3:.2f} mm ({first_how}), pinch at about {k2 * 1e3:.2f} mm; {how}"
     return Ended(Stop.PINCH, ContactEvent(found.index, found.width, found.t, rule, found.confidence),
