@@ -35,7 +35,19 @@ from magsticker.executor import run_units
 from magsticker.sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, ObjectLoad, truth_mechanics
 from magsticker.units import MM, UT
 
-from .runs import RowLog, add_run_args, bad_args, by_rig, cost_line, fmt_rigs, over_rigs, refuse, run_info, write_result
+from .runs import (
+    RowLog,
+    add_run_args,
+    bad_args,
+    by_rig,
+    cost_line,
+    fmt_rigs,
+    occupied,
+    over_rigs,
+    refuse,
+    run_info,
+    write_result,
+)
 from .runs import jobs as asked_jobs
 from .runs import rigs as asked_rigs
 
@@ -587,7 +599,11 @@ def main(argv=None) -> int:
                    help="instead of approaches: per rig, object, setting and speed, how detectable the "
                         "sensing finger's touch is noise-free (touch_bound); writes DIR/detection_bound.json")
     a = p.parse_args(argv)
-    bad = bad_args("detection", a, trials=a.trials, stride=a.stride, speeds=min(a.speeds))
+    # --bound writes only detection_bound.json: the approaches' files may stay
+    checked = argparse.Namespace(**{**vars(a), "out": None}) if a.bound else a
+    bad = bad_args("detection", checked, trials=a.trials, stride=a.stride, speeds=min(a.speeds))
+    if bad is None and a.bound:
+        bad = occupied("detection", a.out, ["detection_bound.json"], a.force)
     if bad is None and a.offset_spread < 0:
         bad = f"detection: --offset-spread must be >= 0; instead received {a.offset_spread}"
     if bad is None and a.png and Path(a.png).exists() and not a.force:

@@ -26,3 +26,6 @@ def test_the_bound_writes_where_told(tmp_path, capsys):
                  "--plan", "long", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "detection_bound.json").exists()
     assert capsys.readouterr().out.count("| fast |") == 3
+    args = ["--bound", "--rigs", "1", "--rig-seed", "3", "--out", str(tmp_path)]
+    assert main(args) == 2  # an earlier bound is not replaced without --force
+    assert "detection_bound.json exists" in capsys.readouterr().err
