@@ -435,11 +435,12 @@ def run_unit(opts: Options, u: Unit) -> list[dict]:
     return rows
 
 
-def plan_units(trials: int, speeds, settings, rigs, steps: bool = True, batch: int = BATCH) -> list[Unit]:
+def plan_units(trials: int, speeds, settings, rigs, steps: bool = True, batch: int = BATCH,
+               objects=tuple(OBJECTS)) -> list[Unit]:
     """Every unit of a run: per setting, object, speed (the paper's steps at the first) and
     rig, the rig's ``trials`` approaches in batches of ``batch``."""
     return [Unit(key, name, rig, v, first, min(batch, trials - first), j == 0 and steps)
-            for key in settings for name in OBJECTS for j, v in enumerate(speeds) for rig in rigs
+            for key in settings for name in OBJECTS if name in objects for j, v in enumerate(speeds) for rig in rigs
             for first in range(0, trials, batch)]
 
 
@@ -497,12 +498,12 @@ def summary(units: list[Unit], results: list[list[dict]], opts: Options) -> list
 def run(trials: int = 100, speeds=(0.05 * MM, 0.02 * MM), settings=("paper", "fast"), rigs=range(1000, 1010),
         plan: KinkPlan = DEFAULT_PLAN, offset_spread: float = 0.0, stride: int = 1, lead: bool = False,
         steps: bool = True, jobs: int | None = None, ray: str | None = None, progress=None, on_result=None,
-        png: str | None = None, batch: int = BATCH) -> dict:
-    """Every rule on ``trials`` approaches per rig, object, setting and speed, on the executor
-    (``batch`` approaches a unit); the result's ``rows`` are in unit order whatever the
-    workers and the batches."""
+        png: str | None = None, batch: int = BATCH, objects=tuple(OBJECTS)) -> dict:
+    """Every rule on ``trials`` approaches per rig, object (of ``objects``), setting and speed,
+    on the executor (``batch`` approaches a unit); the result's ``rows`` are in unit order
+    whatever the workers and the batches."""
     opts = Options(plan.leading() if lead else plan, offset_spread, stride, lead)
-    units = plan_units(trials, speeds, settings, list(rigs), steps, batch)
+    units = plan_units(trials, speeds, settings, list(rigs), steps, batch, objects)
     results = run_units(partial(run_unit, opts), units, jobs=jobs, ray=ray, progress=progress, on_result=on_result)
     used = opts.plan
     result = {"trials_per_rig": trials, "rigs": [min(rigs), max(rigs)], "date": datetime.date.today().isoformat(),
@@ -595,6 +596,8 @@ def main(argv=None) -> int:
                    help="closings led by the sensing finger (minimum_contact_grasp lead=True; the "
                         "plan's window halved); the paper's steps stay symmetric")
     p.add_argument("--no-steps", action="store_true", help="skip the paper's stepped rule")
+    p.add_argument("--objects", nargs="+", default=list(OBJECTS), choices=list(OBJECTS),
+                   help="only these objects (default all; their approaches are the same as in a full run)")
     p.add_argument("--bound", action="store_true",
                    help="instead of approaches: per rig, object, setting and speed, how detectable the "
                         "sensing finger's touch is noise-free (touch_bound); writes DIR/detection_bound.json")
@@ -619,7 +622,7 @@ def main(argv=None) -> int:
     with RowLog(out, "detection") as log, prog:
         r = run(a.trials, [v * MM for v in a.speeds], a.settings, asked_rigs(a), plan=PLANS[a.plan],
                 offset_spread=a.offset_spread * MM, stride=a.stride, lead=a.lead, steps=not a.no_steps,
-                jobs=asked_jobs(a), ray=a.ray, progress=cb, on_result=log, png=a.png)
+                jobs=asked_jobs(a), ray=a.ray, progress=cb, on_result=log, png=a.png, objects=a.objects)
     r.update(run_info(t0, asked_jobs(a), a.ray))
     write_result(out, "detection", r)
     print(table(r))
@@ -630,7 +633,7 @@ def main(argv=None) -> int:
 def _bound_main(a: argparse.Namespace, out: Path) -> int:
     plan = PLANS[a.plan]
     rows = [dict(setting=key, object=name, rig=rig, speed_mm_s=v, **touch_bound(_sim(name, rig, key), v * MM, plan))
-            for key in a.settings for name in OBJECTS for v in a.speeds for rig in asked_rigs(a)]
+            for key in a.settings for name in a.objects for v in a.speeds for rig in asked_rigs(a)]
     out.mkdir(parents=True, exist_ok=True)
     write_result(out, "detection_bound", {"plan": a.plan, "offset_mm": BOUND_OFFSET / MM, "after_mm": TARGET / MM,
                                           "date": datetime.date.today().isoformat(), "rows": rows})

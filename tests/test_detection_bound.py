@@ -1,4 +1,4 @@
-"""The detection benchmark's touch bound: how detectable the sensing finger's touch is."""
+"""The detection benchmark: the touch bound, and an object filter."""
 
 import numpy as np
 
@@ -29,3 +29,14 @@ def test_the_bound_writes_where_told(tmp_path, capsys):
     args = ["--bound", "--rigs", "1", "--rig-seed", "3", "--out", str(tmp_path)]
     assert main(args) == 2  # an earlier bound is not replaced without --force
     assert "detection_bound.json exists" in capsys.readouterr().err
+
+
+def test_an_object_filter_runs_the_same_approaches_as_a_full_run():
+    from benchmarks.detection import plan_units, run
+
+    units = plan_units(50, [0.05 * MM], ["fast"], [1], objects=("glass_bottle",))
+    assert {u.object for u in units} == {"glass_bottle"} and len(units) == 2
+    kw = dict(trials=2, speeds=[0.2 * MM], settings=["fast"], rigs=[3], steps=False, jobs=1)
+    alone = run(objects=("glass_bottle",), **kw)["rows"]
+    full = [r for r in run(**kw)["rows"] if r["object"] == "glass_bottle"]
+    assert repr(alone) == repr(full) and len(alone) == 2  # repr: NaN (not declared) equals itself
