@@ -89,3 +89,14 @@ def test_the_command_refuses_a_grip_it_cannot_set(grip, capsys, tmp_path, monkey
     assert e.value.code == 2
     assert "--grip-n" in capsys.readouterr().err.strip().splitlines()[-1]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sticker_that_never_rises_stops_where_the_fingers_stand_still():
+    """Rig 1031's glass bottle: its sticker gives no rise of Bz past the pinch, so neither
+    the newton stop nor the fixed rise ever comes; the closing ends where the blocked
+    fingers stand still (it used to wait for a rise for ever) and says so."""
+    closing = fig3.default_closing("pinch", PLACEMENT_HALF_WIDTH, grip_force=fig3.GRIP_FORCE)
+    p = fig3.grasp_pair("glass_bottle", 1031, 0, closing, offset=placement_offset(1031, 0, PLACEMENT_HALF_WIDTH))
+    assert p.magnetic.stop is Stop.PINCH
+    assert "stood still" in p.magnetic.reason, p.magnetic.reason
+    assert p.outcome_magnetic.held

@@ -312,10 +312,11 @@ def settled_width(gripper: Gripper, mag: Magnetometer, limit: int = 500) -> floa
 
 def close_until_rise(c: Closing, ref: float, rise: float, n: int) -> None:
     """Read on while the fingers close until the mean Bz of the last ``n`` samples is ``rise``
-    T above ``ref`` T (or the closing's end), then stop them."""
+    T above ``ref`` T (or the closing's end, or until something blocks them), then stop them."""
+    end = TravelEnd(c.stop_at)
     while True:
         _, w = c.read()
-        if np.mean(c.trace.s[-n:]) - ref >= rise or w <= c.stop_at + 1e-6:
+        if np.mean(c.trace.s[-n:]) - ref >= rise or end.reached(w):
             c.gripper.stop()
             return
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..physics.mechanics import StickerMechanics
-from .closing import Closing
+from .closing import Closing, TravelEnd
 
 #: the hand's two fingers together, motor to pads, N/m (a rig constant: grasp a rigid block
 #: at two forces and divide the force difference by the width difference)
@@ -192,14 +192,15 @@ def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: f
     """
     start = int(np.searchsorted(-c.trace.w, -pinch_width, side="left"))
     k = 0
+    end = TravelEnd(c.stop_at)
     while True:
         _, w = c.read()
         k += 1
         travel = pinch_width - w
-        if w <= c.stop_at + 1e-6:
+        if end.reached(w):
             c.gripper.stop()
-            return GripStop(np.nan, np.nan, f"reached the closing's end ({w * 1e3:.2f} mm) before "
-                            f"{grip.force:.1f} N")
+            where = "reached the closing's end" if w <= c.stop_at + 1e-6 else "the fingers stood still"
+            return GripStop(np.nan, np.nan, f"{where} ({w * 1e3:.2f} mm) before {grip.force:.1f} N")
         if travel < grip.calibration_travel or k % stride:
             continue
         e = _estimate(c, start, pinch_width, ref, n, grip, noise_sd, min_gain)
