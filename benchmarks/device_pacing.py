@@ -8,7 +8,6 @@ Run: ``python -m benchmarks.device_pacing [--engine firmware|model] [--serve] [-
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import time
@@ -22,7 +21,7 @@ from magsticker.sim.live.world import FixedPose, LiveWorld
 from magsticker.sim.starts import start_pose
 from magsticker.spec.scene import load_scene
 
-from .runs import add_force_arg, occupied, refuse
+from .runs import add_force_arg, occupied, refuse, write_result
 
 
 def _device(scene, engine: str, serve: bool):
@@ -82,9 +81,7 @@ def main(argv=None) -> int:
           f"{r['device_time_s']:.2f} s, dropped (counted) {r['host_dropped']}, largest step "
           f"{r['largest_device_step_ms']:.0f} ms")
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "device_pacing.json").write_text(json.dumps(r, indent=1))
+        write_result(Path(args.out), "device_pacing", r)
     return 0
 
 

@@ -134,7 +134,8 @@ class RowLog:
 
 
 def write_result(out: Path, name: str, result: dict) -> Path:
-    """``DIR/NAME.json``: the result, JSON-plain."""
+    """``DIR/NAME.json`` (the folder made if need be): the result, JSON-plain."""
+    out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.json"
     path.write_text(json.dumps(clean(result), indent=1))
     return path

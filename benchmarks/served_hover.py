@@ -15,12 +15,13 @@ as it ends); ``--out DIR`` writes ``served_hover.json`` there.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from .runs import add_force_arg, occupied, refuse, write_result
 
 
 def _instrumented(log: list[dict], label: list[str], verbose: bool = False):
@@ -224,16 +225,17 @@ def main(argv=None) -> int:
     ap.add_argument("--full-circle", action="store_true",
                     help="with --hover-only: the tilt's direction going round the full circle (the earlier plan)")
     ap.add_argument("--out", metavar="DIR", help="write served_hover.json here")
+    add_force_arg(ap)
     args = ap.parse_args(argv)
+    if bad := occupied("served_hover", args.out, ["served_hover.json"], args.force):
+        return refuse(bad)
     if args.hover_only:
         r = measure_hover(args.hover_only, args.dynamics, args.scene, full_circle=args.full_circle)
     else:
         r = measure(args.time, args.dynamics, args.scene)
     print(summary(r))
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "served_hover.json").write_text(json.dumps(r, indent=1))
+        write_result(Path(args.out), "served_hover", r)
     return 0
 
 

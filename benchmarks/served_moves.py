@@ -9,13 +9,14 @@ measures franky-sim's own joint controller instead of magsticker's tracking.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from magsticker.sim.live.serve import start_serve
 from magsticker.spec.scene import load_scene
+
+from .runs import add_force_arg, occupied, refuse, write_result
 
 
 def _settle_time(robot, target, t0: float, tolerance: float = 5e-6, limit: float = 3.0) -> float:
@@ -51,14 +52,15 @@ def main(argv=None) -> int:
     ap.add_argument("--dynamics", type=float, default=0.05, help="franky's relative dynamics factor")
     ap.add_argument("--franky-sim-pd", action="store_true", help="franky-sim's own controller")
     ap.add_argument("--out", metavar="DIR", help="write served_moves.json here")
+    add_force_arg(ap)
     args = ap.parse_args(argv)
+    if bad := occupied("served_moves", args.out, ["served_moves.json"], args.force):
+        return refuse(bad)
     r = measure(args.moves, args.dynamics, not args.franky_sim_pd)
     print(f"{'tracking' if r['tracking'] else 'franky-sim PD'}, dynamics {args.dynamics:g}: at return "
           f"max {max(r['at_return_mm']):.3f} mm; within 5 um after max {max(r['settle_s']):.3f} s robot time")
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "served_moves.json").write_text(json.dumps(r, indent=1))
+        write_result(Path(args.out), "served_moves", r)
     return 0
 
 

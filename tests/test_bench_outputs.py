@@ -10,6 +10,8 @@ from benchmarks import (
     grasp_population,
     population,
     registered_population,
+    served_hover,
+    served_moves,
     slip,
     truth_sources,
 )
@@ -27,6 +29,8 @@ from benchmarks import (
         (grasp_population, [], "grasp_population.rows.jsonl"),
         (grasp_population, ["--rows", "earlier.jsonl"], "grasp_population.json"),
         (device_pacing, [], "device_pacing.json"),
+        (served_hover, [], "served_hover.json"),
+        (served_moves, [], "served_moves.json"),
     ],
 )
 def test_an_earlier_runs_file_is_kept_without_force(module, args, left, tmp_path, capsys):
