@@ -634,7 +634,6 @@ def _bound_main(a: argparse.Namespace, out: Path) -> int:
     plan = PLANS[a.plan]
     rows = [dict(setting=key, object=name, rig=rig, speed_mm_s=v, **touch_bound(_sim(name, rig, key), v * MM, plan))
             for key in a.settings for name in a.objects for v in a.speeds for rig in asked_rigs(a)]
-    out.mkdir(parents=True, exist_ok=True)
     write_result(out, "detection_bound", {"plan": a.plan, "offset_mm": BOUND_OFFSET / MM, "after_mm": TARGET / MM,
                                           "date": datetime.date.today().isoformat(), "rows": rows})
     print("| setting | object | speed mm/s | rig | approach uT/mm | touch uT/mm | threshold | z plan | "

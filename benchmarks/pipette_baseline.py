@@ -14,7 +14,6 @@ displacements to use.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from magsticker.repro.demos.wiring import open_hand_around
 from magsticker.sim.mujoco.magnetometer import WorldClock
 from magsticker.tasks.baselines.pipette_fixed import FixedDropConfig, run_fixed_drops
 
-from .runs import REPORT_RIG_SEED, add_force_arg, occupied, refuse
+from .runs import REPORT_RIG_SEED, add_force_arg, occupied, refuse, write_result
 
 MM = 1e-3
 
@@ -90,11 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     print("displacements to use: " + ", ".join(
         f"{n} drop{'s' if n > 1 else ''}: {'none gave it every time' if v is None else f'{v:.2f} mm'}"
         for n, v in picked.items()) + f" ({time.time() - t0:.0f} s)")
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "pipette_baseline.json").write_text(json.dumps(
-        {"rig": a.rig, "seed": a.seed, "repeats": a.repeats, "rows": rows,
-         "chosen_mm": {str(n): v for n, v in picked.items()}, "wall_s": time.time() - t0}, indent=1))
+    write_result(Path(a.out), "pipette_baseline", {"rig": a.rig, "seed": a.seed, "repeats": a.repeats, "rows": rows,
+                                                   "chosen_mm": {str(n): v for n, v in picked.items()},
+                                                   "wall_s": time.time() - t0})
     return 0
 
 

@@ -74,21 +74,16 @@ def _labelled(label: list[str]):
 
     turn_about, move_in_steps = hover.turn_about, hover.move_in_steps
 
-    def turn(*a, **k):
-        label[0] = "turn"
-        try:
-            return turn_about(*a, **k)
-        finally:
-            label[0] = "other"
+    def labelling(fn, kind: str):
+        def call(*a, **k):
+            label[0] = kind
+            try:
+                return fn(*a, **k)
+            finally:
+                label[0] = "other"
+        return call
 
-    def reposition(*a, **k):
-        label[0] = "hover point"
-        try:
-            return move_in_steps(*a, **k)
-        finally:
-            label[0] = "other"
-
-    hover.turn_about, hover.move_in_steps = turn, reposition
+    hover.turn_about, hover.move_in_steps = labelling(turn_about, "turn"), labelling(move_in_steps, "hover point")
 
     def undo() -> None:
         hover.turn_about, hover.move_in_steps = turn_about, move_in_steps
