@@ -37,6 +37,8 @@ from magsticker.sim.grasp_world import PLACEMENT_HALF_WIDTH, GraspWorld, grasp_s
 from magsticker.sim.gripper import interp_history
 from magsticker.units import MM
 
+from .runs import add_force_arg, occupied, refuse
+
 RIGID = ("key", "glass_bottle")
 TARGET_RMS = 0.5  #: N, RMS over 0-20 N in the hand, on the 90th-percentile rig
 SIGNAL_SMOOTHING = 8  #: samples, the signal-only estimator's (the stand's usual best)
@@ -287,7 +289,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rescore", metavar="DIR", default=None,
                     help="score the traces an earlier run kept in DIR/traces again (no simulation); "
                          "writes to --out")
+    add_force_arg(ap)
     a = ap.parse_args(argv)
+    written = ["hand_force.json", "summary.md"] + ([] if a.rescore else ["hand_force.rows.jsonl", "traces"])
+    if bad := occupied("hand_force", a.out, written, a.force):
+        return refuse(bad)
     if a.rescore:
         return _rescore(Path(a.rescore), Path(a.out))
     if a.rigs < 1 or a.jobs < 1:

@@ -8,6 +8,8 @@ from benchmarks import (
     device_pacing,
     field,
     grasp_population,
+    hand_force,
+    pipette_baseline,
     population,
     registered_population,
     served_hover,
@@ -31,6 +33,9 @@ from benchmarks import (
         (device_pacing, [], "device_pacing.json"),
         (served_hover, [], "served_hover.json"),
         (served_moves, [], "served_moves.json"),
+        (hand_force, [], "hand_force.rows.jsonl"),
+        (hand_force, ["--rescore", "earlier"], "summary.md"),
+        (pipette_baseline, [], "pipette_baseline.json"),
     ],
 )
 def test_an_earlier_runs_file_is_kept_without_force(module, args, left, tmp_path, capsys):
