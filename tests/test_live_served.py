@@ -88,7 +88,10 @@ def test_a_short_fingertip_calibration_on_a_served_rig_finds_the_chips_offset(se
     assert np.all(np.abs(cal.offset - offset) < 3 * cal.offset_sd + 0.02e-3), (cal.offset, offset, cal.offset_sd)
 
 
-# the way to the start and an 80 mm push at 10 mm/s, in real time: about a minute
+# the way to the start and an 80 mm push at 10 mm/s, in real time: half a minute. The toolbox
+# stands on the table beside the served sticker, so the way to the start is short (up 50 mm
+# over the higher end, the turn to face +x, down), and the rig lets the pad turn at 0.5 rad/s
+# (``dynamics = 0.2``); from a shelf 100 mm up at 0.05 it took 70 to 92 s
 def test_demo_drawer_on_a_served_rig_pushes_and_backs_off(tmp_path):
     from magsticker.cli.sim import write_served_rig
     from magsticker.sim.live.serve import start_serve
@@ -99,15 +102,15 @@ def test_demo_drawer_on_a_served_rig_pushes_and_backs_off(tmp_path):
     out = tmp_path / "drawer.json"
     with start_serve(scene) as srv:
         rig = tmp_path / "served.toml"
-        write_served_rig(rig, scene, srv.host, srv.port)
-        # a toolbox on a shelf 100 mm up, clear of the served sticker: there is no drawer,
-        # so the stop never arms and the whole push runs
-        code = main(["demo", "drawer", "--rig", str(rig), "--near", "600,100,100", "--yes", "--json", str(out)])
+        write_served_rig(rig, scene, srv.host, srv.port, dynamics=0.2)
+        # a toolbox 100 mm to the side of the served sticker, clear of its field: there is no
+        # drawer, so the stop never arms and the whole push runs
+        code = main(["demo", "drawer", "--rig", str(rig), "--near", "665,100,0", "--yes", "--json", str(out)])
         import time
 
         end = srv.history.pad_pose(time.monotonic())
     r = json.loads(out.read_text())
-    start = drawer.start_pose(np.array([0.6, 0.1, 0.1]), 1)
+    start = drawer.start_pose(np.array([0.665, 0.1, 0.0]), 1)
     assert code == 0 and not r["stopped"] and r["pushed_mm"] == pytest.approx(drawer.PUSH * 1e3, abs=1.0), r
     back = start.position + [drawer.PUSH - drawer.RETREAT, 0, 0]
     assert np.linalg.norm(end.position - back) < 3e-3 and end.angle_to(start) < np.radians(2.0)  # the arm error
