@@ -150,11 +150,49 @@ def test_the_touch_fixes_the_face_and_the_slices(registered):
         t = touch_face(w.arm, w.magnetometer, spec, loc.center)
     assert abs(t.height - face) < max(3 * t.sd, 0.03 * MM) and t.sd < 0.05 * MM and len(t.kinks) == 8
     assert all(k.slope < 0 for k in t.kinks)  # the field's slope falls at every touch
-    with pytest.raises(CalibrationError, match="saw no contact"):  # a face 2 mm lower than it is
+    with pytest.raises(CalibrationError, match="no press saw the face|presses found no face"):  # 2 mm lower
         touch_face(w.arm, w.magnetometer, spec, loc.center + spec.normal * 2 * MM)
     ring = _scene(shape="ring", inner_radius_mm=4.0, outer_radius_mm=10.0).sticker()
     with pytest.raises(CalibrationError, match="supported for disc"):
         touch_face(w.arm, w.magnetometer, user_view(ring), loc.center)
+
+
+def test_a_face_past_the_first_press_is_found_by_one_search_press():
+    """A disc stated 0.6 mm thicker than it is, so localized with its face about 0.5 mm too
+    high: the first press never clearly reaches it; one search press deeper finds it within
+    0.1 mm, and no press compresses the disc more than a press on a well-localized face does
+    (``BELOW``, plus the arm's error)."""
+    from dataclasses import replace
+
+    from magsticker.calibrate import touch as T
+    from magsticker.calibrate.quiet import quiet_sensor
+    from magsticker.spec.scene import load_scene
+
+    sc = load_scene("paper-disc")
+    w = FastWorld(sc, trial_seed=1)
+    truth = sc.sticker()
+    spec = replace(user_view(truth), thickness=truth.thickness + 0.6 * MM)
+    w.arm.move_to(truth.center + truth.normal * 0.01)
+    loc = ModelLocalizer().localize(w.arm, w.magnetometer, spec)
+    face = (w.sticker_truth_in_arm_frame(truth.name)[0] - loc.center) @ spec.normal
+    assert loc.ok and face < -(T.BELOW - 0.05 * MM), face  # past the first press's reach
+    goals = []
+    record = T.record_scan
+
+    def spy(arm, mag, goal, **kw):
+        goals.append((goal - loc.center) @ spec.normal)
+        return record(arm, mag, goal, **kw)
+
+    T.record_scan = spy
+    try:
+        with quiet_sensor(w.magnetometer):
+            t = T.touch_face(w.arm, w.magnetometer, spec, loc.center)
+    finally:
+        T.record_scan = record
+    assert abs(t.height - face) < 0.1 * MM and t.missed >= 2, (t.height, face, t.missed)
+    assert len(goals) == 10 and min(goals[:2]) == pytest.approx(-T.BELOW)  # the first press, the search, 3 more
+    assert min(goals[2:4]) == pytest.approx(-T.BELOW - T.SEARCH_SHIFT)  # the search went deeper
+    assert face - min(goals) < T.BELOW + 0.1 * MM
 
 
 def test_too_little_signal_refused():
