@@ -335,7 +335,7 @@ def test_calibrate_fingertip_on_sim_serve(tmp_path):
 
 
 @pytest.mark.live
-@pytest.mark.slow  # two minutes of real-time closing on the served hand
+@pytest.mark.slow  # some 10 s of real-time closing on the served hand, alone
 def test_grasp_on_sim_serve_closes_the_rigs_hand_to_minimum_contact(tmp_path):
     from magsticker.cli.sim import write_served_rig
     from magsticker.sim.grasp_objects import get_object
