@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("franky_sim")
 
-from magsticker.errors import EstimateError
+from magsticker.errors import EstimateError, UnsafeMotionError
 from magsticker.repro import demos
 from magsticker.repro.demos import key as key_demo
 from magsticker.sim.mujoco.magnetometer import WorldClock
@@ -97,3 +97,51 @@ def test_the_axial_view_is_a_rotation_that_hands_the_chips_y_to_the_paper_method
 
     s = key._AxialAsBz(_One()).read()
     assert s.field[2] == 2.0 and np.linalg.norm(s.field) == pytest.approx(np.linalg.norm([1.0, 2.0, 3.0]))
+
+
+def test_the_discs_passes_never_bring_the_hands_housing_onto_the_keys_bow():
+    """Rig 1019, a camera 15 mm off across the blade: the disc's fit suspects a second
+    sticker toward the table and the localizer's look over it would take the pad to
+    y = 237 mm, where the hand's housing (37 mm behind the pad) pushes the bow's end
+    (edge + 30 mm): the key turned 35 degrees and was grasped askew, 13 mm off the keyway.
+    The passes now stay beyond ``DISC_SCAN_MIN_Y``; the key does not move until the grasp."""
+    w, arm, gripper, mag = key_demo.make_world(3549136632, 1019)
+    disc = w.sticker_poses()["key"].position.copy()
+    key0 = w.object_pose("key")
+    seen = key.disc_scan_start(disc + np.array([-0.01509, -0.003, 0.0]))
+    gripper.move(0.08, 0.1)
+    arm.place(key.disc_scan_pose(seen))
+    targets: list[float] = []
+    move = arm.move
+
+    def logged(motion, asynchronous=False):
+        targets.append(float(motion.target.position[1]))
+        move(motion, asynchronous)
+
+    arm.move = logged  # type: ignore[method-assign]
+    grasp = key.pick(arm, gripper, mag, WorldClock(w), seen, "model")
+    assert min(targets) >= key.DISC_SCAN_MIN_Y - 1e-9
+    k = w.object_pose("key")
+    blade = k.rotation @ np.array([0.0, -1.0, 0.0])
+    assert abs(np.degrees(np.arctan2(blade[0], -blade[1]))) < 1.0  # not turned (35 degrees before)
+    assert np.linalg.norm((k.position - key0.position)[:2]) < 0.5e-3  # lifted straight up
+    assert grasp.held and abs(grasp.chip_xy[0] - disc[0]) < GRASP_X_TOL_MM * 1e-3  # across the blade
+
+
+def test_the_keep_out_refuses_a_move_toward_the_table_before_the_arm_moves():
+    moved = []
+
+    class _Arm:
+        default_speed = 0.01
+
+        def pose(self):
+            return key.Pose(np.array([0.4, 0.27, 0.014]), key.PAD_DOWN)
+
+        def move(self, motion, asynchronous=False):
+            moved.append(motion.target.position.copy())
+
+    guard = key._KeepBeyond(_Arm(), key.DISC_SCAN_MIN_Y)
+    guard.move_to([0.4, key.DISC_SCAN_MIN_Y + 1e-3, 0.014])
+    with pytest.raises(UnsafeMotionError, match="bow"):
+        guard.move_to([0.4, key.DISC_SCAN_MIN_Y - 1e-3, 0.014])
+    assert len(moved) == 1 and guard.pose().position[1] == 0.27

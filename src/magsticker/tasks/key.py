@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..clock import Clock
-from ..errors import EstimateError, MagstickerError
+from ..errors import EstimateError, MagstickerError, UnsafeMotionError
 from ..localize.model import ModelConfig, ModelLocalizer
 from ..localize.paper import Gauss2D
 from ..robots.base import Arm, Gripper, LinearMotion
@@ -44,6 +45,10 @@ KEY_MID_Z = 0.00215  #: m, nominal middle of the key's thickness at the bow
 SCAN_STANDOFF = 0.010  #: m, pad above the face while localizing the disc
 TABLE_EDGE_Y = 0.25  #: m, the table's edge the key lies across (the set-up, which vision sees)
 EDGE_MARGIN = 0.015  #: m, the disc's localization starts at least this far beyond the edge
+BOW_END_Y = TABLE_EDGE_Y + 0.030  #: m, the bow's end (the key's drawing: it overhangs the edge by 30 mm)
+HOUSING_REACH = 0.037  #: m, the hand's housing reaches this far behind the pad (+y, the fingers pointing -y)
+#: m, the pad's y never goes below this while it localizes the disc: the housing stays 4 mm clear of the bow's end
+DISC_SCAN_MIN_Y = BOW_END_Y - HOUSING_REACH + 0.004
 APPROACH_BACK = 0.05  #: m, the hand comes down this far beyond the key (+y, off the table) and slides in
 GRASP_FORCE = 20.0  #: N, the paper's grasp
 LIFT = 0.03  #: m
@@ -165,6 +170,31 @@ def locate_ring(arm: Arm, mag: Magnetometer, seen: np.ndarray, method: str,
 
 
 # ---------------------------------------------------------------------------- the key's disc
+class _KeepBeyond:
+    """The arm, refusing (UnsafeMotionError, before any motion) a move whose pad target
+    lies below ``min_y`` m: the region the disc's localization may use (a half-space, so
+    straight moves between allowed targets stay in it). Everything else passes through."""
+
+    def __init__(self, arm: Arm, min_y: float):
+        self._arm, self._min_y = arm, float(min_y)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._arm, name)
+
+    def move(self, motion: LinearMotion, asynchronous: bool = False) -> None:
+        y = float(motion.target.position[1])
+        if y < self._min_y - 1e-9:
+            phase_log.info("a move of the disc's localization to y = %.1f mm refused (the key's bow)", y / MM)
+            raise UnsafeMotionError(f"key: a move of the pad to y = {y / MM:.1f} mm would bring the hand's housing "
+                                    f"onto the key's bow (the disc's passes stay at y >= {self._min_y / MM:.1f} mm)")
+        self._arm.move(motion, asynchronous)
+
+    def move_to(self, position: ArrayLike, speed: float | None = None, rotation: ArrayLike | None = None) -> None:
+        cur = self._arm.pose()
+        target = Pose(np.asarray(position, float), cur.rotation if rotation is None else np.asarray(rotation, float))
+        self.move(LinearMotion(target, self._arm.default_speed if speed is None else speed))
+
+
 def disc_scan_start(seen: np.ndarray) -> np.ndarray:
     """Where the disc's localization starts: the vision position ``seen`` (3,) m, but at
     least ``EDGE_MARGIN`` beyond the table's edge (the bow overhangs it: that is the set-up;
@@ -218,12 +248,18 @@ def pick(arm: Arm, gripper: Gripper, mag: Magnetometer, clock: Clock, seen: np.n
          disc: StickerSpec = KEY_DISC) -> KeyGrasp:
     """From :func:`disc_scan_pose` of ``seen`` (3,) m, localize the ``disc`` with ``method``
     (a key of ``DISC_METHODS``; None: vision alone), go over its estimated centre (model),
-    grasp at ``GRASP_FORCE`` and lift ``LIFT``. Raises EstimateError when the localization
-    is not ok."""
+    grasp at ``GRASP_FORCE`` and lift ``LIFT``. The localization's passes keep the pad at
+    y >= ``DISC_SCAN_MIN_Y`` (a pass planned nearer the table is refused; the method then
+    crosses at its start). Raises EstimateError when the localization is not ok, or when it
+    could only go on nearer the table."""
     phase_log.info("localizing the key's disc and picking the key (%s)", method or "vision alone")
     clock.sleep(SETTLE)
     if method is not None:
-        loc = DISC_METHODS[method]().localize(arm, mag, at(disc, [seen[0], seen[1], DISC_FACE_Z]))
+        try:
+            loc = DISC_METHODS[method]().localize(cast(Arm, _KeepBeyond(arm, DISC_SCAN_MIN_Y)), mag,
+                                                  at(disc, [seen[0], seen[1], DISC_FACE_Z]))
+        except UnsafeMotionError as e:
+            raise EstimateError("failed", f"key's disc ({method}): {e}") from e
         if not loc.ok:
             raise EstimateError(loc.status, f"key's disc ({method}): {loc.reason}")
         if method == "model":  # go over the estimated centre (trusted: the fit is ok)
