@@ -6,8 +6,11 @@ and the magnet on it moves over the chip (the field changes by ``CONTACT_CHANGE`
 the pad stalls (no progress for ``STALL_TIME``). The push is stopped at once, backed out to
 the pre-insertion gap and tried again at the next offset of :func:`search_offsets`, a grid
 in the door's plane (x, z) whose extent follows the estimate's covariance (at least
-``MIN_REACH``) and whose pitch is the hole's clearance. The arm never pushes on the door
-for longer than a stall takes to see; the centre that went in is the one the turn uses.
+``MIN_REACH``) and whose pitch is the hole's clearance. A field change counts only once the
+peg's tip is within ``ARM_GAP`` of the surface (nothing is there to touch before); a push
+that ends within ``REACHED_TOL`` of its target went in, whatever stopped it (a door contact
+stops it at least a peg's depth short). The arm never pushes on the door for longer than a
+stall takes to see; the centre that went in is the one the turn uses.
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ MEAN_OF = 5  #: samples averaged for the contact test
 SEARCH_SLOWDOWN = 0.5  #: the pushes after a contact run at this fraction of the speed (less slide per contact)
 MAX_SLIDE = 10 * MM  #: the compensation for the peg's slide in the grasp is capped at this
 REACHED_TOL = 2.0 * MM  #: the push ended within this of its target along y: the peg went in
+#: the field test arms once the tip is this near the surface it may meet (the door's depth is known to 1.6 mm)
+ARM_GAP = 3.0 * MM
 PadAt = Callable[[np.ndarray, float], Pose]  #: ``pad_at(center (3,) m, tip_gap m)``: the pad's pose
 
 
@@ -68,43 +73,45 @@ class InsertResult:
 
 def insert_with_search(arm: Arm, mag: Magnetometer, clock: Clock, pad_at: PadAt, center: np.ndarray,
                        offsets: list[np.ndarray], pre: float, depth: float, speed: float,
-                       settle: float) -> InsertResult:
+                       settle: float, surface: float = 0.0) -> InsertResult:
     """From the pre-insertion pose of ``center`` (3,) m (``pad_at(center, pre)``), push to
     ``pad_at(c, -depth)`` at ``speed`` m/s for ``c = center + offset``, each of ``offsets``
     in turn, until one goes in; between tries back out to ``pad_at(c, pre)`` and move to the
     next one's. ``settle`` s held still after each push; ``mag`` is the fingertip over the
-    held peg's magnet."""
+    held peg's magnet; ``surface`` m is the tip gap at which the peg meets the surface round
+    the hole (negative: behind ``center``'s face, e.g. a ring in front of the door)."""
     offset = np.zeros(3)
-    contacts: list[float] = []  # the pad's y at each contact: the door is fixed, so their drift is the peg's slide
+    contacts: list[float] = []  # how far past the surface the pad was at each contact: the peg's slide so far, m
     for k, offset in enumerate(offsets):
         c = np.asarray(center, float) + offset
         if k > 0:
             arm.move(LinearMotion(pad_at(c, pre), speed * 2))
             clock.sleep(settle)
         target = pad_at(c, -depth)
-        clear = _push(arm, mag, target, speed if k == 0 else speed * SEARCH_SLOWDOWN)
+        face_y = float(pad_at(c, surface).position[1])  # the pad's y where the tip meets the surface, no slide
+        clear = _push(arm, mag, target, speed if k == 0 else speed * SEARCH_SLOWDOWN,
+                      armed_y=float(pad_at(c, surface + ARM_GAP).position[1]))
         clock.sleep(settle)
         y = float(arm.pose().position[1])
         phase_log.info("insertion try %d at (%+.2f, %+.2f) mm: %s, %.1f mm from the target", k + 1,
                        offset[0] * 1e3, offset[2] * 1e3, "clear" if clear else "contact",
                        abs(y - target.position[1]) * 1e3)
-        if clear and abs(y - target.position[1]) <= REACHED_TOL:
+        if abs(y - target.position[1]) <= REACHED_TOL:
             slide = _make_up_slide(arm, mag, clock, target, contacts, speed * SEARCH_SLOWDOWN, settle)
             return InsertResult(True, offset, k + 1, slide)
-        contacts.append(y)
+        contacts.append(face_y - y)
         arm.move(LinearMotion(pad_at(c, pre), speed * 2))
     return InsertResult(False, offset, len(offsets))
 
 
 def _make_up_slide(arm: Arm, mag: Magnetometer, clock: Clock, target: Pose, contacts: list[float], speed: float,
                    settle: float) -> float:
-    """After an entry that followed contacts, push on by the peg's estimated slide in the
-    grasp: the drift of the contacts' pad positions (m, along -y), scaled to count the first
-    contact's slide too (their mean), capped at ``MAX_SLIDE``. Returns that slide, m."""
-    if len(contacts) < 2:
+    """After an entry that followed contacts, push on by the peg's slide in the grasp: how
+    far past the surface (along -y) the pad was at the last contact, m (``contacts``: that
+    for each contact; the slide only grows), capped at ``MAX_SLIDE``. Returns that slide, m."""
+    if not contacts:
         return 0.0
-    drift = contacts[0] - contacts[-1]
-    slide = min(max(drift * len(contacts) / (len(contacts) - 1), 0.0), MAX_SLIDE)
+    slide = min(max(contacts[-1], 0.0), MAX_SLIDE)
     if slide > 0:
         phase_log.info("insertion: on by %.1f mm (the key's slide in the grasp)", slide * 1e3)
         _push(arm, mag, Pose(target.position - [0.0, slide, 0.0], target.rotation), speed)
@@ -112,16 +119,18 @@ def _make_up_slide(arm: Arm, mag: Magnetometer, clock: Clock, target: Pose, cont
     return slide
 
 
-def _push(arm: Arm, mag: Magnetometer, target: Pose, speed: float) -> bool:
+def _push(arm: Arm, mag: Magnetometer, target: Pose, speed: float, armed_y: float | None = None) -> bool:
     """Move to ``target`` at ``speed``; stop when the field moves ``CONTACT_CHANGE`` from its
-    value at the start (3-sample means) or the pad stalls (``STALL_PROGRESS`` in
-    ``STALL_TIME``). True if it ran to its end without either."""
+    value at the start (``MEAN_OF``-sample means) or the pad stalls (``STALL_PROGRESS`` in
+    ``STALL_TIME``). With ``armed_y`` m the field test waits until the pad's y is at or
+    below it (moving -y), and then starts from the field there. True if it ran to its end
+    without either."""
     mag.clear()
     start = np.mean([mag.read().field for _ in range(5)], axis=0)
     arm.move(LinearMotion(target, speed), asynchronous=True)
     history: list[tuple[float, float]] = []
     recent: list[np.ndarray] = []
-    clear = True
+    clear, armed = True, armed_y is None
     while arm.is_moving:
         with contextlib.suppress(SensorError):  # a missed sample only delays the next check
             recent = [*recent[-(MEAN_OF - 1):], np.asarray(mag.read(timeout=0.2).field, float)]
@@ -129,13 +138,17 @@ def _push(arm: Arm, mag: Magnetometer, target: Pose, speed: float) -> bool:
         history.append((t, y))
         old = [h for h in history if h[0] <= t - STALL_TIME]
         stalled = bool(old) and abs(y - old[-1][1]) < STALL_PROGRESS and t - history[0][0] > 2 * STALL_TIME
-        touched = len(recent) == MEAN_OF and float(np.linalg.norm(np.mean(recent, axis=0) - start)) > CONTACT_CHANGE
+        if not armed and armed_y is not None and y <= armed_y and len(recent) == MEAN_OF:
+            # the peg may touch from here on: the field test starts from the field here
+            # (the held peg can shift in the grasp as the push starts, with nothing touched)
+            armed, start = True, np.mean(recent, axis=0)
+        moved = float(np.linalg.norm(np.mean(recent, axis=0) - start)) if len(recent) == MEAN_OF else 0.0
+        touched = armed and moved > CONTACT_CHANGE
         if stalled or touched:
             arm.stop()
             clear = False
             phase_log.info("insertion: %s %.1f mm short of the target (field moved %.1f uT)",
-                           "stalled" if stalled else "touched", abs(y - target.position[1]) * 1e3,
-                           float(np.linalg.norm(np.mean(recent, axis=0) - start)) * 1e6)
+                           "stalled" if stalled else "touched", abs(y - target.position[1]) * 1e3, moved * 1e6)
             break
     arm.wait()
     return clear

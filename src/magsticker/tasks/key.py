@@ -326,7 +326,8 @@ def insert_and_turn(arm: Arm, clock: Clock, center: np.ndarray, mag: Magnetomete
         clock.sleep(INSERT_SETTLE)
     else:
         got = insert_with_search(arm, mag, clock, insertion_pad_pose, center, search_offsets(covariance),
-                                 PRE_INSERT, INSERT_DEPTH, INSERT_SPEED, INSERT_SETTLE)
+                                 PRE_INSERT, INSERT_DEPTH, INSERT_SPEED, INSERT_SETTLE,
+                                 surface=-LOCK_RING.thickness)  # the door, behind the ring
         center, tries, slide = np.asarray(center, float) + got.offset, got.tries, got.slide
         if not got.entered:  # backed out in front of the door: no turn
             return Insertion(0.0, f"the key met the door at all {got.tries} offsets tried", t_insert, arm.now(),
