@@ -71,8 +71,10 @@ def test_the_camera_gives_the_ring_on_the_fitted_door_plane_and_the_disc_in_the_
 
 def test_no_disc_in_sight_refuses_before_any_grasp_and_moves_nothing_toward_a_guess():
     """The key 'seen' 100 mm along the table edge from where it is: the disc's localization
-    finds nothing, the task refuses (not_found) and neither closes the hand nor goes down
-    toward the key; the key has not moved."""
+    finds nothing on its own line and the one beyond it, and its next search line, over the
+    table, is refused before it starts (it would bring the hand's housing onto the bow); the
+    task refuses and neither closes the hand nor goes down toward the key; the key has not
+    moved."""
     w, arm, gripper, mag = key_demo.make_world(demos.trial_seed(1, 0))
     disc = w.sticker_poses()["key"].position.copy()
     key0 = w.object_pose("key").position.copy()
@@ -82,7 +84,7 @@ def test_no_disc_in_sight_refuses_before_any_grasp_and_moves_nothing_toward_a_gu
     width0, scan = gripper.width(), key.disc_scan_pose(seen).position
     with pytest.raises(EstimateError) as e:
         key.pick(arm, gripper, mag, WorldClock(w), seen, "model")
-    assert e.value.status == "not_found"
+    assert e.value.status == "failed" and "bow" in e.value.reason
     here = arm.pose().position
     assert abs(gripper.width() - width0) < 1e-3 and here[2] >= scan[2] - 1e-3
     assert np.linalg.norm(w.object_pose("key").position - key0) < 1e-4
