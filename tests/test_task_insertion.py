@@ -97,10 +97,11 @@ def test_a_field_change_before_the_tip_can_reach_the_door_is_not_a_contact():
 
 
 def test_the_slide_made_up_after_contacts_is_how_far_past_the_surface_the_last_contact_was():
-    """Contacts at 6.5, 7.6 and 9.2 mm past the surface (the key sliding back in the grasp,
-    the first at full speed the most): the push goes on by the last, 9.2 mm (the drift of
-    the contacts, scaled, gave 3.7 mm and left the tip 20.6 mm in, short of 22)."""
+    """Rig 1000's four contacts before an entry, 5.0, 6.2, 7.1 and 7.7 mm past the door (the
+    key sliding back in the grasp, the first push at full speed the most): the push goes on
+    by the last, 7.7 mm (the drift of the contacts, scaled, gave 3.6 mm and left the tip
+    20.6 mm in, short of 22)."""
     line = _Line(0.080)
-    slide = insertion._make_up_slide(line, line, line, _target(0.080), [6.5e-3, 7.6e-3, 9.2e-3], 0.005, 0.0)
-    assert abs(slide - 9.2e-3) < 1e-12 and abs(line.y - (0.080 - 9.2e-3)) < 1e-6
+    slide = insertion._make_up_slide(line, line, line, _target(0.080), [5.0e-3, 6.2e-3, 7.1e-3, 7.7e-3], 0.005, 0.0)
+    assert abs(slide - 7.7e-3) < 1e-12 and abs(line.y - (0.080 - 7.7e-3)) < 1e-6
     assert insertion._make_up_slide(line, line, line, _target(0.080), [], 0.005, 0.0) == 0.0
