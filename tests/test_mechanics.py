@@ -162,3 +162,17 @@ def test_pieces_feed_the_projects_own_kernels():
         ours = sum(kinds[p.shape](**p.kwargs()).field(pts) for p in st.pieces)
         from _field import sticker_field
         assert np.allclose(ours, sticker_field(st, pts), rtol=1e-6, atol=1e-10)
+
+
+def test_indented_ring_signal_moves_smoothly_with_the_pad():
+    """The sideways bulge follows the strip's edge between tiles: no step in the chip's
+    signal as the pad goes in (one stepping from tile to tile made it jump by several uT,
+    more than 0.1 mm of the squeeze's signal on a soft tube)."""
+    ri, ro, h = 6.5 * MM, 8.5 * MM, 14 * MM
+    for depth in (0.5 * MM, 2 * MM):
+        s = np.linspace(0.3, 1.2, 181) * MM  # 5 um steps
+        bz = np.array([chip_bz(squeezed_ring(ri, ro, h, BR, 2 * ro - 1 * MM, far_side_fixed=True, indent=x,
+                                             lateral_flow=0.6, tiles_per_half_turn=48), depth) for x in s])
+        kink = np.abs(np.diff(bz, 2)).max()  # a step shows as a spike of the second difference
+        assert kink < 0.3 * UT, f"{kink / UT:.2f} uT kink in one 5 um step at {depth / MM} mm"
+        assert np.all(np.diff(bz) < 0)  # it falls all the way as the pad goes in

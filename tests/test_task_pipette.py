@@ -295,3 +295,22 @@ def test_drop_counts_become_targets_and_drops_in_sequence_refill_when_the_fill_i
         PipetteConfig(drops_per_size=(1, 3, 3))
     with pytest.raises(ConfigError, match="drops_per_size"):
         PipetteConfig(drops_per_size=(1, 3))
+
+
+@pytest.mark.slow
+def test_the_two_drop_size_gives_two_drops_on_a_soft_tube(monkeypatch):
+    """On a tube 0.89 times the nominal stiffness (the softest of the reported trials) every
+    command of the 2-drop size lets two drops fall. Before the sleeve's bulge followed the
+    pad smoothly, the signal stood still for 0.1 mm just short of this aim (a bulge stepping
+    from tile to tile) and the squeeze stopped there: one drop on most commands."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("franky_sim")
+    from magsticker.repro.demos import pipette
+    from magsticker.sim.mujoco.mjcf import objects
+    from magsticker.tasks.pipette import PipetteConfig
+
+    monkeypatch.setattr(objects, "PIPETTE_STIFFNESS_SPREAD", (0.89, 0.89))
+    r = pipette.simulate_pipette(1, PipetteConfig(sizes=(30e-6,), drops_per_size=(2,), drops=3), rig_seed=1)
+    assert r.status == "ok", r.reason
+    assert r.drops_per_command == [2.0], r.drops_per_command
+    assert r.drop_volume_cv_pct[0] < 15.0

@@ -389,7 +389,10 @@ def _stadium(axis: np.ndarray, flat: float, r_mid: float, n_c: int, height: floa
 def _indented(tiles: list, pad_z: float, t: float, flow: float) -> list:
     """The wrapped tiles (in loop order, the first at the near run's -x end) pressed by the
     flat pad at z = ``pad_z``: thinner under the pad, denser by what did not flow, and the
-    flowed volume added as thickness to the tiles just beside the strip."""
+    flowed volume added as thickness beside the strip, over as wide a band again. The
+    strip's edge is where the outer face meets the pad (interpolated between tiles) and the
+    band's weights ramp over a tile at both ends, so the shape moves smoothly with the pad
+    (a bulge stepping from tile to tile made the signal jump by several uT)."""
     pos = np.array([p.position for p in tiles])
     nrm = np.array([p.rotation[:, 2] for p in tiles])
     length = np.array([p.dimensions[0] for p in tiles])
@@ -404,14 +407,19 @@ def _indented(tiles: list, pad_z: float, t: float, flow: float) -> list:
     u = (u - u0 + perim / 2) % perim - perim / 2
     pressed = s > 0
     grow = np.zeros(len(tiles))
+    ramp = length.max()  # the half-circle's tiles (the flat runs' are no longer)
     if pressed.any() and flow > 0:
-        half = max(np.abs(u[pressed]).max() + length[pressed].max() / 2, length.max())
+        above = np.where(nrm[:, 2] > 0, outer - pad_z, -np.inf)  # > 0: the outer face is past the pad
         for sign in (1.0, -1.0):
             side = pressed & (sign * u >= 0)
             vol = flow * float(np.sum((s * length)[side] * np.where(u[side] == 0, 0.5, 1.0)))
-            bulge = ~pressed & (sign * u > 0) & (sign * u < 2 * half)
-            if vol > 0 and bulge.any():
-                grow[bulge] = vol / length[bulge].sum()
+            edge = _contact_edge(sign * u, above)
+            if vol <= 0 or edge <= 0:
+                continue
+            v = sign * u - edge  # from the strip's edge outward
+            w = np.clip(v / ramp, 0.0, 1.0) * np.clip((edge - v) / ramp, 0.0, 1.0) * ~pressed
+            if (w * length).sum() > 0:
+                grow += vol * w / float((w * length).sum())
     out = []
     for k, p in enumerate(tiles):
         th = t - s[k] + grow[k]
@@ -419,6 +427,21 @@ def _indented(tiles: list, pad_z: float, t: float, flow: float) -> list:
         centre = p.position + nrm[k] * (grow[k] - s[k]) / 2  # the inner face stays on the tube
         out.append(Piece("rect", (p.dimensions[0], p.dimensions[1], float(th)), centre, p.rotation, j))
     return out
+
+
+def _contact_edge(v: np.ndarray, above: np.ndarray) -> float:
+    """Arc position (m) along one side (``v`` >= 0 from the near run's centre) where the
+    tiles' outer face ``above`` (m past the pad, by tile) falls to zero, interpolated; 0
+    without contact on that side."""
+    on = np.where(v >= 0)[0]
+    order = on[np.argsort(v[on])]
+    if not len(order) or above[order[0]] <= 0:
+        return 0.0
+    for a, b in zip(order, order[1:]):
+        if above[b] <= 0:
+            ya, yb = above[a], max(above[b], -1.0)
+            return float(v[a] + (v[b] - v[a]) * ya / (ya - yb)) if np.isfinite(above[b]) else float(v[a])
+    return float(v[order[-1]])
 
 
 def _tile(axis, x, z, tangent, normal, length, height, t, pol) -> Piece:
