@@ -314,3 +314,20 @@ def test_the_two_drop_size_gives_two_drops_on_a_soft_tube(monkeypatch):
     assert r.status == "ok", r.reason
     assert r.drops_per_command == [2.0], r.drops_per_command
     assert r.drop_volume_cv_pct[0] < 15.0
+
+
+def test_a_set_up_the_arm_cannot_reach_is_a_failed_trial_for_both_methods(monkeypatch):
+    """Where the camera puts the pipette the hand may not fit (the arm would hit it): that
+    trial fails, for ours and the baseline alike, and the run goes on (it used to end it)."""
+    pytest.importorskip("mujoco")
+    from magsticker.errors import RobotError
+    from magsticker.repro.demos import pipette
+    from magsticker.repro.demos.baselines import pipette as baseline
+
+    def blocked(*_args, **_kwargs):
+        raise RobotError("placing the pad at the seen pipette would put the arm into pipette")
+
+    for module in (pipette, baseline):
+        monkeypatch.setattr(module, "open_hand_around", blocked)
+        r = module.run_trial(1, rig_seed=1)
+        assert r.status == "failed" and not r.success and r.reason.startswith("set-up: placing the pad")

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...errors import MagstickerError
 from ...sim.drops import draw_drop_physics
 from ...sim.fluids import ML, Beaker, PipetteBulb, attach_pipette, bulb_volume
 from ...sim.mujoco.arm import MujocoArm
@@ -123,7 +124,10 @@ def simulate_pipette(seed: int, config: PipetteConfig | None = None, recorder: V
     w = set_up(seed, rig_seed, perception)
     if recorder is not None:
         recorder.attach(w.world, lookat=w.axis + [0.05, -0.03, 0.12], distance=0.5, azimuth=120, elevation=-20)
-    open_hand_around(w.world, w.arm, w.gripper, w.mag, w.seen, w.pad_z)
+    try:
+        open_hand_around(w.world, w.arm, w.gripper, w.mag, w.seen, w.pad_z)
+    except MagstickerError as e:  # the hand cannot go where the camera put the pipette: a failed trial
+        return _score(cfg, w.bulb, PipetteResult(status="failed", reason=f"set-up: {e}"))
     # the camera sees the beaker and the dish with the same error as the pipette
     task_arm, task_mag = observed(recorder, w.arm, w.mag)
     result = run_pipette(task_arm, w.gripper, task_mag, w.beaker_xy + w.seen - w.axis[:2],

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ....errors import MagstickerError
 from ....sim.mujoco.magnetometer import WorldClock
 from ....spec.perception import Perception
-from ....tasks.baselines.pipette_fixed import FixedDropConfig, run_fixed_drops
+from ....tasks.baselines.pipette_fixed import FixedDropConfig, FixedDropResult, run_fixed_drops
 from ....tasks.pipette import Drop, PipetteConfig, PipetteResult
 from ..media import VideoRecorder
 from ..pipette import CV_TARGET, _score, set_up
@@ -27,9 +28,13 @@ def run_trial(trial_seed: int, recorder: VideoRecorder | None = None, rig_seed: 
     the fixed drops (``config``), scored as the magnetic demo scores its drops."""
     cfg = config or FixedDropConfig()
     w = set_up(trial_seed % (2**31), rig_seed, perception)
-    open_hand_around(w.world, w.arm, w.gripper, w.mag, w.seen, w.pad_z)
-    done = run_fixed_drops(w.arm, w.gripper, WorldClock(w.world), w.beaker_xy + w.seen - w.axis[:2],
-                           w.dish_xy + w.seen - w.axis[:2], cfg)
+    try:
+        open_hand_around(w.world, w.arm, w.gripper, w.mag, w.seen, w.pad_z)
+    except MagstickerError as e:  # as the magnetic demo: the hand cannot go where the camera put it
+        done = FixedDropResult(status="failed", reason=f"set-up: {e}")
+    else:
+        done = run_fixed_drops(w.arm, w.gripper, WorldClock(w.world), w.beaker_xy + w.seen - w.axis[:2],
+                               w.dish_xy + w.seen - w.axis[:2], cfg)
     as_task = PipetteResult(status=done.status, reason=done.reason,
                             drops=[Drop(d.size, float("nan"), float("nan"), d.width, d.t_start, d.t_end)
                                    for d in done.drops], fills=list(done.fills))
