@@ -64,7 +64,10 @@ def test_a_weak_sticker_pushed_by_the_bare_finger_stops_at_the_pinch():
     """Tuning rig 12, trial 0: the key stands 1.57 mm toward the bare finger, which pushes it
     toward the chip at the full closing rate (about 31 uT/mm); past the pinch this weak
     sticker's compression gives about 10 uT/mm, the slope falling over 0.6 mm. It used to
-    fall back to the 20 N grasp (no pinch); now the pinch is found and the grip is a few newtons."""
+    fall back to the 20 N grasp (no pinch); now the pinch is found. Placed with a line past
+    it (the flattening's window runs 0.6 mm into that bend) it lands 0.35 mm late and the
+    grip is read low: 7.3 N (under 5 N with a line before it too, which on a field that
+    flattens near the chip placed pinches 0.5 mm early and dropped the object)."""
     rig, trial = 12, 0
     offset = placement_offset(rig, trial, PLACEMENT_HALF_WIDTH)
     assert offset < -1.5 * MM  # the bare finger touches first
@@ -73,8 +76,8 @@ def test_a_weak_sticker_pushed_by_the_bare_finger_stops_at_the_pinch():
     r = minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, closing.for_width(KEY.width), arm=w.arm)
     o = w.outcome()
     assert r.stop is Stop.PINCH, r.reason
-    assert abs(r.pinch_width - KEY.width) < 0.1 * MM  # the second finger touches at the key's width
-    assert o.held and not o.crushed and o.grip_force < 5.0
+    assert -0.4 * MM < r.pinch_width - KEY.width < 0.1 * MM  # the second finger touches at the key's width
+    assert o.held and not o.crushed and o.grip_force < 10.0
 
 
 def test_a_closing_on_nothing_finds_no_contact_and_crushes_nothing():
@@ -179,3 +182,47 @@ def test_the_newton_stop_holds_the_squeeze_bottle_pushed_by_the_bare_finger():
     o = w.outcome()
     assert r.stop is Stop.PINCH, r.reason
     assert o.held and not o.crushed and o.grip_force > 1.2, r.reason
+
+
+def test_a_pinch_after_the_full_rate_approach_is_placed_with_a_line_past_it():
+    """Tuning rig 1's sticker as the sensing pad nears it at the full closing rate (the bare
+    finger pushed), then compressed (0.8 of the closing): the pinch 1 mm into the window,
+    which ends 0.05 mm past it. A quadratic carried on past the kink places it 0.5 mm or more
+    early on some noise draws, its Bz low by over 10 uT (a grip read several times what it
+    is); a quadratic up to the kink and a line past it (``line_after``) within 0.06 mm, its
+    Bz within 1.2 uT, on every draw."""
+    from magsticker.contact.kink import hinge_fit
+
+    w = GraspWorld(KEY, seed=1, trial_seed=0, rate_hz=RATE)
+    rot = w.arm.pose().rotation @ w.sensor_truth.chip_in_pad.rotation
+    table = w.field_table
+    assert table is not None
+    bz = (table.b @ rot)[:, 2]
+    u = np.arange(0, 1.05 * MM, SPEED / RATE)  # closing since the window's start
+    pinch = 1.0 * MM
+    clean = np.interp(np.where(u < pinch, pinch - u, -0.8 * (u - pinch)), table.q, bz)
+    at_pinch = float(np.interp(0.0, table.q, bz))
+    early = []
+    for seed in range(8):
+        s = clean + np.random.default_rng(seed).normal(0, NOISE, len(u))
+        c, at, _ = hinge_fit(u, s, degree=2, step=24)
+        early.append((pinch - c, at_pinch - at))
+        c, at, _ = hinge_fit(u, s, degree=2, step=24, line_after=True)
+        assert abs(c - pinch) < 0.06 * MM and abs(at - at_pinch) < 1.2 * UT, seed
+    assert any(d > 0.5 * MM and e > 10 * UT for d, e in early)
+
+
+@pytest.mark.slow
+def test_a_sticker_blind_to_its_compression_is_gripped_not_released():
+    """Tuning rig 5's sticker: Bz changes by under 1 uT per mm of its compression, and its
+    field flattens near the chip. The key 0.83 mm toward the bare finger: the pinch placed
+    0.52 mm early counted the approach's last 4 uT as compression, the 3 N stop fired before
+    the pads met and released the key (0 N). Placed with a line past it, no rise comes; the
+    fallback's wait ends where the nominal sticker would reach 20 N."""
+    w = GraspWorld(KEY, seed=5, trial_seed=0, rate_hz=fig3.PINCH_RATE_HZ, offset=-0.83 * MM)
+    closing = fig3.default_closing("pinch", PLACEMENT_HALF_WIDTH, grip_force=fig3.GRIP_FORCE)
+    r = minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, closing.for_width(KEY.width), arm=w.arm)
+    o = w.outcome()
+    assert r.stop is Stop.PINCH and "20 N" in r.reason, r.reason
+    assert r.pinch_width - KEY.width < 0.4 * MM  # 0.52 mm early before
+    assert o.held and not o.crushed and 3.0 < o.grip_force < 20.0

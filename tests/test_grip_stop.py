@@ -26,6 +26,8 @@ def test_the_nominal_sticker_and_hand_in_series_set_the_travel():
     assert np.all(np.diff(f) > 0)
     assert g.compression(3.0) == pytest.approx(np.interp(3.0, f, d))
     assert g.travel() == pytest.approx(g.compression(3.0) + 3.0 / g.hand_stiffness)
+    assert g.travel(20.0) == pytest.approx(g.compression(20.0) + 20.0 / g.hand_stiffness)
+    assert g.travel(20.0) > 3 * g.travel()
     du, fu = g.unloading()
     assert np.all(fu < f + 1e-12) and fu[-1] < f[-1]  # unloading runs below loading
 
@@ -91,12 +93,15 @@ def test_the_command_refuses_a_grip_it_cannot_set(grip, capsys, tmp_path, monkey
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_sticker_that_never_rises_stops_where_the_fingers_stand_still():
+def test_a_sticker_that_never_rises_stops_at_the_fallbacks_travel_limit():
     """Rig 1031's glass bottle: its sticker gives no rise of Bz past the pinch, so neither
-    the newton stop nor the fixed rise ever comes; the closing ends where the blocked
-    fingers stand still (it used to wait for a rise for ever) and says so."""
+    the newton stop nor the fixed rise ever comes; the closing used to wait for a rise for
+    ever, then until the blocked fingers stood still (the hand's 70 N). It now ends where the
+    nominal sticker and hand would reach FALLBACK_LIMIT past the pinch, and says so."""
+    from magsticker.contact.grip_stop import FALLBACK_LIMIT
+
     closing = fig3.default_closing("pinch", PLACEMENT_HALF_WIDTH, grip_force=fig3.GRIP_FORCE)
     p = fig3.grasp_pair("glass_bottle", 1031, 0, closing, offset=placement_offset(1031, 0, PLACEMENT_HALF_WIDTH))
     assert p.magnetic.stop is Stop.PINCH
-    assert "stood still" in p.magnetic.reason, p.magnetic.reason
-    assert p.outcome_magnetic.held
+    assert f"reaches {FALLBACK_LIMIT:.0f} N" in p.magnetic.reason, p.magnetic.reason
+    assert p.outcome_magnetic.held and p.outcome_magnetic.grip_force < 1.5 * FALLBACK_LIMIT

@@ -36,6 +36,14 @@ BACK_OFF_SPEED = 0.5e-3
 FIT_TRAVEL = 0.25e-3
 #: an estimated compression may exceed the closing on the sticker by at most this, m
 CONSISTENCY = 0.05e-3
+#: with no estimate that counts by this many times ``GripForce.travel()`` past the pinch, the
+#: newton stop falls back (at 2.0 the 1.2 N/mm squeeze bottle was held by 0.88 N nominal,
+#: under the 0.92 N its 150 g need at friction 0.8)
+FALLBACK_TRAVEL = 2.5
+#: the fallback's wait for its rise ends where the nominal sticker and the hand would reach
+#: this past the pinch, N (the hand's own force grasp; a sticker whose Bz hardly changes
+#: with compression gives no rise)
+FALLBACK_LIMIT = 20.0
 
 
 @dataclass(frozen=True)
@@ -73,9 +81,11 @@ class GripForce:
         d, f = self.loading()
         return float(np.interp(force, f, d))
 
-    def travel(self) -> float:
-        """Closing past the pinch at which a sticker unloaded there reaches the target, m."""
-        return self.compression(self.force) + self.force / self.hand_stiffness
+    def travel(self, force: float | None = None) -> float:
+        """Closing past the pinch at which a sticker unloaded there reaches the target (or
+        ``force`` N), m."""
+        f = self.force if force is None else float(force)
+        return self.compression(f) + f / self.hand_stiffness
 
 
     def unloading(self) -> tuple[np.ndarray, np.ndarray]:
@@ -172,10 +182,11 @@ def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: f
     An estimate counts only if the sticker's compression it implies is no more than the
     closing since ``touch_width`` (the sticker cannot be compressed more than the fingers
     closed on it); one that counts but is short of the target closes on (a soft object's
-    body takes most of the closing). With none that counts by ``2 * grip.travel()`` past the
+    body takes most of the closing). With none that counts by ``FALLBACK_TRAVEL * grip.travel()`` past the
     pinch, the fingers stop there, or, given ``fallback_rise``, once Bz has risen that much
     past ``ref`` (the fixed rule, so a soft object that gives no slope is still gripped as
-    firmly as by it).
+    firmly as by it), at the latest where the nominal sticker and hand reach
+    ``FALLBACK_LIMIT`` past the pinch.
 
     Args:
         c: the closing (the fingers still closing, past the pinch).
@@ -186,7 +197,7 @@ def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: f
         n: samples averaged for the present Bz.
         stride: test every ``stride``-th sample.
         noise_sd: Bz noise of one sample, T.
-        fallback_rise: T, the fixed rise to fall back to (None: stop at twice the travel).
+        fallback_rise: T, the fixed rise to fall back to (None: stop at ``FALLBACK_TRAVEL`` times the travel).
         min_gain: the least Bz per metre of the sticker's compression to assume, T/m (0: none);
             the fallback's rise is at least this gain times the nominal compression at the target.
     """
@@ -213,15 +224,20 @@ def close_until_force(c: Closing, ref: float, pinch_width: float, touch_width: f
                 return GripStop(grip.force, e.gain, f"grip {e.force:.2f} N when the pinch was found, eased "
                                 f"to {grip.force:.1f} N by opening {opened * 1e3:.2f} mm ({how})")
             return GripStop(e.force, e.gain, f"grip {e.force:.2f} N ({how})")
-        if travel >= 2.0 * grip.travel() and not counts:  # a soft object's body may take more closing
+        if travel >= FALLBACK_TRAVEL * grip.travel() and not counts:  # a soft object's body may take more closing
             why = (f"no consistent rise of Bz with the closing past the pinch (slope {e.slope * 1e3:.1f} "
                    f"+- {e.sd * 1e3:.1f} uT/mm)")
             if fallback_rise is None:
                 c.gripper.stop()
-                return GripStop(np.nan, np.nan, f"{why}: stopped {travel * 1e3:.2f} mm past it, twice where "
-                                f"the nominal sticker reaches {grip.force:.1f} N")
+                return GripStop(np.nan, np.nan, f"{why}: stopped {travel * 1e3:.2f} mm past it, {FALLBACK_TRAVEL:g} "
+                                f"times where the nominal sticker reaches {grip.force:.1f} N")
             rise = max(fallback_rise, min_gain * grip.compression(grip.force))  # at least the floor's target
             if float(np.mean(c.trace.s[-n:])) - ref >= rise:
                 c.gripper.stop()
                 return GripStop(np.nan, np.nan, f"{why}: fell back to the fixed rule, stopped once Bz rose "
                                 f"{rise * 1e6:.1f} uT, {travel * 1e3:.2f} mm past it")
+            if travel >= grip.travel(FALLBACK_LIMIT):
+                c.gripper.stop()
+                return GripStop(np.nan, np.nan, f"{why}, and Bz never rose {rise * 1e6:.1f} uT: stopped "
+                                f"{travel * 1e3:.2f} mm past it, where the nominal sticker reaches "
+                                f"{FALLBACK_LIMIT:.0f} N")

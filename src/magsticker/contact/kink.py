@@ -134,12 +134,15 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree
 
 
 def hinge_fit(closing, signal, degree: int = 2, step: int = 1, edge: int = 8,
-              sign: int = 0) -> tuple[float, float, float]:
+              sign: int = 0, line_after: bool = False) -> tuple[float, float, float]:
     """Least-squares position of one slope change in ``signal`` against ``closing``: a
     polynomial of ``degree`` plus a ramp ``a * (closing - c)`` from ``c`` on, with ``c``
     tried at every ``step``-th sample (keeping ``edge`` samples on each side); the ``c``
     with the least residual (the maximum-likelihood change point under white noise).
     ``sign`` +1 or -1: only candidates whose fitted ``a`` has that sign (all if none has).
+    ``line_after``: the polynomial holds only up to ``c``, a straight line from there on
+    (continuous at ``c``; ``a`` its slope less the polynomial's there): an approach whose
+    curvature ends at the kink, as the sensing pad's does when it touches the sticker.
 
     Places a kink that a hinge test declared at one of a few coarse lags. Returns (c, the
     fitted signal at ``c``, the slope change ``a``), in the units of the inputs."""
@@ -159,13 +162,15 @@ def hinge_fit(closing, signal, degree: int = 2, step: int = 1, edge: int = 8,
     signed = (np.inf, 0.0, 0.0, 0.0)
     for k in range(edge, len(u) - edge, step):
         ramp = np.maximum(x - x[k], 0.0)
-        X = np.column_stack([base, ramp])
+        held = np.column_stack([np.minimum(x, x[k]) ** p for p in range(degree + 1)]) if line_after else base
+        X = np.column_stack([held, ramp])
         b, *_ = np.linalg.lstsq(X, s, rcond=None)
         rss = float(np.sum((s - X @ b) ** 2))
-        fit = (rss, float(u[k]), float(base[k] @ b[:-1]), float(b[-1] / sc))
+        change = b[-1] - (sum(p * b[p] * x[k] ** (p - 1) for p in range(1, degree + 1)) if line_after else 0.0)
+        fit = (rss, float(u[k]), float(base[k] @ b[:-1]), float(change / sc))
         if rss < best[0]:
             best = fit
-        if sign and b[-1] * sign > 0 and rss < signed[0]:
+        if sign and change * sign > 0 and rss < signed[0]:
             signed = fit
     if np.isfinite(signed[0]):
         best = signed

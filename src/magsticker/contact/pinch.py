@@ -278,9 +278,14 @@ def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expect
     found = _find_pinch(c, det.noise_sd, p)
     if isinstance(found, Ended):
         return found
-    c2, ref2, _ = hinge_fit(found.widths[0] - found.widths, found.signals, degree=found.degree, step=p.fit_step)
-    k2 = float(found.widths[0] - c2)
     from_pinch = det.kink_sign > 0  # the bare finger pushed: the sticker was untouched until the pinch
+    # After a slope rise the pad's full-rate approach curves until it touches the sticker, then
+    # the compression is about straight: a quadratic up to the pinch and a line past it (a
+    # polynomial carried on past the pinch placed it up to 0.8 mm early where the approach
+    # flattens near the chip; docs/notes/2026-12-25-grasp-misses.md)
+    c2, ref2, _ = hinge_fit(found.widths[0] - found.widths, found.signals, degree=2 if from_pinch else found.degree,
+                            step=p.fit_step, line_after=True)
+    k2 = float(found.widths[0] - c2)
     ref = ref2 if from_pinch else p.first_fit[1]
     k1 = p.first_width if from_pinch else p.first_fit[0]
     first_how = "slope up" if from_pinch else ("slope down gradually" if det.flattened else "slope down")
