@@ -13,7 +13,7 @@ pad's own approach gradient, :func:`approach_gradient`). After a first kink that
 the slope, a near-zero slope held long enough past it (``SOFT_SLOPE``, ``SOFT_SQUEEZE``) ends
 the closing instead: a soft object's wall takes the squeeze. Why these rules and their
 numbers: docs/notes/design-contact.md, docs/notes/2026-12-25-grasp-pinch.md,
-docs/notes/2026-12-25-glass-contact.md.
+docs/notes/2026-12-25-glass-contact.md, docs/notes/2026-12-25-grasp-misses.md.
 """
 
 from __future__ import annotations
