@@ -231,8 +231,33 @@ def test_localize_on_sim_serve_through_the_rig_file(tmp_path):
     assert "truth" not in json.dumps(r)
 
 
-# a wall-clock bound: beside CI's other worker it once took 0.96 s to be scheduled, and alone
-# after the suite 127 ms once (passes in 1 to 2 s otherwise): not in the live stage
+def _stop_time(trace, after: float, still: float = 1e-3, window: float = 0.005) -> float:
+    """The first time at or after ``after`` from which the traced pad's speed (over
+    ``window`` s) stays under ``still`` m/s; inf if it never does."""
+    t = trace.t
+    v = np.linalg.norm(trace.position_at(t) - trace.position_at(t - window), axis=1) / window
+    moving = np.flatnonzero((v >= still) & (t >= after))
+    if len(moving) == 0:
+        return after
+    k = int(moving[-1]) + 1
+    return float(t[k]) if k < len(t) else float("inf")
+
+
+def test_the_stop_time_is_when_the_trace_comes_to_rest():
+    from magsticker.robots.base import PoseTrace
+
+    t = np.arange(0.0, 1.0, 0.001)
+    x = np.where(t < 0.4, 0.01 * t, 0.004)  # 10 mm/s, then still from 0.4 s
+    trace = PoseTrace(t, np.stack([x, 0 * t, 0 * t], axis=1), np.repeat(np.eye(3)[None], len(t), axis=0))
+    assert _stop_time(trace, after=0.3) == pytest.approx(0.405, abs=0.002)
+    assert _stop_time(trace, after=0.5) == 0.5
+    moving = PoseTrace(t, np.stack([0.01 * t, 0 * t, 0 * t], axis=1), trace.rotation)
+    assert _stop_time(moving, after=0.3) == float("inf")
+
+
+# the stop is read afterwards off the served arm's own 1 ms pose stamps, so the test's own
+# polling, late on a loaded machine, does not count against it; a real-time bound, so not
+# in the test command (the benchmarks' table records it)
 @pytest.mark.slow
 def test_ctrl_c_during_a_served_localization_stops_the_arm_within_100_ms(tmp_path):
     import signal
@@ -263,9 +288,8 @@ def test_ctrl_c_during_a_served_localization_stops_the_arm_within_100_ms(tmp_pat
                 time.sleep(0.005)
             t_int = time.monotonic()
             proc.send_signal(signal.SIGINT)
-            while speed() > 1e-3 and time.monotonic() < t_int + 2.0:
-                time.sleep(0.002)
-            stopped_after = time.monotonic() - t_int
+            time.sleep(0.6)  # the history holds the last 2 s
+            stopped_after = _stop_time(srv.history.ring.trace(t_int - 0.05, t_int + 0.6), t_int) - t_int
             out, err = proc.communicate(timeout=30)
         finally:
             proc.kill()
