@@ -64,10 +64,10 @@ def test_a_weak_sticker_pushed_by_the_bare_finger_stops_at_the_pinch():
     """Tuning rig 12, trial 0: the key stands 1.57 mm toward the bare finger, which pushes it
     toward the chip at the full closing rate (about 31 uT/mm); past the pinch this weak
     sticker's compression gives about 10 uT/mm, the slope falling over 0.6 mm. It used to
-    fall back to the 20 N grasp (no pinch); now the pinch is found. Placed with a line past
-    it (the flattening's window runs 0.6 mm into that bend) it lands 0.35 mm late and the
-    grip is read low: 7.3 N (under 5 N with a line before it too, which on a field that
-    flattens near the chip placed pinches 0.5 mm early and dropped the object)."""
+    fall back to the 20 N grasp (no pinch); now the pinch is found. The flattening declares
+    it about 0.8 mm past it, so the window runs well into that bend: a quadratic up to the
+    pinch and a line past it placed it 0.35 mm late and the grip was read low (7.3 N). A line
+    and a ramp, which place it over a stretch before the window's end, land within 0.1 mm."""
     rig, trial = 12, 0
     offset = placement_offset(rig, trial, PLACEMENT_HALF_WIDTH)
     assert offset < -1.5 * MM  # the bare finger touches first
@@ -76,8 +76,8 @@ def test_a_weak_sticker_pushed_by_the_bare_finger_stops_at_the_pinch():
     r = minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, closing.for_width(KEY.width), arm=w.arm)
     o = w.outcome()
     assert r.stop is Stop.PINCH, r.reason
-    assert -0.4 * MM < r.pinch_width - KEY.width < 0.1 * MM  # the second finger touches at the key's width
-    assert o.held and not o.crushed and o.grip_force < 10.0
+    assert abs(r.pinch_width - KEY.width) < 0.1 * MM  # the second finger touches at the key's width
+    assert o.held and not o.crushed and o.grip_force < 5.0
 
 
 def test_a_closing_on_nothing_finds_no_contact_and_crushes_nothing():

@@ -45,7 +45,11 @@ PINCH_FALSE_ALARM = 1e-4
 #: a gradual flattening: the slope of Bz against closing over the last ``FLAT_SPAN`` fell below
 #: this fraction of the slope over the ``FLAT_SPAN`` before it (significantly: the kink threshold)...
 FLAT_RATIO = 0.5
-#: ...each stretch this long, m of closing
+#: ...each stretch this long, m of closing. A pinch that stretch declared after a slope rise is
+#: placed with a line and a ramp if that puts it a whole stretch or more before the declaration
+#: (the window past it is then all compression, whose bend a quadratic before the pinch would
+#: absorb, placing it late), else with a quadratic up to it and a line past it (the approach's
+#: own bend, in the window's last stretch)
 FLAT_SPAN = 0.6e-3
 #: the newton stop assumes at least this fraction of the sensing pad's own approach gradient
 #: (Bz per m of its gap, just before it touched the sticker) as Bz per m of the sticker's
@@ -251,6 +255,23 @@ def _find_pinch(c: Closing, noise_sd: float, p: _Search) -> _Pinch | Ended:
                 f"{w * 1e3:.2f} mm; used the force grasp instead"))
 
 
+def _place_pinch(found: _Pinch, step: int, from_pinch: bool) -> tuple[float, float]:
+    """(closing at the pinch from the window's start, m; Bz there, T) by least squares on the
+    window the pinch was declared on: after a slope drop a line and a ramp; after a slope rise
+    a quadratic up to it and a line past it, but for a pinch declared by the flattening a line
+    and a ramp where that places it ``FLAT_SPAN`` or more before the window's end."""
+    u, s = found.widths[0] - found.widths, found.signals
+    if not from_pinch:
+        c, at, _ = hinge_fit(u, s, degree=found.degree, step=step, line_after=True)
+        return c, at
+    if found.degree == 1:  # declared by the flattening test
+        c, at, _ = hinge_fit(u, s, degree=1, step=step)
+        if u[-1] - c >= FLAT_SPAN:
+            return c, at
+    c, at, _ = hinge_fit(u, s, degree=2, step=step, line_after=True)
+    return c, at
+
+
 def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expected_width: float,
                 grip: GripForce | None = None) -> Ended:
     """The pinch closing (module docstring) with ``c.detector`` a :class:`KinkDetector`.
@@ -282,9 +303,9 @@ def close_pinch(c: Closing, placement_tolerance: float, grip_rise: float, expect
     # After a slope rise the pad's full-rate approach curves until it touches the sticker, then
     # the compression is about straight: a quadratic up to the pinch and a line past it (a
     # polynomial carried on past the pinch placed it up to 0.8 mm early where the approach
-    # flattens near the chip; docs/notes/2026-12-25-grasp-misses.md)
-    c2, ref2, _ = hinge_fit(found.widths[0] - found.widths, found.signals, degree=2 if from_pinch else found.degree,
-                            step=p.fit_step, line_after=True)
+    # flattens near the chip), unless a flattening declared it a stretch or more past it
+    # (docs/notes/2026-12-25-grasp-misses.md)
+    c2, ref2 = _place_pinch(found, p.fit_step, from_pinch)
     k2 = float(found.widths[0] - c2)
     ref = ref2 if from_pinch else p.first_fit[1]
     k1 = p.first_width if from_pinch else p.first_fit[0]
