@@ -7,7 +7,7 @@ from magsticker.contact.closing import ClosingTrace
 from magsticker.contact.detectors import KinkDetector
 from magsticker.contact.kink import KinkPlan
 from magsticker.contact.minimum_contact import MinimumContactConfig, Stop, minimum_contact_grasp
-from magsticker.contact.pinch import FLAT_SPAN, FirstContact
+from magsticker.contact.pinch import FLAT_SPAN, FirstContact, _Pinch, _place_pinch
 from magsticker.repro import fig3
 from magsticker.sim.grasp_world import KEY, PLACEMENT_HALF_WIDTH, GraspWorld, placement_offset
 from magsticker.units import MM, UT
@@ -78,6 +78,27 @@ def test_a_weak_sticker_pushed_by_the_bare_finger_stops_at_the_pinch():
     assert r.stop is Stop.PINCH, r.reason
     assert abs(r.pinch_width - KEY.width) < 0.1 * MM  # the second finger touches at the key's width
     assert o.held and not o.crushed and o.grip_force < 5.0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_flattening_declared_well_past_the_pinch_is_placed_with_a_line_and_a_ramp(seed):
+    """A pinch 0.4 mm into the flattening's 1.2 mm window: the bare finger's push nears the pad
+    at a gradient falling from 31 to 12 uT/mm, then the sticker's compression gives 10 uT/mm
+    bending to 4 as it stiffens. A quadratic up to the pinch and a line past it absorbs that
+    bend and places the pinch over 0.25 mm late; the line and ramp, which place it more than
+    a stretch before the window's end, within 0.15 mm."""
+    from magsticker.contact.kink import hinge_fit
+
+    u = np.arange(0, 2 * FLAT_SPAN, SPEED / RATE)
+    pinch, step = 0.4 * MM, int(round(5e-6 / SPEED * RATE))
+    g = np.where(u < pinch, 12 + 19 * np.clip((pinch - u) / MM, 0, 1),
+                 10 - 6 * np.clip((u - pinch) / (0.8 * MM), 0, 1)) * UT / MM
+    s = 300 * UT + np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(u))])
+    s = s + np.random.default_rng(seed).normal(0, NOISE, len(u))
+    c, _ = _place_pinch(_Pinch(len(u) - 1, 70 * MM - u[-1], 0.0, 1.0, 70 * MM - u, s, 1), step, True)
+    assert abs(c - pinch) < 0.15 * MM
+    quadratic, _, _ = hinge_fit(u, s, degree=2, step=step, line_after=True)
+    assert quadratic - pinch > 0.25 * MM
 
 
 def test_a_closing_on_nothing_finds_no_contact_and_crushes_nothing():
