@@ -7,7 +7,7 @@ from magsticker.contact.closing import ClosingTrace
 from magsticker.contact.detectors import KinkDetector
 from magsticker.contact.kink import KinkPlan
 from magsticker.contact.minimum_contact import MinimumContactConfig, Stop, minimum_contact_grasp
-from magsticker.contact.pinch import FLAT_SPAN, FirstContact
+from magsticker.contact.pinch import FLAT_SPAN, FirstContact, _Pinch, _place_pinch
 from magsticker.repro import fig3
 from magsticker.sim.grasp_world import KEY, PLACEMENT_HALF_WIDTH, GraspWorld, placement_offset
 from magsticker.units import MM, UT
@@ -64,10 +64,10 @@ def test_a_weak_sticker_pushed_by_the_bare_finger_stops_at_the_pinch():
     """Tuning rig 12, trial 0: the key stands 1.57 mm toward the bare finger, which pushes it
     toward the chip at the full closing rate (about 31 uT/mm); past the pinch this weak
     sticker's compression gives about 10 uT/mm, the slope falling over 0.6 mm. It used to
-    fall back to the 20 N grasp (no pinch); now the pinch is found. Placed with a line past
-    it (the flattening's window runs 0.6 mm into that bend) it lands 0.35 mm late and the
-    grip is read low: 7.3 N (under 5 N with a line before it too, which on a field that
-    flattens near the chip placed pinches 0.5 mm early and dropped the object)."""
+    fall back to the 20 N grasp (no pinch); now the pinch is found. The flattening declares
+    it about 0.8 mm past it, so the window runs well into that bend: a quadratic up to the
+    pinch and a line past it placed it 0.35 mm late and the grip was read low (7.3 N). A line
+    and a ramp, which place it over a stretch before the window's end, land within 0.1 mm."""
     rig, trial = 12, 0
     offset = placement_offset(rig, trial, PLACEMENT_HALF_WIDTH)
     assert offset < -1.5 * MM  # the bare finger touches first
@@ -76,8 +76,29 @@ def test_a_weak_sticker_pushed_by_the_bare_finger_stops_at_the_pinch():
     r = minimum_contact_grasp(w.gripper, w.magnetometer, KEY.width, closing.for_width(KEY.width), arm=w.arm)
     o = w.outcome()
     assert r.stop is Stop.PINCH, r.reason
-    assert -0.4 * MM < r.pinch_width - KEY.width < 0.1 * MM  # the second finger touches at the key's width
-    assert o.held and not o.crushed and o.grip_force < 10.0
+    assert abs(r.pinch_width - KEY.width) < 0.1 * MM  # the second finger touches at the key's width
+    assert o.held and not o.crushed and o.grip_force < 5.0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_flattening_declared_well_past_the_pinch_is_placed_with_a_line_and_a_ramp(seed):
+    """A pinch 0.4 mm into the flattening's 1.2 mm window: the bare finger's push nears the pad
+    at a gradient falling from 31 to 12 uT/mm, then the sticker's compression gives 10 uT/mm
+    bending to 4 as it stiffens. A quadratic up to the pinch and a line past it absorbs that
+    bend and places the pinch over 0.25 mm late; the line and ramp, which place it more than
+    a stretch before the window's end, within 0.15 mm."""
+    from magsticker.contact.kink import hinge_fit
+
+    u = np.arange(0, 2 * FLAT_SPAN, SPEED / RATE)
+    pinch, step = 0.4 * MM, int(round(5e-6 / SPEED * RATE))
+    g = np.where(u < pinch, 12 + 19 * np.clip((pinch - u) / MM, 0, 1),
+                 10 - 6 * np.clip((u - pinch) / (0.8 * MM), 0, 1)) * UT / MM
+    s = 300 * UT + np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(u))])
+    s = s + np.random.default_rng(seed).normal(0, NOISE, len(u))
+    c, _ = _place_pinch(_Pinch(len(u) - 1, 70 * MM - u[-1], 0.0, 1.0, 70 * MM - u, s, 1), step, True)
+    assert abs(c - pinch) < 0.15 * MM
+    quadratic, _, _ = hinge_fit(u, s, degree=2, step=step, line_after=True)
+    assert quadratic - pinch > 0.25 * MM
 
 
 def test_a_closing_on_nothing_finds_no_contact_and_crushes_nothing():
