@@ -331,3 +331,18 @@ def test_a_set_up_the_arm_cannot_reach_is_a_failed_trial_for_both_methods(monkey
         monkeypatch.setattr(module, "open_hand_around", blocked)
         r = module.run_trial(1, rig_seed=1)
         assert r.status == "failed" and not r.success and r.reason.startswith("set-up: placing the pad")
+
+
+def test_the_table_under_the_pipette_is_fitted_not_read_once():
+    """The pad's height comes from the table the camera fits (many depth points), within
+    2 mm on every one of 200 views: the open hand's palm clears the pipette's top by about
+    a millimetre, and one depth reading (sd 3 mm) put it into the pipette on many trials."""
+    import numpy as np
+
+    from magsticker.repro.demos.pipette import _table_height
+    from magsticker.spec.perception import Perception
+
+    camera = Perception()
+    rng = np.random.default_rng(7)
+    errors = [_table_height(camera, np.array([0.3, 0.12, 0.0]), rng) for _ in range(200)]
+    assert max(abs(e) for e in errors) < 2e-3

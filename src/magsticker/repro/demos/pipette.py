@@ -26,7 +26,7 @@ from ...sim.mujoco.arm import MujocoArm
 from ...sim.mujoco.hand import MujocoGripper
 from ...sim.mujoco.magnetometer import MujocoMagnetometer
 from ...sim.mujoco.world import MujocoWorld, build_world
-from ...sim.perception import depth_error, see_cylinder
+from ...sim.perception import see_cylinder, see_plane
 from ...spec.perception import Perception
 from ...tasks.pipette import PipetteConfig, PipetteResult, run_pipette
 from .media import VideoRecorder, observed, signal_figure
@@ -39,6 +39,7 @@ CV_TARGET = 15.0  #: %, the drop volume's coefficient of variation per size
 TOWARD_CAMERA = np.array([0.0, -1.0])  #: the camera looks at the object from the robot's side
 SLEEVE_RADIUS = 0.0085  #: m, the sleeve's catalogue radius
 SLEEVE_MID_HEIGHT = 0.001 + 0.155 - 0.007  #: m, the sleeve's middle above the table (rack and pipette catalogue)
+TABLE_VIEW = 0.04  #: m, the table's height is fitted on a patch this far from the pipette toward the camera
 
 
 @dataclass
@@ -99,7 +100,7 @@ def set_up(seed: int, rig_seed: int = DEFAULT_RIG, perception: Perception | None
     axis = world.object_pose("pipette").position
     camera = perception or r.perception
     seen = see_cylinder(camera, axis[:2], SLEEVE_RADIUS, TOWARD_CAMERA, rng)
-    pad_z = axis[2] - 0.001 + depth_error(camera, rng) + SLEEVE_MID_HEIGHT  # the table by depth, plus the catalogue
+    pad_z = _table_height(camera, axis - [0, 0, 0.001], rng) + SLEEVE_MID_HEIGHT  # the table, plus the catalogue
     beaker_xy, dish_xy = axis[:2] + BEAKER_OFFSET, axis[:2] + DISH_OFFSET
     drops_rng = np.random.default_rng([seed, 0xD20])  # the trial's liquid and tip, and each drop
     bulb = attach_pipette(world, PipetteBulb(max_compression=spec.max_compression,
@@ -107,6 +108,16 @@ def set_up(seed: int, rig_seed: int = DEFAULT_RIG, perception: Perception | None
                                              physics=draw_drop_physics(drops_rng), rng=drops_rng),
                           Beaker(tuple(beaker_xy)))
     return PipetteSetUp(world, arm, gripper, mag, bulb, axis, seen, pad_z, beaker_xy, dish_xy)
+
+
+def _table_height(camera: Perception, table_point: np.ndarray, rng: np.random.Generator) -> float:
+    """The table's height, m: the centre of the plane the camera fits to a bare patch
+    ``TABLE_VIEW`` toward it from ``table_point`` (3,) m (the true table under the pipette;
+    the table is level, so the fit's tilt, poorly known on a small patch, is not used). A
+    fit to many depth points, not one reading: the open hand's palm clears the pipette's
+    top by about a millimetre, less than one reading's error."""
+    patch = np.asarray(table_point, float) + np.r_[TOWARD_CAMERA * TABLE_VIEW, 0.0]
+    return float(see_plane(camera, patch, np.array([0.0, 0.0, 1.0]), rng).point[2])
 
 
 def simulate_pipette(seed: int, config: PipetteConfig | None = None, recorder: VideoRecorder | None = None,
