@@ -246,6 +246,10 @@ def test_aim_volume_is_the_middle_of_the_pushes_that_let_n_drops_fall():
             assert len(b.drops) == n, (n, off)
     with pytest.raises(ConfigError, match="aim_volume"):
         aim_volume(0, v, 0.1)
+    # a first drop that needs 1.14 drops' push and 0.98 for each next: 3 drops aim at 3.59
+    assert aim_volume(3, v, 0.02, first=1.14) == pytest.approx(3.59 * v)
+    with pytest.raises(ConfigError, match="aim_volume"):
+        aim_volume(1, v, 0.1, first=0.0)
 
 
 def test_squeeze_curve_is_measured_step_by_step_and_read_back_monotone():
@@ -284,13 +288,39 @@ def test_drop_counts_become_targets_and_drops_in_sequence_refill_when_the_fill_i
     from magsticker.tasks.pipette import PipetteConfig, PipetteResult, _change, _fits
     from magsticker.tasks.squeeze_curve import SqueezeCurve
 
-    cfg = PipetteConfig(refill_each_drop=False, drops_per_size=(1, 3, 5))
+    cfg = PipetteConfig(refill_each_drop=False, drops_per_size=(1, 3, 5), max_drops_per_fill=10, tip_residual=0.1,
+                        first_drop=1.0)
     travel = np.linspace(0, 1.4e-3, 15)
     res = PipetteResult(curve=SqueezeCurve(travel, -90e-3 * travel))
     tau = 3.25 * 0.05e-6 / (0.017 * 0.014)
     assert _change(res, cfg, 1, 1) == pytest.approx(-90e-3 * tau)
     assert _fits(res, cfg, 1, 2) and not _fits(res, cfg, 1, 3)
     assert _fits(res, cfg, 0, 5) and not _fits(res, cfg, 2, 2)
+    capped = PipetteConfig(drops_per_size=(1, 2, 3))  # the default: at most 5 drops a fill
+    assert not capped.refill_each_drop and capped.max_drops_per_fill == 5
+    assert _fits(res, capped, 0, 5) and not _fits(res, capped, 0, 6)
+    assert _fits(res, capped, 1, 2) and not _fits(res, capped, 1, 3)  # 4 drops fit, 6 do not
+    assert _fits(res, capped, 2, 1) and not _fits(res, capped, 2, 2)
+    with pytest.raises(ConfigError, match="max_drops_per_fill"):
+        PipetteConfig(max_drops_per_fill=0)
+
+
+def test_targets_follow_the_full_squeeze_of_the_last_fill():
+    """With ``track_fills`` a target on the first fill's curve is scaled by the last fill's
+    full-squeeze change over the first's (a pipette that slid in the fingers gives less
+    signal for the same squeeze); without it, or before a second fill, it is the curve's."""
+    import numpy as np
+
+    from magsticker.tasks.pipette import PipetteConfig, PipetteResult, _change
+    from magsticker.tasks.squeeze_curve import SqueezeCurve
+
+    travel = np.linspace(0, 1.4e-3, 15)
+    res = PipetteResult(curve=SqueezeCurve(travel, -90e-3 * travel), fill_changes=[-80e-6])
+    on, off = PipetteConfig(track_fills=True), PipetteConfig()  # off by default
+    first = _change(res, on, 0, 1)
+    res.fill_changes.append(-72e-6)
+    assert _change(res, on, 0, 1) == pytest.approx(0.9 * first)
+    assert _change(res, off, 0, 1) == pytest.approx(first)
     with pytest.raises(ConfigError, match="drops_per_size"):
         PipetteConfig(drops_per_size=(1, 3, 3))
     with pytest.raises(ConfigError, match="drops_per_size"):

@@ -12,10 +12,11 @@ at the finger travel that pushes out the middle of that many drops' volume (the 
 ``volume_per_travel`` and a catalogue ``drop_volume``); without counts, the sizes' signal
 changes scaled by the range (``reference_range``). Over the dish, for each drop it closes
 the fingers in small increments until the signal has changed by the target from its value
-at the hold, and holds. By default it refills before every drop, so each starts from an
-empty tip; in sequence, each drop squeezes on from the last and a refill comes when the
-fill holds too little for the next. It never sees the simulation; the measurements behind
-the settings: docs/notes/design-tasks.md.
+at the hold, and holds. By default it dispenses in sequence, as the paper did: each drop
+squeezes on from the last, and a refill comes when the fill holds too little for the next
+or would give more than ``max_drops_per_fill`` (five: five 1-drop commands a fill).
+``refill_each_drop`` fills before every drop instead. It never sees the simulation; the measurements behind the
+settings: docs/notes/design-tasks.md.
 """
 
 from __future__ import annotations
@@ -44,8 +45,11 @@ class PipetteConfig:
             target found on the squeeze curve; None: the scaled ``sizes``. The paper's
             1, 2 and 3 drops by default.
         drop_volume: a drop of water from this tip, m^3 (Tate's law; the liquid and how far
-            it wets the tip move it by about 10 %). tip_residual: the fraction of a drop that
-            stays at the tip after one falls.
+            it wets the tip move it by about 10 %). first_drop: the push, in drop volumes,
+            at which the first drop falls from a fresh fill. tip_residual: the share of a
+            drop's volume the next one needs less than a whole drop (what stays at the tip
+            after one falls, less what a held squeeze's jitter adds to each falling drop), so
+            the drops after the first fall every ``(1 - tip_residual)`` drop volumes.
         volume_per_travel: volume the bulb pushes out per metre of finger travel, m^3/m (the
             bulb's 17 mm diameter times the sleeve's 14 mm height).
         curve_step, curve_samples: finger travel per step of the squeeze curve, m, and the
@@ -80,7 +84,19 @@ class PipetteConfig:
         refill_each_drop: fill before every drop and squeeze each by its target from the
             hold; otherwise drops in sequence (the paper's way): the j-th since a fill
             squeezes on to the target of j times the size (j times its drops), and a refill
-            comes first when that is past what the fill drew.
+            comes first when that is past what the fill drew or past ``max_drops_per_fill``.
+        max_drops_per_fill: in sequence, at most this many drops from one fill (a single
+            command of more still gets its own fill). The j-th drop since a fill falls at a
+            push of about j drop volumes, and the band of pushes that gives exactly j
+            narrows as 1 / j, so a count far into one fill is decided by how well the drop's
+            volume is known (the catalogue's, about 10 %), not by the squeeze.
+        squeeze_speed: finger speed of each increment toward a drop's target, m/s. A drop
+            that starts to fall takes with it what is pushed out until its neck pinches off,
+            so a slower increment leaves less to chance.
+        track_fills: scale the squeeze curve's targets by the last fill's full-squeeze change
+            over the first's (off by default: with the pad at the sleeve's height the full
+            squeeze's change fell more over the fills than the signal at a drop's stop did,
+            so the scaled targets stopped short).
         lift: height the pipette is lifted out of its rack, m. dip: how far the tip
             goes down into the beaker, m. carry_speed: m/s.
     """
@@ -88,7 +104,8 @@ class PipetteConfig:
     sizes: tuple[float, ...] = (15e-6, 30e-6, 50e-6)
     drops_per_size: tuple[int, ...] | None = (1, 2, 3)
     drop_volume: float = 0.05e-6
-    tip_residual: float = 0.1
+    first_drop: float = 1.14
+    tip_residual: float = 0.02
     volume_per_travel: float = 0.017 * 0.014
     curve_step: float = 0.1e-3
     curve_samples: int = 20
@@ -109,7 +126,10 @@ class PipetteConfig:
     dip: float = 0.03
     carry_speed: float = 0.05
     extra_close: float = 1.0e-3
-    refill_each_drop: bool = True
+    refill_each_drop: bool = False
+    max_drops_per_fill: int = 5
+    squeeze_speed: float = 0.002
+    track_fills: bool = False
     hold_force: float = 0.85
     step_discard: int = 2
     confirm_samples: int = 20
@@ -131,8 +151,10 @@ class PipetteConfig:
         if not 0 <= self.tip_residual < 1 or not 0 < self.curve_reach <= 1 or int(self.curve_samples) < 1:
             raise ConfigError(f"PipetteConfig: tip_residual in [0, 1), curve_reach in (0, 1], curve_samples >= 1; "
                               f"got {self.tip_residual}, {self.curve_reach}, {self.curve_samples}")
+        if int(self.max_drops_per_fill) < 1:
+            raise ConfigError(f"PipetteConfig.max_drops_per_fill must be >= 1; got {self.max_drops_per_fill}")
         for name in ("increment", "fine_increment", "hold_time", "fill_force", "step", "speed", "min_range",
-                     "drop_volume", "volume_per_travel", "curve_step"):
+                     "drop_volume", "volume_per_travel", "curve_step", "squeeze_speed", "first_drop"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"PipetteConfig.{name} must be > 0 (SI units); got {getattr(self, name)}")
 
@@ -164,6 +186,7 @@ class PipetteResult:
         full_travel: the finger travel of the first full squeeze past the hold, m.
         curve: the squeeze curve measured at the first fill (None before it, or without
             ``drops_per_size``).
+        fill_changes: each fill's full-squeeze signal change, T (signed), in order.
         drops: the drops commanded, in order.
         fills: (t_start, t_end) s of each fill.
         trace: everything the task read.
@@ -177,6 +200,7 @@ class PipetteResult:
     scale: float = 1.0
     full_travel: float = float("nan")
     curve: SqueezeCurve | None = None
+    fill_changes: list[float] = field(default_factory=list)
     drops: list[Drop] = field(default_factory=list)
     fills: list[tuple[float, float]] = field(default_factory=list)
     trace: SignalTrace = field(default_factory=SignalTrace)
@@ -255,6 +279,7 @@ def _fill(res: PipetteResult, arm: Arm, gripper: Gripper, mag: Magnetometer, cfg
     gripper.grasp(contact_w - 0.004, cfg.speed, cfg.fill_force, epsilon_inner=0.004, epsilon_outer=0.004)
     full = mean_of(read_for(mag, gripper, tr, 1.0)[-30:], ch)  # the grasp returns before the squeeze settles
     first = not np.isfinite(res.full_change)
+    res.fill_changes.append(full - base)
     if first:
         res.full_travel = hold_w - gripper.width()
         tr.mark(tr.t[-1], f"full squeeze: {res.full_travel * 1e3:.2f} mm past the hold")
@@ -291,7 +316,7 @@ def _travel(cfg: PipetteConfig, size: int, steps: int) -> float:
     """Finger travel past the hold, m, that pushes out the middle of ``steps`` times size
     ``size``'s drops from an empty tip."""
     n = steps * int(cfg.drops_per_size[size]) if cfg.drops_per_size is not None else steps
-    return aim_volume(n, cfg.drop_volume, cfg.tip_residual) / cfg.volume_per_travel
+    return aim_volume(n, cfg.drop_volume, cfg.tip_residual, cfg.first_drop) / cfg.volume_per_travel
 
 
 def _change(res: PipetteResult, cfg: PipetteConfig, size: int, steps: int) -> float:
@@ -299,14 +324,24 @@ def _change(res: PipetteResult, cfg: PipetteConfig, size: int, steps: int) -> fl
     a fill: on the squeeze curve, or the scaled size. MagstickerError past the curve."""
     if cfg.drops_per_size is None or res.curve is None:
         return res.squeeze_sign * steps * cfg.sizes[size] * res.scale
-    return res.curve.change_at(_travel(cfg, size, steps))
+    return res.curve.change_at(_travel(cfg, size, steps)) * _drift(res, cfg)
+
+
+def _drift(res: PipetteResult, cfg: PipetteConfig) -> float:
+    """The last fill's full-squeeze change over the first's (1 without ``cfg.track_fills``):
+    how far the signal per travel has moved since the squeeze curve was measured."""
+    if not cfg.track_fills or len(res.fill_changes) < 2:
+        return 1.0
+    return res.fill_changes[-1] / res.fill_changes[0]
 
 
 def _fits(res: PipetteResult, cfg: PipetteConfig, size: int, steps: int) -> bool:
-    """Whether ``steps`` times size ``size`` fits in what one fill drew."""
+    """Whether ``steps`` times size ``size`` fits in what one fill drew (and, with drop
+    counts, in ``cfg.max_drops_per_fill``)."""
     if cfg.drops_per_size is None or res.curve is None:
         return steps * cfg.sizes[size] * res.scale <= cfg.curve_reach * abs(res.full_change)
-    return _travel(cfg, size, steps) <= res.curve.travel[-1]
+    return (steps * int(cfg.drops_per_size[size]) <= int(cfg.max_drops_per_fill)
+            and _travel(cfg, size, steps) <= res.curve.travel[-1])
 
 
 def _drop(res: PipetteResult, gripper: Gripper, mag: Magnetometer, cfg: PipetteConfig, ch: Channel, size: int,
@@ -328,7 +363,7 @@ def _drop(res: PipetteResult, gripper: Gripper, mag: Magnetometer, cfg: PipetteC
         if w < cfg.min_width:
             raise MagstickerError(f"the signal change {abs(target - base) * 1e6:.0f} uT was not reached "
                                   "before the fingers closed")
-        gripper.move(w, cfg.speed)
+        gripper.move(w, cfg.squeeze_speed)
         x = mean_of(read_n(mag, gripper, tr, cfg.step_discard + 3)[cfg.step_discard:], ch)
     held = read_for(mag, gripper, tr, cfg.hold_time)
     reached = mean_of(held[-10:], ch) - base

@@ -53,14 +53,15 @@ class SqueezeCurve:
         return float(self.sign * np.interp(travel, t, mono))
 
 
-def aim_volume(n: int, drop_volume: float, residual: float) -> float:
-    """The volume, m^3, to push out of a tip that starts empty for ``n`` >= 1 drops: ``n``
-    fall for pushes between ``V (1 + (1 - residual)(n - 1))`` and ``V (1 + (1 - residual) n)``
-    (``residual`` of a drop stays at the tip after each), and this is the middle."""
-    if int(n) < 1 or not drop_volume > 0 or not 0 <= residual < 1:
-        raise ConfigError(f"aim_volume: n >= 1, drop_volume > 0 m^3, residual in [0, 1); got {n}, "
-                          f"{drop_volume}, {residual}")
-    return drop_volume * (1.0 + (1.0 - residual) * (int(n) - 0.5))
+def aim_volume(n: int, drop_volume: float, residual: float, first: float = 1.0) -> float:
+    """The volume, m^3, to push out of a tip that starts empty for ``n`` >= 1 drops: the first
+    falls at a push of ``first`` drop volumes and each next one ``1 - residual`` later
+    (``residual`` of a drop stays at the tip after each), so ``n`` fall for pushes between
+    ``V (first + (1 - residual)(n - 1))`` and ``V (first + (1 - residual) n)``; this is the middle."""
+    if int(n) < 1 or not drop_volume > 0 or not 0 <= residual < 1 or not first > 0:
+        raise ConfigError(f"aim_volume: n >= 1, drop_volume > 0 m^3, residual in [0, 1), first > 0; got {n}, "
+                          f"{drop_volume}, {residual}, {first}")
+    return drop_volume * (first + (1.0 - residual) * (int(n) - 0.5))
 
 
 def measure_squeeze_curve(gripper: Gripper, mag: Magnetometer, trace: SignalTrace, channel: Channel,
