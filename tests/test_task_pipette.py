@@ -296,8 +296,8 @@ def test_drop_counts_become_targets_and_drops_in_sequence_refill_when_the_fill_i
     assert _change(res, cfg, 1, 1) == pytest.approx(-90e-3 * tau)
     assert _fits(res, cfg, 1, 2) and not _fits(res, cfg, 1, 3)
     assert _fits(res, cfg, 0, 5) and not _fits(res, cfg, 2, 2)
-    capped = PipetteConfig(drops_per_size=(1, 2, 3))  # the default: at most 5 drops a fill
-    assert not capped.refill_each_drop and capped.max_drops_per_fill == 5
+    capped = PipetteConfig(refill_each_drop=False)  # in sequence, at most 5 drops a fill by default
+    assert PipetteConfig().refill_each_drop and capped.max_drops_per_fill == 5
     assert _fits(res, capped, 0, 5) and not _fits(res, capped, 0, 6)
     assert _fits(res, capped, 1, 2) and not _fits(res, capped, 1, 3)  # 4 drops fit, 6 do not
     assert _fits(res, capped, 2, 1) and not _fits(res, capped, 2, 2)

@@ -12,11 +12,12 @@ at the finger travel that pushes out the middle of that many drops' volume (the 
 ``volume_per_travel`` and a catalogue ``drop_volume``); without counts, the sizes' signal
 changes scaled by the range (``reference_range``). Over the dish, for each drop it closes
 the fingers in small increments until the signal has changed by the target from its value
-at the hold, and holds. By default it dispenses in sequence, as the paper did: each drop
-squeezes on from the last, and a refill comes when the fill holds too little for the next
-or would give more than ``max_drops_per_fill`` (five: five 1-drop commands a fill).
-``refill_each_drop`` fills before every drop instead. It never sees the simulation; the measurements behind the
-settings: docs/notes/design-tasks.md.
+at the hold, and holds. By default it refills before every drop, so each starts from an
+empty tip. In sequence (``refill_each_drop`` False, the paper's way) each drop squeezes on
+from the last, and a refill comes when the fill holds too little for the next or would give
+more than ``max_drops_per_fill`` (five: five 1-drop commands a fill); in the simulation that
+does not yet hold the CV target (docs/notes/2026-12-25-pipette.md). It never sees the
+simulation; the measurements behind the settings: docs/notes/design-tasks.md.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ class PipetteConfig:
             at which the first drop falls from a fresh fill. tip_residual: the share of a
             drop's volume the next one needs less than a whole drop (what stays at the tip
             after one falls, less what a held squeeze's jitter adds to each falling drop), so
-            the drops after the first fall every ``(1 - tip_residual)`` drop volumes.
+            the drops after the first fall every ``(1 - tip_residual)`` drop volumes. The
+            defaults are a slow push's; measured in sequence on tuning trials, 1.14 and 0.02.
         volume_per_travel: volume the bulb pushes out per metre of finger travel, m^3/m (the
             bulb's 17 mm diameter times the sleeve's 14 mm height).
         curve_step, curve_samples: finger travel per step of the squeeze curve, m, and the
@@ -92,7 +94,7 @@ class PipetteConfig:
             volume is known (the catalogue's, about 10 %), not by the squeeze.
         squeeze_speed: finger speed of each increment toward a drop's target, m/s. A drop
             that starts to fall takes with it what is pushed out until its neck pinches off,
-            so a slower increment leaves less to chance.
+            so a slower increment leaves less to chance (2 mm/s in the runs in sequence).
         track_fills: scale the squeeze curve's targets by the last fill's full-squeeze change
             over the first's (off by default: with the pad at the sleeve's height the full
             squeeze's change fell more over the fills than the signal at a drop's stop did,
@@ -104,8 +106,8 @@ class PipetteConfig:
     sizes: tuple[float, ...] = (15e-6, 30e-6, 50e-6)
     drops_per_size: tuple[int, ...] | None = (1, 2, 3)
     drop_volume: float = 0.05e-6
-    first_drop: float = 1.14
-    tip_residual: float = 0.02
+    first_drop: float = 1.0
+    tip_residual: float = 0.1
     volume_per_travel: float = 0.017 * 0.014
     curve_step: float = 0.1e-3
     curve_samples: int = 20
@@ -126,9 +128,9 @@ class PipetteConfig:
     dip: float = 0.03
     carry_speed: float = 0.05
     extra_close: float = 1.0e-3
-    refill_each_drop: bool = False
+    refill_each_drop: bool = True
     max_drops_per_fill: int = 5
-    squeeze_speed: float = 0.002
+    squeeze_speed: float = 0.01
     track_fills: bool = False
     hold_force: float = 0.85
     step_discard: int = 2

@@ -6,7 +6,7 @@ grasp (``hold_force`` around its catalogue width), lift, fill as the magnetic ta
 fixed displacement past the hold, one per size, calibrated once as its user would: on a
 tuning rig, the middle of the displacements that let exactly one, two and three drops fall
 every time (`python -m benchmarks.pipette_baseline`; docs/notes/2026-12-25-ketchup-pipette.md).
-It refills before every drop, as the magnetic task.
+It refills before every drop, as the magnetic task does by default.
 """
 
 from __future__ import annotations
