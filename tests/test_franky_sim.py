@@ -89,6 +89,15 @@ def test_move_until_stops_short_after_crossing_a_plane(arm):
     # a condition that never fires lets the motion end
     back = arm.move_until(LinearMotion(start, 0.03), lambda: False)
     assert not back and np.linalg.norm(arm.pose().position - start.position) < 1 * MM
+    # the stop braked at the arm's stop dynamics and gave the moves their own back
+    factor = arm._robot.relative_dynamics_factor
+    assert arm.stop_dynamics == 0.3 and (factor.velocity, factor.acceleration, factor.jerk) == (0.05, 0.05, 0.05)
+
+
+def test_stop_dynamics_out_of_range_is_refused_before_connecting():
+    with pytest.raises(RobotError, match="stop_dynamics must be in"):
+        FrankyArm("127.0.0.1", stop_dynamics=1.5)
+    assert FrankyArm("127.0.0.1", relative_dynamics=0.5, stop_dynamics=0.3).stop_dynamics == 0.5  # never gentler
 
 
 def test_pose_trace_is_monotonic_and_follows_the_motion(arm):

@@ -91,6 +91,9 @@ class FrankyArm(StreamedPoseArm):
         limits: motion limits checked before every move.
         relative_dynamics: global franky factor on the robot's velocity, acceleration
             and jerk limits, in (0, 1]; every motion can only lower it further.
+        stop_dynamics: the global factor while the arm stops (Ctrl-C, a stop condition), in
+            (0, 1]: a stop brakes harder than a move speeds up, so the pad comes to rest in a
+            few milliseconds, not the 40 ms of a stop at 0.05.
         tool: pose of the fingertip pad in franky's end-effector frame (the hand TCP);
             :func:`fingertip_tool` by default.
         realtime: True to demand a realtime kernel (recommended on the real robot);
@@ -100,14 +103,17 @@ class FrankyArm(StreamedPoseArm):
     """
 
     def __init__(self, host: str, limits: MotionLimits | None = None,
-                 relative_dynamics: float = 0.05, tool: Pose | None = None,
+                 relative_dynamics: float = 0.05, tool: Pose | None = None, stop_dynamics: float = 0.3,
                  realtime: bool = False, stream_period: float = 0.001, history: float = 120.0,
                  settle_tolerance: float = 2e-6, settle_timeout: float = 1.0):
         if not 0.0 < relative_dynamics <= 1.0:
             raise RobotError(f"relative_dynamics must be in (0, 1]; got {relative_dynamics!r}")
+        if not 0.0 < stop_dynamics <= 1.0:
+            raise RobotError(f"stop_dynamics must be in (0, 1]; got {stop_dynamics!r}")
         self.host = str(host)
         self.limits = MotionLimits() if limits is None else limits
         self.relative_dynamics = float(relative_dynamics)
+        self.stop_dynamics = max(float(stop_dynamics), self.relative_dynamics)
         self._tool = fingertip_tool() if tool is None else tool
         self.realtime = bool(realtime)
         self.stream_period = float(stream_period)
@@ -275,18 +281,25 @@ class FrankyArm(StreamedPoseArm):
                     return False
 
     def stop(self) -> None:
-        """Replace the running motion by a jerk-limited stop and wait for it (at most 5 s)."""
+        """Replace the running motion by a jerk-limited stop at ``stop_dynamics`` and wait for
+        it (at most 5 s)."""
         robot = self._require()
         if self.fault is not None:  # the arm stopped itself
             return
         with robot_errors("stop failed", self.host):
             if robot.poll_motion():
                 return
-            robot.move(self._franky_module().CartesianStopMotion(), asynchronous=True)
+            robot.relative_dynamics_factor = self.stop_dynamics
         try:
-            robot.join_motion(5.0)
-        except Exception as e:  # the preempted motion reports here; the arm's state says whether it stopped
-            logger.info("stopping the arm at %s: %s", self.host, e)
+            with robot_errors("stop failed", self.host):
+                robot.move(self._franky_module().CartesianStopMotion(), asynchronous=True)
+            try:
+                robot.join_motion(5.0)
+            except Exception as e:  # the preempted motion reports here; the arm's state says whether it stopped
+                logger.info("stopping the arm at %s: %s", self.host, e)
+        finally:
+            with robot_errors("could not restore the arm's dynamics after a stop", self.host):
+                robot.relative_dynamics_factor = self.relative_dynamics
         if not self.settle():
             raise RobotError(f"the Franka arm at {self.host} did not stop within 5 s")
 
