@@ -137,3 +137,27 @@ def test_squeezing_the_pipette_sleeve_lowers_the_signal_by_the_papers_couple_of_
     # the wall is the soft part: 6 N indents it by about a millimetre, 0.6 N by about half that
     assert 0.9 * MM < sleeve_indent(6.0, 8.5 * MM, 2 * MM, 14 * MM, 1.8 * MM) < 1.4 * MM
     assert 0.3 * MM < sleeve_indent(0.6, 8.5 * MM, 2 * MM, 14 * MM, 1.8 * MM) < 0.7 * MM
+
+
+def test_a_deformed_stickers_unchecked_pieces_are_the_checked_magnets():
+    """The pieces a squeezed sticker is built of skip the magnets' checks; each must be the
+    magnet the checked constructor gives, and its negation the same with -J."""
+    from magsticker.physics.magnets import Rect, Ring
+    from magsticker.physics.mechanics import Piece
+    from magsticker.sim.mujoco.magnetometer import _negated, _piece_magnet
+
+    c, s = np.cos(0.3), np.sin(0.3)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    origin = np.array([0.4, -0.01, 0.02])
+    pieces = [Piece("disc", (0.005, 0.001), np.array([0.001, 0.0, -0.0005]), np.eye(3), np.array([0.0, 0.0, 0.1])),
+              Piece("ring", (0.002, 0.006, 0.001), np.zeros(3), rot.T, np.array([0.0, 0.0, -0.05])),
+              Piece("rect", (0.004, 0.003, 0.002), np.array([0.0, 0.002, 0.0]), rot, np.array([0.0, 0.0, 0.08]))]
+    points = np.array([[0.401, -0.008, 0.026], [0.395, -0.012, 0.03], [0.41, 0.0, 0.025]])
+    for p in pieces:
+        kw = p.kwargs()
+        checked = {"disc": Disc, "ring": Ring, "rect": Rect}[p.shape](
+            **{**kw, "position": rot @ kw["position"] + origin, "rotation": rot @ kw["rotation"]})
+        fast = _piece_magnet(p, rot, origin)
+        assert type(fast) is type(checked)
+        np.testing.assert_array_equal(fast.field(points), checked.field(points))
+        np.testing.assert_array_equal(_negated(fast).field(points), -checked.field(points))

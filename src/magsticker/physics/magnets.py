@@ -19,7 +19,7 @@ from __future__ import annotations
 import numbers
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from typing import NoReturn
+from typing import NoReturn, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -376,3 +376,17 @@ def _pack(magnets: Iterable[Magnet]) -> tuple[_Columns, _Columns, _Columns]:
 
 def _set(obj: object, name: str, value: object) -> None:
     object.__setattr__(obj, name, value)
+
+
+_Piece = TypeVar("_Piece", bound="Disc | Ring | Rect")
+
+
+def trusted(cls: type[_Piece], **fields: object) -> _Piece:
+    """A ``Disc``, ``Ring`` or ``Rect`` from fields already in its checked form (floats; a
+    (3,) float position; a (3, 3) rotation; a Rect's polarization a (3,) vector), without
+    the checks: for code that builds thousands of pieces a step from checked inputs (a
+    deformed sticker). Give every field."""
+    obj = object.__new__(cls)
+    for name, value in fields.items():
+        _set(obj, name, value)
+    return obj

@@ -24,7 +24,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ...errors import ConfigError
-from ...physics.magnets import Disc, MagnetGroup, Rect, Ring
+from ...physics.magnets import Disc, MagnetGroup, Rect, Ring, trusted
 from ...physics.mechanics import Piece, StickerMechanics, deformed_disc, squeezed_ring
 from ...robots.pose import Pose
 from ...sensors.geometry import CHIP_IN_PAD_ROTATION
@@ -239,21 +239,26 @@ def _flat(spec: StickerSpec, thickness: float, polarization: float, face: float)
     return Ring(spec.inner_radius, spec.outer_radius, thickness, polarization, pos, np.eye(3))
 
 
+_PIECE_KINDS: dict[str, type[Disc] | type[Ring] | type[Rect]] = {"disc": Disc, "ring": Ring, "rect": Rect}
+
+
 def _piece_magnet(p: Piece, rot: np.ndarray, origin: np.ndarray) -> Disc | Ring | Rect:
-    """A piece of a deformed sticker as a magnet, rotated by ``rot`` and moved to ``origin`` (3,) m."""
-    kw = p.kwargs()
-    kw["position"] = rot @ np.asarray(kw["position"], float) + origin
-    kw["rotation"] = rot @ np.asarray(kw["rotation"], float)
-    return {"disc": Disc, "ring": Ring, "rect": Rect}[p.shape](**kw)
+    """A piece of a deformed sticker as a magnet, rotated by ``rot`` and moved to ``origin`` (3,) m.
+    The deformed sticker's pieces come from a checked spec, and a squeezed sleeve makes
+    thousands a step, so they skip the magnets' checks (``physics.magnets.trusted``)."""
+    kw: dict[str, object] = p.kwargs()
+    kw["position"] = np.ascontiguousarray(rot @ np.asarray(kw["position"], float) + origin)
+    kw["rotation"] = np.ascontiguousarray(rot @ np.asarray(kw["rotation"], float))
+    if p.shape == "rect":
+        kw["polarization"] = np.array([0.0, 0.0, kw["polarization"]])
+    return trusted(_PIECE_KINDS[p.shape], **kw)
 
 
 def _negated(m: Disc | Ring | Rect) -> Disc | Ring | Rect:
     """``m`` with its polarization reversed."""
-    if isinstance(m, Disc):
-        return Disc(m.radius, m.thickness, -m.polarization, m.position, m.rotation)
-    if isinstance(m, Ring):
-        return Ring(m.inner_radius, m.outer_radius, m.thickness, -m.polarization, m.position, m.rotation)
-    return Rect(m.length, m.width, m.thickness, -m.polarization, m.position, m.rotation)
+    fields = {name: getattr(m, name) for name in m.__dataclass_fields__}
+    fields["polarization"] = -m.polarization
+    return trusted(type(m), **fields)
 
 
 class WorldClock:
