@@ -18,6 +18,7 @@ read ``MujocoMagnetometer.truth``. See docs/notes/2026-12-14-mujoco-speed.md.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -40,6 +41,8 @@ from .world import MujocoWorld, is_sleeve
 FIELD_CUTOFF = 0.20
 #: compression is resolved to this step when the deformed geometry is rebuilt, m
 COMPRESSION_STEP = 2e-6
+#: compression steps whose field is kept, the most recently used (about 0.1 MB each for a sleeve)
+DELTA_CACHE = 512
 #: stickers of the MuJoCo world not named in the scene take the truth seed index base + k
 UNNAMED_SEED_BASE = 1000
 #: the pipette sleeve's tube wall (the squeezed_ring default), m
@@ -114,8 +117,8 @@ class _StickerModel:
 
     def __init__(self, mj: MjcfSticker, truth: StickerTruth):
         self.mj, self.truth = mj, truth
-        self._delta_key = 0
-        self._delta_group: MagnetGroup | None = None
+        #: compression step -> (the field it adds, the sleeve's indent there), the newest last
+        self._deltas: OrderedDict[int, tuple[MagnetGroup, float]] = OrderedDict()
         spec = truth.spec
         self._mech: StickerMechanics | None = None
         if spec.shape == "disc":
@@ -140,10 +143,7 @@ class _StickerModel:
         key = int(round(compression / COMPRESSION_STEP))
         if key <= 0:
             return self.truth.field(p)
-        group = self._delta_group
-        if key != self._delta_key or group is None:
-            group = self._delta(key * COMPRESSION_STEP)
-            self._delta_key, self._delta_group = key, group
+        group = self._delta_at(key)
         if not self._sleeve:
             return self.truth.field(p) + group.field(p)
         delta = key * COMPRESSION_STEP
@@ -151,6 +151,20 @@ class _StickerModel:
         # by delta + indent is evaluated at p + delta x
         inward = np.array([self._indent, 0.0, 0.0])
         return self.truth.field(p + np.array([delta, 0.0, 0.0])) + group.field(p - inward)
+
+    def _delta_at(self, key: int) -> MagnetGroup:
+        """``_delta`` at ``key`` compression steps, kept for the last ``DELTA_CACHE`` steps
+        used (a grasp goes back over the same compressions fill after fill), with the
+        sleeve's indent it set."""
+        hit = self._deltas.get(key)
+        if hit is None:
+            hit = self._deltas[key] = (self._delta(key * COMPRESSION_STEP), self._indent)
+            if len(self._deltas) > DELTA_CACHE:
+                self._deltas.popitem(last=False)
+        else:
+            self._deltas.move_to_end(key)
+        self._indent = hit[1]
+        return hit[0]
 
     def _delta(self, delta: float) -> MagnetGroup:
         """Magnets whose field is the compressed sticker's minus the uncompressed one's."""
