@@ -161,3 +161,24 @@ def test_a_deformed_stickers_unchecked_pieces_are_the_checked_magnets():
         assert type(fast) is type(checked)
         np.testing.assert_array_equal(fast.field(points), checked.field(points))
         np.testing.assert_array_equal(_negated(fast).field(points), -checked.field(points))
+
+
+def test_a_compressions_kept_field_is_the_field_rebuilt(monkeypatch):
+    """The magnetometer keeps the field of the last compressions used; going back to one
+    (kept, or pushed out and rebuilt) gives the same field and the sleeve's same indent."""
+    import magsticker.sim.mujoco.magnetometer as mm
+
+    monkeypatch.setattr(mm, "DELTA_CACHE", 2)
+    w = build_world(objects=("pipette",), seed=1)
+    model = MujocoMagnetometer(w, load_scene("ring-pipette"))._stickers["pipette"]
+    spec = w.sticker_spec("pipette")
+    p = np.array([[spec.outer_radius + 2 * MM, 0.0, -spec.thickness / 2]])
+    first = model.field_local(p, 1.0 * MM)
+    indent = model._indent
+    assert indent > 0
+    model.field_local(p, 0.5 * MM)
+    assert np.array_equal(model.field_local(p, 1.0 * MM), first) and model._indent == indent  # kept
+    model.field_local(p, 0.5 * MM)
+    model.field_local(p, 1.5 * MM)  # 1 mm's pushed out of a cache of two
+    assert len(model._deltas) == 2 and model._indent != indent
+    assert np.array_equal(model.field_local(p, 1.0 * MM), first) and model._indent == indent  # rebuilt
