@@ -20,10 +20,11 @@ pytest.importorskip("franky_sim")
 
 pytestmark = [pytest.mark.slow, pytest.mark.live]
 
-#: the served fingertip calibration's arm time, s: the localization and about 90 of the 200
-#: hover poses on an idle machine (sd about 0.03 mm, estimated); at loads of 3.5 to 5 it wrote
-#: its result once and refused it twice (sd 0.049 / 0.032 / 0.056 mm and more), at 5 to 8 it refused
-FINGERTIP_TIME = 60.0
+#: the served fingertip calibration's arm time, s: the localization takes the first 40 to 50 s,
+#: the hover the rest. At 60 s, on a host where the served simulator kept 83 % of real time,
+#: the hover's few poses left the offset's sd at 0.051 to 0.095 mm and the command refused it
+#: (its bound is 0.05 mm) four times in four; at 120 s the sd was 0.022 / 0.015 / 0.030 mm
+FINGERTIP_TIME = 120.0
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +66,7 @@ def test_one_short_localization_on_a_served_rig(served, tmp_path):
     assert "truth" not in json.dumps(r)
 
 
-# the localization and the hover in a minute of arm time, on a rig that lets the pad turn at
+# the localization and the hover in two minutes of arm time, on a rig that lets the pad turn at
 # 0.5 rad/s (``dynamics = 0.2``; all 200 poses: offset within 0.017 mm of the truth, sd 0.019 /
 # 0.012 / 0.023 mm)
 def test_a_short_fingertip_calibration_on_a_served_rig_finds_the_chips_offset(served, tmp_path):
