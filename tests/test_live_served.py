@@ -20,8 +20,8 @@ pytest.importorskip("franky_sim")
 
 pytestmark = [pytest.mark.slow, pytest.mark.live]
 
-#: the served fingertip calibration's arm time, s: the localization takes the first 40 to 50 s,
-#: the hover the rest. At 60 s, on a host where the served simulator kept 83 % of real time,
+#: the served fingertip calibration's arm time, s: the localization before it, then the hover,
+#: in this budget. At 60 s, on a host where the served simulator kept 83 % of real time,
 #: the hover's few poses left the offset's sd at 0.051 to 0.095 mm and the command refused it
 #: (its bound is 0.05 mm) four times in four; at 120 s the sd was 0.022 / 0.015 / 0.030 mm
 FINGERTIP_TIME = 120.0
