@@ -91,9 +91,9 @@ class FrankyArm(StreamedPoseArm):
         limits: motion limits checked before every move.
         relative_dynamics: global franky factor on the robot's velocity, acceleration
             and jerk limits, in (0, 1]; every motion can only lower it further.
-        stop_dynamics: the global factor while the arm stops (Ctrl-C, a stop condition), in
-            (0, 1]: a stop brakes harder than a move speeds up, so the pad comes to rest in a
-            few milliseconds, not the 40 ms of a stop at 0.05.
+        stop_dynamics: the global factor while the arm stops (Ctrl-C between motions, a
+            stop condition), in (0, 1], never below ``relative_dynamics``: a stop brakes
+            harder than a move speeds up.
         tool: pose of the fingertip pad in franky's end-effector frame (the hand TCP);
             :func:`fingertip_tool` by default.
         realtime: True to demand a realtime kernel (recommended on the real robot);
