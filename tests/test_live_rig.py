@@ -403,3 +403,36 @@ def test_grasp_on_sim_serve_closes_the_rigs_hand_to_minimum_contact(tmp_path):
     # stopped within the step after the first touch, holding the key with a light squeeze
     assert touched - 2.5e-3 < row["width_magnetic_mm"] * 1e-3 < touched and 0 < force < 20.0, (row, touched, force)
     assert "held" not in row and "crushed" not in row and "truth" not in json.dumps(r)
+
+
+@pytest.mark.live
+@pytest.mark.slow  # the step closing and the 20 N grasp on the served hand, in real time: some 10 s
+def test_contact_on_a_served_rig_compares_minimum_contact_with_the_20_n_grasp(tmp_path):
+    from magsticker.cli.sim import write_served_rig
+    from magsticker.sim.grasp_objects import get_object
+    from magsticker.sim.live.serve import start_serve
+    from magsticker.sim.starts import start_pose
+    from magsticker.spec.scene import load_scene
+
+    scene = load_scene("paper-disc")
+    key = get_object("key")
+    out = tmp_path / "contact.json"
+    with start_serve(scene, start=start_pose(scene, np.array([0.0, 0.0, 0.15])), hold="key") as srv:
+        rig = tmp_path / "served.toml"
+        write_served_rig(rig, scene, srv.host, srv.port)
+        code = main(["contact", "--rig", str(rig), "--width", f"{key.width * 1e3:.2f}", "--object", "key",
+                     "--detector", "step", "--trials", "1", "--yes", "--json", str(out)])
+        touched = srv.world.load.touched_width
+    r = json.loads(out.read_text())
+    pair = r["objects"]["key"]["pairs"][0]
+    assert code == 0 and pair["status"] == "contact", pair
+    # minimum contact: the fingers stopped within the step after the first touch, not on the
+    # way to it (franky-sim's hand reports a move done while its fingers still close: the
+    # step rule waits until they stand still, and counts the samples it passed over)
+    assert touched - 2.5e-3 < pair["width_magnetic_mm"] * 1e-3 < touched, (pair, touched)
+    assert pair["stale_samples"] > 0
+    # franky-sim's hand holds a grasp's goal width with a 1000 N/m finger spring, not the real
+    # hand's force control: its "20 N" grasp ends where the key's load balances that spring
+    # (5.2 mm on the 4 mm key), so the comparison's sign says nothing here; it ran and says so
+    assert pair["width_baseline_mm"] > 0 and np.isfinite(pair["difference_mm"]), pair
+    assert "truth" not in json.dumps(r)

@@ -1,7 +1,7 @@
 """The live path on a served rig (franky-sim's FR3 over the real libfranka protocol, the
 firmware's frames on a pseudo-terminal), with the code a real rig runs: ``rig check
---connect``, one short localization and a short fingertip calibration sharing one served
-rig, ``demo drawer`` and ``contact``. Not beside other tests (``slow``), but alone (``pytest -m live``): franky-sim
+--connect``, one short localization, a short fingertip calibration and ``demo drawer``, all
+on one served rig. Not beside other tests (``slow``), but alone (``pytest -m live``): franky-sim
 paces itself by the wall clock and needs most of a core to keep it, so on a loaded machine
 it runs many times slower than real time (the short localization took 112 s at a load
 average of 20 on 2 cores)."""
@@ -89,61 +89,27 @@ def test_a_short_fingertip_calibration_on_a_served_rig_finds_the_chips_offset(se
     assert np.all(np.abs(cal.offset - offset) < 3 * cal.offset_sd + 0.02e-3), (cal.offset, offset, cal.offset_sd)
 
 
-# the way to the start and an 80 mm push at 10 mm/s, in real time: half a minute. The toolbox
-# stands on the table beside the served sticker, so the way to the start is short (up 50 mm
-# over the higher end, the turn to face +x, down), and the rig lets the pad turn at 0.5 rad/s
-# (``dynamics = 0.2``); from a shelf 100 mm up at 0.05 it took 70 to 92 s
-def test_demo_drawer_on_a_served_rig_pushes_and_backs_off(tmp_path):
+# the way to the start and an 80 mm push at 10 mm/s, in real time: half a minute, on the rig the
+# tests above used (a second served simulator beside this one would take the core it keeps
+# real time with). The toolbox stands on the table beside the served sticker, so the way to the
+# start is short (up 50 mm over the higher end, the turn to face +x, down), and the rig lets the
+# pad turn at 0.5 rad/s (``dynamics = 0.2``); from a shelf 100 mm up at 0.05 it took 70 to 92 s
+def test_demo_drawer_on_a_served_rig_pushes_and_backs_off(served, tmp_path):
+    import time
+
     from magsticker.cli.sim import write_served_rig
-    from magsticker.sim.live.serve import start_serve
     from magsticker.spec.scene import load_scene
     from magsticker.tasks import drawer
 
-    scene = load_scene("paper-disc")
-    out = tmp_path / "drawer.json"
-    with start_serve(scene) as srv:
-        rig = tmp_path / "served.toml"
-        write_served_rig(rig, scene, srv.host, srv.port, dynamics=0.2)
-        # a toolbox 100 mm to the side of the served sticker, clear of its field: there is no
-        # drawer, so the stop never arms and the whole push runs
-        code = main(["demo", "drawer", "--rig", str(rig), "--near", "665,100,0", "--yes", "--json", str(out)])
-        import time
-
-        end = srv.history.pad_pose(time.monotonic())
+    _, _, srv = served
+    rig, out = tmp_path / "fast.toml", tmp_path / "drawer.json"
+    write_served_rig(rig, load_scene("paper-disc"), srv.host, srv.port, dynamics=0.2)
+    # a toolbox 100 mm to the side of the served sticker, clear of its field: there is no
+    # drawer, so the stop never arms and the whole push runs
+    code = main(["demo", "drawer", "--rig", str(rig), "--near", "665,100,0", "--yes", "--json", str(out)])
+    end = srv.history.pad_pose(time.monotonic())
     r = json.loads(out.read_text())
     start = drawer.start_pose(np.array([0.665, 0.1, 0.0]), 1)
     assert code == 0 and not r["stopped"] and r["pushed_mm"] == pytest.approx(drawer.PUSH * 1e3, abs=1.0), r
     back = start.position + [drawer.PUSH - drawer.RETREAT, 0, 0]
     assert np.linalg.norm(end.position - back) < 3e-3 and end.angle_to(start) < np.radians(2.0)  # the arm error
-
-
-# the step closing and the 20 N grasp on the served hand, in real time: some 10 s
-def test_contact_on_a_served_rig_compares_minimum_contact_with_the_20_n_grasp(tmp_path):
-    from magsticker.cli.sim import write_served_rig
-    from magsticker.sim.grasp_objects import get_object
-    from magsticker.sim.live.serve import start_serve
-    from magsticker.sim.starts import start_pose
-    from magsticker.spec.scene import load_scene
-
-    scene = load_scene("paper-disc")
-    key = get_object("key")
-    out = tmp_path / "contact.json"
-    with start_serve(scene, start=start_pose(scene, np.array([0.0, 0.0, 0.15])), hold="key") as srv:
-        rig = tmp_path / "served.toml"
-        write_served_rig(rig, scene, srv.host, srv.port)
-        code = main(["contact", "--rig", str(rig), "--width", f"{key.width * 1e3:.2f}", "--object", "key",
-                     "--detector", "step", "--trials", "1", "--yes", "--json", str(out)])
-        touched = srv.world.load.touched_width
-    r = json.loads(out.read_text())
-    pair = r["objects"]["key"]["pairs"][0]
-    assert code == 0 and pair["status"] == "contact", pair
-    # minimum contact: the fingers stopped within the step after the first touch, not on the
-    # way to it (franky-sim's hand reports a move done while its fingers still close: the
-    # step rule waits until they stand still, and counts the samples it passed over)
-    assert touched - 2.5e-3 < pair["width_magnetic_mm"] * 1e-3 < touched, (pair, touched)
-    assert pair["stale_samples"] > 0
-    # franky-sim's hand holds a grasp's goal width with a 1000 N/m finger spring, not the real
-    # hand's force control: its "20 N" grasp ends where the key's load balances that spring
-    # (5.2 mm on the 4 mm key), so the comparison's sign says nothing here; it ran and says so
-    assert pair["width_baseline_mm"] > 0 and np.isfinite(pair["difference_mm"]), pair
-    assert "truth" not in json.dumps(r)
