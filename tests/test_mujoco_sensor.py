@@ -165,7 +165,7 @@ def test_a_deformed_stickers_unchecked_pieces_are_the_checked_magnets():
 
 def test_a_compressions_kept_field_is_the_field_rebuilt(monkeypatch):
     """The magnetometer keeps the field of the last compressions used; going back to one
-    (kept, or pushed out and rebuilt) gives the same field and the sleeve's same indent."""
+    (kept, or pushed out and rebuilt) gives the same field."""
     import magsticker.sim.mujoco.magnetometer as mm
 
     monkeypatch.setattr(mm, "DELTA_CACHE", 2)
@@ -174,11 +174,11 @@ def test_a_compressions_kept_field_is_the_field_rebuilt(monkeypatch):
     spec = w.sticker_spec("pipette")
     p = np.array([[spec.outer_radius + 2 * MM, 0.0, -spec.thickness / 2]])
     first = model.field_local(p, 1.0 * MM)
-    indent = model._indent
-    assert indent > 0
+    key = round(1.0 * MM / mm.COMPRESSION_STEP)
+    assert model._deltas[key][1] > 0  # the sleeve's wall dented there
     model.field_local(p, 0.5 * MM)
-    assert np.array_equal(model.field_local(p, 1.0 * MM), first) and model._indent == indent  # kept
+    assert np.array_equal(model.field_local(p, 1.0 * MM), first)  # kept
     model.field_local(p, 0.5 * MM)
     model.field_local(p, 1.5 * MM)  # 1 mm's pushed out of a cache of two
-    assert len(model._deltas) == 2 and model._indent != indent
-    assert np.array_equal(model.field_local(p, 1.0 * MM), first) and model._indent == indent  # rebuilt
+    assert len(model._deltas) == 2 and key not in model._deltas
+    assert np.array_equal(model.field_local(p, 1.0 * MM), first)  # rebuilt

@@ -126,7 +126,6 @@ class _StickerModel:
             self._mech = StickerMechanics(spec.thickness, np.pi * spec.radius**2, settling=settling,
                                           dense_face="top" if _dense_is_top(truth) else "bottom")
         self._sleeve = is_sleeve(mj)
-        self._indent = 0.0  #: m, the sleeve's wall indentation at the current delta (see _delta)
         self._rest = self._deformed(0.0) if spec.shape == "disc" else None
 
     def field_local(self, p: np.ndarray, compression: float) -> np.ndarray:
@@ -143,49 +142,48 @@ class _StickerModel:
         key = int(round(compression / COMPRESSION_STEP))
         if key <= 0:
             return self.truth.field(p)
-        group = self._delta_at(key)
+        group, indent = self._delta_at(key)
         if not self._sleeve:
             return self.truth.field(p) + group.field(p)
         delta = key * COMPRESSION_STEP
         # the chip is ``indent`` deeper than the MuJoCo pad (see _delta); the truth carried in
         # by delta + indent is evaluated at p + delta x
-        inward = np.array([self._indent, 0.0, 0.0])
+        inward = np.array([indent, 0.0, 0.0])
         return self.truth.field(p + np.array([delta, 0.0, 0.0])) + group.field(p - inward)
 
-    def _delta_at(self, key: int) -> MagnetGroup:
+    def _delta_at(self, key: int) -> tuple[MagnetGroup, float]:
         """``_delta`` at ``key`` compression steps, kept for the last ``DELTA_CACHE`` steps
-        used (a grasp goes back over the same compressions fill after fill), with the
-        sleeve's indent it set."""
+        used (a grasp goes back over the same compressions fill after fill)."""
         hit = self._deltas.get(key)
         if hit is None:
-            hit = self._deltas[key] = (self._delta(key * COMPRESSION_STEP), self._indent)
+            hit = self._deltas[key] = self._delta(key * COMPRESSION_STEP)
             if len(self._deltas) > DELTA_CACHE:
                 self._deltas.popitem(last=False)
         else:
             self._deltas.move_to_end(key)
-        self._indent = hit[1]
-        return hit[0]
+        return hit
 
-    def _delta(self, delta: float) -> MagnetGroup:
-        """Magnets whose field is the compressed sticker's minus the uncompressed one's."""
+    def _delta(self, delta: float) -> tuple[MagnetGroup, float]:
+        """Magnets whose field is the compressed sticker's minus the uncompressed one's, and
+        the sleeve's wall indentation there, m (0 for anything but a sleeve)."""
         spec, r = self.truth.spec, self.truth.remanence
         if self._sleeve:  # squeezed minus undeformed carried in with the pad (see field_local)
             t = spec.outer_radius - spec.inner_radius
-            self._indent = sleeve_indent(self.mj.stiffness * delta, spec.outer_radius, t, spec.thickness, 0.9 * t)
-            rest = self._deformed(0.0, origin_shift=delta + self._indent)
-            return MagnetGroup(self._deformed(delta) + [_negated(m) for m in rest])
+            indent = sleeve_indent(self.mj.stiffness * delta, spec.outer_radius, t, spec.thickness, 0.9 * t)
+            rest = self._deformed(0.0, origin_shift=delta + indent)
+            return MagnetGroup(self._deformed(delta, indent=indent) + [_negated(m) for m in rest]), indent
         if self._rest is not None:
             now = self._deformed(delta)
-            return MagnetGroup(now + [_negated(m) for m in self._rest])
+            return MagnetGroup(now + [_negated(m) for m in self._rest]), 0.0
         t = spec.thickness
         delta = min(delta, 0.9 * t)
         a = _flat(spec, t, r, 0.0)
         b = _flat(spec, t - delta, r * t / (t - delta), -delta)
-        return MagnetGroup([b, _negated(a)])
+        return MagnetGroup([b, _negated(a)]), 0.0
 
-    def _deformed(self, delta: float, origin_shift: float = 0.0) -> list[Disc | Ring | Rect]:
+    def _deformed(self, delta: float, origin_shift: float = 0.0, indent: float = 0.0) -> list[Disc | Ring | Rect]:
         """The pieces of the sticker compressed by ``delta`` m, its origin moved ``origin_shift`` m
-        against site x (a sleeve carried in with the pad)."""
+        against site x (a sleeve carried in with the pad, its wall indented ``indent`` m)."""
         spec, r = self.truth.spec, self.truth.remanence
         if spec.shape == "disc":
             d = deformed_disc(spec.radius, spec.thickness, r, min(delta, 0.9 * spec.thickness), self._mech)
@@ -193,7 +191,7 @@ class _StickerModel:
         ro, t = spec.outer_radius, spec.outer_radius - spec.inner_radius
         # the joint is the bulb: delta flattens it (the far finger holds the far wall, so
         # the near face moves in by delta); its spring force indents the sleeve's wall
-        indent = self._indent if delta > 0 else 0.0
+        indent = indent if delta > 0 else 0.0
         gap = max(2 * ro - delta, 2.0 * (SLEEVE_WALL + t))
         d = squeezed_ring(spec.inner_radius, ro, spec.thickness, r, gap, wall=SLEEVE_WALL, far_side_fixed=True,
                           indent=indent, lateral_flow=SLEEVE_LATERAL_FLOW, tiles_per_half_turn=SLEEVE_TILES)
