@@ -28,8 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "authors' code), kink, slope")
     p.add_argument("--grip-n", type=float, default=None,
                    help="pinch: stop at this grip past the pinch, N, calibrated by the grasp itself "
-                        "(try 3; experimental: it can leave a soft bottle under 1 N). Default: a fixed "
-                        "4 uT rise of Bz, which is a different force on every sticker")
+                        "(default 3; 0: a fixed 4 uT rise of Bz, a different force on every sticker)")
     p.add_argument("--placement-mm", type=float, default=None,
                    help="objects stand off the grasp centre uniform in +- this, mm, seeded per trial "
                         "(default 1.75 mm; 0: centred)")
@@ -78,7 +77,7 @@ def cmd_contact(args: argparse.Namespace) -> int:
     placement = PLACEMENT_HALF_WIDTH if args.placement_mm is None else args.placement_mm * MM
     if not 0 <= placement < 0.02:
         raise ConfigError(f"--placement-mm must be in [0, 20); instead received {args.placement_mm}")
-    grip = 0.0 if args.grip_n is None else args.grip_n
+    grip = contact_fig3.GRIP_FORCE if args.grip_n is None else args.grip_n
     if not 0 <= grip <= 20:
         raise ConfigError(f"--grip-n must be in [0, 20] N (0: the fixed Bz rise); instead received {args.grip_n}")
     rigs = population_rigs(args)

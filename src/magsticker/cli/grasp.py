@@ -38,7 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the object's width with its sticker, mm (what vision or a catalogue gives); "
                         "needed with --rig, the catalogue's in simulation")
     p.add_argument("--detector", choices=DETECTORS, default="pinch",
-                   help="what stops the fingers (default pinch; see `magsticker contact --help`)")
+                   help="what stops the fingers (default pinch: past the pinch at a 3 N grip in "
+                        "simulation, at a fixed 4 uT rise of Bz on a rig; see `magsticker contact --help`)")
     p.add_argument("--lift", type=number(minimum=0.0), default=50.0, metavar="MM",
                    help="lift the hand this far straight up after the grasp, mm (0: stay; default 50)")
     p.add_argument("--baseline", action="store_true",
@@ -51,13 +52,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_grasp)
 
 
-def _closing(detector: str) -> Any:
+def _closing(detector: str, grip_force: float | None = None) -> Any:
     """The contact command's closing for ``detector`` (a `repro.fig3.Closing`: its grasp's
-    configuration per object width, and the chip rate it was tuned at)."""
+    configuration per object width, and the chip rate it was tuned at), the pinch stopping at
+    ``grip_force`` N (None: the fixed Bz rise)."""
     from ..contact.minimum_contact import PLACEMENT_TOLERANCE
     from ..repro.fig3 import default_closing
 
-    return default_closing(detector, PLACEMENT_TOLERANCE)
+    return default_closing(detector, PLACEMENT_TOLERANCE, grip_force=grip_force)
 
 
 def cmd_grasp(args: argparse.Namespace) -> int:
@@ -90,14 +92,14 @@ def _print(name: str, row: dict) -> None:
 
 def cmd_grasp_sim(args: argparse.Namespace) -> int:
     """One grasp pair in the simulated grasp world (the contact command's, one trial)."""
-    from ..repro.fig3 import grasp_pair
+    from ..repro.fig3 import GRIP_FORCE, grasp_pair
     from ..sim.grasp_objects import get_object, placement_offset
     from ..units import MM
 
     obj = get_object(args.object)  # ConfigError names the catalogue
     if args.width is not None:
         raise ConfigError("--width goes with --rig: in simulation the catalogue gives the object's width")
-    closing = _closing(args.detector)
+    closing = _closing(args.detector, GRIP_FORCE)  # on a rig the fixed rise: its hand's stiffness is not known
     closing = replace(closing, grasp=replace(closing.grasp, lift_height=args.lift * MM))
     # the object stands where the contact command's first trial puts it (a real object is
     # never exactly centred, and a centred rigid one gives the symmetric closing no kink)

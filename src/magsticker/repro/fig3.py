@@ -38,9 +38,9 @@ if TYPE_CHECKING:
 PAPER_DIFFERENCE_MM = {"key": 1.03, "glass_bottle": 1.31, "squeeze_bottle": 15.79}
 #: the default magnetic stop's closing: speed m/s of width, chip rate Hz, margin m
 PINCH_SPEED, PINCH_RATE_HZ, PINCH_MARGIN = 0.05e-3, 240.0, 3e-3
-#: the grip past the pinch a newton stop aims at, N: 1.6x what the 300 g glass bottle needs
-#: (1.84 N with two pads at friction 0.8), under the 5 N target for the key and the bottle.
-#: Not the default yet: a squeeze bottle stopped at a pinch can be left at under 1 N.
+#: the grip past the pinch the newton stop aims at, N (the contact command's default): 1.6x
+#: what the 300 g glass bottle needs (1.84 N with two pads at friction 0.8), under the 5 N
+#: target for the key and the bottle
 GRIP_FORCE = 3.0
 #: the baseline: the hand's own force grasp, N, from this far above the object's width, m
 BASELINE_FORCE, BASELINE_START = 20.0, 0.012
