@@ -23,8 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     # the rigid ones (it stops at the first finger's touch, before the pinch;
     # docs/notes/2026-12-16-grasp-fitted-kink-and-long-plan.md).
     p.add_argument("--detector", default="pinch", choices=("pinch", "step", "threshold", "kink", "slope"),
-                   help="pinch (ours, default: first contact, then the pinch, then a small Bz rise "
-                        "from the sticker's own compression), step (the paper's), threshold (the "
+                   help="pinch (ours, default: first contact, then the pinch, then the grip of --grip-n "
+                        "read from the sticker's own compression), step (the paper's), threshold (the "
                         "authors' code), kink, slope")
     p.add_argument("--grip-n", type=float, default=None,
                    help="pinch: stop at this grip past the pinch, N, calibrated by the grasp itself "
