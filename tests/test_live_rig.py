@@ -3,6 +3,7 @@ and the firmware's frames on a pty, with the code a real rig runs."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import tomllib
 
@@ -378,9 +379,10 @@ def test_calibrate_fingertip_on_sim_serve(tmp_path):
     assert np.all(np.abs(cal.offset - truth.offset) < 4 * cal.offset_sd + 0.02e-3), (cal.offset, truth.offset)
 
 
-@pytest.mark.live
-@pytest.mark.slow  # some 10 s of real-time closing on the served hand, alone
-def test_grasp_on_sim_serve_closes_the_rigs_hand_to_minimum_contact(tmp_path):
+@contextlib.contextmanager
+def _served_key_hand(tmp_path):
+    """A served rig whose hand holds the key, 15 cm above paper-disc's sticker: (the rig
+    file, the server, the key's catalogue entry)."""
     from magsticker.cli.sim import write_served_rig
     from magsticker.sim.grasp_objects import get_object
     from magsticker.sim.live.serve import start_serve
@@ -388,12 +390,17 @@ def test_grasp_on_sim_serve_closes_the_rigs_hand_to_minimum_contact(tmp_path):
     from magsticker.spec.scene import load_scene
 
     scene = load_scene("paper-disc")
-    key = get_object("key")
-    out = tmp_path / "grasp.json"
-    # the hand 15 cm above the scene's sticker, the key between its fingers
     with start_serve(scene, start=start_pose(scene, np.array([0.0, 0.0, 0.15])), hold="key") as srv:
         rig = tmp_path / "served.toml"
         write_served_rig(rig, scene, srv.host, srv.port)
+        yield rig, srv, get_object("key")
+
+
+@pytest.mark.live
+@pytest.mark.slow  # some 10 s of real-time closing on the served hand, alone
+def test_grasp_on_sim_serve_closes_the_rigs_hand_to_minimum_contact(tmp_path):
+    out = tmp_path / "grasp.json"
+    with _served_key_hand(tmp_path) as (rig, srv, key):
         code = main(["grasp", "key", "--rig", str(rig), "--width", f"{key.width * 1e3:.2f}", "--detector", "step",
                      "--lift", "20", "--yes", "--json", str(out)])
         touched, force = srv.world.load.touched_width, srv.world.load.force
@@ -408,18 +415,8 @@ def test_grasp_on_sim_serve_closes_the_rigs_hand_to_minimum_contact(tmp_path):
 @pytest.mark.live
 @pytest.mark.slow  # the step closing and the 20 N grasp on the served hand, in real time: some 10 s
 def test_contact_on_a_served_rig_compares_minimum_contact_with_the_20_n_grasp(tmp_path):
-    from magsticker.cli.sim import write_served_rig
-    from magsticker.sim.grasp_objects import get_object
-    from magsticker.sim.live.serve import start_serve
-    from magsticker.sim.starts import start_pose
-    from magsticker.spec.scene import load_scene
-
-    scene = load_scene("paper-disc")
-    key = get_object("key")
     out = tmp_path / "contact.json"
-    with start_serve(scene, start=start_pose(scene, np.array([0.0, 0.0, 0.15])), hold="key") as srv:
-        rig = tmp_path / "served.toml"
-        write_served_rig(rig, scene, srv.host, srv.port)
+    with _served_key_hand(tmp_path) as (rig, srv, key):
         code = main(["contact", "--rig", str(rig), "--width", f"{key.width * 1e3:.2f}", "--object", "key",
                      "--detector", "step", "--trials", "1", "--yes", "--json", str(out)])
         touched = srv.world.load.touched_width

@@ -43,6 +43,19 @@ def served(tmp_path_factory):
         yield rig, truth, srv
 
 
+@pytest.fixture(scope="module")
+def turning_rig(served, tmp_path_factory):
+    """A second rig file for the same served rig that lets the pad turn at 0.5 rad/s
+    (``dynamics = 0.2``)."""
+    from magsticker.cli.sim import write_served_rig
+    from magsticker.spec.scene import load_scene
+
+    _, _, srv = served
+    rig = tmp_path_factory.mktemp("served") / "turning.toml"
+    write_served_rig(rig, load_scene("paper-disc"), srv.host, srv.port, dynamics=0.2)
+    return rig
+
+
 def test_rig_check_connect_on_a_served_rig(served, capsys):
     rig, _, _ = served
     code = main(["rig", "check", str(rig), "--connect"])
@@ -69,15 +82,12 @@ def test_one_short_localization_on_a_served_rig(served, tmp_path):
 # the localization and the hover in two minutes of arm time, on a rig that lets the pad turn at
 # 0.5 rad/s (``dynamics = 0.2``; all 200 poses: offset within 0.017 mm of the truth, sd 0.019 /
 # 0.012 / 0.023 mm)
-def test_a_short_fingertip_calibration_on_a_served_rig_finds_the_chips_offset(served, tmp_path):
+def test_a_short_fingertip_calibration_on_a_served_rig_finds_the_chips_offset(served, turning_rig, tmp_path):
     from magsticker.calibrate.fingertip import FingertipCalibration
-    from magsticker.cli.sim import write_served_rig
     from magsticker.sim.fingertip_truth import true_fingertip
-    from magsticker.spec.scene import load_scene
 
     _, _, srv = served
-    rig, out = tmp_path / "fast.toml", tmp_path / "fingertip.toml"
-    write_served_rig(rig, load_scene("paper-disc"), srv.host, srv.port, dynamics=0.2)
+    rig, out = turning_rig, tmp_path / "fingertip.toml"
     code = main(["calibrate", "fingertip", "paper-disc", "--rig", str(rig), "--near", "505,3,20", "--yes",
                  "--time", f"{FINGERTIP_TIME:g}", "--out", str(out)])
     assert code == 0  # else it refused its result: too few poses (a starved simulator's slow turns)
@@ -94,16 +104,13 @@ def test_a_short_fingertip_calibration_on_a_served_rig_finds_the_chips_offset(se
 # real time with). The toolbox stands on the table beside the served sticker, so the way to the
 # start is short (up 50 mm over the higher end, the turn to face +x, down), and the rig lets the
 # pad turn at 0.5 rad/s (``dynamics = 0.2``); from a shelf 100 mm up at 0.05 it took 70 to 92 s
-def test_demo_drawer_on_a_served_rig_pushes_and_backs_off(served, tmp_path):
+def test_demo_drawer_on_a_served_rig_pushes_and_backs_off(served, turning_rig, tmp_path):
     import time
 
-    from magsticker.cli.sim import write_served_rig
-    from magsticker.spec.scene import load_scene
     from magsticker.tasks import drawer
 
     _, _, srv = served
-    rig, out = tmp_path / "fast.toml", tmp_path / "drawer.json"
-    write_served_rig(rig, load_scene("paper-disc"), srv.host, srv.port, dynamics=0.2)
+    rig, out = turning_rig, tmp_path / "drawer.json"
     # a toolbox 100 mm to the side of the served sticker, clear of its field: there is no
     # drawer, so the stop never arms and the whole push runs
     code = main(["demo", "drawer", "--rig", str(rig), "--near", "665,100,0", "--yes", "--json", str(out)])
