@@ -23,7 +23,7 @@ import numpy as np
 from scipy.stats import chi2, norm
 
 from ..errors import ConfigError, SaturationError
-from .kink import first_kink, hinge_statistics, kink_threshold
+from .kink import first_kink, hinge_statistics, kink_threshold, last_hinge_statistics
 from .rules import Channel, RiseAboveMin
 
 
@@ -243,7 +243,7 @@ class SlopeChangeDetector(Detector):
 class KinkDetector(Detector):
     """Ours: a sequential test for a slope change of the signal against gripper closing.
 
-    At every ``stride``-th sample, :func:`~.kink.hinge_statistics` tests a slope change
+    At every ``stride``-th sample, :func:`~.kink.last_hinge_statistics` tests a slope change
     ``lags`` samples back against the approach polynomial fitted to the whole window, both
     signs, with the chip's noise sd; the detector fires at the first sample where any |z|
     reaches ``threshold``. After an event, ``kink_width`` (m) and ``kink_sign`` (+1: the
@@ -321,8 +321,7 @@ class KinkDetector(Detector):
         if self._n < self.window or self._i % self.stride:
             return None
         ws, xs = self._buf[:, j + 1: j + 1 + self.window]
-        z = hinge_statistics(self._w0 - ws, xs, self.window, self.lags, self.noise_sd,
-                             degree=self.degree)[-1]
+        z = last_hinge_statistics(self._w0 - ws, xs, self.lags, self.noise_sd, degree=self.degree)
         if self.sign:
             z = np.where(np.sign(z) == self.sign, z, 0.0)
         self.statistic = float(np.max(np.abs(z)))

@@ -18,23 +18,30 @@ from scipy.stats import norm
 from ..errors import ConfigError
 
 
-def _cumsum0(x) -> np.ndarray:
-    """``[0, cumsum(x)]``: sums over any run of samples as differences of two entries."""
-    return np.concatenate([[0.0], np.cumsum(x)])
+def _cumsum0(x: np.ndarray) -> np.ndarray:
+    """``[0, cumsum(x)]`` along the last axis: sums over any run of samples as differences of
+    two entries (each row of a 2-D ``x`` summed as on its own)."""
+    out = np.zeros((*x.shape[:-1], x.shape[-1] + 1))
+    np.cumsum(x, axis=-1, out=out[..., 1:])
+    return out
 
 
 def _sums_at(c: np.ndarray, window: int, rows: np.ndarray) -> np.ndarray:
     """Sum over the last ``window`` samples ending at each index in ``rows`` (each
-    >= window - 1), from ``c = _cumsum0(x)``."""
-    return c[rows + 1] - c[rows + 1 - window]
+    >= window - 1), from ``c = _cumsum0(x)`` (per row of a 2-D ``c``)."""
+    return c[..., rows + 1] - c[..., rows + 1 - window]
 
 
-def _powers(u: np.ndarray, top: int) -> list[np.ndarray]:
-    """``[u**0, u**1, ..., u**top]`` by repeated products (a float power is ~100x slower)."""
-    out = [np.ones_like(u), u]
-    for _ in range(top - 1):
-        out.append(out[-1] * u)
-    return out[: top + 1]
+def _moments(u: np.ndarray, s: np.ndarray, top: int, k: int) -> np.ndarray:
+    """Rows ``u**0 .. u**top`` (by repeated products: a float power is ~100x slower), then
+    ``s * u**p`` for p = 0 .. k - 1."""
+    out = np.empty((top + 1 + k, len(u)))
+    out[0] = 1.0
+    out[1] = u
+    for p in range(2, top + 1):
+        np.multiply(out[p - 1], u, out=out[p])
+    np.multiply(s, out[:k], out=out[top + 1:])
+    return out
 
 
 def _hinge_inputs(closing, signal, window: int, lags, noise_sd: float,
@@ -59,24 +66,22 @@ class _Approach:
     """The polynomial approach fitted over every full window at once (normal equations)."""
 
     rows: np.ndarray  #: indices of the samples whose window is full
-    cu: list  #: ``_cumsum0(u**p)``, p = 0..2 degree (u the centred, scaled closing)
-    cs: list  #: ``_cumsum0(s * u**p)``, p = 0..degree
+    cu: np.ndarray  #: rows ``_cumsum0(u**p)``, p = 0..2 degree (u the centred, scaled closing)
+    cs: np.ndarray  #: rows ``_cumsum0(s * u**p)``, p = 0..degree
     normal: np.ndarray  #: (rows, k, k) normal matrices of the polynomial, k = degree + 1
     solved: np.ndarray  #: (rows, k) the normal matrices' inverse applied to the signal's moments
 
 
 def _approach(u: np.ndarray, s: np.ndarray, window: int, degree: int) -> _Approach:
     n, k = len(u), degree + 1
-    up = _powers(u, 2 * degree)
-    cu = [_cumsum0(x) for x in up]
-    cs = [_cumsum0(s * up[p]) for p in range(k)]
+    c = _cumsum0(_moments(u, s, 2 * degree, k))
+    cu, cs = c[: 2 * degree + 1], c[2 * degree + 1:]
     rows = np.arange(window - 1, n)
-    S = [_sums_at(c, window, rows) for c in cu]  # S_p, p = 0..2 degree
+    S = _sums_at(cu, window, rows)  # S_p, p = 0..2 degree
     A = np.empty((len(rows), k, k))
     for a in range(k):
-        for b in range(k):
-            A[:, a, b] = S[a + b]
-    e0 = np.stack([_sums_at(cs[p], window, rows) for p in range(k)], axis=1)
+        A[:, a, :] = S[a: a + k].T
+    e0 = _sums_at(cs, window, rows).T
     A_inv_e0 = np.linalg.solve(A, e0[..., None])[..., 0]
     return _Approach(rows, cu, cs, A, A_inv_e0)
 
@@ -84,10 +89,10 @@ def _approach(u: np.ndarray, s: np.ndarray, window: int, degree: int) -> _Approa
 def _lag_z(fit: _Approach, u: np.ndarray, m: int) -> np.ndarray:
     """z of a ramp starting ``m`` samples back, the approach profiled out, on ``fit.rows``."""
     k, rows = fit.normal.shape[1], fit.rows
-    P = [_sums_at(fit.cu[p], m, rows) for p in range(k + 1)]  # sub-window sums, p = 0..degree + 1
-    Q = [_sums_at(fit.cs[p], m, rows) for p in range(2)]
+    P = _sums_at(fit.cu[: k + 1], m, rows)  # sub-window sums, p = 0..degree + 1
+    Q = _sums_at(fit.cs[:2], m, rows)
     uk = u[rows - m + 1]  # closing at the kink sample k = i - m + 1
-    c = np.stack([P[p + 1] - uk * P[p] for p in range(k)], axis=1)
+    c = (P[1: k + 1] - uk * P[:k]).T
     d = P[2] - 2 * uk * P[1] + uk**2 * P[0]
     f = Q[1] - uk * Q[0]
     A_inv_c = np.linalg.solve(fit.normal, c[..., None])[..., 0]
@@ -131,6 +136,33 @@ def hinge_statistics(closing, signal, window: int, lags, noise_sd: float, degree
     for j, m in enumerate(lags):
         out[fit.rows, j] = _lag_z(fit, u, m)
     return out
+
+
+def last_hinge_statistics(closing, signal, lags, noise_sd: float, degree: int = 2) -> np.ndarray:
+    """The last row of :func:`hinge_statistics` over one window (all of ``closing`` and
+    ``signal``): the test an online detector makes at its newest sample, from plain sums
+    instead of cumulative ones (the same statistics to rounding, several times faster).
+
+    Returns (len(lags),) z; ConfigError for inputs :func:`hinge_statistics` refuses.
+    """
+    u, s, lags = _hinge_inputs(closing, signal, len(np.asarray(closing)), lags, noise_sd, degree)
+    scale = max(np.ptp(u), 1e-12)
+    u = (u - u.mean()) / scale
+    s = (s - s.mean()) / noise_sd
+    k, top = degree + 1, 2 * degree
+    x = _moments(u, s, top, k)
+    total = x.sum(axis=1)
+    A = total[np.add.outer(np.arange(k), np.arange(k))]  # the normal matrix (a Hankel one)
+    tails = np.stack([x[:, -m:].sum(axis=1) for m in lags], axis=1)  # (moments, lags)
+    P, Q = tails[: k + 1], tails[top + 1: top + 3]
+    uk = u[-np.asarray(lags)]  # closing at each hypothesized kink sample
+    c = P[1: k + 1] - uk * P[:k]  # (k, lags)
+    d = P[2] - 2 * uk * P[1] + uk**2 * P[0]
+    f = Q[1] - uk * Q[0]
+    solved = np.linalg.solve(A, np.column_stack([total[top + 1:], c]))
+    num = f - c.T @ solved[:, 0]
+    den = d - np.einsum("ij,ij->j", c, solved[:, 1:])
+    return num / np.sqrt(np.maximum(den, 1e-300))
 
 
 def hinge_fit(closing, signal, degree: int = 2, step: int = 1, edge: int = 8,

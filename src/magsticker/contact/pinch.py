@@ -27,7 +27,7 @@ from ..errors import ConfigError
 from .closing import Closing, ClosingTrace, Ended, Stop, TravelEnd, close_continuous, close_until_rise
 from .detectors import ContactEvent, Detector, KinkDetector
 from .grip_stop import GripForce, close_until_force
-from .kink import KinkPlan, hinge_fit, hinge_statistics, kink_threshold
+from .kink import KinkPlan, hinge_fit, kink_threshold, last_hinge_statistics
 
 #: the pinch search's window and lags as closing distances after the first kink, m
 PINCH_PLAN = KinkPlan(window=1.0e-3, lags=(0.1e-3, 0.2e-3, 0.3e-3, 0.5e-3))
@@ -233,7 +233,7 @@ def _find_pinch(c: Closing, noise_sd: float, p: _Search) -> _Pinch | Ended:
         if seg >= p.min_window and n_read % p.stride == 0:
             m = min(seg, p.window)
             ws, ss = np.asarray(c.trace.w[-m:]), np.asarray(c.trace.s[-m:])
-            z = hinge_statistics(ws[0] - ws, ss, m, p.lags, noise_sd, degree=p.degree)[-1]
+            z = last_hinge_statistics(ws[0] - ws, ss, p.lags, noise_sd, degree=p.degree)
             z = np.abs(z) if p.sign == 0 else z * p.sign
             if np.nanmax(z) >= p.threshold:
                 j = int(np.nanargmax(z))

@@ -187,6 +187,9 @@ class StickerMechanics:
         """
         if dt < 0:
             raise ConfigError(f"dt must be >= 0 s; got {dt}")
+        if delta < 0 and self.delta <= 0 and self._fe == 0.0 and not self._q.any():
+            self.delta, self.force = float(delta), 0.0  # off the sticker and relaxed: nothing changes
+            return 0.0
         d = float(self._check(delta))
         self._z = self._branch_after(d)
         fe = self._stress(max(d, 0.0)) * self.contact_area

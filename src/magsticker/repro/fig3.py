@@ -28,7 +28,7 @@ from ..contact.minimum_contact import (
 )
 from ..errors import ConfigError
 from ..executor import run_units
-from ..sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, GraspWorld, LiftOutcome, placement_offset
+from ..sim.grasp_world import OBJECTS, PLACEMENT_HALF_WIDTH, SQUEEZE_BOTTLE, GraspWorld, LiftOutcome, placement_offset
 from ..units import MM, UT
 
 if TYPE_CHECKING:
@@ -213,6 +213,9 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
             for name in names for k in range(trials)]
     if view is not None and work:
         work[0] = replace(work[0], view=view)
+    # the squeeze bottle's grasps take longest (its wall yields over millimetres of slow
+    # closing): they start first, so that the workers finish together
+    work.sort(key=lambda job: job.name != SQUEEZE_BOTTLE.name)
     results = run_units(_pair_job, work, jobs=int(jobs), progress=progress, chunksize=1, ray=ray)
     pairs = {name: [r for job, r in zip(work, results) if job.name == name] for name in names}
     cfg = plan.grasp

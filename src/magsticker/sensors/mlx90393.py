@@ -107,7 +107,7 @@ class MLX90393Settings:
         base = np.array([xy, xy, z]) * 1e-6
         return _frozen(base * 2.0 ** np.array(self.res_xyz))
 
-    @property
+    @cached_property
     def conversion_time(self) -> float:
         """Time for one XYZ + temperature conversion, s."""
         return conversion_time_ms(self.digital_filter, self.oversampling) * 1e-3

@@ -178,6 +178,7 @@ class GraspWorld(FastWorld):
         super().__init__(scene, trial_seed, Pose(self.center, facing_rotation(self.normal)))
         st = next(iter(self.stickers.values()), None)
         self.sticker_truth = st
+        self._still_shift: float | None = None  #: the hand's shift before the arm's first move
         self.mechanics = truth_mechanics(st) if st is not None else None
         self.load = ObjectLoad(self.object, self.mechanics, offset, table_friction,
                                hand_shift=self._hand_shift)
@@ -193,9 +194,15 @@ class GraspWorld(FastWorld):
 
     # -- truth -------------------------------------------------------------------------
     def _hand_shift(self, t: float) -> float:
-        """How far the arm has carried the grasp centre along the closing axis by time ``t``, m."""
+        """How far the arm has carried the grasp centre along the closing axis by time ``t``, m
+        (before the arm's first move the same at every time: computed once)."""
+        if self.arm.moves == 0 and self._still_shift is not None:
+            return self._still_shift
         pos, _ = self.true_pad_poses(np.array([t]))
-        return float((pos[0] - self.center) @ self.normal)
+        shift = float((pos[0] - self.center) @ self.normal)
+        if self.arm.moves == 0:
+            self._still_shift = shift
+        return shift
 
     def _chip_offset(self) -> np.ndarray:
         rot = facing_rotation(self.normal)
@@ -219,6 +226,12 @@ class GraspWorld(FastWorld):
         table = self.field_table
         if table is None:
             return np.zeros((len(q), 3))
+        if len(q) == 1 and np.isfinite(q[0]):  # one sample: np.interp's operations on three axes at once
+            x, tq, tb = float(q[0]), table.q, table.b
+            j = int(np.searchsorted(tq, x, side="right")) - 1
+            if x >= tq[-1] or j < 0 or tq[j] == x:
+                return tb[min(max(j, 0), len(tq) - 1)][None].copy()
+            return ((tb[j + 1] - tb[j]) / (tq[j + 1] - tq[j]) * (x - tq[j]) + tb[j])[None]
         return np.stack([np.interp(q, table.q, table.b[:, k]) for k in range(3)], axis=1)
 
     def _measure(self, times: np.ndarray):

@@ -16,7 +16,8 @@ so a continuous closing read sample by sample sees the fingers where they are.
 
 from __future__ import annotations
 
-from bisect import bisect_left
+import math
+from bisect import bisect_left, bisect_right
 from typing import Protocol
 
 import numpy as np
@@ -51,6 +52,18 @@ def interp_history(times: ArrayLike, t_hist: list[float], v_hist: list[float]) -
     times = np.asarray(times, float)
     if times.size == 0 or not len(t_hist):
         return np.interp(times, t_hist, v_hist)
+    if times.size == 1:  # one time: np.interp's operations on one number
+        x = float(times.flat[0])
+        j = bisect_right(t_hist, x) - 1
+        if x >= t_hist[-1]:
+            return np.full(times.shape, float(v_hist[-1]))
+        if j >= 0 and math.isfinite(x):
+            if t_hist[j] == x:
+                return np.full(times.shape, float(v_hist[j]))
+            slope = (v_hist[j + 1] - v_hist[j]) / (t_hist[j + 1] - t_hist[j])
+            v = slope * (x - t_hist[j]) + v_hist[j]
+            if not math.isnan(v):
+                return np.full(times.shape, float(v))
     i0 = max(bisect_left(t_hist, float(np.min(times))) - 1, 0)
     return np.interp(times, t_hist[i0:], v_hist[i0:])
 

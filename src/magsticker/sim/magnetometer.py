@@ -10,6 +10,8 @@ conversion time plus a USB latency with jitter.
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
 from collections.abc import Callable
 
 import numpy as np
@@ -59,7 +61,7 @@ class SimulatedMagnetometer(Magnetometer):
         self._k_base = 0
         self._k = 0  # next measurement index to generate
         self._last_arrival = -np.inf
-        self._arr = np.zeros(0)
+        self._arr: list[float] = []  # arrival times of measurements self._k on, drawn so far
         self._pending: list[Sample] = []
         self._latest: Sample | None = None
         self._buffer = buffer
@@ -73,27 +75,32 @@ class SimulatedMagnetometer(Magnetometer):
         """Start times of measurements ``ks`` (on the schedule of the current settings)."""
         return self._t0 + (ks - self._k_base) * self._period
 
-    def _arrivals(self, k_hi: int) -> np.ndarray:
+    def _arrivals(self, k_hi: int) -> list[float]:
         """Arrival times of measurements self._k .. k_hi (drawn once each, then cached)."""
-        need = k_hi - self._k + 1 - len(self._arr)
+        have = len(self._arr)
+        need = k_hi - self._k + 1 - have
         if need > 0:
-            ks = np.arange(self._k + len(self._arr), k_hi + 1)
-            t_meas = self._t_meas(ks)
-            jitter = np.abs(self._rng.normal(0.0, self.latency_jitter, len(ks))) if self.latency_jitter else 0.0
-            arr = t_meas + self.settings.conversion_time + self.latency + jitter
-            prev = self._arr[-1] if len(self._arr) else self._last_arrival
-            arr = np.maximum.accumulate(np.maximum(arr, prev))  # USB never reorders
-            self._arr = np.concatenate([self._arr, arr])
+            prev = self._arr[-1] if have else self._last_arrival
+            ks = np.arange(self._k + have, k_hi + 1)
+            jitter = np.abs(self._rng.normal(0.0, self.latency_jitter, len(ks))) if self.latency_jitter \
+                else np.zeros(len(ks))
+            if need == 1:  # the common case, in the same operations on one number
+                t = self._t0 + (int(ks[0]) - self._k_base) * self._period
+                a = t + self.settings.conversion_time + self.latency + float(jitter[0])
+                self._arr.append(max(a, prev))  # USB never reorders
+            else:
+                arr = self._t_meas(ks) + self.settings.conversion_time + self.latency + jitter
+                self._arr.extend(np.maximum.accumulate(np.maximum(arr, prev)).tolist())  # USB never reorders
         return self._arr[: max(k_hi - self._k + 1, 0)]
 
     def _generate_until(self, t_now: float) -> None:
         """Make every sample that has arrived by ``t_now``."""
         lead = self.settings.conversion_time + self.latency
-        k_hi = self._k_base + int(np.floor((t_now - lead - self._t0) / self._period + 1e-9))
+        k_hi = self._k_base + math.floor((t_now - lead - self._t0) / self._period + 1e-9)
         if k_hi < self._k:
             return
         arrivals = self._arrivals(k_hi)
-        n = int(np.searchsorted(arrivals, t_now, side="right"))
+        n = bisect_right(arrivals, t_now)
         if n == 0:
             return
         ks = np.arange(self._k, self._k + n)
@@ -120,7 +127,7 @@ class SimulatedMagnetometer(Magnetometer):
             del self._pending[:over]
 
     def _next_arrival(self) -> float:
-        return float(self._arrivals(self._k)[0])
+        return self._arrivals(self._k)[0]
 
     # -- Magnetometer -----------------------------------------------------------------
     def read(self, timeout: float = 1.0) -> Sample:
@@ -165,7 +172,7 @@ class SimulatedMagnetometer(Magnetometer):
                               f"the old ones ({self.settings.describe()}) stay")
         self._generate_until(now)
         self._pending = []
-        self._arr = np.zeros(0)
+        self._arr = []
         self._k = self._k_base = max(k_last + 1, self._k)
         self._t0 = t_apply
         self.settings = settings

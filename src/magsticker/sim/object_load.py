@@ -11,6 +11,8 @@ it. The model and why: docs/notes/design-contact.md.
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_left, bisect_right
 from collections.abc import Callable
 
 import numpy as np
@@ -21,6 +23,7 @@ from .grasp_objects import GRAVITY, SOLID_STIFFNESS, TABLE_FRICTION, GraspObject
 from .gripper import HAND_STIFFNESS, interp_history
 
 MAX_STRAIN = 0.9  #: the sticker's compression is tabulated up to this fraction of its thickness
+SLIDE_BRACKET = 1e-3  #: relative half-width of the sliding squeeze's first bracket, around the last one
 
 
 def _bisect(past, lo: float, hi: float, rounds: int) -> float:
@@ -33,6 +36,31 @@ def _bisect(past, lo: float, hi: float, rounds: int) -> float:
         else:
             lo = mid
     return 0.5 * (lo + hi)
+
+
+class _Spaced:
+    """``np.linspace(lo, hi, n)`` read point by point (its numbers: ``i * step + lo``, the
+    last ``hi``), without making the array."""
+
+    def __init__(self, lo: float, hi: float, n: int):
+        self.lo, self.hi, self.n = lo, hi, n
+        self.step = (hi - lo) / (n - 1)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, i: int) -> float:
+        return self.hi if i == self.n - 1 else i * self.step + self.lo
+
+
+class _Mapped:
+    """``f`` of each point of ``points``, computed when read."""
+
+    def __init__(self, points: _Spaced, f: Callable[[float], float]):
+        self.points, self.f = points, f
+
+    def __getitem__(self, i: int) -> float:
+        return self.f(self.points[i])
 
 
 class ObjectLoad:
@@ -79,6 +107,10 @@ class ObjectLoad:
         if mechanics is not None:
             self._grid = np.linspace(0.0, self.delta_max, 361)
             self._fe = np.asarray(mechanics.force_static(self._grid), float)
+            self._grid_list, self._fe_list = self._grid.tolist(), self._fe.tolist()
+        #: the force at which a soft body's walls meet, N (None: a rigid body)
+        self._f_walls = None if not np.isfinite(obj.stiffness) else obj.stiffness * obj.collapse
+        self._cell = -1  #: the table cell of the last split (where the next one starts looking)
         self.delta = 0.0  #: sticker compression now, m
         self.deformation = 0.0  #: body deformation now, m
         self.max_deformation = 0.0  #: largest body deformation so far, m
@@ -88,6 +120,7 @@ class ObjectLoad:
         self._version = 0  #: counts the settles: a resolve depends on the state they leave
         self._memo: tuple | None = None  #: (width, shift, version) and that resolve's result
         self._trial_t: float | None = None  #: the time of the trials since the last settle, s
+        self._slide_guess: float | None = None  #: the last sliding squeeze found, m
 
     def _sticker_force(self, delta, mult, visc):
         fe = np.interp(delta, self._grid, self._fe)
@@ -98,28 +131,83 @@ class ObjectLoad:
         """Deformation, m, of everything in series with the sticker (body and hand) at ``f`` N."""
         return self.obj.body_deformation(f) + self.hand_compliance * np.maximum(f, 0.0)
 
+    # -- one number at a time: the vectorized methods' operations, in plain floats ------
+    def _fe_at(self, d: float) -> float:
+        """``np.interp(d, grid, fe)``: the sticker's static force at compression ``d`` m, N."""
+        xs, ys = self._grid_list, self._fe_list
+        if d >= xs[-1]:
+            return ys[-1]
+        j = bisect_right(xs, d) - 1
+        if j < 0 or not math.isfinite(d):
+            return float(np.interp(d, self._grid, self._fe))
+        if xs[j] == d:
+            return ys[j]
+        v = (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (d - xs[j]) + ys[j]
+        return v if not math.isnan(v) else float(np.interp(d, self._grid, self._fe))
+
+    def _force_at(self, d: float, fe: float, mult: float, visc: float) -> float:
+        """``_sticker_force`` at compression ``d`` m whose static force is ``fe`` N."""
+        return mult * fe + visc + SOLID_STIFFNESS * max(d - self.delta_max, 0.0)
+
+    def _body_at(self, f: float) -> float:
+        """``obj.body_deformation(f)``, m."""
+        fp = max(f, 0.0)
+        if self._f_walls is None:  # a rigid body
+            return fp / SOLID_STIFFNESS
+        return fp / self.obj.stiffness if fp <= self._f_walls else \
+            self.obj.collapse + (fp - self._f_walls) / SOLID_STIFFNESS
+
+    def _total_at(self, d: float, fe: float, mult: float, visc: float) -> float:
+        """``d`` plus the body's and the hand's deformation (``_rest``) under the sticker's
+        force at compression ``d`` m, whose static force there is ``fe`` N."""
+        f = self._force_at(d, fe, mult, visc)
+        return d + (self._body_at(f) + self.hand_compliance * max(f, 0.0))
+
+    def _first_past(self, d, fe, mult: float, visc: float, squeeze: float, hint: int = -1) -> int:
+        """The first index of the increasing ``d`` (``d(i)``, static forces ``fe(i)``) whose
+        total exceeds ``squeeze`` m, or ``len(d)`` if none: the total increases with ``d``, so
+        one index answers; ``hint`` (an earlier answer) is tried first, then bisection."""
+        past = lambda i: self._total_at(d[i], fe[i], mult, visc) > squeeze
+        n = len(d)
+        if 0 < hint <= n and not past(hint - 1) and (hint == n or past(hint)):
+            return hint
+        lo, hi = 0, n
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if past(mid):
+                hi = mid
+            else:
+                lo = mid + 1
+        return lo
+
     def _split(self, squeeze: float, mult: float, visc: float) -> float:
         """Sticker compression delta m at which delta plus the body's and the hand's
         deformation under the sticker's force makes up ``squeeze`` m."""
         if self.mech is None:
             return 0.0
 
-        def total(d):  # squeeze taken up with the sticker at compression d (increasing in d)
-            return d + self._rest(self._sticker_force(d, mult, visc))
+        def total(d: float) -> float:  # squeeze taken up with the sticker at compression d (increasing in d)
+            return self._total_at(d, self._fe_at(d), mult, visc)
 
         if squeeze <= 0 or total(0.0) > squeeze:  # none, or the body and hand alone take it all
             return 0.0
-        # bracket on the sticker's table, then on 64 points of that cell, at once (numpy);
+        # bracket on the sticker's table, then on 64 points of that cell (bisections on both);
         # within the last cell (28 nm) the total is linear but where the body's walls meet
         lo, hi = 0.0, float(squeeze)
-        for d in (self._grid[self._grid < hi], None):
-            d = np.linspace(lo, hi, 65) if d is None else d
-            past = np.flatnonzero(total(d) > squeeze)
-            if len(past):  # past[0] > 0: total(d[0]) <= squeeze
-                lo, hi = float(d[past[0] - 1]), float(d[past[0]])
-            else:
-                lo = float(d[-1])
-        g_lo, g_hi = float(total(lo)), float(total(hi))
+        n = bisect_left(self._grid_list, hi)  # the table's points below hi
+        j = self._first_past(self._grid_list, self._fe_list, mult, visc, squeeze, self._cell) if n else 0
+        self._cell = j
+        if j < n:  # j > 0: total(0) <= squeeze
+            lo, hi = self._grid_list[j - 1], self._grid_list[j]
+        else:
+            lo = self._grid_list[n - 1]
+        d = _Spaced(lo, hi, 65)
+        j = self._first_past(d, _Mapped(d, self._fe_at), mult, visc, squeeze)
+        if j < len(d):
+            lo, hi = d[j - 1], d[j]
+        else:
+            lo = d[len(d) - 1]
+        g_lo, g_hi = total(lo), total(hi)
         if not g_hi > g_lo:
             return 0.5 * (lo + hi)
         return lo + (squeeze - g_lo) * (hi - lo) / (g_hi - g_lo)
@@ -137,24 +225,47 @@ class ObjectLoad:
             return 0.0, float(self.obj.body_deformation(f)), f
         # the hysteresis state depends on where the sticker goes, which depends on it: a
         # first split with the whole squeeze as the sticker's, then one with that split's
-        mult, visc = self.mech.trial_state(min(squeeze, self.delta_max))
+        mult, visc = map(float, self.mech.trial_state(min(squeeze, self.delta_max)))
         delta = self._split(squeeze, mult, visc)
-        mult, visc = self.mech.trial_state(min(delta, self.delta_max))
+        mult, visc = map(float, self.mech.trial_state(min(delta, self.delta_max)))
         delta = self._split(squeeze, mult, visc)
-        f = float(self._sticker_force(delta, mult, visc))
-        return delta, float(self.obj.body_deformation(f)), f
+        f = float(self._force_at(delta, self._fe_at(delta), mult, visc))
+        return delta, self._body_at(f), f
 
     def _slide_squeeze(self, hi: float) -> float:
         """Squeeze of the sticker side, m in [0, hi], whose force is the sliding force: the
         force is monotone in the squeeze, so a bracketing secant (Illinois) finds it in a
-        few evaluations, to 1e-13 m (bisection if it does not)."""
+        few evaluations, to 1e-13 m (bisection if it does not), from a bracket around the
+        last answer where that holds one."""
         f_of = lambda c: self._force(c)[2] - self.f_slide
         a, b = 0.0, float(hi)
-        fa, fb = f_of(a), f_of(b)
-        if fa > 0:
-            return a
-        if fb <= 0:
-            return b
+        fa: float | None = None
+        fb: float | None = None
+        g = self._slide_guess  # the last answer: the squeeze changes little from one step to the next
+        if g is not None and 0.0 < g < b:
+            span = max(SLIDE_BRACKET * g, 1e-12)
+            lo, up = max(g - span, 0.0), min(g + span, b)
+            f_lo, f_up = f_of(lo), f_of(up)
+            if f_lo > 0:  # below the bracket
+                b, fb = lo, f_lo
+            elif f_up <= 0:  # above it
+                a, fa = up, f_up
+            else:
+                a, b, fa, fb = lo, up, f_lo, f_up
+        if fa is None:
+            fa = f_of(a)
+            if fa > 0:
+                return a
+        if fb is None:
+            fb = f_of(b)
+            if fb <= 0:
+                return b
+        self._slide_guess = c = self._illinois(f_of, a, b, fa, fb)
+        return c
+
+    @staticmethod
+    def _illinois(f_of, a: float, b: float, fa: float, fb: float) -> float:
+        """The root of the increasing ``f_of`` in [a, b] (fa <= 0 < fb) to 1e-13 m."""
         side = 0
         for _ in range(60):
             if b - a <= 1e-13:
