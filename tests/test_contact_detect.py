@@ -118,7 +118,7 @@ def test_saturated_sample_raises(soft_t2):
 # -- KinkDetector (ours): the slope-change test at a few lags from running sums ----------
 from benchmarks.detection import ApproachSim, run_object  # noqa: E402
 from magsticker.contact.detectors import KinkDetector  # noqa: E402
-from magsticker.contact.kink import KinkPlan, hinge_statistics, kink_threshold  # noqa: E402
+from magsticker.contact.kink import KinkPlan, hinge_statistics, kink_threshold, last_hinge_statistics  # noqa: E402
 
 
 def test_hinge_statistic_is_the_least_squares_t_value_of_a_hinge_over_a_quadratic():
@@ -147,6 +147,21 @@ def test_hinge_statistic_is_standard_normal_on_noise_and_grows_with_a_slope_chan
     zk = hinge_statistics(u, kinked, 800, (100,), 2.0)[:, 0]
     i = np.searchsorted(u, 10.0) + 99  # the window whose lag-100 kink sits at u = 10
     assert zk[i] < -5 and abs(zk[i - 2000]) < 1e-6
+
+
+@pytest.mark.parametrize("degree", [1, 2, 3])
+def test_the_online_test_is_the_last_row_of_the_full_one(degree):
+    rng = np.random.default_rng(degree)
+    for n, lags in ((600, (40, 90, 130)), (7200, (480, 720, 960, 1200))):
+        u = np.cumsum(rng.uniform(0.0, 1e-6, n))
+        for kink in (0.0, 0.02):
+            s = 1e-5 * np.sin(3e3 * u) + kink * np.maximum(u - u[n // 2], 0.0) + rng.normal(0, 1e-6, n)
+            full = hinge_statistics(u, s, n, lags, 1e-6, degree=degree)[-1]
+            last = last_hinge_statistics(u, s, lags, 1e-6, degree=degree)
+            assert last.shape == (len(lags),)
+            np.testing.assert_allclose(last, full, rtol=1e-8, atol=1e-8)
+    with pytest.raises(ConfigError):
+        last_hinge_statistics(u[:100], s[:100], (120,), 1e-6)
 
 
 def test_kink_threshold_follows_bonferroni():

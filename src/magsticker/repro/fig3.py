@@ -186,7 +186,7 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
         digital_filter: int = 4, rate_hz: float | None = None,
         progress: Callable[[int, int], None] | None = None, placement: float = PLACEMENT_HALF_WIDTH,
         objects_only: list[str] | None = None, jobs: int = 1, lead: bool = False,
-        closing: Closing | None = None, grip_force: float | None = None, view: ViewTarget | None = None,
+        closing: Closing | None = None, grip_force: float | None = GRIP_FORCE, view: ViewTarget | None = None,
         ray: str | None = None) -> dict:
     """Figure 3 for every object (or those named in ``objects_only``): the contact JSON.
 
@@ -200,7 +200,7 @@ def run(trials: int = 3, seed: int = 1, detector: str = "pinch", out: str | None
         jobs, ray: grasp pairs run in that many processes, or on Ray (``magsticker.executor``;
             each pair is its own seeded world, so the result does not depend on them).
         closing: overrides the default closing (its grasp's detector and lead are reported).
-        grip_force: the pinch stop's grip, N (None: the fixed Bz rise).
+        grip_force: the pinch stop's grip, N (default the contact command's; None: the fixed Bz rise).
         view: draw the first magnetic grasp there (in the process that runs it).
     """
     if int(jobs) < 1:

@@ -231,10 +231,10 @@ def quantize(field: np.ndarray, settings: MLX90393Settings) -> tuple[np.ndarray,
     A saturated axis keeps its end-of-range count and is flagged, never silently clipped.
     """
     field = np.atleast_2d(np.asarray(field, float))
-    raw = np.round(field / settings.lsb)
+    raw = np.rint(field / settings.lsb)  # np.round's half-to-even, without its wrapper
     lo, hi = settings.count_range
     sat = (raw < lo) | (raw > hi)
-    return np.clip(raw, lo, hi).astype(np.int32), sat
+    return np.minimum(np.maximum(raw, lo), hi).astype(np.int32), sat
 
 
 def counts_to_tesla(counts: ArrayLike, settings: MLX90393Settings) -> np.ndarray:

@@ -111,12 +111,13 @@ class SimulatedMagnetometer(Magnetometer):
         sensed = sensed + self._rng.normal(0.0, 1.0, sensed.shape) * self.settings.noise_sd
         counts, sat = quantize(sensed, self.settings)
         fields = counts_to_tesla(counts, self.settings)
-        for i in range(n):
-            self._pending.append(Sample(t=float(arrivals[i]), field=fields[i], temperature=float(temp[i]),
-                                        saturated=bool(sat[i].any()), seq=int(ks[i]),
-                                        device_time=float(t_meas[i])))
+        sat_rows = np.asarray(sat.any(axis=1), bool)
+        for i, (t_arr, t_m, temp_i, sat_i) in enumerate(zip(arrivals, t_meas.tolist(), np.asarray(temp, float).tolist(),
+                                                             sat_rows.tolist())):
+            self._pending.append(Sample(t=t_arr, field=fields[i], temperature=temp_i, saturated=sat_i,
+                                        seq=self._k + i, device_time=t_m))
         self.stats.received += n
-        self.stats.saturated += int(sat.any(axis=1).sum())
+        self.stats.saturated += int(sat_rows.sum())
         self._latest = self._pending[-1]
         self._last_arrival = float(arrivals[-1])
         self._k += n

@@ -122,11 +122,6 @@ class ObjectLoad:
         self._trial_t: float | None = None  #: the time of the trials since the last settle, s
         self._slide_guess: float | None = None  #: the last sliding squeeze found, m
 
-    def _sticker_force(self, delta, mult, visc):
-        fe = np.interp(delta, self._grid, self._fe)
-        over = np.maximum(delta - self.delta_max, 0.0)
-        return mult * fe + visc + SOLID_STIFFNESS * over
-
     def _rest(self, f):
         """Deformation, m, of everything in series with the sticker (body and hand) at ``f`` N."""
         return self.obj.body_deformation(f) + self.hand_compliance * np.maximum(f, 0.0)
@@ -146,7 +141,9 @@ class ObjectLoad:
         return v if not math.isnan(v) else float(np.interp(d, self._grid, self._fe))
 
     def _force_at(self, d: float, fe: float, mult: float, visc: float) -> float:
-        """``_sticker_force`` at compression ``d`` m whose static force is ``fe`` N."""
+        """The sticker's force, N, at compression ``d`` m whose static force is ``fe`` N, with
+        the hysteresis factor ``mult`` and the viscous overstress ``visc`` N (past the table's
+        end the solid's stiffness)."""
         return mult * fe + visc + SOLID_STIFFNESS * max(d - self.delta_max, 0.0)
 
     def _body_at(self, f: float) -> float:
