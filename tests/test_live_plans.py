@@ -167,3 +167,33 @@ def test_the_drawer_start_is_reached_over_the_table_in_moves_the_gate_accepts(tm
     assert all(m.angle_to(here) < 1e-9 for m in moves if m.position[2] < top - 1e-9 and
                np.allclose(m.position[:2], here.position[:2]))
     assert max(m.position[2] for m in moves) == pytest.approx(top)
+
+
+def _hand_rig(tmp_path, stiffness):
+    p = tmp_path / "hand.toml"
+    p.write_text(f'[robot]\nhost = "127.0.0.254"\nhand_stiffness_N_per_mm = {stiffness}\n'
+                 '[sensor]\nport = "/dev/null-magsticker"\n')
+    return p
+
+
+def test_a_rig_file_with_the_hands_stiffness_closes_to_a_grip_in_newtons(tmp_path, capsys):
+    from magsticker.spec.rig import describe_rig, load_rig, parse_rig, rig_toml
+    from magsticker.spec.validation import read_toml
+
+    rig = load_rig(_hand_rig(tmp_path, 38.5))
+    assert rig.hand_stiffness == pytest.approx(38.5e3)
+    assert "hand stiffness 38.5 N/mm" in describe_rig(rig)
+    back = tmp_path / "back.toml"
+    back.write_text(rig_toml(rig))
+    assert parse_rig(read_toml(back), str(back)).hand_stiffness == pytest.approx(38.5e3)
+    assert load_rig(_rig(tmp_path)).hand_stiffness is None
+
+    assert main(["grasp", "key", "--rig", str(_hand_rig(tmp_path, 38.5)), "--width", "2", "--dry-run"]) == 0
+    assert "close to a 3 N grip, read from the sticker's compression with the rig's hand stiffness (38.5 N/mm)" \
+        in capsys.readouterr().out
+    assert main(["contact", "--rig", str(_rig(tmp_path)), "--width", "2", "--dry-run"]) == 0
+    assert "a fixed rise: the rig file gives no hand_stiffness_N_per_mm" in capsys.readouterr().out
+    for bad, what in (("0", "must be > 0 N/mm"), ("2000", "must be <= 1000 N/mm"), ('"stiff"', "must be a number")):
+        assert main(["grasp", "key", "--rig", str(_hand_rig(tmp_path, bad)), "--width", "2", "--dry-run"]) == 2
+        err = _one_line(capsys.readouterr().err)
+        assert "hand_stiffness_N_per_mm" in err and what in err

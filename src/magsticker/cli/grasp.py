@@ -99,7 +99,7 @@ def cmd_grasp_sim(args: argparse.Namespace) -> int:
     obj = get_object(args.object)  # ConfigError names the catalogue
     if args.width is not None:
         raise ConfigError("--width goes with --rig: in simulation the catalogue gives the object's width")
-    closing = _closing(args.detector, GRIP_FORCE)  # on a rig the fixed rise: its hand's stiffness is not known
+    closing = _closing(args.detector, GRIP_FORCE)
     closing = replace(closing, grasp=replace(closing.grasp, lift_height=args.lift * MM))
     # the object stands where the contact command's first trial puts it (a real object is
     # never exactly centred, and a centred rigid one gives the symmetric closing no kink)
@@ -130,6 +130,7 @@ class LiveGrasp:
 def _live_plan(args: argparse.Namespace) -> LiveGrasp:
     """The grasp on the rig, everything checked that can be without connecting
     (ConfigError otherwise)."""
+    from ..repro.fig3 import GRIP_FORCE
     from ..spec.rig import load_rig
     from ..units import MM
 
@@ -141,7 +142,9 @@ def _live_plan(args: argparse.Namespace) -> LiveGrasp:
     rig = load_rig(args.rig)
     check_hand(rig)
     width = args.width * MM
-    cfg = _closing(args.detector).for_width(width)
+    cfg = _closing(args.detector, GRIP_FORCE if rig.hand_stiffness is not None else None).for_width(width)
+    if cfg.grip_force is not None and rig.hand_stiffness is not None:
+        cfg = replace(cfg, grip_force=replace(cfg.grip_force, hand_stiffness=rig.hand_stiffness))
     start = cfg.start_width if cfg.start_width is not None else width + 0.012
     if start > 0.08:
         raise ConfigError(f"--width {args.width:g} mm: the closing would start at {start / MM:.1f} mm, wider "
@@ -152,6 +155,12 @@ def _live_plan(args: argparse.Namespace) -> LiveGrasp:
             f"open the hand to {start / MM:.1f} mm, then close at {cfg.speed / MM:g} mm/s watching the "
             f"fingertip ({args.detector}), never past {stop_at / MM:.1f} mm; stop at minimum contact (no "
             f"sticker signal or no contact: the hand's own {BASELINE_FORCE:g} N grasp instead)"]
+    if cfg.detector == "pinch" and cfg.grip_force is not None:
+        plan.append(f"past the pinch close to a {cfg.grip_force.force:g} N grip, read from the sticker's "
+                    f"compression with the rig's hand stiffness ({cfg.grip_force.hand_stiffness / 1e3:g} N/mm)")
+    elif cfg.detector == "pinch":
+        plan.append(f"past the pinch close until Bz has risen {cfg.grip_rise * 1e6:g} uT (a fixed rise: the rig "
+                    "file gives no hand_stiffness_N_per_mm for a grip in newtons)")
     if args.lift > 0:
         plan.append(f"lift the hand {args.lift:g} mm straight up, at most {rig.limits.max_speed / MM:g} mm/s, "
                     "inside the rig's workspace (checked before the hand moves)")

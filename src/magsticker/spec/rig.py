@@ -23,6 +23,8 @@ BACKENDS = ("franky", "panda")
 #: the largest share of the robot's own velocity, acceleration and jerk limits a rig file may
 #: give its motions (the motion gate's speed cap applies on top)
 MAX_DYNAMICS = 0.5
+#: the stiffest hand a rig file may give, N/m (a rigid hand is about 40 N/mm; this is 25x that)
+MAX_HAND_STIFFNESS = 1e6
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,9 @@ class RigSpec:
         fingertip: a fingertip calibration file, or None (the nominal geometry).
         limits: the cell's motion limits (SI).
         source: the file it came from.
+        hand_stiffness: the hand's two fingers together, motor to pads, N/m, as measured on
+            this hand (None: not measured; a pinch closing then stops at a fixed rise of Bz,
+            since turning the sticker's compression into newtons needs it).
     """
 
     name: str
@@ -57,6 +62,7 @@ class RigSpec:
     source: str = "<memory>"
     pose_timeout: float = 0.2
     dynamics: float = 0.05
+    hand_stiffness: float | None = None
 
 
 def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
@@ -72,6 +78,10 @@ def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
     gripper = robot.table.pop("gripper", True)
     pose_timeout = robot.number("pose_timeout_ms", 200.0, minimum=1.0, maximum=5000.0, unit="ms") * 1e-3
     dynamics = robot.number("dynamics", 0.05, minimum=0.0, strict_min=True, maximum=MAX_DYNAMICS)
+    hand_stiffness = None
+    if "hand_stiffness_N_per_mm" in robot.table:
+        hand_stiffness = robot.number("hand_stiffness_N_per_mm", 0.0, minimum=0.0, strict_min=True,
+                                      maximum=MAX_HAND_STIFFNESS / 1e3, unit="N/mm") * 1e3
     robot.done()  # a typo first: it is the likelier cause of a missing key
     if not host:
         raise robot.err("host", "is required: the robot's address")
@@ -112,7 +122,7 @@ def parse_rig(data: dict[str, Any], source: str = "<memory>") -> RigSpec:
     lim.done()
     r.done()
     return RigSpec(name, backend, host, bool(gripper), port, int(baud), fingertip, limits, str(source),
-                   pose_timeout, dynamics)
+                   pose_timeout, dynamics, hand_stiffness)
 
 
 def load_rig(path: str | os.PathLike[str]) -> RigSpec:
@@ -130,7 +140,9 @@ def rig_toml(rig: RigSpec) -> str:
     tip = f'calibration = "{rig.fingertip}"\n' if rig.fingertip else ""
     return (f'name = "{rig.name}"\n\n[robot]\nbackend = "{rig.backend}"\nhost = "{rig.host}"\n'
             f"gripper = {'true' if rig.gripper else 'false'}\npose_timeout_ms = {rig.pose_timeout * 1e3:g}\n"
-            f"dynamics = {rig.dynamics:g}\n\n"
+            f"dynamics = {rig.dynamics:g}\n"
+            + (f"hand_stiffness_N_per_mm = {rig.hand_stiffness / 1e3:g}\n" if rig.hand_stiffness is not None else "")
+            + "\n"
             f"[sensor]\nport = \"{rig.port}\"\nbaud = {rig.baud}\n\n"
             f"[fingertip]\n{tip}\n[limits]\nworkspace_min_mm = {mm3(lim.workspace_min)}\n"
             f"workspace_max_mm = {mm3(lim.workspace_max)}\ntable_height_mm = {lim.table_height / MM:g}\n"
@@ -146,7 +158,8 @@ def describe_rig(rig: RigSpec) -> str:
     return "\n".join([
         f"rig {rig.name!r} from {rig.source}",
         f"  robot: {rig.backend} at {rig.host}" + (", Franka Hand" if rig.gripper else ", no gripper")
-        + f", {rig.dynamics:g} of its own dynamics",
+        + f", {rig.dynamics:g} of its own dynamics"
+        + (f", hand stiffness {rig.hand_stiffness / 1e3:g} N/mm" if rig.hand_stiffness is not None else ""),
         f"  sensor: {rig.port} at {rig.baud} baud",
         f"  fingertip: {rig.fingertip or 'nominal (no calibration: magsticker calibrate fingertip)'}",
         f"  limits: pad inside {lo} .. {hi} mm, above the table at {lim.table_height / MM:g} mm, "
