@@ -109,6 +109,8 @@ class StickerMechanics:
             raise ConfigError(f"StickerMechanics.hysteresis must be in [0, 1); got {self.hysteresis}")
         n = self.n_layers if self.settling > 0 else 1
         self.layers = settled_layers(self.settling, n, self.dense_face)
+        self._slice_c = self.modulus * self.layers.stiffness * self.stiffening_strain  # Pa per slice
+        self._slice_he = self.layers.fraction * self.thickness * self.stiffening_strain  # slice height x eps_s, m
         self._tau = np.array([t for t, _ in self.relaxation], float)
         self._g = np.array([g for _, g in self.relaxation], float)
         self.reset()
@@ -121,6 +123,8 @@ class StickerMechanics:
 
     # -- equilibrium -------------------------------------------------------------------
     def _check(self, delta):
+        if type(delta) is float and delta < self.thickness:  # the common case, without numpy
+            return delta
         d = np.asarray(delta, float)
         if np.any(d >= self.thickness):
             raise ConfigError(f"compression {np.max(d) * 1e3:.3f} mm reaches the sticker thickness "
@@ -131,14 +135,12 @@ class StickerMechanics:
         """Backbone nominal stress, Pa, at compression ``delta`` m >= 0 (series slices)."""
         if delta <= 0:
             return 0.0
-        es, lay = self.stiffening_strain, self.layers
-        c = self.modulus * lay.stiffness * es  # Pa per slice
+        es, c, he = self.stiffening_strain, self._slice_c, self._slice_he
         if len(c) == 1:
             return float(c[0] * np.expm1(delta / self.thickness / es))
-        h = lay.fraction * self.thickness
 
         def gap(sig):
-            return float(np.sum(h * es * np.log1p(sig / c))) - delta
+            return float(np.sum(he * np.log1p(sig / c))) - delta
 
         x = np.expm1(delta / (self.thickness * es))
         return brentq(gap, c.min() * x, c.max() * x, xtol=1e-9, rtol=1e-12)
