@@ -5,7 +5,7 @@ import pytest
 
 from magsticker.sim.grasp_world import GraspWorld
 from magsticker.sim.gripper import interp_history
-from magsticker.sim.object_load import _Spaced
+from magsticker.sim.object_load import _linspace_at
 
 
 def test_history_lookup_of_one_time_is_np_interp_to_the_bit():
@@ -24,8 +24,7 @@ def test_spaced_points_are_np_linspace_to_the_bit():
     for _ in range(500):
         lo = rng.uniform(0.0, 2e-3)
         hi = lo + rng.choice([0.0, rng.uniform(0.0, 1e-5)])
-        d = _Spaced(lo, hi, 65)
-        assert [d[i] for i in range(len(d))] == np.linspace(lo, hi, 65).tolist()
+        assert [_linspace_at(lo, hi, 65, i) for i in range(65)] == np.linspace(lo, hi, 65).tolist()
 
 
 @pytest.mark.parametrize("name", ["key", "squeeze_bottle"])

@@ -149,8 +149,7 @@ class StickerMechanics:
         """Compressive strain of each slice (bottom first), unitless, at ``delta`` m."""
         d = float(self._check(delta))
         sig = self._stress(max(d, 0.0))
-        c = self.modulus * self.layers.stiffness * self.stiffening_strain
-        return self.stiffening_strain * np.log1p(sig / c)
+        return self.stiffening_strain * np.log1p(sig / self._slice_c)
 
     def force_static(self, delta):
         """Equilibrium (long-time, middle-of-the-loop) force, N, at compression ``delta`` m."""

@@ -40,7 +40,7 @@ from .grasp_objects import (
     get_object,
     placement_offset,
 )
-from .gripper import SimGripper, interp_history
+from .gripper import SimGripper, interp_history, interp_one
 from .object_load import ObjectLoad
 from .slip_motion import HoldMotion, SlipOnset
 from .truth import StickerTruth
@@ -226,12 +226,8 @@ class GraspWorld(FastWorld):
         table = self.field_table
         if table is None:
             return np.zeros((len(q), 3))
-        if len(q) == 1 and np.isfinite(q[0]):  # one sample: np.interp's operations on three axes at once
-            x, tq, tb = float(q[0]), table.q, table.b
-            j = int(np.searchsorted(tq, x, side="right")) - 1
-            if x >= tq[-1] or j < 0 or tq[j] == x:
-                return tb[min(max(j, 0), len(tq) - 1)][None].copy()
-            return ((tb[j + 1] - tb[j]) / (tq[j + 1] - tq[j]) * (x - tq[j]) + tb[j])[None]
+        if len(q) == 1 and np.isfinite(q[0]):  # one sample: the three axes at once
+            return np.array(interp_one(float(q[0]), table.q, table.b), float)[None]
         return np.stack([np.interp(q, table.q, table.b[:, k]) for k in range(3)], axis=1)
 
     def _measure(self, times: np.ndarray):

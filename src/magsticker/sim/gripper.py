@@ -44,6 +44,22 @@ from ..robots.safety import MotionLimits
 HAND_STIFFNESS = 43e3
 
 
+def interp_one(x: float, xp, fp):
+    """``np.interp(x, xp, fp)`` for one finite number ``x``, in np.interp's own operations on
+    plain numbers (``xp`` increasing; ``fp``'s entries numbers, or rows each column of which
+    np.interp would give so); None for a non-finite ``x``, which np.interp decides."""
+    if not math.isfinite(x):
+        return None
+    if x >= xp[-1]:
+        return fp[-1]
+    j = bisect_right(xp, x) - 1
+    if j < 0:
+        return fp[0]
+    if xp[j] == x:
+        return fp[j]
+    return (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]) * (x - xp[j]) + fp[j]
+
+
 def interp_history(times: ArrayLike, t_hist: list[float], v_hist: list[float]) -> np.ndarray:
     """``np.interp(times, t_hist, v_hist)`` for a growing history (increasing ``t_hist``),
     reading only its part from the earliest of ``times`` on: the same numbers, in time
@@ -52,18 +68,10 @@ def interp_history(times: ArrayLike, t_hist: list[float], v_hist: list[float]) -
     times = np.asarray(times, float)
     if times.size == 0 or not len(t_hist):
         return np.interp(times, t_hist, v_hist)
-    if times.size == 1:  # one time: np.interp's operations on one number
-        x = float(times.flat[0])
-        j = bisect_right(t_hist, x) - 1
-        if x >= t_hist[-1]:
-            return np.full(times.shape, float(v_hist[-1]))
-        if j >= 0 and math.isfinite(x):
-            if t_hist[j] == x:
-                return np.full(times.shape, float(v_hist[j]))
-            slope = (v_hist[j + 1] - v_hist[j]) / (t_hist[j + 1] - t_hist[j])
-            v = slope * (x - t_hist[j]) + v_hist[j]
-            if not math.isnan(v):
-                return np.full(times.shape, float(v))
+    if times.size == 1:  # one time: on plain numbers
+        v = interp_one(float(times.flat[0]), t_hist, v_hist)
+        if v is not None and not math.isnan(v):
+            return np.full(times.shape, float(v))
     i0 = max(bisect_left(t_hist, float(np.min(times))) - 1, 0)
     return np.interp(times, t_hist[i0:], v_hist[i0:])
 

@@ -12,7 +12,7 @@ it. The model and why: docs/notes/design-contact.md.
 from __future__ import annotations
 
 import math
-from bisect import bisect_left, bisect_right
+from bisect import bisect_left
 from collections.abc import Callable
 
 import numpy as np
@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..physics.mechanics import StickerMechanics
 from .grasp_objects import GRAVITY, SOLID_STIFFNESS, TABLE_FRICTION, GraspObject
-from .gripper import HAND_STIFFNESS, interp_history
+from .gripper import HAND_STIFFNESS, interp_history, interp_one
 
 MAX_STRAIN = 0.9  #: the sticker's compression is tabulated up to this fraction of its thickness
 SLIDE_BRACKET = 1e-3  #: relative half-width of the sliding squeeze's first bracket, around the last one
@@ -38,29 +38,24 @@ def _bisect(past, lo: float, hi: float, rounds: int) -> float:
     return 0.5 * (lo + hi)
 
 
-class _Spaced:
-    """``np.linspace(lo, hi, n)`` read point by point (its numbers: ``i * step + lo``, the
-    last ``hi``), without making the array."""
+def _first_true(n: int, past: Callable[[int], bool], hint: int = -1) -> int:
+    """The first index in [0, n) where the monotone test ``past`` holds, ``n`` if none;
+    ``hint`` (an earlier answer) is tried first, then bisection."""
+    if 0 < hint <= n and not past(hint - 1) and (hint == n or past(hint)):
+        return hint
+    lo, hi = 0, n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if past(mid):
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
 
-    def __init__(self, lo: float, hi: float, n: int):
-        self.lo, self.hi, self.n = lo, hi, n
-        self.step = (hi - lo) / (n - 1)
 
-    def __len__(self) -> int:
-        return self.n
-
-    def __getitem__(self, i: int) -> float:
-        return self.hi if i == self.n - 1 else i * self.step + self.lo
-
-
-class _Mapped:
-    """``f`` of each point of ``points``, computed when read."""
-
-    def __init__(self, points: _Spaced, f: Callable[[float], float]):
-        self.points, self.f = points, f
-
-    def __getitem__(self, i: int) -> float:
-        return self.f(self.points[i])
+def _linspace_at(lo: float, hi: float, n: int, i: int) -> float:
+    """``np.linspace(lo, hi, n)[i]``, in its operations (``i * step + lo``, the last ``hi``)."""
+    return hi if i == n - 1 else i * ((hi - lo) / (n - 1)) + lo
 
 
 class ObjectLoad:
@@ -129,16 +124,8 @@ class ObjectLoad:
     # -- one number at a time: the vectorized methods' operations, in plain floats ------
     def _fe_at(self, d: float) -> float:
         """``np.interp(d, grid, fe)``: the sticker's static force at compression ``d`` m, N."""
-        xs, ys = self._grid_list, self._fe_list
-        if d >= xs[-1]:
-            return ys[-1]
-        j = bisect_right(xs, d) - 1
-        if j < 0 or not math.isfinite(d):
-            return float(np.interp(d, self._grid, self._fe))
-        if xs[j] == d:
-            return ys[j]
-        v = (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (d - xs[j]) + ys[j]
-        return v if not math.isnan(v) else float(np.interp(d, self._grid, self._fe))
+        v = interp_one(d, self._grid_list, self._fe_list)
+        return v if v is not None and not math.isnan(v) else float(np.interp(d, self._grid, self._fe))
 
     def _force_at(self, d: float, fe: float, mult: float, visc: float) -> float:
         """The sticker's force, N, at compression ``d`` m whose static force is ``fe`` N, with
@@ -160,23 +147,6 @@ class ObjectLoad:
         f = self._force_at(d, fe, mult, visc)
         return d + (self._body_at(f) + self.hand_compliance * max(f, 0.0))
 
-    def _first_past(self, d, fe, mult: float, visc: float, squeeze: float, hint: int = -1) -> int:
-        """The first index of the increasing ``d`` (``d(i)``, static forces ``fe(i)``) whose
-        total exceeds ``squeeze`` m, or ``len(d)`` if none: the total increases with ``d``, so
-        one index answers; ``hint`` (an earlier answer) is tried first, then bisection."""
-        past = lambda i: self._total_at(d[i], fe[i], mult, visc) > squeeze
-        n = len(d)
-        if 0 < hint <= n and not past(hint - 1) and (hint == n or past(hint)):
-            return hint
-        lo, hi = 0, n
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if past(mid):
-                hi = mid
-            else:
-                lo = mid + 1
-        return lo
-
     def _split(self, squeeze: float, mult: float, visc: float) -> float:
         """Sticker compression delta m at which delta plus the body's and the hand's
         deformation under the sticker's force makes up ``squeeze`` m."""
@@ -188,22 +158,24 @@ class ObjectLoad:
 
         if squeeze <= 0 or total(0.0) > squeeze:  # none, or the body and hand alone take it all
             return 0.0
-        # bracket on the sticker's table, then on 64 points of that cell (bisections on both);
+        # bracket on the sticker's table, then on 64 points of that cell (a bisection on each);
         # within the last cell (28 nm) the total is linear but where the body's walls meet
         lo, hi = 0.0, float(squeeze)
-        n = bisect_left(self._grid_list, hi)  # the table's points below hi
-        j = self._first_past(self._grid_list, self._fe_list, mult, visc, squeeze, self._cell) if n else 0
+        grid, fe = self._grid_list, self._fe_list
+        n = bisect_left(grid, hi)  # the table's points below hi
+        j = _first_true(len(grid), lambda i: self._total_at(grid[i], fe[i], mult, visc) > squeeze,
+                        self._cell) if n else 0
         self._cell = j
         if j < n:  # j > 0: total(0) <= squeeze
-            lo, hi = self._grid_list[j - 1], self._grid_list[j]
+            lo, hi = grid[j - 1], grid[j]
         else:
-            lo = self._grid_list[n - 1]
-        d = _Spaced(lo, hi, 65)
-        j = self._first_past(d, _Mapped(d, self._fe_at), mult, visc, squeeze)
-        if j < len(d):
-            lo, hi = d[j - 1], d[j]
+            lo = grid[n - 1]
+        a, b = lo, hi
+        j = _first_true(65, lambda i: total(_linspace_at(a, b, 65, i)) > squeeze)
+        if j < 65:
+            lo, hi = _linspace_at(a, b, 65, j - 1), _linspace_at(a, b, 65, j)
         else:
-            lo = d[len(d) - 1]
+            lo = _linspace_at(a, b, 65, 64)
         g_lo, g_hi = total(lo), total(hi)
         if not g_hi > g_lo:
             return 0.5 * (lo + hi)
